@@ -1,0 +1,70 @@
+"""Frames, wheel kinematics and the voltage map, eqs. (1), (4) and (23).
+
+Convention (eq. 1): ``R(theta)`` maps robot-frame vectors to the world, ``R(theta) = Rot_z(theta - pi/2)``,
+so ``theta`` is the heading of the robot's ``y_c`` axis. Everything is batched over leading axes.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .params import E_matrix, Params
+
+
+def rotation(theta: np.ndarray | float) -> np.ndarray:
+    """Eq. (1): ``R(theta) = [[sin, cos, 0], [-cos, sin, 0], [0, 0, 1]]`` (world <- robot); (..., 3, 3)."""
+    s, c = np.sin(theta), np.cos(theta)
+    z, o = np.zeros_like(s), np.ones_like(s)
+    return np.stack([np.stack([s, c, z], -1), np.stack([-c, s, z], -1), np.stack([z, z, o], -1)], -2)
+
+
+def world_to_robot(theta, v_world: np.ndarray) -> np.ndarray:
+    """``R(theta)^{-1} v`` (= ``R^T v``) without building the matrix."""
+    s, c = np.sin(theta), np.cos(theta)
+    vx, vy, w = v_world[..., 0], v_world[..., 1], v_world[..., 2]
+    return np.stack([s * vx - c * vy, c * vx + s * vy, w], -1)
+
+
+def robot_to_world(theta, v_robot: np.ndarray) -> np.ndarray:
+    """``R(theta) v``."""
+    s, c = np.sin(theta), np.cos(theta)
+    vx, vy, w = v_robot[..., 0], v_robot[..., 1], v_robot[..., 2]
+    return np.stack([s * vx + c * vy, -c * vx + s * vy, w], -1)
+
+
+def E_pinv_T(p: Params) -> np.ndarray:
+    """``(E^T)^+ = E (E^T E)^{-1}`` (4x3): the paper's ``E^+`` in eq. (23), read as the pseudo-inverse
+    of ``E^T`` (the only reading with the right shape). ``E^T (E^T)^+ = I_3``."""
+    E = E_matrix(p)
+    return E @ np.linalg.inv(E.T @ E)
+
+
+def wheel_speeds(p: Params, theta, q_v: np.ndarray) -> np.ndarray:
+    """Wheel angular speeds ``omega = E R(theta)^{-1} qdot`` [rad/s], (..., 4)."""
+    return world_to_robot(theta, q_v) @ E_matrix(p).T
+
+
+def voltage_from_tau(p: Params, theta, tau: np.ndarray) -> np.ndarray:
+    """Eq. (23): ``U = R_a/(k_a r_e) (E^T)^+ R(theta)^{-1} tau`` [V], (..., 4)."""
+    return world_to_robot(theta, tau) @ E_pinv_T(p).T / p.motor_gain
+
+
+def tau_from_voltage(p: Params, theta, U: np.ndarray) -> np.ndarray:
+    """Inverse of eq. (23): the voltage part of the generalized force, ``tau = R(theta) E^T (r_e k_a/R_a) U``.
+
+    Both plants are driven through this: the speed-dependent part of the motor torque is the ``D`` of eq. (3).
+    """
+    return robot_to_world(theta, (np.asarray(U) @ E_matrix(p)) * p.motor_gain)
+
+
+class VoltageMap:
+    """Eq. (23) and its inverse with the matrices built once (hot-loop form)."""
+
+    def __init__(self, p: Params):
+        self.EpT = E_pinv_T(p).T / p.motor_gain     # (3, 4)
+        self.Eg = E_matrix(p) * p.motor_gain         # (4, 3)
+
+    def voltage(self, theta, tau):
+        return world_to_robot(theta, tau) @ self.EpT
+
+    def tau(self, theta, U):
+        return robot_to_world(theta, np.asarray(U) @ self.Eg)

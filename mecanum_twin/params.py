@@ -1,0 +1,190 @@
+"""The paper's Table 1 (plus the values it leaves out) and the model matrices of eqs. (3)-(7).
+
+One frozen dataclass, :class:`Params`, is the single source of truth: the ideal plant, the MuJoCo
+model builder, the observers and the controllers all read it. A scenario overrides any field.
+
+The two inertias Table 1 omits get physically derived defaults (docs/equations.md):
+
+* ``J_1`` (chassis about z): uniform plate of ``2 l_1 x 2 l_2``: ``m_1 ((2l_1)^2 + (2l_2)^2) / 12``.
+* ``J_2`` (wheel about its axle): uniform disc: ``m_2 r^2 / 2``.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+Vec3 = tuple[float, float, float]
+
+
+def _plate_inertia(m: float, a: float, b: float) -> float:
+    return m * (a * a + b * b) / 12.0
+
+
+@dataclass(frozen=True)
+class Params:
+    """Every symbol of the paper's Table 1 and Section 5, in SI units.
+
+    ``J_1`` and ``J_2`` default to ``None`` and are then derived (see module docstring).
+    """
+
+    # --- robot (Table 1) ---
+    m_1: float = 7.0            # chassis mass [kg]
+    m_2: float = 0.4            # mass of one wheel [kg]
+    J_1: float | None = None    # chassis inertia about z [kg m^2] (not in Table 1)
+    J_2: float | None = None    # wheel inertia about its axle [kg m^2] (not in Table 1)
+    J_3: float = 4.69e-4        # wheel inertia about the vertical [kg m^2]
+    r_e: float = 64.0           # gear ratio [-]
+    R_a: float = 1.9            # armature resistance [Ohm]
+    k_a: float = 0.013          # torque constant [N m / A]
+    k_b: float = 0.0133         # back-EMF constant [V s / rad]
+    k_v: float = 0.001          # motor viscous friction [N m s / rad]
+    r: float = 0.05             # wheel radius [m]
+    l_1: float = 0.22           # half length [m]
+    l_2: float = 0.35           # half width [m]
+    J_m: float = 5.7e-7         # rotor inertia [kg m^2]
+    # --- sliding-mode controller (Table 1; see docs/equations.md for the reading) ---
+    c: Vec3 = (2.42, 2.42, 7.19)        # surface coefficients c_i, also initial c_hat_i
+    k_1: Vec3 = (1.7, 1.7, 10.22)       # super-twisting proportional gains [accel^(1/2) units]
+    k_2: Vec3 = (1.42, 1.42, 51.11)     # super-twisting switching gains [accel units]
+    beta_1: float = 0.6
+    beta_2: float = 0.6
+    gamma: float = 1e-4
+    Delta: float = 1e-3
+    eta_delta: float = 100.0
+    # --- high-gain observer (8) ---
+    alpha_1: float = 2.0
+    alpha_2: float = 1.0
+    eps: float = 0.05
+    # --- PID (24), Section 5 ---
+    k_p: Vec3 = (13.0, 13.0, 50.0)
+    k_d: Vec3 = (1.0, 1.0, 5.0)
+    k_I: Vec3 = (1.75, 1.75, 0.75)
+    # --- HOSMO of ref. [20] (not given by the paper: Levant's gains, L = 2.1 eta) ---
+    hosmo_lambda: Vec3 = (2.0, 2.12, 1.1)
+    hosmo_L: Vec3 = (1.285, 1.285, 46.41)
+    # --- payload carried on the chassis (0 = none); its inertia is a plate of the chassis footprint
+    payload_mass: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.J_1 is None:
+            object.__setattr__(self, "J_1", _plate_inertia(self.m_1, 2 * self.l_1, 2 * self.l_2))
+        if self.J_2 is None:
+            object.__setattr__(self, "J_2", 0.5 * self.m_2 * self.r**2)
+        for name, f in self.__dataclass_fields__.items():
+            v = getattr(self, name)
+            if isinstance(v, list):
+                object.__setattr__(self, name, tuple(float(x) for x in v))
+
+    def replace(self, **changes) -> "Params":
+        """A copy with some fields changed. Derived ``J_1``/``J_2`` are re-derived unless given."""
+        base = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        for derived, deps in (("J_1", ("m_1", "l_1", "l_2")), ("J_2", ("m_2", "r"))):
+            if derived not in changes and any(d in changes for d in deps) and self._derived(derived):
+                base[derived] = None
+        base.update(changes)
+        return Params(**base)
+
+    def _derived(self, name: str) -> bool:
+        ref = Params(**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)} | {name: None})
+        return np.isclose(getattr(ref, name), getattr(self, name), rtol=1e-12, atol=0.0)
+
+    @property
+    def payload_J(self) -> float:
+        return _plate_inertia(self.payload_mass, 2 * self.l_1, 2 * self.l_2)
+
+    @property
+    def wheel_inertia(self) -> float:
+        """``I + J_m r_e^2``: wheel plus reflected rotor inertia about the axle (eq. 3)."""
+        return self.J_2 + self.J_m * self.r_e**2
+
+    @property
+    def motor_gain(self) -> float:
+        """``r_e k_a / R_a``: wheel torque per volt [N m / V]."""
+        return self.r_e * self.k_a / self.R_a
+
+    @property
+    def motor_damping(self) -> float:
+        """``r_e^2 (k_a k_b / R_a + k_v)``: wheel torque per wheel speed [N m s / rad]."""
+        return self.r_e**2 * (self.k_a * self.k_b / self.R_a + self.k_v)
+
+
+PARAM_NAMES = tuple(f.name for f in dataclasses.fields(Params))
+VECTOR_PARAMS = tuple(f.name for f in dataclasses.fields(Params) if "Vec3" in str(f.type))
+
+
+# ---------------------------------------------------------------- model matrices, eqs. (3)-(7)
+def E_matrix(p: Params) -> np.ndarray:
+    """Eq. (4): E, 4x3, robot-frame velocity -> wheel angular speeds [rad/s]."""
+    a = p.l_1 + p.l_2
+    return np.array([[1, -1, -a], [1, 1, a], [1, -1, a], [1, 1, -a]], dtype=float) / p.r
+
+
+def B_matrix() -> np.ndarray:
+    """Eq. (4): B, the skew matrix of the C term."""
+    return np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+
+
+def M_C(p: Params) -> np.ndarray:
+    """Eq. (4): rigid-body inertia of chassis (+ payload) and wheel masses."""
+    m = p.m_1 + p.payload_mass + 4 * p.m_2
+    J = 4 * p.m_2 * (p.l_1**2 + p.l_2**2) + p.J_1 + p.payload_J + 4 * p.J_3
+    return np.diag([m, m, J])
+
+
+def EtE(p: Params) -> np.ndarray:
+    """``E^T E`` (the paper's ``E E^T`` in eq. 3, which only has a 3x3 reading)."""
+    E = E_matrix(p)
+    return E.T @ E
+
+
+def M_matrix(p: Params) -> np.ndarray:
+    """Eq. (3): ``M = M_C + (I + J_m r_e^2) E^T E``."""
+    return M_C(p) + p.wheel_inertia * EtE(p)
+
+
+def C_matrix(p: Params, q_v: np.ndarray) -> np.ndarray:
+    """Eq. (3): ``C(qdot) = (4/r^2)(I + J_m r_e^2) thetadot B``; ``q_v`` may be batched (..., 3)."""
+    thd = np.asarray(q_v)[..., 2, None, None]
+    return (4.0 / p.r**2) * p.wheel_inertia * thd * B_matrix()
+
+
+def D_matrix(p: Params) -> np.ndarray:
+    """Eq. (3): ``D = r_e^2 (k_a k_b / R_a + k_v) E^T E``."""
+    return p.motor_damping * EtE(p)
+
+
+def G_diag(p: Params) -> np.ndarray:
+    """Eq. (7): ``G = diag(1/M_11, 1/M_22, 1/M_33)`` (exact: M is diagonal), as a 3-vector g."""
+    return 1.0 / np.diag(M_matrix(p))
+
+
+def f_drift(p: Params, q_v: np.ndarray) -> np.ndarray:
+    """Eq. (6): ``f(q_v) = -M^{-1} [C(q_v) + D] q_v``; batched over leading axes."""
+    return ModelCoeffs.of(p).f(q_v)
+
+
+@dataclass(frozen=True)
+class ModelCoeffs:
+    """Eqs. (3)-(7) reduced to the few numbers a hot loop needs (M, D diagonal; C is theta-dot B).
+
+    ``f(q_v) = -lam * q_v - kc * thetadot * (B q_v) / M_diag``; built once per parameter set.
+    """
+
+    g: np.ndarray      # (3,) 1/M_ii, eq. (7)
+    lam: np.ndarray    # (3,) D_ii / M_ii: velocity decay rates [1/s]
+    kc: float          # (4/r^2)(I + J_m r_e^2), the C-term coefficient
+    m_diag: np.ndarray = field(repr=False)
+
+    @staticmethod
+    def of(p: Params) -> "ModelCoeffs":
+        m = np.diag(M_matrix(p)).copy()
+        d = np.diag(D_matrix(p)).copy()
+        return ModelCoeffs(g=1.0 / m, lam=d / m, kc=4.0 / p.r**2 * p.wheel_inertia, m_diag=m)
+
+    def f(self, q_v: np.ndarray) -> np.ndarray:
+        """Eq. (6) with eq. (3)'s C and D: the drift of the ideal model."""
+        q_v = np.asarray(q_v, dtype=float)
+        cq = self.kc * q_v[..., 2:3] * np.stack([q_v[..., 1], -q_v[..., 0], np.zeros_like(q_v[..., 0])], -1)
+        return -self.lam * q_v - self.g * cq
