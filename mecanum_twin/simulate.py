@@ -68,16 +68,26 @@ def _step(sc: Scenario) -> float:
 
 
 def simulate(sc: Scenario, *, plant: Plant | None = None, observer: Observer | None = None,
-             controller: Controller | None = None, progress=None, **plant_options) -> Result:
-    """Run a scenario; any block can be replaced by the caller's own."""
-    p, o, c = build_blocks(sc, plant, **plant_options) if (plant is None or observer is None or controller is None) else (plant, observer, controller)
+             controller: Controller | None = None, progress=None, monitors=(), **plant_options) -> Result:
+    """Run a scenario; any block can be replaced by the caller's own.
+
+    ``progress(k, N)`` is called after each control step; each of ``monitors`` gets
+    ``on_chunk(log, k0, k1)`` every :data:`CHUNK_STEPS` steps and at the end, with ``log`` a dict of the
+    run's preallocated arrays (rows ``k0:k1`` are new), for live streaming.
+    """
+    built = build_blocks(sc, plant, **plant_options) if (plant is None or observer is None or controller is None) else (plant, observer, controller)
+    plant, observer, controller = plant or built[0], observer or built[1], controller or built[2]
     try:
-        return run_loop(sc, plant or p, observer or o, controller or c, progress=progress)
+        return run_loop(sc, plant, observer, controller, progress=progress, monitors=monitors)
     finally:
-        (plant or p).close()
+        plant.close()
 
 
-def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Controller, progress=None) -> Result:
+CHUNK_STEPS = 100
+
+
+def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Controller, progress=None,
+             monitors=()) -> Result:
     """Fig. 2's loop at the control period ``T``; the plant integrates in between."""
     T = sc.control_period
     N = int(round(sc.duration / T))
@@ -85,24 +95,24 @@ def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Control
     vmap = VoltageMap(sc.params)          # the controller's side of eq. (23): nominal parameters
     events = list(sc.events)
 
-    log = {k: np.full((N + 1, 3), np.nan) for k in ("q", "q_hat", "qv_hat", "q_v", "tau")}
-    U_log = np.full((N + 1, 4), np.nan)
-    wheel_log = np.full((N + 1, 4), np.nan)
-    slip_log = None
-    internals: dict[str, np.ndarray] = {}
-
     t_grid = np.arange(N + 1) * T
     ref_all = sc.reference(t_grid)       # references are vectorized: sample the whole run at once
+    log = {"t": t_grid, "q_d": ref_all.q, "qd_d": ref_all.qd}
+    log.update({k: np.full((N + 1, 3), np.nan) for k in ("q", "q_hat", "qv_hat", "q_v", "tau")})
+    log.update({k: np.full((N + 1, 4), np.nan) for k in ("U", "wheel_speed")})
+    q_log, qh_log, qvh_log, qv_log, tau_log, U_log, w_log = (
+        log[k] for k in ("q", "q_hat", "qv_hat", "q_v", "tau", "U", "wheel_speed"))
+    internals: dict[str, np.ndarray] = {}
 
     plant.reset(sc.q0, sc.q_v0)
     controller.reset()
     q = plant.measure()
-    est = observer.reset(q + rng.normal(0.0, sc.noise_std), np.zeros(3))
+    noisy = bool(np.any(sc.noise_std > 0))
+    est = observer.reset(q + rng.normal(0.0, sc.noise_std) if noisy else q, np.zeros(3))
     tau_applied = np.zeros(3)
     complete, message = True, "complete"
-    noisy = bool(np.any(sc.noise_std > 0))
     wall0 = _time.perf_counter()
-    k_last = N
+    k_last, k_sent = N, 0
     for k in range(N + 1):
         t = k * T
         while events and events[0].time <= t + 1e-12:
@@ -111,31 +121,34 @@ def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Control
         q_meas = q + rng.normal(0.0, sc.noise_std) if noisy else q
         if k > 0:
             est = observer.update(q_meas, tau_applied, T, q_v_true=info.q_v)
-        ref = _RefAt(ref_all, k)
-        tau = controller.compute(t, q_meas, est, ref, T)
+        tau = controller.compute(t, q_meas, est, _RefAt(ref_all, k), T)
         U = vmap.voltage(q_meas[2], tau)
         if sc.U_max is not None:
             U = np.clip(U, -sc.U_max, sc.U_max)
             tau_applied = vmap.tau(q_meas[2], U)   # what the observer's model is told was applied
         else:
             tau_applied = tau
-        log["q"][k], log["q_hat"][k], log["qv_hat"][k], log["q_v"][k] = q, est.q, est.q_v, info.q_v
-        log["tau"][k], U_log[k], wheel_log[k] = tau, U, info.wheel_speed
+        q_log[k], qh_log[k], qvh_log[k], qv_log[k] = q, est.q, est.q_v, info.q_v
+        tau_log[k], U_log[k], w_log[k] = tau, U, info.wheel_speed
         if info.slip is not None:
-            if slip_log is None:
-                slip_log = np.full((N + 1, len(info.slip)), np.nan)
-            slip_log[k] = info.slip
+            if "slip" not in log:
+                log["slip"] = np.full((N + 1, len(info.slip)), np.nan)
+            log["slip"][k] = info.slip
         for name, val in controller.internals.items():
             arr = internals.get(name)
             if arr is None:
-                arr = internals[name] = np.full((N + 1,) + np.shape(val), np.nan)
+                arr = internals[name] = log[name] = np.full((N + 1,) + np.shape(val), np.nan)
             arr[k] = val
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(U)) and np.max(np.abs(q)) < BLOWUP_LIMIT
-                and np.max(np.abs(info.q_v)) < BLOWUP_LIMIT):
+        # one reduction catches NaN/inf (comparison is False) and blow-up
+        if not max(np.abs(q).max(), np.abs(info.q_v).max()) < BLOWUP_LIMIT or not np.isfinite(U.sum()):
             complete = False
             message = f"diverged at t = {t:.3f} s (state non-finite or beyond {BLOWUP_LIMIT:g}); stopped"
             k_last = k
             break
+        if monitors and k + 1 - k_sent >= CHUNK_STEPS:
+            for m in monitors:
+                m.on_chunk(log, k_sent, k + 1)
+            k_sent = k + 1
         if k == N:
             break
         plant.step(U, t, T)
@@ -143,13 +156,16 @@ def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Control
         if progress is not None:
             progress(k + 1, N)
     wall = _time.perf_counter() - wall0
-
     n = k_last + 1
+    if monitors and n > k_sent:
+        for m in monitors:
+            m.on_chunk(log, k_sent, n)
+
     res = Result(
-        t=t_grid[:n], q=log["q"][:n], q_d=ref_all.q[:n], qd_d=ref_all.qd[:n], q_hat=log["q_hat"][:n],
-        qv_hat=log["qv_hat"][:n], q_v=log["q_v"][:n], tau=log["tau"][:n], U=U_log[:n],
-        wheel_speed=wheel_log[:n], internals={k: v[:n] for k, v in internals.items()},
-        slip=None if slip_log is None else slip_log[:n], complete=complete, message=message,
+        t=t_grid[:n], q=q_log[:n], q_d=ref_all.q[:n], qd_d=ref_all.qd[:n], q_hat=qh_log[:n],
+        qv_hat=qvh_log[:n], q_v=qv_log[:n], tau=tau_log[:n], U=U_log[:n],
+        wheel_speed=w_log[:n], internals={k: v[:n] for k, v in internals.items()},
+        slip=log["slip"][:n] if "slip" in log else None, complete=complete, message=message,
         method=sc.method if _is_preset(sc) else f"{sc.controller}+{sc.observer}", plant=sc.plant,
         wall_time_s=wall, scenario=sc,
     )
