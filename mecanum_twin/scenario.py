@@ -348,6 +348,10 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | list[str] | None
             raw = tomllib.load(fh)
     except FileNotFoundError:
         raise ScenarioError(f"{path}: file not found") from None
+    except OSError as exc:   # a directory, no permission, ...
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
     return build_scenario(apply_overrides(raw, overrides), str(path))
