@@ -1,0 +1,192 @@
+"""Run outputs: ``metrics.json``, ``timeseries.csv`` (docs/outputs.md) and the compare table.
+
+Every file is written atomically (temp file in the same directory, then ``os.replace``), so an
+interrupted run never leaves a half-written file behind. Numbers keep full precision (Python's
+shortest round-trip ``repr``), so a figure redrawn from the CSV is the run's own data.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import secrets
+from pathlib import Path
+
+import numpy as np
+
+from .scenario import scenario_dict
+
+# Fixed columns of timeseries.csv: (Result attribute, column names).
+BASE_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("q", ("x", "y", "theta")),
+    ("q_d", ("x_d", "y_d", "theta_d")),
+    ("q_hat", ("x_hat", "y_hat", "theta_hat")),
+    ("qv_hat", ("vx_hat", "vy_hat", "omega_hat")),
+    ("q_v", ("vx", "vy", "omega")),
+    ("tau", ("tau_x", "tau_y", "tau_theta")),
+    ("U", ("U1", "U2", "U3", "U4")),
+    ("wheel_speed", ("w1", "w2", "w3", "w4")),
+)
+
+# Metrics that depend on the machine, not on the run (left out when comparing runs for determinism).
+TIMING_KEYS = ("wall_time_s", "realtime_factor")
+
+
+# ------------------------------------------------------------------ atomic files
+def atomic_write(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` via a temp file in the same directory and ``os.replace``."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    # os.open with 0o666 honours the umask, unlike tempfile's 0o600
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _json_safe(obj):
+    """NaN/inf are not JSON: write them as null (docs/outputs.md: "null = undefined", e.g. never settled)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _json_safe(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _json_safe(obj.item())
+    return obj
+
+
+def dumps_json(obj) -> str:
+    return json.dumps(_json_safe(obj), indent=2, allow_nan=False, default=str) + "\n"
+
+
+# ------------------------------------------------------------------ one run
+def metrics_record(result) -> dict:
+    """What metrics.json holds: the run's metrics, its message, and the scenario summary."""
+    rec = dict(result.metrics)
+    rec.setdefault("complete", result.complete)
+    rec["message"] = result.message
+    if result.scenario is not None:
+        rec["scenario"] = scenario_dict(result.scenario)
+    return rec
+
+
+def _named_columns(prefix: str, arr: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    """``s`` of shape (n, 3) -> s1, s2, s3; a scalar series keeps its bare name."""
+    arr = np.asarray(arr, float)
+    if arr.ndim == 1:
+        return [(prefix, arr)]
+    arr = arr.reshape(len(arr), -1)
+    return [(f"{prefix}{i + 1}", arr[:, i]) for i in range(arr.shape[1])]
+
+
+def timeseries_columns(result) -> list[tuple[str, np.ndarray]]:
+    """The CSV's columns in order: t, the fixed ones, controller internals (s, c_hat, ...), slip (twin)."""
+    cols: list[tuple[str, np.ndarray]] = [("t", np.asarray(result.t, float))]
+    for attr, names in BASE_COLUMNS:
+        arr = np.asarray(getattr(result, attr), float)
+        cols += [(name, arr[:, i]) for i, name in enumerate(names)]
+    for name, arr in result.internals.items():
+        cols += _named_columns(name, arr)
+    if result.slip is not None:
+        cols += _named_columns("slip", result.slip)
+    return cols
+
+
+def timeseries_csv(result) -> str:
+    cols = timeseries_columns(result)
+    header = ",".join(name for name, _ in cols)
+    table = np.column_stack([c for _, c in cols]) if cols else np.zeros((0, 0))
+    # float repr is the shortest string that reads back to the same double
+    lines = [header] + [",".join(map(repr, row)) for row in table.tolist()]
+    return "\n".join(lines) + "\n"
+
+
+def write_run(result, out_dir: str | os.PathLike) -> dict[str, Path]:
+    """Write ``metrics.json`` and ``timeseries.csv`` of one run into ``out_dir`` (created if needed).
+
+    Returns the paths written. An incomplete (diverged) run is written too, with ``"complete": false``.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"metrics": out / "metrics.json", "timeseries": out / "timeseries.csv"}
+    atomic_write(paths["timeseries"], timeseries_csv(result))
+    atomic_write(paths["metrics"], dumps_json(metrics_record(result)))
+    return paths
+
+
+# ------------------------------------------------------------------ several runs
+_AXES = ("x", "y", "theta")
+
+
+def summary_row(result) -> dict:
+    """A flat record of one run's headline figures (compare.csv row)."""
+    m = result.metrics
+    row = {"method": result.method, "plant": result.plant, "complete": bool(result.complete)}
+    for i, ax in enumerate(_AXES):
+        row[f"rms_{ax}"] = m["rms_error"][i]
+    for i, ax in enumerate(_AXES):
+        row[f"max_last10_{ax}"] = m["max_error_last_10s"][i]
+    for key in ("settling_time_s", "response_time_s", "peak_voltage_V", "control_effort_Vs",
+                "chattering_index_V", "sim_time_s", "wall_time_s", "realtime_factor"):
+        row[key] = m.get(key, float("nan"))
+    row["message"] = result.message
+    return row
+
+
+def compare_csv(results) -> str:
+    rows = [summary_row(r) for r in results]
+    if not rows:
+        return ""
+    keys = list(rows[0])
+
+    def cell(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, float):
+            return repr(v)
+        s = str(v)
+        return '"' + s.replace('"', '""') + '"' if any(ch in s for ch in ',"\n') else s
+
+    return "\n".join([",".join(keys)] + [",".join(cell(r[k]) for k in keys) for r in rows]) + "\n"
+
+
+def _g(v, fmt=".3g") -> str:
+    """A table cell: "-" for undefined (None/NaN, e.g. never settled)."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    return format(v, fmt)
+
+
+def format_table(results) -> str:
+    """An aligned text table of several runs: RMS and last-10 s max error per axis, settling, peak voltage,
+    real-time factor, status. Errors in m (x, y) and rad (theta); "-" where undefined (never settled)."""
+    head = ["method", "plant", "rms x", "rms y", "rms th", "max10 x", "max10 y", "max10 th",
+            "settle s", "peak V", "RTF", "status"]
+    rows = []
+    for r in results:
+        m = r.metrics
+        rows.append([r.method, r.plant, *(_g(v) for v in m["rms_error"]),
+                     *(_g(v) for v in m["max_error_last_10s"]), _g(m["settling_time_s"]),
+                     _g(m["peak_voltage_V"], ".4g"), _g(m["realtime_factor"], ".3g"),
+                     "complete" if r.complete else "DIVERGED"])
+    widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
+    left = {0, 1, len(head) - 1}   # text columns left-aligned, numbers right-aligned
+
+    def line(cells):
+        return "  ".join(str(c).ljust(w) if i in left else str(c).rjust(w)
+                         for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
+
+    out = [line(head), line(["-" * w for w in widths])] + [line(r) for r in rows]
+    out.append("errors: x, y in m, theta in rad; max10 = max |error| over the last 10 s; "
+               "RTF = simulated s per wall s")
+    return "\n".join(out)
