@@ -1,0 +1,306 @@
+"""The MuJoCo twin of the robot, built with ``mujoco.MjSpec`` from a :class:`~mecanum_twin.params.Params`.
+
+Everything physical comes from ``Params`` (so a scenario override of ``m_1`` or ``r`` changes the model);
+the choices the paper leaves open (roller count and shape, contact settings) are module constants,
+explained in docs/twin.md.
+
+Frames (paper eq. 1): the chassis body frame is ``(x_c, y_c, z)``: ``x_c`` is the wheels' rolling direction,
+``y_c`` is along the axles. The paper's ``theta`` is the heading of ``y_c``, so the chassis yaw is
+``psi = theta - pi/2`` and the chassis rotation is ``R(theta)`` of eq. (1) (``kinematics.rotation``).
+
+Wheel ``i`` (eq. 4's row ``i``) sits at ``(sx_i l_1, sy_i l_2)`` with the axle along ``+y_c`` (positive wheel
+speed rolls toward ``+x_c``); its bottom roller's axis is ``(1, s_i, 0)/sqrt(2)``, so that at the contact
+``omega_i r = v_cx + s_i v_cy``, which with the wheel positions gives exactly the rows of ``E`` (eq. 4).
+
+``python -m mecanum_twin.mjcf`` writes models/mecanum.xml (robot, options, actuators) and models/scene.xml
+(floor + light, includes the robot) from default ``Params``; a test keeps them in step with this builder.
+"""
+from __future__ import annotations
+
+import functools
+import math
+import pathlib
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from .params import Params
+
+# --- wheel layout: row i of E (eq. 4) ------------------------------------------------------------------
+WHEEL_CORNERS = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], dtype=float)  # (sign of x/l_1, sign of y/l_2)
+ROLLER_HANDEDNESS = np.array([-1.0, 1.0, -1.0, 1.0])  # s_i: omega_i r = v_cx + s_i v_cy at the contact
+
+# --- choices the paper leaves open (docs/twin.md) --------------------------------------------------------
+N_ROLLERS = 10                 # per wheel; contour ripple ~2e-5 m for the ellipsoid below (8: 5e-5, 12: 1e-5)
+ROLLER_MINOR = 0.4             # roller ellipsoid minor semi-axis b, as a fraction of r
+ROLLER_MASS_FRACTION = 0.1     # of m_2, shared by the N rollers; the hub carries the rest (assembly = m_2, J_2, J_3)
+FRICTION = 1.0                 # Coulomb coefficient roller/floor (rubber on a hard floor)
+CONTACT_SOLREF = (0.004, 1.0)  # contact time constant [s] (>= 2x the 1 ms default step), critical damping
+CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)  # impedance: stiffer than the default (0.9, 0.95) to cut creep
+IMPRATIO = 100.0               # elliptic cones: friction rows 100x harder than normal rows (slip suppression)
+SOLVER_ITERATIONS = 20         # Newton converges in ~2-5; the cap only bounds rare hard steps
+SOLVER_TOLERANCE = 1e-10       # Newton is quadratic near the solution: tight tolerance is cheap
+CHASSIS_THICKNESS = 0.05       # [m] only for the chassis roll/pitch inertias (Table 1 gives J_1 about z only)
+
+CONTACT_BITS = 2               # rollers: contype=2, conaffinity=0; floor: contype=0, conaffinity=2
+
+
+@dataclass(frozen=True)
+class RollerGeometry:
+    """Ellipsoid rollers: semi-axes ``a`` (along the roller axis), ``b``, ``b``; centres at ``d`` from the axle.
+
+    The wheel's rolling contour is the support function of the union of rollers seen from the floor,
+    ``h(phi) = d cos(phi) + sqrt(a^2 sin^2(phi)/2 + b^2 (1 - sin^2(phi)/2))`` for the roller nearest the floor
+    (wheel turned by ``phi`` from it, roller axis at 45 deg in the tangent plane). ``a`` minimises the
+    peak-to-peak of the contour over a roller pitch; ``d`` makes its mean exactly ``r`` (then one wheel
+    turn advances ``2 pi r``: Cauchy's perimeter formula).
+    """
+
+    n: int
+    d: float
+    a: float
+    b: float
+    ripple: float  # peak-to-peak of the contour [m]
+
+    @staticmethod
+    def contour(phi: np.ndarray, d: float, a: float, b: float, n: int) -> np.ndarray:
+        """Axle height above a flat floor vs wheel angle ``phi`` (envelope of the nearest rollers)."""
+        k = np.arange(-1, 2)[:, None]
+        p = (phi + np.pi / n) % (2 * np.pi / n) - np.pi / n + 2 * np.pi * k / n   # angle from each near roller
+        s2 = np.sin(p) ** 2
+        return np.max(d * np.cos(p) + np.sqrt(a * a * s2 / 2 + b * b * (1 - s2 / 2)), axis=0)
+
+
+@functools.lru_cache(maxsize=32)
+def roller_geometry(r: float, n: int | None = None, minor: float = ROLLER_MINOR) -> RollerGeometry:
+    """Ellipsoid roller shape for a wheel of radius ``r`` (see :class:`RollerGeometry`)."""
+    n = N_ROLLERS if n is None else n
+    b = minor * r
+    phi = np.linspace(-np.pi / n, np.pi / n, 801)
+    d = r - b
+    a = math.sqrt(b * (b + 2 * d))   # second-order-exact contour at phi = 0, the start of the search
+    for _ in range(4):               # alternate: a for least ripple, d for mean radius r (converges in 2-3)
+        res = minimize_scalar(lambda a_: np.ptp(RollerGeometry.contour(phi, d, a_, b, n)),
+                              bounds=(0.8 * a, 1.3 * a), method="bounded", options={"xatol": 1e-9})
+        a = float(res.x)
+        d += r - float(np.mean(RollerGeometry.contour(phi, d, a, b, n)))
+    ripple = float(np.ptp(RollerGeometry.contour(phi, d, a, b, n)))
+    return RollerGeometry(n=n, d=d, a=a, b=b, ripple=ripple)
+
+
+def _rot_y(phi: float) -> np.ndarray:
+    c, s = math.cos(phi), math.sin(phi)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def _rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R).ravel())
+    return q
+
+
+def _roller_frames(geo: RollerGeometry, s: float):
+    """Roller centres (n, 3) and orientations (n, 3, 3) in the wheel frame; roller k at angle 2 pi k / n
+    about the axle from the bottom, its local x-axis (spin axis) the bottom roller's ``(1, s, 0)/sqrt 2``
+    carried round."""
+    R0 = _rot_z(s * math.pi / 4)
+    Rs = [_rot_y(2 * math.pi * k / geo.n) for k in range(geo.n)]
+    pos = np.array([R @ np.array([0.0, 0.0, -geo.d]) for R in Rs])
+    return pos, np.array([R @ R0 for R in Rs])
+
+
+def _roller_inertia(m: float, geo: RollerGeometry) -> np.ndarray:
+    """Solid ellipsoid about its centre, principal axes (a, b, b)."""
+    a, b = geo.a, geo.b
+    return m / 5 * np.array([2 * b * b, a * a + b * b, a * a + b * b])
+
+
+def _hub_inertia(p: Params, geo: RollerGeometry, m_roller: float) -> np.ndarray:
+    """Hub inertia so that hub + rollers have ``diag(J_3, J_2, J_3)`` about the wheel centre (axle = y)."""
+    pos, rot = _roller_frames(geo, 1.0)
+    I_r = _roller_inertia(m_roller, geo)
+    total = sum(R @ np.diag(I_r) @ R.T + m_roller * (c @ c * np.eye(3) - np.outer(c, c)) for c, R in zip(pos, rot))
+    hub = np.diag([p.J_3, p.J_2, p.J_3]) - total
+    assert np.allclose(hub, np.diag(np.diag(hub)), atol=1e-12), "roller ring must be axisymmetric"
+    return np.diag(hub).copy()
+
+
+def _chassis_inertia(p: Params) -> np.ndarray:
+    """``J_1`` about z (Table 1 / params); roll and pitch from a plate ``2l_1 x 2l_2 x CHASSIS_THICKNESS``,
+    raised if needed to keep the triangle inequality when ``J_1`` is overridden."""
+    t2 = CHASSIS_THICKNESS**2
+    ixx = p.m_1 * ((2 * p.l_2) ** 2 + t2) / 12
+    iyy = p.m_1 * ((2 * p.l_1) ** 2 + t2) / 12
+    scale = max(1.0, p.J_1 / (ixx + iyy))
+    return np.array([ixx * scale, iyy * scale, p.J_1])
+
+
+def payload_inertia(p: Params, mass: float) -> np.ndarray:
+    """Payload: a uniform plate of the chassis footprint; about z this is ``Params.payload_J``."""
+    ixx = mass * (2 * p.l_2) ** 2 / 12
+    iyy = mass * (2 * p.l_1) ** 2 / 12
+    return np.array([ixx, iyy, ixx + iyy])
+
+
+def motor_actuator_params(p: Params) -> tuple[float, float, float]:
+    """DC motor of a wheel (the law behind D in eq. 3): ``(gear, gain, bias_velocity)``.
+
+    MuJoCo force ``= gain U + bias_v * (gear omega)``, joint torque ``= gear * force``:
+    ``tau_w = r_e (k_a/R_a) U - r_e^2 (k_a k_b/R_a + k_v) omega``.
+    """
+    return p.r_e, p.k_a / p.R_a, -(p.k_a * p.k_b / p.R_a + p.k_v)
+
+
+def build_robot_spec(p: Params, *, timestep: float = 1e-3, integrator: str = "discrete",
+                     impratio: float = IMPRATIO, noslip_iterations: int = 0,
+                     iterations: int = SOLVER_ITERATIONS) -> mujoco.MjSpec:
+    """The robot (chassis, payload, 4 wheels x ``N_ROLLERS`` rollers, 4 motors) and the physics options.
+
+    Integrator ``discrete`` solves the contacts in the metric ``M + h D`` that also integrates the
+    motors' very stiff velocity damping (wheel alone: ``J/(r_e^2 k_a k_b / R_a ...)`` ~ 0.6 ms), so contact
+    forces see the damping the step applies (``implicitfast`` would solve contacts against ``M`` alone).
+    """
+    spec = mujoco.MjSpec()
+    spec.modelname = "mecanum"
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.autolimits = True
+    opt = spec.option
+    opt.timestep = timestep
+    opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
+    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    opt.impratio = impratio
+    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    opt.iterations = iterations
+    opt.tolerance = SOLVER_TOLERANCE
+    opt.noslip_iterations = noslip_iterations
+    opt.jacobian = mujoco.mjtJacobian.mjJAC_SPARSE   # 2x faster than dense here (50 dofs, ~12 rows)
+    # exact constraint-space diagonal: the rollers' tiny spin inertia would otherwise dominate the
+    # compile-time approximation (soft, creeping contacts), and it follows run-time payload changes
+    opt.enableflags |= mujoco.mjtEnableBit.mjENBL_DIAGEXACT
+
+    geo = roller_geometry(p.r, N_ROLLERS)
+    m_roller = ROLLER_MASS_FRACTION * p.m_2 / geo.n
+    gear, gain, bias_v = motor_actuator_params(p)
+
+    # defaults: contacts only roller <-> floor (rollers never touch each other, the hub or the chassis)
+    main = spec.default
+    main.geom.contype = 0
+    main.geom.conaffinity = 0
+    main.geom.condim = 3
+    roller_cls = spec.add_default("roller", main)
+    roller_cls.geom.type = mujoco.mjtGeom.mjGEOM_ELLIPSOID
+    roller_cls.geom.size = [geo.a, geo.b, geo.b]
+    roller_cls.geom.contype = CONTACT_BITS
+    roller_cls.geom.friction = [FRICTION, 0.0, 0.0]
+    roller_cls.geom.solref = list(CONTACT_SOLREF)
+    roller_cls.geom.solimp = list(CONTACT_SOLIMP)
+    roller_cls.geom.rgba = [0.15, 0.15, 0.15, 1]
+    roller_cls.joint.type = mujoco.mjtJoint.mjJNT_HINGE
+    roller_cls.joint.axis = [1, 0, 0]
+
+    chassis = spec.worldbody.add_body(name="chassis", pos=[0, 0, p.r])
+    chassis.add_freejoint(name="root")
+    chassis.mass = p.m_1
+    chassis.ipos = [0, 0, 0]   # COM at axle height: no load transfer, as in the planar model (docs/twin.md)
+    chassis.inertia = _chassis_inertia(p).tolist()
+    chassis.explicitinertial = True
+    chassis.add_geom(name="deck", type=mujoco.mjtGeom.mjGEOM_BOX,
+                     size=[p.l_1 + 0.6 * p.r, p.l_2 - 0.9 * p.r, 0.3 * p.r], rgba=[0.3, 0.45, 0.7, 1])
+
+    payload = chassis.add_body(name="payload", pos=[0, 0, 0])
+    payload.ipos = [0, 0, 0]
+    payload.mass = p.payload_mass
+    payload.inertia = payload_inertia(p, p.payload_mass).tolist()
+    payload.explicitinertial = True
+    payload.add_geom(name="payload_plate", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0, 0, 0.35 * p.r],
+                     size=[0.8 * p.l_1, 0.6 * p.l_2, 0.05 * p.r], rgba=[0.8, 0.6, 0.2, 0.4], group=2)
+
+    hub_I = _hub_inertia(p, geo, m_roller)
+    I_r = _roller_inertia(m_roller, geo)
+    for i, ((sx, sy), s) in enumerate(zip(WHEEL_CORNERS, ROLLER_HANDEDNESS), start=1):
+        wheel = chassis.add_body(name=f"wheel{i}", pos=[sx * p.l_1, sy * p.l_2, 0.0])
+        wheel.add_joint(name=f"wheel{i}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
+                        armature=p.J_m * p.r_e**2)           # reflected rotor inertia (eq. 3: J_m r_e^2)
+        wheel.ipos = [0, 0, 0]
+        wheel.mass = p.m_2 - geo.n * m_roller
+        wheel.inertia = hub_I.tolist()
+        wheel.explicitinertial = True
+        wheel.add_geom(name=f"hub{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.5 * geo.d, 0.3 * p.r],
+                       quat=[math.sqrt(0.5), math.sqrt(0.5), 0, 0], rgba=[0.7, 0.7, 0.7, 1])
+        pos, rot = _roller_frames(geo, s)
+        for k in range(geo.n):
+            roller = wheel.add_body(name=f"wheel{i}_roller{k}", pos=pos[k].tolist(), quat=_quat(rot[k]).tolist())
+            roller.ipos = [0, 0, 0]
+            roller.mass = m_roller
+            roller.inertia = I_r.tolist()
+            roller.explicitinertial = True
+            roller.add_joint(roller_cls, name=f"wheel{i}_roller{k}")
+            roller.add_geom(roller_cls, name=f"wheel{i}_roller{k}")
+        spec.add_actuator(name=f"motor{i}", target=f"wheel{i}", trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                          dyntype=mujoco.mjtDyn.mjDYN_NONE, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+                          biastype=mujoco.mjtBias.mjBIAS_AFFINE, gear=[gear, 0, 0, 0, 0, 0],
+                          gainprm=[gain] + [0.0] * 9, biasprm=[0.0, 0.0, bias_v] + [0.0] * 7)
+    return spec
+
+
+def _add_floor(spec: mujoco.MjSpec) -> None:
+    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                     rgb1=[0.2, 0.3, 0.4], rgb2=[0.3, 0.4, 0.5], width=300, height=300)
+    spec.add_material(name="grid", texrepeat=[8, 8], reflectance=0.1,
+                      textures=["", "grid"] + [""] * 8)
+    spec.worldbody.add_light(name="sun", pos=[0, 0, 5], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[10, 10, 0.1], material="grid",
+                            contype=0, conaffinity=CONTACT_BITS, condim=3, friction=[FRICTION, 0.0, 0.0],
+                            solref=list(CONTACT_SOLREF), solimp=list(CONTACT_SOLIMP))
+
+
+def build_scene_spec(p: Params, **options) -> mujoco.MjSpec:
+    """Robot + floor: what the plant simulates (``options`` as :func:`build_robot_spec`)."""
+    spec = build_robot_spec(p, **options)
+    spec.modelname = "mecanum_scene"
+    _add_floor(spec)
+    return spec
+
+
+def build_model(p: Params, **options) -> mujoco.MjModel:
+    """Compiled scene model for parameters ``p``."""
+    return build_scene_spec(p, **options).compile()
+
+
+# --- the committed XML files ---------------------------------------------------------------------------
+MODELS_DIR = pathlib.Path(__file__).resolve().parents[1] / "models"
+
+
+def robot_xml(p: Params | None = None) -> str:
+    """models/mecanum.xml: robot, options and motors, from default ``Params`` unless given."""
+    return build_robot_spec(p or Params()).to_xml()
+
+
+def scene_xml(robot_file: str = "mecanum.xml") -> str:
+    """models/scene.xml: floor and light; includes the robot file (MuJoCo's viewer loads it directly)."""
+    spec = mujoco.MjSpec()
+    spec.modelname = "mecanum_scene"
+    _add_floor(spec)
+    xml = spec.to_xml()
+    head, sep, tail = xml.partition(">\n")           # after <mujoco model="...">
+    return f'{head}{sep}  <include file="{robot_file}"/>\n{tail}'
+
+
+def write_models(directory: pathlib.Path = MODELS_DIR) -> list[pathlib.Path]:
+    directory.mkdir(parents=True, exist_ok=True)
+    out = [directory / "mecanum.xml", directory / "scene.xml"]
+    out[0].write_text(robot_xml())
+    out[1].write_text(scene_xml())
+    return out
+
+
+if __name__ == "__main__":
+    for f in write_models():
+        print(f"wrote {f}")
