@@ -121,7 +121,7 @@ def _simulate(sc: Scenario, label: str, quiet: bool, monitors=(), plant_options=
         where = "--view" if (plant_options or {}).get("view") else f"{sc.source}: plant {sc.plant}"
         raise CliError(f"{where}: {exc}") from None
     except (TypeError, ValueError) as exc:
-        raise CliError(f"{sc.source}: plant_options: the {sc.plant} plant rejects them: {exc}") from None
+        raise CliError(f"{sc.source}: {sc.plant} plant: {exc}") from None
     bar = None if quiet else ProgressBar(label)
     try:
         return simulate(sc, plant=plant, observer=observer, controller=controller, progress=bar,

@@ -157,7 +157,7 @@ class RobustSuperTwisting(SuperTwisting):
         s = double_power_surface(self.c_hat, eps_p, epshat_v, self.beta_1, self.beta_2)
         v = self.robust_term(s, dt)
         tau = equivalent_control(self.model, self.c_hat, epshat_v, ref.qdd, est.q_v, v)
-        self.internals = {"s": s, "c_hat": self.c_hat.copy()}
+        self.internals = {"s": s, "c_hat": self.c_hat}   # c_hat is rebound, never mutated
         self.c_hat = self.c_hat + dt * adaptive_law_rate(self.c_hat, eps_p, p.eta_delta, p.gamma, p.Delta)
         return tau
 

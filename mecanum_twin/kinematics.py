@@ -17,18 +17,28 @@ def rotation(theta: np.ndarray | float) -> np.ndarray:
     return np.stack([np.stack([s, c, z], -1), np.stack([-c, s, z], -1), np.stack([z, z, o], -1)], -2)
 
 
-def world_to_robot(theta, v_world: np.ndarray) -> np.ndarray:
-    """``R(theta)^{-1} v`` (= ``R^T v``) without building the matrix."""
+def _planar(theta, v):
+    v = np.asarray(v, float)
     s, c = np.sin(theta), np.cos(theta)
-    vx, vy, w = v_world[..., 0], v_world[..., 1], v_world[..., 2]
-    return np.stack([s * vx - c * vy, c * vx + s * vy, w], -1)
+    out = np.empty(np.broadcast_shapes(np.shape(s) + (3,), v.shape))
+    out[..., 2] = v[..., 2]
+    return s, c, v[..., 0], v[..., 1], out
+
+
+def world_to_robot(theta, v_world: np.ndarray) -> np.ndarray:
+    """``R(theta)^{-1} v = R^T v = (s v_x - c v_y, c v_x + s v_y, w)``, without building the matrix."""
+    s, c, vx, vy, out = _planar(theta, v_world)
+    out[..., 0] = s * vx - c * vy
+    out[..., 1] = c * vx + s * vy
+    return out
 
 
 def robot_to_world(theta, v_robot: np.ndarray) -> np.ndarray:
-    """``R(theta) v``."""
-    s, c = np.sin(theta), np.cos(theta)
-    vx, vy, w = v_robot[..., 0], v_robot[..., 1], v_robot[..., 2]
-    return np.stack([s * vx + c * vy, -c * vx + s * vy, w], -1)
+    """``R(theta) v = (s v_x + c v_y, -c v_x + s v_y, w)``."""
+    s, c, vx, vy, out = _planar(theta, v_robot)
+    out[..., 0] = s * vx + c * vy
+    out[..., 1] = s * vy - c * vx
+    return out
 
 
 def E_pinv_T(p: Params) -> np.ndarray:

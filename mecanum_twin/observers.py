@@ -28,7 +28,7 @@ class Estimate:
 
 def power_sign(x, p: float):
     """Remark 1: ``[x]^p = |x|^p sgn(x)``."""
-    return np.abs(x) ** p * np.sign(x)
+    return np.copysign(np.abs(x) ** p, x)   # p > 0, so 0 maps to 0
 
 
 def nominal_input(model: ModelCoeffs, q_v_hat: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -106,14 +106,14 @@ class HighGainObserver(Observer):
         return Estimate(self.z[0].copy(), self.z[1].copy())
 
     def update(self, q, tau, dt, q_v_true=None):
-        q = np.asarray(q, float)
+        q = np.array(q, float)
         if dt > 0:
             Phi, Gq, Gu, G1q = self._coefficients(dt)
             u = nominal_input(self.model, self.z[1], np.asarray(tau, float))
             z = self.z
             self.z = (Phi * z[None]).sum(1) + Gq * self.q_prev + Gu * u + G1q * (q - self.q_prev)
-        self.q_prev = q.copy()
-        return Estimate(self.z[0].copy(), self.z[1].copy(), {"e_p": q - self.z[0]})
+        self.q_prev = q
+        return Estimate(self.z[0], self.z[1])   # views of a fresh array: z is rebuilt, never mutated
 
 
 class HOSMO(Observer):
@@ -123,18 +123,22 @@ class HOSMO(Observer):
     ``z0' = z1 + l1 L^(1/3) [e]^(2/3)``, ``z1' = z2 + phi_0 + l2 L^(2/3) [e]^(1/3)``, ``z2' = l3 L sgn(e)``,
     ``e = q - z0``. ``z1`` is the velocity estimate and ``z2`` the lumped perturbation.
 
-    Discretized with ``substeps`` explicit-Euler steps per call, except the stiff ``-lam z1`` of ``phi_0``,
-    which is integrated exactly (exponential Euler) so the step is not limited by the 2 ms motor pole.
+    Discretized with explicit-Euler steps of at most ``max_step`` (substeps of the control period), except
+    the stiff ``-lam z1`` of ``phi_0``, which is integrated exactly (exponential Euler) so the step is not
+    limited by the 2 ms motor pole. A discrete sign function chatters with the step: at 5 ms the theta axis
+    (L = 46) loses accuracy, hence the 1 ms default.
     """
 
     name = "hosmo"
 
-    def __init__(self, params: Params, substeps: int = 1):
+    def __init__(self, params: Params, max_step: float = 1e-3):
         super().__init__(params)
         L = np.asarray(params.hosmo_L, float)
         l1, l2, l3 = params.hosmo_lambda
         self.k0, self.k1, self.k2 = l1 * L ** (1 / 3), l2 * L ** (2 / 3), l3 * L
-        self.substeps = int(substeps)
+        if not max_step > 0:
+            raise ValueError(f"HOSMO max_step must be positive, got {max_step!r}")
+        self.max_step = float(max_step)
 
     def reset(self, q, q_v):
         self.z = np.stack([np.asarray(q, float), np.asarray(q_v, float), np.zeros(3)])
@@ -142,23 +146,27 @@ class HOSMO(Observer):
         return Estimate(self.z[0].copy(), self.z[1].copy(), {"perturbation": self.z[2].copy()})
 
     def update(self, q, tau, dt, q_v_true=None):
-        q = np.asarray(q, float)
+        q = np.array(q, float)
         tau = np.asarray(tau, float)
         if dt > 0:
-            h = dt / self.substeps
-            decay = np.exp(-self.model.lam * h)
-            gain = (1 - decay) / self.model.lam
+            n = max(1, int(np.ceil(dt / self.max_step - 1e-9)))
+            h = dt / n
+            lam = self.model.lam
+            decay = np.exp(-lam * h)
+            gain = (1 - decay) / lam          # int_0^h e^{-lam s} ds
+            gain2 = (h - gain) / lam          # int_0^h (1 - e^{-lam s})/lam ds
             z0, z1, z2 = self.z
-            for i in range(self.substeps):
-                qi = self.q_prev + (q - self.q_prev) * ((i + 1) / self.substeps)   # first-order hold
+            for i in range(n):
+                qi = self.q_prev + (q - self.q_prev) * (i / n)   # measurement at the substep's start (FOH)
                 e = qi - z0
-                z0 = z0 + h * (z1 + self.k0 * power_sign(e, 2 / 3))
                 drive = z2 + nominal_input(self.model, z1, tau) + self.k1 * power_sign(e, 1 / 3)
+                # z0 integrates z1's exact (exponential) path over the substep, not its start value
+                z0 = z0 + gain * z1 + gain2 * drive + h * self.k0 * power_sign(e, 2 / 3)
                 z1 = decay * z1 + gain * drive
                 z2 = z2 + h * self.k2 * np.sign(e)
             self.z = np.stack([z0, z1, z2])
-        self.q_prev = q.copy()
-        return Estimate(self.z[0].copy(), self.z[1].copy(), {"perturbation": self.z[2].copy(), "e_p": q - self.z[0]})
+        self.q_prev = q
+        return Estimate(self.z[0], self.z[1], {"perturbation": self.z[2]})
 
 
 OBSERVERS = {"hgo": HighGainObserver, "hosmo": HOSMO, "exact": ExactObserver}

@@ -165,6 +165,9 @@ def f_drift(p: Params, q_v: np.ndarray) -> np.ndarray:
     return ModelCoeffs.of(p).f(q_v)
 
 
+_BT = B_matrix().T   # q_v @ B^T = B q_v, batched
+
+
 @dataclass(frozen=True)
 class ModelCoeffs:
     """Eqs. (3)-(7) reduced to the few numbers a hot loop needs (M, D diagonal; C is theta-dot B).
@@ -186,5 +189,4 @@ class ModelCoeffs:
     def f(self, q_v: np.ndarray) -> np.ndarray:
         """Eq. (6) with eq. (3)'s C and D: the drift of the ideal model."""
         q_v = np.asarray(q_v, dtype=float)
-        cq = self.kc * q_v[..., 2:3] * np.stack([q_v[..., 1], -q_v[..., 0], np.zeros_like(q_v[..., 0])], -1)
-        return -self.lam * q_v - self.g * cq
+        return -self.lam * q_v - (self.g * self.kc) * q_v[..., 2:3] * (q_v @ _BT)

@@ -213,7 +213,7 @@ def _events(src, rows, duration):
 
 
 _CTRL_OPTS = {"pid": {"mode": PID.MODES}, "stsm": {"switching": SWITCHING}, "rstsm": {"switching": SWITCHING}}
-_OBS_OPTS = {"hgo": {}, "hosmo": {"substeps": "int"}, "exact": {}}
+_OBS_OPTS = {"hgo": {}, "hosmo": {"max_step": "positive"}, "exact": {}}
 _TOP = {"name", "description", "plant", "method", "duration", "control_period", "integration_step", "seed",
         "trajectory", "disturbance", "events", "initial", "params", "plant_params", "plant_options",
         "controller", "observer", "supply", "measurement"}
@@ -231,7 +231,9 @@ def _block(src, key, table, registry, opts, default_kind):
             allowed = ", ".join(sorted(opts[kind])) or "none"
             raise _err(src, f"{key}.{k}", f"not an option of {key} {kind!r}; allowed: {allowed}")
         rule = opts[kind][k]
-        if rule == "int":
+        if rule == "positive":
+            kw[k] = _num(src, f"{key}.{k}", v, lo=0.0, lo_open=True)
+        elif rule == "int":
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise _err(src, f"{key}.{k}", f"expected an integer >= 1, got {v!r}")
             kw[k] = v
@@ -248,7 +250,7 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
     plant = _choice(src, "plant", raw.get("plant", "ideal"), list(PLANTS))
     method = _choice(src, "method", raw.get("method", "rstsm-hgo"), list(METHODS))
     duration = _num(src, "duration", raw.get("duration", 40.0), lo=0.0, lo_open=True)
-    T = _num(src, "control_period", raw.get("control_period", 0.005), lo=0.0, lo_open=True, hi=1.0)
+    T = _num(src, "control_period", raw.get("control_period", 0.001), lo=0.0, lo_open=True, hi=1.0)
     h = raw.get("integration_step")
     if h is not None:
         h = _num(src, "integration_step", h, lo=0.0, lo_open=True, hi=T)

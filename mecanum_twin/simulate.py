@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .controllers import Controller, make_controller
-from .kinematics import VoltageMap
+from .kinematics import VoltageMap, wheel_speeds
 from .metrics import compute_metrics, tracking_error
 from .observers import Observer, make_observer
 from .plants import Plant, make_plant
@@ -113,6 +113,7 @@ def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Control
     complete, message = True, "complete"
     wall0 = _time.perf_counter()
     k_last, k_sent = N, 0
+    kinematic_wheels = False
     for k in range(N + 1):
         t = k * T
         while events and events[0].time <= t + 1e-12:
@@ -129,7 +130,11 @@ def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Control
         else:
             tau_applied = tau
         q_log[k], qh_log[k], qvh_log[k], qv_log[k] = q, est.q, est.q_v, info.q_v
-        tau_log[k], U_log[k], w_log[k] = tau, U, info.wheel_speed
+        tau_log[k], U_log[k] = tau, U
+        if info.wheel_speed is not None:
+            w_log[k] = info.wheel_speed
+        else:
+            kinematic_wheels = True
         if info.slip is not None:
             if "slip" not in log:
                 log["slip"] = np.full((N + 1, len(info.slip)), np.nan)
@@ -146,6 +151,8 @@ def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Control
             k_last = k
             break
         if monitors and k + 1 - k_sent >= CHUNK_STEPS:
+            if kinematic_wheels:
+                w_log[k_sent : k + 1] = wheel_speeds(plant.params, q_log[k_sent : k + 1, 2], qv_log[k_sent : k + 1])
             for m in monitors:
                 m.on_chunk(log, k_sent, k + 1)
             k_sent = k + 1
@@ -157,6 +164,8 @@ def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Control
             progress(k + 1, N)
     wall = _time.perf_counter() - wall0
     n = k_last + 1
+    if kinematic_wheels:   # no-slip plant: omega = E R^-1 qdot, derived for the whole run at once
+        w_log[k_sent:n] = wheel_speeds(plant.params, q_log[k_sent:n, 2], qv_log[k_sent:n])
     if monitors and n > k_sent:
         for m in monitors:
             m.on_chunk(log, k_sent, n)

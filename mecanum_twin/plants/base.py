@@ -14,7 +14,7 @@ class PlantInfo:
     """Diagnostics a plant reports after each step (all in world frame, paper's convention)."""
 
     q_v: np.ndarray            # true generalized velocity (xdot, ydot, thetadot)
-    wheel_speed: np.ndarray    # (4,) wheel angular speeds [rad/s]
+    wheel_speed: np.ndarray | None  # (4,) wheel speeds [rad/s]; None: kinematic, derived by the loop
     slip: np.ndarray | None = None  # (4,) contact slip speed [m/s] where the plant has contacts
 
 

@@ -58,6 +58,10 @@ class MujocoPlant(Plant):
             name = m.geom(g).name
             if "_roller" in name:
                 self._geom_wheel[g] = int(name[5]) - 1
+        self._geom_wheel_list = self._geom_wheel.tolist()
+        self._xfrc = self.data.xfrc_applied[self.chassis_id]   # views stay valid: mjData arrays never move
+        self._qpos, self._qvel = self.data.qpos, self.data.qvel
+        self._steps: dict[int, np.ndarray] = {}
         self._theta = 0.0
         self.viewer = None
         if view:
@@ -107,51 +111,55 @@ class MujocoPlant(Plant):
         if n < 1 or abs(n * self.h - dt) > 1e-9 * max(1.0, dt):
             raise ValueError(f"dt={dt} must be a positive multiple of the physics step {self.h}")
         d.ctrl[:] = U
-        xfrc = d.xfrc_applied[self.chassis_id]
+        offs = self._steps.get(n)
+        if offs is None:
+            offs = self._steps[n] = self.h * np.arange(n)
         # disturbances are vectorized over time: one call per control period, rows = physics steps
-        W = np.reshape(self.disturbance(t + self.h * np.arange(n)), (n, 3))
-        for k in range(n):
-            xfrc[0], xfrc[1], xfrc[5] = W[k]
+        W = np.reshape(self.disturbance(t + offs), (n, 3)).tolist()
+        xfrc = self._xfrc
+        for fx, fy, mz in W:
+            xfrc[0], xfrc[1], xfrc[5] = fx, fy, mz
             mujoco.mj_step(m, d)
-        self._theta += _wrap(_yaw(d.qpos[3:7]) + math.pi / 2 - self._theta)   # unwrap: continuous theta
+        self._theta += _wrap(_yaw(self._qpos[3:7]) + math.pi / 2 - self._theta)   # unwrap: continuous theta
         if self.viewer is not None:
             if not self.viewer.is_running():
                 raise RuntimeError("viewer closed")
             self.viewer.sync()
 
     def measure(self) -> np.ndarray:
-        qp = self.data.qpos
+        qp = self._qpos
         return np.array([qp[0], qp[1], self._theta])
 
     def info(self) -> PlantInfo:
-        d = self.data
-        w, x, y, z = d.qpos[3:7]
-        zrow = np.array([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])  # world z in local
-        q_v = np.array([d.qvel[0], d.qvel[1], zrow @ d.qvel[3:6]])
-        return PlantInfo(q_v=q_v, wheel_speed=d.qvel[self._wheel_dof].copy(), slip=self.contact_slip())
+        qv = self._qvel
+        w, x, y, z = self._qpos[3:7].tolist()
+        wx, wy, wz = qv[3:6].tolist()                     # free joint: angular velocity in the body frame
+        thetadot = 2 * (x * z - w * y) * wx + 2 * (y * z + w * x) * wy + (1 - 2 * (x * x + y * y)) * wz
+        q_v = np.array([qv[0], qv[1], thetadot])          # linear part is already world frame
+        return PlantInfo(q_v=q_v, wheel_speed=qv[self._wheel_dof], slip=self.contact_slip())
 
     def contact_slip(self) -> np.ndarray:
         """Per wheel, the tangential speed of the roller surface over the floor at its contact(s) [m/s]
         (normal-force-weighted over that wheel's active contacts; NaN if the wheel is off the floor).
 
-        Read from the friction rows of the constraint velocity ``J qvel`` of the last physics step."""
+        Read from the friction rows of the constraint velocity ``J qvel`` of the last physics step. A plain
+        loop: there are 4-8 contacts, and numpy's per-call overhead would cost 3x more here."""
         d = self.data
-        out = np.full(4, np.nan)
         nc = d.ncon
-        if nc == 0:
-            return out
-        con = d.contact
-        adr = con.efc_address[:nc]
-        ok = adr >= 0
-        wheel = np.maximum(self._geom_wheel[con.geom[:nc, 0]], self._geom_wheel[con.geom[:nc, 1]])[ok]
-        adr = adr[ok]
-        fn = np.maximum(d.efc_force[adr], 0.0)
-        vt = np.hypot(d.efc_vel[adr + 1], d.efc_vel[adr + 2])
-        wsum = np.bincount(wheel, fn, 4)
-        vsum = np.bincount(wheel, fn * vt, 4)
-        has = wsum > 0
-        out[has] = vsum[has] / wsum[has]
-        return out
+        num, den = [0.0] * 4, [0.0] * 4
+        if nc:
+            con = d.contact
+            adr = con.efc_address[:nc].tolist()
+            geom = con.geom[:nc].tolist()
+            f, v, gw = d.efc_force, d.efc_vel, self._geom_wheel_list
+            for i in range(nc):
+                a = adr[i]
+                fn = float(f[a]) if a >= 0 else 0.0
+                if fn > 0.0:
+                    w = max(gw[geom[i][0]], gw[geom[i][1]])
+                    num[w] += fn * math.hypot(v[a + 1], v[a + 2])
+                    den[w] += fn
+        return np.array([n / s if s > 0.0 else math.nan for n, s in zip(num, den)])
 
     def chassis_height(self) -> float:
         """Height of the chassis frame origin (the axle plane) above the floor [m]."""
