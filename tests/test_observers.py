@@ -38,10 +38,15 @@ def test_power_sign():
 def test_velocity_estimate_converges(cls):
     run = _drive(cls(P), seconds=4.0)
     e0 = np.abs(run[0][1] - run[0][2]).max()
-    late = max(np.abs(qv - qvh).max() for t, qv, qvh, *_ in run if t > 3.0)
+    late = np.max([np.abs(qv - qvh) for t, qv, qvh, *_ in run if t > 3.0], axis=0)
     pos = max(np.abs(q - qh).max() for t, _, _, qh, q, _ in run if t > 3.0)
     assert e0 > 0.1
-    assert late < (1e-5 if cls is HOSMO else 1e-6)   # nominal model: near exact (HOSMO chatters with L h)
+    if cls is HOSMO:
+        # nominal model: only the discrete sign term's chatter is left, one step of l3 L sgn(e) through z1
+        bound = 2 * np.asarray(P.hosmo_lambda[2]) * np.asarray(P.hosmo_L) * T**2
+        assert np.all(late < bound + 1e-6)
+    else:
+        assert np.all(late < 1e-6)          # linear observer on the exact model: exact up to rounding
     assert pos < 1e-7
 
 
