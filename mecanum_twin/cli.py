@@ -121,7 +121,7 @@ def _simulate(sc: Scenario, label: str, quiet: bool, monitors=(), plant_options=
         where = "--view" if (plant_options or {}).get("view") else f"{sc.source}: plant {sc.plant}"
         raise CliError(f"{where}: {exc}") from None
     except (TypeError, ValueError) as exc:
-        raise CliError(f"{sc.source}: {sc.plant} plant: {exc}") from None
+        raise CliError(f"{sc.source}: cannot build the {sc.plant} plant, observer or controller: {exc}") from None
     bar = None if quiet else ProgressBar(label)
     try:
         return simulate(sc, plant=plant, observer=observer, controller=controller, progress=bar,
@@ -190,20 +190,33 @@ def _cmd_run(args) -> int:
     label = method_label(sc)
     out = Path(args.out) if args.out else Path("runs") / f"{_safe_name(sc.name)}-{label}-{sc.plant}"
     _mkdir(out, "--out")      # fail now, not after a long run
-    monitors = []
-    if want_live:
+    if args.rrd:
+        _mkdir(Path(args.rrd).resolve().parent, "--rrd")
+    live = None
+    if want_live:   # streams while the run goes; with --rrd it also writes the file as it streams
         try:
-            monitors.append(rec.LiveRecorder(label, spawn=args.spawn, connect=args.connect))
+            live = rec.LiveRecorder(label, spawn=args.spawn, connect=args.connect, path=args.rrd, scenario=sc)
         except (RuntimeError, OSError, ValueError) as exc:
-            raise CliError(f"{'--spawn' if args.spawn else '--connect'}: {exc}") from None
+            raise CliError(f"{'--spawn' if args.spawn else '--connect ' + args.connect}: {exc}") from None
 
-    result = _simulate(sc, f"{label} on {sc.plant}", args.quiet, monitors,
-                       {"view": True} if args.view else None)
+    try:
+        result = _simulate(sc, f"{label} on {sc.plant}", args.quiet, [live] if live else [],
+                           {"view": True} if args.view else None)
+    except BaseException:
+        if live is not None:
+            live.abort()      # no half-written recording
+        raise
     paths = _write_run(result, out)
     print(run_summary(result))
     print(f"  wrote {paths['metrics']} and {paths['timeseries'].name}")
-    if args.rrd:
+    if live is not None:
+        try:
+            live.finish(result)
+        except OSError as exc:
+            raise CliError(f"--rrd {args.rrd}: cannot write: {exc.strerror or exc}") from None
+    elif args.rrd:
         _write_recording(rec, [result], args.rrd, [label])
+    if args.rrd:
         print(f"  wrote {args.rrd}")
     if not result.complete:
         print(f"{PROG}: run incomplete: {result.message} (files written with \"complete\": false)", file=sys.stderr)
@@ -241,6 +254,8 @@ def _cmd_compare(args) -> int:
     rec = _recording("--rrd") if args.rrd else None
     out = Path(args.out) if args.out else Path("runs") / f"{_safe_name(base.name)}-compare"
     _mkdir(out, "--out")
+    if args.rrd:
+        _mkdir(Path(args.rrd).resolve().parent, "--rrd")
 
     runs = [(m, pl) for pl in plants for m in methods]
     results, dirs = [], []

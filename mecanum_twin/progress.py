@@ -46,9 +46,9 @@ class ProgressBar:
         self._drawn = True
 
     def close(self) -> None:
-        """End the bar's line (only if one was drawn)."""
+        """Erase the bar (only if one was drawn), so what is printed next starts on a clean line."""
         if self._drawn:
-            self.stream.write("\n")
+            self.stream.write("\r" + " " * self._last_len + "\r")
             self.stream.flush()
             self._drawn = False
 
