@@ -168,3 +168,21 @@ def test_variants_differ_from_circle_only_where_they_say():
     for sc in (nominal, load, mis):
         np.testing.assert_array_equal(sc.q0, base.q0)
         assert sc.reference.R == base.reference.R and sc.reference.w == base.reference.w
+
+
+def test_docs_name_every_key():
+    """docs/scenarios.md must document every key the validator accepts."""
+    from mecanum_twin import scenario as S
+    from mecanum_twin.params import PARAM_NAMES
+
+    doc = (ROOT / "docs" / "scenarios.md").read_text()
+    keys = set(S._TOP) | set(PARAM_NAMES) | {"kind", "pose", "offset", "velocity", "U_max", "noise_std",
+                                              "amplitude", "phase", "bias", "time", "mass", "include_C"}
+    for spec in S._TRAJ_KEYS.values():
+        keys |= set(spec)
+    for opts in (*S._CTRL_OPTS.values(), *S._OBS_OPTS.values()):
+        keys |= set(opts)
+    for preset in S.METHODS:
+        keys.add(preset)
+    missing = sorted(k for k in keys if not any(f"`{w}`" in doc for w in (k, f"[{k}]", f"[[{k}]]")))
+    assert not missing, f"not in docs/scenarios.md: {missing}"
