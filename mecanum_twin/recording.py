@@ -180,6 +180,10 @@ class _RunSpec:
     index: int       # colour slot
     plots: tuple[str, ...]
     U_max: float | None = None
+    tagged: bool = False     # series names carry the label (recordings of several runs)
+
+    def series(self, name: str) -> str:
+        return f"{name} {self.label}" if self.tagged else name
 
     @property
     def root(self) -> str:
@@ -203,6 +207,7 @@ class _RunLogger:
         self._last = None    # (t, trail point, wheel speed, wheel angle) of the last row sent: trail and spin go on from it
         self._limit_logged = False
         self._stride: int | None = None
+        self._dz = 0.002 * spec.index   # overlaid runs sit a little apart in z: no z-fighting of decks and trails
 
     # --- static: geometry, reference path, series styles
     def log_static(self, q_d: np.ndarray, U_max: float | None = None, duration: float | None = None) -> None:
@@ -219,7 +224,7 @@ class _RunLogger:
             if name in self.spec.plots:
                 colors = AXIS_COLORS if len(series) == 3 else WHEEL_COLORS
                 rec.log(f"{root}/plots/{name}", rr.SeriesLines(
-                    names=[f"{s} {self.spec.label}" for s in series],
+                    names=[self.spec.series(s) for s in series],
                     colors=[_shade(c, self.spec.index) for c in colors]), static=True)
         if U_max is not None and duration is not None:
             self.log_voltage_limit(U_max, 0.0, duration)
@@ -257,7 +262,7 @@ class _RunLogger:
         """``±U_max`` as two flat series spanning the run (drawn as lines in the voltage panel)."""
         root = self.spec.root
         self.rec.log(f"{root}/plots/voltage_limit", rr.SeriesLines(
-            names=[f"+U_max {self.spec.label}", f"−U_max {self.spec.label}"], colors=[(200, 0, 0)] * 2,
+            names=[self.spec.series("+U_max"), self.spec.series("−U_max")], colors=[(200, 0, 0)] * 2,
             widths=[1.0, 1.0]), static=True)
         self.rec.send_columns(f"{root}/plots/voltage_limit",
                               indexes=[rr.TimeColumn(TIMELINE, duration=[t0, t1])],
@@ -294,7 +299,7 @@ class _RunLogger:
         ts, qs, ang = t[sel], q[sel], angle[sel]
         ns = len(ts)
         scol = [rr.TimeColumn(TIMELINE, duration=ts)]
-        pos = np.column_stack([qs[:, :2], np.full(ns, g.base_height)])
+        pos = np.column_stack([qs[:, :2], np.full(ns, g.base_height + self._dz)])
         rec.send_columns(f"{root}/scene/robot", indexes=scol,
                          columns=rr.Transform3D.columns(translation=pos, quaternion=_quat_z(qs[:, 2] - np.pi / 2)))
         for i, wg in enumerate(g.wheels):
@@ -302,10 +307,10 @@ class _RunLogger:
                 translation=np.broadcast_to(wg.position, (ns, 3)), quaternion=_quat_y(ang[:, i])))
         qh = d["q_hat"][sel]
         rec.send_columns(f"{root}/scene/estimate", indexes=scol, columns=rr.Transform3D.columns(
-            translation=np.column_stack([qh[:, :2], np.full(ns, g.base_height)]), quaternion=_quat_z(qh[:, 2] - np.pi / 2)))
+            translation=np.column_stack([qh[:, :2], np.full(ns, g.base_height + self._dz)]), quaternion=_quat_z(qh[:, 2] - np.pi / 2)))
 
         # trail: one segment per row, from the previous pose (the view shows all segments up to the cursor)
-        pts = np.column_stack([qs[:, :2], np.full(ns, 0.004)])
+        pts = np.column_stack([qs[:, :2], np.full(ns, 0.004 + self._dz)])
         prev = np.concatenate([pts[:1] if self._last is None else self._last[1], pts[:-1]])
         rec.send_columns(f"{root}/scene/trail", indexes=scol,
                          columns=rr.LineStrips3D.columns(strips=np.stack([prev, pts], 1)))
@@ -398,12 +403,12 @@ def blueprint(specs: list[_RunSpec], center=(0.0, 0.0), extent: float = 1.0) -> 
     trail_range = rrb.VisibleTimeRanges(timeline=TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                         end=rrb.TimeRangeBoundary.cursor_relative())
     cx, cy = center
-    e = max(extent, 0.5)
+    e = max(extent, 0.6)
     view3d = rrb.Spatial3DView(
         name="3D", origin="/", contents=[f"{s.root}/scene/**" for s in specs],
         overrides={f"{s.root}/scene/trail": trail_range for s in specs},
         line_grid=rrb.LineGrid3D(visible=True, spacing=0.1),
-        eye_controls=rrb.EyeControls3D(position=(cx - 0.9 * e - 0.5, cy - 1.6 * e - 0.8, 1.3 * e + 0.8),
+        eye_controls=rrb.EyeControls3D(position=(cx - 0.7 * e, cy - 1.5 * e, 1.2 * e),
                                        look_target=(cx, cy, 0.0), eye_up=(0.0, 0.0, 1.0)))
     texts = rrb.Tabs(rrb.TextDocumentView(name="about", origin="/about"),
                      *[rrb.TextDocumentView(name=f"info {s.label}", origin=f"{s.root}/info") for s in specs])
@@ -414,12 +419,12 @@ def blueprint(specs: list[_RunSpec], center=(0.0, 0.0), extent: float = 1.0) -> 
             contents += [f"{s.root}/plots/voltage_limit" for s in specs if s.U_max is not None]
         if contents:
             panels.append(rrb.TimeSeriesView(name=title, origin="/", contents=contents,
-                                             plot_legend=rrb.PlotLegend(visible=True)))
+                                             plot_legend=rrb.PlotLegend(corner="RightTop", visible=True)))
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(view3d, texts, row_shares=[3, 1]), rrb.Grid(*panels, grid_columns=2),
                        column_shares=[1, 1]),
         rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=TIMELINE))
+        rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state="following"))   # opens on the last frame
 
 
 def _view_box(q_d: np.ndarray):
@@ -500,8 +505,8 @@ def _unique_labels(labels: list[str]) -> list[str]:
     return out
 
 
-def _spec_of(label: str, index: int, keys, U_max) -> _RunSpec:
-    return _RunSpec(label=label, path=_safe(label), index=index, plots=_plots_for(keys), U_max=U_max)
+def _spec_of(label: str, index: int, keys, U_max, tagged: bool = False) -> _RunSpec:
+    return _RunSpec(label=label, path=_safe(label), index=index, plots=_plots_for(keys), U_max=U_max, tagged=tagged)
 
 
 # ------------------------------------------------------------------ public API
@@ -521,7 +526,7 @@ def write_recording(results: list, path: str | None, *, labels: list[str] | None
         raise ValueError("write_recording: give a path, spawn=True or connect=ADDR")
     labels = _unique_labels(list(labels))
     logs = [result_log(r) for r in results]
-    specs = [_spec_of(lab, i, d.keys(), r.scenario.U_max if r.scenario is not None else None)
+    specs = [_spec_of(lab, i, d.keys(), r.scenario.U_max if r.scenario is not None else None, len(results) > 1)
              for i, (lab, d, r) in enumerate(zip(labels, logs, results))]
     stream = _Stream(path, spawn, connect)
     try:
