@@ -217,7 +217,14 @@ _OBS_OPTS = {"hgo": {}, "hosmo": {"max_step": "positive"}, "exact": {}}
 _TOP = {"name", "description", "plant", "method", "duration", "control_period", "integration_step", "seed",
         "trajectory", "disturbance", "events", "initial", "params", "plant_params", "plant_options",
         "controller", "observer", "supply", "measurement"}
-_PLANT_OPTS = {"ideal": {"include_C": "bool"}, "mujoco": None}   # mujoco options validated by its plant
+# Plant options, one sub-table per plant ([plant_options.ideal], [plant_options.mujoco]) so one scenario
+# file serves both plants; only the selected plant's table is passed on.
+_PLANT_OPTS = {
+    "ideal": {"include_C": "bool", "scheme": ("etd2", "etdrk4")},
+    "mujoco": {"integrator": ("discrete", "implicitfast", "implicit", "Euler", "RK4"), "impratio": "positive",
+               "noslip_iterations": "int0", "iterations": "int", "rollers": "int3"},
+}
+MUJOCO_MAX_STEP = 1e-3   # the twin's physics step: at most 1 ms (contact and motor stiffness)
 
 
 def _block(src, key, table, registry, opts, default_kind):
@@ -240,6 +247,27 @@ def _block(src, key, table, registry, opts, default_kind):
         else:
             kw[k] = _choice(src, f"{key}.{k}", v, rule)
     return kind, kw
+
+
+def _options(src, key, table, rules) -> dict:
+    """Validate a table of typed options (``rules``: name -> "bool" | "positive" | "int" | "int0" | "int3"
+    | tuple of allowed strings)."""
+    _table(src, key, table, set(rules))
+    out = {}
+    for k, v in table.items():
+        rule, kk = rules[k], f"{key}.{k}"
+        if rule == "bool":
+            out[k] = _bool(src, kk, v)
+        elif rule == "positive":
+            out[k] = _num(src, kk, v, lo=0.0, lo_open=True)
+        elif isinstance(rule, str) and rule.startswith("int"):
+            lo = {"int": 1, "int0": 0, "int3": 3}[rule]
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise _err(src, kk, f"expected an integer >= {lo}, got {v!r}")
+            out[k] = v
+        else:
+            out[k] = _choice(src, kk, v, rule)
+    return out
 
 
 def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
@@ -265,14 +293,12 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
     controller, c_opts = _block(src, "controller", raw.get("controller", {}), CONTROLLERS, _CTRL_OPTS, c_kind)
     observer, o_opts = _block(src, "observer", raw.get("observer", {}), OBSERVERS, _OBS_OPTS, o_kind)
 
-    popts_raw = raw.get("plant_options", {})
-    if not isinstance(popts_raw, dict):
-        raise _err(src, "plant_options", "expected a table")
-    if plant == "ideal":
-        _table(src, "plant_options", popts_raw, set(_PLANT_OPTS["ideal"]))
-        for k, v in popts_raw.items():
-            _bool(src, f"plant_options.{k}", v)
-    plant_options = dict(popts_raw)
+    popts = _table(src, "plant_options", raw.get("plant_options", {}), set(_PLANT_OPTS))
+    checked = {name: _options(src, f"plant_options.{name}", popts.get(name, {}), rules)
+               for name, rules in _PLANT_OPTS.items()}
+    plant_options = checked[plant]
+    if plant == "mujoco" and h is not None and h > MUJOCO_MAX_STEP:
+        raise _err(src, "integration_step", f"{h:g} is too large for the MuJoCo plant; allowed: (0, {MUJOCO_MAX_STEP:g}]")
 
     reference = _reference(src, raw.get("trajectory", {"kind": "circle"}))
     disturbance = _disturbance(src, raw.get("disturbance", {"kind": "sinusoidal"}))
