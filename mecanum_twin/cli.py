@@ -103,6 +103,8 @@ def _safe_name(name: str) -> str:
 
 
 def _mkdir(path: Path, option: str) -> None:
+    if path.exists() and not path.is_dir():
+        raise CliError(f"{option} {path}: exists and is not a directory")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -77,7 +77,11 @@ MALFORMED = {
     "negative payload": ('[[events]]\nkind = "payload"\ntime = 1.0\nmass = -1.0\n', "events[0].mass", "allowed"),
     "pose and offset": ("[initial]\npose = [0, 0, 0]\noffset = [0, 0, 0]\n", "initial.pose", "either"),
     "negative seed": ("seed = -1\n", "seed", "non-negative"),
-    "plant option of wrong type": ("[plant_options]\ninclude_C = 1\n", "plant_options.include_C", "true or false"),
+    "plant option of wrong type": ("[plant_options.ideal]\ninclude_C = 1\n", "plant_options.ideal.include_C",
+                                   "true or false"),
+    "plant option of another plant": ("[plant_options.ideal]\nimpratio = 10\n", "plant_options.ideal.impratio",
+                                      "allowed"),
+    "unknown plant options table": ("[plant_options.gazebo]\nx = 1\n", "plant_options.gazebo", "mujoco"),
     "U_max <= 0": ("[supply]\nU_max = 0\n", "supply.U_max", "allowed"),
     "negative noise": ("[measurement]\nnoise_std = [0.0, -1.0, 0.0]\n", "measurement.noise_std[1]", "allowed"),
     "not TOML": ("duration = \n", "not valid TOML", ""),
@@ -177,10 +181,10 @@ def test_docs_name_every_key():
 
     doc = (ROOT / "docs" / "scenarios.md").read_text()
     keys = set(S._TOP) | set(PARAM_NAMES) | {"kind", "pose", "offset", "velocity", "U_max", "noise_std",
-                                              "amplitude", "phase", "bias", "time", "mass", "include_C"}
+                                              "amplitude", "phase", "bias", "time", "mass"}
     for spec in S._TRAJ_KEYS.values():
         keys |= set(spec)
-    for opts in (*S._CTRL_OPTS.values(), *S._OBS_OPTS.values()):
+    for opts in (*S._CTRL_OPTS.values(), *S._OBS_OPTS.values(), *S._PLANT_OPTS.values()):
         keys |= set(opts)
     for preset in S.METHODS:
         keys.add(preset)
