@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -139,12 +140,14 @@ def _params(src, key, table, base: Params) -> Params:
     return base.replace(**changes)
 
 
+_OMEGA = dict(lo=-10.0, hi=10.0)   # rad/s: beyond this the path asks for wheel speeds no motor gives
+
 _TRAJ_KEYS = {
-    "circle": {"radius": dict(lo=0.0, lo_open=True), "omega": {}, "center": "vec2"},
-    "eight": {"a": dict(lo=0.0, lo_open=True), "b": dict(lo=0.0, lo_open=True), "omega": {}, "y0": {},
+    "circle": {"radius": dict(lo=0.0, lo_open=True), "omega": _OMEGA, "center": "vec2"},
+    "eight": {"a": dict(lo=0.0, lo_open=True), "b": dict(lo=0.0, lo_open=True), "omega": _OMEGA, "y0": {},
               "theta0": {}, "heading_amplitude": {}},
     "anti_c": {"radius": dict(lo=0.0, lo_open=True), "sweep": dict(lo=0.0, hi=math.pi, lo_open=True),
-               "omega": {}, "center": "vec2"},
+               "omega": _OMEGA, "center": "vec2"},
     "waypoints": {"points": "points", "bc": ("clamped", "natural", "not-a-knot")},
 }
 
@@ -192,7 +195,7 @@ def _disturbance(src, table):
         if k in table:
             kw[k] = _vec(src, f"disturbance.{k}", table[k])
     if "omega" in table:
-        kw["omega"] = _num(src, "disturbance.omega", table["omega"])
+        kw["omega"] = _num(src, "disturbance.omega", table["omega"], lo=-1e3, hi=1e3)
     return dist.Sinusoidal(**kw)
 
 
@@ -207,7 +210,7 @@ def _events(src, rows, duration):
         for req in ("time", "mass"):
             if req not in row:
                 raise _err(src, f"{key}.{req}", "required for a payload event")
-        out.append(dist.PayloadStep(time=_num(src, f"{key}.time", row["time"], lo=0.0),
+        out.append(dist.PayloadStep(time=_num(src, f"{key}.time", row["time"], lo=0.0, hi=duration),
                                     mass=_num(src, f"{key}.mass", row["mass"], lo=0.0)))
     return sorted(out, key=lambda e: e.time)
 
@@ -275,10 +278,15 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
     src = source
     _table(src, "", raw, _TOP)
     name = _str(src, "name", raw.get("name", Path(source).stem))
+    if not re.fullmatch(r"[A-Za-z0-9_.+-]+", name) or name.strip(".") == "":
+        raise _err(src, "name", f"{name!r} is not a plain name; allowed: letters, digits and _ . + -")
     plant = _choice(src, "plant", raw.get("plant", "ideal"), list(PLANTS))
     method = _choice(src, "method", raw.get("method", "rstsm-hgo"), list(METHODS))
     duration = _num(src, "duration", raw.get("duration", 40.0), lo=0.0, lo_open=True)
     T = _num(src, "control_period", raw.get("control_period", 0.001), lo=0.0, lo_open=True, hi=1.0)
+    steps = duration / T
+    if steps < 1 or abs(steps - round(steps)) > 1e-6 * steps:
+        raise _err(src, "duration", f"{duration:g} s is not a whole number (>= 1) of control periods of {T:g} s")
     h = raw.get("integration_step")
     if h is not None:
         h = _num(src, "integration_step", h, lo=0.0, lo_open=True, hi=T)

@@ -175,17 +175,21 @@ def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Control
         qv_hat=qvh_log[:n], q_v=qv_log[:n], tau=tau_log[:n], U=U_log[:n],
         wheel_speed=w_log[:n], internals={k: v[:n] for k, v in internals.items()},
         slip=log["slip"][:n] if "slip" in log else None, complete=complete, message=message,
-        method=sc.method if _is_preset(sc) else f"{sc.controller}+{sc.observer}", plant=sc.plant,
+        method=method_label(controller, observer), plant=sc.plant,
         wall_time_s=wall, scenario=sc,
     )
     res.metrics = compute_metrics(res)
     return res
 
 
-def _is_preset(sc: Scenario) -> bool:
+def method_label(controller: Controller, observer: Observer) -> str:
+    """The preset name (``rstsm-hgo``) when the blocks are a preset's, else ``controller+observer``."""
     from .scenario import METHODS
 
-    return METHODS[sc.method] == (sc.controller, sc.observer)
+    for name, pair in METHODS.items():
+        if pair == (controller.name, observer.name):
+            return name
+    return f"{controller.name}+{observer.name}"
 
 
 class _RefAt:

@@ -10,7 +10,7 @@ import pytest
 
 from mecanum_twin import disturbances as dist
 from mecanum_twin.cli import main
-from mecanum_twin.scenario import load_scenario
+from mecanum_twin.scenario import ScenarioError, build_scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.toml"))
@@ -142,7 +142,9 @@ def test_every_scenario_loads_and_runs(path, tmp_path, capsys):
     sc = load_scenario(path)
     assert sc.name == path.stem          # output directories are named after it
     assert "description" in sc.raw
-    rc = main(["run", str(path), "--quiet", "--set", "duration=0.5", "--out", str(tmp_path)])
+    # a shortened run must drop events it would never reach (a late event is an error, not ignored)
+    extra = ["--set", "events=[]"] if sc.events else []
+    rc = main(["run", str(path), "--quiet", "--set", "duration=0.5", *extra, "--out", str(tmp_path)])
     assert rc == 0, capsys.readouterr().err
     assert (tmp_path / "metrics.json").is_file()
 
@@ -190,3 +192,18 @@ def test_docs_name_every_key():
         keys.add(preset)
     missing = sorted(k for k in keys if not any(f"`{w}`" in doc for w in (k, f"[{k}]", f"[[{k}]]")))
     assert not missing, f"not in docs/scenarios.md: {missing}"
+
+
+def test_late_event_is_an_error(tmp_path):
+    f = tmp_path / "late.toml"
+    f.write_text('duration = 10.0\n[[events]]\nkind = "payload"\ntime = 20.0\nmass = 50.0\n')
+    with pytest.raises(ScenarioError, match=r"late.toml: events\[0\].time: .*allowed: \[0, 10\]"):
+        load_scenario(f)
+
+
+@pytest.mark.parametrize("raw,key", [({"name": "../x"}, "name"), ({"duration": 0.0015}, "duration"),
+                                     ({"duration": 0.0004}, "duration"),
+                                     ({"trajectory": {"kind": "circle", "omega": 1e300}}, "trajectory.omega")])
+def test_more_bad_values(raw, key):
+    with pytest.raises(ScenarioError, match=f"f.toml: {key}: "):
+        build_scenario(raw, "f.toml")
