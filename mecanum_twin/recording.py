@@ -315,8 +315,8 @@ class _RunLogger:
         rec.send_columns(f"{root}/scene/trail", indexes=scol,
                          columns=rr.LineStrips3D.columns(strips=np.stack([prev, pts], 1)))
         qd = d["q_d"][sel]
-        rec.send_columns(f"{root}/scene/target", indexes=scol,
-                         columns=rr.Points3D.columns(positions=np.column_stack([qd[:, :2], np.full(ns, 0.002)])))
+        rec.send_columns(f"{root}/scene/target", indexes=scol, columns=rr.Points3D.columns(   # above the deck
+            positions=np.column_stack([qd[:, :2], np.full(ns, g.base_height + g.deck_top + 0.02)])))
         v = d["qd_d"][sel]
         rec.send_columns(f"{root}/scene/cmd_velocity", indexes=scol, columns=rr.Arrows3D.columns(
             origins=np.column_stack([qs[:, :2], np.full(ns, g.base_height + g.deck_top + 0.01)]),
@@ -382,7 +382,7 @@ Scrub the **sim_time** timeline; every run is overlaid in the 3-D view and in th
   the logged wheel speed (one light roller and a yellow spoke per wheel show the spin); the white arrow on the
   deck is the robot's `y_c` axis, whose heading is the paper's θ;
 - **estimate**: the observer's pose estimate q̂ as an outlined ghost;
-- **reference**: the desired path (grey), **target**: the desired point q_d(t) (white dot);
+- **reference**: the desired path (grey); **target**: the desired position q_d(t) (white dot, drawn above the deck);
 - **trail**: the path travelled up to the cursor;
 - **cmd_velocity** (yellow arrow, from the robot's centre): the reference velocity q̇_d (x, y), drawn as the
   distance it covers in {ARROW_SECONDS:g} s. It is the velocity the controller is asked to track; the force it
@@ -408,7 +408,7 @@ def blueprint(specs: list[_RunSpec], center=(0.0, 0.0), extent: float = 1.0) -> 
         name="3D", origin="/", contents=[f"{s.root}/scene/**" for s in specs],
         overrides={f"{s.root}/scene/trail": trail_range for s in specs},
         line_grid=rrb.LineGrid3D(visible=True, spacing=0.1),
-        eye_controls=rrb.EyeControls3D(position=(cx - 0.7 * e, cy - 1.5 * e, 1.2 * e),
+        eye_controls=rrb.EyeControls3D(position=(cx - 0.8 * e, cy - 1.7 * e, 1.4 * e),
                                        look_target=(cx, cy, 0.0), eye_up=(0.0, 0.0, 1.0)))
     texts = rrb.Tabs(rrb.TextDocumentView(name="about", origin="/about"),
                      *[rrb.TextDocumentView(name=f"info {s.label}", origin=f"{s.root}/info") for s in specs])
@@ -466,7 +466,7 @@ class _Stream:
         urls = []
         if spawn:
             if has_display():
-                rr.spawn(port=DEFAULT_GRPC_PORT, connect=False)
+                rr.spawn(port=DEFAULT_GRPC_PORT, connect=False, recording=self.rec)   # (checks that rec is enabled)
                 urls.append(_grpc_url(f"127.0.0.1:{DEFAULT_GRPC_PORT}"))
             else:
                 print("mecanum-twin: --spawn: no display (DISPLAY/WAYLAND_DISPLAY unset), not opening a viewer; "
@@ -550,8 +550,15 @@ _LIVE: "weakref.WeakSet[LiveRecorder]" = weakref.WeakSet()
 
 
 @atexit.register
-def _abort_unfinished() -> None:   # a run killed by Ctrl-C: flush viewers, drop half-written files
+def _close_unfinished() -> None:
+    """At exit, recorders never finished (Ctrl-C, or a caller that skipped ``finish``): viewers get the rows
+    seen so far, half-written files are dropped."""
     for r in list(_LIVE):
+        if not r._done and r._logger is not None:
+            try:
+                r._send()
+            except Exception:  # noqa: BLE001  (exiting anyway: closing the sinks matters more)
+                pass
         r.abort()
 
 
