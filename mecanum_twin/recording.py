@@ -91,11 +91,12 @@ def robot_geometry(params: Params) -> RobotGeometry:
 
     m = build_robot_spec(params).compile()
     chassis = m.body("chassis").id
-    boxes = [g for g in range(m.ngeom) if m.geom_bodyid[g] == chassis and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX]
+    box, cyl = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER
+    boxes = [g for g in range(m.ngeom) if m.geom_bodyid[g] == chassis and m.geom_type[g] == box]
     wheels = []
     for i in range(1, 5):
         b = m.body(f"wheel{i}").id
-        hub = next(g for g in range(m.ngeom) if m.geom_bodyid[g] == b and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CYLINDER)
+        hub = next(g for g in range(m.ngeom) if m.geom_bodyid[g] == b and m.geom_type[g] == cyl)
         centers, halves, quats = [], [], []
         for rb in (k for k in range(m.nbody) if m.body_parentid[k] == b):
             for g in (g for g in range(m.ngeom) if m.geom_bodyid[g] == rb):
@@ -137,13 +138,15 @@ XYT = ("x", "y", "θ")
 WHEELS = ("1", "2", "3", "4")
 # (entity, panel title, series name prefixes, log key needed, value function of the row slice)
 PLOTS = [
-    ("error", "tracking error e = q_d − q [m, rad]", [f"e_{a}" for a in XYT], "q", lambda d: tracking_error(d["q_d"], d["q"])),
+    ("error", "tracking error e = q_d − q [m, rad]", [f"e_{a}" for a in XYT], "q",
+     lambda d: tracking_error(d["q_d"], d["q"])),
     ("tau", "generalized force τ [N, N m]", [f"τ_{a}" for a in XYT], "tau", lambda d: d["tau"]),
     ("voltage", "motor voltage U [V]", [f"U_{w}" for w in WHEELS], "U", lambda d: d["U"]),
     ("wheel_speed", "wheel speed [rad/s]", [f"ω_{w}" for w in WHEELS], "wheel_speed", lambda d: d["wheel_speed"]),
     ("s", "sliding variable s", [f"s_{a}" for a in XYT], "s", lambda d: d["s"]),
     ("c_hat", "adaptive gain ĉ", [f"ĉ_{a}" for a in XYT], "c_hat", lambda d: d["c_hat"]),
-    ("observer_position", "observer error q − q̂ [m, rad]", [f"{a}−{a}̂" for a in XYT], "q_hat", _obs_position_error),
+    ("observer_position", "observer error q − q̂ [m, rad]", [f"{a}−{a}̂" for a in XYT], "q_hat",
+     _obs_position_error),
     ("observer_velocity", "observer error q̇ − q̇̂ [m/s, rad/s]", [f"v{a}−v̂{a}" for a in XYT], "qv_hat",
      lambda d: d["q_v"] - d["qv_hat"]),
     ("slip", "wheel contact slip [m/s]", [f"slip_{w}" for w in WHEELS], "slip", lambda d: d["slip"]),
@@ -204,7 +207,7 @@ class _RunLogger:
     def __init__(self, rec: rr.RecordingStream, spec: _RunSpec, params: Params):
         self.rec, self.spec, self.params = rec, spec, params
         self.geo = robot_geometry(params)
-        self._last = None    # (t, trail point, wheel speed, wheel angle) of the last row sent: trail and spin go on from it
+        self._last = None    # (t, trail point, wheel speed, wheel angle) of the last row sent: trail, spin go on
         self._limit_logged = False
         self._stride: int | None = None
         self._dz = 0.002 * spec.index   # overlaid runs sit a little apart in z: no z-fighting of decks and trails
@@ -241,8 +244,9 @@ class _RunLogger:
                                                            radii=0.006), static=True)
         for i, w in enumerate(g.wheels, start=1):
             base = f"{root}/scene/robot/wheel_{i}"
-            rec.log(f"{base}/hub", rr.Cylinders3D(lengths=[w.hub_length], radii=[w.hub_radius], quaternions=[w.hub_quat],
-                                                  colors=[(170, 170, 170)], fill_mode="solid"), static=True)
+            rec.log(f"{base}/hub", rr.Cylinders3D(lengths=[w.hub_length], radii=[w.hub_radius],
+                                                  quaternions=[w.hub_quat], colors=[(170, 170, 170)],
+                                                  fill_mode="solid"), static=True)
             roller_colors = [(40, 40, 40)] * len(w.roller_centers)
             if roller_colors:
                 roller_colors[0] = (230, 230, 230)      # one light roller: the spin shows even when blurred
@@ -307,7 +311,8 @@ class _RunLogger:
                 translation=np.broadcast_to(wg.position, (ns, 3)), quaternion=_quat_y(ang[:, i])))
         qh = d["q_hat"][sel]
         rec.send_columns(f"{root}/scene/estimate", indexes=scol, columns=rr.Transform3D.columns(
-            translation=np.column_stack([qh[:, :2], np.full(ns, g.base_height + self._dz)]), quaternion=_quat_z(qh[:, 2] - np.pi / 2)))
+            translation=np.column_stack([qh[:, :2], np.full(ns, g.base_height + self._dz)]),
+            quaternion=_quat_z(qh[:, 2] - np.pi / 2)))
 
         # trail: one segment per row, from the previous pose (the view shows all segments up to the cursor)
         pts = np.column_stack([qs[:, :2], np.full(ns, 0.004 + self._dz)])
@@ -594,8 +599,8 @@ class LiveRecorder:
         sc = self.scenario
         spec = _spec_of(self.label, 0, log.keys(), sc.U_max if sc is not None else None)
         rec = self._stream.rec
-        center, extent = _view_box(log["q_d"])   # the loop samples the whole reference before the first step
-        rec.send_blueprint(blueprint([spec], center, extent), make_active=True, make_default=True)
+        self._view = _view_box(log["q_d"])   # the loop samples the whole reference before the first step
+        rec.send_blueprint(blueprint([spec], *self._view), make_active=True, make_default=True)
         rec.log("/about", rr.TextDocument(ABOUT, media_type=rr.MediaType.MARKDOWN), static=True)
         self._logger = _RunLogger(rec, spec, sc.plant_params if sc is not None else Params())
         self._logger.log_static(log["q_d"], spec.U_max, sc.duration if sc is not None else None)
@@ -616,6 +621,11 @@ class LiveRecorder:
                     self.on_chunk(result_log(result), 0, len(result.t))
                 self._send()
                 self._logger.finish(result, float(result.t[-1]) if len(result.t) else 0.0)
+                spec, sc = self._logger.spec, result.scenario
+                if spec.U_max is None and sc is not None and sc.U_max is not None:   # add the limit to the layout
+                    spec.U_max = sc.U_max
+                    self._stream.rec.send_blueprint(blueprint([spec], *self._view), make_active=True,
+                                                    make_default=True)
             self._stream.close()
         except BaseException:
             self._stream.abort()

@@ -1,6 +1,11 @@
 """Rerun recordings: read the files back and check them against the runs' own arrays."""
 from __future__ import annotations
 
+import socket
+import subprocess
+import time
+from pathlib import Path
+
 import numpy as np
 import pyarrow as pa
 import pytest
@@ -52,6 +57,19 @@ def read(path) -> dict[str, dict]:
             v = np.concatenate(parts)
             out[e][c] = v.reshape(len(v), -1)[order]
     return out
+
+
+def blueprint_views(path, which: int = -1) -> dict[str, list[str]]:
+    """The saved layout (the last one sent, by default): view name -> its contents queries."""
+    reader = RrdReader(path)
+    names, queries = {}, {}
+    for chunk in reader.stream(store=reader.blueprints()[which]):
+        rb = chunk.to_record_batch()
+        if "ViewBlueprint:display_name" in rb.column_names:
+            names[chunk.entity_path] = rb.column("ViewBlueprint:display_name").to_pylist()[-1][0]
+        if "ViewContents:query" in rb.column_names:
+            queries[chunk.entity_path.removesuffix("/ViewContents")] = rb.column("ViewContents:query").to_pylist()[-1]
+    return {names[v]: queries[v] for v in names}
 
 
 def test_single_run_holds_the_runs_arrays(runs, tmp_path):
@@ -128,6 +146,12 @@ def test_compare_recording_keeps_runs_apart(runs, tmp_path):
         assert f"{root}/scene/robot/wheel_4" in d
     assert "/runs/pid_hgo/plots/c_hat" not in d           # PID has no adaptive gain
     assert "/runs/pid_hgo/plots/voltage_limit" not in d   # ... and no supply limit
+    views = blueprint_views(path)
+    assert views["3D"] == ["/runs/RSTSM-HGO/scene/**", "/runs/pid_hgo/scene/**"]
+    assert views["motor voltage U [V]"] == ["/runs/RSTSM-HGO/plots/voltage", "/runs/pid_hgo/plots/voltage",
+                                           "/runs/RSTSM-HGO/plots/voltage_limit"]
+    assert views["adaptive gain ĉ"] == ["/runs/RSTSM-HGO/plots/c_hat"]
+    assert "wheel contact slip [m/s]" not in views       # no twin among the runs
     names = d["/runs/pid_hgo/plots/error"]["static"]["SeriesLines:names"]
     assert names[0] == "e_x pid+hgo"                     # several runs: the legend names the run
 
@@ -146,6 +170,7 @@ def test_twin_recording_has_slip(tmp_path):
     recording.write_recording([res], str(path))
     slip = read(path)["/runs/rstsm-hgo-mujoco/plots/slip"]["Scalars:scalars"]
     np.testing.assert_array_equal(slip, res.slip)
+    assert blueprint_views(path)["wheel contact slip [m/s]"] == ["/runs/rstsm-hgo-mujoco/plots/slip"]
 
 
 def test_failed_write_leaves_no_file(runs, tmp_path, monkeypatch):
@@ -196,6 +221,9 @@ def test_live_recorder_matches_the_offline_recording(runs, tmp_path, monkeypatch
     np.testing.assert_allclose(trail[1:, 0], trail[:-1, 1])   # continues across chunks
     assert "rms_error" in a[f"{root}/info"]["static"]["TextDocument:text"][0]
     assert f"{root}/plots/voltage_limit" in a
+    # the recorder learnt of the supply limit only at the end: the layout sent last shows it
+    assert blueprint_views(live, 0)["motor voltage U [V]"] == [f"{root}/plots/voltage"]
+    assert blueprint_views(live)["motor voltage U [V]"] == [f"{root}/plots/voltage", f"{root}/plots/voltage_limit"]
     assert not list(tmp_path.glob(".*.part"))
 
 
@@ -213,6 +241,43 @@ def test_live_recorder_discards_an_interrupted_run(tmp_path):
     with pytest.raises(Stop), recording.LiveRecorder("x", path=str(path)) as rec:
         simulate(sc, monitors=[rec], progress=stop)
     assert not path.exists() and not list(tmp_path.glob(".*.part"))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_connect_streams_to_a_running_viewer(runs, tmp_path):
+    """--connect: a headless ``rerun --save`` server stands in for a viewer on another machine."""
+    import rerun_cli
+
+    port, got = _free_port(), tmp_path / "received.rrd"
+    server = subprocess.Popen([str(Path(rerun_cli.__file__).parent / "rerun"), "--port", str(port), "--save", str(got)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "rerun server did not start"
+                time.sleep(0.1)
+        recording.write_recording([runs[1]], None, connect=f"127.0.0.1:{port}")
+        rows = 0
+        while rows < len(runs[1].t) and time.monotonic() < deadline:
+            time.sleep(0.2)
+            if got.is_file() and got.stat().st_size:
+                with pytest.warns(Warning):          # a live --save file has no footer yet
+                    reader = RrdReader(got)
+                rows = sum(c.num_rows for c in reader.stream()
+                           if c.entity_path == "/runs/pid-ideal/plots/tau" and not c.is_static)
+        assert rows == len(runs[1].t)
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
 
 
 def test_headless_spawn_does_not_open_a_viewer(tmp_path, monkeypatch, capsys):
