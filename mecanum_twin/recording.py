@@ -182,7 +182,6 @@ class _RunSpec:
     path: str        # entity-path-safe label
     index: int       # colour slot
     plots: tuple[str, ...]
-    U_max: float | None = None
     tagged: bool = False     # series names carry the label (recordings of several runs)
 
     def series(self, name: str) -> str:
@@ -420,8 +419,8 @@ def blueprint(specs: list[_RunSpec], center=(0.0, 0.0), extent: float = 1.0) -> 
     panels = []
     for name, title, _, _, _ in PLOTS:
         contents = [f"{s.root}/plots/{name}" for s in specs if name in s.plots]
-        if name == "voltage":
-            contents += [f"{s.root}/plots/voltage_limit" for s in specs if s.U_max is not None]
+        if name == "voltage":   # listed even where no limit is (yet) known: a live run learns it only at the end
+            contents += [f"{s.root}/plots/voltage_limit" for s in specs]
         if contents:
             panels.append(rrb.TimeSeriesView(name=title, origin="/", contents=contents,
                                              plot_legend=rrb.PlotLegend(corner="RightTop", visible=True)))
@@ -510,8 +509,8 @@ def _unique_labels(labels: list[str]) -> list[str]:
     return out
 
 
-def _spec_of(label: str, index: int, keys, U_max, tagged: bool = False) -> _RunSpec:
-    return _RunSpec(label=label, path=_safe(label), index=index, plots=_plots_for(keys), U_max=U_max, tagged=tagged)
+def _spec_of(label: str, index: int, keys, tagged: bool = False) -> _RunSpec:
+    return _RunSpec(label=label, path=_safe(label), index=index, plots=_plots_for(keys), tagged=tagged)
 
 
 # ------------------------------------------------------------------ public API
@@ -531,8 +530,7 @@ def write_recording(results: list, path: str | None, *, labels: list[str] | None
         raise ValueError("write_recording: give a path, spawn=True or connect=ADDR")
     labels = _unique_labels(list(labels))
     logs = [result_log(r) for r in results]
-    specs = [_spec_of(lab, i, d.keys(), r.scenario.U_max if r.scenario is not None else None, len(results) > 1)
-             for i, (lab, d, r) in enumerate(zip(labels, logs, results))]
+    specs = [_spec_of(lab, i, d.keys(), len(results) > 1) for i, (lab, d) in enumerate(zip(labels, logs))]
     stream = _Stream(path, spawn, connect)
     try:
         rec = stream.rec
@@ -542,7 +540,7 @@ def write_recording(results: list, path: str | None, *, labels: list[str] | None
         for res, d, spec in zip(results, logs, specs):
             sc = res.scenario
             logger = _RunLogger(rec, spec, sc.plant_params if sc is not None else Params())
-            logger.log_static(res.q_d, spec.U_max, float(res.t[-1]) if len(res.t) else 0.0)
+            logger.log_static(res.q_d, sc.U_max if sc is not None else None, float(res.t[-1]) if len(res.t) else 0.0)
             logger.rows(d, 0, len(res.t))
             logger.finish(res, float(res.t[-1]) if len(res.t) else 0.0)
         stream.close()
@@ -597,13 +595,16 @@ class LiveRecorder:
 
     def _start(self, log: dict) -> None:
         sc = self.scenario
-        spec = _spec_of(self.label, 0, log.keys(), sc.U_max if sc is not None else None)
+        spec = _spec_of(self.label, 0, log.keys())
         rec = self._stream.rec
-        self._view = _view_box(log["q_d"])   # the loop samples the whole reference before the first step
-        rec.send_blueprint(blueprint([spec], *self._view), make_active=True, make_default=True)
+        center, extent = _view_box(log["q_d"])   # the loop samples the whole reference before the first step
+        rec.send_blueprint(blueprint([spec], center, extent), make_active=True, make_default=True)
         rec.log("/about", rr.TextDocument(ABOUT, media_type=rr.MediaType.MARKDOWN), static=True)
         self._logger = _RunLogger(rec, spec, sc.plant_params if sc is not None else Params())
-        self._logger.log_static(log["q_d"], spec.U_max, sc.duration if sc is not None else None)
+        if sc is not None:
+            self._logger.log_static(log["q_d"], sc.U_max, sc.duration)
+        else:
+            self._logger.log_static(log["q_d"])
 
     def _send(self) -> None:
         if self._pending > self._sent:
@@ -621,11 +622,6 @@ class LiveRecorder:
                     self.on_chunk(result_log(result), 0, len(result.t))
                 self._send()
                 self._logger.finish(result, float(result.t[-1]) if len(result.t) else 0.0)
-                spec, sc = self._logger.spec, result.scenario
-                if spec.U_max is None and sc is not None and sc.U_max is not None:   # add the limit to the layout
-                    spec.U_max = sc.U_max
-                    self._stream.rec.send_blueprint(blueprint([spec], *self._view), make_active=True,
-                                                    make_default=True)
             self._stream.close()
         except BaseException:
             self._stream.abort()

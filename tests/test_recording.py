@@ -59,11 +59,11 @@ def read(path) -> dict[str, dict]:
     return out
 
 
-def blueprint_views(path, which: int = -1) -> dict[str, list[str]]:
-    """The saved layout (the last one sent, by default): view name -> its contents queries."""
+def blueprint_views(path) -> dict[str, list[str]]:
+    """The saved layout: view name -> its contents queries."""
     reader = RrdReader(path)
     names, queries = {}, {}
-    for chunk in reader.stream(store=reader.blueprints()[which]):
+    for chunk in reader.stream(store=reader.blueprints()[0]):
         rb = chunk.to_record_batch()
         if "ViewBlueprint:display_name" in rb.column_names:
             names[chunk.entity_path] = rb.column("ViewBlueprint:display_name").to_pylist()[-1][0]
@@ -149,7 +149,7 @@ def test_compare_recording_keeps_runs_apart(runs, tmp_path):
     views = blueprint_views(path)
     assert views["3D"] == ["/runs/RSTSM-HGO/scene/**", "/runs/pid_hgo/scene/**"]
     assert views["motor voltage U [V]"] == ["/runs/RSTSM-HGO/plots/voltage", "/runs/pid_hgo/plots/voltage",
-                                           "/runs/RSTSM-HGO/plots/voltage_limit"]
+                                           "/runs/RSTSM-HGO/plots/voltage_limit", "/runs/pid_hgo/plots/voltage_limit"]
     assert views["adaptive gain ĉ"] == ["/runs/RSTSM-HGO/plots/c_hat"]
     assert "wheel contact slip [m/s]" not in views       # no twin among the runs
     names = d["/runs/pid_hgo/plots/error"]["static"]["SeriesLines:names"]
@@ -221,8 +221,8 @@ def test_live_recorder_matches_the_offline_recording(runs, tmp_path, monkeypatch
     np.testing.assert_allclose(trail[1:, 0], trail[:-1, 1])   # continues across chunks
     assert "rms_error" in a[f"{root}/info"]["static"]["TextDocument:text"][0]
     assert f"{root}/plots/voltage_limit" in a
-    # the recorder learnt of the supply limit only at the end: the layout sent last shows it
-    assert blueprint_views(live, 0)["motor voltage U [V]"] == [f"{root}/plots/voltage"]
+    # the recorder learnt of the supply limit only at the end; the layout, sent at the start, shows it
+    assert len(RrdReader(live).blueprints()) == 1
     assert blueprint_views(live)["motor voltage U [V]"] == [f"{root}/plots/voltage", f"{root}/plots/voltage_limit"]
     assert not list(tmp_path.glob(".*.part"))
 
