@@ -169,7 +169,7 @@ def _safe(label: str) -> str:
 
 def _shade(rgb, run_index: int):
     """Per-run variant of a component colour: runs after the first are lighter, then darker, ..."""
-    f = [0.0, 0.5, -0.4, 0.75, -0.6][run_index % 5]
+    f = [0.0, 0.5, -0.5, 0.25, -0.25][run_index % 5]
     target = 255 if f > 0 else 0
     return tuple(int(round(c + abs(f) * (target - c))) for c in rgb)
 
