@@ -47,7 +47,8 @@ def main() -> None:
         recording.robot_geometry(sc.plant_params)
     one_time = time.perf_counter() - t0
 
-    out = Path(args.keep or tempfile.mkdtemp(prefix="recording_cost-"))
+    tmp = None if args.keep else tempfile.TemporaryDirectory(prefix="recording_cost-")
+    out = Path(args.keep or tmp.name)
     out.mkdir(parents=True, exist_ok=True)
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores; {args.scenario}, rstsm-hgo, "
           f"best of {args.repeats}")
@@ -83,7 +84,8 @@ def main() -> None:
               f"{ratios['live'][1]:6.2f} {best['after'][0]:8.2f} {ratios['after'][0]:6.2f} {ratios['after'][1]:6.2f} "
               f"{mb:8.1f}")
     print(f"targets: ratio <= {TARGET_RATIO:.2f}, twin file < {TARGET_MB:g} MB: {'met' if ok else 'NOT met'}")
-    print(f"recordings in {out}")
+    if args.keep:
+        print(f"recordings in {out}")
 
 
 if __name__ == "__main__":
