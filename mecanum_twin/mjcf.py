@@ -160,12 +160,13 @@ def motor_actuator_params(p: Params) -> tuple[float, float, float]:
 
 def build_robot_spec(p: Params, *, timestep: float = 1e-3, integrator: str = "discrete",
                      impratio: float = IMPRATIO, noslip_iterations: int = 0,
-                     iterations: int = SOLVER_ITERATIONS) -> mujoco.MjSpec:
+                     iterations: int = SOLVER_ITERATIONS, rollers: int = N_ROLLERS) -> mujoco.MjSpec:
     """The robot (chassis, payload, 4 wheels x ``N_ROLLERS`` rollers, 4 motors) and the physics options.
 
     Integrator ``discrete`` solves the contacts in the metric ``M + h D`` that also integrates the
     motors' very stiff velocity damping (wheel alone: ``J/(r_e^2 k_a k_b / R_a ...)`` ~ 0.6 ms), so contact
     forces see the damping the step applies (``implicitfast`` would solve contacts against ``M`` alone).
+    ``rollers`` (per wheel) is exposed for diagnostics (docs/fidelity.md); the default is the model.
     """
     spec = mujoco.MjSpec()
     spec.modelname = "mecanum"
@@ -185,7 +186,7 @@ def build_robot_spec(p: Params, *, timestep: float = 1e-3, integrator: str = "di
     # compile-time approximation (soft, creeping contacts), and it follows run-time payload changes
     opt.enableflags |= mujoco.mjtEnableBit.mjENBL_DIAGEXACT
 
-    geo = roller_geometry(p.r, N_ROLLERS)
+    geo = roller_geometry(p.r, rollers)
     m_roller = ROLLER_MASS_FRACTION * p.m_2 / geo.n
     gear, gain, bias_v = motor_actuator_params(p)
 

@@ -192,3 +192,26 @@ def test_view_without_display_is_a_clear_error(monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.raises(RuntimeError, match="no display"):
         MujocoPlant(P, NoDisturbance(), view=True)
+
+
+def test_time_varying_disturbance_sees_physics_step_times():
+    """delta(t) is applied at every physics step's own time, whatever the control period: a 4 ms square wave
+    gives the same trajectory stepped at 1 ms or 5 ms, and differs from delta sampled once per 5 ms."""
+    def square(t):
+        t = np.asarray(t, float)
+        s = np.where((t // 0.004) % 2 == 0, 20.0, -20.0)
+        return np.stack([s, 0.5 * s, 0.1 * s], -1)
+
+    runs = []
+    for dt in (1e-3, 5e-3):
+        pl = MujocoPlant(P, square, integration_step=1e-3)
+        pl.reset(np.array([0.0, 0.0, 0.4]), np.zeros(3))
+        for k in range(round(0.1 / dt)):
+            pl.step(np.zeros(4), k * dt, dt)
+        runs.append(np.concatenate([pl.measure(), pl.info().q_v]))
+    np.testing.assert_allclose(runs[0], runs[1], rtol=0, atol=1e-12)
+    held = MujocoPlant(P, lambda t: square(np.floor(np.asarray(t) / 5e-3 + 1e-9) * 5e-3), integration_step=1e-3)
+    held.reset(np.array([0.0, 0.0, 0.4]), np.zeros(3))
+    for k in range(20):
+        held.step(np.zeros(4), k * 5e-3, 5e-3)
+    assert np.abs(np.concatenate([held.measure(), held.info().q_v]) - runs[1]).max() > 1e-6

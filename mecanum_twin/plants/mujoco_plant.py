@@ -18,7 +18,8 @@ from ..mjcf import build_model, payload_inertia
 from ..params import Params
 from .base import Plant, PlantInfo
 
-MODEL_OPTIONS = ("integrator", "impratio", "noslip_iterations", "iterations")  # see mjcf.build_robot_spec
+MODEL_OPTIONS = ("integrator", "impratio", "noslip_iterations", "iterations", "rollers")  # see mjcf.build_robot_spec
+DELTA_BLOCK = 1000  # physics steps of delta(t) evaluated per call of the disturbance
 SETTLE_TIME = 0.1   # [s] of zero-voltage stepping in reset() to let the contacts take the weight
 
 
@@ -61,7 +62,8 @@ class MujocoPlant(Plant):
         self._geom_wheel_list = self._geom_wheel.tolist()
         self._xfrc = self.data.xfrc_applied[self.chassis_id]   # views stay valid: mjData arrays never move
         self._qpos, self._qvel = self.data.qpos, self.data.qvel
-        self._steps: dict[int, np.ndarray] = {}
+        self._dblock: list | None = None   # disturbance evaluated ahead (see _delta)
+        self._dt0 = 0.0
         self._theta = 0.0
         self.viewer = None
         if view:
@@ -97,6 +99,7 @@ class MujocoPlant(Plant):
         d.ctrl[:] = 0.0
         mujoco.mj_forward(m, d)
         self._theta = float(q[2])
+        self._dblock = None
 
     def _world_to_local(self, w: np.ndarray) -> np.ndarray:
         R = np.zeros(9)
@@ -111,13 +114,8 @@ class MujocoPlant(Plant):
         if n < 1 or abs(n * self.h - dt) > 1e-9 * max(1.0, dt):
             raise ValueError(f"dt={dt} must be a positive multiple of the physics step {self.h}")
         d.ctrl[:] = U
-        offs = self._steps.get(n)
-        if offs is None:
-            offs = self._steps[n] = self.h * np.arange(n)
-        # disturbances are vectorized over time: one call per control period, rows = physics steps
-        W = np.reshape(self.disturbance(t + offs), (n, 3)).tolist()
         xfrc = self._xfrc
-        for fx, fy, mz in W:
+        for fx, fy, mz in self._delta(t, n):
             xfrc[0], xfrc[1], xfrc[5] = fx, fy, mz
             mujoco.mj_step(m, d)
         self._theta += _wrap(_yaw(self._qpos[3:7]) + math.pi / 2 - self._theta)   # unwrap: continuous theta
@@ -125,6 +123,20 @@ class MujocoPlant(Plant):
             if not self.viewer.is_running():
                 raise RuntimeError("viewer closed")
             self.viewer.sync()
+
+    def _delta(self, t: float, n: int) -> list:
+        """delta at the n physics-step times from t, as rows (F_x, F_y, M_z).
+
+        The disturbance is a function of time (vectorized over it), so it is evaluated ahead for a block of
+        ``DELTA_BLOCK`` physics steps and rows are served from that block while the requested times fall on
+        its grid; any other t (a new run, an irregular call) re-evaluates. This saves a numpy call per step."""
+        blk = self._dblock
+        j = round((t - self._dt0) / self.h)
+        if blk is None or j < 0 or j + n > len(blk) or abs(self._dt0 + j * self.h - t) > 1e-9:
+            self._dt0, j = t, 0
+            blk = self._dblock = np.reshape(self.disturbance(t + self.h * np.arange(max(n, DELTA_BLOCK))),
+                                            (-1, 3)).tolist()
+        return blk[j:j + n]
 
     def measure(self) -> np.ndarray:
         qp = self._qpos
@@ -151,10 +163,10 @@ class MujocoPlant(Plant):
             con = d.contact
             adr = con.efc_address[:nc].tolist()
             geom = con.geom[:nc].tolist()
-            f, v, gw = d.efc_force, d.efc_vel, self._geom_wheel_list
+            f, v, gw = d.efc_force.tolist(), d.efc_vel.tolist(), self._geom_wheel_list
             for i in range(nc):
                 a = adr[i]
-                fn = float(f[a]) if a >= 0 else 0.0
+                fn = f[a] if a >= 0 else 0.0
                 if fn > 0.0:
                     w = max(gw[geom[i][0]], gw[geom[i][1]])
                     num[w] += fn * math.hypot(v[a + 1], v[a + 2])
