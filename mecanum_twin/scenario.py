@@ -277,7 +277,7 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
     """Validate a parsed scenario table and build the blocks it names."""
     src = source
     _table(src, "", raw, _TOP)
-    name = _str(src, "name", raw.get("name", Path(source).stem))
+    name = _str(src, "name", raw.get("name", re.sub(r"[^A-Za-z0-9_.+-]", "_", Path(source).stem) or "scenario"))
     if not re.fullmatch(r"[A-Za-z0-9_.+-]+", name) or name.strip(".") == "":
         raise _err(src, "name", f"{name!r} is not a plain name; allowed: letters, digits and _ . + -")
     plant = _choice(src, "plant", raw.get("plant", "ideal"), list(PLANTS))
