@@ -1,0 +1,155 @@
+"""Speed of the MuJoCo twin: the 40 s circle with RSTSM-HGO in closed loop, against the bare engine.
+
+    python benchmarks/twin_speed.py [--repeats 3] [--scenario scenarios/circle.toml]
+
+Both are measured in the same run, pinned to one core, alternating, best of ``--repeats`` (other load on a
+shared machine only ever slows a run down, so the minimum is the least disturbed figure):
+
+* closed loop: ``simulate()``'s own loop wall time (plant.measure -> observer -> controller -> eq. 23 ->
+  plant.step, with logging), model build and settling excluded;
+* bare engine: the same model and start state, ``mj_step`` for the same simulated time in one call,
+  with constant voltages (those of cruising on the circle, so the contacts work as hard).
+
+Targets: closed loop >= 15x real time; closed loop / bare <= 1.5.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # one core: no BLAS threads (numpy is imported below)
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mecanum_twin.kinematics import world_to_robot  # noqa: E402
+from mecanum_twin.params import E_matrix  # noqa: E402
+from mecanum_twin.plants import make_plant  # noqa: E402
+from mecanum_twin.scenario import load_scenario  # noqa: E402
+from mecanum_twin.simulate import _step, build_blocks, simulate  # noqa: E402
+
+TARGET_RT, TARGET_RATIO = 15.0, 1.5
+
+
+def closed_loop(sc) -> tuple[float, dict]:
+    res = simulate(sc)
+    if not res.complete:
+        raise SystemExit(f"closed loop did not complete: {res.message}")
+    return res.wall_time_s, res.metrics
+
+
+def breakdown(sc) -> dict[str, float]:
+    """One more closed-loop run with each block's calls timed: where the loop's time goes [s]."""
+    plant, observer, controller = build_blocks(sc)
+    acc = {"plant.step": 0.0, "plant.info+measure": 0.0, "observer.update": 0.0, "controller.compute": 0.0}
+
+    def timed(obj, name, key):
+        f = getattr(obj, name)
+
+        def wrapper(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                acc[key] += time.perf_counter() - t0
+        setattr(obj, name, wrapper)
+
+    timed(plant, "step", "plant.step")
+    timed(plant, "info", "plant.info+measure")
+    timed(plant, "measure", "plant.info+measure")
+    timed(observer, "update", "observer.update")
+    timed(controller, "compute", "controller.compute")
+    eng = [0.0]
+    step = mujoco.mj_step
+
+    def mj_step_timed(*a):
+        t0 = time.perf_counter()
+        step(*a)
+        eng[0] += time.perf_counter() - t0
+    mujoco.mj_step = mj_step_timed
+    try:
+        res = simulate(sc, plant=plant, observer=observer, controller=controller)
+    finally:
+        mujoco.mj_step = step
+    acc["  of which mj_step"] = eng[0]
+    acc["loop total"] = res.wall_time_s
+    acc["rest of the loop (logging, eq. 23, ...)"] = res.wall_time_s - sum(
+        v for k, v in acc.items() if not k.startswith(" ") and k != "loop total")
+    return acc
+
+
+def bare_engine(sc) -> float:
+    plant = make_plant("mujoco", sc.plant_params, sc.disturbance, integration_step=_step(sc), **sc.plant_options)
+    plant.reset(sc.q0, sc.q_v0)
+    ref = sc.reference(0.0)
+    v_robot = world_to_robot(ref.q[2], ref.qd)
+    p = sc.plant_params
+    plant.data.ctrl[:] = p.motor_damping / p.motor_gain * (E_matrix(p) @ v_robot)
+    n = round(sc.duration / plant.h)
+    t0 = time.perf_counter()
+    mujoco.mj_step(plant.model, plant.data, n)
+    wall = time.perf_counter() - t0
+    if not np.all(np.isfinite(plant.data.qpos)):
+        raise SystemExit("bare engine run diverged")
+    return wall
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return f"{cpu}, {os.cpu_count()} cores, load avg {load:.2f}, Python {platform.python_version()}, MuJoCo {mujoco.__version__}"
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="scenarios/circle.toml")
+    ap.add_argument("--method", default="rstsm-hgo")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--control-period", type=float, default=None,
+                    help="override the scenario's control period [s] (the physics step stays min(1 ms, period))")
+    ap.add_argument("--breakdown", action="store_true", help="also time each block of the loop")
+    args = ap.parse_args(argv)
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    over = {"plant": "mujoco", "method": args.method}
+    if args.control_period is not None:
+        over["control_period"] = args.control_period
+    sc = load_scenario(args.scenario, overrides=over)
+    loops, bares = [], []
+    for _ in range(args.repeats):
+        wall, metrics = closed_loop(sc)
+        loops.append(wall)
+        bares.append(bare_engine(sc))
+    loop, bare = min(loops), min(bares)
+    out = {"sim_time_s": sc.duration, "physics_step_s": _step(sc), "control_period_s": sc.control_period,
+           "closed_loop_wall_s": loop, "bare_wall_s": bare, "closed_loop_rt": sc.duration / loop,
+           "bare_rt": sc.duration / bare, "ratio": loop / bare, "machine": machine()}
+    print(f"scenario {args.scenario} ({args.method}, plant mujoco): {sc.duration:g} s simulated, "
+          f"physics step {out['physics_step_s'] * 1e3:g} ms, control period {sc.control_period * 1e3:g} ms")
+    print(f"machine: {out['machine']} (pinned to one core; best of {args.repeats})")
+    print(f"closed loop : {loop:7.3f} s wall  -> {out['closed_loop_rt']:6.1f}x real time "
+          f"(target >= {TARGET_RT:g}x: {'ok' if out['closed_loop_rt'] >= TARGET_RT else 'MISSED'})")
+    print(f"bare engine : {bare:7.3f} s wall  -> {out['bare_rt']:6.1f}x real time "
+          f"({bare / round(sc.duration / out['physics_step_s']) * 1e6:.1f} us per mj_step)")
+    print(f"ratio closed/bare: {out['ratio']:.2f} (target <= {TARGET_RATIO:g}: "
+          f"{'ok' if out['ratio'] <= TARGET_RATIO else 'MISSED'})")
+    print(f"all closed-loop walls {np.round(loops, 3).tolist()}, bare {np.round(bares, 3).tolist()}")
+    if args.breakdown:
+        n = round(sc.duration / sc.control_period)
+        print(f"breakdown (one instrumented run; timer overhead included), per control step of {sc.control_period * 1e3:g} ms:")
+        for k, v in breakdown(sc).items():
+            print(f"  {k:42s} {v / n * 1e6:8.1f} us")
+    return out
+
+
+if __name__ == "__main__":
+    main()
