@@ -6,7 +6,7 @@ Shared by the README table script and ``mecanum-twin reproduce``. Each case runs
 from __future__ import annotations
 
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,11 +25,21 @@ class Case:
     keep_series: bool = field(default=False, compare=False)   # also return the Result's arrays
 
 
+def load_case(case: Case):
+    """The case's scenario: the file, ``method`` and ``plant`` set, then the case's overrides."""
+    return load_scenario(case.scenario, [f"method={_q(case.method)}", f"plant={_q(case.plant)}", *case.overrides])
+
+
+def result_row(case: Case, sc, res) -> dict:
+    """The plain-dict row of one finished case: what it was, its message and its metrics."""
+    return {"scenario": sc.name, "label": case.label, "method": case.method, "plant": case.plant,
+            "overrides": list(case.overrides), "message": res.message, **res.metrics}
+
+
 def run_case(case: Case) -> dict:
-    sc = load_scenario(case.scenario, [f"method={_q(case.method)}", f"plant={_q(case.plant)}", *case.overrides])
+    sc = load_case(case)
     res = simulate(sc)
-    row = {"scenario": sc.name, "label": case.label, "method": case.method, "plant": case.plant,
-           "overrides": list(case.overrides), "message": res.message, **res.metrics}
+    row = result_row(case, sc, res)
     if case.keep_series:
         row["series"] = {"t": res.t, "q": res.q, "q_d": res.q_d, "q_hat": res.q_hat, "qv_hat": res.qv_hat,
                          "q_v": res.q_v, "tau": res.tau, "U": res.U, "error": res.error,
@@ -42,13 +52,16 @@ def _q(v: str) -> str:
     return '"' + v + '"'
 
 
-def run_cases(cases: list[Case], jobs: int | None = None, progress=None) -> list[dict]:
-    """Run ``cases`` on ``jobs`` processes (default: all cores); ``progress(done, total)`` after each."""
+def run_cases(cases: list[Case], jobs: int | None = None, progress=None, fn=run_case) -> list[dict]:
+    """Run ``cases`` on ``jobs`` processes (default: all cores); ``progress(done, total)`` after each.
+
+    ``fn(case) -> dict`` runs one case (default :func:`run_case`); a caller that needs other figures from
+    each run (``mecanum-twin reproduce``) passes its own module-level function, so it can be pickled."""
     jobs = jobs or os.cpu_count() or 1
     if jobs == 1:
         out = []
         for i, c in enumerate(cases):
-            out.append(run_case(c))
+            out.append(fn(c))
             if progress:
                 progress(i + 1, len(cases))
         return out
@@ -58,12 +71,11 @@ def run_cases(cases: list[Case], jobs: int | None = None, progress=None) -> list
         os.environ.setdefault(k, "1")
     try:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(run_case, c) for c in cases]
-            done = 0
-            results = []
-            for f in futures:
-                results.append(f.result())
-                done += 1
+            futures = {pool.submit(fn, c): i for i, c in enumerate(cases)}
+            results: list = [None] * len(cases)
+            # count cases as they finish (not in submission order), so the progress never stalls behind a long one
+            for done, f in enumerate(as_completed(futures), 1):
+                results[futures[f]] = f.result()
                 if progress:
                     progress(done, len(cases))
             return results
