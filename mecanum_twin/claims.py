@@ -1,0 +1,395 @@
+"""The claims of the paper's Section 5 (and its conclusions) as measurable statements with explicit verdicts.
+
+Each :class:`Claim` has the paper's statement, the rule that turns measured numbers into a verdict, and an
+``evaluate(runs)`` that applies the rule to one plant's runs. Nothing here is tuned to a result: the
+thresholds are the rule's, stated in :data:`RULES` and printed in the report, and a claim that the
+experiment cannot measure (a method or a path not run, a run too short) is "not measurable", not a pass.
+
+Verdicts: ``holds``, ``holds only in part``, ``does not hold``, ``not measurable``. A claim made of several
+comparisons (e.g. "PID responds fastest" = faster than each of three others) holds if all of them do,
+does not hold if none does, and holds only in part otherwise.
+
+The accuracy figure is the one of the README table and ``max_error_last_10s``: the maximum over the last
+10 s of the larger of |e_x|, |e_y| [m] (``pos_max_last_10s``); a run that diverged counts as infinitely bad.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+HOLDS, PART, NOT, NA = "holds", "holds only in part", "does not hold", "not measurable"
+SQRT10 = math.sqrt(10.0)      # half a decade: a value "is ~1e-k" if it rounds to 1e-k on a log axis
+
+RULES = {
+    "order": "**~1e-k m**: d = |log10(measured) + k| decades; holds if d <= 0.5 (the value rounds to 1e-k on a "
+             "log axis, i.e. within a factor sqrt(10) = 3.16), holds only in part if d <= 1, else does not hold.",
+    "slightly": "**A slightly better than B**: r = error(B) / error(A); holds if 1 < r <= 10 (better, by less than "
+                "an order of magnitude), holds only in part if r > 10 (better, but not slightly), else does not hold.",
+    "faster": "**response / settling**: `response_time_s` (first time the position error norm is below 10 % of its "
+              "initial value) and `settling_time_s` (2 % band) of metrics.py, on the circle; a run that never "
+              "settles or responds counts as infinitely slow. One comparison per competitor.",
+    "paths": "**tracks poorly / well on eight and anti-C** (one comparison per method and path): *poorly* if its "
+             "error there is more than sqrt(10) times its circle error, or it diverged; *well* if it completes "
+             "within sqrt(10) of its circle error and beats both PID and STSM-HOSMO there.",
+    "chatter": "**slight chattering** (Fig. 7): chattering index (RMS of the voltages above 5 Hz, metrics.py) over "
+               "the last 10 s (over the whole run the initial transient dominates it) of RSTSM-HOSMO over STSM-HOSMO "
+               "(same observer, only the surface differs); holds if 1 < ratio <= 10, holds only in part if > 10 "
+               "(more than slight), does not hold if <= 1 (it chatters less).",
+    "reach": "**the system converges faster** (Fig. 7): `settling_time_s` (2 % band of the position error) of "
+             "RSTSM-HOSMO < STSM-HOSMO's (same observer, only the surface differs). The sliding variables themselves "
+             "are not compared: (20) raises the errors to the power 0.6, so its s decays differently for the same error.",
+    "chat": "**c_hat converges, bounded** (Fig. 8), per RSTSM method on the circle: bounded = finite and "
+            "max |c_hat| <= 10 max c(0); converged = peak-to-peak over the last 10 s <= 1 % of its mean, per axis.",
+    "observer": "**observers estimate** (Fig. 9), HGO (in RSTSM-HGO) and HOSMO (in RSTSM-HOSMO) on the circle: "
+                "velocity-estimate RMS error over the last 10 s <= 5 % of the reference velocity's RMS (translation "
+                "and rotation each) and pose-estimate error <= 1 mm.",
+    "load": "**load step** (Figs. 11-12), against the same method on `circle` (the same scenario without the load; "
+            "runs are deterministic, so the difference of the two errors is the load's effect): effect = max over "
+            "the 10 s after the step of |e_load - e_circle| (x or y). *Hardest, next*: effect(STSM-HOSMO) > "
+            "effect(PID) > effect(each RSTSM). *Barely change*: per RSTSM method, max error in those 10 s with "
+            "the load <= sqrt(10) x without it (its accuracy stays within half a decade).",
+    "adapt": "**c_hat adjusts to the load** (Fig. 13), per RSTSM method: c_hat with the load differs from c_hat "
+             "without it (the `circle` run) by >= 1 % of its value within the 10 s after the step (a visible change "
+             "on the figure's scale).",
+}
+
+
+@dataclass
+class Outcome:
+    verdict: str
+    measured: str      # the figures the verdict was computed from
+    why: str           # one sentence
+
+
+@dataclass
+class Claim:
+    id: str
+    text: str          # what the paper says, and where
+    rule: str          # key of RULES
+    evaluate: Callable[["Runs"], Outcome]
+
+
+class Runs:
+    """One plant's matrix rows, looked up by (path, method)."""
+
+    def __init__(self, rows: list[dict]):
+        self.by = {(r["label"], r["method"]): r for r in rows}
+
+    def row(self, path: str, method: str) -> dict | None:
+        return self.by.get((path, method))
+
+    def get(self, path: str, method: str, key: str):
+        r = self.row(path, method)
+        if r is None or key not in r:
+            raise _Missing(f"{method} on {path}: no {key}")
+        v = r[key]
+        return float("nan") if v is None else v
+
+    def error(self, path: str, method: str) -> float:
+        """Accuracy figure [m]; inf for a diverged run."""
+        r = self.row(path, method)
+        if r is None:
+            raise _Missing(f"{method} on {path} not run")
+        return float(r["pos_max_last_10s"]) if r["complete"] else math.inf
+
+    def slow(self, path: str, method: str, key: str) -> float:
+        """A time figure where 'never' (NaN/None) and a diverged run count as infinitely slow."""
+        v = self.get(path, method, key)
+        r = self.row(path, method)
+        return math.inf if (v != v or not r["complete"]) else float(v)
+
+
+class _Missing(Exception):
+    pass
+
+
+def combine(checks: list[bool]) -> str:
+    if not checks:
+        return NA
+    return HOLDS if all(checks) else NOT if not any(checks) else PART
+
+
+def fe(x: float, unit: str = "") -> str:
+    """A figure for the table: 1.2e-03 m, 'diverged' for inf, 'never' for NaN."""
+    if x is None or x != x:
+        return "never"
+    if math.isinf(x):
+        return "diverged"
+    return f"{x:.1e}{(' ' + unit) if unit else ''}"
+
+
+def ft(x: float) -> str:
+    return "never" if (x is None or x != x or math.isinf(x)) else f"{x:.3g} s"
+
+
+SHORT = {"pid": "PID", "stsm-hosmo": "STSM-HOSMO", "rstsm-hosmo": "RSTSM-HOSMO", "rstsm-hgo": "RSTSM-HGO"}
+
+
+# ------------------------------------------------------------------ rule implementations
+def order_of(method: str, k: int, path: str = "circle"):
+    def ev(runs: Runs) -> Outcome:
+        e = runs.error(path, method)
+        if math.isinf(e):
+            return Outcome(NOT, "diverged", f"{SHORT[method]} diverged on the {path}.")
+        d = abs(math.log10(e) + k)
+        verdict = HOLDS if d <= 0.5 else PART if d <= 1.0 else NOT
+        side = "better" if math.log10(e) < -k else "worse"
+        why = (f"{fe(e)} m is 10^{math.log10(e):.1f}: within half a decade of 1e-{k}." if verdict == HOLDS else
+               f"{fe(e)} m is {10 ** d:.3g}x {side} than 1e-{k} m ({d:.1f} decades).")
+        return Outcome(verdict, f"{fe(e)} m", why)
+    return ev
+
+
+def slightly_better(a: str, b: str, paths=("circle",)):
+    def ev(runs: Runs) -> Outcome:
+        parts, verdicts = [], []
+        for p in paths:
+            ea, eb = runs.error(p, a), runs.error(p, b)
+            r = eb / ea if ea > 0 else math.inf
+            verdicts.append(HOLDS if 1 < r <= 10 else PART if r > 10 else NOT)
+            parts.append((p, ea, eb, r))
+        verdict = verdicts[0] if len(set(verdicts)) == 1 else PART
+        meas = "; ".join(f"{'' if len(paths) == 1 else p + ': '}{fe(ea)} vs {fe(eb)} m (x{r:.3g})"
+                         for p, ea, eb, r in parts)
+        if len(paths) == 1:
+            _, ea, eb, r = parts[0]
+            why = (f"{SHORT[a]} is {r:.3g}x more accurate than {SHORT[b]}." if r > 1 else
+                   f"{SHORT[a]} is {1 / r:.3g}x less accurate than {SHORT[b]}.")
+        else:
+            won = [p for (p, *_), v in zip(parts, verdicts) if v != NOT]
+            why = f"{SHORT[a]} is more accurate on {len(won)} of {len(paths)} paths" + (
+                f" ({', '.join(won)})." if won else ".")
+        return Outcome(verdict, meas, why)
+    return ev
+
+
+def time_compare(subject: str, others: tuple, key: str, faster: bool):
+    """``subject``'s time figure smaller (faster=True) or larger than each of ``others``'."""
+    def ev(runs: Runs) -> Outcome:
+        ts = runs.slow("circle", subject, key)
+        checks, meas = [], [f"{SHORT[subject]} {ft(ts)}"]
+        for o in others:
+            to = runs.slow("circle", o, key)
+            checks.append(ts < to if faster else ts > to)
+            meas.append(f"{SHORT[o]} {ft(to)}")
+        verdict = combine(checks)
+        word = "faster" if faster else "slower"
+        beaten = [SHORT[o] for o, c in zip(others, checks) if c]
+        why = (f"{SHORT[subject]} is {word} than " + (", ".join(beaten) if beaten else "none of the others")
+               + (f", not than {', '.join(SHORT[o] for o, c in zip(others, checks) if not c)}." if not all(checks) else "."))
+        return Outcome(verdict, "; ".join(meas), why)
+    return ev
+
+
+def group_faster(subjects: tuple, other: str, key: str):
+    def ev(runs: Runs) -> Outcome:
+        to = runs.slow("circle", other, key)
+        checks = [runs.slow("circle", s, key) < to for s in subjects]
+        meas = "; ".join([f"{SHORT[s]} {ft(runs.slow('circle', s, key))}" for s in subjects] + [f"{SHORT[other]} {ft(to)}"])
+        ok = [SHORT[s] for s, c in zip(subjects, checks) if c]
+        why = f"{', '.join(ok) if ok else 'Neither'} {'responds' if len(ok) == 1 else 'respond'} faster than {SHORT[other]}."
+        return Outcome(combine(checks), meas, why)
+    return ev
+
+
+OTHER_PATHS = ("eight", "anti_c")
+
+
+def track_poorly(methods=("pid", "stsm-hosmo")):
+    def ev(runs: Runs) -> Outcome:
+        checks, meas, bad = [], [], []
+        for m in methods:
+            ec = runs.error("circle", m)
+            for p in OTHER_PATHS:
+                ep = runs.error(p, m)
+                ok = math.isinf(ep) or ep > SQRT10 * ec
+                checks.append(ok)
+                meas.append(f"{SHORT[m]} {p} {fe(ep)} (circle {fe(ec)})")
+                if ok:
+                    bad.append(f"{SHORT[m]} on {p}")
+        why = (f"Worse than on the circle by more than sqrt(10): {', '.join(bad)}." if bad else
+               "Neither tracks the eight or the anti-C much worse than the circle.")
+        return Outcome(combine(checks), "; ".join(meas), why)
+    return ev
+
+
+def track_well(methods=("rstsm-hosmo", "rstsm-hgo")):
+    def ev(runs: Runs) -> Outcome:
+        checks, meas, fails = [], [], []
+        for m in methods:
+            ec = runs.error("circle", m)
+            for p in OTHER_PATHS:
+                ep = runs.error(p, m)
+                rivals = min(runs.error(p, "pid"), runs.error(p, "stsm-hosmo"))
+                holds_acc = ep <= SQRT10 * ec
+                beats = ep < rivals
+                checks.append(holds_acc and beats)
+                meas.append(f"{SHORT[m]} {p} {fe(ep)} (circle {fe(ec)})")
+                if not holds_acc:
+                    fails.append(f"{SHORT[m]} on {p} loses more than sqrt(10) against its circle accuracy")
+                elif not beats:
+                    fails.append(f"{SHORT[m]} on {p} does not beat the better of PID/STSM-HOSMO ({fe(rivals)} m)")
+        why = ("Both keep their circle accuracy and beat PID and STSM-HOSMO on both paths." if not fails
+               else "; ".join(fails) + ".")
+        return Outcome(combine(checks), "; ".join(meas), why)
+    return ev
+
+
+def chattering_slight(runs: Runs) -> Outcome:
+    cr = runs.get("circle", "rstsm-hosmo", "chattering_last_10s_V")
+    cs = runs.get("circle", "stsm-hosmo", "chattering_last_10s_V")
+    r = cr / cs if cs > 0 else math.inf
+    verdict = HOLDS if 1 < r <= 10 else PART if r > 10 else NOT
+    why = (f"The double-power surface chatters {r:.3g}x as much as the linear one." if r > 1 else
+           f"The double-power surface chatters less ({r:.3g}x the linear surface's).")
+    return Outcome(verdict, f"RSTSM-HOSMO {cr:.3g} V, STSM-HOSMO {cs:.3g} V (x{r:.3g})", why)
+
+
+def system_faster(runs: Runs) -> Outcome:
+    tr = runs.slow("circle", "rstsm-hosmo", "settling_time_s")
+    ts = runs.slow("circle", "stsm-hosmo", "settling_time_s")
+    ok = tr < ts
+    why = (f"The error settles {ts / tr:.3g}x sooner with the double-power surface." if ok and math.isfinite(ts)
+           else "The error settles sooner with the double-power surface (STSM-HOSMO never settles)." if ok
+           else "The error does not settle sooner with the double-power surface.")
+    return Outcome(HOLDS if ok else NOT, f"settling RSTSM-HOSMO {ft(tr)}, STSM-HOSMO {ft(ts)}", why)
+
+
+def chat_converges(path: str = "circle"):
+    def ev(runs: Runs) -> Outcome:
+        checks, meas, notes = [], [], []
+        for m in ("rstsm-hosmo", "rstsm-hgo"):
+            amax = runs.get(path, m, "c_hat_abs_max")
+            c0 = max(runs.get(path, m, "c_hat_start"))
+            ptp = runs.get(path, m, "c_hat_ptp_last_10s_rel")
+            bounded = math.isfinite(amax) and amax <= 10 * c0
+            conv = ptp <= 0.01
+            checks.append(bounded and conv)
+            meas.append(f"{SHORT[m]}: max |c_hat| {amax:.3g} (c(0) {c0:.3g}), last-10-s ptp {100 * ptp:.2g} %")
+            if not bounded:
+                notes.append(f"{SHORT[m]} grows beyond 10x c(0)")
+            if not conv:
+                notes.append(f"{SHORT[m]} still varies by {100 * ptp:.2g} % over the last 10 s")
+        why = "; ".join(notes) + "." if notes else "c_hat stays bounded and settles to within 1 % over the last 10 s."
+        return Outcome(combine(checks), "; ".join(meas), why)
+    return ev
+
+
+def observers_estimate(runs: Runs) -> Outcome:
+    checks, meas, notes = [], [], []
+    for m, name in (("rstsm-hgo", "HGO"), ("rstsm-hosmo", "HOSMO")):
+        ve = runs.get("circle", m, "velocity_estimation_rms_last_10s")
+        vr = runs.get("circle", m, "reference_velocity_rms_last_10s")
+        pe = runs.get("circle", m, "pose_estimation_max_last_10s")
+        lin = math.hypot(ve[0], ve[1]) / math.hypot(vr[0], vr[1])
+        rot = ve[2] / vr[2] if vr[2] > 0 else math.inf
+        ok = lin <= 0.05 and rot <= 0.05 and pe <= 1e-3
+        checks.append(ok)
+        meas.append(f"{name}: velocity error {100 * lin:.2g} % / {100 * rot:.2g} % (translation / rotation), "
+                    f"pose {fe(pe)} m")
+        if not ok:
+            notes.append(f"{name} misses the 5 % / 1 mm bounds")
+    why = "; ".join(notes) + "." if notes else "Both estimate velocity within 5 % and pose within 1 mm."
+    return Outcome(combine(checks), "; ".join(meas), why)
+
+
+def _effect(runs: Runs, m: str) -> float:
+    if not runs.row("circle_load", m)["complete"]:
+        return math.inf
+    return float(runs.get("circle_load", m, "load_effect_m"))
+
+
+def load_ranking(runs: Runs) -> Outcome:
+    h = {m: _effect(runs, m) for m in ("stsm-hosmo", "pid", "rstsm-hosmo", "rstsm-hgo")}
+    checks = [h["stsm-hosmo"] > h["pid"], h["pid"] > h["rstsm-hosmo"], h["pid"] > h["rstsm-hgo"]]
+    rank = sorted(h, key=lambda m: -h[m])
+    meas = "effect: " + ", ".join(f"{SHORT[m]} {fe(h[m])}" for m in rank) + " m"
+    why = "Ranked by the load's effect: " + " > ".join(SHORT[m] for m in rank) + "."
+    return Outcome(combine(checks), meas, why)
+
+
+def load_barely(runs: Runs) -> Outcome:
+    checks, meas = [], []
+    for m in ("rstsm-hosmo", "rstsm-hgo"):
+        a = runs.get("circle_load", m, "pos_max_after_load_m")
+        b = runs.get("circle_load", m, "pos_max_same_window_no_load_m")
+        r = a / b if b > 0 else math.inf
+        checks.append(runs.row("circle_load", m)["complete"] and r <= SQRT10)
+        meas.append(f"{SHORT[m]} {fe(b)} without, {fe(a)} m with the load (x{r:.3g})")
+    changed = [SHORT[m] for m, c in zip(("rstsm-hosmo", "rstsm-hgo"), checks) if not c]
+    why = ("Both keep their accuracy within half a decade after the step." if not changed else
+           f"{', '.join(changed)} loses more than half a decade of accuracy after the step.")
+    return Outcome(combine(checks), "; ".join(meas), why)
+
+
+def chat_adapts(runs: Runs) -> Outcome:
+    checks, meas = [], []
+    for m in ("rstsm-hosmo", "rstsm-hgo"):
+        rel = runs.get("circle_load", m, "c_hat_load_change_rel")
+        checks.append(rel >= 0.01)
+        meas.append(f"{SHORT[m]}: c_hat moves {100 * rel:.2g} % against the no-load run")
+    ok = [SHORT[m] for m, c in zip(("rstsm-hosmo", "rstsm-hgo"), checks) if c]
+    why = (f"{', '.join(ok)}: c_hat moves by at least 1 % after the step." if ok else
+           "c_hat moves by less than 1 % after the step: the adaptive law barely sees the load.")
+    return Outcome(combine(checks), "; ".join(meas), why)
+
+
+# ------------------------------------------------------------------ the claims
+CLAIMS: tuple[Claim, ...] = (
+    Claim("A1", "Circle: PID accuracy ~1e-3 m", "order", order_of("pid", 3)),
+    Claim("A2", "Circle: STSM-HOSMO accuracy ~1e-3 m", "order", order_of("stsm-hosmo", 3)),
+    Claim("A3", "Circle: STSM-HOSMO slightly better than PID", "slightly", slightly_better("stsm-hosmo", "pid")),
+    Claim("A4", "Circle: RSTSM-HOSMO accuracy ~1e-5 m", "order", order_of("rstsm-hosmo", 5)),
+    Claim("A5", "Circle: RSTSM-HGO accuracy ~1e-6 m", "order", order_of("rstsm-hgo", 6)),
+    Claim("A6", "Circle: RSTSM-HGO slightly better than RSTSM-HOSMO", "slightly",
+          slightly_better("rstsm-hgo", "rstsm-hosmo")),
+    Claim("R1", "Fig. 6: PID has the fastest response", "faster",
+          time_compare("pid", ("stsm-hosmo", "rstsm-hosmo", "rstsm-hgo"), "response_time_s", True)),
+    Claim("R2", "Fig. 6: PID takes longest to settle", "faster",
+          time_compare("pid", ("stsm-hosmo", "rstsm-hosmo", "rstsm-hgo"), "settling_time_s", False)),
+    Claim("R3", "Fig. 6: RSTSM-HOSMO and RSTSM-HGO respond faster than STSM-HOSMO", "faster",
+          group_faster(("rstsm-hosmo", "rstsm-hgo"), "stsm-hosmo", "response_time_s")),
+    Claim("P1", "Figs. 4-5: PID and STSM-HOSMO track the eight and anti-C poorly or deviate", "paths", track_poorly()),
+    Claim("P2", "Figs. 3-5: RSTSM-HOSMO and RSTSM-HGO track every path well", "paths", track_well()),
+    Claim("S1", "Fig. 7: the improved (double-power) surface shows slight chattering", "chatter", chattering_slight),
+    Claim("S2", "Fig. 7: ... but the system converges faster", "reach", system_faster),
+    Claim("C1", "Fig. 8: c_hat converges to a value, bounded", "chat", chat_converges()),
+    Claim("O1", "Fig. 9: both observers estimate the robot's state", "observer", observers_estimate),
+    Claim("L1", "Figs. 11-12: 50 kg at 20 s hits STSM-HOSMO hardest, PID next", "load", load_ranking),
+    Claim("L2", "Figs. 11-12: RSTSM-HOSMO and RSTSM-HGO barely change under the load", "load", load_barely),
+    Claim("L3", "Fig. 13: c_hat adjusts to the load", "adapt", chat_adapts),
+    Claim("K1", "Conclusions: the HGO gives better accuracy than the HOSMO (RSTSM, every path)", "slightly",
+          slightly_better("rstsm-hgo", "rstsm-hosmo", ("circle", "eight", "anti_c", "circle_load"))),
+)
+
+NOT_CHECKED = (
+    "Fig. 10: \"with robust adaptive control the adjustment frequency is meticulous\": no measurable statement "
+    "(the voltages and their chattering index are in the tables and figures).",
+    "Section 5: \"the high-gain observer has a simple structure and is easier to program\": not a property of "
+    "the closed loop.",
+    "Section 5: RSTSM-HGO's robustness \"benefits from the adaptive law\": a cause, not an outcome; the "
+    "circle_load and c_hat claims (L1-L3) measure the outcome.",
+)
+
+
+def evaluate(rows: list[dict]) -> dict[str, Outcome]:
+    """Every claim on one plant's matrix rows (rows with ``label`` = path)."""
+    runs = Runs(rows)
+    out = {}
+    for c in CLAIMS:
+        try:
+            out[c.id] = c.evaluate(runs)
+        except (_Missing, KeyError, TypeError, ValueError, ZeroDivisionError) as exc:
+            out[c.id] = Outcome(NA, "", f"Not measurable in this run: {exc}.")
+    return out
+
+
+def twin_breaks(ideal: dict[str, Outcome], twin: dict[str, Outcome]) -> list[str]:
+    """Claim ids that hold (fully) on the ideal model and not on the twin."""
+    return [k for k in ideal if ideal[k].verdict == HOLDS and k in twin and twin[k].verdict in (PART, NOT)]
+
+
+def twin_only(ideal: dict[str, Outcome], twin: dict[str, Outcome]) -> list[str]:
+    """Claim ids that hold on the twin but not on the ideal model."""
+    return [k for k in ideal if ideal[k].verdict in (PART, NOT) and k in twin and twin[k].verdict == HOLDS]
