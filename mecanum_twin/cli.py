@@ -312,7 +312,9 @@ def _cmd_view(args) -> int:
 
 
 # ------------------------------------------------------------------ entry point
-COMMANDS = (_add_run, _add_compare, _add_view)
+from .reproduce import add_parser as _add_reproduce  # noqa: E402  (its logic lives in reproduce.py)
+
+COMMANDS = (_add_run, _add_compare, _add_view, _add_reproduce)
 
 
 def build_parser() -> argparse.ArgumentParser:
