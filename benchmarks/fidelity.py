@@ -65,18 +65,24 @@ def time_constant(dt, v, ax):
 
 
 # ------------------------------------------------------------------------------------------- open loop
+PHASES = (("in phase", None), ("dephased 0/0.17/0.33/0.5 rad", np.array([0.0, 0.17, 0.33, 0.5])))
+
+
 def kinematics(p, lines):
     lever = p.l_1 + p.l_2
     lines += ["## 1. Kinematics through E (steady voltages, 1 ms physics step, 2 s, mean over the last 1.5 s)", "",
-              "Speeds in m/s at the wheels (yaw rates times l_1 + l_2). Cross-coupling is relative to the commanded "
-              "speed; ripple is the standard deviation of the main axis over time.", "",
-              "| command | main-axis gain | worst cross-coupling | ripple (std) | contact slip median / max [m/s] |",
-              "|---|---|---|---|---|"]
+              "Speeds in m/s at the wheels (yaw rates times l_1 + l_2). Cross-coupling (mean) and its ripple are "
+              "relative to the commanded speed; ripple is a standard deviation over time. Wheels either in "
+              "phase (all rollers pass together: symmetric, cross-coupling cancels) or with different roller "
+              "phases (roller pitch 0.63 rad).", "",
+              "| command | wheel phases | main-axis gain | main-axis ripple | worst cross-coupling | "
+              "worst cross ripple | contact slip median / max [m/s] |",
+              "|---|---|---|---|---|---|---|"]
     out = {}
-    for name, e in AXES:
+    for (name, e), (ph_name, ph) in ((a, b) for a in AXES for b in PHASES):
         cmd = e * (0.5 if name == "omega_z" else 0.15)
         pl = MujocoPlant(p, NoDisturbance(), integration_step=1e-3)
-        pl.reset(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+        pl.reset(np.array([0.0, 0.0, 1.0]), np.zeros(3), wheel_angles=ph)
         v, slip = [], []
         for k in range(400):
             pl.step(steady_voltages(p, cmd), k * 0.005, 0.005)
@@ -90,9 +96,11 @@ def kinematics(p, lines):
         speed = abs(ref[ax])
         gain = v[:, ax].mean() / ref[ax]
         cross = np.max(np.abs(np.delete(v.mean(0), ax))) / speed
-        out[name] = gain
-        lines.append(f"| {name} = {cmd[ax]:g} | {gain:.4f} | {cross:.1e} | {v[:, ax].std() / speed:.2%} | "
-                     f"{np.nanmedian(slip):.1e} / {np.nanmax(slip):.2f} |")
+        cross_rip = np.max(np.delete(v.std(0), ax)) / speed
+        if ph is None:
+            out[name] = gain
+        lines.append(f"| {name} = {cmd[ax]:g} | {ph_name} | {gain:.4f} | {v[:, ax].std() / speed:.2%} | {cross:.1e} | "
+                     f"{cross_rip:.2%} | {np.nanmedian(slip):.1e} / {np.nanmax(slip):.2f} |")
     n = mjcf.N_ROLLERS
     lines += ["", f"Lateral gain predicted by roller geometry: the roller in contact is tilted by the wheel angle "
               f"phi in [-pi/{n}, pi/{n}], so its no-slip direction on the floor is (cos phi, s) instead of (1, s) and "
@@ -104,7 +112,7 @@ def kinematics(p, lines):
 
 def steps(p, lines, quick):
     hs = (1e-3, 2.5e-4, 1e-4) if not quick else (1e-3, 1e-4)
-    lines += ["## 2. Open-loop voltage steps from rest (vs the ideal model, ETDRK4 at 0.1 ms)", "",
+    lines += ["## 2. Open-loop voltage steps from rest (vs the ideal model, its default exponential integrator at 0.1 ms)", "",
               "Small amplitude (5 mm/s; 5 mrad/s): accelerations stay under 0.3 g, inside friction. "
               "tau_BE = h / ln(1 + h/tau_ideal) is what backward Euler (the `discrete` integrator's treatment of "
               "the motor damping) gives a first-order lag with time constant tau_ideal.", "",
@@ -277,9 +285,14 @@ Each point is backed by a figure above (or named as not measured).
   slip median nor the tracking error (measured on circle / stsm-hosmo, not tabulated), so slip does not set
   the error floor.
 * **The paper's C term.** The twin's physics has no C(qdot) term (the wheels' kinetic energy does not depend
-  on theta for this E: docs/equations.md); the `ideal, no C` columns measure what it is worth.
-* **Vertical dynamics.** The chassis moves a few micrometres vertically on soft contacts (section 3), far
-  under the 0.5 mm bound; roll/pitch exist in the twin and not in eq. (2).
+  on theta for this E: docs/equations.md). Removing it from the ideal model (`ideal, no C` columns) changes its
+  errors by a few percent at most (section 4): it is not what separates the twin from the ideal model.
+* **Vertical dynamics.** The chassis rides the roller contour: ~23 um peak-to-peak vertically at 0.15 m/s
+  (section 3, close to the 22 um geometric contour ripple), far under the 0.5 mm bound; roll, pitch and
+  contact compliance exist in the twin and not in eq. (2).
+* **Roller phases.** With all wheels' rollers in phase the four wheels' ripples cancel in the cross axes;
+  with different phases (section 1) the mean cross-coupling stays ~1e-4 of the speed but the cross axes ripple
+  by up to ~1 %.
 """
 
 

@@ -35,8 +35,8 @@ class Const:
         return np.broadcast_to(self.f, t.shape + (3,)).copy()
 
 
-def drive(plant, U, T, dt, theta0=1.0):
-    plant.reset(np.array([0.1, -0.2, theta0]), np.zeros(3))
+def drive(plant, U, T, dt, theta0=1.0, **reset):
+    plant.reset(np.array([0.1, -0.2, theta0]), np.zeros(3), **reset)
     out = []
     for k in range(round(T / dt)):
         plant.step(U, k * dt, dt)
@@ -92,12 +92,17 @@ def test_step_holds_dt_as_physics_steps(plant):
         plant.step(np.zeros(4), 0.0, 0.0015)
 
 
+PHASES = {"in phase": None, "dephased": np.array([0.0, 0.17, 0.33, 0.5])}   # roller pitch is 0.63 rad
+
+
+@pytest.mark.parametrize("phases", list(PHASES))
 @pytest.mark.parametrize("axis", list(AXES))
-def test_kinematics_through_E(plant, axis):
+def test_kinematics_through_E(plant, axis, phases):
     """Steady wheel voltages for a pure v_x, v_y or omega_z (through E) move the robot that way: cross-coupling
-    under 2 % of the commanded speed (yaw rates through the lever l_1 + l_2), main axis within 3 %."""
+    under 2 % of the commanded speed (yaw rates through the lever l_1 + l_2), main axis within 3 %. Wheels in
+    phase (symmetric) and with different roller phases (the asymmetric case)."""
     cmd = AXES[axis] * (0.5 if axis == "wz" else 0.15)
-    _, v, _ = drive(plant, steady_voltages(P, cmd), 1.5, 0.005)
+    _, v, _ = drive(plant, steady_voltages(P, cmd), 1.5, 0.005, wheel_angles=PHASES[phases])
     mean = v[100:].mean(0) * [1, 1, A]                     # after 0.5 s, in m/s at the wheels
     ref = cmd * [1, 1, A]
     speed = np.abs(ref).max()

@@ -33,8 +33,9 @@ def _wrap(a: float) -> float:
 
 
 class MujocoPlant(Plant):
-    """Digital twin on MuJoCo. ``options`` go to the model builder (``integrator``, ``impratio``,
-    ``noslip_iterations``, ``iterations``) for diagnostics; the defaults are the documented model."""
+    """Digital twin on MuJoCo (docs/twin.md). ``options`` go to the model builder (``integrator``,
+    ``impratio``, ``noslip_iterations``, ``iterations``, ``rollers``) for diagnostics; the defaults are the
+    documented model. ``model`` and ``data`` are public (MuJoCo's own objects)."""
 
     def __init__(self, params: Params, disturbance, *, integration_step: float = 1e-3, view: bool = False,
                  **options):
@@ -71,11 +72,12 @@ class MujocoPlant(Plant):
         self.reset(np.array([0.0, 0.0, math.pi / 2]), np.zeros(3))
 
     # --- state ----------------------------------------------------------------------------------------
-    def reset(self, q, q_v) -> None:
+    def reset(self, q, q_v, *, wheel_angles=None) -> None:
         """Pose ``q = (x, y, theta)``, velocity ``q_v`` (world). The robot is dropped onto its wheels from
         touching height and settled for ``SETTLE_TIME`` at zero voltage; then x, y, yaw are put back to ``q``
         (the floor is flat, so the settled contact state is unchanged) and the velocities are set:
-        chassis to ``q_v``, wheels to ``E R(theta)^-1 q_v`` (rolling without slip), rollers at rest."""
+        chassis to ``q_v``, wheels to ``E R(theta)^-1 q_v`` (rolling without slip), rollers at rest.
+        ``wheel_angles`` (4,) [rad] sets the wheels' roller phases (default all 0, i.e. in phase)."""
         m, d = self.model, self.data
         q = np.asarray(q, float)
         q_v = np.asarray(q_v, float)
@@ -84,6 +86,8 @@ class MujocoPlant(Plant):
         quat = np.array([math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)])
         d.qpos[0:3] = (q[0], q[1], self.params.r)
         d.qpos[3:7] = quat
+        if wheel_angles is not None:
+            d.qpos[self._wheel_qpos] = wheel_angles
         n = max(1, round(SETTLE_TIME / self.h))
         mujoco.mj_step(m, d, n)
         d.qpos[0:2] = q[:2]
