@@ -136,7 +136,7 @@ def order_of(method: str, k: int, path: str = "circle"):
         verdict = HOLDS if d <= 0.5 else PART if d <= 1.0 else NOT
         side = "better" if math.log10(e) < -k else "worse"
         why = (f"{fe(e)} m is 10^{math.log10(e):.1f}: within half a decade of 1e-{k}." if verdict == HOLDS else
-               f"{fe(e)} m is {10 ** d:.3g}x {side} than 1e-{k} m ({d:.1f} decades).")
+               f"{fe(e)} m is {10 ** d:.3g}x {side} than 1e-{k} m ({d:.2f} decades).")
         return Outcome(verdict, f"{fe(e)} m", why)
     return ev
 
@@ -176,8 +176,9 @@ def time_compare(subject: str, others: tuple, key: str, faster: bool):
         verdict = combine(checks)
         word = "faster" if faster else "slower"
         beaten = [SHORT[o] for o, c in zip(others, checks) if c]
-        why = (f"{SHORT[subject]} is {word} than " + (", ".join(beaten) if beaten else "none of the others")
-               + (f", not than {', '.join(SHORT[o] for o, c in zip(others, checks) if not c)}." if not all(checks) else "."))
+        rest = [SHORT[o] for o, c in zip(others, checks) if not c]
+        why = (f"{SHORT[subject]} is {word} than all of them." if not rest else
+               f"{SHORT[subject]} is not {word} than any of them." if not beaten else f"{SHORT[subject]} is {word} than {', '.join(beaten)}, not than {', '.join(rest)}.")
         return Outcome(verdict, "; ".join(meas), why)
     return ev
 

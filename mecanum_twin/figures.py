@@ -19,7 +19,7 @@ COLORS = {"pid": "tab:orange", "stsm-hosmo": "tab:green", "rstsm-hosmo": "tab:bl
 LABELS = {"pid": "PID", "stsm-hosmo": "STSM-HOSMO", "rstsm-hosmo": "RSTSM-HOSMO", "rstsm-hgo": "RSTSM-HGO"}
 PLANT_TITLES = {"ideal": "ideal model (eq. 2)", "mujoco": "MuJoCo twin"}
 AXIS = ("x", "y", "theta")
-DPI = 110
+DPI = 100
 
 
 class MissingMatplotlib(RuntimeError):

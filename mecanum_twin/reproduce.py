@@ -1,17 +1,18 @@
 """``mecanum-twin reproduce``: the paper's Section 5 experiment matrix on both plants, its claims, a report.
 
-    mecanum-twin reproduce [--out DIR] [--plants ideal,mujoco] [--jobs N] [--quiet]
+    mecanum-twin reproduce [--out DIR] [--plants ideal,mujoco] [--jobs N] [--quiet] [--duration S] [--set K=V]
 
 Runs the four methods on circle, eight, anti-C (all with disturbance 26) and circle + 50 kg at 20 s, on each
 plant, in parallel processes (:func:`mecanum_twin.experiments.run_cases`), plus a few diagnostic variants
-that *measure* why the twin and the ideal model differ (the paper's C term removed, a 24 V supply, MuJoCo's
-no-slip solver). Writes ``results.csv``, ``results.json``, ``report.md`` (tables, the claims table with
+that *measure* why the twin and the ideal model differ (the paper's C term removed, a 24 V supply, 24 rollers
+per wheel, a 0.25 ms physics step). Writes ``results.csv``, ``results.json``, ``report.md`` (tables, the claims table with
 verdicts from :mod:`mecanum_twin.claims`, the ideal-versus-twin section) and PNG figures
 (:mod:`mecanum_twin.figures`, matplotlib, an optional extra).
 
 Each case runs in a worker process (:func:`run_one`) which returns its metrics, a few extra figures this
-report needs (load-step windows, observer errors, slip, chassis height and tilt) and decimated series for the
-figures, so that only a few hundred kB per case cross the process boundary.
+report needs (observer errors, steady-state voltage and chattering, slip, chassis height and tilt) and
+decimated series for the figures (plus the full-rate error of circle / circle_load, whose difference is the
+load's effect), so that at most about 1 MB per case crosses the process boundary.
 """
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ import datetime
 import math
 import os
 import platform
+import resource
 import sys
 import time
 from pathlib import Path
@@ -384,7 +386,9 @@ class Report:
               f"Produced by `{m['command']}` on {m['date']}; machine: {m['machine']}.", "",
               f"Wall time: **{m['wall_s']:.0f} s** in all ({m['n_cases']} runs on {m['jobs']} processes): "
               f"the experiment matrix {m['wall_matrix_s']:.0f} s ({m['n_matrix']} runs), the diagnostic variants "
-              f"{m['wall_diag_s']:.0f} s ({m['n_cases'] - m['n_matrix']} runs). {m['load_note']}", ""]
+              f"{m['wall_diag_s']:.0f} s ({m['n_cases'] - m['n_matrix']} runs). {m['load_note']} CPU time "
+              f"{m['cpu_s']:.0f} s: about {m['cpu_s'] / m['jobs']:.0f} s of wall time on {m['jobs']} idle cores "
+              f"(the matrix alone about {m['cpu_s'] / m['jobs'] * m['n_matrix_cpu_share']:.0f} s).", ""]
         if m["overrides"] or m.get("duration") is not None:
             what = ([f"`--duration {m['duration']:g}`"] if m.get("duration") is not None else []) + \
                    [f"`--set {o}`" for o in m["overrides"]]
@@ -426,7 +430,8 @@ class Report:
                   ("; ".join(f"{k} ({next(c.text for c in CLAIMS if c.id == k)}: {oc['mujoco'][k].verdict} on the twin)"
                              for k in broken) if broken else "none."),
                   "", "**Claims that hold on the twin but not on the ideal model:** " +
-                  ("; ".join(f"{k} ({oc['ideal'][k].verdict} on the ideal model)" for k in gained) if gained else "none.")]
+                  ("; ".join(f"{k} ({oc['ideal'][k].verdict} on the ideal model)" for k in gained) + " (what the "
+                   "twin changes: section *Ideal model versus contact physics*)." if gained else "none.")]
         L += ["", "### Verdict rules", "",
               "A claim made of several comparisons holds if all of them do, does not hold if none does, and holds "
               "only in part otherwise. A claim whose runs are missing is *not measurable*.", ""]
@@ -673,7 +678,9 @@ class Report:
         L = ["## Timing", "",
              f"Total wall time {m['wall_s']:.1f} s on {m['jobs']} processes ({m['machine']}); matrix "
              f"{m['wall_matrix_s']:.1f} s, diagnostics {m['wall_diag_s']:.1f} s, figures {m['wall_figures_s']:.1f} s. "
-             f"{m['load_note']}", ""]
+             f"{m['load_note']} CPU time of the command and its processes: {m['cpu_s']:.0f} s, i.e. about "
+             f"{m['cpu_s'] / m['jobs']:.0f} s of wall time on {m['jobs']} otherwise idle cores (the matrix alone: "
+             f"about {m['cpu_s'] / m['jobs'] * m['n_matrix_cpu_share']:.0f} s).", ""]
         for pl, v in per.items():
             w = [a for a, _ in v]
             us = [b for _, b in v]
@@ -807,6 +814,8 @@ def run(args) -> int:
     diag = [c for c in every if "/" in c.label and c.label.split("/")[0] in paths]
     total = len(cases) + len(diag)
     load0 = os.getloadavg()[0]
+    cpu0 = sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),
+                                                  resource.getrusage(resource.RUSAGE_CHILDREN)))
     if not args.quiet:
         print(f"reproduce: {len(cases)} runs + {len(diag)} diagnostic runs on {jobs} processes", file=sys.stderr)
     t0 = time.perf_counter()
@@ -830,11 +839,16 @@ def run(args) -> int:
         load_t = next((r["load_time_s"] for r in rows if r["label"] == LOAD_PAIR[1] and "load_time_s" in r), 20.0)
         figures = draw_all(series, plants, out, load_time=load_t, jobs=jobs)
     t3 = time.perf_counter()
+    cpu = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu_s = sum(u.ru_utime + u.ru_stime for u in cpu) - cpu0   # joined pool workers are children
     meta = {"command": _command(args), "date": datetime.datetime.now().strftime("%Y-%m-%d %H:%M"),
             "machine": machine(), "plants": plants, "methods": methods, "paths": paths, "jobs": jobs,
             "overrides": list(args.overrides), "duration": args.duration, "n_cases": total, "n_matrix": len(cases),
             "wall_matrix_s": t1 - t0, "wall_diag_s": t2 - t1, "wall_figures_s": t3 - t2, "wall_s": t3 - t0,
+            "cpu_s": cpu_s,
             "load_note": _load_note(load0, os.getloadavg()[0], jobs)}
+    loop = [r["wall_time_s"] for r in rows]
+    meta["n_matrix_cpu_share"] = sum(loop[: len(cases)]) / sum(loop) if sum(loop) > 0 else 1.0
     report = Report(rows, outcomes, meta, figures)
     record = {"meta": meta, "claims": {pl: {k: vars(o) for k, o in oc.items()} for pl, oc in outcomes.items()},
               "rows": [public_row(r) for r in rows]}
@@ -880,4 +894,5 @@ def _print_summary(outcomes, plants, meta, out, figures, markdown) -> None:
     print(f"wrote {out}/results.csv, results.json, report.md" + (f" and {len(figures)} figures" if figures else "")
           + (f"; {markdown}" if markdown else ""))
     print(f"total wall time {meta['wall_s']:.1f} s (matrix {meta['wall_matrix_s']:.1f} s, diagnostics "
-          f"{meta['wall_diag_s']:.1f} s, figures {meta['wall_figures_s']:.1f} s, {meta['jobs']} processes)")
+          f"{meta['wall_diag_s']:.1f} s, figures {meta['wall_figures_s']:.1f} s, {meta['jobs']} processes; "
+          f"CPU {meta['cpu_s']:.0f} s)")
