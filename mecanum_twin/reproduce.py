@@ -349,6 +349,11 @@ def _ratio(a: float, b: float) -> str:
     return f"{a / b:.3g}"
 
 
+def _sinc(n: int) -> float:
+    """Mean lateral transmission of n rollers per wheel, sin(pi/n)/(pi/n) (docs/fidelity.md, section 1)."""
+    return math.sin(math.pi / n) / (math.pi / n)
+
+
 def _spearman(a, b) -> float:
     ra, rb = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
     return float(np.corrcoef(ra, rb)[0, 1]) if np.std(ra) > 0 and np.std(rb) > 0 else math.nan
@@ -601,10 +606,12 @@ class Report:
             L.append("* **Roller geometry** (24 instead of 10 rollers per wheel: a smoother contact contour and a "
                      "roller direction closer to E's ideal 45 deg). The twin's error on the circle shrinks by "
                      + closed(parts_r) + "; the share is the part of log(twin/ideal) it removes. "
-                     + ("Rule: a cause if it removes at least half of the gap (median): **the roller contacts are "
-                        "the main cause**." if g >= 0.5 else
-                        "Rule: a cause if it removes at least half of the gap (median): it explains only part."
-                        if g == g else ""))
+                     + ("Rule: the main cause if it removes at least half of the gap (median): **the roller "
+                        "contacts are the main cause**." if g >= 0.5 else
+                        "Rule: the main cause if it removes at least half of the gap (median): it removes only "
+                        "part." if g == g else "")
+                     + f" 24 rollers are still not E's ideal contact (lateral transmission sinc(pi/n): "
+                     f"{_sinc(10):.4f} at 10, {_sinc(24):.4f} at 24), so this share is a lower bound for the rollers.")
         if parts_h:
             g = share(parts_h)
             L.append("* **Physics step** (0.25 ms instead of 1 ms; MuJoCo's `discrete` integrator treats the stiff "
@@ -631,8 +638,9 @@ class Report:
                      f"{1e3 * min(med):.2g}-{1e3 * max(med):.2g} mm/s and the 99th percentile {1e3 * min(vals):.2g}-"
                      f"{1e3 * max(vals):.2g} mm/s (the circle's reference speed is {1e3 * vref:.0f} mm/s). Across "
                      f"the paths the slip p99 varies {spread_s:.3g}x while each method's twin error varies at most "
-                     f"{spread_e:.3g}x: {follow}. (Part of the measured slip is the rollers' own creep on soft "
-                     "contacts, not skidding.)")
+                     f"{spread_e:.3g}x: {follow}. (docs/fidelity.md: most of it is the nearly inertia-free "
+                     "rollers lagging in their free direction, and raising impratio or enabling MuJoCo's no-slip "
+                     "solver changes neither the slip nor the error.)")
         # saturation
         demand = [r["peak_voltage_last_10s_V"] for r in self.rows if "/" not in r["label"]]
         sup = [(r, self.get("circle", r["method"], r["plant"])) for r in self.rows if r["label"] == "circle/supply24"]
