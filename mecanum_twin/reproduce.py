@@ -766,13 +766,14 @@ def _command(args) -> str:
     return " ".join(parts)
 
 
-def _load_note(load0: float, load1: float, jobs: int) -> str:
-    cores = os.cpu_count() or 1
-    if max(load0, load1) > 0.5:
-        return (f"The machine was already loaded when the command started (1-min load average {load0:.2f} before, "
-                f"{load1:.2f} at the end, on {cores} cores; its own {jobs} processes account for at most {jobs}): "
-                "the times are pessimistic.")
-    return f"The machine was otherwise idle (1-min load average {load0:.2f} before the command)."
+def _load_note(load0: float, wall_s: float, cpu_s: float, jobs: int) -> str:
+    """Was the machine shared? Measured, not guessed: with ``jobs`` busy processes and nothing else running, the
+    wall time is about CPU time / jobs (a little more: the last runs do not fill every core)."""
+    ratio = wall_s / (cpu_s / jobs) if cpu_s > 0 else math.nan
+    shared = ("Other work shared the cores: the wall time is {r:.2f}x the command's CPU time per process, so the "
+              "figures are pessimistic." if ratio > 1.2 else
+              "The cores were not noticeably shared: the wall time is {r:.2f}x the command's CPU time per process.")
+    return shared.format(r=ratio) + f" (1-min load average just before the command: {load0:.2f}.)"
 
 
 def run(args) -> int:
@@ -854,7 +855,7 @@ def run(args) -> int:
             "overrides": list(args.overrides), "duration": args.duration, "n_cases": total, "n_matrix": len(cases),
             "wall_matrix_s": t1 - t0, "wall_diag_s": t2 - t1, "wall_figures_s": t3 - t2, "wall_s": t3 - t0,
             "cpu_s": cpu_s,
-            "load_note": _load_note(load0, os.getloadavg()[0], jobs)}
+            "load_note": _load_note(load0, t3 - t0, cpu_s, jobs)}
     loop = [r["wall_time_s"] for r in rows]
     meta["n_matrix_cpu_share"] = sum(loop[: len(cases)]) / sum(loop) if sum(loop) > 0 else 1.0
     report = Report(rows, outcomes, meta, figures)
@@ -903,4 +904,4 @@ def _print_summary(outcomes, plants, meta, out, figures, markdown) -> None:
           + (f"; {markdown}" if markdown else ""))
     print(f"total wall time {meta['wall_s']:.1f} s (matrix {meta['wall_matrix_s']:.1f} s, diagnostics "
           f"{meta['wall_diag_s']:.1f} s, figures {meta['wall_figures_s']:.1f} s, {meta['jobs']} processes; "
-          f"CPU {meta['cpu_s']:.0f} s)")
+          f"CPU {meta['cpu_s']:.0f} s). {meta['load_note']}")
