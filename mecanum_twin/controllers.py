@@ -18,6 +18,11 @@ from .references import RefSample
 SWITCHING = ("integral", "sign")
 
 
+def signed_sqrt(x):
+    """``[x]^(1/2)`` (Remark 1), with sqrt rather than a general power: it runs every control step."""
+    return np.copysign(np.sqrt(np.abs(x)), x)
+
+
 def linear_surface(c, eps_p, epshat_v):
     """Eq. (14): ``shat = c eps_p + epshat_v``."""
     return c * eps_p + epshat_v
@@ -119,8 +124,8 @@ class SuperTwisting(Controller):
     def robust_term(self, s, dt):
         """Super-twisting part ``k_1 [s]^(1/2) + w`` (Euler on the integral state)."""
         if self.switching == "sign":
-            return self.k1 * power_sign(s, 0.5) + self.k2 * np.sign(s)
-        v = self.k1 * power_sign(s, 0.5) + self.w
+            return self.k1 * signed_sqrt(s) + self.k2 * np.sign(s)
+        v = self.k1 * signed_sqrt(s) + self.w
         self.w = self.w + dt * self.k2 * np.sign(s)
         return v
 

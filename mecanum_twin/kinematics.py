@@ -20,7 +20,9 @@ def rotation(theta: np.ndarray | float) -> np.ndarray:
 def _planar(theta, v):
     v = np.asarray(v, float)
     s, c = np.sin(theta), np.cos(theta)
-    out = np.empty(np.broadcast_shapes(np.shape(s) + (3,), v.shape))
+    # the common single-robot case skips the (slow, pure-Python) shape broadcast
+    shape = v.shape if np.ndim(s) == 0 else np.broadcast_shapes(np.shape(s) + (3,), v.shape)
+    out = np.empty(shape)
     out[..., 2] = v[..., 2]
     return s, c, v[..., 0], v[..., 1], out
 

@@ -139,11 +139,12 @@ class HOSMO(Observer):
         if not max_step > 0:
             raise ValueError(f"HOSMO max_step must be positive, got {max_step!r}")
         self.max_step = float(max_step)
+        self._cache: dict[float, tuple] = {}
 
     def reset(self, q, q_v):
-        self.z = np.stack([np.asarray(q, float), np.asarray(q_v, float), np.zeros(3)])
-        self.q_prev = np.asarray(q, float).copy()
-        return Estimate(self.z[0].copy(), self.z[1].copy(), {"perturbation": self.z[2].copy()})
+        self.z0, self.z1, self.z2 = np.array(q, float), np.array(q_v, float), np.zeros(3)
+        self.q_prev = self.z0.copy()
+        return Estimate(self.z0, self.z1, {"perturbation": self.z2})
 
     def update(self, q, tau, dt, q_v_true=None):
         q = np.array(q, float)
@@ -151,22 +152,30 @@ class HOSMO(Observer):
         if dt > 0:
             n = max(1, int(np.ceil(dt / self.max_step - 1e-9)))
             h = dt / n
-            lam = self.model.lam
-            decay = np.exp(-lam * h)
-            gain = (1 - decay) / lam          # int_0^h e^{-lam s} ds
-            gain2 = (h - gain) / lam          # int_0^h (1 - e^{-lam s})/lam ds
-            z0, z1, z2 = self.z
+            decay, gain, gain2 = self._factors(h)
+            z0, z1, z2 = self.z0, self.z1, self.z2
             for i in range(n):
                 qi = self.q_prev + (q - self.q_prev) * (i / n)   # measurement at the substep's start (FOH)
                 e = qi - z0
-                drive = z2 + nominal_input(self.model, z1, tau) + self.k1 * power_sign(e, 1 / 3)
+                r = np.cbrt(e)                                   # [e]^(1/3); [e]^(2/3) = r |r|
+                drive = z2 + nominal_input(self.model, z1, tau) + self.k1 * r
                 # z0 integrates z1's exact (exponential) path over the substep, not its start value
-                z0 = z0 + gain * z1 + gain2 * drive + h * self.k0 * power_sign(e, 2 / 3)
+                z0 = z0 + gain * z1 + gain2 * drive + (h * self.k0) * (r * np.abs(r))
                 z1 = decay * z1 + gain * drive
-                z2 = z2 + h * self.k2 * np.sign(e)
-            self.z = np.stack([z0, z1, z2])
+                z2 = z2 + (h * self.k2) * np.sign(e)
+            self.z0, self.z1, self.z2 = z0, z1, z2   # rebound, never mutated: the Estimate may keep views
         self.q_prev = q
-        return Estimate(self.z[0], self.z[1], {"perturbation": self.z[2]})
+        return Estimate(self.z0, self.z1, {"perturbation": self.z2})
+
+    def _factors(self, h: float):
+        """``e^{-lam h}``, ``int_0^h e^{-lam s} ds`` and ``int_0^h (1 - e^{-lam s})/lam ds`` per axis."""
+        f = self._cache.get(h)
+        if f is None:
+            lam = self.model.lam
+            decay = np.exp(-lam * h)
+            gain = (1 - decay) / lam
+            f = self._cache[h] = (decay, gain, (h - gain) / lam)
+        return f
 
 
 OBSERVERS = {"hgo": HighGainObserver, "hosmo": HOSMO, "exact": ExactObserver}

@@ -7,6 +7,7 @@ scenario's nominal parameters, the plant from its (possibly different) true ones
 """
 from __future__ import annotations
 
+import math
 import time as _time
 from dataclasses import dataclass, field
 
@@ -19,7 +20,7 @@ from .observers import Observer, make_observer
 from .plants import Plant, make_plant
 from .scenario import Scenario
 
-BLOWUP_LIMIT = 1e3   # |pose| [m, rad] or |velocity| beyond which a run is declared diverged
+BLOWUP_LIMIT = 1e3   # |pose| [m, rad] beyond which a run is declared diverged (NaN fails the test too)
 
 
 @dataclass
@@ -145,7 +146,7 @@ def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Control
                 arr = internals[name] = log[name] = np.full((N + 1,) + np.shape(val), np.nan)
             arr[k] = val
         # one reduction catches NaN/inf (comparison is False) and blow-up
-        if not max(np.abs(q).max(), np.abs(info.q_v).max()) < BLOWUP_LIMIT or not np.isfinite(U.sum()):
+        if not np.abs(q).max() < BLOWUP_LIMIT or not math.isfinite(U.sum()):
             complete = False
             message = f"diverged at t = {t:.3f} s (state non-finite or beyond {BLOWUP_LIMIT:g}); stopped"
             k_last = k
