@@ -35,6 +35,7 @@ from mecanum_twin.kinematics import world_to_robot
 from mecanum_twin.params import E_matrix, Params
 from mecanum_twin.plants.ideal import IdealPlant
 from mecanum_twin.plants.mujoco_plant import MujocoPlant
+from mecanum_twin.machine import cpu_name
 
 ROOT = Path(__file__).resolve().parents[1]
 METHODS = ("pid", "stsm-hosmo", "rstsm-hosmo", "rstsm-hgo")
@@ -225,12 +226,7 @@ def closed_loop(lines, quick):
 
 
 def machine() -> str:
-    cpu = platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
+    cpu = cpu_name()
     return f"{cpu}, {os.cpu_count()} cores, {platform.system()}, Python {platform.python_version()}, MuJoCo {mujoco.__version__}"
 
 

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from mecanum_twin.experiments import Case, max_position_error_last_10s, run_cases
+from mecanum_twin.machine import cpu_name
 
 ROOT = Path(__file__).resolve().parent.parent
 METHODS = ["pid", "stsm-hosmo", "rstsm-hosmo", "rstsm-hgo"]
@@ -51,7 +52,7 @@ def main(argv=None) -> int:
     lines = ["Max |error| over the last 10 s of 40 s runs on the ideal model, position [m] / heading [rad],",
              "control period 1 ms, super-twisting in integral form (defaults). Produced by",
              "`python benchmarks/ideal_table.py --write` on " + f"{datetime.date.today()} ({platform.machine()}, "
-             f"{_cpu()}); wall time {wall:.0f} s.", "",
+             f"{cpu_name()}); wall time {wall:.0f} s.", "",
              "| method | paper (circle) | " + " | ".join(t for _, t in SCENARIOS) + " |",
              "|---|---|" + "---|" * len(SCENARIOS)]
     for m in METHODS:
@@ -74,16 +75,6 @@ def main(argv=None) -> int:
         body = re.sub(re.escape(START) + ".*?" + re.escape(END), START + "\n" + text + "\n" + END, body, flags=re.S)
         readme.write_text(body)
     return 0
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 if __name__ == "__main__":

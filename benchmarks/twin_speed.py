@@ -27,10 +27,11 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mecanum_twin.kinematics import world_to_robot  # noqa: E402
+from mecanum_twin.machine import cpu_name  # noqa: E402
 from mecanum_twin.params import E_matrix  # noqa: E402
 from mecanum_twin.plants import make_plant  # noqa: E402
 from mecanum_twin.scenario import load_scenario  # noqa: E402
-from mecanum_twin.simulate import _step, build_blocks, simulate  # noqa: E402
+from mecanum_twin.simulate import build_blocks, plant_step, simulate  # noqa: E402
 
 TARGET_RT, TARGET_RATIO = 15.0, 1.5
 
@@ -99,12 +100,7 @@ def bare_engine(sc) -> float:
 
 
 def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
+    cpu = cpu_name()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return f"{cpu}, {os.cpu_count()} cores, load avg {load:.2f}, Python {platform.python_version()}, MuJoCo {mujoco.__version__}"
 
@@ -130,7 +126,7 @@ def main(argv=None) -> dict:
         loops.append(wall)
         bares.append(bare_engine(sc))
     loop, bare = min(loops), min(bares)
-    out = {"sim_time_s": sc.duration, "physics_step_s": _step(sc), "control_period_s": sc.control_period,
+    out = {"sim_time_s": sc.duration, "physics_step_s": plant_step(sc), "control_period_s": sc.control_period,
            "closed_loop_wall_s": loop, "bare_wall_s": bare, "closed_loop_rt": sc.duration / loop,
            "bare_rt": sc.duration / bare, "ratio": loop / bare, "machine": machine()}
     print(f"scenario {args.scenario} ({args.method}, plant mujoco): {sc.duration:g} s simulated, "

@@ -148,16 +148,20 @@ def compare_csv(results) -> str:
     if not rows:
         return ""
     keys = list(rows[0])
+    return "\n".join([",".join(keys)] + [",".join(csv_cell(r[k]) for k in keys) for r in rows]) + "\n"
 
-    def cell(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, float):
-            return repr(v)
-        s = str(v)
-        return '"' + s.replace('"', '""') + '"' if any(ch in s for ch in ',"\n') else s
 
-    return "\n".join([",".join(keys)] + [",".join(cell(r[k]) for k in keys) for r in rows]) + "\n"
+def csv_cell(v) -> str:
+    """One CSV field: floats at full precision (repr), booleans as true/false, None as nan, text quoted
+    when it holds a comma, quote or newline."""
+    if v is None:
+        return "nan"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    s = str(v)
+    return '"' + s.replace('"', '""') + '"' if any(ch in s for ch in ',"\n') else s
 
 
 def _g(v, fmt=".3g") -> str:

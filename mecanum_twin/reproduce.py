@@ -35,6 +35,8 @@ from .plants import PLANTS
 from .progress import ProgressBar
 from .scenario import METHODS
 from .simulate import build_blocks, simulate
+from .machine import cpu_name
+from .outputs import csv_cell
 
 PROG = "mecanum-twin"
 EXIT_OK, EXIT_INCOMPLETE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -297,17 +299,6 @@ def _flat(row: dict) -> dict:
     return out
 
 
-def _csv_value(v) -> str:
-    if v is None:
-        return "nan"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v)
-    s = str(v)
-    return '"' + s.replace('"', '""') + '"' if any(c in s for c in ',"\n') else s
-
-
 def results_csv(rows: list[dict]) -> str:
     flat = [_flat(r) for r in rows]
     cols = list(FIRST_COLUMNS)
@@ -316,7 +307,7 @@ def results_csv(rows: list[dict]) -> str:
     cols.append("message")
     lines = [",".join(cols)]
     for r, f in zip(rows, flat):
-        lines.append(",".join(_csv_value(r.get("message") if c == "message" else f.get(c)) for c in cols))
+        lines.append(",".join(csv_cell(r.get("message") if c == "message" else f.get(c)) for c in cols))
     return "\n".join(lines) + "\n"
 
 
@@ -360,12 +351,7 @@ def _spearman(a, b) -> float:
 
 
 def machine() -> str:
-    cpu = platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
+    cpu = cpu_name()
     return f"{cpu}, {os.cpu_count()} cores, {platform.system()}, Python {platform.python_version()}"
 
 

@@ -56,13 +56,14 @@ def build_blocks(sc: Scenario, plant: Plant | None = None, **plant_options):
     """The scenario's plant, observer and controller (a user can also build their own and call :func:`run_loop`)."""
     if plant is None:
         opts = {**sc.plant_options, **plant_options}
-        plant = make_plant(sc.plant, sc.plant_params, sc.disturbance, integration_step=_step(sc), **opts)
+        plant = make_plant(sc.plant, sc.plant_params, sc.disturbance, integration_step=plant_step(sc), **opts)
     observer = make_observer(sc.observer, sc.params, **sc.observer_options)
     controller = make_controller(sc.controller, sc.params, **sc.controller_options)
     return plant, observer, controller
 
 
-def _step(sc: Scenario) -> float:
+def plant_step(sc: Scenario) -> float:
+    """The plant's internal step: the scenario's, else the control period (ideal) or at most 1 ms (twin)."""
     if sc.integration_step is not None:
         return sc.integration_step
     return sc.control_period if sc.plant == "ideal" else min(1e-3, sc.control_period)
