@@ -307,6 +307,13 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
     plant_options = checked[plant]
     if plant == "mujoco" and h is not None and h > MUJOCO_MAX_STEP:
         raise _err(src, "integration_step", f"{h:g} is too large for the MuJoCo plant; allowed: (0, {MUJOCO_MAX_STEP:g}]")
+    if plant == "mujoco":
+        hm = h if h is not None else min(MUJOCO_MAX_STEP, T)
+        ratio = T / hm
+        if abs(ratio - round(ratio)) > 1e-9 * ratio:
+            key = "integration_step" if h is not None else "control_period"
+            raise _err(src, key, f"the MuJoCo plant steps {hm:g} s at a time, which must divide control_period "
+                                 f"{T:g} s; allowed: control_period a whole multiple of the physics step")
 
     reference = _reference(src, raw.get("trajectory", {"kind": "circle"}))
     disturbance = _disturbance(src, raw.get("disturbance", {"kind": "sinusoidal"}))
