@@ -84,7 +84,7 @@ def breakdown(sc) -> dict[str, float]:
 
 
 def bare_engine(sc) -> float:
-    plant = make_plant("mujoco", sc.plant_params, sc.disturbance, integration_step=_step(sc), **sc.plant_options)
+    plant = make_plant("mujoco", sc.plant_params, sc.disturbance, integration_step=plant_step(sc), **sc.plant_options)
     plant.reset(sc.q0, sc.q_v0)
     ref = sc.reference(0.0)
     v_robot = world_to_robot(ref.q[2], ref.qd)

@@ -32,7 +32,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .metrics import tracking_error, wrap_angle
+from .metrics import tracking_error
 from .params import Params
 
 APP_ID = "mecanum-twin"
@@ -128,12 +128,6 @@ def _quat_y(a: np.ndarray) -> np.ndarray:
     return np.stack([z, np.sin(a / 2), z, np.cos(a / 2)], -1)
 
 
-def _obs_position_error(d):
-    e = d["q"] - d["q_hat"]
-    e[:, 2] = wrap_angle(e[:, 2])
-    return e
-
-
 XYT = ("x", "y", "θ")
 WHEELS = ("1", "2", "3", "4")
 # (entity, panel title, series name prefixes, log key needed, value function of the row slice)
@@ -146,7 +140,7 @@ PLOTS = [
     ("s", "sliding variable s", [f"s_{a}" for a in XYT], "s", lambda d: d["s"]),
     ("c_hat", "adaptive gain ĉ", [f"ĉ_{a}" for a in XYT], "c_hat", lambda d: d["c_hat"]),
     ("observer_position", "observer error q − q̂ [m, rad]", [f"{a}−{a}̂" for a in XYT], "q_hat",
-     _obs_position_error),
+     lambda d: tracking_error(d["q"], d["q_hat"])),
     ("observer_velocity", "observer error q̇ − q̇̂ [m/s, rad/s]", [f"v{a}−v̂{a}" for a in XYT], "qv_hat",
      lambda d: d["q_v"] - d["qv_hat"]),
     ("slip", "wheel contact slip [m/s]", [f"slip_{w}" for w in WHEELS], "slip", lambda d: d["slip"]),
