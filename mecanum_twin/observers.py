@@ -14,7 +14,6 @@ import numpy as np
 from .expint import phi_functions
 from .params import ModelCoeffs, Params
 
-_BT = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # q_v @ _BT = B q_v
 
 
 @dataclass
@@ -33,7 +32,7 @@ def power_sign(x, p: float):
 
 def nominal_input(model: ModelCoeffs, q_v_hat: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """``phi_0 + lam qhat_v``: the non-stiff part of the nominal acceleration ``f(qhat_v) + g tau`` (eqs. 6-8)."""
-    return model.g * (tau - model.kc * q_v_hat[2] * (q_v_hat @ _BT))
+    return model.g * (tau - model.coriolis_force(q_v_hat))
 
 
 class Observer(ABC):

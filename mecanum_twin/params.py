@@ -172,7 +172,7 @@ _BT = B_matrix().T   # q_v @ B^T = B q_v, batched
 class ModelCoeffs:
     """Eqs. (3)-(7) reduced to the few numbers a hot loop needs (M, D diagonal; C is theta-dot B).
 
-    ``f(q_v) = -lam * q_v - kc * thetadot * (B q_v) / M_diag``; built once per parameter set.
+    ``f(q_v) = -lam * q_v - g * C(q_v) q_v``; built once per parameter set.
     """
 
     g: np.ndarray      # (3,) 1/M_ii, eq. (7)
@@ -186,7 +186,13 @@ class ModelCoeffs:
         d = np.diag(D_matrix(p)).copy()
         return ModelCoeffs(g=1.0 / m, lam=d / m, kc=4.0 / p.r**2 * p.wheel_inertia, m_diag=m)
 
+    def coriolis_force(self, q_v: np.ndarray) -> np.ndarray:
+        """Eq. (3)'s ``C(q_v) q_v = kc thetadot B q_v`` (a generalized force), batched over leading axes.
+
+        The one place the C term is computed: the ideal plant, the observers' nominal model and f use it."""
+        return (self.kc * q_v[..., 2:3]) * (q_v @ _BT)
+
     def f(self, q_v: np.ndarray) -> np.ndarray:
         """Eq. (6) with eq. (3)'s C and D: the drift of the ideal model."""
         q_v = np.asarray(q_v, dtype=float)
-        return -self.lam * q_v - (self.g * self.kc) * q_v[..., 2:3] * (q_v @ _BT)
+        return -self.lam * q_v - self.g * self.coriolis_force(q_v)

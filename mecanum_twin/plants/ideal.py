@@ -16,7 +16,7 @@ import numpy as np
 
 from ..expint import phi_functions
 from ..kinematics import VoltageMap
-from ..params import B_matrix, ModelCoeffs, Params
+from ..params import ModelCoeffs, Params
 from .base import Plant, PlantInfo
 
 
@@ -25,9 +25,6 @@ def ideal_rhs(model: ModelCoeffs, vmap: VoltageMap, U, delta_fn, t: float, x: np
     q_v = x[3:]
     tau = vmap.tau(x[2], U)
     return np.concatenate([q_v, model.f(q_v) + model.g * (tau + delta_fn(t))])
-
-
-_BT = B_matrix().T   # q_v @ B^T = B q_v
 
 
 class IdealPlant(Plant):
@@ -72,7 +69,7 @@ class IdealPlant(Plant):
         """
         n = np.sin(theta) * A + np.cos(theta) * B + W
         if self.include_C:
-            n = n - (self.model.kc * q_v[2]) * (q_v @ _BT)
+            n = n - self.model.coriolis_force(q_v)
         return self.model.g * n
 
     def step(self, U, t: float, dt: float) -> None:
