@@ -233,22 +233,11 @@ MUJOCO_MAX_STEP = 1e-3   # the twin's physics step: at most 1 ms (contact and mo
 def _block(src, key, table, registry, opts, default_kind):
     table = _table(src, key, table, {"kind"} | set().union(*(set(v) for v in opts.values())))
     kind = _choice(src, f"{key}.kind", table.get("kind", default_kind), list(registry))
-    kw = {}
-    for k, v in table.items():
-        if k == "kind":
-            continue
-        if k not in opts[kind]:
+    for k in table:
+        if k != "kind" and k not in opts[kind]:
             allowed = ", ".join(sorted(opts[kind])) or "none"
             raise _err(src, f"{key}.{k}", f"not an option of {key} {kind!r}; allowed: {allowed}")
-        rule = opts[kind][k]
-        if rule == "positive":
-            kw[k] = _num(src, f"{key}.{k}", v, lo=0.0, lo_open=True)
-        elif rule == "int":
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise _err(src, f"{key}.{k}", f"expected an integer >= 1, got {v!r}")
-            kw[k] = v
-        else:
-            kw[k] = _choice(src, f"{key}.{k}", v, rule)
+    kw = _options(src, key, {k: v for k, v in table.items() if k != "kind"}, opts[kind])
     return kind, kw
 
 
