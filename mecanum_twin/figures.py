@@ -9,6 +9,7 @@ Input: ``series[(path, method, plant)]``, the decimated arrays of :func:`mecanum
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +49,13 @@ def _grid(plants, nrows, title, height=2.6, width=6.0, sharey="row"):
 
 
 def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=DPI)
+    """Write the PNG next to its final name, then rename: an interrupted report never leaves half a figure."""
+    tmp = path.with_name(f".{path.name}.part")
+    try:
+        fig.savefig(tmp, dpi=DPI, format="png")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 
