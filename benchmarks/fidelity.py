@@ -29,12 +29,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mecanum_twin import mjcf
+from mecanum_twin.plants.mujoco import model as mjcf
 from mecanum_twin.disturbances import NoDisturbance
 from mecanum_twin.kinematics import world_to_robot
 from mecanum_twin.params import E_matrix, Params
 from mecanum_twin.plants.ideal import IdealPlant
-from mecanum_twin.plants.mujoco_plant import MujocoPlant
+from mecanum_twin.plants.mujoco.plant import MujocoPlant
 from mecanum_twin.machine import cpu_name
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -2,7 +2,7 @@
 
     python benchmarks/recording_cost.py [--repeats 3] [--scenario scenarios/circle.toml] [--keep DIR]
 
-Per plant (ideal; the MuJoCo twin too when mecanum_twin/plants/mujoco_plant.py exists), all in this one run,
+Per plant (ideal and the MuJoCo twin), all in this one run,
 alternating, best of ``--repeats`` (other load only ever slows a run down, so the minimum is the least
 disturbed figure), wall time end to end:
 
@@ -38,7 +38,7 @@ def main() -> None:
     from mecanum_twin.scenario import load_scenario
     from mecanum_twin.simulate import simulate
 
-    plants = ["ideal"] + (["mujoco"] if (ROOT / "mecanum_twin" / "plants" / "mujoco_plant.py").exists() else [])
+    plants = ["ideal", "mujoco"]
     scenarios = {p: load_scenario(args.scenario, {"plant": p, "method": "rstsm-hgo"}) for p in plants}
 
     t0 = time.perf_counter()

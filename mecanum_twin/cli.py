@@ -70,14 +70,8 @@ def _require_plant(plant: str, option: str) -> None:
     """Fail before running if the plant's module cannot be imported (the MuJoCo twin is optional)."""
     if plant != "mujoco":
         return
-    mod = "mecanum_twin.plants.mujoco_plant"
     try:
-        importlib.import_module(mod)
-    except ModuleNotFoundError as exc:
-        if exc.name == mod:
-            raise CliError(f"{option}: the MuJoCo plant is not available yet "
-                           f"(mecanum_twin/plants/mujoco_plant.py is missing)") from None
-        raise CliError(f"{option}: cannot import the MuJoCo plant: {exc}") from None
+        importlib.import_module("mecanum_twin.plants.mujoco.plant")
     except ImportError as exc:
         raise CliError(f"{option}: cannot import the MuJoCo plant: {exc}") from None
 
@@ -86,9 +80,7 @@ def _recording(option: str):
     """The Rerun recording module, imported only when a recording is asked for."""
     try:
         return importlib.import_module("mecanum_twin.recording")
-    except ModuleNotFoundError as exc:
-        if exc.name == "mecanum_twin.recording":
-            raise CliError(f"{option}: recording is not available yet (mecanum_twin/recording.py is missing)") from None
+    except ImportError as exc:
         raise CliError(f"{option}: cannot import the recording module: {exc}") from None
 
 
@@ -312,7 +304,7 @@ def _cmd_view(args) -> int:
 
 
 # ------------------------------------------------------------------ entry point
-from .reproduce import add_parser as _add_reproduce  # noqa: E402  (its logic lives in reproduce.py)
+from .reproduction.command import add_parser as _add_reproduce  # noqa: E402  (its logic lives in reproduce.py)
 
 COMMANDS = (_add_run, _add_compare, _add_view, _add_reproduce)
 

@@ -83,11 +83,11 @@ def _xyzw(q_wxyz) -> np.ndarray:
 
 @functools.lru_cache(maxsize=16)
 def robot_geometry(params: Params) -> RobotGeometry:
-    """Chassis boxes, wheel hubs and rollers read off the twin's compiled MJCF model (mecanum_twin.mjcf), so the
+    """Chassis boxes, wheel hubs and rollers read off the twin's compiled MJCF model (mecanum_twin.plants.mujoco.model), so the
     ideal plant and the MuJoCo twin are drawn alike and exactly as the twin simulates them."""
     import mujoco  # noqa: PLC0415  (heavy; only when a recording is made)
 
-    from .mjcf import build_robot_spec  # noqa: PLC0415
+    from .plants.mujoco.model import build_robot_spec  # noqa: PLC0415
 
     m = build_robot_spec(params).compile()
     chassis = m.body("chassis").id

@@ -210,15 +210,12 @@ def test_compare_rejects_bad_lists(capsys):
 
 
 # ------------------------------------------------------------------ optional parts (plant, recording)
-def test_mujoco_plant_or_a_plain_message(tmp_path, capsys):
+def test_mujoco_plant_writes_slip_columns(tmp_path, capsys):
     rc = main(["run", CIRCLE, "--quiet", "--plant", "mujoco", "--set", "duration=0.2", "--out", str(tmp_path)])
     err = capsys.readouterr().err
-    if importlib.util.find_spec("mecanum_twin.plants.mujoco_plant") is None:
-        assert rc == 2 and "the MuJoCo plant is not available yet" in err
-    else:
-        assert rc in (0, 1), err
-        header, _ = _read_csv(tmp_path / "timeseries.csv")
-        assert header[-4:] == ["slip1", "slip2", "slip3", "slip4"]
+    assert rc in (0, 1), err
+    header, _ = _read_csv(tmp_path / "timeseries.csv")
+    assert header[-4:] == ["slip1", "slip2", "slip3", "slip4"]
 
 
 def test_view_flag_needs_the_mujoco_plant(capsys):

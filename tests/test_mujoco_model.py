@@ -1,4 +1,4 @@
-"""The MuJoCo model itself (mecanum_twin.mjcf): built from Params, its motor law, mass properties,
+"""The MuJoCo model itself (mecanum_twin.plants.mujoco.model): built from Params, its motor law, mass properties,
 wheel geometry (the paper's E), rolling contour, collision filter, and the committed XML files."""
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mecanum_twin import mjcf
+from mecanum_twin.plants.mujoco import model as mjcf
 from mecanum_twin.params import E_matrix, M_C, Params
 
 P0 = Params()
@@ -126,8 +126,8 @@ def test_contact_and_solver_settings(model):
 
 
 def test_committed_xml_matches_builder():
-    assert (mjcf.MODELS_DIR / "mecanum.xml").read_text() == mjcf.robot_xml(), "run: python -m mecanum_twin.mjcf"
-    assert (mjcf.MODELS_DIR / "scene.xml").read_text() == mjcf.scene_xml(), "run: python -m mecanum_twin.mjcf"
+    assert (mjcf.MODELS_DIR / "mecanum.xml").read_text() == mjcf.robot_xml(), "run: python -m mecanum_twin.plants.mujoco.model"
+    assert (mjcf.MODELS_DIR / "scene.xml").read_text() == mjcf.scene_xml(), "run: python -m mecanum_twin.plants.mujoco.model"
     m = mujoco.MjModel.from_xml_path(str(mjcf.MODELS_DIR / "scene.xml"))
     ref = mjcf.build_model(P0)
     assert (m.nq, m.nv, m.nu, m.ngeom, m.nbody) == (ref.nq, ref.nv, ref.nu, ref.ngeom, ref.nbody)

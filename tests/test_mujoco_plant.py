@@ -11,7 +11,7 @@ from mecanum_twin.kinematics import rotation, world_to_robot
 from mecanum_twin.params import D_matrix, E_matrix, Params
 from mecanum_twin.plants import make_plant
 from mecanum_twin.plants.ideal import IdealPlant
-from mecanum_twin.plants.mujoco_plant import MujocoPlant
+from mecanum_twin.plants.mujoco.plant import MujocoPlant
 
 P = Params()
 A = P.l_1 + P.l_2          # lever that puts yaw rates in m/s (wheel-contact speed)

@@ -164,7 +164,7 @@ def test_default_labels_are_unique(runs, tmp_path):
 
 
 def test_twin_recording_has_slip(tmp_path):
-    pytest.importorskip("mecanum_twin.plants.mujoco_plant")
+    pytest.importorskip("mecanum_twin.plants.mujoco.plant")
     res = simulate(build_scenario({"duration": 0.5, "plant": "mujoco"}, "twin.toml"))
     path = tmp_path / "twin.rrd"
     recording.write_recording([res], str(path))

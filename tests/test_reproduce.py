@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from mecanum_twin import claims
+from mecanum_twin.reproduction import claims
 from mecanum_twin.cli import main
-from mecanum_twin.matrix import PATHS, duration_overrides
+from mecanum_twin.reproduction.cases import PATHS, duration_overrides
 
 METHODS = ("pid", "rstsm-hgo")
 TINY = ["--methods", ",".join(METHODS), "--paths", "circle,circle_load", "--duration", "2", "--jobs", "2", "--quiet"]

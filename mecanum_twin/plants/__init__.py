@@ -12,7 +12,7 @@ def make_plant(kind: str, params, disturbance, *, integration_step: float, **opt
     if kind == "ideal":
         return IdealPlant(params, disturbance, integration_step=integration_step, **options)
     if kind == "mujoco":
-        from .mujoco_plant import MujocoPlant  # noqa: PLC0415  (optional heavy import)
+        from .mujoco import MujocoPlant  # noqa: PLC0415  (optional heavy import)
 
         return MujocoPlant(params, disturbance, integration_step=integration_step, **options)
     raise ValueError(f"unknown plant {kind!r}; allowed: {', '.join(PLANTS)}")

@@ -8,8 +8,8 @@ import platform
 
 import numpy as np
 
-from .machine import cpu_name
-from .matrix import DIAG_TITLES, LOAD_PAIR, PATH_TITLES, SUPPLY_V
+from ..machine import cpu_name
+from .cases import DIAG_TITLES, LOAD_PAIR, PATH_TITLES, SUPPLY_V
 
 
 def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
@@ -238,7 +238,7 @@ class Report:
              f"twin, {SUPPLY_V:g} V supply", "twin slip p99, 10 / 24 rollers [mm/s]"], rows) + [""]
 
     def causes(self, c_changes, ratios) -> list[str]:
-        from .params import Params
+        from ..params import Params
 
         L = []
         if ratios:

@@ -5,7 +5,7 @@ matplotlib is an optional extra (``pip install 'mecanum-twin[report]'``) and is 
 is drawn. No pyplot: figures are ``matplotlib.figure.Figure`` objects rendered by Agg, so nothing global
 (backend, open windows) is touched and a headless machine works.
 
-Input: ``series[(path, method, plant)]``, the decimated arrays of :func:`mecanum_twin.matrix.figure_series`.
+Input: ``series[(path, method, plant)]``, the decimated arrays of :func:`mecanum_twin.reproduction.cases.figure_series`.
 """
 from __future__ import annotations
 

@@ -12,7 +12,7 @@ Wheel ``i`` (eq. 4's row ``i``) sits at ``(sx_i l_1, sy_i l_2)`` with the axle a
 speed rolls toward ``+x_c``); its bottom roller's axis is ``(1, s_i, 0)/sqrt(2)``, so that at the contact
 ``omega_i r = v_cx + s_i v_cy``, which with the wheel positions gives exactly the rows of ``E`` (eq. 4).
 
-``python -m mecanum_twin.mjcf`` writes models/mecanum.xml (robot, options, actuators) and models/scene.xml
+``python -m mecanum_twin.plants.mujoco.model`` writes models/mecanum.xml (robot, options, actuators) and models/scene.xml
 (floor + light, includes the robot) from default ``Params``; a test keeps them in step with this builder.
 """
 from __future__ import annotations
@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from .params import Params
+from ...params import Params
 
 # --- wheel layout: row i of E (eq. 4) ------------------------------------------------------------------
 WHEEL_CORNERS = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], dtype=float)  # (sign of x/l_1, sign of y/l_2)
@@ -276,7 +276,7 @@ def build_model(p: Params, **options) -> mujoco.MjModel:
 
 
 # --- the committed XML files ---------------------------------------------------------------------------
-MODELS_DIR = pathlib.Path(__file__).resolve().parents[1] / "models"
+from ...data import MODELS_DIR  # noqa: E402  (shipped with the package)
 
 
 def robot_xml(p: Params | None = None) -> str:

@@ -1,6 +1,6 @@
 """The MuJoCo twin as a :class:`Plant`: motor voltages in, chassis pose out, contact physics in between.
 
-The model comes from :func:`mecanum_twin.mjcf.build_model` (so it follows ``Params``). Conventions are the
+The model comes from :func:`mecanum_twin.plants.mujoco.model.build_model` (so it follows ``Params``). Conventions are the
 paper's: pose ``(x, y, theta)`` with ``theta = psi + pi/2`` (``psi`` the chassis yaw, eq. 1), the disturbance
 ``delta(t)`` of eq. (26) a world-frame generalized force ``(F_x, F_y, M_z)`` on the chassis.
 """
@@ -13,10 +13,10 @@ import sys
 import mujoco
 import numpy as np
 
-from ..kinematics import wheel_speeds
-from ..mjcf import build_model, payload_inertia
-from ..params import Params
-from .base import Plant, PlantInfo
+from ...kinematics import wheel_speeds
+from .model import build_model, payload_inertia
+from ...params import Params
+from ..base import Plant, PlantInfo
 
 MODEL_OPTIONS = ("integrator", "impratio", "noslip_iterations", "iterations", "rollers")  # see mjcf.build_robot_spec
 DELTA_BLOCK = 1000  # physics steps of delta(t) evaluated per call of the disturbance

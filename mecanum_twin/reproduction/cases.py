@@ -13,15 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .experiments import Case, load_case, result_row
-from .metrics import chattering_index
-from .plants import PLANTS
-from .scenario import METHODS
-from .outputs import csv_cell
-from .simulate import build_blocks, simulate
+from ..experiments import Case, load_case, result_row
+from ..metrics import chattering_index
+from ..plants import PLANTS
+from ..scenario import METHODS
+from ..outputs import csv_cell
+from ..simulate import build_blocks, simulate
 
 
-SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+from ..data import SCENARIO_DIR  # noqa: E402
 PATHS = ("circle", "eight", "anti_c", "circle_load")          # scenarios/<path>.toml
 PATH_TITLES = {"circle": "circle (25) + (26)", "eight": "eight + (26)", "anti_c": "anti-C + (26)",
                "circle_load": "circle + (26) + 50 kg at 20 s"}
@@ -74,7 +74,7 @@ def build_cases(plants=PLANTS, methods=MATRIX_METHODS, overrides=(), diagnostics
 def duration_overrides(path: str, duration: float, scenario_dir: Path = SCENARIO_DIR) -> tuple[str, ...]:
     """``--duration``: the run shortened to ``duration``, its events moved to the same fraction of the run
     (the 50 kg at 20 s of 40 s lands at ``duration / 2``), so a short run still has a load step."""
-    from .scenario import load_scenario
+    from ..scenario import load_scenario
 
     sc = load_scenario(scenario_dir / f"{path}.toml")
     over = [f"duration={duration!r}"]

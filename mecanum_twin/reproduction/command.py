@@ -6,11 +6,11 @@ Runs the four methods on circle, eight, anti-C (all with disturbance 26) and cir
 plant, in parallel processes (:func:`mecanum_twin.experiments.run_cases`), plus a few diagnostic variants
 that *measure* why the twin and the ideal model differ (the paper's C term removed, a 24 V supply, 24 rollers
 per wheel, a 0.25 ms physics step). Writes ``results.csv``, ``results.json``, ``report.md`` (tables, the claims table with
-verdicts from :mod:`mecanum_twin.claims`, the ideal-versus-twin section) and PNG figures
-(:mod:`mecanum_twin.figures`, matplotlib, an optional extra).
+verdicts from :mod:`mecanum_twin.reproduction.claims`, the ideal-versus-twin section) and PNG figures
+(:mod:`mecanum_twin.reproduction.figures`, matplotlib, an optional extra).
 
-This module is the command: options, the process pool, the files. What runs is :mod:`mecanum_twin.matrix`
-(the cases and the worker :func:`~mecanum_twin.matrix.run_one`); what is written, :mod:`mecanum_twin.report`.
+This module is the command: options, the process pool, the files. What runs is :mod:`mecanum_twin.reproduction.cases`
+(the cases and the worker :func:`~mecanum_twin.reproduction.cases.run_one`); what is written, :mod:`mecanum_twin.reproduction.report`.
 """
 from __future__ import annotations
 
@@ -23,11 +23,11 @@ import sys
 import time
 from pathlib import Path
 
-from . import outputs
-from .experiments import run_cases
-from .plants import PLANTS
-from .progress import ProgressBar
-from .matrix import (LOAD_PAIR, MATRIX_METHODS, PATHS, SCENARIO_DIR, add_load_effects, build_cases, cost_order,
+from .. import outputs
+from ..experiments import run_cases
+from ..plants import PLANTS
+from ..progress import ProgressBar
+from .cases import (LOAD_PAIR, MATRIX_METHODS, PATHS, SCENARIO_DIR, add_load_effects, build_cases, cost_order,
                      duration_overrides, public_row, results_csv, run_one)
 from .report import Report, machine
 
@@ -109,7 +109,7 @@ def _load_note(load0: float, wall_s: float, cpu_s: float, jobs: int) -> str:
 
 
 def run(args) -> int:
-    from .scenario import ScenarioError, load_scenario
+    from ..scenario import ScenarioError, load_scenario
 
     try:
         plants = _parse_list("--plants", args.plants, PLANTS)
@@ -127,7 +127,7 @@ def run(args) -> int:
             return _error(f"reproduce: {exc}")
     if "mujoco" in plants:
         try:
-            import mecanum_twin.plants.mujoco_plant  # noqa: F401, PLC0415
+            import mecanum_twin.plants.mujoco.plant  # noqa: F401, PLC0415
         except ImportError as exc:
             return _error(f"--plants mujoco: cannot import the MuJoCo plant ({exc}); use --plants ideal")
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
