@@ -87,7 +87,7 @@ def bare_engine(sc) -> float:
     plant = make_plant("mujoco", sc.plant_params, sc.disturbance, integration_step=plant_step(sc), **sc.plant_options)
     plant.reset(sc.q0, sc.q_v0)
     ref = sc.reference(0.0)
-    v_robot = world_to_robot(ref.q[2], ref.qd)
+    v_robot = world_to_robot(ref.q[2], ref.q_v)
     p = sc.plant_params
     plant.data.ctrl[:] = p.motor_damping / p.motor_gain * (E_matrix(p) @ v_robot)
     n = round(sc.duration / plant.h)

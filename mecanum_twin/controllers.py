@@ -40,10 +40,10 @@ def adaptive_law_rate(c_hat, eps_p, eta_delta: float, gamma: float, Delta: float
     return eta_delta * (eps_p**2 / (a + Delta) - gamma * a * c_hat)
 
 
-def equivalent_control(model: ModelCoeffs, c, epshat_v, qdd_d, q_v_hat, v):
+def equivalent_control(model: ModelCoeffs, c, epshat_v, q_a_ref, q_v_hat, v):
     """Eqs. (17)-(19)/(22) bracket with the stabilizing sign:
     ``tau = (1/g)(c epshat_v + qddot_d - f(qhat_v) + v)``, ``v`` the robust (super-twisting) part."""
-    return (c * epshat_v + qdd_d - model.f(q_v_hat) + v) / model.g
+    return (c * epshat_v + q_a_ref - model.f(q_v_hat) + v) / model.g
 
 
 class Controller(ABC):
@@ -88,12 +88,12 @@ class PID(Controller):
 
     def compute(self, t, q, est, ref, dt):
         eps_p = ref.q - q
-        epshat_v = ref.qd - est.q_v
+        epshat_v = ref.q_v - est.q_v
         self.integral = self.integral + eps_p * dt
         v = self.kp * eps_p + self.kd * epshat_v + self.ki * self.integral
         if self.mode == "direct":
             return v
-        return equivalent_control(self.model, 0.0, epshat_v, ref.qdd, est.q_v, v)
+        return equivalent_control(self.model, 0.0, epshat_v, ref.q_a, est.q_v, v)
 
 
 class SuperTwisting(Controller):
@@ -131,11 +131,11 @@ class SuperTwisting(Controller):
 
     def compute(self, t, q, est, ref, dt):
         eps_p = ref.q - q
-        epshat_v = ref.qd - est.q_v
+        epshat_v = ref.q_v - est.q_v
         s = self.surface(eps_p, epshat_v)
         v = self.robust_term(s, dt)
         self.internals = {"s": s}
-        return equivalent_control(self.model, self.c, epshat_v, ref.qdd, est.q_v, v)
+        return equivalent_control(self.model, self.c, epshat_v, ref.q_a, est.q_v, v)
 
 
 class RobustSuperTwisting(SuperTwisting):
@@ -158,10 +158,10 @@ class RobustSuperTwisting(SuperTwisting):
     def compute(self, t, q, est, ref, dt):
         p = self.params
         eps_p = ref.q - q
-        epshat_v = ref.qd - est.q_v
+        epshat_v = ref.q_v - est.q_v
         s = double_power_surface(self.c_hat, eps_p, epshat_v, self.beta_1, self.beta_2)
         v = self.robust_term(s, dt)
-        tau = equivalent_control(self.model, self.c_hat, epshat_v, ref.qdd, est.q_v, v)
+        tau = equivalent_control(self.model, self.c_hat, epshat_v, ref.q_a, est.q_v, v)
         self.internals = {"s": s, "c_hat": self.c_hat}   # c_hat is rebound, never mutated
         self.c_hat = self.c_hat + dt * adaptive_law_rate(self.c_hat, eps_p, p.eta_delta, p.gamma, p.Delta)
         return tau

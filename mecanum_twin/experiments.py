@@ -41,7 +41,7 @@ def run_case(case: Case) -> dict:
     res = simulate(sc)
     row = result_row(case, sc, res)
     if case.keep_series:
-        row["series"] = {"t": res.t, "q": res.q, "q_d": res.q_d, "q_hat": res.q_hat, "qv_hat": res.qv_hat,
+        row["series"] = {"t": res.t, "q": res.q, "q_ref": res.q_ref, "q_hat": res.q_hat, "q_v_hat": res.q_v_hat,
                          "q_v": res.q_v, "tau": res.tau, "U": res.U, "error": res.error,
                          **{k: v for k, v in res.internals.items()},
                          **({"slip": res.slip} if res.slip is not None else {})}

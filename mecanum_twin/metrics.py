@@ -9,9 +9,9 @@ def wrap_angle(a):
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
-def tracking_error(q_d, q):
+def tracking_error(q_ref, q):
     """``eps_p = q_d - q`` with the heading error wrapped."""
-    e = np.asarray(q_d) - np.asarray(q)
+    e = np.asarray(q_ref) - np.asarray(q)
     e[..., 2] = wrap_angle(e[..., 2])
     return e
 
@@ -64,7 +64,7 @@ def compute_metrics(res) -> dict:
         "peak_tau": np.max(np.abs(res.tau), axis=0).tolist(),
         "control_effort_Vs": float(np.sum(np.abs(res.U)) * dt),
         "chattering_index_V": chattering_index(res.U, dt) if dt > 0 else 0.0,
-        "velocity_estimation_rms": np.sqrt(np.mean((res.q_v - res.qv_hat) ** 2, axis=0)).tolist(),
+        "velocity_estimation_rms": np.sqrt(np.mean((res.q_v - res.q_v_hat) ** 2, axis=0)).tolist(),
         "sim_time_s": float(t[-1]),
         "wall_time_s": res.wall_time_s,
         "realtime_factor": float(t[-1] / res.wall_time_s) if res.wall_time_s > 0 else float("inf"),

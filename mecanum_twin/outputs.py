@@ -19,9 +19,9 @@ from .scenario import scenario_dict
 # Fixed columns of timeseries.csv: (Result attribute, column names).
 BASE_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("q", ("x", "y", "theta")),
-    ("q_d", ("x_d", "y_d", "theta_d")),
+    ("q_ref", ("x_d", "y_d", "theta_d")),
     ("q_hat", ("x_hat", "y_hat", "theta_hat")),
-    ("qv_hat", ("vx_hat", "vy_hat", "omega_hat")),
+    ("q_v_hat", ("vx_hat", "vy_hat", "omega_hat")),
     ("q_v", ("vx", "vy", "omega")),
     ("tau", ("tau_x", "tau_y", "tau_theta")),
     ("U", ("U1", "U2", "U3", "U4")),

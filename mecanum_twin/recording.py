@@ -133,7 +133,7 @@ WHEELS = ("1", "2", "3", "4")
 # (entity, panel title, series name prefixes, log key needed, value function of the row slice)
 PLOTS = [
     ("error", "tracking error e = q_d − q [m, rad]", [f"e_{a}" for a in XYT], "q",
-     lambda d: tracking_error(d["q_d"], d["q"])),
+     lambda d: tracking_error(d["q_ref"], d["q"])),
     ("tau", "generalized force τ [N, N m]", [f"τ_{a}" for a in XYT], "tau", lambda d: d["tau"]),
     ("voltage", "motor voltage U [V]", [f"U_{w}" for w in WHEELS], "U", lambda d: d["U"]),
     ("wheel_speed", "wheel speed [rad/s]", [f"ω_{w}" for w in WHEELS], "wheel_speed", lambda d: d["wheel_speed"]),
@@ -141,11 +141,11 @@ PLOTS = [
     ("c_hat", "adaptive gain ĉ", [f"ĉ_{a}" for a in XYT], "c_hat", lambda d: d["c_hat"]),
     ("observer_position", "observer error q − q̂ [m, rad]", [f"{a}−{a}̂" for a in XYT], "q_hat",
      lambda d: tracking_error(d["q"], d["q_hat"])),
-    ("observer_velocity", "observer error q̇ − q̇̂ [m/s, rad/s]", [f"v{a}−v̂{a}" for a in XYT], "qv_hat",
-     lambda d: d["q_v"] - d["qv_hat"]),
+    ("observer_velocity", "observer error q̇ − q̇̂ [m/s, rad/s]", [f"v{a}−v̂{a}" for a in XYT], "q_v_hat",
+     lambda d: d["q_v"] - d["q_v_hat"]),
     ("slip", "wheel contact slip [m/s]", [f"slip_{w}" for w in WHEELS], "slip", lambda d: d["slip"]),
 ]
-LOG_KEYS = ("t", "q", "q_d", "qd_d", "q_hat", "qv_hat", "q_v", "tau", "U", "wheel_speed", "s", "c_hat", "slip")
+LOG_KEYS = ("t", "q", "q_ref", "q_v_ref", "q_hat", "q_v_hat", "q_v", "tau", "U", "wheel_speed", "s", "c_hat", "slip")
 
 
 def result_log(res) -> dict[str, np.ndarray]:
@@ -312,10 +312,10 @@ class _RunLogger:
         prev = np.concatenate([pts[:1] if self._last is None else self._last[1], pts[:-1]])
         rec.send_columns(f"{root}/scene/trail", indexes=scol,
                          columns=rr.LineStrips3D.columns(strips=np.stack([prev, pts], 1)))
-        qd = d["q_d"][sel]
+        qd = d["q_ref"][sel]
         rec.send_columns(f"{root}/scene/target", indexes=scol, columns=rr.Points3D.columns(   # above the deck
             positions=np.column_stack([qd[:, :2], np.full(ns, g.base_height + g.deck_top + 0.02)])))
-        v = d["qd_d"][sel]
+        v = d["q_v_ref"][sel]
         rec.send_columns(f"{root}/scene/cmd_velocity", indexes=scol, columns=rr.Arrows3D.columns(
             origins=np.column_stack([qs[:, :2], np.full(ns, g.base_height + g.deck_top + 0.01)]),
             vectors=np.column_stack([v[:, :2] * ARROW_SECONDS, np.zeros(ns)])))
@@ -528,13 +528,13 @@ def write_recording(results: list, path: str | None, *, labels: list[str] | None
     stream = _Stream(path, spawn, connect)
     try:
         rec = stream.rec
-        center, extent = _view_box(results[0].q_d)
+        center, extent = _view_box(results[0].q_ref)
         rec.send_blueprint(blueprint(specs, center, extent), make_active=True, make_default=True)
         rec.log("/about", rr.TextDocument(ABOUT, media_type=rr.MediaType.MARKDOWN), static=True)
         for res, d, spec in zip(results, logs, specs):
             sc = res.scenario
             logger = _RunLogger(rec, spec, sc.plant_params if sc is not None else Params())
-            logger.log_static(res.q_d, sc.U_max if sc is not None else None, float(res.t[-1]) if len(res.t) else 0.0)
+            logger.log_static(res.q_ref, sc.U_max if sc is not None else None, float(res.t[-1]) if len(res.t) else 0.0)
             logger.rows(d, 0, len(res.t))
             logger.finish(res, float(res.t[-1]) if len(res.t) else 0.0)
         stream.close()
@@ -591,14 +591,14 @@ class LiveRecorder:
         sc = self.scenario
         spec = _spec_of(self.label, 0, log.keys())
         rec = self._stream.rec
-        center, extent = _view_box(log["q_d"])   # the loop samples the whole reference before the first step
+        center, extent = _view_box(log["q_ref"])   # the loop samples the whole reference before the first step
         rec.send_blueprint(blueprint([spec], center, extent), make_active=True, make_default=True)
         rec.log("/about", rr.TextDocument(ABOUT, media_type=rr.MediaType.MARKDOWN), static=True)
         self._logger = _RunLogger(rec, spec, sc.plant_params if sc is not None else Params())
         if sc is not None:
-            self._logger.log_static(log["q_d"], sc.U_max, sc.duration)
+            self._logger.log_static(log["q_ref"], sc.U_max, sc.duration)
         else:
-            self._logger.log_static(log["q_d"])
+            self._logger.log_static(log["q_ref"])
 
     def _send(self) -> None:
         if self._pending > self._sent:

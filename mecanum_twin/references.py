@@ -17,8 +17,8 @@ class RefSample:
     """``q_d``, ``qdot_d`` and ``qddot_d`` at one time (or a batch: shape (..., 3))."""
 
     q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
+    q_v: np.ndarray
+    q_a: np.ndarray
 
 
 class Reference:

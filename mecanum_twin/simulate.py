@@ -29,10 +29,10 @@ class Result:
 
     t: np.ndarray
     q: np.ndarray
-    q_d: np.ndarray
-    qd_d: np.ndarray
+    q_ref: np.ndarray
+    q_v_ref: np.ndarray
     q_hat: np.ndarray
-    qv_hat: np.ndarray
+    q_v_hat: np.ndarray
     q_v: np.ndarray
     tau: np.ndarray
     U: np.ndarray
@@ -40,7 +40,7 @@ class Result:
     internals: dict[str, np.ndarray]
     slip: np.ndarray | None
     complete: bool
-    message: str
+    message: str              # "complete", or why not: "diverged at t = ...", "interrupted at t = ..."
     method: str
     plant: str
     wall_time_s: float
@@ -48,8 +48,13 @@ class Result:
     metrics: dict = field(default_factory=dict)
 
     @property
+    def status(self) -> str:
+        """``complete``, ``diverged`` or ``interrupted`` (the first word of an incomplete run's message)."""
+        return "complete" if self.complete else self.message.split(" ", 1)[0]
+
+    @property
     def error(self) -> np.ndarray:
-        return tracking_error(self.q_d, self.q)
+        return tracking_error(self.q_ref, self.q)
 
 
 def build_blocks(sc: Scenario, plant: Plant | None = None, **plant_options):
@@ -99,11 +104,11 @@ def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Control
 
     t_grid = np.arange(N + 1) * T
     ref_all = sc.reference(t_grid)       # references are vectorized: sample the whole run at once
-    log = {"t": t_grid, "q_d": ref_all.q, "qd_d": ref_all.qd}
-    log.update({k: np.full((N + 1, 3), np.nan) for k in ("q", "q_hat", "qv_hat", "q_v", "tau")})
+    log = {"t": t_grid, "q_ref": ref_all.q, "q_v_ref": ref_all.q_v}
+    log.update({k: np.full((N + 1, 3), np.nan) for k in ("q", "q_hat", "q_v_hat", "q_v", "tau")})
     log.update({k: np.full((N + 1, 4), np.nan) for k in ("U", "wheel_speed")})
     q_log, qh_log, qvh_log, qv_log, tau_log, U_log, w_log = (
-        log[k] for k in ("q", "q_hat", "qv_hat", "q_v", "tau", "U", "wheel_speed"))
+        log[k] for k in ("q", "q_hat", "q_v_hat", "q_v", "tau", "U", "wheel_speed"))
     internals: dict[str, np.ndarray] = {}
 
     plant.reset(sc.q0, sc.q_v0)
@@ -116,54 +121,59 @@ def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Control
     wall0 = _time.perf_counter()
     k_last, k_sent = N, 0
     kinematic_wheels = False
-    for k in range(N + 1):
-        t = k * T
-        while events and events[0].time <= t + 1e-12:
-            plant.set_payload(events.pop(0).mass)
-        info = plant.info()
-        q_meas = q + rng.normal(0.0, sc.noise_std) if noisy else q
-        if k > 0:
-            est = observer.update(q_meas, tau_applied, T, q_v_true=info.q_v)
-        tau = controller.compute(t, q_meas, est, _RefAt(ref_all, k), T)
-        U = vmap.voltage(q_meas[2], tau)
-        if sc.U_max is not None:
-            U = np.clip(U, -sc.U_max, sc.U_max)
-            tau_applied = vmap.tau(q_meas[2], U)   # what the observer's model is told was applied
-        else:
-            tau_applied = tau
-        q_log[k], qh_log[k], qvh_log[k], qv_log[k] = q, est.q, est.q_v, info.q_v
-        tau_log[k], U_log[k] = tau, U
-        if info.wheel_speed is not None:
-            w_log[k] = info.wheel_speed
-        else:
-            kinematic_wheels = True
-        if info.slip is not None:
-            if "slip" not in log:
-                log["slip"] = np.full((N + 1, len(info.slip)), np.nan)
-            log["slip"][k] = info.slip
-        for name, val in controller.internals.items():
-            arr = internals.get(name)
-            if arr is None:
-                arr = internals[name] = log[name] = np.full((N + 1,) + np.shape(val), np.nan)
-            arr[k] = val
-        # one reduction catches NaN/inf (comparison is False) and blow-up
-        if not np.abs(q).max() < BLOWUP_LIMIT or not math.isfinite(U.sum()):
-            complete = False
-            message = f"diverged at t = {t:.3f} s (state non-finite or beyond {BLOWUP_LIMIT:g}); stopped"
-            k_last = k
-            break
-        if monitors and k + 1 - k_sent >= CHUNK_STEPS:
-            if kinematic_wheels:
-                w_log[k_sent : k + 1] = wheel_speeds(plant.params, q_log[k_sent : k + 1, 2], qv_log[k_sent : k + 1])
-            for m in monitors:
-                m.on_chunk(log, k_sent, k + 1)
-            k_sent = k + 1
-        if k == N:
-            break
-        plant.step(U, t, T)
-        q = plant.measure()
-        if progress is not None:
-            progress(k + 1, N)
+    t, k = 0.0, 0
+    try:
+        for k in range(N + 1):
+            t = k * T
+            while events and events[0].time <= t + 1e-12:
+                plant.set_payload(events.pop(0).mass)
+            info = plant.info()
+            q_meas = q + rng.normal(0.0, sc.noise_std) if noisy else q
+            if k > 0:
+                est = observer.update(q_meas, tau_applied, T, q_v_true=info.q_v)
+            tau = controller.compute(t, q_meas, est, _RefAt(ref_all, k), T)
+            U = vmap.voltage(q_meas[2], tau)
+            if sc.U_max is not None:
+                U = np.clip(U, -sc.U_max, sc.U_max)
+                tau_applied = vmap.tau(q_meas[2], U)   # what the observer's model is told was applied
+            else:
+                tau_applied = tau
+            q_log[k], qh_log[k], qvh_log[k], qv_log[k] = q, est.q, est.q_v, info.q_v
+            tau_log[k], U_log[k] = tau, U
+            if info.wheel_speed is not None:
+                w_log[k] = info.wheel_speed
+            else:
+                kinematic_wheels = True
+            if info.slip is not None:
+                if "slip" not in log:
+                    log["slip"] = np.full((N + 1, len(info.slip)), np.nan)
+                log["slip"][k] = info.slip
+            for name, val in controller.internals.items():
+                arr = internals.get(name)
+                if arr is None:
+                    arr = internals[name] = log[name] = np.full((N + 1,) + np.shape(val), np.nan)
+                arr[k] = val
+            # one reduction catches NaN/inf (comparison is False) and blow-up
+            if not np.abs(q).max() < BLOWUP_LIMIT or not math.isfinite(U.sum()):
+                complete = False
+                message = f"diverged at t = {t:.3f} s (state non-finite or beyond {BLOWUP_LIMIT:g}); stopped"
+                k_last = k
+                break
+            if monitors and k + 1 - k_sent >= CHUNK_STEPS:
+                if kinematic_wheels:
+                    w_log[k_sent : k + 1] = wheel_speeds(plant.params, q_log[k_sent : k + 1, 2], qv_log[k_sent : k + 1])
+                for m in monitors:
+                    m.on_chunk(log, k_sent, k + 1)
+                k_sent = k + 1
+            if k == N:
+                break
+            plant.step(U, t, T)
+            q = plant.measure()
+            if progress is not None:
+                progress(k + 1, N)
+    except KeyboardInterrupt:   # Ctrl-C: keep what was computed, marked incomplete
+        complete, message = False, f"interrupted at t = {t:.3f} s"
+        k_last = k - 1 if np.isnan(U_log[k]).any() else k
     wall = _time.perf_counter() - wall0
     n = k_last + 1
     if kinematic_wheels:   # no-slip plant: omega = E R^-1 qdot, derived for the whole run at once
@@ -173,8 +183,8 @@ def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Control
             m.on_chunk(log, k_sent, n)
 
     res = Result(
-        t=t_grid[:n], q=q_log[:n], q_d=ref_all.q[:n], qd_d=ref_all.qd[:n], q_hat=qh_log[:n],
-        qv_hat=qvh_log[:n], q_v=qv_log[:n], tau=tau_log[:n], U=U_log[:n],
+        t=t_grid[:n], q=q_log[:n], q_ref=ref_all.q[:n], q_v_ref=ref_all.q_v[:n], q_hat=qh_log[:n],
+        q_v_hat=qvh_log[:n], q_v=qv_log[:n], tau=tau_log[:n], U=U_log[:n],
         wheel_speed=w_log[:n], internals={k: v[:n] for k, v in internals.items()},
         slip=log["slip"][:n] if "slip" in log else None, complete=complete, message=message,
         method=method_label(controller, observer), plant=sc.plant,
@@ -197,7 +207,7 @@ def method_label(controller: Controller, observer: Observer) -> str:
 class _RefAt:
     """Row k of a pre-sampled reference, with the :class:`RefSample` attribute names."""
 
-    __slots__ = ("q", "qd", "qdd")
+    __slots__ = ("q", "q_v", "q_a")
 
     def __init__(self, ref, k):
-        self.q, self.qd, self.qdd = ref.q[k], ref.qd[k], ref.qdd[k]
+        self.q, self.q_v, self.q_a = ref.q[k], ref.q_v[k], ref.q_a[k]

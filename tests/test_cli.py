@@ -104,7 +104,7 @@ def test_csv_keeps_full_precision(tmp_path):
     header, data = _read_csv(out / "timeseries.csv")
     col = {n: data[:, i] for i, n in enumerate(header)}
     np.testing.assert_array_equal(col["x"], res.q[:, 0])
-    np.testing.assert_array_equal(col["omega_hat"], res.qv_hat[:, 2])
+    np.testing.assert_array_equal(col["omega_hat"], res.q_v_hat[:, 2])
     np.testing.assert_array_equal(col["U3"], res.U[:, 2])
     np.testing.assert_array_equal(col["c_hat3"], res.internals["c_hat"][:, 2])
 

@@ -86,11 +86,11 @@ def test_single_run_holds_the_runs_arrays(runs, tmp_path):
 
     err = d[f"{root}/plots/error"]
     np.testing.assert_allclose(err["t"], res.t, rtol=0, atol=1.5e-9)   # rerun stores whole nanoseconds
-    np.testing.assert_array_equal(err["Scalars:scalars"][:, 0], res.q_d[:, 0] - res.q[:, 0])
-    np.testing.assert_array_equal(err["Scalars:scalars"][:, :2], (res.q_d - res.q)[:, :2])
+    np.testing.assert_array_equal(err["Scalars:scalars"][:, 0], res.q_ref[:, 0] - res.q[:, 0])
+    np.testing.assert_array_equal(err["Scalars:scalars"][:, :2], (res.q_ref - res.q)[:, :2])
     for ent, want in (("tau", res.tau), ("voltage", res.U), ("wheel_speed", res.wheel_speed),
                       ("s", res.internals["s"]), ("c_hat", res.internals["c_hat"]),
-                      ("observer_velocity", res.q_v - res.qv_hat)):
+                      ("observer_velocity", res.q_v - res.q_v_hat)):
         got = d[f"{root}/plots/{ent}"]["Scalars:scalars"]
         assert got.shape == (n, want.shape[1]), ent
         np.testing.assert_array_equal(got, want, err_msg=ent)
@@ -114,9 +114,9 @@ def test_single_run_holds_the_runs_arrays(runs, tmp_path):
     est = d[f"{root}/scene/estimate"]
     np.testing.assert_allclose(est["Transform3D:translation"][:, :2], res.q_hat[k, :2], atol=1e-6)
     arrow = d[f"{root}/scene/cmd_velocity"]
-    np.testing.assert_allclose(arrow["Arrows3D:vectors"][:, :2], res.qd_d[k, :2] * recording.ARROW_SECONDS, atol=1e-6)
+    np.testing.assert_allclose(arrow["Arrows3D:vectors"][:, :2], res.q_v_ref[k, :2] * recording.ARROW_SECONDS, atol=1e-6)
     ref = np.array(d[f"{root}/scene/reference"]["static"]["LineStrips3D:strips"][0])
-    np.testing.assert_allclose(ref[:, :2], res.q_d[:, :2], atol=1e-6)
+    np.testing.assert_allclose(ref[:, :2], res.q_ref[:, :2], atol=1e-6)
     trail = d[f"{root}/scene/trail"]["LineStrips3D:strips"].reshape(-1, 2, 3)
     np.testing.assert_allclose(trail[1:, 0], trail[:-1, 1])   # segments join up into one path
     np.testing.assert_allclose(trail[:, 1, :2], res.q[k, :2], atol=1e-6)

@@ -152,9 +152,9 @@ def extra_figures(res, load_time: float | None, probe: _Probe | None = None) -> 
     # observer: pose and velocity estimation over the last 10 s, and the reference speed to scale them by
     pe = res.q_hat - res.q
     out["pose_estimation_max_last_10s"] = _fmax(np.max(np.abs(pe[last][:, :2]), axis=1))
-    ve = res.q_v[last] - res.qv_hat[last]
+    ve = res.q_v[last] - res.q_v_hat[last]
     out["velocity_estimation_rms_last_10s"] = np.sqrt(np.mean(ve**2, axis=0)).tolist()
-    out["reference_velocity_rms_last_10s"] = np.sqrt(np.mean(res.qd_d[last] ** 2, axis=0)).tolist()
+    out["reference_velocity_rms_last_10s"] = np.sqrt(np.mean(res.q_v_ref[last] ** 2, axis=0)).tolist()
     # voltages: the steady-state demand (last 10 s) against the supply a real robot would have
     U = np.abs(res.U)
     Umax_t = np.max(U, axis=1)
@@ -214,11 +214,11 @@ def figure_series(res, stride: int = FIG_STRIDE) -> dict:
     if len(t) == 0:
         return {}
     f32 = np.float32
-    out = {"t": t[::stride].astype(f32), "q": res.q[::stride].astype(f32), "q_d": res.q_d[::stride].astype(f32),
-           "qv_hat": res.qv_hat[::stride].astype(f32), "q_v": res.q_v[::stride].astype(f32),
+    out = {"t": t[::stride].astype(f32), "q": res.q[::stride].astype(f32), "q_ref": res.q_ref[::stride].astype(f32),
+           "q_v_hat": res.q_v_hat[::stride].astype(f32), "q_v": res.q_v[::stride].astype(f32),
            "abs_error": np.max(np.abs(_blocks(res.error, stride)), axis=1).astype(f32),
            "abs_pose_est_error": np.max(np.abs(_blocks(res.q_hat - res.q, stride)), axis=1).astype(f32),
-           "abs_vel_est_error": np.max(np.abs(_blocks(res.q_v - res.qv_hat, stride)), axis=1).astype(f32)}
+           "abs_vel_est_error": np.max(np.abs(_blocks(res.q_v - res.q_v_hat, stride)), axis=1).astype(f32)}
     env = {"U": res.U, "tau": res.tau, **{k: v for k, v in res.internals.items() if k == "s"}}
     for k, v in env.items():
         b = _blocks(v, stride)

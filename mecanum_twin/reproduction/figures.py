@@ -81,7 +81,7 @@ def paths(series, plants, path, title, out: Path) -> Path:
         ms = _methods(series, path, pl)
         if not ms:
             continue
-        ref = series[(path, ms[0], pl)]["q_d"]
+        ref = series[(path, ms[0], pl)]["q_ref"]
         for row, ax in enumerate(axs[:, j]):
             ax.plot(ref[:, 0], ref[:, 1], "k--", lw=1.2, label="reference")
             for m in ms:
@@ -176,7 +176,7 @@ def observers(series, plants, out: Path, path="circle") -> Path:
             for i in range(3):
                 if k == 0:
                     axs[i, j].plot(s["t"], s["q_v"][:, i], "k-", lw=2.2, alpha=0.35, label="truth")
-                axs[i, j].plot(s["t"], s["qv_hat"][:, i], color=COLORS[m], lw=0.8, ls="-" if k == 0 else "--",
+                axs[i, j].plot(s["t"], s["q_v_hat"][:, i], color=COLORS[m], lw=0.8, ls="-" if k == 0 else "--",
                                label=f"{name} estimate")
             axs[3, j].semilogy(s["t"], np.maximum(np.max(s["abs_vel_est_error"][:, :2], axis=1), 1e-12),
                                color=COLORS[m], lw=0.8, label=f"{name}")
