@@ -1,9 +1,11 @@
 """mecanum-twin: the paper's closed loop on the ideal model and on a MuJoCo contact-physics twin.
 
-Notebook API: ``load_scenario(path, overrides=...)`` and ``simulate(scenario) -> Result``.
+Notebook API: ``load_scenario(path, overrides=...)``, ``simulate(scenario) -> Result`` and
+``simulate_batch(scenarios) -> BatchResult`` (many runs at once, ``batch[i]`` a :class:`Result`).
 """
 from .params import Params
 from .scenario import Scenario, ScenarioError, load_scenario
-from .simulate import Result, simulate
+from .simulate import BatchResult, Result, simulate, simulate_batch
 
-__all__ = ["Params", "Scenario", "ScenarioError", "Result", "load_scenario", "simulate"]
+__all__ = ["Params", "Scenario", "ScenarioError", "Result", "BatchResult", "load_scenario", "simulate",
+           "simulate_batch"]

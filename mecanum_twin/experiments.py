@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .metrics import max_xy_error
 from .scenario import load_scenario
 from .simulate import simulate
 
@@ -87,4 +88,4 @@ def run_cases(cases: list[Case], jobs: int | None = None, progress=None, fn=run_
 
 def max_position_error_last_10s(row: dict) -> float:
     """The largest of the x and y entries of ``max_error_last_10s`` [m]."""
-    return float(np.max(row["max_error_last_10s"][:2]))
+    return max_xy_error(row["max_error_last_10s"])

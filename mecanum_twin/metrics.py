@@ -4,6 +4,22 @@ from __future__ import annotations
 import numpy as np
 
 
+LAST_WINDOW_S = 10.0   # [s] the paper's steady-state window: "over the last 10 s" in every table and claim
+
+
+def position_error(e):
+    """Position error magnitude ``|(e_x, e_y)|`` [m] of a tracking error (..., 3): the one definition behind
+    every RMS, settling and response figure."""
+    e = np.asarray(e)
+    return np.hypot(e[..., 0], e[..., 1])
+
+
+def max_xy_error(max_error_last_window) -> float:
+    """The larger of the x and y entries of ``max_error_last_10s`` [m]: the accuracy figure of the README
+    table and the paper's claims (the paper reads its error plots per axis)."""
+    return float(max(max_error_last_window[0], max_error_last_window[1]))
+
+
 def wrap_angle(a):
     """Angle error mapped to (-pi, pi]."""
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
@@ -51,8 +67,8 @@ def compute_metrics(res) -> dict:
     n = len(t)
     if n == 0:
         return {}
-    last = t >= (t[-1] - 10.0)
-    pos = np.linalg.norm(e[:, :2], axis=1)
+    last = t >= (t[-1] - LAST_WINDOW_S)
+    pos = position_error(e)
     dt = float(t[1] - t[0]) if n > 1 else 0.0
     return {
         "rms_error": np.sqrt(np.mean(e**2, axis=0)).tolist(),

@@ -211,3 +211,21 @@ class _RefAt:
 
     def __init__(self, ref, k):
         self.q, self.q_v, self.q_a = ref.q[k], ref.q_v[k], ref.q_a[k]
+
+
+class BatchResult(list):
+    """The results of :func:`simulate_batch`, one :class:`Result` per scenario, in order."""
+
+
+def simulate_batch(scenarios, *, keep=None, progress=None) -> BatchResult:
+    """Run many scenarios; ``batch[i]`` is what ``simulate(scenarios[i])`` returns.
+
+    ``keep``: indices of the runs whose full time series are kept (default: all); the others carry
+    metrics only. (First version: the runs one after another; the batched loop replaces it.)
+    """
+    out = BatchResult()
+    for i, sc in enumerate(scenarios):
+        out.append(simulate(sc))
+        if progress is not None:
+            progress(i + 1, len(scenarios))
+    return out

@@ -1,4 +1,8 @@
-"""The plant interface: four motor voltages in, measured pose out (Fig. 2's "robot" block)."""
+"""The plant interface: motor voltages in, measured pose out (Fig. 2's "robot" block), for a batch of runs.
+
+Every array has a leading batch axis: ``B`` runs advance together (a single run is ``B = 1``). Run ``i`` has
+its own parameters, disturbance and payload; all share the physics step and the control period.
+"""
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
@@ -11,41 +15,48 @@ from ..params import Params
 
 @dataclass
 class PlantInfo:
-    """Diagnostics a plant reports after each step (all in world frame, paper's convention)."""
+    """Diagnostics a plant reports after each step (world frame, paper's convention), batched."""
 
-    q_v: np.ndarray            # true generalized velocity (xdot, ydot, thetadot)
-    wheel_speed: np.ndarray | None  # (4,) wheel speeds [rad/s]; None: kinematic, derived by the loop
-    slip: np.ndarray | None = None  # (4,) contact slip speed [m/s] where the plant has contacts
+    q_v: np.ndarray                    # (B, 3) true generalized velocity (xdot, ydot, thetadot)
+    wheel_speed: np.ndarray | None     # (B, 4) wheel speeds [rad/s]; None: kinematic, derived by the loop
+    slip: np.ndarray | None = None     # (B, 4) contact slip speed [m/s] where the plant has contacts
 
 
 class Plant(ABC):
-    """A robot driven by motor voltages.
+    """B robots driven by motor voltages.
 
-    ``disturbance(t) -> (3,)`` is the generalized force delta of eq. (2)/(26) in world frame.
-    Blocks own their state; the loop owns time.
+    ``params[i]`` and ``disturbances[i]`` are run i's truth: ``disturbance(t) -> (..., 3)`` is the
+    generalized force delta of eq. (2)/(26) in world frame, vectorized over an array of times.
+    Blocks own their state; the loop owns time. ``active`` (B,) bool masks runs that have stopped
+    (diverged): the plant may skip them, and their state is then left as it was.
     """
 
-    params: Params
+    params: tuple[Params, ...]
+
+    @property
+    def batch_size(self) -> int:
+        return len(self.params)
 
     @abstractmethod
     def reset(self, q: np.ndarray, q_v: np.ndarray) -> None:
-        """Place the robot at pose ``q`` with velocity ``q_v`` (world frame)."""
+        """Place robot i at pose ``q[i]`` with velocity ``q_v[i]`` (world frame); both (B, 3)."""
 
     @abstractmethod
-    def step(self, U: np.ndarray, t: float, dt: float) -> None:
-        """Hold voltages ``U`` (4,) for ``dt`` seconds starting at time ``t``."""
+    def step(self, U: np.ndarray, t: float, dt: float, active: np.ndarray | None = None) -> None:
+        """Hold voltages ``U`` (B, 4) for ``dt`` seconds starting at time ``t``."""
 
     @abstractmethod
     def measure(self) -> np.ndarray:
-        """Measured pose ``(x, y, theta)``, theta continuous (unwrapped)."""
+        """True pose ``(x, y, theta)``, (B, 3), theta continuous (unwrapped). The loop's sensor adds noise."""
 
     @abstractmethod
     def info(self) -> PlantInfo:
         """True velocities and wheel diagnostics (not available to the controller)."""
 
     @abstractmethod
-    def set_payload(self, mass: float) -> None:
-        """Change the mass carried on the chassis (the paper's 50 kg load step)."""
+    def set_payload(self, mass: np.ndarray, which: np.ndarray) -> None:
+        """Set the payload of the runs selected by ``which`` (B,) bool to ``mass[which]`` [kg] (the paper's
+        50 kg load step)."""
 
     def close(self) -> None:  # noqa: B027 - optional hook
-        """Release resources (viewer, files)."""
+        """Release resources (viewer, threads)."""
