@@ -1,5 +1,5 @@
 """Trajectory-tracking controllers (Fig. 2's controller block): PID (24), STSM (ref. [20]) and RSTSM
-(20)-(22). One interface, :class:`Controller`: ``compute(t, q, est, ref, dt) -> tau`` (world frame).
+(20)-(22). One interface, :class:`Controller`: ``compute(q, est, ref, dt) -> tau`` (world frame, (B, 3)).
 
 Conventions (docs/equations.md): ``eps_p = q_d - q`` (measured pose), ``epshat_v = qdot_d - qhat_v``
 (observer velocity). All gains act inside the ``1/g`` bracket, in acceleration units. Sign slips of the
@@ -8,9 +8,11 @@ paper are corrected so that each law is stabilizing for ``eps = q_d - q``.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 
 import numpy as np
 
+from .blocks import Option, as_batch, stacked
 from .observers import Estimate, power_sign
 from .params import ModelCoeffs, Params
 from .references import RefSample
@@ -28,12 +30,12 @@ def linear_surface(c, eps_p, epshat_v):
     return c * eps_p + epshat_v
 
 
-def double_power_surface(c, eps_p, epshat_v, beta_1: float, beta_2: float):
+def double_power_surface(c, eps_p, epshat_v, beta_1, beta_2):
     """Eq. (20): ``shat = c [eps_p]^beta_1 + [epshat_v]^beta_2``."""
     return c * power_sign(eps_p, beta_1) + power_sign(epshat_v, beta_2)
 
 
-def adaptive_law_rate(c_hat, eps_p, eta_delta: float, gamma: float, Delta: float):
+def adaptive_law_rate(c_hat, eps_p, eta_delta, gamma, Delta):
     """Eq. (21), the rate of ``chat`` per axis (the dot is lost in the paper):
     ``chat' = eta_delta (eps_p^2 / (|eps_p| + Delta) - gamma |eps_p| chat)``."""
     a = np.abs(eps_p)
@@ -47,21 +49,28 @@ def equivalent_control(model: ModelCoeffs, c, epshat_v, q_a_ref, q_v_hat, v):
 
 
 class Controller(ABC):
-    """Computes the generalized force ``tau`` from the measured pose, the observer estimate and the
-    reference. Holds its own integral states; ``internals`` exposes them for logging."""
+    """Computes the generalized force ``tau`` (B, 3) from the measured pose (B, 3), the observer estimate and
+    the reference (each field (B, 3), or (1, 3) when every run follows the same path). Holds its own
+    integral states; ``internals`` exposes them for logging (each (B, 3))."""
 
     name = "controller"
+    OPTIONS: dict[str, Option] = {}
 
-    def __init__(self, params: Params):
-        self.params = params
-        self.model = ModelCoeffs.of(params)
+    def __init__(self, params: Params | Sequence[Params]):
+        self.runs = as_batch(params)
+        self.params = self.runs[0] if len(self.runs) == 1 else self.runs
+        self.model = ModelCoeffs.of(self.runs)
         self.internals: dict[str, np.ndarray] = {}
+
+    @property
+    def batch_size(self) -> int:
+        return len(self.runs)
 
     def reset(self) -> None:
         """Clear integral states (called before a run)."""
 
     @abstractmethod
-    def compute(self, t: float, q: np.ndarray, est: Estimate, ref: RefSample, dt: float) -> np.ndarray: ...
+    def compute(self, q: np.ndarray, est: Estimate, ref: RefSample, dt: float) -> np.ndarray: ...
 
 
 class PID(Controller):
@@ -73,20 +82,21 @@ class PID(Controller):
     """
 
     name = "pid"
-    MODES = ("computed_torque", "direct")
+    OPTIONS = {"mode": Option("choice", "computed_torque", "computed torque on the nominal model, or tau = v",
+                              choices=("computed_torque", "direct"))}
 
-    def __init__(self, params: Params, mode: str = "computed_torque"):
+    def __init__(self, params, mode: str = "computed_torque"):
         super().__init__(params)
-        if mode not in self.MODES:
-            raise ValueError(f"unknown PID mode {mode!r}; allowed: {', '.join(self.MODES)}")
+        if mode not in self.OPTIONS["mode"].choices:
+            raise ValueError(f"unknown PID mode {mode!r}; allowed: {', '.join(self.OPTIONS['mode'].choices)}")
         self.mode = mode
-        self.kp, self.kd, self.ki = (np.asarray(x, float) for x in (params.k_p, params.k_d, params.k_I))
+        self.kp, self.kd, self.ki = (stacked(self.runs, k) for k in ("k_p", "k_d", "k_I"))
         self.reset()
 
     def reset(self):
-        self.integral = np.zeros(3)
+        self.integral = np.zeros((self.batch_size, 3))
 
-    def compute(self, t, q, est, ref, dt):
+    def compute(self, q, est, ref, dt):
         eps_p = ref.q - q
         epshat_v = ref.q_v - est.q_v
         self.integral = self.integral + eps_p * dt
@@ -94,6 +104,10 @@ class PID(Controller):
         if self.mode == "direct":
             return v
         return equivalent_control(self.model, 0.0, epshat_v, ref.q_a, est.q_v, v)
+
+
+_SWITCHING = Option("choice", "integral", "super-twisting in integral form, or the literal sign form of (19)/(22)",
+                    choices=SWITCHING)
 
 
 class SuperTwisting(Controller):
@@ -105,18 +119,19 @@ class SuperTwisting(Controller):
     """
 
     name = "stsm"
+    OPTIONS = {"switching": _SWITCHING}
 
-    def __init__(self, params: Params, switching: str = "integral"):
+    def __init__(self, params, switching: str = "integral"):
         super().__init__(params)
         if switching not in SWITCHING:
             raise ValueError(f"unknown switching {switching!r}; allowed: {', '.join(SWITCHING)}")
         self.switching = switching
-        self.c = np.asarray(params.c, float)
-        self.k1, self.k2 = np.asarray(params.k_1, float), np.asarray(params.k_2, float)
+        self.c = stacked(self.runs, "c")
+        self.k1, self.k2 = stacked(self.runs, "k_1"), stacked(self.runs, "k_2")
         self.reset()
 
     def reset(self):
-        self.w = np.zeros(3)
+        self.w = np.zeros((self.batch_size, 3))
 
     def surface(self, eps_p, epshat_v):
         return linear_surface(self.c, eps_p, epshat_v)
@@ -129,7 +144,7 @@ class SuperTwisting(Controller):
         self.w = self.w + dt * self.k2 * np.sign(s)
         return v
 
-    def compute(self, t, q, est, ref, dt):
+    def compute(self, q, est, ref, dt):
         eps_p = ref.q - q
         epshat_v = ref.q_v - est.q_v
         s = self.surface(eps_p, epshat_v)
@@ -147,30 +162,30 @@ class RobustSuperTwisting(SuperTwisting):
 
     name = "rstsm"
 
-    def __init__(self, params: Params, switching: str = "integral"):
+    def __init__(self, params, switching: str = "integral"):
         super().__init__(params, switching)
-        self.beta_1, self.beta_2 = params.beta_1, params.beta_2
+        self.beta_1, self.beta_2 = stacked(self.runs, "beta_1"), stacked(self.runs, "beta_2")
+        self.eta_delta, self.gamma, self.Delta = (stacked(self.runs, k) for k in ("eta_delta", "gamma", "Delta"))
 
     def reset(self):
         super().reset()
-        self.c_hat = np.asarray(self.params.c, float).copy()
+        self.c_hat = self.c.copy()
 
-    def compute(self, t, q, est, ref, dt):
-        p = self.params
+    def compute(self, q, est, ref, dt):
         eps_p = ref.q - q
         epshat_v = ref.q_v - est.q_v
         s = double_power_surface(self.c_hat, eps_p, epshat_v, self.beta_1, self.beta_2)
         v = self.robust_term(s, dt)
         tau = equivalent_control(self.model, self.c_hat, epshat_v, ref.q_a, est.q_v, v)
         self.internals = {"s": s, "c_hat": self.c_hat}   # c_hat is rebound, never mutated
-        self.c_hat = self.c_hat + dt * adaptive_law_rate(self.c_hat, eps_p, p.eta_delta, p.gamma, p.Delta)
+        self.c_hat = self.c_hat + dt * adaptive_law_rate(self.c_hat, eps_p, self.eta_delta, self.gamma, self.Delta)
         return tau
 
 
 CONTROLLERS = {"pid": PID, "stsm": SuperTwisting, "rstsm": RobustSuperTwisting}
 
 
-def make_controller(name: str, params: Params, **options) -> Controller:
+def make_controller(name: str, params, **options) -> Controller:
     try:
         cls = CONTROLLERS[name]
     except KeyError:

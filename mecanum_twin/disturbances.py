@@ -29,14 +29,13 @@ class Sinusoidal:
         return self._amplitude * np.sin(self.omega * t + self._phase) + self._bias
 
 
+@dataclass(frozen=True)
 class NoDisturbance:
     """``delta = 0``."""
 
-    _zero = np.zeros(3)
-
     def __call__(self, t):
         t = np.asarray(t, float)
-        return np.zeros(t.shape + (3,)) if t.ndim else self._zero
+        return np.zeros(t.shape + (3,))
 
 
 @dataclass(frozen=True)
@@ -45,3 +44,58 @@ class PayloadStep:
 
     time: float = 20.0
     mass: float = 50.0
+
+
+class DisturbanceTable:
+    """delta(t) of B runs, evaluated ahead for :data:`BLOCK` control steps at a time: one vectorized call per
+    distinct disturbance per block instead of one per run per step (the plants call it every control step).
+
+    ``table(t, dt, offsets)`` is delta at the times ``t + offsets`` (the plant's stage times within the
+    control step starting at ``t``), shape (B, len(offsets), 3), or (1, ...) when every run has the same
+    disturbance. Step times are ``k dt`` exactly as the loop computes them, so a run's values do not depend on
+    the block or the batch it falls in.
+    """
+
+    BLOCK = 500
+
+    def __init__(self, disturbances):
+        self.disturbances = list(disturbances)
+        uniq: list = []
+        index = []
+        for d in self.disturbances:
+            for g, u in enumerate(uniq):
+                if u is d or (type(u) is type(d) and _same(u, d)):
+                    break
+            else:
+                g = len(uniq)
+                uniq.append(d)
+            index.append(g)
+        self.groups, self.index = uniq, np.array(index)
+        self._key = None
+
+    @property
+    def batch_size(self) -> int:
+        return len(self.disturbances)
+
+    def __call__(self, t: float, dt: float, offsets: np.ndarray) -> np.ndarray:
+        k = round(t / dt)
+        if k * dt != t:                      # off the control grid: evaluate this step alone
+            vals = np.stack([g(t + offsets) for g in self.groups])[:, None]
+            j = 0
+        else:
+            key = (dt, offsets.tobytes())
+            if self._key != key or not 0 <= k - self._k0 < self.BLOCK:
+                times = (np.arange(k, k + self.BLOCK) * dt)[:, None] + offsets
+                self._vals = np.stack([g(times) for g in self.groups])   # (G, BLOCK, S, 3)
+                self._key, self._k0 = key, k
+            vals, j = self._vals, k - self._k0
+        if len(self.groups) == 1:
+            return vals[:, j]
+        return vals[self.index, j]
+
+
+def _same(a, b) -> bool:
+    try:
+        return bool(a == b)
+    except Exception:  # noqa: BLE001 - an object without a usable == is only equal to itself
+        return False

@@ -5,6 +5,8 @@ so ``theta`` is the heading of the robot's ``y_c`` axis. Everything is batched o
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from .params import E_matrix, Params
@@ -68,15 +70,29 @@ def tau_from_voltage(p: Params, theta, U: np.ndarray) -> np.ndarray:
     return robot_to_world(theta, (np.asarray(U) @ E_matrix(p)) * p.motor_gain)
 
 
-class VoltageMap:
-    """Eq. (23) and its inverse with the matrices built once (hot-loop form)."""
+def _rows_times(v: np.ndarray, At: np.ndarray) -> np.ndarray:
+    """``v[b] @ At[b].T`` per run: (B, n) x (B, m, n) -> (B, m), as a product and a sum along the last
+    (contiguous) axis, so a run's numbers do not depend on the batch it is in (BLAS kernels differ with
+    the matrix shapes)."""
+    return (At * v[:, None, :]).sum(-1)
 
-    def __init__(self, p: Params):
-        self.EpT = E_pinv_T(p).T / p.motor_gain     # (3, 4)
-        self.Eg = E_matrix(p) * p.motor_gain         # (4, 3)
+
+class VoltageMap:
+    """Eq. (23) and its inverse with the matrices built once per run (hot-loop form), (B, ...)."""
+
+    def __init__(self, params: Params | Sequence[Params]):
+        ps = (params,) if isinstance(params, Params) else tuple(params)
+        self.EpT = np.array([E_pinv_T(p) / p.motor_gain for p in ps])       # (B, 4, 3): U = EpT tau_robot
+        self.Eg = np.array([E_matrix(p).T * p.motor_gain for p in ps])      # (B, 3, 4): F = Eg U
 
     def voltage(self, theta, tau):
-        return world_to_robot(theta, tau) @ self.EpT
+        """Eq. (23): ``U`` (B, 4) from ``tau`` (B, 3) at headings ``theta`` (B,)."""
+        return _rows_times(world_to_robot(theta, tau), self.EpT)
+
+    def robot_force(self, U):
+        """``E^T (r_e k_a/R_a) U``: the motors' generalized force in the robot frame, (B, 3)."""
+        return _rows_times(np.asarray(U, float), self.Eg)
 
     def tau(self, theta, U):
-        return robot_to_world(theta, np.asarray(U) @ self.Eg)
+        """Inverse of eq. (23): ``tau = R(theta) E^T (r_e k_a/R_a) U``, (B, 3)."""
+        return robot_to_world(theta, self.robot_force(U))

@@ -1,15 +1,25 @@
-"""Run metrics: tracking error, settling, effort, chattering (docs/outputs.md defines each)."""
+"""Run metrics: tracking error, settling, effort, chattering (docs/outputs.md defines each).
+
+They are computed as the run goes (:class:`RunningMetrics`, one update per chunk of control steps for the
+whole batch), so a thousand runs never need a thousand full time series. Chunks are laid out (B, axes, K):
+every reduction runs along the last, contiguous axis, the same way for a run alone as for it in a batch.
+"""
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from scipy.signal import butter, sosfilt, sosfilt_zi
 
-
-LAST_WINDOW_S = 10.0   # [s] the paper's steady-state window: "over the last 10 s" in every table and claim
+LAST_WINDOW_S = 10.0    # [s] the paper's steady-state window: "over the last 10 s" in every table and claim
+SETTLING_FRACTION = 0.02, 1e-6   # the 2 % band of the initial position error, and its floor [m]
+RESPONSE_FRACTION = 0.1          # response time: error first below 10 % of its initial value
+CHATTER_CUTOFF_HZ = 5.0          # chattering index: voltage content above this frequency
 
 
 def position_error(e):
-    """Position error magnitude ``|(e_x, e_y)|`` [m] of a tracking error (..., 3): the one definition behind
-    every RMS, settling and response figure."""
+    """Position error magnitude ``|(e_x, e_y)|`` [m] of a tracking error (..., 3, ...) with the axis of
+    size 3 given by ``axis``: the one definition behind every RMS, settling and response figure."""
     e = np.asarray(e)
     return np.hypot(e[..., 0], e[..., 1])
 
@@ -25,16 +35,44 @@ def wrap_angle(a):
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
-def tracking_error(q_ref, q):
-    """``eps_p = q_d - q`` with the heading error wrapped."""
-    e = np.asarray(q_ref) - np.asarray(q)
-    e[..., 2] = wrap_angle(e[..., 2])
+def tracking_error(q_ref, q, axis: int = -1):
+    """``eps_p = q_d - q`` with the heading error wrapped; ``axis`` is the axis of (x, y, theta)."""
+    e = np.array(np.asarray(q_ref) - np.asarray(q), float)
+    th = np.take(e, 2, axis=axis)
+    idx = [slice(None)] * e.ndim
+    idx[axis] = 2
+    e[tuple(idx)] = wrap_angle(th)
     return e
 
 
-def settling_time(t, err_norm, fraction: float = 0.02, floor: float = 1e-6) -> float:
+def window_start(n_steps: int, T: float) -> int:
+    """First control step of the last-:data:`LAST_WINDOW_S` window of a run of ``n_steps`` periods: the rows
+    with ``t >= t_end - 10 s``."""
+    t = np.arange(n_steps + 1) * T
+    return int(np.searchsorted(t, t[-1] - LAST_WINDOW_S, side="left"))
+
+
+def chatter_filter(T: float):
+    """The chattering index's high-pass: 2nd-order Butterworth at :data:`CHATTER_CUTOFF_HZ` (second-order
+    sections), causal, so it runs chunk by chunk with its state carried over."""
+    return butter(2, CHATTER_CUTOFF_HZ, btype="highpass", fs=1.0 / T, output="sos")
+
+
+def chattering_index(U, dt: float) -> float:
+    """RMS [V] of the voltages ``U`` (n, 4) through :func:`chatter_filter`, started at rest at ``U[0]``:
+    the high-frequency content of the control. The same filter as the streamed metric."""
+    U = np.asarray(U, float)
+    if len(U) < 2 or not dt > 0:
+        return 0.0
+    sos = chatter_filter(dt)
+    zi = sosfilt_zi(sos)[:, None, :] * U[0][None, :, None]
+    hf, _ = sosfilt(sos, U, axis=0, zi=zi)
+    return float(np.sqrt(np.mean(hf**2)))
+
+
+def settling_time(t, err_norm, fraction: float = SETTLING_FRACTION[0], floor: float = SETTLING_FRACTION[1]) -> float:
     """First time after which ``err_norm`` stays within ``fraction`` of its initial value (the 2 % criterion),
-    or ``floor`` if that is larger. NaN if it never settles."""
+    or ``floor`` if that is larger. NaN if it never settles. (Series form of the streamed metric.)"""
     band = max(fraction * float(err_norm[0]), floor)
     outside = np.nonzero(err_norm > band)[0]
     if len(outside) == 0:
@@ -43,48 +81,80 @@ def settling_time(t, err_norm, fraction: float = 0.02, floor: float = 1e-6) -> f
     return float(t[last + 1]) if last + 1 < len(t) else float("nan")
 
 
-def response_time(t, err_norm, fraction: float = 0.1) -> float:
-    """First time the error falls below ``fraction`` of its initial value (rise-time analogue)."""
-    idx = np.nonzero(err_norm <= fraction * float(err_norm[0]))[0]
-    return float(t[idx[0]]) if len(idx) else float("nan")
+class RunningMetrics:
+    """The ``metrics.json`` figures of B runs, accumulated chunk by chunk.
 
+    ``update(k0, chunk, valid)`` takes rows ``k0 .. k0+K-1`` of every run as (B, axes, K) arrays (``e``
+    tracking error, ``U``, ``tau``, ``v_err`` = q_v - q_v_hat) and ``valid`` (B, K), False for rows after a
+    run stopped. The last window is that of the scheduled run (``t >= duration - 10 s``); a run that stops
+    earlier reports its window figures over the part of that window it reached (NaN if none).
+    """
 
-def chattering_index(U, dt: float, cutoff_hz: float = 5.0) -> float:
-    """RMS of the part of ``U`` above ``cutoff_hz`` (V): high-frequency content of the voltages."""
-    U = np.asarray(U)
-    if len(U) < 4:
-        return 0.0
-    spec = np.fft.rfft(U - U.mean(0), axis=0)
-    freq = np.fft.rfftfreq(len(U), dt)
-    spec[freq < cutoff_hz] = 0
-    hf = np.fft.irfft(spec, n=len(U), axis=0)
-    return float(np.sqrt(np.mean(hf**2)))
+    def __init__(self, B: int, n_steps: int, T: float):
+        self.T, self.k_window = T, window_start(n_steps, T)
+        z3, z = np.zeros((B, 3)), np.zeros(B)
+        self.sq_e, self.sq_v, self.n = z3.copy(), z3.copy(), z.copy()
+        self.win_max, self.win_sq_pos, self.win_n = np.full((B, 3), -np.inf), z.copy(), z.copy()
+        self.peak_U, self.peak_tau, self.effort = np.zeros(B), z3.copy(), z.copy()
+        self.pos0 = np.full(B, np.nan)
+        self.last_out, self.first_in = np.full(B, -1), np.full(B, -1)
+        self.sos = chatter_filter(T)
+        self.zi = None
+        self.hf_sq = z.copy()
 
+    def update(self, k0: int, e, U, tau, v_err, valid) -> None:
+        K = e.shape[-1]
+        ks = k0 + np.arange(K)
+        pos = np.hypot(e[:, 0], e[:, 1])                     # (B, K)
+        if k0 == 0:
+            self.pos0 = pos[:, 0].copy()
+            self.zi = sosfilt_zi(self.sos)[:, None, None, :] * U[None, :, :, 0, None]
+        w = valid[:, None, :]
+        self.sq_e += np.where(w, e * e, 0.0).sum(-1)
+        self.sq_v += np.where(w, v_err * v_err, 0.0).sum(-1)
+        self.n += valid.sum(-1)
+        in_win = valid & (ks >= self.k_window)
+        self.win_max = np.maximum(self.win_max, np.where(in_win[:, None, :], np.abs(e), -np.inf).max(-1))
+        self.win_sq_pos += np.where(in_win, pos * pos, 0.0).sum(-1)
+        self.win_n += in_win.sum(-1)
+        absU = np.where(w, np.abs(U), 0.0)
+        self.peak_U = np.maximum(self.peak_U, absU.max(axis=(1, 2)))
+        self.peak_tau = np.maximum(self.peak_tau, np.where(w, np.abs(tau), 0.0).max(-1))
+        self.effort += absU.reshape(len(U), -1).sum(-1)
+        band = np.maximum(SETTLING_FRACTION[0] * self.pos0, SETTLING_FRACTION[1])
+        out = valid & (pos > band[:, None])
+        has = out.any(-1)
+        self.last_out = np.where(has, k0 + K - 1 - np.argmax(out[:, ::-1], -1), self.last_out)
+        inside = valid & (pos <= RESPONSE_FRACTION * self.pos0[:, None])
+        new = (self.first_in < 0) & inside.any(-1)
+        self.first_in = np.where(new, k0 + np.argmax(inside, -1), self.first_in)
+        hf, self.zi = sosfilt(self.sos, U, axis=-1, zi=self.zi)
+        self.hf_sq += np.where(w, hf * hf, 0.0).reshape(len(U), -1).sum(-1)
 
-def compute_metrics(res) -> dict:
-    """The ``metrics.json`` figures of a :class:`~mecanum_twin.simulate.Result`."""
-    t, e = res.t, res.error
-    n = len(t)
-    if n == 0:
-        return {}
-    last = t >= (t[-1] - LAST_WINDOW_S)
-    pos = position_error(e)
-    dt = float(t[1] - t[0]) if n > 1 else 0.0
-    return {
-        "rms_error": np.sqrt(np.mean(e**2, axis=0)).tolist(),
-        "max_error_last_10s": np.max(np.abs(e[last]), axis=0).tolist(),
-        "rms_position_error_last_10s": float(np.sqrt(np.mean(pos[last] ** 2))),
-        "settling_time_s": settling_time(t, pos),
-        "response_time_s": response_time(t, pos),
-        "peak_voltage_V": float(np.max(np.abs(res.U))) if len(res.U) else 0.0,
-        "peak_tau": np.max(np.abs(res.tau), axis=0).tolist(),
-        "control_effort_Vs": float(np.sum(np.abs(res.U)) * dt),
-        "chattering_index_V": chattering_index(res.U, dt) if dt > 0 else 0.0,
-        "velocity_estimation_rms": np.sqrt(np.mean((res.q_v - res.q_v_hat) ** 2, axis=0)).tolist(),
-        "sim_time_s": float(t[-1]),
-        "wall_time_s": res.wall_time_s,
-        "realtime_factor": float(t[-1] / res.wall_time_s) if res.wall_time_s > 0 else float("inf"),
-        "complete": res.complete,
-        "method": res.method,
-        "plant": res.plant,
-    }
+    def result(self, i: int, k_last: int, complete: bool, wall: float, method: str, plant: str) -> dict:
+        """Run i's figures, its last row being ``k_last``."""
+        n, T = self.n[i], self.T
+        if n == 0:
+            return {}
+        t_end = k_last * T
+        settle = (0.0 if self.last_out[i] < 0 else
+                  (self.last_out[i] + 1) * T if self.last_out[i] < k_last else math.nan)
+        has_win = self.win_n[i] > 0
+        return {
+            "rms_error": np.sqrt(self.sq_e[i] / n).tolist(),
+            "max_error_last_10s": (self.win_max[i] if has_win else np.full(3, np.nan)).tolist(),
+            "rms_position_error_last_10s": float(np.sqrt(self.win_sq_pos[i] / self.win_n[i])) if has_win else math.nan,
+            "settling_time_s": float(settle),
+            "response_time_s": float(self.first_in[i] * T) if self.first_in[i] >= 0 else math.nan,
+            "peak_voltage_V": float(self.peak_U[i]),
+            "peak_tau": self.peak_tau[i].tolist(),
+            "control_effort_Vs": float(self.effort[i] * T),
+            "chattering_index_V": float(np.sqrt(self.hf_sq[i] / (4 * n))) if n > 1 else 0.0,
+            "velocity_estimation_rms": np.sqrt(self.sq_v[i] / n).tolist(),
+            "sim_time_s": float(t_end),
+            "wall_time_s": wall,
+            "realtime_factor": float(t_end / wall) if wall > 0 else float("inf"),
+            "complete": complete,
+            "method": method,
+            "plant": plant,
+        }

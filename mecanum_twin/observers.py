@@ -3,29 +3,31 @@ exact pass-through for diagnosis. One interface, :class:`Observer`.
 
 Each observer runs on the *nominal* model ``phi_0 = f(qhat_v) + g tau`` (eqs. 6-7 with the controller's
 parameters): it does not know the disturbance delta, the payload, or the plant's true parameters.
+Shapes: a batch of B runs, poses and velocities (B, 3); a single run is B = 1.
 """
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .blocks import Option, as_batch, stacked
 from .expint import phi_functions
 from .params import ModelCoeffs, Params
 
 
-
 @dataclass
 class Estimate:
-    """What the controller sees: estimated pose and velocity, plus observer internals for logging."""
+    """What the controller sees: estimated pose and velocity (B, 3), plus observer internals for logging."""
 
     q: np.ndarray
     q_v: np.ndarray
     extra: dict = field(default_factory=dict)
 
 
-def power_sign(x, p: float):
+def power_sign(x, p):
     """Remark 1: ``[x]^p = |x|^p sgn(x)``."""
     return np.copysign(np.abs(x) ** p, x)   # p > 0, so 0 maps to 0
 
@@ -36,14 +38,21 @@ def nominal_input(model: ModelCoeffs, q_v_hat: np.ndarray, tau: np.ndarray) -> n
 
 
 class Observer(ABC):
-    """``update(q, tau, dt)`` takes the pose measured now and the generalized force applied over the last
-    ``dt`` seconds, and returns the estimate for now. ``q_v_true`` is only for the exact observer."""
+    """``update(q, tau, dt)`` takes the pose measured now (B, 3) and the generalized force applied over the
+    last ``dt`` seconds (B, 3), and returns the estimate for now. ``q_v_true`` (B, 3) is the plant's true
+    velocity: only the exact observer reads it."""
 
     name = "observer"
+    OPTIONS: dict[str, Option] = {}
 
-    def __init__(self, params: Params):
-        self.params = params
-        self.model = ModelCoeffs.of(params)
+    def __init__(self, params: Params | Sequence[Params]):
+        self.runs = as_batch(params)
+        self.params = self.runs[0] if len(self.runs) == 1 else self.runs
+        self.model = ModelCoeffs.of(self.runs)
+
+    @property
+    def batch_size(self) -> int:
+        return len(self.runs)
 
     @abstractmethod
     def reset(self, q: np.ndarray, q_v: np.ndarray) -> Estimate: ...
@@ -76,43 +85,52 @@ class HighGainObserver(Observer):
 
     name = "hgo"
 
-    def __init__(self, params: Params):
+    def __init__(self, params):
         super().__init__(params)
-        self.h1 = params.alpha_1 / params.eps
-        self.h2 = params.alpha_2 / params.eps**2
+        self.h1 = stacked(self.runs, "alpha_1") / stacked(self.runs, "eps")
+        self.h2 = stacked(self.runs, "alpha_2") / stacked(self.runs, "eps") ** 2
         self._cache: dict[float, tuple] = {}
 
     def _coefficients(self, dt: float):
+        """Per run and axis, the exact discretization over ``dt``:
+        ``z_new = P z + Gq q0 + Gu u + G1 (q1 - q0)`` for ``z = (qhat_p, qhat_v)``, with ``Gq = G0 bq`` and
+        ``G1`` already applied to ``bq = (h1, h2)``; ten (B, 3) arrays. Runs with equal gains share one expm."""
         c = self._cache.get(dt)
         if c is None:
-            Phi, G0, G1 = [], [], []
-            for lam in self.model.lam:
-                A = np.array([[-self.h1, 1.0], [-self.h2, -lam]])
-                e, p1, p2, _ = phi_functions(A, dt)
-                Phi.append(e)
-                G0.append(dt * p1)
-                G1.append(dt * p2)
-            Phi, G0, G1 = np.array(Phi), np.array(G0), np.array(G1)   # (3, 2, 2)
-            bq = np.array([self.h1, self.h2])
-            # z_new = Phi z + G0 (bq q0 + bu u) + G1 bq (q1 - q0), with bu = (0, 1)
-            c = (Phi.transpose(1, 2, 0), (G0 @ bq).T, G0[:, :, 1].T, (G1 @ bq).T)
-            self._cache[dt] = c
+            out = np.empty((10,) + self.h1.shape)
+            memo: dict[tuple, np.ndarray] = {}
+            for b in range(self.batch_size):
+                for a in range(3):
+                    key = (self.h1[b, a], self.h2[b, a], self.model.lam[b, a])
+                    if key not in memo:
+                        h1, h2, lam = key
+                        e, p1, p2, _ = phi_functions(np.array([[-h1, 1.0], [-h2, -lam]]), dt)
+                        G0, G1 = dt * p1, dt * p2
+                        memo[key] = np.array([
+                            e[0, 0], e[0, 1], e[1, 0], e[1, 1],
+                            G0[0, 0] * h1 + G0[0, 1] * h2, G0[1, 0] * h1 + G0[1, 1] * h2,   # Gq (q0 enters via bq)
+                            G0[0, 1], G0[1, 1],                                             # Gu (bu = (0, 1))
+                            G1[0, 0] * h1 + G1[0, 1] * h2, G1[1, 0] * h1 + G1[1, 1] * h2])  # G1 bq
+                    out[:, b, a] = memo[key]
+            c = self._cache[dt] = tuple(out)
         return c
 
     def reset(self, q, q_v):
-        self.z = np.stack([np.asarray(q, float), np.asarray(q_v, float)])   # (2, 3): rows qhat_p, qhat_v
-        self.q_prev = np.asarray(q, float).copy()
-        return Estimate(self.z[0].copy(), self.z[1].copy())
+        self.zp, self.zv = np.array(q, float), np.array(q_v, float)
+        self.q_prev = self.zp.copy()
+        return Estimate(self.zp, self.zv)
 
     def update(self, q, tau, dt, q_v_true=None):
         q = np.array(q, float)
         if dt > 0:
-            Phi, Gq, Gu, G1q = self._coefficients(dt)
-            u = nominal_input(self.model, self.z[1], np.asarray(tau, float))
-            z = self.z
-            self.z = (Phi * z[None]).sum(1) + Gq * self.q_prev + Gu * u + G1q * (q - self.q_prev)
+            P00, P01, P10, P11, Gq0, Gq1, Gu0, Gu1, G10, G11 = self._coefficients(dt)
+            u = nominal_input(self.model, self.zv, np.asarray(tau, float))
+            zp, zv, q0 = self.zp, self.zv, self.q_prev
+            dq = q - q0
+            self.zp = P00 * zp + P01 * zv + Gq0 * q0 + Gu0 * u + G10 * dq
+            self.zv = P10 * zp + P11 * zv + Gq1 * q0 + Gu1 * u + G11 * dq
         self.q_prev = q
-        return Estimate(self.z[0], self.z[1])   # views of a fresh array: z is rebuilt, never mutated
+        return Estimate(self.zp, self.zv)   # rebound each step, never mutated: the Estimate may keep them
 
 
 class HOSMO(Observer):
@@ -129,19 +147,21 @@ class HOSMO(Observer):
     """
 
     name = "hosmo"
+    OPTIONS = {"max_step": Option("number", 1e-3, "longest explicit substep [s]", lo=0.0, lo_open=True)}
 
-    def __init__(self, params: Params, max_step: float = 1e-3):
+    def __init__(self, params, max_step: float = 1e-3):
         super().__init__(params)
-        L = np.asarray(params.hosmo_L, float)
-        l1, l2, l3 = params.hosmo_lambda
-        self.k0, self.k1, self.k2 = l1 * L ** (1 / 3), l2 * L ** (2 / 3), l3 * L
+        L = stacked(self.runs, "hosmo_L")
+        lam = stacked(self.runs, "hosmo_lambda")
+        self.k0, self.k1, self.k2 = lam[:, 0:1] * L ** (1 / 3), lam[:, 1:2] * L ** (2 / 3), lam[:, 2:3] * L
         if not max_step > 0:
             raise ValueError(f"HOSMO max_step must be positive, got {max_step!r}")
         self.max_step = float(max_step)
         self._cache: dict[float, tuple] = {}
 
     def reset(self, q, q_v):
-        self.z0, self.z1, self.z2 = np.array(q, float), np.array(q_v, float), np.zeros(3)
+        self.z0, self.z1 = np.array(q, float), np.array(q_v, float)
+        self.z2 = np.zeros_like(self.z0)
         self.q_prev = self.z0.copy()
         return Estimate(self.z0, self.z1, {"perturbation": self.z2})
 
@@ -152,6 +172,7 @@ class HOSMO(Observer):
             n = max(1, int(np.ceil(dt / self.max_step - 1e-9)))
             h = dt / n
             decay, gain, gain2 = self._factors(h)
+            k0h, k2h = h * self.k0, h * self.k2
             z0, z1, z2 = self.z0, self.z1, self.z2
             for i in range(n):
                 qi = self.q_prev + (q - self.q_prev) * (i / n)   # measurement at the substep's start (FOH)
@@ -159,15 +180,15 @@ class HOSMO(Observer):
                 r = np.cbrt(e)                                   # [e]^(1/3); [e]^(2/3) = r |r|
                 drive = z2 + nominal_input(self.model, z1, tau) + self.k1 * r
                 # z0 integrates z1's exact (exponential) path over the substep, not its start value
-                z0 = z0 + gain * z1 + gain2 * drive + (h * self.k0) * (r * np.abs(r))
+                z0 = z0 + gain * z1 + gain2 * drive + k0h * (r * np.abs(r))
                 z1 = decay * z1 + gain * drive
-                z2 = z2 + (h * self.k2) * np.sign(e)
+                z2 = z2 + k2h * np.sign(e)
             self.z0, self.z1, self.z2 = z0, z1, z2   # rebound, never mutated: the Estimate may keep views
         self.q_prev = q
         return Estimate(self.z0, self.z1, {"perturbation": self.z2})
 
     def _factors(self, h: float):
-        """``e^{-lam h}``, ``int_0^h e^{-lam s} ds`` and ``int_0^h (1 - e^{-lam s})/lam ds`` per axis."""
+        """``e^{-lam h}``, ``int_0^h e^{-lam s} ds`` and ``int_0^h (1 - e^{-lam s})/lam ds`` per run and axis."""
         f = self._cache.get(h)
         if f is None:
             lam = self.model.lam
@@ -180,7 +201,7 @@ class HOSMO(Observer):
 OBSERVERS = {"hgo": HighGainObserver, "hosmo": HOSMO, "exact": ExactObserver}
 
 
-def make_observer(name: str, params: Params, **options) -> Observer:
+def make_observer(name: str, params, **options) -> Observer:
     try:
         cls = OBSERVERS[name]
     except KeyError:

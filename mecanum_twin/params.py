@@ -11,7 +11,8 @@ The two inertias Table 1 omits get physically derived defaults (docs/equations.m
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -161,38 +162,45 @@ def G_diag(p: Params) -> np.ndarray:
 
 
 def f_drift(p: Params, q_v: np.ndarray) -> np.ndarray:
-    """Eq. (6): ``f(q_v) = -M^{-1} [C(q_v) + D] q_v``; batched over leading axes."""
-    return ModelCoeffs.of(p).f(q_v)
+    """Eq. (6): ``f(q_v) = -M^{-1} [C(q_v) + D] q_v`` for one parameter set, (..., 3) (reference form)."""
+    q_v = np.asarray(q_v, float)
+    C = C_matrix(p, q_v)
+    return -np.einsum("ij,...jk,...k->...i", np.linalg.inv(M_matrix(p)), C + D_matrix(p), q_v)
 
 
-_BT = B_matrix().T   # q_v @ B^T = B q_v, batched
+_B_PERM, _B_SIGN = np.array([1, 0, 2]), np.array([1.0, -1.0, 0.0])   # B q_v = (q_v[1], -q_v[0], 0), eq. (4)
 
 
 @dataclass(frozen=True)
 class ModelCoeffs:
-    """Eqs. (3)-(7) reduced to the few numbers a hot loop needs (M, D diagonal; C is theta-dot B).
+    """Eqs. (3)-(7) reduced to the few numbers a hot loop needs (M, D diagonal; C is theta-dot B), for a batch
+    of parameter sets: row i belongs to run i.
 
-    ``f(q_v) = -lam * q_v - g * C(q_v) q_v``; built once per parameter set.
+    ``f(q_v) = -lam * q_v - g * C(q_v) q_v``; built once per parameter set (and again on a payload change).
     """
 
-    g: np.ndarray      # (3,) 1/M_ii, eq. (7)
-    lam: np.ndarray    # (3,) D_ii / M_ii: velocity decay rates [1/s]
-    kc: float          # (4/r^2)(I + J_m r_e^2), the C-term coefficient
-    m_diag: np.ndarray = field(repr=False)
+    g: np.ndarray      # (B, 3) 1/M_ii, eq. (7)
+    lam: np.ndarray    # (B, 3) D_ii / M_ii: velocity decay rates [1/s]
+    kc: np.ndarray     # (B, 1) (4/r^2)(I + J_m r_e^2), the C-term coefficient
 
     @staticmethod
-    def of(p: Params) -> "ModelCoeffs":
-        m = np.diag(M_matrix(p)).copy()
-        d = np.diag(D_matrix(p)).copy()
-        return ModelCoeffs(g=1.0 / m, lam=d / m, kc=4.0 / p.r**2 * p.wheel_inertia, m_diag=m)
+    def of(params: "Params | Sequence[Params]") -> "ModelCoeffs":
+        """Coefficients of one parameter set (a batch of one) or of a sequence of them."""
+        ps = (params,) if isinstance(params, Params) else tuple(params)
+        m = np.array([np.diag(M_matrix(p)) for p in ps])
+        d = np.array([np.diag(D_matrix(p)) for p in ps])
+        kc = np.array([[4.0 / p.r**2 * p.wheel_inertia] for p in ps])
+        return ModelCoeffs(g=1.0 / m, lam=d / m, kc=kc)
 
     def coriolis_force(self, q_v: np.ndarray) -> np.ndarray:
-        """Eq. (3)'s ``C(q_v) q_v = kc thetadot B q_v`` (a generalized force), batched over leading axes.
+        """Eq. (3)'s ``C(q_v) q_v = kc thetadot B q_v`` (a generalized force), (B, 3).
 
-        The one place the C term is computed: the ideal plant, the observers' nominal model and f use it."""
-        return (self.kc * q_v[..., 2:3]) * (q_v @ _BT)
+        The one place the C term is computed: the ideal plant, the observers' nominal model and f use it.
+        ``B q_v = (ydot, -xdot, 0)`` element-wise (no matrix product), so a run's numbers do not depend on
+        the batch it is in."""
+        return (self.kc * q_v[..., 2:3]) * (q_v[..., _B_PERM] * _B_SIGN)
 
     def f(self, q_v: np.ndarray) -> np.ndarray:
-        """Eq. (6) with eq. (3)'s C and D: the drift of the ideal model."""
+        """Eq. (6) with eq. (3)'s C and D: the drift of the ideal model, (B, 3)."""
         q_v = np.asarray(q_v, dtype=float)
         return -self.lam * q_v - self.g * self.coriolis_force(q_v)

@@ -22,7 +22,11 @@ class RefSample:
 
 
 class Reference:
+    """``__call__(t) -> RefSample``, vectorized over an array of times. ``key`` identifies the path by its
+    arguments, so runs on the same path share one sample in a batch (None: only the object itself)."""
+
     name = "reference"
+    key = None
 
     def __call__(self, t) -> RefSample:
         raise NotImplementedError
@@ -40,6 +44,7 @@ class Circle(Reference):
 
     def __init__(self, radius: float = 0.5, omega: float = np.pi / 10, center=(0.0, 0.0)):
         self.R, self.w, self.c = float(radius), float(omega), tuple(float(v) for v in center)
+        self.key = ("circle", self.R, self.w, self.c)
 
     def __call__(self, t):
         t = np.asarray(t, float)
@@ -64,6 +69,7 @@ class Eight(Reference):
                  theta0: float = -np.pi / 2, heading_amplitude: float = 0.5):
         self.a, self.b, self.w, self.y0 = float(a), float(b), float(omega), float(y0)
         self.th0, self.A = float(theta0), float(heading_amplitude)
+        self.key = ("eight", self.a, self.b, self.w, self.y0, self.th0, self.A)
 
     def __call__(self, t):
         t = np.asarray(t, float)
@@ -89,6 +95,7 @@ class AntiC(Reference):
     def __init__(self, radius: float = 0.5, sweep: float = 0.75 * np.pi, omega: float = np.pi / 10, center=(0.0, 0.0)):
         self.R, self.Phi, self.w = float(radius), float(sweep), float(omega)
         self.c = tuple(float(v) for v in center)
+        self.key = ("anti_c", self.R, self.Phi, self.w, self.c)
 
     def __call__(self, t):
         t = np.asarray(t, float)
@@ -121,6 +128,7 @@ class Waypoints(Reference):
             raise ValueError("waypoint times must increase strictly")
         self.t_end = pts[-1, 0]
         self.spline = CubicSpline(pts[:, 0], pts[:, 1:], axis=0, bc_type=bc)
+        self.key = ("waypoints", pts.tobytes(), bc)
 
     def __call__(self, t):
         t = np.asarray(t, float)

@@ -16,11 +16,13 @@ from typing import Any
 import numpy as np
 
 from . import disturbances as dist
-from .controllers import CONTROLLERS, SWITCHING, PID
+from .blocks import Option
+from .controllers import CONTROLLERS
 from .observers import OBSERVERS
 from .params import PARAM_NAMES, VECTOR_PARAMS, Params
-from .plants import PLANTS
+from .plants import PLANT_OPTIONS, PLANTS
 from .references import REFERENCES, AntiC, Circle, Eight, Waypoints
+from .sensing import SensorSpec
 
 # The paper's four methods (Section 5). PID gets the HGO: the paper's own observer (documented choice).
 METHODS: dict[str, tuple[str, str]] = {
@@ -58,8 +60,24 @@ class Scenario:
     integration_step: float | None
     seed: int
     U_max: float | None
-    noise_std: np.ndarray
+    sensing: SensorSpec
     raw: dict = field(repr=False, default_factory=dict)
+
+    @property
+    def noise_std(self) -> np.ndarray:
+        """The pose noise per axis (``sensing.noise_std``; the old ``[measurement] noise_std``)."""
+        return np.array(self.sensing.noise_std)
+
+
+MUJOCO_MAX_STEP = 1e-3   # the twin's physics step: at most 1 ms (contact and motor stiffness)
+
+
+def physics_step(sc: Scenario) -> float:
+    """The plant's internal step: the scenario's ``integration_step``, else the control period (ideal) or
+    at most :data:`MUJOCO_MAX_STEP` (twin). The one place the default and the twin's bound are applied."""
+    if sc.integration_step is not None:
+        return sc.integration_step
+    return sc.control_period if sc.plant == "ideal" else min(MUJOCO_MAX_STEP, sc.control_period)
 
 
 # ------------------------------------------------------------------ schema
@@ -70,7 +88,7 @@ def _err(src, key, msg):
     return ScenarioError(f"{src}: {key}: {msg}")
 
 
-def _num(src, key, v, *, lo=None, hi=None, lo_open=False, hi_open=False, allow_int=True):
+def _num(src, key, v, *, lo=None, hi=None, lo_open=False, hi_open=False):
     if isinstance(v, bool) or not isinstance(v, _NUM):
         raise _err(src, key, f"expected a number, got {type(v).__name__} {v!r}")
     v = float(v)
@@ -215,19 +233,14 @@ def _events(src, rows, duration):
     return sorted(out, key=lambda e: e.time)
 
 
-_CTRL_OPTS = {"pid": {"mode": PID.MODES}, "stsm": {"switching": SWITCHING}, "rstsm": {"switching": SWITCHING}}
-_OBS_OPTS = {"hgo": {}, "hosmo": {"max_step": "positive"}, "exact": {}}
+_CTRL_OPTS = {name: cls.OPTIONS for name, cls in CONTROLLERS.items()}
+_OBS_OPTS = {name: cls.OPTIONS for name, cls in OBSERVERS.items()}
 _TOP = {"name", "description", "plant", "method", "duration", "control_period", "integration_step", "seed",
         "trajectory", "disturbance", "events", "initial", "params", "plant_params", "plant_options",
-        "controller", "observer", "supply", "measurement"}
+        "controller", "observer", "supply", "measurement", "sensing"}
 # Plant options, one sub-table per plant ([plant_options.ideal], [plant_options.mujoco]) so one scenario
 # file serves both plants; only the selected plant's table is passed on.
-_PLANT_OPTS = {
-    "ideal": {"include_C": "bool", "scheme": ("etd2", "etdrk4")},
-    "mujoco": {"integrator": ("discrete", "implicitfast", "implicit", "Euler", "RK4"), "impratio": "positive",
-               "noslip_iterations": "int0", "iterations": "int", "rollers": "int3"},
-}
-MUJOCO_MAX_STEP = 1e-3   # the twin's physics step: at most 1 ms (contact and motor stiffness)
+_PLANT_OPTS = PLANT_OPTIONS
 
 
 def _block(src, key, table, registry, opts, default_kind):
@@ -241,25 +254,47 @@ def _block(src, key, table, registry, opts, default_kind):
     return kind, kw
 
 
-def _options(src, key, table, rules) -> dict:
-    """Validate a table of typed options (``rules``: name -> "bool" | "positive" | "int" | "int0" | "int3"
-    | tuple of allowed strings)."""
+def _options(src, key, table, rules: dict[str, Option]) -> dict:
+    """Validate a table of options against a block's declarations (:class:`~mecanum_twin.blocks.Option`)."""
     _table(src, key, table, set(rules))
     out = {}
     for k, v in table.items():
-        rule, kk = rules[k], f"{key}.{k}"
-        if rule == "bool":
+        o, kk = rules[k], f"{key}.{k}"
+        if o.kind == "bool":
             out[k] = _bool(src, kk, v)
-        elif rule == "positive":
-            out[k] = _num(src, kk, v, lo=0.0, lo_open=True)
-        elif isinstance(rule, str) and rule.startswith("int"):
-            lo = {"int": 1, "int0": 0, "int3": 3}[rule]
+        elif o.kind == "number":
+            out[k] = _num(src, kk, v, lo=o.lo, hi=o.hi, lo_open=o.lo_open)
+        elif o.kind == "int":
+            lo = 0 if o.lo is None else int(o.lo)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise _err(src, kk, f"expected an integer >= {lo}, got {v!r}")
             out[k] = v
         else:
-            out[k] = _choice(src, kk, v, rule)
+            out[k] = _choice(src, kk, v, o.choices)
     return out
+
+
+def _sensing(src, raw) -> SensorSpec:
+    """``[sensing]`` (and the old spelling ``[measurement] noise_std``): the pose measurement of each run."""
+    sens = _table(src, "sensing", raw.get("sensing", {}), {"noise_std", "quantization", "sample_period", "delay_steps"})
+    meas = _table(src, "measurement", raw.get("measurement", {}), {"noise_std"})
+    if "noise_std" in meas and "noise_std" in sens:
+        raise _err(src, "measurement.noise_std", "given twice; use sensing.noise_std (measurement.noise_std is its old name)")
+    noise = sens.get("noise_std", meas.get("noise_std", [0.0, 0.0, 0.0]))
+    key = "sensing.noise_std" if "noise_std" in sens else "measurement.noise_std"
+    T = raw["control_period"]
+    every = 1
+    if "sample_period" in sens:
+        sp = _num(src, "sensing.sample_period", sens["sample_period"], lo=0.0, lo_open=True)
+        every = round(sp / T)
+        if every < 1 or abs(every * T - sp) > 1e-9 * sp:
+            raise _err(src, "sensing.sample_period", f"{sp:g} s; allowed: a whole multiple of control_period {T:g} s")
+    delay = sens.get("delay_steps", 0)
+    if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 1000:
+        raise _err(src, "sensing.delay_steps", f"expected an integer number of control periods in [0, 1000], got {delay!r}")
+    return SensorSpec(noise_std=_vec(src, key, noise, lo=0.0),
+                      quantization=_vec(src, "sensing.quantization", sens.get("quantization", [0.0, 0.0, 0.0]), lo=0.0),
+                      sample_every=every, delay_steps=delay)
 
 
 def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
@@ -297,7 +332,7 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
     if plant == "mujoco" and h is not None and h > MUJOCO_MAX_STEP:
         raise _err(src, "integration_step", f"{h:g} is too large for the MuJoCo plant; allowed: (0, {MUJOCO_MAX_STEP:g}]")
     if plant == "mujoco":
-        hm = h if h is not None else min(MUJOCO_MAX_STEP, T)
+        hm = h if h is not None else min(MUJOCO_MAX_STEP, T)   # as physics_step() will choose
         ratio = T / hm
         if abs(ratio - round(ratio)) > 1e-9 * ratio:
             key = "integration_step" if h is not None else "control_period"
@@ -322,8 +357,7 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
     U_max = supply.get("U_max")
     if U_max is not None:
         U_max = _num(src, "supply.U_max", U_max, lo=0.0, lo_open=True)
-    meas = _table(src, "measurement", raw.get("measurement", {}), {"noise_std"})
-    noise = np.array(_vec(src, "measurement.noise_std", meas.get("noise_std", [0.0, 0.0, 0.0]), lo=0.0))
+    sensing = _sensing(src, {**raw, "control_period": T})
     if "description" in raw:
         _str(src, "description", raw["description"])
 
@@ -331,7 +365,7 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
                     controller_options=c_opts, observer=observer, observer_options=o_opts, params=params,
                     plant_params=plant_params, plant_options=plant_options, reference=reference,
                     disturbance=disturbance, events=events, q0=q0, q_v0=q_v0, duration=duration,
-                    control_period=T, integration_step=h, seed=seed, U_max=U_max, noise_std=noise, raw=raw)
+                    control_period=T, integration_step=h, seed=seed, U_max=U_max, sensing=sensing, raw=raw)
 
 
 def parse_value(text: str):

@@ -1,9 +1,12 @@
-"""The closed loop of Fig. 2 and the :class:`Result` it returns.
+"""The closed loop of Fig. 2 for a batch of runs, and the :class:`Result` of each.
 
-    plant.measure() -> observer.update() -> controller.compute() -> voltage map (23) -> plant.step(U)
+    plant.measure() -> sensor -> observer.update() -> controller.compute() -> voltage map (23) -> plant.step(U)
 
-The loop owns time and logging; the blocks own their state. Observer and controller are built from the
-scenario's nominal parameters, the plant from its (possibly different) true ones.
+The loop owns time, events, logging and metrics; the blocks own their state. Every block carries a leading
+batch axis (B runs; a single run is a batch of one), so :func:`simulate` and :func:`simulate_batch` are the same
+code. Observer and controller are built from each scenario's nominal parameters, the plant from its (possibly
+different) true ones. Runs of one batch share the timing (duration, control period, plant and physics step)
+and the block kinds and options (:func:`batch_key`); everything else may differ.
 """
 from __future__ import annotations
 
@@ -15,17 +18,22 @@ import numpy as np
 
 from .controllers import Controller, make_controller
 from .kinematics import VoltageMap, wheel_speeds
-from .metrics import compute_metrics, tracking_error
+from .metrics import RunningMetrics, tracking_error
 from .observers import Observer, make_observer
 from .plants import Plant, make_plant
-from .scenario import Scenario
+from .references import RefSample
+from .scenario import METHODS, Scenario, physics_step
+from .sensing import PoseSensor
 
 BLOWUP_LIMIT = 1e3   # |pose| [m, rad] beyond which a run is declared diverged (NaN fails the test too)
+CHUNK_STEPS = 100    # control steps per chunk: metrics, kept series, monitors and progress update per chunk
+SERIES_3 = ("q", "q_hat", "q_v_hat", "q_v", "tau")
 
 
 @dataclass
 class Result:
-    """Time series of one run (row k is time t[k]; ``tau``/``U`` are the inputs held over [t_k, t_k+1))."""
+    """One run: its time series (row k is time t[k]; ``tau``/``U`` are the inputs held over [t_k, t_k+1)) and
+    ``metrics``. Runs a batch did not keep have empty (0-row) series and their metrics only."""
 
     t: np.ndarray
     q: np.ndarray
@@ -57,175 +65,319 @@ class Result:
         return tracking_error(self.q_ref, self.q)
 
 
-def build_blocks(sc: Scenario, plant: Plant | None = None, **plant_options):
-    """The scenario's plant, observer and controller (a user can also build their own and call :func:`run_loop`)."""
+class BatchResult(list):
+    """The results of :func:`simulate_batch`, one :class:`Result` per scenario, in order."""
+
+    wall_time_s: float = 0.0
+
+
+def batch_key(sc: Scenario) -> tuple:
+    """What the runs of one batch must share: timing, plant kind and options, block kinds and options."""
+    def frozen(d):
+        return tuple(sorted((k, repr(v)) for k, v in d.items()))
+    return (sc.plant, sc.duration, sc.control_period, physics_step(sc), frozen(sc.plant_options),
+            sc.controller, frozen(sc.controller_options), sc.observer, frozen(sc.observer_options))
+
+
+def group_batches(scenarios, max_size: int | None = None) -> list[list[int]]:
+    """Indices of ``scenarios`` grouped into batches (same :func:`batch_key`), in first-seen order, each at
+    most ``max_size`` runs."""
+    groups: dict[tuple, list[int]] = {}
+    for i, sc in enumerate(scenarios):
+        groups.setdefault(batch_key(sc), []).append(i)
+    out = []
+    for idx in groups.values():
+        step = max_size or len(idx)
+        out += [idx[j:j + step] for j in range(0, len(idx), step)]
+    return out
+
+
+def build_blocks(scenarios, plant: Plant | None = None, observer: Observer | None = None,
+                 controller: Controller | None = None, **plant_options):
+    """The plant, observer and controller of a batch of scenarios (any of them may be the caller's own)."""
+    scs = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
+    base = scs[0]
     if plant is None:
-        opts = {**sc.plant_options, **plant_options}
-        plant = make_plant(sc.plant, sc.plant_params, sc.disturbance, integration_step=plant_step(sc), **opts)
-    observer = make_observer(sc.observer, sc.params, **sc.observer_options)
-    controller = make_controller(sc.controller, sc.params, **sc.controller_options)
+        opts = {**base.plant_options, **plant_options}
+        plant = make_plant(base.plant, [s.plant_params for s in scs], [s.disturbance for s in scs],
+                           integration_step=physics_step(base), **opts)
+    if observer is None:
+        observer = make_observer(base.observer, [s.params for s in scs], **base.observer_options)
+    if controller is None:
+        controller = make_controller(base.controller, [s.params for s in scs], **base.controller_options)
     return plant, observer, controller
-
-
-def plant_step(sc: Scenario) -> float:
-    """The plant's internal step: the scenario's, else the control period (ideal) or at most 1 ms (twin)."""
-    if sc.integration_step is not None:
-        return sc.integration_step
-    return sc.control_period if sc.plant == "ideal" else min(1e-3, sc.control_period)
 
 
 def simulate(sc: Scenario, *, plant: Plant | None = None, observer: Observer | None = None,
              controller: Controller | None = None, progress=None, monitors=(), **plant_options) -> Result:
-    """Run a scenario; any block can be replaced by the caller's own.
+    """Run one scenario (a batch of one); any block can be replaced by the caller's own.
 
-    ``progress(k, N)`` is called after each control step; each of ``monitors`` gets
+    ``progress(k, N)`` is called after each chunk of control steps; each of ``monitors`` gets
     ``on_chunk(log, k0, k1)`` every :data:`CHUNK_STEPS` steps and at the end, with ``log`` a dict of the
     run's preallocated arrays (rows ``k0:k1`` are new), for live streaming.
     """
-    built = build_blocks(sc, plant, **plant_options) if (plant is None or observer is None or controller is None) else (plant, observer, controller)
-    plant, observer, controller = plant or built[0], observer or built[1], controller or built[2]
+    return simulate_batch([sc], plant=plant, observer=observer, controller=controller, progress=progress,
+                          monitors=monitors, **plant_options)[0]
+
+
+def simulate_batch(scenarios, *, keep=None, plant: Plant | None = None, observer: Observer | None = None,
+                   controller: Controller | None = None, progress=None, monitors=(), **plant_options) -> BatchResult:
+    """Run B scenarios together; ``batch[i]`` has the numbers ``simulate(scenarios[i])`` gives.
+
+    ``keep``: indices of the runs whose full time series are kept (default: all). The others carry their
+    metrics only, so a large batch needs memory for its state, not for B time series. The scenarios must
+    share :func:`batch_key` (use :func:`group_batches` to split a mixed list). ``monitors`` see run
+    ``keep[0]``.
+    """
+    scs = list(scenarios)
+    if not scs:
+        return BatchResult()
+    key = batch_key(scs[0])
+    for i, sc in enumerate(scs[1:], 1):
+        if batch_key(sc) != key:
+            raise ValueError(f"scenario {i} ({sc.name}) differs from scenario 0 ({scs[0].name}) in timing, plant "
+                             "or block kinds; split the list with mecanum_twin.simulate.group_batches")
+    plant, observer, controller = build_blocks(scs, plant, observer, controller, **plant_options)
+    for block in (plant, observer, controller):
+        n = getattr(block, "batch_size", None)
+        if n != len(scs):
+            raise ValueError(f"{type(block).__name__} was built for {n} run(s) but the batch has {len(scs)}: "
+                             "build it from the list of the runs' parameters")
+    keep = list(range(len(scs))) if keep is None else sorted({int(i) for i in keep})
     try:
-        return run_loop(sc, plant, observer, controller, progress=progress, monitors=monitors)
+        return _run(scs, plant, observer, controller, keep, progress, monitors)
     finally:
         plant.close()
 
 
-CHUNK_STEPS = 100
-
-
-def run_loop(sc: Scenario, plant: Plant, observer: Observer, controller: Controller, progress=None,
-             monitors=()) -> Result:
-    """Fig. 2's loop at the control period ``T``; the plant integrates in between."""
-    T = sc.control_period
-    N = int(round(sc.duration / T))
-    rng = np.random.default_rng(sc.seed)
-    vmap = VoltageMap(sc.params)          # the controller's side of eq. (23): nominal parameters
-    events = list(sc.events)
-
-    t_grid = np.arange(N + 1) * T
-    ref_all = sc.reference(t_grid)       # references are vectorized: sample the whole run at once
-    log = {"t": t_grid, "q_ref": ref_all.q, "q_v_ref": ref_all.q_v}
-    log.update({k: np.full((N + 1, 3), np.nan) for k in ("q", "q_hat", "q_v_hat", "q_v", "tau")})
-    log.update({k: np.full((N + 1, 4), np.nan) for k in ("U", "wheel_speed")})
-    q_log, qh_log, qvh_log, qv_log, tau_log, U_log, w_log = (
-        log[k] for k in ("q", "q_hat", "q_v_hat", "q_v", "tau", "U", "wheel_speed"))
-    internals: dict[str, np.ndarray] = {}
-
-    plant.reset(sc.q0, sc.q_v0)
-    controller.reset()
-    q = plant.measure()
-    noisy = bool(np.any(sc.noise_std > 0))
-    est = observer.reset(q + rng.normal(0.0, sc.noise_std) if noisy else q, np.zeros(3))
-    tau_applied = np.zeros(3)
-    complete, message = True, "complete"
-    wall0 = _time.perf_counter()
-    k_last, k_sent = N, 0
-    kinematic_wheels = False
-    t, k = 0.0, 0
-    try:
-        for k in range(N + 1):
-            t = k * T
-            while events and events[0].time <= t + 1e-12:
-                plant.set_payload(events.pop(0).mass)
-            info = plant.info()
-            q_meas = q + rng.normal(0.0, sc.noise_std) if noisy else q
-            if k > 0:
-                est = observer.update(q_meas, tau_applied, T, q_v_true=info.q_v)
-            tau = controller.compute(t, q_meas, est, _RefAt(ref_all, k), T)
-            U = vmap.voltage(q_meas[2], tau)
-            if sc.U_max is not None:
-                U = np.clip(U, -sc.U_max, sc.U_max)
-                tau_applied = vmap.tau(q_meas[2], U)   # what the observer's model is told was applied
-            else:
-                tau_applied = tau
-            q_log[k], qh_log[k], qvh_log[k], qv_log[k] = q, est.q, est.q_v, info.q_v
-            tau_log[k], U_log[k] = tau, U
-            if info.wheel_speed is not None:
-                w_log[k] = info.wheel_speed
-            else:
-                kinematic_wheels = True
-            if info.slip is not None:
-                if "slip" not in log:
-                    log["slip"] = np.full((N + 1, len(info.slip)), np.nan)
-                log["slip"][k] = info.slip
-            for name, val in controller.internals.items():
-                arr = internals.get(name)
-                if arr is None:
-                    arr = internals[name] = log[name] = np.full((N + 1,) + np.shape(val), np.nan)
-                arr[k] = val
-            # one reduction catches NaN/inf (comparison is False) and blow-up
-            if not np.abs(q).max() < BLOWUP_LIMIT or not math.isfinite(U.sum()):
-                complete = False
-                message = f"diverged at t = {t:.3f} s (state non-finite or beyond {BLOWUP_LIMIT:g}); stopped"
-                k_last = k
-                break
-            if monitors and k + 1 - k_sent >= CHUNK_STEPS:
-                if kinematic_wheels:
-                    w_log[k_sent : k + 1] = wheel_speeds(plant.params, q_log[k_sent : k + 1, 2], qv_log[k_sent : k + 1])
-                for m in monitors:
-                    m.on_chunk(log, k_sent, k + 1)
-                k_sent = k + 1
-            if k == N:
-                break
-            plant.step(U, t, T)
-            q = plant.measure()
-            if progress is not None:
-                progress(k + 1, N)
-    except KeyboardInterrupt:   # Ctrl-C: keep what was computed, marked incomplete
-        complete, message = False, f"interrupted at t = {t:.3f} s"
-        k_last = k - 1 if np.isnan(U_log[k]).any() else k
-    wall = _time.perf_counter() - wall0
-    n = k_last + 1
-    if kinematic_wheels:   # no-slip plant: omega = E R^-1 qdot, derived for the whole run at once
-        w_log[k_sent:n] = wheel_speeds(plant.params, q_log[k_sent:n, 2], qv_log[k_sent:n])
-    if monitors and n > k_sent:
-        for m in monitors:
-            m.on_chunk(log, k_sent, n)
-
-    res = Result(
-        t=t_grid[:n], q=q_log[:n], q_ref=ref_all.q[:n], q_v_ref=ref_all.q_v[:n], q_hat=qh_log[:n],
-        q_v_hat=qvh_log[:n], q_v=qv_log[:n], tau=tau_log[:n], U=U_log[:n],
-        wheel_speed=w_log[:n], internals={k: v[:n] for k, v in internals.items()},
-        slip=log["slip"][:n] if "slip" in log else None, complete=complete, message=message,
-        method=method_label(controller, observer), plant=sc.plant,
-        wall_time_s=wall, scenario=sc,
-    )
-    res.metrics = compute_metrics(res)
-    return res
-
-
 def method_label(controller: Controller, observer: Observer) -> str:
     """The preset name (``rstsm-hgo``) when the blocks are a preset's, else ``controller+observer``."""
-    from .scenario import METHODS
-
     for name, pair in METHODS.items():
         if pair == (controller.name, observer.name):
             return name
     return f"{controller.name}+{observer.name}"
 
 
-class _RefAt:
-    """Row k of a pre-sampled reference, with the :class:`RefSample` attribute names."""
+def _grouped(objs, key):
+    """Distinct objects (by ``key``) and each object's group index."""
+    seen: dict = {}
+    index = []
+    for o in objs:
+        index.append(seen.setdefault(key(o), len(seen)))
+    firsts = {}
+    for o, g in zip(objs, index):
+        firsts.setdefault(g, o)
+    return [firsts[g] for g in range(len(firsts))], np.array(index)
+
+
+class _References:
+    """Each run's reference sampled per chunk; runs on the same path share one sample (a (1, K, 3) array
+    broadcast over the batch)."""
+
+    def __init__(self, refs):
+        self.groups, self.index = _grouped(refs, lambda r: getattr(r, "key", None) or id(r))
+
+    def sample(self, t: np.ndarray) -> RefSample:
+        s = [g(t) for g in self.groups]
+        q, q_v, q_a = (np.stack([getattr(x, f) for x in s]) for f in ("q", "q_v", "q_a"))   # (G, K, 3)
+        if len(self.groups) > 1:
+            q, q_v, q_a = q[self.index], q_v[self.index], q_a[self.index]
+        return RefSample(q, q_v, q_a)
+
+
+class _Row:
+    """Row j of a chunk's reference, with the :class:`RefSample` attribute names."""
 
     __slots__ = ("q", "q_v", "q_a")
 
-    def __init__(self, ref, k):
-        self.q, self.q_v, self.q_a = ref.q[k], ref.q_v[k], ref.q_a[k]
+    def __init__(self, ref: RefSample, j: int):
+        self.q, self.q_v, self.q_a = ref.q[:, j], ref.q_v[:, j], ref.q_a[:, j]
 
 
-class BatchResult(list):
-    """The results of :func:`simulate_batch`, one :class:`Result` per scenario, in order."""
-
-
-def simulate_batch(scenarios, *, keep=None, progress=None) -> BatchResult:
-    """Run many scenarios; ``batch[i]`` is what ``simulate(scenarios[i])`` returns.
-
-    ``keep``: indices of the runs whose full time series are kept (default: all); the others carry
-    metrics only. (First version: the runs one after another; the batched loop replaces it.)
-    """
-    out = BatchResult()
-    for i, sc in enumerate(scenarios):
-        out.append(simulate(sc))
-        if progress is not None:
-            progress(i + 1, len(scenarios))
+def _events(scs, T: float) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Payload events by control step: ``{k: (mass (B,), which (B,))}``; an event at ``time`` acts from the
+    first step with ``k T >= time`` (to 1e-12 s)."""
+    B = len(scs)
+    out: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for i, sc in enumerate(scs):
+        for ev in sc.events:
+            k = max(0, math.ceil((ev.time - 1e-12) / T) - 1)
+            while k * T < ev.time - 1e-12:
+                k += 1
+            mass, which = out.setdefault(k, (np.zeros(B), np.zeros(B, bool)))
+            mass[i], which[i] = ev.mass, True
     return out
+
+
+def _run(scs, plant, observer, controller, keep, progress, monitors) -> BatchResult:
+    B, base = len(scs), scs[0]
+    T = base.control_period
+    N = int(round(base.duration / T))
+    vmap = VoltageMap([s.params for s in scs])         # the controller's side of eq. (23): nominal parameters
+    U_max = np.array([np.inf if s.U_max is None else s.U_max for s in scs])
+    limited = np.isfinite(U_max)
+    lim_col = U_max[:, None]
+    sensor = PoseSensor([s.sensing for s in scs], [s.seed for s in scs])
+    refs = _References([s.reference for s in scs])
+    events = _events(scs, T)
+    acc = RunningMetrics(B, N, T)
+
+    t_grid = np.arange(N + 1) * T
+    logs = {i: _new_log(t_grid) for i in keep}
+    K = CHUNK_STEPS
+    buf = {k: np.zeros((B, 3, K)) for k in ("q", "q_ref", "q_v_ref", "q_hat", "q_v_hat", "q_v", "tau")}
+    buf["U"] = np.zeros((B, 4, K))
+    extra: dict[str, np.ndarray] = {}                 # controller internals, wheel speeds, slip: kept runs only
+    alive = np.ones(B, bool)
+    k_last = np.full(B, N)
+    stop_msg = [""] * B
+
+    plant.reset(np.array([s.q0 for s in scs], float), np.array([s.q_v0 for s in scs], float))
+    controller.reset()
+    q = plant.measure()
+    y = sensor.measure(q, 0)
+    est = observer.reset(y, np.zeros_like(y))
+    tau_applied = np.zeros((B, 3))
+    kept = np.array(keep, int)
+    all_kept = len(kept) == B
+    wall0 = _time.perf_counter()
+    k0, k = 0, 0
+    interrupted = False
+    with np.errstate(all="ignore"):          # a diverging run overflows; it is detected and stopped below
+        try:
+            while k0 <= N:
+                k1 = min(N + 1, k0 + K)
+                ref = refs.sample(t_grid[k0:k1])
+                for k in range(k0, k1):
+                    j = k - k0
+                    t = t_grid[k]
+                    ev = events.get(k)
+                    if ev is not None:
+                        plant.set_payload(*ev)
+                    info = plant.info()
+                    if k > 0:
+                        y = sensor.measure(q, k)
+                        est = observer.update(y, tau_applied, T, q_v_true=info.q_v)
+                    r = _Row(ref, j)
+                    tau = controller.compute(y, est, r, T)
+                    U = vmap.voltage(y[:, 2], tau)
+                    if limited.any():
+                        U = np.clip(U, -lim_col, lim_col)
+                        tau_applied = np.where(limited[:, None], vmap.tau(y[:, 2], U), tau)  # what the observer is told
+                    else:
+                        tau_applied = tau
+                    for name, val in (("q", q), ("q_ref", r.q), ("q_v_ref", r.q_v), ("q_hat", est.q),
+                                      ("q_v_hat", est.q_v), ("q_v", info.q_v), ("tau", tau), ("U", U)):
+                        buf[name][:, :, j] = val
+                    if kept.size:
+                        _log_extra(extra, controller.internals, info, None if all_kept else kept, j, K)
+                    # one reduction catches NaN/inf (comparison is False) and blow-up, for the runs still going
+                    if not (np.abs(q).max() < BLOWUP_LIMIT and math.isfinite(U.sum())):
+                        bad = alive & ~((np.abs(q).max(1) < BLOWUP_LIMIT) & np.isfinite(U.sum(1)))
+                        for i in np.nonzero(bad)[0]:
+                            k_last[i] = k
+                            stop_msg[i] = f"diverged at t = {t:.3f} s (state non-finite or beyond {BLOWUP_LIMIT:g}); stopped"
+                        alive &= ~bad
+                        q = np.where(alive[:, None], q, 0.0)     # keep the check about the live runs
+                        if not alive.any():
+                            break
+                    if k == N:
+                        break
+                    plant.step(U, t, T, active=None if alive.all() else alive)
+                    q = plant.measure()
+                    if not alive.all():
+                        q = np.where(alive[:, None], q, 0.0)
+                _flush(acc, buf, extra, logs, plant, kept, k0, k + 1, k_last, monitors)
+                if progress is not None:
+                    progress(min(k + 1, N), N)
+                if not alive.any() or k == N:
+                    break
+                k0 = k + 1
+        except KeyboardInterrupt:    # Ctrl-C: keep what was computed, marked incomplete
+            interrupted = True
+            done = k - 1 if k > k0 else k0 - 1       # the row being computed may be half-written
+            for i in np.nonzero(alive)[0]:
+                k_last[i] = max(done, -1)
+                stop_msg[i] = f"interrupted at t = {max(done, 0) * T:.3f} s"
+            if done >= k0:
+                _flush(acc, buf, extra, logs, plant, kept, k0, done + 1, k_last, monitors)
+    wall = _time.perf_counter() - wall0
+    method = method_label(controller, observer)
+    out = BatchResult()
+    out.wall_time_s = wall
+    for i, sc in enumerate(scs):
+        complete = not stop_msg[i]
+        n = k_last[i] + 1
+        log = logs.get(i)
+        res = _result(log, n, sc, complete, stop_msg[i] or "complete", method, wall)
+        res.metrics = acc.result(i, int(k_last[i]), complete, wall, method, sc.plant) if n > 0 else {}
+        out.append(res)
+    if interrupted:
+        out.interrupted = True
+    return out
+
+
+def _new_log(t_grid) -> dict:
+    n = len(t_grid)
+    log = {"t": t_grid}
+    log.update({k: np.full((n, 3), np.nan) for k in ("q", "q_ref", "q_v_ref") + SERIES_3[1:]})
+    log.update({k: np.full((n, 4), np.nan) for k in ("U", "wheel_speed")})
+    return log
+
+
+def _log_extra(extra, internals, info, kept, j, K) -> None:  # noqa: PLR0913
+    """Per-step values only the kept runs log: controller internals, the plant's wheel speeds and slip."""
+    items = list(internals.items())
+    if info.wheel_speed is not None:
+        items.append(("wheel_speed", info.wheel_speed))
+    if info.slip is not None:
+        items.append(("slip", info.slip))
+    for name, val in items:
+        arr = extra.get(name)
+        if arr is None:
+            arr = extra[name] = np.full((len(val) if kept is None else len(kept), np.shape(val)[-1], K), np.nan)
+        arr[:, :, j] = val if kept is None else val[kept]
+
+
+def _flush(acc, buf, extra, logs, plant, kept, k0, k1, k_last, monitors) -> None:
+    """Rows ``k0 .. k1-1`` of the chunk buffers into the metrics and the kept runs' series."""
+    n = k1 - k0
+    if n <= 0:
+        return
+    rows = np.arange(k0, k1)
+    valid = rows[None, :] <= k_last[:, None]
+    c = {name: b[:, :, :n] for name, b in buf.items()}
+    e = tracking_error(c["q_ref"], c["q"], axis=1)
+    acc.update(k0, e, c["U"], c["tau"], c["q_v"] - c["q_v_hat"], valid)
+    for slot, i in enumerate(kept):
+        log = logs[i]
+        m = int(np.clip(k_last[i] + 1 - k0, 0, n))
+        if m == 0:
+            continue
+        for name in ("q", "q_ref", "q_v_ref", "q_hat", "q_v_hat", "q_v", "tau", "U"):
+            log[name][k0:k0 + m] = c[name][i, :, :m].T
+        for name, arr in extra.items():
+            if name not in log:
+                log[name] = np.full((len(log["t"]), arr.shape[1]), np.nan)
+            log[name][k0:k0 + m] = arr[slot, :, :m].T
+        if "wheel_speed" not in extra:   # no-slip plant: omega = E R^-1 qdot, derived per chunk
+            log["wheel_speed"][k0:k0 + m] = wheel_speeds(plant.params[i], log["q"][k0:k0 + m, 2],
+                                                         log["q_v"][k0:k0 + m])
+    if monitors and kept.size:
+        for mon in monitors:
+            mon.on_chunk(logs[kept[0]], k0, k0 + max(0, min(n, int(k_last[kept[0]]) + 1 - k0)))
+
+
+def _result(log, n, sc, complete, message, method, wall) -> Result:
+    if log is None:   # not kept: metrics only
+        e3, e4 = np.zeros((0, 3)), np.zeros((0, 4))
+        return Result(t=np.zeros(0), q=e3, q_ref=e3, q_v_ref=e3, q_hat=e3, q_v_hat=e3, q_v=e3, tau=e3, U=e4,
+                      wheel_speed=e4, internals={}, slip=None, complete=complete, message=message, method=method,
+                      plant=sc.plant, wall_time_s=wall, scenario=sc)
+    core = set(SERIES_3) | {"t", "q_ref", "q_v_ref", "U", "wheel_speed", "slip"}
+    return Result(
+        t=log["t"][:n], q=log["q"][:n], q_ref=log["q_ref"][:n], q_v_ref=log["q_v_ref"][:n],
+        q_hat=log["q_hat"][:n], q_v_hat=log["q_v_hat"][:n], q_v=log["q_v"][:n], tau=log["tau"][:n], U=log["U"][:n],
+        wheel_speed=log["wheel_speed"][:n], internals={k: v[:n] for k, v in log.items() if k not in core},
+        slip=log["slip"][:n] if "slip" in log else None, complete=complete, message=message, method=method,
+        plant=sc.plant, wall_time_s=wall, scenario=sc)

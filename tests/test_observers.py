@@ -15,18 +15,19 @@ T = 1e-3
 def _drive(observer, delta=None, seconds=3.0, v0_guess=(0.2, -0.2, 0.5)):
     """Drive the ideal plant with smooth voltages; return times, true velocities and estimates."""
     plant = IdealPlant(P, delta or NoDisturbance(), integration_step=T)
-    plant.reset([0.0, 0.5, -1.0], [0.0, 0.0, 0.0])
+    plant.reset([[0.0, 0.5, -1.0]], [[0.0, 0.0, 0.0]])       # a batch of one: (1, 3)
     vmap = VoltageMap(P)
-    est = observer.reset(plant.measure() + 1e-3, np.array(v0_guess))   # wrong initial estimate
+    est = observer.reset(plant.measure() + 1e-3, np.array([v0_guess]))   # wrong initial estimate
     out = []
-    tau = np.zeros(3)
+    tau = np.zeros((1, 3))
     for k in range(int(seconds / T)):
         t = k * T
         if k:
             est = observer.update(plant.measure(), tau, T, q_v_true=plant.info().q_v)
-        out.append((t, plant.info().q_v.copy(), est.q_v.copy(), est.q.copy(), plant.measure().copy(), est))
-        tau = np.array([300 * np.sin(t), 200 * np.cos(0.7 * t), 40 * np.sin(1.3 * t)])
-        plant.step(vmap.voltage(plant.measure()[2], tau), t, T)
+        out.append((t, plant.info().q_v[0].copy(), est.q_v[0].copy(), est.q[0].copy(), plant.measure()[0].copy(),
+                    est))
+        tau = np.array([[300 * np.sin(t), 200 * np.cos(0.7 * t), 40 * np.sin(1.3 * t)]])
+        plant.step(vmap.voltage(plant.measure()[:, 2], tau), t, T)
     return out
 
 
@@ -65,7 +66,7 @@ def test_hgo_bias_under_unmodelled_disturbance():
     run = _drive(HighGainObserver(P), delta=lambda t: np.broadcast_to(d, np.shape(t) + (3,)).copy(), seconds=3.0)
     m = ModelCoeffs.of(P)
     h1, h2 = P.alpha_1 / P.eps, P.alpha_2 / P.eps**2
-    expect = m.g[0] * d[0] * h1 / (h2 + m.lam[0] * h1)
+    expect = m.g[0, 0] * d[0] * h1 / (h2 + m.lam[0, 0] * h1)
     t, qv, qvh, *_ = run[-1]
     assert (qv - qvh)[0] == pytest.approx(expect, rel=0.02)
 
@@ -74,8 +75,8 @@ def test_hosmo_estimates_perturbation():
     d = np.array([10.0, -6.0, 2.0])
     run = _drive(HOSMO(P), delta=lambda t: np.broadcast_to(d, np.shape(t) + (3,)).copy(), seconds=4.0)
     est = run[-1][-1]
-    g = ModelCoeffs.of(P).g
-    assert np.allclose(est.extra["perturbation"], g * d, rtol=0.05, atol=1e-3)
+    g = ModelCoeffs.of(P).g[0]
+    assert np.allclose(est.extra["perturbation"][0], g * d, rtol=0.05, atol=1e-3)
     assert np.abs(run[-1][1] - run[-1][2]).max() < 1e-4
 
 

@@ -14,121 +14,137 @@ import math
 
 import numpy as np
 
+from collections.abc import Sequence
+
+from ..blocks import Option, as_batch
+from ..disturbances import DisturbanceTable
 from ..expint import phi_functions
-from ..kinematics import VoltageMap
+from ..kinematics import VoltageMap, robot_to_world
 from ..params import ModelCoeffs, Params
 from .base import Plant, PlantInfo
 
 
 def ideal_rhs(model: ModelCoeffs, vmap: VoltageMap, U, delta_fn, t: float, x: np.ndarray) -> np.ndarray:
-    """Eq. (5): ``d/dt [q_p, q_v] = [q_v, f(q_v) + G (tau(U, theta) + delta(t))]`` (reference form)."""
-    q_v = x[3:]
-    tau = vmap.tau(x[2], U)
-    return np.concatenate([q_v, model.f(q_v) + model.g * (tau + delta_fn(t))])
+    """Eq. (5) for one run: ``d/dt [q_p, q_v] = [q_v, f(q_v) + G (tau(U, theta) + delta(t))]`` (reference form;
+    ``model`` and ``vmap`` of a batch of one, ``x`` (6,))."""
+    q_v = x[None, 3:]
+    tau = vmap.tau(x[None, 2], np.asarray(U, float)[None])
+    return np.concatenate([x[3:], (model.f(q_v) + model.g * (tau + delta_fn(t)))[0]])
 
 
 class IdealPlant(Plant):
-    """Eq. (2) with ``tau`` from the voltages; ``include_C`` keeps the paper's C term (default on)."""
+    """Eq. (2) with ``tau`` from the voltages, for B runs; ``include_C`` keeps the paper's C term (default on)."""
 
-    SCHEMES = ("etd2", "etdrk4")
+    OPTIONS = {
+        "include_C": Option("bool", True, "keep the C term of eq. (3)"),
+        "scheme": Option("choice", "etd2", "exponential integrator: ETD2RK or ETDRK4", choices=("etd2", "etdrk4")),
+    }
 
-    def __init__(self, params: Params, disturbance, *, integration_step: float = 5e-3, include_C: bool = True,
-                 scheme: str = "etd2"):
-        if scheme not in self.SCHEMES:
-            raise ValueError(f"unknown integration scheme {scheme!r}; allowed: {', '.join(self.SCHEMES)}")
+    def __init__(self, params: Params | Sequence[Params], disturbances, *, integration_step: float = 5e-3,
+                 include_C: bool = True, scheme: str = "etd2"):
+        choices = self.OPTIONS["scheme"].choices
+        if scheme not in choices:
+            raise ValueError(f"unknown integration scheme {scheme!r}; allowed: {', '.join(choices)}")
         self.scheme = scheme
-        self.params = params
-        self.disturbance = disturbance
+        self.params = as_batch(params)
+        self.delta = DisturbanceTable(disturbances if isinstance(disturbances, (list, tuple))
+                                      else [disturbances] * len(self.params))
+        if self.delta.batch_size != len(self.params):
+            raise ValueError(f"{len(self.params)} parameter sets but {self.delta.batch_size} disturbances")
         self.h_max = float(integration_step)
         self.include_C = include_C
-        self._build(params)
-        self.x = np.zeros(6)
+        self._build()
+        self.x = np.zeros((len(self.params), 6))
 
-    def _build(self, params: Params) -> None:
-        self.params = params
-        self.model = ModelCoeffs.of(params)
-        self.vmap = VoltageMap(params)
+    def _build(self) -> None:
+        self.model = ModelCoeffs.of(self.params)
+        self.vmap = VoltageMap(self.params)
         self._cache: dict[float, tuple] = {}
 
     def _factors(self, h: float):
-        """ETD coefficients for step h, per axis, for the linear part ``p' = v, v' = -lam v``."""
+        """ETD coefficients for step h, per run and axis, for the linear part ``p' = v, v' = -lam v``:
+        a tuple of (B, 3) arrays. Runs with the same decay rates share one computation."""
         f = self._cache.get(h)
         if f is None:
             make = _etd2_coefficients if self.scheme == "etd2" else _etd_coefficients
-            f = self._cache[h] = make(self.model.lam, h)
+            memo: dict[tuple, tuple] = {}
+            rows = []
+            for lam in self.model.lam:
+                key = tuple(lam)
+                if key not in memo:
+                    memo[key] = make(lam, h)
+                rows.append(memo[key])
+            f = self._cache[h] = tuple(np.array(col) for col in zip(*rows))
         return f
 
     def reset(self, q, q_v) -> None:
-        self.x = np.concatenate([np.asarray(q, float), np.asarray(q_v, float)])
+        self.x = np.concatenate([np.asarray(q, float), np.asarray(q_v, float)], axis=1)
 
-    def _accel(self, theta, q_v, A, B, W):
-        """The non-stiff part of q_v': ``G (R(theta) F + delta) - G C(q_v) q_v`` (``-lam q_v`` is exact).
-
-        The robot-frame motor force F is split so that ``R(theta) F = sin A + cos B``; ``W`` holds its
-        theta component plus delta(t) at the stage time.
-        """
-        n = np.sin(theta) * A + np.cos(theta) * B + W
+    def _accel(self, theta, q_v, F, W):
+        """The non-stiff part of q_v': ``G (R(theta) F + delta) - G C(q_v) q_v`` (``-lam q_v`` is exact), with
+        ``F`` the robot-frame motor force (B, 3) and ``W`` delta(t) at the stage time."""
+        n = robot_to_world(theta, F) + W
         if self.include_C:
             n = n - self.model.coriolis_force(q_v)
         return self.model.g * n
 
-    def step(self, U, t: float, dt: float) -> None:
-        fx, fy, fw = np.asarray(U, float) @ self.vmap.Eg   # motor force in robot frame, constant (ZOH)
-        A, B = np.array([fx, fy, 0.0]), np.array([fy, -fx, 0.0])
+    def step(self, U, t: float, dt: float, active=None) -> None:
+        F = self.vmap.robot_force(U)           # motor force in robot frame, constant over the step (ZOH)
         n = max(1, math.ceil(dt / self.h_max - 1e-9))
         h = dt / n
+        # delta at the stage times of every substep: ETD2RK t + i h, ETDRK4 also the midpoints
+        offsets = h * np.arange(n + 1) if self.scheme == "etd2" else h * np.arange(2 * n + 1) / 2
+        W = self.delta(t, dt, offsets)         # (B or 1, stages, 3)
         if self.scheme == "etd2":
-            self._step_etd2(A, B, fw, t, h, n)
+            self._step_etd2(F, W, h, n)
         else:
-            self._step_etdrk4(A, B, fw, t, h, n)
+            self._step_etdrk4(F, W, h, n)
 
-    def _step_etd2(self, A, B, fw, t, h, n):
+    def _step_etd2(self, F, W, h, n):
         """Cox-Matthews ETD2RK: exact for the linear part, second order in the slow remainder."""
         Ep, Ev, f1p, f1v, f2p, f2v = self._factors(h)
-        p, v = self.x[:3], self.x[3:]
-        W = self.disturbance(t + h * np.arange(n + 1))
-        W[:, 2] += fw
+        p, v = self.x[:, :3], self.x[:, 3:]
         for i in range(n):
-            nu = self._accel(p[2], v, A, B, W[i])
+            nu = self._accel(p[:, 2], v, F, W[:, i])
             pa, va = p + Ep * v + f1p * nu, Ev * v + f1v * nu
-            d = self._accel(pa[2], va, A, B, W[i + 1]) - nu
+            d = self._accel(pa[:, 2], va, F, W[:, i + 1]) - nu
             p, v = pa + f2p * d, va + f2v * d
-        self.x = np.concatenate([p, v])
+        self.x = np.concatenate([p, v], axis=1)
 
-    def _step_etdrk4(self, A, B, fw, t, h, n):
+    def _step_etdrk4(self, F, W, h, n):
         """Cox-Matthews ETDRK4: exact for the linear part, fourth order in the slow remainder."""
         (E2p, E2v, Ep, Ev, q2p, q2v, f1p, f1v, f2p, f2v, f3p, f3v) = self._factors(h)
-        p, v = self.x[:3], self.x[3:]
+        p, v = self.x[:, :3], self.x[:, 3:]
         acc = self._accel
-        # delta at t_i, t_i + h/2, t_i + h for every substep, in one vectorized call
-        W = self.disturbance(t + h * np.arange(2 * n + 1) / 2)
-        W[:, 2] += fw
-        for i in range(n):
-            W0, Wm, W1 = W[2 * i], W[2 * i + 1], W[2 * i + 2]
+        for i in range(n):   # delta at t_i, t_i + h/2 and t_i + h for every substep
+            W0, Wm, W1 = W[:, 2 * i], W[:, 2 * i + 1], W[:, 2 * i + 2]
             # e^{A s} (p, v) = (p + Ep v, Ev v); the q*, f* columns are phi-functions acting on (0, n)
             pu, vu = p + E2p * v, E2v * v
-            nu = acc(p[2], v, A, B, W0)
+            nu = acc(p[:, 2], v, F, W0)
             pa, va = pu + q2p * nu, vu + q2v * nu
-            na = acc(pa[2], va, A, B, Wm)
+            na = acc(pa[:, 2], va, F, Wm)
             pb, vb = pu + q2p * na, vu + q2v * na
-            nb = acc(pb[2], vb, A, B, Wm)
+            nb = acc(pb[:, 2], vb, F, Wm)
             m = 2 * nb - nu
             pc, vc = pa + E2p * va + q2p * m, E2v * va + q2v * m
-            nc = acc(pc[2], vc, A, B, W1)
+            nc = acc(pc[:, 2], vc, F, W1)
             s2 = na + nb
             p = p + Ep * v + f1p * nu + f2p * s2 + f3p * nc
             v = Ev * v + f1v * nu + f2v * s2 + f3v * nc
-        self.x = np.concatenate([p, v])
+        self.x = np.concatenate([p, v], axis=1)
 
     def measure(self) -> np.ndarray:
-        return self.x[:3].copy()
+        return self.x[:, :3].copy()
 
     def info(self) -> PlantInfo:
-        # wheel speeds are pure kinematics here (no slip): the loop derives them for the whole run at once
-        return PlantInfo(q_v=self.x[3:].copy(), wheel_speed=None)
+        # wheel speeds are pure kinematics here (no slip): the loop derives them for kept runs, per chunk
+        return PlantInfo(q_v=self.x[:, 3:].copy(), wheel_speed=None)
 
-    def set_payload(self, mass: float) -> None:
-        self._build(self.params.replace(payload_mass=float(mass)))
+    def set_payload(self, mass, which) -> None:
+        mass = np.broadcast_to(np.asarray(mass, float), (len(self.params),))
+        self.params = tuple(p.replace(payload_mass=float(m)) if w else p
+                            for p, m, w in zip(self.params, mass, np.asarray(which, bool)))
+        self._build()
 
 
 def _phi_columns(lam: float, h: float) -> np.ndarray:

@@ -1,0 +1,90 @@
+"""The pose measurement (Fig. 2's arrow from the robot to the observer): what the loop hands the observer and
+the controller instead of the true pose. Batched: run i has its own noise, quantization, sample period, delay
+and random stream.
+
+Per run and control step ``k`` (docs/scenarios.md, ``[sensing]``):
+
+1. every ``sample_every`` control periods a sample is taken: the true pose plus Gaussian noise
+   (``noise_std`` per axis, seeded), rounded to the ``quantization`` step per axis (0: none);
+2. between samples the last sample is held (zero-order hold);
+3. the controller sees the held sample of ``delay_steps`` control periods ago (the first sample before that).
+
+Noise is drawn in blocks of :data:`BLOCK` samples per run from the run's own generator, so a run's stream
+does not depend on the batch it is in.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+BLOCK = 1000
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """One run's pose sensor."""
+
+    noise_std: tuple = (0.0, 0.0, 0.0)       # [m, m, rad] standard deviation per axis
+    quantization: tuple = (0.0, 0.0, 0.0)    # [m, m, rad] resolution per axis; 0 = continuous
+    sample_every: int = 1                    # control periods between samples
+    delay_steps: int = 0                     # control periods of transport delay
+
+    @property
+    def ideal(self) -> bool:
+        return (not any(self.noise_std) and not any(self.quantization) and self.sample_every == 1
+                and self.delay_steps == 0)
+
+
+class PoseSensor:
+    """B pose sensors. ``measure(q, k)`` maps the true poses (B, 3) at control step ``k`` to measurements."""
+
+    def __init__(self, specs, seeds):
+        self.specs = list(specs)
+        self.noise = np.array([s.noise_std for s in self.specs], float)
+        self.quant = np.array([s.quantization for s in self.specs], float)
+        self.every = np.array([s.sample_every for s in self.specs])
+        self.delay = np.array([s.delay_steps for s in self.specs])
+        self.rngs = [np.random.default_rng(seed) for seed in seeds]
+        self.noisy = bool(np.any(self.noise > 0))
+        self.quantized = bool(np.any(self.quant > 0))
+        self.ideal = all(s.ideal for s in self.specs)
+        B = len(self.specs)
+        self._z = np.zeros((B, BLOCK, 3))
+        self._j = BLOCK                      # samples drawn from the current block
+        self._held = None
+        self._hist = np.zeros((int(self.delay.max()) + 1, B, 3)) if B else np.zeros((1, 0, 3))
+        self._rows = np.arange(B)
+
+    def measure(self, q: np.ndarray, k: int) -> np.ndarray:
+        if self.ideal:
+            return q
+        take = (k % self.every) == 0                      # (B,) runs sampling at this step
+        if self.noisy or self.quantized or self._held is None or not take.all():
+            y = q
+            if self.noisy:
+                y = q + self.noise * self._draw()
+            if self.quantized:
+                step = np.where(self.quant > 0, self.quant, 1.0)
+                y = np.where(self.quant > 0, np.round(y / step) * step, y)
+            held = y if self._held is None else np.where(take[:, None], y, self._held)
+        else:
+            held = q
+        self._held = held
+        if not self.delay.any():
+            return held
+        depth = len(self._hist)
+        self._hist[k % depth] = held
+        back = np.minimum(self.delay, k)                 # before d samples exist, the first one
+        return self._hist[(k - back) % depth, self._rows]
+
+    def _draw(self) -> np.ndarray:
+        """One standard-normal 3-vector per run (a new block from each run's generator when one runs out)."""
+        if self._j == BLOCK:
+            for i, rng in enumerate(self.rngs):
+                if self.noise[i].any():
+                    self._z[i] = rng.standard_normal((BLOCK, 3))
+            self._j = 0
+        z = self._z[:, self._j]
+        self._j += 1
+        return z
