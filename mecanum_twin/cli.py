@@ -3,61 +3,41 @@
 Each command is a pair ``_add_<name>(subparsers)`` / ``_cmd_<name>(args) -> int`` listed in
 :data:`COMMANDS`; adding one is a new pair and one entry there.
 
-Exit statuses (docs/outputs.md): 0 done, 1 a run diverged (its files are still written, with
-``"complete": false``), 2 bad input or a feature that is not available (one line on stderr, no
-traceback), 130 interrupted.
+Exit statuses and the one-line errors are :mod:`mecanum_twin.errors` (docs/outputs.md): 0 done, 1 a run
+diverged, 2 bad input or an output that cannot be written (checked before the run), 130 interrupted (the
+interrupted run's files are written, marked incomplete, as a diverged run's are).
 """
 from __future__ import annotations
 
 import argparse
 import importlib
-import re
 import sys
 from pathlib import Path
 
-from . import outputs
+from . import files, outputs
+from .errors import (EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, check_choice, parse_list,
+                     report_error, warn)
 from .plants import PLANTS
 from .progress import ProgressBar
 from .scenario import METHODS, Scenario, ScenarioError, load_scenario, scenario_dict
-
-PROG = "mecanum-twin"
-EXIT_OK, EXIT_INCOMPLETE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
-
-
-class CliError(Exception):
-    """A user error; ``str()`` is the one line printed before exiting with status 2."""
 
 
 class _Parser(argparse.ArgumentParser):
     """argparse prints usage plus an error over several lines and exits; we want one line and a return code."""
 
     def error(self, message):
-        raise CliError(f"{message} (see {self.prog} --help)")
+        raise UsageError(f"{message} (see {self.prog} --help)")
 
 
 # ------------------------------------------------------------------ shared pieces
 def _add_scenario_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", metavar="SCENARIO", help="scenario file (TOML, see docs/scenarios.md)")
+    p.add_argument("scenario", metavar="SCENARIO", help="a scenario file (TOML, see docs/scenarios.md) or the "
+                   f"name of a shipped one ({PROG} scenarios lists them)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key, dotted for tables (trajectory.omega=0.5, params.m_1=9); "
                         "VALUE is a TOML value, else a bare string; repeat for several keys")
     p.add_argument("--out", metavar="DIR", help="output directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def _check_choice(option: str, value: str, allowed) -> str:
-    if value not in allowed:
-        raise CliError(f"{option}: unknown value {value!r}; allowed: {', '.join(allowed)}")
-    return value
-
-
-def _parse_list(option: str, text: str, allowed) -> list[str]:
-    items = [s.strip() for s in text.split(",") if s.strip()]
-    if not items:
-        raise CliError(f"{option}: empty list; allowed: a comma-separated subset of {', '.join(allowed)}")
-    for it in items:
-        _check_choice(option, it, allowed)
-    return list(dict.fromkeys(items))   # drop repeats, keep order
 
 
 def _load(args, **fixed: str) -> Scenario:
@@ -73,7 +53,7 @@ def _require_plant(plant: str, option: str) -> None:
     try:
         importlib.import_module("mecanum_twin.plants.mujoco.plant")
     except ImportError as exc:
-        raise CliError(f"{option}: cannot import the MuJoCo plant: {exc}") from None
+        raise UsageError(f"{option}: cannot import the MuJoCo plant: {exc}") from None
 
 
 def _recording(option: str):
@@ -81,7 +61,7 @@ def _recording(option: str):
     try:
         return importlib.import_module("mecanum_twin.recording")
     except ImportError as exc:
-        raise CliError(f"{option}: cannot import the recording module: {exc}") from None
+        raise UsageError(f"{option}: cannot import the recording module: {exc}") from None
 
 
 def method_label(sc: Scenario) -> str:
@@ -89,18 +69,28 @@ def method_label(sc: Scenario) -> str:
     return sc.method if METHODS[sc.method] == (sc.controller, sc.observer) else f"{sc.controller}+{sc.observer}"
 
 
-def _safe_name(name: str) -> str:
-    """A scenario name as a directory name (no path separators, no leading dots)."""
-    return re.sub(r"[^A-Za-z0-9._+-]+", "_", name).strip("._") or "scenario"
-
-
-def _mkdir(path: Path, option: str) -> None:
+def _out_dir(path: Path, option: str = "--out") -> None:
+    """Create the output directory and check that files can be written in it: fail now, not after a long run."""
     if path.exists() and not path.is_dir():
-        raise CliError(f"{option} {path}: exists and is not a directory")
+        raise UsageError(f"{option} {path}: exists and is not a directory")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise CliError(f"{option} {path}: cannot create the directory: {exc.strerror or exc}") from None
+        raise UsageError(f"{option} {path}: cannot create the directory: {exc.strerror or exc}") from None
+    try:
+        files.check_writable(path / "metrics.json")
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot write in it: {exc.strerror or exc}") from None
+
+
+def _out_file(path: str, option: str) -> None:
+    """Check before the run that ``path`` can be written (its directory is created if needed)."""
+    p = Path(path)
+    try:
+        p.resolve().parent.mkdir(parents=True, exist_ok=True)
+        files.check_writable(p)
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot write: {exc.strerror or exc}") from None
 
 
 def _simulate(sc: Scenario, label: str, quiet: bool, monitors=(), plant_options=None):
@@ -113,9 +103,9 @@ def _simulate(sc: Scenario, label: str, quiet: bool, monitors=(), plant_options=
         raise
     except RuntimeError as exc:   # e.g. the MuJoCo viewer with no display
         where = "--view" if (plant_options or {}).get("view") else f"{sc.source}: plant {sc.plant}"
-        raise CliError(f"{where}: {exc}") from None
+        raise UsageError(f"{where}: {exc}") from None
     except (TypeError, ValueError) as exc:
-        raise CliError(f"{sc.source}: cannot build the {sc.plant} plant, observer or controller: {exc}") from None
+        raise UsageError(f"{sc.source}: cannot build the {sc.plant} plant, observer or controller: {exc}") from None
     bar = None if quiet else ProgressBar(label)
     try:
         return simulate(sc, plant=plant, observer=observer, controller=controller, progress=bar,
@@ -129,11 +119,19 @@ def _write_run(result, out: Path, option: str = "--out"):
     try:
         return outputs.write_run(result, out)
     except OSError as exc:
-        raise CliError(f"{option} {out}: cannot write: {exc.strerror or exc}") from None
+        raise UsageError(f"{option} {out}: cannot write: {exc.strerror or exc}") from None
 
 
-def _fmt(v: float) -> str:
-    return "-" if v is None or v != v else f"{v:.4g}"
+def _exit_status(results, interrupted: bool = False) -> int:
+    """130 if interrupted, else 1 if a run diverged, else 0; says on stderr which runs are incomplete."""
+    bad = [r for r in results if not r.complete]
+    interrupted = interrupted or any(r.status == "interrupted" for r in bad)
+    if bad:
+        warn("incomplete: " + "; ".join(f"{r.method} on {r.plant}: {r.message}" for r in bad)
+             + ' (files written with "complete": false)')
+    if interrupted:
+        return EXIT_INTERRUPTED
+    return EXIT_INCOMPLETE if bad else EXIT_OK
 
 
 def run_summary(result) -> str:
@@ -146,8 +144,10 @@ def run_summary(result) -> str:
         f"  {'':22s}{'x [m]':>11s}{'y [m]':>11s}{'theta [rad]':>13s}",
         "  {:22s}{:>11.3e}{:>11.3e}{:>13.3e}".format("RMS error", *m["rms_error"]),
         "  {:22s}{:>11.3e}{:>11.3e}{:>13.3e}".format("max |error|, last 10 s", *m["max_error_last_10s"]),
-        f"  peak voltage {_fmt(m['peak_voltage_V'])} V, settling time (2 %) {_fmt(m['settling_time_s'])} s",
-        f"  {m['sim_time_s']:g} s simulated in {m['wall_time_s']:.3g} s ({_fmt(m['realtime_factor'])}x real time)",
+        f"  peak voltage {files.number_cell(m['peak_voltage_V'], '.4g')} V, settling time (2 %) "
+        f"{files.number_cell(m['settling_time_s'], '.4g')} s",
+        f"  {m['sim_time_s']:g} s simulated in {m['wall_time_s']:.3g} s "
+        f"({files.number_cell(m['realtime_factor'], '.4g')}x real time)",
     ]
     return "\n".join(lines)
 
@@ -156,7 +156,7 @@ def run_summary(result) -> str:
 def _add_run(sub) -> None:
     p = sub.add_parser("run", help="run one scenario", description="Run one scenario; write DIR/metrics.json "
                        "and DIR/timeseries.csv (default DIR: runs/<name>-<method>-<plant>). Exit 1 if the run "
-                       "diverged (files still written), 2 on bad input.")
+                       "diverged, 130 if interrupted (files still written, marked incomplete), 2 on bad input.")
     _add_scenario_args(p)
     p.add_argument("--plant", help=f"shorthand for --set plant=...: {', '.join(PLANTS)}")
     p.add_argument("--method", help=f"shorthand for --set method=...: {', '.join(METHODS)}")
@@ -170,28 +170,28 @@ def _add_run(sub) -> None:
 
 def _cmd_run(args) -> int:
     if args.method is not None:
-        _check_choice("--method", args.method, METHODS)
+        check_choice("--method", args.method, METHODS)
     if args.plant is not None:
-        _check_choice("--plant", args.plant, PLANTS)
+        check_choice("--plant", args.plant, PLANTS)
     sc = _load(args, method=args.method, plant=args.plant)
     _require_plant(sc.plant, "--plant mujoco" if args.plant else f"{sc.source}: plant")
     if args.view and sc.plant != "mujoco":
-        raise CliError("--view: needs the MuJoCo plant (--plant mujoco); the ideal model has no 3-D scene")
+        raise UsageError("--view: needs the MuJoCo plant (--plant mujoco); the ideal model has no 3-D scene")
     want_live = args.spawn or args.connect is not None
     rec = _recording("--rrd" if args.rrd else ("--spawn" if args.spawn else "--connect")) \
         if (args.rrd or want_live) else None
 
     label = method_label(sc)
-    out = Path(args.out) if args.out else Path("runs") / f"{_safe_name(sc.name)}-{label}-{sc.plant}"
-    _mkdir(out, "--out")      # fail now, not after a long run
+    out = Path(args.out) if args.out else Path("runs") / f"{files.safe_name(sc.name, 'scenario')}-{label}-{sc.plant}"
+    _out_dir(out)             # fail now, not after a long run
     if args.rrd:
-        _mkdir(Path(args.rrd).resolve().parent, "--rrd")
+        _out_file(args.rrd, "--rrd")
     live = None
     if want_live:   # streams while the run goes; with --rrd it also writes the file as it streams
         try:
             live = rec.LiveRecorder(label, spawn=args.spawn, connect=args.connect, path=args.rrd, scenario=sc)
         except (RuntimeError, OSError, ValueError) as exc:
-            raise CliError(f"{'--spawn' if args.spawn else '--connect ' + args.connect}: {exc}") from None
+            raise UsageError(f"{'--spawn' if args.spawn else '--connect ' + args.connect}: {exc}") from None
 
     try:
         result = _simulate(sc, f"{label} on {sc.plant}", args.quiet, [live] if live else [],
@@ -200,29 +200,26 @@ def _cmd_run(args) -> int:
         if live is not None:
             live.abort()      # no half-written recording
         raise
-    paths = _write_run(result, out)
+    paths = _write_run(result, out)       # an interrupted or diverged run too: what it had, marked incomplete
     print(run_summary(result))
     print(f"  wrote {paths['metrics']} and {paths['timeseries'].name}")
     if live is not None:
         try:
             live.finish(result)
         except OSError as exc:
-            raise CliError(f"--rrd {args.rrd}: cannot write: {exc.strerror or exc}") from None
+            raise UsageError(f"--rrd {args.rrd}: cannot write: {exc.strerror or exc}") from None
     elif args.rrd:
         _write_recording(rec, [result], args.rrd, [label])
     if args.rrd:
         print(f"  wrote {args.rrd}")
-    if not result.complete:
-        print(f"{PROG}: run incomplete: {result.message} (files written with \"complete\": false)", file=sys.stderr)
-        return EXIT_INCOMPLETE
-    return EXIT_OK
+    return _exit_status([result])
 
 
 def _write_recording(rec, results, path, labels) -> None:
     try:
         rec.write_recording(results, path, labels=labels)
     except OSError as exc:
-        raise CliError(f"--rrd {path}: cannot write: {exc.strerror or exc}") from None
+        raise UsageError(f"--rrd {path}: cannot write: {exc.strerror or exc}") from None
 
 
 # ------------------------------------------------------------------ compare
@@ -230,7 +227,8 @@ def _add_compare(sub) -> None:
     p = sub.add_parser("compare", help="run several methods (x plants) on one scenario",
                        description="Run several methods (x plants) on the same scenario; print one table; write "
                        "DIR/<method>-<plant>/{metrics.json,timeseries.csv} and DIR/compare.{csv,json} "
-                       "(default DIR: runs/<name>-compare). Exit 1 if any run diverged.")
+                       "(default DIR: runs/<name>-compare). Exit 1 if any run diverged; 130 if interrupted (the runs done and "
+                       "the interrupted one are written, and the table of them).")
     _add_scenario_args(p)
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated (default: {','.join(METHODS)})")
     p.add_argument("--plants", help=f"comma-separated from {','.join(PLANTS)} (default: the scenario's plant)")
@@ -239,38 +237,46 @@ def _add_compare(sub) -> None:
 
 
 def _cmd_compare(args) -> int:
-    methods = _parse_list("--methods", args.methods, METHODS)
-    plants = _parse_list("--plants", args.plants, PLANTS) if args.plants is not None else None
+    methods = parse_list("--methods", args.methods, METHODS)
+    plants = parse_list("--plants", args.plants, PLANTS) if args.plants is not None else None
     base = _load(args)                               # validates the file and --set once, up front
     plants = plants or [base.plant]
     for pl in plants:
         _require_plant(pl, f"--plants {pl}" if args.plants else f"{base.source}: plant")
     rec = _recording("--rrd") if args.rrd else None
-    out = Path(args.out) if args.out else Path("runs") / f"{_safe_name(base.name)}-compare"
-    _mkdir(out, "--out")
+    out = Path(args.out) if args.out else Path("runs") / f"{files.safe_name(base.name, 'scenario')}-compare"
+    _out_dir(out)
     if args.rrd:
-        _mkdir(Path(args.rrd).resolve().parent, "--rrd")
+        _out_file(args.rrd, "--rrd")
 
     runs = [(m, pl) for pl in plants for m in methods]
-    results, dirs = [], []
-    for i, (m, pl) in enumerate(runs, 1):
-        sc = _load(args, method=m, plant=pl)
-        label = method_label(sc)
-        res = _simulate(sc, f"{label} on {pl} ({i}/{len(runs)})", args.quiet)
-        d = out / f"{label}-{pl}"
-        _write_run(res, d)                           # written as each run ends: an interrupt keeps them
-        results.append(res)
-        dirs.append(d.name)
+    results, dirs, interrupted = [], [], False
+    try:
+        for i, (m, pl) in enumerate(runs, 1):
+            sc = _load(args, method=m, plant=pl)
+            label = method_label(sc)
+            res = _simulate(sc, f"{label} on {pl} ({i}/{len(runs)})", args.quiet)
+            d = out / f"{label}-{pl}"
+            _write_run(res, d)                       # written as each run ends: an interrupt keeps them
+            results.append(res)
+            dirs.append(d.name)
+            if res.status == "interrupted":          # Ctrl-C in the loop: that run ends where it was; stop
+                break
+    except KeyboardInterrupt:                        # Ctrl-C between runs: keep the finished ones
+        interrupted = True
+    if not results:
+        warn("interrupted before the first run ended; nothing written")
+        return EXIT_INTERRUPTED
 
     record = {"scenario": scenario_dict(base), "runs": [
         {"dir": d, "metrics": r.metrics, "message": r.message} for d, r in zip(dirs, results)]}
     try:
-        outputs.atomic_write(out / "compare.csv", outputs.compare_csv(results))
-        outputs.atomic_write(out / "compare.json", outputs.dumps_json(record))
+        files.atomic_write(out / "compare.csv", outputs.compare_csv(results))
+        files.write_json(out / "compare.json", record)
     except OSError as exc:
-        raise CliError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
+        raise UsageError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
 
-    print(f"{base.name}: {len(results)} runs")
+    print(f"{base.name}: {len(results)} runs" + (f" of {len(runs)} (interrupted)" if len(results) < len(runs) else ""))
     print(outputs.format_table(results))
     print(f"wrote {out}/compare.csv, compare.json and one directory per run")
     if rec is not None:
@@ -282,10 +288,26 @@ def _cmd_compare(args) -> int:
             labels = [f"{r.method}-{r.plant}" for r in results]
         _write_recording(rec, results, args.rrd, labels)
         print(f"wrote {args.rrd}")
-    bad = [f"{r.method}-{r.plant}" for r in results if not r.complete]
-    if bad:
-        print(f"{PROG}: incomplete runs: {', '.join(bad)} (files written with \"complete\": false)", file=sys.stderr)
-        return EXIT_INCOMPLETE
+    return _exit_status(results, interrupted)
+
+
+# ------------------------------------------------------------------ scenarios
+def _add_scenarios(sub) -> None:
+    p = sub.add_parser("scenarios", help="list the shipped scenarios",
+                       description=f"List the scenarios shipped with the package, each with its one-line "
+                       f"description. `{PROG} run NAME` runs one; copy its file (the last line says where "
+                       "they are) to make your own.")
+    p.set_defaults(func=_cmd_scenarios)
+
+
+def _cmd_scenarios(args) -> int:
+    from .data import SCENARIO_DIR, scenario_descriptions
+
+    described = scenario_descriptions()
+    width = max(map(len, described), default=0)
+    for name, text in described.items():
+        print(f"{name:<{width}}  {text}".rstrip())
+    print(f"(files in {SCENARIO_DIR})")
     return EXIT_OK
 
 
@@ -299,21 +321,21 @@ def _add_view(sub) -> None:
 def _cmd_view(args) -> int:
     path = Path(args.file)
     if not path.is_file():
-        raise CliError(f"{path}: file not found")
+        raise UsageError(f"{path}: file not found")
     return int(_recording(f"{PROG} view").view(str(path)))
 
 
 # ------------------------------------------------------------------ entry point
-from .reproduction.command import add_parser as _add_reproduce  # noqa: E402  (its logic lives in reproduce.py)
+from .reproduction.command import add_parser as _add_reproduce  # noqa: E402  (its logic lives in reproduction/command.py)
 
-COMMANDS = (_add_run, _add_compare, _add_view, _add_reproduce)
+COMMANDS = (_add_run, _add_compare, _add_scenarios, _add_view, _add_reproduce)
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog=PROG, description="Digital twin of a four-Mecanum-wheel robot: the paper's "
                      "controllers and observers on the ideal model and on MuJoCo.",
-                     epilog="Exit status: 0 done, 1 a run diverged (files still written), 2 bad input, "
-                     "130 interrupted. See docs/scenarios.md and docs/outputs.md.")
+                     epilog="Exit status: 0 done, 1 a run diverged, 130 interrupted (in both cases the run's "
+                     "files are written, marked incomplete), 2 bad input. See docs/scenarios.md and docs/outputs.md.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in COMMANDS:
         add(sub)
@@ -327,16 +349,16 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except SystemExit as exc:           # --help / --version: argparse exits; return its status instead
         return exc.code if isinstance(exc.code, int) else 0
-    except (CliError, ScenarioError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+    except (UsageError, ScenarioError) as exc:
+        return report_error(str(exc))
     except BrokenPipeError:             # `mecanum-twin ... | head`: the reader left; that is not an error
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
     except KeyboardInterrupt:
-        print(f"\n{PROG}: interrupted (files of finished runs are complete; none is half-written)", file=sys.stderr)
+        print(file=sys.stderr)
+        warn("interrupted (files of finished runs are complete; none is half-written)")
         return EXIT_INTERRUPTED
 
 

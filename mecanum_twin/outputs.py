@@ -1,19 +1,15 @@
 """Run outputs: ``metrics.json``, ``timeseries.csv`` (docs/outputs.md) and the compare table.
 
-Every file is written atomically (temp file in the same directory, then ``os.replace``), so an
-interrupted run never leaves a half-written file behind. Numbers keep full precision (Python's
-shortest round-trip ``repr``), so a figure redrawn from the CSV is the run's own data.
+The files themselves (atomic writes, JSON, CSV cells at full precision) are :mod:`mecanum_twin.files`.
 """
 from __future__ import annotations
 
-import json
-import math
 import os
-import secrets
 from pathlib import Path
 
 import numpy as np
 
+from .files import atomic_write, csv_text, dumps_json, float_table_csv, number_cell
 from .scenario import scenario_dict
 
 # Fixed columns of timeseries.csv: (Result attribute, column names).
@@ -32,48 +28,12 @@ BASE_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
 TIMING_KEYS = ("wall_time_s", "realtime_factor")
 
 
-# ------------------------------------------------------------------ atomic files
-def atomic_write(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` via a temp file in the same directory and ``os.replace``."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    # os.open with 0o666 honours the umask, unlike tempfile's 0o600
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def _json_safe(obj):
-    """NaN/inf are not JSON: write them as null (docs/outputs.md: "null = undefined", e.g. never settled)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _json_safe(obj.item())
-    return obj
-
-
-def dumps_json(obj) -> str:
-    return json.dumps(_json_safe(obj), indent=2, allow_nan=False, default=str) + "\n"
-
-
 # ------------------------------------------------------------------ one run
 def metrics_record(result) -> dict:
     """What metrics.json holds: the run's metrics, its message, and the scenario summary."""
     rec = dict(result.metrics)
     rec.setdefault("complete", result.complete)
+    rec["status"] = result.status          # complete, diverged or interrupted
     rec["message"] = result.message
     if result.scenario is not None:
         rec["scenario"] = scenario_dict(result.scenario)
@@ -104,17 +64,14 @@ def timeseries_columns(result) -> list[tuple[str, np.ndarray]]:
 
 def timeseries_csv(result) -> str:
     cols = timeseries_columns(result)
-    header = ",".join(name for name, _ in cols)
-    table = np.column_stack([c for _, c in cols]) if cols else np.zeros((0, 0))
-    # float repr is the shortest string that reads back to the same double
-    lines = [header] + [",".join(map(repr, row)) for row in table.tolist()]
-    return "\n".join(lines) + "\n"
+    return float_table_csv([name for name, _ in cols], np.column_stack([c for _, c in cols]))
 
 
 def write_run(result, out_dir: str | os.PathLike) -> dict[str, Path]:
     """Write ``metrics.json`` and ``timeseries.csv`` of one run into ``out_dir`` (created if needed).
 
-    Returns the paths written. An incomplete (diverged) run is written too, with ``"complete": false``.
+    Returns the paths written. An incomplete (diverged or interrupted) run is written too, with
+    ``"complete": false``.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -148,27 +105,7 @@ def compare_csv(results) -> str:
     if not rows:
         return ""
     keys = list(rows[0])
-    return "\n".join([",".join(keys)] + [",".join(csv_cell(r[k]) for k in keys) for r in rows]) + "\n"
-
-
-def csv_cell(v) -> str:
-    """One CSV field: floats at full precision (repr), booleans as true/false, None as nan, text quoted
-    when it holds a comma, quote or newline."""
-    if v is None:
-        return "nan"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v)
-    s = str(v)
-    return '"' + s.replace('"', '""') + '"' if any(ch in s for ch in ',"\n') else s
-
-
-def _g(v, fmt=".3g") -> str:
-    """A table cell: "-" for undefined (None/NaN, e.g. never settled)."""
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "-"
-    return format(v, fmt)
+    return csv_text(keys, ([r[k] for k in keys] for r in rows))
 
 
 def format_table(results) -> str:
@@ -179,10 +116,10 @@ def format_table(results) -> str:
     rows = []
     for r in results:
         m = r.metrics
-        rows.append([r.method, r.plant, *(_g(v) for v in m["rms_error"]),
-                     *(_g(v) for v in m["max_error_last_10s"]), _g(m["settling_time_s"]),
-                     _g(m["peak_voltage_V"], ".4g"), _g(m["realtime_factor"], ".3g"),
-                     "complete" if r.complete else "DIVERGED"])
+        rows.append([r.method, r.plant, *(number_cell(v) for v in m["rms_error"]),
+                     *(number_cell(v) for v in m["max_error_last_10s"]), number_cell(m["settling_time_s"]),
+                     number_cell(m["peak_voltage_V"], ".4g"), number_cell(m["realtime_factor"], ".3g"),
+                     "complete" if r.complete else r.status.upper()])
     widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
     left = {0, 1, len(head) - 1}   # text columns left-aligned, numbers right-aligned
 

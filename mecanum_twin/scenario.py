@@ -372,16 +372,36 @@ def apply_overrides(raw: dict, overrides: dict[str, Any] | list[str] | None, sou
     return out
 
 
+def scenario_path(spec: str | Path) -> Path:
+    """The file ``spec`` names: itself when it exists or looks like a path, else the shipped scenario of
+    that bare name (``circle`` -> ``mecanum_twin/data/scenarios/circle.toml``; ``mecanum-twin scenarios``
+    lists them). A file in the working directory wins over a shipped one of the same name."""
+    from .data import SCENARIO_DIR
+
+    path = Path(spec)
+    if path.exists() or len(path.parts) != 1 or path.suffix == ".toml":
+        return path
+    shipped = SCENARIO_DIR / f"{path.name}.toml"
+    return shipped if shipped.is_file() else path
+
+
 def load_scenario(path: str | Path, overrides: dict[str, Any] | list[str] | None = None) -> Scenario:
-    """Read a TOML scenario, apply dotted-key overrides, validate it. Raises :class:`ScenarioError`."""
-    path = Path(path)
+    """Read a TOML scenario (a file, or a shipped scenario's name: :func:`scenario_path`), apply dotted-key
+    overrides, validate it. Raises :class:`ScenarioError`."""
+    given = Path(path)
+    path = scenario_path(given)
     try:
-        with path.open("rb") as fh:
-            raw = tomllib.load(fh)
+        data = path.read_bytes()
     except FileNotFoundError:
-        raise ScenarioError(f"{path}: file not found") from None
+        from .data import scenario_names
+
+        shipped = f", nor a shipped scenario ({', '.join(scenario_names())})" if len(given.parts) == 1 else ""
+        raise ScenarioError(f"{path}: file not found{shipped}") from None
     except OSError as exc:   # a directory, no permission, ...
         raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        # utf-8-sig: a byte-order mark, as Windows editors write, is dropped (TOML itself has none)
+        raw = tomllib.loads(data.decode("utf-8-sig"))
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:

@@ -17,7 +17,7 @@ from ..experiments import Case, load_case, result_row
 from ..metrics import chattering_index
 from ..plants import PLANTS
 from ..scenario import METHODS
-from ..outputs import csv_cell
+from ..files import csv_cell
 from ..simulate import build_blocks, simulate
 
 

@@ -24,6 +24,8 @@ import time
 from pathlib import Path
 
 from .. import outputs
+from ..errors import EXIT_INCOMPLETE, EXIT_OK, PROG, parse_list
+from ..errors import report_error as _error
 from ..experiments import run_cases
 from ..plants import PLANTS
 from ..progress import ProgressBar
@@ -31,8 +33,6 @@ from .cases import (LOAD_PAIR, MATRIX_METHODS, PATHS, SCENARIO_DIR, add_load_eff
                      duration_overrides, public_row, results_csv, run_one)
 from .report import Report, machine
 
-PROG = "mecanum-twin"
-EXIT_OK, EXIT_INCOMPLETE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -64,18 +64,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _error(msg: str) -> int:
-    print(f"{PROG}: error: {msg}", file=sys.stderr)
-    return EXIT_USAGE
-
-
 def _parse_list(option: str, text: str, allowed) -> list[str]:
-    items = list(dict.fromkeys(s.strip() for s in text.split(",") if s.strip()))
-    bad = [i for i in items if i not in allowed]
-    if bad or not items:
-        raise ValueError(f"{option}: {'unknown value ' + repr(bad[0]) if bad else 'empty list'}; allowed: a "
-                         f"comma-separated subset of {', '.join(allowed)}")
-    return [a for a in allowed if a in items]      # the matrix's order, whatever the user's
+    chosen = parse_list(option, text, allowed)     # raises errors.UsageError, a ValueError
+    return [a for a in allowed if a in chosen]      # the matrix's order, whatever the user's
 
 
 def _command(args) -> str:
