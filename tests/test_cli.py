@@ -9,17 +9,23 @@ import json
 import math
 import os
 import re
+import select
 import shutil
+import signal
 import subprocess
 import sys
+import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from mecanum_twin import load_scenario, simulate
+from mecanum_twin import cli, files
 from mecanum_twin.cli import main
-from mecanum_twin.outputs import TIMING_KEYS, atomic_write, format_table
+from mecanum_twin.data import SCENARIO_DIR
+from mecanum_twin.outputs import TIMING_KEYS, format_table
 from mecanum_twin.progress import ProgressBar
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -151,15 +157,38 @@ def test_diverged_run_writes_files_and_exits_1(tmp_path, capsys):
     assert data[-1, 0] == pytest.approx(t_stop)                 # the file ends where the run stopped
 
 
-def test_no_temp_files_left_and_failed_write_keeps_old_file(tmp_path):
+def test_no_temp_files_left_and_failed_write_keeps_old_file(tmp_path, monkeypatch):
     _, out = _run(tmp_path, duration="0.5")
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "timeseries.csv"]
     target = tmp_path / "f.txt"
-    atomic_write(target, "old\n")
-    with pytest.raises(TypeError):
-        atomic_write(target, None)          # the write itself fails half-way
+    files.atomic_write(target, "old\n")
+
+    def disk_full(fd):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(files.os, "fsync", disk_full)          # the write fails after the data went out
+    with pytest.raises(OSError):
+        files.atomic_write(target, "new\n")
     assert target.read_text() == "old\n"
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
+
+
+def test_files_helpers(tmp_path):
+    assert files.safe_name("circle") == "circle"
+    assert files.safe_name("../etc/pass wd") == "etc_pass_wd"          # no separators, no leading dots
+    assert files.safe_name("pd+hgo v2.1") == "pd+hgo_v2.1"
+    assert files.safe_name("...", "scenario") == "scenario"
+    assert files.NAME_RE.fullmatch(files.safe_name("a/b\\c:d*?é"))
+    files.atomic_write(tmp_path / "b.bin", b"\x00\xff")
+    assert (tmp_path / "b.bin").read_bytes() == b"\x00\xff"
+    assert [files.csv_cell(v) for v in (0.1, None, True, np.float64(1 / 3), 'a,"b"', 7)] == \
+        ["0.1", "nan", "true", repr(1 / 3), '"a,""b"""', "7"]
+    assert files.number_cell(float("nan")) == "-" and files.number_cell(0.012345) == "0.0123"
+    with pytest.raises(IsADirectoryError):
+        files.check_writable(tmp_path)
+    with pytest.raises(FileNotFoundError):
+        files.check_writable(tmp_path / "no" / "x.rrd")
+    files.check_writable(tmp_path / "x.rrd")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.bin"]       # the probe leaves nothing
 
 
 # ------------------------------------------------------------------ compare
@@ -209,6 +238,117 @@ def test_compare_rejects_bad_lists(capsys):
         assert needle in err and "allowed" in err and len(err.strip().splitlines()) == 1
 
 
+def test_compare_interrupted_keeps_done_runs_and_the_interrupted_one(tmp_path, monkeypatch, capsys):
+    """Ctrl-C in the second of three runs: the first is complete, the second is written up to where it was,
+    the third never starts; the table has both; exit 130."""
+    class CtrlCInSecondRun(ProgressBar):
+        def __call__(self, k, n):
+            if "(2/3)" in self.label and k >= 300:
+                raise KeyboardInterrupt             # what SIGINT raises in the main thread
+    monkeypatch.setattr(cli, "ProgressBar", CtrlCInSecondRun)
+    out = tmp_path / "cmp"
+    rc = main(["compare", CIRCLE, "--methods", "pid,rstsm-hgo,stsm-hosmo", "--set", "duration=1", "--out", str(out)])
+    stdout, err = capsys.readouterr()
+    assert rc == 130, err
+    assert "2 runs of 3 (interrupted)" in stdout and "rstsm-hgo on ideal: interrupted at t = 0.2" in err
+    assert "Traceback" not in err
+    done, cut = (_strict_json(out / d / "metrics.json") for d in ("pid-ideal", "rstsm-hgo-ideal"))
+    assert done["complete"] is True and done["sim_time_s"] == 1.0
+    assert cut["complete"] is False and cut["status"] == "interrupted"
+    t_stop = float(re.fullmatch(r"interrupted at t = ([0-9.]+) s", cut["message"]).group(1))
+    assert 0.29 < t_stop <= 0.3 and cut["sim_time_s"] == pytest.approx(t_stop)
+    assert not (out / "stsm-hosmo-ideal").exists()
+    with open(out / "compare.csv", newline="") as fh:
+        assert [(r["method"], r["complete"]) for r in csv.DictReader(fh)] == [("pid", "true"), ("rstsm-hgo", "false")]
+    assert [r["dir"] for r in _strict_json(out / "compare.json")["runs"]] == ["pid-ideal", "rstsm-hgo-ideal"]
+
+
+def test_compare_interrupted_between_runs(tmp_path, monkeypatch, capsys):
+    """Ctrl-C outside the loop (while the second run's blocks are built): the finished run and its table stay."""
+    class CtrlCAtStart(ProgressBar):
+        def __init__(self, label, **kw):
+            if "(2/2)" in label:
+                raise KeyboardInterrupt
+            super().__init__(label, **kw)
+    monkeypatch.setattr(cli, "ProgressBar", CtrlCAtStart)
+    out = tmp_path / "cmp"
+    assert main(["compare", CIRCLE, "--methods", "pid,rstsm-hgo", "--set", "duration=0.3", "--out", str(out)]) == 130
+    assert _strict_json(out / "pid-ideal" / "metrics.json")["complete"] is True
+    assert [r["dir"] for r in _strict_json(out / "compare.json")["runs"]] == ["pid-ideal"]
+
+
+def test_sigint_writes_the_run_marked_incomplete_and_exits_130(tmp_path):
+    """A real SIGINT to the command while its loop runs (the progress bar shows the loop has started)."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "mecanum_twin.cli", "run", CIRCLE, "--set", "duration=200",
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        seen, deadline = b"", time.monotonic() + 120
+        while b"%" not in seen and time.monotonic() < deadline and proc.poll() is None:
+            if select.select([proc.stderr], [], [], 1.0)[0]:
+                seen += os.read(proc.stderr.fileno(), 4096)
+        assert b"%" in seen, f"no progress bar: {seen!r}"
+        proc.send_signal(signal.SIGINT)
+        stdout, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    err = (seen + err).decode()
+    assert proc.returncode == 130, err
+    assert "interrupted at t =" in err and "Traceback" not in err
+    m = _strict_json(out / "metrics.json")
+    assert m["complete"] is False and m["status"] == "interrupted"
+    t_stop = float(re.fullmatch(r"interrupted at t = ([0-9.]+) s", m["message"]).group(1))
+    assert 0 < t_stop < 200
+    header, data = _read_csv(out / "timeseries.csv")
+    assert header[0] == "t" and data[-1, 0] == pytest.approx(t_stop, abs=1e-3)   # ends where the run stopped
+    assert np.isfinite(data[:, :27]).all()
+    assert b"RMS error" in stdout
+
+
+# ------------------------------------------------------------------ scenarios: shipped names, BOM
+def test_shipped_scenario_by_name_from_any_directory(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "circle", "--quiet", "--set", "duration=0.5"]) == 0
+    m = _strict_json(tmp_path / "runs" / "circle-rstsm-hgo-ideal" / "metrics.json")
+    assert Path(m["scenario"]["source"]) == SCENARIO_DIR / "circle.toml"
+    # a file of that name in the working directory wins over the shipped one
+    (tmp_path / "circle").write_text('name = "mine"\nduration = 0.2\n')
+    assert main(["run", "circle", "--quiet", "--out", "mine"]) == 0
+    assert _strict_json(tmp_path / "mine" / "metrics.json")["scenario"]["name"] == "mine"
+
+
+def test_unknown_scenario_name_lists_the_shipped_ones(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "cirle"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "cirle: file not found" in err
+    assert all(n in err for n in ("circle", "eight", "anti_c", "waypoints"))
+    assert main(["run", "nowhere/cirle.toml"]) == 2                 # a path is not looked up by name
+    assert "shipped" not in capsys.readouterr().err
+
+
+def test_scenarios_command_lists_each_shipped_file_with_its_description(capsys):
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    shipped = sorted(SCENARIO_DIR.glob("*.toml"))
+    assert len(shipped) >= 7
+    for f in shipped:
+        desc = tomllib.loads(f.read_text())["description"]
+        assert any(ln.split(None, 1) == [f.stem, desc] for ln in lines), f.stem
+
+
+def test_scenario_file_with_a_byte_order_mark(tmp_path, capsys):
+    """Windows editors save UTF-8 with a BOM; TOML has none, tomllib rejects it: the loader drops it."""
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + Path(CIRCLE).read_bytes())
+    assert load_scenario(bom).raw == load_scenario(CIRCLE).raw
+    assert main(["run", str(bom), "--quiet", "--set", "duration=0.2", "--out", str(tmp_path / "o")]) == 0
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes('name = "caf\xe9"\n'.encode("latin-1"))
+    assert main(["run", str(bad)]) == 2
+    assert "not UTF-8" in capsys.readouterr().err
+
+
 # ------------------------------------------------------------------ optional parts (plant, recording)
 def test_mujoco_plant_writes_slip_columns(tmp_path, capsys):
     rc = main(["run", CIRCLE, "--quiet", "--plant", "mujoco", "--set", "duration=0.2", "--out", str(tmp_path)])
@@ -232,6 +372,21 @@ def test_recording_or_a_plain_message(tmp_path, capsys):
     else:
         assert rc == 0, err
         assert rrd.stat().st_size > 0
+
+
+@pytest.mark.parametrize("where", ["/proc/x.rrd", "a directory"])
+def test_unwritable_rrd_fails_before_the_run(tmp_path, capsys, where):
+    if where == "/proc/x.rrd" and not Path("/proc/self").is_dir():
+        pytest.skip("no /proc")
+    rrd = where if where.startswith("/") else str(tmp_path)
+    t0 = time.perf_counter()
+    rc = main(["run", CIRCLE, "--quiet", "--rrd", rrd, "--out", str(tmp_path / "o")])     # a 40 s run
+    err = capsys.readouterr().err
+    assert rc == 2 and err.startswith(f"mecanum-twin: error: --rrd {rrd}: cannot write")
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "o" / "metrics.json").exists() and time.perf_counter() - t0 < 2.0   # nothing ran
+    assert main(["compare", CIRCLE, "--quiet", "--methods", "pid", "--rrd", rrd, "--out", str(tmp_path / "c")]) == 2
+    assert "--rrd" in capsys.readouterr().err and not (tmp_path / "c" / "pid-ideal").exists()
 
 
 def test_view_missing_file(tmp_path, capsys):
