@@ -1,6 +1,6 @@
 """Speed of the MuJoCo twin: the 40 s circle with RSTSM-HGO in closed loop, against the bare engine.
 
-    python benchmarks/twin_speed.py [--repeats 3] [--scenario scenarios/circle.toml]
+    python benchmarks/twin_speed.py [--repeats 3] [--scenario circle]
 
 Both are measured in the same run, pinned to one core, alternating, best of ``--repeats`` (other load on a
 shared machine only ever slows a run down, so the minimum is the least disturbed figure):
@@ -107,7 +107,7 @@ def machine() -> str:
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="scenarios/circle.toml")
+    ap.add_argument("--scenario", default="circle", help="a scenario file or a shipped name (default: circle)")
     ap.add_argument("--method", default="rstsm-hgo")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--control-period", type=float, default=None,
