@@ -395,7 +395,7 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | list[str] | None
     except FileNotFoundError:
         from .data import scenario_names
 
-        shipped = f", nor a shipped scenario ({', '.join(scenario_names())})" if len(given.parts) == 1 else ""
+        shipped = f"; shipped scenarios, by name: {', '.join(scenario_names())}" if len(given.parts) == 1 else ""
         raise ScenarioError(f"{path}: file not found{shipped}") from None
     except OSError as exc:   # a directory, no permission, ...
         raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
