@@ -3,7 +3,6 @@ and the README's own-controller example."""
 from __future__ import annotations
 
 import csv
-import importlib.util
 import io
 import json
 import math
@@ -363,15 +362,11 @@ def test_view_flag_needs_the_mujoco_plant(capsys):
     assert "--view" in capsys.readouterr().err
 
 
-def test_recording_or_a_plain_message(tmp_path, capsys):
+def test_recording_is_written(tmp_path, capsys):
     rrd = tmp_path / "run.rrd"
     rc, _ = _run(tmp_path, "--rrd", str(rrd), duration="0.5")
-    err = capsys.readouterr().err
-    if importlib.util.find_spec("mecanum_twin.recording") is None:
-        assert rc == 2 and "--rrd" in err and "not available" in err and not rrd.exists()
-    else:
-        assert rc == 0, err
-        assert rrd.stat().st_size > 0
+    assert rc == 0, capsys.readouterr().err
+    assert rrd.stat().st_size > 0 and [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
 
 
 @pytest.mark.parametrize("where", ["/proc/x.rrd", "a directory"])
