@@ -12,6 +12,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from mecanum_twin import recording, simulate
+from mecanum_twin.metrics import position_error
 from mecanum_twin.scenario import build_scenario
 
 
@@ -96,6 +97,8 @@ def test_single_run_holds_the_runs_arrays(runs, tmp_path):
         np.testing.assert_array_equal(got, want, err_msg=ent)
     np.testing.assert_allclose(d[f"{root}/plots/observer_position"]["Scalars:scalars"][:, :2],
                                (res.q - res.q_hat)[:, :2], rtol=0, atol=0)
+    np.testing.assert_array_equal(d[f"{root}/plots/position_error"]["Scalars:scalars"][:, 0],
+                                  position_error(res.error))     # the headline: metrics' one definition
     assert f"{root}/plots/slip" not in d                  # the ideal plant has no contacts
 
     # supply limit: two flat series spanning the run
@@ -148,12 +151,16 @@ def test_compare_recording_keeps_runs_apart(runs, tmp_path):
     assert "/runs/pid_hgo/plots/voltage_limit" not in d   # ... and no supply limit
     views = blueprint_views(path)
     assert views["3D"] == ["/runs/RSTSM-HGO/scene/**", "/runs/pid_hgo/scene/**"]
-    assert views["motor voltage U [V]"] == ["/runs/RSTSM-HGO/plots/voltage", "/runs/pid_hgo/plots/voltage",
-                                           "/runs/RSTSM-HGO/plots/voltage_limit", "/runs/pid_hgo/plots/voltage_limit"]
-    assert views["adaptive gain ĉ"] == ["/runs/RSTSM-HGO/plots/c_hat"]
-    assert "wheel contact slip [m/s]" not in views       # no twin among the runs
+    for w in "1234":
+        assert views[f"U_{w} [V]"] == ["/runs/RSTSM-HGO/plots/voltage", "/runs/pid_hgo/plots/voltage",
+                                       "/runs/RSTSM-HGO/plots/voltage_limit", "/runs/pid_hgo/plots/voltage_limit"]
+    assert views["ĉ_x"] == ["/runs/RSTSM-HGO/plots/c_hat"]
+    assert "slip_1 [m/s]" not in views                   # no twin among the runs
     names = d["/runs/pid_hgo/plots/error"]["static"]["SeriesLines:names"]
-    assert names[0] == "e_x pid+hgo"                     # several runs: the legend names the run
+    assert names[0] == "e_x pid+hgo"                     # several runs: a hovered line names its run
+    assert d["/runs/pid_hgo/plots/position_error"]["static"]["SeriesLines:names"] == ["pid+hgo"]   # the legend
+    colors = {r: d[f"/runs/{r}/plots/tau"]["static"]["SeriesLines:colors"] for r in ("RSTSM-HGO", "pid_hgo")}
+    assert len(set(colors["pid_hgo"])) == 1 and colors["pid_hgo"] != colors["RSTSM-HGO"]   # one colour per run
 
 
 def test_default_labels_are_unique(runs, tmp_path):
@@ -170,7 +177,7 @@ def test_twin_recording_has_slip(tmp_path):
     recording.write_recording([res], str(path))
     slip = read(path)["/runs/rstsm-hgo-mujoco/plots/slip"]["Scalars:scalars"]
     np.testing.assert_array_equal(slip, res.slip)
-    assert blueprint_views(path)["wheel contact slip [m/s]"] == ["/runs/rstsm-hgo-mujoco/plots/slip"]
+    assert blueprint_views(path)["slip_3 [m/s]"] == ["/runs/rstsm-hgo-mujoco/plots/slip"]
 
 
 def test_failed_write_leaves_no_file(runs, tmp_path, monkeypatch):
@@ -179,7 +186,7 @@ def test_failed_write_leaves_no_file(runs, tmp_path, monkeypatch):
     def boom(self, *a, **k):
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr(recording._RunLogger, "finish", boom)   # after all rows went out
+    monkeypatch.setattr(recording.RunLogger, "finish", boom)   # after all rows went out
     with pytest.raises(RuntimeError, match="disk on fire"):
         recording.write_recording([runs[0]], str(path))
     assert not path.exists() and not list(tmp_path.glob(".*.part"))
@@ -196,7 +203,7 @@ def test_missing_directory_is_an_oserror(runs, tmp_path):
 
 
 def test_live_recorder_matches_the_offline_recording(runs, tmp_path, monkeypatch):
-    monkeypatch.setattr(recording, "LIVE_SEND_INTERVAL_S", 0.0)   # one send per loop chunk
+    monkeypatch.setattr(recording.live, "LIVE_SEND_INTERVAL_S", 0.0)   # one send per loop chunk
     sc = build_scenario({"duration": 2.0, "supply": {"U_max": 150.0}}, "rstsm.toml")
     live = tmp_path / "live.rrd"
     rec = recording.LiveRecorder("rstsm-hgo-ideal", path=str(live))
@@ -223,7 +230,7 @@ def test_live_recorder_matches_the_offline_recording(runs, tmp_path, monkeypatch
     assert f"{root}/plots/voltage_limit" in a
     # the recorder learnt of the supply limit only at the end; the layout, sent at the start, shows it
     assert len(RrdReader(live).blueprints()) == 1
-    assert blueprint_views(live)["motor voltage U [V]"] == [f"{root}/plots/voltage", f"{root}/plots/voltage_limit"]
+    assert blueprint_views(live)["U_2 [V]"] == [f"{root}/plots/voltage", f"{root}/plots/voltage_limit"]
     assert not list(tmp_path.glob(".*.part"))
 
 
@@ -283,12 +290,12 @@ def test_connect_streams_to_a_running_viewer(runs, tmp_path):
 def test_headless_spawn_does_not_open_a_viewer(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(recording.sys, "platform", "linux")
+    monkeypatch.setattr(recording.sinks.sys, "platform", "linux")
 
     def no_spawn(*a, **k):
         raise AssertionError("tried to spawn a viewer without a display")
 
-    monkeypatch.setattr(recording.rr, "spawn", no_spawn)
+    monkeypatch.setattr(recording.sinks.rr, "spawn", no_spawn)
     res = simulate(build_scenario({"duration": 0.3}, "t.toml"))
     recording.write_recording([res], str(tmp_path / "a.rrd"), spawn=True)
     assert (tmp_path / "a.rrd").is_file()
@@ -298,8 +305,8 @@ def test_headless_spawn_does_not_open_a_viewer(tmp_path, monkeypatch, capsys):
 def test_view_without_display_or_file(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(recording.sys, "platform", "linux")
-    monkeypatch.setattr(recording.subprocess, "call", lambda *a, **k: pytest.fail("started a viewer"))
+    monkeypatch.setattr(recording.sinks.sys, "platform", "linux")
+    monkeypatch.setattr(recording.sinks.subprocess, "call", lambda *a, **k: pytest.fail("started a viewer"))
     f = tmp_path / "a.rrd"
     f.write_bytes(b"")
     assert recording.view(str(f)) == 1
