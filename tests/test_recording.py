@@ -4,6 +4,7 @@ from __future__ import annotations
 import socket
 import subprocess
 import time
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +72,19 @@ def blueprint_views(path) -> dict[str, list[str]]:
         if "ViewContents:query" in rb.column_names:
             queries[chunk.entity_path.removesuffix("/ViewContents")] = rb.column("ViewContents:query").to_pylist()[-1]
     return {names[v]: queries[v] for v in names}
+
+
+def blueprint_store(path) -> dict[str, dict]:
+    """The saved layout as stored: blueprint entity path -> {component: last value}."""
+    reader = RrdReader(path)
+    out: dict[str, dict] = {}
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        rb = chunk.to_record_batch()
+        ent = out.setdefault(chunk.entity_path, {})
+        for c in rb.column_names:
+            if ":" in c:
+                ent[c] = rb.column(c).to_pylist()[-1]
+    return out
 
 
 def test_single_run_holds_the_runs_arrays(runs, tmp_path):
@@ -328,3 +342,63 @@ def test_geometry_follows_params():
     # rollers lie on the wheel's rim: their centres at a common distance from the axle
     d = np.hypot(g.wheels[0].roller_centers[:, 0], g.wheels[0].roller_centers[:, 2])
     assert np.ptp(d) < 1e-9 and 0.5 * 0.06 < d[0] < 0.06
+
+
+def test_compare_of_four_runs_is_laid_out_to_be_read(runs, tmp_path):
+    """The layout a 4-run compare opens with (docs/img/compare4.png): the position error of every run top left
+    with the one legend, in a corner above the data; elsewhere one panel per component, short titles, no legend."""
+    from mecanum_twin.metrics import LAST_WINDOW_S
+    from mecanum_twin.recording import layout
+
+    rstsm, pid = runs
+    labels = ["rstsm-hgo-ideal", "pid-ideal", "rstsm-hgo-mujoco", "pid-mujoco"]
+    path = tmp_path / "four.rrd"
+    recording.write_recording([rstsm, pid, rstsm, pid], str(path), labels=labels)
+    bp, data = blueprint_store(path), read(path)
+
+    def node(ref: str) -> dict:
+        return bp["/" + ref]
+
+    def title(ref: str) -> str:
+        return node(ref)["ViewBlueprint:display_name"][0]
+
+    root = node("container/" + str(uuid.UUID(bytes=bytes(bp["/viewport"]["ViewportBlueprint:root_container"][0]))))
+    HORIZONTAL, VERTICAL, TABS = 2, 3, 1
+    assert root["ContainerBlueprint:container_kind"] == [HORIZONTAL]
+    left, right = (node(c) for c in root["ContainerBlueprint:contents"])
+    assert left["ContainerBlueprint:container_kind"] == [VERTICAL]
+    headline = left["ContainerBlueprint:contents"][0]                      # top left: where the eye lands
+    assert title(headline) == layout.HEADLINE_TITLE
+    assert bp[f"/{headline}/ViewContents"]["ViewContents:query"] == [f"/runs/{lab}/plots/position_error"
+                                                                     for lab in labels]
+    legend = bp[f"/{headline}/PlotLegend"]
+    assert legend["PlotLegend:visible"] == [True] and legend["PlotLegend:corner"] == [2]   # 2: RightTop
+    window = bp[f"/{headline}/VisibleTimeRanges"]["VisibleTimeRanges:ranges"][0]["range"]
+    assert window == {"start": -round(LAST_WINDOW_S * 1e9), "end": 0}            # the 10 s before the cursor
+    lo, hi = bp[f"/{headline}/ScalarAxis"]["ScalarAxis:range"][0]
+    peak = 0.0
+    for lab in labels:                     # what the headline shows when the viewer opens (cursor at the end)
+        e = data[f"/runs/{lab}/plots/position_error"]
+        peak = max(peak, e["Scalars:scalars"][e["t"] >= e["t"][-1] - LAST_WINDOW_S].max())
+    assert lo == 0.0 and 1.5 * peak <= hi <= 3 * peak     # the data below two thirds: the legend has the top
+
+    # right: tabs, opened on the tracking error, one panel per component
+    assert right["ContainerBlueprint:container_kind"] == [TABS]
+    tabs = right["ContainerBlueprint:contents"]
+    assert right["ContainerBlueprint:active_tab"] == [tabs[0]]
+    assert node(tabs[0])["ContainerBlueprint:display_name"] == ["e"]
+    e_views = node(tabs[0])["ContainerBlueprint:contents"]
+    assert [title(v) for v in e_views] == ["e_x [m]", "e_y [m]", "e_θ [rad]"]
+    for i, v in enumerate(e_views):        # every run's line of component i, the others hidden
+        for lab in labels:
+            over = [c for k, c in bp.items() if k.startswith(f"/{v}/ViewContents/overrides/runs/{lab}/plots/error/")
+                    and "SeriesLines:visible_series" in c]
+            assert [c["SeriesLines:visible_series"] for c in over] == [[j == i for j in range(3)]]
+
+    series_views = [k[1:] for k, c in bp.items() if c.get("ViewBlueprint:class_identifier") == ["TimeSeries"]]
+    assert len(series_views) > 20 and headline in series_views
+    for v in series_views:
+        if v != headline:
+            assert bp[f"/{v}/PlotLegend"]["PlotLegend:visible"] == [False], title(v)
+            assert len(title(v)) <= layout.TITLE_CHARS, title(v)
+    assert len(layout.HEADLINE_TITLE) <= 2 * layout.TITLE_CHARS           # the headline is twice as wide

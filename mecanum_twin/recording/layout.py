@@ -25,6 +25,7 @@ from .logger import ARROW_SECONDS, TIMELINE, RunSpec
 from .panels import QUANTITIES
 
 HEADLINE_TITLE = f"|e| [m], last {LAST_WINDOW_S:g} s"
+TITLE_CHARS = 14        # fits beside a panel's buttons in a 200-point-wide grid cell (docs/img/compare4-2x.png)
 LEGEND_CORNER = "RightTop"
 LEGEND_HEADROOM = 1.8   # the headline's y range is this times its peak: the legend sits above the data
 
@@ -123,7 +124,8 @@ def about_markdown(specs: list[RunSpec]) -> str:
     for q in QUANTITIES:
         tabs.setdefault(q.tab, []).append(q.about)
     panels = "\n".join(f"- **{t}**: {'; '.join(a)};" for t, a in tabs.items())
-    return f"""{"Runs" if len(specs) > 1 else "Run"}: {runs}. Every line and robot of a run has its colour. Scrub the **sim_time** timeline (bottom).
+    return f"""{"Runs" if len(specs) > 1 else "Run"}: {runs}. Every line and robot of a run has its colour.
+Scrub the **sim_time** timeline (bottom).
 
 **{HEADLINE_TITLE}** (left): the position error |e| = ‖(e_x, e_y)‖ of every run over the {LAST_WINDOW_S:g} s
 before the time cursor (the window of the metrics' last-10-s figures). With several runs its y range is fixed
