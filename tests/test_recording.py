@@ -4,6 +4,7 @@ from __future__ import annotations
 import socket
 import subprocess
 import time
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from mecanum_twin import recording, simulate
+from mecanum_twin.metrics import position_error
 from mecanum_twin.scenario import build_scenario
 
 
@@ -72,6 +74,19 @@ def blueprint_views(path) -> dict[str, list[str]]:
     return {names[v]: queries[v] for v in names}
 
 
+def blueprint_store(path) -> dict[str, dict]:
+    """The saved layout as stored: blueprint entity path -> {component: last value}."""
+    reader = RrdReader(path)
+    out: dict[str, dict] = {}
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        rb = chunk.to_record_batch()
+        ent = out.setdefault(chunk.entity_path, {})
+        for c in rb.column_names:
+            if ":" in c:
+                ent[c] = rb.column(c).to_pylist()[-1]
+    return out
+
+
 def test_single_run_holds_the_runs_arrays(runs, tmp_path):
     res = runs[0]
     path = tmp_path / "run.rrd"
@@ -96,6 +111,8 @@ def test_single_run_holds_the_runs_arrays(runs, tmp_path):
         np.testing.assert_array_equal(got, want, err_msg=ent)
     np.testing.assert_allclose(d[f"{root}/plots/observer_position"]["Scalars:scalars"][:, :2],
                                (res.q - res.q_hat)[:, :2], rtol=0, atol=0)
+    np.testing.assert_array_equal(d[f"{root}/plots/position_error"]["Scalars:scalars"][:, 0],
+                                  position_error(res.error))     # the headline: metrics' one definition
     assert f"{root}/plots/slip" not in d                  # the ideal plant has no contacts
 
     # supply limit: two flat series spanning the run
@@ -148,12 +165,16 @@ def test_compare_recording_keeps_runs_apart(runs, tmp_path):
     assert "/runs/pid_hgo/plots/voltage_limit" not in d   # ... and no supply limit
     views = blueprint_views(path)
     assert views["3D"] == ["/runs/RSTSM-HGO/scene/**", "/runs/pid_hgo/scene/**"]
-    assert views["motor voltage U [V]"] == ["/runs/RSTSM-HGO/plots/voltage", "/runs/pid_hgo/plots/voltage",
-                                           "/runs/RSTSM-HGO/plots/voltage_limit", "/runs/pid_hgo/plots/voltage_limit"]
-    assert views["adaptive gain ĉ"] == ["/runs/RSTSM-HGO/plots/c_hat"]
-    assert "wheel contact slip [m/s]" not in views       # no twin among the runs
+    for w in "1234":
+        assert views[f"U_{w} [V]"] == ["/runs/RSTSM-HGO/plots/voltage", "/runs/pid_hgo/plots/voltage",
+                                       "/runs/RSTSM-HGO/plots/voltage_limit", "/runs/pid_hgo/plots/voltage_limit"]
+    assert views["ĉ_x"] == ["/runs/RSTSM-HGO/plots/c_hat"]
+    assert "slip_1 [m/s]" not in views                   # no twin among the runs
     names = d["/runs/pid_hgo/plots/error"]["static"]["SeriesLines:names"]
-    assert names[0] == "e_x pid+hgo"                     # several runs: the legend names the run
+    assert names[0] == "e_x pid+hgo"                     # several runs: a hovered line names its run
+    assert d["/runs/pid_hgo/plots/position_error"]["static"]["SeriesLines:names"] == ["pid+hgo"]   # the legend
+    colors = {r: d[f"/runs/{r}/plots/tau"]["static"]["SeriesLines:colors"] for r in ("RSTSM-HGO", "pid_hgo")}
+    assert len(set(colors["pid_hgo"])) == 1 and colors["pid_hgo"] != colors["RSTSM-HGO"]   # one colour per run
 
 
 def test_default_labels_are_unique(runs, tmp_path):
@@ -170,7 +191,7 @@ def test_twin_recording_has_slip(tmp_path):
     recording.write_recording([res], str(path))
     slip = read(path)["/runs/rstsm-hgo-mujoco/plots/slip"]["Scalars:scalars"]
     np.testing.assert_array_equal(slip, res.slip)
-    assert blueprint_views(path)["wheel contact slip [m/s]"] == ["/runs/rstsm-hgo-mujoco/plots/slip"]
+    assert blueprint_views(path)["slip_3 [m/s]"] == ["/runs/rstsm-hgo-mujoco/plots/slip"]
 
 
 def test_failed_write_leaves_no_file(runs, tmp_path, monkeypatch):
@@ -179,7 +200,7 @@ def test_failed_write_leaves_no_file(runs, tmp_path, monkeypatch):
     def boom(self, *a, **k):
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr(recording._RunLogger, "finish", boom)   # after all rows went out
+    monkeypatch.setattr(recording.RunLogger, "finish", boom)   # after all rows went out
     with pytest.raises(RuntimeError, match="disk on fire"):
         recording.write_recording([runs[0]], str(path))
     assert not path.exists() and not list(tmp_path.glob(".*.part"))
@@ -196,7 +217,7 @@ def test_missing_directory_is_an_oserror(runs, tmp_path):
 
 
 def test_live_recorder_matches_the_offline_recording(runs, tmp_path, monkeypatch):
-    monkeypatch.setattr(recording, "LIVE_SEND_INTERVAL_S", 0.0)   # one send per loop chunk
+    monkeypatch.setattr(recording.live, "LIVE_SEND_INTERVAL_S", 0.0)   # one send per loop chunk
     sc = build_scenario({"duration": 2.0, "supply": {"U_max": 150.0}}, "rstsm.toml")
     live = tmp_path / "live.rrd"
     rec = recording.LiveRecorder("rstsm-hgo-ideal", path=str(live))
@@ -223,7 +244,7 @@ def test_live_recorder_matches_the_offline_recording(runs, tmp_path, monkeypatch
     assert f"{root}/plots/voltage_limit" in a
     # the recorder learnt of the supply limit only at the end; the layout, sent at the start, shows it
     assert len(RrdReader(live).blueprints()) == 1
-    assert blueprint_views(live)["motor voltage U [V]"] == [f"{root}/plots/voltage", f"{root}/plots/voltage_limit"]
+    assert blueprint_views(live)["U_2 [V]"] == [f"{root}/plots/voltage", f"{root}/plots/voltage_limit"]
     assert not list(tmp_path.glob(".*.part"))
 
 
@@ -283,12 +304,12 @@ def test_connect_streams_to_a_running_viewer(runs, tmp_path):
 def test_headless_spawn_does_not_open_a_viewer(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(recording.sys, "platform", "linux")
+    monkeypatch.setattr(recording.sinks.sys, "platform", "linux")
 
     def no_spawn(*a, **k):
         raise AssertionError("tried to spawn a viewer without a display")
 
-    monkeypatch.setattr(recording.rr, "spawn", no_spawn)
+    monkeypatch.setattr(recording.sinks.rr, "spawn", no_spawn)
     res = simulate(build_scenario({"duration": 0.3}, "t.toml"))
     recording.write_recording([res], str(tmp_path / "a.rrd"), spawn=True)
     assert (tmp_path / "a.rrd").is_file()
@@ -298,8 +319,8 @@ def test_headless_spawn_does_not_open_a_viewer(tmp_path, monkeypatch, capsys):
 def test_view_without_display_or_file(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(recording.sys, "platform", "linux")
-    monkeypatch.setattr(recording.subprocess, "call", lambda *a, **k: pytest.fail("started a viewer"))
+    monkeypatch.setattr(recording.sinks.sys, "platform", "linux")
+    monkeypatch.setattr(recording.sinks.subprocess, "call", lambda *a, **k: pytest.fail("started a viewer"))
     f = tmp_path / "a.rrd"
     f.write_bytes(b"")
     assert recording.view(str(f)) == 1
@@ -321,3 +342,63 @@ def test_geometry_follows_params():
     # rollers lie on the wheel's rim: their centres at a common distance from the axle
     d = np.hypot(g.wheels[0].roller_centers[:, 0], g.wheels[0].roller_centers[:, 2])
     assert np.ptp(d) < 1e-9 and 0.5 * 0.06 < d[0] < 0.06
+
+
+def test_compare_of_four_runs_is_laid_out_to_be_read(runs, tmp_path):
+    """The layout a 4-run compare opens with (docs/img/compare4.png): the position error of every run top left
+    with the one legend, in a corner above the data; elsewhere one panel per component, short titles, no legend."""
+    from mecanum_twin.metrics import LAST_WINDOW_S
+    from mecanum_twin.recording import layout
+
+    rstsm, pid = runs
+    labels = ["rstsm-hgo-ideal", "pid-ideal", "rstsm-hgo-mujoco", "pid-mujoco"]
+    path = tmp_path / "four.rrd"
+    recording.write_recording([rstsm, pid, rstsm, pid], str(path), labels=labels)
+    bp, data = blueprint_store(path), read(path)
+
+    def node(ref: str) -> dict:
+        return bp["/" + ref]
+
+    def title(ref: str) -> str:
+        return node(ref)["ViewBlueprint:display_name"][0]
+
+    root = node("container/" + str(uuid.UUID(bytes=bytes(bp["/viewport"]["ViewportBlueprint:root_container"][0]))))
+    HORIZONTAL, VERTICAL, TABS = 2, 3, 1
+    assert root["ContainerBlueprint:container_kind"] == [HORIZONTAL]
+    left, right = (node(c) for c in root["ContainerBlueprint:contents"])
+    assert left["ContainerBlueprint:container_kind"] == [VERTICAL]
+    headline = left["ContainerBlueprint:contents"][0]                      # top left: where the eye lands
+    assert title(headline) == layout.HEADLINE_TITLE
+    assert bp[f"/{headline}/ViewContents"]["ViewContents:query"] == [f"/runs/{lab}/plots/position_error"
+                                                                     for lab in labels]
+    legend = bp[f"/{headline}/PlotLegend"]
+    assert legend["PlotLegend:visible"] == [True] and legend["PlotLegend:corner"] == [2]   # 2: RightTop
+    window = bp[f"/{headline}/VisibleTimeRanges"]["VisibleTimeRanges:ranges"][0]["range"]
+    assert window == {"start": -round(LAST_WINDOW_S * 1e9), "end": 0}            # the 10 s before the cursor
+    lo, hi = bp[f"/{headline}/ScalarAxis"]["ScalarAxis:range"][0]
+    peak = 0.0
+    for lab in labels:                     # what the headline shows when the viewer opens (cursor at the end)
+        e = data[f"/runs/{lab}/plots/position_error"]
+        peak = max(peak, e["Scalars:scalars"][e["t"] >= e["t"][-1] - LAST_WINDOW_S].max())
+    assert lo == 0.0 and 1.5 * peak <= hi <= 3 * peak     # the data below two thirds: the legend has the top
+
+    # right: tabs, opened on the tracking error, one panel per component
+    assert right["ContainerBlueprint:container_kind"] == [TABS]
+    tabs = right["ContainerBlueprint:contents"]
+    assert right["ContainerBlueprint:active_tab"] == [tabs[0]]
+    assert node(tabs[0])["ContainerBlueprint:display_name"] == ["e"]
+    e_views = node(tabs[0])["ContainerBlueprint:contents"]
+    assert [title(v) for v in e_views] == ["e_x [m]", "e_y [m]", "e_θ [rad]"]
+    for i, v in enumerate(e_views):        # every run's line of component i, the others hidden
+        for lab in labels:
+            over = [c for k, c in bp.items() if k.startswith(f"/{v}/ViewContents/overrides/runs/{lab}/plots/error/")
+                    and "SeriesLines:visible_series" in c]
+            assert [c["SeriesLines:visible_series"] for c in over] == [[j == i for j in range(3)]]
+
+    series_views = [k[1:] for k, c in bp.items() if c.get("ViewBlueprint:class_identifier") == ["TimeSeries"]]
+    assert len(series_views) > 20 and headline in series_views
+    for v in series_views:
+        if v != headline:
+            assert bp[f"/{v}/PlotLegend"]["PlotLegend:visible"] == [False], title(v)
+            assert len(title(v)) <= layout.TITLE_CHARS, title(v)
+    assert len(layout.HEADLINE_TITLE) <= 2 * layout.TITLE_CHARS           # the headline is twice as wide
