@@ -104,32 +104,38 @@ class RunningMetrics:
 
     def update(self, k0: int, e, U, tau, v_err, valid) -> None:
         K = e.shape[-1]
+        B = len(e)
         ks = k0 + np.arange(K)
         pos = np.hypot(e[:, 0], e[:, 1])                     # (B, K)
         if k0 == 0:
             self.pos0 = pos[:, 0].copy()
             self.zi = sosfilt_zi(self.sos)[:, None, None, :] * U[None, :, :, 0, None]
-        w = valid[:, None, :]
-        self.sq_e += np.where(w, e * e, 0.0).sum(-1)
-        self.sq_v += np.where(w, v_err * v_err, 0.0).sum(-1)
+        everywhere = bool(valid.all())
+        def masked(x, fill=0.0):                              # rows after a run stopped do not count
+            return x if everywhere else np.where(valid[:, None, :] if x.ndim == 3 else valid, x, fill)
+        self.sq_e += masked(e * e).sum(-1)
+        self.sq_v += masked(v_err * v_err).sum(-1)
         self.n += valid.sum(-1)
-        in_win = valid & (ks >= self.k_window)
-        self.win_max = np.maximum(self.win_max, np.where(in_win[:, None, :], np.abs(e), -np.inf).max(-1))
-        self.win_sq_pos += np.where(in_win, pos * pos, 0.0).sum(-1)
-        self.win_n += in_win.sum(-1)
-        absU = np.where(w, np.abs(U), 0.0)
-        self.peak_U = np.maximum(self.peak_U, absU.max(axis=(1, 2)))
-        self.peak_tau = np.maximum(self.peak_tau, np.where(w, np.abs(tau), 0.0).max(-1))
-        self.effort += absU.reshape(len(U), -1).sum(-1)
+        if ks[-1] >= self.k_window:
+            in_win = valid & (ks >= self.k_window)
+            self.win_max = np.maximum(self.win_max, np.where(in_win[:, None, :], np.abs(e), -np.inf).max(-1))
+            self.win_sq_pos += np.where(in_win, pos * pos, 0.0).sum(-1)
+            self.win_n += in_win.sum(-1)
+        absU = masked(np.abs(U))
+        self.peak_U = np.maximum(self.peak_U, absU.reshape(B, -1).max(-1))
+        self.peak_tau = np.maximum(self.peak_tau, masked(np.abs(tau)).max(-1))
+        self.effort += absU.reshape(B, -1).sum(-1)
         band = np.maximum(SETTLING_FRACTION[0] * self.pos0, SETTLING_FRACTION[1])
-        out = valid & (pos > band[:, None])
+        out = masked(pos > band[:, None], False)
         has = out.any(-1)
         self.last_out = np.where(has, k0 + K - 1 - np.argmax(out[:, ::-1], -1), self.last_out)
-        inside = valid & (pos <= RESPONSE_FRACTION * self.pos0[:, None])
-        new = (self.first_in < 0) & inside.any(-1)
-        self.first_in = np.where(new, k0 + np.argmax(inside, -1), self.first_in)
+        waiting = self.first_in < 0
+        if waiting.any():
+            inside = masked(pos <= RESPONSE_FRACTION * self.pos0[:, None], False)
+            new = waiting & inside.any(-1)
+            self.first_in = np.where(new, k0 + np.argmax(inside, -1), self.first_in)
         hf, self.zi = sosfilt(self.sos, U, axis=-1, zi=self.zi)
-        self.hf_sq += np.where(w, hf * hf, 0.0).reshape(len(U), -1).sum(-1)
+        self.hf_sq += masked(hf * hf).reshape(B, -1).sum(-1)
 
     def result(self, i: int, k_last: int, complete: bool, wall: float, method: str, plant: str) -> dict:
         """Run i's figures, its last row being ``k_last``."""

@@ -225,8 +225,9 @@ def _run(scs, plant, observer, controller, keep, progress, monitors) -> BatchRes
     t_grid = np.arange(N + 1) * T
     logs = {i: _new_log(t_grid) for i in keep}
     K = CHUNK_STEPS
-    buf = {k: np.zeros((B, 3, K)) for k in ("q", "q_ref", "q_v_ref", "q_hat", "q_v_hat", "q_v", "tau")}
-    buf["U"] = np.zeros((B, 4, K))
+    # chunk buffers (K, B, axes): one contiguous row write per step; transposed once per chunk for the metrics
+    buf = {k: np.zeros((K, B, 3)) for k in ("q", "q_ref", "q_v_ref", "q_hat", "q_v_hat", "q_v", "tau")}
+    buf["U"] = np.zeros((K, B, 4))
     extra: dict[str, np.ndarray] = {}                 # controller internals, wheel speeds, slip: kept runs only
     alive = np.ones(B, bool)
     k_last = np.full(B, N)
@@ -268,7 +269,7 @@ def _run(scs, plant, observer, controller, keep, progress, monitors) -> BatchRes
                         tau_applied = tau
                     for name, val in (("q", q), ("q_ref", r.q), ("q_v_ref", r.q_v), ("q_hat", est.q),
                                       ("q_v_hat", est.q_v), ("q_v", info.q_v), ("tau", tau), ("U", U)):
-                        buf[name][:, :, j] = val
+                        buf[name][j] = val
                     if kept.size:
                         _log_extra(extra, controller.internals, info, None if all_kept else kept, j, K)
                     # one reduction catches NaN/inf (comparison is False) and blow-up, for the runs still going
@@ -335,8 +336,8 @@ def _log_extra(extra, internals, info, kept, j, K) -> None:  # noqa: PLR0913
     for name, val in items:
         arr = extra.get(name)
         if arr is None:
-            arr = extra[name] = np.full((len(val) if kept is None else len(kept), np.shape(val)[-1], K), np.nan)
-        arr[:, :, j] = val if kept is None else val[kept]
+            arr = extra[name] = np.full((K, len(val) if kept is None else len(kept), np.shape(val)[-1]), np.nan)
+        arr[j] = val if kept is None else val[kept]
 
 
 def _flush(acc, buf, extra, logs, plant, kept, k0, k1, k_last, monitors) -> None:
@@ -346,20 +347,22 @@ def _flush(acc, buf, extra, logs, plant, kept, k0, k1, k_last, monitors) -> None
         return
     rows = np.arange(k0, k1)
     valid = rows[None, :] <= k_last[:, None]
-    c = {name: b[:, :, :n] for name, b in buf.items()}
+    # (B, axes, n), contiguous: every metric reduction runs along the last axis, the same for any B
+    c = {name: np.ascontiguousarray(buf[name][:n].transpose(1, 2, 0)) for name in ("q", "q_ref", "U", "tau")}
+    v_err = np.ascontiguousarray((buf["q_v"][:n] - buf["q_v_hat"][:n]).transpose(1, 2, 0))
     e = tracking_error(c["q_ref"], c["q"], axis=1)
-    acc.update(k0, e, c["U"], c["tau"], c["q_v"] - c["q_v_hat"], valid)
+    acc.update(k0, e, c["U"], c["tau"], v_err, valid)
     for slot, i in enumerate(kept):
         log = logs[i]
         m = int(np.clip(k_last[i] + 1 - k0, 0, n))
         if m == 0:
             continue
         for name in ("q", "q_ref", "q_v_ref", "q_hat", "q_v_hat", "q_v", "tau", "U"):
-            log[name][k0:k0 + m] = c[name][i, :, :m].T
+            log[name][k0:k0 + m] = buf[name][:m, i]
         for name, arr in extra.items():
             if name not in log:
-                log[name] = np.full((len(log["t"]), arr.shape[1]), np.nan)
-            log[name][k0:k0 + m] = arr[slot, :, :m].T
+                log[name] = np.full((len(log["t"]), arr.shape[2]), np.nan)
+            log[name][k0:k0 + m] = arr[:m, slot]
         if "wheel_speed" not in extra:   # no-slip plant: omega = E R^-1 qdot, derived per chunk
             log["wheel_speed"][k0:k0 + m] = wheel_speeds(plant.params[i], log["q"][k0:k0 + m, 2],
                                                          log["q_v"][k0:k0 + m])
