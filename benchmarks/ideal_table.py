@@ -3,7 +3,8 @@
     python benchmarks/ideal_table.py            # print the markdown
     python benchmarks/ideal_table.py --write    # also replace the table between the README's markers
 
-Figures: max |error| over the last 10 s of each 40 s run (position: the larger of x and y).
+Figures: max |error| over the last 10 s (metrics.LAST_WINDOW_S) of each 40 s run (position: the larger of x
+and y, metrics.max_xy_error).
 """
 from __future__ import annotations
 
@@ -15,10 +16,12 @@ import sys
 import time
 from pathlib import Path
 
-from mecanum_twin.experiments import Case, max_position_error_last_10s, run_cases
+from mecanum_twin.data import SCENARIO_DIR
+from mecanum_twin.experiments import Case, run_cases
 from mecanum_twin.machine import cpu_name
+from mecanum_twin.metrics import LAST_WINDOW_S, max_xy_error
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parent.parent     # README.md (--write: a checkout)
 METHODS = ["pid", "stsm-hosmo", "rstsm-hosmo", "rstsm-hgo"]
 PAPER = {"pid": "~1e-3", "stsm-hosmo": "~1e-3 (slightly better than PID)", "rstsm-hosmo": "~1e-5", "rstsm-hgo": "~1e-6"}
 SCENARIOS = [("circle", "circle + (26)"), ("circle_nominal", "circle, no disturbance"), ("eight", "eight + (26)"),
@@ -32,24 +35,27 @@ def main(argv=None) -> int:
     ap.add_argument("--write", action="store_true", help="replace the table in README.md")
     ap.add_argument("--jobs", type=int, default=None)
     args = ap.parse_args(argv)
-    cases = [Case(str(ROOT / "scenarios" / f"{s}.toml"), m, label=s) for s, _ in SCENARIOS for m in METHODS]
-    cases += [Case(str(ROOT / "scenarios/circle_nominal.toml"), m, overrides=(f"control_period={T}",), label=f"T={T}")
+    def file(s):
+        return str(SCENARIO_DIR / f"{s}.toml")
+
+    cases = [Case(file(s), m, label=s) for s, _ in SCENARIOS for m in METHODS]
+    cases += [Case(file("circle_nominal"), m, overrides=(f"control_period={T}",), label=f"T={T}")
               for T in SWEEP[1:] for m in METHODS]
-    cases += [Case(str(ROOT / "scenarios" / f"{s}.toml"), m, overrides=('controller.switching="sign"',), label=f"sign-{s}")
+    cases += [Case(file(s), m, overrides=('controller.switching="sign"',), label=f"sign-{s}")
               for s in ("circle", "circle_nominal") for m in METHODS[1:]]
     t0 = time.perf_counter()
     rows = run_cases(cases, args.jobs)
     wall = time.perf_counter() - t0
-    by = {(r["label"], r["method"]): r for r in rows}
+    by = {(r.case.label, r.case.method): r for r in rows}
 
     def cell(label, m, theta=False):
         r = by[(label, m)]
-        v = f"{max_position_error_last_10s(r):.1e}"
+        v = f"{max_xy_error(r.metrics['max_error_last_10s']):.1e}"
         if theta:
-            v += f" / {r['max_error_last_10s'][2]:.1e}"
-        return v + ("" if r["complete"] else " (diverged)")
+            v += f" / {r.metrics['max_error_last_10s'][2]:.1e}"
+        return v + ("" if r.complete else " (diverged)")
 
-    lines = ["Max |error| over the last 10 s of 40 s runs on the ideal model, position [m] / heading [rad],",
+    lines = [f"Max |error| over the last {LAST_WINDOW_S:g} s of 40 s runs on the ideal model, position [m] / heading [rad],",
              "control period 1 ms, super-twisting in integral form (defaults). Produced by",
              "`python benchmarks/ideal_table.py --write` on " + f"{datetime.date.today()} ({platform.machine()}, "
              f"{cpu_name()}); wall time {wall:.0f} s.", "",

@@ -1,19 +1,22 @@
-"""Run many cases (scenario x method x plant x overrides) on local cores, one row of figures each.
+"""Run many cases (scenario x method x plant x overrides) on local cores, one row each.
 
-Shared by the README table script and ``mecanum-twin reproduce``. Each case runs in its own process
-(``concurrent.futures.ProcessPoolExecutor``); results come back as plain dicts, in the order given.
+Shared by the README table script (``benchmarks/ideal_table.py``, :func:`run_case`'s :class:`Row`) and
+``mecanum-twin reproduce`` (its own per-case function and row, :mod:`mecanum_twin.reproduction.cases`).
+:func:`run_cases` is the one place that decides how cases are spread over processes: cases in, rows out, in
+the order given, each row made by a per-case function.
 """
 from __future__ import annotations
 
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Callable, Sequence, TypeVar
 
-import numpy as np
-
-from .metrics import max_xy_error
 from .scenario import load_scenario
 from .simulate import simulate
+
+C = TypeVar("C")
+R = TypeVar("R")
 
 
 @dataclass(frozen=True)
@@ -21,9 +24,19 @@ class Case:
     scenario: str                      # path of a TOML scenario
     method: str
     plant: str = "ideal"
-    overrides: tuple = ()              # ("key=value", ...) as for --set
-    label: str = ""
-    keep_series: bool = field(default=False, compare=False)   # also return the Result's arrays
+    overrides: tuple[str, ...] = ()    # ("key=value", ...) as for --set
+    label: str = ""                    # the caller's name for the case
+
+
+@dataclass
+class Row:
+    """One finished case: what it was, how it ended, its metrics (:func:`mecanum_twin.metrics.compute_metrics`)."""
+
+    case: Case
+    scenario: str                      # the scenario's name
+    complete: bool
+    message: str
+    metrics: dict
 
 
 def load_case(case: Case):
@@ -31,33 +44,23 @@ def load_case(case: Case):
     return load_scenario(case.scenario, [f"method={_q(case.method)}", f"plant={_q(case.plant)}", *case.overrides])
 
 
-def result_row(case: Case, sc, res) -> dict:
-    """The plain-dict row of one finished case: what it was, its message and its metrics."""
-    return {"scenario": sc.name, "label": case.label, "method": case.method, "plant": case.plant,
-            "overrides": list(case.overrides), "message": res.message, **res.metrics}
-
-
-def run_case(case: Case) -> dict:
+def run_case(case: Case) -> Row:
     sc = load_case(case)
     res = simulate(sc)
-    row = result_row(case, sc, res)
-    if case.keep_series:
-        row["series"] = {"t": res.t, "q": res.q, "q_ref": res.q_ref, "q_hat": res.q_hat, "q_v_hat": res.q_v_hat,
-                         "q_v": res.q_v, "tau": res.tau, "U": res.U, "error": res.error,
-                         **{k: v for k, v in res.internals.items()},
-                         **({"slip": res.slip} if res.slip is not None else {})}
-    return row
+    return Row(case, sc.name, res.complete, res.message, res.metrics)
 
 
 def _q(v: str) -> str:
     return '"' + v + '"'
 
 
-def run_cases(cases: list[Case], jobs: int | None = None, progress=None, fn=run_case) -> list[dict]:
-    """Run ``cases`` on ``jobs`` processes (default: all cores); ``progress(done, total)`` after each.
+def run_cases(cases: Sequence[C], jobs: int | None = None, progress=None,
+              fn: Callable[[C], R] = run_case) -> list[R]:
+    """``[fn(c) for c in cases]``, on ``jobs`` processes (default: all cores); ``progress(done, total)`` after
+    each case.
 
-    ``fn(case) -> dict`` runs one case (default :func:`run_case`); a caller that needs other figures from
-    each run (``mecanum-twin reproduce``) passes its own module-level function, so it can be pickled."""
+    ``fn(case) -> row`` runs one case (default :func:`run_case`); a caller that needs other figures from each
+    run (``mecanum-twin reproduce``) passes its own module-level function, so it can be pickled."""
     jobs = jobs or os.cpu_count() or 1
     if jobs == 1:
         out = []
@@ -84,8 +87,3 @@ def run_cases(cases: list[Case], jobs: int | None = None, progress=None, fn=run_
         for k, v in env_threads.items():
             if v is None:
                 os.environ.pop(k, None)
-
-
-def max_position_error_last_10s(row: dict) -> float:
-    """The largest of the x and y entries of ``max_error_last_10s`` [m]."""
-    return max_xy_error(row["max_error_last_10s"])

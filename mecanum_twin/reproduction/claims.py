@@ -9,8 +9,9 @@ Verdicts: ``holds``, ``holds only in part``, ``does not hold``, ``not measurable
 comparisons (e.g. "PID responds fastest" = faster than each of three others) holds if all of them do,
 does not hold if none does, and holds only in part otherwise.
 
-The accuracy figure is the one of the README table and ``max_error_last_10s``: the maximum over the last
-10 s of the larger of |e_x|, |e_y| [m] (``pos_max_last_10s``); a run that diverged counts as infinitely bad.
+The accuracy figure is the one of the README table: :func:`mecanum_twin.metrics.max_xy_error` of
+``max_error_last_10s``, the maximum over the last 10 s of the larger of |e_x|, |e_y| [m]
+(:attr:`~.rows.CaseRow.accuracy`, column ``pos_max_last_10s``); a run that diverged counts as infinitely bad.
 """
 from __future__ import annotations
 
@@ -18,8 +19,13 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
+from ..metrics import LAST_WINDOW_S
+from .cases import LOAD_WINDOW_S
+from .rows import CaseRow, LoadEffect
+
 HOLDS, PART, NOT, NA = "holds", "holds only in part", "does not hold", "not measurable"
 SQRT10 = math.sqrt(10.0)      # half a decade: a value "is ~1e-k" if it rounds to 1e-k on a log axis
+W, WL = f"{LAST_WINDOW_S:g} s", f"{LOAD_WINDOW_S:g} s"    # the steady-state window, the load-step window
 
 RULES = {
     "order": "**~1e-k m**: d = |log10(measured) + k| decades; holds if d <= 0.5 (the value rounds to 1e-k on a "
@@ -33,24 +39,24 @@ RULES = {
              "error there is more than sqrt(10) times its circle error, or it diverged; *well* if it completes "
              "within sqrt(10) of its circle error and beats both PID and STSM-HOSMO there.",
     "chatter": "**slight chattering** (Fig. 7): chattering index (RMS of the voltages above 5 Hz, metrics.py) over "
-               "the last 10 s (over the whole run the initial transient dominates it) of RSTSM-HOSMO over STSM-HOSMO "
+               "the last " + W + " (over the whole run the initial transient dominates it) of RSTSM-HOSMO over STSM-HOSMO "
                "(same observer, only the surface differs); holds if 1 < ratio <= 10, holds only in part if > 10 "
                "(more than slight), does not hold if <= 1 (it chatters less).",
     "reach": "**the system converges faster** (Fig. 7): `settling_time_s` (2 % band of the position error) of "
              "RSTSM-HOSMO < STSM-HOSMO's (same observer, only the surface differs). The sliding variables themselves "
              "are not compared: (20) raises the errors to the power 0.6, so its s decays differently for the same error.",
     "chat": "**c_hat converges, bounded** (Fig. 8), per RSTSM method on the circle: bounded = finite and "
-            "max |c_hat| <= 10 max c(0); converged = peak-to-peak over the last 10 s <= 1 % of its mean, per axis.",
+            f"max |c_hat| <= 10 max c(0); converged = peak-to-peak over the last {W} <= 1 % of its mean, per axis.",
     "observer": "**observers estimate** (Fig. 9), HGO (in RSTSM-HGO) and HOSMO (in RSTSM-HOSMO) on the circle: "
-                "velocity-estimate RMS error over the last 10 s <= 5 % of the reference velocity's RMS (translation "
+                f"velocity-estimate RMS error over the last {W} <= 5 % of the reference velocity's RMS (translation "
                 "and rotation each) and pose-estimate error <= 1 mm.",
     "load": "**load step** (Figs. 11-12), against the same method on `circle` (the same scenario without the load; "
             "runs are deterministic, so the difference of the two errors is the load's effect): effect = max over "
-            "the 10 s after the step of |e_load - e_circle| (x or y). *Hardest, next*: effect(STSM-HOSMO) > "
-            "effect(PID) > effect(each RSTSM). *Barely change*: per RSTSM method, max error in those 10 s with "
+            f"the {WL} after the step of |e_load - e_circle| (x or y). *Hardest, next*: effect(STSM-HOSMO) > "
+            f"effect(PID) > effect(each RSTSM). *Barely change*: per RSTSM method, max error in those {WL} with "
             "the load <= sqrt(10) x without it (its accuracy stays within half a decade).",
     "adapt": "**c_hat adjusts to the load** (Fig. 13), per RSTSM method: c_hat with the load differs from c_hat "
-             "without it (the `circle` run) by >= 1 % of its value within the 10 s after the step (a visible change "
+             f"without it (the `circle` run) by >= 1 % of its value within the {WL} after the step (a visible change "
              "on the figure's scale).",
 }
 
@@ -71,33 +77,46 @@ class Claim:
 
 
 class Runs:
-    """One plant's matrix rows, looked up by (path, method)."""
+    """One plant's matrix rows (diagnostic variants left out), looked up by (path, method)."""
 
-    def __init__(self, rows: list[dict]):
-        self.by = {(r["label"], r["method"]): r for r in rows}
+    def __init__(self, rows: list[CaseRow]):
+        self.by = {(r.path, r.method): r for r in rows if r.variant is None}
 
-    def row(self, path: str, method: str) -> dict | None:
-        return self.by.get((path, method))
+    def row(self, path: str, method: str) -> CaseRow:
+        r = self.by.get((path, method))
+        if r is None:
+            raise _Missing(f"{method} on {path} not run")
+        return r
 
-    def get(self, path: str, method: str, key: str):
-        r = self.row(path, method)
-        if r is None or key not in r:
+    def figure(self, path: str, method: str, name: str):
+        """A :class:`~.rows.Figures` field of the run."""
+        v = getattr(self.row(path, method).figures, name)
+        if v is None:
+            raise _Missing(f"{method} on {path}: no {name}")
+        return v
+
+    def metric(self, path: str, method: str, key: str):
+        """A ``metrics.py`` figure of the run (NaN where it is undefined)."""
+        m = self.row(path, method).metrics
+        if key not in m:
             raise _Missing(f"{method} on {path}: no {key}")
-        v = r[key]
-        return float("nan") if v is None else v
+        return float("nan") if m[key] is None else m[key]
+
+    def load(self, method: str) -> "LoadEffect":
+        """The load step's effect on the method's ``circle_load`` run."""
+        r = self.row("circle_load", method)
+        if r.load is None:
+            raise _Missing(f"{method} on circle_load: no load effect")
+        return r.load
 
     def error(self, path: str, method: str) -> float:
         """Accuracy figure [m]; inf for a diverged run."""
-        r = self.row(path, method)
-        if r is None:
-            raise _Missing(f"{method} on {path} not run")
-        return float(r["pos_max_last_10s"]) if r["complete"] else math.inf
+        return self.row(path, method).accuracy
 
     def slow(self, path: str, method: str, key: str) -> float:
         """A time figure where 'never' (NaN/None) and a diverged run count as infinitely slow."""
-        v = self.get(path, method, key)
-        r = self.row(path, method)
-        return math.inf if (v != v or not r["complete"]) else float(v)
+        v = self.metric(path, method, key)
+        return math.inf if (v != v or not self.row(path, method).complete) else float(v)
 
 
 class _Missing(Exception):
@@ -238,8 +257,8 @@ def track_well(methods=("rstsm-hosmo", "rstsm-hgo")):
 
 
 def chattering_slight(runs: Runs) -> Outcome:
-    cr = runs.get("circle", "rstsm-hosmo", "chattering_last_10s_V")
-    cs = runs.get("circle", "stsm-hosmo", "chattering_last_10s_V")
+    cr = runs.figure("circle", "rstsm-hosmo", "chattering_last_10s_V")
+    cs = runs.figure("circle", "stsm-hosmo", "chattering_last_10s_V")
     r = cr / cs if cs > 0 else math.inf
     verdict = HOLDS if 1 < r <= 10 else PART if r > 10 else NOT
     why = (f"The double-power surface chatters {r:.3g}x as much as the linear one." if r > 1 else
@@ -261,18 +280,19 @@ def chat_converges(path: str = "circle"):
     def ev(runs: Runs) -> Outcome:
         checks, meas, notes = [], [], []
         for m in ("rstsm-hosmo", "rstsm-hgo"):
-            amax = runs.get(path, m, "c_hat_abs_max")
-            c0 = max(runs.get(path, m, "c_hat_start"))
-            ptp = runs.get(path, m, "c_hat_ptp_last_10s_rel")
+            amax = runs.figure(path, m, "c_hat_abs_max")
+            c0 = max(runs.figure(path, m, "c_hat_start"))
+            ptp = runs.figure(path, m, "c_hat_ptp_last_10s_rel")
             bounded = math.isfinite(amax) and amax <= 10 * c0
             conv = ptp <= 0.01
             checks.append(bounded and conv)
-            meas.append(f"{SHORT[m]}: max |c_hat| {amax:.3g} (c(0) {c0:.3g}), last-10-s ptp {100 * ptp:.2g} %")
+            meas.append(f"{SHORT[m]}: max |c_hat| {amax:.3g} (c(0) {c0:.3g}), last-{W.replace(' ', '-')} ptp "
+                        f"{100 * ptp:.2g} %")
             if not bounded:
                 notes.append(f"{SHORT[m]} grows beyond 10x c(0)")
             if not conv:
-                notes.append(f"{SHORT[m]} still varies by {100 * ptp:.2g} % over the last 10 s")
-        why = "; ".join(notes) + "." if notes else "c_hat stays bounded and settles to within 1 % over the last 10 s."
+                notes.append(f"{SHORT[m]} still varies by {100 * ptp:.2g} % over the last {W}")
+        why = "; ".join(notes) + "." if notes else f"c_hat stays bounded and settles to within 1 % over the last {W}."
         return Outcome(combine(checks), "; ".join(meas), why)
     return ev
 
@@ -280,9 +300,9 @@ def chat_converges(path: str = "circle"):
 def observers_estimate(runs: Runs) -> Outcome:
     checks, meas, notes = [], [], []
     for m, name in (("rstsm-hgo", "HGO"), ("rstsm-hosmo", "HOSMO")):
-        ve = runs.get("circle", m, "velocity_estimation_rms_last_10s")
-        vr = runs.get("circle", m, "reference_velocity_rms_last_10s")
-        pe = runs.get("circle", m, "pose_estimation_max_last_10s")
+        ve = runs.figure("circle", m, "velocity_estimation_rms_last_10s")
+        vr = runs.figure("circle", m, "reference_velocity_rms_last_10s")
+        pe = runs.figure("circle", m, "pose_estimation_max_last_10s")
         lin = math.hypot(ve[0], ve[1]) / math.hypot(vr[0], vr[1])
         rot = ve[2] / vr[2] if vr[2] > 0 else math.inf
         ok = lin <= 0.05 and rot <= 0.05 and pe <= 1e-3
@@ -296,9 +316,9 @@ def observers_estimate(runs: Runs) -> Outcome:
 
 
 def _effect(runs: Runs, m: str) -> float:
-    if not runs.row("circle_load", m)["complete"]:
+    if not runs.row("circle_load", m).complete:
         return math.inf
-    return float(runs.get("circle_load", m, "load_effect_m"))
+    return float(runs.load(m).load_effect_m)
 
 
 def load_ranking(runs: Runs) -> Outcome:
@@ -313,10 +333,9 @@ def load_ranking(runs: Runs) -> Outcome:
 def load_barely(runs: Runs) -> Outcome:
     checks, meas = [], []
     for m in ("rstsm-hosmo", "rstsm-hgo"):
-        a = runs.get("circle_load", m, "pos_max_after_load_m")
-        b = runs.get("circle_load", m, "pos_max_same_window_no_load_m")
+        a, b = runs.load(m).pos_max_after_load_m, runs.load(m).pos_max_same_window_no_load_m
         r = a / b if b > 0 else math.inf
-        checks.append(runs.row("circle_load", m)["complete"] and r <= SQRT10)
+        checks.append(runs.row("circle_load", m).complete and r <= SQRT10)
         meas.append(f"{SHORT[m]} {fe(b)} without, {fe(a)} m with the load (x{r:.3g})")
     changed = [SHORT[m] for m, c in zip(("rstsm-hosmo", "rstsm-hgo"), checks) if not c]
     why = ("Both keep their accuracy within half a decade after the step." if not changed else
@@ -327,7 +346,9 @@ def load_barely(runs: Runs) -> Outcome:
 def chat_adapts(runs: Runs) -> Outcome:
     checks, meas = [], []
     for m in ("rstsm-hosmo", "rstsm-hgo"):
-        rel = runs.get("circle_load", m, "c_hat_load_change_rel")
+        rel = runs.load(m).c_hat_load_change_rel
+        if rel is None:
+            raise _Missing(f"{m} on circle_load: no c_hat change")
         checks.append(rel >= 0.01)
         meas.append(f"{SHORT[m]}: c_hat moves {100 * rel:.2g} % against the no-load run")
     ok = [SHORT[m] for m, c in zip(("rstsm-hosmo", "rstsm-hgo"), checks) if c]
@@ -374,8 +395,8 @@ NOT_CHECKED = (
 )
 
 
-def evaluate(rows: list[dict]) -> dict[str, Outcome]:
-    """Every claim on one plant's matrix rows (rows with ``label`` = path)."""
+def evaluate(rows: list[CaseRow]) -> dict[str, Outcome]:
+    """Every claim on one plant's rows (its matrix rows; diagnostic variants are left out)."""
     runs = Runs(rows)
     out = {}
     for c in CLAIMS:

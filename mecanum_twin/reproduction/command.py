@@ -10,7 +10,8 @@ verdicts from :mod:`mecanum_twin.reproduction.claims`, the ideal-versus-twin sec
 (:mod:`mecanum_twin.reproduction.figures`, matplotlib, an optional extra).
 
 This module is the command: options, the process pool, the files. What runs is :mod:`mecanum_twin.reproduction.cases`
-(the cases and the worker :func:`~mecanum_twin.reproduction.cases.run_one`); what is written, :mod:`mecanum_twin.reproduction.report`.
+(the cases and the worker :func:`~mecanum_twin.reproduction.cases.run_one`); the data, :mod:`.rows`; what is
+written, :mod:`mecanum_twin.reproduction.report`.
 """
 from __future__ import annotations
 
@@ -28,8 +29,9 @@ from ..experiments import run_cases
 from ..plants import PLANTS
 from ..progress import ProgressBar
 from .cases import (LOAD_PAIR, MATRIX_METHODS, PATHS, SCENARIO_DIR, add_load_effects, build_cases, cost_order,
-                     duration_overrides, public_row, results_csv, run_one)
-from .report import Report, machine
+                     duration_overrides, run_one)
+from .report import Report
+from .rows import CaseRow, Meta, machine, results_csv, results_record, versions
 
 PROG = "mecanum-twin"
 EXIT_OK, EXIT_INCOMPLETE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -149,10 +151,10 @@ def run(args) -> int:
         return _error(f"--out {out}: cannot create: {exc.strerror or exc}")
 
     jobs = args.jobs or os.cpu_count() or 1
-    every = build_cases(plants, methods, tuple(args.overrides), diagnostics=not args.no_diagnostics,
+    every = build_cases(plants, methods, paths, tuple(args.overrides), diagnostics=not args.no_diagnostics,
                         path_overrides=path_over)
-    cases = [c for c in every if c.label in paths]
-    diag = [c for c in every if "/" in c.label and c.label.split("/")[0] in paths]
+    cases = [c for c in every if c.variant is None]
+    diag = [c for c in every if c.variant is not None]
     total = len(cases) + len(diag)
     load0 = os.getloadavg()[0]
     cpu0 = sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),
@@ -172,30 +174,30 @@ def run(args) -> int:
     add_load_effects(rows)
 
     from .claims import evaluate
-    outcomes = {pl: evaluate([r for r in rows if r["plant"] == pl and "/" not in r["label"]]) for pl in plants}
+    outcomes = {pl: evaluate([r for r in rows if r.plant == pl]) for pl in plants}
     figures: list[Path] = []
     if not args.no_figures:
         from .figures import draw_all
-        series = {(r["label"], r["method"], r["plant"]): r["series"] for r in rows if "series" in r}
-        load_t = next((r["load_time_s"] for r in rows if r["label"] == LOAD_PAIR[1] and "load_time_s" in r), 20.0)
+        matrix = [r for r in rows if r.variant is None]
+        series = {(r.path, r.method, r.plant): r.series for r in matrix if r.series is not None}
+        load_t = next((r.figures.load_time_s for r in matrix if r.path == LOAD_PAIR[1]
+                       and r.figures.load_time_s is not None), 20.0)
         figures = draw_all(series, plants, out, load_time=load_t, jobs=jobs)
     t3 = time.perf_counter()
     cpu = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu_s = sum(u.ru_utime + u.ru_stime for u in cpu) - cpu0   # joined pool workers are children
-    meta = {"command": _command(args), "date": datetime.datetime.now().strftime("%Y-%m-%d %H:%M"),
-            "machine": machine(), "plants": plants, "methods": methods, "paths": paths, "jobs": jobs,
-            "overrides": list(args.overrides), "duration": args.duration, "n_cases": total, "n_matrix": len(cases),
-            "wall_matrix_s": t1 - t0, "wall_diag_s": t2 - t1, "wall_figures_s": t3 - t2, "wall_s": t3 - t0,
-            "cpu_s": cpu_s,
-            "load_note": _load_note(load0, t3 - t0, cpu_s, jobs)}
-    loop = [r["wall_time_s"] for r in rows]
-    meta["n_matrix_cpu_share"] = sum(loop[: len(cases)]) / sum(loop) if sum(loop) > 0 else 1.0
+    loop = [r.metrics["wall_time_s"] for r in rows]
+    meta = Meta(command=_command(args), date=datetime.datetime.now().strftime("%Y-%m-%d %H:%M"),
+                machine=machine(), plants=plants, methods=methods, paths=paths, jobs=jobs,
+                overrides=list(args.overrides), duration=args.duration, n_cases=total, n_matrix=len(cases),
+                wall_matrix_s=t1 - t0, wall_diag_s=t2 - t1, wall_figures_s=t3 - t2, wall_s=t3 - t0, cpu_s=cpu_s,
+                load_note=_load_note(load0, t3 - t0, cpu_s, jobs),
+                n_matrix_cpu_share=sum(loop[: len(cases)]) / sum(loop) if sum(loop) > 0 else 1.0,
+                versions=versions())
     report = Report(rows, outcomes, meta, figures)
-    record = {"meta": meta, "claims": {pl: {k: vars(o) for k, o in oc.items()} for pl, oc in outcomes.items()},
-              "rows": [public_row(r) for r in rows]}
     try:
-        outputs.atomic_write(out / "results.csv", results_csv([public_row(r) for r in rows]))
-        outputs.atomic_write(out / "results.json", outputs.dumps_json(record))
+        outputs.atomic_write(out / "results.csv", results_csv(rows))
+        outputs.atomic_write(out / "results.json", outputs.dumps_json(results_record(meta, outcomes, rows)))
         outputs.atomic_write(out / "report.md", report.text())
         if args.markdown:
             md = Path(args.markdown)
@@ -206,14 +208,15 @@ def run(args) -> int:
         return _error(f"--out {out}: cannot write: {exc.strerror or exc}")
 
     _print_summary(outcomes, plants, meta, out, figures, args.markdown)
-    bad = [f"{r['label']} {r['method']} {r['plant']}" for r in rows if not r["complete"]]
+    bad = [f"{r.label} {r.method} {r.plant}" for r in rows if not r.complete]
     if bad:
         print(f"{PROG}: runs that diverged: {'; '.join(bad)} (in the files with \"complete\": false)", file=sys.stderr)
         return EXIT_INCOMPLETE
     return EXIT_OK
 
 
-def _run_batch(cases, jobs, bar, offset, total) -> list[dict]:
+def _run_batch(cases, jobs, bar, offset, total) -> list[CaseRow]:
+    """The rows of ``cases``, in their order (run most expensive first, so the pool's last job is short)."""
     if not cases:
         return []
     order = cost_order(cases)
@@ -234,7 +237,7 @@ def _print_summary(outcomes, plants, meta, out, figures, markdown) -> None:
         print(f"{c.id:<4} {c.text:<{w}}  " + "  ".join(f"{outcomes[p][c.id].verdict:<18}" for p in plants))
     print(f"wrote {out}/results.csv, results.json, report.md" + (f" and {len(figures)} figures" if figures else "")
           + (f"; {markdown}" if markdown else ""))
-    print(f"total wall time {meta['wall_s']:.1f} s (matrix {meta['wall_matrix_s']:.1f} s, diagnostics "
-          f"{meta['wall_diag_s']:.1f} s, figures {meta['wall_figures_s']:.1f} s, {meta['jobs']} processes; "
-          f"CPU {meta['cpu_s']:.0f} s). {meta['load_note']}")
+    print(f"total wall time {meta.wall_s:.1f} s (matrix {meta.wall_matrix_s:.1f} s, diagnostics "
+          f"{meta.wall_diag_s:.1f} s, figures {meta.wall_figures_s:.1f} s, {meta.jobs} processes; "
+          f"CPU {meta.cpu_s:.0f} s). {meta.load_note}")
 
