@@ -10,9 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from mecanum_twin.reproduction import claims
 from mecanum_twin.cli import main
-from mecanum_twin.reproduction.cases import PATHS, duration_overrides
+from mecanum_twin.outputs import dumps_json
+from mecanum_twin.reproduction import causes, claims
+from mecanum_twin.reproduction.cases import PATHS, VARIANTS, build_cases, duration_overrides
+from mecanum_twin.reproduction.rows import CaseRow, Figures, LoadEffect, label_of, parse_label, rows_from_json
 
 METHODS = ("pid", "rstsm-hgo")
 TINY = ["--methods", ",".join(METHODS), "--paths", "circle,circle_load", "--duration", "2", "--jobs", "2", "--quiet"]
@@ -43,14 +45,15 @@ def test_writes_results_report_and_figures(tiny):
         assert (out / f).is_file(), f
     with open(out / "results.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    matrix = [r for r in rows if "/" not in r["label"]]
+    matrix = [r for r in rows if r["label"] in PATHS]
     assert len(matrix) == 2 * 2 * 2                       # methods x paths x plants
     assert {(r["label"], r["method"], r["plant"]) for r in matrix} == {
         (p, m, pl) for p in ("circle", "circle_load") for m in METHODS for pl in ("ideal", "mujoco")}
     for r in matrix:
         assert r["complete"] == "true"
         assert float(r["pos_max_last_10s"]) > 0 and float(r["peak_voltage_V"]) > 0
-        assert float(r["max_error_last_10s_x"]) <= float(r["pos_max_last_10s"]) + 1e-15
+        # the accuracy figure is metrics.max_xy_error of max_error_last_10s, exactly
+        assert float(r["pos_max_last_10s"]) == max(float(r["max_error_last_10s_x"]), float(r["max_error_last_10s_y"]))
     labels = {r["label"] for r in rows}
     assert {"circle/noC", "circle_load/noC", "circle/supply24", "circle/rollers24", "circle/step0.25ms"} <= labels
     twin = [r for r in matrix if r["plant"] == "mujoco"]
@@ -76,9 +79,9 @@ def test_verdicts_are_recomputed_from_the_written_numbers(tiny):
     _, out, _ = tiny
     rec = _strict_json(out / "results.json")
     report = (out / "report.md").read_text()
+    rows = rows_from_json(rec)
     for pl in ("ideal", "mujoco"):
-        rows = [r for r in rec["rows"] if r["plant"] == pl and "/" not in r["label"]]
-        again = claims.evaluate(rows)
+        again = claims.evaluate([r for r in rows if r.plant == pl])
         for cid, o in again.items():
             assert o.verdict == rec["claims"][pl][cid]["verdict"], (pl, cid)
     # PID at 2 s is nowhere near 1e-3 m: the rule says so
@@ -89,6 +92,29 @@ def test_verdicts_are_recomputed_from_the_written_numbers(tiny):
         assert f"| {c.id} | {c.text} |" in report
     for rule in claims.RULES.values():
         assert rule in report
+
+
+def test_rows_read_back_from_results_json(tiny):
+    """results.json is written from the rows and reads back to the same rows (non-finite values as null)."""
+    _, out, _ = tiny
+    rec = _strict_json(out / "results.json")
+    rows = rows_from_json(rec)
+    assert json.loads(dumps_json([r.public() for r in rows])) == rec["rows"]
+    assert {r.variant for r in rows} == {None, *VARIANTS}
+    assert all(r.load is not None for r in rows if r.path == "circle_load" and r.variant is None)
+    assert all(r.load is None for r in rows if r.path != "circle_load" or r.variant is not None)
+
+
+def test_cases_name_their_variant():
+    cases = build_cases(("ideal",), ("pid",), ("circle", "eight"))
+    assert [c.label for c in cases if c.variant is None] == ["circle", "eight"]
+    for c in cases:
+        assert parse_label(c.label) == (c.path, c.variant)
+        if c.variant is not None:
+            v = VARIANTS[c.variant]
+            assert "ideal" in v.plants and c.path in v.paths and c.overrides[-len(v.overrides):] == v.overrides
+    assert {c.variant for c in cases} == {None, "noC", "supply24"}       # the twin-only variants left out
+    assert parse_label(label_of("circle", None)) == ("circle", None)
 
 
 def test_load_effect_is_measured_against_the_run_without_load(tiny):
@@ -171,14 +197,16 @@ def test_duration_moves_the_load_step():
 
 
 # ------------------------------------------------------------------ verdict rules on synthetic numbers
-def _rows(err: dict, extra: dict | None = None) -> list[dict]:
-    """Matrix rows with the given accuracy figure per (path, method); other figures neutral."""
-    rows = []
-    for (p, m), e in err.items():
-        r = {"label": p, "method": m, "plant": "ideal", "complete": math.isfinite(e), "pos_max_last_10s": e}
-        r.update((extra or {}).get((p, m), {}))
-        rows.append(r)
-    return rows
+def _row(p, m, e, plant="ideal", variant=None, metrics=None, load=None, **figures) -> CaseRow:
+    return CaseRow(path=p, method=m, plant=plant, variant=variant, scenario=p, overrides=(),
+                   complete=math.isfinite(e), message="", metrics=metrics or {},
+                   figures=Figures(pos_max_last_10s=e, **figures), voltage_limit_V=None, load=load)
+
+
+def _rows(err: dict, extra: dict | None = None) -> list[CaseRow]:
+    """Matrix rows with the given accuracy figure per (path, method); other figures as ``extra`` gives them
+    (``metrics=``, ``load=``, or Figures fields)."""
+    return [_row(p, m, e, **(extra or {}).get((p, m), {})) for (p, m), e in err.items()]
 
 
 @pytest.mark.parametrize("e, verdict", [(1.2e-3, claims.HOLDS), (3.0e-3, claims.HOLDS), (8e-3, claims.PART),
@@ -197,11 +225,11 @@ def test_slightly_better_rule(stsm, verdict):
 def test_composite_rules_count_their_comparisons():
     times = {"pid": 0.2, "stsm-hosmo": 1.0, "rstsm-hosmo": 0.1, "rstsm-hgo": 0.5}
     err = {("circle", m): 1e-3 for m in times}
-    extra = {("circle", m): {"response_time_s": t} for m, t in times.items()}
+    extra = {("circle", m): {"metrics": {"response_time_s": t}} for m, t in times.items()}
     oc = claims.evaluate(_rows(err, extra))
     assert oc["R1"].verdict == claims.PART            # faster than 2 of 3
     assert oc["R3"].verdict == claims.HOLDS
-    extra[("circle", "pid")]["response_time_s"] = None   # never responds: infinitely slow
+    extra[("circle", "pid")]["metrics"]["response_time_s"] = None   # never responds: infinitely slow
     assert claims.evaluate(_rows(err, extra))["R1"].verdict == claims.NOT
 
 
@@ -219,13 +247,14 @@ def test_paths_rules():
 def test_load_rules():
     err = {("circle_load", m): 1e-3 for m in ("pid", "stsm-hosmo", "rstsm-hosmo", "rstsm-hgo")}
     eff = {"stsm-hosmo": 3e-3, "pid": 1e-3, "rstsm-hosmo": 1e-5, "rstsm-hgo": 2e-5}
-    extra = {("circle_load", m): {"load_effect_m": e, "pos_max_after_load_m": 2e-5,
-                                  "pos_max_same_window_no_load_m": 1e-5, "c_hat_load_change_rel": 0.02}
+    extra = {("circle_load", m): {"load": LoadEffect(load_window_s=10.0, load_effect_m=e, load_effect_before_m=0.0,
+                                                     pos_max_after_load_m=2e-5, pos_max_same_window_no_load_m=1e-5,
+                                                     c_hat_load_change_rel=0.02)}
              for m, e in eff.items()}
     oc = claims.evaluate(_rows(err, extra))
     assert oc["L1"].verdict == claims.HOLDS and oc["L2"].verdict == claims.HOLDS and oc["L3"].verdict == claims.HOLDS
-    extra[("circle_load", "rstsm-hgo")]["pos_max_after_load_m"] = 1e-3        # x100 after the step
-    extra[("circle_load", "rstsm-hgo")]["c_hat_load_change_rel"] = 1e-4
+    extra[("circle_load", "rstsm-hgo")]["load"].pos_max_after_load_m = 1e-3        # x100 after the step
+    extra[("circle_load", "rstsm-hgo")]["load"].c_hat_load_change_rel = 1e-4
     oc = claims.evaluate(_rows(err, extra))
     assert oc["L2"].verdict == claims.PART and oc["L3"].verdict == claims.PART
 
@@ -235,3 +264,37 @@ def test_twin_breaks_lists_claims_lost_on_the_twin():
     twin = {"A1": claims.Outcome(claims.PART, "", ""), "A2": claims.Outcome(claims.HOLDS, "", "")}
     assert claims.twin_breaks(ideal, twin) == ["A1"]
     assert claims.twin_only(ideal, twin) == ["A2"]
+
+
+def test_diagnostic_variants_are_not_matrix_runs():
+    """A variant row of the same path and method never stands in for the matrix run in the claims."""
+    rows = _rows({("circle", "pid"): 1.2e-3}) + [_row("circle", "pid", 5e-1, variant="supply24")]
+    assert claims.evaluate(rows)["A1"].verdict == claims.HOLDS
+
+
+# ------------------------------------------------------------------ the causes' rules on synthetic numbers
+def _both(path, m, ideal, twin, **twin_figures):
+    return [_row(path, m, ideal, peak_voltage_last_10s_V=100.0),
+            _row(path, m, twin, plant="mujoco", peak_voltage_last_10s_V=101.0, **twin_figures)]
+
+
+@pytest.mark.parametrize("no_c, verdict", [(1.02e-6, "it is not what separates"), (1.5e-6, "part of the gap")])
+def test_c_term_rule(no_c, verdict):
+    # gap: twin/ideal = 3 (|ratio - 1| = 2); the C term's change 2 % (< 0.1 x 2) or 50 % (> 0.1 x 2)
+    assert causes.RULES["c_term"].value == 0.1
+    rows = _both("circle", "pid", 1e-6, 3e-6) + [_row("circle", "pid", no_c, variant="noC")]
+    text = " ".join(causes.causes(rows, ["circle"], ["pid"]))
+    assert verdict in text
+
+
+@pytest.mark.parametrize("clipped, tracks", [(2e-6, True), (1e-3, False)])
+def test_saturation_tracking_is_measured(clipped, tracks):
+    rows = _both("circle", "pid", 1e-6, 3e-6) + [_row("circle", "pid", clipped, variant="supply24")]
+    text = " ".join(causes.causes(rows, ["circle"], ["pid"]))
+    assert ("no method tracks the circle" in text) is not tracks
+    assert "within 1.0% of the ideal model's" in text and "not what separates" in text
+
+
+def test_cause_rules_are_printed_with_their_values():
+    for r in causes.RULES.values():
+        assert "{" not in str(r) and str(r).startswith("**")

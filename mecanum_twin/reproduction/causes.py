@@ -14,6 +14,7 @@ import numpy as np
 
 from ..metrics import LAST_WINDOW_S
 from .cases import SUPPLY_V
+from .claims import SQRT10, fe
 from .rows import CaseRow
 
 W = f"{LAST_WINDOW_S:g} s"
@@ -47,7 +48,7 @@ RULES: dict[str, Rule] = {
     "slip_error": Rule(3.0, "**Slip**: its level does not set the error if the slip p99 varies over {v:g}x more "
                             "across the paths than each method's twin error does; else the error varies along "
                             "with the slip."),
-    "tracks": Rule(math.sqrt(10.0), "**Saturation**: a run clipped at the supply still tracks if its accuracy "
+    "tracks": Rule(SQRT10, "**Saturation**: a run clipped at the supply still tracks if its accuracy "
                                     "figure is within {v:.3g}x (half a decade) of the same run without a limit."),
     "same_U": Rule(0.1, "**Saturation**: both plants need the same voltages if the twin's steady-state peak "
                         "voltage is within {v:.0%} of the ideal model's in every case."),
@@ -69,11 +70,6 @@ def sinc_transmission(n: int) -> float:
 def spearman(a, b) -> float:
     ra, rb = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
     return float(np.corrcoef(ra, rb)[0, 1]) if np.std(ra) > 0 and np.std(rb) > 0 else math.nan
-
-
-def _e(x) -> str:
-    from .claims import fe
-    return fe(x)
 
 
 class Rows:
@@ -239,7 +235,7 @@ def _saturation(R: Rows, p) -> list[str]:
             f"damping behind D (back-EMF k_a k_b / R_a = {emf:.2g}), reflected through the {p.r_e:g}:1 gear.")
     sup = [(r, R.get(r.path, r.method, r.plant)) for r in R.rows if r.path == "circle" and r.variant == "supply24"]
     if sup:
-        errs = ", ".join(f"{r.method} on {r.plant} {_e(r.accuracy)} m" for r, _ in sup)
+        errs = ", ".join(f"{r.method} on {r.plant} {fe(r.accuracy)} m" for r, _ in sup)
         tracks = [r for r, base in sup if base is not None and math.isfinite(r.accuracy)
                   and r.accuracy <= _v("tracks") * base.accuracy]
         plants = sorted({r.plant for r, _ in sup})

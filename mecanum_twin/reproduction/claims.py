@@ -27,11 +27,22 @@ HOLDS, PART, NOT, NA = "holds", "holds only in part", "does not hold", "not meas
 SQRT10 = math.sqrt(10.0)      # half a decade: a value "is ~1e-k" if it rounds to 1e-k on a log axis
 W, WL = f"{LAST_WINDOW_S:g} s", f"{LOAD_WINDOW_S:g} s"    # the steady-state window, the load-step window
 
+# The rules' thresholds: each is used by its rule's code below and printed in its text (RULES).
+ORDER_HOLDS, ORDER_PART = 0.5, 1.0   # ~1e-k: decades between the measured value and 1e-k
+SLIGHT = 10.0            # "slightly better", "slight chattering": a ratio above 1 and at most this
+C_HAT_BOUND = 10.0       # c_hat bounded: max |c_hat| <= this x max c(0)
+C_HAT_SETTLED = 0.01     # c_hat converged: peak-to-peak over the last window <= this x its mean
+OBS_VELOCITY = 0.05      # observer: velocity-estimate RMS <= this x the reference velocity's RMS
+OBS_POSE_M = 1e-3        # observer: pose-estimate error <= this [m]
+ADAPT = 0.01             # c_hat adjusts: it moves by at least this share of its value
+
 RULES = {
-    "order": "**~1e-k m**: d = |log10(measured) + k| decades; holds if d <= 0.5 (the value rounds to 1e-k on a "
-             "log axis, i.e. within a factor sqrt(10) = 3.16), holds only in part if d <= 1, else does not hold.",
-    "slightly": "**A slightly better than B**: r = error(B) / error(A); holds if 1 < r <= 10 (better, by less than "
-                "an order of magnitude), holds only in part if r > 10 (better, but not slightly), else does not hold.",
+    "order": f"**~1e-k m**: d = |log10(measured) + k| decades; holds if d <= {ORDER_HOLDS:g} (the value rounds to "
+             f"1e-k on a log axis, i.e. within a factor sqrt(10) = {SQRT10:.3g}), holds only in part if d <= "
+             f"{ORDER_PART:g}, else does not hold.",
+    "slightly": f"**A slightly better than B**: r = error(B) / error(A); holds if 1 < r <= {SLIGHT:g} (better, by "
+                f"less than an order of magnitude), holds only in part if r > {SLIGHT:g} (better, but not slightly), "
+                "else does not hold.",
     "faster": "**response / settling**: `response_time_s` (first time the position error norm is below 10 % of its "
               "initial value) and `settling_time_s` (2 % band) of metrics.py, on the circle; a run that never "
               "settles or responds counts as infinitely slow. One comparison per competitor.",
@@ -40,23 +51,24 @@ RULES = {
              "within sqrt(10) of its circle error and beats both PID and STSM-HOSMO there.",
     "chatter": "**slight chattering** (Fig. 7): chattering index (RMS of the voltages above 5 Hz, metrics.py) over "
                "the last " + W + " (over the whole run the initial transient dominates it) of RSTSM-HOSMO over STSM-HOSMO "
-               "(same observer, only the surface differs); holds if 1 < ratio <= 10, holds only in part if > 10 "
+               f"(same observer, only the surface differs); holds if 1 < ratio <= {SLIGHT:g}, holds only in part if > {SLIGHT:g} "
                "(more than slight), does not hold if <= 1 (it chatters less).",
     "reach": "**the system converges faster** (Fig. 7): `settling_time_s` (2 % band of the position error) of "
              "RSTSM-HOSMO < STSM-HOSMO's (same observer, only the surface differs). The sliding variables themselves "
              "are not compared: (20) raises the errors to the power 0.6, so its s decays differently for the same error.",
     "chat": "**c_hat converges, bounded** (Fig. 8), per RSTSM method on the circle: bounded = finite and "
-            f"max |c_hat| <= 10 max c(0); converged = peak-to-peak over the last {W} <= 1 % of its mean, per axis.",
+            f"max |c_hat| <= {C_HAT_BOUND:g} max c(0); converged = peak-to-peak over the last {W} <= "
+            f"{100 * C_HAT_SETTLED:g} % of its mean, per axis.",
     "observer": "**observers estimate** (Fig. 9), HGO (in RSTSM-HGO) and HOSMO (in RSTSM-HOSMO) on the circle: "
-                f"velocity-estimate RMS error over the last {W} <= 5 % of the reference velocity's RMS (translation "
-                "and rotation each) and pose-estimate error <= 1 mm.",
+                f"velocity-estimate RMS error over the last {W} <= {100 * OBS_VELOCITY:g} % of the reference velocity's "
+                f"RMS (translation and rotation each) and pose-estimate error <= {1e3 * OBS_POSE_M:g} mm.",
     "load": "**load step** (Figs. 11-12), against the same method on `circle` (the same scenario without the load; "
             "runs are deterministic, so the difference of the two errors is the load's effect): effect = max over "
             f"the {WL} after the step of |e_load - e_circle| (x or y). *Hardest, next*: effect(STSM-HOSMO) > "
             f"effect(PID) > effect(each RSTSM). *Barely change*: per RSTSM method, max error in those {WL} with "
             "the load <= sqrt(10) x without it (its accuracy stays within half a decade).",
     "adapt": "**c_hat adjusts to the load** (Fig. 13), per RSTSM method: c_hat with the load differs from c_hat "
-             f"without it (the `circle` run) by >= 1 % of its value within the {WL} after the step (a visible change "
+             f"without it (the `circle` run) by >= {100 * ADAPT:g} % of its value within the {WL} after the step (a visible change "
              "on the figure's scale).",
 }
 
@@ -152,7 +164,7 @@ def order_of(method: str, k: int, path: str = "circle"):
         if math.isinf(e):
             return Outcome(NOT, "diverged", f"{SHORT[method]} diverged on the {path}.")
         d = abs(math.log10(e) + k)
-        verdict = HOLDS if d <= 0.5 else PART if d <= 1.0 else NOT
+        verdict = HOLDS if d <= ORDER_HOLDS else PART if d <= ORDER_PART else NOT
         side = "better" if math.log10(e) < -k else "worse"
         why = (f"{fe(e)} m is 10^{math.log10(e):.1f}: within half a decade of 1e-{k}." if verdict == HOLDS else
                f"{fe(e)} m is {10 ** d:.3g}x {side} than 1e-{k} m ({d:.2f} decades).")
@@ -166,7 +178,7 @@ def slightly_better(a: str, b: str, paths=("circle",)):
         for p in paths:
             ea, eb = runs.error(p, a), runs.error(p, b)
             r = eb / ea if ea > 0 else math.inf
-            verdicts.append(HOLDS if 1 < r <= 10 else PART if r > 10 else NOT)
+            verdicts.append(HOLDS if 1 < r <= SLIGHT else PART if r > SLIGHT else NOT)
             parts.append((p, ea, eb, r))
         verdict = verdicts[0] if len(set(verdicts)) == 1 else PART
         meas = "; ".join(f"{'' if len(paths) == 1 else p + ': '}{fe(ea)} vs {fe(eb)} m (x{r:.3g})"
@@ -260,7 +272,7 @@ def chattering_slight(runs: Runs) -> Outcome:
     cr = runs.figure("circle", "rstsm-hosmo", "chattering_last_10s_V")
     cs = runs.figure("circle", "stsm-hosmo", "chattering_last_10s_V")
     r = cr / cs if cs > 0 else math.inf
-    verdict = HOLDS if 1 < r <= 10 else PART if r > 10 else NOT
+    verdict = HOLDS if 1 < r <= SLIGHT else PART if r > SLIGHT else NOT
     why = (f"The double-power surface chatters {r:.3g}x as much as the linear one." if r > 1 else
            f"The double-power surface chatters less ({r:.3g}x the linear surface's).")
     return Outcome(verdict, f"RSTSM-HOSMO {cr:.3g} V, STSM-HOSMO {cs:.3g} V (x{r:.3g})", why)
@@ -283,16 +295,17 @@ def chat_converges(path: str = "circle"):
             amax = runs.figure(path, m, "c_hat_abs_max")
             c0 = max(runs.figure(path, m, "c_hat_start"))
             ptp = runs.figure(path, m, "c_hat_ptp_last_10s_rel")
-            bounded = math.isfinite(amax) and amax <= 10 * c0
-            conv = ptp <= 0.01
+            bounded = math.isfinite(amax) and amax <= C_HAT_BOUND * c0
+            conv = ptp <= C_HAT_SETTLED
             checks.append(bounded and conv)
             meas.append(f"{SHORT[m]}: max |c_hat| {amax:.3g} (c(0) {c0:.3g}), last-{W.replace(' ', '-')} ptp "
                         f"{100 * ptp:.2g} %")
             if not bounded:
-                notes.append(f"{SHORT[m]} grows beyond 10x c(0)")
+                notes.append(f"{SHORT[m]} grows beyond {C_HAT_BOUND:g}x c(0)")
             if not conv:
                 notes.append(f"{SHORT[m]} still varies by {100 * ptp:.2g} % over the last {W}")
-        why = "; ".join(notes) + "." if notes else f"c_hat stays bounded and settles to within 1 % over the last {W}."
+        why = "; ".join(notes) + "." if notes else \
+            f"c_hat stays bounded and settles to within {100 * C_HAT_SETTLED:g} % over the last {W}."
         return Outcome(combine(checks), "; ".join(meas), why)
     return ev
 
@@ -305,13 +318,14 @@ def observers_estimate(runs: Runs) -> Outcome:
         pe = runs.figure("circle", m, "pose_estimation_max_last_10s")
         lin = math.hypot(ve[0], ve[1]) / math.hypot(vr[0], vr[1])
         rot = ve[2] / vr[2] if vr[2] > 0 else math.inf
-        ok = lin <= 0.05 and rot <= 0.05 and pe <= 1e-3
+        ok = lin <= OBS_VELOCITY and rot <= OBS_VELOCITY and pe <= OBS_POSE_M
         checks.append(ok)
         meas.append(f"{name}: velocity error {100 * lin:.2g} % / {100 * rot:.2g} % (translation / rotation), "
                     f"pose {fe(pe)} m")
         if not ok:
-            notes.append(f"{name} misses the 5 % / 1 mm bounds")
-    why = "; ".join(notes) + "." if notes else "Both estimate velocity within 5 % and pose within 1 mm."
+            notes.append(f"{name} misses the {100 * OBS_VELOCITY:g} % / {1e3 * OBS_POSE_M:g} mm bounds")
+    why = "; ".join(notes) + "." if notes else \
+        f"Both estimate velocity within {100 * OBS_VELOCITY:g} % and pose within {1e3 * OBS_POSE_M:g} mm."
     return Outcome(combine(checks), "; ".join(meas), why)
 
 
@@ -349,11 +363,11 @@ def chat_adapts(runs: Runs) -> Outcome:
         rel = runs.load(m).c_hat_load_change_rel
         if rel is None:
             raise _Missing(f"{m} on circle_load: no c_hat change")
-        checks.append(rel >= 0.01)
+        checks.append(rel >= ADAPT)
         meas.append(f"{SHORT[m]}: c_hat moves {100 * rel:.2g} % against the no-load run")
     ok = [SHORT[m] for m, c in zip(("rstsm-hosmo", "rstsm-hgo"), checks) if c]
-    why = (f"{', '.join(ok)}: c_hat moves by at least 1 % after the step." if ok else
-           "c_hat moves by less than 1 % after the step: the adaptive law barely sees the load.")
+    why = (f"{', '.join(ok)}: c_hat moves by at least {100 * ADAPT:g} % after the step." if ok else
+           f"c_hat moves by less than {100 * ADAPT:g} % after the step: the adaptive law barely sees the load.")
     return Outcome(combine(checks), "; ".join(meas), why)
 
 
