@@ -21,7 +21,7 @@ from ..data import SCENARIO_DIR
 from ..experiments import Case, load_case
 from ..metrics import LAST_WINDOW_S, chattering_index, max_xy_error
 from ..plants import PLANTS
-from ..scenario import METHODS
+from ..scenario import METHODS, load_scenario
 from ..simulate import build_blocks, simulate
 from .rows import CaseRow, Figures, LoadEffect, label_of
 
@@ -106,8 +106,6 @@ def build_cases(plants=PLANTS, methods=MATRIX_METHODS, paths=PATHS, overrides=()
 def duration_overrides(path: str, duration: float) -> tuple[str, ...]:
     """``--duration``: the run shortened to ``duration``, its events moved to the same fraction of the run
     (the 50 kg at 20 s of 40 s lands at ``duration / 2``), so a short run still has a load step."""
-    from ..scenario import load_scenario
-
     sc = load_scenario(SCENARIO_DIR / f"{path}.toml")
     over = [f"duration={duration!r}"]
     if sc.events:

@@ -9,6 +9,7 @@ import numpy as np
 from ..metrics import LAST_WINDOW_S
 from . import causes
 from .cases import LOAD_PAIR, PATH_TITLES, SUPPLY_V, VARIANTS
+from .claims import fe as _e
 from .rows import CaseRow, Meta
 
 W = f"{LAST_WINDOW_S:g} s"
@@ -17,11 +18,6 @@ W = f"{LAST_WINDOW_S:g} s"
 def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
     esc = [[str(c).replace("|", "\\|") for c in r] for r in rows]
     return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in esc]
-
-
-def _e(x, unit="") -> str:
-    from .claims import fe
-    return fe(x, unit)
 
 
 def _t(x) -> str:
@@ -235,10 +231,11 @@ class Report:
 
     def timing_section(self) -> list[str]:
         m = self.meta
-        per = {}
+        per, longest = {}, 1        # longest run, in 1 ms control periods
         for r in self.rows:
             sim, wall = r.metrics.get("sim_time_s"), r.metrics["wall_time_s"]
             steps = max(1, round(sim / 1e-3)) if sim else 1
+            longest = max(longest, steps)
             per.setdefault(r.plant, []).append((wall, wall / steps * 1e6))
         L = ["## Timing", "",
              f"Total wall time {m.wall_s:.1f} s on {m.jobs} processes ({m.machine}); matrix "
@@ -251,8 +248,9 @@ class Report:
             us = [b for _, b in v]
             L.append(f"* {pl}: {len(v)} runs, loop wall time {min(w):.1f}-{max(w):.1f} s per run "
                      f"(median {np.median(us):.0f} us per 1 ms control step).")
-        L += ["", "What dominates: every run is 40 000 control periods of a Python loop (observer, controller, "
-              "voltage map, plant step, logging); on the twin, MuJoCo's step and the contact-slip readout add to "
-              "that. The matrix is 32 such runs; the diagnostics re-run the circle (and, for the C term, every "
-              "path) with one thing changed. `--no-diagnostics` skips them.", ""]
+        n_steps = format(longest, ",").replace(",", " ")
+        L += ["", f"What dominates: every run is up to {n_steps} control periods of a Python loop (observer, "
+              "controller, voltage map, plant step, logging); on the twin, MuJoCo's step and the contact-slip "
+              f"readout add to that. The matrix is {m.n_matrix} such runs; the diagnostics re-run the circle (and, "
+              "for the C term, every path) with one thing changed. `--no-diagnostics` skips them.", ""]
         return L
