@@ -9,8 +9,9 @@ Verdicts: ``holds``, ``holds only in part``, ``does not hold``, ``not measurable
 comparisons (e.g. "PID responds fastest" = faster than each of three others) holds if all of them do,
 does not hold if none does, and holds only in part otherwise.
 
-The accuracy figure is the one of the README table and ``max_error_last_10s``: the maximum over the last
-10 s of the larger of |e_x|, |e_y| [m] (``pos_max_last_10s``); a run that diverged counts as infinitely bad.
+The accuracy figure is the one of the README table: :func:`mecanum_twin.metrics.max_xy_error` of
+``max_error_last_10s``, the maximum over the last 10 s of the larger of |e_x|, |e_y| [m]
+(:attr:`~.rows.CaseRow.accuracy`, column ``pos_max_last_10s``); a run that diverged counts as infinitely bad.
 """
 from __future__ import annotations
 
@@ -18,14 +19,30 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
+from ..metrics import LAST_WINDOW_S
+from .cases import LOAD_WINDOW_S
+from .rows import CaseRow, LoadEffect
+
 HOLDS, PART, NOT, NA = "holds", "holds only in part", "does not hold", "not measurable"
 SQRT10 = math.sqrt(10.0)      # half a decade: a value "is ~1e-k" if it rounds to 1e-k on a log axis
+W, WL = f"{LAST_WINDOW_S:g} s", f"{LOAD_WINDOW_S:g} s"    # the steady-state window, the load-step window
+
+# The rules' thresholds: each is used by its rule's code below and printed in its text (RULES).
+ORDER_HOLDS, ORDER_PART = 0.5, 1.0   # ~1e-k: decades between the measured value and 1e-k
+SLIGHT = 10.0            # "slightly better", "slight chattering": a ratio above 1 and at most this
+C_HAT_BOUND = 10.0       # c_hat bounded: max |c_hat| <= this x max c(0)
+C_HAT_SETTLED = 0.01     # c_hat converged: peak-to-peak over the last window <= this x its mean
+OBS_VELOCITY = 0.05      # observer: velocity-estimate RMS <= this x the reference velocity's RMS
+OBS_POSE_M = 1e-3        # observer: pose-estimate error <= this [m]
+ADAPT = 0.01             # c_hat adjusts: it moves by at least this share of its value
 
 RULES = {
-    "order": "**~1e-k m**: d = |log10(measured) + k| decades; holds if d <= 0.5 (the value rounds to 1e-k on a "
-             "log axis, i.e. within a factor sqrt(10) = 3.16), holds only in part if d <= 1, else does not hold.",
-    "slightly": "**A slightly better than B**: r = error(B) / error(A); holds if 1 < r <= 10 (better, by less than "
-                "an order of magnitude), holds only in part if r > 10 (better, but not slightly), else does not hold.",
+    "order": f"**~1e-k m**: d = |log10(measured) + k| decades; holds if d <= {ORDER_HOLDS:g} (the value rounds to "
+             f"1e-k on a log axis, i.e. within a factor sqrt(10) = {SQRT10:.3g}), holds only in part if d <= "
+             f"{ORDER_PART:g}, else does not hold.",
+    "slightly": f"**A slightly better than B**: r = error(B) / error(A); holds if 1 < r <= {SLIGHT:g} (better, by "
+                f"less than an order of magnitude), holds only in part if r > {SLIGHT:g} (better, but not slightly), "
+                "else does not hold.",
     "faster": "**response / settling**: `response_time_s` (first time the position error norm is below 10 % of its "
               "initial value) and `settling_time_s` (2 % band) of metrics.py, on the circle; a run that never "
               "settles or responds counts as infinitely slow. One comparison per competitor.",
@@ -33,24 +50,25 @@ RULES = {
              "error there is more than sqrt(10) times its circle error, or it diverged; *well* if it completes "
              "within sqrt(10) of its circle error and beats both PID and STSM-HOSMO there.",
     "chatter": "**slight chattering** (Fig. 7): chattering index (RMS of the voltages above 5 Hz, metrics.py) over "
-               "the last 10 s (over the whole run the initial transient dominates it) of RSTSM-HOSMO over STSM-HOSMO "
-               "(same observer, only the surface differs); holds if 1 < ratio <= 10, holds only in part if > 10 "
+               "the last " + W + " (over the whole run the initial transient dominates it) of RSTSM-HOSMO over STSM-HOSMO "
+               f"(same observer, only the surface differs); holds if 1 < ratio <= {SLIGHT:g}, holds only in part if > {SLIGHT:g} "
                "(more than slight), does not hold if <= 1 (it chatters less).",
     "reach": "**the system converges faster** (Fig. 7): `settling_time_s` (2 % band of the position error) of "
              "RSTSM-HOSMO < STSM-HOSMO's (same observer, only the surface differs). The sliding variables themselves "
              "are not compared: (20) raises the errors to the power 0.6, so its s decays differently for the same error.",
     "chat": "**c_hat converges, bounded** (Fig. 8), per RSTSM method on the circle: bounded = finite and "
-            "max |c_hat| <= 10 max c(0); converged = peak-to-peak over the last 10 s <= 1 % of its mean, per axis.",
+            f"max |c_hat| <= {C_HAT_BOUND:g} max c(0); converged = peak-to-peak over the last {W} <= "
+            f"{100 * C_HAT_SETTLED:g} % of its mean, per axis.",
     "observer": "**observers estimate** (Fig. 9), HGO (in RSTSM-HGO) and HOSMO (in RSTSM-HOSMO) on the circle: "
-                "velocity-estimate RMS error over the last 10 s <= 5 % of the reference velocity's RMS (translation "
-                "and rotation each) and pose-estimate error <= 1 mm.",
+                f"velocity-estimate RMS error over the last {W} <= {100 * OBS_VELOCITY:g} % of the reference velocity's "
+                f"RMS (translation and rotation each) and pose-estimate error <= {1e3 * OBS_POSE_M:g} mm.",
     "load": "**load step** (Figs. 11-12), against the same method on `circle` (the same scenario without the load; "
             "runs are deterministic, so the difference of the two errors is the load's effect): effect = max over "
-            "the 10 s after the step of |e_load - e_circle| (x or y). *Hardest, next*: effect(STSM-HOSMO) > "
-            "effect(PID) > effect(each RSTSM). *Barely change*: per RSTSM method, max error in those 10 s with "
+            f"the {WL} after the step of |e_load - e_circle| (x or y). *Hardest, next*: effect(STSM-HOSMO) > "
+            f"effect(PID) > effect(each RSTSM). *Barely change*: per RSTSM method, max error in those {WL} with "
             "the load <= sqrt(10) x without it (its accuracy stays within half a decade).",
     "adapt": "**c_hat adjusts to the load** (Fig. 13), per RSTSM method: c_hat with the load differs from c_hat "
-             "without it (the `circle` run) by >= 1 % of its value within the 10 s after the step (a visible change "
+             f"without it (the `circle` run) by >= {100 * ADAPT:g} % of its value within the {WL} after the step (a visible change "
              "on the figure's scale).",
 }
 
@@ -71,33 +89,46 @@ class Claim:
 
 
 class Runs:
-    """One plant's matrix rows, looked up by (path, method)."""
+    """One plant's matrix rows (diagnostic variants left out), looked up by (path, method)."""
 
-    def __init__(self, rows: list[dict]):
-        self.by = {(r["label"], r["method"]): r for r in rows}
+    def __init__(self, rows: list[CaseRow]):
+        self.by = {(r.path, r.method): r for r in rows if r.variant is None}
 
-    def row(self, path: str, method: str) -> dict | None:
-        return self.by.get((path, method))
+    def row(self, path: str, method: str) -> CaseRow:
+        r = self.by.get((path, method))
+        if r is None:
+            raise _Missing(f"{method} on {path} not run")
+        return r
 
-    def get(self, path: str, method: str, key: str):
-        r = self.row(path, method)
-        if r is None or key not in r:
+    def figure(self, path: str, method: str, name: str):
+        """A :class:`~.rows.Figures` field of the run."""
+        v = getattr(self.row(path, method).figures, name)
+        if v is None:
+            raise _Missing(f"{method} on {path}: no {name}")
+        return v
+
+    def metric(self, path: str, method: str, key: str):
+        """A ``metrics.py`` figure of the run (NaN where it is undefined)."""
+        m = self.row(path, method).metrics
+        if key not in m:
             raise _Missing(f"{method} on {path}: no {key}")
-        v = r[key]
-        return float("nan") if v is None else v
+        return float("nan") if m[key] is None else m[key]
+
+    def load(self, method: str) -> "LoadEffect":
+        """The load step's effect on the method's ``circle_load`` run."""
+        r = self.row("circle_load", method)
+        if r.load is None:
+            raise _Missing(f"{method} on circle_load: no load effect")
+        return r.load
 
     def error(self, path: str, method: str) -> float:
         """Accuracy figure [m]; inf for a diverged run."""
-        r = self.row(path, method)
-        if r is None:
-            raise _Missing(f"{method} on {path} not run")
-        return float(r["pos_max_last_10s"]) if r["complete"] else math.inf
+        return self.row(path, method).accuracy
 
     def slow(self, path: str, method: str, key: str) -> float:
         """A time figure where 'never' (NaN/None) and a diverged run count as infinitely slow."""
-        v = self.get(path, method, key)
-        r = self.row(path, method)
-        return math.inf if (v != v or not r["complete"]) else float(v)
+        v = self.metric(path, method, key)
+        return math.inf if (v != v or not self.row(path, method).complete) else float(v)
 
 
 class _Missing(Exception):
@@ -133,7 +164,7 @@ def order_of(method: str, k: int, path: str = "circle"):
         if math.isinf(e):
             return Outcome(NOT, "diverged", f"{SHORT[method]} diverged on the {path}.")
         d = abs(math.log10(e) + k)
-        verdict = HOLDS if d <= 0.5 else PART if d <= 1.0 else NOT
+        verdict = HOLDS if d <= ORDER_HOLDS else PART if d <= ORDER_PART else NOT
         side = "better" if math.log10(e) < -k else "worse"
         why = (f"{fe(e)} m is 10^{math.log10(e):.1f}: within half a decade of 1e-{k}." if verdict == HOLDS else
                f"{fe(e)} m is {10 ** d:.3g}x {side} than 1e-{k} m ({d:.2f} decades).")
@@ -147,7 +178,7 @@ def slightly_better(a: str, b: str, paths=("circle",)):
         for p in paths:
             ea, eb = runs.error(p, a), runs.error(p, b)
             r = eb / ea if ea > 0 else math.inf
-            verdicts.append(HOLDS if 1 < r <= 10 else PART if r > 10 else NOT)
+            verdicts.append(HOLDS if 1 < r <= SLIGHT else PART if r > SLIGHT else NOT)
             parts.append((p, ea, eb, r))
         verdict = verdicts[0] if len(set(verdicts)) == 1 else PART
         meas = "; ".join(f"{'' if len(paths) == 1 else p + ': '}{fe(ea)} vs {fe(eb)} m (x{r:.3g})"
@@ -238,10 +269,10 @@ def track_well(methods=("rstsm-hosmo", "rstsm-hgo")):
 
 
 def chattering_slight(runs: Runs) -> Outcome:
-    cr = runs.get("circle", "rstsm-hosmo", "chattering_last_10s_V")
-    cs = runs.get("circle", "stsm-hosmo", "chattering_last_10s_V")
+    cr = runs.figure("circle", "rstsm-hosmo", "chattering_last_10s_V")
+    cs = runs.figure("circle", "stsm-hosmo", "chattering_last_10s_V")
     r = cr / cs if cs > 0 else math.inf
-    verdict = HOLDS if 1 < r <= 10 else PART if r > 10 else NOT
+    verdict = HOLDS if 1 < r <= SLIGHT else PART if r > SLIGHT else NOT
     why = (f"The double-power surface chatters {r:.3g}x as much as the linear one." if r > 1 else
            f"The double-power surface chatters less ({r:.3g}x the linear surface's).")
     return Outcome(verdict, f"RSTSM-HOSMO {cr:.3g} V, STSM-HOSMO {cs:.3g} V (x{r:.3g})", why)
@@ -261,18 +292,20 @@ def chat_converges(path: str = "circle"):
     def ev(runs: Runs) -> Outcome:
         checks, meas, notes = [], [], []
         for m in ("rstsm-hosmo", "rstsm-hgo"):
-            amax = runs.get(path, m, "c_hat_abs_max")
-            c0 = max(runs.get(path, m, "c_hat_start"))
-            ptp = runs.get(path, m, "c_hat_ptp_last_10s_rel")
-            bounded = math.isfinite(amax) and amax <= 10 * c0
-            conv = ptp <= 0.01
+            amax = runs.figure(path, m, "c_hat_abs_max")
+            c0 = max(runs.figure(path, m, "c_hat_start"))
+            ptp = runs.figure(path, m, "c_hat_ptp_last_10s_rel")
+            bounded = math.isfinite(amax) and amax <= C_HAT_BOUND * c0
+            conv = ptp <= C_HAT_SETTLED
             checks.append(bounded and conv)
-            meas.append(f"{SHORT[m]}: max |c_hat| {amax:.3g} (c(0) {c0:.3g}), last-10-s ptp {100 * ptp:.2g} %")
+            meas.append(f"{SHORT[m]}: max |c_hat| {amax:.3g} (c(0) {c0:.3g}), last-{W.replace(' ', '-')} ptp "
+                        f"{100 * ptp:.2g} %")
             if not bounded:
-                notes.append(f"{SHORT[m]} grows beyond 10x c(0)")
+                notes.append(f"{SHORT[m]} grows beyond {C_HAT_BOUND:g}x c(0)")
             if not conv:
-                notes.append(f"{SHORT[m]} still varies by {100 * ptp:.2g} % over the last 10 s")
-        why = "; ".join(notes) + "." if notes else "c_hat stays bounded and settles to within 1 % over the last 10 s."
+                notes.append(f"{SHORT[m]} still varies by {100 * ptp:.2g} % over the last {W}")
+        why = "; ".join(notes) + "." if notes else \
+            f"c_hat stays bounded and settles to within {100 * C_HAT_SETTLED:g} % over the last {W}."
         return Outcome(combine(checks), "; ".join(meas), why)
     return ev
 
@@ -280,25 +313,26 @@ def chat_converges(path: str = "circle"):
 def observers_estimate(runs: Runs) -> Outcome:
     checks, meas, notes = [], [], []
     for m, name in (("rstsm-hgo", "HGO"), ("rstsm-hosmo", "HOSMO")):
-        ve = runs.get("circle", m, "velocity_estimation_rms_last_10s")
-        vr = runs.get("circle", m, "reference_velocity_rms_last_10s")
-        pe = runs.get("circle", m, "pose_estimation_max_last_10s")
+        ve = runs.figure("circle", m, "velocity_estimation_rms_last_10s")
+        vr = runs.figure("circle", m, "reference_velocity_rms_last_10s")
+        pe = runs.figure("circle", m, "pose_estimation_max_last_10s")
         lin = math.hypot(ve[0], ve[1]) / math.hypot(vr[0], vr[1])
         rot = ve[2] / vr[2] if vr[2] > 0 else math.inf
-        ok = lin <= 0.05 and rot <= 0.05 and pe <= 1e-3
+        ok = lin <= OBS_VELOCITY and rot <= OBS_VELOCITY and pe <= OBS_POSE_M
         checks.append(ok)
         meas.append(f"{name}: velocity error {100 * lin:.2g} % / {100 * rot:.2g} % (translation / rotation), "
                     f"pose {fe(pe)} m")
         if not ok:
-            notes.append(f"{name} misses the 5 % / 1 mm bounds")
-    why = "; ".join(notes) + "." if notes else "Both estimate velocity within 5 % and pose within 1 mm."
+            notes.append(f"{name} misses the {100 * OBS_VELOCITY:g} % / {1e3 * OBS_POSE_M:g} mm bounds")
+    why = "; ".join(notes) + "." if notes else \
+        f"Both estimate velocity within {100 * OBS_VELOCITY:g} % and pose within {1e3 * OBS_POSE_M:g} mm."
     return Outcome(combine(checks), "; ".join(meas), why)
 
 
 def _effect(runs: Runs, m: str) -> float:
-    if not runs.row("circle_load", m)["complete"]:
+    if not runs.row("circle_load", m).complete:
         return math.inf
-    return float(runs.get("circle_load", m, "load_effect_m"))
+    return float(runs.load(m).load_effect_m)
 
 
 def load_ranking(runs: Runs) -> Outcome:
@@ -313,10 +347,9 @@ def load_ranking(runs: Runs) -> Outcome:
 def load_barely(runs: Runs) -> Outcome:
     checks, meas = [], []
     for m in ("rstsm-hosmo", "rstsm-hgo"):
-        a = runs.get("circle_load", m, "pos_max_after_load_m")
-        b = runs.get("circle_load", m, "pos_max_same_window_no_load_m")
+        a, b = runs.load(m).pos_max_after_load_m, runs.load(m).pos_max_same_window_no_load_m
         r = a / b if b > 0 else math.inf
-        checks.append(runs.row("circle_load", m)["complete"] and r <= SQRT10)
+        checks.append(runs.row("circle_load", m).complete and r <= SQRT10)
         meas.append(f"{SHORT[m]} {fe(b)} without, {fe(a)} m with the load (x{r:.3g})")
     changed = [SHORT[m] for m, c in zip(("rstsm-hosmo", "rstsm-hgo"), checks) if not c]
     why = ("Both keep their accuracy within half a decade after the step." if not changed else
@@ -327,12 +360,14 @@ def load_barely(runs: Runs) -> Outcome:
 def chat_adapts(runs: Runs) -> Outcome:
     checks, meas = [], []
     for m in ("rstsm-hosmo", "rstsm-hgo"):
-        rel = runs.get("circle_load", m, "c_hat_load_change_rel")
-        checks.append(rel >= 0.01)
+        rel = runs.load(m).c_hat_load_change_rel
+        if rel is None:
+            raise _Missing(f"{m} on circle_load: no c_hat change")
+        checks.append(rel >= ADAPT)
         meas.append(f"{SHORT[m]}: c_hat moves {100 * rel:.2g} % against the no-load run")
     ok = [SHORT[m] for m, c in zip(("rstsm-hosmo", "rstsm-hgo"), checks) if c]
-    why = (f"{', '.join(ok)}: c_hat moves by at least 1 % after the step." if ok else
-           "c_hat moves by less than 1 % after the step: the adaptive law barely sees the load.")
+    why = (f"{', '.join(ok)}: c_hat moves by at least {100 * ADAPT:g} % after the step." if ok else
+           f"c_hat moves by less than {100 * ADAPT:g} % after the step: the adaptive law barely sees the load.")
     return Outcome(combine(checks), "; ".join(meas), why)
 
 
@@ -374,8 +409,8 @@ NOT_CHECKED = (
 )
 
 
-def evaluate(rows: list[dict]) -> dict[str, Outcome]:
-    """Every claim on one plant's matrix rows (rows with ``label`` = path)."""
+def evaluate(rows: list[CaseRow]) -> dict[str, Outcome]:
+    """Every claim on one plant's rows (its matrix rows; diagnostic variants are left out)."""
     runs = Runs(rows)
     out = {}
     for c in CLAIMS:
