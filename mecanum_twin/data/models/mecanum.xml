@@ -1,7 +1,7 @@
 <mujoco model="mecanum">
   <compiler angle="radian" inertiafromgeom="false"/>
 
-  <option timestep="0.001" impratio="100" tolerance="1e-10" integrator="discrete" cone="elliptic" jacobian="sparse" iterations="20">
+  <option timestep="0.001" impratio="100" tolerance="1e-10" integrator="discrete" cone="elliptic" jacobian="sparse" solver="PGS" iterations="20">
     <flag diagexact="enable"/>
   </option>
 
@@ -24,7 +24,7 @@
       </body>
       <body name="wheel1" pos="0.22 0.35 0">
         <inertial pos="0 0 0" mass="0.36" diaginertia="0.000436966 0.00045253 0.000436966"/>
-        <joint name="wheel1" armature="0.00233472" axis="0 1 0"/>
+        <joint name="wheel1" armature="0.00233472" damping="2.56791" axis="0 1 0"/>
         <geom name="hub1" size="0.0149941 0.015" quat="0.707107 0.707107 0 0" type="cylinder" rgba="0.7 0.7 0.7 1"/>
         <body name="wheel1_roller0" pos="0 0 -0.0299881" quat="0.92388 0 0 -0.382683">
           <inertial pos="0 0 0" mass="0.004" diaginertia="6.4e-07 1.65979e-06 1.65979e-06"/>
@@ -79,7 +79,7 @@
       </body>
       <body name="wheel2" pos="0.22 -0.35 0">
         <inertial pos="0 0 0" mass="0.36" diaginertia="0.000436966 0.00045253 0.000436966"/>
-        <joint name="wheel2" armature="0.00233472" axis="0 1 0"/>
+        <joint name="wheel2" armature="0.00233472" damping="2.56791" axis="0 1 0"/>
         <geom name="hub2" size="0.0149941 0.015" quat="0.707107 0.707107 0 0" type="cylinder" rgba="0.7 0.7 0.7 1"/>
         <body name="wheel2_roller0" pos="0 0 -0.0299881" quat="0.92388 0 0 0.382683">
           <inertial pos="0 0 0" mass="0.004" diaginertia="6.4e-07 1.65979e-06 1.65979e-06"/>
@@ -134,7 +134,7 @@
       </body>
       <body name="wheel3" pos="-0.22 -0.35 0">
         <inertial pos="0 0 0" mass="0.36" diaginertia="0.000436966 0.00045253 0.000436966"/>
-        <joint name="wheel3" armature="0.00233472" axis="0 1 0"/>
+        <joint name="wheel3" armature="0.00233472" damping="2.56791" axis="0 1 0"/>
         <geom name="hub3" size="0.0149941 0.015" quat="0.707107 0.707107 0 0" type="cylinder" rgba="0.7 0.7 0.7 1"/>
         <body name="wheel3_roller0" pos="0 0 -0.0299881" quat="0.92388 0 0 -0.382683">
           <inertial pos="0 0 0" mass="0.004" diaginertia="6.4e-07 1.65979e-06 1.65979e-06"/>
@@ -189,7 +189,7 @@
       </body>
       <body name="wheel4" pos="-0.22 0.35 0">
         <inertial pos="0 0 0" mass="0.36" diaginertia="0.000436966 0.00045253 0.000436966"/>
-        <joint name="wheel4" armature="0.00233472" axis="0 1 0"/>
+        <joint name="wheel4" armature="0.00233472" damping="2.56791" axis="0 1 0"/>
         <geom name="hub4" size="0.0149941 0.015" quat="0.707107 0.707107 0 0" type="cylinder" rgba="0.7 0.7 0.7 1"/>
         <body name="wheel4_roller0" pos="0 0 -0.0299881" quat="0.92388 0 0 0.382683">
           <inertial pos="0 0 0" mass="0.004" diaginertia="6.4e-07 1.65979e-06 1.65979e-06"/>
@@ -246,9 +246,9 @@
   </worldbody>
 
   <actuator>
-    <general name="motor1" joint="wheel1" gear="64" biastype="affine" gainprm="0.00684211" biasprm="0 0 -0.001091"/>
-    <general name="motor2" joint="wheel2" gear="64" biastype="affine" gainprm="0.00684211" biasprm="0 0 -0.001091"/>
-    <general name="motor3" joint="wheel3" gear="64" biastype="affine" gainprm="0.00684211" biasprm="0 0 -0.001091"/>
-    <general name="motor4" joint="wheel4" gear="64" biastype="affine" gainprm="0.00684211" biasprm="0 0 -0.001091"/>
+    <general name="motor1" joint="wheel1" gear="64" biastype="affine" gainprm="0.00684211" biasprm="0 0 -0.000464069"/>
+    <general name="motor2" joint="wheel2" gear="64" biastype="affine" gainprm="0.00684211" biasprm="0 0 -0.000464069"/>
+    <general name="motor3" joint="wheel3" gear="64" biastype="affine" gainprm="0.00684211" biasprm="0 0 -0.000464069"/>
+    <general name="motor4" joint="wheel4" gear="64" biastype="affine" gainprm="0.00684211" biasprm="0 0 -0.000464069"/>
   </actuator>
 </mujoco>

@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from ...params import Params
+from ...params import ModelCoeffs, Params
 
 # --- wheel layout: row i of E (eq. 4) ------------------------------------------------------------------
 WHEEL_CORNERS = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], dtype=float)  # (sign of x/l_1, sign of y/l_2)
@@ -43,6 +43,14 @@ IMPRATIO = 100.0               # elliptic cones: friction rows 100x harder than 
 SOLVER_ITERATIONS = 20         # Newton converges in ~2-5; the cap only bounds rare hard steps
 SOLVER_TOLERANCE = 1e-10       # Newton is quadratic near the solution: tight tolerance is cheap
 CHASSIS_THICKNESS = 0.05       # [m] only for the chassis roll/pitch inertias (Table 1 gives J_1 about z only)
+
+# --- integration of the motor damping (docs/twin.md, "Integrator") -------------------------------------
+FIDELITY = ("default", "fast")  # default: theta-method on the motor damping; fast: backward Euler (cheapest)
+
+# contact sensor per roller (found, force in the contact frame, position): the plant's slip report reads
+# these instead of the solver's per-contact arrays, so it is computed for the whole batch in numpy
+ROLLER_SENSOR_DATA = 1 | 2 | 16   # mjCONDATA_FOUND | mjCONDATA_FORCE | mjCONDATA_POS: 7 numbers
+ROLLER_SENSOR_DIM = 7
 
 CONTACT_BITS = 2               # rollers: contype=2, conaffinity=0; floor: contype=0, conaffinity=2
 
@@ -149,25 +157,68 @@ def payload_inertia(p: Params, mass: float) -> np.ndarray:
     return np.array([ixx, iyy, ixx + iyy])
 
 
-def motor_actuator_params(p: Params) -> tuple[float, float, float]:
-    """DC motor of a wheel (the law behind D in eq. 3): ``(gear, gain, bias_velocity)``.
+def motor_actuator_params(p: Params, theta: float = 0.0) -> tuple[float, float, float]:
+    """DC motor of a wheel (the law behind D in eq. 3): ``(gear, gain, bias_velocity)`` of the actuator.
 
-    MuJoCo force ``= gain U + bias_v * (gear omega)``, joint torque ``= gear * force``:
-    ``tau_w = r_e (k_a/R_a) U - r_e^2 (k_a k_b/R_a + k_v) omega``.
+    MuJoCo force ``= gain U + bias_v * (gear omega)``, joint torque ``= gear * force``. The wheel torque is
+    ``tau_w = r_e (k_a/R_a) U - r_e^2 (k_a k_b/R_a + k_v) omega``; the fraction ``theta`` of its damping is
+    carried by the wheel joint instead (:func:`wheel_joint_damping`), the actuator keeps ``1 - theta``.
     """
-    return p.r_e, p.k_a / p.R_a, -(p.k_a * p.k_b / p.R_a + p.k_v)
+    return p.r_e, p.k_a / p.R_a, -(1.0 - theta) * (p.k_a * p.k_b / p.R_a + p.k_v)
 
 
-def build_robot_spec(p: Params, *, timestep: float = 1e-3, integrator: str = "discrete",
+def wheel_joint_damping(p: Params, theta: float) -> float:
+    """The joint's share ``theta r_e^2 (k_a k_b/R_a + k_v)`` of the motor damping [N m s / rad]."""
+    return theta * p.motor_damping
+
+
+def theta_method_ratio(x, theta):
+    """Time constant a theta-method step gives a first-order lag, over the true one, at ``x = h / tau``:
+    ``v+ = v (1 - (1 - theta) x) / (1 + theta x)``, so ``tau' / tau = -x / ln((1 - (1 - theta) x) / (1 + theta x))``
+    (``theta = 1``: backward Euler, ``h / ln(1 + h/tau)``; ``theta = 1/2``: the trapezoidal rule)."""
+    x = np.asarray(x, float)
+    return -x / np.log((1.0 - (1.0 - theta) * x) / (1.0 + theta * x))
+
+
+def damping_split(p: Params, h: float) -> float:
+    """Implicit fraction ``theta`` of the motor damping that makes the twin's velocity time constants
+    closest to the continuous model's, worst axis first (minimax of ``|tau'/tau - 1|`` over the three axes'
+    ``h lam`` of eq. 2, ``lam = D_ii / M_ii``).
+
+    Why this works: the ``discrete`` integrator puts the joint damping ``theta D`` into the solver's metric
+    ``M + h theta D`` (implicit), and under the PGS solver the actuator's remaining ``(1 - theta) D`` is
+    explicit (MuJoCo excludes actuator terms from the PGS metric). One step is then the theta-method on the
+    motor damping, with the contacts solved in the same metric. ``theta >= 1/2`` keeps it A-stable; at
+    ``theta = 1/2`` (trapezoidal) the error is second order, and the minimax over the axes' different
+    ``h lam`` lands slightly above it.
+    """
+    x = h * ModelCoeffs.of(p).lam
+    res = minimize_scalar(lambda th: float(np.max(np.abs(theta_method_ratio(x, th) - 1.0))),
+                          bounds=(0.5, 1.0), method="bounded", options={"xatol": 1e-6})
+    return float(res.x)
+
+
+def build_robot_spec(p: Params, *, timestep: float = 1e-3, fidelity: str = "default", integrator: str = "discrete",
                      impratio: float = IMPRATIO, noslip_iterations: int = 0,
                      iterations: int = SOLVER_ITERATIONS, rollers: int = N_ROLLERS) -> mujoco.MjSpec:
     """The robot (chassis, payload, 4 wheels x ``N_ROLLERS`` rollers, 4 motors) and the physics options.
 
-    Integrator ``discrete`` solves the contacts in the metric ``M + h D`` that also integrates the
-    motors' very stiff velocity damping (wheel alone: ``J/(r_e^2 k_a k_b / R_a ...)`` ~ 0.6 ms), so contact
-    forces see the damping the step applies (``implicitfast`` would solve contacts against ``M`` alone).
+    Integrator ``discrete`` solves the contacts in the same metric ``M + h D`` that integrates the motors'
+    very stiff velocity damping (wheel alone ~0.6 ms), so contact forces see the damping the step applies
+    (``implicitfast`` and ``Euler`` solve contacts against ``M`` alone: docs/twin.md). ``fidelity``:
+
+    * ``"default"``: the motor damping split between joint (implicit) and actuator (explicit under PGS) by
+      :func:`damping_split`, a theta-method whose time constants are within ~2 % of the continuous model;
+    * ``"fast"``: all damping in the actuator, Newton solver: backward Euler on the motor damping, time
+      constants 25 % (x, y) and 47 % (yaw) too long at 1 ms (docs/twin.md); slightly cheaper.
+
+    ``integrator`` other than ``discrete`` (diagnostics) keeps the fast setting's actuator and solver.
     ``rollers`` (per wheel) is exposed for diagnostics (docs/fidelity.md); the default is the model.
     """
+    if fidelity not in FIDELITY:
+        raise ValueError(f"unknown fidelity {fidelity!r}; allowed: {', '.join(FIDELITY)}")
+    split = fidelity == "default" and integrator == "discrete"
+    theta = damping_split(p, timestep) if split else 0.0
     spec = mujoco.MjSpec()
     spec.modelname = "mecanum"
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
@@ -177,7 +228,8 @@ def build_robot_spec(p: Params, *, timestep: float = 1e-3, integrator: str = "di
     opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
     opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     opt.impratio = impratio
-    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    # PGS keeps the actuator's share of the damping explicit (the theta-method above); Newton folds it in
+    opt.solver = mujoco.mjtSolver.mjSOL_PGS if split else mujoco.mjtSolver.mjSOL_NEWTON
     opt.iterations = iterations
     opt.tolerance = SOLVER_TOLERANCE
     opt.noslip_iterations = noslip_iterations
@@ -188,7 +240,7 @@ def build_robot_spec(p: Params, *, timestep: float = 1e-3, integrator: str = "di
 
     geo = roller_geometry(p.r, rollers)
     m_roller = ROLLER_MASS_FRACTION * p.m_2 / geo.n
-    gear, gain, bias_v = motor_actuator_params(p)
+    gear, gain, bias_v = motor_actuator_params(p, theta)
 
     # defaults: contacts only roller <-> floor (rollers never touch each other, the hub or the chassis)
     main = spec.default
@@ -228,7 +280,8 @@ def build_robot_spec(p: Params, *, timestep: float = 1e-3, integrator: str = "di
     for i, ((sx, sy), s) in enumerate(zip(WHEEL_CORNERS, ROLLER_HANDEDNESS), start=1):
         wheel = chassis.add_body(name=f"wheel{i}", pos=[sx * p.l_1, sy * p.l_2, 0.0])
         wheel.add_joint(name=f"wheel{i}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
-                        armature=p.J_m * p.r_e**2)           # reflected rotor inertia (eq. 3: J_m r_e^2)
+                        armature=p.J_m * p.r_e**2,           # reflected rotor inertia (eq. 3: J_m r_e^2)
+                        damping=wheel_joint_damping(p, theta))
         wheel.ipos = [0, 0, 0]
         wheel.mass = p.m_2 - geo.n * m_roller
         wheel.inertia = hub_I.tolist()
@@ -262,11 +315,25 @@ def _add_floor(spec: mujoco.MjSpec) -> None:
                             solref=list(CONTACT_SOLREF), solimp=list(CONTACT_SOLIMP))
 
 
+def _roller_names(rollers: int):
+    return [f"wheel{i}_roller{k}" for i in range(1, 5) for k in range(rollers)]
+
+
+def _add_contact_sensors(spec: mujoco.MjSpec, rollers: int) -> None:
+    """One contact sensor per roller against the floor (``ROLLER_SENSOR_DATA``), wheel-major order."""
+    for name in _roller_names(rollers):
+        spec.add_sensor(name=f"{name}_contact", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=name,
+                        reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="floor", intprm=[ROLLER_SENSOR_DATA, 0, 1])
+
+
 def build_scene_spec(p: Params, **options) -> mujoco.MjSpec:
-    """Robot + floor: what the plant simulates (``options`` as :func:`build_robot_spec`)."""
+    """Robot + floor + the rollers' contact sensors: what the plant simulates (``options`` as
+    :func:`build_robot_spec`)."""
     spec = build_robot_spec(p, **options)
     spec.modelname = "mecanum_scene"
     _add_floor(spec)
+    _add_contact_sensors(spec, options.get("rollers", N_ROLLERS))
     return spec
 
 
@@ -285,13 +352,17 @@ def robot_xml(p: Params | None = None) -> str:
 
 
 def scene_xml(robot_file: str = "mecanum.xml") -> str:
-    """models/scene.xml: floor and light; includes the robot file (MuJoCo's viewer loads it directly)."""
+    """models/scene.xml: floor, light and the rollers' contact sensors; includes the robot file (MuJoCo's
+    viewer loads it directly)."""
     spec = mujoco.MjSpec()
     spec.modelname = "mecanum_scene"
     _add_floor(spec)
     xml = spec.to_xml()
     head, sep, tail = xml.partition(">\n")           # after <mujoco model="...">
-    return f'{head}{sep}  <include file="{robot_file}"/>\n{tail}'
+    sensors = "".join(f'    <contact name="{n}_contact" geom1="{n}" geom2="floor" num="1" data="found force pos"/>\n'
+                      for n in _roller_names(N_ROLLERS))
+    body, end, rest = tail.rpartition("</mujoco>")
+    return f'{head}{sep}  <include file="{robot_file}"/>\n{body}\n  <sensor>\n{sensors}  </sensor>\n{end}{rest}'
 
 
 def write_models(directory: pathlib.Path = MODELS_DIR) -> list[pathlib.Path]:

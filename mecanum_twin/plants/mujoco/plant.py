@@ -1,193 +1,247 @@
 """The MuJoCo twin as a :class:`Plant`: motor voltages in, chassis pose out, contact physics in between.
 
-The model comes from :func:`mecanum_twin.plants.mujoco.model.build_model` (so it follows ``Params``). Conventions are the
-paper's: pose ``(x, y, theta)`` with ``theta = psi + pi/2`` (``psi`` the chassis yaw, eq. 1), the disturbance
-``delta(t)`` of eq. (26) a world-frame generalized force ``(F_x, F_y, M_z)`` on the chassis.
+B runs advance together: one ``mujoco.batch.Batch`` (MuJoCo's own thread pool over one state row per run,
+bit-identical to one ``MjData`` per run at any thread count), each run on its own ``MjModel`` (built from its
+``Params``, copied per run so that a payload change on run i leaves run j alone). What the plant reads back
+(pose, velocities, wheel speeds, contact slip) comes from the batch's bound arrays in numpy, for the whole
+batch at once; the only Python per physics step is the disturbance write and the batch call.
+
+Conventions are the paper's: pose ``(x, y, theta)`` with ``theta = psi + pi/2`` (``psi`` the chassis yaw,
+eq. 1), the disturbance ``delta(t)`` of eq. (26) a world-frame generalized force ``(F_x, F_y, M_z)`` on the
+chassis.
 """
 from __future__ import annotations
 
+import copy
 import math
 import os
 import sys
+from collections.abc import Sequence
 
 import mujoco
+import mujoco.batch
 import numpy as np
 
 from ...kinematics import wheel_speeds
-from .model import build_model, payload_inertia
 from ...params import Params
 from ..base import Plant, PlantInfo
+from .model import ROLLER_SENSOR_DIM, build_model, payload_inertia
 
-MODEL_OPTIONS = ("integrator", "impratio", "noslip_iterations", "iterations", "rollers")  # see mjcf.build_robot_spec
-DELTA_BLOCK = 1000  # physics steps of delta(t) evaluated per call of the disturbance
+MODEL_OPTIONS = ("fidelity", "integrator", "impratio", "noslip_iterations", "iterations", "rollers")  # model.build_robot_spec
+DELTA_BLOCK = 1000  # physics steps of delta(t) evaluated per call of each run's disturbance
 SETTLE_TIME = 0.1   # [s] of zero-voltage stepping in reset() to let the contacts take the weight
 
 
-def _yaw(quat: np.ndarray) -> float:
-    w, x, y, z = quat
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+def _yaw(quat: np.ndarray) -> np.ndarray:
+    """Yaw of unit quaternions ``(..., 4)`` (w, x, y, z)."""
+    w, x, y, z = np.moveaxis(quat, -1, 0)
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+def _world_z_row(quat: np.ndarray) -> np.ndarray:
+    """Third row of the rotation matrix of ``quat`` (..., 4): ``R^T e_z``, the world z axis in the body frame."""
+    w, x, y, z = np.moveaxis(quat, -1, 0)
+    return np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)
+
+
+def default_threads(batch_size: int) -> int:
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(batch_size, cpus))
 
 
 class MujocoPlant(Plant):
-    """Digital twin on MuJoCo (docs/twin.md). ``options`` go to the model builder (``integrator``,
-    ``impratio``, ``noslip_iterations``, ``iterations``, ``rollers``) for diagnostics; the defaults are the
-    documented model. ``model`` and ``data`` are public (MuJoCo's own objects)."""
+    """Digital twin on MuJoCo (docs/twin.md), a batch of ``len(params)`` runs.
 
-    def __init__(self, params: Params, disturbance, *, integration_step: float = 1e-3, view: bool = False,
-                 **options):
-        self.params = params
-        self.disturbance = disturbance
+    ``options`` go to the model builder: ``fidelity`` (``"default"`` | ``"fast"``, docs/twin.md) and, for
+    diagnostics, ``integrator``, ``impratio``, ``noslip_iterations``, ``iterations``, ``rollers``; the
+    defaults are the documented model. ``threads``: the batch's thread pool (default: the CPUs this process
+    may use, at most B). ``models[i]`` is run i's ``MjModel``; ``data(i)`` gives its state as an ``MjData``."""
+
+    def __init__(self, params: Sequence[Params], disturbances: Sequence, *, integration_step: float = 1e-3,
+                 view: bool = False, threads: int | None = None, **options):
+        if isinstance(params, Params):
+            raise TypeError("MujocoPlant takes a sequence of Params (one per run); a single run is [params]")
+        self.params = tuple(params)
+        self.disturbances = tuple(disturbances)
+        B = len(self.params)
+        if B < 1 or len(self.disturbances) != B:
+            raise ValueError(f"need one disturbance per run: {B} params, {len(self.disturbances)} disturbances")
         unknown = set(options) - set(MODEL_OPTIONS)
         if unknown:
             raise ValueError(f"unknown mujoco plant option(s) {sorted(unknown)}; allowed: {', '.join(MODEL_OPTIONS)}")
         self.h = float(integration_step)
         if not 0.0 < self.h <= 1e-3 + 1e-15:
             raise ValueError(f"integration_step must be in (0, 1e-3] s, got {integration_step}")
-        self.model = build_model(params, timestep=self.h, **options)
-        self.data = mujoco.MjData(self.model)
-        m = self.model
+        self.options = dict(options)
+        built: dict[Params, mujoco.MjModel] = {}
+        for p in self.params:
+            if p not in built:
+                built[p] = build_model(p, timestep=self.h, **options)
+        self.models = [copy.copy(built[p]) for p in self.params]   # one per run: payload is per run
+        m = self.model = self.models[0]
+        self.threads = default_threads(B) if threads is None else int(threads)
+        self.batch = b = mujoco.batch.Batch(m, B, self.threads)
+        b.set_models(self.models)
+        self._qpos, self._qvel, self._ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+        self._xfrc, self._time = b.bind("xfrc_applied"), b.bind("time")
+        self._sens, self._cvel, self._subtree_com = b.bind("sensordata"), b.bind("cvel"), b.bind("subtree_com")
         self.chassis_id = m.body("chassis").id
         self.payload_id = m.body("payload").id
         self._wheel_dof = np.array([m.jnt_dofadr[m.joint(f"wheel{i}").id] for i in range(1, 5)])
         self._wheel_qpos = np.array([m.jnt_qposadr[m.joint(f"wheel{i}").id] for i in range(1, 5)])
-        # geom id -> wheel index (0..3), -1 for non-roller geoms: maps contacts to wheels for the slip report
-        self._geom_wheel = np.full(m.ngeom, -1)
-        for g in range(m.ngeom):
-            name = m.geom(g).name
-            if "_roller" in name:
-                self._geom_wheel[g] = int(name[5]) - 1
-        self._geom_wheel_list = self._geom_wheel.tolist()
-        self._xfrc = self.data.xfrc_applied[self.chassis_id]   # views stay valid: mjData arrays never move
-        self._qpos, self._qvel = self.data.qpos, self.data.qvel
-        self._dblock: list | None = None   # disturbance evaluated ahead (see _delta)
+        nr = m.nsensordata // (4 * ROLLER_SENSOR_DIM)
+        # roller body of each contact sensor (wheel-major, as model._add_contact_sensors orders them)
+        self._roller_body = np.array([[m.body(f"wheel{i}_roller{k}").id for k in range(nr)] for i in range(1, 5)])
+        self._roller_body_flat = self._roller_body.ravel()
+        self._sens_shape = (B, 4, nr, ROLLER_SENSOR_DIM)
+        self._root = m.body_rootid[self._roller_body[0, 0]]
+        self._r = np.array([p.r for p in self.params])
+        self._dblock: np.ndarray | None = None   # (B, K, 3) disturbance evaluated ahead (see _delta)
         self._dt0 = 0.0
-        self._theta = 0.0
-        self.viewer = None
+        self._theta = np.zeros(B)
+        self._all = np.arange(B)
+        self.viewer = self._vdata = None
         if view:
-            self.viewer = _open_viewer(m, self.data)
-        self.reset(np.array([0.0, 0.0, math.pi / 2]), np.zeros(3))
+            if B != 1:
+                raise ValueError("view=True shows one run: give a batch of one")
+            self._vdata = mujoco.MjData(m)
+            self.viewer = _open_viewer(m, self._vdata)
+        self.reset(np.tile([0.0, 0.0, math.pi / 2], (B, 1)), np.zeros((B, 3)))
 
     # --- state ----------------------------------------------------------------------------------------
     def reset(self, q, q_v, *, wheel_angles=None) -> None:
-        """Pose ``q = (x, y, theta)``, velocity ``q_v`` (world). The robot is dropped onto its wheels from
-        touching height and settled for ``SETTLE_TIME`` at zero voltage; then x, y, yaw are put back to ``q``
-        (the floor is flat, so the settled contact state is unchanged) and the velocities are set:
-        chassis to ``q_v``, wheels to ``E R(theta)^-1 q_v`` (rolling without slip), rollers at rest.
-        ``wheel_angles`` (4,) [rad] sets the wheels' roller phases (default all 0, i.e. in phase)."""
-        m, d = self.model, self.data
-        q = np.asarray(q, float)
-        q_v = np.asarray(q_v, float)
-        mujoco.mj_resetData(m, d)
-        psi = q[2] - math.pi / 2
-        quat = np.array([math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)])
-        d.qpos[0:3] = (q[0], q[1], self.params.r)
-        d.qpos[3:7] = quat
+        """Pose ``q[i] = (x, y, theta)``, velocity ``q_v[i]`` (world), both (B, 3). Each robot is dropped onto
+        its wheels from touching height and settled for ``SETTLE_TIME`` at zero voltage; then x, y, yaw are put
+        back to ``q`` (the floor is flat, so the settled contact state is unchanged) and the velocities are
+        set: chassis to ``q_v``, wheels to ``E R(theta)^-1 q_v`` (rolling without slip), rollers at rest.
+        ``wheel_angles`` (B, 4) [rad] sets the wheels' roller phases (default all 0, i.e. in phase)."""
+        B = self.batch_size
+        q = np.broadcast_to(np.asarray(q, float), (B, 3))
+        q_v = np.broadcast_to(np.asarray(q_v, float), (B, 3))
+        b, qpos, qvel = self.batch, self._qpos, self._qvel
+        b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        psi = q[:, 2] - math.pi / 2
+        qpos[:, 0:2] = q[:, :2]
+        qpos[:, 2] = self._r
+        qpos[:, 3:7] = np.stack([np.cos(psi / 2), 0 * psi, 0 * psi, np.sin(psi / 2)], -1)
         if wheel_angles is not None:
-            d.qpos[self._wheel_qpos] = wheel_angles
-        n = max(1, round(SETTLE_TIME / self.h))
-        mujoco.mj_step(m, d, n)
-        d.qpos[0:2] = q[:2]
-        yaw_now = _yaw(d.qpos[3:7])          # re-apply the yaw, keep the settled roll/pitch
-        dq = np.zeros(4)
-        mujoco.mju_axisAngle2Quat(dq, np.array([0.0, 0.0, 1.0]), psi - yaw_now)
-        mujoco.mju_mulQuat(d.qpos[3:7], dq, d.qpos[3:7].copy())
-        d.qvel[:] = 0.0
-        d.qvel[0:2] = q_v[:2]
-        d.qvel[3:6] = self._world_to_local(np.array([0.0, 0.0, q_v[2]]))
-        d.qvel[self._wheel_dof] = wheel_speeds(self.params, q[2], q_v)
-        d.time = 0.0
-        d.ctrl[:] = 0.0
-        mujoco.mj_forward(m, d)
-        self._theta = float(q[2])
+            qpos[:, self._wheel_qpos] = np.broadcast_to(np.asarray(wheel_angles, float), (B, 4))
+        b.step(nstep=max(1, round(SETTLE_TIME / self.h)))
+        qpos[:, 0:2] = q[:, :2]
+        a = (psi - _yaw(qpos[:, 3:7])) / 2      # re-apply the yaw: rotate about world z, keep roll/pitch
+        c, s = np.cos(a), np.sin(a)
+        w, x, y, z = qpos[:, 3:7].T.copy()
+        qpos[:, 3:7] = np.stack([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w], -1)
+        qvel[:] = 0.0
+        qvel[:, 0:2] = q_v[:, :2]
+        qvel[:, 3:6] = _world_z_row(qpos[:, 3:7]) * q_v[:, 2:3]
+        for i, p in enumerate(self.params):
+            qvel[i, self._wheel_dof] = wheel_speeds(p, q[i, 2], q_v[i])
+        self._time[:] = 0.0
+        self._ctrl[:] = 0.0
+        self._xfrc[:] = 0.0
+        b.forward()
+        self._theta = q[:, 2].astype(float).copy()
         self._dblock = None
 
-    def _world_to_local(self, w: np.ndarray) -> np.ndarray:
-        R = np.zeros(9)
-        mujoco.mju_quat2Mat(R, self.data.qpos[3:7])
-        return R.reshape(3, 3).T @ w
-
-    def step(self, U, t: float, dt: float) -> None:
-        """Hold the 4 voltages for ``dt`` (``round(dt/h)`` physics steps); ``delta(t)`` is applied to the
-        chassis every physics step as world-frame force (F_x, F_y, 0) and torque (0, 0, M_z) at its COM."""
-        m, d = self.model, self.data
+    def step(self, U, t: float, dt: float, active: np.ndarray | None = None) -> None:
+        """Hold voltages ``U`` (B, 4) for ``dt`` (``round(dt/h)`` physics steps); ``delta(t)`` is applied to
+        each chassis every physics step as world-frame force (F_x, F_y, 0) and torque (0, 0, M_z) at its COM.
+        Runs with ``active[i]`` false are not stepped (their state stays as it was)."""
         n = round(dt / self.h)
         if n < 1 or abs(n * self.h - dt) > 1e-9 * max(1.0, dt):
             raise ValueError(f"dt={dt} must be a positive multiple of the physics step {self.h}")
-        d.ctrl[:] = U
-        xfrc = self._xfrc
-        for fx, fy, mz in self._delta(t, n):
-            xfrc[0], xfrc[1], xfrc[5] = fx, fy, mz
-            mujoco.mj_step(m, d)
-        self._theta += _wrap(_yaw(self._qpos[3:7]) + math.pi / 2 - self._theta)   # unwrap: continuous theta
+        ids = None if active is None or np.all(active) else self._all[np.asarray(active, bool)]
+        if ids is not None and len(ids) == 0:
+            return
+        sel = slice(None) if ids is None else ids
+        self._ctrl[sel] = np.asarray(U, float)[sel]
+        blk, j = self._delta(t, n)
+        f = self._xfrc[:, self.chassis_id]
+        b = self.batch
+        for k in range(j, j + n):
+            f[sel, 0:2] = blk[sel, k, 0:2]
+            f[sel, 5] = blk[sel, k, 2]
+            b.step(ids)
+        yaw = _yaw(self._qpos[sel, 3:7]) + math.pi / 2   # unwrap: continuous theta
+        th = self._theta[sel]
+        self._theta[sel] = th + (yaw - th + math.pi) % (2.0 * math.pi) - math.pi
         if self.viewer is not None:
             if not self.viewer.is_running():
                 raise RuntimeError("viewer closed")
+            b.get_data(0, self._vdata)
+            mujoco.mj_forward(self.model, self._vdata)
             self.viewer.sync()
 
-    def _delta(self, t: float, n: int) -> list:
-        """delta at the n physics-step times from t, as rows (F_x, F_y, M_z).
+    def _delta(self, t: float, n: int) -> tuple[np.ndarray, int]:
+        """Each run's delta at the n physics-step times from t: ``(block (B, K, 3), first index)``.
 
-        The disturbance is a function of time (vectorized over it), so it is evaluated ahead for a block of
+        The disturbances are functions of time (vectorized over it), so they are evaluated ahead for
         ``DELTA_BLOCK`` physics steps and rows are served from that block while the requested times fall on
-        its grid; any other t (a new run, an irregular call) re-evaluates. This saves a numpy call per step."""
+        its grid; any other t (a new run, an irregular call) re-evaluates."""
         blk = self._dblock
         j = round((t - self._dt0) / self.h)
-        if blk is None or j < 0 or j + n > len(blk) or abs(self._dt0 + j * self.h - t) > 1e-9:
+        if blk is None or j < 0 or j + n > blk.shape[1] or abs(self._dt0 + j * self.h - t) > 1e-9:
             self._dt0, j = t, 0
-            blk = self._dblock = np.reshape(self.disturbance(t + self.h * np.arange(max(n, DELTA_BLOCK))),
-                                            (-1, 3)).tolist()
-        return blk[j:j + n]
+            times = t + self.h * np.arange(max(n, DELTA_BLOCK))
+            blk = self._dblock = np.stack([np.reshape(d(times), (-1, 3)) for d in self.disturbances])
+        return blk, j
 
     def measure(self) -> np.ndarray:
-        qp = self._qpos
-        return np.array([qp[0], qp[1], self._theta])
+        """(B, 3): x, y of the chassis origin and theta (unwrapped)."""
+        return np.column_stack([self._qpos[:, 0:2], self._theta])
 
     def info(self) -> PlantInfo:
         qv = self._qvel
-        w, x, y, z = self._qpos[3:7].tolist()
-        wx, wy, wz = qv[3:6].tolist()                     # free joint: angular velocity in the body frame
-        thetadot = 2 * (x * z - w * y) * wx + 2 * (y * z + w * x) * wy + (1 - 2 * (x * x + y * y)) * wz
-        q_v = np.array([qv[0], qv[1], thetadot])          # linear part is already world frame
-        return PlantInfo(q_v=q_v, wheel_speed=qv[self._wheel_dof], slip=self.contact_slip())
+        thetadot = np.einsum("bi,bi->b", _world_z_row(self._qpos[:, 3:7]), qv[:, 3:6])  # body-frame angular velocity
+        q_v = np.column_stack([qv[:, 0:2], thetadot])    # linear part of the free joint is already world frame
+        return PlantInfo(q_v=q_v, wheel_speed=qv[:, self._wheel_dof].copy(), slip=self.contact_slip())
 
     def contact_slip(self) -> np.ndarray:
-        """Per wheel, the tangential speed of the roller surface over the floor at its contact(s) [m/s]
-        (normal-force-weighted over that wheel's active contacts; NaN if the wheel is off the floor).
+        """(B, 4): per wheel, the tangential speed of the roller surface over the floor at its contact(s)
+        [m/s], normal-force-weighted over that wheel's contacts; NaN if the wheel is off the floor. From the
+        last physics step's forward pass, like the solver's constraint velocity ``J qvel``: each roller's
+        contact sensor gives the contact point and normal force, the roller's spatial velocity ``cvel`` (about
+        its tree's centre of mass, world axes) the material velocity there; the floor normal is +z."""
+        B, nw, nr, dim = self._sens_shape
+        s = self._sens.reshape(B, nw * nr, dim)
+        fn = s[:, :, 1]
+        run, k = np.nonzero((s[:, :, 0] > 0) & (fn > 0))             # the rollers touching the floor
+        cv = self._cvel[run, self._roller_body_flat[k]]              # [omega, v at the tree's com], world axes
+        r = s[run, k, 4:7] - self._subtree_com[run, self._root]
+        vx = cv[:, 3] + cv[:, 1] * r[:, 2] - cv[:, 2] * r[:, 1]      # v + omega x r, horizontal part
+        vy = cv[:, 4] + cv[:, 2] * r[:, 0] - cv[:, 0] * r[:, 2]
+        f = fn[run, k]
+        key = run * nw + k // nr
+        num = np.bincount(key, f * np.hypot(vx, vy), minlength=B * nw)
+        den = np.bincount(key, f, minlength=B * nw)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(den > 0, num / den, np.nan).reshape(B, nw)
 
-        Read from the friction rows of the constraint velocity ``J qvel`` of the last physics step. A plain
-        loop: there are 4-8 contacts, and numpy's per-call overhead would cost 3x more here."""
-        d = self.data
-        nc = d.ncon
-        num, den = [0.0] * 4, [0.0] * 4
-        if nc:
-            con = d.contact
-            adr = con.efc_address[:nc].tolist()
-            geom = con.geom[:nc].tolist()
-            f, v, gw = d.efc_force.tolist(), d.efc_vel.tolist(), self._geom_wheel_list
-            for i in range(nc):
-                a = adr[i]
-                fn = f[a] if a >= 0 else 0.0
-                if fn > 0.0:
-                    w = max(gw[geom[i][0]], gw[geom[i][1]])
-                    num[w] += fn * math.hypot(v[a + 1], v[a + 2])
-                    den[w] += fn
-        return np.array([n / s if s > 0.0 else math.nan for n, s in zip(num, den)])
+    def chassis_height(self) -> np.ndarray:
+        """(B,): height of the chassis frame origin (the axle plane) above the floor [m]."""
+        return self._qpos[:, 2].copy()
 
-    def chassis_height(self) -> float:
-        """Height of the chassis frame origin (the axle plane) above the floor [m]."""
-        return float(self.data.qpos[2])
+    def data(self, i: int = 0) -> mujoco.MjData:
+        """Run i's state as a new ``MjData`` with its position-, velocity- and acceleration-dependent fields
+        computed (``mj_forward``): for diagnostics and tests."""
+        d = self.batch.get_data(i)
+        mujoco.mj_forward(self.models[i], d)
+        return d
 
-    def set_payload(self, mass: float) -> None:
-        """Payload mass on the chassis, effective from the next physics step. Its inertia is the chassis-
-        footprint plate of ``Params.payload_J``. The contact impedance follows because the model computes
-        the constraint-space diagonal exactly at run time (``diagexact``), not from compile-time masses."""
-        self.params = self.params.replace(payload_mass=float(mass))
-        self.model.body_mass[self.payload_id] = mass
-        self.model.body_inertia[self.payload_id] = payload_inertia(self.params, mass)
+    def set_payload(self, mass: np.ndarray, which: np.ndarray) -> None:
+        """Payload mass ``mass[i]`` on the chassis of each run with ``which[i]``, effective from its next
+        physics step. Its inertia is the chassis-footprint plate of ``Params.payload_J``. The contact impedance
+        follows because the model computes the constraint-space diagonal exactly at run time
+        (``diagexact``), not from compile-time masses."""
+        mass = np.broadcast_to(np.asarray(mass, float), (self.batch_size,))
+        params = list(self.params)
+        for i in np.flatnonzero(np.broadcast_to(np.asarray(which, bool), (self.batch_size,))):
+            params[i] = params[i].replace(payload_mass=float(mass[i]))
+            self.models[i].body_mass[self.payload_id] = mass[i]
+            self.models[i].body_inertia[self.payload_id] = payload_inertia(params[i], float(mass[i]))
+        self.params = tuple(params)
+        self.batch.set_models(self.models)   # the batch reads its models again
 
     def close(self) -> None:
         if self.viewer is not None:
