@@ -224,7 +224,8 @@ _TOP = {"name", "description", "plant", "method", "duration", "control_period", 
 # file serves both plants; only the selected plant's table is passed on.
 _PLANT_OPTS = {
     "ideal": {"include_C": "bool", "scheme": ("etd2", "etdrk4")},
-    "mujoco": {"integrator": ("discrete", "implicitfast", "implicit", "Euler", "RK4"), "impratio": "positive",
+    "mujoco": {"fidelity": ("default", "fast"),
+               "integrator": ("discrete", "implicitfast", "implicit", "Euler", "RK4"), "impratio": "positive",
                "noslip_iterations": "int0", "iterations": "int", "rollers": "int3"},
 }
 MUJOCO_MAX_STEP = 1e-3   # the twin's physics step: at most 1 ms (contact and motor stiffness)

@@ -24,9 +24,12 @@ def _roller_geoms(m):
     return np.array([g for g in range(m.ngeom) if "_roller" in m.geom(g).name])
 
 
-def test_actuator_law_matches_motor_equation(model):
-    """Joint torque = r_e (k_a/R_a) U - r_e^2 (k_a k_b/R_a + k_v) omega (the law behind D in eq. 3)."""
+@pytest.mark.parametrize("fidelity", mjcf.FIDELITY)
+def test_actuator_law_matches_motor_equation(fidelity):
+    """Wheel torque (actuator + the joint's share of the damping) = r_e (k_a/R_a) U - r_e^2 (k_a k_b/R_a + k_v)
+    omega (the law behind D in eq. 3), however the damping is split; nothing else is driven or damped."""
     p = P0
+    model = mjcf.build_model(p, fidelity=fidelity)
     d = mujoco.MjData(model)
     rng = np.random.default_rng(1)
     dofs = [model.jnt_dofadr[model.joint(f"wheel{i}").id] for i in range(1, 5)]
@@ -38,9 +41,31 @@ def test_actuator_law_matches_motor_equation(model):
         d.qvel[dofs] = w
         mujoco.mj_forward(model, d)
         expected = p.r_e * p.k_a / p.R_a * U - p.r_e**2 * (p.k_a * p.k_b / p.R_a + p.k_v) * w
-        np.testing.assert_allclose(d.qfrc_actuator[dofs], expected, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(d.qfrc_actuator[dofs] + d.qfrc_damper[dofs], expected, rtol=0, atol=1e-9)
         others = np.setdiff1d(np.arange(model.nv), dofs)
-        assert np.all(d.qfrc_actuator[others] == 0.0)
+        assert np.all(d.qfrc_actuator[others] == 0.0) and np.all(d.qfrc_damper[others] == 0.0)
+
+
+def test_damping_split_is_the_theta_method_minimax():
+    """The default's implicit share theta: in [1/2, 1) (A-stable, better than backward Euler); the theta-method
+    ratio it implies on the three axes of eq. (2) is within 2 % at 1 ms, balanced between the axes, and tends
+    to the trapezoidal rule (theta -> 1/2) as the step shrinks. theta = 1 is backward Euler."""
+    x = 1e-3 * mjcf.ModelCoeffs.of(P0).lam
+    th = mjcf.damping_split(P0, 1e-3)
+    assert 0.5 < th < 1.0
+    r = mjcf.theta_method_ratio(x, th)
+    assert np.abs(r - 1).max() < 0.02
+    assert math.isclose(r.max() - 1, 1 - r.min(), rel_tol=1e-3)
+    assert abs(mjcf.damping_split(P0, 1e-5) - 0.5) < 1e-3
+    np.testing.assert_allclose(mjcf.theta_method_ratio(x, 1.0), x / np.log1p(x))
+    m = mjcf.build_model(P0)
+    assert m.opt.solver == mujoco.mjtSolver.mjSOL_PGS       # PGS keeps the actuator share explicit
+    k = m.jnt_dofadr[m.joint("wheel1").id]
+    np.testing.assert_allclose(m.dof_damping[k], th * P0.motor_damping)
+    fast = mjcf.build_model(P0, fidelity="fast")
+    assert fast.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON and np.all(fast.dof_damping == 0.0)
+    with pytest.raises(ValueError, match="fidelity"):
+        mjcf.build_model(P0, fidelity="slow")
 
 
 @pytest.mark.parametrize("p", [P0, P_ALT], ids=["table1", "override"])
@@ -131,6 +156,8 @@ def test_committed_xml_matches_builder():
     m = mujoco.MjModel.from_xml_path(str(mjcf.MODELS_DIR / "scene.xml"))
     ref = mjcf.build_model(P0)
     assert (m.nq, m.nv, m.nu, m.ngeom, m.nbody) == (ref.nq, ref.nv, ref.nu, ref.ngeom, ref.nbody)
+    assert m.nsensordata == ref.nsensordata and np.all(m.sensor_intprm == ref.sensor_intprm)
+    np.testing.assert_allclose(m.dof_damping, ref.dof_damping, rtol=1e-5)
     np.testing.assert_allclose(m.body_mass, ref.body_mass, rtol=1e-5)
 
 
@@ -142,9 +169,10 @@ def test_param_override_changes_model():
     g = _roller_geoms(a)[0]
     np.testing.assert_allclose(b.geom_size[g] / a.geom_size[g], 0.06 / 0.05, rtol=1e-6)
     p2 = P0.replace(k_a=0.02)
-    gear, gain, bias = mjcf.motor_actuator_params(p2)
+    gear, gain, bias = mjcf.motor_actuator_params(p2, mjcf.damping_split(p2, 1e-3))
     m2 = mjcf.build_model(p2)
-    assert m2.actuator_gainprm[0, 0] == gain and m2.actuator_biasprm[0, 2] == bias and m2.actuator_gear[0, 0] == gear
+    assert m2.actuator_gainprm[0, 0] == gain and m2.actuator_gear[0, 0] == gear
+    assert math.isclose(m2.actuator_biasprm[0, 2], bias, rel_tol=1e-12)
 
 
 def test_roller_geometry_ripple_is_small():

@@ -1,16 +1,18 @@
-"""The MuJoCo twin as a Plant, against the ideal model of eq. (2) and the paper's conventions."""
+"""The MuJoCo twin as a batched Plant (open loop: voltages in), against the continuous model of eq. (2) and
+the paper's conventions; each run of a batch gives the numbers of the same run alone."""
 from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
-from mecanum_twin.disturbances import NoDisturbance
+from mecanum_twin.disturbances import NoDisturbance, Sinusoidal
 from mecanum_twin.kinematics import rotation, world_to_robot
-from mecanum_twin.params import D_matrix, E_matrix, Params
+from mecanum_twin.params import D_matrix, E_matrix, ModelCoeffs, Params
 from mecanum_twin.plants import make_plant
-from mecanum_twin.plants.ideal import IdealPlant
+from mecanum_twin.plants.mujoco.model import step_time_constant
 from mecanum_twin.plants.mujoco.plant import MujocoPlant
 
 P = Params()
@@ -20,8 +22,8 @@ AXES = {"vx": np.array([1.0, 0, 0]), "vy": np.array([0, 1.0, 0]), "wz": np.array
 
 def steady_voltages(p: Params, v_robot) -> np.ndarray:
     """Eq. (2) at constant robot-frame velocity (C q_v = 0 for pure translation or pure rotation, tau = D q_v):
-    every wheel's motor torque vanishes, so U = (motor_damping / motor_gain) E v."""
-    return p.motor_damping / p.motor_gain * (E_matrix(p) @ np.asarray(v_robot, float))
+    every wheel's motor torque vanishes, so U = (motor_damping / motor_gain) E v; (..., 4)."""
+    return p.motor_damping / p.motor_gain * (np.asarray(v_robot, float) @ E_matrix(p).T)
 
 
 class Const:
@@ -35,168 +37,232 @@ class Const:
         return np.broadcast_to(self.f, t.shape + (3,)).copy()
 
 
-def drive(plant, U, T, dt, theta0=1.0, **reset):
-    plant.reset(np.array([0.1, -0.2, theta0]), np.zeros(3), **reset)
+def plant(B=1, p=P, dist=None, **kw):
+    return MujocoPlant([p] * B, [dist or NoDisturbance()] * B, **kw)
+
+
+def drive(pl, U, T, dt, q0=None, **reset):
+    """Open loop from rest: (q, robot-frame velocity, chassis height) per control step, (N, B, ...)."""
+    B = pl.batch_size
+    pl.reset(np.tile([0.1, -0.2, 1.0], (B, 1)) if q0 is None else q0, np.zeros((B, 3)), **reset)
     out = []
     for k in range(round(T / dt)):
-        plant.step(U, k * dt, dt)
-        q = plant.measure()
-        out.append((q, world_to_robot(q[2], plant.info().q_v), plant.chassis_height() if hasattr(plant, "chassis_height") else 0.0))
-    q, v, z = (np.array(x) for x in zip(*out))
-    return q, v, z
-
-
-def time_constant(dt, v, ax):
-    """Time to 63.2 % of the final value (mean of the last fifth), linearly interpolated between samples."""
-    vf = v[-len(v) // 5:, ax].mean()
-    y = np.concatenate([[0.0], v[:, ax] / vf])
-    i = int(np.argmax(y >= 1 - math.exp(-1)))
-    return dt * (i - 1 + (1 - math.exp(-1) - y[i - 1]) / (y[i] - y[i - 1])), vf
-
-
-@pytest.fixture(scope="module")
-def plant():
-    return MujocoPlant(P, NoDisturbance(), integration_step=1e-3)
+        pl.step(U, k * dt, dt)
+        q = pl.measure()
+        out.append((q, world_to_robot(q[:, 2], pl.info().q_v), pl.chassis_height()))
+    return tuple(np.array(x) for x in zip(*out))
 
 
 def test_make_plant_and_options():
-    pl = make_plant("mujoco", P, NoDisturbance(), integration_step=5e-4)
-    assert isinstance(pl, MujocoPlant) and pl.model.opt.timestep == 5e-4
+    pl = make_plant("mujoco", [P], [NoDisturbance()], integration_step=5e-4)
+    assert isinstance(pl, MujocoPlant) and pl.model.opt.timestep == 5e-4 and pl.batch_size == 1
     with pytest.raises(ValueError, match="unknown mujoco plant option"):
-        make_plant("mujoco", P, NoDisturbance(), integration_step=1e-3, bogus=1)
+        make_plant("mujoco", [P], [NoDisturbance()], integration_step=1e-3, bogus=1)
+    with pytest.raises(ValueError, match="fidelity"):
+        plant(fidelity="exact")
     with pytest.raises(ValueError, match="integration_step"):
-        MujocoPlant(P, NoDisturbance(), integration_step=2e-3)
+        plant(integration_step=2e-3)
+    with pytest.raises(ValueError, match="one disturbance per run"):
+        MujocoPlant([P, P], [NoDisturbance()])
 
 
-def test_reset_pose_frames_and_rest(plant):
-    """theta is the heading of y_c: the chassis x-axis in the world is R(theta) x_c (eq. 1); the robot rests
-    on its wheels with the axles at ~r."""
-    q0 = np.array([0.3, -0.2, 2.0 + 4 * math.pi])          # theta keeps its branch
-    plant.reset(q0, np.zeros(3))
-    np.testing.assert_allclose(plant.measure(), q0, atol=1e-12)
-    R = plant.data.xmat[plant.chassis_id].reshape(3, 3)
-    np.testing.assert_allclose(R[:, :2], rotation(q0[2])[:, :2], atol=1e-5)
-    assert abs(plant.chassis_height() - P.r) < 1e-4
-    np.testing.assert_allclose(plant.info().q_v, 0, atol=1e-12)
-    before = plant.measure()
-    plant.step(np.zeros(4), 0.0, 0.1)                      # settled: it stays put
-    np.testing.assert_allclose(plant.measure(), before, atol=1e-6)
+def test_reset_pose_frames_and_rest():
+    """theta is the heading of y_c: the chassis x-axis in the world is R(theta) x_c (eq. 1); the robots rest
+    on their wheels with the axles at ~r; theta keeps the branch given."""
+    q0 = np.array([[0.3, -0.2, 2.0 + 4 * math.pi], [-1.0, 0.5, -0.7]])
+    pl = plant(2)
+    pl.reset(q0, np.zeros((2, 3)))
+    np.testing.assert_allclose(pl.measure(), q0, atol=1e-12)
+    for i in range(2):
+        R = pl.data(i).xmat[pl.chassis_id].reshape(3, 3)
+        np.testing.assert_allclose(R[:, :2], rotation(q0[i, 2])[:, :2], atol=1e-5)
+    assert np.all(np.abs(pl.chassis_height() - P.r) < 1e-4)
+    np.testing.assert_allclose(pl.info().q_v, 0, atol=1e-12)
+    pl.step(np.zeros((2, 4)), 0.0, 0.1)                    # settled: they stay put
+    np.testing.assert_allclose(pl.measure(), q0, atol=1e-6)
 
 
-def test_step_holds_dt_as_physics_steps(plant):
-    plant.reset(np.zeros(3), np.zeros(3))
-    t0 = plant.data.time
-    plant.step(np.zeros(4), 0.0, 0.005)
-    assert math.isclose(plant.data.time - t0, 0.005, abs_tol=1e-12)
+def test_step_holds_dt_as_physics_steps():
+    pl = plant()
+    pl.step(np.zeros((1, 4)), 0.0, 0.005)
+    assert math.isclose(pl.data(0).time, 0.005, abs_tol=1e-12)
     with pytest.raises(ValueError, match="multiple"):
-        plant.step(np.zeros(4), 0.0, 0.0015)
+        pl.step(np.zeros((1, 4)), 0.0, 0.0015)
 
 
-PHASES = {"in phase": None, "dephased": np.array([0.0, 0.17, 0.33, 0.5])}   # roller pitch is 0.63 rad
+PHASES = {"in phase": np.zeros(4), "dephased": np.array([0.0, 0.17, 0.33, 0.5])}   # roller pitch is 0.63 rad
 
 
-@pytest.mark.parametrize("phases", list(PHASES))
-@pytest.mark.parametrize("axis", list(AXES))
-def test_kinematics_through_E(plant, axis, phases):
+def test_kinematics_through_E():
     """Steady wheel voltages for a pure v_x, v_y or omega_z (through E) move the robot that way: cross-coupling
     under 2 % of the commanded speed (yaw rates through the lever l_1 + l_2), main axis within 3 %. Wheels in
-    phase (symmetric) and with different roller phases (the asymmetric case)."""
-    cmd = AXES[axis] * (0.5 if axis == "wz" else 0.15)
-    _, v, _ = drive(plant, steady_voltages(P, cmd), 1.5, 0.005, wheel_angles=PHASES[phases])
+    phase (symmetric) and with different roller phases (the asymmetric case): six runs in one batch."""
+    cases = [(a, ph) for a in AXES for ph in PHASES]
+    cmd = np.array([AXES[a] * (0.5 if a == "wz" else 0.15) for a, _ in cases])
+    pl = plant(len(cases))
+    _, v, _ = drive(pl, steady_voltages(P, cmd), 1.5, 0.005, wheel_angles=np.array([PHASES[ph] for _, ph in cases]))
     mean = v[100:].mean(0) * [1, 1, A]                     # after 0.5 s, in m/s at the wheels
     ref = cmd * [1, 1, A]
-    speed = np.abs(ref).max()
-    cross = np.delete(mean - ref, np.argmax(np.abs(ref)))
-    assert np.all(np.abs(cross) < 0.02 * speed), cross
-    assert abs(mean[np.argmax(np.abs(ref))] / speed * np.sign(ref.sum()) - 1) < 0.03
+    for i, case in enumerate(cases):
+        ax = int(np.argmax(np.abs(ref[i])))
+        speed = abs(ref[i, ax])
+        cross = np.delete(mean[i] - ref[i], ax)
+        assert np.all(np.abs(cross) < 0.02 * speed), (case, cross)
+        assert abs(mean[i, ax] / ref[i, ax] - 1) < 0.03, case
 
 
-@pytest.mark.parametrize("axis", list(AXES))
-def test_voltage_step_matches_ideal(axis):
-    """Open-loop voltage step from rest on each axis: steady state within 3 % and time constant within 10 %
-    of the ideal model (eq. 2). Small amplitude (5 mm/s, 5 mrad/s x lever): Table 1's motors give the ideal
-    model ~1.8 ms time constants, so a 0.15 m/s step would need ~8 g, beyond friction (mu = 1) and tipping;
-    the model's linear response is what this checks. Physics step 0.1 ms, where backward-Euler
-    discretization of the stiff motor damping is under 3 % (docs/twin.md shows 1 ms)."""
-    cmd = AXES[axis] * 0.005
-    U = steady_voltages(P, cmd)
-    dt = 1e-4
-    _, v_i, _ = drive(IdealPlant(P, NoDisturbance(), integration_step=dt), U, 0.02, dt)
-    _, v_m, _ = drive(MujocoPlant(P, NoDisturbance(), integration_step=dt), U, 0.02, dt)
-    ax = int(np.argmax(cmd))
-    tau_i, ss_i = time_constant(dt, v_i, ax)
-    tau_m, ss_m = time_constant(dt, v_m, ax)
-    assert abs(ss_m / ss_i - 1) < 0.03
-    assert abs(tau_m / tau_i - 1) < 0.10, (tau_m, tau_i)
+def _step_taus(fidelity):
+    """Small voltage steps from rest on each axis (5 mm/s; 5 mrad/s), 1 ms physics step: twin time constant
+    over the continuous model's 1/lam (eq. 2), and steady state over the command, per axis."""
+    cmd = np.eye(3) * 0.005
+    pl = plant(3, fidelity=fidelity)
+    _, v, _ = drive(pl, steady_voltages(P, cmd), 0.03, 1e-3)
+    tau = np.array([step_time_constant(1e-3, v[:, i, i]) for i in range(3)])
+    ss = np.array([v[-6:, i, i].mean() / 0.005 for i in range(3)])
+    return tau * ModelCoeffs.of(P).lam, ss
+
+
+def test_default_time_constants_match_the_continuous_model():
+    """The default twin (theta-method on the motor damping) at the default 1 ms step: each axis's open-loop
+    time constant within 5 % of M_ii/D_ii, steady state within 3 % (linear response: small amplitude, so
+    accelerations stay inside friction)."""
+    ratio, ss = _step_taus("default")
+    assert np.all(np.abs(ratio - 1) < 0.05), ratio
+    assert np.all(np.abs(ss - 1) < 0.03), ss
+
+
+def test_fast_setting_is_backward_euler():
+    """fidelity='fast': backward Euler on the motor damping, tau' = h / ln(1 + h/tau) (docs/twin.md), which is
+    what the fast setting documents as its bias; steady state unchanged."""
+    ratio, ss = _step_taus("fast")
+    x = 1e-3 * ModelCoeffs.of(P).lam
+    np.testing.assert_allclose(ratio, x / np.log1p(x), rtol=0.03)
+    assert np.all(ratio > 1.2)
+    assert np.all(np.abs(ss - 1) < 0.03), ss
 
 
 def test_payload_changes_dynamics_like_the_ideal():
-    """set_payload(50): the time constant grows with M (eq. 3's M_C); the twin follows the ideal."""
-    cmd = np.array([0.005, 0, 0])
-    U = steady_voltages(P, cmd)
-    dt = 1e-4
-    taus = []
-    for cls in (IdealPlant, MujocoPlant):
-        pl = cls(P, NoDisturbance(), integration_step=dt)
-        pl.reset(np.zeros(3), np.zeros(3))
-        pl.set_payload(50.0)
-        if cls is MujocoPlant:
-            pl.reset(np.zeros(3), np.zeros(3))               # settle with the payload on
-            assert pl.chassis_height() < P.r
-        v = []
-        for k in range(600):
-            pl.step(U, k * dt, dt)
-            v.append(world_to_robot(pl.measure()[2], pl.info().q_v))
-        taus.append(time_constant(dt, np.array(v), 0)[0])
-    assert taus[0] > 4 * 1.8e-3                               # the payload does slow the ideal model
-    assert abs(taus[1] / taus[0] - 1) < 0.10, taus
+    """set_payload(50) on one run of two: its time constant grows with M (eq. 3's M_C) as in eq. (2); the
+    other run is untouched."""
+    U = steady_voltages(P, np.tile([0.005, 0, 0], (2, 1)))
+    pl = plant(2)
+    pl.set_payload(np.array([50.0, 0.0]), np.array([True, False]))
+    assert pl.params[0].payload_mass == 50.0 and pl.params[1].payload_mass == 0.0
+    _, v, z = drive(pl, U, 0.06, 1e-3)                     # reset settles with the payload on
+    assert z[0, 0] < z[0, 1]
+    tau = [step_time_constant(1e-3, v[:, i, 0]) for i in range(2)]
+    lam = [ModelCoeffs.of(P.replace(payload_mass=m)).lam[0] for m in (50.0, 0.0)]
+    assert tau[0] > 4 * tau[1]
+    np.testing.assert_allclose(np.array(tau) * lam, 1.0, atol=0.05)
+
+
+def test_batch_runs_equal_the_same_runs_alone():
+    """A mixed batch (different chassis masses, disturbances, initial states, payload times, an inactive
+    stretch) gives each run exactly (bit for bit) the numbers of the same run alone."""
+    ps = [P, P.replace(m_1=12.0), P.replace(m_1=9.0), P]
+    ds = [NoDisturbance(), Sinusoidal(), Const([3.0, -2.0, 0.5]), Sinusoidal(amplitude=(2.0, 1.0, 0.3))]
+    q0 = np.array([[0.0, 0.0, 1.0], [0.2, -0.1, 2.5], [-0.3, 0.4, -1.0], [0.0, 0.1, 0.3]])
+    v0 = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.1], [0.0, -0.05, 0.0], [0.02, 0.02, -0.2]])
+    U = steady_voltages(P, np.array([[0.1, 0, 0], [0, 0.1, 0], [0.05, 0.05, 0.2], [0, 0, -0.5]]))
+    payload_at = [None, 0.02, 0.05, 0.02]                 # [s]; 30 kg
+    stopped = (3, 0.03, 0.05)                             # run 3 inactive in [0.03, 0.05)
+
+    def run(idx):
+        B = len(idx)
+        pl = MujocoPlant([ps[i] for i in idx], [ds[i] for i in idx], threads=min(2, B))
+        pl.reset(q0[idx], v0[idx])
+        out = []
+        for k in range(80):
+            t = k * 1e-3
+            hit = np.array([payload_at[i] is not None and math.isclose(t, payload_at[i]) for i in idx])
+            if hit.any():
+                pl.set_payload(np.full(B, 30.0), hit)
+            active = np.array([not (i == stopped[0] and stopped[1] <= t < stopped[2]) for i in idx])
+            pl.step(U[idx], t, 1e-3, active)
+            inf = pl.info()
+            out.append(np.concatenate([pl.measure(), inf.q_v, inf.wheel_speed, inf.slip, pl.chassis_height()[:, None]], 1))
+        return np.array(out)                              # (steps, B, 15)
+
+    together = run([0, 1, 2, 3])
+    for i in range(4):
+        np.testing.assert_array_equal(together[:, i], run([i])[:, 0])
+    assert np.ptp(together[30:50, 3, :3], axis=0).max() == 0.0     # the inactive run held still
+    assert np.abs(together[-1, 1] - together[-1, 3]).max() > 1e-3    # and the runs do differ
+
+
+def test_same_sequence_as_one_mjdata():
+    """The batch steps the MjData sequence: a plain MjData of the same model, stepped with mj_step from the
+    plant's start state, ends bit-identical; the plant's slip equals the solver's own friction-row
+    velocities (J qvel, normal-force-weighted) of that MjData's last step."""
+    pl = plant(1, dist=Sinusoidal())
+    pl.reset(np.array([[0.0, 0.0, 0.4]]), np.zeros((1, 3)))
+    m, d = pl.models[0], pl.data(0)
+    U = steady_voltages(P, [[0.15, 0.0, 0.3]])
+    for k in range(100):
+        pl.step(U, k * 1e-3, 1e-3)
+        d.ctrl[:] = U[0]
+        fx, fy, mz = Sinusoidal()(k * 1e-3)
+        d.xfrc_applied[pl.chassis_id, [0, 1, 5]] = fx, fy, mz
+        mujoco.mj_step(m, d)
+    np.testing.assert_array_equal(pl.data(0).qpos, d.qpos)
+    np.testing.assert_array_equal(pl.data(0).qvel, d.qvel)
+    wheel = {g: int(m.geom(g).name[5]) - 1 for g in range(m.ngeom) if "_roller" in m.geom(g).name}
+    num, den = np.zeros(4), np.zeros(4)
+    for c in range(d.ncon):
+        a, g = d.contact.efc_address[c], d.contact.geom[c]
+        w = wheel.get(g[0], wheel.get(g[1]))
+        num[w] += d.efc_force[a] * math.hypot(d.efc_vel[a + 1], d.efc_vel[a + 2])
+        den[w] += d.efc_force[a]
+    np.testing.assert_allclose(pl.info().slip[0], num / den, rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("axis", ["vx", "vy"])
-def test_vertical_ripple_under_half_a_millimetre(plant, axis):
-    _, _, z = drive(plant, steady_voltages(P, AXES[axis] * 0.15), 1.5, 0.005)
+def test_vertical_ripple_under_half_a_millimetre(axis):
+    _, _, z = drive(plant(), steady_voltages(P, AXES[axis] * 0.15)[None], 1.5, 0.005)
     assert np.ptp(z[40:]) < 5e-4
 
 
-def test_disturbance_is_world_frame_force_and_torque(plant):
+def test_disturbance_is_world_frame_force_and_torque():
     """A constant delta with the motors shorted (U = 0) gives the ideal model's steady velocity D^-1 delta
     (D of eq. 3 is isotropic in x, y, so this holds in the world frame at any heading)."""
     delta = np.array([8.0, -5.0, 1.0])
-    pl = MujocoPlant(P, Const(delta), integration_step=1e-3)
-    pl.reset(np.array([0.0, 0.0, 0.7]), np.zeros(3))
+    pl = plant(dist=Const(delta))
+    pl.reset(np.array([[0.0, 0.0, 0.7]]), np.zeros((1, 3)))
     for k in range(30):
-        pl.step(np.zeros(4), k * 0.005, 0.005)
-    np.testing.assert_allclose(pl.info().q_v, np.linalg.solve(D_matrix(P), delta), rtol=0.03)
+        pl.step(np.zeros((1, 4)), k * 0.005, 0.005)
+    np.testing.assert_allclose(pl.info().q_v[0], np.linalg.solve(D_matrix(P), delta), rtol=0.03)
 
 
-def test_theta_is_unwrapped_over_turns(plant):
+def test_theta_is_unwrapped_over_turns():
     w = 4.0
-    q, v, _ = drive(plant, steady_voltages(P, [0, 0, w]), 2.5, 0.005, theta0=3.0)
-    assert np.all(np.abs(np.diff(q[:, 2])) < 0.1)
-    assert q[-1, 2] - 3.0 > 2 * math.pi + 3
-    assert abs((q[-1, 2] - q[100, 2]) / (w * 2.0) - 1) < 0.03
+    q, _, _ = drive(plant(), steady_voltages(P, [0, 0, w])[None], 2.5, 0.005, q0=np.array([[0.0, 0.0, 3.0]]))
+    th = q[:, 0, 2]
+    assert np.all(np.abs(np.diff(th)) < 0.1)
+    assert th[-1] - 3.0 > 2 * math.pi + 3
+    assert abs((th[-1] - th[100]) / (w * 2.0) - 1) < 0.03
 
 
-def test_info_wheel_speeds_and_slip(plant):
+def test_info_wheel_speeds_and_slip():
     """Cruising in x: wheel speeds follow E R^-1 qdot and the contacts roll (median slip << speed)."""
-    plant.reset(np.zeros(3), np.zeros(3))
+    pl = plant()
+    pl.reset(np.zeros((1, 3)), np.zeros((1, 3)))
     slips, err = [], []
     for k in range(200):
-        plant.step(steady_voltages(P, [0.15, 0, 0]), k * 0.005, 0.005)
-        inf = plant.info()
+        pl.step(steady_voltages(P, [[0.15, 0, 0]]), k * 0.005, 0.005)
+        inf = pl.info()
         if k > 50:
             slips.append(inf.slip)
-            err.append(inf.wheel_speed - E_matrix(P) @ world_to_robot(plant.measure()[2], inf.q_v))
+            err.append(inf.wheel_speed - world_to_robot(pl.measure()[:, 2], inf.q_v) @ E_matrix(P).T)
     assert np.nanmedian(slips) < 1e-3 * 0.15
     assert np.abs(err).max() < 0.02 * 0.15 / P.r
-    assert plant.info().slip.shape == (4,)
+    assert inf.slip.shape == (1, 4) and inf.wheel_speed.shape == (1, 4) and inf.q_v.shape == (1, 3)
 
 
 def test_view_without_display_is_a_clear_error(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.raises(RuntimeError, match="no display"):
-        MujocoPlant(P, NoDisturbance(), view=True)
+        plant(view=True)
 
 
 def test_time_varying_disturbance_sees_physics_step_times():
@@ -207,16 +273,15 @@ def test_time_varying_disturbance_sees_physics_step_times():
         s = np.where((t // 0.004) % 2 == 0, 20.0, -20.0)
         return np.stack([s, 0.5 * s, 0.1 * s], -1)
 
+    def held(t):
+        return square(np.floor(np.asarray(t) / 5e-3 + 1e-9) * 5e-3)
+
     runs = []
-    for dt in (1e-3, 5e-3):
-        pl = MujocoPlant(P, square, integration_step=1e-3)
-        pl.reset(np.array([0.0, 0.0, 0.4]), np.zeros(3))
+    for dist, dt in ((square, 1e-3), (square, 5e-3), (held, 5e-3)):
+        pl = plant(dist=dist)
+        pl.reset(np.array([[0.0, 0.0, 0.4]]), np.zeros((1, 3)))
         for k in range(round(0.1 / dt)):
-            pl.step(np.zeros(4), k * dt, dt)
-        runs.append(np.concatenate([pl.measure(), pl.info().q_v]))
-    np.testing.assert_allclose(runs[0], runs[1], rtol=0, atol=1e-12)
-    held = MujocoPlant(P, lambda t: square(np.floor(np.asarray(t) / 5e-3 + 1e-9) * 5e-3), integration_step=1e-3)
-    held.reset(np.array([0.0, 0.0, 0.4]), np.zeros(3))
-    for k in range(20):
-        held.step(np.zeros(4), k * 5e-3, 5e-3)
-    assert np.abs(np.concatenate([held.measure(), held.info().q_v]) - runs[1]).max() > 1e-6
+            pl.step(np.zeros((1, 4)), k * dt, dt)
+        runs.append(np.concatenate([pl.measure(), pl.info().q_v], 1))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert np.abs(runs[2] - runs[1]).max() > 1e-6

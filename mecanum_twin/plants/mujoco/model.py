@@ -180,6 +180,20 @@ def theta_method_ratio(x, theta):
     return -x / np.log((1.0 - (1.0 - theta) * x) / (1.0 + theta * x))
 
 
+def step_time_constant(dt: float, v: np.ndarray) -> float:
+    """63.2 % time of a step response ``v`` sampled every ``dt`` from rest at t = 0 (final value: mean of the
+    last fifth). Between the two samples around the crossing, ``1 - v/v_final`` is interpolated in log
+    (exact for a first-order lag at any sampling, so a coarse physics step is not mistaken for a slow
+    response); linearly where the response overshoots."""
+    y = np.concatenate([[0.0], np.asarray(v, float) / np.mean(v[-len(v) // 5:])])
+    target = 1.0 - math.exp(-1.0)
+    i = int(np.argmax(y >= target))
+    a, b = 1.0 - y[i - 1], 1.0 - y[i]
+    if b > 0.0 and a > b:
+        return dt * (i - 1 + math.log(a / (1.0 - target)) / math.log(a / b))
+    return dt * (i - 1 + (target - y[i - 1]) / (y[i] - y[i - 1]))
+
+
 def damping_split(p: Params, h: float) -> float:
     """Implicit fraction ``theta`` of the motor damping that makes the twin's velocity time constants
     closest to the continuous model's, worst axis first (minimax of ``|tau'/tau - 1|`` over the three axes'
