@@ -1,19 +1,23 @@
-"""Fidelity of the MuJoCo twin against the ideal model of eq. (2); writes docs/fidelity.md.
+"""Fidelity of the MuJoCo twin against the continuous model of eq. (2); writes docs/fidelity.md.
 
-    python benchmarks/fidelity.py [--quick] [--out docs/fidelity.md]
+    python benchmarks/fidelity.py [--quick] [--out docs/fidelity.md] [--no-closed-loop]
+    python benchmarks/fidelity.py --integrators     # only the integrator comparison of docs/twin.md
 
-Open loop (each figure measured here, nothing assumed):
+Open loop (each figure measured here, nothing assumed; the twin runs of a section are one batch):
 
 1. kinematics: steady voltages through E for pure v_x, v_y, omega_z; mean robot-frame velocity vs command
    (main-axis gain, cross-coupling), velocity ripple;
-2. voltage steps from rest: steady state and 63 % time constant vs the ideal model, at several physics
-   steps (backward-Euler discretization of the stiff motor damping), at small amplitude (linear response) and
-   at 0.15 m/s (where friction and tipping limit the twin);
+2. voltage steps from rest: steady state and 63 % time constant vs the continuous model (1/lam of eq. 2, exact
+   for its linear response from rest) for the default and the fast setting at several physics steps, at small
+   amplitude (linear response) and at 0.15 m/s (where friction and tipping limit the twin);
 3. vertical chassis ripple at 0.15 m/s in x and y.
 
 Closed loop: the four methods on circle, eight, anti_c, circle_load: position-error RMS and max over the last
 10 s on the twin, the ideal model, and the ideal model without the paper's C term; one case also with a 4x
 finer twin physics step, and contact slip statistics.
+
+``--integrators``: for each integrator/formulation option, the small-step time constants per axis and the
+bare ``mj_step`` cost (one MjData, one core, best of repeats, options interleaved), per simulated ms.
 """
 from __future__ import annotations
 
@@ -28,50 +32,57 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from scipy.optimize import minimize_scalar
 
-from mecanum_twin.plants.mujoco import model as mjcf
 from mecanum_twin.disturbances import NoDisturbance
 from mecanum_twin.kinematics import world_to_robot
-from mecanum_twin.params import E_matrix, Params
-from mecanum_twin.plants.ideal import IdealPlant
-from mecanum_twin.plants.mujoco.plant import MujocoPlant
 from mecanum_twin.machine import cpu_name
+from mecanum_twin.params import E_matrix, ModelCoeffs, Params
+from mecanum_twin.plants.mujoco import model as mjcf
+from mecanum_twin.plants.mujoco.plant import MujocoPlant
 
 ROOT = Path(__file__).resolve().parents[1]
 METHODS = ("pid", "stsm-hosmo", "rstsm-hosmo", "rstsm-hgo")
 SCENARIOS = ("circle", "eight", "anti_c", "circle_load")
 AXES = (("v_x", np.array([1.0, 0, 0])), ("v_y", np.array([0, 1.0, 0])), ("omega_z", np.array([0, 0, 1.0])))
+SMALL = 0.005   # [m/s; rad/s] step amplitude of the linear-response tests
+TOL = 0.05      # the default twin's time constants: within 5 % of the continuous model (issue 9)
 
 
 def steady_voltages(p: Params, v_robot) -> np.ndarray:
-    """Eq. (2) at constant velocity (pure translation or rotation: C q_v = 0): U = (damping/gain) E v."""
-    return p.motor_damping / p.motor_gain * (E_matrix(p) @ np.asarray(v_robot, float))
+    """Eq. (2) at constant velocity (pure translation or rotation: C q_v = 0): U = (damping/gain) E v; (..., 4)."""
+    return p.motor_damping / p.motor_gain * (np.asarray(v_robot, float) @ E_matrix(p).T)
 
 
-def run_open(plant, U, T, dt, theta0=1.0):
-    plant.reset(np.array([0.0, 0.0, theta0]), np.zeros(3))
+def run_open(plant, U, T, dt, theta0=1.0, **reset):
+    """Voltages U (B, 4) held from rest: robot-frame velocities (N, B, 3) and chassis heights (N, B)."""
+    B = plant.batch_size
+    plant.reset(np.tile([0.0, 0.0, theta0], (B, 1)), np.zeros((B, 3)), **reset)
     v, z = [], []
     for k in range(round(T / dt)):
         plant.step(U, k * dt, dt)
-        v.append(world_to_robot(plant.measure()[2], plant.info().q_v))
-        z.append(plant.chassis_height() if isinstance(plant, MujocoPlant) else 0.0)
+        v.append(world_to_robot(plant.measure()[:, 2], plant.info().q_v))
+        z.append(plant.chassis_height())
     return np.array(v), np.array(z)
 
 
-def time_constant(dt, v, ax):
-    vf = v[-len(v) // 5:, ax].mean()
-    y = np.concatenate([[0.0], v[:, ax] / vf])
-    i = int(np.argmax(y >= 1 - math.exp(-1)))
-    return dt * (i - 1 + (1 - math.exp(-1) - y[i - 1]) / (y[i] - y[i - 1])), vf
+def step_ratios(p: Params, h: float, T: float = 0.03, **options):
+    """Small voltage steps on the three axes (one batch of 3): (tau twin / tau continuous, steady state /
+    command, tau twin [s]) per axis."""
+    U = steady_voltages(p, np.eye(3) * SMALL)
+    v, _ = run_open(MujocoPlant([p] * 3, [NoDisturbance()] * 3, integration_step=h, **options), U, T, h)
+    tau = np.array([mjcf.step_time_constant(h, v[:, i, i]) for i in range(3)])
+    ss = np.array([v[-len(v) // 5:, i, i].mean() / SMALL for i in range(3)])
+    return tau * ModelCoeffs.of(p).lam, ss, tau
 
 
 # ------------------------------------------------------------------------------------------- open loop
-PHASES = (("in phase", None), ("dephased 0/0.17/0.33/0.5 rad", np.array([0.0, 0.17, 0.33, 0.5])))
+PHASES = (("in phase", np.zeros(4)), ("dephased 0/0.17/0.33/0.5 rad", np.array([0.0, 0.17, 0.33, 0.5])))
 
 
 def kinematics(p, lines):
     lever = p.l_1 + p.l_2
-    lines += ["## 1. Kinematics through E (steady voltages, 1 ms physics step, 2 s, mean over the last 1.5 s)", "",
+    lines += ["## 1. Kinematics through E (steady voltages, default twin, 1 ms physics step, 2 s, mean over the last 1.5 s)", "",
               "Speeds in m/s at the wheels (yaw rates times l_1 + l_2). Cross-coupling (mean) and its ripple are "
               "relative to the commanded speed; ripple is a standard deviation over time. Wheels either in "
               "phase (all rollers pass together: symmetric, cross-coupling cancels) or with different roller "
@@ -79,29 +90,32 @@ def kinematics(p, lines):
               "| command | wheel phases | main-axis gain | main-axis ripple | worst cross-coupling | "
               "worst cross ripple | contact slip median / max [m/s] |",
               "|---|---|---|---|---|---|---|"]
+    cases = [(a, ph) for a in AXES for ph in PHASES]
+    cmds = np.array([e * (0.5 if name == "omega_z" else 0.15) for (name, e), _ in cases])
+    pl = MujocoPlant([p] * len(cases), [NoDisturbance()] * len(cases), integration_step=1e-3)
+    pl.reset(np.tile([0.0, 0.0, 1.0], (len(cases), 1)), np.zeros((len(cases), 3)),
+             wheel_angles=np.array([ph for _, (_, ph) in cases]))
+    U = steady_voltages(p, cmds)
+    v, slip = [], []
+    for k in range(400):
+        pl.step(U, k * 0.005, 0.005)
+        inf = pl.info()
+        v.append(world_to_robot(pl.measure()[:, 2], inf.q_v))
+        slip.append(inf.slip)
+    V = np.array(v)[100:] * [1, 1, lever]
+    S = np.array(slip)[100:]
     out = {}
-    for (name, e), (ph_name, ph) in ((a, b) for a in AXES for b in PHASES):
-        cmd = e * (0.5 if name == "omega_z" else 0.15)
-        pl = MujocoPlant(p, NoDisturbance(), integration_step=1e-3)
-        pl.reset(np.array([0.0, 0.0, 1.0]), np.zeros(3), wheel_angles=ph)
-        v, slip = [], []
-        for k in range(400):
-            pl.step(steady_voltages(p, cmd), k * 0.005, 0.005)
-            inf = pl.info()
-            v.append(world_to_robot(pl.measure()[2], inf.q_v))
-            slip.append(inf.slip)
-        v = np.array(v)[100:] * [1, 1, lever]
-        slip = np.array(slip)[100:]
-        ref = cmd * [1, 1, lever]
+    for i, ((name, _), (ph_name, _)) in enumerate(cases):
+        v, ref = V[:, i], cmds[i] * [1, 1, lever]
         ax = int(np.argmax(np.abs(ref)))
         speed = abs(ref[ax])
         gain = v[:, ax].mean() / ref[ax]
         cross = np.max(np.abs(np.delete(v.mean(0), ax))) / speed
         cross_rip = np.max(np.delete(v.std(0), ax)) / speed
-        if ph is None:
+        if ph_name == "in phase":
             out[name] = gain
-        lines.append(f"| {name} = {cmd[ax]:g} | {ph_name} | {gain:.4f} | {v[:, ax].std() / speed:.2%} | {cross:.1e} | "
-                     f"{cross_rip:.2%} | {np.nanmedian(slip):.1e} / {np.nanmax(slip):.2f} |")
+        lines.append(f"| {name} = {cmds[i, ax]:g} | {ph_name} | {gain:.4f} | {v[:, ax].std() / speed:.2%} | {cross:.1e} | "
+                     f"{cross_rip:.2%} | {np.nanmedian(S[:, i]):.1e} / {np.nanmax(S[:, i]):.2f} |")
     n = mjcf.N_ROLLERS
     lines += ["", f"Lateral gain predicted by roller geometry: the roller in contact is tilted by the wheel angle "
               f"phi in [-pi/{n}, pi/{n}], so its no-slip direction on the floor is (cos phi, s) instead of (1, s) and "
@@ -113,46 +127,140 @@ def kinematics(p, lines):
 
 def steps(p, lines, quick):
     hs = (1e-3, 2.5e-4, 1e-4) if not quick else (1e-3, 1e-4)
-    lines += ["## 2. Open-loop voltage steps from rest (vs the ideal model, its default exponential integrator at 0.1 ms)", "",
-              "Small amplitude (5 mm/s; 5 mrad/s): accelerations stay under 0.3 g, inside friction. "
-              "tau_BE = h / ln(1 + h/tau_ideal) is what backward Euler (the `discrete` integrator's treatment of "
-              "the motor damping) gives a first-order lag with time constant tau_ideal.", "",
-              "| axis | physics step | steady state / ideal | tau twin [ms] | tau ideal [ms] | tau / ideal | tau_BE / ideal |",
-              "|---|---|---|---|---|---|---|"]
-    for name, e in AXES:
-        U = steady_voltages(p, e * 0.005)
-        ax = int(np.argmax(e))
-        v_i, _ = run_open(IdealPlant(p, NoDisturbance(), integration_step=1e-4), U, 0.03, 1e-4)
-        tau_i, ss_i = time_constant(1e-4, v_i, ax)
+    lam = ModelCoeffs.of(p).lam
+    lines += ["## 2. Open-loop voltage steps from rest (vs the continuous model: tau = M_ii / D_ii of eq. 2)", "",
+              f"Small amplitude ({SMALL * 1e3:g} mm/s; {SMALL * 1e3:g} mrad/s): accelerations stay under 0.3 g, inside "
+              "friction, so eq. (2) is linear and its step response is exactly first order. The 63 % time is "
+              "interpolated in log between the samples (`model.step_time_constant`: exact for a first-order lag "
+              "at any sampling). Predicted: what the step's treatment of the motor damping gives a first-order "
+              "lag, `model.theta_method_ratio(h/tau, theta)`: theta = 1 (backward Euler, `h / ln(1 + h/tau)`) for "
+              "the fast setting, `model.damping_split` for the default. Target: the default within "
+              f"{TOL:.0%} on every axis.", "",
+              "| setting | axis | physics step | steady state / ideal | tau twin [ms] | tau ideal [ms] | tau / ideal "
+              "| predicted | within 5 % |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    worst = {}
+    for fid in mjcf.FIDELITY:
         for h in hs:
-            v_m, _ = run_open(MujocoPlant(p, NoDisturbance(), integration_step=h), U, 0.03, h)
-            tau_m, ss_m = time_constant(h, v_m, ax)
-            be = h / math.log1p(h / tau_i)
-            lines.append(f"| {name} | {h * 1e3:g} ms | {ss_m / ss_i:.4f} | {tau_m * 1e3:.3f} | {tau_i * 1e3:.3f} | "
-                         f"{tau_m / tau_i:.3f} | {be / tau_i:.3f} |")
+            ratio, ss, tau = step_ratios(p, h, fidelity=fid)
+            theta = mjcf.damping_split(p, h) if fid == "default" else 1.0
+            pred = mjcf.theta_method_ratio(h * lam, theta)
+            worst[(fid, h)] = float(np.max(np.abs(ratio - 1)))
+            for i, (name, _) in enumerate(AXES):
+                ok = "yes" if abs(ratio[i] - 1) < TOL else "no"
+                lines.append(f"| {fid} | {name} | {h * 1e3:g} ms | {ss[i]:.4f} | {tau[i] * 1e3:.3f} | {1e3 / lam[i]:.3f} | "
+                             f"{ratio[i]:.3f} | {pred[i]:.3f} | {ok} |")
+    d1, f1 = worst[("default", 1e-3)], worst[("fast", 1e-3)]
+    lines += ["", f"At the default 1 ms step: default worst axis {d1:.1%} off ({'within' if d1 < TOL else 'OUTSIDE'} "
+              f"{TOL:.0%}); fast worst axis {f1:.1%} off (its documented bias: time constants too long, backward "
+              "Euler)."]
     # large step: physics the paper lacks (finite friction, tipping)
-    U = steady_voltages(p, [0.15, 0, 0])
-    v_i, _ = run_open(IdealPlant(p, NoDisturbance(), integration_step=1e-4), U, 0.1, 1e-4)
-    v_m, _ = run_open(MujocoPlant(p, NoDisturbance(), integration_step=1e-4), U, 0.1, 1e-4)
-    tau_i, _ = time_constant(1e-4, v_i, 0)
-    tau_m, _ = time_constant(1e-4, v_m, 0)
-    a_i = np.max(np.diff(v_i[:, 0])) / 1e-4
-    a_m = np.max(np.diff(v_m[:, 0])) / 1e-4
-    lines += ["", f"Large step, v_x = 0.15 m/s (0.1 ms step): ideal tau {tau_i * 1e3:.2f} ms with peak acceleration "
+    U = steady_voltages(p, np.array([[0.15, 0, 0]]))
+    v_m, _ = run_open(MujocoPlant([p], [NoDisturbance()], integration_step=1e-4), U, 0.1, 1e-4)
+    tau_m = mjcf.step_time_constant(1e-4, v_m[:, 0, 0])
+    a_i = 0.15 * lam[0]                                    # eq. (2) from rest: v' = lam (v_ss - v)
+    a_m = np.max(np.diff(v_m[:, 0, 0])) / 1e-4
+    lines += ["", f"Large step, v_x = 0.15 m/s (0.1 ms step): ideal tau {1e3 / lam[0]:.2f} ms with peak acceleration "
               f"{a_i:.0f} m/s^2 ({a_i / 9.81:.1f} g); twin tau {tau_m * 1e3:.2f} ms, peak {a_m:.0f} m/s^2. "
               f"Table 1's motors can demand ~{p.motor_gain * np.abs(U).max() * 4 / p.r:.0f} N of traction; "
               f"Coulomb friction (mu = {mjcf.FRICTION:g}) allows ~{mjcf.FRICTION * 9.81 * (p.m_1 + 4 * p.m_2):.0f} N and "
               "the wheel torques pitch the chassis (front wheels unload). The ideal model has neither limit.", ""]
+    return worst
 
 
 def ripple(p, lines):
-    lines += ["## 3. Vertical chassis ripple at 0.15 m/s (1 ms physics step, after 0.2 s)", "",
+    lines += ["## 3. Vertical chassis ripple at 0.15 m/s (default twin, 1 ms physics step, after 0.2 s)", "",
               f"Geometric contour ripple of the roller envelope: {mjcf.roller_geometry(p.r).ripple * 1e6:.1f} um "
               f"({mjcf.N_ROLLERS} ellipsoid rollers).", "", "| direction | chassis z peak-to-peak [mm] |", "|---|---|"]
-    for name, e in AXES[:2]:
-        _, z = run_open(MujocoPlant(p, NoDisturbance(), integration_step=1e-3), steady_voltages(p, e * 0.15), 1.5, 0.005)
-        lines.append(f"| {name} | {np.ptp(z[40:]) * 1e3:.4f} |")
+    U = steady_voltages(p, np.array([AXES[0][1], AXES[1][1]]) * 0.15)
+    _, z = run_open(MujocoPlant([p] * 2, [NoDisturbance()] * 2, integration_step=1e-3), U, 1.5, 0.005)
+    for i, (name, _) in enumerate(AXES[:2]):
+        lines.append(f"| {name} | {np.ptp(z[40:, i]) * 1e3:.4f} |")
     lines.append("")
+
+
+# --------------------------------------------------------------------------- integrators (docs/twin.md)
+def _be_matched_factor(p: Params, h: float) -> float:
+    """One wheel-level factor k on the motor's damping and gain (steady state unchanged) that brings backward
+    Euler's time constants closest to the continuous ones, worst axis first: tau'/tau = x / ln(1 + k x)."""
+    x = h * ModelCoeffs.of(p).lam
+    return float(minimize_scalar(lambda k: float(np.max(np.abs(x / np.log1p(k * x) - 1))), bounds=(1.0, 3.0),
+                                 method="bounded").x)
+
+
+def _options(p: Params):
+    """(label, physics step, builder options, model edit) per option compared."""
+    k = _be_matched_factor(p, 1e-3)
+
+    def scale(m):   # all damping in the actuator (fast): scale its gain and velocity bias together
+        m.actuator_gainprm[:, 0] *= k
+        m.actuator_biasprm[:, 2] *= k
+
+    def pgs_theta(theta):
+        def edit(m):
+            c = p.motor_damping
+            wheel = [m.jnt_dofadr[m.joint(f"wheel{i}").id] for i in range(1, 5)]
+            m.dof_damping[wheel] = theta * c
+            m.actuator_biasprm[:, 2] = -(1 - theta) * c / p.r_e**2
+            m.opt.solver = mujoco.mjtSolver.mjSOL_PGS
+        return edit
+
+    th = mjcf.damping_split(p, 1e-3)
+    return [
+        (f"**default**: discrete, PGS, theta = {th:.3f} (joint implicit, actuator explicit)", 1e-3, {}, None),
+        ("**fast**: discrete, Newton, all damping in the actuator (backward Euler)", 1e-3, {"fidelity": "fast"}, None),
+        ("fast at 0.25 ms", 2.5e-4, {"fidelity": "fast"}, None),
+        ("fast at 0.1 ms", 1e-4, {"fidelity": "fast"}, None),
+        (f"fast, damping and gain x {k:.3f} (best single backward-Euler match)", 1e-3, {"fidelity": "fast"}, scale),
+        ("discrete, PGS, theta = 0.5 (trapezoidal)", 1e-3, {}, pgs_theta(0.5)),
+        ("discrete, PGS, theta = 1 (all in the joint: backward Euler)", 1e-3, {}, pgs_theta(1.0)),
+        ("discrete, PGS, theta = 0 (all in the actuator: explicit)", 1e-3, {}, pgs_theta(0.0)),
+        ("implicitfast (Newton)", 1e-3, {"integrator": "implicitfast"}, None),
+        ("Euler (Newton)", 1e-3, {"integrator": "Euler"}, None),
+        ("RK4 (Newton)", 1e-3, {"integrator": "RK4"}, None),
+    ]
+
+
+def _cruise_data(p: Params, m: mujoco.MjModel) -> mujoco.MjData:
+    d = mujoco.MjData(m)
+    d.qpos[2] = p.r
+    mujoco.mj_step(m, d, round(0.1 / m.opt.timestep))
+    d.ctrl[:] = steady_voltages(p, [0.1, 0.05, 0.3])   # cruising: the contacts work as hard as in closed loop
+    mujoco.mj_step(m, d, round(0.05 / m.opt.timestep))
+    return d
+
+
+def integrators(p: Params, lines, repeats: int = 7, sim_ms: float = 500.0):
+    """The comparison table of docs/twin.md: accuracy per axis and bare engine cost per option."""
+    rows = []
+    for label, h, opts, edit in _options(p):
+        pl = MujocoPlant([p] * 3, [NoDisturbance()] * 3, integration_step=h, threads=1, **opts)
+        if edit is not None:
+            for m in pl.models:
+                edit(m)
+            pl.batch.set_models(pl.models)
+        U = steady_voltages(p, np.eye(3) * SMALL)
+        v, _ = run_open(pl, U, 0.03, h)
+        ratio = np.array([mjcf.step_time_constant(h, v[:, i, i]) for i in range(3)]) * ModelCoeffs.of(p).lam
+        ss = np.array([v[-len(v) // 5:, i, i].mean() / SMALL for i in range(3)])
+        m = pl.models[0]
+        rows.append([label, h, ratio, ss, m, _cruise_data(p, m), []])
+    for _ in range(repeats):                       # interleaved: a load change hits every option alike
+        for row in rows:
+            m, d, h = row[4], row[5], row[1]
+            n = round(sim_ms * 1e-3 / h)
+            t0 = time.perf_counter()
+            mujoco.mj_step(m, d, n)
+            row[6].append((time.perf_counter() - t0) / (sim_ms * 1e-3 / 1e-3))
+    base = min(rows[1][6])
+    lines += ["| option | physics step | tau / continuous v_x | v_y | yaw | steady state (worst) | "
+              "bare mj_step cost per simulated ms [us] | vs fast |", "|---|---|---|---|---|---|---|---|"]
+    for label, h, ratio, ss, _, _, cost in rows:
+        c = min(cost)
+        lines.append(f"| {label} | {h * 1e3:g} ms | {ratio[0]:.3f} | {ratio[1]:.3f} | {ratio[2]:.3f} | "
+                     f"{ss[np.argmax(np.abs(ss - 1))]:.4f} | {c * 1e6:.1f} | {c / base:.2f} |")
+        print(lines[-1], flush=True)
+    return rows
 
 
 # ----------------------------------------------------------------------------------------- closed loop
@@ -207,6 +315,7 @@ def closed_loop(lines, quick):
               "| method | twin variant | RMS [m] | max [m] | heading max [rad] | slip median / p99 [m/s] | wall [s] |",
               "|---|---|---|---|---|---|---|"]
     variants = [("10 rollers, 1 ms (default)", {}), ("10 rollers, 0.25 ms", {"integration_step": 2.5e-4}),
+                ("10 rollers, 1 ms, fidelity fast", {"plant_options.mujoco.fidelity": "fast"}),
                 ("10 rollers, 1 ms, RK4", {"plant_options.mujoco.integrator": "RK4"}),
                 ("24 rollers, 1 ms", {"plant_options.mujoco.rollers": 24}),
                 ("24 rollers, 0.25 ms", {"plant_options.mujoco.rollers": 24, "integration_step": 2.5e-4})]
@@ -235,8 +344,17 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="one closed-loop case, fewer physics steps")
     ap.add_argument("--out", default=str(ROOT / "docs" / "fidelity.md"))
     ap.add_argument("--no-closed-loop", action="store_true")
+    ap.add_argument("--integrators", action="store_true", help="only the integrator comparison (docs/twin.md)")
     args = ap.parse_args(argv)
     p = Params()
+    if args.integrators:
+        if hasattr(os, "sched_setaffinity"):
+            os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+        lines = [f"`python benchmarks/fidelity.py --integrators` on {datetime.date.today().isoformat()}, {machine()}, "
+                 "one core:", ""]
+        integrators(p, lines)
+        print("\n".join(lines))
+        return
     t0 = time.perf_counter()
     lines = ["# Fidelity of the MuJoCo twin", "",
              f"Produced by `python benchmarks/fidelity.py{' ' + ' '.join(sys.argv[1:]) if sys.argv[1:] else ''}` "
@@ -244,7 +362,7 @@ def main(argv=None):
              "Interpretation of each gap: see the notes under each table and the summary at the end; the model "
              "itself is described in docs/twin.md.", ""]
     kin = kinematics(p, lines)
-    steps(p, lines, args.quick)
+    worst = steps(p, lines, args.quick)
     ripple(p, lines)
     print("\n".join(lines), flush=True)
     if not args.no_closed_loop:
@@ -253,7 +371,11 @@ def main(argv=None):
         print("\n".join(lines[n0:]), flush=True)
     lines += [f"Total benchmark time {time.perf_counter() - t0:.0f} s.", ""]
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text("\n".join(lines) + SUMMARY.format(lat=kin["v_y"], n=mjcf.N_ROLLERS))
+    text = "\n".join(lines) + SUMMARY.format(lat=kin["v_y"], n=mjcf.N_ROLLERS, d1=worst[("default", 1e-3)],
+                                             f1=worst[("fast", 1e-3)], theta=mjcf.damping_split(p, 1e-3))
+    tmp = Path(args.out).with_suffix(".tmp")
+    tmp.write_text(text)
+    tmp.replace(args.out)
     print(f"wrote {args.out}")
 
 
@@ -269,9 +391,11 @@ Each point is backed by a figure above (or named as not measured).
   error floor is ~1e-4 m where the ideal model reaches 1e-6 m (HOSMO methods). With 24 rollers per wheel the
   floor drops about tenfold while a 4x finer step or RK4 barely move it: the rollers, not the integrator,
   set it. The paper's 1e-6 m presumes the ideal E.
-* **Discretization.** MuJoCo's `discrete` integrator treats the very stiff motor damping (D of eq. 3; 1.8 ms and
-  0.9 ms time constants) with backward Euler: at the default 1 ms step the open-loop time constants are
-  25-55 % too long, at 0.1 ms within 5 % (section 2, matching tau_BE). The physics is right, the step is coarse.
+* **Discretization.** The motor damping (D of eq. 3; 1.8 ms and 0.9 ms time constants) is as stiff as the
+  1 ms step. The default twin integrates it with a theta-method (theta = {theta:.3f}: the joint's share implicit in
+  the `discrete` solve, the actuator's share explicit under PGS; docs/twin.md): its open-loop time constants are
+  within {d1:.1%} of the continuous model at 1 ms (section 2, as predicted). `fidelity = "fast"` integrates the
+  damping with backward Euler: {f1:.0%} too long on the worst axis (yaw) at 1 ms, within 5 % at 0.1 ms.
 * **Friction and tipping.** The ideal model has infinite traction: a 0.15 m/s voltage step accelerates it at
   ~8 g. The twin is limited by mu g and by the wheel torques pitching the chassis (section 2). Closed-loop
   transients that demand more (initial offsets, sliding-mode chatter) slip (slip p99 in section 4).
