@@ -222,6 +222,10 @@ class MujocoPlant(Plant):
         """(B,): height of the chassis frame origin (the axle plane) above the floor [m]."""
         return self._qpos[:, 2].copy()
 
+    def chassis_tilt(self) -> np.ndarray:
+        """(B,): angle between the chassis z axis and the vertical [rad]."""
+        return np.arccos(np.clip(_world_z_row(self._qpos[:, 3:7])[:, 2], -1.0, 1.0))
+
     def data(self, i: int = 0) -> mujoco.MjData:
         """Run i's state as a new ``MjData`` with its position-, velocity- and acceleration-dependent fields
         computed (``mj_forward``): for diagnostics and tests."""
@@ -247,6 +251,44 @@ class MujocoPlant(Plant):
         if self.viewer is not None:
             self.viewer.close()
             self.viewer = None
+
+
+class SingleRun:
+    """A batch of one with unbatched shapes ((3,), (4,), float): what ``make_plant`` returns for a single
+    ``Params``, for the single-run loop until the batched loop replaces it. Delete with that loop."""
+
+    def __init__(self, plant: MujocoPlant):
+        self.batch = plant
+
+    @property
+    def params(self) -> Params:
+        return self.batch.params[0]
+
+    def reset(self, q, q_v, *, wheel_angles=None) -> None:
+        self.batch.reset(np.asarray(q, float)[None], np.asarray(q_v, float)[None],
+                         wheel_angles=None if wheel_angles is None else np.asarray(wheel_angles, float)[None])
+
+    def step(self, U, t: float, dt: float) -> None:
+        self.batch.step(np.asarray(U, float)[None], t, dt)
+
+    def measure(self) -> np.ndarray:
+        return self.batch.measure()[0]
+
+    def info(self) -> PlantInfo:
+        i = self.batch.info()
+        return PlantInfo(q_v=i.q_v[0], wheel_speed=i.wheel_speed[0], slip=i.slip[0])
+
+    def set_payload(self, mass: float) -> None:
+        self.batch.set_payload(np.array([mass], float), np.array([True]))
+
+    def chassis_height(self) -> float:
+        return float(self.batch.chassis_height()[0])
+
+    def chassis_tilt(self) -> float:
+        return float(self.batch.chassis_tilt()[0])
+
+    def close(self) -> None:
+        self.batch.close()
 
 
 def _open_viewer(model, data):
