@@ -10,7 +10,12 @@ shared machine only ever slows a run down, so the minimum is the least disturbed
 * bare engine: the same model and start state, ``mj_step`` for the same simulated time in one call,
   with constant voltages (those of cruising on the circle, so the contacts work as hard).
 
-Targets: closed loop >= 15x real time; closed loop / bare <= 1.5.
+* plant path: the twin plant alone (a batch of one), open loop at the same voltages with the scenario's
+  disturbance: ``step`` + ``measure`` + ``info`` once per control period; (plant - bare) / bare is the plant's own
+  Python per physics step.
+
+Targets: closed loop >= 15x real time; closed loop / bare <= 1.5; the plant's own Python <= 25 % of the
+engine (issue 9). For batches, ``benchmarks/batch_twin.py``.
 """
 from __future__ import annotations
 
@@ -33,7 +38,7 @@ from mecanum_twin.plants import make_plant  # noqa: E402
 from mecanum_twin.scenario import load_scenario  # noqa: E402
 from mecanum_twin.simulate import build_blocks, plant_step, simulate  # noqa: E402
 
-TARGET_RT, TARGET_RATIO = 15.0, 1.5
+TARGET_RT, TARGET_RATIO, TARGET_OWN = 15.0, 1.5, 0.25
 
 
 def closed_loop(sc) -> tuple[float, dict]:
@@ -65,38 +70,59 @@ def breakdown(sc) -> dict[str, float]:
     timed(observer, "update", "observer.update")
     timed(controller, "compute", "controller.compute")
     eng = [0.0]
-    step = mujoco.mj_step
+    batch = plant.batch.batch            # the MuJoCo batch inside the plant (SingleRun -> MujocoPlant -> Batch)
+    step = batch.step
 
-    def mj_step_timed(*a):
+    def step_timed(*a, **k):
         t0 = time.perf_counter()
-        step(*a)
+        step(*a, **k)
         eng[0] += time.perf_counter() - t0
-    mujoco.mj_step = mj_step_timed
+    batch.step = step_timed
     try:
         res = simulate(sc, plant=plant, observer=observer, controller=controller)
     finally:
-        mujoco.mj_step = step
-    acc["  of which mj_step"] = eng[0]
+        del batch.step
+    acc["  of which the engine (Batch.step)"] = eng[0]
     acc["loop total"] = res.wall_time_s
     acc["rest of the loop (logging, eq. 23, ...)"] = res.wall_time_s - sum(
         v for k, v in acc.items() if not k.startswith(" ") and k != "loop total")
     return acc
 
 
-def bare_engine(sc) -> float:
-    plant = make_plant("mujoco", sc.plant_params, sc.disturbance, integration_step=plant_step(sc), **sc.plant_options)
-    plant.reset(sc.q0, sc.q_v0)
+def _cruise(sc):
+    plant = make_plant("mujoco", [sc.plant_params], [sc.disturbance], integration_step=plant_step(sc),
+                       **sc.plant_options)
+    plant.reset(sc.q0[None], sc.q_v0[None])
     ref = sc.reference(0.0)
-    v_robot = world_to_robot(ref.q[2], ref.q_v)
     p = sc.plant_params
-    plant.data.ctrl[:] = p.motor_damping / p.motor_gain * (E_matrix(p) @ v_robot)
+    return plant, (p.motor_damping / p.motor_gain * (E_matrix(p) @ world_to_robot(ref.q[2], ref.q_v)))[None]
+
+
+def bare_engine(sc) -> float:
+    """The same model and start state, ``mj_step`` for the whole simulated time in one call."""
+    plant, U = _cruise(sc)
+    m, d = plant.models[0], plant.data(0)
+    d.ctrl[:] = U[0]
     n = round(sc.duration / plant.h)
     t0 = time.perf_counter()
-    mujoco.mj_step(plant.model, plant.data, n)
+    mujoco.mj_step(m, d, n)
     wall = time.perf_counter() - t0
-    if not np.all(np.isfinite(plant.data.qpos)):
+    if not np.all(np.isfinite(d.qpos)):
         raise SystemExit("bare engine run diverged")
     return wall
+
+
+def plant_path(sc) -> float:
+    """The plant alone, open loop: step + measure + info per control period at the cruising voltages, with the
+    scenario's disturbance (a batch of one)."""
+    plant, U = _cruise(sc)
+    T = sc.control_period
+    t0 = time.perf_counter()
+    for k in range(round(sc.duration / T)):
+        plant.step(U, k * T, T)
+        plant.measure()
+        plant.info()
+    return time.perf_counter() - t0
 
 
 def machine() -> str:
@@ -113,23 +139,31 @@ def main(argv=None) -> dict:
     ap.add_argument("--control-period", type=float, default=None,
                     help="override the scenario's control period [s] (the physics step stays min(1 ms, period))")
     ap.add_argument("--breakdown", action="store_true", help="also time each block of the loop")
+    ap.add_argument("--fidelity", default=None, choices=("default", "fast"), help="plant_options.mujoco.fidelity")
+    ap.add_argument("--duration", type=float, default=None, help="override the scenario's duration [s]")
     args = ap.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     over = {"plant": "mujoco", "method": args.method}
     if args.control_period is not None:
         over["control_period"] = args.control_period
+    if args.fidelity is not None:
+        over["plant_options.mujoco.fidelity"] = args.fidelity
+    if args.duration is not None:
+        over["duration"] = args.duration
     sc = load_scenario(args.scenario, overrides=over)
-    loops, bares = [], []
+    loops, bares, plants = [], [], []
     for _ in range(args.repeats):
         wall, metrics = closed_loop(sc)
         loops.append(wall)
         bares.append(bare_engine(sc))
-    loop, bare = min(loops), min(bares)
+        plants.append(plant_path(sc))
+    loop, bare, own = min(loops), min(bares), min(plants)
     out = {"sim_time_s": sc.duration, "physics_step_s": plant_step(sc), "control_period_s": sc.control_period,
            "closed_loop_wall_s": loop, "bare_wall_s": bare, "closed_loop_rt": sc.duration / loop,
            "bare_rt": sc.duration / bare, "ratio": loop / bare, "machine": machine()}
-    print(f"scenario {args.scenario} ({args.method}, plant mujoco): {sc.duration:g} s simulated, "
+    print(f"scenario {args.scenario} ({args.method}, plant mujoco, fidelity "
+          f"{sc.plant_options.get('fidelity', 'default')}): {sc.duration:g} s simulated, "
           f"physics step {out['physics_step_s'] * 1e3:g} ms, control period {sc.control_period * 1e3:g} ms")
     print(f"machine: {out['machine']} (pinned to one core; best of {args.repeats})")
     print(f"closed loop : {loop:7.3f} s wall  -> {out['closed_loop_rt']:6.1f}x real time "
@@ -138,6 +172,10 @@ def main(argv=None) -> dict:
           f"({bare / round(sc.duration / out['physics_step_s']) * 1e6:.1f} us per mj_step)")
     print(f"ratio closed/bare: {out['ratio']:.2f} (target <= {TARGET_RATIO:g}: "
           f"{'ok' if out['ratio'] <= TARGET_RATIO else 'MISSED'})")
+    out["plant_own"] = own / bare - 1
+    print(f"plant path  : {own:7.3f} s wall  -> plant's own Python {out['plant_own']:.0%} of the engine "
+          f"(target <= {TARGET_OWN:.0%}: {'ok' if out['plant_own'] <= TARGET_OWN else 'MISSED'}; one run: numpy's per-call "
+          "cost is not spread over a batch, see benchmarks/batch_twin.py)")
     print(f"all closed-loop walls {np.round(loops, 3).tolist()}, bare {np.round(bares, 3).tolist()}")
     if args.breakdown:
         n = round(sc.duration / sc.control_period)

@@ -33,14 +33,14 @@ SETTLE_TIME = 0.1   # [s] of zero-voltage stepping in reset() to let the contact
 
 
 def _yaw(quat: np.ndarray) -> np.ndarray:
-    """Yaw of unit quaternions ``(..., 4)`` (w, x, y, z)."""
-    w, x, y, z = np.moveaxis(quat, -1, 0)
+    """Yaw of unit quaternions ``(B, 4)`` (w, x, y, z)."""
+    w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
     return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def _world_z_row(quat: np.ndarray) -> np.ndarray:
-    """Third row of the rotation matrix of ``quat`` (..., 4): ``R^T e_z``, the world z axis in the body frame."""
-    w, x, y, z = np.moveaxis(quat, -1, 0)
+    """Third row of the rotation matrix of ``quat`` (B, 4): ``R^T e_z``, the world z axis in the body frame."""
+    w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
     return np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)
 
 
@@ -189,13 +189,19 @@ class MujocoPlant(Plant):
 
     def measure(self) -> np.ndarray:
         """(B, 3): x, y of the chassis origin and theta (unwrapped)."""
-        return np.column_stack([self._qpos[:, 0:2], self._theta])
+        out = np.empty((self.batch_size, 3))
+        out[:, 0:2] = self._qpos[:, 0:2]
+        out[:, 2] = self._theta
+        return out
 
     def info(self) -> PlantInfo:
-        qv = self._qvel
-        thetadot = np.einsum("bi,bi->b", _world_z_row(self._qpos[:, 3:7]), qv[:, 3:6])  # body-frame angular velocity
-        q_v = np.column_stack([qv[:, 0:2], thetadot])    # linear part of the free joint is already world frame
-        return PlantInfo(q_v=q_v, wheel_speed=qv[:, self._wheel_dof].copy(), slip=self.contact_slip())
+        qv, qp = self._qvel, self._qpos
+        w, x, y, z = qp[:, 3], qp[:, 4], qp[:, 5], qp[:, 6]
+        q_v = np.empty((self.batch_size, 3))
+        q_v[:, 0:2] = qv[:, 0:2]                          # linear part of the free joint is already world frame
+        # world-z component of the body-frame angular velocity: (R^T e_z) . omega_body
+        q_v[:, 2] = 2 * (x * z - w * y) * qv[:, 3] + 2 * (y * z + w * x) * qv[:, 4] + (1 - 2 * (x * x + y * y)) * qv[:, 5]
+        return PlantInfo(q_v=q_v, wheel_speed=qv[:, self._wheel_dof], slip=self.contact_slip())
 
     def contact_slip(self) -> np.ndarray:
         """(B, 4): per wheel, the tangential speed of the roller surface over the floor at its contact(s)
