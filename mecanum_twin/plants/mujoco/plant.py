@@ -17,6 +17,7 @@ import math
 import os
 import sys
 from collections.abc import Sequence
+from types import SimpleNamespace
 
 import mujoco
 import mujoco.batch
@@ -292,6 +293,12 @@ class SingleRun:
 
     def chassis_tilt(self) -> float:
         return float(self.batch.chassis_tilt()[0])
+
+    @property
+    def data(self):
+        """Transitional: reproduction/cases.py's probe reads ``plant.data.qpos`` (a live view here); it should
+        call ``chassis_tilt()``."""
+        return SimpleNamespace(qpos=self.batch._qpos[0])
 
     def close(self) -> None:
         self.batch.close()
