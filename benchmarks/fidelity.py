@@ -208,6 +208,7 @@ def _options(p: Params):
     th = mjcf.damping_split(p, 1e-3)
     return [
         (f"**default**: discrete, PGS, theta = {th:.3f} (joint implicit, actuator explicit)", 1e-3, {}, None),
+        ("default with 50 solver iterations (PGS converges to the tolerance)", 1e-3, {"iterations": 50}, None),
         ("**fast**: discrete, Newton, all damping in the actuator (backward Euler)", 1e-3, {"fidelity": "fast"}, None),
         ("fast at 0.25 ms", 2.5e-4, {"fidelity": "fast"}, None),
         ("fast at 0.1 ms", 1e-4, {"fidelity": "fast"}, None),
@@ -252,7 +253,7 @@ def integrators(p: Params, lines, repeats: int = 7, sim_ms: float = 500.0):
             t0 = time.perf_counter()
             mujoco.mj_step(m, d, n)
             row[6].append((time.perf_counter() - t0) / (sim_ms * 1e-3 / 1e-3))
-    base = min(rows[1][6])
+    base = min(next(r for r in rows if r[0].startswith("**fast**"))[6])
     lines += ["| option | physics step | tau / continuous v_x | v_y | yaw | steady state (worst) | "
               "bare mj_step cost per simulated ms [us] | vs fast |", "|---|---|---|---|---|---|---|---|"]
     for label, h, ratio, ss, _, _, cost in rows:
