@@ -17,7 +17,8 @@ Closed loop: the four methods on circle, eight, anti_c, circle_load: position-er
 finer twin physics step, and contact slip statistics.
 
 ``--integrators``: for each integrator/formulation option, the small-step time constants per axis and the
-bare ``mj_step`` cost (one MjData, one core, best of repeats, options interleaved), per simulated ms.
+bare ``mj_step`` cost (one MjData, one core, CPU time of the stepping thread, best of repeats, options
+interleaved), per simulated ms.
 """
 from __future__ import annotations
 
@@ -231,7 +232,7 @@ def _cruise_data(p: Params, m: mujoco.MjModel) -> mujoco.MjData:
     return d
 
 
-def integrators(p: Params, lines, repeats: int = 7, sim_ms: float = 500.0):
+def integrators(p: Params, lines, repeats: int = 25, sim_ms: float = 100.0):
     """The comparison table of docs/twin.md: accuracy per axis and bare engine cost per option."""
     rows = []
     for label, h, opts, edit in _options(p):
@@ -250,9 +251,9 @@ def integrators(p: Params, lines, repeats: int = 7, sim_ms: float = 500.0):
         for row in rows:
             m, d, h = row[4], row[5], row[1]
             n = round(sim_ms * 1e-3 / h)
-            t0 = time.perf_counter()
+            t0 = time.thread_time()       # CPU time of this thread: waiting for a shared core does not count
             mujoco.mj_step(m, d, n)
-            row[6].append((time.perf_counter() - t0) / (sim_ms * 1e-3 / 1e-3))
+            row[6].append((time.thread_time() - t0) / (sim_ms * 1e-3 / 1e-3))
     base = min(next(r for r in rows if r[0].startswith("**fast**"))[6])
     lines += ["| option | physics step | tau / continuous v_x | v_y | yaw | steady state (worst) | "
               "bare mj_step cost per simulated ms [us] | vs fast |", "|---|---|---|---|---|---|---|---|"]
