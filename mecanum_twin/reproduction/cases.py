@@ -134,10 +134,8 @@ class _Probe:
         self.tilt: list[float] = []
 
     def __call__(self, k: int, n: int) -> None:
-        self.height.append(self.plant.chassis_height())
-        w, x, y, z = self.plant.data.qpos[3:7]
-        # angle between the chassis z axis and the vertical: its world-z component is 1 - 2 (x^2 + y^2)
-        self.tilt.append(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y)))))
+        self.height.append(float(self.plant.chassis_height()[0]))
+        self.tilt.append(float(self.plant.chassis_tilt()[0]))
 
 
 def run_one(case: StudyCase) -> CaseRow:
