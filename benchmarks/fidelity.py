@@ -74,7 +74,7 @@ def step_ratios(p: Params, h: float, T: float = 0.03, **options):
     v, _ = run_open(MujocoPlant([p] * 3, [NoDisturbance()] * 3, integration_step=h, **options), U, T, h)
     tau = np.array([mjcf.step_time_constant(h, v[:, i, i]) for i in range(3)])
     ss = np.array([v[-len(v) // 5:, i, i].mean() / SMALL for i in range(3)])
-    return tau * ModelCoeffs.of(p).lam, ss, tau
+    return tau * ModelCoeffs.of(p).lam[0], ss, tau
 
 
 # ------------------------------------------------------------------------------------------- open loop
@@ -128,7 +128,7 @@ def kinematics(p, lines):
 
 def steps(p, lines, quick):
     hs = (1e-3, 2.5e-4, 1e-4) if not quick else (1e-3, 1e-4)
-    lam = ModelCoeffs.of(p).lam
+    lam = ModelCoeffs.of(p).lam[0]
     lines += ["## 2. Open-loop voltage steps from rest (vs the continuous model: tau = M_ii / D_ii of eq. 2)", "",
               f"Small amplitude ({SMALL * 1e3:g} mm/s; {SMALL * 1e3:g} mrad/s): accelerations stay under 0.3 g, inside "
               "friction, so eq. (2) is linear and its step response is exactly first order. The 63 % time is "
@@ -184,7 +184,7 @@ def ripple(p, lines):
 def _be_matched_factor(p: Params, h: float) -> float:
     """One wheel-level factor k on the motor's damping and gain (steady state unchanged) that brings backward
     Euler's time constants closest to the continuous ones, worst axis first: tau'/tau = x / ln(1 + k x)."""
-    x = h * ModelCoeffs.of(p).lam
+    x = h * ModelCoeffs.of(p).lam[0]
     return float(minimize_scalar(lambda k: float(np.max(np.abs(x / np.log1p(k * x) - 1))), bounds=(1.0, 3.0),
                                  method="bounded").x)
 
@@ -243,7 +243,7 @@ def integrators(p: Params, lines, repeats: int = 25, sim_ms: float = 100.0):
             pl.batch.set_models(pl.models)
         U = steady_voltages(p, np.eye(3) * SMALL)
         v, _ = run_open(pl, U, 0.03, h)
-        ratio = np.array([mjcf.step_time_constant(h, v[:, i, i]) for i in range(3)]) * ModelCoeffs.of(p).lam
+        ratio = np.array([mjcf.step_time_constant(h, v[:, i, i]) for i in range(3)]) * ModelCoeffs.of(p).lam[0]
         ss = np.array([v[-len(v) // 5:, i, i].mean() / SMALL for i in range(3)])
         m = pl.models[0]
         rows.append([label, h, ratio, ss, m, _cruise_data(p, m), []])

@@ -151,7 +151,7 @@ def test_payload_changes_dynamics_like_the_ideal():
     _, v, z = drive(pl, U, 0.06, 1e-3)                     # reset settles with the payload on
     assert z[0, 0] < z[0, 1]
     tau = [step_time_constant(1e-3, v[:, i, 0]) for i in range(2)]
-    lam = [ModelCoeffs.of(P.replace(payload_mass=m)).lam[0] for m in (50.0, 0.0)]
+    lam = [ModelCoeffs.of(P.replace(payload_mass=m)).lam[0, 0] for m in (50.0, 0.0)]
     assert tau[0] > 4 * tau[1]
     np.testing.assert_allclose(np.array(tau) * lam, 1.0, atol=0.05)
 

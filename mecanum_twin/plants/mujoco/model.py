@@ -206,7 +206,7 @@ def damping_split(p: Params, h: float) -> float:
     ``theta = 1/2`` (trapezoidal) the error is second order, and the minimax over the axes' different
     ``h lam`` lands slightly above it.
     """
-    x = h * ModelCoeffs.of(p).lam
+    x = h * ModelCoeffs.of(p).lam[0]
     res = minimize_scalar(lambda th: float(np.max(np.abs(theta_method_ratio(x, th) - 1.0))),
                           bounds=(0.5, 1.0), method="bounded", options={"xatol": 1e-6})
     return float(res.x)
