@@ -20,46 +20,49 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mecanum_twin.controllers import Controller  # noqa: E402
+from mecanum_twin.data import SCENARIO_DIR  # noqa: E402
 from mecanum_twin.observers import Estimate, Observer  # noqa: E402
 from mecanum_twin.plants.base import Plant, PlantInfo  # noqa: E402
 from mecanum_twin.scenario import load_scenario  # noqa: E402
-from mecanum_twin.simulate import build_blocks, run_loop  # noqa: E402
+from mecanum_twin.simulate import build_blocks, simulate  # noqa: E402
 
-CIRCLE = Path(__file__).resolve().parent.parent / "scenarios" / "circle.toml"
+CIRCLE = SCENARIO_DIR / "circle.toml"
 METHODS = ["pid", "stsm-hosmo", "rstsm-hosmo", "rstsm-hgo"]
 
 
 class _NullPlant(Plant):
+    """A plant that does nothing (a batch of one): what the loop itself costs."""
+
     def __init__(self, params):
-        self.params, self.q = params, np.zeros(3)
+        self.params, self.q = (params,), np.zeros((1, 3))
 
     def reset(self, q, q_v):
         self.q = np.asarray(q, float)
 
-    def step(self, U, t, dt):
+    def step(self, U, t, dt, active=None):
         pass
 
     def measure(self):
         return self.q
 
     def info(self):
-        return PlantInfo(np.zeros(3), None)
+        return PlantInfo(np.zeros((1, 3)), None)
 
-    def set_payload(self, mass):
+    def set_payload(self, mass, which):
         pass
 
 
 class _NullObserver(Observer):
     def reset(self, q, q_v):
-        return Estimate(q, np.zeros(3))
+        return Estimate(q, np.zeros((1, 3)))
 
     def update(self, q, tau, dt, q_v_true=None):
-        return Estimate(q, np.zeros(3))
+        return Estimate(q, np.zeros((1, 3)))
 
 
 class _NullController(Controller):
-    def compute(self, t, q, est, ref, dt):
-        return np.zeros(3)
+    def compute(self, q, est, ref, dt):
+        return np.zeros((1, 3))
 
 
 def _time_run(sc, blocks, repeat):
@@ -67,7 +70,7 @@ def _time_run(sc, blocks, repeat):
     for _ in range(repeat):
         p, o, c = blocks()
         t0 = time.perf_counter()
-        run_loop(sc, p, o, c)
+        simulate(sc, plant=p, observer=o, controller=c)
         best = min(best, time.perf_counter() - t0)
     return best
 

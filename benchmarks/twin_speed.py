@@ -36,7 +36,8 @@ from mecanum_twin.machine import cpu_name  # noqa: E402
 from mecanum_twin.params import E_matrix  # noqa: E402
 from mecanum_twin.plants import make_plant  # noqa: E402
 from mecanum_twin.scenario import load_scenario  # noqa: E402
-from mecanum_twin.simulate import build_blocks, plant_step, simulate  # noqa: E402
+from mecanum_twin.scenario import physics_step as plant_step  # noqa: E402
+from mecanum_twin.simulate import build_blocks, simulate  # noqa: E402
 
 TARGET_RT, TARGET_RATIO, TARGET_OWN = 15.0, 1.5, 0.25
 

@@ -1,19 +1,20 @@
 """Run many cases (scenario x method x plant x overrides) on local cores, one row each.
 
-Shared by the README table script (``benchmarks/ideal_table.py``, :func:`run_case`'s :class:`Row`) and
-``mecanum-twin reproduce`` (its own per-case function and row, :mod:`mecanum_twin.reproduction.cases`).
+Shared by the README table script (``benchmarks/ideal_table.py``, the default :class:`Row`) and
+``mecanum-twin reproduce`` (its own loader and row, :mod:`mecanum_twin.reproduction.cases`).
 :func:`run_cases` is the one place that decides how cases are spread over processes: cases in, rows out, in
-the order given, each row made by a per-case function.
+the order given; cases that can share a batch run as one ``simulate_batch``.
 """
 from __future__ import annotations
 
+import math
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Callable, Sequence, TypeVar
 
 from .scenario import load_scenario
-from .simulate import simulate
+from .simulate import group_batches, simulate_batch
 
 C = TypeVar("C")
 R = TypeVar("R")
@@ -44,9 +45,8 @@ def load_case(case: Case):
     return load_scenario(case.scenario, [f"method={_q(case.method)}", f"plant={_q(case.plant)}", *case.overrides])
 
 
-def run_case(case: Case) -> Row:
-    sc = load_case(case)
-    res = simulate(sc)
+def case_row(case: Case, sc, res) -> Row:
+    """The default row of a finished case."""
     return Row(case, sc.name, res.complete, res.message, res.metrics)
 
 
@@ -54,32 +54,60 @@ def _q(v: str) -> str:
     return '"' + v + '"'
 
 
-def run_cases(cases: Sequence[C], jobs: int | None = None, progress=None,
-              fn: Callable[[C], R] = run_case) -> list[R]:
-    """``[fn(c) for c in cases]``, on ``jobs`` processes (default: all cores); ``progress(done, total)`` after
-    each case.
+def run_batch(cases: Sequence[C], load: Callable = load_case, row: Callable = case_row, keep=None) -> list[R]:
+    """Cases that share a batch key, run as one :func:`~mecanum_twin.simulate.simulate_batch`:
+    ``[row(case, scenario, result)]``. Module level, so a process pool can run it."""
+    scs = [load(c) for c in cases]
+    batch = simulate_batch(scs, keep=keep)
+    return [row(c, sc, res) for c, sc, res in zip(cases, scs, batch)]
 
-    ``fn(case) -> row`` runs one case (default :func:`run_case`); a caller that needs other figures from each
-    run (``mecanum-twin reproduce``) passes its own module-level function, so it can be pickled."""
+
+def plan_batches(cases: Sequence[C], load: Callable = load_case, jobs: int = 1) -> list[list[int]]:
+    """Indices of ``cases`` in batches: same :func:`~mecanum_twin.simulate.batch_key`, each group cut into at
+    least ``jobs`` pieces when it has that many cases, so every worker gets a share of a large group."""
+    scs = [load(c) for c in cases]
+    out = []
+    for group in group_batches(scs):
+        size = max(1, math.ceil(len(group) / max(1, jobs)))
+        out += [group[j:j + size] for j in range(0, len(group), size)]
+    return out
+
+
+def run_cases(cases: Sequence[C], jobs: int | None = None, progress=None, load: Callable = load_case,
+              row: Callable = case_row, keep_series: bool = True) -> list[R]:
+    """``row(case, scenario, result)`` for every case, in the order given, on ``jobs`` processes (default:
+    all cores); ``progress(done, total)`` as cases finish.
+
+    Cases are grouped into batches (:func:`plan_batches`) and each batch is one ``simulate_batch`` in a
+    worker; batched runs give the numbers the runs give alone, so the grouping changes speed, not results.
+    ``load`` and ``row`` must be module-level functions (they are pickled to the workers).
+    ``keep_series=False`` keeps metrics only (a row function that reads series needs them)."""
     jobs = jobs or os.cpu_count() or 1
+    plan = plan_batches(cases, load, jobs)
+    results: list = [None] * len(cases)
+    keep = None if keep_series else ()
+    done = 0
     if jobs == 1:
-        out = []
-        for i, c in enumerate(cases):
-            out.append(fn(c))
+        for idx in plan:
+            for i, r in zip(idx, run_batch([cases[i] for i in idx], load, row, keep)):
+                results[i] = r
+            done += len(idx)
             if progress:
-                progress(i + 1, len(cases))
-        return out
+                progress(done, len(cases))
+        return results
     # threads inside numpy would only fight the processes for the cores
     env_threads = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
     for k in env_threads:
         os.environ.setdefault(k, "1")
     try:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(fn, c): i for i, c in enumerate(cases)}
-            results: list = [None] * len(cases)
+            futures = {pool.submit(run_batch, [cases[i] for i in idx], load, row, keep): idx for idx in plan}
             # count cases as they finish (not in submission order), so the progress never stalls behind a long one
-            for done, f in enumerate(as_completed(futures), 1):
-                results[futures[f]] = f.result()
+            for f in as_completed(futures):
+                idx = futures[f]
+                for i, r in zip(idx, f.result()):
+                    results[i] = r
+                done += len(idx)
                 if progress:
                     progress(done, len(cases))
             return results

@@ -18,8 +18,8 @@ CHATTER_CUTOFF_HZ = 5.0          # chattering index: voltage content above this 
 
 
 def position_error(e):
-    """Position error magnitude ``|(e_x, e_y)|`` [m] of a tracking error (..., 3, ...) with the axis of
-    size 3 given by ``axis``: the one definition behind every RMS, settling and response figure."""
+    """Position error magnitude ``|(e_x, e_y)|`` [m] of a tracking error (..., 3): the one definition behind
+    every RMS, settling and response figure (the streamed metrics compute the same hypot)."""
     e = np.asarray(e)
     return np.hypot(e[..., 0], e[..., 1])
 
@@ -65,7 +65,7 @@ def chattering_index(U, dt: float) -> float:
     if len(U) < 2 or not dt > 0:
         return 0.0
     sos = chatter_filter(dt)
-    zi = sosfilt_zi(sos)[:, None, :] * U[0][None, :, None]
+    zi = sosfilt_zi(sos)[:, :, None] * U[0][None, None, :]
     hf, _ = sosfilt(sos, U, axis=0, zi=zi)
     return float(np.sqrt(np.mean(hf**2)))
 

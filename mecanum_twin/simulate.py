@@ -28,6 +28,7 @@ from .sensing import PoseSensor
 BLOWUP_LIMIT = 1e3   # |pose| [m, rad] beyond which a run is declared diverged (NaN fails the test too)
 CHUNK_STEPS = 100    # control steps per chunk: metrics, kept series, monitors and progress update per chunk
 SERIES_3 = ("q", "q_hat", "q_v_hat", "q_v", "tau")
+DIAG = "plant:"      # log-key prefix of the plant's own diagnostics (PlantInfo.extra)
 
 
 @dataclass
@@ -47,6 +48,7 @@ class Result:
     wheel_speed: np.ndarray
     internals: dict[str, np.ndarray]
     slip: np.ndarray | None
+    diagnostics: dict[str, np.ndarray]   # the plant's own per-step figures (twin: chassis_height, chassis_tilt)
     complete: bool
     message: str              # "complete", or why not: "diverged at t = ...", "interrupted at t = ..."
     method: str
@@ -333,6 +335,8 @@ def _log_extra(extra, internals, info, kept, j, K) -> None:  # noqa: PLR0913
         items.append(("wheel_speed", info.wheel_speed))
     if info.slip is not None:
         items.append(("slip", info.slip))
+    if info.extra:
+        items += [(DIAG + name, val) for name, val in info.extra.items()]
     for name, val in items:
         arr = extra.get(name)
         if arr is None:
@@ -375,12 +379,14 @@ def _result(log, n, sc, complete, message, method, wall) -> Result:
     if log is None:   # not kept: metrics only
         e3, e4 = np.zeros((0, 3)), np.zeros((0, 4))
         return Result(t=np.zeros(0), q=e3, q_ref=e3, q_v_ref=e3, q_hat=e3, q_v_hat=e3, q_v=e3, tau=e3, U=e4,
-                      wheel_speed=e4, internals={}, slip=None, complete=complete, message=message, method=method,
+                      wheel_speed=e4, internals={}, slip=None, diagnostics={}, complete=complete, message=message, method=method,
                       plant=sc.plant, wall_time_s=wall, scenario=sc)
     core = set(SERIES_3) | {"t", "q_ref", "q_v_ref", "U", "wheel_speed", "slip"}
     return Result(
         t=log["t"][:n], q=log["q"][:n], q_ref=log["q_ref"][:n], q_v_ref=log["q_v_ref"][:n],
         q_hat=log["q_hat"][:n], q_v_hat=log["q_v_hat"][:n], q_v=log["q_v"][:n], tau=log["tau"][:n], U=log["U"][:n],
-        wheel_speed=log["wheel_speed"][:n], internals={k: v[:n] for k, v in log.items() if k not in core},
+        wheel_speed=log["wheel_speed"][:n],
+        internals={k: v[:n] for k, v in log.items() if k not in core and not k.startswith(DIAG)},
+        diagnostics={k[len(DIAG):]: v[:n] for k, v in log.items() if k.startswith(DIAG)},
         slip=log["slip"][:n] if "slip" in log else None, complete=complete, message=message, method=method,
         plant=sc.plant, wall_time_s=wall, scenario=sc)

@@ -20,6 +20,7 @@ class PlantInfo:
     q_v: np.ndarray                    # (B, 3) true generalized velocity (xdot, ydot, thetadot)
     wheel_speed: np.ndarray | None     # (B, 4) wheel speeds [rad/s]; None: kinematic, derived by the loop
     slip: np.ndarray | None = None     # (B, 4) contact slip speed [m/s] where the plant has contacts
+    extra: dict | None = None          # plant-specific diagnostics, name -> (B, n), logged for kept runs
 
 
 class Plant(ABC):

@@ -1,6 +1,7 @@
 """The paper's Section 5 experiment matrix: which cases run, and what each worker returns.
 
-Each case runs in a worker process (:func:`run_one`), which returns its :class:`~.rows.CaseRow`: the run's
+Cases run in batches on worker processes (:func:`mecanum_twin.experiments.run_cases` with
+:func:`load_study_case` and :func:`case_row`); each case's :class:`~.rows.CaseRow` holds the run's
 metrics, the figures the report needs beyond them (observer errors, steady-state voltage and chattering, slip,
 chassis height and tilt) and decimated series for the figures (plus the full-rate error of circle /
 circle_load, whose difference is the load's effect), so that at most about 1 MB per case crosses the process
@@ -23,7 +24,7 @@ from ..metrics import LAST_WINDOW_S, chattering_index, max_xy_error
 from ..plants import PLANTS
 from ..files import csv_cell
 from ..scenario import METHODS, load_scenario
-from ..simulate import build_blocks, simulate
+from ..simulate import simulate
 from .rows import CaseRow, Figures, LoadEffect, label_of
 
 PATHS = ("circle", "eight", "anti_c", "circle_load")          # scenarios/<path>.toml
@@ -122,38 +123,24 @@ def cost_order(cases: list[StudyCase]) -> list[int]:
 
 
 # ------------------------------------------------------------------ one case (worker process)
-class _Probe:
-    """Samples the twin's chassis height and tilt after every plant step.
-
-    ``simulate`` calls its ``progress`` hook once after each ``plant.step``; using it as a probe reads the
-    plant's own measurement (:meth:`MujocoPlant.chassis_height`) without changing the loop."""
-
-    def __init__(self, plant):
-        self.plant = plant
-        self.height: list[float] = []
-        self.tilt: list[float] = []
-
-    def __call__(self, k: int, n: int) -> None:
-        self.height.append(float(self.plant.chassis_height()[0]))
-        self.tilt.append(float(self.plant.chassis_tilt()[0]))
+def load_study_case(case: StudyCase):
+    """The scenario of a study case (the loader :func:`mecanum_twin.experiments.run_cases` is given)."""
+    return load_case(case.case)
 
 
 def run_one(case: StudyCase) -> CaseRow:
-    """Run one case (the per-case function of :func:`mecanum_twin.experiments.run_cases`)."""
-    sc = load_case(case.case)
-    plant, observer, controller = build_blocks(sc)
-    probe = _Probe(plant) if hasattr(plant, "chassis_height") else None
-    res = simulate(sc, plant=plant, observer=observer, controller=controller, progress=probe)
-    return case_row(case, sc, res, probe)
+    """Run one case alone."""
+    sc = load_study_case(case)
+    return case_row(case, sc, simulate(sc))
 
 
-def case_row(case: StudyCase, sc, res, probe: _Probe | None = None) -> CaseRow:
+def case_row(case: StudyCase, sc, res) -> CaseRow:
     """The row of a finished case: its metrics, the study's figures, and the series the figures draw
     (matrix runs only; the full-rate error too for :data:`LOAD_PAIR`)."""
     load_times = [ev.time for ev in sc.events]
     row = CaseRow(path=case.path, method=case.method, plant=case.plant, variant=case.variant,
                   scenario=sc.name, overrides=case.overrides, complete=res.complete, message=res.message,
-                  metrics=res.metrics, figures=extra_figures(res, load_times[0] if load_times else None, probe),
+                  metrics=res.metrics, figures=extra_figures(res, load_times[0] if load_times else None),
                   voltage_limit_V=sc.U_max)
     if case.variant is None:             # figures use the matrix runs only
         row.series = figure_series(res)
@@ -178,7 +165,7 @@ def max_xy_over(e, mask) -> float:
     return max_xy_error(np.max(np.abs(e[:, :2]), axis=0)) if len(e) else float("nan")
 
 
-def extra_figures(res, load_time: float | None, probe: _Probe | None = None) -> Figures:
+def extra_figures(res, load_time: float | None) -> Figures:
     """Figures that the claims and the ideal-versus-twin section need beyond ``metrics.py``'s."""
     t = res.t
     if len(t) == 0:
@@ -222,11 +209,10 @@ def extra_figures(res, load_time: float | None, probe: _Probe | None = None) -> 
         f.slip_p99_last_10s = float(np.nanpercentile(sl[last], 99))
         f.slip_max = float(np.nanmax(sl))
         f.slip_p99 = float(np.nanpercentile(sl, 99))
-    if probe is not None and probe.height:
-        h = np.array(probe.height)          # sample k is after step k (t = (k + 1) T)
-        tilt = np.array(probe.tilt)
-        hl = h[-min(len(h), int(last.sum())):]
-        tl = tilt[-len(hl):]
+    if "chassis_height" in res.diagnostics:
+        h = res.diagnostics["chassis_height"][:, 0]          # row k at t = k T, like every series
+        tilt = res.diagnostics["chassis_tilt"][:, 0]
+        hl, tl = h[last], tilt[last]
         f.chassis_height_mean_m = float(hl.mean())
         f.chassis_height_ptp_last_10s_m = float(np.ptp(hl))
         f.tilt_max_last_10s_deg = float(np.degrees(tl.max()))

@@ -31,7 +31,7 @@ from ..experiments import run_cases
 from ..plants import PLANTS
 from ..progress import ProgressBar
 from .cases import (LOAD_PAIR, MATRIX_METHODS, PATHS, SCENARIO_DIR, add_load_effects, build_cases, cost_order,
-                     duration_overrides, run_one)
+                     duration_overrides, load_study_case, case_row)
 from .report import Report
 from .rows import CaseRow, Meta, machine, results_csv, results_record, versions
 
@@ -212,7 +212,7 @@ def _run_batch(cases, jobs, bar, offset, total) -> list[CaseRow]:
         return []
     order = cost_order(cases)
     done = run_cases([cases[i] for i in order], jobs, (lambda k, n: bar(offset + k, total)) if bar else None,
-                     fn=run_one)
+                     load=load_study_case, row=case_row)
     rows: list = [None] * len(cases)
     for i, r in zip(order, done):
         rows[i] = r
