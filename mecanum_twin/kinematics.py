@@ -22,8 +22,9 @@ def rotation(theta: np.ndarray | float) -> np.ndarray:
 def _planar(theta, v):
     v = np.asarray(v, float)
     s, c = np.sin(theta), np.cos(theta)
-    # the common single-robot case skips the (slow, pure-Python) shape broadcast
-    shape = v.shape if np.ndim(s) == 0 else np.broadcast_shapes(np.shape(s) + (3,), v.shape)
+    # the loop's case (theta (B,), v (B, 3)) skips the (slow, pure-Python) shape broadcast
+    ss = np.shape(s)
+    shape = v.shape if ss == () or ss == v.shape[:-1] else np.broadcast_shapes(ss + (3,), v.shape)
     out = np.empty(shape)
     out[..., 2] = v[..., 2]
     return s, c, v[..., 0], v[..., 1], out
@@ -70,11 +71,13 @@ def tau_from_voltage(p: Params, theta, U: np.ndarray) -> np.ndarray:
     return robot_to_world(theta, (np.asarray(U) @ E_matrix(p)) * p.motor_gain)
 
 
-def _rows_times(v: np.ndarray, At: np.ndarray) -> np.ndarray:
-    """``v[b] @ At[b].T`` per run: (B, n) x (B, m, n) -> (B, m), as a product and a sum along the last
-    (contiguous) axis, so a run's numbers do not depend on the batch it is in (BLAS kernels differ with
-    the matrix shapes)."""
-    return (At * v[:, None, :]).sum(-1)
+def _rows_times(v: np.ndarray, cols: tuple) -> np.ndarray:
+    """``sum_j cols[j] * v[:, j]`` per run: (B, n) and n columns (B, m) -> (B, m). Element-wise only, so a
+    run's numbers do not depend on the batch it is in (BLAS kernels differ with the matrix shapes)."""
+    out = cols[0] * v[:, 0:1]
+    for j in range(1, len(cols)):
+        out = out + cols[j] * v[:, j:j + 1]
+    return out
 
 
 class VoltageMap:
@@ -82,16 +85,18 @@ class VoltageMap:
 
     def __init__(self, params: Params | Sequence[Params]):
         ps = (params,) if isinstance(params, Params) else tuple(params)
-        self.EpT = np.array([E_pinv_T(p) / p.motor_gain for p in ps])       # (B, 4, 3): U = EpT tau_robot
-        self.Eg = np.array([E_matrix(p).T * p.motor_gain for p in ps])      # (B, 3, 4): F = Eg U
+        EpT = np.array([E_pinv_T(p) / p.motor_gain for p in ps])            # (B, 4, 3): U = EpT tau_robot
+        Eg = np.array([E_matrix(p).T * p.motor_gain for p in ps])           # (B, 3, 4): F = Eg U
+        self.EpT_cols = tuple(np.ascontiguousarray(EpT[:, :, j]) for j in range(3))
+        self.Eg_cols = tuple(np.ascontiguousarray(Eg[:, :, j]) for j in range(4))
 
     def voltage(self, theta, tau):
         """Eq. (23): ``U`` (B, 4) from ``tau`` (B, 3) at headings ``theta`` (B,)."""
-        return _rows_times(world_to_robot(theta, tau), self.EpT)
+        return _rows_times(world_to_robot(theta, tau), self.EpT_cols)
 
     def robot_force(self, U):
         """``E^T (r_e k_a/R_a) U``: the motors' generalized force in the robot frame, (B, 3)."""
-        return _rows_times(np.asarray(U, float), self.Eg)
+        return _rows_times(np.asarray(U, float), self.Eg_cols)
 
     def tau(self, theta, U):
         """Inverse of eq. (23): ``tau = R(theta) E^T (r_e k_a/R_a) U``, (B, 3)."""
