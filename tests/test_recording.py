@@ -402,3 +402,17 @@ def test_compare_of_four_runs_is_laid_out_to_be_read(runs, tmp_path):
             assert bp[f"/{v}/PlotLegend"]["PlotLegend:visible"] == [False], title(v)
             assert len(title(v)) <= layout.TITLE_CHARS, title(v)
     assert len(layout.HEADLINE_TITLE) <= 2 * layout.TITLE_CHARS           # the headline is twice as wide
+
+
+def test_view_gives_the_viewer_room_for_a_large_file(tmp_path, monkeypatch):
+    """`rerun FILE` with its default 1 GiB server limit fails on a 40 s 4-run compare (60 MB on disk)."""
+    monkeypatch.setenv("DISPLAY", ":99")
+    monkeypatch.setattr(recording.sinks.sys, "platform", "linux")
+    calls = []
+    monkeypatch.setattr(recording.sinks.subprocess, "call", lambda cmd, **k: calls.append(cmd) or 0)
+    f = tmp_path / "a.rrd"
+    f.write_bytes(b"")
+    assert recording.view(str(f)) == 0
+    (cmd,) = calls
+    assert cmd[1:3] == ["-m", "rerun"] and cmd[-1] == str(f)
+    assert cmd[cmd.index("--server-memory-limit") + 1] == recording.sinks.VIEW_SERVER_MEMORY

@@ -12,6 +12,9 @@ import rerun as rr
 
 APP_ID = "mecanum-twin"
 DEFAULT_GRPC_PORT = 9876
+# `rerun FILE` serves the file through the viewer's own server, 1 GiB by default: too little for a 40 s compare
+# of 4 runs (60 MB on disk), which then fails with "Data source finished without loading a recording"
+VIEW_SERVER_MEMORY = "50%"
 
 
 def has_display() -> bool:
@@ -84,4 +87,4 @@ def view(path: str) -> int:
               f"one and run `rerun {p.name}`, or `rerun --web-viewer {p.name}` for the browser viewer",
               file=sys.stderr)
         return 1
-    return subprocess.call([sys.executable, "-m", "rerun", str(p)])
+    return subprocess.call([sys.executable, "-m", "rerun", "--server-memory-limit", VIEW_SERVER_MEMORY, str(p)])
