@@ -3,13 +3,13 @@
 Sized for a 1600x900 screen at 2x scaling (800x450 points; docs/recording.md shows it). The eye lands on the
 tracking error:
 
-    +------------------------------+------------------------------------------+
-    | |e| over the last 10 s       | tabs: e | 3D | τ | U | ω | s | ĉ | ...   |
-    |  (runs overlaid, legend:     |   e: e_x, e_y, e_θ stacked               |
-    |   the run key, top right)    |   each quantity: one panel per component |
-    +------------------------------+   (runs overlaid, no legend)             |
-    | tabs: about | <run> info ... |                                          |
-    +------------------------------+------------------------------------------+
+    +------------------------------+--------------------------------------------+
+    | |e| over the last 10 s       | tabs: e | 3D | τ | U | ω | s, ĉ | q−q̂ | slip |
+    |  (runs overlaid, legend:     |   e: e_x, e_y, e_θ stacked                 |
+    |   the run key, top right)    |   each quantity: one panel per component   |
+    +------------------------------+   (runs overlaid, no legend)               |
+    | tabs: about | <run> info ... |                                            |
+    +------------------------------+--------------------------------------------+
 
 Every line of a run has the run's colour (as its robot in the 3-D view), so one legend, the headline's,
 names them all; with a single run no legend is needed. Titles are one symbol and a unit.
@@ -49,7 +49,8 @@ def headline_view(specs: list[RunSpec], peak: float | None) -> rrb.TimeSeriesVie
     axis = rrb.ScalarAxis(range=(0.0, LEGEND_HEADROOM * peak)) if several and peak else None
     return rrb.TimeSeriesView(
         name=HEADLINE_TITLE, origin="/", contents=[f"{s.root}/plots/position_error" for s in specs],
-        time_ranges=rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-LAST_WINDOW_S),
+        time_ranges=rrb.VisibleTimeRange(TIMELINE,
+                                         start=rrb.TimeRangeBoundary.cursor_relative(seconds=-LAST_WINDOW_S),
                                          end=rrb.TimeRangeBoundary.cursor_relative()),
         axis_y=axis, plot_legend=rrb.PlotLegend(corner=LEGEND_CORNER, visible=several))
 
@@ -88,22 +89,20 @@ def blueprint(specs: list[RunSpec], center=(0.0, 0.0), extent: float = 1.0, peak
             tabs.setdefault(qty.tab, []).append(qty)
     containers = []
     for name, qtys in tabs.items():
-        if len(qtys) > 1:        # side by side: one column per quantity, one row per component
-            panels = [component_view(q, i, specs) for i in range(len(qtys[0].components)) for q in qtys]
-            containers.append(rrb.Grid(*panels, grid_columns=len(qtys), name=name))
-        elif len(qtys[0].components) > 3:
-            containers.append(rrb.Grid(*[component_view(qtys[0], i, specs) for i in range(len(qtys[0].components))],
-                                       grid_columns=2,
-                                       name=name))
+        n = len(qtys[0].components)
+        panels = [component_view(q, i, specs) for i in range(n) for q in qtys]   # row i: component i of each
+        if len(qtys) > 1 or n > 3:     # side by side (one column per quantity), or 2x2 for the four wheels
+            containers.append(rrb.Grid(*panels, grid_columns=len(qtys) if len(qtys) > 1 else 2, name=name))
         else:
-            containers.append(rrb.Vertical(*[component_view(qtys[0], i, specs) for i in range(3)], name=name))
-        if name == "e":
+            containers.append(rrb.Vertical(*panels, name=name))
+        if qtys[0].entity == "error":  # the robot right after the tracking error
             containers.append(scene_view(specs, center, extent))
     texts = rrb.Tabs(rrb.TextDocumentView(name="about", origin="/about"),
                      *[rrb.TextDocumentView(name=s.label, origin=f"{s.root}/info") for s in specs])
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(headline_view(specs, peak), texts, row_shares=[3, 1]),
-                       rrb.Tabs(*containers, active_tab=0 if len(specs) > 1 else 1), column_shares=[1, 1]),
+                       rrb.Tabs(*containers, active_tab=0 if len(specs) > 1 else 1),   # several: e; one: 3D
+                       column_shares=[1, 1]),
         rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state="following"))   # opens on the last frame
 
