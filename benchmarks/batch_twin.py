@@ -12,8 +12,9 @@ Measured in ONE run, alternating, best of ``--repeats`` (load from other process
 * with ``--closed-loop``: ``mecanum_twin.simulate_batch`` of B circles of ``--seconds`` (needs the batched
   loop; a sequential ``simulate_batch`` runs them one after another and says so by its time).
 
-Each at 1 and 2 threads. Targets: plant path >= 80 % of bare (the plant's own Python <= 25 % of the engine
-step, issue 9); closed loop >= 75 % of bare (issue 10).
+Each at 1 and 2 threads, as wall-clock throughput and as CPU time per run-step of all the process's threads
+(robust on a shared machine: waiting for a core does not count). Targets: plant path >= 80 % of bare (the
+plant's own Python <= 25 % of the engine step, issue 9); closed loop >= 75 % of bare (issue 10).
 """
 from __future__ import annotations
 
@@ -54,21 +55,22 @@ def make(sc, B, threads, **opts):
     return pl
 
 
-def bare(pl, U, n) -> float:
+def bare(pl, U, n) -> tuple[float, float]:
+    """(wall, process CPU time) of n batch steps."""
     pl._ctrl[:] = U
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(n):
         pl.batch.step()
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
-def plant_path(pl, U, n, dt=1e-3) -> float:
-    t0 = time.perf_counter()
+def plant_path(pl, U, n, dt=1e-3) -> tuple[float, float]:
+    t0, c0 = time.perf_counter(), time.process_time()
     for k in range(n):
         pl.step(U, k * dt, dt)
         pl.measure()
         pl.info()
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def closed_loop(sc_path, B, seconds) -> float:
@@ -88,7 +90,7 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "circle.toml"))
     ap.add_argument("--runs", type=int, default=64)
-    ap.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per figure")
+    ap.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per figure")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--closed-loop", action="store_true", help="also simulate_batch (needs the batched loop)")
     ap.add_argument("--fidelity", default="default", choices=("default", "fast"))
@@ -104,7 +106,9 @@ def main(argv=None) -> dict:
         for _ in range(args.repeats):
             tb.append(bare(pl, U, n))
             tp.append(plant_path(pl, U, n))
-        out[th] = {"bare": B * n / min(tb), "plant": B * n / min(tp)}
+        tb, tp = np.array(tb), np.array(tp)
+        out[th] = {"bare": B * n / tb[:, 0].min(), "plant": B * n / tp[:, 0].min(),
+                   "bare_cpu": tb[:, 1].min() / (B * n), "plant_cpu": tp[:, 1].min() / (B * n)}
         if args.closed_loop:
             out[th]["loop"] = B * n / closed_loop(args.scenario, B, args.seconds) if th == threads[-1] else None
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -116,9 +120,11 @@ def main(argv=None) -> dict:
         r = f["plant"] / f["bare"]
         print(f"threads {th}: bare engine {f['bare']:9.0f} run-steps/s ({1e6 / f['bare']:.1f} us per run-step)")
         print(f"threads {th}: plant path  {f['plant']:9.0f} run-steps/s ({1e6 / f['plant']:.1f} us)  "
-              f"= {r:.1%} of bare, plant's own {1e6 / f['plant'] - 1e6 / f['bare']:.1f} us per run-step "
-              f"= {f['bare'] / f['plant'] - 1:.1%} of the engine step (target plant path >= {TARGET_PLANT:.0%}: "
-              f"{'ok' if r >= TARGET_PLANT else 'MISSED'})")
+              f"= {r:.1%} of bare (target >= {TARGET_PLANT:.0%}: {'ok' if r >= TARGET_PLANT else 'MISSED'})")
+        own = f["plant_cpu"] / f["bare_cpu"] - 1
+        print(f"threads {th}: CPU time per run-step, all threads: bare {f['bare_cpu'] * 1e6:.1f} us, plant path "
+              f"{f['plant_cpu'] * 1e6:.1f} us: the plant's own {own:.1%} of the engine step "
+              f"(target <= {1 / TARGET_PLANT - 1:.0%}: {'ok' if own <= 1 / TARGET_PLANT - 1 else 'MISSED'})")
         if f.get("loop"):
             rl = f["loop"] / f["bare"]
             print(f"threads {th}: closed loop {f['loop']:9.0f} run-steps/s = {rl:.1%} of bare "
