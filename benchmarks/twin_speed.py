@@ -104,12 +104,12 @@ def bare_engine(sc) -> float:
     m, d = plant.models[0], plant.data(0)
     d.ctrl[:] = U[0]
     n = round(sc.duration / plant.h)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     mujoco.mj_step(m, d, n)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     if not np.all(np.isfinite(d.qpos)):
         raise SystemExit("bare engine run diverged")
-    return wall
+    return wall, cpu
 
 
 def plant_path(sc) -> float:
@@ -117,12 +117,12 @@ def plant_path(sc) -> float:
     scenario's disturbance (a batch of one)."""
     plant, U = _cruise(sc)
     T = sc.control_period
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for k in range(round(sc.duration / T)):
         plant.step(U, k * T, T)
         plant.measure()
         plant.info()
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def machine() -> str:
@@ -158,7 +158,8 @@ def main(argv=None) -> dict:
         loops.append(wall)
         bares.append(bare_engine(sc))
         plants.append(plant_path(sc))
-    loop, bare, own = min(loops), min(bares), min(plants)
+    loop, bare, bare_cpu = min(loops), min(b[0] for b in bares), min(b[1] for b in bares)
+    own, own_cpu = min(q[0] for q in plants), min(q[1] for q in plants)
     out = {"sim_time_s": sc.duration, "physics_step_s": plant_step(sc), "control_period_s": sc.control_period,
            "closed_loop_wall_s": loop, "bare_wall_s": bare, "closed_loop_rt": sc.duration / loop,
            "bare_rt": sc.duration / bare, "ratio": loop / bare, "machine": machine()}
@@ -172,11 +173,12 @@ def main(argv=None) -> dict:
           f"({bare / round(sc.duration / out['physics_step_s']) * 1e6:.1f} us per mj_step)")
     print(f"ratio closed/bare: {out['ratio']:.2f} (target <= {TARGET_RATIO:g}: "
           f"{'ok' if out['ratio'] <= TARGET_RATIO else 'MISSED'})")
-    out["plant_own"] = own / bare - 1
-    print(f"plant path  : {own:7.3f} s wall  -> plant's own Python {out['plant_own']:.0%} of the engine "
+    out["plant_own"] = own_cpu / bare_cpu - 1
+    print(f"plant path  : {own:7.3f} s wall, {own_cpu:.3f} s CPU against the bare engine's {bare_cpu:.3f} s CPU "
+          f"-> plant's own Python {out['plant_own']:.0%} of the engine "
           f"(target <= {TARGET_OWN:.0%}: {'ok' if out['plant_own'] <= TARGET_OWN else 'MISSED'}; one run: numpy's per-call "
           "cost is not spread over a batch, see benchmarks/batch_twin.py)")
-    print(f"all closed-loop walls {np.round(loops, 3).tolist()}, bare {np.round(bares, 3).tolist()}")
+    print(f"all closed-loop walls {np.round(loops, 3).tolist()}, bare {[round(b[0], 3) for b in bares]}")
     if args.breakdown:
         n = round(sc.duration / sc.control_period)
         print(f"breakdown (one instrumented run; timer overhead included), per control step of {sc.control_period * 1e3:g} ms:")
