@@ -2,8 +2,9 @@
 from ...blocks import Option
 
 MUJOCO_OPTIONS = {
-    "fidelity": Option("choice", "default", "motor damping treatment: 'default' (theta-method, time constants within "
-                       "5 %) or 'fast' (backward Euler, the earlier default; docs/twin.md)", choices=("default", "fast")),
+    "fidelity": Option("choice", "default", "motor damping integration: 'default' (within 2 % of eq. (2)'s time "
+                       "constants at 1 ms) or 'fast' (backward Euler, +25 % / +47 %; docs/twin.md)",
+                       choices=("default", "fast")),
     "integrator": Option("choice", None, "MuJoCo integrator (default: the documented model's)",
                          choices=("discrete", "implicitfast", "implicit", "Euler", "RK4")),
     "impratio": Option("number", None, "frictional-to-normal constraint impedance ratio", lo=0.0, lo_open=True),
