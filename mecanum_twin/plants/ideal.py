@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 from ..blocks import Option, as_batch
 from ..disturbances import DisturbanceTable
-from ..expint import phi_functions
+from .. import expint
 from ..kinematics import VoltageMap, robot_to_world
 from ..params import ModelCoeffs, Params
 from .base import Plant, PlantInfo
@@ -63,18 +63,11 @@ class IdealPlant(Plant):
 
     def _factors(self, h: float):
         """ETD coefficients for step h, per run and axis, for the linear part ``p' = v, v' = -lam v``:
-        a tuple of (B, 3) arrays. Runs with the same decay rates share one computation."""
+        a tuple of (B, 3) arrays, in closed form (element-wise, so a run's do not depend on the batch)."""
         f = self._cache.get(h)
         if f is None:
             make = _etd2_coefficients if self.scheme == "etd2" else _etd_coefficients
-            memo: dict[tuple, tuple] = {}
-            rows = []
-            for lam in self.model.lam:
-                key = tuple(lam)
-                if key not in memo:
-                    memo[key] = make(lam, h)
-                rows.append(memo[key])
-            f = self._cache[h] = tuple(np.array(col) for col in zip(*rows))
+            f = self._cache[h] = make(self.model.lam, h)
         return f
 
     def reset(self, q, q_v) -> None:
@@ -147,29 +140,29 @@ class IdealPlant(Plant):
         self._build()
 
 
-def _phi_columns(lam: float, h: float) -> np.ndarray:
-    """Phi-functions of the per-axis linear part ``A = [[0, 1], [0, -lam]]`` (p' = v, v' = -lam v)."""
-    return phi_functions(np.array([[0.0, 1.0], [0.0, -lam]]), h)
+def _phi_columns(lam: np.ndarray, h: float, kmax: int) -> tuple[list, list]:
+    """Phi-functions of the per-axis linear part ``A = [[0, 1], [0, -lam]]`` (p' = v, v' = -lam v), for
+    every run and axis at once: ``phi_k(hA)`` acting on a velocity is ``(h phi_{k+1}(-z), phi_k(-z))`` with
+    ``z = lam h`` (A's powers are ``[[0, (-lam)^(j-1)], [0, (-lam)^j]]``). Returns the p and v entries for
+    k = 0..kmax, each like ``lam``."""
+    phi = expint.phi_scalar(-np.asarray(lam, float) * h, kmax + 1)
+    return [h * phi[k + 1] for k in range(kmax + 1)], [phi[k] for k in range(kmax + 1)]
 
 
 def _etd2_coefficients(lam: np.ndarray, h: float) -> tuple:
-    """ETD2RK coefficients per axis: e^{Ah} (p<-v, v<-v entries), h phi_1(Ah) and h phi_2(Ah) as (p, v) columns."""
-    full = np.stack([_phi_columns(l_, h) for l_ in lam])
-    f1, f2 = h * full[:, 1, :, 1], h * full[:, 2, :, 1]
-    return (full[:, 0, 0, 1], full[:, 0, 1, 1], f1[:, 0], f1[:, 1], f2[:, 0], f2[:, 1])
+    """ETD2RK coefficients: e^{Ah} (p<-v, v<-v entries), h phi_1(Ah) and h phi_2(Ah) as (p, v) columns."""
+    P, V = _phi_columns(lam, h, 2)
+    return (P[0], V[0], h * P[1], h * V[1], h * P[2], h * V[2])
 
 
 def _etd_coefficients(lam: np.ndarray, h: float) -> tuple:
-    """Cox-Matthews ETDRK4 coefficients per axis: e^{A h/2}, e^{A h} (their p<-v and v<-v entries),
+    """Cox-Matthews ETDRK4 coefficients: e^{A h/2}, e^{A h} (their p<-v and v<-v entries),
     (h/2) phi_1(A h/2) and the three weights h(phi1 - 3phi2 + 4phi3), h(2phi2 - 4phi3) [shared by a and b],
     h(4phi3 - phi2), each as its (p, v) column acting on a velocity-only forcing."""
-    half = np.stack([_phi_columns(l_, h / 2) for l_ in lam])   # (3, 4, 2, 2)
-    full = np.stack([_phi_columns(l_, h) for l_ in lam])
-    E2p, E2v = half[:, 0, 0, 1], half[:, 0, 1, 1]
-    Ep, Ev = full[:, 0, 0, 1], full[:, 0, 1, 1]
-    q2 = (h / 2) * half[:, 1, :, 1]
-    p1, p2, p3 = full[:, 1, :, 1], full[:, 2, :, 1], full[:, 3, :, 1]
-    f1 = h * (p1 - 3 * p2 + 4 * p3)
-    f2 = h * 2 * (p2 - 2 * p3)
-    f3 = h * (4 * p3 - p2)
-    return (E2p, E2v, Ep, Ev, q2[:, 0], q2[:, 1], f1[:, 0], f1[:, 1], f2[:, 0], f2[:, 1], f3[:, 0], f3[:, 1])
+    Ph, Vh = _phi_columns(lam, h / 2, 1)
+    P, V = _phi_columns(lam, h, 3)
+    out = [Ph[0], Vh[0], P[0], V[0], (h / 2) * Ph[1], (h / 2) * Vh[1]]
+    f1 = [h * (X[1] - 3 * X[2] + 4 * X[3]) for X in (P, V)]
+    f2 = [h * 2 * (X[2] - 2 * X[3]) for X in (P, V)]
+    f3 = [h * (4 * X[3] - X[2]) for X in (P, V)]
+    return (*out, f1[0], f1[1], f2[0], f2[1], f3[0], f3[1])
