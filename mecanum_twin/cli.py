@@ -305,8 +305,9 @@ def _cmd_view(args) -> int:
 
 # ------------------------------------------------------------------ entry point
 from .reproduction.command import add_parser as _add_reproduce  # noqa: E402  (its logic lives in reproduce.py)
+from .sweep.command import add_parser as _add_sweep  # noqa: E402
 
-COMMANDS = (_add_run, _add_compare, _add_view, _add_reproduce)
+COMMANDS = (_add_run, _add_compare, _add_view, _add_reproduce, _add_sweep)
 
 
 def build_parser() -> argparse.ArgumentParser:

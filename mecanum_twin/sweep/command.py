@@ -1,0 +1,99 @@
+"""``mecanum-twin sweep``: many runs of one base scenario, on local cores or a Ray cluster.
+
+    mecanum-twin sweep SWEEP.toml [--backend local|ray] [--address ADDR] [--jobs N] [--out DIR] [--resume]
+
+SWEEP is a sweep file (docs/sweeps.md) or the name of a shipped one (``payload_mass``, ``eps_noise``,
+``mass_mc``). Writes ``DIR/runs.csv``, ``DIR/summary.csv``, ``DIR/sweep.json`` and prints the summary table.
+Exit 0 done, 1 some runs diverged or failed (recorded in the files) or batches were lost, 2 bad input,
+130 interrupted (finished runs are on disk: ``--resume`` runs the rest).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..scenario import ScenarioError
+from .backends import BACKENDS, BackendError
+from .spec import SweepError, shipped_sweeps
+
+PROG = "mecanum-twin"
+EXIT_OK, EXIT_INCOMPLETE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "sweep", help="run a grid / Monte Carlo sweep of a scenario on local cores or Ray",
+        description="Run every run of a sweep file (grids, zipped lists and Monte Carlo draws over scenario "
+                    "keys, for several methods and plants) in batches spread over worker processes or Ray "
+                    "tasks; write DIR/runs.csv (one row per run), DIR/summary.csv (per method, plant and grid "
+                    "point) and DIR/sweep.json, and print the summary. Shipped sweeps: "
+                    f"{', '.join(shipped_sweeps())}. Exit 1 if runs diverged or failed (recorded), 2 on bad "
+                    "input, 130 interrupted (--resume finishes it).")
+    p.add_argument("sweep", metavar="SWEEP", help="sweep file (TOML, docs/sweeps.md) or a shipped sweep's name")
+    p.add_argument("--backend", default="local", help=f"{' or '.join(BACKENDS)} (default: local, a process pool)")
+    p.add_argument("--address", metavar="ADDR",
+                   help="with --backend ray: an existing Ray cluster (e.g. ray://head:10001 or auto); default: "
+                        "start a local Ray for the sweep")
+    p.add_argument("--jobs", type=int, metavar="N", help="worker processes, or the local Ray's CPUs (default: "
+                                                          "the core count)")
+    p.add_argument("--batch-size", type=int, metavar="N",
+                   help="runs per batch (default: the file's batch_size, else 50); results do not depend on it")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: runs/sweep-<name>)")
+    p.add_argument("--resume", action="store_true",
+                   help="run only the runs missing in DIR (an interrupted sweep of the same file)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=main)
+    return p
+
+
+def _error(msg: str) -> int:
+    print(f"{PROG}: error: {msg}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def main(args) -> int:
+    from .outputs import format_summary
+    from .run import run_sweep
+    from .spec import load_sweep
+
+    if args.backend not in BACKENDS:
+        return _error(f"--backend: unknown value {args.backend!r}; allowed: {', '.join(BACKENDS)}")
+    if args.address is not None and args.backend != "ray":
+        return _error("--address: only with --backend ray")
+    try:
+        sweep = load_sweep(args.sweep)
+        out = Path(args.out) if args.out else Path("runs") / f"sweep-{sweep.name}"
+        if not args.quiet:
+            print(f"sweep {sweep.name}: base {sweep.base_path.name}, methods {', '.join(sweep.methods)}, plants "
+                  f"{', '.join(sweep.plants)}; backend {args.backend}", file=sys.stderr)
+        res = run_sweep(sweep, out, backend=args.backend, jobs=args.jobs, address=args.address,
+                        resume=args.resume, batch_size=args.batch_size, progress=not args.quiet)
+    except (SweepError, ScenarioError, BackendError) as exc:
+        return _error(str(exc))
+    except KeyboardInterrupt:
+        print(f"\n{PROG}: sweep interrupted; the finished runs are on disk: run the same command with --resume "
+              "to run only the missing ones", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except OSError as exc:
+        return _error(f"--out {args.out or 'runs/'}: cannot write: {exc.strerror or exc}")
+
+    grid_keys = [k for ax in sweep.axes for k in ax]
+    n = len(res.plan.runs)
+    print(f"sweep {sweep.name}: {n} runs in {len(res.plan.batches)} batches ({res.ran} run now in "
+          f"{res.wall_s:.1f} s, {res.ran / res.wall_s if res.wall_s > 0 else 0:.3g} runs/s)")
+    print(format_summary(res.summary, grid_keys))
+    print(f"wrote {out}/runs.csv, summary.csv, sweep.json")
+    code = EXIT_OK
+    if res.failed:
+        kinds = {}
+        for r in res.failed:
+            kinds[r["status"]] = kinds.get(r["status"], 0) + 1
+        print(f"{PROG}: {len(res.failed)} of {n} runs did not complete ("
+              + ", ".join(f"{v} {k}" for k, v in sorted(kinds.items())) + "; reasons in runs.csv)", file=sys.stderr)
+        code = EXIT_INCOMPLETE
+    if res.lost:
+        print(f"{PROG}: {len(res.lost)} batches were lost ({res.lost[0][1]}); run again with --resume",
+              file=sys.stderr)
+        code = EXIT_INCOMPLETE
+    return code

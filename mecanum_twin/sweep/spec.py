@@ -1,0 +1,349 @@
+"""Sweep files (TOML): read and validate one into a :class:`Sweep` (docs/sweeps.md lists every key).
+
+A sweep names a base scenario, the methods and plants, and the scenario keys to vary:
+
+* ``[set]``: keys fixed for every run (e.g. a shorter ``duration``);
+* ``[grid]``: one axis per key (a list, or a range ``{start, stop, step}`` / ``{start, stop, num, log}``);
+  the axes are crossed;
+* ``[zip]`` (or ``[[zip]]`` for several groups): keys whose lists advance together, one axis per group,
+  crossed with the grid;
+* ``[monte_carlo]``: ``count`` draws of the keys in ``[monte_carlo.draws]`` (uniform, normal, log-uniform;
+  ``relative = true`` multiplies the base scenario's value) at every grid point.
+
+Keys are the scenario's dotted keys (``params.eps``, ``plant_params.k_a``) with list indices where the base
+scenario has a list (``events[0].mass``). Errors are :class:`SweepError`, one line naming the file and the key.
+"""
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..data import SCENARIO_DIR
+from ..plants import PLANTS
+from ..scenario import METHODS
+
+SWEEP_DIR = SCENARIO_DIR / "sweeps"   # the shipped sweep files
+
+# The pose-measurement noise key, the one place sweeps, tests and benchmarks name it. The sensing work moves it
+# to ``sensing.noise_std`` (the old spelling keeps working); switching is this line (and eps_noise.toml's key).
+POSE_NOISE_KEY = "measurement.noise_std"
+
+DEFAULT_BATCH_SIZE = 50      # runs per batch (one task); results do not depend on it
+DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "log-uniform": ("low", "high")}
+_RANGE_KEYS = {"start", "stop", "step", "num", "log"}
+_TOP = {"name", "description", "base", "methods", "plants", "seed", "batch_size", "set", "grid", "zip",
+        "monte_carlo"}
+# set by the sweep itself, per run: varying them would fight it
+_RESERVED = {"method": "methods", "plant": "plants", "seed": "seed"}
+_KEY_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*)*")
+
+
+class SweepError(ValueError):
+    """Bad sweep input; ``str()`` is the one-line message for the user."""
+
+
+@dataclass(frozen=True)
+class Draw:
+    """One Monte Carlo key: ``dist`` with its two parameters (``a``, ``b`` = low, high or mean, std)."""
+
+    key: str
+    dist: str
+    a: float
+    b: float
+    relative: bool = False
+
+
+@dataclass
+class Sweep:
+    name: str
+    source: str                  # the sweep file, as the user named it (error messages)
+    text: str                    # the file itself (sweep.json keeps it)
+    base: str                    # as written in the file
+    base_path: Path
+    base_raw: dict               # the base scenario's TOML table
+    methods: list[str]
+    plants: list[str]
+    seed: int
+    batch_size: int
+    set: dict[str, Any]          # dotted key -> value
+    axes: list[dict[str, list]]  # one dict per axis (a grid key, or a zip group): key -> values, equal lengths
+    mc_count: int                # Monte Carlo draws per grid point (1 when there are none)
+    draws: list[Draw]
+    description: str = ""
+    origin: dict[str, str] = field(default_factory=dict)   # key -> where the file gives it (grid.params.eps)
+    raw: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def varied(self) -> list[str]:
+        """The varied keys in column order: grid and zip keys (axis order), then the Monte Carlo keys."""
+        return [k for ax in self.axes for k in ax] + [d.key for d in self.draws]
+
+
+def _err(src, key, msg) -> SweepError:
+    return SweepError(f"{src}: {key}: {msg}" if key else f"{src}: {msg}")
+
+
+# ------------------------------------------------------------------ lookups
+def resolve_sweep(name: str | Path) -> Path:
+    """A sweep file: a path, or the name of a shipped one (``payload_mass`` -> SWEEP_DIR/payload_mass.toml)."""
+    p = Path(name)
+    if p.is_file() or "/" in str(name) or str(name).endswith(".toml"):
+        return p
+    shipped = SWEEP_DIR / f"{name}.toml"
+    return shipped if shipped.is_file() else p
+
+
+def shipped_sweeps() -> list[str]:
+    return sorted(p.stem for p in SWEEP_DIR.glob("*.toml"))
+
+
+def resolve_base(src: str, base: str, sweep_dir: Path) -> Path:
+    """The base scenario: a shipped name (``circle``) or a path, relative to the sweep file's folder.
+
+    (A local lookup: the shipped-name resolver for scenario files will replace the name branch.)"""
+    if "/" in base or base.endswith(".toml"):
+        p = Path(base)
+        p = p if p.is_absolute() else sweep_dir / p
+        if not p.is_file():
+            raise _err(src, "base", f"scenario file {p} not found")
+        return p
+    p = SCENARIO_DIR / f"{base}.toml"
+    if not p.is_file():
+        names = sorted(q.stem for q in SCENARIO_DIR.glob("*.toml"))
+        raise _err(src, "base", f"unknown scenario {base!r}; allowed: a path to a .toml file or one of "
+                                f"{', '.join(names)}")
+    return p
+
+
+def read_toml(path: Path, what: str) -> tuple[dict, str]:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SweepError(f"{path}: {what} not found") from None
+    except UnicodeDecodeError as exc:
+        raise SweepError(f"{path}: not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise SweepError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        return tomllib.loads(text), text
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepError(f"{path}: not valid TOML: {exc}") from None
+
+
+# ------------------------------------------------------------------ validation helpers
+def _number(src, key, v, positive=False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise _err(src, key, f"expected a finite number, got {v!r}")
+    if positive and v <= 0:
+        raise _err(src, key, f"expected a number > 0, got {v!r}")
+    return v
+
+
+def _int(src, key, v, lo) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+        raise _err(src, key, f"expected an integer >= {lo}, got {v!r}")
+    return v
+
+
+def _check_key(src, where, key) -> str:
+    if not _KEY_RE.fullmatch(key):
+        raise _err(src, where, "not a scenario key; allowed: dotted names with list indices, e.g. params.eps, "
+                               "events[0].mass")
+    top = re.split(r"[.\[]", key, maxsplit=1)[0]
+    if top in _RESERVED:
+        raise _err(src, where, f"set by the sweep itself; use the sweep's {_RESERVED[top]!r} key")
+    return key
+
+
+def _flatten(table: dict, is_leaf, prefix: str = "") -> dict[str, Any]:
+    """Nested TOML tables -> dotted keys (``[grid.params] eps = [...]`` is ``"params.eps"``); ``is_leaf(v)``
+    says which tables are values (a range, a draw), not namespaces."""
+    out = {}
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and not is_leaf(v):
+            out.update(_flatten(v, is_leaf, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _range(src, where, spec: dict) -> list:
+    """``{start, stop, step}`` (stop included when on the grid) or ``{start, stop, num[, log]}``."""
+    bad = set(spec) - _RANGE_KEYS
+    if bad:
+        raise _err(src, f"{where}.{sorted(bad)[0]}", f"unknown key; allowed: {', '.join(sorted(_RANGE_KEYS))}")
+    for req in ("start", "stop"):
+        if req not in spec:
+            raise _err(src, f"{where}.{req}", "required in a range (start, stop and step or num)")
+    a, b = _number(src, f"{where}.start", spec["start"]), _number(src, f"{where}.stop", spec["stop"])
+    if ("step" in spec) == ("num" in spec):
+        raise _err(src, where, "a range needs exactly one of step and num")
+    log = spec.get("log", False)
+    if not isinstance(log, bool):
+        raise _err(src, f"{where}.log", f"expected true or false, got {log!r}")
+    if "step" in spec:
+        if log:
+            raise _err(src, f"{where}.log", "only with num (num values spaced evenly on a log scale)")
+        h = _number(src, f"{where}.step", spec["step"], positive=True)
+        if b < a:
+            raise _err(src, f"{where}.stop", f"{b!r} is below start {a!r}")
+        n = int(math.floor((b - a) / h + 1e-9)) + 1
+        ints = all(isinstance(x, int) for x in (spec["start"], spec["step"]))
+        return [a + i * h if ints else float(a + i * h) for i in range(n)]
+    n = _int(src, f"{where}.num", spec["num"], 1)
+    if log and (a <= 0 or b <= 0):
+        raise _err(src, where, f"a log range needs start and stop > 0, got {a!r}, {b!r}")
+    return [float(x) for x in (np.geomspace if log else np.linspace)(a, b, n)]   # both ends exact
+
+
+def _values(src, where, v) -> list:
+    if isinstance(v, dict):
+        return _range(src, where, v)
+    if not isinstance(v, list) or not v:
+        raise _err(src, where, f"expected a non-empty list of values or a range table {{start, stop, step}}, "
+                               f"got {v!r}")
+    return v
+
+
+def _draw(src, where, key, spec) -> Draw:
+    if not isinstance(spec, dict):
+        raise _err(src, where, f"expected a table {{dist = ..., ...}}, got {spec!r}")
+    dist = spec.get("dist")
+    if dist not in DISTRIBUTIONS:
+        raise _err(src, f"{where}.dist", f"unknown value {dist!r}; allowed: {', '.join(DISTRIBUTIONS)}")
+    pa, pb = DISTRIBUTIONS[dist]
+    allowed = {"dist", "relative", pa, pb}
+    for k in spec:
+        if k not in allowed:
+            raise _err(src, f"{where}.{k}", f"not a key of a {dist} draw; allowed: {', '.join(sorted(allowed))}")
+    for req in (pa, pb):
+        if req not in spec:
+            raise _err(src, f"{where}.{req}", f"required for a {dist} draw")
+    a, b = _number(src, f"{where}.{pa}", spec[pa]), _number(src, f"{where}.{pb}", spec[pb])
+    if dist == "normal" and b < 0:
+        raise _err(src, f"{where}.std", f"expected a number >= 0, got {b!r}")
+    if dist != "normal" and not a < b:
+        raise _err(src, f"{where}.high", f"{b!r} must be above low {a!r}")
+    if dist == "log-uniform" and a <= 0:
+        raise _err(src, f"{where}.low", f"a log-uniform draw needs low > 0, got {a!r}")
+    rel = spec.get("relative", False)
+    if not isinstance(rel, bool):
+        raise _err(src, f"{where}.relative", f"expected true or false, got {rel!r}")
+    return Draw(key, dist, float(a), float(b), rel)
+
+
+def _names(src, key, v, allowed, default) -> list[str]:
+    if v is None:
+        return [default]
+    if v == "all":
+        return list(allowed)
+    if isinstance(v, str):
+        v = [v]
+    if not isinstance(v, list) or not v:
+        raise _err(src, key, f"expected a non-empty list or \"all\"; allowed: {', '.join(allowed)}")
+    for x in v:
+        if x not in allowed:
+            raise _err(src, key, f"unknown value {x!r}; allowed: {', '.join(allowed)} (or \"all\")")
+    if len(set(v)) != len(v):
+        raise _err(src, key, "lists a value twice")
+    return list(v)
+
+
+# ------------------------------------------------------------------ the file
+def load_sweep(path: str | Path) -> Sweep:
+    """Read and validate a sweep file (a path or a shipped name). Raises :class:`SweepError`.
+
+    This checks the sweep's own keys; :func:`mecanum_twin.sweep.expand.expand` then builds every run's
+    scenario, so a value the scenario rejects is reported before anything runs."""
+    path = resolve_sweep(path)
+    src = str(path)
+    if not path.is_file() and not path.exists():
+        raise SweepError(f"{src}: sweep file not found (shipped sweeps: {', '.join(shipped_sweeps())})")
+    raw, text = read_toml(path, "sweep file")
+    for k in raw:
+        if k not in _TOP:
+            raise _err(src, k, f"unknown key; allowed: {', '.join(sorted(_TOP))}")
+    name = raw.get("name", path.stem)
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.+-]+", name) or not name.strip("."):
+        raise _err(src, "name", f"{name!r} is not a plain name; allowed: letters, digits and _ . + -")
+    desc = raw.get("description", "")
+    if not isinstance(desc, str):
+        raise _err(src, "description", f"expected a string, got {desc!r}")
+    if "base" not in raw:
+        raise _err(src, "base", "required: the base scenario (a shipped name such as circle, or a path)")
+    if not isinstance(raw["base"], str):
+        raise _err(src, "base", f"expected a string, got {raw['base']!r}")
+    base_path = resolve_base(src, raw["base"], path.parent)
+    base_raw, _ = read_toml(base_path, "scenario file")
+    methods = _names(src, "methods", raw.get("methods"), list(METHODS), base_raw.get("method", "rstsm-hgo"))
+    plants = _names(src, "plants", raw.get("plants"), list(PLANTS), base_raw.get("plant", "ideal"))
+    seed = _int(src, "seed", raw.get("seed", 0), 0)
+    batch_size = _int(src, "batch_size", raw.get("batch_size", DEFAULT_BATCH_SIZE), 1)
+
+    fixed = raw.get("set", {})
+    if not isinstance(fixed, dict):
+        raise _err(src, "set", "expected a table of scenario keys")
+    fixed = _flatten(fixed, lambda v: False)
+    origins = []     # (where in the file, key), in file order
+    for k in fixed:
+        origins.append((f"set.{_check_key(src, f'set.{k}', k)}", k))
+
+    axes: list[dict[str, list]] = []
+    grid = raw.get("grid", {})
+    if not isinstance(grid, dict):
+        raise _err(src, "grid", "expected a table: scenario key = list of values or range")
+    for k, v in _flatten(grid, lambda v: "start" in v).items():
+        axes.append({_check_key(src, f"grid.{k}", k): _values(src, f"grid.{k}", v)})
+        origins.append((f"grid.{k}", k))
+    zips = raw.get("zip", [])
+    groups = [zips] if isinstance(zips, dict) else zips
+    if not isinstance(groups, list):
+        raise _err(src, "zip", "expected a table (one group) or an array of tables ([[zip]], several groups)")
+    for gi, group in enumerate(groups):
+        where = "zip" if isinstance(zips, dict) else f"zip[{gi}]"
+        if not isinstance(group, dict) or not group:
+            raise _err(src, where, "expected a non-empty table: scenario key = list of values")
+        ax = {}
+        for k, v in _flatten(group, lambda v: "start" in v).items():
+            ax[_check_key(src, f"{where}.{k}", k)] = _values(src, f"{where}.{k}", v)
+            origins.append((f"{where}.{k}", k))
+        n0 = len(next(iter(ax.values())))
+        for k, vals in ax.items():
+            if len(vals) != n0:
+                raise _err(src, f"{where}.{k}", f"has {len(vals)} values, the group's first key {n0}: zipped "
+                                                "keys need lists of the same length")
+        axes.append(ax)
+
+    mc = raw.get("monte_carlo")
+    count, draws = 1, []
+    if mc is not None:
+        if not isinstance(mc, dict):
+            raise _err(src, "monte_carlo", "expected a table with count and draws")
+        for k in mc:
+            if k not in ("count", "draws"):
+                raise _err(src, f"monte_carlo.{k}", "unknown key; allowed: count, draws")
+        if "count" not in mc:
+            raise _err(src, "monte_carlo.count", "required: the number of draws per grid point")
+        count = _int(src, "monte_carlo.count", mc["count"], 1)
+        table = mc.get("draws")
+        if not isinstance(table, dict) or not table:
+            raise _err(src, "monte_carlo.draws", "required: a table of scenario key = {dist = ..., ...}")
+        for k, spec in _flatten(table, lambda v: "dist" in v).items():
+            draws.append(_draw(src, f"monte_carlo.draws.{k}", _check_key(src, f"monte_carlo.draws.{k}", k), spec))
+            origins.append((f"monte_carlo.draws.{k}", k))
+
+    origin: dict[str, str] = {}
+    for where, k in origins:
+        if k in origin:
+            raise _err(src, where, f"{k} is given twice (also as {origin[k]}); give each key once")
+        origin[k] = where
+    return Sweep(name=name, source=src, text=text, base=raw["base"], base_path=base_path, base_raw=base_raw,
+                 methods=methods, plants=plants, seed=seed, batch_size=batch_size, set=fixed, axes=axes,
+                 mc_count=count, draws=draws, description=desc, origin=origin, raw=raw)
