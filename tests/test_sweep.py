@@ -295,3 +295,32 @@ def test_ray_and_local_give_identical_runs(tmp_path, local_ray, reference):
     assert _table(tmp_path / "ray" / "runs.csv") == _table(reference / "runs.csv")
     meta = json.loads((tmp_path / "ray" / "sweep.json").read_text())
     assert meta["sessions"][0]["backend"] == "ray" and meta["sessions"][0]["workers"] == 2
+
+
+# ------------------------------------------------------------------ claims over a sweep
+def test_claim_regions_judge_like_reproduce(tmp_path, capsys):
+    """A one-point sweep of the four methods gets the verdicts `reproduce` gives the same four runs."""
+    from mecanum_twin.reproduction.cases import extra_figures
+    from mecanum_twin.reproduction.claims import evaluate
+    from mecanum_twin.scenario import METHODS, load_scenario
+    from mecanum_twin.data import SCENARIO_DIR
+    from mecanum_twin.simulate import simulate
+    from mecanum_twin.sweep.claims import claim_regions
+
+    f = _write(tmp_path, 'base = "circle"\nmethods = "all"\nseed = 1\n[set]\nduration = 1.0\n'
+                         '[grid]\ncontrol_period = [0.002]\n')
+    rc = cli.main(["sweep", str(f), "--out", str(tmp_path / "o"), "--quiet", "--claims"])
+    assert rc == 0 and (tmp_path / "o" / "claims.md").is_file()
+    assert "* A1 Circle: PID accuracy ~1e-3 m: " in capsys.readouterr().out
+    reg = claim_regions(tmp_path / "o")
+    assert reg.measurable == ["A1", "A2", "A3", "A4", "A5", "A6", "R1", "R2", "R3", "S2"]
+    rows = []
+    for run in expand(load_sweep(f)).runs:       # the same scenarios, judged as reproduce does
+        res = simulate(load_scenario(SCENARIO_DIR / "circle.toml", {"duration": 1.0, "control_period": 0.002,
+                                                                     "method": run.method, "seed": run.seed}))
+        rows.append({"label": "circle", "method": run.method, "complete": res.complete, **res.metrics,
+                     **extra_figures(res, None)})
+    assert {r["method"] for r in rows} == set(METHODS)
+    expected = evaluate(rows)
+    assert {c: reg.verdicts[c][0][0] for c in reg.measurable} == {c: expected[c].verdict for c in reg.measurable}
+    assert {c: reg.measured[c][0][0] for c in reg.measurable} == {c: expected[c].measured for c in reg.measurable}

@@ -42,6 +42,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="output directory (default: runs/sweep-<name>)")
     p.add_argument("--resume", action="store_true",
                    help="run only the runs missing in DIR (an interrupted sweep of the same file)")
+    p.add_argument("--claims", action="store_true",
+                   help="also judge the paper's accuracy and ranking claims at every grid point: DIR/claims.md "
+                        "and one heat map per claim (DIR/claims/, needs matplotlib); e.g. with paper_conditions")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
     return p
@@ -50,6 +53,22 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def _error(msg: str) -> int:
     print(f"{PROG}: error: {msg}", file=sys.stderr)
     return EXIT_USAGE
+
+
+def _claims(out: Path) -> None:
+    from .. import outputs
+    from ..reproduction.figures import MissingMatplotlib
+    from .claims import claim_regions, claims_markdown, heatmaps
+
+    reg = claim_regions(out)
+    md = claims_markdown(reg)
+    outputs.atomic_write(out / "claims.md", md)
+    print("\n".join(line.replace("**", "") for line in md.splitlines() if line.startswith("* ")))
+    try:
+        figs = heatmaps(reg, out / "claims")
+        print(f"wrote {out}/claims.md and {len(figs)} heat maps in {out}/claims/")
+    except MissingMatplotlib as exc:
+        print(f"wrote {out}/claims.md (no heat maps: {exc})")
 
 
 def main(args) -> int:
@@ -92,6 +111,8 @@ def main(args) -> int:
         print(f"{PROG}: {len(res.failed)} of {n} runs did not complete ("
               + ", ".join(f"{v} {k}" for k, v in sorted(kinds.items())) + "; reasons in runs.csv)", file=sys.stderr)
         code = EXIT_INCOMPLETE
+    if args.claims:
+        _claims(out)
     if res.lost:
         print(f"{PROG}: {len(res.lost)} batches were lost ({res.lost[0][1]}); run again with --resume",
               file=sys.stderr)
