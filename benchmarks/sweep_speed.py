@@ -40,11 +40,9 @@ SCALING_TARGET = 1.8     # 2 workers against 1 (target 3)
 def _shorten(sweep, duration: float | None):
     if duration is None:
         return sweep
-    sweep.set["duration"] = duration
-    sweep.origin["duration"] = "set.duration"
+    sweep.fix("duration", duration, "--duration")
     if sweep.base_raw.get("events"):
-        sweep.set["events[0].time"] = duration / 2
-        sweep.origin["events[0].time"] = "set.events[0].time"
+        sweep.fix("events[0].time", duration / 2, "--duration")
     return sweep
 
 

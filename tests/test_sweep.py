@@ -98,7 +98,7 @@ def test_bad_options(tmp_path, capsys):
         err = capsys.readouterr().err
         assert rc == 2 and expected in err and err.count("\n") == 1, (argv, err)
     assert cli.main(["sweep", "no_such_sweep", "--quiet"]) == 2
-    assert "sweep file not found (shipped sweeps: eps_noise, mass_mc, payload_mass" in capsys.readouterr().err
+    assert "sweep file not found (shipped sweeps: eps_noise, mass_mc, paper_conditions, payload_mass" in capsys.readouterr().err
 
 
 def test_ray_missing_is_named(tmp_path, monkeypatch, capsys):
@@ -169,8 +169,15 @@ count = 40
 def test_shipped_sweeps_expand():
     names = sorted(p.stem for p in SWEEP_DIR.glob("*.toml"))
     assert {"payload_mass", "eps_noise", "mass_mc"} <= set(names)
-    sizes = {n: len(expand(load_sweep(n)).runs) for n in names}
+    plans = {n: expand(load_sweep(n)) for n in names}
+    sizes = {n: len(p.runs) for n, p in plans.items()}
     assert sizes["mass_mc"] == 200 and sizes["payload_mass"] == 36 and sizes["eps_noise"] == 24
+    # no batch_size in the files: at least 16 batches (all workers of a 16-core machine busy), at most 50 runs,
+    # and never two kinds of runs in one batch
+    for p in plans.values():
+        assert len(p.batches) >= 16 and max(len(b) for b in p.batches) <= 50
+        assert all(len({p.runs[i].group for i in b}) == 1 for b in p.batches)
+        assert sorted(i for b in p.batches for i in b) == list(range(len(p.runs)))
 
 
 # ------------------------------------------------------------------ running
@@ -324,3 +331,14 @@ def test_claim_regions_judge_like_reproduce(tmp_path, capsys):
     expected = evaluate(rows)
     assert {c: reg.verdicts[c][0][0] for c in reg.measurable} == {c: expected[c].verdict for c in reg.measurable}
     assert {c: reg.measured[c][0][0] for c in reg.measurable} == {c: expected[c].measured for c in reg.measurable}
+
+
+def test_set_option_fixes_a_key_for_every_run(tmp_path, capsys):
+    f = _write(tmp_path, SMALL.replace("[set]\nduration = 0.5\n", ""))
+    rc = cli.main(["sweep", str(f), "--out", str(tmp_path / "o"), "--quiet", "--set", "duration=0.5",
+                   "--set", "params.eps=0.03"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--set: params.eps: the sweep file varies it (zip.params.eps)" in err
+    sweep = load_sweep(f)
+    sweep.fix("duration", 0.25)
+    assert {r.raw["duration"] for r in expand(sweep).runs} == {0.25}

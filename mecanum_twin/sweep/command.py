@@ -13,7 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..scenario import ScenarioError
+from ..scenario import ScenarioError, parse_value
 from .backends import BACKENDS, BackendError
 from .spec import SweepError, shipped_sweeps
 
@@ -38,7 +38,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, metavar="N", help="worker processes, or the local Ray's CPUs (default: "
                                                           "the core count)")
     p.add_argument("--batch-size", type=int, metavar="N",
-                   help="runs per batch (default: the file's batch_size, else 50); results do not depend on it")
+                   help="runs per batch (default: the file's batch_size, else at most 50 and at least 16 batches "
+                        "in all)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="fix a scenario key for every run, as the file's [set] (duration=4 for a quick look); "
+                        "VALUE is a TOML value; repeat for several keys")
     p.add_argument("--out", metavar="DIR", help="output directory (default: runs/sweep-<name>)")
     p.add_argument("--resume", action="store_true",
                    help="run only the runs missing in DIR (an interrupted sweep of the same file)")
@@ -82,6 +86,11 @@ def main(args) -> int:
         return _error("--address: only with --backend ray")
     try:
         sweep = load_sweep(args.sweep)
+        for item in args.overrides:
+            if "=" not in item:
+                return _error(f"--set: {item!r}: expected KEY=VALUE, e.g. duration=4")
+            k, v = item.split("=", 1)
+            sweep.fix(k.strip(), parse_value(v.strip()))
         out = Path(args.out) if args.out else Path("runs") / f"sweep-{sweep.name}"
         if not args.quiet:
             print(f"sweep {sweep.name}: base {sweep.base_path.name}, methods {', '.join(sweep.methods)}, plants "

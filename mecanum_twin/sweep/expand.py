@@ -8,7 +8,8 @@ whatever the backend or the number of workers, and ``--resume`` finds the same p
 * Monte Carlo key ``j`` draws its ``count`` values from ``SeedSequence(sweep seed, spawn_key=(1, j))``; draw
   ``d`` is the same at every grid point and for every method and plant (common random numbers: the methods
   are compared on the same perturbed plants);
-* runs with the same timing and block kinds (:func:`group_key`) are cut into batches of ``batch_size``.
+* runs with the same timing and block kinds (:func:`group_key`) are cut into batches of ``batch_size``
+  (:func:`batch_length`).
 
 Every run's scenario is built here (in the main process), so a value the scenario rejects is a one-line error
 naming the sweep file and the sweep key before anything runs.
@@ -19,13 +20,14 @@ import copy
 import hashlib
 import itertools
 import json
+import math
 import re
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..scenario import Scenario, ScenarioError, build_scenario
-from .spec import Sweep, SweepError
+from .spec import MAX_BATCH, MIN_BATCHES, Sweep, SweepError
 
 _TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
 
@@ -95,6 +97,15 @@ def _path(toks) -> str:
     for t in toks:
         out += f"[{t}]" if isinstance(t, int) else (("." if out else "") + t)
     return out
+
+
+def batch_length(groups: list[int], batch_size: int | None) -> int:
+    """Runs per batch for groups of these sizes: the file's ``batch_size``, else the largest up to MAX_BATCH that
+    still makes at least MIN_BATCHES batches in all (or one per run, in a sweep of fewer runs)."""
+    if batch_size is not None:
+        return batch_size
+    want = min(MIN_BATCHES, sum(groups))
+    return next(s for s in range(MAX_BATCH, 0, -1) if sum(math.ceil(g / s) for g in groups) >= want)
 
 
 def group_key(sc: Scenario) -> tuple:
@@ -208,8 +219,11 @@ def expand(sweep: Sweep) -> Plan:
     groups: dict[tuple, list[int]] = {}
     for r in runs:
         groups.setdefault(r.group, []).append(r.id)
-    batches = [ids[s : s + sweep.batch_size] for ids in groups.values()
-               for s in range(0, len(ids), sweep.batch_size)]
+    size = batch_length([len(ids) for ids in groups.values()], sweep.batch_size)
+    batches = []       # each group in ceil(n / size) near-equal batches, in run order
+    for ids in groups.values():
+        k = math.ceil(len(ids) / size)
+        batches += [ids[len(ids) * j // k : len(ids) * (j + 1) // k] for j in range(k)]
     fp = hashlib.sha256(json.dumps({"runs": [[r.id, r.raw] for r in runs], "batches": batches},
                                    sort_keys=True, default=repr).encode()).hexdigest()[:16]
     return Plan(sweep, runs, batches, points, fp)

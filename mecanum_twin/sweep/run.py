@@ -110,7 +110,7 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, *, backend: str = "loc
         meta = {"sweep": {"name": sweep.name, "file": sweep.source, "base": str(sweep.base_path),
                           "description": sweep.description, "text": sweep.text},
                 "fingerprint": plan.fingerprint, "runs": len(plan.runs), "batches": len(plan.batches),
-                "points": len(plan.points), "batch_size": sweep.batch_size,
+                "points": len(plan.points), "batch_size": sweep.batch_size or "auto",
                 "sessions": (prev or {}).get("sessions", []) if resume else [],
                 "versions": so.versions(), "machine": so.machine()}
         this = {"started": datetime.datetime.now().isoformat(timespec="seconds"), "backend": backend,

@@ -34,7 +34,10 @@ SWEEP_DIR = SCENARIO_DIR / "sweeps"   # the shipped sweep files
 # to ``sensing.noise_std`` (the old spelling keeps working); switching is this line (and eps_noise.toml's key).
 POSE_NOISE_KEY = "measurement.noise_std"
 
-DEFAULT_BATCH_SIZE = 50      # runs per batch (one task); results do not depend on it
+# Batches when the file gives no batch_size: at most MAX_BATCH runs, and at least MIN_BATCHES batches in all
+# where the sweep has that many runs, so that many workers share even a small sweep. A rule of the sweep alone
+# (not of the machine's cores), so the plan is the same wherever it runs or resumes.
+MAX_BATCH, MIN_BATCHES = 50, 16
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "log-uniform": ("low", "high")}
 _RANGE_KEYS = {"start", "stop", "step", "num", "log"}
 _TOP = {"name", "description", "base", "methods", "plants", "seed", "batch_size", "set", "grid", "zip",
@@ -70,7 +73,7 @@ class Sweep:
     methods: list[str]
     plants: list[str]
     seed: int
-    batch_size: int
+    batch_size: int | None      # None: the MAX_BATCH / MIN_BATCHES rule
     set: dict[str, Any]          # dotted key -> value
     axes: list[dict[str, list]]  # one dict per axis (a grid key, or a zip group): key -> values, equal lengths
     mc_count: int                # Monte Carlo draws per grid point (1 when there are none)
@@ -78,6 +81,14 @@ class Sweep:
     description: str = ""
     origin: dict[str, str] = field(default_factory=dict)   # key -> where the file gives it (grid.params.eps)
     raw: dict = field(default_factory=dict, repr=False)
+
+    def fix(self, key: str, value, where: str = "--set") -> None:
+        """Fix ``key`` for every run, as ``[set]`` does (``--set KEY=VALUE``); a key the file varies is an error."""
+        _check_key(where, key, key)
+        if key in self.origin and not self.origin[key].startswith(("set.", "--set")):
+            raise SweepError(f"{where}: {key}: the sweep file varies it ({self.origin[key]}); fix it there instead")
+        self.set[key] = value
+        self.origin[key] = f"{where} {key}"
 
     @property
     def varied(self) -> list[str]:
@@ -285,7 +296,7 @@ def load_sweep(path: str | Path) -> Sweep:
     methods = _names(src, "methods", raw.get("methods"), list(METHODS), base_raw.get("method", "rstsm-hgo"))
     plants = _names(src, "plants", raw.get("plants"), list(PLANTS), base_raw.get("plant", "ideal"))
     seed = _int(src, "seed", raw.get("seed", 0), 0)
-    batch_size = _int(src, "batch_size", raw.get("batch_size", DEFAULT_BATCH_SIZE), 1)
+    batch_size = _int(src, "batch_size", raw["batch_size"], 1) if "batch_size" in raw else None
 
     fixed = raw.get("set", {})
     if not isinstance(fixed, dict):
