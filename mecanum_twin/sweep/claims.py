@@ -26,6 +26,7 @@ _TEXT = {"run", "point", "draw", "method", "plant", "seed", "status", "reason"}
 @dataclass
 class ClaimRegions:
     sweep: str
+    base: str                         # the sweep's base scenario file
     path: str                         # the path label the claims are read on ("circle")
     keys: list[str]                   # the grid keys (columns of the table)
     points: list[tuple]               # (plant, point, values dict)
@@ -57,7 +58,8 @@ def claim_regions(out: str | Path, path: str = "circle") -> ClaimRegions:
     """Evaluate the claims at every grid point (and draw) of the sweep in ``out`` (its runs.csv)."""
     out = Path(out)
     head, rows = read_runs(out)
-    name = json.loads((out / "sweep.json").read_text()).get("sweep", {}).get("name", out.name)
+    info = json.loads((out / "sweep.json").read_text()).get("sweep", {})
+    name, base = info.get("name", out.name), Path(info.get("base", "?")).name
     varied = head[head.index("plant") + 1 : head.index("seed")]
     groups: dict[tuple, dict[int, list[dict]]] = {}
     for r in rows:
@@ -73,7 +75,7 @@ def claim_regions(out: str | Path, path: str = "circle") -> ClaimRegions:
             verdicts[c.id].append([o[c.id].verdict for o in outcome_per_draw])
             measured[c.id].append([o[c.id].measured for o in outcome_per_draw])
     measurable = [c.id for c in CLAIMS if any(v != NA for vs in verdicts[c.id] for v in vs)]
-    return ClaimRegions(name, path, keys, points, verdicts, measured, measurable,
+    return ClaimRegions(name, base, path, keys, points, verdicts, measured, measurable,
                         [c.id for c in CLAIMS if c.id not in measurable])
 
 
@@ -97,7 +99,8 @@ def claims_markdown(reg: ClaimRegions) -> str:
     text = {c.id: c.text for c in CLAIMS}
     n = len(reg.points)
     lines = [f"## Where the paper's claims hold: sweep `{reg.sweep}`", "",
-             f"Each grid point's runs (every method, on the `{reg.path}` scenario) are judged by the rules of "
+             f"Each grid point's runs (every method, base scenario `{reg.base}`, read as the claims' "
+             f"`{reg.path}`) are judged by the rules of "
              "`mecanum_twin.reproduction.claims` (docs/reproduction.md), as `mecanum-twin reproduce` judges the "
              f"shipped defaults. {n} grid points" + (f" over {', '.join(f'`{k}`' for k in reg.keys)}" if reg.keys
                                                     else "") + ".", ""]
