@@ -1,5 +1,5 @@
 """mecanum-twin sweep: sweep-file validation, expansion and seeds, identical results across workers and
-backends, resume after an interruption, failed runs recorded. Runs are 0.5 s long to keep this file short."""
+backends, resume after an interruption, failed runs recorded. Runs are 0.3 s long to keep this file short."""
 from __future__ import annotations
 
 import csv
@@ -19,7 +19,7 @@ from mecanum_twin.outputs import TIMING_KEYS
 from mecanum_twin.sweep import POSE_NOISE_KEY, SWEEP_DIR, SweepError, expand, load_sweep, run_sweep
 from mecanum_twin.sweep import backends
 
-# Two methods x PID gains that hold or diverge within 0.05 s (k_p = 1e6) x 2 noise levels: 8 runs of 0.5 s,
+# Two methods x PID gains that hold or diverge within 0.05 s (k_p = 1e6) x 2 noise levels: 8 runs of 0.3 s,
 # in batches of 2 (4 batches); the diverged run must be recorded and the others must go on.
 SMALL = f"""
 name = "small"
@@ -28,7 +28,7 @@ methods = ["pid", "rstsm-hgo"]
 seed = 7
 batch_size = 2
 [set]
-duration = 0.5
+duration = 0.3
 [grid]
 "params.k_p" = [[13.0, 13.0, 50.0], [1e6, 1e6, 1e6]]
 [zip]
@@ -130,7 +130,7 @@ def test_expansion_counts_seeds_and_batches(tmp_path):
     # zipped keys move together; the grid crosses them
     pairs = {(tuple(r.values["params.k_p"]), r.values["params.eps"], tuple(r.values[POSE_NOISE_KEY])) for r in plan.runs}
     assert len(pairs) == 4 and all((e == 0.05) == (n[0] == 0.0) for _, e, n in pairs)
-    assert all(r.raw["duration"] == 0.5 and r.raw["seed"] == r.seed for r in plan.runs)
+    assert all(r.raw["duration"] == 0.3 and r.raw["seed"] == r.seed for r in plan.runs)
 
 
 def test_ranges_and_monte_carlo_draws(tmp_path):
@@ -261,9 +261,9 @@ def test_resume_after_an_interruption_equals_an_uninterrupted_sweep(tmp_path, re
         run_sweep(_write(tmp_path, SMALL.replace("seed = 7", "seed = 8")), cut, resume=True)
 
 
-# the command, with each batch held back 1 s after it is computed: the kill lands while batches remain
+# the command, with each batch held back 0.5 s after it is computed: the kill lands while batches remain
 _SLOW = ("import sys, time; import mecanum_twin.sweep.backends as b; real = b._simulate_all; "
-         "b._simulate_all = lambda s: (real(s), time.sleep(1.0))[0]; from mecanum_twin.cli import main; "
+         "b._simulate_all = lambda s: (real(s), time.sleep(0.5))[0]; from mecanum_twin.cli import main; "
          "sys.exit(main(sys.argv[1:]))")
 
 
@@ -334,7 +334,7 @@ def test_claim_regions_judge_like_reproduce(tmp_path, capsys):
 
 
 def test_set_option_fixes_a_key_for_every_run(tmp_path, capsys):
-    f = _write(tmp_path, SMALL.replace("[set]\nduration = 0.5\n", ""))
+    f = _write(tmp_path, SMALL.replace("[set]\nduration = 0.3\n", ""))
     rc = cli.main(["sweep", str(f), "--out", str(tmp_path / "o"), "--quiet", "--set", "duration=0.5",
                    "--set", "params.eps=0.03"])
     err = capsys.readouterr().err
