@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -342,3 +343,20 @@ def test_set_option_fixes_a_key_for_every_run(tmp_path, capsys):
     sweep = load_sweep(f)
     sweep.fix("duration", 0.25)
     assert {r.raw["duration"] for r in expand(sweep).runs} == {0.25}
+
+
+def test_ray_retries_a_task_whose_worker_died(tmp_path, local_ray):
+    def _dies_once(batch):     # nested: Ray ships it by value (the workers cannot import this test file)
+        """A batch whose worker process dies the first time (a lost node, an OOM kill), then runs."""
+        marker = Path(batch[2]) / f"died-{batch[0]}"
+        if not marker.exists():
+            marker.write_text("")
+            os._exit(1)
+        return batch[0], [{"run": batch[0]}]
+
+    session = backends.RaySession(2)
+    got = dict(session.run([(i, [], str(tmp_path)) for i in range(3)], max_retries=2, fn=_dies_once))
+    assert got == {i: [{"run": i}] for i in range(3)} and len(list(tmp_path.glob("died-*"))) == 3
+    (tmp_path / "again").mkdir()        # no retry allowed: the batch is lost, and said so
+    lost = dict(session.run([(9, [], str(tmp_path / "again"))], max_retries=0, fn=_dies_once))
+    assert isinstance(lost[9], backends.BatchLost) and "Ray task failed" in lost[9].why

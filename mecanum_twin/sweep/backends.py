@@ -150,11 +150,11 @@ class RaySession:
             self.ray.shutdown()
             self.started = False
 
-    def run(self, batches, max_retries: int = RAY_MAX_RETRIES):
+    def run(self, batches, max_retries: int = RAY_MAX_RETRIES, fn=run_batch):
         """One task per batch; yields as tasks finish; a task that failed after Ray's retries (a worker that
         kept dying) is a :class:`BatchLost`."""
         ray = self.ray
-        task = ray.remote(num_cpus=1, max_retries=max_retries)(run_batch)
+        task = ray.remote(num_cpus=1, max_retries=max_retries)(fn)
         refs = {task.remote(b): b[0] for b in batches}
         pending = list(refs)
         try:
