@@ -310,6 +310,7 @@ def test_claim_regions_judge_like_reproduce(tmp_path, capsys):
     """A one-point sweep of the four methods gets the verdicts `reproduce` gives the same four runs."""
     from mecanum_twin.reproduction.cases import extra_figures
     from mecanum_twin.reproduction.claims import evaluate
+    from mecanum_twin.reproduction.rows import CaseRow
     from mecanum_twin.scenario import METHODS, load_scenario
     from mecanum_twin.data import SCENARIO_DIR
     from mecanum_twin.simulate import simulate
@@ -326,9 +327,10 @@ def test_claim_regions_judge_like_reproduce(tmp_path, capsys):
     for run in expand(load_sweep(f)).runs:       # the same scenarios, judged as reproduce does
         res = simulate(load_scenario(SCENARIO_DIR / "circle.toml", {"duration": 1.0, "control_period": 0.002,
                                                                      "method": run.method, "seed": run.seed}))
-        rows.append({"label": "circle", "method": run.method, "complete": res.complete, **res.metrics,
-                     **extra_figures(res, None)})
-    assert {r["method"] for r in rows} == set(METHODS)
+        rows.append(CaseRow(path="circle", method=run.method, plant="ideal", variant=None, scenario="circle",
+                            overrides=(), complete=res.complete, message=res.message, metrics=res.metrics,
+                            figures=extra_figures(res, None), voltage_limit_V=None))
+    assert {r.method for r in rows} == set(METHODS)
     expected = evaluate(rows)
     assert {c: reg.verdicts[c][0][0] for c in reg.measurable} == {c: expected[c].verdict for c in reg.measurable}
     assert {c: reg.measured[c][0][0] for c in reg.measurable} == {c: expected[c].measured for c in reg.measurable}

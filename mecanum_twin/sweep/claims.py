@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import csv
 import json
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..reproduction.claims import CLAIMS, HOLDS, NA, NOT, PART, evaluate
+from ..reproduction.rows import CaseRow, Figures
 from ..reproduction.report import _md_table as format_md_table   # the report's own table writer
 
 SHORT_VERDICT = {HOLDS: "holds", PART: "part", NOT: "no", NA: "n/a"}
@@ -79,12 +81,16 @@ def claim_regions(out: str | Path, path: str = "circle") -> ClaimRegions:
                         [c.id for c in CLAIMS if c.id not in measurable])
 
 
-def _claim_row(r: dict, path: str) -> dict:
-    """A runs.csv row as a claims row (claims.Runs): the path label, completion and the figures."""
+def _claim_row(r: dict, path: str) -> CaseRow:
+    """A runs.csv row as a claims row (:class:`~mecanum_twin.reproduction.rows.CaseRow`): the path, the
+    method and plant, completion, the metrics and the figures runs.csv has."""
     row = {k: _num(v) for k, v in r.items() if k not in _TEXT}
-    row.update(label=path, method=r["method"], plant=r["plant"], complete=r["status"] == "complete",
-               pos_max_last_10s=row.get("max_xy_error", math.nan))
-    return row
+    names = {f.name for f in dataclasses.fields(Figures)}
+    figs = Figures(**{k: v for k, v in row.items() if k in names})
+    figs.pos_max_last_10s = row.get("max_xy_error", math.nan)
+    return CaseRow(path=path, method=r["method"], plant=r["plant"], variant=None, scenario=path, overrides=(),
+                   complete=r["status"] == "complete", message=r.get("reason", ""), metrics=row, figures=figs,
+                   voltage_limit_V=None)
 
 
 def _cell(reg: ClaimRegions, cid: str, i: int) -> str:

@@ -60,7 +60,7 @@ def _error(msg: str) -> int:
 
 
 def _claims(out: Path) -> None:
-    from .. import outputs
+    from .. import files as outputs
     from ..reproduction.figures import MissingMatplotlib
     from .claims import claim_regions, claims_markdown, heatmaps
 

@@ -19,7 +19,8 @@ import numpy as np
 
 from ..machine import cpu_name
 from ..metrics import max_xy_error
-from ..outputs import TIMING_KEYS, atomic_write, csv_cell
+from ..files import atomic_write, csv_cell
+from ..outputs import TIMING_KEYS
 
 PARTS = "parts"
 _AXES = ("x", "y", "theta")

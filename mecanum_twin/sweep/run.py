@@ -14,7 +14,7 @@ from contextlib import closing
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .. import outputs as run_outputs
+from .. import files as run_outputs
 from ..progress import ProgressBar
 from . import outputs as so
 from .backends import BACKENDS, RAY_MAX_RETRIES, BatchLost, RaySession, local_pool, serial
