@@ -26,7 +26,7 @@ import numpy as np
 
 from ..data import SCENARIO_DIR
 from ..plants import PLANTS
-from ..scenario import METHODS
+from ..scenario import METHODS, scenario_path
 
 SWEEP_DIR = SCENARIO_DIR / "sweeps"   # the shipped sweep files
 
@@ -115,16 +115,15 @@ def shipped_sweeps() -> list[str]:
 
 
 def resolve_base(src: str, base: str, sweep_dir: Path) -> Path:
-    """The base scenario: a shipped name (``circle``) or a path, relative to the sweep file's folder.
-
-    (A local lookup: the shipped-name resolver for scenario files will replace the name branch.)"""
+    """The base scenario: a shipped name (``circle``, via :func:`mecanum_twin.scenario.scenario_path`) or a
+    path, relative to the sweep file's folder."""
     if "/" in base or base.endswith(".toml"):
         p = Path(base)
         p = p if p.is_absolute() else sweep_dir / p
         if not p.is_file():
             raise _err(src, "base", f"scenario file {p} not found")
         return p
-    p = SCENARIO_DIR / f"{base}.toml"
+    p = scenario_path(base)
     if not p.is_file():
         names = sorted(q.stem for q in SCENARIO_DIR.glob("*.toml"))
         raise _err(src, "base", f"unknown scenario {base!r}; allowed: a path to a .toml file or one of "
