@@ -54,11 +54,14 @@ def _q(v: str) -> str:
     return '"' + v + '"'
 
 
-def run_batch(cases: Sequence[C], load: Callable = load_case, row: Callable = case_row, keep=None) -> list[R]:
+def run_batch(cases: Sequence[C], load: Callable = load_case, row: Callable = case_row, keep=None,
+              one_thread: bool = False) -> list[R]:
     """Cases that share a batch key, run as one :func:`~mecanum_twin.simulate.simulate_batch`:
-    ``[row(case, scenario, result)]``. Module level, so a process pool can run it."""
+    ``[row(case, scenario, result)]``. Module level, so a process pool can run it. ``one_thread``: the twin
+    steps its MjData on one thread (the pool's processes already use the cores)."""
     scs = [load(c) for c in cases]
-    batch = simulate_batch(scs, keep=keep)
+    extra = {"threads": 1} if one_thread and scs and scs[0].plant == "mujoco" else {}
+    batch = simulate_batch(scs, keep=keep, **extra)
     return [row(c, sc, res) for c, sc, res in zip(cases, scs, batch)]
 
 
@@ -101,7 +104,7 @@ def run_cases(cases: Sequence[C], jobs: int | None = None, progress=None, load: 
         os.environ.setdefault(k, "1")
     try:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(run_batch, [cases[i] for i in idx], load, row, keep): idx for idx in plan}
+            futures = {pool.submit(run_batch, [cases[i] for i in idx], load, row, keep, True): idx for idx in plan}
             # count cases as they finish (not in submission order), so the progress never stalls behind a long one
             for f in as_completed(futures):
                 idx = futures[f]

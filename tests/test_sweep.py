@@ -99,7 +99,8 @@ def test_bad_options(tmp_path, capsys):
         err = capsys.readouterr().err
         assert rc == 2 and expected in err and err.count("\n") == 1, (argv, err)
     assert cli.main(["sweep", "no_such_sweep", "--quiet"]) == 2
-    assert "sweep file not found (shipped sweeps: eps_noise, mass_mc, paper_conditions, payload_mass" in capsys.readouterr().err
+    shipped = ", ".join(sorted(f.stem for f in SWEEP_DIR.glob("*.toml")))
+    assert f"sweep file not found (shipped sweeps: {shipped})" in capsys.readouterr().err
 
 
 def test_ray_missing_is_named(tmp_path, monkeypatch, capsys):

@@ -61,6 +61,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--no-figures", action="store_true", help="write no PNGs (matplotlib not needed)")
     p.add_argument("--markdown", metavar="FILE",
                    help="also write the report to FILE, with the figure links relative to FILE")
+    p.add_argument("--conditions", metavar="SWEEP_DIR", action="append", default=[],
+                   help="a finished sweep (e.g. of sweeps/paper_conditions): add to the report where each claim "
+                        "holds over it, with one heat map per claim (repeatable)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
     return p
@@ -125,6 +128,13 @@ def run(args) -> int:
             return _error(f"--plants mujoco: cannot import the MuJoCo plant ({exc}); use --plants ideal")
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         return _error(f"--duration: must be a positive number of seconds, got {args.duration}")
+    from ..sweep.claims import claim_regions
+    regions = []
+    for d in args.conditions:                        # read the sweeps now: a bad directory fails before any run
+        try:
+            regions.append(claim_regions(d))
+        except (OSError, ValueError, KeyError) as exc:
+            return _error(f"--conditions {d}: not a finished sweep directory ({exc})")
     path_over = {}
     for p in paths:                                   # a bad --set fails now, not in a worker
         f = SCENARIO_DIR / f"{p}.toml"
@@ -174,6 +184,7 @@ def run(args) -> int:
         load_t = next((r.figures.load_time_s for r in matrix if r.path == LOAD_PAIR[1]
                        and r.figures.load_time_s is not None), 20.0)
         figures = draw_all(series, plants, out, load_time=load_t, jobs=jobs)
+    conditions = _conditions(regions, out, not args.no_figures)
     t3 = time.perf_counter()
     cpu = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu_s = sum(u.ru_utime + u.ru_stime for u in cpu) - cpu0   # joined pool workers are children
@@ -185,7 +196,7 @@ def run(args) -> int:
                 load_note=_load_note(load0, t3 - t0, cpu_s, jobs),
                 n_matrix_cpu_share=sum(loop[: len(cases)]) / sum(loop) if sum(loop) > 0 else 1.0,
                 versions=versions())
-    report = Report(rows, outcomes, meta, figures)
+    report = Report(rows, outcomes, meta, figures, conditions=conditions)
     try:
         outputs.atomic_write(out / "results.csv", results_csv(rows))
         outputs.atomic_write(out / "results.json", outputs.dumps_json(results_record(meta, outcomes, rows)))
@@ -193,7 +204,7 @@ def run(args) -> int:
         if args.markdown:
             md = Path(args.markdown)
             rel = os.path.relpath(out.resolve(), md.resolve().parent)
-            outputs.atomic_write(md, Report(rows, outcomes, meta, figures,
+            outputs.atomic_write(md, Report(rows, outcomes, meta, figures, conditions=conditions,
                                             link_prefix="" if rel == "." else rel + "/").text())
     except OSError as exc:
         return _error(f"--out {out}: cannot write: {exc.strerror or exc}")
@@ -232,3 +243,14 @@ def _print_summary(outcomes, plants, meta, out, figures, markdown) -> None:
           f"{meta.wall_diag_s:.1f} s, figures {meta.wall_figures_s:.1f} s, {meta.jobs} processes; "
           f"CPU {meta.cpu_s:.0f} s). {meta.load_note}")
 
+
+
+def _conditions(regions, out: Path, draw: bool) -> list[tuple[str, list[Path]]]:
+    """Per finished sweep: its claims section (markdown) and its heat maps, drawn under ``out/conditions/``."""
+    from ..sweep.claims import claims_markdown, heatmaps
+
+    sections = []
+    for reg in regions:
+        figs = heatmaps(reg, out / "conditions" / reg.sweep) if draw else []
+        sections.append((claims_markdown(reg), figs))
+    return sections

@@ -38,8 +38,9 @@ def _ratio(a: float, b: float) -> str:
 class Report:
     """Builds report.md from the rows, the claims' outcomes and the run's metadata."""
 
-    def __init__(self, rows: list[CaseRow], outcomes, meta: Meta, figures, link_prefix=""):
+    def __init__(self, rows: list[CaseRow], outcomes, meta: Meta, figures, link_prefix="", conditions=()):
         self.rows, self.outcomes, self.meta, self.figures = rows, outcomes, meta, figures
+        self.conditions = list(conditions)   # (markdown, heat-map paths) per sweep of the unstated conditions
         self.link = link_prefix
         self.lookup = causes.Rows(rows)
         self.plants, self.methods, self.paths = meta.plants, meta.methods, meta.paths
@@ -48,6 +49,21 @@ class Report:
         return self.lookup.get(path, method, plant, variant)
 
     # --------------------------------------------------------------
+    def conditions_section(self) -> list[str]:
+        """Where the claims hold over sweeps of what the paper leaves unstated (``--conditions``)."""
+        L: list[str] = []
+        for md, figs in self.conditions:
+            L += [md.replace("\n## ", "\n### ").replace("## ", "### ", 1) if md.startswith("## ") else md, ""]
+            L += [f"![{f.stem}]({self.link}conditions/{f.parent.name}/{f.name})" for f in figs]
+            if figs:
+                L.append("")
+        if L:
+            L = ["## Where the claims hold under the conditions the paper leaves unstated", "",
+                 "Produced from finished sweeps (`mecanum-twin sweep paper_conditions` and "
+                 "`paper_conditions_twin`, then `mecanum-twin reproduce --conditions DIR`), judged by the same "
+                 "rules as the table above (docs/sweeps.md).", ""] + L
+        return L
+
     def text(self) -> str:
         L: list[str] = []
         m = self.meta
@@ -69,6 +85,7 @@ class Report:
               "How the paper's equations are read: docs/equations.md. Accuracy figure throughout: max over the "
               f"last {W} of the larger of |e_x|, |e_y| [m] (`pos_max_last_10s`), as in the README table.", ""]
         L += self.claims_section()
+        L += self.conditions_section()
         L += self.results_section()
         L += self.load_section()
         L += self.physics_section()

@@ -32,7 +32,7 @@ SWEEP_DIR = SCENARIO_DIR / "sweeps"   # the shipped sweep files
 
 # The pose-measurement noise key, the one place sweeps, tests and benchmarks name it. The sensing work moves it
 # to ``sensing.noise_std`` (the old spelling keeps working); switching is this line (and eps_noise.toml's key).
-POSE_NOISE_KEY = "measurement.noise_std"
+POSE_NOISE_KEY = "sensing.noise_std"
 
 # Batches when the file gives no batch_size: at most MAX_BATCH runs, and at least MIN_BATCHES batches in all
 # where the sweep has that many runs, so that many workers share even a small sweep. A rule of the sweep alone
