@@ -230,8 +230,11 @@ def _run(scs, plant, observer, controller, keep, progress, monitors) -> BatchRes
     # chunk buffers (K, B, axes): one contiguous row write per step; transposed once per chunk for the metrics
     buf = {k: np.zeros((K, B, 3)) for k in ("q", "q_ref", "q_v_ref", "q_hat", "q_v_hat", "q_v", "tau")}
     buf["U"] = np.zeros((K, B, 4))
+    b_q, b_ref, b_vref, b_qh, b_vh, b_v, b_tau, b_U = (buf[k] for k in ("q", "q_ref", "q_v_ref", "q_hat", "q_v_hat",
+                                                                     "q_v", "tau", "U"))
     extra: dict[str, np.ndarray] = {}                 # controller internals, wheel speeds, slip: kept runs only
     alive = np.ones(B, bool)
+    all_alive, any_limited = True, bool(limited.any())
     k_last = np.full(B, N)
     stop_msg = [""] * B
 
@@ -264,14 +267,13 @@ def _run(scs, plant, observer, controller, keep, progress, monitors) -> BatchRes
                     r = _Row(ref, j)
                     tau = controller.compute(y, est, r, T)
                     U = vmap.voltage(y[:, 2], tau)
-                    if limited.any():
+                    if any_limited:
                         U = np.clip(U, -lim_col, lim_col)
                         tau_applied = np.where(limited[:, None], vmap.tau(y[:, 2], U), tau)  # what the observer is told
                     else:
                         tau_applied = tau
-                    for name, val in (("q", q), ("q_ref", r.q), ("q_v_ref", r.q_v), ("q_hat", est.q),
-                                      ("q_v_hat", est.q_v), ("q_v", info.q_v), ("tau", tau), ("U", U)):
-                        buf[name][j] = val
+                    b_q[j], b_ref[j], b_vref[j], b_qh[j] = q, r.q, r.q_v, est.q
+                    b_vh[j], b_v[j], b_tau[j], b_U[j] = est.q_v, info.q_v, tau, U
                     if kept.size:
                         _log_extra(extra, controller.internals, info, None if all_kept else kept, j, K)
                     # one reduction catches NaN/inf (comparison is False) and blow-up, for the runs still going
@@ -281,14 +283,15 @@ def _run(scs, plant, observer, controller, keep, progress, monitors) -> BatchRes
                             k_last[i] = k
                             stop_msg[i] = f"diverged at t = {t:.3f} s (state non-finite or beyond {BLOWUP_LIMIT:g}); stopped"
                         alive &= ~bad
+                        all_alive = bool(alive.all())
                         q = np.where(alive[:, None], q, 0.0)     # keep the check about the live runs
                         if not alive.any():
                             break
                     if k == N:
                         break
-                    plant.step(U, t, T, active=None if alive.all() else alive)
+                    plant.step(U, t, T, active=None if all_alive else alive)
                     q = plant.measure()
-                    if not alive.all():
+                    if not all_alive:
                         q = np.where(alive[:, None], q, 0.0)
                 _flush(acc, buf, extra, logs, plant, kept, k0, k + 1, k_last, monitors)
                 if progress is not None:
