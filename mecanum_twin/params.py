@@ -168,9 +168,6 @@ def f_drift(p: Params, q_v: np.ndarray) -> np.ndarray:
     return -np.einsum("ij,...jk,...k->...i", np.linalg.inv(M_matrix(p)), C + D_matrix(p), q_v)
 
 
-_B_PERM, _B_SIGN = np.array([1, 0, 2]), np.array([1.0, -1.0, 0.0])   # B q_v = (q_v[1], -q_v[0], 0), eq. (4)
-
-
 @dataclass(frozen=True)
 class ModelCoeffs:
     """Eqs. (3)-(7) reduced to the few numbers a hot loop needs (M, D diagonal; C is theta-dot B), for a batch
@@ -198,7 +195,12 @@ class ModelCoeffs:
         The one place the C term is computed: the ideal plant, the observers' nominal model and f use it.
         ``B q_v = (ydot, -xdot, 0)`` element-wise (no matrix product), so a run's numbers do not depend on
         the batch it is in."""
-        return (self.kc * q_v[..., 2:3]) * (q_v[..., _B_PERM] * _B_SIGN)
+        w = self.kc[:, 0] * q_v[..., 2]
+        out = np.empty(q_v.shape if q_v.shape == self.g.shape else np.broadcast_shapes(q_v.shape, self.g.shape))
+        out[..., 0] = w * q_v[..., 1]           # per-run columns: no (B, 1) x (B, 3) broadcast (slow in numpy)
+        out[..., 1] = -(w * q_v[..., 0])
+        out[..., 2] = 0.0
+        return out
 
     def f(self, q_v: np.ndarray) -> np.ndarray:
         """Eq. (6) with eq. (3)'s C and D: the drift of the ideal model, (B, 3)."""

@@ -32,8 +32,7 @@ def ideal_rhs(model: ModelCoeffs, vmap: VoltageMap, U, delta_fn, t: float, x: np
     return np.concatenate([x[3:], (model.f(q_v) + model.g * (tau + delta_fn(t)))[0]])
 
 
-_XY, _Z = np.array([1.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
-_SWAP, _SWAP_SIGN = np.array([1, 0, 2]), np.array([1.0, -1.0, 0.0])
+_Z = np.array([0.0, 0.0, 1.0])
 
 
 class IdealPlant(Plant):
@@ -77,41 +76,45 @@ class IdealPlant(Plant):
     def reset(self, q, q_v) -> None:
         self.x = np.concatenate([np.asarray(q, float), np.asarray(q_v, float)], axis=1)
 
-    def _accel(self, theta, q_v, A, Bm, W):
+    def _accel(self, theta, q_v, F, W):
         """The non-stiff part of q_v': ``G (R(theta) F + delta) - G C(q_v) q_v`` (``-lam q_v`` is exact).
 
-        The robot-frame motor force F is split so that ``R(theta) F = sin A + cos Bm`` (eq. 1); ``W`` holds
-        its theta component plus delta(t) at the stage time; ``theta`` is (B, 1)."""
-        n = np.sin(theta) * A + np.cos(theta) * Bm + W
+        ``F`` is the robot-frame motor force (B, 3); ``R(theta) F = (s fx + c fy, s fy - c fx, f_theta)``
+        (eq. 1), written per column (a (B, 1) x (B, 3) broadcast is slow in numpy); ``W`` holds its theta
+        component plus delta(t) at the stage time; ``theta`` is (B,)."""
+        s, c = np.sin(theta), np.cos(theta)
+        fx, fy = F[:, 0], F[:, 1]
+        n = W.copy()
+        n[:, 0] = (s * fx + c * fy) + W[:, 0]
+        n[:, 1] = (s * fy - c * fx) + W[:, 1]
         if self.include_C:
             n = n - self.model.coriolis_force(q_v)
         return self.model.g * n
 
     def step(self, U, t: float, dt: float, active=None) -> None:
         F = self.vmap.robot_force(U)           # motor force in robot frame, constant over the step (ZOH)
-        A, Bm = F * _XY, F[:, _SWAP] * _SWAP_SIGN   # (fx, fy, 0) and (fy, -fx, 0)
         n = max(1, math.ceil(dt / self.h_max - 1e-9))
         h = dt / n
         # delta at the stage times of every substep: ETD2RK t + i h, ETDRK4 also the midpoints
         offsets = h * np.arange(n + 1) if self.scheme == "etd2" else h * np.arange(2 * n + 1) / 2
         W = self.delta(t, dt, offsets) + (F * _Z)[:, None, :]   # delta + (0, 0, f_theta), (B, stages, 3)
         if self.scheme == "etd2":
-            self._step_etd2(A, Bm, W, h, n)
+            self._step_etd2(F, W, h, n)
         else:
-            self._step_etdrk4(A, Bm, W, h, n)
+            self._step_etdrk4(F, W, h, n)
 
-    def _step_etd2(self, A, Bm, W, h, n):
+    def _step_etd2(self, F, W, h, n):
         """Cox-Matthews ETD2RK: exact for the linear part, second order in the slow remainder."""
         Ep, Ev, f1p, f1v, f2p, f2v = self._factors(h)
         p, v = self.x[:, :3], self.x[:, 3:]
         for i in range(n):
-            nu = self._accel(p[:, 2:3], v, A, Bm, W[:, i])
+            nu = self._accel(p[:, 2], v, F, W[:, i])
             pa, va = p + Ep * v + f1p * nu, Ev * v + f1v * nu
-            d = self._accel(pa[:, 2:3], va, A, Bm, W[:, i + 1]) - nu
+            d = self._accel(pa[:, 2], va, F, W[:, i + 1]) - nu
             p, v = pa + f2p * d, va + f2v * d
         self.x = np.concatenate([p, v], axis=1)
 
-    def _step_etdrk4(self, A, Bm, W, h, n):
+    def _step_etdrk4(self, F, W, h, n):
         """Cox-Matthews ETDRK4: exact for the linear part, fourth order in the slow remainder."""
         (E2p, E2v, Ep, Ev, q2p, q2v, f1p, f1v, f2p, f2v, f3p, f3v) = self._factors(h)
         p, v = self.x[:, :3], self.x[:, 3:]
@@ -120,14 +123,14 @@ class IdealPlant(Plant):
             W0, Wm, W1 = W[:, 2 * i], W[:, 2 * i + 1], W[:, 2 * i + 2]
             # e^{A s} (p, v) = (p + Ep v, Ev v); the q*, f* columns are phi-functions acting on (0, n)
             pu, vu = p + E2p * v, E2v * v
-            nu = acc(p[:, 2:3], v, A, Bm, W0)
+            nu = acc(p[:, 2], v, F, W0)
             pa, va = pu + q2p * nu, vu + q2v * nu
-            na = acc(pa[:, 2:3], va, A, Bm, Wm)
+            na = acc(pa[:, 2], va, F, Wm)
             pb, vb = pu + q2p * na, vu + q2v * na
-            nb = acc(pb[:, 2:3], vb, A, Bm, Wm)
+            nb = acc(pb[:, 2], vb, F, Wm)
             m = 2 * nb - nu
             pc, vc = pa + E2p * va + q2p * m, E2v * va + q2v * m
-            nc = acc(pc[:, 2:3], vc, A, Bm, W1)
+            nc = acc(pc[:, 2], vc, F, W1)
             s2 = na + nb
             p = p + Ep * v + f1p * nu + f2p * s2 + f3p * nc
             v = Ev * v + f1v * nu + f2v * s2 + f3v * nc
