@@ -305,8 +305,9 @@ def _cmd_view(args) -> int:
 
 # ------------------------------------------------------------------ entry point
 from .reproduction.command import add_parser as _add_reproduce  # noqa: E402  (its logic lives in reproduce.py)
+from .tune.command import add_parser as _add_tune  # noqa: E402  (its logic lives in tune/)
 
-COMMANDS = (_add_run, _add_compare, _add_view, _add_reproduce)
+COMMANDS = (_add_run, _add_compare, _add_view, _add_reproduce, _add_tune)
 
 
 def build_parser() -> argparse.ArgumentParser:
