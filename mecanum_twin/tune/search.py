@@ -30,7 +30,8 @@ def run_chunk(items: list[tuple[str, dict]]) -> list[dict]:
     from .. import simulate_batch
 
     scs = [load_scenario(path, ov) for path, ov in items]
-    batch = simulate_batch(scs, keep=())
+    with np.errstate(all="ignore"):      # a diverging candidate overflows on its way out: expected, penalized
+        batch = simulate_batch(scs, keep=())
     return [{"metrics": r.metrics, "complete": r.complete, "message": r.message, "status": r.status,
              "duration": sc.duration} for sc, r in zip(scs, batch)]
 
@@ -152,7 +153,7 @@ def run_search(spec: TuneSpec, runner: Runner, *, previous: list[dict] | None = 
         if rows is not None and len(rows) == len(values):
             for i, (r, v) in enumerate(zip(rows, values)):
                 if r["values"] != v:
-                    raise TuneError(f"--resume: history.csv generation {g}, candidate {i} has other gains than "
+                    raise _Mismatch(f"--resume: history.csv generation {g}, candidate {i} has other gains than "
                                     "this tune asks for (another tune file, seed or population wrote it); remove "
                                     "the file or drop --resume")
             scores = [r["scores"] for r in rows]
@@ -168,7 +169,14 @@ def run_search(spec: TuneSpec, runner: Runner, *, previous: list[dict] | None = 
             on_generation(out)
         return np.array([c.objective for c in out.candidates[n0:]])
 
-    differential_evolution(objective, [(0.0, 1.0)] * N, strategy=spec.strategy, maxiter=G - 1, init=init,
-                           mutation=spec.mutation, recombination=spec.recombination, rng=rng, polish=False,
-                           vectorized=True, updating="deferred", tol=0.0, atol=0.0, x0=u0)
+    try:
+        differential_evolution(objective, [(0.0, 1.0)] * N, strategy=spec.strategy, maxiter=G - 1, init=init,
+                               mutation=spec.mutation, recombination=spec.recombination, rng=rng, polish=False,
+                               vectorized=True, updating="deferred", tol=0.0, atol=0.0, x0=u0)
+    except _Mismatch as exc:
+        raise TuneError(str(exc)) from None
     return out
+
+
+class _Mismatch(Exception):
+    """history.csv is another tune's (not a ValueError: scipy would rewrap those as a RuntimeError)."""
