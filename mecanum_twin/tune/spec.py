@@ -61,9 +61,8 @@ class Dim:
     def value(self, u: float) -> float:
         """The gain at unit coordinate ``u`` in [0, 1]."""
         u = min(max(float(u), 0.0), 1.0)
-        if self.scale == "log":
-            return float(self.lo * (self.hi / self.lo) ** u)
-        return float(self.lo + (self.hi - self.lo) * u)
+        v = self.lo * (self.hi / self.lo) ** u if self.scale == "log" else self.lo + (self.hi - self.lo) * u
+        return float(min(max(v, self.lo), self.hi))     # rounding must not step past a bound the scenario checks
 
     def unit(self, value: float) -> float:
         """The unit coordinate of ``value``, clipped to the bounds."""
