@@ -96,7 +96,7 @@ def run_checks(spec: TuneSpec, tuned: dict, runner: Runner, duration: float | No
             continue
         extra = spec.noise if c.key == "noise" else None
         d = c.duration_s[0] if c.key == "other_plant" and c.plant == "mujoco" else duration
-        c.default, c.tuned = score_items(spec, c.runs, c.plant, [{}, tuned], runner, d, extra)
+        c.default, c.tuned = score_items(spec, c.runs, c.plant, [{}, tuned], runner, d, extra, label=c.key)
         if progress is not None:
             progress(c)
     return checks

@@ -127,7 +127,7 @@ def _main(args) -> int:
         say(f"  generation {o.generations}/{spec.generations}: best objective {o.best.objective:.4g} "
             f"({len(o.candidates)} candidates, {time.perf_counter() - t0:.1f} s)")
 
-    with Runner(args.jobs) as runner:
+    with Runner(args.jobs, progress=not args.quiet) as runner:
         try:
             outcome = run_search(spec, runner, previous=previous, on_generation=on_generation,
                                  duration=args.duration)

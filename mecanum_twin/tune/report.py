@@ -117,7 +117,7 @@ def draw_convergence(outcome, default_objective: float, path: Path) -> Path:
     ax.set_yscale("log")
     ax.set_xlabel("evaluated candidates")
     ax.set_ylabel("objective [m]")
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="best")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")

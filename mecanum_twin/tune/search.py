@@ -25,13 +25,13 @@ from .spec import RunSpec, TuneError, TuneSpec, run_overrides
 
 
 # ------------------------------------------------------------------ running candidates
-def run_chunk(items: list[tuple[str, dict]]) -> list[dict]:
+def run_chunk(items: list[tuple[str, dict]], progress=None) -> list[dict]:
     """Worker: load each ``(scenario path, overrides)`` and run them all as one batch (metrics only)."""
     from .. import simulate_batch
 
     scs = [load_scenario(path, ov) for path, ov in items]
     with np.errstate(all="ignore"):      # a diverging candidate overflows on its way out: expected, penalized
-        batch = simulate_batch(scs, keep=())
+        batch = simulate_batch(scs, keep=(), progress=progress)
     return [{"metrics": r.metrics, "complete": r.complete, "message": r.message, "status": r.status,
              "duration": sc.duration} for sc, r in zip(scs, batch)]
 
@@ -40,15 +40,23 @@ class Runner:
     """Runs lists of ``(path, overrides)`` on ``jobs`` processes: contiguous chunks, one batch each, results
     in the order given (so ``jobs`` changes the speed, never the numbers)."""
 
-    def __init__(self, jobs: int = 1):
+    def __init__(self, jobs: int = 1, progress: bool = False):
         self.jobs = max(1, int(jobs))
+        self.progress = progress        # a progress bar on stderr for in-process batches
         self._pool = None
 
-    def run(self, items: list[tuple[str, dict]]) -> list[dict]:
+    def run(self, items: list[tuple[str, dict]], label: str = "batch") -> list[dict]:
         if not items:
             return []
         if self.jobs == 1 or len(items) == 1:
-            out = run_chunk(items)
+            from ..progress import ProgressBar
+
+            bar = ProgressBar(f"  {label}") if self.progress else None
+            try:
+                out = run_chunk(items, bar)
+            finally:
+                if bar is not None:
+                    bar.close()
         else:
             if self._pool is None:
                 for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -76,12 +84,13 @@ class Runner:
 
 
 def score_items(spec: TuneSpec, runs: list[RunSpec], plant: str, candidates: list[dict], runner: Runner,
-                duration: float | None = None, extra: dict | None = None) -> list[list[RunScore]]:
+                duration: float | None = None, extra: dict | None = None, label: str = "batch"
+                ) -> list[list[RunScore]]:
     """Score each candidate (a dict of param overrides; ``{}``: the scenarios' own gains) on ``runs``:
     one batch of ``len(candidates) x len(runs)`` runs. Returns ``scores[candidate][run]``."""
     base = [run_overrides(spec, rs, plant, duration) | (extra or {}) for rs in runs]
     items = [(rs.path, b | cand) for cand in candidates for rs, b in zip(runs, base)]
-    rows = runner.run(items)
+    rows = runner.run(items, label)
     flat = [score_run(spec.objective, r["metrics"], r["complete"], r["message"], r["duration"]) for r in rows]
     n = len(runs)
     return [flat[i * n:(i + 1) * n] for i in range(len(candidates))]
@@ -160,7 +169,7 @@ def run_search(spec: TuneSpec, runner: Runner, *, previous: list[dict] | None = 
             out.replayed += len(rows)
         else:
             scores = score_items(spec, spec.scenarios, spec.plant, [space.overrides(v) for v in values], runner,
-                                 duration)
+                                 duration, label=f"generation {g + 1}/{G}")
         n0 = len(out.candidates)
         for i, (v, sc) in enumerate(zip(values, scores)):
             out.candidates.append(Candidate(g, i, n0 + i + 1, v, aggregate(spec.objective, sc), sc))

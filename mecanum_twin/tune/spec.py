@@ -28,7 +28,6 @@ AXES = {"shared": ((0, 1, 2),), "xy": ((0, 1), (2,)), "each": ((0,), (1,), (2,))
 AXIS_SUFFIX = {(0, 1, 2): "", (0, 1): "_xy", (2,): "_theta", (0,): "_x", (1,): "_y"}
 SCALES = ("linear", "log")
 AGGREGATES = ("mean", "max")
-HELD_OUT_DEFAULT = ("eight", "anti_c", "circle_load")    # checked on whichever of these the tune does not use
 NOISE_DEFAULT = {"measurement.noise_std": [0.001, 0.001, 0.002]}   # 1 mm, 1 mm, 2 mrad (1 sigma)
 TWIN_CHECK_S = 15.0   # s: the default length of a check on the MuJoCo twin (the last 10 s window starts at 5 s)
 
@@ -376,10 +375,12 @@ def build_tune(raw: dict, src: str, base_dir: Path, *, plant=None, budget=None) 
 
     val = _table(src, "validation", raw.get("validation", {}), _VALID_KEYS)
     tuned_names = {s.name for s in scenarios}
+    from ..reproduction.cases import PATHS   # the paper's experiment paths: the held-out default is those not tuned on
+
     if "held_out" in val:
         held = _scenario_list(src, "validation.held_out", val["held_out"], base_dir, allow_empty=True)
     else:
-        held = _scenario_list(src, "validation.held_out", [n for n in HELD_OUT_DEFAULT if n not in tuned_names],
+        held = _scenario_list(src, "validation.held_out", [n for n in PATHS if n not in tuned_names],
                               base_dir, allow_empty=True)
     overlap = [h.name for h in held if h.name in tuned_names]
     if overlap:
