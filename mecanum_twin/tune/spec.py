@@ -17,6 +17,7 @@ import numpy as np
 from ..data import SCENARIO_DIR
 from ..params import VECTOR_PARAMS, Params
 from ..plants import PLANTS
+from ..reproduction.cases import PATHS   # the paper's experiment paths: the held-out default is those not tuned on
 from ..scenario import METHODS, ScenarioError, load_scenario
 
 # The gains a tune may change: controller and observer parameters, never the robot's model (Table 1's
@@ -233,7 +234,9 @@ def _scenario_list(src, key, v, base_dir, *, allow_empty=False) -> list[RunSpec]
         p = scenario_path(s, base_dir)
         if not p.is_file():
             raise _err(src, f"{key}[{i}]", f"scenario {s!r} not found ({p})")
-        out.append(RunSpec(name=Path(s).stem, path=str(p), key=f"{key}[{i}]"))
+        if any(o.name == p.stem for o in out):   # the name heads history.csv's columns
+            raise _err(src, f"{key}[{i}]", f"two scenarios named {p.stem!r}; allowed: distinct file names")
+        out.append(RunSpec(name=p.stem, path=str(p), key=f"{key}[{i}]"))
     return out
 
 
@@ -375,8 +378,6 @@ def build_tune(raw: dict, src: str, base_dir: Path, *, plant=None, budget=None) 
 
     val = _table(src, "validation", raw.get("validation", {}), _VALID_KEYS)
     tuned_names = {s.name for s in scenarios}
-    from ..reproduction.cases import PATHS   # the paper's experiment paths: the held-out default is those not tuned on
-
     if "held_out" in val:
         held = _scenario_list(src, "validation.held_out", val["held_out"], base_dir, allow_empty=True)
     else:
