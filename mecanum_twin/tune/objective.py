@@ -43,10 +43,13 @@ class RunScore:
     score: float          # error + weight * effort, or the penalty
     status: str           # complete | diverged | over_voltage | non_finite
     message: str = ""
+    heading: float = math.nan   # max |e_theta| over the last 10 s [rad]: not in the objective, reported beside it
 
 
 def score_run(obj, metrics: dict, complete: bool, message: str, duration: float) -> RunScore:
     """Score one run's metrics (``metrics.json``'s keys) against the objective ``obj`` (spec.Objective)."""
+    hd = metrics.get("max_error_last_10s")
+    heading = float(hd[2]) if complete and isinstance(hd, (list, tuple)) and len(hd) == 3 else math.nan
     if not complete:
         done = float(metrics.get("sim_time_s", 0.0) or 0.0) / duration if duration > 0 else 0.0
         frac = min(max(done, 0.0), 1.0) if math.isfinite(done) else 0.0
@@ -57,11 +60,11 @@ def score_run(obj, metrics: dict, complete: bool, message: str, duration: float)
     except (KeyError, TypeError, ValueError, ZeroDivisionError) as exc:
         return RunScore(math.nan, math.nan, PENALTY, "non_finite", f"metric missing: {exc}")
     if not (math.isfinite(err) and math.isfinite(eff)):
-        return RunScore(err, eff, PENALTY, "non_finite", "a metric is not finite")
+        return RunScore(err, eff, PENALTY, "non_finite", "a metric is not finite", heading)
     if obj.voltage_limit is not None and not float(metrics.get("peak_voltage_V", math.inf)) <= obj.voltage_limit:
         return RunScore(err, eff, PENALTY, "over_voltage",
-                        f"peak voltage {metrics.get('peak_voltage_V')} V > limit {obj.voltage_limit:g} V")
-    return RunScore(err, eff, err + obj.effort_weight * eff, "complete", message)
+                        f"peak voltage {metrics.get('peak_voltage_V')} V > limit {obj.voltage_limit:g} V", heading)
+    return RunScore(err, eff, err + obj.effort_weight * eff, "complete", message, heading)
 
 
 def aggregate(obj, scores: list[RunScore]) -> float:

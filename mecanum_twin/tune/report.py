@@ -17,7 +17,7 @@ from .objective import PENALTY, RunScore, describe
 from .spec import TuneError, TuneSpec, read_toml
 
 FIXED = ("generation", "candidate", "evaluation")
-PER_RUN = ("error", "effort", "score", "status")
+PER_RUN = ("error", "heading", "effort", "score", "status")
 FIGURE = "convergence.png"
 
 
@@ -32,7 +32,7 @@ def history_csv(spec: TuneSpec, candidates) -> str:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(history_header(spec))
     for c in candidates:
-        per = [x for s in c.scores for x in (repr(s.error), repr(s.effort), repr(s.score), s.status)]
+        per = [x for s in c.scores for x in (repr(s.error), repr(s.heading), repr(s.effort), repr(s.score), s.status)]
         w.writerow([c.generation, c.index, c.evaluation, *map(repr, c.values), repr(c.objective), *per])
     return buf.getvalue()
 
@@ -55,8 +55,8 @@ def read_history(path: Path, spec: TuneSpec) -> list[dict]:
     try:
         for r in rows[1:]:
             per = r[4 + n:]
-            scores = [RunScore(float(per[i]), float(per[i + 1]), float(per[i + 2]), per[i + 3])
-                      for i in range(0, len(per), len(PER_RUN))]
+            scores = [RunScore(error=float(per[i]), heading=float(per[i + 1]), effort=float(per[i + 2]),
+                               score=float(per[i + 3]), status=per[i + 4]) for i in range(0, len(per), len(PER_RUN))]
             out.append({"generation": int(r[0]), "candidate": int(r[1]), "values": [float(x) for x in r[3:3 + n]],
                         "objective": float(r[3 + n]), "scores": scores})
     except (ValueError, IndexError):
@@ -153,13 +153,14 @@ def gains_table(spec: TuneSpec, default_params, tuned: dict) -> list[str]:
 
 
 def check_table(spec: TuneSpec, c) -> list[str]:
-    rows = [f"| scenario | duration [s] | error default [mm] | error tuned [mm] | {spec.objective.effort} default "
-            "| tuned | status default / tuned |", "|---|---|---|---|---|---|---|"]
+    rows = [f"| scenario | duration [s] | {spec.objective.error} [mm] default | tuned | heading error [mrad] "
+            f"default | tuned | {spec.objective.effort} default | tuned | status default / tuned |",
+            "|---|---|---|---|---|---|---|---|---|"]
     for rs, d, a, b in zip(c.runs, c.duration_s, c.default, c.tuned):
-        rows.append(f"| {rs.name} | {d:g} | {_mm(a.error)} | {_mm(b.error)} | {_g(a.effort)} | {_g(b.effort)} | "
-                    f"{a.status} / {b.status} |")
+        rows.append(f"| {rs.name} | {d:g} | {_mm(a.error)} | {_mm(b.error)} | {_mm(a.heading)} | {_mm(b.heading)} | "
+                    f"{_g(a.effort)} | {_g(b.effort)} | {a.status} / {b.status} |")
     rows.append(f"| **objective** | | **{_g(c.objective(spec, 'default'))}** | **{_g(c.objective(spec, 'tuned'))}** "
-                f"| | | {c.verdict(spec)} |")
+                f"| | | | | {c.verdict(spec)} |")
     return rows
 
 
