@@ -13,7 +13,6 @@ and claims figure); "last 10 s": :data:`mecanum_twin.metrics.LAST_WINDOW_S`.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +21,6 @@ from ..data import SCENARIO_DIR
 from ..experiments import Case, load_case
 from ..metrics import LAST_WINDOW_S, chattering_index, max_xy_error
 from ..plants import PLANTS
-from ..files import csv_cell
 from ..scenario import METHODS, load_scenario
 from ..simulate import simulate
 from .rows import CaseRow, Figures, LoadEffect, label_of
@@ -107,8 +105,9 @@ def build_cases(plants=PLANTS, methods=MATRIX_METHODS, paths=PATHS, overrides=()
 
 def duration_overrides(path: str, duration: float) -> tuple[str, ...]:
     """``--duration``: the run shortened to ``duration``, its events moved to the same fraction of the run
-    (the 50 kg at 20 s of 40 s lands at ``duration / 2``), so a short run still has a load step."""
-    sc = load_scenario(SCENARIO_DIR / f"{path}.toml")
+    (the 50 kg at 20 s of 40 s lands at ``duration / 2``), so a short run still has a load step. ``path``: a
+    shipped scenario's name or a scenario file."""
+    sc = load_scenario(path)
     over = [f"duration={duration!r}"]
     if sc.events:
         scale = duration / sc.duration

@@ -33,7 +33,8 @@ from ..progress import ProgressBar
 from .cases import (LOAD_PAIR, MATRIX_METHODS, PATHS, SCENARIO_DIR, add_load_effects, build_cases, cost_order,
                      duration_overrides, load_study_case, case_row)
 from .report import Report
-from .rows import CaseRow, Meta, machine, results_csv, results_record, versions
+from ..machine import machine, versions
+from .rows import CaseRow, Meta, results_csv, results_record
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:

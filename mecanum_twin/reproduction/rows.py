@@ -9,13 +9,9 @@ path, or ``path/variant`` for a diagnostic variant (:func:`label_of`, :func:`par
 from __future__ import annotations
 
 import dataclasses
-import importlib.metadata
 import math
-import os
-import platform
 from dataclasses import dataclass, field
 
-from ..machine import cpu_name
 from ..files import csv_cell
 
 LABEL_SEP = "/"
@@ -171,21 +167,6 @@ class Meta:
     load_note: str                # was the machine shared (measured)
     n_matrix_cpu_share: float     # the matrix's share of the runs' loop time
     versions: dict[str, str] = field(default_factory=dict)   # :func:`versions`
-
-
-def machine() -> str:
-    return f"{cpu_name()}, {os.cpu_count()} cores, {platform.system()}, Python {platform.python_version()}"
-
-
-def versions() -> dict[str, str]:
-    """The versions the numbers depend on (the twin's on MuJoCo's)."""
-    out = {"python": platform.python_version()}
-    for dist in ("mecanum-twin", "numpy", "scipy", "mujoco"):
-        try:
-            out[dist] = importlib.metadata.version(dist)
-        except importlib.metadata.PackageNotFoundError:
-            out[dist] = "not installed"
-    return out
 
 
 # ------------------------------------------------------------------ results.csv / results.json

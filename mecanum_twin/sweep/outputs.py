@@ -10,14 +10,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import platform
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
-from ..machine import cpu_name
+from ..machine import machine_info
+from ..machine import versions as machine_versions
 from ..metrics import max_xy_error
 from ..files import atomic_write, csv_cell
 from ..outputs import TIMING_KEYS
@@ -203,14 +201,8 @@ def format_summary(rows: list[dict], grid_keys: list[str], limit: int = 60) -> s
 
 # ------------------------------------------------------------------ sweep.json
 def versions() -> dict:
-    out = {"python": platform.python_version()}
-    for dist in ("mecanum-twin", "numpy", "scipy", "mujoco", "ray"):
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            out[dist] = None
-    return out
+    return machine_versions(("ray",))
 
 
 def machine() -> dict:
-    return {"cpu": cpu_name(), "cores": os.cpu_count(), "system": platform.system(), "arch": platform.machine()}
+    return machine_info()

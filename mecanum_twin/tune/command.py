@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..outputs import dumps_json
+from ..files import dumps_json
 from ..plants import PLANTS
 from ..scenario import ScenarioError, load_scenario
 from . import checks as checks_mod
@@ -80,7 +80,7 @@ def main(args) -> int:
 
 
 def _main(args) -> int:
-    from ..reproduction.report import machine
+    from ..machine import machine
 
     if args.jobs < 1:
         return _error(f"--jobs: must be at least 1, got {args.jobs}")

@@ -1,6 +1,6 @@
 """What a tune writes: ``tuned.toml``, ``history.csv``, ``report.md``, ``convergence.png`` (docs/tuning.md).
 
-Every file is written atomically (:func:`mecanum_twin.outputs.atomic_write`); numbers keep full precision
+Every file is written atomically (:func:`mecanum_twin.files.atomic_write`); numbers keep full precision
 (``repr``), so ``history.csv`` reads back to the same floats (that is what ``--resume`` relies on).
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 
 from ..data import SCENARIO_DIR
-from ..outputs import atomic_write
+from ..files import atomic_write
 from .objective import PENALTY, RunScore, describe
 from .spec import TuneError, TuneSpec, read_toml
 

@@ -426,7 +426,7 @@ def run_overrides(spec: TuneSpec, rs: RunSpec, plant: str, duration: float | Non
     d = duration if duration is not None else spec.duration
     if d is not None:
         p = Path(rs.path)
-        for item in duration_overrides(p.stem, d, scenario_dir=p.parent):
+        for item in duration_overrides(str(p), d):
             k, v = item.split("=", 1)
             ov[k] = parse_value(v)
     return ov

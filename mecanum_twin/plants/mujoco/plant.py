@@ -17,7 +17,6 @@ import math
 import os
 import sys
 from collections.abc import Sequence
-from types import SimpleNamespace
 
 import mujoco
 import mujoco.batch
