@@ -29,7 +29,7 @@ AXES = {"shared": ((0, 1, 2),), "xy": ((0, 1), (2,)), "each": ((0,), (1,), (2,))
 AXIS_SUFFIX = {(0, 1, 2): "", (0, 1): "_xy", (2,): "_theta", (0,): "_x", (1,): "_y"}
 SCALES = ("linear", "log")
 AGGREGATES = ("mean", "max")
-NOISE_DEFAULT = {"measurement.noise_std": [0.001, 0.001, 0.002]}   # 1 mm, 1 mm, 2 mrad (1 sigma)
+NOISE_DEFAULT = {"sensing.noise_std": [0.001, 0.001, 0.002]}   # 1 mm, 1 mm, 2 mrad (1 sigma)
 TWIN_CHECK_S = 15.0   # s: the default length of a check on the MuJoCo twin (the last 10 s window starts at 5 s)
 
 _TOP = {"name", "description", "method", "plant", "scenarios", "seed", "budget", "duration", "set", "parameters",
@@ -203,7 +203,7 @@ def _any_table(src, key, v) -> dict:
 
 
 def flatten(table: dict, prefix: str = "") -> dict[str, Any]:
-    """A nested TOML table as dotted keys (``{"measurement": {"noise_std": x}}`` -> ``measurement.noise_std``)."""
+    """A nested TOML table as dotted keys (``{"sensing": {"noise_std": x}}`` -> ``sensing.noise_std``)."""
     out: dict[str, Any] = {}
     for k, v in table.items():
         key = f"{prefix}{k}"
