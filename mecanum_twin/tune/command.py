@@ -41,7 +41,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "every generation), tuned.toml, report.md, summary.json and convergence.png (needs "
                     "matplotlib: pip install 'mecanum-twin[report]'). Exit 2 on bad input, 130 if interrupted "
                     "(history.csv keeps the finished generations: rerun with --resume).")
-    p.add_argument("tune_file", metavar="TUNE.toml", help="tune file (shipped: scenarios/tune/*.toml)")
+    p.add_argument("tune_file", metavar="TUNE.toml", help="tune file, or a shipped tune by name (rstsm_hgo, pid: scenarios/tune/*.toml)")
     p.add_argument("--plant", choices=PLANTS, help="plant to tune on (default: the file's, else ideal)")
     p.add_argument("--budget", type=int, metavar="N", help="candidates to evaluate (default: the file's budget)")
     p.add_argument("--jobs", type=int, default=1, metavar="N",

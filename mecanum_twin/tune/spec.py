@@ -317,8 +317,12 @@ def read_toml(path: Path) -> dict:
 
 
 def load_tune(path: str | Path, *, plant: str | None = None, budget: int | None = None) -> TuneSpec:
-    """Read and validate a tune file; ``plant``/``budget`` (the command's options) replace the file's."""
+    """Read and validate a tune file (a path, or a shipped tune's name: ``rstsm_hgo``); ``plant``/``budget``
+    (the command's options) replace the file's."""
     path = Path(path)
+    shipped = SCENARIO_DIR / "tune" / f"{path.name}.toml"
+    if not path.exists() and len(path.parts) == 1 and path.suffix != ".toml" and shipped.is_file():
+        path = shipped
     raw = read_toml(path)
     return build_tune(raw, str(path), path.resolve().parent, plant=plant, budget=budget)
 
