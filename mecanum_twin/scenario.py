@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,11 +15,13 @@ from typing import Any
 import numpy as np
 
 from . import disturbances as dist
+from . import files
 from .blocks import Option
 from .controllers import CONTROLLERS
 from .observers import OBSERVERS
 from .params import PARAM_NAMES, VECTOR_PARAMS, Params
 from .plants import PLANT_OPTIONS, PLANTS
+from .plants.mujoco.options import MUJOCO_MAX_STEP
 from .references import REFERENCES, AntiC, Circle, Eight, Waypoints
 from .sensing import SensorSpec
 
@@ -69,7 +70,6 @@ class Scenario:
         return np.array(self.sensing.noise_std)
 
 
-MUJOCO_MAX_STEP = 1e-3   # the twin's physics step: at most 1 ms (contact and motor stiffness)
 
 
 def physics_step(sc: Scenario) -> float:
@@ -301,8 +301,8 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
     """Validate a parsed scenario table and build the blocks it names."""
     src = source
     _table(src, "", raw, _TOP)
-    name = _str(src, "name", raw.get("name", re.sub(r"[^A-Za-z0-9_.+-]", "_", Path(source).stem) or "scenario"))
-    if not re.fullmatch(r"[A-Za-z0-9_.+-]+", name) or name.strip(".") == "":
+    name = _str(src, "name", raw.get("name", files.safe_name(Path(source).stem, "scenario")))
+    if not files.NAME_RE.fullmatch(name) or name.strip(".") == "":
         raise _err(src, "name", f"{name!r} is not a plain name; allowed: letters, digits and _ . + -")
     plant = _choice(src, "plant", raw.get("plant", "ideal"), list(PLANTS))
     method = _choice(src, "method", raw.get("method", "rstsm-hgo"), list(METHODS))

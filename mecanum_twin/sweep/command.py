@@ -17,8 +17,8 @@ from ..scenario import ScenarioError, parse_value
 from .backends import BACKENDS, BackendError
 from .spec import SweepError, shipped_sweeps
 
-PROG = "mecanum-twin"
-EXIT_OK, EXIT_INCOMPLETE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+from ..errors import EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG
+from ..errors import report_error as _error
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -52,11 +52,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
     return p
-
-
-def _error(msg: str) -> int:
-    print(f"{PROG}: error: {msg}", file=sys.stderr)
-    return EXIT_USAGE
 
 
 def _claims(out: Path) -> None:

@@ -27,8 +27,8 @@ from .objective import describe
 from .search import Runner, run_search
 from .spec import TuneError, load_tune, run_overrides
 
-PROG = "mecanum-twin"
-EXIT_OK, EXIT_USAGE, EXIT_INTERRUPTED = 0, 2, 130
+from ..errors import EXIT_INTERRUPTED, EXIT_OK, PROG
+from ..errors import report_error as _error
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -55,11 +55,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=main)
     return p
-
-
-def _error(msg: str) -> int:
-    print(f"{PROG}: error: {msg}", file=sys.stderr)
-    return EXIT_USAGE
 
 
 def _command(args) -> str:

@@ -1,6 +1,8 @@
 """The twin's plant options, declared without importing MuJoCo (the scenario validator reads them)."""
 from ...blocks import Option
 
+MUJOCO_MAX_STEP = 1e-3   # [s] the twin's physics step at most (contact and motor stiffness)
+
 MUJOCO_OPTIONS = {
     "fidelity": Option("choice", "default", "motor damping integration: 'default' (within 2 % of eq. (2)'s time "
                        "constants at 1 ms) or 'fast' (backward Euler, +25 % / +47 %; docs/twin.md)",

@@ -24,7 +24,7 @@ import numpy as np
 
 from ...kinematics import wheel_speeds
 from ...params import Params
-from .options import MUJOCO_OPTIONS
+from .options import MUJOCO_MAX_STEP, MUJOCO_OPTIONS
 from ..base import Plant, PlantInfo
 from .model import ROLLER_SENSOR_DIM, build_model, payload_inertia
 
@@ -71,8 +71,8 @@ class MujocoPlant(Plant):
         if unknown:
             raise ValueError(f"unknown mujoco plant option(s) {sorted(unknown)}; allowed: {', '.join(MODEL_OPTIONS)}")
         self.h = float(integration_step)
-        if not 0.0 < self.h <= 1e-3 + 1e-15:
-            raise ValueError(f"integration_step must be in (0, 1e-3] s, got {integration_step}")
+        if not 0.0 < self.h <= MUJOCO_MAX_STEP * (1 + 1e-12):
+            raise ValueError(f"integration_step must be in (0, {MUJOCO_MAX_STEP:g}] s, got {integration_step}")
         self.options = dict(options)
         built: dict[Params, mujoco.MjModel] = {}
         for p in self.params:
