@@ -176,3 +176,9 @@ def test_cli_options_are_checked(tmp_path, capsys):
     assert _tune(f, tmp_path / "o", "--duration", "-1") == 2
     assert main(["tune", str(tmp_path / "missing.toml")]) == 2
     assert "file not found" in capsys.readouterr().err
+
+
+def test_a_shipped_tune_loads_by_name():
+    from mecanum_twin.tune.spec import load_tune
+
+    assert load_tune("rstsm_hgo").name == "rstsm_hgo" and load_tune("pid").method == "pid"
