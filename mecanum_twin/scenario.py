@@ -24,6 +24,7 @@ from .plants import PLANT_OPTIONS, PLANTS
 from .plants.mujoco.options import MUJOCO_MAX_STEP
 from .references import REFERENCES, AntiC, Circle, Eight, Waypoints
 from .sensing import SensorSpec
+from .tomlfile import InputError, check_choice, check_table, read_toml
 
 # The paper's four methods (Section 5). PID gets the HGO: the paper's own observer (documented choice).
 METHODS: dict[str, tuple[str, str]] = {
@@ -34,7 +35,7 @@ METHODS: dict[str, tuple[str, str]] = {
 }
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputError):
     """Bad scenario input; ``str()`` is the one-line message for the user."""
 
 
@@ -110,9 +111,7 @@ def _vec(src, key, v, n=3, **kw):
 
 
 def _choice(src, key, v, allowed):
-    if v not in allowed:
-        raise _err(src, key, f"unknown value {v!r}; allowed: {', '.join(allowed)}")
-    return v
+    return check_choice(ScenarioError, src, key, v, allowed)
 
 
 def _str(src, key, v):
@@ -128,12 +127,7 @@ def _bool(src, key, v):
 
 
 def _table(src, key, v, allowed_keys):
-    if not isinstance(v, dict):
-        raise _err(src, key, f"expected a table, got {type(v).__name__}")
-    for k in v:
-        if k not in allowed_keys:
-            raise _err(src, f"{key}.{k}" if key else k, f"unknown key; allowed: {', '.join(sorted(allowed_keys))}")
-    return v
+    return check_table(ScenarioError, src, key, v, allowed_keys)
 
 
 # Ranges for physical parameters: positive, except those that may be zero.
@@ -424,22 +418,11 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | list[str] | None
     overrides, validate it. Raises :class:`ScenarioError`."""
     given = Path(path)
     path = scenario_path(given)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
+    if not path.exists() and len(given.parts) == 1:
         from .data import scenario_names
 
-        shipped = f"; shipped scenarios, by name: {', '.join(scenario_names())}" if len(given.parts) == 1 else ""
-        raise ScenarioError(f"{path}: file not found{shipped}") from None
-    except OSError as exc:   # a directory, no permission, ...
-        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    try:
-        # utf-8-sig: a byte-order mark, as Windows editors write, is dropped (TOML itself has none)
-        raw = tomllib.loads(data.decode("utf-8-sig"))
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+        raise ScenarioError(f"{path}: file not found; shipped scenarios, by name: {', '.join(scenario_names())}")
+    raw, _ = read_toml(path, ScenarioError)
     return build_scenario(apply_overrides(raw, overrides), str(path))
 
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,8 @@ from typing import Any
 import numpy as np
 
 from ..data import SCENARIO_DIR
+from ..tomlfile import InputError
+from ..tomlfile import read_toml as _read_toml
 from ..plants import PLANTS
 from ..scenario import METHODS, scenario_path
 
@@ -47,7 +48,7 @@ _RESERVED = {"method": "methods", "plant": "plants", "seed": "seed"}
 _KEY_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*)*")
 
 
-class SweepError(ValueError):
+class SweepError(InputError):
     """Bad sweep input; ``str()`` is the one-line message for the user."""
 
 
@@ -132,18 +133,7 @@ def resolve_base(src: str, base: str, sweep_dir: Path) -> Path:
 
 
 def read_toml(path: Path, what: str) -> tuple[dict, str]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SweepError(f"{path}: {what} not found") from None
-    except UnicodeDecodeError as exc:
-        raise SweepError(f"{path}: not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:
-        raise SweepError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    try:
-        return tomllib.loads(text), text
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{path}: not valid TOML: {exc}") from None
+    return _read_toml(path, SweepError, what)
 
 
 # ------------------------------------------------------------------ validation helpers

@@ -7,7 +7,6 @@ The search space (:class:`Space`) maps DE's unit cube to gain values, linear or 
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -15,6 +14,8 @@ from typing import Any
 import numpy as np
 
 from ..data import SCENARIO_DIR
+from ..tomlfile import InputError, check_choice, check_table
+from ..tomlfile import read_toml as _read_toml
 from ..params import VECTOR_PARAMS, Params
 from ..plants import PLANTS
 from ..reproduction.cases import PATHS   # the paper's experiment paths: the held-out default is those not tuned on
@@ -40,7 +41,7 @@ _VALID_KEYS = {"held_out", "noise", "twin_duration"}
 STRATEGIES = ("best1bin", "rand1bin", "currenttobest1bin", "best2bin", "rand2bin", "randtobest1bin")
 
 
-class TuneError(ValueError):
+class TuneError(InputError):
     """Bad tune input; ``str()`` is the one-line message for the user."""
 
 
@@ -182,18 +183,11 @@ def _num(src, key, v, *, lo=None, hi=None, lo_open=False, integer=False):
 
 
 def _choice(src, key, v, allowed):
-    if v not in allowed:
-        raise _err(src, key, f"unknown value {v!r}; allowed: {', '.join(allowed)}")
-    return v
+    return check_choice(TuneError, src, key, v, allowed)
 
 
 def _table(src, key, v, allowed):
-    if not isinstance(v, dict):
-        raise _err(src, key, f"expected a table, got {type(v).__name__}")
-    for k in v:
-        if k not in allowed:
-            raise _err(src, f"{key}.{k}" if key else k, f"unknown key; allowed: {', '.join(sorted(allowed))}")
-    return v
+    return check_table(TuneError, src, key, v, allowed)
 
 
 def _any_table(src, key, v) -> dict:
@@ -303,17 +297,7 @@ def _objective(src, table) -> Objective:
 
 # ------------------------------------------------------------------ the file
 def read_toml(path: Path) -> dict:
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise TuneError(f"{path}: file not found") from None
-    except OSError as exc:
-        raise TuneError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise TuneError(f"{path}: not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise TuneError(f"{path}: not valid TOML: {exc}") from None
+    return _read_toml(path, TuneError)[0]
 
 
 def load_tune(path: str | Path, *, plant: str | None = None, budget: int | None = None) -> TuneSpec:
