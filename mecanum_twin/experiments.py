@@ -54,21 +54,20 @@ def _q(v: str) -> str:
     return '"' + v + '"'
 
 
-def run_batch(cases: Sequence[C], load: Callable = load_case, row: Callable = case_row, keep=None,
+def run_batch(cases: Sequence[C], scs: Sequence, row: Callable = case_row, keep=None,
               one_thread: bool = False) -> list[R]:
-    """Cases that share a batch key, run as one :func:`~mecanum_twin.simulate.simulate_batch`:
-    ``[row(case, scenario, result)]``. Module level, so a process pool can run it. ``one_thread``: the twin
-    steps its MjData on one thread (the pool's processes already use the cores)."""
-    scs = [load(c) for c in cases]
+    """Cases that share a batch key and their scenarios, run as one
+    :func:`~mecanum_twin.simulate.simulate_batch`: ``[row(case, scenario, result)]``. Module level, so a process
+    pool can run it. ``one_thread``: the twin steps its MjData on one thread (the pool's processes already use
+    the cores)."""
     extra = {"threads": 1} if one_thread and scs and scs[0].plant == "mujoco" else {}
     batch = simulate_batch(scs, keep=keep, **extra)
     return [row(c, sc, res) for c, sc, res in zip(cases, scs, batch)]
 
 
-def plan_batches(cases: Sequence[C], load: Callable = load_case, jobs: int = 1) -> list[list[int]]:
-    """Indices of ``cases`` in batches: same :func:`~mecanum_twin.simulate.batch_key`, each group cut into at
-    least ``jobs`` pieces when it has that many cases, so every worker gets a share of a large group."""
-    scs = [load(c) for c in cases]
+def plan_batches(scs: Sequence, jobs: int = 1) -> list[list[int]]:
+    """Indices of the scenarios ``scs`` in batches: same :func:`~mecanum_twin.simulate.batch_key`, each group cut
+    into at least ``jobs`` pieces when it has that many runs, so every worker gets a share of a large group."""
     out = []
     for group in group_batches(scs):
         size = max(1, math.ceil(len(group) / max(1, jobs)))
@@ -83,16 +82,17 @@ def run_cases(cases: Sequence[C], jobs: int | None = None, progress=None, load: 
 
     Cases are grouped into batches (:func:`plan_batches`) and each batch is one ``simulate_batch`` in a
     worker; batched runs give the numbers the runs give alone, so the grouping changes speed, not results.
-    ``load`` and ``row`` must be module-level functions (they are pickled to the workers).
+    ``row`` must be a module-level function (it is pickled to the workers, with the scenarios ``load`` made).
     ``keep_series=False`` keeps metrics only (a row function that reads series needs them)."""
     jobs = jobs or os.cpu_count() or 1
-    plan = plan_batches(cases, load, jobs)
+    scs = [load(c) for c in cases]            # once, here: the workers get the scenarios themselves
+    plan = plan_batches(scs, jobs)
     results: list = [None] * len(cases)
     keep = None if keep_series else ()
     done = 0
     if jobs == 1:
         for idx in plan:
-            for i, r in zip(idx, run_batch([cases[i] for i in idx], load, row, keep)):
+            for i, r in zip(idx, run_batch([cases[i] for i in idx], [scs[i] for i in idx], row, keep)):
                 results[i] = r
             done += len(idx)
             if progress:
@@ -104,7 +104,8 @@ def run_cases(cases: Sequence[C], jobs: int | None = None, progress=None, load: 
         os.environ.setdefault(k, "1")
     try:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(run_batch, [cases[i] for i in idx], load, row, keep, True): idx for idx in plan}
+            futures = {pool.submit(run_batch, [cases[i] for i in idx], [scs[i] for i in idx], row, keep, True): idx
+                       for idx in plan}
             # count cases as they finish (not in submission order), so the progress never stalls behind a long one
             for f in as_completed(futures):
                 idx = futures[f]
