@@ -363,3 +363,22 @@ def test_ray_retries_a_task_whose_worker_died(tmp_path, local_ray):
     (tmp_path / "again").mkdir()        # no retry allowed: the batch is lost, and said so
     lost = dict(session.run([(9, [], str(tmp_path / "again"))], max_retries=0, fn=_dies_once))
     assert isinstance(lost[9], backends.BatchLost) and "Ray task failed" in lost[9].why
+
+
+def test_reproduce_reports_where_the_claims_hold_over_a_sweep(tmp_path, capsys):
+    """``reproduce --conditions DIR`` puts a finished sweep's claims section into report.md; a directory that
+    is not a finished sweep is one line, exit 2, before anything runs."""
+    f = _write(tmp_path, 'base = "circle"\nmethods = "all"\nseed = 1\n[set]\nduration = 1.0\n'
+                         '[grid]\ncontrol_period = [0.001, 0.002]\n')
+    assert cli.main(["sweep", str(f), "--out", str(tmp_path / "sw"), "--quiet"]) == 0
+    capsys.readouterr()
+    assert cli.main(["reproduce", "--plants", "ideal", "--duration", "1", "--no-figures", "--no-diagnostics",
+                     "--quiet", "--out", str(tmp_path / "bad"), "--conditions", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--conditions" in err and err.count("\n") == 1 and not (tmp_path / "bad" / "report.md").exists()
+    rc = cli.main(["reproduce", "--plants", "ideal", "--duration", "1", "--no-figures", "--no-diagnostics",
+                   "--quiet", "--out", str(tmp_path / "r"), "--conditions", str(tmp_path / "sw")])
+    assert rc in (0, 1)
+    report = (tmp_path / "r" / "report.md").read_text()
+    assert "## Where the claims hold under the conditions the paper leaves unstated" in report
+    assert "### Where the paper's claims hold: sweep `s`" in report and "| control_period |" in report
