@@ -66,10 +66,14 @@ def run_batch(cases: Sequence[C], scs: Sequence, row: Callable = case_row, keep=
 
 
 def plan_batches(scs: Sequence, jobs: int = 1) -> list[list[int]]:
-    """Indices of the scenarios ``scs`` in batches: same :func:`~mecanum_twin.simulate.batch_key`, each group cut
-    into at least ``jobs`` pieces when it has that many runs, so every worker gets a share of a large group."""
+    """Indices of the scenarios ``scs`` in batches of the same :func:`~mecanum_twin.simulate.batch_key`. Groups
+    stay whole (a larger batch costs less per run) unless there are fewer groups than ``jobs``: then each is cut
+    into ``jobs`` pieces, so every worker gets a share."""
+    groups = group_batches(scs)
+    if len(groups) >= jobs:
+        return groups
     out = []
-    for group in group_batches(scs):
+    for group in groups:
         size = max(1, math.ceil(len(group) / max(1, jobs)))
         out += [group[j:j + size] for j in range(0, len(group), size)]
     return out
