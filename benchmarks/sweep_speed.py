@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from mecanum_twin import simulate_batch
+from mecanum_twin.simulate import group_batches
 from mecanum_twin.outputs import TIMING_KEYS
 from mecanum_twin.scenario import build_scenario
 from mecanum_twin.sweep import expand, load_sweep, run_sweep
@@ -84,9 +85,10 @@ def main(argv=None) -> int:
     if not args.no_baseline:
         scs = [build_scenario(r.raw, plan.source) for r in plan.runs]
         t0 = time.perf_counter()
-        simulate_batch(scs, keep=())
+        for group in group_batches(scs):         # one batch per method: they cannot share one
+            simulate_batch([scs[i] for i in group], keep=())
         base = time.perf_counter() - t0
-        print(f"   the same {n} runs as one simulate_batch call in this process: {base:.1f} s; sweep / batch = "
+        print(f"   the same {n} runs as one simulate_batch call per method in this process: {base:.1f} s; sweep / batch = "
               f"{wall / base:.2f} (target: sweep <= batch + {START_S:g} s: "
               f"{'met' if wall <= base + START_S else 'NOT met'})")
 

@@ -19,6 +19,7 @@ from mecanum_twin import cli
 from mecanum_twin.outputs import TIMING_KEYS
 from mecanum_twin.sweep import POSE_NOISE_KEY, SWEEP_DIR, SweepError, expand, load_sweep, run_sweep
 from mecanum_twin.sweep import backends
+from mecanum_twin.sweep.spec import MAX_BATCH, MIN_BATCHES
 
 # Two methods x PID gains that hold or diverge within 0.05 s (k_p = 1e6) x 2 noise levels: 8 runs of 0.3 s,
 # in batches of 2 (4 batches); the diverged run must be recorded and the others must go on.
@@ -174,10 +175,10 @@ def test_shipped_sweeps_expand():
     plans = {n: expand(load_sweep(n)) for n in names}
     sizes = {n: len(p.runs) for n, p in plans.items()}
     assert sizes["mass_mc"] == 200 and sizes["payload_mass"] == 36 and sizes["eps_noise"] == 24
-    # no batch_size in the files: at least 16 batches (all workers of a 16-core machine busy), at most 50 runs,
-    # and never two kinds of runs in one batch
+    # no batch_size in the files: at least MIN_BATCHES batches (all workers of a small machine busy), at most
+    # MAX_BATCH runs, and never two kinds of runs in one batch
     for p in plans.values():
-        assert len(p.batches) >= 16 and max(len(b) for b in p.batches) <= 50
+        assert len(p.batches) >= min(MIN_BATCHES, len(p.runs)) and max(len(b) for b in p.batches) <= MAX_BATCH
         assert all(len({p.runs[i].group for i in b}) == 1 for b in p.batches)
         assert sorted(i for b in p.batches for i in b) == list(range(len(p.runs)))
 

@@ -38,7 +38,7 @@ POSE_NOISE_KEY = "sensing.noise_std"
 # Batches when the file gives no batch_size: at most MAX_BATCH runs, and at least MIN_BATCHES batches in all
 # where the sweep has that many runs, so that many workers share even a small sweep. A rule of the sweep alone
 # (not of the machine's cores), so the plan is the same wherever it runs or resumes.
-MAX_BATCH, MIN_BATCHES = 50, 16
+MAX_BATCH, MIN_BATCHES = 250, 8
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "log-uniform": ("low", "high")}
 _RANGE_KEYS = {"start", "stop", "step", "num", "log"}
 _TOP = {"name", "description", "base", "methods", "plants", "seed", "batch_size", "set", "grid", "zip",
