@@ -76,9 +76,13 @@ class Scenario:
 def physics_step(sc: Scenario) -> float:
     """The plant's internal step: the scenario's ``integration_step``, else the control period (ideal) or
     at most :data:`MUJOCO_MAX_STEP` (twin). The one place the default and the twin's bound are applied."""
-    if sc.integration_step is not None:
-        return sc.integration_step
-    return sc.control_period if sc.plant == "ideal" else min(MUJOCO_MAX_STEP, sc.control_period)
+    return _physics_step(sc.plant, sc.control_period, sc.integration_step)
+
+
+def _physics_step(plant: str, T: float, h: float | None) -> float:
+    if h is not None:
+        return h
+    return T if plant == "ideal" else min(MUJOCO_MAX_STEP, T)
 
 
 # ------------------------------------------------------------------ schema
@@ -326,7 +330,7 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
     if plant == "mujoco" and h is not None and h > MUJOCO_MAX_STEP:
         raise _err(src, "integration_step", f"{h:g} is too large for the MuJoCo plant; allowed: (0, {MUJOCO_MAX_STEP:g}]")
     if plant == "mujoco":
-        hm = h if h is not None else min(MUJOCO_MAX_STEP, T)   # as physics_step() will choose
+        hm = _physics_step(plant, T, h)
         ratio = T / hm
         if abs(ratio - round(ratio)) > 1e-9 * ratio:
             key = "integration_step" if h is not None else "control_period"

@@ -248,7 +248,6 @@ def _run(scs, plant, observer, controller, keep, progress, monitors) -> BatchRes
     all_kept = len(kept) == B
     wall0 = _time.perf_counter()
     k0, k = 0, 0
-    interrupted = False
     with np.errstate(all="ignore"):          # a diverging run overflows; it is detected and stopped below
         try:
             while k0 <= N:
@@ -300,7 +299,6 @@ def _run(scs, plant, observer, controller, keep, progress, monitors) -> BatchRes
                     break
                 k0 = k + 1
         except KeyboardInterrupt:    # Ctrl-C: keep what was computed, marked incomplete
-            interrupted = True
             done = k - 1 if k > k0 else k0 - 1       # the row being computed may be half-written
             for i in np.nonzero(alive)[0]:
                 k_last[i] = max(done, -1)
@@ -318,8 +316,6 @@ def _run(scs, plant, observer, controller, keep, progress, monitors) -> BatchRes
         res = _result(log, n, sc, complete, stop_msg[i] or "complete", method, wall)
         res.metrics = acc.result(i, int(k_last[i]), complete, wall, method, sc.plant) if n > 0 else {}
         out.append(res)
-    if interrupted:
-        out.interrupted = True
     return out
 
 
