@@ -56,6 +56,7 @@ class Result:
     wall_time_s: float
     scenario: Scenario | None = field(default=None, repr=False)
     metrics: dict = field(default_factory=dict)
+    engine_time_s: float = 0.0   # this run's share (1/B) of the batch's time inside the physics engine
 
     @property
     def status(self) -> str:
@@ -68,9 +69,12 @@ class Result:
 
 
 class BatchResult(list):
-    """The results of :func:`simulate_batch`, one :class:`Result` per scenario, in order."""
+    """The results of :func:`simulate_batch`, one :class:`Result` per scenario, in order. ``engine_time_s``:
+    the batch's wall time inside the plant's physics engine (:attr:`Plant.engine_time_s`; 0 on the ideal
+    plant), the floor that the loop's own work is measured against."""
 
     wall_time_s: float = 0.0
+    engine_time_s: float = 0.0
 
 
 def batch_key(sc: Scenario) -> tuple:
@@ -147,9 +151,13 @@ def simulate_batch(scenarios, *, keep=None, plant: Plant | None = None, observer
                              "build it from the list of the runs' parameters")
     keep = list(range(len(scs))) if keep is None else sorted({int(i) for i in keep})
     try:
-        return _run(scs, plant, observer, controller, keep, progress, monitors)
+        out = _run(scs, plant, observer, controller, keep, progress, monitors)
     finally:
         plant.close()
+    out.engine_time_s = float(getattr(plant, "engine_time_s", 0.0))
+    for res in out:
+        res.engine_time_s = out.engine_time_s / len(out)
+    return out
 
 
 def method_label(controller: Controller, observer: Observer) -> str:

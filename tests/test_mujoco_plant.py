@@ -285,3 +285,28 @@ def test_time_varying_disturbance_sees_physics_step_times():
         runs.append(np.concatenate([pl.measure(), pl.info().q_v], 1))
     np.testing.assert_array_equal(runs[0], runs[1])
     assert np.abs(runs[2] - runs[1]).max() > 1e-6
+
+
+def test_engine_time_is_the_time_inside_the_step_calls():
+    """``engine_time_s`` counts only MuJoCo's step calls (the floor a loop is measured against); the loop hands
+    each run its share of the batch's."""
+    import time
+
+    from mecanum_twin import load_scenario, simulate_batch
+
+    pl = MujocoPlant([P, P], [NoDisturbance(), Sinusoidal()], threads=1)
+    e0 = pl.engine_time_s
+    assert e0 > 0                                         # reset's settling steps
+    U = steady_voltages(P, np.array([[0.1, 0, 0], [0, 0.1, 0]]))
+    t0 = time.perf_counter()
+    for k in range(50):
+        pl.step(U, k * 1e-3, 1e-3)
+        pl.info()
+    wall = time.perf_counter() - t0
+    assert 0 < pl.engine_time_s - e0 < wall
+    scs = [load_scenario("circle", {"plant": plant, "duration": 0.05}) for plant in ("mujoco", "mujoco")]
+    batch = simulate_batch(scs)
+    assert batch.engine_time_s > 0 and sum(r.engine_time_s for r in batch) == pytest.approx(batch.engine_time_s)
+    assert batch.engine_time_s < batch.wall_time_s + 1.0   # + the settling before the loop's clock starts
+    ideal = simulate_batch([load_scenario("circle", {"duration": 0.05})])
+    assert ideal.engine_time_s == 0.0 and ideal[0].engine_time_s == 0.0

@@ -74,6 +74,17 @@ def test_json_rows_and_claims(tiny):
         assert oc["A1"]["verdict"] != claims.NA and oc["A5"]["verdict"] != claims.NA
 
 
+def test_floor_is_the_twin_engine_time_over_the_processes(tiny):
+    """The command states its floor: the twin runs' measured time inside MuJoCo's step calls over the processes
+    (the ideal runs have no engine), and the wall time's ratio to it."""
+    _, out, _ = tiny
+    meta = _strict_json(out / "results.json")["meta"]
+    assert meta["engine_s"] > 0 and meta["floor_s"] == pytest.approx(meta["engine_s"] / meta["jobs"])
+    assert meta["floor_s"] < meta["wall_s"]
+    report = (out / "report.md").read_text()
+    assert f"Floor {meta['floor_s']:.0f} s" in report and f"{meta['wall_s'] / meta['floor_s']:.2f}x the floor" in report
+
+
 def test_verdicts_are_recomputed_from_the_written_numbers(tiny):
     """The report's verdicts are what the rules give on the rows in results.json, nothing else."""
     _, out, _ = tiny

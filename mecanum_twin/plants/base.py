@@ -33,6 +33,7 @@ class Plant(ABC):
     """
 
     params: tuple[Params, ...]
+    engine_time_s: float = 0.0   # wall time spent inside a physics engine so far (0: the plant has none)
 
     @property
     def batch_size(self) -> int:

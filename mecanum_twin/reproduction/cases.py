@@ -140,7 +140,7 @@ def case_row(case: StudyCase, sc, res) -> CaseRow:
     row = CaseRow(path=case.path, method=case.method, plant=case.plant, variant=case.variant,
                   scenario=sc.name, overrides=case.overrides, complete=res.complete, message=res.message,
                   metrics=res.metrics, figures=extra_figures(res, load_times[0] if load_times else None),
-                  voltage_limit_V=sc.U_max)
+                  voltage_limit_V=sc.U_max, engine_time_s=res.engine_time_s)
     if case.variant is None:             # figures use the matrix runs only
         row.series = figure_series(res)
         if case.path in LOAD_PAIR:       # full-rate error and c_hat: the load's effect is their difference

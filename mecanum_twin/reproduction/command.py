@@ -165,10 +165,8 @@ def run(args) -> int:
         print(f"reproduce: {len(cases)} runs + {len(diag)} diagnostic runs on {jobs} processes", file=sys.stderr)
     t0 = time.perf_counter()
     bar = None if args.quiet else ProgressBar("reproduce", delay=0.0)
-    try:
-        rows = _run_batch(cases, jobs, bar, 0, total)
-        t1 = time.perf_counter()
-        rows += _run_batch(diag, jobs, bar, len(cases), total)
+    try:   # matrix and variants together: a variant that differs only per run (the supply) joins a batch
+        rows = _run_batch(cases + diag, jobs, bar, 0, total)
     finally:
         if bar is not None:
             bar.close()
@@ -193,7 +191,8 @@ def run(args) -> int:
     meta = Meta(command=_command(args), date=datetime.datetime.now().strftime("%Y-%m-%d %H:%M"),
                 machine=machine(), plants=plants, methods=methods, paths=paths, jobs=jobs,
                 overrides=list(args.overrides), duration=args.duration, n_cases=total, n_matrix=len(cases),
-                wall_matrix_s=t1 - t0, wall_diag_s=t2 - t1, wall_figures_s=t3 - t2, wall_s=t3 - t0, cpu_s=cpu_s,
+                wall_runs_s=t2 - t0, wall_figures_s=t3 - t2, wall_s=t3 - t0, cpu_s=cpu_s,
+                engine_s=sum(r.engine_time_s for r in rows),
                 load_note=_load_note(load0, t3 - t0, cpu_s, jobs),
                 n_matrix_cpu_share=sum(loop[: len(cases)]) / sum(loop) if sum(loop) > 0 else 1.0,
                 versions=versions())
@@ -240,9 +239,9 @@ def _print_summary(outcomes, plants, meta, out, figures, markdown) -> None:
         print(f"{c.id:<4} {c.text:<{w}}  " + "  ".join(f"{outcomes[p][c.id].verdict:<18}" for p in plants))
     print(f"wrote {out}/results.csv, results.json, report.md" + (f" and {len(figures)} figures" if figures else "")
           + (f"; {markdown}" if markdown else ""))
-    print(f"total wall time {meta.wall_s:.1f} s (matrix {meta.wall_matrix_s:.1f} s, diagnostics "
-          f"{meta.wall_diag_s:.1f} s, figures {meta.wall_figures_s:.1f} s, {meta.jobs} processes; "
-          f"CPU {meta.cpu_s:.0f} s). {meta.load_note}")
+    print(f"total wall time {meta.wall_s:.1f} s (runs {meta.wall_runs_s:.1f} s, figures "
+          f"{meta.wall_figures_s:.1f} s, {meta.jobs} processes; CPU {meta.cpu_s:.0f} s). {meta.floor_note()} "
+          f"{meta.load_note}")
 
 
 

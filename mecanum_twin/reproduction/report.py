@@ -70,9 +70,9 @@ class Report:
         ver = ", ".join(f"{k} {v}" for k, v in m.versions.items())
         L += ["# Reproduction of the paper's Section 5 on the ideal model and on the MuJoCo twin", "",
               f"Produced by `{m.command}` on {m.date}; machine: {m.machine}" + (f"; {ver}." if ver else "."), "",
-              f"Wall time: **{m.wall_s:.0f} s** in all ({m.n_cases} runs on {m.jobs} processes): "
-              f"the experiment matrix {m.wall_matrix_s:.0f} s ({m.n_matrix} runs), the diagnostic variants "
-              f"{m.wall_diag_s:.0f} s ({m.n_cases - m.n_matrix} runs). {m.load_note} CPU time "
+              f"Wall time: **{m.wall_s:.0f} s** in all ({m.n_matrix} runs of the matrix and "
+              f"{m.n_cases - m.n_matrix} diagnostic runs, in batches on {m.jobs} processes: {m.wall_runs_s:.0f} s; "
+              f"figures {m.wall_figures_s:.0f} s). {m.floor_note()} {m.load_note} CPU time "
               f"{m.cpu_s:.0f} s: about {m.cpu_s / m.jobs:.0f} s of wall time on {m.jobs} idle cores "
               f"(the matrix alone about {m.cpu_s / m.jobs * m.n_matrix_cpu_share:.0f} s).", ""]
         if m.overrides or m.duration is not None:
@@ -255,8 +255,8 @@ class Report:
             longest = max(longest, steps)
             per.setdefault(r.plant, []).append((wall, wall / steps * 1e6))
         L = ["## Timing", "",
-             f"Total wall time {m.wall_s:.1f} s on {m.jobs} processes ({m.machine}); matrix "
-             f"{m.wall_matrix_s:.1f} s, diagnostics {m.wall_diag_s:.1f} s, figures {m.wall_figures_s:.1f} s. "
+             f"Total wall time {m.wall_s:.1f} s on {m.jobs} processes ({m.machine}); runs "
+             f"{m.wall_runs_s:.1f} s, figures {m.wall_figures_s:.1f} s. {m.floor_note()} "
              f"{m.load_note} CPU time of the command and its processes: {m.cpu_s:.0f} s, i.e. about "
              f"{m.cpu_s / m.jobs:.0f} s of wall time on {m.jobs} otherwise idle cores (the matrix alone: "
              f"about {m.cpu_s / m.jobs * m.n_matrix_cpu_share:.0f} s).", ""]

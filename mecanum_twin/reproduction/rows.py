@@ -90,6 +90,7 @@ class CaseRow:
     figures: Figures
     voltage_limit_V: float | None    # the scenario's supply limit (None: unlimited)
     load: LoadEffect | None = None
+    engine_time_s: float = 0.0       # the run's share of its batch's time inside the physics engine
     series: dict | None = field(default=None, repr=False)        # cases.figure_series (matrix runs)
     load_series: dict | None = field(default=None, repr=False)   # full-rate error, c_hat (cases.LOAD_PAIR)
 
@@ -159,14 +160,28 @@ class Meta:
     duration: float | None        # --duration
     n_cases: int                  # matrix + diagnostic variants
     n_matrix: int
-    wall_matrix_s: float
-    wall_diag_s: float
+    wall_runs_s: float            # the matrix and the diagnostic variants, run together in batches
     wall_figures_s: float
     wall_s: float
     cpu_s: float                  # the command and its worker processes
+    engine_s: float               # the twin runs' time inside MuJoCo's step calls, all processes together
     load_note: str                # was the machine shared (measured)
     n_matrix_cpu_share: float     # the matrix's share of the runs' loop time
     versions: dict[str, str] = field(default_factory=dict)   # :func:`versions`
+
+    @property
+    def floor_s(self) -> float:
+        """The command's floor: the twin's physics-engine time divided by the processes (no loop, no ideal
+        runs, no figures could make it faster on these cores)."""
+        return self.engine_s / self.jobs
+
+    def floor_note(self) -> str:
+        """One sentence: the floor and the wall time's ratio to it (empty without twin runs)."""
+        if self.engine_s <= 0:
+            return ""
+        return (f"Floor {self.floor_s:.0f} s: the twin runs' time inside MuJoCo's step calls ({self.engine_s:.0f} s "
+                f"in all) divided by the {self.jobs} processes; the wall time is {self.wall_s / self.floor_s:.2f}x "
+                "the floor.")
 
 
 # ------------------------------------------------------------------ results.csv / results.json
@@ -208,7 +223,7 @@ def results_csv(rows: list[CaseRow]) -> str:
 
 def results_record(meta: Meta, outcomes: dict, rows: list[CaseRow]) -> dict:
     """What results.json holds: the metadata, every claim's outcome per plant, the rows."""
-    return {"meta": dataclasses.asdict(meta),
+    return {"meta": {**dataclasses.asdict(meta), "floor_s": meta.floor_s},
             "claims": {pl: {k: vars(o) for k, o in oc.items()} for pl, oc in outcomes.items()},
             "rows": [r.public() for r in rows]}
 

@@ -16,6 +16,7 @@ import copy
 import math
 import os
 import sys
+import time
 from collections.abc import Sequence
 
 import mujoco
@@ -101,6 +102,7 @@ class MujocoPlant(Plant):
         self._dt0 = 0.0
         self._theta = np.zeros(B)
         self._all = np.arange(B)
+        self.engine_time_s = 0.0   # wall time inside MuJoCo's step calls (reset's settling included)
         self.viewer = self._vdata = None
         if view:
             if B != 1:
@@ -127,7 +129,9 @@ class MujocoPlant(Plant):
         qpos[:, 3:7] = np.stack([np.cos(psi / 2), 0 * psi, 0 * psi, np.sin(psi / 2)], -1)
         if wheel_angles is not None:
             qpos[:, self._wheel_qpos] = np.broadcast_to(np.asarray(wheel_angles, float), (B, 4))
+        t0 = time.perf_counter()
         b.step(nstep=max(1, round(SETTLE_TIME / self.h)))
+        self.engine_time_s += time.perf_counter() - t0
         qpos[:, 0:2] = q[:, :2]
         a = (psi - _yaw(qpos[:, 3:7])) / 2      # re-apply the yaw: rotate about world z, keep roll/pitch
         c, s = np.cos(a), np.sin(a)
@@ -160,10 +164,14 @@ class MujocoPlant(Plant):
         blk, j = self._delta(t, n)
         f = self._xfrc[:, self.chassis_id]
         b = self.batch
+        engine = 0.0
         for k in range(j, j + n):
             f[sel, 0:2] = blk[sel, k, 0:2]
             f[sel, 5] = blk[sel, k, 2]
+            t0 = time.perf_counter()
             b.step(ids)
+            engine += time.perf_counter() - t0
+        self.engine_time_s += engine
         yaw = _yaw(self._qpos[sel, 3:7]) + math.pi / 2   # unwrap: continuous theta
         th = self._theta[sel]
         self._theta[sel] = th + (yaw - th + math.pi) % (2.0 * math.pi) - math.pi
@@ -231,8 +239,9 @@ class MujocoPlant(Plant):
         return self._qpos[:, 2].copy()
 
     def chassis_tilt(self) -> np.ndarray:
-        """(B,): angle between the chassis z axis and the vertical [rad]."""
-        return np.arccos(np.clip(_world_z_row(self._qpos[:, 3:7])[:, 2], -1.0, 1.0))
+        """(B,): angle between the chassis z axis and the vertical [rad] (the z entry of :func:`_world_z_row`)."""
+        x, y = self._qpos[:, 4], self._qpos[:, 5]
+        return np.arccos(np.minimum(np.maximum(1 - 2 * (x * x + y * y), -1.0), 1.0))   # clip, minus its wrapper
 
     def data(self, i: int = 0) -> mujoco.MjData:
         """Run i's state as a new ``MjData`` with its position-, velocity- and acceleration-dependent fields
