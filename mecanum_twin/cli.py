@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from pathlib import Path
 
@@ -93,12 +94,12 @@ def _out_file(path: str, option: str) -> None:
         raise UsageError(f"{option} {path}: cannot write: {exc.strerror or exc}") from None
 
 
-def _simulate(sc: Scenario, label: str, quiet: bool, monitors=(), plant_options=None):
-    """Build the blocks (a plant that rejects its options is a user error), then run with a progress bar."""
-    from .simulate import build_blocks, simulate
+def _check_blocks(sc: Scenario, plant_options=None):
+    """The scenario's blocks; a plant that rejects its options (or a viewer with no display) is a user error."""
+    from .simulate import build_blocks
 
     try:
-        plant, observer, controller = build_blocks(sc, **(plant_options or {}))
+        return build_blocks(sc, **(plant_options or {}))
     except ScenarioError:
         raise
     except RuntimeError as exc:   # e.g. the MuJoCo viewer with no display
@@ -106,6 +107,13 @@ def _simulate(sc: Scenario, label: str, quiet: bool, monitors=(), plant_options=
         raise UsageError(f"{where}: {exc}") from None
     except (TypeError, ValueError) as exc:
         raise UsageError(f"{sc.source}: cannot build the {sc.plant} plant, observer or controller: {exc}") from None
+
+
+def _simulate(sc: Scenario, label: str, quiet: bool, monitors=(), plant_options=None):
+    """Build the blocks (:func:`_check_blocks`), then run with a progress bar."""
+    from .simulate import simulate
+
+    plant, observer, controller = _check_blocks(sc, plant_options)
     bar = None if quiet else ProgressBar(label)
     try:
         return simulate(sc, plant=plant, observer=observer, controller=controller, progress=bar,
@@ -233,6 +241,9 @@ def _add_compare(sub) -> None:
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated (default: {','.join(METHODS)})")
     p.add_argument("--plants", help=f"comma-separated from {','.join(PLANTS)} (default: the scenario's plant)")
     p.add_argument("--rrd", metavar="FILE", help="also write all runs into one Rerun recording")
+    p.add_argument("--jobs", type=int, metavar="N",
+                   help="worker processes (default: the core count, at most one per run; 1: the runs one after "
+                        "another in this process, each with its progress bar)")
     p.set_defaults(func=_cmd_compare)
 
 
@@ -250,20 +261,14 @@ def _cmd_compare(args) -> int:
         _out_file(args.rrd, "--rrd")
 
     runs = [(m, pl) for pl in plants for m in methods]
-    results, dirs, interrupted = [], [], False
-    try:
-        for i, (m, pl) in enumerate(runs, 1):
-            sc = _load(args, method=m, plant=pl)
-            label = method_label(sc)
-            res = _simulate(sc, f"{label} on {pl} ({i}/{len(runs)})", args.quiet)
-            d = out / f"{label}-{pl}"
-            _write_run(res, d)                       # written as each run ends: an interrupt keeps them
-            results.append(res)
-            dirs.append(d.name)
-            if res.status == "interrupted":          # Ctrl-C in the loop: that run ends where it was; stop
-                break
-    except KeyboardInterrupt:                        # Ctrl-C between runs: keep the finished ones
-        interrupted = True
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError(f"--jobs: must be at least 1, got {args.jobs}")
+    jobs = min(args.jobs or os.cpu_count() or 1, len(runs))
+    scs = [_load(args, method=m, plant=pl) for m, pl in runs]   # every file and --set checked before any run
+    if jobs > 1:
+        results, dirs, interrupted = _compare_pooled(scs, jobs, out, args.quiet)
+    else:
+        results, dirs, interrupted = _compare_here(scs, out, args.quiet)
     if not results:
         warn("interrupted before the first run ended; nothing written")
         return EXIT_INTERRUPTED
@@ -289,6 +294,49 @@ def _cmd_compare(args) -> int:
         _write_recording(rec, results, args.rrd, labels)
         print(f"wrote {args.rrd}")
     return _exit_status(results, interrupted)
+
+
+def _compare_here(scs, out: Path, quiet: bool):
+    """The runs one after another in this process, each with its progress bar."""
+    results, dirs, interrupted = [], [], False
+    try:
+        for i, sc in enumerate(scs, 1):
+            label = method_label(sc)
+            res = _simulate(sc, f"{label} on {sc.plant} ({i}/{len(scs)})", quiet)
+            d = out / f"{label}-{sc.plant}"
+            _write_run(res, d)                       # written as each run ends: an interrupt keeps them
+            results.append(res)
+            dirs.append(d.name)
+            if res.status == "interrupted":          # Ctrl-C in the loop: that run ends where it was; stop
+                break
+    except KeyboardInterrupt:                        # Ctrl-C between runs: keep the finished ones
+        interrupted = True
+    return results, dirs, interrupted
+
+
+def _compare_pooled(scs, jobs: int, out: Path, quiet: bool):
+    """The runs on ``jobs`` processes (:func:`mecanum_twin.experiments.iter_cases`), each written as it ends;
+    Ctrl-C stops the running ones where they are (written, marked interrupted) and starts no other."""
+    from .experiments import iter_cases, result_row
+
+    done: dict[int, object] = {}
+    interrupted = False
+    bar = None if quiet else ProgressBar(f"compare ({len(scs)} runs on {jobs} processes)")
+    try:
+        for i, res in iter_cases(scs, jobs, load=lambda sc: sc, row=result_row):
+            _write_run(res, out / f"{method_label(scs[i])}-{scs[i].plant}")
+            done[i] = res
+            if bar is not None:
+                bar(len(done), len(scs))
+    except KeyboardInterrupt:
+        interrupted = True
+    except (TypeError, ValueError, RuntimeError) as exc:   # a block that could not be built, in a worker
+        raise UsageError(f"{scs[0].source}: a run could not start: {exc}") from None
+    finally:
+        if bar is not None:
+            bar.close()
+    order = sorted(done)                             # the table in the order asked, not the order finished
+    return ([done[i] for i in order], [f"{method_label(scs[i])}-{scs[i].plant}" for i in order], interrupted)
 
 
 # ------------------------------------------------------------------ scenarios
@@ -354,8 +402,6 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, ScenarioError) as exc:
         return report_error(str(exc))
     except BrokenPipeError:             # `mecanum-twin ... | head`: the reader left; that is not an error
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
     except KeyboardInterrupt:

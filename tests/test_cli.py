@@ -246,7 +246,8 @@ def test_compare_interrupted_keeps_done_runs_and_the_interrupted_one(tmp_path, m
                 raise KeyboardInterrupt             # what SIGINT raises in the main thread
     monkeypatch.setattr(cli, "ProgressBar", CtrlCInSecondRun)
     out = tmp_path / "cmp"
-    rc = main(["compare", CIRCLE, "--methods", "pid,rstsm-hgo,stsm-hosmo", "--set", "duration=1", "--out", str(out)])
+    rc = main(["compare", CIRCLE, "--methods", "pid,rstsm-hgo,stsm-hosmo", "--set", "duration=1", "--out", str(out),
+               "--jobs", "1"])
     stdout, err = capsys.readouterr()
     assert rc == 130, err
     assert "2 runs of 3 (interrupted)" in stdout and "rstsm-hgo on ideal: interrupted at t = 0.2" in err
@@ -271,9 +272,49 @@ def test_compare_interrupted_between_runs(tmp_path, monkeypatch, capsys):
             super().__init__(label, **kw)
     monkeypatch.setattr(cli, "ProgressBar", CtrlCAtStart)
     out = tmp_path / "cmp"
-    assert main(["compare", CIRCLE, "--methods", "pid,rstsm-hgo", "--set", "duration=0.3", "--out", str(out)]) == 130
+    assert main(["compare", CIRCLE, "--methods", "pid,rstsm-hgo", "--set", "duration=0.3", "--out", str(out),
+                 "--jobs", "1"]) == 130
     assert _strict_json(out / "pid-ideal" / "metrics.json")["complete"] is True
     assert [r["dir"] for r in _strict_json(out / "compare.json")["runs"]] == ["pid-ideal"]
+
+
+def test_compare_on_processes_equals_one_after_another(tmp_path):
+    """--jobs 2 spreads the runs over processes; every file but the timing figures is the same as --jobs 1's."""
+    outs = {}
+    for jobs in ("1", "2"):
+        outs[jobs] = tmp_path / jobs
+        assert main(["compare", CIRCLE, "--quiet", "--methods", "pid,rstsm-hgo,stsm-hosmo", "--set", "duration=0.5",
+                     "--out", str(outs[jobs]), "--jobs", jobs]) == 0
+    for d in ("pid-ideal", "rstsm-hgo-ideal", "stsm-hosmo-ideal"):
+        a, b = (_strict_json(outs[j] / d / "metrics.json") for j in ("1", "2"))
+        assert {k: v for k, v in a.items() if k not in TIMING_KEYS} == {k: v for k, v in b.items() if k not in TIMING_KEYS}
+        assert (outs["1"] / d / "timeseries.csv").read_bytes() == (outs["2"] / d / "timeseries.csv").read_bytes()
+    rows = [list(csv.DictReader(open(outs[j] / "compare.csv", newline=""))) for j in ("1", "2")]
+    assert [r["method"] for r in rows[0]] == [r["method"] for r in rows[1]] == ["pid", "rstsm-hgo", "stsm-hosmo"]
+
+
+def test_compare_on_processes_sigint_keeps_the_running_runs(tmp_path):
+    """SIGINT to the command (not to its workers) while two of three long runs are on the workers: those two stop
+    where they are and are written marked interrupted; the third never starts; exit 130, no traceback."""
+    out = tmp_path / "cmp"
+    proc = subprocess.Popen([sys.executable, "-m", "mecanum_twin.cli", "compare", CIRCLE, "--quiet", "--jobs", "2",
+                             "--methods", "pid,rstsm-hgo,stsm-hosmo", "--set", "duration=300", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        time.sleep(4.0)                                   # the workers are in their loops
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGINT)
+        stdout, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    err = err.decode()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    for d in ("pid-ideal", "rstsm-hgo-ideal"):
+        m = _strict_json(out / d / "metrics.json")
+        assert m["complete"] is False and m["status"] == "interrupted" and 0 < m["sim_time_s"] < 300
+    assert not (out / "stsm-hosmo-ideal").exists()
+    assert [r["dir"] for r in _strict_json(out / "compare.json")["runs"]] == ["pid-ideal", "rstsm-hgo-ideal"]
 
 
 def test_sigint_writes_the_run_marked_incomplete_and_exits_130(tmp_path):
