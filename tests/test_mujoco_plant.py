@@ -310,3 +310,19 @@ def test_engine_time_is_the_time_inside_the_step_calls():
     assert batch.engine_time_s < batch.wall_time_s + 1.0   # + the settling before the loop's clock starts
     ideal = simulate_batch([load_scenario("circle", {"duration": 0.05})])
     assert ideal.engine_time_s == 0.0 and ideal[0].engine_time_s == 0.0
+
+
+def test_slip_and_chassis_figures_only_for_kept_runs(monkeypatch):
+    """The twin's per-step diagnostics are computed only when the loop keeps a run's series (a sweep keeps
+    none), and a kept run's are the plant's figures of that step."""
+    from mecanum_twin import load_scenario, simulate_batch
+
+    calls = []
+    slip = MujocoPlant.contact_slip
+    monkeypatch.setattr(MujocoPlant, "contact_slip", lambda self: calls.append(1) or slip(self))
+    scs = [load_scenario("circle", {"plant": "mujoco", "duration": 0.02}) for _ in range(2)]
+    simulate_batch(scs, keep=())
+    assert calls == []
+    res = simulate_batch(scs, keep=[1])
+    assert len(calls) == len(res[1].t) and res[1].slip.shape == (len(res[1].t), 4)
+    assert np.isfinite(res[1].diagnostics["chassis_height"]).all() and res[0].slip is None

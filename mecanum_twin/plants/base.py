@@ -6,21 +6,37 @@ its own parameters, disturbance and payload; all share the physics step and the 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..params import Params
 
 
-@dataclass
 class PlantInfo:
-    """Diagnostics a plant reports after each step (world frame, paper's convention), batched."""
+    """Diagnostics a plant reports after each step (world frame, paper's convention), batched.
 
-    q_v: np.ndarray                    # (B, 3) true generalized velocity (xdot, ydot, thetadot)
-    wheel_speed: np.ndarray | None     # (B, 4) wheel speeds [rad/s]; None: kinematic, derived by the loop
-    slip: np.ndarray | None = None     # (B, 4) contact slip speed [m/s] where the plant has contacts
-    extra: dict | None = None          # plant-specific diagnostics, name -> (B, n), logged for kept runs
+    ``q_v`` (B, 3): true generalized velocity (xdot, ydot, thetadot). ``wheel_speed`` (B, 4) [rad/s], or None:
+    kinematic, derived by the loop. ``slip`` (B, 4) [m/s]: contact slip speed where the plant has contacts.
+    ``extra``: plant-specific diagnostics, name -> (B, n), logged for kept runs. ``slip`` and ``extra`` may be
+    given as zero-argument functions: they are then computed when first read (the loop reads them only when it
+    keeps some run's series), from the plant's state at that time, so read them before the next step."""
+
+    __slots__ = ("q_v", "wheel_speed", "_slip", "_extra")
+
+    def __init__(self, q_v: np.ndarray, wheel_speed: np.ndarray | None, slip=None, extra=None):
+        self.q_v, self.wheel_speed, self._slip, self._extra = q_v, wheel_speed, slip, extra
+
+    @property
+    def slip(self) -> np.ndarray | None:
+        if callable(self._slip):
+            self._slip = self._slip()
+        return self._slip
+
+    @property
+    def extra(self) -> dict | None:
+        if callable(self._extra):
+            self._extra = self._extra()
+        return self._extra
 
 
 class Plant(ABC):

@@ -210,8 +210,12 @@ class MujocoPlant(Plant):
         q_v[:, 0:2] = qv[:, 0:2]                          # linear part of the free joint is already world frame
         # world-z component of the body-frame angular velocity: (R^T e_z) . omega_body
         q_v[:, 2] = 2 * (x * z - w * y) * qv[:, 3] + 2 * (y * z + w * x) * qv[:, 4] + (1 - 2 * (x * x + y * y)) * qv[:, 5]
-        return PlantInfo(q_v=q_v, wheel_speed=qv[:, self._wheel_dof], slip=self.contact_slip(),
-                         extra={"chassis_height": qp[:, 2:3], "chassis_tilt": self.chassis_tilt()[:, None]})
+        # slip and the chassis figures only if read (the loop reads them for the runs it keeps)
+        return PlantInfo(q_v=q_v, wheel_speed=qv[:, self._wheel_dof], slip=self.contact_slip,
+                         extra=self._chassis_figures)
+
+    def _chassis_figures(self) -> dict:
+        return {"chassis_height": self._qpos[:, 2:3].copy(), "chassis_tilt": self.chassis_tilt()[:, None]}
 
     def contact_slip(self) -> np.ndarray:
         """(B, 4): per wheel, the tangential speed of the roller surface over the floor at its contact(s)
