@@ -51,9 +51,9 @@ class DisturbanceTable:
     distinct disturbance per block instead of one per run per step (the plants call it every control step).
 
     ``table(t, dt, offsets)`` is delta at the times ``t + offsets`` (the plant's stage times within the
-    control step starting at ``t``), shape (B, len(offsets), 3), or (1, ...) when every run has the same
-    disturbance. Step times are ``k dt`` exactly as the loop computes them, so a run's values do not depend on
-    the block or the batch it falls in.
+    control step starting at ``t``), axis-major as the ideal plant keeps its state: shape (len(offsets), 3, B),
+    or (..., 1) when every run has the same disturbance. Step times are ``k dt`` exactly as the loop computes
+    them, so a run's values do not depend on the block or the batch it falls in.
     """
 
     BLOCK = 500
@@ -80,18 +80,18 @@ class DisturbanceTable:
     def __call__(self, t: float, dt: float, offsets: np.ndarray) -> np.ndarray:
         k = round(t / dt)
         if k * dt != t:                      # off the control grid: evaluate this step alone
-            vals = np.stack([g(t + offsets) for g in self.groups])[:, None]
+            vals = np.stack([g(t + offsets) for g in self.groups], -1)[None]
             j = 0
         else:
             key = (dt, offsets.tobytes())
             if self._key != key or not 0 <= k - self._k0 < self.BLOCK:
                 times = (np.arange(k, k + self.BLOCK) * dt)[:, None] + offsets
-                self._vals = np.stack([g(times) for g in self.groups])   # (G, BLOCK, S, 3)
+                self._vals = np.stack([g(times) for g in self.groups], -1)   # (BLOCK, S, 3, G)
                 self._key, self._k0 = key, k
             vals, j = self._vals, k - self._k0
         if len(self.groups) == 1:
-            return vals[:, j]
-        return vals[self.index, j]
+            return vals[j]
+        return vals[j][..., self.index]
 
 
 def _same(a, b) -> bool:

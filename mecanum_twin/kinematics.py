@@ -19,30 +19,35 @@ def rotation(theta: np.ndarray | float) -> np.ndarray:
     return np.stack([np.stack([s, c, z], -1), np.stack([-c, s, z], -1), np.stack([z, z, o], -1)], -2)
 
 
-def _planar(theta, v):
+def _planar(theta, v, axis):
     v = np.asarray(v, float)
     s, c = np.sin(theta), np.cos(theta)
+    if axis == 0:     # the hot loop's axis-major (3, B) arrays: contiguous rows
+        out = np.empty(v.shape)
+        out[2] = v[2]
+        return s, c, v[0], v[1], out, (0, 1)
     # the loop's case (theta (B,), v (B, 3)) skips the (slow, pure-Python) shape broadcast
     ss = np.shape(s)
     shape = v.shape if ss == () or ss == v.shape[:-1] else np.broadcast_shapes(ss + (3,), v.shape)
     out = np.empty(shape)
     out[..., 2] = v[..., 2]
-    return s, c, v[..., 0], v[..., 1], out
+    return s, c, v[..., 0], v[..., 1], out, ((..., 0), (..., 1))
 
 
-def world_to_robot(theta, v_world: np.ndarray) -> np.ndarray:
-    """``R(theta)^{-1} v = R^T v = (s v_x - c v_y, c v_x + s v_y, w)``, without building the matrix."""
-    s, c, vx, vy, out = _planar(theta, v_world)
-    out[..., 0] = s * vx - c * vy
-    out[..., 1] = c * vx + s * vy
+def world_to_robot(theta, v_world: np.ndarray, axis: int = -1) -> np.ndarray:
+    """``R(theta)^{-1} v = R^T v = (s v_x - c v_y, c v_x + s v_y, w)``, without building the matrix; ``axis``
+    is the axis of (x, y, theta): -1, or 0 for axis-major (3, ...) arrays."""
+    s, c, vx, vy, out, (ix, iy) = _planar(theta, v_world, axis)
+    out[ix] = s * vx - c * vy
+    out[iy] = c * vx + s * vy
     return out
 
 
-def robot_to_world(theta, v_robot: np.ndarray) -> np.ndarray:
-    """``R(theta) v = (s v_x + c v_y, -c v_x + s v_y, w)``."""
-    s, c, vx, vy, out = _planar(theta, v_robot)
-    out[..., 0] = s * vx + c * vy
-    out[..., 1] = s * vy - c * vx
+def robot_to_world(theta, v_robot: np.ndarray, axis: int = -1) -> np.ndarray:
+    """``R(theta) v = (s v_x + c v_y, -c v_x + s v_y, w)`` (``axis`` as for :func:`world_to_robot`)."""
+    s, c, vx, vy, out, (ix, iy) = _planar(theta, v_robot, axis)
+    out[ix] = s * vx + c * vy
+    out[iy] = s * vy - c * vx
     return out
 
 
@@ -72,32 +77,48 @@ def tau_from_voltage(p: Params, theta, U: np.ndarray) -> np.ndarray:
 
 
 def _rows_times(v: np.ndarray, cols: tuple) -> np.ndarray:
-    """``sum_j cols[j] * v[:, j]`` per run: (B, n) and n columns (B, m) -> (B, m). Element-wise only, so a
-    run's numbers do not depend on the batch it is in (BLAS kernels differ with the matrix shapes)."""
-    out = cols[0] * v[:, 0:1]
+    """``sum_j cols[j] * v[j]`` per run, axis-major: (n, B) and n blocks (m, B) -> (m, B). Element-wise only, so a
+    run's numbers do not depend on the batch it is in (BLAS kernels differ with the matrix shapes); contiguous
+    rows of the batch, as a (B, m) x (B, 1) broadcast runs a 3-long inner loop in numpy (several times slower)."""
+    out = cols[0] * v[0]
     for j in range(1, len(cols)):
-        out = out + cols[j] * v[:, j:j + 1]
+        out = out + cols[j] * v[j]
     return out
 
 
+def _axis_major(a: np.ndarray) -> np.ndarray:
+    """(B, n) -> (n, B), contiguous."""
+    return np.ascontiguousarray(a.T)
+
+
+def _batch_major(a: np.ndarray) -> np.ndarray:
+    """(n, B) -> (B, n), a new contiguous array."""
+    return a.T.copy()
+
+
 class VoltageMap:
-    """Eq. (23) and its inverse with the matrices built once per run (hot-loop form), (B, ...)."""
+    """Eq. (23) and its inverse with the matrices built once per run (hot-loop form), (B, ...). The ``*_rows``
+    forms take and give axis-major arrays ((3, B) forces, (4, B) voltages), as the ideal plant keeps them."""
 
     def __init__(self, params: Params | Sequence[Params]):
         ps = (params,) if isinstance(params, Params) else tuple(params)
         EpT = np.array([E_pinv_T(p) / p.motor_gain for p in ps])            # (B, 4, 3): U = EpT tau_robot
         Eg = np.array([E_matrix(p).T * p.motor_gain for p in ps])           # (B, 3, 4): F = Eg U
-        self.EpT_cols = tuple(np.ascontiguousarray(EpT[:, :, j]) for j in range(3))
-        self.Eg_cols = tuple(np.ascontiguousarray(Eg[:, :, j]) for j in range(4))
+        self.EpT_cols = tuple(_axis_major(EpT[:, :, j]) for j in range(3))   # column j as (4, B)
+        self.Eg_cols = tuple(_axis_major(Eg[:, :, j]) for j in range(4))     # column j as (3, B)
 
     def voltage(self, theta, tau):
         """Eq. (23): ``U`` (B, 4) from ``tau`` (B, 3) at headings ``theta`` (B,)."""
-        return _rows_times(world_to_robot(theta, tau), self.EpT_cols)
+        return _batch_major(_rows_times(world_to_robot(theta, _axis_major(tau), axis=0), self.EpT_cols))
+
+    def robot_force_rows(self, U):
+        """``E^T (r_e k_a/R_a) U``: the motors' generalized force in the robot frame, (3, B) from ``U`` (B, 4)."""
+        return _rows_times(_axis_major(np.asarray(U, float)), self.Eg_cols)
 
     def robot_force(self, U):
-        """``E^T (r_e k_a/R_a) U``: the motors' generalized force in the robot frame, (B, 3)."""
-        return _rows_times(np.asarray(U, float), self.Eg_cols)
+        """:meth:`robot_force_rows` as (B, 3)."""
+        return _batch_major(self.robot_force_rows(U))
 
     def tau(self, theta, U):
         """Inverse of eq. (23): ``tau = R(theta) E^T (r_e k_a/R_a) U``, (B, 3)."""
-        return robot_to_world(theta, self.robot_force(U))
+        return _batch_major(robot_to_world(theta, self.robot_force_rows(U), axis=0))

@@ -168,6 +168,16 @@ def f_drift(p: Params, q_v: np.ndarray) -> np.ndarray:
     return -np.einsum("ij,...jk,...k->...i", np.linalg.inv(M_matrix(p)), C + D_matrix(p), q_v)
 
 
+def coriolis_xy(kc, xdot, ydot, thetadot):
+    """Eq. (3)'s ``C(q_v) q_v = kc thetadot B q_v`` by components, ``B q_v = (ydot, -xdot, 0)``: its x and y
+    components ``(kc thetadot ydot, -kc thetadot xdot)`` (the theta one is 0).
+
+    The one place the C term is computed (:meth:`ModelCoeffs.coriolis_force` and the ideal plant's
+    axis-major loop). Element-wise (no matrix product), so a run's numbers do not depend on the batch it is in."""
+    w = kc * thetadot
+    return w * ydot, -(w * xdot)
+
+
 @dataclass(frozen=True)
 class ModelCoeffs:
     """Eqs. (3)-(7) reduced to the few numbers a hot loop needs (M, D diagonal; C is theta-dot B), for a batch
@@ -190,15 +200,11 @@ class ModelCoeffs:
         return ModelCoeffs(g=1.0 / m, lam=d / m, kc=kc)
 
     def coriolis_force(self, q_v: np.ndarray) -> np.ndarray:
-        """Eq. (3)'s ``C(q_v) q_v = kc thetadot B q_v`` (a generalized force), (B, 3).
-
-        The one place the C term is computed: the ideal plant, the observers' nominal model and f use it.
-        ``B q_v = (ydot, -xdot, 0)`` element-wise (no matrix product), so a run's numbers do not depend on
-        the batch it is in."""
-        w = self.kc[:, 0] * q_v[..., 2]
+        """Eq. (3)'s ``C(q_v) q_v`` (a generalized force), (B, 3), from :func:`coriolis_xy`: the ideal plant,
+        the observers' nominal model and f use it."""
         out = np.empty(q_v.shape if q_v.shape == self.g.shape else np.broadcast_shapes(q_v.shape, self.g.shape))
-        out[..., 0] = w * q_v[..., 1]           # per-run columns: no (B, 1) x (B, 3) broadcast (slow in numpy)
-        out[..., 1] = -(w * q_v[..., 0])
+        # per-run columns: no (B, 1) x (B, 3) broadcast (slow in numpy)
+        out[..., 0], out[..., 1] = coriolis_xy(self.kc[:, 0], q_v[..., 0], q_v[..., 1], q_v[..., 2])
         out[..., 2] = 0.0
         return out
 

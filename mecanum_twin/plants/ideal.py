@@ -20,7 +20,7 @@ from ..blocks import Option, as_batch
 from ..disturbances import DisturbanceTable
 from .. import expint
 from ..kinematics import VoltageMap
-from ..params import ModelCoeffs, Params
+from ..params import ModelCoeffs, Params, coriolis_xy
 from .base import Plant, PlantInfo
 
 
@@ -32,11 +32,15 @@ def ideal_rhs(model: ModelCoeffs, vmap: VoltageMap, U, delta_fn, t: float, x: np
     return np.concatenate([x[3:], (model.f(q_v) + model.g * (tau + delta_fn(t)))[0]])
 
 
-_Z = np.array([0.0, 0.0, 1.0])
+_Z = np.array([0.0, 0.0, 1.0])[:, None]
 
 
 class IdealPlant(Plant):
-    """Eq. (2) with ``tau`` from the voltages, for B runs; ``include_C`` keeps the paper's C term (default on)."""
+    """Eq. (2) with ``tau`` from the voltages, for B runs; ``include_C`` keeps the paper's C term (default on).
+
+    The state and every coefficient are kept axis-major, (3, B): each hot-loop operation is then one
+    contiguous row op over the batch (numpy runs (B, 3) column ops and (B, 1) broadcasts several times slower).
+    The interface stays batch-major, (B, 3)."""
 
     OPTIONS = {
         "include_C": Option("bool", True, "keep the C term of eq. (3)"),
@@ -57,91 +61,113 @@ class IdealPlant(Plant):
         self.h_max = float(integration_step)
         self.include_C = include_C
         self._build()
-        self.x = np.zeros((len(self.params), 6))
+        self._p = self._v = np.zeros((3, len(self.params)))
 
     def _build(self) -> None:
         self.model = ModelCoeffs.of(self.params)
         self.vmap = VoltageMap(self.params)
+        self._g = np.ascontiguousarray(self.model.g.T)       # (3, B)
+        self._kc = self.model.kc[:, 0].copy()                # (B,)
         self._cache: dict[float, tuple] = {}
 
-    def _factors(self, h: float):
-        """ETD coefficients for step h, per run and axis, for the linear part ``p' = v, v' = -lam v``:
-        a tuple of (B, 3) arrays, in closed form (element-wise, so a run's do not depend on the batch)."""
-        f = self._cache.get(h)
+    @property
+    def x(self) -> np.ndarray:
+        """The state ``[q_p, q_v]`` of each run, (B, 6)."""
+        return np.concatenate([self._p, self._v]).T.copy()
+
+    def _substeps(self, dt: float):
+        """Substeps of a control period ``dt``: their number, length, the ETD coefficients (a tuple of (3, B)
+        arrays, in closed form: element-wise, so a run's do not depend on the batch) and the stage offsets
+        where delta is needed (ETD2RK t + i h, ETDRK4 also the midpoints)."""
+        f = self._cache.get(dt)
         if f is None:
-            make = _etd2_coefficients if self.scheme == "etd2" else _etd_coefficients
-            f = self._cache[h] = make(self.model.lam, h)
+            n = max(1, math.ceil(dt / self.h_max - 1e-9))
+            h = dt / n
+            lam = np.ascontiguousarray(self.model.lam.T)
+            if self.scheme == "etd2":
+                coef, offsets = _etd2_coefficients(lam, h), h * np.arange(n + 1)
+            else:
+                coef, offsets = _etd_coefficients(lam, h), h * np.arange(2 * n + 1) / 2
+            f = self._cache[dt] = (n, h, coef, offsets)
         return f
 
     def reset(self, q, q_v) -> None:
-        self.x = np.concatenate([np.asarray(q, float), np.asarray(q_v, float)], axis=1)
+        self._p = np.array(np.asarray(q, float).T, order="C")
+        self._v = np.array(np.asarray(q_v, float).T, order="C")
 
-    def _accel(self, theta, q_v, F, W):
-        """The non-stiff part of q_v': ``G (R(theta) F + delta) - G C(q_v) q_v`` (``-lam q_v`` is exact).
+    def _accel(self, theta, q_v, Fa, Fb, W):
+        """The non-stiff part of q_v': ``G (R(theta) F + delta) - G C(q_v) q_v`` (``-lam q_v`` is exact), (3, B).
 
-        ``F`` is the robot-frame motor force (B, 3); ``R(theta) F = (s fx + c fy, s fy - c fx, f_theta)``
-        (eq. 1), written per column (a (B, 1) x (B, 3) broadcast is slow in numpy); ``W`` holds its theta
-        component plus delta(t) at the stage time; ``theta`` is (B,)."""
+        ``R(theta) F = (s fx + c fy, s fy - c fx, f_theta)`` (eq. 1) is ``s Fa + c Fb`` in x, y with
+        ``Fa = (fx, fy)``, ``Fb = (fy, -fx)`` (2, B); ``W`` (3, B) holds f_theta plus delta(t) at the stage time;
+        ``theta`` is (B,)."""
         s, c = np.sin(theta), np.cos(theta)
-        fx, fy = F[:, 0], F[:, 1]
-        n = W.copy()
-        n[:, 0] = (s * fx + c * fy) + W[:, 0]
-        n[:, 1] = (s * fy - c * fx) + W[:, 1]
+        n = np.empty_like(W)
+        xy = n[:2]
+        np.multiply(s, Fa, out=xy)
+        xy += c * Fb
+        xy += W[:2]
+        n[2] = W[2]
         if self.include_C:
-            n = n - self.model.coriolis_force(q_v)
-        return self.model.g * n
+            cx, cy = coriolis_xy(self._kc, q_v[0], q_v[1], q_v[2])
+            n[0] -= cx
+            n[1] -= cy                 # (C q_v)_theta = 0
+        n *= self._g
+        return n
 
     def step(self, U, t: float, dt: float, active=None) -> None:
-        F = self.vmap.robot_force(U)           # motor force in robot frame, constant over the step (ZOH)
-        n = max(1, math.ceil(dt / self.h_max - 1e-9))
-        h = dt / n
-        # delta at the stage times of every substep: ETD2RK t + i h, ETDRK4 also the midpoints
-        offsets = h * np.arange(n + 1) if self.scheme == "etd2" else h * np.arange(2 * n + 1) / 2
-        W = self.delta(t, dt, offsets) + (F * _Z)[:, None, :]   # delta + (0, 0, f_theta), (B, stages, 3)
+        F = self.vmap.robot_force_rows(U)      # motor force in robot frame, (3, B), constant over the step (ZOH)
+        n, h, coef, offsets = self._substeps(dt)
+        W = self.delta(t, dt, offsets) + F * _Z   # delta + (0, 0, f_theta) at every stage time, (stages, 3, B)
+        Fb = np.empty_like(F[:2])
+        Fb[0] = F[1]
+        np.negative(F[0], out=Fb[1])
         if self.scheme == "etd2":
-            self._step_etd2(F, W, h, n)
+            self._step_etd2(F[:2], Fb, W, coef, n)
         else:
-            self._step_etdrk4(F, W, h, n)
+            self._step_etdrk4(F[:2], Fb, W, coef, n)
 
-    def _step_etd2(self, F, W, h, n):
+    def _step_etd2(self, Fa, Fb, W, coef, n):
         """Cox-Matthews ETD2RK: exact for the linear part, second order in the slow remainder."""
-        Ep, Ev, f1p, f1v, f2p, f2v = self._factors(h)
-        p, v = self.x[:, :3], self.x[:, 3:]
+        Ep, Ev, f1p, f1v, f2p, f2v = coef
+        p, v = self._p, self._v
         for i in range(n):
-            nu = self._accel(p[:, 2], v, F, W[:, i])
+            nu = self._accel(p[2], v, Fa, Fb, W[i])
             pa, va = p + Ep * v + f1p * nu, Ev * v + f1v * nu
-            d = self._accel(pa[:, 2], va, F, W[:, i + 1]) - nu
+            d = self._accel(pa[2], va, Fa, Fb, W[i + 1]) - nu
             p, v = pa + f2p * d, va + f2v * d
-        self.x = np.concatenate([p, v], axis=1)
+        self._p, self._v = p, v
 
-    def _step_etdrk4(self, F, W, h, n):
+    def _step_etdrk4(self, Fa, Fb, W, coef, n):
         """Cox-Matthews ETDRK4: exact for the linear part, fourth order in the slow remainder."""
-        (E2p, E2v, Ep, Ev, q2p, q2v, f1p, f1v, f2p, f2v, f3p, f3v) = self._factors(h)
-        p, v = self.x[:, :3], self.x[:, 3:]
-        acc = self._accel
+        (E2p, E2v, Ep, Ev, q2p, q2v, f1p, f1v, f2p, f2v, f3p, f3v) = coef
+        p, v = self._p, self._v
+
+        def acc(p, v, W):
+            return self._accel(p[2], v, Fa, Fb, W)
         for i in range(n):   # delta at t_i, t_i + h/2 and t_i + h for every substep
-            W0, Wm, W1 = W[:, 2 * i], W[:, 2 * i + 1], W[:, 2 * i + 2]
+            W0, Wm, W1 = W[2 * i], W[2 * i + 1], W[2 * i + 2]
             # e^{A s} (p, v) = (p + Ep v, Ev v); the q*, f* columns are phi-functions acting on (0, n)
             pu, vu = p + E2p * v, E2v * v
-            nu = acc(p[:, 2], v, F, W0)
+            nu = acc(p, v, W0)
             pa, va = pu + q2p * nu, vu + q2v * nu
-            na = acc(pa[:, 2], va, F, Wm)
+            na = acc(pa, va, Wm)
             pb, vb = pu + q2p * na, vu + q2v * na
-            nb = acc(pb[:, 2], vb, F, Wm)
+            nb = acc(pb, vb, Wm)
             m = 2 * nb - nu
             pc, vc = pa + E2p * va + q2p * m, E2v * va + q2v * m
-            nc = acc(pc[:, 2], vc, F, W1)
+            nc = acc(pc, vc, W1)
             s2 = na + nb
             p = p + Ep * v + f1p * nu + f2p * s2 + f3p * nc
             v = Ev * v + f1v * nu + f2v * s2 + f3v * nc
-        self.x = np.concatenate([p, v], axis=1)
+        self._p, self._v = p, v
 
     def measure(self) -> np.ndarray:
-        return self.x[:, :3].copy()
+        return self._p.T.copy()
 
     def info(self) -> PlantInfo:
         # wheel speeds are pure kinematics here (no slip): the loop derives them for kept runs, per chunk
-        return PlantInfo(q_v=self.x[:, 3:].copy(), wheel_speed=None)
+        return PlantInfo(q_v=self._v.T.copy(), wheel_speed=None)
 
     def set_payload(self, mass, which) -> None:
         mass = np.broadcast_to(np.asarray(mass, float), (len(self.params),))
