@@ -76,13 +76,15 @@ def tau_from_voltage(p: Params, theta, U: np.ndarray) -> np.ndarray:
     return robot_to_world(theta, (np.asarray(U) @ E_matrix(p)) * p.motor_gain)
 
 
-def _rows_times(v: np.ndarray, cols: tuple) -> np.ndarray:
-    """``sum_j cols[j] * v[j]`` per run, axis-major: (n, B) and n blocks (m, B) -> (m, B). Element-wise only, so a
-    run's numbers do not depend on the batch it is in (BLAS kernels differ with the matrix shapes); contiguous
-    rows of the batch, as a (B, m) x (B, 1) broadcast runs a 3-long inner loop in numpy (several times slower)."""
-    out = cols[0] * v[0]
-    for j in range(1, len(cols)):
-        out = out + cols[j] * v[j]
+def _rows_times(v: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """``sum_j cols[j] * v[j]`` per run, axis-major: (n, B) and the n columns stacked (n, m, B) -> (m, B), summed
+    in the order j = 0, 1, ... Element-wise only, so a run's numbers do not depend on the batch it is in (BLAS
+    kernels differ with the matrix shapes); contiguous rows of the batch and one product call (a (B, m) x (B, 1)
+    broadcast runs a 3-long inner loop in numpy, several times slower)."""
+    prod = cols * v[:, None, :]
+    out = prod[0] + prod[1]
+    for j in range(2, len(cols)):
+        out += prod[j]
     return out
 
 
@@ -104,8 +106,8 @@ class VoltageMap:
         ps = (params,) if isinstance(params, Params) else tuple(params)
         EpT = np.array([E_pinv_T(p) / p.motor_gain for p in ps])            # (B, 4, 3): U = EpT tau_robot
         Eg = np.array([E_matrix(p).T * p.motor_gain for p in ps])           # (B, 3, 4): F = Eg U
-        self.EpT_cols = tuple(_axis_major(EpT[:, :, j]) for j in range(3))   # column j as (4, B)
-        self.Eg_cols = tuple(_axis_major(Eg[:, :, j]) for j in range(4))     # column j as (3, B)
+        self.EpT_cols = np.ascontiguousarray(EpT.transpose(2, 1, 0))   # (3, 4, B): column j as (4, B)
+        self.Eg_cols = np.ascontiguousarray(Eg.transpose(2, 1, 0))     # (4, 3, B)
 
     def voltage(self, theta, tau):
         """Eq. (23): ``U`` (B, 4) from ``tau`` (B, 3) at headings ``theta`` (B,)."""

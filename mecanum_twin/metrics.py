@@ -37,7 +37,7 @@ def wrap_angle(a):
 
 def tracking_error(q_ref, q, axis: int = -1):
     """``eps_p = q_d - q`` with the heading error wrapped; ``axis`` is the axis of (x, y, theta)."""
-    e = np.array(np.asarray(q_ref) - np.asarray(q), float)
+    e = np.asarray(q_ref, float) - np.asarray(q, float)
     th = np.take(e, 2, axis=axis)
     idx = [slice(None)] * e.ndim
     idx[axis] = 2

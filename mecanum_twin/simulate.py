@@ -173,18 +173,18 @@ def _grouped(objs, key):
 
 
 class _References:
-    """Each run's reference sampled per chunk; runs on the same path share one sample (a (1, K, 3) array
-    broadcast over the batch)."""
+    """Each run's reference sampled per chunk, laid out per step: (K, B, 3), so row j is a contiguous (B, 3)
+    array (numpy runs a (1, 3) or strided operand against (B, 3) several times slower). Runs on the same path
+    share one evaluation."""
 
     def __init__(self, refs):
         self.groups, self.index = _grouped(refs, lambda r: getattr(r, "key", None) or id(r))
 
     def sample(self, t: np.ndarray) -> RefSample:
         s = [g(t) for g in self.groups]
-        q, q_v, q_a = (np.stack([getattr(x, f) for x in s]) for f in ("q", "q_v", "q_a"))   # (G, K, 3)
-        if len(self.groups) > 1:
-            q, q_v, q_a = q[self.index], q_v[self.index], q_a[self.index]
-        return RefSample(q, q_v, q_a)
+        # np.take gives a C-contiguous (K, B, 3); x[:, index] would give a transposed layout
+        return RefSample(*(np.take(np.stack([getattr(x, f) for x in s], 1), self.index, axis=1)
+                           for f in ("q", "q_v", "q_a")))
 
 
 class _Row:
@@ -193,7 +193,7 @@ class _Row:
     __slots__ = ("q", "q_v", "q_a")
 
     def __init__(self, ref: RefSample, j: int):
-        self.q, self.q_v, self.q_a = ref.q[:, j], ref.q_v[:, j], ref.q_a[:, j]
+        self.q, self.q_v, self.q_a = ref.q[j], ref.q_v[j], ref.q_a[j]
 
 
 def _events(scs, T: float) -> dict[int, tuple[np.ndarray, np.ndarray]]:
@@ -228,10 +228,10 @@ def _run(scs, plant, observer, controller, keep, progress, monitors) -> BatchRes
     logs = {i: _new_log(t_grid) for i in keep}
     K = CHUNK_STEPS
     # chunk buffers (K, B, axes): one contiguous row write per step; transposed once per chunk for the metrics
-    buf = {k: np.zeros((K, B, 3)) for k in ("q", "q_ref", "q_v_ref", "q_hat", "q_v_hat", "q_v", "tau")}
+    # (the reference's are the chunk's own sample)
+    buf = {k: np.zeros((K, B, 3)) for k in ("q", "q_hat", "q_v_hat", "q_v", "tau")}
     buf["U"] = np.zeros((K, B, 4))
-    b_q, b_ref, b_vref, b_qh, b_vh, b_v, b_tau, b_U = (buf[k] for k in ("q", "q_ref", "q_v_ref", "q_hat", "q_v_hat",
-                                                                     "q_v", "tau", "U"))
+    b_q, b_qh, b_vh, b_v, b_tau, b_U = (buf[k] for k in ("q", "q_hat", "q_v_hat", "q_v", "tau", "U"))
     extra: dict[str, np.ndarray] = {}                 # controller internals, wheel speeds, slip: kept runs only
     alive = np.ones(B, bool)
     all_alive, any_limited = True, bool(limited.any())
@@ -253,6 +253,7 @@ def _run(scs, plant, observer, controller, keep, progress, monitors) -> BatchRes
             while k0 <= N:
                 k1 = min(N + 1, k0 + K)
                 ref = refs.sample(t_grid[k0:k1])
+                buf["q_ref"], buf["q_v_ref"] = ref.q, ref.q_v
                 for k in range(k0, k1):
                     j = k - k0
                     t = t_grid[k]
@@ -271,7 +272,7 @@ def _run(scs, plant, observer, controller, keep, progress, monitors) -> BatchRes
                         tau_applied = np.where(limited[:, None], vmap.tau(y[:, 2], U), tau)  # what the observer is told
                     else:
                         tau_applied = tau
-                    b_q[j], b_ref[j], b_vref[j], b_qh[j] = q, r.q, r.q_v, est.q
+                    b_q[j], b_qh[j] = q, est.q
                     b_vh[j], b_v[j], b_tau[j], b_U[j] = est.q_v, info.q_v, tau, U
                     if kept.size:
                         _log_extra(extra, controller.internals, info, None if all_kept else kept, j, K)
@@ -350,11 +351,13 @@ def _flush(acc, buf, extra, logs, plant, kept, k0, k1, k_last, monitors) -> None
         return
     rows = np.arange(k0, k1)
     valid = rows[None, :] <= k_last[:, None]
-    # (B, axes, n), contiguous: every metric reduction runs along the last axis, the same for any B
-    c = {name: np.ascontiguousarray(buf[name][:n].transpose(1, 2, 0)) for name in ("q", "q_ref", "U", "tau")}
-    v_err = np.ascontiguousarray((buf["q_v"][:n] - buf["q_v_hat"][:n]).transpose(1, 2, 0))
-    e = tracking_error(c["q_ref"], c["q"], axis=1)
-    acc.update(k0, e, c["U"], c["tau"], v_err, valid)
+    # (B, axes, n), contiguous: every metric reduction runs along the last axis, the same for any B (the
+    # element-wise differences are taken before the transpose: one transpose each instead of two)
+    def per_run(x):
+        return np.ascontiguousarray(x.transpose(1, 2, 0))
+    e = per_run(tracking_error(buf["q_ref"][:n], buf["q"][:n]))
+    v_err = per_run(buf["q_v"][:n] - buf["q_v_hat"][:n])
+    acc.update(k0, e, per_run(buf["U"][:n]), per_run(buf["tau"][:n]), v_err, valid)
     for slot, i in enumerate(kept):
         log = logs[i]
         m = int(np.clip(k_last[i] + 1 - k0, 0, n))
