@@ -81,6 +81,19 @@ def settling_time(t, err_norm, fraction: float = SETTLING_FRACTION[0], floor: fl
     return float(t[last + 1]) if last + 1 < len(t) else float("nan")
 
 
+def _prefix_sums(x: np.ndarray, m: np.ndarray, flat: bool = False) -> np.ndarray:
+    """Per run i, the sum of ``x[i]`` over its first ``m[i]`` rows (last axis; ``flat``: the last two axes
+    flattened, as ``x[i, :, :m].reshape(-1)``). ``x`` is zero past ``m``; a run that stopped mid-chunk is summed
+    over its own rows only, because numpy's pairwise summation groups terms by their count: zero padding would
+    change the last bits, and the run must give the numbers it gives alone."""
+    B, K = len(x), x.shape[-1]
+    out = (x.reshape(B, -1) if flat else x).sum(-1)
+    for i in np.nonzero(m < K)[0]:
+        xi = x[i, ..., :m[i]]
+        out[i] = (xi.reshape(-1) if flat else xi).sum(-1)
+    return out
+
+
 class RunningMetrics:
     """The ``metrics.json`` figures of B runs, accumulated chunk by chunk.
 
@@ -111,20 +124,23 @@ class RunningMetrics:
             self.pos0 = pos[:, 0].copy()
             self.zi = sosfilt_zi(self.sos)[:, None, None, :] * U[None, :, :, 0, None]
         everywhere = bool(valid.all())
+        m = valid.sum(-1)                                     # valid rows are a prefix of each run's chunk
         def masked(x, fill=0.0):                              # rows after a run stopped do not count
             return x if everywhere else np.where(valid[:, None, :] if x.ndim == 3 else valid, x, fill)
-        self.sq_e += masked(e * e).sum(-1)
-        self.sq_v += masked(v_err * v_err).sum(-1)
+        def sums(x, flat=False):                              # x masked; see _prefix_sums
+            return _prefix_sums(x, m, flat) if not everywhere else (x.reshape(B, -1) if flat else x).sum(-1)
+        self.sq_e += sums(masked(e * e))
+        self.sq_v += sums(masked(v_err * v_err))
         self.n += valid.sum(-1)
         if ks[-1] >= self.k_window:
             in_win = valid & (ks >= self.k_window)
             self.win_max = np.maximum(self.win_max, np.where(in_win[:, None, :], np.abs(e), -np.inf).max(-1))
-            self.win_sq_pos += np.where(in_win, pos * pos, 0.0).sum(-1)
+            self.win_sq_pos += sums(np.where(in_win, pos * pos, 0.0))
             self.win_n += in_win.sum(-1)
         absU = masked(np.abs(U))
         self.peak_U = np.maximum(self.peak_U, absU.reshape(B, -1).max(-1))
         self.peak_tau = np.maximum(self.peak_tau, masked(np.abs(tau)).max(-1))
-        self.effort += absU.reshape(B, -1).sum(-1)
+        self.effort += sums(absU, flat=True)
         band = np.maximum(SETTLING_FRACTION[0] * self.pos0, SETTLING_FRACTION[1])
         out = masked(pos > band[:, None], False)
         has = out.any(-1)
@@ -135,7 +151,7 @@ class RunningMetrics:
             new = waiting & inside.any(-1)
             self.first_in = np.where(new, k0 + np.argmax(inside, -1), self.first_in)
         hf, self.zi = sosfilt(self.sos, U, axis=-1, zi=self.zi)
-        self.hf_sq += masked(hf * hf).reshape(B, -1).sum(-1)
+        self.hf_sq += sums(masked(hf * hf), flat=True)
 
     def result(self, i: int, k_last: int, complete: bool, wall: float, method: str, plant: str) -> dict:
         """Run i's figures, its last row being ``k_last``."""

@@ -64,6 +64,11 @@ def test_a_diverging_run_stops_alone():
     assert np.all(np.isfinite(batch[1].q[:-1]))
     np.testing.assert_array_equal(batch[2].q, simulate(scs[2]).q)
     assert batch[1].metrics["complete"] is False
+    alone = simulate(scs[1])               # it stopped mid-chunk: its sums are over its own rows, as alone
+    assert alone.message == batch[1].message
+    for k, v in alone.metrics.items():
+        if k not in ("wall_time_s", "realtime_factor"):
+            np.testing.assert_array_equal(np.asarray(batch[1].metrics[k]), np.asarray(v), err_msg=k)
 
 
 def test_mixed_timing_needs_grouping():
