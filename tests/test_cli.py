@@ -237,6 +237,12 @@ def test_compare_rejects_bad_lists(capsys):
         assert needle in err and "allowed" in err and len(err.strip().splitlines()) == 1
 
 
+def test_compare_rejects_jobs_below_one(capsys):
+    assert main(["compare", CIRCLE, "--jobs", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--jobs" in err and "at least 1" in err and len(err.strip().splitlines()) == 1
+
+
 def test_compare_interrupted_keeps_done_runs_and_the_interrupted_one(tmp_path, monkeypatch, capsys):
     """Ctrl-C in the second of three runs: the first is complete, the second is written up to where it was,
     the third never starts; the table has both; exit 130."""
