@@ -15,6 +15,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_complete
 from dataclasses import dataclass
 from typing import Callable, Iterator, Sequence, TypeVar
 
+from .pools import limit_blas_threads, restore_blas_threads, stop_pool
 from .scenario import load_scenario
 from .simulate import group_batches, simulate_batch
 
@@ -143,10 +144,7 @@ def iter_cases(cases: Sequence[C], jobs: int | None = None, load: Callable = loa
             if _interrupted(rows):            # the loop caught Ctrl-C: the batch ended early; stop here
                 raise KeyboardInterrupt
         return
-    # threads inside numpy would only fight the processes for the cores
-    env_threads = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
-    for k in env_threads:
-        os.environ.setdefault(k, "1")
+    saved_threads = limit_blas_threads()
     ctx = multiprocessing.get_context()
     stop = ctx.Event()
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(stop,))
@@ -185,12 +183,8 @@ def iter_cases(cases: Sequence[C], jobs: int | None = None, load: Callable = loa
         if clean:
             pool.shutdown(wait=True)
         else:   # interrupted, a batch raised, or the caller stopped reading: do not wait for running batches
-            pool.shutdown(wait=False, cancel_futures=True)
-            for proc in list((getattr(pool, "_processes", None) or {}).values()):
-                proc.terminate()
-        for k, v in env_threads.items():
-            if v is None:
-                os.environ.pop(k, None)
+            stop_pool(pool)
+        restore_blas_threads(saved_threads)
 
 
 def run_cases(cases: Sequence[C], jobs: int | None = None, progress=None, load: Callable = load_case,

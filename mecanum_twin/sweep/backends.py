@@ -9,11 +9,11 @@ run that diverged. Every backend yields ``(index, records)`` as batches finish, 
 """
 from __future__ import annotations
 
-import os
 import signal
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 
+from ..pools import limit_blas_threads, restore_blas_threads, stop_pool
 from .outputs import record
 
 BACKENDS = ("local", "ray")
@@ -88,9 +88,7 @@ def _worker_init():
 def local_pool(batches, jobs: int):
     """A process pool over local cores; yields batches as they finish. A dead worker loses its batches
     (:class:`BatchLost`, after the others are collected); Ctrl-C stops the workers at once."""
-    env = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
-    for k in env:     # numpy's threads would only fight the processes for the cores
-        os.environ.setdefault(k, "1")
+    saved_threads = limit_blas_threads()
     pool = ProcessPoolExecutor(max_workers=jobs, initializer=_worker_init)
     futures = {pool.submit(run_batch, b): b[0] for b in batches}
     pending = set(futures)
@@ -106,12 +104,8 @@ def local_pool(batches, jobs: int):
         pool.shutdown(wait=True)
     finally:
         if pending:                 # interrupted (or the consumer stopped): do not wait for running batches
-            pool.shutdown(wait=False, cancel_futures=True)
-            for p in list((getattr(pool, "_processes", None) or {}).values()):
-                p.terminate()
-        for k, v in env.items():
-            if v is None:
-                os.environ.pop(k, None)
+            stop_pool(pool)
+        restore_blas_threads(saved_threads)
 
 
 def import_ray():

@@ -13,12 +13,12 @@ start and answers every generation already in ``history.csv`` from the file inst
 from __future__ import annotations
 
 import math
-import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..pools import limit_blas_threads, restore_blas_threads
 from ..scenario import load_scenario
 from .objective import RunScore, aggregate, score_run
 from .spec import RunSpec, TuneError, TuneSpec, run_overrides
@@ -59,8 +59,7 @@ class Runner:
                     bar.close()
         else:
             if self._pool is None:
-                for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-                    os.environ.setdefault(k, "1")   # numpy threads would only fight the processes for the cores
+                self._saved_threads = limit_blas_threads()
                 self._pool = ProcessPoolExecutor(max_workers=self.jobs)
             n = min(self.jobs, len(items))
             bounds = np.linspace(0, len(items), n + 1).round().astype(int)
@@ -74,6 +73,7 @@ class Runner:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+            restore_blas_threads(self._saved_threads)
 
     def __enter__(self):
         return self
