@@ -94,12 +94,12 @@ def _out_file(path: str, option: str) -> None:
         raise UsageError(f"{option} {path}: cannot write: {exc.strerror or exc}") from None
 
 
-def _check_blocks(sc: Scenario, plant_options=None):
-    """The scenario's blocks; a plant that rejects its options (or a viewer with no display) is a user error."""
-    from .simulate import build_blocks
+def _simulate(sc: Scenario, label: str, quiet: bool, monitors=(), plant_options=None):
+    """Build the blocks (a plant that rejects its options is a user error), then run with a progress bar."""
+    from .simulate import build_blocks, simulate
 
     try:
-        return build_blocks(sc, **(plant_options or {}))
+        plant, observer, controller = build_blocks(sc, **(plant_options or {}))
     except ScenarioError:
         raise
     except RuntimeError as exc:   # e.g. the MuJoCo viewer with no display
@@ -107,13 +107,6 @@ def _check_blocks(sc: Scenario, plant_options=None):
         raise UsageError(f"{where}: {exc}") from None
     except (TypeError, ValueError) as exc:
         raise UsageError(f"{sc.source}: cannot build the {sc.plant} plant, observer or controller: {exc}") from None
-
-
-def _simulate(sc: Scenario, label: str, quiet: bool, monitors=(), plant_options=None):
-    """Build the blocks (:func:`_check_blocks`), then run with a progress bar."""
-    from .simulate import simulate
-
-    plant, observer, controller = _check_blocks(sc, plant_options)
     bar = None if quiet else ProgressBar(label)
     try:
         return simulate(sc, plant=plant, observer=observer, controller=controller, progress=bar,
@@ -296,17 +289,20 @@ def _cmd_compare(args) -> int:
     return _exit_status(results, interrupted)
 
 
+def _compare_dir(sc: Scenario) -> str:
+    """A compared run's directory under ``--out``: ``<method>-<plant>``."""
+    return f"{method_label(sc)}-{sc.plant}"
+
+
 def _compare_here(scs, out: Path, quiet: bool):
     """The runs one after another in this process, each with its progress bar."""
     results, dirs, interrupted = [], [], False
     try:
         for i, sc in enumerate(scs, 1):
-            label = method_label(sc)
-            res = _simulate(sc, f"{label} on {sc.plant} ({i}/{len(scs)})", quiet)
-            d = out / f"{label}-{sc.plant}"
-            _write_run(res, d)                       # written as each run ends: an interrupt keeps them
+            res = _simulate(sc, f"{method_label(sc)} on {sc.plant} ({i}/{len(scs)})", quiet)
+            _write_run(res, out / _compare_dir(sc))  # written as each run ends: an interrupt keeps them
             results.append(res)
-            dirs.append(d.name)
+            dirs.append(_compare_dir(sc))
             if res.status == "interrupted":          # Ctrl-C in the loop: that run ends where it was; stop
                 break
     except KeyboardInterrupt:                        # Ctrl-C between runs: keep the finished ones
@@ -324,7 +320,7 @@ def _compare_pooled(scs, jobs: int, out: Path, quiet: bool):
     bar = None if quiet else ProgressBar(f"compare ({len(scs)} runs on {jobs} processes)")
     try:
         for i, res in iter_cases(scs, jobs, load=lambda sc: sc, row=result_row):
-            _write_run(res, out / f"{method_label(scs[i])}-{scs[i].plant}")
+            _write_run(res, out / _compare_dir(scs[i]))
             done[i] = res
             if bar is not None:
                 bar(len(done), len(scs))
@@ -336,7 +332,7 @@ def _compare_pooled(scs, jobs: int, out: Path, quiet: bool):
         if bar is not None:
             bar.close()
     order = sorted(done)                             # the table in the order asked, not the order finished
-    return ([done[i] for i in order], [f"{method_label(scs[i])}-{scs[i].plant}" for i in order], interrupted)
+    return [done[i] for i in order], [_compare_dir(scs[i]) for i in order], interrupted
 
 
 # ------------------------------------------------------------------ scenarios

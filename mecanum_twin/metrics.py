@@ -35,13 +35,10 @@ def wrap_angle(a):
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
-def tracking_error(q_ref, q, axis: int = -1):
-    """``eps_p = q_d - q`` with the heading error wrapped; ``axis`` is the axis of (x, y, theta)."""
+def tracking_error(q_ref, q):
+    """``eps_p = q_d - q`` (..., 3) with the heading error wrapped."""
     e = np.asarray(q_ref, float) - np.asarray(q, float)
-    th = np.take(e, 2, axis=axis)
-    idx = [slice(None)] * e.ndim
-    idx[axis] = 2
-    e[tuple(idx)] = wrap_angle(th)
+    e[..., 2] = wrap_angle(e[..., 2])
     return e
 
 
