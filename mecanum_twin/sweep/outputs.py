@@ -2,6 +2,8 @@
 runs, ``parts/batch-NNNNN.json`` (one per finished batch, written atomically: an interrupted sweep keeps every
 finished run, and ``--resume`` reads them back).
 
+``findings.md`` and ``sweep.json``'s ``findings`` say what the runs found (:mod:`.findings`, from runs.csv alone).
+
 ``runs.csv`` is a function of the records alone, sorted by run id, so it is the same whatever the order in
 which batches finished, the number of workers or the backend; only the timing columns
 (:data:`mecanum_twin.outputs.TIMING_KEYS`) differ between machines and runs.
@@ -206,3 +208,28 @@ def versions() -> dict:
 
 def machine() -> dict:
     return machine_info()
+
+
+# ------------------------------------------------------------------ findings
+# (.findings imported when called: ``python -m mecanum_twin.sweep.findings DIR`` must find it not yet imported)
+def sweep_findings(plan, records: dict[int, dict], meta: dict | None = None) -> dict:
+    """What the runs found (:func:`mecanum_twin.sweep.findings.findings`), read from the text of ``runs.csv``
+    so that ``python -m mecanum_twin.sweep.findings DIR`` finds the same; ``meta`` is sweep.json's content.
+    Its ``text`` is the one-paragraph summary the command prints."""
+    from .findings import findings, table_from_csv
+
+    return findings(*table_from_csv(runs_csv(plan, records)), meta)
+
+
+def findings_markdown(f: dict) -> str:
+    """findings.md's text for :func:`sweep_findings`'s result."""
+    from .findings import markdown
+
+    return markdown(f)
+
+
+def incomplete_message(f: dict, where: str = "findings.md") -> str:
+    """``9 of 50 pid runs diverged: see findings.md``; empty when every run completed."""
+    from .findings import incomplete_message as message
+
+    return message(f, where)

@@ -154,6 +154,8 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, *, backend: str = "loc
                         batches_lost=[{"batch": b, "why": w} for b, w in lost])
             run_outputs.atomic_write(out / "runs.csv", so.runs_csv(plan, records))
             run_outputs.atomic_write(out / "summary.csv", so.summary_csv(summary))
+            meta["findings"] = so.sweep_findings(plan, records, meta)
+            run_outputs.atomic_write(out / "findings.md", so.findings_markdown(meta["findings"]))
             run_outputs.atomic_write(state_path, run_outputs.dumps_json(meta))
     finally:
         if session is not None:
