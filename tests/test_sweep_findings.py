@@ -135,3 +135,14 @@ def test_no_failed_runs_no_message():
     rows = [dict(r, status="complete", max_xy_error=1e-3) for r in rows]
     f = fd.findings(HEAD, rows)
     assert fd.incomplete_message(f) == "" and all(g["separation"] == [] for g in f["groups"])
+
+
+def test_a_complete_run_far_off_its_median_is_named():
+    rows, _ = _mc_table(10)
+    rows = [dict(r, status="complete", max_xy_error=1e-3 * (1 + 0.01 * r["draw"])) for r in rows if r["method"] == "smc"]
+    rows[4]["max_xy_error"] = 0.5                  # 500x the others: "complete", but not tracking
+    f = fd.findings(HEAD, rows)
+    (grp,) = f["groups"]
+    assert [r["run"] for r in grp["far_off_runs"]] == [rows[4]["run"]] and grp["worst"]["run"] == rows[4]["run"]
+    assert f"1 complete run over 10x the median (0.5 m: run {rows[4]['run']})" in f["text"]
+    assert "## Complete runs far off (1:" in fd.markdown(f)

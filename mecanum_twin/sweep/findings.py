@@ -1,6 +1,8 @@
 """What a finished sweep found, computed from its runs alone (no per-sweep text): per method and plant, how many
 runs completed, diverged or raised; for the failed runs, which varied keys separate them from the complete
-ones; and the best and worst grid point (or Monte Carlo draw) on the accuracy figure.
+ones; the complete runs far off their method's median; how the accuracy figure moves with each varied key over the
+complete runs (rank correlation); and the
+best and worst grid point (or Monte Carlo draw) on that figure.
 
 It reads the runs as ``runs.csv`` holds them, so the findings a sweep writes (``sweep.json``'s ``findings``,
 ``findings.md``) are those this module computes later from the directory:
@@ -24,6 +26,9 @@ from pathlib import Path
 
 FIGURE = ("max_xy_error", "max|e|", "m", "larger of |e_x|, |e_y| over the last 10 s")   # the README's accuracy
 BARELY = 0.2            # share of a group's runs in the common range up to which two ranges "barely overlap"
+MIN_TREND_RUNS = 4      # complete runs a group needs for its rank correlations
+STRONG = 0.5            # |rank correlation| from which the paragraph names a trend
+OUTLIER = 10.0          # a complete run whose figure is over this many times its group's median is "far off"
 MAX_LISTED = 30         # failed runs listed one by one in findings.md
 _FIXED = ("run", "point", "draw", "method", "plant")
 
@@ -116,6 +121,43 @@ def separation(rows: list[dict], keys: list[str]) -> list[dict]:
     return out
 
 
+def _ranks(xs: list[float]) -> list[float]:
+    """Ranks 0..n-1, ties sharing their mean rank."""
+    order = sorted(range(len(xs)), key=lambda i: xs[i])
+    ranks = [0.0] * len(xs)
+    i = 0
+    while i < len(order):
+        j = i
+        while j + 1 < len(order) and xs[order[j + 1]] == xs[order[i]]:
+            j += 1
+        for k in order[i: j + 1]:
+            ranks[k] = (i + j) / 2
+        i = j + 1
+    return ranks
+
+
+def rank_correlation(xs: list[float], ys: list[float]) -> float:
+    """Spearman's rank correlation (the Pearson correlation of the ranks); nan when either is constant."""
+    rx, ry = _ranks(xs), _ranks(ys)
+    mx, my = sum(rx) / len(rx), sum(ry) / len(ry)
+    sxy = sum((a - mx) * (b - my) for a, b in zip(rx, ry))
+    sxx, syy = sum((a - mx) ** 2 for a in rx), sum((b - my) ** 2 for b in ry)
+    return sxy / math.sqrt(sxx * syy) if sxx > 0 and syy > 0 else math.nan
+
+
+def trends(rows: list[dict], keys: list[str]) -> list[dict]:
+    """Over the complete runs (at least :data:`MIN_TREND_RUNS`), the rank correlation of :data:`FIGURE` with
+    each varied key (and derived figure), strongest first: how the accuracy moves with what the sweep varies."""
+    ok = [r for r in rows if _fig(r) is not None]
+    if len(ok) < MIN_TREND_RUNS:
+        return []
+    figs = [_fig(r) for r in ok]
+    out = [{"key": k, "rho": rank_correlation(vals, figs)} for k, vals in _scalar_columns(ok, keys).items()]
+    out = [t for t in out if not math.isnan(t["rho"])]
+    out.sort(key=lambda t: (-abs(t["rho"]), t["key"]))
+    return out
+
+
 def _fig(r: dict) -> float | None:
     v = _num(r.get(FIGURE[0]))
     return v if r["status"] == "complete" and v is not None and math.isfinite(v) else None
@@ -171,12 +213,16 @@ def findings(head: list[str], rows: list[dict], meta: dict | None = None) -> dic
             counts[r["status"]] = counts.get(r["status"], 0) + 1
         figs = [x for x in map(_fig, rs) if x is not None]
         failed = [r for r in rs if r["status"] != "complete"]
+        med = _median(figs)
+        far = [r for r in rs if _fig(r) is not None and med and _fig(r) > OUTLIER * med]
         out.append({"method": method, "plant": plant, "runs": len(rs), "counts": counts,
-                    "mean": sum(figs) / len(figs) if figs else None, "median": _median(figs),
-                    "separation": separation(rs, keys), **extremes(rs, keys),
+                    "mean": sum(figs) / len(figs) if figs else None, "median": med,
+                    "separation": separation(rs, keys), "trends": trends(rs, keys), **extremes(rs, keys),
                     "failed_runs": [{"run": r["run"], "point": r["point"], "draw": r["draw"], "status": r["status"],
                                      "reason": r.get("reason", ""), "values": {k: r.get(k) for k in keys}}
-                                    for r in failed]})
+                                    for r in failed],
+                    "far_off_runs": [{"run": r["run"], "point": r["point"], "draw": r["draw"], "value": _fig(r),
+                                      "values": {k: r.get(k) for k in keys}} for r in far]})
     sweep = meta.get("sweep", {})
     sessions = meta.get("sessions") or [{}]
     res = {"sweep": sweep.get("name", ""), "runs": meta.get("runs", len(rows)), "runs_done": len(rows),
@@ -250,10 +296,31 @@ def _why(grp: dict) -> str:
     return "; the failed runs have " + "; ".join(parts)
 
 
+def _far(grp: dict) -> str:
+    far = grp["far_off_runs"]
+    if not far:
+        return ""
+    v = [r["value"] for r in far]
+    runs = ", ".join(str(r["run"]) for r in far[:8]) + (", ..." if len(far) > 8 else "")
+    return (f"; {len(far)} complete run{'s' if len(far) > 1 else ''} over {OUTLIER:g}x the median "
+            f"({_range([min(v), max(v)])} m: run{'s' if len(far) > 1 else ''} {runs})")
+
+
+def _trend(grp: dict) -> str:
+    named, parts = set(), []
+    for t in grp["trends"]:
+        base = t["key"].split("[")[0]
+        if abs(t["rho"]) < STRONG or base in named or len(parts) == 2:
+            continue
+        named.add(base)
+        parts.append(f"{'rises' if t['rho'] > 0 else 'falls'} with {t['key']} (rank correlation {t['rho']:+.2f})")
+    return f"; it {' and '.join(parts)}" if parts else ""
+
+
 def group_sentences(f: dict) -> list[str]:
     plants = len({grp["plant"] for grp in f["groups"]})
     return [f"{_label(grp, plants)}: {_counts(grp)}{_why(grp)}; {FIGURE[1]} over the complete runs "
-            f"median {_m(grp['median'])}, mean {_m(grp['mean'])}; {_extreme(grp)}."
+            f"median {_m(grp['median'])}, mean {_m(grp['mean'])}{_far(grp)}{_trend(grp)}; {_extreme(grp)}."
             for grp in f["groups"]]
 
 
@@ -288,6 +355,21 @@ def markdown(f: dict) -> str:
                       "| key | failed runs | complete runs | runs in the common range | |", "|---|---|---|---|---|"]
             lines += [f"| `{s['key']}` | {_range(s['failed'])} | {_range(s['complete'])} | {s['in_common_range']} of {s['runs']} | {s['flag']} |"
                       for s in grp["separation"]]
+    trend = [grp for grp in f["groups"] if grp["trends"]]
+    if trend:
+        keys = list(dict.fromkeys(t["key"] for grp in trend for t in grp["trends"]))
+        lines += ["", f"## How {FIGURE[1]} moves with the varied keys (rank correlation over the complete runs)", "",
+                  "| method | plant | " + " | ".join(f"`{k}`" for k in keys) + " |", "|---|---|" + "---|" * len(keys)]
+        for grp in trend:
+            rho = {t["key"]: t["rho"] for t in grp["trends"]}
+            lines.append(f"| {grp['method']} | {grp['plant']} | "
+                         + " | ".join(f"{rho[k]:+.2f}" if k in rho else "" for k in keys) + " |")
+    far = [(grp, r) for grp in f["groups"] for r in grp["far_off_runs"]]
+    if far:
+        lines += ["", f"## Complete runs far off ({len(far)}: {FIGURE[1]} over {OUTLIER:g}x their method's median)",
+                  "", f"| run | method | plant | point | draw | `{FIGURE[0]}` [m] | varied keys |", "|---|---|---|---|---|---|---|"]
+        lines += [f"| {r['run']} | {grp['method']} | {grp['plant']} | {r['point']} | {r['draw']} | {g(r['value'])} | "
+                  f"{_values(r['values'])} |" for grp, r in far[:MAX_LISTED]]
     failed = [(grp, r) for grp in f["groups"] for r in grp["failed_runs"]]
     if failed:
         lines += ["", f"## Failed runs ({len(failed)})", "",
