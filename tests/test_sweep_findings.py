@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from mecanum_twin.files import csv_cell, dumps_json
 from mecanum_twin.sweep import run_sweep
@@ -146,3 +147,27 @@ def test_a_complete_run_far_off_its_median_is_named():
     assert [r["run"] for r in grp["far_off_runs"]] == [rows[4]["run"]] and grp["worst"]["run"] == rows[4]["run"]
     assert f"1 complete run over 10x the median (0.5 m: run {rows[4]['run']})" in f["text"]
     assert "## Complete runs far off (1:" in fd.markdown(f)
+
+
+def test_trends_monotone_and_u_shaped():
+    """The figure rising with one key, and worst at both ends of another (a mismatch either way)."""
+    head = ["run", "point", "draw", "method", "plant", "a", "b", "seed", "status", "reason", "max_xy_error"]
+    rng = np.random.default_rng(0)
+    rows = []
+    for i in range(30):
+        a, b = rng.uniform(0, 1), rng.uniform(0.8, 1.2)
+        rows.append({"run": i, "point": 0, "draw": i, "method": "m", "plant": "ideal", "a": a, "b": b, "seed": 0,
+                     "status": "complete", "reason": "", "max_xy_error": 1e-3 * (1 + a) if i < 15 else 1e-3 * a})
+    f = fd.findings(head, rows)
+    (t_a,) = [t for t in f["groups"][0]["trends"] if t["key"] == "a"]
+    assert t_a["rho"] > 0.5
+    mid = float(np.median([r["b"] for r in rows]))
+    for r in rows:
+        r["max_xy_error"] = 1e-3 * abs(r["b"] - mid)
+    f = fd.findings(head, rows)
+    top = f["groups"][0]["trends"][0]
+    assert top["key"] == "b" and top["rho_mid"] == pytest.approx(1.0) and abs(top["rho"]) < 0.5
+    assert top["mid"] == pytest.approx(mid)
+    assert f"it rises with the distance of b from {fd.g(top['mid'])} (rank correlation {top['rho_mid']:+.2f}" in f["text"]
+    assert fd.rank_correlation([1, 2, 3, 4], [10, 20, 30, 40]) == pytest.approx(1.0)
+    assert fd.rank_correlation([1, 2, 2, 3], [4, 3, 3, 1]) == pytest.approx(-1.0)

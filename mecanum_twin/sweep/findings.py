@@ -147,15 +147,25 @@ def rank_correlation(xs: list[float], ys: list[float]) -> float:
 
 def trends(rows: list[dict], keys: list[str]) -> list[dict]:
     """Over the complete runs (at least :data:`MIN_TREND_RUNS`), the rank correlation of :data:`FIGURE` with
-    each varied key (and derived figure), strongest first: how the accuracy moves with what the sweep varies."""
+    each varied key (and derived figure), ``rho``, and with the key's distance from its median over all the runs,
+    ``rho_mid`` (a U-shaped dependence: worst at both ends, as for a model mismatch either way); strongest first."""
     ok = [r for r in rows if _fig(r) is not None]
     if len(ok) < MIN_TREND_RUNS:
         return []
     figs = [_fig(r) for r in ok]
-    out = [{"key": k, "rho": rank_correlation(vals, figs)} for k, vals in _scalar_columns(ok, keys).items()]
-    out = [t for t in out if not math.isnan(t["rho"])]
-    out.sort(key=lambda t: (-abs(t["rho"]), t["key"]))
+    mids = {k: _median(v) for k, v in _scalar_columns(rows, keys).items()}      # over all the group's runs
+    out = []
+    for k, vals in _scalar_columns(ok, keys).items():
+        mid = mids[k]
+        rho, rho_mid = rank_correlation(vals, figs), rank_correlation([abs(v - mid) for v in vals], figs)
+        if not math.isnan(rho):
+            out.append({"key": k, "rho": rho, "rho_mid": rho_mid, "mid": mid})
+    out.sort(key=lambda t: (-_strength(t), t["key"]))
     return out
+
+
+def _strength(t: dict) -> float:
+    return max(abs(t["rho"]), 0.0 if math.isnan(t["rho_mid"]) else abs(t["rho_mid"]))
 
 
 def _fig(r: dict) -> float | None:
@@ -310,10 +320,15 @@ def _trend(grp: dict) -> str:
     named, parts = set(), []
     for t in grp["trends"]:
         base = t["key"].split("[")[0]
-        if abs(t["rho"]) < STRONG or base in named or len(parts) == 2:
+        if _strength(t) < STRONG or base in named or len(parts) == 2:
             continue
         named.add(base)
-        parts.append(f"{'rises' if t['rho'] > 0 else 'falls'} with {t['key']} (rank correlation {t['rho']:+.2f})")
+        if abs(t["rho"]) >= _strength(t):
+            parts.append(f"{'rises' if t['rho'] > 0 else 'falls'} with {t['key']} (rank correlation {t['rho']:+.2f})")
+        else:
+            parts.append(f"{'rises' if t['rho_mid'] > 0 else 'falls'} with the distance of {t['key']} from "
+                         f"{g(t['mid'])} (rank correlation {t['rho_mid']:+.2f}; with {t['key']} itself "
+                         f"{t['rho']:+.2f})")
     return f"; it {' and '.join(parts)}" if parts else ""
 
 
@@ -358,12 +373,14 @@ def markdown(f: dict) -> str:
     trend = [grp for grp in f["groups"] if grp["trends"]]
     if trend:
         keys = list(dict.fromkeys(t["key"] for grp in trend for t in grp["trends"]))
-        lines += ["", f"## How {FIGURE[1]} moves with the varied keys (rank correlation over the complete runs)", "",
+        lines += ["", f"## How {FIGURE[1]} moves with the varied keys", "",
+                  "Rank correlation over the complete runs with each key, and (after the slash) with the key's "
+                  "distance from its median.", "",
                   "| method | plant | " + " | ".join(f"`{k}`" for k in keys) + " |", "|---|---|" + "---|" * len(keys)]
         for grp in trend:
-            rho = {t["key"]: t["rho"] for t in grp["trends"]}
-            lines.append(f"| {grp['method']} | {grp['plant']} | "
-                         + " | ".join(f"{rho[k]:+.2f}" if k in rho else "" for k in keys) + " |")
+            rho = {t["key"]: t for t in grp["trends"]}
+            lines.append(f"| {grp['method']} | {grp['plant']} | " + " | ".join(
+                f"{rho[k]['rho']:+.2f} / {rho[k]['rho_mid']:+.2f}" if k in rho else "" for k in keys) + " |")
     far = [(grp, r) for grp in f["groups"] for r in grp["far_off_runs"]]
     if far:
         lines += ["", f"## Complete runs far off ({len(far)}: {FIGURE[1]} over {OUTLIER:g}x their method's median)",
