@@ -159,13 +159,13 @@ def trends(rows: list[dict], keys: list[str]) -> list[dict]:
         mid = mids[k]
         rho, rho_mid = rank_correlation(vals, figs), rank_correlation([abs(v - mid) for v in vals], figs)
         if not math.isnan(rho):
-            out.append({"key": k, "rho": rho, "rho_mid": rho_mid, "mid": mid})
+            out.append({"key": k, "rho": rho, "rho_mid": None if math.isnan(rho_mid) else rho_mid, "mid": mid})
     out.sort(key=lambda t: (-_strength(t), t["key"]))
     return out
 
 
 def _strength(t: dict) -> float:
-    return max(abs(t["rho"]), 0.0 if math.isnan(t["rho_mid"]) else abs(t["rho_mid"]))
+    return max(abs(t["rho"]), 0.0 if t["rho_mid"] is None else abs(t["rho_mid"]))
 
 
 def _fig(r: dict) -> float | None:
@@ -257,6 +257,10 @@ def _range(r: list) -> str:
 
 def _m(v) -> str:
     return "-" if v is None else f"{g(v)} m"
+
+
+def _rho(v: float | None) -> str:
+    return "-" if v is None else f"{v:+.2f}"
 
 
 def _label(grp: dict, plants: int) -> str:
@@ -380,7 +384,7 @@ def markdown(f: dict) -> str:
         for grp in trend:
             rho = {t["key"]: t for t in grp["trends"]}
             lines.append(f"| {grp['method']} | {grp['plant']} | " + " | ".join(
-                f"{rho[k]['rho']:+.2f} / {rho[k]['rho_mid']:+.2f}" if k in rho else "" for k in keys) + " |")
+                f"{rho[k]['rho']:+.2f} / {_rho(rho[k]['rho_mid'])}" if k in rho else "" for k in keys) + " |")
     far = [(grp, r) for grp in f["groups"] for r in grp["far_off_runs"]]
     if far:
         lines += ["", f"## Complete runs far off ({len(far)}: {FIGURE[1]} over {OUTLIER:g}x their method's median)",
