@@ -11,6 +11,7 @@ import pytest
 from mecanum_twin.files import csv_cell, dumps_json
 from mecanum_twin.sweep import run_sweep
 from mecanum_twin.sweep import findings as fd
+from mecanum_twin.sweep.outputs import incomplete_message, read_findings
 
 KEYS = ["plant_params.m_1", "plant_params.k_a", "plant_params.R_a"]
 HEAD = ["run", "point", "draw", "method", "plant", *KEYS, "seed", "status", "reason", "max_xy_error"]
@@ -122,9 +123,11 @@ def test_a_real_sweep_writes_its_findings(tmp_path, capsys):
         s: sum(r["status"] == s for r in res.records.values()) for s in ("complete", "diverged")}
     assert grp["separation"][0]["key"] == "params.k_p[0]" and grp["separation"][0]["flag"] == "separates"
     assert "2 of 4 complete, 2 diverged; the failed runs have params.k_p[0] high" in f["text"]
+    assert incomplete_message(f, "o/findings.md") == "2 of 4 pid runs diverged: see o/findings.md"
     assert (out / "findings.md").read_text() == fd.markdown(f)
     # the same from the directory alone, as `python -m mecanum_twin.sweep.findings DIR` computes it
     assert json.loads(dumps_json(fd.from_dir(out))) == f
+    assert read_findings(out) == f
     assert fd.main([str(out)]) == 0
     assert capsys.readouterr().out == (out / "findings.md").read_text()
     assert fd.main([str(tmp_path / "none")]) == 2

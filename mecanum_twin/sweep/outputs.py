@@ -233,3 +233,17 @@ def incomplete_message(f: dict, where: str = "findings.md") -> str:
     from .findings import incomplete_message as message
 
     return message(f, where)
+
+
+def read_findings(out: str | Path) -> dict:
+    """The findings a finished sweep wrote into ``out/sweep.json`` (what ``mecanum-twin sweep`` prints:
+    ``read_findings(out)["text"]``); computed from ``out/runs.csv`` when sweep.json has none."""
+    try:
+        f = json.loads((Path(out) / "sweep.json").read_text(encoding="utf-8")).get("findings")
+    except (OSError, ValueError):
+        f = None
+    if f is None:
+        from .findings import from_dir
+
+        f = from_dir(out)
+    return f
