@@ -143,7 +143,8 @@ def test_no_failed_runs_no_message():
 
 def test_a_complete_run_far_off_its_median_is_named():
     rows, _ = _mc_table(10)
-    rows = [dict(r, status="complete", max_xy_error=1e-3 * (1 + 0.01 * r["draw"])) for r in rows if r["method"] == "smc"]
+    rows = [dict(r, status="complete", max_xy_error=1e-3 * (1 + 0.01 * r["draw"]))
+            for r in rows if r["method"] == "smc"]
     rows[4]["max_xy_error"] = 0.5                  # 500x the others: "complete", but not tracking
     f = fd.findings(HEAD, rows)
     (grp,) = f["groups"]
@@ -171,6 +172,7 @@ def test_trends_monotone_and_u_shaped():
     top = f["groups"][0]["trends"][0]
     assert top["key"] == "b" and top["rho_mid"] == pytest.approx(1.0) and abs(top["rho"]) < 0.5
     assert top["mid"] == pytest.approx(mid)
-    assert f"it rises with the distance of b from {fd.g(top['mid'])} (rank correlation {top['rho_mid']:+.2f}" in f["text"]
+    assert (f"it rises with the distance of b from {fd.g(top['mid'])} (rank correlation {top['rho_mid']:+.2f}"
+            in f["text"])
     assert fd.rank_correlation([1, 2, 3, 4], [10, 20, 30, 40]) == pytest.approx(1.0)
     assert fd.rank_correlation([1, 2, 2, 3], [4, 3, 3, 1]) == pytest.approx(-1.0)

@@ -359,46 +359,68 @@ def incomplete_message(f: dict, where: str = "findings.md") -> str:
     return f"{'; '.join(parts)}: see {where}" if parts else ""
 
 
+def _table(head: list[str], rows: list[list]) -> list[str]:
+    return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(map(str, r)) + " |"
+                                                                      for r in rows]
+
+
+def _md_separation(f: dict, plants: int) -> list[str]:
+    out = []
+    for grp in f["groups"]:
+        if grp["separation"]:
+            out += ["", f"## {_label(grp, plants)}: failed against complete runs", ""]
+            out += _table(["key", "failed runs", "complete runs", "runs in the common range", "flag"],
+                          [[f"`{s['key']}`", _range(s["failed"]), _range(s["complete"]),
+                            f"{s['in_common_range']} of {s['runs']}", s["flag"]] for s in grp["separation"]])
+    return out
+
+
+def _md_trends(f: dict) -> list[str]:
+    trend = [grp for grp in f["groups"] if grp["trends"]]
+    if not trend:
+        return []
+    keys = list(dict.fromkeys(t["key"] for grp in trend for t in grp["trends"]))
+    rows = []
+    for grp in trend:
+        rho = {t["key"]: t for t in grp["trends"]}
+        rows.append([grp["method"], grp["plant"], *(f"{rho[k]['rho']:+.2f} / {_rho(rho[k]['rho_mid'])}"
+                                                    if k in rho else "" for k in keys)])
+    return ["", f"## How {FIGURE[1]} moves with the varied keys", "",
+            "Rank correlation over the complete runs with each key, and (after the slash) with the key's distance "
+            "from its median.", "", *_table(["method", "plant", *(f"`{k}`" for k in keys)], rows)]
+
+
+def _md_runs(f: dict) -> list[str]:
+    out = []
+    far = [(grp, r) for grp in f["groups"] for r in grp["far_off_runs"]]
+    if far:
+        out += ["", f"## Complete runs far off ({len(far)}: {FIGURE[1]} over {OUTLIER:g}x their method's median)",
+                ""]
+        out += _table(["run", "method", "plant", "point", "draw", f"`{FIGURE[0]}` [m]", "varied keys"],
+                      [[r["run"], grp["method"], grp["plant"], r["point"], r["draw"], g(r["value"]),
+                        _values(r["values"])] for grp, r in far[:MAX_LISTED]])
+    failed = [(grp, r) for grp in f["groups"] for r in grp["failed_runs"]]
+    if failed:
+        out += ["", f"## Failed runs ({len(failed)})", ""]
+        out += _table(["run", "method", "plant", "point", "draw", "status", "varied keys", "reason"],
+                      [[r["run"], grp["method"], grp["plant"], r["point"], r["draw"], r["status"],
+                        _values(r["values"]), str(r["reason"]).replace("|", "/")] for grp, r in failed[:MAX_LISTED]])
+    if len(far) > MAX_LISTED or len(failed) > MAX_LISTED:
+        out += ["", "(the first runs of each list: all of them are in runs.csv)"]
+    return out
+
+
 def markdown(f: dict) -> str:
-    """findings.md: the paragraph as a list, the key ranges of each group with failed runs, the failed runs."""
+    """findings.md: the paragraph as a list, the key ranges of each group with failed runs, the trends, the
+    complete runs far off, the failed runs."""
     m = f.get("machine", {})
+    plants = len({grp["plant"] for grp in f["groups"]})
     lines = [f"# Findings: sweep `{f['sweep']}`", "",
              f"Computed from runs.csv by `mecanum_twin.sweep.findings` ({f['runs_done']} of {f['runs']} runs; "
              f"{FIGURE[0]} = {FIGURE[3]} [{FIGURE[2]}], over the complete runs). Sweep started {f['started'] or '?'}"
              f" on {m.get('cpu', '?')}, {m.get('cores', '?')} cores.", ""]
     lines += [f"* {s}" for s in group_sentences(f)]
-    plants = len({grp["plant"] for grp in f["groups"]})
-    for grp in f["groups"]:
-        if grp["separation"]:
-            lines += ["", f"## {_label(grp, plants)}: failed against complete runs", "",
-                      "| key | failed runs | complete runs | runs in the common range | |", "|---|---|---|---|---|"]
-            lines += [f"| `{s['key']}` | {_range(s['failed'])} | {_range(s['complete'])} | {s['in_common_range']} of {s['runs']} | {s['flag']} |"
-                      for s in grp["separation"]]
-    trend = [grp for grp in f["groups"] if grp["trends"]]
-    if trend:
-        keys = list(dict.fromkeys(t["key"] for grp in trend for t in grp["trends"]))
-        lines += ["", f"## How {FIGURE[1]} moves with the varied keys", "",
-                  "Rank correlation over the complete runs with each key, and (after the slash) with the key's "
-                  "distance from its median.", "",
-                  "| method | plant | " + " | ".join(f"`{k}`" for k in keys) + " |", "|---|---|" + "---|" * len(keys)]
-        for grp in trend:
-            rho = {t["key"]: t for t in grp["trends"]}
-            lines.append(f"| {grp['method']} | {grp['plant']} | " + " | ".join(
-                f"{rho[k]['rho']:+.2f} / {_rho(rho[k]['rho_mid'])}" if k in rho else "" for k in keys) + " |")
-    far = [(grp, r) for grp in f["groups"] for r in grp["far_off_runs"]]
-    if far:
-        lines += ["", f"## Complete runs far off ({len(far)}: {FIGURE[1]} over {OUTLIER:g}x their method's median)",
-                  "", f"| run | method | plant | point | draw | `{FIGURE[0]}` [m] | varied keys |", "|---|---|---|---|---|---|---|"]
-        lines += [f"| {r['run']} | {grp['method']} | {grp['plant']} | {r['point']} | {r['draw']} | {g(r['value'])} | "
-                  f"{_values(r['values'])} |" for grp, r in far[:MAX_LISTED]]
-    failed = [(grp, r) for grp in f["groups"] for r in grp["failed_runs"]]
-    if failed:
-        lines += ["", f"## Failed runs ({len(failed)})", "",
-                  "| run | method | plant | point | draw | status | varied keys | reason |", "|---|---|---|---|---|---|---|---|"]
-        lines += [f"| {r['run']} | {grp['method']} | {grp['plant']} | {r['point']} | {r['draw']} | {r['status']} | "
-                  f"{_values(r['values'])} | {str(r['reason']).replace('|', '/')} |" for grp, r in failed[:MAX_LISTED]]
-        if len(failed) > MAX_LISTED:
-            lines.append(f"\n... {len(failed) - MAX_LISTED} more in runs.csv")
+    lines += _md_separation(f, plants) + _md_trends(f) + _md_runs(f)
     return "\n".join(lines) + "\n"
 
 
