@@ -139,6 +139,10 @@ def test_no_failed_runs_no_message():
     rows = [dict(r, status="complete", max_xy_error=1e-3) for r in rows]
     f = fd.findings(HEAD, rows)
     assert fd.incomplete_message(f) == "" and all(g["separation"] == [] for g in f["groups"])
+    empty = fd.findings(HEAD, [], {"sweep": {"name": "e"}, "runs": 12})
+    assert empty["text"] == "Findings of sweep e: no run finished (0 runs of 12)."
+    assert fd.incomplete_message(empty) == ""
+    assert "# Findings: sweep `e`" in fd.markdown(empty)
 
 
 def test_a_complete_run_far_off_its_median_is_named():

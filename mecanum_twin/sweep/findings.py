@@ -346,6 +346,8 @@ def group_sentences(f: dict) -> list[str]:
 def paragraph(f: dict) -> str:
     """One paragraph: what the sweep's summary prints at its end."""
     done = f"{f['runs_done']} runs" + (f" of {f['runs']}" if f["runs_done"] != f["runs"] else "")
+    if not f["groups"]:
+        return f"Findings of sweep {f['sweep']}: no run finished ({done})."
     return (f"Findings of sweep {f['sweep']} ({done}; {FIGURE[1]} = {FIGURE[3]} [{FIGURE[2]}]): "
             + " ".join(group_sentences(f)))
 
