@@ -1,8 +1,7 @@
 """What a finished sweep found, computed from its runs alone (no per-sweep text): per method and plant, how many
 runs completed, diverged or raised; for the failed runs, which varied keys separate them from the complete
-ones; the complete runs far off their method's median; how the accuracy figure moves with each varied key over the
-complete runs (rank correlation); and the
-best and worst grid point (or Monte Carlo draw) on that figure.
+ones; the complete runs far off their method's median; how the accuracy figure moves with each varied key over
+the complete runs (rank correlation); and the best and worst grid point (or Monte Carlo draw) on that figure.
 
 It reads the runs as ``runs.csv`` holds them, so the findings a sweep writes (``sweep.json``'s ``findings``,
 ``findings.md``) are those this module computes later from the directory:
@@ -12,8 +11,9 @@ It reads the runs as ``runs.csv`` holds them, so the findings a sweep writes (``
 
 A key *separates* the failed runs from the complete ones when their ranges (min-max) do not overlap, and
 *barely overlaps* when at most :data:`BARELY` of the group's runs lie in the common range. Derived motor
-figures (:data:`DERIVED`, e.g. ``k_a/R_a``, the motor's torque per volt over its winding constant) are
-examined as keys of their own where the sweep varies their inputs.
+figures (:data:`DERIVED`: ``k_a/R_a``, the wheel torque per volt over r_e (``Params.motor_gain``), and
+``k_a*k_b/R_a``, the back-EMF part of ``Params.motor_damping``) are examined as keys of their own where the
+sweep varies their inputs.
 """
 from __future__ import annotations
 
@@ -24,19 +24,20 @@ import math
 import sys
 from pathlib import Path
 
+from scipy.stats import spearmanr
+
 FIGURE = ("max_xy_error", "max|e|", "m", "larger of |e_x|, |e_y| over the last 10 s")   # the README's accuracy
 BARELY = 0.2            # share of a group's runs in the common range up to which two ranges "barely overlap"
 MIN_TREND_RUNS = 4      # complete runs a group needs for its rank correlations
 STRONG = 0.5            # |rank correlation| from which the paragraph names a trend
 OUTLIER = 10.0          # a complete run whose figure is over this many times its group's median is "far off"
 MAX_LISTED = 30         # failed runs listed one by one in findings.md
-_FIXED = ("run", "point", "draw", "method", "plant")
 
 # Derived figures: (name suffix, the keys' suffixes, function). Looked for under each prefix the sweep varies
 # (``plant_params.`` and ``params.``); a derived figure is examined only when the sweep varies all its inputs.
 DERIVED = (
-    ("k_a/R_a", ("k_a", "R_a"), lambda ka, ra: ka / ra),                  # stall torque per volt (scale)
-    ("k_a*k_b/R_a", ("k_a", "k_b", "R_a"), lambda ka, kb, ra: ka * kb / ra),   # back-EMF damping (scale)
+    ("k_a/R_a", ("k_a", "R_a"), lambda ka, ra: ka / ra),                       # Params.motor_gain / r_e
+    ("k_a*k_b/R_a", ("k_a", "k_b", "R_a"), lambda ka, kb, ra: ka * kb / ra),   # Params.motor_damping / r_e^2 - k_v
 )
 _PREFIXES = ("plant_params.", "params.")
 
@@ -121,28 +122,11 @@ def separation(rows: list[dict], keys: list[str]) -> list[dict]:
     return out
 
 
-def _ranks(xs: list[float]) -> list[float]:
-    """Ranks 0..n-1, ties sharing their mean rank."""
-    order = sorted(range(len(xs)), key=lambda i: xs[i])
-    ranks = [0.0] * len(xs)
-    i = 0
-    while i < len(order):
-        j = i
-        while j + 1 < len(order) and xs[order[j + 1]] == xs[order[i]]:
-            j += 1
-        for k in order[i: j + 1]:
-            ranks[k] = (i + j) / 2
-        i = j + 1
-    return ranks
-
-
 def rank_correlation(xs: list[float], ys: list[float]) -> float:
-    """Spearman's rank correlation (the Pearson correlation of the ranks); nan when either is constant."""
-    rx, ry = _ranks(xs), _ranks(ys)
-    mx, my = sum(rx) / len(rx), sum(ry) / len(ry)
-    sxy = sum((a - mx) * (b - my) for a, b in zip(rx, ry))
-    sxx, syy = sum((a - mx) ** 2 for a in rx), sum((b - my) ** 2 for b in ry)
-    return sxy / math.sqrt(sxx * syy) if sxx > 0 and syy > 0 else math.nan
+    """Spearman's rank correlation (``scipy.stats.spearmanr``); nan when either is constant."""
+    if len(set(xs)) < 2 or len(set(ys)) < 2:
+        return math.nan
+    return float(spearmanr(xs, ys).statistic)
 
 
 def trends(rows: list[dict], keys: list[str]) -> list[dict]:
