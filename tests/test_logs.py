@@ -1,0 +1,221 @@
+"""The CSV log format (docs/logs.md): write -> read is exact, the conventions (speeds from angles, heading
+unwrap, gaps, pose convention, absolute times) and every bad input's one-line error."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mecanum_twin.logs import GAP_THRESHOLD_S, MAX_VOLTAGE_V, Log, LogError, read_log, write_log
+from mecanum_twin.logs.format import toml_value
+from mecanum_twin.tomlfile import InputError
+
+HEADER = "t,U1,U2,U3,U4"
+
+
+def _full_log(n=40, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(1e-3, 2e-2, n)) - 0.1   # irregular; not starting at 0
+    return Log(t, rng.normal(0, 5, (n, 4)), w=rng.normal(0, 50, (n, 4)), phi=rng.normal(0, 3, (n, 4)),
+               pose=rng.normal(0, 1, (n, 3)) * [1, 1, 0.5], i=rng.normal(0, 2, (n, 4)),
+               payload_mass=np.full(n, 1.5),
+               metadata={"robot": "lab bot", "notes": 'quote " comma , newline \n tab \t é', "voltage_source":
+                         "measured", "seed": 7, "control_period": 0.001, "params": {"m_1": 7.2, "k_a": 1.3e-2},
+                         "events": [{"t": 1.0, "payload_mass": 2.0}, {"t": 2.5, "kind": "push"}],
+                         "disturbance": {"kind": "eq26", "scale": 1e-300}})
+
+
+def _write(tmp_path, text, name="log.csv"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _one_line_error(path, *needles):
+    with pytest.raises(LogError) as err:
+        read_log(path)
+    msg = str(err.value)
+    assert isinstance(err.value, InputError)
+    assert "\n" not in msg, msg
+    assert str(path) in msg, msg
+    for n in needles:
+        assert n in msg, (n, msg)
+    return msg
+
+
+def test_round_trip_is_exact(tmp_path):
+    log = _full_log()
+    log.pose[5, 2] = np.nan            # an output not sampled at that row
+    write_log(tmp_path / "a.csv", log)
+    back = read_log(tmp_path / "a.csv")
+    for name in ("t", "U", "w", "phi", "i", "payload_mass"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(log, name))
+    np.testing.assert_array_equal(back.pose, log.pose)     # NaN where NaN, same bits elsewhere
+    assert back.metadata == log.metadata
+    write_log(tmp_path / "b.csv", back)
+    assert (tmp_path / "b.csv").read_text() == (tmp_path / "a.csv").read_text()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]     # no temp file left
+
+
+def test_extreme_doubles_round_trip(tmp_path):
+    rng = np.random.default_rng(1)
+    bits = rng.integers(0, 2**63, 400, dtype=np.int64).view(np.float64)
+    w = bits[np.isfinite(bits)][:200].reshape(50, 4)
+    log = Log(np.arange(50) * 1e-3, np.full((50, 4), 5e-324), w=w)
+    write_log(tmp_path / "x.csv", log)
+    back = read_log(tmp_path / "x.csv")
+    assert back.w.tobytes() == log.w.tobytes() and back.U.tobytes() == log.U.tobytes()
+
+
+def test_toml_value_round_trips():
+    import tomllib
+    v = {"a": [1, 2.5, -0.0, 1e-5, True], "b c": {"d": "x\x7fy\"z\\"}, "e": float("inf")}
+    assert tomllib.loads("k = " + toml_value(v))["k"] == v
+
+
+def test_speeds_derived_from_angles_on_irregular_times(tmp_path):
+    t = np.array([0.0, 0.01, 0.013, 0.03, 0.031, 0.05, 0.08])
+    a, b, c = 0.3, [2.0, -1.0, 0.5, 4.0], [10.0, 3.0, -7.0, 0.0]
+    phi = a + np.outer(t, b) + np.outer(t**2, c)
+    body = "\n".join(",".join(map(repr, [float(tk), 1, 2, 3, 4, *p.tolist()])) for tk, p in zip(t, phi))
+    log = read_log(_write(tmp_path, f"{HEADER},phi1,phi2,phi3,phi4\n{body}\n"))
+    assert log.w_derived
+    np.testing.assert_allclose(log.w, np.array(b) + 2 * np.outer(t, c), rtol=0, atol=1e-9)
+    write_log(tmp_path / "again.csv", log)   # the derived speeds are not written; reading derives them again
+    assert "w1" not in (tmp_path / "again.csv").read_text().splitlines()[0]
+    np.testing.assert_array_equal(read_log(tmp_path / "again.csv").w, log.w)
+
+
+def test_speeds_skip_rows_without_an_angle(tmp_path):
+    text = f"{HEADER},phi1,phi2,phi3,phi4\n0,0,0,0,0,0,0,0,0\n0.1,0,0,0,0,,1,1,1\n0.2,0,0,0,0,2,2,2,2\n"
+    log = read_log(_write(tmp_path, text))
+    assert math.isnan(log.w[1, 0]) and log.w[0, 0] == pytest.approx(10.0) and log.w[2, 0] == pytest.approx(10.0)
+    np.testing.assert_allclose(log.w[:, 1], [10.0, 10.0, 10.0])
+
+
+def test_wrapped_heading_is_unwrapped(tmp_path):
+    theta = np.array([3.0, 3.1, -3.1, -3.0, 3.1])      # crosses +pi, then back
+    rows = "\n".join(f"{0.1 * k!r},0,0,0,0,0,0,{th!r}" for k, th in enumerate(theta.tolist()))
+    log = read_log(_write(tmp_path, f"{HEADER},x,y,theta\n{rows}\n"))
+    np.testing.assert_allclose(log.pose[:, 2], [3.0, 3.1, 2 * np.pi - 3.1, 2 * np.pi - 3.0, 3.1], atol=1e-12)
+    np.testing.assert_array_equal(log.pose[:, 2], np.unwrap(theta))
+
+
+def test_pose_convention_x_axis_is_turned_into_the_papers(tmp_path):
+    text = f'# pose_convention = "x_axis"\n{HEADER},x,y,theta\n0,0,0,0,0,1,2,0.0\n0.1,0,0,0,0,1,2,0.5\n'
+    log = read_log(_write(tmp_path, text))
+    np.testing.assert_array_equal(log.pose[:, 2], [np.pi / 2, 0.5 + np.pi / 2])
+    np.testing.assert_array_equal(log.pose[:, :2], [[1, 2], [1, 2]])
+    assert log.metadata["pose_convention"] == "paper"
+    write_log(tmp_path / "b.csv", log)
+    np.testing.assert_array_equal(read_log(tmp_path / "b.csv").pose, log.pose)   # not turned twice
+
+
+def test_gap_splits_into_segments(tmp_path):
+    t = [0.0, 0.1, 0.2, 0.2 + GAP_THRESHOLD_S + 0.01, 0.9, 5.0, 5.1]
+    body = "".join(f"{x!r},1,1,1,1\n" for x in t)
+    p = _write(tmp_path, f"{HEADER}\n{body}")
+    assert read_log(p).segments == ((0, 3), (3, 5), (5, 7))
+    assert read_log(p, gap_threshold=1.0).segments == ((0, 5), (5, 7))
+    assert read_log(p, gap_threshold=1.0).metadata["gap_threshold"] == 1.0
+    p2 = _write(tmp_path, f"# gap_threshold = 10\n{HEADER}\n{body}", "g.csv")
+    assert read_log(p2).segments == ((0, 7),)
+    seg = read_log(p).slice(3, 5)
+    assert seg.segments == ((0, 2),) and list(seg.t) == [t[3], t[4]]
+
+
+def test_absolute_time_is_shifted_and_kept(tmp_path):
+    t0 = 1_765_000_000.125
+    p = _write(tmp_path, f"{HEADER}\n{t0!r},1,1,1,1\n{t0 + 0.01!r},1,1,1,1\n{t0 + 0.02!r},1,1,1,1\n")
+    log = read_log(p)
+    assert log.t[0] == 0.0 and log.metadata["t_offset"] == t0
+    np.testing.assert_allclose(log.t, [0, 0.01, 0.02], atol=1e-6)
+    write_log(tmp_path / "b.csv", log)
+    back = read_log(tmp_path / "b.csv")
+    np.testing.assert_array_equal(back.t, log.t)
+    assert back.metadata["t_offset"] == t0
+
+
+def test_irregular_times_and_empty_optional_cells(tmp_path):
+    log = read_log(_write(tmp_path, f"{HEADER},w1,w2,w3,w4\n0,1,2,3,4,,,,\n0.013,1,2,3,4,1,2,3,4\n0.5,-1,-2,-3,-4,nan,1,1,1\n"))
+    assert np.isnan(log.w[0]).all() and np.isnan(log.w[2, 0]) and log.w[2, 1] == 1.0
+    np.testing.assert_array_equal(log.U[2], [-1, -2, -3, -4])
+
+
+def test_metadata_and_ignored_columns(tmp_path):
+    text = ('# robot = "r1"\n#\n# voltage_source = "commanded"\n# ignore_columns = ["battery"]\n'
+            f"{HEADER},battery\n0,1,1,1,1,12.1\n1,1,1,1,1,12.0\n")
+    log = read_log(_write(tmp_path, text))
+    assert log.metadata == {"robot": "r1", "voltage_source": "commanded", "ignore_columns": ["battery"]}
+    assert set(log.columns()) == {"t", "U1", "U2", "U3", "U4"}
+
+
+@pytest.mark.parametrize("text, needles", [
+    (f"{HEADER}\n0,1,1,1,1\n0.1,1,1,1,1\n0.1,1,1,1,1\n", ["line 4", "t = 0.1", "strictly increasing"]),
+    (f"{HEADER}\n0,1,1,1,1\n0.2,1,1,1,1\n0.1,1,1,1,1\n", ["line 4", "strictly increasing"]),
+    (f"{HEADER}\n0,1,1,1,1\n0.1,1,,1,1\n", ["line 3", "U2", "empty", "finite number in every row"]),
+    (f"{HEADER}\n0,1,1,1,1\n0.1,1,1,nan,1\n", ["line 3", "U3", "finite number in every row"]),
+    (f"{HEADER}\n0,1,1,1,1\nnan,1,1,1,1\n", ["line 3", "column t", "finite number"]),
+    ("U1,U2,U3,U4\n1,1,1,1\n1,1,1,1\n", ["line 1", "no column t", "required: t, U1"]),
+    ("t,U1,U2,U4\n0,1,1,1\n1,1,1,1\n", ["line 1", "no column U3", "required"]),
+    (f"{HEADER}\n0,1,1,1,1\n0.1,1,1,1\n", ["line 3", "4 cells", "allowed: 5"]),
+    (f"{HEADER},speed\n0,1,1,1,1,1\n0.1,1,1,1,1,1\n", ["line 1", "unknown column 'speed'", "allowed: t, U1",
+                                                       "ignore_columns"]),
+    (f"{HEADER}\n0,1,1,1,1\n0.1,1,1001,1,1\n", ["line 3", "U2", "1001", f"|U| <= {MAX_VOLTAGE_V:g} V"]),
+    (f"{HEADER}\n0,1,1,1,1\n", ["1 sample", "at least 2 rows"]),
+    (f"{HEADER}\n", ["0 samples", "at least 2 rows"]),
+    ("", ["no header row", "t, U1"]),
+    (f"{HEADER}\n0,1,1,1,1\n0.1,1,1,1,abc\n", ["line 3", "U4", "'abc' is not a number"]),
+    (f"{HEADER},w1,w2\n0,1,1,1,1,1,1\n0.1,1,1,1,1,1,1\n", ["line 1", "w1, w2 without w3, w4", "all of w1"]),
+    (f"{HEADER},U1\n0,1,1,1,1,1\n1,1,1,1,1,1\n", ["line 1", "'U1' appears twice"]),
+    (f"{HEADER},w1,w2,w3,w4\n0,1,1,1,1,1,1,1,1\n0.1,1,1,1,1,1,inf,1,1\n", ["line 3", "w2", "finite number"]),
+    (f"{HEADER},payload_mass\n0,1,1,1,1,1\n0.1,1,1,1,1,-2\n", ["line 3", "payload_mass", ">= 0"]),
+    (f"# robot = r1\n{HEADER}\n0,1,1,1,1\n1,1,1,1,1\n", ["line 1", "not `# key = value` with a TOML value"]),
+    (f'# robto = "r1"\n{HEADER}\n0,1,1,1,1\n1,1,1,1,1\n', ["line 1", "unknown metadata key 'robto'",
+                                                           "allowed: robot, notes"]),
+    (f'#\n# voltage_source = "guessed"\n{HEADER}\n0,1,1,1,1\n1,1,1,1,1\n',
+     ["line 2", "voltage_source", "'guessed'", "allowed: measured, commanded"]),
+    (f'# pose_convention = "z"\n{HEADER}\n0,1,1,1,1\n1,1,1,1,1\n', ["line 1", "allowed: paper, x_axis"]),
+    (f"# gap_threshold = -1\n{HEADER}\n0,1,1,1,1\n1,1,1,1,1\n", ["line 1", "gap_threshold", "> 0"]),
+    (f'# seed = "7"\n{HEADER}\n0,1,1,1,1\n1,1,1,1,1\n', ["line 1", "seed", "expected int"]),
+    (f'# robot = "a"\n# robot = "b"\n{HEADER}\n0,1,1,1,1\n1,1,1,1,1\n', ["line 2", "given twice"]),
+])
+def test_bad_input_is_one_line(tmp_path, text, needles):
+    _one_line_error(_write(tmp_path, text), *needles)
+
+
+def test_unreadable_files(tmp_path):
+    _one_line_error(tmp_path / "missing.csv", "log not found")
+    p = tmp_path / "bin.csv"
+    p.write_bytes(b"t,U1\n\xff\xfe\n")
+    _one_line_error(p, "not UTF-8")
+
+
+def test_gap_threshold_option_is_checked(tmp_path):
+    p = _write(tmp_path, f"{HEADER}\n0,1,1,1,1\n1,1,1,1,1\n")
+    with pytest.raises(LogError, match="gap_threshold option.*> 0"):
+        read_log(p, gap_threshold=0.0)
+
+
+def test_log_objects_are_checked():
+    with pytest.raises(LogError, match=r"row 2: t = 0.1 after t = 0.2"):
+        Log([0.0, 0.2, 0.1], np.zeros((3, 4)))
+    with pytest.raises(LogError, match=r"U has shape \(3, 3\)"):
+        Log([0.0, 0.1, 0.2], np.zeros((3, 3)))
+    with pytest.raises(LogError, match="unknown metadata key"):
+        Log([0.0, 0.1], np.zeros((2, 4)), metadata={"colour": "red"})
+
+
+def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
+    log = _full_log()
+    p = tmp_path / "a.csv"
+    p.write_text("old\n")
+    import mecanum_twin.files as files
+
+    def boom(*a, **k):
+        raise OSError("disk full")
+    monkeypatch.setattr(files.os, "replace", boom)
+    with pytest.raises(OSError):
+        write_log(p, log)
+    assert p.read_text() == "old\n" and sorted(x.name for x in tmp_path.iterdir()) == ["a.csv"]
