@@ -142,7 +142,8 @@ def _series(src, key, spec, msgs):
     v = np.array([_field(src, key, m, spec["field"], spec.get("index")) for _, m in rows]) * spec.get("scale", 1.0)
     if "battery" in spec:    # battery voltage linearly interpolated onto the duty's stamps, held beyond its ends
         b_ns, b = _series(src, f"{key}.battery", spec["battery"], msgs)
-        v = v * np.interp(ns.astype(float), b_ns.astype(float), b)
+        ref = min(ns.min(), b_ns.min())   # ns from the epoch as floats would be 256 ns apart: interpolate relative
+        v = v * np.interp((ns - ref).astype(float), (b_ns - ref).astype(float), b)
     return ns, v
 
 
@@ -150,7 +151,7 @@ def _yaw(q):
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
-def _pose_rows(src, spec, msgtype, msgs):
+def _pose_rows(bag, spec, msgtype, msgs):
     stamp, child = spec.get("stamp", "bag"), spec.get("child_frame")
     out = []
     for t, m in msgs:
@@ -162,13 +163,13 @@ def _pose_rows(src, spec, msgtype, msgs):
             poses = [(_stamp(m, stamp, t), p.position, p.orientation)]
         out += [(s, pos.x, pos.y, _yaw(q)) for s, pos, q in poses]
     if not out:
-        raise LogError(f"{src}: pose: no transform with child_frame {child!r} on {spec['topic']}")
+        raise LogError(f"{bag}: pose: no transform with child_frame {child!r} on {spec['topic']}")
     ns, a = _sorted(np.array([r[0] for r in out], np.int64), np.array([r[1:] for r in out]))
     a[:, 2] = unwrap_heading(a[:, 2] + POSE_OFFSETS[spec.get("convention", "x_axis")])
     return ns, a
 
 
-def _joint_rows(src, spec, msgs):
+def _joint_rows(bag, spec, msgs):
     """(stamps, phi (n, 4) or None, w (n, 4) or None): joint name -> wheel column, sign applied."""
     wheels, signs = spec["wheels"], spec.get("signs", {})
     read = spec.get("read", ["position", "velocity"])
@@ -189,7 +190,7 @@ def _joint_rows(src, spec, msgs):
     phi = pos if "position" in read and np.isfinite(pos).any() else None
     w = vel if "velocity" in read and np.isfinite(vel).any() else None
     if phi is None and w is None:
-        raise LogError(f"{src}: joints: no {' or '.join(read)} of the joints {', '.join(wheels)} on {spec['topic']}")
+        raise LogError(f"{bag}: joints: no {' or '.join(read)} of the joints {', '.join(wheels)} on {spec['topic']}")
     return np.array(ns, np.int64), phi, w
 
 
@@ -215,7 +216,7 @@ def _on_base(base, ns, v, mode):
         on = base[k] == ns                # stamps outside the voltage span are dropped
         out[k[on]] = v2[on]               # a repeated stamp: the last message wins
     else:
-        tb, ts = base.astype(float), ns.astype(float)
+        tb, ts = (base - base[0]).astype(float), (ns - base[0]).astype(float)   # relative: see _series
         inside = (tb >= ts[0]) & (tb <= ts[-1])
         for j in range(v2.shape[1]):
             ok = np.isfinite(v2[:, j])
@@ -285,7 +286,7 @@ def _build_log(bag, src, tmap, types, msgs) -> Log:
         if types[spec["topic"]] != "sensor_msgs/msg/JointState":
             raise LogError(f"{bag}: {spec['topic']} is {types[spec['topic']]}; allowed for joints: "
                            "sensor_msgs/msg/JointState")
-        ns, phi, w = _joint_rows(src, spec, msgs[spec["topic"]])
+        ns, phi, w = _joint_rows(bag, spec, msgs[spec["topic"]])
         outputs.update({k: (ns, v) for k, v in (("phi", phi), ("w", w)) if v is not None})
     if "pose" in tmap:
         spec = tmap["pose"]
@@ -294,7 +295,7 @@ def _build_log(bag, src, tmap, types, msgs) -> Log:
             raise LogError(f"{bag}: {spec['topic']} is {mt}; allowed for pose: {', '.join(POSE_TYPES)}")
         if mt == "tf2_msgs/msg/TFMessage" and "child_frame" not in tmap["pose"]:
             raise LogError(f"{src}: pose.child_frame: missing; required for a /tf topic (e.g. base_link)")
-        outputs["pose"] = _pose_rows(src, spec, mt, msgs[spec["topic"]])
+        outputs["pose"] = _pose_rows(bag, spec, mt, msgs[spec["topic"]])
     base = np.unique(np.concatenate([v[0] for v in volts]))
     start, stop = max(v[0].min() for v in volts), base[-1]
     if mode == "stamps":
