@@ -68,6 +68,21 @@ def test_extreme_doubles_round_trip(tmp_path):
     assert back.w.tobytes() == log.w.tobytes() and back.U.tobytes() == log.U.tobytes()
 
 
+def test_careful_path_reads_the_same_doubles(tmp_path):
+    """A file with an empty cell is read cell by cell (not through numpy's fast reader): same doubles."""
+    log = _full_log(seed=3)
+    write_log(tmp_path / "a.csv", log)
+    lines = (tmp_path / "a.csv").read_text().splitlines()
+    k = next(n for n, line in enumerate(lines) if line.startswith("t,")) + 1
+    lines[k] = lines[k].rsplit(",", 1)[0] + ","          # the first row's payload_mass not sampled
+    (tmp_path / "b.csv").write_text("\n".join(lines) + "\n")
+    back = read_log(tmp_path / "b.csv")
+    assert np.isnan(back.payload_mass[0])
+    np.testing.assert_array_equal(back.payload_mass[1:], log.payload_mass[1:])
+    for name in ("t", "U", "w", "phi", "pose", "i"):
+        assert getattr(back, name).tobytes() == getattr(log, name).tobytes()
+
+
 def test_toml_value_round_trips():
     import tomllib
     v = {"a": [1, 2.5, -0.0, 1e-5, True], "b c": {"d": "x\x7fy\"z\\"}, "e": float("inf")}
@@ -145,7 +160,7 @@ def test_irregular_times_and_empty_optional_cells(tmp_path):
 
 def test_metadata_and_ignored_columns(tmp_path):
     text = ('# robot = "r1"\n#\n# voltage_source = "commanded"\n# ignore_columns = ["battery"]\n'
-            f"{HEADER},battery\n0,1,1,1,1,12.1\n1,1,1,1,1,12.0\n")
+            f"{HEADER},battery\n0,1,1,1,1,12.1\n1,1,1,1,1,full\n")
     log = read_log(_write(tmp_path, text))
     assert log.metadata == {"robot": "r1", "voltage_source": "commanded", "ignore_columns": ["battery"]}
     assert set(log.columns()) == {"t", "U1", "U2", "U3", "U4"}

@@ -123,7 +123,7 @@ def toml_value(v) -> str:
 def _parse_metadata(src: str, lines: list[str]) -> dict:
     meta: dict = {}
     for n, line in enumerate(lines, 1):
-        body = line[1:].strip()
+        body = line.strip()[1:].strip()
         if not body:
             continue
         try:
@@ -304,28 +304,53 @@ def read_log(path, *, gap_threshold: float | None = None) -> Log:
     path = Path(path)
     src = str(path)
     lines = _read_text(path).splitlines()
-    n_meta = 0
-    while n_meta < len(lines) and lines[n_meta].lstrip().startswith("#"):
+    n_meta = 0          # the leading block of metadata (and blank) lines
+    while n_meta < len(lines) and (not lines[n_meta].strip() or lines[n_meta].lstrip().startswith("#")):
         n_meta += 1
     meta = _parse_metadata(src, lines[:n_meta])
     if gap_threshold is not None:
         check_metadata(src, "gap_threshold", gap_threshold, "gap_threshold option")
         meta["gap_threshold"] = gap_threshold
+    body = lines[n_meta:]
+    first = next((k for k, line in enumerate(body) if line.strip()), None)
+    if first is None:
+        raise LogError(f"{src}: no header row; allowed: a header naming {', '.join(REQUIRED)} and optional columns")
+    header_line, data = n_meta + first + 1, body[first + 1:]
+    header = [h.strip() for h in next(csv.reader([body[first]]))]
+    cols_at = _header_columns(src, header, header_line, meta.get("ignore_columns", []))
+    table = _fast_table(data, len(header))
+    if table is not None:
+        line_of = [n for n, line in enumerate(data, header_line + 1) if line.strip()]
+        cols = {name: table[:, j].copy() for name, j in cols_at.items()}
+    else:                # the careful path: finds the first bad cell, reads empty optional cells as NaN
+        cols, line_of = _slow_columns(src, data, header_line, header, cols_at)
+    _check_values(src, cols, lambda k: f"line {line_of[k]}")
+    return _log_from_columns(src, cols, meta)
+
+
+def _fast_table(data: list[str], width: int) -> np.ndarray | None:
+    """The numbers of a well-formed body through numpy's C reader (correctly rounded, as ``float``), or None
+    when anything is unusual (an empty or quoted cell, a short row, text): the careful path then says where."""
+    if not any(line.strip() for line in data):
+        return np.empty((0, width))
+    try:
+        table = np.loadtxt(data, delimiter=",", comments=None, ndmin=2, dtype=float)
+    except ValueError:
+        return None
+    return table if table.shape[1] == width else None
+
+
+def _slow_columns(src, data, header_line, header, cols_at):
     rows, line_of = [], []
-    for n, row in enumerate(csv.reader(lines[n_meta:]), n_meta + 1):
+    for n, row in enumerate(csv.reader(data), header_line + 1):
         if row and any(c.strip() for c in row):
             rows.append(row)
             line_of.append(n)
-    if not rows:
-        raise LogError(f"{src}: no header row; allowed: a header naming {', '.join(REQUIRED)} and optional columns")
-    header, rows, header_line, line_of = [h.strip() for h in rows[0]], rows[1:], line_of[0], line_of[1:]
-    cols_at = _header_columns(src, header, header_line, meta.get("ignore_columns", []))
     for row, n in zip(rows, line_of):
         if len(row) != len(header):
             raise LogError(f"{src}: line {n}: {len(row)} cells; allowed: {len(header)}, one per header column")
     cols = {name: _column(src, name, [r[j] for r in rows], line_of, name in REQUIRED) for name, j in cols_at.items()}
-    _check_values(src, cols, lambda k: f"line {line_of[k]}")
-    return _log_from_columns(src, cols, meta)
+    return cols, line_of
 
 
 def _header_columns(src: str, header: list[str], line: int, ignore: list) -> dict[str, int]:
