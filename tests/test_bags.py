@@ -100,6 +100,12 @@ U2 = { topic = "/motors/voltage", field = "data", index = 1, scale = -1.0 }
 U3 = { topic = "/motors/voltage", field = "data", index = 2 }
 U4 = { topic = "/motors/voltage", field = "data", index = 3 }
 
+[current]
+i1 = { topic = "/motors/current", field = "data", index = 3 }
+i2 = { topic = "/motors/current", field = "data", index = 2 }
+i3 = { topic = "/motors/current", field = "data", index = 1 }
+i4 = { topic = "/motors/current", field = "data", index = 0 }
+
 [joints]
 topic = "/joint_states"
 wheels = { fl = 1, fr = 2, rr = 3, rl = 4 }
@@ -119,6 +125,7 @@ def _bag_a(path, storage):
         u = [0.1 * k, 1.0 + k, -2.0, 3.0 * (k % 3)]
         volts.append((ns, u))
         msgs.append(("/motors/voltage", ns, multiarray(u)))
+        msgs.append(("/motors/current", ns + 2_000_000, multiarray([k, 2 * k, 3 * k, 4 * k])))
     names = ["rl", "extra", "fr", "fl", "rr"]             # shuffled, one joint not mapped
     for k in range(25):
         ns = T0 + 3_000_000 + k * 20_000_000
@@ -141,7 +148,8 @@ def test_bag_outputs_at_their_own_stamps(tmp_path, storage):
     log = bag_to_log(tmp_path / "bag", write_map(tmp_path, MAP_A))
     assert log.metadata["robot"] == "bag bot" and log.metadata["t_offset"] == T0 / 1e9
     assert log.metadata["pose_convention"] == "paper"
-    stamps = sorted({ns for ns, _ in volts} | {ns for ns, *_ in joints} | {ns for ns, *_ in poses})
+    currents = {ns + 2_000_000: [4 * k, 3 * k, 2 * k, k] for k, (ns, _) in enumerate(volts)}
+    stamps = sorted({ns for ns, _ in volts} | {ns for ns, *_ in joints} | {ns for ns, *_ in poses} | set(currents))
     stamps = [s for s in stamps if s <= volts[-1][0]]
     np.testing.assert_array_equal(log.t, [(s - T0) / 1e9 for s in stamps])
     v_ns = np.array([ns for ns, _ in volts])
@@ -159,6 +167,8 @@ def test_bag_outputs_at_their_own_stamps(tmp_path, storage):
         np.testing.assert_array_equal(log.phi[row], sign * np.array(pos)[col])
         np.testing.assert_array_equal(log.w[row], sign * np.array(vel)[col])
     assert not log.w_derived
+    for row, s in enumerate(stamps):
+        np.testing.assert_array_equal(log.i[row], currents.get(s, [np.nan] * 4))
     assert np.isnan(log.w[stamps.index(volts[1][0])]).all()     # a voltage-only row has no wheel sample
     # pose: ROS yaw is the x axis's heading, so theta = yaw + pi/2, unwrapped through +pi
     got = np.array([log.pose[stamps.index(ns)] for ns, *_ in poses])
@@ -167,7 +177,7 @@ def test_bag_outputs_at_their_own_stamps(tmp_path, storage):
     assert np.all(np.diff(got[:, 2]) > 0)
     write_log(tmp_path / "log.csv", log)      # what `log convert` writes reads back exactly
     back = read_log(tmp_path / "log.csv")
-    for name in ("t", "U", "w", "phi", "pose"):
+    for name in ("t", "U", "w", "phi", "pose", "i"):
         np.testing.assert_array_equal(getattr(back, name), getattr(log, name))
     assert back.metadata == log.metadata
 
@@ -296,3 +306,22 @@ def test_missing_bag_and_map(tmp_path, small_bag):
 def test_topic_map_reads_alone(tmp_path):
     m = read_topic_map(write_map(tmp_path, MAP_A))
     assert m["joints"]["signs"] == {"fr": -1} and m["voltage"]["U2"]["scale"] == -1.0
+
+
+def test_tf_frames(tmp_path):
+    msgs = [("/u", T0 + k * 10_000_000, multiarray([1, 2, 3, 4])) for k in range(3)]
+    msgs += [("/tf", T0 + k * 10_000_000, tf(T0, [("odom", 0.0, 0.0, 0.0)])) for k in range(3)]
+    bag = write_bag(tmp_path / "bag", StoragePlugin.MCAP, msgs)
+    with pytest.raises(LogError, match=r"pose.child_frame: missing; required for a /tf topic"):
+        bag_to_log(bag, write_map(tmp_path, f'[voltage]\n{VOLT}[pose]\ntopic = "/tf"\n'))
+    with pytest.raises(LogError, match=r"bag: pose: no transform with child_frame 'base_link' on /tf"):
+        bag_to_log(bag, write_map(tmp_path, f'[voltage]\n{VOLT}[pose]\ntopic = "/tf"\nchild_frame = "base_link"\n'))
+    log = bag_to_log(bag, write_map(tmp_path, f'[voltage]\n{VOLT}[pose]\ntopic = "/tf"\nchild_frame = "odom"\n'
+                                              'convention = "paper"\n'))
+    np.testing.assert_array_equal(log.pose, np.zeros((3, 3)))
+
+
+def test_partial_current_map_is_refused(tmp_path, small_bag):
+    text = f'[voltage]\n{VOLT}[current]\ni1 = {{ topic = "/u", field = "data", index = 0 }}\n'
+    with pytest.raises(LogError, match=r"map.toml: current: i1; allowed: all of i1..i4 or none"):
+        bag_to_log(small_bag, write_map(tmp_path, text))
