@@ -325,3 +325,10 @@ def test_partial_current_map_is_refused(tmp_path, small_bag):
     text = f'[voltage]\n{VOLT}[current]\ni1 = {{ topic = "/u", field = "data", index = 0 }}\n'
     with pytest.raises(LogError, match=r"map.toml: current: i1; allowed: all of i1..i4 or none"):
         bag_to_log(small_bag, write_map(tmp_path, text))
+
+
+def test_the_docs_topic_map_reads(tmp_path):
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "logs.md").read_text()
+    m = read_topic_map(write_map(tmp_path, doc.split("```toml\n", 1)[1].split("```", 1)[0]))
+    assert m["joints"]["wheels"]["rear_left_wheel_joint"] == 4 and "battery" in m["voltage"]["U4"]

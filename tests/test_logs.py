@@ -3,15 +3,37 @@ unwrap, gaps, pose convention, absolute times) and every bad input's one-line er
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from mecanum_twin.logs import GAP_THRESHOLD_S, MAX_VOLTAGE_V, Log, LogError, read_log, write_log
-from mecanum_twin.logs.format import toml_value
+from mecanum_twin.logs.format import METADATA, toml_value
 from mecanum_twin.tomlfile import InputError
 
 HEADER = "t,U1,U2,U3,U4"
+DOC = Path(__file__).resolve().parents[1] / "docs" / "logs.md"
+
+
+def _doc_block(lang):
+    text = DOC.read_text()
+    return text.split(f"```{lang}\n", 1)[1].split("```", 1)[0]
+
+
+def test_the_docs_example_reads_as_documented(tmp_path):
+    log = read_log(_write(tmp_path, _doc_block("csv")))
+    assert log.metadata["robot"] == "lab-mecanum-2" and log.w_derived
+    assert np.isnan(log.pose[1]).all()
+    np.testing.assert_allclose(log.pose[[0, 2, 4], 2], np.pi / 2)        # x_axis: theta = psi + pi/2
+    np.testing.assert_allclose(log.w[:, 0], np.gradient(log.phi[:, 0], log.t, edge_order=2))
+
+
+def test_the_docs_metadata_table_is_the_declaration():
+    section = DOC.read_text().split("### Metadata", 1)[1].split("###", 1)[0]
+    keys = [line.split("|")[1].strip().strip("`") for line in section.splitlines()
+            if line.startswith("| `")]
+    assert keys == list(METADATA)
 
 
 def _full_log(n=40, seed=0):
