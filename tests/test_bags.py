@@ -54,8 +54,8 @@ def odometry(ns, x, y, yaw):
     cov = np.zeros(36)
     twist = T["geometry_msgs/msg/Twist"](linear=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
                                          angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0))
-    return T["nav_msgs/msg/Odometry"](header=_header(ns), child_frame_id="base_link",
-                                      pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=_pose(x, y, yaw), covariance=cov),
+    pose = T["geometry_msgs/msg/PoseWithCovariance"](pose=_pose(x, y, yaw), covariance=cov)
+    return T["nav_msgs/msg/Odometry"](header=_header(ns), child_frame_id="base_link", pose=pose,
                                       twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=cov))
 
 
@@ -278,7 +278,8 @@ def small_bag(tmp_path):
     (f"[voltage]\n{VOLT}[joints]\ntopic = \"/js\"\nwheels = {{ a = 1, b = 2, c = 3, d = 4 }}\nread = [\"velocity\"]\n",
      "bag", ["joints: no velocity", "on /js"]),
     (f"[voltage]\n{VOLT}[metadata]\nrobut = \"x\"\n", "map", ["[metadata]", "unknown metadata key 'robut'"]),
-    (f"[voltage]\n{VOLT}[resample]\noutputs = \"spline\"\n", "map", ["resample.outputs", "allowed: stamps, interpolate"]),
+    (f"[voltage]\n{VOLT}[resample]\noutputs = \"spline\"\n", "map",
+     ["resample.outputs", "allowed: stamps, interpolate"]),
     (f"[voltage\n{VOLT}", "map", ["not valid TOML"]),
 ])
 def test_bad_topic_maps_and_bags_are_one_line(tmp_path, small_bag, text, where, needles):

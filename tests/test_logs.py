@@ -175,7 +175,8 @@ def test_absolute_time_is_shifted_and_kept(tmp_path):
 
 
 def test_irregular_times_and_empty_optional_cells(tmp_path):
-    log = read_log(_write(tmp_path, f"{HEADER},w1,w2,w3,w4\n0,1,2,3,4,,,,\n0.013,1,2,3,4,1,2,3,4\n0.5,-1,-2,-3,-4,nan,1,1,1\n"))
+    text = f"{HEADER},w1,w2,w3,w4\n0,1,2,3,4,,,,\n0.013,1,2,3,4,1,2,3,4\n0.5,-1,-2,-3,-4,nan,1,1,1\n"
+    log = read_log(_write(tmp_path, text))
     assert np.isnan(log.w[0]).all() and np.isnan(log.w[2, 0]) and log.w[2, 1] == 1.0
     np.testing.assert_array_equal(log.U[2], [-1, -2, -3, -4])
 

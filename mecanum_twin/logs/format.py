@@ -181,8 +181,8 @@ def _check_values(src: str, cols: dict, where: Callable[[int], str]) -> None:
     back = np.flatnonzero(~(np.diff(t) > 0))
     if back.size:
         k = back[0] + 1
-        raise LogError(f"{src}: {where(k)}: t = {float(t[k])!r} after t = {float(t[k - 1])!r}; allowed: strictly increasing "
-                       "times")
+        raise LogError(f"{src}: {where(k)}: t = {float(t[k])!r} after t = {float(t[k - 1])!r}; allowed: strictly "
+                       "increasing times")
     for name, v in cols.items():
         bad = np.flatnonzero(np.isinf(v))
         if bad.size:
