@@ -333,3 +333,13 @@ def test_the_docs_topic_map_reads(tmp_path):
     doc = (Path(__file__).resolve().parents[1] / "docs" / "logs.md").read_text()
     m = read_topic_map(write_map(tmp_path, doc.split("```toml\n", 1)[1].split("```", 1)[0]))
     assert m["joints"]["wheels"]["rear_left_wheel_joint"] == 4 and "battery" in m["voltage"]["U4"]
+
+
+def test_bag_values_are_checked_like_a_logs(tmp_path):
+    msgs = [("/u", T0 + k * 10_000_000, multiarray([1, 2, 3, 1500.0 * (k == 2)])) for k in range(4)]
+    bag = write_bag(tmp_path / "bag", StoragePlugin.SQLITE3, msgs)
+    with pytest.raises(LogError, match=r"bag: t = 0.02 s: column U4 = 1500.0 V; allowed: \|U\| <= 1000 V"):
+        bag_to_log(bag, write_map(tmp_path, f"[voltage]\n{VOLT}"))
+    one = write_bag(tmp_path / "one", StoragePlugin.MCAP, msgs[:1])
+    with pytest.raises(LogError, match=r"one: 1 sample; allowed: at least 2 rows"):
+        bag_to_log(one, write_map(tmp_path, f"[voltage]\n{VOLT}"))

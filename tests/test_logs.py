@@ -257,3 +257,12 @@ def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
     with pytest.raises(OSError):
         write_log(p, log)
     assert p.read_text() == "old\n" and sorted(x.name for x in tmp_path.iterdir()) == ["a.csv"]
+
+
+def test_bags_without_rosbags_name_the_extra(tmp_path, monkeypatch):
+    import sys
+
+    from mecanum_twin.logs import bag_to_log
+    monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)      # as if rosbags were not installed
+    with pytest.raises(LogError, match=r"needs rosbags: pip install 'mecanum-twin\[ros\]'"):
+        bag_to_log(tmp_path / "bag", tmp_path / "map.toml")

@@ -201,9 +201,9 @@ def _sorted(ns, v):
 
 
 def _held(ns, v, at):
-    """Zero-order hold of ``v`` (sampled at ``ns``, sorted) at times ``at``: the last sample at or before."""
-    k = np.searchsorted(ns, at, side="right") - 1
-    return v[np.maximum(k, 0)], k >= 0
+    """Zero-order hold of ``v`` (sampled at ``ns``, sorted) at times ``at`` (none before ``ns[0]``): the last
+    sample at or before."""
+    return v[np.maximum(np.searchsorted(ns, at, side="right") - 1, 0)]
 
 
 def _on_base(base, ns, v, mode):
@@ -301,15 +301,13 @@ def _build_log(bag, src, tmap, types, msgs) -> Log:
     if mode == "stamps":
         base = np.unique(np.concatenate([base] + [o[0] for o in outputs.values()]))
     base = base[(base >= start) & (base <= stop)]
-    U = np.column_stack([_held(*_sorted(ns, v), base)[0] for ns, v in volts])
+    U = np.column_stack([_held(*_sorted(ns, v), base) for ns, v in volts])
     opt = {k: _on_base(base, ns, v, mode) for k, (ns, v) in outputs.items()}
-    meta = {**tmap.get("metadata", {}), "bag": bag}
-    meta.update({"t_offset": int(base[0]) / 1e9} if len(base) else {})
+    meta = {**tmap.get("metadata", {}), "bag": bag, "t_offset": int(base[0]) / 1e9}
     if "pose" in opt:
         meta["pose_convention"] = "paper"
-    t = (base - (base[0] if len(base) else 0)) / 1e9
-    cols = {"t": t, **{f"U{j + 1}": U[:, j] if U.size else U for j in range(4)}}
-    _check_values(bag, cols, lambda k: f"t = {t[k]!r} s")
+    t = (base - base[0]) / 1e9          # base holds start: never empty
+    _check_values(bag, {"t": t, **{f"U{j + 1}": U[:, j] for j in range(4)}}, lambda k: f"t = {float(t[k])!r} s")
     derived = "w" not in opt and "phi" in opt
     if derived:
         opt["w"] = derive_speeds(t, opt["phi"])
