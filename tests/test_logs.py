@@ -162,6 +162,15 @@ def test_gap_splits_into_segments(tmp_path):
     assert seg.segments == ((0, 2),) and list(seg.t) == [t[3], t[4]]
 
 
+def test_speeds_are_not_differenced_across_a_gap(tmp_path):
+    t = [0.0, 0.1, 0.2, 5.0, 5.1, 5.2, 9.0]
+    phi = [0.0, 1.0, 2.0, 100.0, 99.0, 98.0, 0.0]          # +10 rad/s, a gap, -10 rad/s, a lone sample
+    body = "".join(f"{a!r},0,0,0,0,{b!r},{b!r},{b!r},{b!r}\n" for a, b in zip(t, phi))
+    log = read_log(_write(tmp_path, f"{HEADER},phi1,phi2,phi3,phi4\n{body}"))
+    np.testing.assert_allclose(log.w[:6, 0], [10, 10, 10, -10, -10, -10], atol=1e-9)
+    assert np.isnan(log.w[6]).all()
+
+
 def test_absolute_time_is_shifted_and_kept(tmp_path):
     t0 = 1_765_000_000.125
     p = _write(tmp_path, f"{HEADER}\n{t0!r},1,1,1,1\n{t0 + 0.01!r},1,1,1,1\n{t0 + 0.02!r},1,1,1,1\n")

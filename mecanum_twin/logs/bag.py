@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from ..tomlfile import check_choice, check_table, read_toml
-from .format import (GROUPS, POSE_OFFSETS, REQUIRED, Log, LogError, _check_values, check_metadata, derive_speeds,
-                     unwrap_heading)
+from .format import (GAP_THRESHOLD_S, GROUPS, POSE_OFFSETS, REQUIRED, Log, LogError, _check_values, check_metadata,
+                     derive_speeds, split_segments, unwrap_heading)
 
 SECTIONS = ("metadata", "voltage", "current", "joints", "pose", "resample")
 SIGNAL_KEYS = ("topic", "field", "index", "scale", "battery")
@@ -310,5 +310,5 @@ def _build_log(bag, src, tmap, types, msgs) -> Log:
     _check_values(bag, {"t": t, **{f"U{j + 1}": U[:, j] for j in range(4)}}, lambda k: f"t = {float(t[k])!r} s")
     derived = "w" not in opt and "phi" in opt
     if derived:
-        opt["w"] = derive_speeds(t, opt["phi"])
+        opt["w"] = derive_speeds(t, opt["phi"], split_segments(t, meta.get("gap_threshold", GAP_THRESHOLD_S)))
     return Log(t, U, metadata=meta, w_derived=derived, **opt)

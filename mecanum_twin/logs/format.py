@@ -139,16 +139,18 @@ def _parse_metadata(src: str, lines: list[str]) -> dict:
 
 
 # --- the Log ------------------------------------------------------------------------------------------
-def derive_speeds(t: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    """Wheel speeds [rad/s] from encoder angles [rad], (N, 4): per wheel, ``np.gradient`` over the sample
-    times where that wheel's angle was sampled (second-order central differences for irregular spacing,
-    second-order one-sided at the ends; first order with two samples), so a quadratic ``phi(t)`` gives its
-    exact derivative. Rows without an angle get NaN."""
+def derive_speeds(t: np.ndarray, phi: np.ndarray, segments=None) -> np.ndarray:
+    """Wheel speeds [rad/s] from encoder angles [rad], (N, 4): per wheel and per segment (row ranges; no
+    difference spans a gap), ``np.gradient`` over the sample times where that wheel's angle was sampled
+    (second-order central differences for irregular spacing, second-order one-sided at the ends; first order
+    with two samples), so a quadratic ``phi(t)`` gives its exact derivative. Rows without an angle, or alone
+    in their segment, get NaN."""
     w = np.full(phi.shape, np.nan)
-    for j in range(phi.shape[1]):
-        ok = np.isfinite(phi[:, j])
-        if ok.sum() >= 2:
-            w[ok, j] = np.gradient(phi[ok, j], t[ok], edge_order=2 if ok.sum() >= 3 else 1)
+    for a, b in segments or ((0, len(t)),):
+        for j in range(phi.shape[1]):
+            ok = np.flatnonzero(np.isfinite(phi[a:b, j])) + a
+            if ok.size >= 2:
+                w[ok, j] = np.gradient(phi[ok, j], t[ok], edge_order=2 if ok.size >= 3 else 1)
     return w
 
 
@@ -395,7 +397,7 @@ def _log_from_columns(src: str, cols: dict, meta: dict) -> Log:
     w, phi = group("w"), group("phi")
     derived = w is None and phi is not None
     if derived:
-        w = derive_speeds(t, phi)
+        w = derive_speeds(t, phi, split_segments(t, meta.get("gap_threshold", GAP_THRESHOLD_S)))
     return Log(t, np.column_stack([cols[f"U{j}"] for j in range(1, 5)]), w=w, phi=phi, pose=pose, i=group("i"),
                payload_mass=group("payload_mass"), metadata=meta, w_derived=derived)
 
