@@ -11,7 +11,7 @@ rosbags = pytest.importorskip("rosbags")
 from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-from mecanum_twin.logs import LogError, bag_to_log, read_log, write_log  # noqa: E402
+from mecanum_twin.logs import LogError, bag_to_log, convert_bag, read_log, write_log  # noqa: E402
 from mecanum_twin.logs.bag import read_topic_map  # noqa: E402
 
 TS = get_typestore(Stores.ROS2_HUMBLE)
@@ -343,3 +343,12 @@ def test_bag_values_are_checked_like_a_logs(tmp_path):
     one = write_bag(tmp_path / "one", StoragePlugin.MCAP, msgs[:1])
     with pytest.raises(LogError, match=r"one: 1 sample; allowed: at least 2 rows"):
         bag_to_log(one, write_map(tmp_path, f"[voltage]\n{VOLT}"))
+
+
+def test_convert_writes_nothing_on_error(tmp_path, small_bag):
+    out = tmp_path / "out.csv"
+    with pytest.raises(LogError, match="not in the bag"):
+        convert_bag(small_bag, write_map(tmp_path, f'[voltage]\n{VOLT}[pose]\ntopic = "/odom"\n'), out)
+    assert not out.exists()
+    log = convert_bag(small_bag, write_map(tmp_path, f"[voltage]\n{VOLT}"), out)
+    np.testing.assert_array_equal(read_log(out).U, log.U)

@@ -232,6 +232,13 @@ def test_bad_input_is_one_line(tmp_path, text, needles):
     _one_line_error(_write(tmp_path, text), *needles)
 
 
+def test_windows_files_read(tmp_path):
+    p = tmp_path / "win.csv"
+    p.write_bytes(b'\xef\xbb\xbf# robot = "w"\r\nt,U1,U2,U3,U4\r\n0,1,2,3,4\r\n0.5,1,2,3,4\r\n')
+    log = read_log(p)
+    assert log.metadata == {"robot": "w"} and list(log.t) == [0.0, 0.5]
+
+
 def test_unreadable_files(tmp_path):
     _one_line_error(tmp_path / "missing.csv", "log not found")
     p = tmp_path / "bin.csv"

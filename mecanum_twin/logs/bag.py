@@ -18,7 +18,7 @@ import numpy as np
 
 from ..tomlfile import check_choice, check_table, read_toml
 from .format import (GAP_THRESHOLD_S, GROUPS, POSE_OFFSETS, REQUIRED, Log, LogError, _check_values, check_metadata,
-                     derive_speeds, split_segments, unwrap_heading)
+                     derive_speeds, split_segments, unwrap_heading, write_log)
 
 SECTIONS = ("metadata", "voltage", "current", "joints", "pose", "resample")
 SIGNAL_KEYS = ("topic", "field", "index", "scale", "battery")
@@ -312,3 +312,11 @@ def _build_log(bag, src, tmap, types, msgs) -> Log:
     if derived:
         opt["w"] = derive_speeds(t, opt["phi"], split_segments(t, meta.get("gap_threshold", GAP_THRESHOLD_S)))
     return Log(t, U, metadata=meta, w_derived=derived, **opt)
+
+
+def convert_bag(bag_path, topic_map_path, out_path) -> Log:
+    """``log convert``: the bag through the topic map, written to ``out_path`` as a CSV log (atomically: on
+    any error nothing is written). Returns the log."""
+    log = bag_to_log(bag_path, topic_map_path)
+    write_log(out_path, log)
+    return log
