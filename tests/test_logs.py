@@ -282,3 +282,60 @@ def test_bags_without_rosbags_name_the_extra(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)      # as if rosbags were not installed
     with pytest.raises(LogError, match=r"needs rosbags: pip install 'mecanum-twin\[ros\]'"):
         bag_to_log(tmp_path / "bag", tmp_path / "map.toml")
+
+
+def test_a_twin_run_as_a_log(tmp_path, capsys):
+    """A run directory (the CLI's own output) read as a log: the same doubles, its provenance, and wheel
+    speeds that are the documented rows of E applied to the logged velocity."""
+    from mecanum_twin.cli import main
+    from mecanum_twin.kinematics import wheel_speeds
+    from mecanum_twin.logs.run import run_to_log
+    from mecanum_twin.params import Params
+
+    run = tmp_path / "run"
+    assert main(["run", "circle_load", "--set", "duration=0.3", "--set", "seed=3", "--set",
+                 'events=[{kind="payload", time=0.1, mass=2.0}]', "--plant", "ideal", "--out", str(run),
+                 "--quiet"]) == 0
+    capsys.readouterr()
+    log = run_to_log(run)
+    ts = np.loadtxt(run / "timeseries.csv", delimiter=",", skiprows=1)
+    head = (run / "timeseries.csv").read_text().split("\n", 1)[0].split(",")
+    col = {h: ts[:, k] for k, h in enumerate(head)}
+    np.testing.assert_array_equal(log.t, col["t"])
+    np.testing.assert_array_equal(log.U, np.column_stack([col[f"U{j}"] for j in range(1, 5)]))
+    np.testing.assert_array_equal(log.pose, np.column_stack([col["x"], col["y"], col["theta"]]))
+    q_v = np.column_stack([col["vx"], col["vy"], col["omega"]])
+    np.testing.assert_allclose(log.w, wheel_speeds(Params(), log.pose[:, 2], q_v), rtol=1e-12, atol=1e-9)
+    m = log.metadata
+    assert (m["scenario"], m["plant"], m["method"], m["seed"]) == ("circle_load", "ideal", "rstsm-hgo", 3)
+    assert m["events"] == [{"kind": "payload", "time": 0.1, "mass": 2.0}] and m["disturbance"]["kind"]
+    assert m["params"]["k_a"] == Params().k_a and m["control_period"] == 0.001
+    write_log(tmp_path / "log.csv", log)
+    back = read_log(tmp_path / "log.csv")
+    assert back.metadata == log.metadata and back.w.tobytes() == log.w.tobytes()
+
+
+def test_a_run_directory_without_a_timeseries(tmp_path):
+    from mecanum_twin.logs.run import run_to_log
+    with pytest.raises(LogError, match=r"timeseries.csv: not found; allowed: a run directory"):
+        run_to_log(tmp_path)
+    (tmp_path / "timeseries.csv").write_text("t,x\n0,1\n1,2\n")
+    with pytest.raises(LogError, match=r"timeseries.csv: no column U1, U2, U3, U4, w1"):
+        run_to_log(tmp_path)
+
+
+def test_the_docs_wheel_table_is_E_and_the_twins_layout():
+    import re
+
+    from mecanum_twin.params import E_matrix, Params
+    from mecanum_twin.plants.mujoco.model import WHEEL_CORNERS
+    section = DOC.read_text().split("### Conventions", 1)[1].split("###", 1)[0]
+    rows = [line.split("|")[1:5] for line in section.splitlines() if re.match(r"\| [1-4] \|", line)]
+    assert [int(r[0]) for r in rows] == [1, 2, 3, 4]
+    p = Params()
+    for (_, pos, _, row), E_row, corner in zip(rows, E_matrix(p) * p.r, WHEEL_CORNERS):
+        sx, sy = re.fullmatch(r" `\(([+-])l_1, ([+-])l_2\)` ", pos).groups()
+        assert [float(sx + "1"), float(sy + "1")] == list(corner)
+        terms = re.fullmatch(r" `v_x ([+-]) v_y ([+-]) a omega` ", row).groups()
+        a = p.l_1 + p.l_2
+        np.testing.assert_allclose(E_row, [1.0, float(terms[0] + "1"), float(terms[1] + "1") * a], rtol=1e-15)
