@@ -48,7 +48,7 @@ def cruise_voltages(sc) -> np.ndarray:
 
 
 def make(sc, B, threads, **opts):
-    pl = MujocoPlant([sc.plant_params] * B, [sc.disturbance] * B, integration_step=1e-3, threads=threads, **opts)
+    pl = MujocoPlant([sc.plant_params] * B, [sc.disturbance] * B, physics_step=1e-3, threads=threads, **opts)
     q0 = np.tile(sc.q0, (B, 1))
     q0[:, 0] += 1e-3 * np.arange(B)      # distinct start states: the runs are not copies of each other
     pl.reset(q0, np.tile(sc.q_v0, (B, 1)))

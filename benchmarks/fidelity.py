@@ -71,7 +71,7 @@ def step_ratios(p: Params, h: float, T: float = 0.03, **options):
     """Small voltage steps on the three axes (one batch of 3): (tau twin / tau continuous, steady state /
     command, tau twin [s]) per axis."""
     U = steady_voltages(p, np.eye(3) * SMALL)
-    v, _ = run_open(MujocoPlant([p] * 3, [NoDisturbance()] * 3, integration_step=h, **options), U, T, h)
+    v, _ = run_open(MujocoPlant([p] * 3, [NoDisturbance()] * 3, physics_step=h, **options), U, T, h)
     tau = np.array([mjcf.step_time_constant(h, v[:, i, i]) for i in range(3)])
     ss = np.array([v[-len(v) // 5:, i, i].mean() / SMALL for i in range(3)])
     return tau * ModelCoeffs.of(p).lam[0], ss, tau
@@ -93,7 +93,7 @@ def kinematics(p, lines):
               "|---|---|---|---|---|---|---|"]
     cases = [(a, ph) for a in AXES for ph in PHASES]
     cmds = np.array([e * (0.5 if name == "omega_z" else 0.15) for (name, e), _ in cases])
-    pl = MujocoPlant([p] * len(cases), [NoDisturbance()] * len(cases), integration_step=1e-3)
+    pl = MujocoPlant([p] * len(cases), [NoDisturbance()] * len(cases), physics_step=1e-3)
     pl.reset(np.tile([0.0, 0.0, 1.0], (len(cases), 1)), np.zeros((len(cases), 3)),
              wheel_angles=np.array([ph for _, (_, ph) in cases]))
     U = steady_voltages(p, cmds)
@@ -157,7 +157,7 @@ def steps(p, lines, quick):
               "Euler)."]
     # large step: physics the paper lacks (finite friction, tipping)
     U = steady_voltages(p, np.array([[0.15, 0, 0]]))
-    v_m, _ = run_open(MujocoPlant([p], [NoDisturbance()], integration_step=1e-4), U, 0.1, 1e-4)
+    v_m, _ = run_open(MujocoPlant([p], [NoDisturbance()], physics_step=1e-4), U, 0.1, 1e-4)
     tau_m = mjcf.step_time_constant(1e-4, v_m[:, 0, 0])
     a_i = 0.15 * lam[0]                                    # eq. (2) from rest: v' = lam (v_ss - v)
     a_m = np.max(np.diff(v_m[:, 0, 0])) / 1e-4
@@ -174,7 +174,7 @@ def ripple(p, lines):
               f"Geometric contour ripple of the roller envelope: {mjcf.roller_geometry(p.r).ripple * 1e6:.1f} um "
               f"({mjcf.N_ROLLERS} ellipsoid rollers).", "", "| direction | chassis z peak-to-peak [mm] |", "|---|---|"]
     U = steady_voltages(p, np.array([AXES[0][1], AXES[1][1]]) * 0.15)
-    _, z = run_open(MujocoPlant([p] * 2, [NoDisturbance()] * 2, integration_step=1e-3), U, 1.5, 0.005)
+    _, z = run_open(MujocoPlant([p] * 2, [NoDisturbance()] * 2, physics_step=1e-3), U, 1.5, 0.005)
     for i, (name, _) in enumerate(AXES[:2]):
         lines.append(f"| {name} | {np.ptp(z[40:, i]) * 1e3:.4f} |")
     lines.append("")
@@ -236,7 +236,7 @@ def integrators(p: Params, lines, repeats: int = 25, sim_ms: float = 100.0):
     """The comparison table of docs/twin.md: accuracy per axis and bare engine cost per option."""
     rows = []
     for label, h, opts, edit in _options(p):
-        pl = MujocoPlant([p] * 3, [NoDisturbance()] * 3, integration_step=h, threads=1, **opts)
+        pl = MujocoPlant([p] * 3, [NoDisturbance()] * 3, physics_step=h, threads=1, **opts)
         if edit is not None:
             for m in pl.models:
                 edit(m)

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .blocks import as_batch
 from .params import E_matrix, Params
 
 
@@ -103,7 +104,7 @@ class VoltageMap:
     forms take and give axis-major arrays ((3, B) forces, (4, B) voltages), as the ideal plant keeps them."""
 
     def __init__(self, params: Params | Sequence[Params]):
-        ps = (params,) if isinstance(params, Params) else tuple(params)
+        ps = as_batch(params)
         EpT = np.array([E_pinv_T(p) / p.motor_gain for p in ps])            # (B, 4, 3): U = EpT tau_robot
         Eg = np.array([E_matrix(p).T * p.motor_gain for p in ps])           # (B, 3, 4): F = Eg U
         self.EpT_cols = np.ascontiguousarray(EpT.transpose(2, 1, 0))   # (3, 4, B): column j as (4, B)

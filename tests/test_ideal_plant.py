@@ -34,7 +34,7 @@ def reference():
 @pytest.mark.parametrize("scheme,h", [("etd2", 5e-3), ("etdrk4", 5e-3), ("etd2", 1e-3)])
 def test_open_loop_matches_solve_ivp(reference, scheme, h):
     Us, x_ref = reference
-    plant = IdealPlant(P, Sinusoidal(), integration_step=h, scheme=scheme)
+    plant = IdealPlant(P, Sinusoidal(), max_step=h, scheme=scheme)
     plant.reset([[0.0, 0.5, -np.pi / 2]], [[0, 0, 0]])     # a batch of one
     for k, U in enumerate(Us):
         plant.step(U[None], k * T, T)
@@ -52,7 +52,7 @@ def test_batch_rows_are_the_runs_alone(reference):
     q0 = np.array([[0.0, 0.5, -np.pi / 2], [0.1, 0.2, 0.3], [-0.2, 0.0, 1.0]])
 
     def run(params, rows):
-        plant = IdealPlant(params, [Sinusoidal()] * len(params), integration_step=5e-3)
+        plant = IdealPlant(params, [Sinusoidal()] * len(params), max_step=5e-3)
         plant.reset(q0[rows], np.zeros((len(rows), 3)))
         for k in range(len(U3)):
             plant.step(U3[k, rows], k * T, T)
@@ -65,7 +65,7 @@ def test_batch_rows_are_the_runs_alone(reference):
 
 def test_steady_state_velocity_is_motor_law():
     # constant U: qdot -> D^-1 tau(U) in the robot frame (no C term when not rotating)
-    plant = IdealPlant(P, lambda t: np.zeros(np.shape(t) + (3,)), integration_step=5e-3)
+    plant = IdealPlant(P, lambda t: np.zeros(np.shape(t) + (3,)), max_step=5e-3)
     plant.reset([[0, 0, np.pi / 2]], [[0, 0, 0]])
     U = np.full((1, 4), 12.0)      # all wheels forward: pure +x_c
     for k in range(100):

@@ -56,12 +56,12 @@ def drive(pl, U, T, dt, q0=None, **reset):
 def test_make_plant_and_options():
     pl = make_plant("mujoco", [P], [NoDisturbance()], integration_step=5e-4)
     assert isinstance(pl, MujocoPlant) and pl.model.opt.timestep == 5e-4 and pl.batch_size == 1
-    with pytest.raises(ValueError, match="unknown mujoco plant option"):
+    with pytest.raises(ValueError, match="bogus"):
         make_plant("mujoco", [P], [NoDisturbance()], integration_step=1e-3, bogus=1)
     with pytest.raises(ValueError, match="fidelity"):
         plant(fidelity="exact")
-    with pytest.raises(ValueError, match="integration_step"):
-        plant(integration_step=2e-3)
+    with pytest.raises(ValueError, match="physics_step"):
+        plant(physics_step=2e-3)
     with pytest.raises(ValueError, match="one disturbance per run"):
         MujocoPlant([P, P], [NoDisturbance()])
 

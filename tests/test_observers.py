@@ -14,7 +14,7 @@ T = 1e-3
 
 def _drive(observer, delta=None, seconds=3.0, v0_guess=(0.2, -0.2, 0.5)):
     """Drive the ideal plant with smooth voltages; return times, true velocities and estimates."""
-    plant = IdealPlant(P, delta or NoDisturbance(), integration_step=T)
+    plant = IdealPlant(P, delta or NoDisturbance(), max_step=T)
     plant.reset([[0.0, 0.5, -1.0]], [[0.0, 0.0, 0.0]])       # a batch of one: (1, 3)
     vmap = VoltageMap(P)
     est = observer.reset(plant.measure() + 1e-3, np.array([v0_guess]))   # wrong initial estimate

@@ -1,4 +1,7 @@
-"""Plants: one interface (:class:`Plant`), the ideal model of eq. (2) and the MuJoCo twin, batched."""
+"""Plants: one interface (:class:`Plant`), the ideal model of eq. (2) and the MuJoCo twin, batched.
+
+Importing this package does not import MuJoCo: the twin's options are declared in ``mujoco/options.py``
+(no MuJoCo import), and its plant is imported by :func:`make_plant` only when asked for."""
 from .base import Plant, PlantInfo
 from .ideal import IdealPlant
 from .mujoco.options import MUJOCO_OPTIONS
@@ -10,12 +13,14 @@ PLANT_OPTIONS = {"ideal": IdealPlant.OPTIONS, "mujoco": MUJOCO_OPTIONS}   # what
 
 
 def make_plant(kind: str, params, disturbances, *, integration_step: float, **options) -> Plant:
-    """Build a plant for a batch: ``params`` and ``disturbances`` are per run (or one of each for one run).
-    The MuJoCo twin is imported lazily so the ideal model runs without loading it."""
-    if kind == "ideal":
-        return IdealPlant(params, disturbances, integration_step=integration_step, **options)
-    if kind == "mujoco":
-        from .mujoco import MujocoPlant  # noqa: PLC0415  (heavy import, only when asked)
+    """Build a plant for a batch (``params``, ``disturbances``: see the batch convention in ``base.py``).
 
-        return MujocoPlant(params, disturbances, integration_step=integration_step, **options)
+    ``integration_step`` is the scenario's (:func:`mecanum_twin.scenario.physics_step`): the ideal plant's
+    ``max_step`` (a maximum), the twin's ``physics_step`` (exact). ``options``: the plant's ``OPTIONS``."""
+    if kind == "ideal":
+        return IdealPlant(params, disturbances, max_step=integration_step, **options)
+    if kind == "mujoco":
+        from .mujoco.plant import MujocoPlant  # noqa: PLC0415  (imports MuJoCo: only when asked)
+
+        return MujocoPlant(params, disturbances, physics_step=integration_step, **options)
     raise ValueError(f"unknown plant {kind!r}; allowed: {', '.join(PLANTS)}")

@@ -1,7 +1,22 @@
 """The plant interface: motor voltages in, measured pose out (Fig. 2's "robot" block), for a batch of runs.
 
-Every array has a leading batch axis: ``B`` runs advance together (a single run is ``B = 1``). Run ``i`` has
-its own parameters, disturbance and payload; all share the physics step and the control period.
+The batch convention, followed by both plants (and by the observers and controllers, through
+:func:`~mecanum_twin.blocks.as_batch`):
+
+* ``B`` runs advance together; a single run is a batch of one. ``params`` is a sequence of B :class:`Params`
+  or one ``Params`` (then B = 1), never anything else (:func:`~mecanum_twin.blocks.as_batch`).
+* ``disturbances`` is a sequence of B callables ``delta(t)``, or one callable shared by all B runs
+  (:func:`per_run`).
+* Every array in or out has the batch as its leading axis: pose and velocities (B, 3), voltages (B, 4), a
+  figure with one value per run (B,) (``chassis_height()``); a per-step diagnostic series is (B, n), n = 1 for
+  a scalar figure. ``reset`` also takes one (3,) pose or velocity for every run.
+* A payload is per run: ``set_payload(mass, which)`` with ``mass`` (B,) or one number, ``which`` (B,) bool
+  or one bool (:func:`payload_rows`).
+* Runs share the control period ``dt`` of ``step`` and the plant's step: the ideal plant's ``max_step`` is a
+  maximum (each period is cut into the fewest equal sub-steps no longer than it); the twin's
+  ``physics_step`` is MuJoCo's exact time step (each period must be a whole number of them).
+  :func:`~mecanum_twin.plants.make_plant` takes the scenario's ``integration_step`` and gives it to each
+  plant as that.
 """
 from __future__ import annotations
 
@@ -10,6 +25,21 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from ..params import Params
+
+
+def per_run(disturbances, batch_size: int) -> tuple:
+    """The disturbance of each of ``batch_size`` runs: one callable is shared by all, a sequence must have one
+    per run (a ValueError otherwise)."""
+    ds = (disturbances,) * batch_size if callable(disturbances) else tuple(disturbances)
+    if len(ds) != batch_size:
+        raise ValueError(f"need one disturbance per run: {batch_size} parameter sets, {len(ds)} disturbances")
+    return ds
+
+
+def payload_rows(mass, which, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+    """``set_payload``'s arguments as (B,) arrays: the mass of each run [kg] and whether it changes."""
+    return (np.broadcast_to(np.asarray(mass, float), (batch_size,)),
+            np.broadcast_to(np.asarray(which, bool), (batch_size,)))
 
 
 class PlantInfo:
@@ -74,7 +104,7 @@ class Plant(ABC):
     @abstractmethod
     def set_payload(self, mass: np.ndarray, which: np.ndarray) -> None:
         """Set the payload of the runs selected by ``which`` (B,) bool to ``mass[which]`` [kg] (the paper's
-        50 kg load step)."""
+        50 kg load step); :func:`payload_rows` reads the arguments."""
 
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release resources (viewer, threads)."""

@@ -16,12 +16,12 @@ import numpy as np
 
 from collections.abc import Sequence
 
-from ..blocks import Option, as_batch
+from ..blocks import Option, as_batch, check_options
 from ..disturbances import DisturbanceTable
 from .. import expint
 from ..kinematics import VoltageMap
 from ..params import ModelCoeffs, Params, coriolis_xy
-from .base import Plant, PlantInfo
+from .base import Plant, PlantInfo, payload_rows, per_run
 
 
 def ideal_rhs(model: ModelCoeffs, vmap: VoltageMap, U, delta_fn, t: float, x: np.ndarray) -> np.ndarray:
@@ -47,19 +47,15 @@ class IdealPlant(Plant):
         "scheme": Option("choice", "etd2", "exponential integrator: ETD2RK or ETDRK4", choices=("etd2", "etdrk4")),
     }
 
-    def __init__(self, params: Params | Sequence[Params], disturbances, *, integration_step: float = 5e-3,
-                 include_C: bool = True, scheme: str = "etd2"):
-        choices = self.OPTIONS["scheme"].choices
-        if scheme not in choices:
-            raise ValueError(f"unknown integration scheme {scheme!r}; allowed: {', '.join(choices)}")
-        self.scheme = scheme
+    def __init__(self, params: Params | Sequence[Params], disturbances, *, max_step: float = 5e-3, **options):
+        """``max_step`` [s]: the longest sub-step; each control period ``dt`` is cut into the fewest equal
+        sub-steps no longer than it (``ceil(dt / max_step)``, within 1e-9). ``options``: :attr:`OPTIONS`."""
+        opts = check_options(type(self), options)
+        self.scheme, self.include_C = opts["scheme"], opts["include_C"]
+        self._advance = {"etd2": self._step_etd2, "etdrk4": self._step_etdrk4}[self.scheme]
         self.params = as_batch(params)
-        self.delta = DisturbanceTable(disturbances if isinstance(disturbances, (list, tuple))
-                                      else [disturbances] * len(self.params))
-        if self.delta.batch_size != len(self.params):
-            raise ValueError(f"{len(self.params)} parameter sets but {self.delta.batch_size} disturbances")
-        self.h_max = float(integration_step)
-        self.include_C = include_C
+        self.delta = DisturbanceTable(per_run(disturbances, len(self.params)))
+        self.max_step = float(max_step)
         self._build()
         self._p = self._v = np.zeros((3, len(self.params)))
 
@@ -81,7 +77,7 @@ class IdealPlant(Plant):
         where delta is needed (ETD2RK t + i h, ETDRK4 also the midpoints)."""
         f = self._cache.get(dt)
         if f is None:
-            n = max(1, math.ceil(dt / self.h_max - 1e-9))
+            n = max(1, math.ceil(dt / self.max_step - 1e-9))
             h = dt / n
             lam = np.ascontiguousarray(self.model.lam.T)
             if self.scheme == "etd2":
@@ -92,8 +88,9 @@ class IdealPlant(Plant):
         return f
 
     def reset(self, q, q_v) -> None:
-        self._p = np.array(np.asarray(q, float).T, order="C")
-        self._v = np.array(np.asarray(q_v, float).T, order="C")
+        B = len(self.params)
+        self._p = np.array(np.broadcast_to(np.asarray(q, float), (B, 3)).T, order="C")
+        self._v = np.array(np.broadcast_to(np.asarray(q_v, float), (B, 3)).T, order="C")
 
     def _accel(self, theta, q_v, Fa, Fb, W):
         """The non-stiff part of q_v': ``G (R(theta) F + delta) - G C(q_v) q_v`` (``-lam q_v`` is exact), (3, B).
@@ -122,10 +119,7 @@ class IdealPlant(Plant):
         Fb = np.empty_like(F[:2])
         Fb[0] = F[1]
         np.negative(F[0], out=Fb[1])
-        if self.scheme == "etd2":
-            self._step_etd2(F[:2], Fb, W, coef, n)
-        else:
-            self._step_etdrk4(F[:2], Fb, W, coef, n)
+        self._advance(F[:2], Fb, W, coef, n)
 
     def _step_etd2(self, Fa, Fb, W, coef, n):
         """Cox-Matthews ETD2RK: exact for the linear part, second order in the slow remainder."""
@@ -170,9 +164,8 @@ class IdealPlant(Plant):
         return PlantInfo(q_v=self._v.T.copy(), wheel_speed=None)
 
     def set_payload(self, mass, which) -> None:
-        mass = np.broadcast_to(np.asarray(mass, float), (len(self.params),))
-        self.params = tuple(p.replace(payload_mass=float(m)) if w else p
-                            for p, m, w in zip(self.params, mass, np.asarray(which, bool)))
+        mass, which = payload_rows(mass, which, len(self.params))
+        self.params = tuple(p.replace(payload_mass=float(m)) if w else p for p, m, w in zip(self.params, mass, which))
         self._build()
 
 

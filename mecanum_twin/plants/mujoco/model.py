@@ -27,6 +27,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from ...params import ModelCoeffs, Params
+from .options import MUJOCO_OPTIONS
 
 # --- wheel layout: row i of E (eq. 4) ------------------------------------------------------------------
 WHEEL_CORNERS = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], dtype=float)  # (sign of x/l_1, sign of y/l_2)
@@ -45,7 +46,7 @@ SOLVER_TOLERANCE = 1e-10       # Newton is quadratic near the solution: tight to
 CHASSIS_THICKNESS = 0.05       # [m] only for the chassis roll/pitch inertias (Table 1 gives J_1 about z only)
 
 # --- integration of the motor damping (docs/twin.md, "Integrator") -------------------------------------
-FIDELITY = ("default", "fast")  # default: theta-method on the motor damping; fast: backward Euler (cheapest)
+FIDELITY = MUJOCO_OPTIONS["fidelity"].choices  # default: theta-method on the motor damping; fast: backward Euler
 
 # contact sensor per roller (found, force in the contact frame, position): the plant's slip report reads
 # these instead of the solver's per-contact arrays, so it is computed for the whole batch in numpy

@@ -23,13 +23,13 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from ...blocks import as_batch, check_options
 from ...kinematics import wheel_speeds
 from ...params import Params
 from .options import MUJOCO_MAX_STEP, MUJOCO_OPTIONS
-from ..base import Plant, PlantInfo
+from ..base import Plant, PlantInfo, payload_rows, per_run
 from .model import ROLLER_SENSOR_DIM, build_model, payload_inertia
 
-MODEL_OPTIONS = tuple(MUJOCO_OPTIONS)   # declared in options.py (the scenario validator reads them)
 DELTA_BLOCK = 1000  # physics steps of delta(t) evaluated per call of each run's disturbance
 SETTLE_TIME = 0.1   # [s] of zero-voltage stepping in reset() to let the contacts take the weight
 
@@ -52,33 +52,33 @@ def default_threads(batch_size: int) -> int:
 
 
 class MujocoPlant(Plant):
-    """Digital twin on MuJoCo (docs/twin.md), a batch of ``len(params)`` runs.
+    """Digital twin on MuJoCo (docs/twin.md), a batch of ``len(params)`` runs (the batch convention of
+    ``base.py``: one ``Params`` is a batch of one).
 
-    ``options`` go to the model builder: ``fidelity`` (``"default"`` | ``"fast"``, docs/twin.md) and, for
-    diagnostics, ``integrator``, ``impratio``, ``noslip_iterations``, ``iterations``, ``rollers``; the
-    defaults are the documented model. ``threads``: the batch's thread pool (default: the CPUs this process
-    may use, at most B). ``models[i]`` is run i's ``MjModel``; ``data(i)`` gives its state as an ``MjData``."""
+    ``physics_step`` [s]: MuJoCo's time step, exact (at most :data:`MUJOCO_MAX_STEP`): every control period
+    given to :meth:`step` must be a whole number of them; also available as :attr:`h`. ``options``
+    (:data:`MUJOCO_OPTIONS`) go to the model builder: ``fidelity`` (``"default"`` | ``"fast"``, docs/twin.md)
+    and, for diagnostics, ``integrator``, ``impratio``, ``noslip_iterations``, ``iterations``, ``rollers``;
+    the defaults are the documented model. ``threads``: the batch's thread pool (default: the CPUs this
+    process may use, at most B). ``models[i]`` is run i's ``MjModel``; ``data(i)`` gives its state as an
+    ``MjData``."""
 
-    def __init__(self, params: Sequence[Params], disturbances: Sequence, *, integration_step: float = 1e-3,
+    OPTIONS = MUJOCO_OPTIONS
+
+    def __init__(self, params: Params | Sequence[Params], disturbances, *, physics_step: float = 1e-3,
                  view: bool = False, threads: int | None = None, **options):
-        if isinstance(params, Params):
-            raise TypeError("MujocoPlant takes a sequence of Params (one per run); a single run is [params]")
-        self.params = tuple(params)
-        self.disturbances = tuple(disturbances)
+        self.params = as_batch(params)
         B = len(self.params)
-        if B < 1 or len(self.disturbances) != B:
-            raise ValueError(f"need one disturbance per run: {B} params, {len(self.disturbances)} disturbances")
-        unknown = set(options) - set(MODEL_OPTIONS)
-        if unknown:
-            raise ValueError(f"unknown mujoco plant option(s) {sorted(unknown)}; allowed: {', '.join(MODEL_OPTIONS)}")
-        self.h = float(integration_step)
+        self.disturbances = per_run(disturbances, B)
+        # the options given, checked; an unset one (default None) is the model builder's own default
+        self.options = {k: v for k, v in check_options(type(self), options).items() if v is not None}
+        self.h = float(physics_step)
         if not 0.0 < self.h <= MUJOCO_MAX_STEP * (1 + 1e-12):
-            raise ValueError(f"integration_step must be in (0, {MUJOCO_MAX_STEP:g}] s, got {integration_step}")
-        self.options = dict(options)
+            raise ValueError(f"physics_step must be in (0, {MUJOCO_MAX_STEP:g}] s, got {physics_step}")
         built: dict[Params, mujoco.MjModel] = {}
         for p in self.params:
             if p not in built:
-                built[p] = build_model(p, timestep=self.h, **options)
+                built[p] = build_model(p, timestep=self.h, **self.options)
         self.models = [copy.copy(built[p]) for p in self.params]   # one per run: payload is per run
         m = self.model = self.models[0]
         self.threads = default_threads(B) if threads is None else int(threads)
@@ -215,7 +215,7 @@ class MujocoPlant(Plant):
                          extra=self._chassis_figures)
 
     def _chassis_figures(self) -> dict:
-        return {"chassis_height": self._qpos[:, 2:3].copy(), "chassis_tilt": self.chassis_tilt()[:, None]}
+        return {"chassis_height": self.chassis_height()[:, None], "chassis_tilt": self.chassis_tilt()[:, None]}
 
     def contact_slip(self) -> np.ndarray:
         """(B, 4): per wheel, the tangential speed of the roller surface over the floor at its contact(s)
@@ -259,9 +259,9 @@ class MujocoPlant(Plant):
         physics step. Its inertia is the chassis-footprint plate of ``Params.payload_J``. The contact impedance
         follows because the model computes the constraint-space diagonal exactly at run time
         (``diagexact``), not from compile-time masses."""
-        mass = np.broadcast_to(np.asarray(mass, float), (self.batch_size,))
+        mass, which = payload_rows(mass, which, self.batch_size)
         params = list(self.params)
-        for i in np.flatnonzero(np.broadcast_to(np.asarray(which, bool), (self.batch_size,))):
+        for i in np.flatnonzero(which):
             params[i] = params[i].replace(payload_mass=float(mass[i]))
             self.models[i].body_mass[self.payload_id] = mass[i]
             self.models[i].body_inertia[self.payload_id] = payload_inertia(params[i], float(mass[i]))
