@@ -238,13 +238,23 @@ def build_robot_spec(p: Params, *, timestep: float = 1e-3, fidelity: str = "defa
     spec.modelname = "mecanum"
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
     spec.compiler.autolimits = True
-    opt = spec.option
+    _set_physics_options(spec.option, timestep=timestep, integrator=integrator, impratio=impratio,
+                         iterations=iterations, noslip_iterations=noslip_iterations, pgs=split)
+    geo = roller_geometry(p.r, rollers)
+    roller_cls = _add_defaults(spec, geo)
+    chassis = _add_chassis(spec, p)
+    _add_wheels(spec, chassis, p, geo, theta, roller_cls)
+    return spec
+
+
+def _set_physics_options(opt, *, timestep, integrator, impratio, iterations, noslip_iterations, pgs) -> None:
+    """The ``<option>`` settings (docs/twin.md's table)."""
     opt.timestep = timestep
     opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
     opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     opt.impratio = impratio
     # PGS keeps the actuator's share of the damping explicit (the theta-method above); Newton folds it in
-    opt.solver = mujoco.mjtSolver.mjSOL_PGS if split else mujoco.mjtSolver.mjSOL_NEWTON
+    opt.solver = mujoco.mjtSolver.mjSOL_PGS if pgs else mujoco.mjtSolver.mjSOL_NEWTON
     opt.iterations = iterations
     opt.tolerance = SOLVER_TOLERANCE
     opt.noslip_iterations = noslip_iterations
@@ -253,11 +263,10 @@ def build_robot_spec(p: Params, *, timestep: float = 1e-3, fidelity: str = "defa
     # compile-time approximation (soft, creeping contacts), and it follows run-time payload changes
     opt.enableflags |= mujoco.mjtEnableBit.mjENBL_DIAGEXACT
 
-    geo = roller_geometry(p.r, rollers)
-    m_roller = ROLLER_MASS_FRACTION * p.m_2 / geo.n
-    gear, gain, bias_v = motor_actuator_params(p, theta)
 
-    # defaults: contacts only roller <-> floor (rollers never touch each other, the hub or the chassis)
+def _add_defaults(spec: mujoco.MjSpec, geo: RollerGeometry):
+    """Default classes: contacts only roller <-> floor (rollers never touch each other, the hub or the
+    chassis); returns the rollers' class."""
     main = spec.default
     main.geom.contype = 0
     main.geom.conaffinity = 0
@@ -272,7 +281,11 @@ def build_robot_spec(p: Params, *, timestep: float = 1e-3, fidelity: str = "defa
     roller_cls.geom.rgba = [0.15, 0.15, 0.15, 1]
     roller_cls.joint.type = mujoco.mjtJoint.mjJNT_HINGE
     roller_cls.joint.axis = [1, 0, 0]
+    return roller_cls
 
+
+def _add_chassis(spec: mujoco.MjSpec, p: Params):
+    """The chassis (free joint) and the payload welded to it; returns the chassis body."""
     chassis = spec.worldbody.add_body(name="chassis", pos=[0, 0, p.r])
     chassis.add_freejoint(name="root")
     chassis.mass = p.m_1
@@ -289,7 +302,14 @@ def build_robot_spec(p: Params, *, timestep: float = 1e-3, fidelity: str = "defa
     payload.explicitinertial = True
     payload.add_geom(name="payload_plate", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0, 0, 0.35 * p.r],
                      size=[0.8 * p.l_1, 0.6 * p.l_2, 0.05 * p.r], rgba=[0.8, 0.6, 0.2, 0.4], group=2)
+    return chassis
 
+
+def _add_wheels(spec: mujoco.MjSpec, chassis, p: Params, geo: RollerGeometry, theta: float, roller_cls) -> None:
+    """The four wheels (hub on a hinge, its rollers on their own hinges) and their motors; ``theta`` is the
+    joint's share of the motor damping (:func:`damping_split`)."""
+    m_roller = ROLLER_MASS_FRACTION * p.m_2 / geo.n
+    gear, gain, bias_v = motor_actuator_params(p, theta)
     hub_I = _hub_inertia(p, geo, m_roller)
     I_r = _roller_inertia(m_roller, geo)
     for i, ((sx, sy), s) in enumerate(zip(WHEEL_CORNERS, ROLLER_HANDEDNESS), start=1):
@@ -316,7 +336,6 @@ def build_robot_spec(p: Params, *, timestep: float = 1e-3, fidelity: str = "defa
                           dyntype=mujoco.mjtDyn.mjDYN_NONE, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
                           biastype=mujoco.mjtBias.mjBIAS_AFFINE, gear=[gear, 0, 0, 0, 0, 0],
                           gainprm=[gain] + [0.0] * 9, biasprm=[0.0, 0.0, bias_v] + [0.0] * 7)
-    return spec
 
 
 def _add_floor(spec: mujoco.MjSpec) -> None:
