@@ -193,7 +193,9 @@ class ModelCoeffs:
     @staticmethod
     def of(params: "Params | Sequence[Params]") -> "ModelCoeffs":
         """Coefficients of one parameter set (a batch of one) or of a sequence of them."""
-        ps = (params,) if isinstance(params, Params) else tuple(params)
+        from .blocks import as_batch  # noqa: PLC0415  (blocks imports this module)
+
+        ps = as_batch(params)
         m = np.array([np.diag(M_matrix(p)) for p in ps])
         d = np.array([np.diag(D_matrix(p)) for p in ps])
         kc = np.array([[4.0 / p.r**2 * p.wheel_inertia] for p in ps])
