@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 import pytest
 
-from mecanum_twin.plants.mujoco import model as mjcf
+mujoco = pytest.importorskip("mujoco")   # the twin is optional: without MuJoCo these tests are skipped
+
+from mecanum_twin.plants.mujoco import model as mjcf  # noqa: E402
 from mecanum_twin.params import E_matrix, M_C, Params
 
 P0 = Params()

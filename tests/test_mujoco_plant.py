@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -12,8 +11,11 @@ from mecanum_twin.disturbances import NoDisturbance, Sinusoidal
 from mecanum_twin.kinematics import rotation, world_to_robot
 from mecanum_twin.params import D_matrix, E_matrix, ModelCoeffs, Params
 from mecanum_twin.plants import make_plant
-from mecanum_twin.plants.mujoco.model import step_time_constant
-from mecanum_twin.plants.mujoco.plant import MujocoPlant
+
+mujoco = pytest.importorskip("mujoco")   # the twin is optional: without MuJoCo these tests are skipped
+
+from mecanum_twin.plants.mujoco.model import step_time_constant  # noqa: E402
+from mecanum_twin.plants.mujoco.plant import MujocoPlant  # noqa: E402
 
 P = Params()
 A = P.l_1 + P.l_2          # lever that puts yaw rates in m/s (wheel-contact speed)
