@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -12,8 +11,11 @@ from mecanum_twin.disturbances import NoDisturbance, Sinusoidal
 from mecanum_twin.kinematics import rotation, world_to_robot
 from mecanum_twin.params import D_matrix, E_matrix, ModelCoeffs, Params
 from mecanum_twin.plants import make_plant
-from mecanum_twin.plants.mujoco.model import step_time_constant
-from mecanum_twin.plants.mujoco.plant import MujocoPlant
+
+mujoco = pytest.importorskip("mujoco")   # the twin is optional: without MuJoCo these tests are skipped
+
+from mecanum_twin.plants.mujoco.model import step_time_constant  # noqa: E402
+from mecanum_twin.plants.mujoco.plant import MujocoPlant  # noqa: E402
 
 P = Params()
 A = P.l_1 + P.l_2          # lever that puts yaw rates in m/s (wheel-contact speed)
@@ -56,12 +58,12 @@ def drive(pl, U, T, dt, q0=None, **reset):
 def test_make_plant_and_options():
     pl = make_plant("mujoco", [P], [NoDisturbance()], integration_step=5e-4)
     assert isinstance(pl, MujocoPlant) and pl.model.opt.timestep == 5e-4 and pl.batch_size == 1
-    with pytest.raises(ValueError, match="unknown mujoco plant option"):
+    with pytest.raises(ValueError, match="bogus"):
         make_plant("mujoco", [P], [NoDisturbance()], integration_step=1e-3, bogus=1)
     with pytest.raises(ValueError, match="fidelity"):
         plant(fidelity="exact")
-    with pytest.raises(ValueError, match="integration_step"):
-        plant(integration_step=2e-3)
+    with pytest.raises(ValueError, match="physics_step"):
+        plant(physics_step=2e-3)
     with pytest.raises(ValueError, match="one disturbance per run"):
         MujocoPlant([P, P], [NoDisturbance()])
 
