@@ -7,26 +7,13 @@ so a block's options, their types, defaults and ranges are written in one place.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from .params import Params
+from .tomlfile import InputError, Option, check_options as _check_declared
 
-
-@dataclass(frozen=True)
-class Option:
-    """A block option: ``kind`` is "bool", "number", "int" or "choice"; numbers and ints may have bounds
-    (``lo_open``: strictly greater than ``lo``); a choice lists its allowed strings."""
-
-    kind: str
-    default: Any
-    doc: str
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    choices: tuple[str, ...] = ()
+__all__ = ["Option", "as_batch", "stacked", "check_options"]
 
 
 def as_batch(params: Params | Sequence[Params]) -> tuple[Params, ...]:
@@ -42,11 +29,12 @@ def stacked(ps: Sequence[Params], name: str, width: int = 3) -> np.ndarray:
     return np.array([np.broadcast_to(np.asarray(getattr(p, name), float), (width,)) for p in ps])
 
 
-def check_options(cls, options: dict) -> dict:
-    """``options`` completed with the declared defaults; a ValueError names an unknown option."""
+def check_options(block, options: dict) -> dict:
+    """``options`` of a block built from Python, checked against the block's declared ``OPTIONS`` (the
+    declarations the scenario validator reads) and completed with their defaults. ``block``: the class or an
+    instance. An unknown option or a bad value is an :class:`~mecanum_twin.tomlfile.InputError` (a
+    ValueError) naming the block and the option."""
+    cls = block if isinstance(block, type) else type(block)
     declared = getattr(cls, "OPTIONS", {})
-    unknown = set(options) - set(declared)
-    if unknown:
-        allowed = ", ".join(sorted(declared)) or "none"
-        raise ValueError(f"unknown option(s) {sorted(unknown)} for {cls.__name__}; allowed: {allowed}")
-    return {k: options.get(k, o.default) for k, o in declared.items()}
+    checked = _check_declared(InputError, cls.__name__, "", options, declared, f"{cls.__name__}'s options")
+    return {k: checked.get(k, o.default) for k, o in declared.items()}

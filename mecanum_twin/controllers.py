@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .blocks import Option, as_batch, stacked
+from .blocks import Option, as_batch, check_options, stacked
 from .observers import Estimate, power_sign
 from .params import ModelCoeffs, Params
 from .references import RefSample
@@ -50,15 +50,19 @@ def equivalent_control(model: ModelCoeffs, c, epshat_v, q_a_ref, q_v_hat, v):
 
 class Controller(ABC):
     """Computes the generalized force ``tau`` (B, 3) from the measured pose (B, 3), the observer estimate and
-    the reference (each field (B, 3), or (1, 3) when every run follows the same path). Holds its own
-    integral states; ``internals`` exposes them for logging (each (B, 3))."""
+    the reference (each field (B, 3)). Holds its own integral states; ``internals`` exposes them for logging
+    (each (B, 3)).
+
+    A controller class declares its options (``OPTIONS``, checked by :func:`~mecanum_twin.blocks.check_options`
+    and by the scenario validator) and the :class:`~mecanum_twin.params.Params` gains it reads (``GAINS``:
+    what a tune of it may change)."""
 
     name = "controller"
     OPTIONS: dict[str, Option] = {}
+    GAINS: tuple[str, ...] = ()
 
     def __init__(self, params: Params | Sequence[Params]):
         self.runs = as_batch(params)
-        self.params = self.runs[0] if len(self.runs) == 1 else self.runs
         self.model = ModelCoeffs.of(self.runs)
         self.internals: dict[str, np.ndarray] = {}
 
@@ -84,12 +88,11 @@ class PID(Controller):
     name = "pid"
     OPTIONS = {"mode": Option("choice", "computed_torque", "computed torque on the nominal model, or tau = v",
                               choices=("computed_torque", "direct"))}
+    GAINS = ("k_p", "k_d", "k_I")
 
     def __init__(self, params, mode: str = "computed_torque"):
         super().__init__(params)
-        if mode not in self.OPTIONS["mode"].choices:
-            raise ValueError(f"unknown PID mode {mode!r}; allowed: {', '.join(self.OPTIONS['mode'].choices)}")
-        self.mode = mode
+        self.mode = check_options(self, {"mode": mode})["mode"]
         self.kp, self.kd, self.ki = (stacked(self.runs, k) for k in ("k_p", "k_d", "k_I"))
         self.reset()
 
@@ -120,12 +123,11 @@ class SuperTwisting(Controller):
 
     name = "stsm"
     OPTIONS = {"switching": _SWITCHING}
+    GAINS = ("c", "k_1", "k_2")
 
     def __init__(self, params, switching: str = "integral"):
         super().__init__(params)
-        if switching not in SWITCHING:
-            raise ValueError(f"unknown switching {switching!r}; allowed: {', '.join(SWITCHING)}")
-        self.switching = switching
+        self.switching = check_options(self, {"switching": switching})["switching"]
         self.c = stacked(self.runs, "c")
         self.k1, self.k2 = stacked(self.runs, "k_1"), stacked(self.runs, "k_2")
         self.reset()
@@ -161,6 +163,7 @@ class RobustSuperTwisting(SuperTwisting):
     """
 
     name = "rstsm"
+    GAINS = SuperTwisting.GAINS + ("beta_1", "beta_2", "eta_delta", "gamma", "Delta")
 
     def __init__(self, params, switching: str = "integral"):
         super().__init__(params, switching)

@@ -6,14 +6,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .tomlfile import Option
+
 
 @dataclass(frozen=True)
 class Sinusoidal:
     """Eq. (26), generalized force in world frame (N, N, N m): ``delta_i = A_i sin(w t + phase_i) + b_i``.
 
     The paper's values are the defaults: ``5 sin(pi t/10) + 0.1``, ``-5 cos(pi t/10) + 0.1``,
-    ``5 cos(pi t/10) + 0.1`` (``-cos x = sin(x - pi/2)``, ``cos x = sin(x + pi/2)``).
+    ``5 cos(pi t/10) + 0.1`` (``-cos x = sin(x - pi/2)``, ``cos x = sin(x + pi/2)``). ``OPTIONS`` declares the
+    fields (a scenario's ``[disturbance]`` keys).
     """
+
+    OPTIONS = {
+        "amplitude": Option("vector", (5.0, 5.0, 5.0), "A_i", unit="N, N, N m"),
+        "omega": Option("number", np.pi / 10, "w", lo=-1e3, hi=1e3, unit="rad/s"),
+        "phase": Option("vector", (0.0, -np.pi / 2, np.pi / 2), "phase_i", unit="rad"),
+        "bias": Option("vector", (0.1, 0.1, 0.1), "b_i", unit="N, N, N m"),
+    }
 
     amplitude: tuple = (5.0, 5.0, 5.0)
     omega: float = np.pi / 10
@@ -33,6 +43,8 @@ class Sinusoidal:
 class NoDisturbance:
     """``delta = 0``."""
 
+    OPTIONS = {}   # takes no keys
+
     def __call__(self, t):
         t = np.asarray(t, float)
         return np.zeros(t.shape + (3,))
@@ -40,10 +52,21 @@ class NoDisturbance:
 
 @dataclass(frozen=True)
 class PayloadStep:
-    """At ``time`` the carried mass becomes ``mass`` (the paper adds 50 kg at 20 s)."""
+    """At ``time`` the carried mass becomes ``mass`` (the paper adds 50 kg at 20 s). ``OPTIONS``: an
+    ``[[events]]`` row of kind ``payload`` (``time`` is also at most the run's duration)."""
+
+    OPTIONS = {
+        "time": Option("number", None, "when", lo=0.0, unit="s", required=True),
+        "mass": Option("number", None, "the mass carried from then on (not added to earlier events)", lo=0.0,
+                       unit="kg", required=True),
+    }
 
     time: float = 20.0
     mass: float = 50.0
+
+
+DISTURBANCES = {"sinusoidal": Sinusoidal, "none": NoDisturbance}   # a scenario's disturbance.kind
+EVENTS = {"payload": PayloadStep}                                   # a scenario's events[i].kind
 
 
 class DisturbanceTable:

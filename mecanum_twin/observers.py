@@ -9,22 +9,21 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from .blocks import Option, as_batch, stacked
+from .blocks import Option, as_batch, check_options, stacked
 from .expint import phi_functions
 from .params import ModelCoeffs, Params
 
 
 @dataclass
 class Estimate:
-    """What the controller sees: estimated pose and velocity (B, 3), plus observer internals for logging."""
+    """What the controller sees: estimated pose and velocity (B, 3)."""
 
     q: np.ndarray
     q_v: np.ndarray
-    extra: dict = field(default_factory=dict)
 
 
 def power_sign(x, p):
@@ -40,14 +39,17 @@ def nominal_input(model: ModelCoeffs, q_v_hat: np.ndarray, tau: np.ndarray) -> n
 class Observer(ABC):
     """``update(q, tau, dt)`` takes the pose measured now (B, 3) and the generalized force applied over the
     last ``dt`` seconds (B, 3), and returns the estimate for now. ``q_v_true`` (B, 3) is the plant's true
-    velocity: only the exact observer reads it."""
+    velocity: only the exact observer reads it.
+
+    An observer class declares its options (``OPTIONS``, checked by :func:`~mecanum_twin.blocks.check_options`
+    and by the scenario validator) and the :class:`~mecanum_twin.params.Params` gains it reads (``GAINS``)."""
 
     name = "observer"
     OPTIONS: dict[str, Option] = {}
+    GAINS: tuple[str, ...] = ()
 
     def __init__(self, params: Params | Sequence[Params]):
         self.runs = as_batch(params)
-        self.params = self.runs[0] if len(self.runs) == 1 else self.runs
         self.model = ModelCoeffs.of(self.runs)
 
     @property
@@ -84,6 +86,7 @@ class HighGainObserver(Observer):
     """
 
     name = "hgo"
+    GAINS = ("alpha_1", "alpha_2", "eps")
 
     def __init__(self, params):
         super().__init__(params)
@@ -147,23 +150,22 @@ class HOSMO(Observer):
     """
 
     name = "hosmo"
-    OPTIONS = {"max_step": Option("number", 1e-3, "longest explicit substep [s]", lo=0.0, lo_open=True)}
+    OPTIONS = {"max_step": Option("number", 1e-3, "longest explicit substep", lo=0.0, lo_open=True, unit="s")}
+    GAINS = ("hosmo_L", "hosmo_lambda")
 
     def __init__(self, params, max_step: float = 1e-3):
         super().__init__(params)
         L = stacked(self.runs, "hosmo_L")
         lam = stacked(self.runs, "hosmo_lambda")
         self.k0, self.k1, self.k2 = lam[:, 0:1] * L ** (1 / 3), lam[:, 1:2] * L ** (2 / 3), lam[:, 2:3] * L
-        if not max_step > 0:
-            raise ValueError(f"HOSMO max_step must be positive, got {max_step!r}")
-        self.max_step = float(max_step)
+        self.max_step = check_options(self, {"max_step": max_step})["max_step"]
         self._cache: dict[float, tuple] = {}
 
     def reset(self, q, q_v):
         self.z0, self.z1 = np.array(q, float), np.array(q_v, float)
         self.z2 = np.zeros_like(self.z0)
         self.q_prev = self.z0.copy()
-        return Estimate(self.z0, self.z1, {"perturbation": self.z2})
+        return Estimate(self.z0, self.z1)
 
     def update(self, q, tau, dt, q_v_true=None):
         q = np.array(q, float)
@@ -185,7 +187,7 @@ class HOSMO(Observer):
                 z2 = z2 + k2h * np.sign(e)
             self.z0, self.z1, self.z2 = z0, z1, z2   # rebound, never mutated: the Estimate may keep views
         self.q_prev = q
-        return Estimate(self.z0, self.z1, {"perturbation": self.z2})
+        return Estimate(self.z0, self.z1)
 
     def _factors(self, h: float):
         """``e^{-lam h}``, ``int_0^h e^{-lam s} ds`` and ``int_0^h (1 - e^{-lam s})/lam ds`` per run and axis."""

@@ -12,11 +12,22 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from .tomlfile import Option
+
 Vec3 = tuple[float, float, float]
+
+
+def _field(default, unit: str, doc: str, *, lo=0.0, lo_open=True, hi=None):
+    """A :class:`Params` field with its declaration (:class:`~mecanum_twin.tomlfile.Option`: unit, meaning and
+    the allowed values, which the scenario validator reads): > 0 unless said otherwise; an upper bound given
+    here is excluded too (the (0, 1) of ``eps`` and the powers of (20))."""
+    kind = "vector" if isinstance(default, tuple) else "number"
+    opt = Option(kind, default, doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi is not None, unit=unit)
+    return field(default=default, metadata={"option": opt})
 
 
 def _plate_inertia(m: float, a: float, b: float) -> float:
@@ -27,46 +38,48 @@ def _plate_inertia(m: float, a: float, b: float) -> float:
 class Params:
     """Every symbol of the paper's Table 1 and Section 5, in SI units.
 
-    ``J_1`` and ``J_2`` default to ``None`` and are then derived (see module docstring).
+    ``J_1`` and ``J_2`` default to ``None`` and are then derived (see module docstring). Each field declares
+    its unit, meaning and allowed values (:data:`PARAM_OPTIONS`), which a scenario's ``[params]`` is checked
+    against.
     """
 
     # --- robot (Table 1) ---
-    m_1: float = 7.0            # chassis mass [kg]
-    m_2: float = 0.4            # mass of one wheel [kg]
-    J_1: float | None = None    # chassis inertia about z [kg m^2] (not in Table 1)
-    J_2: float | None = None    # wheel inertia about its axle [kg m^2] (not in Table 1)
-    J_3: float = 4.69e-4        # wheel inertia about the vertical [kg m^2]
-    r_e: float = 64.0           # gear ratio [-]
-    R_a: float = 1.9            # armature resistance [Ohm]
-    k_a: float = 0.013          # torque constant [N m / A]
-    k_b: float = 0.0133         # back-EMF constant [V s / rad]
-    k_v: float = 0.001          # motor viscous friction [N m s / rad]
-    r: float = 0.05             # wheel radius [m]
-    l_1: float = 0.22           # half length [m]
-    l_2: float = 0.35           # half width [m]
-    J_m: float = 5.7e-7         # rotor inertia [kg m^2]
+    m_1: float = _field(7.0, "kg", "chassis mass (Table 1)")
+    m_2: float = _field(0.4, "kg", "mass of one wheel", lo_open=False)
+    J_1: float | None = _field(None, "kg m^2", "chassis inertia about z (not in Table 1)")
+    J_2: float | None = _field(None, "kg m^2", "wheel inertia about its axle (not in Table 1)")
+    J_3: float = _field(4.69e-4, "kg m^2", "wheel inertia about the vertical", lo_open=False)
+    r_e: float = _field(64.0, "", "gear ratio")
+    R_a: float = _field(1.9, "Ohm", "armature resistance")
+    k_a: float = _field(0.013, "N m/A", "torque constant")
+    k_b: float = _field(0.0133, "V s/rad", "back-EMF constant")
+    k_v: float = _field(0.001, "N m s/rad", "motor viscous friction", lo_open=False)
+    r: float = _field(0.05, "m", "wheel radius")
+    l_1: float = _field(0.22, "m", "half length")
+    l_2: float = _field(0.35, "m", "half width")
+    J_m: float = _field(5.7e-7, "kg m^2", "rotor inertia", lo_open=False)
     # --- sliding-mode controller (Table 1; see docs/equations.md for the reading) ---
-    c: Vec3 = (2.42, 2.42, 7.19)        # surface coefficients c_i, also initial c_hat_i
-    k_1: Vec3 = (1.7, 1.7, 10.22)       # super-twisting proportional gains [accel^(1/2) units]
-    k_2: Vec3 = (1.42, 1.42, 51.11)     # super-twisting switching gains [accel units]
-    beta_1: float = 0.6
-    beta_2: float = 0.6
-    gamma: float = 1e-4
-    Delta: float = 1e-3
-    eta_delta: float = 100.0
+    c: Vec3 = _field((2.42, 2.42, 7.19), "", "surface coefficients c_i of (14)/(20), also initial c_hat_i of (21)")
+    k_1: Vec3 = _field((1.7, 1.7, 10.22), "", "super-twisting proportional gains [accel^(1/2) units]")
+    k_2: Vec3 = _field((1.42, 1.42, 51.11), "", "super-twisting switching gains [accel units]")
+    beta_1: float = _field(0.6, "", "power on eps_p in the double-power surface (20)", hi=1.0)
+    beta_2: float = _field(0.6, "", "power on eps_v in the double-power surface (20)", hi=1.0)
+    gamma: float = _field(1e-4, "", "leakage of the adaptive law (21)", lo_open=False)
+    Delta: float = _field(1e-3, "m", "boundary term of (21)")
+    eta_delta: float = _field(100.0, "", "adaptation rate of (21)")
     # --- high-gain observer (8) ---
-    alpha_1: float = 2.0
-    alpha_2: float = 1.0
-    eps: float = 0.05
+    alpha_1: float = _field(2.0, "", "HGO gain of (8): h1 = alpha_1/eps")
+    alpha_2: float = _field(1.0, "", "HGO gain of (8): h2 = alpha_2/eps^2")
+    eps: float = _field(0.05, "", "HGO small parameter of (8)", hi=1.0)
     # --- PID (24), Section 5 ---
-    k_p: Vec3 = (13.0, 13.0, 50.0)
-    k_d: Vec3 = (1.0, 1.0, 5.0)
-    k_I: Vec3 = (1.75, 1.75, 0.75)
+    k_p: Vec3 = _field((13.0, 13.0, 50.0), "", "PID (24) proportional gains")
+    k_d: Vec3 = _field((1.0, 1.0, 5.0), "", "PID (24) derivative gains", lo_open=False)
+    k_I: Vec3 = _field((1.75, 1.75, 0.75), "", "PID (24) integral gains", lo_open=False)
     # --- HOSMO of ref. [20] (not given by the paper: Levant's gains, L = 2.1 eta) ---
-    hosmo_lambda: Vec3 = (2.0, 2.12, 1.1)
-    hosmo_L: Vec3 = (1.285, 1.285, 46.41)
+    hosmo_lambda: Vec3 = _field((2.0, 2.12, 1.1), "", "HOSMO (Levant) coefficients l1, l2, l3")
+    hosmo_L: Vec3 = _field((1.285, 1.285, 46.41), "", "HOSMO perturbation-derivative bound L per axis")
     # --- payload carried on the chassis (0 = none); its inertia is a plate of the chassis footprint
-    payload_mass: float = 0.0
+    payload_mass: float = _field(0.0, "kg", "mass carried from the start", lo_open=False)
 
     def __post_init__(self) -> None:
         if self.J_1 is None:
@@ -111,8 +124,10 @@ class Params:
         return self.r_e**2 * (self.k_a * self.k_b / self.R_a + self.k_v)
 
 
-PARAM_NAMES = tuple(f.name for f in dataclasses.fields(Params))
-VECTOR_PARAMS = tuple(f.name for f in dataclasses.fields(Params) if "Vec3" in str(f.type))
+# name -> declaration (unit, meaning, allowed values) of every field, in field order
+PARAM_OPTIONS: dict[str, Option] = {f.name: f.metadata["option"] for f in dataclasses.fields(Params)}
+PARAM_NAMES = tuple(PARAM_OPTIONS)
+VECTOR_PARAMS = tuple(n for n, o in PARAM_OPTIONS.items() if o.kind == "vector")
 
 
 # ---------------------------------------------------------------- model matrices, eqs. (3)-(7)

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from .tomlfile import Option
+
 
 @dataclass
 class RefSample:
@@ -23,10 +25,14 @@ class RefSample:
 
 class Reference:
     """``__call__(t) -> RefSample``, vectorized over an array of times. ``key`` identifies the path by its
-    arguments, so runs on the same path share one sample in a batch (None: only the object itself)."""
+    arguments, so runs on the same path share one sample in a batch (None: only the object itself).
+
+    ``OPTIONS`` declares the constructor's keyword arguments (a scenario's ``[trajectory]`` keys of this kind):
+    the scenario validator reads it."""
 
     name = "reference"
     key = None
+    OPTIONS: dict[str, Option] = {}
 
     def __call__(self, t) -> RefSample:
         raise NotImplementedError
@@ -41,6 +47,11 @@ class Circle(Reference):
     w = pi/10 rad/s (one clockwise lap in 20 s starting at (0, R)). The robot's y_c axis points at the centre."""
 
     name = "circle"
+    OPTIONS = {
+        "radius": Option("number", 0.5, "R", lo=0.0, lo_open=True, unit="m"),
+        "omega": Option("number", np.pi / 10, "w (negative: the other way round)", lo=-10.0, hi=10.0, unit="rad/s"),
+        "center": Option("vector", (0.0, 0.0), "centre", n=2, unit="m"),
+    }
 
     def __init__(self, radius: float = 0.5, omega: float = np.pi / 10, center=(0.0, 0.0)):
         self.R, self.w, self.c = float(radius), float(omega), tuple(float(v) for v in center)
@@ -64,6 +75,14 @@ class Eight(Reference):
     the circle does), theta0 = -pi/2, A_th = 0.5 rad."""
 
     name = "eight"
+    OPTIONS = {
+        "a": Option("number", 0.5, "half-width along x", lo=0.0, lo_open=True, unit="m"),
+        "b": Option("number", 0.5, "y amplitude scale", lo=0.0, lo_open=True, unit="m"),
+        "omega": Option("number", np.pi / 10, "w", lo=-10.0, hi=10.0, unit="rad/s"),
+        "y0": Option("number", 0.5, "y of the crossing point", unit="m"),
+        "theta0": Option("number", -np.pi / 2, "mean heading", unit="rad"),
+        "heading_amplitude": Option("number", 0.5, "heading swing A_th", unit="rad"),
+    }
 
     def __init__(self, a: float = 0.5, b: float = 0.5, omega: float = np.pi / 10, y0: float = 0.5,
                  theta0: float = -np.pi / 2, heading_amplitude: float = 0.5):
@@ -91,6 +110,12 @@ class AntiC(Reference):
     centre (0, 0)."""
 
     name = "anti_c"
+    OPTIONS = {
+        "radius": Option("number", 0.5, "arc radius R", lo=0.0, lo_open=True, unit="m"),
+        "sweep": Option("number", 0.75 * np.pi, "half-sweep Phi", lo=0.0, hi=np.pi, lo_open=True, unit="rad"),
+        "omega": Option("number", np.pi / 10, "w", lo=-10.0, hi=10.0, unit="rad/s"),
+        "center": Option("vector", (0.0, 0.0), "arc centre", n=2, unit="m"),
+    }
 
     def __init__(self, radius: float = 0.5, sweep: float = 0.75 * np.pi, omega: float = np.pi / 10, center=(0.0, 0.0)):
         self.R, self.Phi, self.w = float(radius), float(sweep), float(omega)
@@ -119,6 +144,12 @@ class Waypoints(Reference):
     """
 
     name = "waypoints"
+    OPTIONS = {
+        "points": Option("rows", None, "timed poses [t, x, y, theta], t strictly increasing", n=4,
+                         unit="s, m, m, rad", required=True),
+        "bc": Option("choice", "clamped", "spline end conditions (scipy CubicSpline)",
+                     choices=("clamped", "natural", "not-a-knot")),
+    }
 
     def __init__(self, points, bc: str = "clamped"):
         pts = np.asarray(points, float)

@@ -6,7 +6,6 @@ file, the key and what is allowed; the CLI prints it and exits with status 2.
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,15 +15,14 @@ import numpy as np
 
 from . import disturbances as dist
 from . import files
-from .blocks import Option
 from .controllers import CONTROLLERS
 from .observers import OBSERVERS
-from .params import PARAM_NAMES, VECTOR_PARAMS, Params
+from .params import PARAM_NAMES, PARAM_OPTIONS, Params
 from .plants import PLANT_OPTIONS, PLANTS
 from .plants.mujoco.options import MUJOCO_MAX_STEP
-from .references import REFERENCES, AntiC, Circle, Eight, Waypoints
-from .sensing import SensorSpec
-from .tomlfile import InputError, check_choice, check_table, read_toml
+from .references import REFERENCES
+from .sensing import SENSING_OPTIONS, SensorSpec
+from .tomlfile import InputError, Option, check_choice, check_option, check_options, check_table, fail, read_toml
 
 # The paper's four methods (Section 5). PID gets the HGO: the paper's own observer (documented choice).
 METHODS: dict[str, tuple[str, str]] = {
@@ -65,13 +63,6 @@ class Scenario:
     sensing: SensorSpec
     raw: dict = field(repr=False, default_factory=dict)
 
-    @property
-    def noise_std(self) -> np.ndarray:
-        """The pose noise per axis (``sensing.noise_std``; the old ``[measurement] noise_std``)."""
-        return np.array(self.sensing.noise_std)
-
-
-
 
 def physics_step(sc: Scenario) -> float:
     """The plant's internal step: the scenario's ``integration_step``, else the control period (ideal) or
@@ -85,134 +76,97 @@ def _physics_step(plant: str, T: float, h: float | None) -> float:
     return T if plant == "ideal" else min(MUJOCO_MAX_STEP, T)
 
 
+# ------------------------------------------------------------------ declarations
+# The most control steps (duration / control_period) a run may have. The loop allocates per control step the
+# time grid (one float) and, for each run whose series are kept (every run of `mecanum-twin run`), about 40
+# floats (q, q_ref, q_v_ref, q_hat, q_v_hat, q_v, tau: 3 each; U, wheel speeds: 4 each; the controller's s and
+# c_hat; slip; the twin's diagnostics), about 320 bytes; timeseries.csv then takes about 20 bytes per number.
+# 4e6 steps (67 min at the default 1 ms) is 1.3 GB of series per kept run: a longer run cannot be kept in
+# memory on an ordinary machine. The longest shipped run is 40 s at 0.25 ms, 160 000 steps (25 times fewer).
+MAX_CONTROL_STEPS = 4_000_000
+BYTES_PER_KEPT_STEP = 320
+
+# The top-level keys (the tables below have their own declarations)
+TOP_OPTIONS: dict[str, Option] = {
+    "name": Option("name", None, "names the run and its output directory (default: the file name)"),
+    "description": Option("string", None, "free text, copied into metrics.json"),
+    "plant": Option("choice", "ideal", "the ideal model of eq. (2), or the MuJoCo twin", choices=PLANTS),
+    "method": Option("choice", "rstsm-hgo", "controller + observer preset", choices=tuple(METHODS)),
+    "duration": Option("number", 40.0, "simulated time; a whole number (>= 1) of control periods", lo=0.0,
+                       lo_open=True, unit="s"),
+    "control_period": Option("number", 0.001, "period T of the loop", lo=0.0, hi=1.0, lo_open=True, unit="s"),
+    "integration_step": Option("number", None, "the plant's internal step, at most control_period", lo=0.0,
+                               lo_open=True, unit="s"),
+    "seed": Option("int", 0, "seed of the measurement noise", lo=0),
+}
+INITIAL_OPTIONS: dict[str, Option] = {
+    "pose": Option("vector", None, "absolute initial pose (x, y, theta)", unit="m, m, rad"),
+    "offset": Option("vector", (0.05, -0.05, 0.05), "initial pose as q_d(0) + offset (when pose is absent)",
+                     unit="m, m, rad"),
+    "velocity": Option("vector", (0.0, 0.0, 0.0), "initial velocity, world frame", unit="m/s, m/s, rad/s"),
+}
+SUPPLY_OPTIONS: dict[str, Option] = {
+    "U_max": Option("number", None, "each motor voltage is clipped to [-U_max, U_max] (default: unlimited)",
+                    lo=0.0, lo_open=True, unit="V"),
+}
+_TABLES = {"trajectory", "disturbance", "events", "initial", "params", "plant_params", "plant_options",
+           "controller", "observer", "supply", "sensing"}
+_TOP = set(TOP_OPTIONS) | _TABLES
+# Each "kind" table: its registry of classes (each declaring OPTIONS) and the default kind
+_KINDS = {"trajectory": (REFERENCES, "circle"), "disturbance": (dist.DISTURBANCES, "sinusoidal")}
+
+
 # ------------------------------------------------------------------ schema
-_NUM = (int, float)
-
-
 def _err(src, key, msg):
-    return ScenarioError(f"{src}: {key}: {msg}")
+    return fail(ScenarioError, src, key, msg)
 
 
-def _num(src, key, v, *, lo=None, hi=None, lo_open=False, hi_open=False):
-    if isinstance(v, bool) or not isinstance(v, _NUM):
-        raise _err(src, key, f"expected a number, got {type(v).__name__} {v!r}")
-    v = float(v)
-    if not math.isfinite(v):
-        raise _err(src, key, f"expected a finite number, got {v}")
-    bad = (lo is not None and (v <= lo if lo_open else v < lo)) or (hi is not None and (v >= hi if hi_open else v > hi))
-    if bad:
-        lb = "" if lo is None else ("(" if lo_open else "[") + f"{lo:g}"
-        ub = "" if hi is None else f"{hi:g}" + (")" if hi_open else "]")
-        rng = f"{lb}, {ub}" if lo is not None and hi is not None else (f">{'' if lo_open else '='} {lo:g}" if lo is not None else f"<{'' if hi_open else '='} {hi:g}")
-        raise _err(src, key, f"{v:g} is out of range; allowed: {rng}")
-    return v
-
-
-def _vec(src, key, v, n=3, **kw):
-    if not isinstance(v, list) or len(v) != n:
-        raise _err(src, key, f"expected a list of {n} numbers, got {v!r}")
-    return tuple(_num(src, f"{key}[{i}]", x, **kw) for i, x in enumerate(v))
-
-
-def _choice(src, key, v, allowed):
-    return check_choice(ScenarioError, src, key, v, allowed)
-
-
-def _str(src, key, v):
-    if not isinstance(v, str):
-        raise _err(src, key, f"expected a string, got {type(v).__name__} {v!r}")
-    return v
-
-
-def _bool(src, key, v):
-    if not isinstance(v, bool):
-        raise _err(src, key, f"expected true or false, got {v!r}")
-    return v
+def _option(src, key, v, o: Option):
+    return check_option(ScenarioError, src, key, v, o)
 
 
 def _table(src, key, v, allowed_keys):
     return check_table(ScenarioError, src, key, v, allowed_keys)
 
 
-# Ranges for physical parameters: positive, except those that may be zero.
-_PARAM_RANGES: dict[str, dict] = {n: dict(lo=0.0, lo_open=True) for n in PARAM_NAMES}
-_PARAM_RANGES.update(
-    eps=dict(lo=0.0, hi=1.0, lo_open=True, hi_open=True),
-    beta_1=dict(lo=0.0, hi=1.0, lo_open=True, hi_open=True),
-    beta_2=dict(lo=0.0, hi=1.0, lo_open=True, hi_open=True),
-    k_v=dict(lo=0.0), J_3=dict(lo=0.0), J_m=dict(lo=0.0), payload_mass=dict(lo=0.0),
-    gamma=dict(lo=0.0), k_I=dict(lo=0.0), k_d=dict(lo=0.0), m_2=dict(lo=0.0),
-)
+def _get(src, key, table: dict, declared: dict[str, Option], name: str, default=None):
+    """``table[name]`` checked against its declaration, else the declared default (``default`` if given)."""
+    o = declared[name]
+    if name in table:
+        return _option(src, f"{key}.{name}" if key else name, table[name], o)
+    return o.default if default is None else default
 
 
 def _params(src, key, table, base: Params) -> Params:
     _table(src, key, table, set(PARAM_NAMES))
-    changes = {}
-    for k, v in table.items():
-        if k in VECTOR_PARAMS:
-            changes[k] = _vec(src, f"{key}.{k}", v, **_PARAM_RANGES[k])
-        else:
-            changes[k] = _num(src, f"{key}.{k}", v, **_PARAM_RANGES[k])
-    return base.replace(**changes)
+    return base.replace(**check_options(ScenarioError, src, key, table, PARAM_OPTIONS))
 
 
-_OMEGA = dict(lo=-10.0, hi=10.0)   # rad/s: beyond this the path asks for wheel speeds no motor gives
-
-_TRAJ_KEYS = {
-    "circle": {"radius": dict(lo=0.0, lo_open=True), "omega": _OMEGA, "center": "vec2"},
-    "eight": {"a": dict(lo=0.0, lo_open=True), "b": dict(lo=0.0, lo_open=True), "omega": _OMEGA, "y0": {},
-              "theta0": {}, "heading_amplitude": {}},
-    "anti_c": {"radius": dict(lo=0.0, lo_open=True), "sweep": dict(lo=0.0, hi=math.pi, lo_open=True),
-               "omega": _OMEGA, "center": "vec2"},
-    "waypoints": {"points": "points", "bc": ("clamped", "natural", "not-a-knot")},
-}
+def _kind(src, key, table, registry: dict, default_kind: str):
+    """A table with a ``kind`` (the class in ``registry``) and that kind's declared keys: the kind and the
+    checked keyword arguments. A key of another kind names the ones this kind takes."""
+    every = {"kind"} | set().union(*(set(cls.OPTIONS) for cls in registry.values()))
+    table = _table(src, key, table, every)
+    kind = check_choice(ScenarioError, src, f"{key}.kind", table.get("kind", default_kind), list(registry))
+    rest = {k: v for k, v in table.items() if k != "kind"}
+    kw = check_options(ScenarioError, src, key, rest, registry[kind].OPTIONS, f"{key} kind {kind!r}")
+    for name, o in registry[kind].OPTIONS.items():
+        if o.required and name not in kw:
+            raise _err(src, f"{key}.{name}", f"required for {key} kind {kind!r}: {o.doc}")
+    return kind, kw
 
 
 def _reference(src, table):
-    table = _table(src, "trajectory", table, {"kind"} | set().union(*(v.keys() for v in _TRAJ_KEYS.values())))
-    kind = _choice(src, "trajectory.kind", table.get("kind", "circle"), list(REFERENCES))
-    spec = _TRAJ_KEYS[kind]
-    kw = {}
-    for k, v in table.items():
-        if k == "kind":
-            continue
-        key = f"trajectory.{k}"
-        if k not in spec:
-            raise _err(src, key, f"not a key of trajectory kind {kind!r}; allowed: {', '.join(sorted(spec))}")
-        rule = spec[k]
-        if rule == "vec2":
-            kw[k] = _vec(src, key, v, n=2)
-        elif rule == "points":
-            if not isinstance(v, list) or len(v) < 2:
-                raise _err(src, key, "expected a list of at least two [t, x, y, theta] rows")
-            kw[k] = [_vec(src, f"{key}[{i}]", row, n=4) for i, row in enumerate(v)]
-            if any(b[0] <= a[0] for a, b in zip(kw[k], kw[k][1:])):
-                raise _err(src, key, "waypoint times must increase strictly")
-        elif isinstance(rule, tuple):
-            kw[k] = _choice(src, key, v, rule)
-        else:
-            kw[k] = _num(src, key, v, **rule)
-    if kind == "waypoints" and "points" not in kw:
-        raise _err(src, "trajectory.points", "required for kind 'waypoints': a list of [t, x, y, theta] rows")
-    cls = {"circle": Circle, "eight": Eight, "anti_c": AntiC, "waypoints": Waypoints}[kind]
-    return cls(**kw)
+    kind, kw = _kind(src, "trajectory", table, REFERENCES, "circle")
+    pts = kw.get("points")
+    if pts is not None and any(b[0] <= a[0] for a, b in zip(pts, pts[1:])):
+        raise _err(src, "trajectory.points", "waypoint times must increase strictly")
+    return REFERENCES[kind](**kw)
 
 
 def _disturbance(src, table):
-    table = _table(src, "disturbance", table, {"kind", "amplitude", "omega", "phase", "bias"})
-    kind = _choice(src, "disturbance.kind", table.get("kind", "sinusoidal"), ["sinusoidal", "none"])
-    if kind == "none":
-        if len(table) > 1:
-            extra = sorted(set(table) - {"kind"})[0]
-            raise _err(src, f"disturbance.{extra}", "not used with kind 'none'")
-        return dist.NoDisturbance()
-    kw = {}
-    for k in ("amplitude", "phase", "bias"):
-        if k in table:
-            kw[k] = _vec(src, f"disturbance.{k}", table[k])
-    if "omega" in table:
-        kw["omega"] = _num(src, "disturbance.omega", table["omega"], lo=-1e3, hi=1e3)
-    return dist.Sinusoidal(**kw)
+    kind, kw = _kind(src, "disturbance", table, dist.DISTURBANCES, "sinusoidal")
+    return dist.DISTURBANCES[kind](**kw)
 
 
 def _events(src, rows, duration):
@@ -221,112 +175,61 @@ def _events(src, rows, duration):
     out = []
     for i, row in enumerate(rows):
         key = f"events[{i}]"
-        _table(src, key, row, {"kind", "time", "mass"})
-        _choice(src, f"{key}.kind", row.get("kind"), ["payload"])
-        for req in ("time", "mass"):
-            if req not in row:
-                raise _err(src, f"{key}.{req}", "required for a payload event")
-        out.append(dist.PayloadStep(time=_num(src, f"{key}.time", row["time"], lo=0.0, hi=duration),
-                                    mass=_num(src, f"{key}.mass", row["mass"], lo=0.0)))
+        _table(src, key, row, {"kind"} | set().union(*(set(c.OPTIONS) for c in dist.EVENTS.values())))
+        kind = check_choice(ScenarioError, src, f"{key}.kind", row.get("kind"), list(dist.EVENTS))
+        declared = {k: (dataclasses.replace(o, hi=duration) if k == "time" else o)
+                    for k, o in dist.EVENTS[kind].OPTIONS.items()}
+        for name, o in declared.items():
+            if o.required and name not in row:
+                raise _err(src, f"{key}.{name}", f"required for a {kind} event")
+        rest = {k: v for k, v in row.items() if k != "kind"}
+        out.append(dist.EVENTS[kind](**check_options(ScenarioError, src, key, rest, declared, f"a {kind} event")))
     return sorted(out, key=lambda e: e.time)
 
 
 _CTRL_OPTS = {name: cls.OPTIONS for name, cls in CONTROLLERS.items()}
 _OBS_OPTS = {name: cls.OPTIONS for name, cls in OBSERVERS.items()}
-_TOP = {"name", "description", "plant", "method", "duration", "control_period", "integration_step", "seed",
-        "trajectory", "disturbance", "events", "initial", "params", "plant_params", "plant_options",
-        "controller", "observer", "supply", "measurement", "sensing"}
-# Plant options, one sub-table per plant ([plant_options.ideal], [plant_options.mujoco]) so one scenario
-# file serves both plants; only the selected plant's table is passed on.
-_PLANT_OPTS = PLANT_OPTIONS
 
 
-def _block(src, key, table, registry, opts, default_kind):
-    table = _table(src, key, table, {"kind"} | set().union(*(set(v) for v in opts.values())))
-    kind = _choice(src, f"{key}.kind", table.get("kind", default_kind), list(registry))
-    for k in table:
-        if k != "kind" and k not in opts[kind]:
-            allowed = ", ".join(sorted(opts[kind])) or "none"
-            raise _err(src, f"{key}.{k}", f"not an option of {key} {kind!r}; allowed: {allowed}")
-    kw = _options(src, key, {k: v for k, v in table.items() if k != "kind"}, opts[kind])
-    return kind, kw
-
-
-def _options(src, key, table, rules: dict[str, Option]) -> dict:
-    """Validate a table of options against a block's declarations (:class:`~mecanum_twin.blocks.Option`)."""
-    _table(src, key, table, set(rules))
-    out = {}
-    for k, v in table.items():
-        o, kk = rules[k], f"{key}.{k}"
-        if o.kind == "bool":
-            out[k] = _bool(src, kk, v)
-        elif o.kind == "number":
-            out[k] = _num(src, kk, v, lo=o.lo, hi=o.hi, lo_open=o.lo_open)
-        elif o.kind == "int":
-            lo = 0 if o.lo is None else int(o.lo)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                raise _err(src, kk, f"expected an integer >= {lo}, got {v!r}")
-            out[k] = v
-        else:
-            out[k] = _choice(src, kk, v, o.choices)
-    return out
-
-
-def _sensing(src, raw) -> SensorSpec:
-    """``[sensing]`` (and the old spelling ``[measurement] noise_std``): the pose measurement of each run."""
-    sens = _table(src, "sensing", raw.get("sensing", {}), {"noise_std", "quantization", "sample_period", "delay_steps"})
-    meas = _table(src, "measurement", raw.get("measurement", {}), {"noise_std"})
-    if "noise_std" in meas and "noise_std" in sens:
-        raise _err(src, "measurement.noise_std", "given twice; use sensing.noise_std (measurement.noise_std is its old name)")
-    noise = sens.get("noise_std", meas.get("noise_std", [0.0, 0.0, 0.0]))
-    key = "sensing.noise_std" if "noise_std" in sens else "measurement.noise_std"
-    T = raw["control_period"]
+def _sensing(src, raw, T: float) -> SensorSpec:
+    """``[sensing]``: the pose measurement of each run."""
+    sens = check_options(ScenarioError, src, "sensing", raw.get("sensing", {}), SENSING_OPTIONS, "[sensing]")
     every = 1
     if "sample_period" in sens:
-        sp = _num(src, "sensing.sample_period", sens["sample_period"], lo=0.0, lo_open=True)
+        sp = sens["sample_period"]
         every = round(sp / T)
         if every < 1 or abs(every * T - sp) > 1e-9 * sp:
             raise _err(src, "sensing.sample_period", f"{sp:g} s; allowed: a whole multiple of control_period {T:g} s")
-    delay = sens.get("delay_steps", 0)
-    if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 1000:
-        raise _err(src, "sensing.delay_steps", f"expected an integer number of control periods in [0, 1000], got {delay!r}")
-    return SensorSpec(noise_std=_vec(src, key, noise, lo=0.0),
-                      quantization=_vec(src, "sensing.quantization", sens.get("quantization", [0.0, 0.0, 0.0]), lo=0.0),
-                      sample_every=every, delay_steps=delay)
+    defaults = {k: o.default for k, o in SENSING_OPTIONS.items()}
+    return SensorSpec(noise_std=sens.get("noise_std", defaults["noise_std"]),
+                      quantization=sens.get("quantization", defaults["quantization"]),
+                      sample_every=every, delay_steps=sens.get("delay_steps", defaults["delay_steps"]))
 
 
-def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
-    """Validate a parsed scenario table and build the blocks it names."""
-    src = source
-    _table(src, "", raw, _TOP)
-    name = _str(src, "name", raw.get("name", files.safe_name(Path(source).stem, "scenario")))
-    if not files.NAME_RE.fullmatch(name) or name.strip(".") == "":
-        raise _err(src, "name", f"{name!r} is not a plain name; allowed: letters, digits and _ . + -")
-    plant = _choice(src, "plant", raw.get("plant", "ideal"), list(PLANTS))
-    method = _choice(src, "method", raw.get("method", "rstsm-hgo"), list(METHODS))
-    duration = _num(src, "duration", raw.get("duration", 40.0), lo=0.0, lo_open=True)
-    T = _num(src, "control_period", raw.get("control_period", 0.001), lo=0.0, lo_open=True, hi=1.0)
+def _timing(src, raw):
+    """duration, control_period and integration_step, checked against each other and the step limit."""
+    duration = _get(src, "", raw, TOP_OPTIONS, "duration")
+    T = _get(src, "", raw, TOP_OPTIONS, "control_period")
     steps = duration / T
+    if steps > MAX_CONTROL_STEPS:
+        raise _err(src, "duration", f"{duration:g} s at a control period of {T:g} s is {steps:.3g} control steps; "
+                                    f"allowed: at most {MAX_CONTROL_STEPS:.3g} (a run keeps about "
+                                    f"{BYTES_PER_KEPT_STEP} bytes of series per step: "
+                                    f"{MAX_CONTROL_STEPS * BYTES_PER_KEPT_STEP / 1e9:.1f} GB at the limit)")
     if steps < 1 or abs(steps - round(steps)) > 1e-6 * steps:
         raise _err(src, "duration", f"{duration:g} s is not a whole number (>= 1) of control periods of {T:g} s")
     h = raw.get("integration_step")
     if h is not None:
-        h = _num(src, "integration_step", h, lo=0.0, lo_open=True, hi=T)
-    seed = raw.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise _err(src, "seed", f"expected a non-negative integer, got {seed!r}")
+        h = _option(src, "integration_step", h, dataclasses.replace(TOP_OPTIONS["integration_step"], hi=T))
+    return duration, T, h
 
-    params = _params(src, "params", raw.get("params", {}), Params())
-    plant_params = _params(src, "plant_params", raw.get("plant_params", {}), params)
 
-    c_kind, o_kind = METHODS[method]
-    controller, c_opts = _block(src, "controller", raw.get("controller", {}), CONTROLLERS, _CTRL_OPTS, c_kind)
-    observer, o_opts = _block(src, "observer", raw.get("observer", {}), OBSERVERS, _OBS_OPTS, o_kind)
-
-    popts = _table(src, "plant_options", raw.get("plant_options", {}), set(_PLANT_OPTS))
-    checked = {name: _options(src, f"plant_options.{name}", popts.get(name, {}), rules)
-               for name, rules in _PLANT_OPTS.items()}
-    plant_options = checked[plant]
+def _plant(src, raw, plant, T, h) -> dict:
+    """The selected plant's options (every plant's table is checked), and the twin's step rules."""
+    popts = _table(src, "plant_options", raw.get("plant_options", {}), set(PLANT_OPTIONS))
+    checked = {name: check_options(ScenarioError, src, f"plant_options.{name}", popts.get(name, {}), rules,
+                                   f"plant_options.{name}")
+               for name, rules in PLANT_OPTIONS.items()}
     if plant == "mujoco" and h is not None and h > MUJOCO_MAX_STEP:
         raise _err(src, "integration_step", f"{h:g} is too large for the MuJoCo plant; allowed: (0, {MUJOCO_MAX_STEP:g}]")
     if plant == "mujoco":
@@ -336,28 +239,48 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
             key = "integration_step" if h is not None else "control_period"
             raise _err(src, key, f"the MuJoCo plant steps {hm:g} s at a time, which must divide control_period "
                                  f"{T:g} s; allowed: control_period a whole multiple of the physics step")
+    return checked[plant]
+
+
+def _initial(src, raw, reference):
+    init = check_options(ScenarioError, src, "initial", raw.get("initial", {}), INITIAL_OPTIONS, "[initial]")
+    if "pose" in init and "offset" in init:
+        raise _err(src, "initial.pose", "give either initial.pose or initial.offset, not both")
+    if "pose" in init:
+        q0 = np.array(init["pose"])
+    else:
+        q0 = reference(0.0).q + np.array(init.get("offset", INITIAL_OPTIONS["offset"].default))
+    return q0, np.array(init.get("velocity", INITIAL_OPTIONS["velocity"].default))
+
+
+def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
+    """Validate a parsed scenario table and build the blocks it names."""
+    src = source
+    _table(src, "", raw, _TOP)
+    name = _get(src, "", raw, TOP_OPTIONS, "name", files.safe_name(Path(source).stem, "scenario"))
+    plant = _get(src, "", raw, TOP_OPTIONS, "plant")
+    method = _get(src, "", raw, TOP_OPTIONS, "method")
+    duration, T, h = _timing(src, raw)
+    seed = _get(src, "", raw, TOP_OPTIONS, "seed")
+
+    params = _params(src, "params", raw.get("params", {}), Params())
+    plant_params = _params(src, "plant_params", raw.get("plant_params", {}), params)
+
+    c_kind, o_kind = METHODS[method]
+    controller, c_opts = _kind(src, "controller", raw.get("controller", {}), CONTROLLERS, c_kind)
+    observer, o_opts = _kind(src, "observer", raw.get("observer", {}), OBSERVERS, o_kind)
+    plant_options = _plant(src, raw, plant, T, h)
 
     reference = _reference(src, raw.get("trajectory", {"kind": "circle"}))
     disturbance = _disturbance(src, raw.get("disturbance", {"kind": "sinusoidal"}))
     events = _events(src, raw.get("events", []), duration)
+    q0, q_v0 = _initial(src, raw, reference)
 
-    init = _table(src, "initial", raw.get("initial", {}), {"pose", "offset", "velocity"})
-    if "pose" in init and "offset" in init:
-        raise _err(src, "initial.pose", "give either initial.pose or initial.offset, not both")
-    ref0 = reference(0.0)
-    if "pose" in init:
-        q0 = np.array(_vec(src, "initial.pose", init["pose"]))
-    else:
-        q0 = ref0.q + np.array(_vec(src, "initial.offset", init.get("offset", [0.05, -0.05, 0.05])))
-    q_v0 = np.array(_vec(src, "initial.velocity", init.get("velocity", [0.0, 0.0, 0.0])))
-
-    supply = _table(src, "supply", raw.get("supply", {}), {"U_max"})
+    supply = check_options(ScenarioError, src, "supply", raw.get("supply", {}), SUPPLY_OPTIONS, "[supply]")
     U_max = supply.get("U_max")
-    if U_max is not None:
-        U_max = _num(src, "supply.U_max", U_max, lo=0.0, lo_open=True)
-    sensing = _sensing(src, {**raw, "control_period": T})
+    sensing = _sensing(src, raw, T)
     if "description" in raw:
-        _str(src, "description", raw["description"])
+        _get(src, "", raw, TOP_OPTIONS, "description")
 
     return Scenario(name=name, source=source, plant=plant, method=method, controller=controller,
                     controller_options=c_opts, observer=observer, observer_options=o_opts, params=params,
@@ -428,6 +351,19 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | list[str] | None
         raise ScenarioError(f"{path}: file not found; shipped scenarios, by name: {', '.join(scenario_names())}")
     raw, _ = read_toml(path, ScenarioError)
     return build_scenario(apply_overrides(raw, overrides), str(path))
+
+
+def duration_overrides(path: str, duration: float) -> tuple[str, ...]:
+    """``--duration``: the run shortened to ``duration``, its events moved to the same fraction of the run
+    (the 50 kg at 20 s of 40 s lands at ``duration / 2``), so a short run still has a load step. ``path``: a
+    shipped scenario's name or a scenario file. As ``--set`` items (reproduce's and tune's runs)."""
+    sc = load_scenario(path)
+    over = [f"duration={duration!r}"]
+    if sc.events:
+        scale = duration / sc.duration
+        over.append("events=[" + ", ".join(f'{{kind="payload", time={ev.time * scale!r}, mass={ev.mass!r}}}'
+                                           for ev in sc.events) + "]")
+    return tuple(over)
 
 
 def scenario_dict(sc: Scenario) -> dict:

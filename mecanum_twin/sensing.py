@@ -18,7 +18,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .tomlfile import Option
+
 BLOCK = 1000
+
+# A scenario's [sensing] keys (docs/scenarios.md); sample_period becomes SensorSpec.sample_every
+SENSING_OPTIONS = {
+    "noise_std": Option("vector", (0.0, 0.0, 0.0), "standard deviation of white Gaussian noise on the measured "
+                        "pose, drawn from seed", lo=0.0, unit="m, m, rad"),
+    "quantization": Option("vector", (0.0, 0.0, 0.0), "resolution of the pose sensor per axis (0: continuous)",
+                           lo=0.0, unit="m, m, rad"),
+    "sample_period": Option("number", None, "the sensor samples every sample_period s (default: control_period); "
+                            "a whole multiple of control_period", lo=0.0, lo_open=True, unit="s"),
+    "delay_steps": Option("int", 0, "the observer and controller see the sample of delay_steps control periods "
+                          "ago", lo=0, hi=1000, unit="control periods"),
+}
 
 
 @dataclass(frozen=True)

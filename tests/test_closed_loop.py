@@ -69,9 +69,9 @@ def test_supply_limit_saturates_and_reports():
 
 
 def test_determinism():
-    a = _run("rstsm-hosmo", duration=3.0, measurement={"noise_std": [1e-4, 1e-4, 1e-4]}, seed=7)
-    b = _run("rstsm-hosmo", duration=3.0, measurement={"noise_std": [1e-4, 1e-4, 1e-4]}, seed=7)
-    c = _run("rstsm-hosmo", duration=3.0, measurement={"noise_std": [1e-4, 1e-4, 1e-4]}, seed=8)
+    a = _run("rstsm-hosmo", duration=3.0, sensing={"noise_std": [1e-4, 1e-4, 1e-4]}, seed=7)
+    b = _run("rstsm-hosmo", duration=3.0, sensing={"noise_std": [1e-4, 1e-4, 1e-4]}, seed=7)
+    c = _run("rstsm-hosmo", duration=3.0, sensing={"noise_std": [1e-4, 1e-4, 1e-4]}, seed=8)
     skip = {"wall_time_s", "realtime_factor"}
     assert {k: v for k, v in a.metrics.items() if k not in skip} == {k: v for k, v in b.metrics.items() if k not in skip}
     assert np.array_equal(a.U, b.U)

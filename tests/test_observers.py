@@ -73,10 +73,10 @@ def test_hgo_bias_under_unmodelled_disturbance():
 
 def test_hosmo_estimates_perturbation():
     d = np.array([10.0, -6.0, 2.0])
-    run = _drive(HOSMO(P), delta=lambda t: np.broadcast_to(d, np.shape(t) + (3,)).copy(), seconds=4.0)
-    est = run[-1][-1]
+    obs = HOSMO(P)
+    run = _drive(obs, delta=lambda t: np.broadcast_to(d, np.shape(t) + (3,)).copy(), seconds=4.0)
     g = ModelCoeffs.of(P).g[0]
-    assert np.allclose(est.extra["perturbation"][0], g * d, rtol=0.05, atol=1e-3)
+    assert np.allclose(obs.z2[0], g * d, rtol=0.05, atol=1e-3)   # z2: the lumped perturbation estimate
     assert np.abs(run[-1][1] - run[-1][2]).max() < 1e-4
 
 

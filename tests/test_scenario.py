@@ -76,14 +76,17 @@ MALFORMED = {
     "event of unknown kind": ('[[events]]\nkind = "crash"\ntime = 1.0\nmass = 1.0\n', "events[0].kind", "payload"),
     "negative payload": ('[[events]]\nkind = "payload"\ntime = 1.0\nmass = -1.0\n', "events[0].mass", "allowed"),
     "pose and offset": ("[initial]\npose = [0, 0, 0]\noffset = [0, 0, 0]\n", "initial.pose", "either"),
-    "negative seed": ("seed = -1\n", "seed", "non-negative"),
+    "negative seed": ("seed = -1\n", "seed", ">= 0"),
     "plant option of wrong type": ("[plant_options.ideal]\ninclude_C = 1\n", "plant_options.ideal.include_C",
                                    "true or false"),
     "plant option of another plant": ("[plant_options.ideal]\nimpratio = 10\n", "plant_options.ideal.impratio",
                                       "allowed"),
     "unknown plant options table": ("[plant_options.gazebo]\nx = 1\n", "plant_options.gazebo", "mujoco"),
     "U_max <= 0": ("[supply]\nU_max = 0\n", "supply.U_max", "allowed"),
-    "negative noise": ("[measurement]\nnoise_std = [0.0, -1.0, 0.0]\n", "measurement.noise_std[1]", "allowed"),
+    "negative noise": ("[sensing]\nnoise_std = [0.0, -1.0, 0.0]\n", "sensing.noise_std[1]", ">= 0"),
+    "old [measurement] table": ("[measurement]\nnoise_std = [0.0, 0.0, 0.0]\n", "measurement", "allowed"),
+    "delay_steps too large": ("[sensing]\ndelay_steps = 1001\n", "sensing.delay_steps", "[0, 1000]"),
+    "too many control steps": ("duration = 1e9\n", "duration", "at most 4e+06"),
     "not TOML": ("duration = \n", "not valid TOML", ""),
 }
 
@@ -177,16 +180,21 @@ def test_variants_differ_from_circle_only_where_they_say():
 
 
 def test_docs_name_every_key():
-    """docs/scenarios.md must document every key the validator accepts."""
+    """docs/scenarios.md must document every key the validator accepts (read from the declarations)."""
     from mecanum_twin import scenario as S
+    from mecanum_twin.disturbances import DISTURBANCES, EVENTS
     from mecanum_twin.params import PARAM_NAMES
+    from mecanum_twin.plants import PLANT_OPTIONS
+    from mecanum_twin.references import REFERENCES
+    from mecanum_twin.sensing import SENSING_OPTIONS
 
     doc = (ROOT / "docs" / "scenarios.md").read_text()
-    keys = set(S._TOP) | set(PARAM_NAMES) | {"kind", "pose", "offset", "velocity", "U_max", "noise_std",
-                                              "amplitude", "phase", "bias", "time", "mass"}
-    for spec in S._TRAJ_KEYS.values():
-        keys |= set(spec)
-    for opts in (*S._CTRL_OPTS.values(), *S._OBS_OPTS.values(), *S._PLANT_OPTS.values()):
+    keys = set(S._TOP) | set(PARAM_NAMES) | {"kind"} | set(S.INITIAL_OPTIONS) | set(S.SUPPLY_OPTIONS)
+    keys |= set(SENSING_OPTIONS)
+    for registry in (REFERENCES, DISTURBANCES, EVENTS):
+        for cls in registry.values():
+            keys |= set(cls.OPTIONS)
+    for opts in (*S._CTRL_OPTS.values(), *S._OBS_OPTS.values(), *PLANT_OPTIONS.values()):
         keys |= set(opts)
     for preset in S.METHODS:
         keys.add(preset)

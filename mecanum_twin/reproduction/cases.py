@@ -21,7 +21,7 @@ from ..data import SCENARIO_DIR
 from ..experiments import Case, load_case
 from ..metrics import LAST_WINDOW_S, chattering_index, max_xy_error
 from ..plants import PLANTS
-from ..scenario import METHODS, load_scenario
+from ..scenario import METHODS, duration_overrides  # noqa: F401  (duration_overrides lives in scenario.py; reproduce imports it from here)
 from ..simulate import simulate
 from .rows import CaseRow, Figures, LoadEffect, label_of
 
@@ -101,19 +101,6 @@ def build_cases(plants=PLANTS, methods=MATRIX_METHODS, paths=PATHS, overrides=()
             cases += [StudyCase(p, m, pl, name, (*over(p), *v.overrides))
                       for pl in plants if pl in v.plants for p in paths if p in v.paths for m in methods]
     return cases
-
-
-def duration_overrides(path: str, duration: float) -> tuple[str, ...]:
-    """``--duration``: the run shortened to ``duration``, its events moved to the same fraction of the run
-    (the 50 kg at 20 s of 40 s lands at ``duration / 2``), so a short run still has a load step. ``path``: a
-    shipped scenario's name or a scenario file."""
-    sc = load_scenario(path)
-    over = [f"duration={duration!r}"]
-    if sc.events:
-        scale = duration / sc.duration
-        over.append("events=[" + ", ".join(f'{{kind="payload", time={ev.time * scale!r}, mass={ev.mass!r}}}'
-                                           for ev in sc.events) + "]")
-    return tuple(over)
 
 
 def cost_order(cases: list[StudyCase]) -> list[int]:

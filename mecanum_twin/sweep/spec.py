@@ -31,8 +31,7 @@ from ..scenario import METHODS, scenario_path
 
 SWEEP_DIR = SCENARIO_DIR / "sweeps"   # the shipped sweep files
 
-# The pose-measurement noise key, the one place sweeps, tests and benchmarks name it. The sensing work moves it
-# to ``sensing.noise_std`` (the old spelling keeps working); switching is this line (and eps_noise.toml's key).
+# The pose-measurement noise key, the one place sweeps, tests and benchmarks name it.
 POSE_NOISE_KEY = "sensing.noise_std"
 
 # Batches when the file gives no batch_size: at most MAX_BATCH runs, and at least MIN_BATCHES batches in all
