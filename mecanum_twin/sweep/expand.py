@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..scenario import Scenario, ScenarioError, build_scenario
-from .spec import MAX_BATCH, MIN_BATCHES, Sweep, SweepError
+from .spec import MAX_BATCH, MIN_BATCHES, Sweep, SweepError, check_size
 
 _TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
 
@@ -170,8 +170,11 @@ def _build(raw: dict, sweep: Sweep, values: dict, run_desc: str) -> Scenario:
         raise SweepError(f"{sweep.source}: {where}: the scenario rejects it{detail}: {msg}") from None
 
 
-def expand(sweep: Sweep) -> Plan:
-    """Every run of the sweep, its scenario built and checked, and the batches."""
+def expand(sweep: Sweep, *, max_runs: int | None = None) -> Plan:
+    """Every run of the sweep, its scenario built and checked, and the batches. A sweep of more than
+    ``max_runs`` runs (default: the limit :func:`~.spec.load_sweep` was given) is refused (:class:`SweepError`)
+    before any is built."""
+    check_size(sweep, max_runs)
     src = sweep.source
     base = copy.deepcopy(sweep.base_raw)
     for k, v in sweep.set.items():

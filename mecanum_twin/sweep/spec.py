@@ -24,7 +24,8 @@ from typing import Any
 import numpy as np
 
 from ..data import SCENARIO_DIR
-from ..tomlfile import InputError
+from ..tomlfile import (MAX_RUNS, InputError, check_bool, check_int, check_name, check_number, check_plan_size,
+                        check_str, flatten)
 from ..tomlfile import read_toml as _read_toml
 from ..plants import PLANTS
 from ..scenario import METHODS, scenario_path
@@ -81,6 +82,7 @@ class Sweep:
     description: str = ""
     origin: dict[str, str] = field(default_factory=dict)   # key -> where the file gives it (grid.params.eps)
     raw: dict = field(default_factory=dict, repr=False)
+    max_runs: int = field(default=MAX_RUNS, repr=False)   # the plan-size limit it was loaded with (expand keeps it)
 
     def fix(self, key: str, value, where: str = "--set") -> None:
         """Fix ``key`` for every run, as ``[set]`` does (``--set KEY=VALUE``); a key the file varies is an error."""
@@ -135,19 +137,15 @@ def read_toml(path: Path, what: str) -> tuple[dict, str]:
     return _read_toml(path, SweepError, what)
 
 
-# ------------------------------------------------------------------ validation helpers
-def _number(src, key, v, positive=False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise _err(src, key, f"expected a finite number, got {v!r}")
-    if positive and v <= 0:
-        raise _err(src, key, f"expected a number > 0, got {v!r}")
+# ------------------------------------------------------------------ validation helpers (tomlfile's shared checks)
+def _number(src, key, v, positive=False):
+    """``v`` itself (an integer stays one: an integer range gives integers) once it is a finite number."""
+    check_number(SweepError, src, key, v, lo=0.0 if positive else None, lo_open=positive)
     return v
 
 
 def _int(src, key, v, lo) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-        raise _err(src, key, f"expected an integer >= {lo}, got {v!r}")
-    return v
+    return check_int(SweepError, src, key, v, lo=lo)
 
 
 def _check_key(src, where, key) -> str:
@@ -160,21 +158,16 @@ def _check_key(src, where, key) -> str:
     return key
 
 
-def _flatten(table: dict, is_leaf, prefix: str = "") -> dict[str, Any]:
+def _flatten(src, where, table: dict, is_leaf) -> dict[str, Any]:
     """Nested TOML tables -> dotted keys (``[grid.params] eps = [...]`` is ``"params.eps"``); ``is_leaf(v)``
-    says which tables are values (a range, a draw), not namespaces."""
-    out = {}
-    for k, v in table.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict) and not is_leaf(v):
-            out.update(_flatten(v, is_leaf, key + "."))
-        else:
-            out[key] = v
-    return out
+    says which tables are values (a range, a draw), not namespaces. A key given twice (quoted and nested) is an
+    error: a key may appear once."""
+    return flatten(SweepError, src, where, table, is_leaf)
 
 
-def _range(src, where, spec: dict) -> list:
-    """``{start, stop, step}`` (stop included when on the grid) or ``{start, stop, num[, log]}``."""
+def _range(src, where, spec: dict, max_runs: int = MAX_RUNS) -> list:
+    """``{start, stop, step}`` (stop included when on the grid) or ``{start, stop, num[, log]}``; its length is
+    checked against ``max_runs`` before the list is built."""
     bad = set(spec) - _RANGE_KEYS
     if bad:
         raise _err(src, f"{where}.{sorted(bad)[0]}", f"unknown key; allowed: {', '.join(sorted(_RANGE_KEYS))}")
@@ -184,9 +177,7 @@ def _range(src, where, spec: dict) -> list:
     a, b = _number(src, f"{where}.start", spec["start"]), _number(src, f"{where}.stop", spec["stop"])
     if ("step" in spec) == ("num" in spec):
         raise _err(src, where, "a range needs exactly one of step and num")
-    log = spec.get("log", False)
-    if not isinstance(log, bool):
-        raise _err(src, f"{where}.log", f"expected true or false, got {log!r}")
+    log = check_bool(SweepError, src, f"{where}.log", spec.get("log", False))
     if "step" in spec:
         if log:
             raise _err(src, f"{where}.log", "only with num (num values spaced evenly on a log scale)")
@@ -194,17 +185,19 @@ def _range(src, where, spec: dict) -> list:
         if b < a:
             raise _err(src, f"{where}.stop", f"{b!r} is below start {a!r}")
         n = int(math.floor((b - a) / h + 1e-9)) + 1
+        check_plan_size(SweepError, src, where, n, max_runs, "values in this range (each a run or more)")
         ints = all(isinstance(x, int) for x in (spec["start"], spec["step"]))
         return [a + i * h if ints else float(a + i * h) for i in range(n)]
-    n = _int(src, f"{where}.num", spec["num"], 1)
+    n = check_plan_size(SweepError, src, f"{where}.num", _int(src, f"{where}.num", spec["num"], 1), max_runs,
+                        "values in this range (each a run or more)")
     if log and (a <= 0 or b <= 0):
         raise _err(src, where, f"a log range needs start and stop > 0, got {a!r}, {b!r}")
     return [float(x) for x in (np.geomspace if log else np.linspace)(a, b, n)]   # both ends exact
 
 
-def _values(src, where, v) -> list:
+def _values(src, where, v, max_runs: int = MAX_RUNS) -> list:
     if isinstance(v, dict):
-        return _range(src, where, v)
+        return _range(src, where, v, max_runs)
     if not isinstance(v, list) or not v:
         raise _err(src, where, f"expected a non-empty list of values or a range table {{start, stop, step}}, "
                                f"got {v!r}")
@@ -232,9 +225,7 @@ def _draw(src, where, key, spec) -> Draw:
         raise _err(src, f"{where}.high", f"{b!r} must be above low {a!r}")
     if dist == "log-uniform" and a <= 0:
         raise _err(src, f"{where}.low", f"a log-uniform draw needs low > 0, got {a!r}")
-    rel = spec.get("relative", False)
-    if not isinstance(rel, bool):
-        raise _err(src, f"{where}.relative", f"expected true or false, got {rel!r}")
+    rel = check_bool(SweepError, src, f"{where}.relative", spec.get("relative", False))
     return Draw(key, dist, float(a), float(b), rel)
 
 
@@ -256,11 +247,29 @@ def _names(src, key, v, allowed, default) -> list[str]:
 
 
 # ------------------------------------------------------------------ the file
-def load_sweep(path: str | Path) -> Sweep:
+def plan_size(sweep: Sweep) -> int:
+    """The number of runs of ``sweep`` (plants x methods x grid points x draws), counted without building them."""
+    return len(sweep.plants) * len(sweep.methods) * math.prod(len(next(iter(ax.values()))) for ax in sweep.axes) \
+        * sweep.mc_count
+
+
+def check_size(sweep: Sweep, max_runs: int | None = None) -> int:
+    """:func:`plan_size`, or a :class:`SweepError` naming the count when it is above ``max_runs`` (default: the
+    limit the sweep was loaded with)."""
+    max_runs = sweep.max_runs if max_runs is None else max_runs
+    lens = [len(next(iter(ax.values()))) for ax in sweep.axes]
+    parts = [f"{len(sweep.plants)} plant(s)", f"{len(sweep.methods)} method(s)"]
+    parts += [" x ".join(map(str, lens)) + " grid point(s)"] if lens else []
+    parts += [f"{sweep.mc_count} draw(s)"] if sweep.draws else []
+    return check_plan_size(SweepError, sweep.source, "", plan_size(sweep), max_runs, f"runs ({' x '.join(parts)})")
+
+
+def load_sweep(path: str | Path, *, max_runs: int = MAX_RUNS) -> Sweep:
     """Read and validate a sweep file (a path or a shipped name). Raises :class:`SweepError`.
 
-    This checks the sweep's own keys; :func:`mecanum_twin.sweep.expand.expand` then builds every run's
-    scenario, so a value the scenario rejects is reported before anything runs."""
+    This checks the sweep's own keys and counts its runs: more than ``max_runs`` (:data:`MAX_RUNS` unless
+    raised, e.g. for a cluster) is refused before anything is built. :func:`mecanum_twin.sweep.expand.expand`
+    then builds every run's scenario, so a value the scenario rejects is reported before anything runs."""
     path = resolve_sweep(path)
     src = str(path)
     if not path.is_file() and not path.exists():
@@ -269,16 +278,11 @@ def load_sweep(path: str | Path) -> Sweep:
     for k in raw:
         if k not in _TOP:
             raise _err(src, k, f"unknown key; allowed: {', '.join(sorted(_TOP))}")
-    name = raw.get("name", path.stem)
-    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.+-]+", name) or not name.strip("."):
-        raise _err(src, "name", f"{name!r} is not a plain name; allowed: letters, digits and _ . + -")
-    desc = raw.get("description", "")
-    if not isinstance(desc, str):
-        raise _err(src, "description", f"expected a string, got {desc!r}")
+    name = check_name(SweepError, src, "name", raw.get("name", path.stem))
+    desc = check_str(SweepError, src, "description", raw.get("description", ""))
     if "base" not in raw:
         raise _err(src, "base", "required: the base scenario (a shipped name such as circle, or a path)")
-    if not isinstance(raw["base"], str):
-        raise _err(src, "base", f"expected a string, got {raw['base']!r}")
+    check_str(SweepError, src, "base", raw["base"])
     base_path = resolve_base(src, raw["base"], path.parent)
     base_raw, _ = read_toml(base_path, "scenario file")
     methods = _names(src, "methods", raw.get("methods"), list(METHODS), base_raw.get("method", "rstsm-hgo"))
@@ -289,7 +293,7 @@ def load_sweep(path: str | Path) -> Sweep:
     fixed = raw.get("set", {})
     if not isinstance(fixed, dict):
         raise _err(src, "set", "expected a table of scenario keys")
-    fixed = _flatten(fixed, lambda v: False)
+    fixed = _flatten(src, "set", fixed, lambda v: False)
     origins = []     # (where in the file, key), in file order
     for k in fixed:
         origins.append((f"set.{_check_key(src, f'set.{k}', k)}", k))
@@ -298,8 +302,8 @@ def load_sweep(path: str | Path) -> Sweep:
     grid = raw.get("grid", {})
     if not isinstance(grid, dict):
         raise _err(src, "grid", "expected a table: scenario key = list of values or range")
-    for k, v in _flatten(grid, lambda v: "start" in v).items():
-        axes.append({_check_key(src, f"grid.{k}", k): _values(src, f"grid.{k}", v)})
+    for k, v in _flatten(src, "grid", grid, lambda v: "start" in v).items():
+        axes.append({_check_key(src, f"grid.{k}", k): _values(src, f"grid.{k}", v, max_runs)})
         origins.append((f"grid.{k}", k))
     zips = raw.get("zip", [])
     groups = [zips] if isinstance(zips, dict) else zips
@@ -310,8 +314,8 @@ def load_sweep(path: str | Path) -> Sweep:
         if not isinstance(group, dict) or not group:
             raise _err(src, where, "expected a non-empty table: scenario key = list of values")
         ax = {}
-        for k, v in _flatten(group, lambda v: "start" in v).items():
-            ax[_check_key(src, f"{where}.{k}", k)] = _values(src, f"{where}.{k}", v)
+        for k, v in _flatten(src, where, group, lambda v: "start" in v).items():
+            ax[_check_key(src, f"{where}.{k}", k)] = _values(src, f"{where}.{k}", v, max_runs)
             origins.append((f"{where}.{k}", k))
         n0 = len(next(iter(ax.values())))
         for k, vals in ax.items():
@@ -330,11 +334,12 @@ def load_sweep(path: str | Path) -> Sweep:
                 raise _err(src, f"monte_carlo.{k}", "unknown key; allowed: count, draws")
         if "count" not in mc:
             raise _err(src, "monte_carlo.count", "required: the number of draws per grid point")
-        count = _int(src, "monte_carlo.count", mc["count"], 1)
+        count = check_plan_size(SweepError, src, "monte_carlo.count", _int(src, "monte_carlo.count", mc["count"], 1),
+                                max_runs, "draws per grid point (each a run or more)")
         table = mc.get("draws")
         if not isinstance(table, dict) or not table:
             raise _err(src, "monte_carlo.draws", "required: a table of scenario key = {dist = ..., ...}")
-        for k, spec in _flatten(table, lambda v: "dist" in v).items():
+        for k, spec in _flatten(src, "monte_carlo.draws", table, lambda v: "dist" in v).items():
             draws.append(_draw(src, f"monte_carlo.draws.{k}", _check_key(src, f"monte_carlo.draws.{k}", k), spec))
             origins.append((f"monte_carlo.draws.{k}", k))
 
@@ -343,6 +348,8 @@ def load_sweep(path: str | Path) -> Sweep:
         if k in origin:
             raise _err(src, where, f"{k} is given twice (also as {origin[k]}); give each key once")
         origin[k] = where
-    return Sweep(name=name, source=src, text=text, base=raw["base"], base_path=base_path, base_raw=base_raw,
-                 methods=methods, plants=plants, seed=seed, batch_size=batch_size, set=fixed, axes=axes,
-                 mc_count=count, draws=draws, description=desc, origin=origin, raw=raw)
+    sweep = Sweep(name=name, source=src, text=text, base=raw["base"], base_path=base_path, base_raw=base_raw,
+                  methods=methods, plants=plants, seed=seed, batch_size=batch_size, set=fixed, axes=axes,
+                  mc_count=count, draws=draws, description=desc, origin=origin, raw=raw, max_runs=max_runs)
+    check_size(sweep, max_runs)
+    return sweep

@@ -13,13 +13,17 @@ from typing import Any
 
 import numpy as np
 
+from ..controllers import CONTROLLERS
 from ..data import SCENARIO_DIR
-from ..tomlfile import InputError, check_choice, check_table
+from ..observers import OBSERVERS
+from ..tomlfile import (MAX_RUNS, InputError, check_choice, check_int, check_name, check_number, check_plan_size,
+                        check_str, check_table)
+from ..tomlfile import flatten as _flatten
 from ..tomlfile import read_toml as _read_toml
 from ..params import VECTOR_PARAMS, Params
 from ..plants import PLANTS
 from ..reproduction.cases import PATHS   # the paper's experiment paths: the held-out default is those not tuned on
-from ..scenario import METHODS, ScenarioError, load_scenario
+from ..scenario import METHODS, ScenarioError, duration_overrides, load_scenario, parse_value
 
 # The gains a tune may change: controller and observer parameters, never the robot's model (Table 1's
 # masses, motor constants...), which is what the twin is for, not a knob.
@@ -169,17 +173,10 @@ def _err(src, key, msg) -> TuneError:
 
 
 def _num(src, key, v, *, lo=None, hi=None, lo_open=False, integer=False):
-    ok_type = isinstance(v, int) if integer else isinstance(v, (int, float))
-    if isinstance(v, bool) or not ok_type:
-        raise _err(src, key, f"expected {'an integer' if integer else 'a number'}, got {type(v).__name__} {v!r}")
-    if not math.isfinite(v):
-        raise _err(src, key, f"expected a finite number, got {v}")
-    if lo is not None and (v <= lo if lo_open else v < lo):
-        raise _err(src, key, f"{v!r} is out of range; allowed: {'>' if lo_open else '>='} {lo:g}"
-                   + ("" if hi is None else f" and <= {hi:g}"))
-    if hi is not None and v > hi:
-        raise _err(src, key, f"{v!r} is out of range; allowed: <= {hi:g}")
-    return v
+    """tomlfile's shared checks: an integer (``integer``) or a finite number, within the bounds."""
+    if integer:
+        return check_int(TuneError, src, key, v, lo=0 if lo is None else lo, hi=hi)
+    return check_number(TuneError, src, key, v, lo=lo, hi=hi, lo_open=lo_open)
 
 
 def _choice(src, key, v, allowed):
@@ -196,16 +193,10 @@ def _any_table(src, key, v) -> dict:
     return v
 
 
-def flatten(table: dict, prefix: str = "") -> dict[str, Any]:
-    """A nested TOML table as dotted keys (``{"sensing": {"noise_std": x}}`` -> ``sensing.noise_std``)."""
-    out: dict[str, Any] = {}
-    for k, v in table.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
+def flatten(table: dict, src: str = "", where: str = "") -> dict[str, Any]:
+    """A nested TOML table as dotted keys (``{"sensing": {"noise_std": x}}`` -> ``sensing.noise_std``); a key
+    given twice (quoted and nested) is a :class:`TuneError`: a key may appear once."""
+    return _flatten(TuneError, src, where, table)
 
 
 def scenario_path(name: str, base_dir: Path) -> Path:
@@ -252,7 +243,14 @@ def _bounds(src, key, v, n, scale):
     return out
 
 
-def _parameters(src, rows) -> Space:
+def method_gains(method: str) -> tuple[str, ...]:
+    """The gains ``method``'s controller and observer read (their ``GAINS`` declarations): what a tune of it may
+    change."""
+    c, o = METHODS[method]
+    return CONTROLLERS[c].GAINS + OBSERVERS[o].GAINS
+
+
+def _parameters(src, rows, method: str) -> Space:
     if not isinstance(rows, list) or not rows:
         raise _err(src, "parameters", "expected at least one [[parameters]] table (name, bounds, scale, axes)")
     dims, seen = [], set()
@@ -262,6 +260,11 @@ def _parameters(src, rows) -> Space:
         if "name" not in row:
             raise _err(src, f"{key}.name", f"required; allowed: {', '.join(TUNABLE)}")
         name = _choice(src, f"{key}.name", row["name"], TUNABLE)
+        used = method_gains(method)
+        if name not in used:
+            c, o = METHODS[method]
+            raise _err(src, f"{key}.name", f"{name!r} is not used by method {method!r} (controller {c}, observer "
+                                           f"{o}): it would not change a run; allowed: {', '.join(used)}")
         if name in seen:
             raise _err(src, f"{key}.name", f"{name!r} is tuned twice")
         seen.add(name)
@@ -300,25 +303,23 @@ def read_toml(path: Path) -> dict:
     return _read_toml(path, TuneError)[0]
 
 
-def load_tune(path: str | Path, *, plant: str | None = None, budget: int | None = None) -> TuneSpec:
+def load_tune(path: str | Path, *, plant: str | None = None, budget: int | None = None,
+              max_runs: int = MAX_RUNS) -> TuneSpec:
     """Read and validate a tune file (a path, or a shipped tune's name: ``rstsm_hgo``); ``plant``/``budget``
-    (the command's options) replace the file's."""
+    (the command's options) replace the file's. A search of more than ``max_runs`` runs (budget x scenarios;
+    :data:`~mecanum_twin.tomlfile.MAX_RUNS` unless raised) is refused before anything is built."""
     path = Path(path)
     shipped = SCENARIO_DIR / "tune" / f"{path.name}.toml"
     if not path.exists() and len(path.parts) == 1 and path.suffix != ".toml" and shipped.is_file():
         path = shipped
     raw = read_toml(path)
-    return build_tune(raw, str(path), path.resolve().parent, plant=plant, budget=budget)
+    return build_tune(raw, str(path), path.resolve().parent, plant=plant, budget=budget, max_runs=max_runs)
 
 
-def build_tune(raw: dict, src: str, base_dir: Path, *, plant=None, budget=None) -> TuneSpec:
+def build_tune(raw: dict, src: str, base_dir: Path, *, plant=None, budget=None, max_runs: int = MAX_RUNS) -> TuneSpec:
     _table(src, "", raw, _TOP)
-    name = raw.get("name", Path(src).stem)
-    if not isinstance(name, str) or not name:
-        raise _err(src, "name", f"expected a non-empty string, got {name!r}")
-    desc = raw.get("description", "")
-    if not isinstance(desc, str):
-        raise _err(src, "description", f"expected a string, got {desc!r}")
+    name = check_name(TuneError, src, "name", raw.get("name", Path(src).stem))
+    desc = check_str(TuneError, src, "description", raw.get("description", ""))
     if "method" not in raw:
         raise _err(src, "method", f"required; allowed: {', '.join(METHODS)}")
     method = _choice(src, "method", raw["method"], list(METHODS))
@@ -327,11 +328,13 @@ def build_tune(raw: dict, src: str, base_dir: Path, *, plant=None, budget=None) 
         raise _err(src, "scenarios", "required: the scenarios to tune on, e.g. [\"circle\", \"circle_load\"]")
     scenarios = _scenario_list(src, "scenarios", raw["scenarios"], base_dir)
     seed = _num(src, "seed", raw.get("seed", 0), lo=0, integer=True)
-    space = _parameters(src, raw.get("parameters"))
+    space = _parameters(src, raw.get("parameters"), method)
 
     search = _table(src, "search", raw.get("search", {}), _SEARCH_KEYS)
     population = _num(src, "search.population", search.get("population", max(5, 4 * len(space))), lo=5,
                       integer=True)
+    per_generation = f"runs per generation ({population:,} candidates x {len(scenarios)} scenario(s))"
+    check_plan_size(TuneError, src, "search.population", population * len(scenarios), max_runs, per_generation)
     strategy = _choice(src, "search.strategy", search.get("strategy", "best1bin"), STRATEGIES)
     mut = search.get("mutation", [0.5, 1.0])
     if isinstance(mut, list):
@@ -353,12 +356,17 @@ def build_tune(raw: dict, src: str, base_dir: Path, *, plant=None, budget=None) 
         where = f"{src}: budget" if "budget" in raw and budget == raw["budget"] else "--budget"
         raise TuneError(f"{where}: {budget} is less than one generation of {population} candidates "
                         f"(search.population in {src}); allowed: >= {population}")
+    where = f"{src}: budget" if "budget" in raw and budget == raw["budget"] else "--budget"
+    if budget * len(scenarios) > max_runs:
+        raise TuneError(f"{where}: the search has {budget * len(scenarios):,} runs ({budget:,} candidates x "
+                        f"{len(scenarios)} scenario(s)); allowed: at most {max_runs:,} (max_runs; {MAX_RUNS:,} "
+                        "unless raised)")
     duration = raw.get("duration")
     if duration is not None:
         duration = float(_num(src, "duration", duration, lo=0.0, lo_open=True))
 
     objective = _objective(src, raw.get("objective", {}))
-    set_overrides = flatten(_any_table(src, "set", raw.get("set", {})))
+    set_overrides = flatten(_any_table(src, "set", raw.get("set", {})), src, "set")
     for k in set_overrides:
         if k in ("method", "plant", "duration") or k.startswith("params.") and k[7:] in {d.param for d in space.dims}:
             raise _err(src, f"set.{k}", "set by the tune itself (method, plant, duration, the tuned gains): use "
@@ -374,7 +382,7 @@ def build_tune(raw: dict, src: str, base_dir: Path, *, plant=None, budget=None) 
     overlap = [h.name for h in held if h.name in tuned_names]
     if overlap:
         raise _err(src, "validation.held_out", f"{overlap[0]!r} is a tuning scenario, not a held-out one")
-    noise = flatten(_any_table(src, "validation.noise", val.get("noise", NOISE_DEFAULT)))
+    noise = flatten(_any_table(src, "validation.noise", val.get("noise", NOISE_DEFAULT)), src, "validation.noise")
     twin = float(_num(src, "validation.twin_duration", val.get("twin_duration", TWIN_CHECK_S), lo=0.0,
                       lo_open=True))
 
@@ -406,10 +414,7 @@ def _check_scenarios(spec: TuneSpec) -> None:
 def run_overrides(spec: TuneSpec, rs: RunSpec, plant: str, duration: float | None = None) -> dict[str, Any]:
     """What every run of scenario ``rs`` in the tune gets: the method, the plant, the file's [set], and the
     duration (``duration``, else the file's ``duration``) with the scenario's events moved to the same
-    fraction of the run (:func:`mecanum_twin.reproduction.cases.duration_overrides`)."""
-    from ..reproduction.cases import duration_overrides
-    from ..scenario import parse_value
-
+    fraction of the run (:func:`mecanum_twin.scenario.duration_overrides`)."""
     ov = {"method": spec.method, "plant": plant, **spec.set_overrides}
     d = duration if duration is not None else spec.duration
     if d is not None:
