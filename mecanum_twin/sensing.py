@@ -31,7 +31,7 @@ SENSING_OPTIONS = {
     "sample_period": Option("number", None, "the sensor samples every sample_period s (default: control_period); "
                             "a whole multiple of control_period", lo=0.0, lo_open=True, unit="s"),
     "delay_steps": Option("int", 0, "the observer and controller see the sample of delay_steps control periods "
-                          "ago", lo=0, hi=1000, unit="control periods"),
+                          "ago", lo=0, hi=1000),
 }
 
 
