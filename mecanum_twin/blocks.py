@@ -11,7 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .params import Params
-from .tomlfile import InputError, Option, check_options as _check_declared
+from .tomlfile import InputError, Option, check_declared
 
 __all__ = ["Option", "as_batch", "stacked", "check_options"]
 
@@ -36,5 +36,5 @@ def check_options(block, options: dict) -> dict:
     ValueError) naming the block and the option."""
     cls = block if isinstance(block, type) else type(block)
     declared = getattr(cls, "OPTIONS", {})
-    checked = _check_declared(InputError, cls.__name__, "", options, declared, f"{cls.__name__}'s options")
+    checked = check_declared(InputError, cls.__name__, "", options, declared, f"{cls.__name__}'s options")
     return {k: checked.get(k, o.default) for k, o in declared.items()}

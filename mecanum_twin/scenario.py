@@ -22,7 +22,7 @@ from .plants import PLANT_OPTIONS, PLANTS
 from .plants.mujoco.options import MUJOCO_MAX_STEP
 from .references import REFERENCES
 from .sensing import SENSING_OPTIONS, SensorSpec
-from .tomlfile import InputError, Option, check_choice, check_option, check_options, check_table, fail, read_toml
+from .tomlfile import InputError, Option, check_choice, check_declared, check_option, check_table, fail, read_toml
 
 # The paper's four methods (Section 5). PID gets the HGO: the paper's own observer (documented choice).
 METHODS: dict[str, tuple[str, str]] = {
@@ -112,8 +112,6 @@ SUPPLY_OPTIONS: dict[str, Option] = {
 _TABLES = {"trajectory", "disturbance", "events", "initial", "params", "plant_params", "plant_options",
            "controller", "observer", "supply", "sensing"}
 _TOP = set(TOP_OPTIONS) | _TABLES
-# Each "kind" table: its registry of classes (each declaring OPTIONS) and the default kind
-_KINDS = {"trajectory": (REFERENCES, "circle"), "disturbance": (dist.DISTURBANCES, "sinusoidal")}
 
 
 # ------------------------------------------------------------------ schema
@@ -139,7 +137,7 @@ def _get(src, key, table: dict, declared: dict[str, Option], name: str, default=
 
 def _params(src, key, table, base: Params) -> Params:
     _table(src, key, table, set(PARAM_NAMES))
-    return base.replace(**check_options(ScenarioError, src, key, table, PARAM_OPTIONS))
+    return base.replace(**check_declared(ScenarioError, src, key, table, PARAM_OPTIONS))
 
 
 def _kind(src, key, table, registry: dict, default_kind: str):
@@ -149,7 +147,7 @@ def _kind(src, key, table, registry: dict, default_kind: str):
     table = _table(src, key, table, every)
     kind = check_choice(ScenarioError, src, f"{key}.kind", table.get("kind", default_kind), list(registry))
     rest = {k: v for k, v in table.items() if k != "kind"}
-    kw = check_options(ScenarioError, src, key, rest, registry[kind].OPTIONS, f"{key} kind {kind!r}")
+    kw = check_declared(ScenarioError, src, key, rest, registry[kind].OPTIONS, f"{key} kind {kind!r}")
     for name, o in registry[kind].OPTIONS.items():
         if o.required and name not in kw:
             raise _err(src, f"{key}.{name}", f"required for {key} kind {kind!r}: {o.doc}")
@@ -183,17 +181,13 @@ def _events(src, rows, duration):
             if o.required and name not in row:
                 raise _err(src, f"{key}.{name}", f"required for a {kind} event")
         rest = {k: v for k, v in row.items() if k != "kind"}
-        out.append(dist.EVENTS[kind](**check_options(ScenarioError, src, key, rest, declared, f"a {kind} event")))
+        out.append(dist.EVENTS[kind](**check_declared(ScenarioError, src, key, rest, declared, f"a {kind} event")))
     return sorted(out, key=lambda e: e.time)
-
-
-_CTRL_OPTS = {name: cls.OPTIONS for name, cls in CONTROLLERS.items()}
-_OBS_OPTS = {name: cls.OPTIONS for name, cls in OBSERVERS.items()}
 
 
 def _sensing(src, raw, T: float) -> SensorSpec:
     """``[sensing]``: the pose measurement of each run."""
-    sens = check_options(ScenarioError, src, "sensing", raw.get("sensing", {}), SENSING_OPTIONS, "[sensing]")
+    sens = check_declared(ScenarioError, src, "sensing", raw.get("sensing", {}), SENSING_OPTIONS, "[sensing]")
     every = 1
     if "sample_period" in sens:
         sp = sens["sample_period"]
@@ -227,7 +221,7 @@ def _timing(src, raw):
 def _plant(src, raw, plant, T, h) -> dict:
     """The selected plant's options (every plant's table is checked), and the twin's step rules."""
     popts = _table(src, "plant_options", raw.get("plant_options", {}), set(PLANT_OPTIONS))
-    checked = {name: check_options(ScenarioError, src, f"plant_options.{name}", popts.get(name, {}), rules,
+    checked = {name: check_declared(ScenarioError, src, f"plant_options.{name}", popts.get(name, {}), rules,
                                    f"plant_options.{name}")
                for name, rules in PLANT_OPTIONS.items()}
     if plant == "mujoco" and h is not None and h > MUJOCO_MAX_STEP:
@@ -243,7 +237,7 @@ def _plant(src, raw, plant, T, h) -> dict:
 
 
 def _initial(src, raw, reference):
-    init = check_options(ScenarioError, src, "initial", raw.get("initial", {}), INITIAL_OPTIONS, "[initial]")
+    init = check_declared(ScenarioError, src, "initial", raw.get("initial", {}), INITIAL_OPTIONS, "[initial]")
     if "pose" in init and "offset" in init:
         raise _err(src, "initial.pose", "give either initial.pose or initial.offset, not both")
     if "pose" in init:
@@ -276,7 +270,7 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
     events = _events(src, raw.get("events", []), duration)
     q0, q_v0 = _initial(src, raw, reference)
 
-    supply = check_options(ScenarioError, src, "supply", raw.get("supply", {}), SUPPLY_OPTIONS, "[supply]")
+    supply = check_declared(ScenarioError, src, "supply", raw.get("supply", {}), SUPPLY_OPTIONS, "[supply]")
     U_max = supply.get("U_max")
     sensing = _sensing(src, raw, T)
     if "description" in raw:

@@ -19,10 +19,10 @@ from typing import Any
 
 from .files import NAME_RE
 
-# The most runs a sweep or a tune may plan (``max_runs=`` of load_sweep / load_tune overrides it): a plan is
-# counted before anything is built, so a typo (a grid of 10^9 runs, a population of 10^9) is a one-line error,
-# not minutes of building scenarios and a MemoryError. 10^6 runs of the shortest shipped study (4 s) are days
-# of this project's 2-core machine: far above any study it runs, and a cluster names its own limit.
+# The most runs a sweep or a tune may plan (``max_runs=`` of load_sweep / expand / load_tune raises it, e.g. for
+# a cluster): a plan is counted before anything is built, so a typo (a grid of 10^9 runs, a population of 10^9)
+# is a one-line error, not minutes of building scenarios in the main process and a MemoryError. The largest
+# shipped study plans 640 runs (paper_conditions), a shipped tune 480 (budget 240 x 2 scenarios).
 MAX_RUNS = 1_000_000
 
 
@@ -190,7 +190,7 @@ def check_option(error, src, key, v, o: Option):
     raise ValueError(f"{key}: unknown option kind {o.kind!r}")
 
 
-def check_options(error, src, key, table, declared: dict[str, Option], what: str = "") -> dict:
+def check_declared(error, src, key, table, declared: dict[str, Option], what: str = "") -> dict:
     """A table of options checked against their declarations: each key declared (else an error listing the
     declared ones, ``what`` naming whose they are), each value valid. Missing keys stay missing."""
     if not isinstance(table, dict):

@@ -182,7 +182,9 @@ def test_variants_differ_from_circle_only_where_they_say():
 def test_docs_name_every_key():
     """docs/scenarios.md must document every key the validator accepts (read from the declarations)."""
     from mecanum_twin import scenario as S
+    from mecanum_twin.controllers import CONTROLLERS
     from mecanum_twin.disturbances import DISTURBANCES, EVENTS
+    from mecanum_twin.observers import OBSERVERS
     from mecanum_twin.params import PARAM_NAMES
     from mecanum_twin.plants import PLANT_OPTIONS
     from mecanum_twin.references import REFERENCES
@@ -191,10 +193,10 @@ def test_docs_name_every_key():
     doc = (ROOT / "docs" / "scenarios.md").read_text()
     keys = set(S._TOP) | set(PARAM_NAMES) | {"kind"} | set(S.INITIAL_OPTIONS) | set(S.SUPPLY_OPTIONS)
     keys |= set(SENSING_OPTIONS)
-    for registry in (REFERENCES, DISTURBANCES, EVENTS):
+    for registry in (REFERENCES, DISTURBANCES, EVENTS, CONTROLLERS, OBSERVERS):
         for cls in registry.values():
             keys |= set(cls.OPTIONS)
-    for opts in (*S._CTRL_OPTS.values(), *S._OBS_OPTS.values(), *PLANT_OPTIONS.values()):
+    for opts in PLANT_OPTIONS.values():
         keys |= set(opts)
     for preset in S.METHODS:
         keys.add(preset)
