@@ -180,12 +180,17 @@ class _Recording(Params):
 
 @pytest.mark.parametrize("registry, kind", [(CONTROLLERS, k) for k in CONTROLLERS] + [(OBSERVERS, k) for k in OBSERVERS])
 def test_declared_gains_are_the_gains_each_block_reads(registry, kind):
-    from mecanum_twin.tune.spec import TUNABLE
+    """GAINS: the fields a block reads beyond the robot's model (its nominal eqs. (3)-(7), ModelCoeffs)."""
+    from mecanum_twin.params import ModelCoeffs
 
     p = _Recording()
     _Recording.read = set()          # what construction itself read (every field) does not count
+    ModelCoeffs.of(p)
+    model = _Recording.read & set(PARAM_OPTIONS)
+    _Recording.read = set()
     registry[kind](p)
-    assert set(registry[kind].GAINS) == _Recording.read & set(TUNABLE)
+    assert set(registry[kind].GAINS) == (_Recording.read & set(PARAM_OPTIONS)) - model
+    assert not set(registry[kind].GAINS) & model
 
 
 # ------------------------------------------------------------------ docs/scenarios.md agrees with the declarations

@@ -25,10 +25,10 @@ from ..plants import PLANTS
 from ..reproduction.cases import PATHS   # the paper's experiment paths: the held-out default is those not tuned on
 from ..scenario import METHODS, ScenarioError, duration_overrides, load_scenario, parse_value
 
-# The gains a tune may change: controller and observer parameters, never the robot's model (Table 1's
-# masses, motor constants...), which is what the twin is for, not a knob.
-TUNABLE = ("c", "k_1", "k_2", "beta_1", "beta_2", "gamma", "Delta", "eta_delta", "alpha_1", "alpha_2", "eps",
-           "k_p", "k_d", "k_I", "hosmo_lambda", "hosmo_L")
+# The gains a tune may change: the controllers' and observers' declared GAINS, never the robot's model (Table
+# 1's masses, motor constants...), which is what the twin is for, not a knob. A method may change only its own
+# blocks' (method_gains).
+TUNABLE = tuple(dict.fromkeys(g for reg in (CONTROLLERS, OBSERVERS) for cls in reg.values() for g in cls.GAINS))
 # How a 3-vector gain is tuned: one value for all axes, one for x and y plus one for theta, or one per axis.
 AXES = {"shared": ((0, 1, 2),), "xy": ((0, 1), (2,)), "each": ((0,), (1,), (2,))}
 AXIS_SUFFIX = {(0, 1, 2): "", (0, 1): "_xy", (2,): "_theta", (0,): "_x", (1,): "_y"}
