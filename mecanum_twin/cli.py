@@ -16,8 +16,8 @@ import sys
 from pathlib import Path
 
 from . import files, outputs
-from .errors import (EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, check_choice, parse_list,
-                     report_error, warn)
+from .errors import (EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, check_choice, count_arg,
+                     parse_list, report_error, require_plant, warn)
 from .plants import PLANTS
 from .progress import ProgressBar
 from .scenario import METHODS, Scenario, ScenarioError, load_scenario, scenario_dict
@@ -45,16 +45,6 @@ def _load(args, **fixed: str) -> Scenario:
     """The scenario file with ``--set`` applied, then ``fixed`` (``--method``/``--plant`` shorthands win)."""
     overrides = list(args.overrides) + [f"{k}={v}" for k, v in fixed.items() if v is not None]
     return load_scenario(args.scenario, overrides)
-
-
-def _require_plant(plant: str, option: str) -> None:
-    """Fail before running if the plant's module cannot be imported (the MuJoCo twin is optional)."""
-    if plant != "mujoco":
-        return
-    try:
-        importlib.import_module("mecanum_twin.plants.mujoco.plant")
-    except ImportError as exc:
-        raise UsageError(f"{option}: cannot import the MuJoCo plant: {exc}") from None
 
 
 def _recording(option: str):
@@ -175,7 +165,7 @@ def _cmd_run(args) -> int:
     if args.plant is not None:
         check_choice("--plant", args.plant, PLANTS)
     sc = _load(args, method=args.method, plant=args.plant)
-    _require_plant(sc.plant, "--plant mujoco" if args.plant else f"{sc.source}: plant")
+    require_plant(sc.plant, "--plant mujoco" if args.plant else f"{sc.source}: plant")
     if args.view and sc.plant != "mujoco":
         raise UsageError("--view: needs the MuJoCo plant (--plant mujoco); the ideal model has no 3-D scene")
     want_live = args.spawn or args.connect is not None
@@ -234,7 +224,7 @@ def _add_compare(sub) -> None:
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated (default: {','.join(METHODS)})")
     p.add_argument("--plants", help=f"comma-separated from {','.join(PLANTS)} (default: the scenario's plant)")
     p.add_argument("--rrd", metavar="FILE", help="also write all runs into one Rerun recording")
-    p.add_argument("--jobs", type=int, metavar="N",
+    p.add_argument("--jobs", type=count_arg, metavar="N",
                    help="worker processes (default: the core count, at most one per run; 1: the runs one after "
                         "another in this process, each with its progress bar)")
     p.set_defaults(func=_cmd_compare)
@@ -246,7 +236,7 @@ def _cmd_compare(args) -> int:
     base = _load(args)                               # validates the file and --set once, up front
     plants = plants or [base.plant]
     for pl in plants:
-        _require_plant(pl, f"--plants {pl}" if args.plants else f"{base.source}: plant")
+        require_plant(pl, f"--plants {pl}" if args.plants else f"{base.source}: plant")
     rec = _recording("--rrd") if args.rrd else None
     out = Path(args.out) if args.out else Path("runs") / f"{files.safe_name(base.name, 'scenario')}-compare"
     _out_dir(out)
@@ -254,14 +244,9 @@ def _cmd_compare(args) -> int:
         _out_file(args.rrd, "--rrd")
 
     runs = [(m, pl) for pl in plants for m in methods]
-    if args.jobs is not None and args.jobs < 1:
-        raise UsageError(f"--jobs: must be at least 1, got {args.jobs}")
     jobs = min(args.jobs or os.cpu_count() or 1, len(runs))
     scs = [_load(args, method=m, plant=pl) for m, pl in runs]   # every file and --set checked before any run
-    if jobs > 1:
-        results, dirs, interrupted = _compare_pooled(scs, jobs, out, args.quiet)
-    else:
-        results, dirs, interrupted = _compare_here(scs, out, args.quiet)
+    results, dirs, interrupted = _compare_runs(scs, jobs, out, args.quiet)
     if not results:
         warn("interrupted before the first run ended; nothing written")
         return EXIT_INTERRUPTED
@@ -294,39 +279,28 @@ def _compare_dir(sc: Scenario) -> str:
     return f"{method_label(sc)}-{sc.plant}"
 
 
-def _compare_here(scs, out: Path, quiet: bool):
-    """The runs one after another in this process, each with its progress bar."""
-    results, dirs, interrupted = [], [], False
+def _compare_runs(scs, jobs: int, out: Path, quiet: bool):
+    """The runs through the batch runner (:func:`mecanum_twin.experiments.run_scenarios`), each written as it
+    ends: on ``jobs`` processes (one progress bar), or one after another here (``jobs`` 1, each run its bar)."""
+    from .experiments import run_scenarios
+
+    n = len(scs)
+    bar = None if quiet or jobs == 1 else ProgressBar(f"compare ({n} runs on {jobs} processes)")
+
+    written = []
+
+    def write(i, res):
+        _write_run(res, out / _compare_dir(scs[i]))    # written as each run ends: an interrupt keeps them
+        written.append(i)
+        if bar is not None:
+            bar(len(written), n)
+
+    def run_bar(i):
+        return None if quiet else ProgressBar(f"{method_label(scs[i])} on {scs[i].plant} ({i + 1}/{n})")
+
     try:
-        for i, sc in enumerate(scs, 1):
-            res = _simulate(sc, f"{method_label(sc)} on {sc.plant} ({i}/{len(scs)})", quiet)
-            _write_run(res, out / _compare_dir(sc))  # written as each run ends: an interrupt keeps them
-            results.append(res)
-            dirs.append(_compare_dir(sc))
-            if res.status == "interrupted":          # Ctrl-C in the loop: that run ends where it was; stop
-                break
-    except KeyboardInterrupt:                        # Ctrl-C between runs: keep the finished ones
-        interrupted = True
-    return results, dirs, interrupted
-
-
-def _compare_pooled(scs, jobs: int, out: Path, quiet: bool):
-    """The runs on ``jobs`` processes (:func:`mecanum_twin.experiments.iter_cases`), each written as it ends;
-    Ctrl-C stops the running ones where they are (written, marked interrupted) and starts no other."""
-    from .experiments import iter_cases, result_row
-
-    done: dict[int, object] = {}
-    interrupted = False
-    bar = None if quiet else ProgressBar(f"compare ({len(scs)} runs on {jobs} processes)")
-    try:
-        for i, res in iter_cases(scs, jobs, load=lambda sc: sc, row=result_row):
-            _write_run(res, out / _compare_dir(scs[i]))
-            done[i] = res
-            if bar is not None:
-                bar(len(done), len(scs))
-    except KeyboardInterrupt:
-        interrupted = True
-    except (TypeError, ValueError, RuntimeError) as exc:   # a block that could not be built, in a worker
+        done, interrupted = run_scenarios(scs, jobs, write, run_bar)
+    except (TypeError, ValueError, RuntimeError) as exc:   # a block that could not be built
         raise UsageError(f"{scs[0].source}: a run could not start: {exc}") from None
     finally:
         if bar is not None:

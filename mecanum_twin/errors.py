@@ -5,6 +5,9 @@ allowed>``, no traceback, exit status 2.
 """
 from __future__ import annotations
 
+import argparse
+import importlib
+import math
 import sys
 
 PROG = "mecanum-twin"
@@ -29,9 +32,14 @@ def warn(message: str) -> None:
     print(f"{PROG}: {message}", file=sys.stderr)
 
 
+def _choice_problem(value: str, allowed) -> str | None:
+    return None if value in allowed else f"unknown value {value!r}; allowed: {', '.join(allowed)}"
+
+
 def check_choice(option: str, value: str, allowed) -> str:
-    if value not in allowed:
-        raise UsageError(f"{option}: unknown value {value!r}; allowed: {', '.join(allowed)}")
+    problem = _choice_problem(value, allowed)
+    if problem:
+        raise UsageError(f"{option}: {problem}")
     return value
 
 
@@ -45,3 +53,60 @@ def parse_list(option: str, text: str, allowed) -> list[str]:
             raise UsageError(f"{option}: unknown value {it!r}; allowed: a comma-separated subset of "
                              f"{', '.join(allowed)}")
     return list(dict.fromkeys(items))
+
+
+# ------------------------------------------------------------------ option checks shared by every command
+def _count_problem(value: int) -> str | None:
+    return None if value >= 1 else f"must be at least 1, got {value}"
+
+
+def check_count(option: str, value: int) -> int:
+    """A count (``--jobs``, ``--budget``, ``--batch-size``) given to the library: at least 1."""
+    problem = _count_problem(value)
+    if problem:
+        raise UsageError(f"{option}: {problem}")
+    return value
+
+
+def count_arg(text: str) -> int:
+    """argparse ``type`` of a count option: a whole number, at least 1 (argparse names the option)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    problem = _count_problem(value)
+    if problem:
+        raise argparse.ArgumentTypeError(problem)
+    return value
+
+
+def seconds_arg(text: str) -> float:
+    """argparse ``type`` of a duration option (``--duration``): a positive, finite number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
+    return value
+
+
+def choice_arg(allowed):
+    """argparse ``type`` of an option with a fixed set of values (the one-line error lists them)."""
+    def parse(text: str) -> str:
+        problem = _choice_problem(text, allowed)
+        if problem:
+            raise argparse.ArgumentTypeError(problem)
+        return text
+    parse.__name__ = "choice"
+    return parse
+
+
+def require_plant(plant: str, option: str) -> None:
+    """Fail before running if the plant's module cannot be imported (the MuJoCo twin is optional)."""
+    if plant != "mujoco":
+        return
+    try:
+        importlib.import_module("mecanum_twin.plants.mujoco.plant")
+    except ImportError as exc:
+        raise UsageError(f"{option}: cannot import the MuJoCo plant: {exc}") from None

@@ -1,23 +1,23 @@
-"""Run many cases (scenario x method x plant x overrides) on local cores, one row each.
+"""Run many cases (scenario x method x plant x overrides) through the batch runner, one row each.
 
-Shared by the README table script (``benchmarks/ideal_table.py``, the default :class:`Row`) and
-``mecanum-twin reproduce`` (its own loader and row, :mod:`mecanum_twin.reproduction.cases`).
-:func:`iter_cases` is the one place that decides how cases are spread over processes (:func:`run_cases`: the
-rows in the order given); cases that can share a batch run as one ``simulate_batch``.
+Shared by the README table script (``benchmarks/ideal_table.py``, the default :class:`Row`), ``mecanum-twin
+reproduce`` (its own loader and row, :mod:`mecanum_twin.reproduction.cases`) and ``compare``
+(:func:`run_scenarios`). :func:`iter_cases` plans the batches (cases that can share one run as one
+``simulate_batch``); :mod:`mecanum_twin.runner` runs them (here, or on local processes) and is the one place
+that decides how batches are spread; :func:`run_cases` gives the rows in the order given.
 """
 from __future__ import annotations
 
 import math
-import multiprocessing
 import os
-import signal
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
 from dataclasses import dataclass
+from functools import partial
+from operator import itemgetter
 from typing import Callable, Iterator, Sequence, TypeVar
 
-from .pools import limit_blas_threads, restore_blas_threads, stop_pool
+from .runner import BatchLost, Job, LostError, Runner
 from .scenario import load_scenario
-from .simulate import group_batches, simulate_batch
+from .simulate import group_batches
 
 C = TypeVar("C")
 R = TypeVar("R")
@@ -34,7 +34,7 @@ class Case:
 
 @dataclass
 class Row:
-    """One finished case: what it was, how it ended, its metrics (:func:`mecanum_twin.metrics.compute_metrics`)."""
+    """One finished case: what it was, how it ended, its metrics (:mod:`mecanum_twin.metrics`)."""
 
     case: Case
     scenario: str                      # the scenario's name
@@ -57,17 +57,6 @@ def _q(v: str) -> str:
     return '"' + v + '"'
 
 
-def run_batch(cases: Sequence[C], scs: Sequence, row: Callable = case_row, keep=None,
-              one_thread: bool = False) -> list[R]:
-    """Cases that share a batch key and their scenarios, run as one
-    :func:`~mecanum_twin.simulate.simulate_batch`: ``[row(case, scenario, result)]``. Module level, so a process
-    pool can run it. ``one_thread``: the twin steps its MjData on one thread (the pool's processes already use
-    the cores)."""
-    extra = {"threads": 1} if one_thread and scs and scs[0].plant == "mujoco" else {}
-    batch = simulate_batch(scs, keep=keep, **extra)
-    return [row(c, sc, res) for c, sc, res in zip(cases, scs, batch)]
-
-
 def plan_batches(scs: Sequence, jobs: int = 1) -> list[list[int]]:
     """Indices of the scenarios ``scs`` in batches of the same :func:`~mecanum_twin.simulate.batch_key`. Groups
     stay whole (a larger batch costs less per run) unless there are fewer groups than ``jobs``: then each is cut
@@ -88,114 +77,68 @@ def result_row(case, sc, res):
     return res
 
 
-def _raise_once(signum, frame):
-    signal.signal(signal.SIGINT, signal.SIG_IGN)      # a second Ctrl-C (or the forwarded one) is not a second stop
-    raise KeyboardInterrupt
-
-
-_STOP = None   # in a pool worker: the pool's event "Ctrl-C happened, start no more batches"
-
-
-def _worker_init(stop) -> None:
-    global _STOP
-    _STOP = stop
-    signal.signal(signal.SIGINT, signal.SIG_IGN)      # an idle worker ignores Ctrl-C; a running batch stops
-
-
-def _worker_batch(cases, scs, row, keep):
-    """:func:`run_batch` in a pool worker: Ctrl-C stops the batch where it is, and the loop returns what it
-    computed (the runs marked interrupted) instead of the worker dying with it. None: not run (stopped before
-    it began; the pool queues a batch ahead, past the reach of ``Future.cancel``)."""
-    if _STOP is not None and _STOP.is_set():
-        return None
-    signal.signal(signal.SIGINT, _raise_once)
-    try:
-        return run_batch(cases, scs, row, keep, True)
-    finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _interrupted(rows) -> bool:
-    return any(getattr(r, "message", "").startswith("interrupted") for r in rows)
+def _pair_row(row: Callable, item, sc, res):
+    return row(item[0], sc, res)       # item: (case, its scenario, loaded here once)
 
 
 def iter_cases(cases: Sequence[C], jobs: int | None = None, load: Callable = load_case, row: Callable = case_row,
-               keep_series: bool = True) -> Iterator[tuple[int, R]]:
+               keep_series: bool = True, progress: Callable | None = None) -> Iterator[tuple[int, R]]:
     """``(index, row(case, scenario, result))`` for every case, as its batch finishes (any order), on ``jobs``
-    processes (default: all cores; 1: here, one batch after another).
+    processes (default: all cores; 1: here, one batch after another) (:class:`mecanum_twin.runner.Runner`).
 
-    Cases are grouped into batches (:func:`plan_batches`) and each batch is one ``simulate_batch`` in a
-    worker; batched runs give the numbers the runs give alone, so the grouping changes speed, not results.
-    ``row`` must be a module-level function (it is pickled to the workers, with the scenarios ``load`` made).
-    ``keep_series=False`` keeps metrics only (a row function that reads series needs them).
+    Cases are grouped into batches (:func:`plan_batches`) and each batch is one ``simulate_batch``; batched
+    runs give the numbers the runs give alone, so the grouping changes speed, not results. ``row`` must be a
+    module-level function (it is pickled to the workers, with the scenarios ``load`` made). ``keep_series=False``
+    keeps metrics only (a row function that reads series needs them). ``progress(indices)``: a progress bar
+    (or None) for a batch run in this process.
 
     Ctrl-C: the batches running stop where they are and their rows still come (runs marked interrupted, with
-    what they computed); batches not started never run; then ``KeyboardInterrupt`` is raised. (A Ctrl-C that
-    lands in the caller's own code, between two rows, closes the generator instead: the workers are stopped and
-    the batches still running are lost.)"""
+    what they computed); batches not started never run; then ``KeyboardInterrupt`` is raised (the runner's
+    rule). A batch lost with its worker raises :class:`~mecanum_twin.runner.LostError`."""
     jobs = jobs or os.cpu_count() or 1
-    scs = [load(c) for c in cases]            # once, here: the workers get the scenarios themselves
-    plan = plan_batches(scs, jobs)
-    keep = None if keep_series else ()
-    if jobs == 1:
-        for idx in plan:
-            rows = run_batch([cases[i] for i in idx], [scs[i] for i in idx], row, keep)
-            yield from zip(idx, rows)
-            if _interrupted(rows):            # the loop caught Ctrl-C: the batch ended early; stop here
-                raise KeyboardInterrupt
-        return
-    saved_threads = limit_blas_threads()
-    ctx = multiprocessing.get_context()
-    stop = ctx.Event()
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(stop,))
-    clean = False
-    try:
-        futures = {pool.submit(_worker_batch, [cases[i] for i in idx], [scs[i] for i in idx], row, keep): idx
-                   for idx in plan}
-        pending = set(futures)
-        try:
-            # rows as batches finish (not in submission order), so the progress never stalls behind a long one
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in done:
-                    yield from zip(futures[f], f.result())
-            clean = True
-        except KeyboardInterrupt:
-            stop.set()
-            running = [f for f in pending if not f.cancel()]
-            for proc in list((getattr(pool, "_processes", None) or {}).values()):
-                try:                          # the terminal's Ctrl-C reached them already; a kill of this one did not
-                    os.kill(proc.pid, signal.SIGINT)
-                except OSError:
-                    pass
-            try:
-                for f in as_completed(running, timeout=60):
-                    try:
-                        rows = f.result()
-                    except BaseException:  # noqa: BLE001 - stopped before its loop began: nothing to keep
-                        rows = None
-                    if rows is not None:
-                        yield from zip(futures[f], rows)
-            except TimeoutError:      # a batch that does not stop within a minute is given up (finally: terminated)
-                pass
-            raise
-    finally:
-        if clean:
-            pool.shutdown(wait=True)
-        else:   # interrupted, a batch raised, or the caller stopped reading: do not wait for running batches
-            stop_pool(pool)
-        restore_blas_threads(saved_threads)
+    items = [(c, load(c)) for c in cases]     # once, here: the workers get the scenarios themselves
+    plan = plan_batches([sc for _, sc in items], jobs)
+    job = Job(load=itemgetter(1), row=partial(_pair_row, row), keep=None if keep_series else ())
+    with Runner(jobs) as runner:
+        for idx, out in runner.run(job, [(tuple(idx), [items[i] for i in idx]) for idx in plan], progress):
+            if isinstance(out, BatchLost):
+                raise LostError(f"a batch was lost: {out.why}")
+            yield from zip(idx, out.rows)
 
 
 def run_cases(cases: Sequence[C], jobs: int | None = None, progress=None, load: Callable = load_case,
-              row: Callable = case_row, keep_series: bool = True) -> list[R]:
+              row: Callable = case_row, keep_series: bool = True, order: Sequence[int] | None = None) -> list[R]:
     """``row(case, scenario, result)`` for every case, in the order given (:func:`iter_cases`);
-    ``progress(done, total)`` as batches finish."""
+    ``progress(done, total)`` as batches finish. ``order``: the indices in the order to plan them (e.g. the
+    most expensive first, so the pool's last batch is short); the rows still come in the order given."""
+    order = list(range(len(cases))) if order is None else list(order)
     results: list = [None] * len(cases)
     done = 0
-    for i, r in iter_cases(cases, jobs, load, row, keep_series):
-        results[i] = r
+    for i, r in iter_cases([cases[j] for j in order], jobs, load, row, keep_series):
+        results[order[i]] = r
         done += 1
         if progress:
             progress(done, len(cases))
     return results
+
+
+def run_scenarios(scs: Sequence, jobs: int, on_result: Callable | None = None, progress: Callable | None = None
+                  ) -> tuple[dict[int, object], bool]:
+    """Each scenario's whole :class:`~mecanum_twin.simulate.Result` (series kept), as batches finish
+    (``compare``): ``on_result(index, result)`` as each comes, ``progress(index)`` a progress bar (or None) for
+    a run in this process. Returns ``({index: result}, interrupted)``: Ctrl-C stops the running runs where they
+    are (their results come, marked interrupted) and starts no other; nothing finished is lost."""
+    done: dict[int, object] = {}
+    try:
+        for i, res in iter_cases(scs, jobs, load=_same, row=result_row,
+                                 progress=(lambda idx: progress(idx[0])) if progress else None):
+            if on_result is not None:
+                on_result(i, res)
+            done[i] = res
+    except KeyboardInterrupt:
+        return done, True
+    return done, False
+
+
+def _same(x):
+    return x

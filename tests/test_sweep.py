@@ -18,7 +18,7 @@ import pytest
 from mecanum_twin import cli
 from mecanum_twin.outputs import TIMING_KEYS
 from mecanum_twin.sweep import POSE_NOISE_KEY, SWEEP_DIR, SweepError, expand, load_sweep, run_sweep
-from mecanum_twin.sweep import backends
+from mecanum_twin import runner
 from mecanum_twin.sweep.spec import MAX_BATCH, MIN_BATCHES
 
 # Two methods x PID gains that hold or diverge within 0.05 s (k_p = 1e6) x 2 noise levels: 8 runs of 0.3 s,
@@ -219,14 +219,14 @@ def test_cli_prints_summary_and_exits_1_on_diverged_runs(tmp_path, capsys):
 
 
 def test_a_run_that_raises_is_recorded(tmp_path, monkeypatch):
-    real = backends._simulate_all
+    real = runner.simulate_scenarios
 
-    def flaky(scenarios):     # the eps = 0.02 runs raise, inside the batch and again alone
+    def flaky(scenarios, *a, **k):     # the eps = 0.02 runs raise, inside the batch and again alone
         if any(sc.params.eps == 0.02 for sc in scenarios):
             raise FloatingPointError("boom\nsecond line")
-        return real(scenarios)
+        return real(scenarios, *a, **k)
 
-    monkeypatch.setattr(backends, "_simulate_all", flaky)
+    monkeypatch.setattr(runner, "simulate_scenarios", flaky)
     res = run_sweep(_write(tmp_path, SMALL), tmp_path / "o", jobs=1)
     rows = list(csv.DictReader(open(tmp_path / "o" / "runs.csv")))
     errs = [r for r in rows if r["status"] == "error"]
@@ -265,8 +265,8 @@ def test_resume_after_an_interruption_equals_an_uninterrupted_sweep(tmp_path, re
 
 
 # the command, with each batch held back 0.5 s after it is computed: the kill lands while batches remain
-_SLOW = ("import sys, time; import mecanum_twin.sweep.backends as b; real = b._simulate_all; "
-         "b._simulate_all = lambda s: (real(s), time.sleep(0.5))[0]; from mecanum_twin.cli import main; "
+_SLOW = ("import sys, time; import mecanum_twin.runner as b; real = b.simulate_scenarios; "
+         "b.simulate_scenarios = lambda *a, **k: (real(*a, **k), time.sleep(0.5))[0]; from mecanum_twin.cli import main; "
          "sys.exit(main(sys.argv[1:]))")
 
 
@@ -350,20 +350,20 @@ def test_set_option_fixes_a_key_for_every_run(tmp_path, capsys):
 
 
 def test_ray_retries_a_task_whose_worker_died(tmp_path, local_ray):
-    def _dies_once(batch):     # nested: Ray ships it by value (the workers cannot import this test file)
+    def _dies_once(i, where):     # nested: Ray ships it by value (the workers cannot import this test file)
         """A batch whose worker process dies the first time (a lost node, an OOM kill), then runs."""
-        marker = Path(batch[2]) / f"died-{batch[0]}"
+        marker = Path(where) / f"died-{i}"
         if not marker.exists():
             marker.write_text("")
             os._exit(1)
-        return batch[0], [{"run": batch[0]}]
+        return [{"run": i}]
 
-    session = backends.RaySession(2)
-    got = dict(session.run([(i, [], str(tmp_path)) for i in range(3)], max_retries=2, fn=_dies_once))
+    session = runner.RaySession(2)
+    got = dict(session.map(_dies_once, [(i, (i, str(tmp_path))) for i in range(3)], max_retries=2))
     assert got == {i: [{"run": i}] for i in range(3)} and len(list(tmp_path.glob("died-*"))) == 3
     (tmp_path / "again").mkdir()        # no retry allowed: the batch is lost, and said so
-    lost = dict(session.run([(9, [], str(tmp_path / "again"))], max_retries=0, fn=_dies_once))
-    assert isinstance(lost[9], backends.BatchLost) and "Ray task failed" in lost[9].why
+    lost = dict(session.map(_dies_once, [(9, (9, str(tmp_path / "again")))], max_retries=0))
+    assert isinstance(lost[9], runner.BatchLost) and "Ray task failed" in lost[9].why
 
 
 def test_reproduce_reports_where_the_claims_hold_over_a_sweep(tmp_path, capsys):

@@ -9,7 +9,7 @@ per wheel, a 0.25 ms physics step). Writes ``results.csv``, ``results.json``, ``
 verdicts from :mod:`mecanum_twin.reproduction.claims`, the ideal-versus-twin section) and PNG figures
 (:mod:`mecanum_twin.reproduction.figures`, matplotlib, an optional extra).
 
-This module is the command: options, the process pool, the files. What runs is :mod:`mecanum_twin.reproduction.cases`
+This module is the command: options, the files (the runs go through :mod:`mecanum_twin.runner`). What runs is :mod:`mecanum_twin.reproduction.cases`
 (the cases and the worker :func:`~mecanum_twin.reproduction.cases.run_one`); the data, :mod:`.rows`; what is
 written, :mod:`mecanum_twin.reproduction.report`.
 """
@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from .. import outputs
-from ..errors import EXIT_INCOMPLETE, EXIT_OK, PROG, parse_list
+from ..errors import EXIT_INCOMPLETE, EXIT_OK, PROG, count_arg, parse_list, require_plant, seconds_arg
 from ..errors import report_error as _error
 from ..experiments import run_cases
 from ..plants import PLANTS
@@ -34,7 +34,7 @@ from .cases import (LOAD_PAIR, MATRIX_METHODS, PATHS, SCENARIO_DIR, add_load_eff
                      duration_overrides, load_study_case, case_row)
 from .report import Report
 from ..machine import machine, versions
-from .rows import CaseRow, Meta, results_csv, results_record
+from .rows import Meta, results_csv, results_record
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -50,11 +50,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="comma-separated subset of the methods (default: all four; claims about a missing one "
                         "are 'not measurable')")
     p.add_argument("--paths", default=",".join(PATHS), help=f"comma-separated subset of {','.join(PATHS)}")
-    p.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default: the core count)")
+    p.add_argument("--jobs", type=count_arg, default=None, metavar="N", help="worker processes (default: the core count)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key in every run (as for `run`; e.g. duration=5 for a quick look: "
                         "the report then says the setting is not the paper's)")
-    p.add_argument("--duration", type=float, metavar="SECONDS",
+    p.add_argument("--duration", type=seconds_arg, metavar="SECONDS",
                    help="shorten every run (the load step moves to the same fraction of the run); for a quick "
                         "look or a test: the report then says the setting is not the paper's")
     p.add_argument("--no-diagnostics", action="store_true",
@@ -114,8 +114,6 @@ def run(args) -> int:
         paths = _parse_list("--paths", args.paths, PATHS)
     except ValueError as exc:
         return _error(str(exc))
-    if args.jobs is not None and args.jobs < 1:
-        return _error(f"--jobs: must be at least 1, got {args.jobs}")
     if not args.no_figures:
         from .figures import MissingMatplotlib, require_matplotlib
         try:
@@ -124,11 +122,9 @@ def run(args) -> int:
             return _error(f"reproduce: {exc}")
     if "mujoco" in plants:
         try:
-            import mecanum_twin.plants.mujoco.plant  # noqa: F401, PLC0415
-        except ImportError as exc:
-            return _error(f"--plants mujoco: cannot import the MuJoCo plant ({exc}); use --plants ideal")
-    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
-        return _error(f"--duration: must be a positive number of seconds, got {args.duration}")
+            require_plant("mujoco", "--plants mujoco")
+        except ValueError as exc:
+            return _error(f"{exc}; use --plants ideal")
     from ..sweep.claims import claim_regions
     regions = []
     for d in args.conditions:                        # read the sweeps now: a bad directory fails before any run
@@ -166,7 +162,8 @@ def run(args) -> int:
     t0 = time.perf_counter()
     bar = None if args.quiet else ProgressBar("reproduce", delay=0.0)
     try:   # matrix and variants together: a variant that differs only per run (the supply) joins a batch
-        rows = _run_batch(cases + diag, jobs, bar, 0, total)
+        todo = cases + diag
+        rows = run_cases(todo, jobs, bar, load=load_study_case, row=case_row, order=cost_order(todo))
     finally:
         if bar is not None:
             bar.close()
@@ -215,19 +212,6 @@ def run(args) -> int:
         print(f"{PROG}: runs that diverged: {'; '.join(bad)} (in the files with \"complete\": false)", file=sys.stderr)
         return EXIT_INCOMPLETE
     return EXIT_OK
-
-
-def _run_batch(cases, jobs, bar, offset, total) -> list[CaseRow]:
-    """The rows of ``cases``, in their order (run most expensive first, so the pool's last job is short)."""
-    if not cases:
-        return []
-    order = cost_order(cases)
-    done = run_cases([cases[i] for i in order], jobs, (lambda k, n: bar(offset + k, total)) if bar else None,
-                     load=load_study_case, row=case_row)
-    rows: list = [None] * len(cases)
-    for i, r in zip(order, done):
-        rows[i] = r
-    return rows
 
 
 def _print_summary(outcomes, plants, meta, out, figures, markdown) -> None:

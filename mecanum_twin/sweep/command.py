@@ -13,12 +13,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..scenario import ScenarioError, parse_value
-from .backends import BACKENDS, BackendError
-from .spec import SweepError, shipped_sweeps
-
-from ..errors import EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG
+from ..errors import EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, count_arg
 from ..errors import report_error as _error
+from ..runner import BackendError, add_backend_options, check_backend
+from ..scenario import ScenarioError, parse_value
+from .spec import MAX_BATCH, MIN_BATCHES, SweepError, shipped_sweeps
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -31,15 +30,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     f"{', '.join(shipped_sweeps())}. Exit 1 if runs diverged or failed (recorded), 2 on bad "
                     "input, 130 interrupted (--resume finishes it).")
     p.add_argument("sweep", metavar="SWEEP", help="sweep file (TOML, docs/sweeps.md) or a shipped sweep's name")
-    p.add_argument("--backend", default="local", help=f"{' or '.join(BACKENDS)} (default: local, a process pool)")
-    p.add_argument("--address", metavar="ADDR",
-                   help="with --backend ray: an existing Ray cluster (e.g. ray://head:10001 or auto); default: "
-                        "start a local Ray for the sweep")
-    p.add_argument("--jobs", type=int, metavar="N", help="worker processes, or the local Ray's CPUs (default: "
-                                                          "the core count)")
-    p.add_argument("--batch-size", type=int, metavar="N",
-                   help="runs per batch (default: the file's batch_size, else at most 50 and at least 16 batches "
-                        "in all)")
+    add_backend_options(p, "sweep")
+    p.add_argument("--jobs", type=count_arg, metavar="N", help="worker processes, or the local Ray's CPUs "
+                                                               "(default: the core count)")
+    p.add_argument("--batch-size", type=count_arg, metavar="N",
+                   help=f"runs per batch (default: the file's batch_size, else at most {MAX_BATCH} and at least "
+                        f"{MIN_BATCHES} batches in all)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="fix a scenario key for every run, as the file's [set] (duration=4 for a quick look); "
                         "VALUE is a TOML value; repeat for several keys")
@@ -75,11 +71,8 @@ def main(args) -> int:
     from .run import run_sweep
     from .spec import load_sweep
 
-    if args.backend not in BACKENDS:
-        return _error(f"--backend: unknown value {args.backend!r}; allowed: {', '.join(BACKENDS)}")
-    if args.address is not None and args.backend != "ray":
-        return _error("--address: only with --backend ray")
     try:
+        check_backend(args.backend, args.address)
         sweep = load_sweep(args.sweep)
         for item in args.overrides:
             if "=" not in item:
@@ -92,7 +85,7 @@ def main(args) -> int:
                   f"{', '.join(sweep.plants)}; backend {args.backend}", file=sys.stderr)
         res = run_sweep(sweep, out, backend=args.backend, jobs=args.jobs, address=args.address,
                         resume=args.resume, batch_size=args.batch_size, progress=not args.quiet)
-    except (SweepError, ScenarioError, BackendError) as exc:
+    except (SweepError, ScenarioError, BackendError, UsageError) as exc:
         return _error(str(exc))
     except KeyboardInterrupt:
         print(f"\n{PROG}: sweep interrupted; the finished runs are on disk: run the same command with --resume "

@@ -17,7 +17,9 @@ from pathlib import Path
 from .. import files as run_outputs
 from ..progress import ProgressBar
 from . import outputs as so
-from .backends import BACKENDS, RAY_MAX_RETRIES, BatchLost, RaySession, local_pool, serial
+from ..errors import check_count
+from ..runner import RAY_MAX_RETRIES, BatchLost, Runner
+from .backends import sweep_job
 from .expand import Plan, cost_order, expand
 from .spec import Sweep, SweepError, load_sweep
 
@@ -63,12 +65,8 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, *, backend: str = "loc
     ``on_batch(batch, runs_done_this_call)`` is called after each batch is on disk (a test stops a sweep
     there). Raises :class:`SweepError` / ``BackendError`` on bad input, before anything runs; re-raises
     ``KeyboardInterrupt`` after writing the files of what finished."""
-    if backend not in BACKENDS:
-        raise SweepError(f"--backend: unknown value {backend!r}; allowed: {', '.join(BACKENDS)}")
-    if jobs is not None and jobs < 1:
-        raise SweepError(f"--jobs: must be at least 1, got {jobs}")
-    if batch_size is not None and batch_size < 1:
-        raise SweepError(f"--batch-size: must be at least 1, got {batch_size}")
+    if batch_size is not None:
+        check_count("--batch-size", batch_size)
     if not isinstance(sweep, Sweep):
         sweep = load_sweep(sweep)
     if batch_size is not None:
@@ -97,16 +95,19 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, *, backend: str = "loc
     except OSError as exc:
         raise SweepError(f"--out {out}: cannot create the directory: {exc.strerror or exc}") from None
 
-    jobs = jobs or os.cpu_count() or 1
-    session = RaySession(jobs, address) if backend == "ray" else None    # fails here if Ray is missing
+    if resume:
+        records, done, _ = so.read_parts(out, plan.fingerprint)
+    else:
+        records, done = {}, set()
+    todo = [b for b in cost_order(plan) if b not in done]
+    jobs = (os.cpu_count() or 1) if jobs is None else jobs
+    if backend != "ray":
+        jobs = min(jobs, max(len(todo), 1))
+    runner = Runner(jobs, backend, address, ray_retries)     # fails here if Ray is missing or --jobs is bad
     try:
-        if resume:
-            records, done, _ = so.read_parts(out, plan.fingerprint)
-        else:
+        if not resume:
             so.clear_parts(out)
-            records, done = {}, set()
-        todo = [b for b in cost_order(plan) if b not in done]
-        workers = session.cpus() if session else min(jobs, max(len(todo), 1))
+        workers = runner.workers
         meta = {"sweep": {"name": sweep.name, "file": sweep.source, "base": str(sweep.base_path),
                           "description": sweep.description, "text": sweep.text},
                 "fingerprint": plan.fingerprint, "runs": len(plan.runs), "batches": len(plan.batches),
@@ -119,22 +120,20 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, *, backend: str = "loc
         meta["status"] = "running"
         run_outputs.atomic_write(state_path, run_outputs.dumps_json(meta))
 
-        payloads = [(b, [(rid, plan.runs[rid].raw) for rid in plan.batches[b]], plan.source) for b in todo]
-        if session is not None:
-            stream = session.run(payloads, max_retries=ray_retries)
-        elif workers == 1:
-            stream = serial(payloads)
-        else:
-            stream = local_pool(payloads, workers)
+        payloads = [(b, [(rid, plan.runs[rid].raw) for rid in plan.batches[b]]) for b in todo]
+        stream = runner.run(sweep_job(plan.source), payloads)
         bar = _Bar(sweep.name, sum(len(p[1]) for p in payloads), len(records), len(plan.runs)) if progress else None
         lost: list[tuple[int, str]] = []
         ran, status, t0 = 0, "interrupted", time.perf_counter()
         try:
             with closing(stream):
-                for b, recs in stream:
-                    if isinstance(recs, BatchLost):
-                        lost.append((b, recs.why))
+                for b, out_b in stream:
+                    if isinstance(out_b, BatchLost):
+                        lost.append((b, out_b.why))
                         continue
+                    if out_b.interrupted:     # Ctrl-C reached its loop: not a result, its runs stay missing
+                        continue
+                    recs = out_b.rows
                     so.write_part(out, plan.fingerprint, b, recs)
                     records.update({r["run"]: r for r in recs})
                     ran += len(recs)
@@ -156,6 +155,5 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, *, backend: str = "loc
             run_outputs.atomic_write(out / "summary.csv", so.summary_csv(summary))
             run_outputs.atomic_write(state_path, run_outputs.dumps_json(meta))
     finally:
-        if session is not None:
-            session.close()
+        runner.close()
     return SweepOutcome(plan, records, summary, status, out, ran, wall, lost)
