@@ -1,7 +1,7 @@
 """``mecanum-twin tune``: search the gains of a tune file, then check them where they were not tuned.
 
-    mecanum-twin tune TUNE.toml [--plant ideal|mujoco] [--budget N] [--jobs N] [--out DIR] [--resume]
-                      [--duration S] [--no-figures] [--quiet]
+    mecanum-twin tune TUNE.toml [--plant ideal|mujoco] [--budget N] [--jobs N] [--backend local|ray]
+                      [--address ADDR] [--out DIR] [--resume] [--duration S] [--no-figures] [--quiet]
 
 Writes ``DIR/history.csv`` after every generation (an interrupted tune keeps them; ``--resume`` goes on
 from there), then ``tuned.toml``, ``report.md``, ``summary.json`` and ``convergence.png``. The file format
@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
-import math
 import sys
 import time
 from pathlib import Path
@@ -27,8 +26,9 @@ from .objective import describe
 from .search import Runner, run_search
 from .spec import TuneError, load_tune, run_overrides
 
-from ..errors import EXIT_INTERRUPTED, EXIT_OK, PROG
+from ..errors import EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, count_arg, require_plant, seconds_arg
 from ..errors import report_error as _error
+from ..runner import BackendError, add_backend_options, check_backend
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -43,13 +43,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "(history.csv keeps the finished generations: rerun with --resume).")
     p.add_argument("tune_file", metavar="TUNE.toml", help="tune file, or a shipped tune by name (rstsm_hgo, pid: scenarios/tune/*.toml)")
     p.add_argument("--plant", choices=PLANTS, help="plant to tune on (default: the file's, else ideal)")
-    p.add_argument("--budget", type=int, metavar="N", help="candidates to evaluate (default: the file's budget)")
-    p.add_argument("--jobs", type=int, default=1, metavar="N",
-                   help="processes a generation's batch is split over (default 1; results do not depend on it)")
+    p.add_argument("--budget", type=count_arg, metavar="N", help="candidates to evaluate (default: the file's budget)")
+    p.add_argument("--jobs", type=count_arg, default=1, metavar="N",
+                   help="processes a generation's batch is split over, or the local Ray's CPUs (default 1; results "
+                        "do not depend on it)")
+    add_backend_options(p, "tune")
     p.add_argument("--out", metavar="DIR", help="output directory (default: runs/tune-<name>-<plant>)")
     p.add_argument("--resume", action="store_true",
                    help="go on from DIR/history.csv: generations found there are read back, not simulated")
-    p.add_argument("--duration", type=float, metavar="SECONDS",
+    p.add_argument("--duration", type=seconds_arg, metavar="SECONDS",
                    help="shorten every run (events move to the same fraction of the run), for a quick look")
     p.add_argument("--no-figures", action="store_true", help="write no convergence.png (matplotlib not needed)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -59,30 +61,30 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def _command(args) -> str:
     parts = [PROG, "tune", args.tune_file]
-    for opt in ("plant", "budget", "jobs", "out", "duration"):
+    for opt in ("plant", "budget", "jobs", "backend", "address", "out", "duration"):
         v = getattr(args, opt)
-        if v is not None and not (opt == "jobs" and v == 1):
+        if v is not None and not (opt == "jobs" and v == 1) and not (opt == "backend" and v == "local"):
             parts += [f"--{opt}", f"{v:g}" if isinstance(v, float) else str(v)]
     parts += [f"--{f.replace('_', '-')}" for f in ("resume", "no_figures") if getattr(args, f)]
     return " ".join(parts)
 
 
+def _where(backend: str, workers: int) -> str:
+    """Where the batches ran, for the report and the last line."""
+    return f"{workers} process(es)" if backend == "local" else f"Ray tasks on {workers} CPUs"
+
+
 def main(args) -> int:
     try:
         return _main(args)
-    except (TuneError, ScenarioError) as exc:
+    except (TuneError, ScenarioError, UsageError, BackendError) as exc:
         return _error(str(exc))
 
 
 def _main(args) -> int:
     from ..machine import machine
 
-    if args.jobs < 1:
-        return _error(f"--jobs: must be at least 1, got {args.jobs}")
-    if args.budget is not None and args.budget < 1:
-        return _error(f"--budget: must be at least 1, got {args.budget}")
-    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
-        return _error(f"--duration: must be a positive number of seconds, got {args.duration}")
+    check_backend(args.backend, args.address)
     spec = load_tune(args.tune_file, plant=args.plant, budget=args.budget)
     if args.duration is not None:
         for rs in spec.scenarios + spec.held_out:     # e.g. an event past the new end: fail now
@@ -91,10 +93,7 @@ def _main(args) -> int:
             except ScenarioError as exc:
                 return _error(f"--duration {args.duration:g}: {exc}")
     if spec.plant == "mujoco":
-        try:
-            import mecanum_twin.plants.mujoco.plant  # noqa: F401, PLC0415
-        except ImportError as exc:
-            return _error(f"--plant mujoco: cannot import the MuJoCo plant ({exc}); use --plant ideal")
+        require_plant("mujoco", "--plant mujoco")
     figure_note = ""
     if not args.no_figures:
         try:
@@ -122,7 +121,8 @@ def _main(args) -> int:
         say(f"  generation {o.generations}/{spec.generations}: best objective {o.best.objective:.4g} "
             f"({len(o.candidates)} candidates, {time.perf_counter() - t0:.1f} s)")
 
-    with Runner(args.jobs, progress=not args.quiet) as runner:
+    with Runner(args.jobs, progress=not args.quiet, backend=args.backend, address=args.address) as runner:
+        where = _where(args.backend, runner.runner.workers)
         try:
             outcome = run_search(spec, runner, previous=previous, on_generation=on_generation,
                                  duration=args.duration)
@@ -141,7 +141,7 @@ def _main(args) -> int:
     default_params = load_scenario(spec.scenarios[0].path,
                                    run_overrides(spec, spec.scenarios[0], spec.plant)).params
     meta = {"command": _command(args), "date": datetime.datetime.now().strftime("%Y-%m-%d %H:%M"),
-            "machine": machine(), "jobs": args.jobs, "duration": args.duration, "search_s": t1 - t0,
+            "machine": machine(), "jobs": args.jobs, "backend": args.backend, "where": where, "duration": args.duration, "search_s": t1 - t0,
             "checks_s": t2 - t1, "total_s": t2 - t0, "figure_note": figure_note}
     figure = None
     if not figure_note:
@@ -168,7 +168,7 @@ def _main(args) -> int:
                     "tuned": [dataclasses.asdict(s) for s in c.tuned]} for c in results]}))
 
     print(f"tune {spec.name}: {len(outcome.candidates)} candidates in {t1 - t0:.1f} s (validation {t2 - t1:.1f} s, "
-          f"total {t2 - t0:.1f} s, {args.jobs} process(es))")
+          f"total {t2 - t0:.1f} s, {where})")
     for k, v in tuned.items():
         dv = getattr(default_params, k)
         fmt = (lambda x: "[" + ", ".join(f"{y:.4g}" for y in x) + "]") if isinstance(v, list) else (lambda x: f"{x:.4g}")

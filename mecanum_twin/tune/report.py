@@ -191,7 +191,7 @@ def report_md(spec: TuneSpec, meta: dict, outcome, default_params, tuned: dict, 
          f"- Search: differential evolution ({spec.strategy}, mutation {spec.mutation[0]:g}-{spec.mutation[1]:g}, "
          f"recombination {spec.recombination:g}), seed {spec.seed}, {outcome.generations} generations x "
          f"{spec.population} candidates = {len(outcome.candidates)} evaluated (budget {spec.budget}); each "
-         f"generation is one batch of {spec.population} x {len(spec.scenarios)} runs on {meta['jobs']} process(es)"
+         f"generation is one batch of {spec.population} x {len(spec.scenarios)} runs on {meta.get('where') or str(meta['jobs']) + ' process(es)'}"
          + (f"; {outcome.replayed} read back from history.csv (--resume)" if outcome.replayed else "") + ".",
          f"- Time: search {meta['search_s']:.1f} s, validation {meta['checks_s']:.1f} s, total {meta['total_s']:.1f} s.",
          "",

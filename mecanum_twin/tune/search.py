@@ -1,6 +1,6 @@
 """The search: :func:`scipy.optimize.differential_evolution` with ``vectorized=True``, so each generation's
 whole population x the tuning scenarios is one :func:`mecanum_twin.simulate_batch` call (split over
-``jobs`` processes, in order, so the numbers do not depend on ``jobs``).
+``jobs`` processes or Ray's CPUs by the batch runner, in order, so the numbers do not depend on ``jobs``).
 
 DE works on the unit cube; :class:`~mecanum_twin.tune.spec.Space` maps it to gains (linear or log). The
 initial population is a Latin hypercube drawn from the tune's seed, with the base scenario's gains as its
@@ -13,67 +13,59 @@ start and answers every generation already in ``history.csv`` from the file inst
 from __future__ import annotations
 
 import math
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..pools import limit_blas_threads, restore_blas_threads
+from ..progress import ProgressBar
+from ..runner import Job, LostError
+from ..runner import Runner as BatchRunner
 from ..scenario import load_scenario
 from .objective import RunScore, aggregate, score_run
 from .spec import RunSpec, TuneError, TuneSpec, run_overrides
 
 
 # ------------------------------------------------------------------ running candidates
-def run_chunk(items: list[tuple[str, dict]], progress=None) -> list[dict]:
-    """Worker: load each ``(scenario path, overrides)`` and run them all as one batch (metrics only)."""
-    from .. import simulate_batch
+def load_item(item):
+    path, overrides = item
+    return load_scenario(path, overrides)
 
-    scs = [load_scenario(path, ov) for path, ov in items]
-    with np.errstate(all="ignore"):      # a diverging candidate overflows on its way out: expected, penalized
-        batch = simulate_batch(scs, keep=(), progress=progress)
-    return [{"metrics": r.metrics, "complete": r.complete, "message": r.message, "status": r.status,
-             "duration": sc.duration} for sc, r in zip(scs, batch)]
+
+def item_row(item, sc, res) -> dict:
+    return {"metrics": res.metrics, "complete": res.complete, "message": res.message, "status": res.status,
+            "duration": sc.duration}
+
+
+# Each ``(scenario path, overrides)`` loaded in the worker, metrics only; a diverging candidate overflows on its
+# way out: expected (penalized), so numpy's warnings are off.
+TUNE_JOB = Job(load=load_item, row=item_row, keep=(), quiet_fp=True)
 
 
 class Runner:
-    """Runs lists of ``(path, overrides)`` on ``jobs`` processes: contiguous chunks, one batch each, results
-    in the order given (so ``jobs`` changes the speed, never the numbers)."""
+    """Runs lists of ``(path, overrides)`` through the batch runner (:class:`mecanum_twin.runner.Runner`: here,
+    ``jobs`` local processes, or Ray): contiguous chunks, one batch each, results in the order given (so
+    ``jobs`` changes the speed, never the numbers). Ctrl-C (a run that came back interrupted) raises
+    ``KeyboardInterrupt``: a generation is whole or not at all."""
 
-    def __init__(self, jobs: int = 1, progress: bool = False):
-        self.jobs = max(1, int(jobs))
+    def __init__(self, jobs: int = 1, progress: bool = False, backend: str = "local", address: str | None = None):
+        self.runner = BatchRunner(jobs, backend, address)
         self.progress = progress        # a progress bar on stderr for in-process batches
-        self._pool = None
 
     def run(self, items: list[tuple[str, dict]], label: str = "batch") -> list[dict]:
         if not items:
             return []
-        if self.jobs == 1 or len(items) == 1:
-            from ..progress import ProgressBar
-
-            bar = ProgressBar(f"  {label}") if self.progress else None
-            try:
-                out = run_chunk(items, bar)
-            finally:
-                if bar is not None:
-                    bar.close()
-        else:
-            if self._pool is None:
-                self._saved_threads = limit_blas_threads()
-                self._pool = ProcessPoolExecutor(max_workers=self.jobs)
-            n = min(self.jobs, len(items))
-            bounds = np.linspace(0, len(items), n + 1).round().astype(int)
-            futures = [self._pool.submit(run_chunk, items[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
-            out = [row for f in futures for row in f.result()]
-        if any(r["status"] == "interrupted" for r in out):   # simulate keeps Ctrl-C's partial run; we stop
-            raise KeyboardInterrupt
-        return out
+        n = min(self.runner.workers, len(items))
+        bounds = np.linspace(0, len(items), n + 1).round().astype(int)
+        batches = [(k, items[a:b]) for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:]))]
+        bar = (lambda key: ProgressBar(f"  {label}")) if self.progress else None
+        try:
+            outs = self.runner.run_all(TUNE_JOB, batches, bar)
+        except LostError as exc:
+            raise TuneError(f"--backend {self.runner.backend}: {label}: {exc}; rerun with --resume") from None
+        return [row for out in outs for row in out.rows]
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
-            restore_blas_threads(self._saved_threads)
+        self.runner.close()
 
     def __enter__(self):
         return self
