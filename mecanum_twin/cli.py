@@ -17,7 +17,7 @@ from pathlib import Path
 
 from . import files, outputs
 from .errors import (EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, check_choice, count_arg,
-                     parse_list, report_error, require_plant, warn)
+                     make_out_dir, parse_list, report_error, require_plant, warn)
 from .plants import PLANTS
 from .progress import ProgressBar
 from .scenario import METHODS, Scenario, ScenarioError, load_scenario, scenario_dict
@@ -62,12 +62,7 @@ def method_label(sc: Scenario) -> str:
 
 def _out_dir(path: Path, option: str = "--out") -> None:
     """Create the output directory and check that files can be written in it: fail now, not after a long run."""
-    if path.exists() and not path.is_dir():
-        raise UsageError(f"{option} {path}: exists and is not a directory")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"{option} {path}: cannot create the directory: {exc.strerror or exc}") from None
+    make_out_dir(path, option)
     try:
         files.check_writable(path / "metrics.json")
     except OSError as exc:

@@ -9,6 +9,7 @@ import argparse
 import importlib
 import math
 import sys
+from pathlib import Path
 
 PROG = "mecanum-twin"
 EXIT_OK = 0             # done
@@ -110,3 +111,15 @@ def require_plant(plant: str, option: str) -> None:
         importlib.import_module("mecanum_twin.plants.mujoco.plant")
     except ImportError as exc:
         raise UsageError(f"{option}: cannot import the MuJoCo plant: {exc}") from None
+
+
+def make_out_dir(path, option: str = "--out") -> Path:
+    """Create the output directory (and its parents) before anything runs; a one-line error if it cannot be."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{option} {path}: exists and is not a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot create the directory: {exc.strerror or exc}") from None
+    return path

@@ -381,3 +381,18 @@ def add_backend_options(p, what: str) -> None:
     p.add_argument("--address", metavar="ADDR",
                    help="with --backend ray: an existing Ray cluster (e.g. ray://head:10001 or auto); default: "
                         f"start a local Ray for the {what}")
+
+
+def add_max_runs_option(p) -> None:
+    """``--max-runs``: the plan-size limit of ``sweep`` and ``tune`` (a plan counted larger is refused before
+    anything is built), raised for a real cluster."""
+    from .errors import count_arg
+
+    p.add_argument("--max-runs", type=count_arg, metavar="N",
+                   help="refuse a plan of more than N runs, before anything is built (default: the package's "
+                        "limit, mecanum_twin.tomlfile.MAX_RUNS; raise it for a cluster)")
+
+
+def max_runs_kwargs(args) -> dict:
+    """``max_runs=`` for ``load_sweep`` / ``load_tune`` when ``--max-runs`` was given (else their default)."""
+    return {} if getattr(args, "max_runs", None) is None else {"max_runs": args.max_runs}

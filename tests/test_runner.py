@@ -148,3 +148,21 @@ def test_sweep_help_states_the_batch_rule_of_the_code(capsys):
     assert cli.main(["sweep", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert f"at most {MAX_BATCH} and at least {MIN_BATCHES} batches" in text
+
+
+def test_max_runs_option_reaches_the_plan_count(tmp_path, capsys):
+    """``--max-runs`` is passed to the functions that count a plan (sweep: 8 runs; tune: 10 x 1)."""
+    import inspect
+
+    from mecanum_twin.sweep.spec import load_sweep
+    from mecanum_twin.tune.spec import load_tune
+
+    if not all("max_runs" in inspect.signature(f).parameters for f in (load_sweep, load_tune)):
+        pytest.skip("load_sweep / load_tune take no max_runs yet (the plan-size limit is another branch's)")
+    f = _write(tmp_path, SMALL)
+    assert cli.main(["sweep", str(f), "--max-runs", "7", "--quiet", "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "8" in err and "at most 7" in err
+    assert _tune(_files(tmp_path), tmp_path / "t", "--max-runs", "9") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "at most 9" in err and not (tmp_path / "t" / "history.csv").exists()

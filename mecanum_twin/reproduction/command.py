@@ -25,7 +25,8 @@ import time
 from pathlib import Path
 
 from .. import outputs
-from ..errors import EXIT_INCOMPLETE, EXIT_OK, PROG, count_arg, parse_list, require_plant, seconds_arg
+from ..errors import (EXIT_INCOMPLETE, EXIT_OK, PROG, count_arg, make_out_dir, parse_list, require_plant,
+                      seconds_arg)
 from ..errors import report_error as _error
 from ..experiments import run_cases
 from ..plants import PLANTS
@@ -142,11 +143,10 @@ def run(args) -> int:
             load_scenario(f, [*path_over[p], *args.overrides])
         except ScenarioError as exc:
             return _error(str(exc))
-    out = Path(args.out)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        return _error(f"--out {out}: cannot create: {exc.strerror or exc}")
+        out = make_out_dir(args.out)
+    except ValueError as exc:
+        return _error(str(exc))
 
     jobs = args.jobs or os.cpu_count() or 1
     every = build_cases(plants, methods, paths, tuple(args.overrides), diagnostics=not args.no_diagnostics,

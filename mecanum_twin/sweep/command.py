@@ -1,9 +1,11 @@
 """``mecanum-twin sweep``: many runs of one base scenario, on local cores or a Ray cluster.
 
-    mecanum-twin sweep SWEEP.toml [--backend local|ray] [--address ADDR] [--jobs N] [--out DIR] [--resume]
+    mecanum-twin sweep SWEEP.toml [--backend local|ray] [--address ADDR] [--jobs N] [--max-runs N] [--out DIR]
+                      [--resume]
 
 SWEEP is a sweep file (docs/sweeps.md) or the name of a shipped one (``payload_mass``, ``eps_noise``,
-``mass_mc``). Writes ``DIR/runs.csv``, ``DIR/summary.csv``, ``DIR/sweep.json`` and prints the summary table.
+``mass_mc``). Writes ``DIR/runs.csv``, ``DIR/summary.csv``, ``DIR/sweep.json`` and prints the summary table. The batches run
+through :mod:`mecanum_twin.runner`.
 Exit 0 done, 1 some runs diverged or failed (recorded in the files) or batches were lost, 2 bad input,
 130 interrupted (finished runs are on disk: ``--resume`` runs the rest).
 """
@@ -15,7 +17,7 @@ from pathlib import Path
 
 from ..errors import EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, count_arg
 from ..errors import report_error as _error
-from ..runner import BackendError, add_backend_options, check_backend
+from ..runner import BackendError, add_backend_options, add_max_runs_option, check_backend, max_runs_kwargs
 from ..scenario import ScenarioError, parse_value
 from .spec import MAX_BATCH, MIN_BATCHES, SweepError, shipped_sweeps
 
@@ -31,6 +33,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "input, 130 interrupted (--resume finishes it).")
     p.add_argument("sweep", metavar="SWEEP", help="sweep file (TOML, docs/sweeps.md) or a shipped sweep's name")
     add_backend_options(p, "sweep")
+    add_max_runs_option(p)
     p.add_argument("--jobs", type=count_arg, metavar="N", help="worker processes, or the local Ray's CPUs "
                                                                "(default: the core count)")
     p.add_argument("--batch-size", type=count_arg, metavar="N",
@@ -73,7 +76,7 @@ def main(args) -> int:
 
     try:
         check_backend(args.backend, args.address)
-        sweep = load_sweep(args.sweep)
+        sweep = load_sweep(args.sweep, **max_runs_kwargs(args))
         for item in args.overrides:
             if "=" not in item:
                 return _error(f"--set: {item!r}: expected KEY=VALUE, e.g. duration=4")

@@ -17,8 +17,8 @@ from pathlib import Path
 from .. import files as run_outputs
 from ..progress import ProgressBar
 from . import outputs as so
-from ..errors import check_count
-from ..runner import RAY_MAX_RETRIES, BatchLost, Runner
+from ..errors import check_count, make_out_dir, require_plant
+from ..runner import RAY_MAX_RETRIES, BatchLost, Runner, check_backend
 from .backends import sweep_job
 from .expand import Plan, cost_order, expand
 from .spec import Sweep, SweepError, load_sweep
@@ -63,23 +63,21 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, *, backend: str = "loc
     """Run ``sweep`` (a :class:`Sweep`, a file or a shipped name) into ``out``.
 
     ``on_batch(batch, runs_done_this_call)`` is called after each batch is on disk (a test stops a sweep
-    there). Raises :class:`SweepError` / ``BackendError`` on bad input, before anything runs; re-raises
+    there). Raises :class:`SweepError`, ``BackendError`` or :class:`~mecanum_twin.errors.UsageError` (a bad
+    ``jobs``, ``batch_size`` or backend) on bad input, before anything runs; re-raises
     ``KeyboardInterrupt`` after writing the files of what finished."""
-    if batch_size is not None:
-        check_count("--batch-size", batch_size)
+    check_backend(backend, address)
+    for option, n in (("--jobs", jobs), ("--batch-size", batch_size)):
+        if n is not None:
+            check_count(option, n)
     if not isinstance(sweep, Sweep):
         sweep = load_sweep(sweep)
     if batch_size is not None:
         sweep.batch_size = batch_size
     plan = expand(sweep)
     if "mujoco" in sweep.plants:
-        try:
-            import mecanum_twin.plants.mujoco.plant  # noqa: F401, PLC0415
-        except ImportError as exc:
-            raise SweepError(f"{sweep.source}: plants: cannot import the MuJoCo plant: {exc}") from None
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise SweepError(f"--out {out}: exists and is not a directory")
+        require_plant("mujoco", f"{sweep.source}: plants")
+    out = make_out_dir(out)
     state_path = out / "sweep.json"
     prev = None
     if resume:
@@ -90,10 +88,7 @@ def run_sweep(sweep: Sweep | str | Path, out: str | Path, *, backend: str = "loc
         if prev.get("fingerprint") != plan.fingerprint:
             raise SweepError(f"--resume: {out} holds another sweep (the sweep file, its base scenario or the "
                              "batch size changed); run without --resume to start afresh")
-    try:
-        (out / so.PARTS).mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise SweepError(f"--out {out}: cannot create the directory: {exc.strerror or exc}") from None
+    (out / so.PARTS).mkdir(exist_ok=True)
 
     if resume:
         records, done, _ = so.read_parts(out, plan.fingerprint)

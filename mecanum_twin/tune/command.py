@@ -1,7 +1,7 @@
 """``mecanum-twin tune``: search the gains of a tune file, then check them where they were not tuned.
 
     mecanum-twin tune TUNE.toml [--plant ideal|mujoco] [--budget N] [--jobs N] [--backend local|ray]
-                      [--address ADDR] [--out DIR] [--resume] [--duration S] [--no-figures] [--quiet]
+                      [--address ADDR] [--max-runs N] [--out DIR] [--resume] [--duration S] [--no-figures] [--quiet]
 
 Writes ``DIR/history.csv`` after every generation (an interrupted tune keeps them; ``--resume`` goes on
 from there), then ``tuned.toml``, ``report.md``, ``summary.json`` and ``convergence.png``. The file format
@@ -26,9 +26,10 @@ from .objective import describe
 from .search import Runner, run_search
 from .spec import TuneError, load_tune, run_overrides
 
-from ..errors import EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, count_arg, require_plant, seconds_arg
+from ..errors import (EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, count_arg, make_out_dir, require_plant,
+                      seconds_arg)
 from ..errors import report_error as _error
-from ..runner import BackendError, add_backend_options, check_backend
+from ..runner import BackendError, add_backend_options, add_max_runs_option, check_backend, max_runs_kwargs
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -48,6 +49,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="processes a generation's batch is split over, or the local Ray's CPUs (default 1; results "
                         "do not depend on it)")
     add_backend_options(p, "tune")
+    add_max_runs_option(p)
     p.add_argument("--out", metavar="DIR", help="output directory (default: runs/tune-<name>-<plant>)")
     p.add_argument("--resume", action="store_true",
                    help="go on from DIR/history.csv: generations found there are read back, not simulated")
@@ -61,10 +63,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def _command(args) -> str:
     parts = [PROG, "tune", args.tune_file]
-    for opt in ("plant", "budget", "jobs", "backend", "address", "out", "duration"):
+    for opt in ("plant", "budget", "jobs", "backend", "address", "max_runs", "out", "duration"):
         v = getattr(args, opt)
         if v is not None and not (opt == "jobs" and v == 1) and not (opt == "backend" and v == "local"):
-            parts += [f"--{opt}", f"{v:g}" if isinstance(v, float) else str(v)]
+            parts += [f"--{opt.replace('_', '-')}", f"{v:g}" if isinstance(v, float) else str(v)]
     parts += [f"--{f.replace('_', '-')}" for f in ("resume", "no_figures") if getattr(args, f)]
     return " ".join(parts)
 
@@ -85,7 +87,7 @@ def _main(args) -> int:
     from ..machine import machine
 
     check_backend(args.backend, args.address)
-    spec = load_tune(args.tune_file, plant=args.plant, budget=args.budget)
+    spec = load_tune(args.tune_file, plant=args.plant, budget=args.budget, **max_runs_kwargs(args))
     if args.duration is not None:
         for rs in spec.scenarios + spec.held_out:     # e.g. an event past the new end: fail now
             try:
@@ -103,10 +105,7 @@ def _main(args) -> int:
     else:
         figure_note = "--no-figures"
     out = Path(args.out) if args.out else Path("runs") / f"tune-{spec.name}-{spec.plant}"
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        return _error(f"--out {out}: cannot create: {exc.strerror or exc}")
+    make_out_dir(out)
     hist_path = out / "history.csv"
     previous = report.read_history(hist_path, spec) if args.resume else []
 
