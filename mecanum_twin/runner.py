@@ -24,7 +24,6 @@ from contextlib import closing, nullcontext
 from dataclasses import dataclass
 from typing import Callable, Iterator, Sequence
 
-from .pools import limit_blas_threads, restore_blas_threads, stop_pool
 
 BACKENDS = ("local", "ray")
 RAY_MAX_RETRIES = 3     # a task whose worker died is run again (Ray's own retry), up to this many times
@@ -118,7 +117,32 @@ def _fp(job: Job):
     return np.errstate(all="ignore")
 
 
-# ------------------------------------------------------------------ pool workers
+# ------------------------------------------------------------------ the local pool
+BLAS_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def limit_blas_threads() -> dict:
+    """One BLAS/OpenMP thread in the processes started from now on (threads inside numpy would only fight the
+    pool's processes for the cores), unless the user set them; returns what to give :func:`restore_blas_threads`."""
+    saved = {k: os.environ.get(k) for k in BLAS_THREAD_VARS}
+    for k in BLAS_THREAD_VARS:
+        os.environ.setdefault(k, "1")
+    return saved
+
+
+def restore_blas_threads(saved: dict) -> None:
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+
+
+def stop_pool(pool) -> None:
+    """Shut ``pool`` down without waiting: batches not started are cancelled, running workers terminated."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        proc.terminate()
+
+
 _STOP = None   # in a pool worker: the pool's event "Ctrl-C happened, start no more batches"
 
 
