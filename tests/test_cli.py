@@ -299,16 +299,35 @@ def test_compare_on_processes_equals_one_after_another(tmp_path):
     assert [r["method"] for r in rows[0]] == [r["method"] for r in rows[1]] == ["pid", "rstsm-hgo", "stsm-hosmo"]
 
 
+# the command, each batch marking (a file named by its process) that its loop has begun: a signal sent after
+# that lands in the loops, whatever the machine's load (the pool's workers are forked with the patch)
+_IN_LOOP = """
+import os, pathlib, sys
+import mecanum_twin.runner as r
+real, marks = r.simulate_scenarios, pathlib.Path(sys.argv[1])
+def marked(scs, keep=None, progress=None, threads=None):
+    def in_loop(k, n):
+        (marks / str(os.getpid())).touch()
+    return real(scs, keep, in_loop, threads)
+r.simulate_scenarios = marked
+from mecanum_twin.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
 def test_compare_on_processes_sigint_keeps_the_running_runs(tmp_path):
     """SIGINT to the command (not to its workers) while two of three long runs are on the workers: those two stop
     where they are and are written marked interrupted; the third never starts; exit 130, no traceback."""
-    out = tmp_path / "cmp"
-    proc = subprocess.Popen([sys.executable, "-m", "mecanum_twin.cli", "compare", CIRCLE, "--quiet", "--jobs", "2",
+    out, marks = tmp_path / "cmp", tmp_path / "marks"
+    marks.mkdir()
+    proc = subprocess.Popen([sys.executable, "-c", _IN_LOOP, str(marks), "compare", CIRCLE, "--quiet", "--jobs", "2",
                              "--methods", "pid,rstsm-hgo,stsm-hosmo", "--set", "duration=300", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        time.sleep(4.0)                                   # the workers are in their loops
-        assert proc.poll() is None
+        deadline = time.monotonic() + 120
+        while len(list(marks.iterdir())) < 2 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.1)                               # until both workers are in their loops
+        assert proc.poll() is None and len(list(marks.iterdir())) == 2
         proc.send_signal(signal.SIGINT)
         stdout, err = proc.communicate(timeout=120)
     finally:
