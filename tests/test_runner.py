@@ -166,3 +166,18 @@ def test_max_runs_option_reaches_the_plan_count(tmp_path, capsys):
     assert _tune(_files(tmp_path), tmp_path / "t", "--max-runs", "9") == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "at most 9" in err and not (tmp_path / "t" / "history.csv").exists()
+
+
+def test_interrupted_tune_keeps_its_finished_generations(tmp_path, monkeypatch, capsys):
+    """Ctrl-C in the second generation's batch: exit 130, history.csv holds the first generation only, nothing
+    else is written; --resume then ends where an uninterrupted tune does."""
+    f = _files(tmp_path)
+    _cut_second(monkeypatch, at_step=10)
+    assert _tune(f, tmp_path / "o") == 130
+    assert "rerun with --resume" in capsys.readouterr().err
+    with open(tmp_path / "o" / "history.csv") as fh:
+        assert [r["generation"] for r in csv.DictReader(fh)] == ["0"] * 5
+    assert not (tmp_path / "o" / "tuned.toml").exists()
+    monkeypatch.undo()
+    assert _tune(f, tmp_path / "o", "--resume") == 0 and _tune(f, tmp_path / "full") == 0
+    assert (tmp_path / "o" / "history.csv").read_text() == (tmp_path / "full" / "history.csv").read_text()
