@@ -1,8 +1,8 @@
 """Sweeps: many runs of one base scenario (grids, zipped lists, Monte Carlo draws), batched, on local cores or
 Ray (docs/sweeps.md). ``run_sweep(file, out)`` is the notebook API; ``mecanum-twin sweep`` the command.
 
-Modules: :mod:`.spec` (the sweep file), :mod:`.expand` (runs, seeds, batches), :mod:`.backends` (where batches
-run), :mod:`.outputs` (runs.csv, summary.csv, sweep.json), :mod:`.run` (the loop), :mod:`.command` (the CLI).
+Modules: :mod:`.spec` (the sweep file), :mod:`.expand` (runs, seeds, batches), :mod:`.backends` (a sweep's batch
+for :mod:`mecanum_twin.runner`), :mod:`.outputs` (runs.csv, summary.csv, sweep.json), :mod:`.run` (the loop), :mod:`.command` (the CLI).
 """
 from .expand import Plan, Run, expand
 from .run import SweepOutcome, run_sweep

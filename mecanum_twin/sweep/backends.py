@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from functools import partial
 
-from ..runner import BACKENDS, RAY_MAX_RETRIES, BackendError, BatchLost, Job  # noqa: F401  (the sweep's names)
+from ..runner import Job
 from .outputs import record
 
 
