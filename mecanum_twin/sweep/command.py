@@ -70,7 +70,7 @@ def _claims(out: Path) -> None:
 
 
 def main(args) -> int:
-    from .outputs import format_summary
+    from .outputs import format_summary, incomplete_message, read_findings
     from .run import run_sweep
     from .spec import load_sweep
 
@@ -102,7 +102,8 @@ def main(args) -> int:
     print(f"sweep {sweep.name}: {n} runs in {len(res.plan.batches)} batches ({res.ran} run now in "
           f"{res.wall_s:.1f} s, {res.ran / res.wall_s if res.wall_s > 0 else 0:.3g} runs/s)")
     print(format_summary(res.summary, grid_keys))
-    print(f"wrote {out}/runs.csv, summary.csv, sweep.json")
+    print(f"wrote {out}/runs.csv, summary.csv, sweep.json, findings.md")
+    print(read_findings(out)["text"])
     code = EXIT_OK
     if res.failed:
         kinds = {}
@@ -110,6 +111,7 @@ def main(args) -> int:
             kinds[r["status"]] = kinds.get(r["status"], 0) + 1
         print(f"{PROG}: {len(res.failed)} of {n} runs did not complete ("
               + ", ".join(f"{v} {k}" for k, v in sorted(kinds.items())) + "; reasons in runs.csv)", file=sys.stderr)
+        print(f"{PROG}: {incomplete_message(read_findings(out), f'{out}/findings.md')}", file=sys.stderr)
         code = EXIT_INCOMPLETE
     if args.claims:
         _claims(out)
