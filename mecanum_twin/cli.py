@@ -15,7 +15,7 @@ import os
 import sys
 from pathlib import Path
 
-from . import files, outputs
+from . import files, methods, outputs
 from .errors import (EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, check_choice, count_arg,
                      make_out_dir, parse_list, report_error, require_plant, warn)
 from .plants import PLANTS
@@ -56,8 +56,8 @@ def _recording(option: str):
 
 
 def method_label(sc: Scenario) -> str:
-    """What ``Result.method`` will be: the preset name, or ``controller+observer`` when the file overrides them."""
-    return sc.method if METHODS[sc.method] == (sc.controller, sc.observer) else f"{sc.controller}+{sc.observer}"
+    """What ``Result.method`` will be (:func:`mecanum_twin.methods.method_label` of the scenario's blocks)."""
+    return methods.method_label(sc.controller, sc.observer)
 
 
 def _out_dir(path: Path, option: str = "--out") -> None:

@@ -21,16 +21,10 @@ from .params import PARAM_NAMES, PARAM_OPTIONS, Params
 from .plants import PLANT_OPTIONS, PLANTS
 from .plants.mujoco.options import MUJOCO_MAX_STEP
 from .references import REFERENCES
+from .methods import METHODS  # noqa: F401  (the presets; re-exported: scenario.METHODS is their old home)
 from .sensing import SENSING_OPTIONS, SensorSpec
 from .tomlfile import InputError, Option, check_choice, check_declared, check_option, check_table, fail, read_toml
 
-# The paper's four methods (Section 5). PID gets the HGO: the paper's own observer (documented choice).
-METHODS: dict[str, tuple[str, str]] = {
-    "pid": ("pid", "hgo"),
-    "stsm-hosmo": ("stsm", "hosmo"),
-    "rstsm-hosmo": ("rstsm", "hosmo"),
-    "rstsm-hgo": ("rstsm", "hgo"),
-}
 
 
 class ScenarioError(InputError):

@@ -14,10 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..methods import PRESETS
+
 INSTALL_HINT = "pip install 'mecanum-twin[report]' (or: pip install 'matplotlib>=3.8')"
 
-COLORS = {"pid": "tab:orange", "stsm-hosmo": "tab:green", "rstsm-hosmo": "tab:blue", "rstsm-hgo": "tab:red"}
-LABELS = {"pid": "PID", "stsm-hosmo": "STSM-HOSMO", "rstsm-hosmo": "RSTSM-HOSMO", "rstsm-hgo": "RSTSM-HGO"}
+# every preset's colour and display name, from its one declaration (a new preset is drawn without an edit here)
+COLORS = {name: p.color for name, p in PRESETS.items()}
+LABELS = {name: p.label for name, p in PRESETS.items()}
 PLANT_TITLES = {"ideal": "ideal model (eq. 2)", "mujoco": "MuJoCo twin"}
 AXIS = ("x", "y", "theta")
 DPI = 100
