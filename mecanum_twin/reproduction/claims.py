@@ -9,6 +9,13 @@ Verdicts: ``holds``, ``holds only in part``, ``does not hold``, ``not measurable
 comparisons (e.g. "PID responds fastest" = faster than each of three others) holds if all of them do,
 does not hold if none does, and holds only in part otherwise.
 
+Near the threshold: the same code gives the same bits on one machine but not across CPU families
+(docs/outputs.md, "The same numbers on another machine"): the figures move by up to 0.6 % (ideal model) and
+6 % (twin) between two machines, the twin's pose-estimate error by 30 % (:data:`SPREAD`, measured). Each rule
+records the comparisons its verdict rests on (:meth:`Runs.compared`, naming the figures on each side); where
+one is decided by less than :data:`SAFETY` times the spread of its two sides, the verdict is kept and its
+``why`` says that it may differ on another machine. No verdict depends on it.
+
 The accuracy figure is the one of the README table: :func:`mecanum_twin.metrics.max_xy_error` of
 ``max_error_last_10s``, the maximum over the last 10 s of the larger of |e_x|, |e_y| [m]
 (:attr:`~.rows.CaseRow.accuracy`, column ``pos_max_last_10s``); a run that diverged counts as infinitely bad.
@@ -35,6 +42,21 @@ C_HAT_SETTLED = 0.01     # c_hat converged: peak-to-peak over the last window <=
 OBS_VELOCITY = 0.05      # observer: velocity-estimate RMS <= this x the reference velocity's RMS
 OBS_POSE_M = 1e-3        # observer: pose-estimate error <= this [m]
 ADAPT = 0.01             # c_hat adjusts: it moves by at least this share of its value
+# The largest relative difference of each figure between two CPU families (an AVX-512 Intel Xeon and an AVX2
+# AMD EPYC), same code, over all 64 rows of `reproduce`, rounded up to one digit: made by
+# `python benchmarks/cross_machine.py XEON/results.csv EPYC/results.csv --spread` (docs/outputs.md).
+SPREAD = {
+    "ideal": {"pos_max_last_10s": 0.006, "response_time_s": 0, "settling_time_s": 0, "chattering_last_10s_V": 0.006,
+              "c_hat_abs_max": 6e-08, "c_hat_ptp_last_10s_rel": 0.007, "velocity_estimation_rms_last_10s": 0.01,
+              "pose_estimation_max_last_10s": 0.04, "load_effect_m": 2e-09, "pos_max_after_load_m": 2e-08,
+              "pos_max_same_window_no_load_m": 1e-08, "c_hat_load_change_rel": 0.005},
+    "mujoco": {"pos_max_last_10s": 0.06, "response_time_s": 0, "settling_time_s": 0.04, "chattering_last_10s_V": 0.04,
+               "c_hat_abs_max": 2e-06, "c_hat_ptp_last_10s_rel": 0.03, "velocity_estimation_rms_last_10s": 0.02,
+               "pose_estimation_max_last_10s": 0.3, "load_effect_m": 0.03, "pos_max_after_load_m": 0.008,
+               "pos_max_same_window_no_load_m": 0.002, "c_hat_load_change_rel": 0.06},
+}
+SAFETY = 2.0             # near the threshold: decided by less than this x the two sides' spreads together
+SPREAD_FLOOR = 1e-3      # the least spread assumed for a figure (one that did not move between the two machines)
 
 RULES = {
     "order": f"**~1e-k m**: d = |log10(measured) + k| decades; holds if d <= {ORDER_HOLDS:g} (the value rounds to "
@@ -93,6 +115,16 @@ class Runs:
 
     def __init__(self, rows: list[CaseRow]):
         self.by = {(r.path, r.method): r for r in rows if r.variant is None}
+        plants = {r.plant for r in rows}
+        self.spread = SPREAD[plants.pop()] if len(plants) == 1 and plants <= set(SPREAD) else \
+            {k: max(s.get(k, 0.0) for s in SPREAD.values()) for k in SPREAD["mujoco"]}
+        self.comparisons: list[tuple[str, float, float, float]] = []   # the claim being evaluated
+
+    def compared(self, what: str, a: float, b: float, fig_a: str | None, fig_b: str | None = None) -> None:
+        """Record that the verdict compares ``a`` (the figure ``fig_a``) with ``b`` (the figure ``fig_b``, or a
+        threshold: None), and how close they may come from machine to machine (:func:`near`)."""
+        tol = sum(max(self.spread.get(f, max(self.spread.values())), SPREAD_FLOOR) for f in (fig_a, fig_b) if f)
+        self.comparisons.append((what, float(a), float(b), SAFETY * tol))
 
     def row(self, path: str, method: str) -> CaseRow:
         r = self.by.get((path, method))
@@ -135,6 +167,29 @@ class _Missing(Exception):
     pass
 
 
+def margin(a: float, b: float) -> float:
+    """How far ``a`` is from ``b``, as ``|a/b - 1|`` of the larger over the smaller (inf if not both finite and
+    positive: a diverged run, a zero, a never)."""
+    if not (a > 0 and b > 0 and math.isfinite(a) and math.isfinite(b)):
+        return math.inf
+    return max(a, b) / min(a, b) - 1.0
+
+
+def near(comparisons) -> list[str]:
+    """The recorded comparisons ``(what, a, b, tolerance)`` decided by less than their tolerance, as text."""
+    return [f"{what} ({a:.3g} vs {b:.3g}: {100 * margin(a, b):.2g} % apart, within {100 * tol:.2g} %)"
+            for what, a, b, tol in comparisons if margin(a, b) < tol]
+
+
+def with_near_note(oc: "Outcome", comparisons) -> "Outcome":
+    """``oc`` with a note in its ``why`` when a comparison it rests on is near its threshold (verdict unchanged)."""
+    close = near(comparisons)
+    if not close or oc.verdict == NA:
+        return oc
+    return Outcome(oc.verdict, oc.measured, f"{oc.why} Near the threshold, so the verdict may differ on another "
+                   f"machine (docs/outputs.md): {'; '.join(close)}.")
+
+
 def combine(checks: list[bool]) -> str:
     if not checks:
         return NA
@@ -164,6 +219,10 @@ def order_of(method: str, k: int, path: str = "circle"):
         if math.isinf(e):
             return Outcome(NOT, "diverged", f"{SHORT[method]} diverged on the {path}.")
         d = abs(math.log10(e) + k)
+        for dd in (ORDER_HOLDS, ORDER_PART):
+            for sign in (-1, 1):
+                runs.compared(f"{SHORT[method]} against 1e-{k} m x 10^{sign * dd:g}", e, 10.0 ** (-k + sign * dd),
+                              "pos_max_last_10s")
         verdict = HOLDS if d <= ORDER_HOLDS else PART if d <= ORDER_PART else NOT
         side = "better" if math.log10(e) < -k else "worse"
         why = (f"{fe(e)} m is 10^{math.log10(e):.1f}: within half a decade of 1e-{k}." if verdict == HOLDS else
@@ -178,6 +237,10 @@ def slightly_better(a: str, b: str, paths=("circle",)):
         for p in paths:
             ea, eb = runs.error(p, a), runs.error(p, b)
             r = eb / ea if ea > 0 else math.inf
+            on = "" if len(paths) == 1 else " on " + p
+            runs.compared(f"{SHORT[a]} against {SHORT[b]}{on}", ea, eb, "pos_max_last_10s", "pos_max_last_10s")
+            runs.compared(f"{SHORT[a]} x {SLIGHT:g} against {SHORT[b]}{on}", SLIGHT * ea, eb, "pos_max_last_10s",
+                          "pos_max_last_10s")
             verdicts.append(HOLDS if 1 < r <= SLIGHT else PART if r > SLIGHT else NOT)
             parts.append((p, ea, eb, r))
         verdict = verdicts[0] if len(set(verdicts)) == 1 else PART
@@ -202,6 +265,7 @@ def time_compare(subject: str, others: tuple, key: str, faster: bool):
         checks, meas = [], [f"{SHORT[subject]} {ft(ts)}"]
         for o in others:
             to = runs.slow("circle", o, key)
+            runs.compared(f"{key} of {SHORT[subject]} against {SHORT[o]}", ts, to, key, key)
             checks.append(ts < to if faster else ts > to)
             meas.append(f"{SHORT[o]} {ft(to)}")
         verdict = combine(checks)
@@ -218,6 +282,8 @@ def group_faster(subjects: tuple, other: str, key: str):
     def ev(runs: Runs) -> Outcome:
         to = runs.slow("circle", other, key)
         checks = [runs.slow("circle", s, key) < to for s in subjects]
+        for s in subjects:
+            runs.compared(f"{key} of {SHORT[s]} against {SHORT[other]}", runs.slow("circle", s, key), to, key, key)
         meas = "; ".join([f"{SHORT[s]} {ft(runs.slow('circle', s, key))}" for s in subjects] + [f"{SHORT[other]} {ft(to)}"])
         ok = [SHORT[s] for s, c in zip(subjects, checks) if c]
         why = f"{', '.join(ok) if ok else 'Neither'} {'responds' if len(ok) == 1 else 'respond'} faster than {SHORT[other]}."
@@ -236,6 +302,8 @@ def track_poorly(methods=("pid", "stsm-hosmo")):
             for p in OTHER_PATHS:
                 ep = runs.error(p, m)
                 ok = math.isinf(ep) or ep > SQRT10 * ec
+                runs.compared(f"{SHORT[m]} on {p} against sqrt(10) x its circle error", ep, SQRT10 * ec,
+                              "pos_max_last_10s", "pos_max_last_10s")
                 checks.append(ok)
                 meas.append(f"{SHORT[m]} {p} {fe(ep)} (circle {fe(ec)})")
                 if ok:
@@ -256,6 +324,10 @@ def track_well(methods=("rstsm-hosmo", "rstsm-hgo")):
                 rivals = min(runs.error(p, "pid"), runs.error(p, "stsm-hosmo"))
                 holds_acc = ep <= SQRT10 * ec
                 beats = ep < rivals
+                runs.compared(f"{SHORT[m]} on {p} against sqrt(10) x its circle error", ep, SQRT10 * ec,
+                              "pos_max_last_10s", "pos_max_last_10s")
+                runs.compared(f"{SHORT[m]} on {p} against the better of PID/STSM-HOSMO", ep, rivals,
+                              "pos_max_last_10s", "pos_max_last_10s")
                 checks.append(holds_acc and beats)
                 meas.append(f"{SHORT[m]} {p} {fe(ep)} (circle {fe(ec)})")
                 if not holds_acc:
@@ -272,6 +344,9 @@ def chattering_slight(runs: Runs) -> Outcome:
     cr = runs.figure("circle", "rstsm-hosmo", "chattering_last_10s_V")
     cs = runs.figure("circle", "stsm-hosmo", "chattering_last_10s_V")
     r = cr / cs if cs > 0 else math.inf
+    for what, b in (("STSM-HOSMO's", cs), (f"{SLIGHT:g} x STSM-HOSMO's", SLIGHT * cs)):
+        runs.compared(f"RSTSM-HOSMO's chattering against {what}", cr, b, "chattering_last_10s_V",
+                      "chattering_last_10s_V")
     verdict = HOLDS if 1 < r <= SLIGHT else PART if r > SLIGHT else NOT
     why = (f"The double-power surface chatters {r:.3g}x as much as the linear one." if r > 1 else
            f"The double-power surface chatters less ({r:.3g}x the linear surface's).")
@@ -282,6 +357,7 @@ def system_faster(runs: Runs) -> Outcome:
     tr = runs.slow("circle", "rstsm-hosmo", "settling_time_s")
     ts = runs.slow("circle", "stsm-hosmo", "settling_time_s")
     ok = tr < ts
+    runs.compared("settling time of RSTSM-HOSMO against STSM-HOSMO", tr, ts, "settling_time_s", "settling_time_s")
     why = (f"The error settles {ts / tr:.3g}x sooner with the double-power surface." if ok and math.isfinite(ts)
            else "The error settles sooner with the double-power surface (STSM-HOSMO never settles)." if ok
            else "The error does not settle sooner with the double-power surface.")
@@ -297,6 +373,10 @@ def chat_converges(path: str = "circle"):
             ptp = runs.figure(path, m, "c_hat_ptp_last_10s_rel")
             bounded = math.isfinite(amax) and amax <= C_HAT_BOUND * c0
             conv = ptp <= C_HAT_SETTLED
+            runs.compared(f"{SHORT[m]}'s max |c_hat| against {C_HAT_BOUND:g} c(0)", amax, C_HAT_BOUND * c0,
+                          "c_hat_abs_max")
+            runs.compared(f"{SHORT[m]}'s last-window c_hat ptp against {100 * C_HAT_SETTLED:g} %", ptp, C_HAT_SETTLED,
+                          "c_hat_ptp_last_10s_rel")
             checks.append(bounded and conv)
             meas.append(f"{SHORT[m]}: max |c_hat| {amax:.3g} (c(0) {c0:.3g}), last-{W.replace(' ', '-')} ptp "
                         f"{100 * ptp:.2g} %")
@@ -319,6 +399,10 @@ def observers_estimate(runs: Runs) -> Outcome:
         lin = math.hypot(ve[0], ve[1]) / math.hypot(vr[0], vr[1])
         rot = ve[2] / vr[2] if vr[2] > 0 else math.inf
         ok = lin <= OBS_VELOCITY and rot <= OBS_VELOCITY and pe <= OBS_POSE_M
+        v, pose = "velocity_estimation_rms_last_10s", "pose_estimation_max_last_10s"
+        for what, x, bound, fig in (("translation velocity error", lin, OBS_VELOCITY, v),
+                                    ("rotation velocity error", rot, OBS_VELOCITY, v), ("pose error", pe, OBS_POSE_M, pose)):
+            runs.compared(f"{name} {what} against {bound:g}", x, bound, fig)
         checks.append(ok)
         meas.append(f"{name}: velocity error {100 * lin:.2g} % / {100 * rot:.2g} % (translation / rotation), "
                     f"pose {fe(pe)} m")
@@ -338,6 +422,8 @@ def _effect(runs: Runs, m: str) -> float:
 def load_ranking(runs: Runs) -> Outcome:
     h = {m: _effect(runs, m) for m in ("stsm-hosmo", "pid", "rstsm-hosmo", "rstsm-hgo")}
     checks = [h["stsm-hosmo"] > h["pid"], h["pid"] > h["rstsm-hosmo"], h["pid"] > h["rstsm-hgo"]]
+    for a, b in (("stsm-hosmo", "pid"), ("pid", "rstsm-hosmo"), ("pid", "rstsm-hgo")):
+        runs.compared(f"load effect on {SHORT[a]} against {SHORT[b]}", h[a], h[b], "load_effect_m", "load_effect_m")
     rank = sorted(h, key=lambda m: -h[m])
     meas = "effect: " + ", ".join(f"{SHORT[m]} {fe(h[m])}" for m in rank) + " m"
     why = "Ranked by the load's effect: " + " > ".join(SHORT[m] for m in rank) + "."
@@ -350,6 +436,8 @@ def load_barely(runs: Runs) -> Outcome:
         a, b = runs.load(m).pos_max_after_load_m, runs.load(m).pos_max_same_window_no_load_m
         r = a / b if b > 0 else math.inf
         checks.append(runs.row("circle_load", m).complete and r <= SQRT10)
+        runs.compared(f"{SHORT[m]} with the load against sqrt(10) x without", a, SQRT10 * b, "pos_max_after_load_m",
+                      "pos_max_same_window_no_load_m")
         meas.append(f"{SHORT[m]} {fe(b)} without, {fe(a)} m with the load (x{r:.3g})")
     changed = [SHORT[m] for m, c in zip(("rstsm-hosmo", "rstsm-hgo"), checks) if not c]
     why = ("Both keep their accuracy within half a decade after the step." if not changed else
@@ -364,6 +452,7 @@ def chat_adapts(runs: Runs) -> Outcome:
         if rel is None:
             raise _Missing(f"{m} on circle_load: no c_hat change")
         checks.append(rel >= ADAPT)
+        runs.compared(f"{SHORT[m]}'s c_hat change against {100 * ADAPT:g} %", rel, ADAPT, "c_hat_load_change_rel")
         meas.append(f"{SHORT[m]}: c_hat moves {100 * rel:.2g} % against the no-load run")
     ok = [SHORT[m] for m, c in zip(("rstsm-hosmo", "rstsm-hgo"), checks) if c]
     why = (f"{', '.join(ok)}: c_hat moves by at least {100 * ADAPT:g} % after the step." if ok else
@@ -414,8 +503,9 @@ def evaluate(rows: list[CaseRow]) -> dict[str, Outcome]:
     runs = Runs(rows)
     out = {}
     for c in CLAIMS:
+        runs.comparisons = []
         try:
-            out[c.id] = c.evaluate(runs)
+            out[c.id] = with_near_note(c.evaluate(runs), runs.comparisons)
         except (_Missing, KeyError, TypeError, ValueError, ZeroDivisionError) as exc:
             out[c.id] = Outcome(NA, "", f"Not measurable in this run: {exc}.")
     return out
