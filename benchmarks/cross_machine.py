@@ -4,6 +4,7 @@
     python benchmarks/cross_machine.py A/results.json B/results.json      # the claims' verdicts as well
     python benchmarks/cross_machine.py A.csv B.csv --spread      # the per-plant spreads claims.SPREAD holds
     python benchmarks/cross_machine.py --probe
+    python benchmarks/cross_machine.py --nudge power circle_load rstsm-hosmo ideal     # or cbrt, arctan2
 
 Compare: two ``results.csv`` of ``mecanum-twin reproduce`` (or two ``runs.csv`` of one sweep, or the two
 ``results.json``) made by the same code on two machines. Rows are matched by their text columns (label,
@@ -216,6 +217,43 @@ def probe() -> str:
     return "\n".join(lines)
 
 
+def _nudged(x, y):
+    import numpy as np
+    x, y = np.asarray(x, float), np.array(y, float)
+    pick = (np.broadcast_to(x, y.shape).view(np.uint64) * np.uint64(0x9E3779B97F4A7C15) >> np.uint64(58)) == 0
+    y[pick] = np.nextafter(y[pick], np.inf)
+    return y
+
+
+def nudge(func: str, scenario: str, method: str, plant: str) -> str:
+    import numpy as np
+
+    import mecanum_twin.controllers as controllers
+    from mecanum_twin import load_scenario, simulate_batch
+
+    def run():
+        m = simulate_batch([load_scenario(scenario, {"method": method, "plant": plant})])[0].metrics
+        return {"pos_max_last_10s": max(m["max_error_last_10s"][:2]),
+                "max_error_last_10s_theta": m["max_error_last_10s"][2],
+                "rms_position_error_last_10s": m["rms_position_error_last_10s"]}
+    base = run()
+    if func == "power":      # the RSTSM's [x]^beta, eq. (20): a ** with an array exponent, not a numpy attribute
+        orig, where, name = controllers.power_sign, controllers, "power_sign"
+        new = lambda x, p: _nudged(x, orig(x, p))   # noqa: E731
+    else:
+        orig, where, name = getattr(np, func), np, func
+        new = (lambda x: _nudged(x, orig(x))) if func == "cbrt" else (lambda y, x: _nudged(y, orig(y, x)))  # noqa: E731
+    setattr(where, name, new)
+    try:
+        moved = run()
+    finally:
+        setattr(where, name, orig)
+    lines = [f"{scenario} {method} {plant}, {func} nudged by one ulp on one result in 64:"]
+    for k in base:
+        lines.append(f"  {k:<30} {base[k]!r:>24} -> {moved[k]!r:<24} ({rel(base[k], moved[k]):.2g})")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("a", nargs="?", type=Path)
@@ -224,9 +262,16 @@ def main(argv=None) -> int:
     ap.add_argument("--top", type=int, default=0, help="columns shown (0: all that differ)")
     ap.add_argument("--probe", action="store_true", help="numpy against the C library on fixed inputs")
     ap.add_argument("--spread", action="store_true", help="print the per-plant spreads of the claims' figures")
+    ap.add_argument("--nudge", nargs=4, metavar=("FUNC", "SCENARIO", "METHOD", "PLANT"),
+                    help="one run with FUNC (power, cbrt or arctan2) rounding some results the other way")
     args = ap.parse_args(argv)
     if args.probe:
         print(probe())
+        return 0
+    if args.nudge:
+        if args.nudge[0] not in ("power", "cbrt", "arctan2"):
+            ap.error("--nudge: FUNC is one of power, cbrt, arctan2")
+        print(nudge(*args.nudge))
         return 0
     if not (args.a and args.b):
         ap.error("two tables to compare, or --probe")
