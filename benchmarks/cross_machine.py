@@ -31,6 +31,7 @@ from collections import defaultdict
 from pathlib import Path
 
 TIMING = {"wall_time_s", "realtime_factor"}
+OUTCOME = ("complete", "status", "reason", "message")   # text compared cell by cell, not used to match rows
 
 
 def _num(s: str):
@@ -64,7 +65,7 @@ def split_columns(cols: list[str], rows: list[dict]) -> tuple[list[str], list[st
     keys, metrics = [], []
     for c in cols:
         vals = [r.get(c, "") for r in rows]
-        if c in TIMING:
+        if c in TIMING or c in OUTCOME:
             continue
         if c in ("run", "point", "draw", "seed") or any(v not in ("", None) and _num(v) is None
                                                          and v.lower() not in ("nan", "inf", "-inf") for v in vals):
@@ -91,15 +92,18 @@ def compare(a_path: Path, b_path: Path, by: str | None = None) -> dict:
     metrics = [m for m in metrics if m in cb]
     kb = {tuple(r.get(k, "") for k in keys): r for r in rb}
     out = {"cells": 0, "differ": 0, "columns": {}, "groups": defaultdict(lambda: [0, 0]), "keys": keys,
-           "missing": 0, "group_max": defaultdict(dict)}
+           "missing": 0, "group_max": defaultdict(dict), "outcomes": []}
     for r in ra:
         key = tuple(r.get(k, "") for k in keys)
         other = kb.get(key)
         if other is None:
             out["missing"] += 1
             continue
-        where = "/".join(v for v in (r.get(k, "") for k in keys if k not in ("complete", "status", "reason")) if v)
+        where = "/".join(v for v in (r.get(k, "") for k in keys) if v)
         g = r.get(by, "") if by else ""
+        for c in OUTCOME:
+            if c in r and r[c] != other.get(c, r[c]):
+                out["outcomes"].append(f"{where}: {c} {r[c]!r} -> {other[c]!r}")
         for m in metrics:
             x, y = _num(r.get(m, "")), _num(other.get(m, ""))
             if x is None and y is None:
@@ -169,7 +173,8 @@ def report(a_path: Path, b_path: Path, by: str | None, top: int) -> str:
     r = compare(a_path, b_path, by)
     lines = [f"{a_path} vs {b_path}: rows matched by {', '.join(r['keys'])}"
              + (f" ({r['missing']} rows of A not in B)" if r["missing"] else ""),
-             f"{r['differ']} of {r['cells']} cells differ (timing columns excluded)"]
+             f"{r['differ']} of {r['cells']} cells differ (timing columns excluded)",
+             f"runs whose outcome differs: {len(r['outcomes'])}"] + [f"  {o}" for o in r["outcomes"]]
     if by:
         for g, (n, d) in sorted(r["groups"].items()):
             lines.append(f"  {by} = {g}: {d} of {n} cells differ")

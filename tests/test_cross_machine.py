@@ -126,6 +126,17 @@ def test_compare_counts_cells_and_skips_timing(tmp_path):
     assert cm.round_up(0.0056) == 0.006 and cm.round_up(0.3) == 0.3 and cm.round_up(0.0) == 0.0
 
 
+def test_a_run_that_diverges_on_one_machine_only_is_matched_and_named(tmp_path):
+    cm = _script()
+    head = "run,method,status,reason,pos_max_last_10s,wall_time_s\n"
+    (tmp_path / "a.csv").write_text(head + "0,pid,complete,,1e-3,1\n1,pid,complete,,2e-3,1\n")
+    (tmp_path / "b.csv").write_text(head + "0,pid,diverged,diverged at t = 9 s,nan,1\n1,pid,complete,,2e-3,1\n")
+    r = cm.compare(tmp_path / "a.csv", tmp_path / "b.csv")
+    assert r["keys"] == ["run", "method"] and r["missing"] == 0
+    assert r["outcomes"] == ["0/pid: status 'complete' -> 'diverged'", "0/pid: reason '' -> 'diverged at t = 9 s'"]
+    assert r["columns"]["pos_max_last_10s"][:2] == (1, math.inf)
+
+
 def test_probe_agrees_with_the_c_library_without_avx512():
     """numpy 2.x computes sin, cos, exp, cbrt and power (float64) with the C library on a CPU without
     AVX-512; with it, numpy's SVML kernels (exp, cbrt, power, arctan2, ...) may give other bits."""
