@@ -28,7 +28,7 @@ from .rows import CaseRow, Figures, LoadEffect, label_of
 PATHS = ("circle", "eight", "anti_c", "circle_load")          # scenarios/<path>.toml
 PATH_TITLES = {"circle": "circle (25) + (26)", "eight": "eight + (26)", "anti_c": "anti-C + (26)",
                "circle_load": "circle + (26) + 50 kg at 20 s"}
-MATRIX_METHODS = tuple(METHODS)                                 # pid, stsm-hosmo, rstsm-hosmo, rstsm-hgo
+MATRIX_METHODS = tuple(METHODS)                                 # every preset (methods.PRESETS): pid, stsm-hosmo, rstsm-hosmo, rstsm-hgo
 
 # A realistic supply for Table 1's motors (k_a = 0.013 N m/A, R_a = 1.9 Ohm: a small 12-24 V gear motor).
 # The paper gives none; the default runs have no limit. 24 V is the common mobile-robot battery voltage.

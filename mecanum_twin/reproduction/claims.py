@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
+from ..methods import PRESETS
 from ..metrics import LAST_WINDOW_S
 from .cases import LOAD_WINDOW_S
 from .rows import CaseRow, LoadEffect
@@ -209,7 +210,7 @@ def ft(x: float) -> str:
     return "never" if (x is None or x != x or math.isinf(x)) else f"{x:.3g} s"
 
 
-SHORT = {"pid": "PID", "stsm-hosmo": "STSM-HOSMO", "rstsm-hosmo": "RSTSM-HOSMO", "rstsm-hgo": "RSTSM-HGO"}
+SHORT = {name: p.label for name, p in PRESETS.items()}    # display names, from the presets' one declaration
 
 
 # ------------------------------------------------------------------ rule implementations

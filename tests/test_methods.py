@@ -1,0 +1,27 @@
+"""The method presets are declared once (mecanum_twin.methods.PRESETS): every table that names methods is
+derived from it, and a run's method label is one answer wherever it is asked."""
+from mecanum_twin import cli, methods
+from mecanum_twin.reproduction import claims, figures
+from mecanum_twin.reproduction.cases import MATRIX_METHODS
+from mecanum_twin.scenario import METHODS, TOP_OPTIONS, load_scenario
+from mecanum_twin.simulate import simulate
+
+
+def test_every_table_of_methods_is_the_presets():
+    names = set(methods.PRESETS)
+    assert set(METHODS) == names and set(MATRIX_METHODS) == names
+    assert set(TOP_OPTIONS["method"].choices) == names
+    # the figures draw only methods they have a colour for: a preset missing there would silently vanish
+    assert set(figures.COLORS) == names and set(figures.LABELS) == names and set(claims.SHORT) == names
+    for name, p in methods.PRESETS.items():
+        assert METHODS[name] == (p.controller, p.observer)
+        assert figures.LABELS[name] == claims.SHORT[name] == methods.display_name(name) == p.label
+
+
+def test_method_label_is_one_answer(tmp_path):
+    # a file that picks the RSTSM-HOSMO preset but swaps its observer for the HGO runs RSTSM-HGO's blocks
+    sc = load_scenario("circle", ["duration=0.01", 'method="rstsm-hosmo"', 'observer.kind="hgo"'])
+    assert cli.method_label(sc) == simulate(sc).method == "rstsm-hgo"
+    other = load_scenario("circle", ["duration=0.01", 'method="stsm-hosmo"', 'observer.kind="hgo"'])
+    assert cli.method_label(other) == simulate(other).method == "stsm+hgo"
+    assert methods.display_name("stsm+hgo") == "stsm+hgo"
