@@ -81,18 +81,18 @@ def test_schroeder_multisine_has_a_low_crest_factor():
 
 def test_supply_limit_is_respected_and_said():
     with pytest.warns(UserWarning, match="scaled down"):
-        log = excitation(amplitude=(20.0, 6.0, 15.0), supply=12.0, **SHORT)
+        log = excitation(amplitude=(20.0, 6.0, 15.0), supply=12.0, mode="lifted", **{**SHORT, "seconds": 12.0})
     ex = log.metadata["excitation"]
     assert ex["amplitude"] == [12.0, 6.0, 12.0] and ex["requested_amplitude"] == [20.0, 6.0, 15.0]
     assert np.abs(log.U).max() <= 12.0 + 1e-12 and "supply" in log.metadata["notes"]
-    for part, a in zip(ex["parts"], ex["amplitude"]):
+    for part, a in zip(ex["parts"][::2], ex["amplitude"]):
         assert np.abs(log.U[part_rows(log, part)]).max() == pytest.approx(a)
 
 
 def test_floor_bound_and_refusal():
     log = excitation(**SHORT)
     ex = log.metadata["excitation"]["excursion"]
-    assert 0 < ex["distance"] <= 0.25 and 0 < ex["speed"] <= 0.2
+    assert 0 < ex["distance"] <= 0.25 and 0 < ex["speed"] <= 0.2 and 0 < ex["traction"] <= 1
     # the quasi-static estimate: wheel speeds U / volts_per_wheel_speed, body velocity through E^+, integrated
     w = log.U / volts_per_wheel_speed(P)
     v = w @ np.linalg.pinv(E_matrix(P)).T
@@ -104,11 +104,17 @@ def test_floor_bound_and_refusal():
     assert ex["distance"] == pytest.approx(dist, rel=0.1)
     assert ex == excursion(log, P)
     with pytest.raises(ExcitationError) as err:
-        excitation(amplitude=12.0, area=1.5 * ex["distance"], **SHORT)   # twice the amplitude
+        excitation(amplitude=4.0, area=1.5 * ex["distance"], **SHORT)    # twice the amplitude
     msg = str(err.value)
     assert "\n" not in msg and "amplitude" in msg and "area = " in msg
     with pytest.raises(ExcitationError, match="max_speed"):
         excitation(max_speed=0.5 * ex["speed"], **SHORT)
+    # traction: a linear model, so twice the amplitude needs twice the friction, refused above the floor's
+    with pytest.raises(ExcitationError, match="friction") as err:
+        excitation(amplitude=4.0, **SHORT)
+    assert f"needs {2 * ex['traction']:.3g} times" in str(err.value)
+    assert excitation(amplitude=4.0, friction=2.0 * ex["traction"] * 1.01, **SHORT).metadata["excitation"][
+        "excursion"]["traction"] == pytest.approx(1 / 1.01, rel=1e-9)
 
 
 def test_lifted_and_floor_differ_as_documented():
@@ -122,7 +128,7 @@ def test_lifted_and_floor_differ_as_documented():
         assert np.abs(floor.U[part_rows(floor, part)].mean(0)).max() < 1e-12
     steps = [p for p in le["parts"] if p["signal"] == "steps"]
     u = lifted.U[part_rows(lifted, steps[0]), 0]
-    assert sorted(set(np.round(u / 6.0, 12))) == sorted({-1.0, -0.5, -0.25, -0.1, 0.1, 0.25, 0.5, 1.0})
+    assert sorted(set(np.round(u / 2.0, 12))) == sorted({-1.0, -0.5, -0.25, -0.1, 0.1, 0.25, 0.5, 1.0})
     assert "air" in lifted.metadata["notes"]
 
 

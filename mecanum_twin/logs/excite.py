@@ -12,18 +12,19 @@ them. Direction ``j``'s part drives wheel ``i`` with ``A_j s(t) E_ij / max_i |E_
 ``+-A_j s(t)``), ``s`` a unit-peak signal:
 
 * ``multisine``: a Schroeder-phased multisine with lines ``k f_0`` over the band ``[f_0, f_1]``
-  (default 0.5 to 200 Hz: its top is above the motors' corner frequencies, ``1/(2 pi tau)`` = 90 Hz on the
-  floor and 250 Hz lifted for Table 1, so the inertias are seen), whole periods ``1/f_0`` only, so each part
-  has zero mean to rounding;
-* ``prbs``: a maximum-length binary sequence at a clock period ``T_c`` (default 2 ms: flat to about
-  ``0.44/T_c`` = 220 Hz), its mean removed.
+  (default 0.5 to 200 Hz; its top is above the motors' corner frequencies on the floor, ``1/(2 pi tau)`` =
+  87 Hz in translation and 172 Hz in rotation for Table 1, and near the lifted wheel's 251 Hz, where it lags
+  38 degrees: so the inertias are seen), whole periods ``1/f_0`` only, so each part has zero mean to rounding;
+* ``prbs``: a maximum-length binary sequence at a clock period ``T_c`` (default 2 ms: about three quarters
+  of its power below ``0.443/T_c`` = 221 Hz), its mean removed.
 
 ``floor``: the parts are zero-mean and the resulting motion is computed on the ideal model (the program
-played open loop on :class:`~mecanum_twin.plants.IdealPlant`, no disturbance): a program whose chassis centre
-leaves the disc of radius ``area`` around its start, or whose speed exceeds ``max_speed``, is refused.
-``lifted``: the wheels spin in the air, so no area is needed; each part is followed by a staircase of held
-levels (``+-A, +-A/2, +-A/4, +-A/10``) whose steady wheel speeds give the motors' static gain (and a dry
-friction's dead band).
+played open loop on :class:`~mecanum_twin.plants.IdealPlant`, no disturbance, :func:`excursion`): a program
+whose chassis centre leaves the disc of radius ``area`` around its start, whose speed exceeds ``max_speed``,
+or whose accelerations need more than the floor's friction at a wheel (the rollers would slip: above a few
+volts the Table 1 motors' force at high frequency exceeds it), is refused. ``lifted``: the wheels spin in the
+air, so no bound is needed; each part is followed by a staircase of held levels (``+-A, +-A/2, +-A/4,
++-A/10``) whose steady wheel speeds give the motors' static gain (and a dry friction's dead band).
 """
 from __future__ import annotations
 
@@ -36,7 +37,8 @@ from scipy.signal import max_len_seq
 
 from ..disturbances import NoDisturbance
 from ..files import atomic_write
-from ..params import E_matrix, Params
+from ..kinematics import VoltageMap, world_to_robot
+from ..params import M_C, E_matrix, ModelCoeffs, Params
 from ..plants.ideal import IdealPlant
 from ..tomlfile import InputError
 from .format import METADATA, Log, MetaKey, toml_value, write_log
@@ -50,6 +52,10 @@ REST_S = 1.0                 # zero volts before, between and after the parts [s
 SUPPLY_V = 12.0              # the supply limit |U_i| <= SUPPLY_V [V]
 AREA_M = 0.25                # floor: the chassis centre stays within this distance of its start [m]
 MAX_SPEED = 0.2              # floor: translational speed limit [m/s]
+FRICTION = 1.0               # floor: the rollers' Coulomb coefficient (the twin's, plants/mujoco/model.py)
+AMPLITUDE_V = {"multisine": 2.0, "prbs": 1.2}   # default peak wheel voltage [V]: within the floor's traction
+                                                # for Table 1 (0.88 and 0.92 of it; docs/logs.md)
+GRAVITY = 9.81
 STAIR_LEVELS = (1.0, 0.5, 0.25, 0.1, -0.1, -0.25, -0.5, -1.0)   # lifted: held levels, times the amplitude
 STAIR_HOLD_S = 0.25          # lifted: each level held this long [s] (the lifted wheel settles in ~1 ms)
 PRBS_3DB = 0.443             # a PRBS's power spectrum sinc^2(f T_c) is half its peak at 0.443 / T_c
@@ -131,17 +137,19 @@ def _check(ok: bool, key: str, value, allowed: str) -> None:
         raise ExcitationError(f"excite: {key} = {value!r}; allowed: {allowed}")
 
 
-def excitation(seconds: float = 60.0, amplitude=6.0, mode: str = "floor", kind: str = "multisine",
+def excitation(seconds: float = 60.0, amplitude=None, mode: str = "floor", kind: str = "multisine",
                dt: float = 0.001, seed: int = 0, params: Params = Params(), *, band=BAND_HZ, clock: float = CLOCK_S,
                rest: float = REST_S, supply: float = SUPPLY_V, area: float = AREA_M, max_speed: float = MAX_SPEED,
-               directions=DIRECTIONS) -> Log:
+               friction: float = FRICTION, directions=DIRECTIONS) -> Log:
     """An identification program as a :class:`Log` (``t``, ``U`` columns; the ``excitation`` metadata says
     how it was made, with the floor motion computed on the ideal model). ``amplitude`` [V]: the peak wheel
-    voltage of each direction's part (one number, or one per direction in ``directions``); an amplitude
+    voltage of each direction's part (one number, or one per direction in ``directions``; default
+    :data:`AMPLITUDE_V` of the kind); an amplitude
     above ``supply`` is scaled down to it, with a warning and a note in the metadata. Deterministic: the
     same arguments give the same doubles (``seed`` draws the multisines' time shifts and the PRBS registers).
     Raises :class:`ExcitationError` (one line naming the argument) for bad arguments, a program that does
-    not fit in ``seconds``, or a floor program leaving ``area`` or exceeding ``max_speed``."""
+    not fit in ``seconds``, or a floor program leaving ``area``, exceeding ``max_speed`` or needing more than
+    the floor's ``friction`` at a wheel (:func:`excursion`)."""
     _check(mode in MODES, "mode", mode, ", ".join(MODES))
     _check(kind in KINDS, "kind", kind, ", ".join(KINDS))
     _check(isinstance(dt, (int, float)) and 0 < dt <= 0.1, "dt", dt, "a sample period in (0, 0.1] s")
@@ -149,10 +157,11 @@ def excitation(seconds: float = 60.0, amplitude=6.0, mode: str = "floor", kind: 
     _check(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0, "seed", seed, "an integer >= 0")
     _check(supply > 0, "supply", supply, "> 0 V")
     _check(rest >= 0, "rest", rest, ">= 0 s")
+    _check(friction > 0, "friction", friction, "> 0")
     dirs = tuple(directions)
     _check(len(dirs) > 0 and len(set(dirs)) == len(dirs) and set(dirs) <= set(DIRECTIONS), "directions", dirs,
            f"distinct names among {', '.join(DIRECTIONS)}")
-    requested = _amplitudes(amplitude, dirs)
+    requested = _amplitudes(AMPLITUDE_V[kind] if amplitude is None else amplitude, dirs)
     amp = np.minimum(requested, supply)
     notes = []
     if np.any(requested > supply):
@@ -212,8 +221,8 @@ def excitation(seconds: float = 60.0, amplitude=6.0, mode: str = "floor", kind: 
         meta.update(clock=float(clock), band=[1.0 / (len(t) * dt), PRBS_3DB / clock])
     log = Log(t, U, metadata={"voltage_source": "commanded", "seed": seed, "control_period": float(dt)})
     if mode == "floor":
-        ex = excursion(log, params)
-        meta.update(area=float(area), max_speed=float(max_speed), excursion=ex)
+        ex = excursion(log, params, friction)
+        meta.update(area=float(area), max_speed=float(max_speed), friction=float(friction), excursion=ex)
         if ex["distance"] > area:
             raise ExcitationError(f"excite: amplitude = {amp.tolist()} V moves the chassis centre {ex['distance']:.3g} m "
                                   f"from its start on the ideal model; allowed: within area = {area:g} m (lower the "
@@ -221,6 +230,11 @@ def excitation(seconds: float = 60.0, amplitude=6.0, mode: str = "floor", kind: 
         if ex["speed"] > max_speed:
             raise ExcitationError(f"excite: amplitude = {amp.tolist()} V drives the chassis at {ex['speed']:.3g} m/s on "
                                   f"the ideal model; allowed: at most max_speed = {max_speed:g} m/s (lower the amplitude)")
+        if ex["traction"] > 1.0:
+            raise ExcitationError(f"excite: amplitude = {amp.tolist()} V needs {ex['traction']:.3g} times the floor's "
+                                  f"friction at a wheel on the ideal model, so the rollers would slip; allowed: at most "
+                                  f"friction = {friction:g} (lower the amplitude to about "
+                                  f"{float(amp.max()) / ex['traction']:.3g} V, or use mode lifted)")
     what = ("the chassis centre within {area:g} m of its start, speed <= {max_speed:g} m/s (ideal model)"
             .format(area=area, max_speed=max_speed) if mode == "floor" else "wheels in the air: not for the floor")
     notes.insert(0, f"identification program (mecanum_twin.logs.excite): {kind}, {mode}; {what}")
@@ -228,11 +242,18 @@ def excitation(seconds: float = 60.0, amplitude=6.0, mode: str = "floor", kind: 
     return log
 
 
-def excursion(log: Log, params: Params = Params()) -> dict:
+def excursion(log: Log, params: Params = Params(), friction: float = FRICTION) -> dict:
     """The motion a program gives on the floor, from the ideal model (eq. 2 with the C term, no
     disturbance, from rest at the origin), played at the log's rows, each held to the next: the largest
     distance of the chassis centre from its start [m], translational speed [m/s], yaw rate [rad/s] and
-    heading change [rad], and the distance at the end [m]."""
+    heading change [rad], the distance at the end [m], and ``traction``: the largest share of the floor's
+    friction a wheel needs (above 1 the rollers slip).
+
+    Traction: at each row (its voltage just applied) the chassis' rigid-body force ``M_C qddot`` (eq. 4's
+    ``M_C``, the acceleration from eq. (5)) is split over the wheels' rolling-direction forces ``f`` with
+    ``r E^T f = F`` (the least-norm split); a free roller at 45 degrees passes only the force across its axis,
+    ``sqrt(2) |f_i|``, against ``friction`` times the wheel's static share of the weight. An estimate: it
+    ignores weight transfer and the rollers' own inertia."""
     t = log.t
     plant = IdealPlant(params, NoDisturbance(), integration_step=float(np.min(np.diff(t))))
     plant.reset(np.zeros((1, 3)), np.zeros((1, 3)))
@@ -244,10 +265,16 @@ def excursion(log: Log, params: Params = Params()) -> dict:
         plant.step(log.U[k][None], float(t[k]), float(steps[k]))
         q[k + 1] = plant.measure()[0]
         v[k + 1] = plant.info().q_v[0]
+    model = ModelCoeffs.of(params)
+    qdd = model.f(v) + model.g * VoltageMap(params).tau(q[:, 2], log.U)     # eq. (5) at each row's start
+    F = world_to_robot(q[:, 2], np.diag(M_C(params)) * qdd)
+    f = F @ np.linalg.pinv(params.r * E_matrix(params).T).T
+    weight = (params.m_1 + params.payload_mass + 4 * params.m_2) * GRAVITY / 4
     dist = np.hypot(q[:, 0], q[:, 1])
     return {"distance": float(dist.max()), "speed": float(np.hypot(v[:, 0], v[:, 1]).max()),
             "yaw_rate": float(np.abs(v[:, 2]).max()), "heading": float(np.abs(q[:, 2]).max()),
-            "final_distance": float(dist[-1])}
+            "final_distance": float(dist[-1]),
+            "traction": float(np.sqrt(2.0) * np.abs(f).max() / (friction * weight))}
 
 
 def scenario_text(log: Log, program: str = "program.csv", name: str = "excite", plant: str = "ideal") -> str:
@@ -294,7 +321,7 @@ def scenario_text(log: Log, program: str = "program.csv", name: str = "excite", 
     return "\n".join(lines) + "\n"
 
 
-def write_experiment(out_dir, seconds: float = 60.0, amplitude=6.0, mode: str = "floor", kind: str = "multisine",
+def write_experiment(out_dir, seconds: float = 60.0, amplitude=None, mode: str = "floor", kind: str = "multisine",
                      *, name: str = "excite", plant: str = "ideal", **options) -> tuple[Path, Path]:
     """Make the program (:func:`excitation`, with ``options`` passed on) and write ``out_dir/program.csv``
     (the log, :func:`~mecanum_twin.logs.format.write_log`: the CSV to play on a robot) and
