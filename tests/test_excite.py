@@ -198,3 +198,18 @@ def test_playback_cannot_play_a_null_space_program():
     sc = build_scenario({"duration": 0.1, "observer": {"kind": "exact"}, "disturbance": {"kind": "none"}})
     res = simulate(sc, controller=ctrl)
     assert np.abs(res.U).max() < 1e-12
+
+
+def test_lifted_experiment_scenario_says_it_plays_on_the_floor(tmp_path):
+    csv_path, toml_path = write_experiment(tmp_path, seconds=12.0, mode="lifted", kind="prbs", rest=0.5, name="lift")
+    text = toml_path.read_text()
+    assert toml_path.name == "lift.toml" and "no lifted option" in text
+    raw = tomllib.loads(text)
+    assert raw["name"] == "lift" and raw["duration"] == 12.0
+    assert read_log(csv_path).metadata["excitation"]["mode"] == "lifted"
+
+
+def test_a_refused_program_writes_nothing(tmp_path):
+    with pytest.raises(ExcitationError):
+        write_experiment(tmp_path / "out", amplitude=6.0, **SHORT)
+    assert not (tmp_path / "out").exists()

@@ -106,13 +106,20 @@ def multisine(n: int, dt: float, band=BAND_HZ, shift: float = 0.0) -> np.ndarray
     return s[:n] / np.abs(s[:period]).max()
 
 
+def prbs_register(n: int, dt: float, clock: float) -> int:
+    """The register length of :func:`prbs`'s sequence for ``n`` samples: the longest whose period
+    ``2^nbits - 1`` bits fits in ``n`` (2 to 24)."""
+    bits = max(1, n // int(round(clock / dt)))
+    return int(min(24, max(2, math.floor(math.log2(bits + 1)))))
+
+
 def prbs(n: int, dt: float, clock: float, rng: np.random.Generator) -> np.ndarray:
     """A PRBS of ``n`` samples: a maximum-length sequence (``scipy.signal.max_len_seq``, its register
     started from ``rng``) of +-1 bits, each held ``clock / dt`` samples, the longest that fits once in ``n``
     (repeated to fill), then its mean removed and scaled to a unit peak."""
     m = int(round(clock / dt))
     bits = max(1, n // m)
-    nbits = int(min(24, max(2, math.floor(math.log2(bits + 1)))))
+    nbits = prbs_register(n, dt, clock)
     state = rng.integers(0, 2, nbits)
     if not state.any():
         state[0] = 1
@@ -218,7 +225,8 @@ def excitation(seconds: float = 60.0, amplitude=None, mode: str = "floor", kind:
     if kind == "multisine":
         meta["band"] = [f0, f1]
     else:
-        meta.update(clock=float(clock), band=[1.0 / (len(t) * dt), PRBS_3DB / clock])
+        seq_period = (2 ** prbs_register(n_part, dt, clock) - 1) * clock     # its lowest line is 1 / period
+        meta.update(clock=float(clock), band=[1.0 / seq_period, PRBS_3DB / clock])
     log = Log(t, U, metadata={"voltage_source": "commanded", "seed": seed, "control_period": float(dt)})
     if mode == "floor":
         ex = excursion(log, params, friction)
@@ -232,9 +240,9 @@ def excitation(seconds: float = 60.0, amplitude=None, mode: str = "floor", kind:
                                   f"the ideal model; allowed: at most max_speed = {max_speed:g} m/s (lower the amplitude)")
         if ex["traction"] > 1.0:
             raise ExcitationError(f"excite: amplitude = {amp.tolist()} V needs {ex['traction']:.3g} times the floor's "
-                                  f"friction at a wheel on the ideal model, so the rollers would slip; allowed: at most "
-                                  f"friction = {friction:g} (lower the amplitude to about "
-                                  f"{float(amp.max()) / ex['traction']:.3g} V, or use mode lifted)")
+                                  f"friction (friction = {friction:g}) at a wheel on the ideal model, so the rollers would slip; "
+                                  f"allowed: at most 1 times (an amplitude up to about "
+                                  f"{float(amp.max()) / ex['traction']:.3g} V, or mode lifted)")
     what = ("the chassis centre within {area:g} m of its start, speed <= {max_speed:g} m/s (ideal model)"
             .format(area=area, max_speed=max_speed) if mode == "floor" else "wheels in the air: not for the floor")
     notes.insert(0, f"identification program (mecanum_twin.logs.excite): {kind}, {mode}; {what}")
