@@ -155,6 +155,7 @@ def test_bad_arguments_one_line():
     for kw, key in [(dict(kind="sine"), "kind"), (dict(mode="air"), "mode"), (dict(seconds=1.0), "seconds"),
                     (dict(band=(0.3, 200.0)), "band"), (dict(band=(1.0, 900.0)), "band"),
                     (dict(kind="prbs", clock=0.0015), "clock"), (dict(amplitude=-1.0), "amplitude"),
+                    (dict(amplitude="6 V"), "amplitude"), (dict(amplitude=(1.0, 2.0)), "amplitude"),
                     (dict(directions=("x", "z")), "directions")]:
         with pytest.raises(ExcitationError) as err:
             excitation(**{**SHORT, **kw})

@@ -131,8 +131,11 @@ def prbs(n: int, dt: float, clock: float, rng: np.random.Generator) -> np.ndarra
 
 
 def _amplitudes(amplitude, directions) -> np.ndarray:
-    a = np.broadcast_to(np.asarray(amplitude, float), (len(directions),)) if np.ndim(amplitude) == 0 \
-        else np.asarray(amplitude, float)
+    try:
+        a = np.broadcast_to(np.asarray(amplitude, float), (len(directions),)) if np.ndim(amplitude) == 0 \
+            else np.asarray(amplitude, float)
+    except (TypeError, ValueError):
+        a = np.array([np.nan])
     if a.shape != (len(directions),) or not np.all(np.isfinite(a)) or np.any(a < 0):
         raise ExcitationError(f"excite: amplitude = {amplitude!r}; allowed: a voltage >= 0, or one per direction "
                               f"({', '.join(directions)})")
@@ -243,8 +246,8 @@ def excitation(seconds: float = 60.0, amplitude=None, mode: str = "floor", kind:
                                   f"friction (friction = {friction:g}) at a wheel on the ideal model, so the rollers would slip; "
                                   f"allowed: at most 1 times (an amplitude up to about "
                                   f"{float(amp.max()) / ex['traction']:.3g} V, or mode lifted)")
-    what = ("the chassis centre within {area:g} m of its start, speed <= {max_speed:g} m/s (ideal model)"
-            .format(area=area, max_speed=max_speed) if mode == "floor" else "wheels in the air: not for the floor")
+    what = (f"the chassis centre within {area:g} m of its start, speed <= {max_speed:g} m/s, traction within "
+            f"friction {friction:g} (ideal model)" if mode == "floor" else "wheels in the air: not for the floor")
     notes.insert(0, f"identification program (mecanum_twin.logs.excite): {kind}, {mode}; {what}")
     log.metadata.update(notes="; ".join(notes), excitation=meta)
     return log
