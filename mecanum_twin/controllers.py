@@ -185,7 +185,9 @@ class RobustSuperTwisting(SuperTwisting):
         return tau
 
 
-CONTROLLERS = {"pid": PID, "stsm": SuperTwisting, "rstsm": RobustSuperTwisting}
+from .logs.playback import VoltageProgram  # noqa: E402  (here, below Controller, which it subclasses)
+
+CONTROLLERS = {"pid": PID, "stsm": SuperTwisting, "rstsm": RobustSuperTwisting, "program": VoltageProgram}
 
 
 def make_controller(name: str, params, **options) -> Controller:

@@ -183,6 +183,8 @@ def check_option(error, src, key, v, o: Option):
         return check_str(error, src, key, v)
     if o.kind == "name":
         return check_name(error, src, key, v)
+    if o.kind == "path":     # a file named relative to the directory of the file that names it
+        return str(Path(src).parent / check_str(error, src, key, v))
     if o.kind == "rows":
         if not isinstance(v, list) or len(v) < 2:
             raise fail(error, src, key, f"expected a list of at least two rows of {o.n} numbers")

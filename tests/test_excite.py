@@ -195,7 +195,7 @@ def test_playback_cannot_play_a_null_space_program():
     n = null_direction(P)
     t = np.arange(100) * 1e-3
     prog = Log(t, np.outer(np.ones(100), 5.0 * n))
-    ctrl = VoltageProgram(P, program=prog)
+    ctrl = VoltageProgram(P, prog)
     sc = build_scenario({"duration": 0.1, "observer": {"kind": "exact"}, "disturbance": {"kind": "none"}})
     res = simulate(sc, controller=ctrl)
     assert np.abs(res.U).max() < 1e-12

@@ -178,6 +178,15 @@ class _Recording(Params):
         return super().__getattribute__(name)
 
 
+def _program():
+    from mecanum_twin.logs.format import Log
+
+    return Log(t=np.array([0.0, 1.0]), U=np.zeros((2, 4)))
+
+
+_ARGS = {"program": (_program(),)}     # blocks that cannot be built without an argument
+
+
 @pytest.mark.parametrize("registry, kind", [(CONTROLLERS, k) for k in CONTROLLERS] + [(OBSERVERS, k) for k in OBSERVERS])
 def test_declared_gains_are_the_gains_each_block_reads(registry, kind):
     """GAINS: the fields a block reads beyond the robot's model (its nominal eqs. (3)-(7), ModelCoeffs)."""
@@ -188,7 +197,7 @@ def test_declared_gains_are_the_gains_each_block_reads(registry, kind):
     ModelCoeffs.of(p)
     model = _Recording.read & set(PARAM_OPTIONS)
     _Recording.read = set()
-    registry[kind](p)
+    registry[kind](p, *_ARGS.get(kind, ()))
     assert set(registry[kind].GAINS) == (_Recording.read & set(PARAM_OPTIONS)) - model
     assert not set(registry[kind].GAINS) & model
 

@@ -266,7 +266,7 @@ def excursion(log: Log, params: Params = Params(), friction: float = FRICTION) -
     ``sqrt(2) |f_i|``, against ``friction`` times the wheel's static share of the weight. An estimate: it
     ignores weight transfer and the rollers' own inertia."""
     t = log.t
-    plant = IdealPlant(params, NoDisturbance(), integration_step=float(np.min(np.diff(t))))
+    plant = IdealPlant(params, NoDisturbance(), max_step=float(np.min(np.diff(t))))
     plant.reset(np.zeros((1, 3)), np.zeros((1, 3)))
     n = len(t)
     q, v = np.empty((n, 3)), np.empty((n, 3))

@@ -35,10 +35,9 @@ class VoltageProgram(Controller):
     OPTIONS = {"file": Option("path", None, "the voltage program: a CSV log (docs/logs.md) whose t and U1..U4 "
                                             "are played open loop; relative to the scenario's file")}
 
-    def __init__(self, params: Params | Sequence[Params], file: str | Path | Log | None = None, *,
-                 program: Log | None = None):
+    def __init__(self, params: Params | Sequence[Params], file: str | Path | Log | None = None):
         super().__init__(params)
-        src = program if program is not None else file
+        src = file          # a scenario names a file; Python code may pass a Log itself
         if src is None:
             raise ValueError("VoltageProgram needs a program: a Log or the path of a CSV log (controller.file)")
         self.program = src if isinstance(src, Log) else read_log(src)
