@@ -284,6 +284,7 @@ def etd_step_lit(p, U, dist, t, x, h, scheme, with_C=True):
             v = phi_lit(Z, k) @ (np.array([y[i], y[3 + i]]) if fn is None else np.array([0.0, fn[i]]))
             out[i], out[3 + i] = v
         return out
+
     if scheme == "etd2":
         Nu = N(x, t)
         a = lin(x, None, h, 0) + h * lin(None, Nu, h, 1)
@@ -296,6 +297,7 @@ def etd_step_lit(p, U, dist, t, x, h, scheme, with_C=True):
     Nb = N(b, t + h2)
     c = lin(a, None, h2, 0) + h2 * lin(None, 2 * Nb - Nu, h2, 1)
     Nc = N(c, t + h)
+
     def ph(fn, k):
         return lin(None, fn, h, k)
     return (lin(x, None, h, 0) + h * (ph(Nu, 1) - 3 * ph(Nu, 2) + 4 * ph(Nu, 3))
