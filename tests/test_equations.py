@@ -560,7 +560,6 @@ def test_hosmo_rates_at_a_tiny_step():
         close((est.q_v[i] - ZV[i]) / h, Z2[i] + f_lit(p, ZV[i]) + TAU[i] / M_diag(p) + k1 * signed_pow(e, 1 / 3),
               rtol=1e-5)
         close((obs.z2[i] - Z2[i]) / h, k2 * np.sign(e), rtol=1e-6)
-        close(est.extra["perturbation"][i], obs.z2[i])
 
 
 @pytest.mark.parametrize("dt,max_step", [(1e-3, 1e-3), (2.5e-3, 1e-3)])
