@@ -22,7 +22,7 @@ from mecanum_twin.observers import HOSMO, Estimate, HighGainObserver, nominal_in
 from mecanum_twin.params import (B_matrix, C_matrix, D_matrix, E_matrix, EtE, G_diag, M_C, M_matrix, ModelCoeffs,
                                  Params, coriolis_xy, f_drift)
 from mecanum_twin.plants.ideal import IdealPlant, ideal_rhs
-from mecanum_twin.references import RefSample
+from mecanum_twin.references import Circle, RefSample
 
 # Two parameter sets that differ in every field the equations read (run 0 has a payload, an explicit J_1;
 # run 1 derives J_1 and J_2). Gains are off Table 1 on purpose: gamma is large enough that (21)'s leakage
@@ -207,6 +207,20 @@ def test_motor_law_voltage_part_is_the_mapped_torque():
     p, th, u = P0, 0.9, U4[0]
     tau_w = p.r_e * p.k_a * u / p.R_a
     close(tau_from_voltage(p, th, u), R_lit(th) @ E_lit(p).T @ tau_w)
+
+
+# ------------------------------------------------------------------ eq. (25): the circle
+def test_circle_25():
+    t = np.array([0.0, 1.3, 7.9, 23.4])
+    w = np.pi / 10
+    ref = Circle()(t)
+    close(ref.q, np.stack([0.5 * np.sin(w * t), 0.5 * np.cos(w * t), -(w * t + np.pi / 2)], -1), atol=1e-15)
+    close(ref.q_v, np.stack([0.5 * w * np.cos(w * t), -0.5 * w * np.sin(w * t), np.full(4, -w)], -1), atol=1e-15)
+    close(ref.q_a, np.stack([-0.5 * w * w * np.sin(w * t), -0.5 * w * w * np.cos(w * t), np.zeros(4)], -1), atol=1e-15)
+    ref = Circle(radius=0.8, omega=0.45, center=(0.3, -0.2))(t)
+    close(ref.q, np.stack([0.3 + 0.8 * np.sin(0.45 * t), -0.2 + 0.8 * np.cos(0.45 * t), -(0.45 * t + np.pi / 2)], -1),
+          atol=1e-15)
+    close(ref.q_a[:, :2], -0.45 ** 2 * (ref.q[:, :2] - [0.3, -0.2]), atol=1e-15)
 
 
 # ------------------------------------------------------------------ eq. (26) and the payload step
