@@ -251,7 +251,7 @@ def test_disturbance_table_per_run():
 def test_payload_step():
     # Section 5: a 50 kg load at 20 s (docs item 9)
     assert (PayloadStep().time, PayloadStep().mass) == (20.0, 50.0)
-    plant = IdealPlant(PS, [Sinusoidal(), NoDisturbance()], integration_step=1e-3)
+    plant = IdealPlant(PS, [Sinusoidal(), NoDisturbance()], max_step=1e-3)
     plant.set_payload(np.array([50.0, 20.0]), np.array([False, True]))
     close(plant.model.g[0], 1.0 / M_diag(P0))                             # not selected: unchanged (3 kg)
     close(plant.model.g[1], 1.0 / M_diag(P1.replace(payload_mass=20.0)))
@@ -326,7 +326,7 @@ DISTS = (Sinusoidal(), Sinusoidal(amplitude=(30.0, -45.0, 12.0), omega=40.0, pha
 @pytest.mark.parametrize("dt,h", [(1e-3, 1e-3), (4e-3, 2e-3)])
 def test_ideal_plant_step_is_the_scheme_on_eq5(scheme, dt, h):
     t0 = 0.37
-    plant = IdealPlant(PS, list(DISTS), integration_step=h, scheme=scheme)
+    plant = IdealPlant(PS, list(DISTS), max_step=h, scheme=scheme)
     plant.reset(Q, QV)
     plant.step(U4 * 10, t0, dt)
     got = plant.x
@@ -352,7 +352,7 @@ def test_ideal_rhs_reference_form():
 
 def test_ideal_plant_without_C():
     # plant_options.ideal.include_C = false (docs item 7): the same scheme on eq. (5) without C(q_v) q_v
-    plant = IdealPlant(PS, list(DISTS), integration_step=1e-3, include_C=False)
+    plant = IdealPlant(PS, list(DISTS), max_step=1e-3, include_C=False)
     plant.reset(Q, QV)
     plant.step(U4 * 10, 0.2, 1e-3)
     for i, p in enumerate(PS):
