@@ -275,6 +275,20 @@ def load_sweep(path: str | Path, *, max_runs: int = MAX_RUNS) -> Sweep:
     if not path.is_file() and not path.exists():
         raise SweepError(f"{src}: sweep file not found (shipped sweeps: {', '.join(shipped_sweeps())})")
     raw, text = read_toml(path, "sweep file")
+    head = _head(src, raw, path)
+    origins: list[tuple[str, str]] = []     # (where in the file, key), in file order
+    fixed = _fixed(src, raw, origins)
+    axes = _grid_axes(src, raw, max_runs, origins) + _zip_axes(src, raw, max_runs, origins)
+    count, draws = _monte_carlo(src, raw.get("monte_carlo"), max_runs, origins)
+    sweep = Sweep(**head, source=src, text=text, set=fixed, axes=axes, mc_count=count, draws=draws,
+                  origin=_origin(src, origins), raw=raw, max_runs=max_runs)
+    check_size(sweep, max_runs)
+    return sweep
+
+
+def _head(src: str, raw: dict, path: Path) -> dict[str, Any]:
+    """The sweep's own keys (name, description, base, methods, plants, seed, batch_size), as :class:`Sweep`'s
+    keyword arguments."""
     for k in raw:
         if k not in _TOP:
             raise _err(src, k, f"unknown key; allowed: {', '.join(sorted(_TOP))}")
@@ -289,15 +303,23 @@ def load_sweep(path: str | Path, *, max_runs: int = MAX_RUNS) -> Sweep:
     plants = _names(src, "plants", raw.get("plants"), list(PLANTS), base_raw.get("plant", "ideal"))
     seed = _int(src, "seed", raw.get("seed", 0), 0)
     batch_size = _int(src, "batch_size", raw["batch_size"], 1) if "batch_size" in raw else None
+    return dict(name=name, description=desc, base=raw["base"], base_path=base_path, base_raw=base_raw,
+                methods=methods, plants=plants, seed=seed, batch_size=batch_size)
 
+
+def _fixed(src: str, raw: dict, origins: list) -> dict[str, Any]:
+    """``[set]``: the keys every run gets."""
     fixed = raw.get("set", {})
     if not isinstance(fixed, dict):
         raise _err(src, "set", "expected a table of scenario keys")
     fixed = _flatten(src, "set", fixed, lambda v: False)
-    origins = []     # (where in the file, key), in file order
     for k in fixed:
         origins.append((f"set.{_check_key(src, f'set.{k}', k)}", k))
+    return fixed
 
+
+def _grid_axes(src: str, raw: dict, max_runs: int, origins: list) -> list[dict[str, list]]:
+    """``[grid]``: one axis per key."""
     axes: list[dict[str, list]] = []
     grid = raw.get("grid", {})
     if not isinstance(grid, dict):
@@ -305,6 +327,12 @@ def load_sweep(path: str | Path, *, max_runs: int = MAX_RUNS) -> Sweep:
     for k, v in _flatten(src, "grid", grid, lambda v: "start" in v).items():
         axes.append({_check_key(src, f"grid.{k}", k): _values(src, f"grid.{k}", v, max_runs)})
         origins.append((f"grid.{k}", k))
+    return axes
+
+
+def _zip_axes(src: str, raw: dict, max_runs: int, origins: list) -> list[dict[str, list]]:
+    """``[zip]`` or ``[[zip]]``: one axis per group, whose keys have lists of one length."""
+    axes: list[dict[str, list]] = []
     zips = raw.get("zip", [])
     groups = [zips] if isinstance(zips, dict) else zips
     if not isinstance(groups, list):
@@ -323,33 +351,37 @@ def load_sweep(path: str | Path, *, max_runs: int = MAX_RUNS) -> Sweep:
                 raise _err(src, f"{where}.{k}", f"has {len(vals)} values, the group's first key {n0}: zipped "
                                                 "keys need lists of the same length")
         axes.append(ax)
+    return axes
 
-    mc = raw.get("monte_carlo")
+
+def _monte_carlo(src: str, mc, max_runs: int, origins: list) -> tuple[int, list[Draw]]:
+    """``[monte_carlo]``: the draws per grid point and the keys drawn (1 and none without the table)."""
     count, draws = 1, []
-    if mc is not None:
-        if not isinstance(mc, dict):
-            raise _err(src, "monte_carlo", "expected a table with count and draws")
-        for k in mc:
-            if k not in ("count", "draws"):
-                raise _err(src, f"monte_carlo.{k}", "unknown key; allowed: count, draws")
-        if "count" not in mc:
-            raise _err(src, "monte_carlo.count", "required: the number of draws per grid point")
-        count = check_plan_size(SweepError, src, "monte_carlo.count", _int(src, "monte_carlo.count", mc["count"], 1),
-                                max_runs, "draws per grid point (each a run or more)")
-        table = mc.get("draws")
-        if not isinstance(table, dict) or not table:
-            raise _err(src, "monte_carlo.draws", "required: a table of scenario key = {dist = ..., ...}")
-        for k, spec in _flatten(src, "monte_carlo.draws", table, lambda v: "dist" in v).items():
-            draws.append(_draw(src, f"monte_carlo.draws.{k}", _check_key(src, f"monte_carlo.draws.{k}", k), spec))
-            origins.append((f"monte_carlo.draws.{k}", k))
+    if mc is None:
+        return count, draws
+    if not isinstance(mc, dict):
+        raise _err(src, "monte_carlo", "expected a table with count and draws")
+    for k in mc:
+        if k not in ("count", "draws"):
+            raise _err(src, f"monte_carlo.{k}", "unknown key; allowed: count, draws")
+    if "count" not in mc:
+        raise _err(src, "monte_carlo.count", "required: the number of draws per grid point")
+    count = check_plan_size(SweepError, src, "monte_carlo.count", _int(src, "monte_carlo.count", mc["count"], 1),
+                            max_runs, "draws per grid point (each a run or more)")
+    table = mc.get("draws")
+    if not isinstance(table, dict) or not table:
+        raise _err(src, "monte_carlo.draws", "required: a table of scenario key = {dist = ..., ...}")
+    for k, spec in _flatten(src, "monte_carlo.draws", table, lambda v: "dist" in v).items():
+        draws.append(_draw(src, f"monte_carlo.draws.{k}", _check_key(src, f"monte_carlo.draws.{k}", k), spec))
+        origins.append((f"monte_carlo.draws.{k}", k))
+    return count, draws
 
+
+def _origin(src: str, origins: list[tuple[str, str]]) -> dict[str, str]:
+    """Where each key is given (``grid.params.eps``), refusing a key given twice."""
     origin: dict[str, str] = {}
     for where, k in origins:
         if k in origin:
             raise _err(src, where, f"{k} is given twice (also as {origin[k]}); give each key once")
         origin[k] = where
-    sweep = Sweep(name=name, source=src, text=text, base=raw["base"], base_path=base_path, base_raw=base_raw,
-                  methods=methods, plants=plants, seed=seed, batch_size=batch_size, set=fixed, axes=axes,
-                  mc_count=count, draws=draws, description=desc, origin=origin, raw=raw, max_runs=max_runs)
-    check_size(sweep, max_runs)
-    return sweep
+    return origin
