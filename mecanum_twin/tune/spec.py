@@ -329,12 +329,33 @@ def build_tune(raw: dict, src: str, base_dir: Path, *, plant=None, budget=None, 
     scenarios = _scenario_list(src, "scenarios", raw["scenarios"], base_dir)
     seed = _num(src, "seed", raw.get("seed", 0), lo=0, integer=True)
     space = _parameters(src, raw.get("parameters"), method)
+    population, strategy, mutation, recombination = _search(src, raw.get("search", {}), len(space), len(scenarios),
+                                                            max_runs)
+    budget = _budget(src, raw, budget, population, len(scenarios), max_runs)
+    duration = raw.get("duration")
+    if duration is not None:
+        duration = float(_num(src, "duration", duration, lo=0.0, lo_open=True))
+    objective = _objective(src, raw.get("objective", {}))
+    set_overrides = _set_overrides(src, raw.get("set", {}), space)
+    held, noise, twin = _validation(src, raw.get("validation", {}), scenarios, base_dir)
 
-    search = _table(src, "search", raw.get("search", {}), _SEARCH_KEYS)
-    population = _num(src, "search.population", search.get("population", max(5, 4 * len(space))), lo=5,
+    spec = TuneSpec(source=src, name=name, description=desc, method=method, plant=plant, scenarios=scenarios,
+                    seed=int(seed), budget=int(budget), population=int(population), strategy=strategy,
+                    mutation=mutation, recombination=recombination, space=space, objective=objective,
+                    set_overrides=set_overrides, held_out=held, noise=noise, twin_duration=twin,
+                    duration=duration, raw=raw)
+    _check_scenarios(spec)
+    return spec
+
+
+def _search(src: str, table, n_dims: int, n_scenarios: int, max_runs: int) -> tuple:
+    """``[search]``: population (its runs per generation within ``max_runs``), strategy, mutation (a dither
+    range), recombination."""
+    search = _table(src, "search", table, _SEARCH_KEYS)
+    population = _num(src, "search.population", search.get("population", max(5, 4 * n_dims)), lo=5,
                       integer=True)
-    per_generation = f"runs per generation ({population:,} candidates x {len(scenarios)} scenario(s))"
-    check_plan_size(TuneError, src, "search.population", population * len(scenarios), max_runs, per_generation)
+    per_generation = f"runs per generation ({population:,} candidates x {n_scenarios} scenario(s))"
+    check_plan_size(TuneError, src, "search.population", population * n_scenarios, max_runs, per_generation)
     strategy = _choice(src, "search.strategy", search.get("strategy", "best1bin"), STRATEGIES)
     mut = search.get("mutation", [0.5, 1.0])
     if isinstance(mut, list):
@@ -347,7 +368,12 @@ def build_tune(raw: dict, src: str, base_dir: Path, *, plant=None, budget=None, 
         m = float(_num(src, "search.mutation", mut, lo=0.0, hi=1.999))
         mutation = (m, m)
     recombination = float(_num(src, "search.recombination", search.get("recombination", 0.7), lo=0.0, hi=1.0))
+    return population, strategy, mutation, recombination
 
+
+def _budget(src: str, raw: dict, budget, population, n_scenarios: int, max_runs: int):
+    """The candidates to evaluate (``--budget``, else the file's): at least one generation, and a search of at
+    most ``max_runs`` runs."""
     if budget is None:
         if "budget" not in raw:
             raise _err(src, "budget", "required: the number of candidates to evaluate (an integer)")
@@ -357,22 +383,27 @@ def build_tune(raw: dict, src: str, base_dir: Path, *, plant=None, budget=None, 
         raise TuneError(f"{where}: {budget} is less than one generation of {population} candidates "
                         f"(search.population in {src}); allowed: >= {population}")
     where = f"{src}: budget" if "budget" in raw and budget == raw["budget"] else "--budget"
-    if budget * len(scenarios) > max_runs:
-        raise TuneError(f"{where}: the search has {budget * len(scenarios):,} runs ({budget:,} candidates x "
-                        f"{len(scenarios)} scenario(s)); allowed: at most {max_runs:,} (max_runs; {MAX_RUNS:,} "
+    if budget * n_scenarios > max_runs:
+        raise TuneError(f"{where}: the search has {budget * n_scenarios:,} runs ({budget:,} candidates x "
+                        f"{n_scenarios} scenario(s)); allowed: at most {max_runs:,} (max_runs; {MAX_RUNS:,} "
                         "unless raised)")
-    duration = raw.get("duration")
-    if duration is not None:
-        duration = float(_num(src, "duration", duration, lo=0.0, lo_open=True))
+    return budget
 
-    objective = _objective(src, raw.get("objective", {}))
-    set_overrides = flatten(_any_table(src, "set", raw.get("set", {})), src, "set")
+
+def _set_overrides(src: str, table, space: Space) -> dict[str, Any]:
+    """``[set]``: scenario keys every run gets, none of them one the tune sets itself."""
+    set_overrides = flatten(_any_table(src, "set", table), src, "set")
     for k in set_overrides:
         if k in ("method", "plant", "duration") or k.startswith("params.") and k[7:] in {d.param for d in space.dims}:
             raise _err(src, f"set.{k}", "set by the tune itself (method, plant, duration, the tuned gains): use "
                                         "the tune file's own key or remove it")
+    return set_overrides
 
-    val = _table(src, "validation", raw.get("validation", {}), _VALID_KEYS)
+
+def _validation(src: str, table, scenarios: list[RunSpec], base_dir: Path) -> tuple:
+    """``[validation]``: the held-out scenarios (default: the paper's paths not tuned on), the noise check's
+    overrides and the twin check's duration."""
+    val = _table(src, "validation", table, _VALID_KEYS)
     tuned_names = {s.name for s in scenarios}
     if "held_out" in val:
         held = _scenario_list(src, "validation.held_out", val["held_out"], base_dir, allow_empty=True)
@@ -385,14 +416,7 @@ def build_tune(raw: dict, src: str, base_dir: Path, *, plant=None, budget=None, 
     noise = flatten(_any_table(src, "validation.noise", val.get("noise", NOISE_DEFAULT)), src, "validation.noise")
     twin = float(_num(src, "validation.twin_duration", val.get("twin_duration", TWIN_CHECK_S), lo=0.0,
                       lo_open=True))
-
-    spec = TuneSpec(source=src, name=name, description=desc, method=method, plant=plant, scenarios=scenarios,
-                    seed=int(seed), budget=int(budget), population=int(population), strategy=strategy,
-                    mutation=mutation, recombination=recombination, space=space, objective=objective,
-                    set_overrides=set_overrides, held_out=held, noise=noise, twin_duration=twin,
-                    duration=duration, raw=raw)
-    _check_scenarios(spec)
-    return spec
+    return held, noise, twin
 
 
 def _check_scenarios(spec: TuneSpec) -> None:
