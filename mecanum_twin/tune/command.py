@@ -15,7 +15,9 @@ import dataclasses
 import datetime
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Callable
 
 from ..files import dumps_json
 from ..plants import PLANTS
@@ -24,7 +26,7 @@ from . import checks as checks_mod
 from . import report
 from .objective import describe
 from .search import Runner, run_search
-from .spec import TuneError, load_tune, run_overrides
+from .spec import TuneError, TuneSpec, load_tune, run_overrides
 
 from ..errors import (EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, count_arg, make_out_dir, require_plant,
                       seconds_arg)
@@ -83,80 +85,142 @@ def main(args) -> int:
         return _error(str(exc))
 
 
-def _main(args) -> int:
-    from ..machine import machine
+@dataclass
+class _Tune:
+    """What the command's steps pass on: the options, the tune, where it writes, and (once run) the search's
+    outcome, the tuned gains, the checks and the times (``perf_counter``: start, search done, checks done)."""
+    args: argparse.Namespace
+    spec: TuneSpec
+    out: Path
+    say: Callable[[str], None]
+    figure_note: str                  # why no convergence.png ("" draws it)
+    where: str = ""
+    outcome: Any = None
+    tuned: dict[str, Any] = field(default_factory=dict)
+    results: list = field(default_factory=list)
+    t0: float = 0.0
+    t1: float = 0.0
+    t2: float = 0.0
 
+    @property
+    def hist_path(self) -> Path:
+        return self.out / "history.csv"
+
+
+def _main(args) -> int:
     check_backend(args.backend, args.address)
     spec = load_tune(args.tune_file, plant=args.plant, budget=args.budget, **max_runs_kwargs(args))
-    if args.duration is not None:
-        for rs in spec.scenarios + spec.held_out:     # e.g. an event past the new end: fail now
-            try:
-                load_scenario(rs.path, run_overrides(spec, rs, spec.plant, args.duration))
-            except ScenarioError as exc:
-                return _error(f"--duration {args.duration:g}: {exc}")
+    bad = _duration_error(spec, args.duration)
+    if bad is not None:
+        return _error(bad)
     if spec.plant == "mujoco":
         require_plant("mujoco", "--plant mujoco")
-    figure_note = ""
-    if not args.no_figures:
-        try:
-            import matplotlib  # noqa: F401, PLC0415
-        except ImportError:
-            figure_note = "matplotlib is not installed: pip install 'mecanum-twin[report]'"
-    else:
-        figure_note = "--no-figures"
-    out = Path(args.out) if args.out else Path("runs") / f"tune-{spec.name}-{spec.plant}"
-    make_out_dir(out)
-    hist_path = out / "history.csv"
-    previous = report.read_history(hist_path, spec) if args.resume else []
-
-    say = (lambda *a: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
-    say(f"tune {spec.name}: {spec.method} on the {spec.plant} plant, {len(spec.space)} dimensions "
-        f"({', '.join(spec.space.labels)}), {spec.generations} generations x {spec.population} candidates x "
-        f"{len(spec.scenarios)} scenarios" + (f", {len(previous)} candidates from {hist_path}" if previous else ""))
-    t0 = time.perf_counter()
-
-    def on_generation(o):
-        report.write_text(hist_path, report.history_csv(spec, o.candidates))
-        say(f"  generation {o.generations}/{spec.generations}: best objective {o.best.objective:.4g} "
-            f"({len(o.candidates)} candidates, {time.perf_counter() - t0:.1f} s)")
-
-    with Runner(args.jobs, progress=not args.quiet, backend=args.backend, address=args.address) as runner:
-        where = _where(args.backend, runner.runner.workers)
-        try:
-            outcome = run_search(spec, runner, previous=previous, on_generation=on_generation,
-                                 duration=args.duration)
-            t1 = time.perf_counter()
-            tuned = spec.space.param_values(outcome.best.values)
-            say(f"searched in {t1 - t0:.1f} s; validating the default and the tuned gains")
-            results = checks_mod.run_checks(
-                spec, {f"params.{k}": v for k, v in tuned.items()}, runner, args.duration,
-                progress=lambda c: say(f"  checked {c.title} ({c.plant}): {c.verdict(spec)}"))
-        except KeyboardInterrupt:
-            print(f"\n{PROG}: interrupted; {hist_path} keeps every finished generation: rerun with --resume",
-                  file=sys.stderr)
-            return EXIT_INTERRUPTED
-    t2 = time.perf_counter()
-
+    t = _Tune(args, spec, out=Path(args.out) if args.out else Path("runs") / f"tune-{spec.name}-{spec.plant}",
+              say=(lambda *a: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True)),
+              figure_note=_figure_note(args.no_figures))
+    make_out_dir(t.out)
+    previous = report.read_history(t.hist_path, spec) if args.resume else []
+    t.say(f"tune {spec.name}: {spec.method} on the {spec.plant} plant, {len(spec.space)} dimensions "
+          f"({', '.join(spec.space.labels)}), {spec.generations} generations x {spec.population} candidates x "
+          f"{len(spec.scenarios)} scenarios" + (f", {len(previous)} candidates from {t.hist_path}" if previous else ""))
+    t.t0 = time.perf_counter()
+    if not _search_and_check(t, previous):
+        return EXIT_INTERRUPTED
+    t.t2 = time.perf_counter()
     default_params = load_scenario(spec.scenarios[0].path,
                                    run_overrides(spec, spec.scenarios[0], spec.plant)).params
-    meta = {"command": _command(args), "date": datetime.datetime.now().strftime("%Y-%m-%d %H:%M"),
-            "machine": machine(), "jobs": args.jobs, "backend": args.backend, "where": where, "duration": args.duration, "search_s": t1 - t0,
-            "checks_s": t2 - t1, "total_s": t2 - t0, "figure_note": figure_note}
+    meta = _meta(t)
     figure = None
-    if not figure_note:
-        tuning = next(c for c in results if c.key == "tuning")
+    if not t.figure_note:
+        tuning = next(c for c in t.results if c.key == "tuning")
         try:
-            report.draw_convergence(outcome, tuning.objective(spec, "default"), out / report.FIGURE)
+            report.draw_convergence(t.outcome, tuning.objective(spec, "default"), t.out / report.FIGURE)
         except OSError as exc:
-            return _error(f"--out {out}: cannot write {report.FIGURE}: {exc.strerror or exc}")
+            return _error(f"--out {t.out}: cannot write {report.FIGURE}: {exc.strerror or exc}")
         figure = report.FIGURE
-    lines = report.summary_lines(spec, results)
-    report.write_text(out / "tuned.toml", report.tuned_toml(spec, tuned, "\n".join(lines)))
-    report.write_text(out / "report.md", report.report_md(spec, meta, outcome, default_params, tuned, results,
-                                                          figure))
-    report.write_text(out / "summary.json", dumps_json({
+    lines = report.summary_lines(spec, t.results)
+    _write_files(t, meta, default_params, figure, lines)
+    _print_summary(t, default_params, figure, lines)
+    return EXIT_OK
+
+
+def _duration_error(spec: TuneSpec, duration: float | None) -> str | None:
+    """``--duration``: the error of the first scenario it breaks (e.g. an event past the new end), else None."""
+    if duration is None:
+        return None
+    for rs in spec.scenarios + spec.held_out:
+        try:
+            load_scenario(rs.path, run_overrides(spec, rs, spec.plant, duration))
+        except ScenarioError as exc:
+            return f"--duration {duration:g}: {exc}"
+    return None
+
+
+def _figure_note(no_figures: bool) -> str:
+    """Why convergence.png is not drawn, or "" when it is."""
+    if no_figures:
+        return "--no-figures"
+    try:
+        import matplotlib  # noqa: F401, PLC0415
+    except ImportError:
+        return "matplotlib is not installed: pip install 'mecanum-twin[report]'"
+    return ""
+
+
+def _search_and_check(t: _Tune, previous) -> bool:
+    """Search (``history.csv`` rewritten after every generation), then run the checks; False on Ctrl-C, after
+    saying what is kept."""
+    spec, args = t.spec, t.args
+
+    def on_generation(o):
+        report.write_text(t.hist_path, report.history_csv(spec, o.candidates))
+        t.say(f"  generation {o.generations}/{spec.generations}: best objective {o.best.objective:.4g} "
+              f"({len(o.candidates)} candidates, {time.perf_counter() - t.t0:.1f} s)")
+
+    with Runner(args.jobs, progress=not args.quiet, backend=args.backend, address=args.address) as runner:
+        t.where = _where(args.backend, runner.runner.workers)
+        try:
+            t.outcome = run_search(spec, runner, previous=previous, on_generation=on_generation,
+                                   duration=args.duration)
+            t.t1 = time.perf_counter()
+            t.tuned = spec.space.param_values(t.outcome.best.values)
+            t.say(f"searched in {t.t1 - t.t0:.1f} s; validating the default and the tuned gains")
+            t.results = checks_mod.run_checks(
+                spec, {f"params.{k}": v for k, v in t.tuned.items()}, runner, args.duration,
+                progress=lambda c: t.say(f"  checked {c.title} ({c.plant}): {c.verdict(spec)}"))
+        except KeyboardInterrupt:
+            print(f"\n{PROG}: interrupted; {t.hist_path} keeps every finished generation: rerun with --resume",
+                  file=sys.stderr)
+            return False
+    return True
+
+
+def _meta(t: _Tune) -> dict[str, Any]:
+    """The run's facts for the report and summary.json: command, date, machine, where, times."""
+    from ..machine import machine
+
+    args = t.args
+    return {"command": _command(args), "date": datetime.datetime.now().strftime("%Y-%m-%d %H:%M"),
+            "machine": machine(), "jobs": args.jobs, "backend": args.backend, "where": t.where,
+            "duration": args.duration, "search_s": t.t1 - t.t0, "checks_s": t.t2 - t.t1, "total_s": t.t2 - t.t0,
+            "figure_note": t.figure_note}
+
+
+def _write_files(t: _Tune, meta: dict, default_params, figure: str | None, lines: list[str]) -> None:
+    """tuned.toml, report.md and summary.json (history.csv is written during the search)."""
+    spec = t.spec
+    report.write_text(t.out / "tuned.toml", report.tuned_toml(spec, t.tuned, "\n".join(lines)))
+    report.write_text(t.out / "report.md", report.report_md(spec, meta, t.outcome, default_params, t.tuned,
+                                                            t.results, figure))
+    report.write_text(t.out / "summary.json", dumps_json(_summary(t, meta)))
+
+
+def _summary(t: _Tune, meta: dict) -> dict[str, Any]:
+    """summary.json: the tune, the tuned gains, the best candidate and every check's default and tuned runs."""
+    spec, outcome = t.spec, t.outcome
+    return {
         "meta": meta, "tune": spec.source, "method": spec.method, "plant": spec.plant,
-        "objective": describe(spec.objective), "tuned": tuned,
+        "objective": describe(spec.objective), "tuned": t.tuned,
         "best": {"evaluation": outcome.best.evaluation, "objective": outcome.best.objective},
         "evaluated": len(outcome.candidates), "replayed": outcome.replayed,
         "checks": [{"key": c.key, "title": c.title, "plant": c.plant, "duration_s": c.duration_s,
@@ -164,15 +228,17 @@ def _main(args) -> int:
                     "default_objective": c.objective(spec, "default"), "tuned_objective": c.objective(spec, "tuned"),
                     "verdict": c.verdict(spec),
                     "default": [dataclasses.asdict(s) for s in c.default],
-                    "tuned": [dataclasses.asdict(s) for s in c.tuned]} for c in results]}))
+                    "tuned": [dataclasses.asdict(s) for s in c.tuned]} for c in t.results]}
 
-    print(f"tune {spec.name}: {len(outcome.candidates)} candidates in {t1 - t0:.1f} s (validation {t2 - t1:.1f} s, "
-          f"total {t2 - t0:.1f} s, {where})")
-    for k, v in tuned.items():
+
+def _print_summary(t: _Tune, default_params, figure: str | None, lines: list[str]) -> None:
+    """The last lines on stdout: counts and times, each tuned gain (default -> tuned), the checks, the files."""
+    print(f"tune {t.spec.name}: {len(t.outcome.candidates)} candidates in {t.t1 - t.t0:.1f} s (validation "
+          f"{t.t2 - t.t1:.1f} s, total {t.t2 - t.t0:.1f} s, {t.where})")
+    for k, v in t.tuned.items():
         dv = getattr(default_params, k)
         fmt = (lambda x: "[" + ", ".join(f"{y:.4g}" for y in x) + "]") if isinstance(v, list) else (lambda x: f"{x:.4g}")
         print(f"  {k:>8s}: {fmt(dv)} -> {fmt(v)}")
     for line in lines:
         print(f"  {line}")
-    print(f"wrote {out}/tuned.toml, history.csv, report.md, summary.json" + (f", {figure}" if figure else ""))
-    return EXIT_OK
+    print(f"wrote {t.out}/tuned.toml, history.csv, report.md, summary.json" + (f", {figure}" if figure else ""))
