@@ -22,6 +22,7 @@ import os
 import resource
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import outputs
@@ -106,112 +107,194 @@ def _load_note(load0: float, wall_s: float, cpu_s: float, jobs: int) -> str:
     return shared.format(r=ratio) + f" (1-min load average just before the command: {load0:.2f}.)"
 
 
-def run(args) -> int:
-    from ..scenario import ScenarioError, load_scenario
+class _Refused(Exception):
+    """A bad input found before anything runs; ``str()`` is its one-line message (exit 2)."""
 
+
+@dataclass
+class _Study:
+    """What the steps of ``reproduce`` pass on: the checked selection, then the runs and their times
+    (``perf_counter``: runs started, runs done, figures done), then what the report shows."""
+    args: argparse.Namespace
+    plants: list[str]
+    methods: list[str]
+    paths: list[str]
+    regions: list                     # claim regions of the --conditions sweeps
+    path_over: dict[str, tuple]       # path -> its --duration overrides
+    out: Path | None = None
+    jobs: int = 1
+    rows: list = field(default_factory=list)
+    n_matrix: int = 0
+    n_total: int = 0
+    load0: float = 0.0                # 1-min load average before the runs
+    cpu0: float = 0.0                 # CPU seconds (this process and its children) before the runs
+    t0: float = 0.0
+    t2: float = 0.0
+    t3: float = 0.0
+    outcomes: dict = field(default_factory=dict)
+    figures: list[Path] = field(default_factory=list)
+    conditions: list = field(default_factory=list)
+
+
+def run(args) -> int:
+    try:
+        s = _check_inputs(args)
+        s.out = _out_dir(args.out)
+    except _Refused as exc:
+        return _error(str(exc))
+    _run_all(s)
+    _evaluate(s)
+    meta = _meta(s)
+    bad_out = _write_files(s, meta)
+    if bad_out is not None:
+        return _error(bad_out)
+    _print_summary(s.outcomes, s.plants, meta, s.out, s.figures, args.markdown)
+    bad = [f"{r.label} {r.method} {r.plant}" for r in s.rows if not r.complete]
+    if bad:
+        print(f"{PROG}: runs that diverged: {'; '.join(bad)} (in the files with \"complete\": false)", file=sys.stderr)
+        return EXIT_INCOMPLETE
+    return EXIT_OK
+
+
+def _check_inputs(args) -> _Study:
+    """The options and every input file, checked before any run (a bad one raises :class:`_Refused`)."""
     try:
         plants = _parse_list("--plants", args.plants, PLANTS)
         methods = _parse_list("--methods", args.methods, MATRIX_METHODS)
         paths = _parse_list("--paths", args.paths, PATHS)
     except ValueError as exc:
-        return _error(str(exc))
+        raise _Refused(str(exc)) from None
     if not args.no_figures:
         from .figures import MissingMatplotlib, require_matplotlib
         try:
             require_matplotlib()
         except MissingMatplotlib as exc:
-            return _error(f"reproduce: {exc}")
+            raise _Refused(f"reproduce: {exc}") from None
     if "mujoco" in plants:
         try:
             require_plant("mujoco", "--plants mujoco")
         except ValueError as exc:
-            return _error(f"{exc}; use --plants ideal")
+            raise _Refused(f"{exc}; use --plants ideal") from None
+    return _Study(args, plants, methods, paths, _regions(args.conditions), _path_overrides(args, paths))
+
+
+def _regions(conditions: list[str]) -> list:
+    """The claim regions of the ``--conditions`` sweeps, read now: a bad directory fails before any run."""
     from ..sweep.claims import claim_regions
     regions = []
-    for d in args.conditions:                        # read the sweeps now: a bad directory fails before any run
+    for d in conditions:
         try:
             regions.append(claim_regions(d))
         except (OSError, ValueError, KeyError) as exc:
-            return _error(f"--conditions {d}: not a finished sweep directory ({exc})")
+            raise _Refused(f"--conditions {d}: not a finished sweep directory ({exc})") from None
+    return regions
+
+
+def _path_overrides(args, paths: list[str]) -> dict[str, tuple]:
+    """Each path's ``--duration`` overrides, its scenario loaded with them and ``--set``: a bad ``--set`` fails
+    now, not in a worker."""
+    from ..scenario import ScenarioError, load_scenario
+
     path_over = {}
-    for p in paths:                                   # a bad --set fails now, not in a worker
+    for p in paths:
         f = SCENARIO_DIR / f"{p}.toml"
         if not f.is_file():
-            return _error(f"{f}: scenario file not found (reproduce reads the repository's scenarios/)")
+            raise _Refused(f"{f}: scenario file not found (reproduce reads the repository's scenarios/)")
         try:
             path_over[p] = duration_overrides(p, args.duration) if args.duration is not None else ()
             load_scenario(f, [*path_over[p], *args.overrides])
         except ScenarioError as exc:
-            return _error(str(exc))
-    try:
-        out = make_out_dir(args.out)
-    except ValueError as exc:
-        return _error(str(exc))
+            raise _Refused(str(exc)) from None
+    return path_over
 
-    jobs = args.jobs or os.cpu_count() or 1
-    every = build_cases(plants, methods, paths, tuple(args.overrides), diagnostics=not args.no_diagnostics,
-                        path_overrides=path_over)
+
+def _out_dir(out) -> Path:
+    try:
+        return make_out_dir(out)
+    except ValueError as exc:
+        raise _Refused(str(exc)) from None
+
+
+def _cpu_s() -> float:
+    """CPU seconds of this process and its children (joined pool workers are children)."""
+    return sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),
+                                                  resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+
+def _run_all(s: _Study) -> None:
+    """The matrix and the diagnostic variants together (a variant that differs only per run, the supply, joins
+    a batch), with the load effects added to the rows."""
+    args = s.args
+    s.jobs = args.jobs or os.cpu_count() or 1
+    every = build_cases(s.plants, s.methods, s.paths, tuple(args.overrides), diagnostics=not args.no_diagnostics,
+                        path_overrides=s.path_over)
     cases = [c for c in every if c.variant is None]
     diag = [c for c in every if c.variant is not None]
-    total = len(cases) + len(diag)
-    load0 = os.getloadavg()[0]
-    cpu0 = sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),
-                                                  resource.getrusage(resource.RUSAGE_CHILDREN)))
+    s.n_matrix, s.n_total = len(cases), len(cases) + len(diag)
+    s.load0 = os.getloadavg()[0]
+    s.cpu0 = _cpu_s()
     if not args.quiet:
-        print(f"reproduce: {len(cases)} runs + {len(diag)} diagnostic runs on {jobs} processes", file=sys.stderr)
-    t0 = time.perf_counter()
+        print(f"reproduce: {len(cases)} runs + {len(diag)} diagnostic runs on {s.jobs} processes", file=sys.stderr)
+    s.t0 = time.perf_counter()
     bar = None if args.quiet else ProgressBar("reproduce", delay=0.0)
-    try:   # matrix and variants together: a variant that differs only per run (the supply) joins a batch
+    try:
         todo = cases + diag
-        rows = run_cases(todo, jobs, bar, load=load_study_case, row=case_row, order=cost_order(todo))
+        s.rows = run_cases(todo, s.jobs, bar, load=load_study_case, row=case_row, order=cost_order(todo))
     finally:
         if bar is not None:
             bar.close()
-    t2 = time.perf_counter()
-    add_load_effects(rows)
+    s.t2 = time.perf_counter()
+    add_load_effects(s.rows)
 
+
+def _evaluate(s: _Study) -> None:
+    """The claims' verdicts per plant, the figures and the --conditions sections."""
     from .claims import evaluate
-    outcomes = {pl: evaluate([r for r in rows if r.plant == pl]) for pl in plants}
-    figures: list[Path] = []
-    if not args.no_figures:
+    rows = s.rows
+    s.outcomes = {pl: evaluate([r for r in rows if r.plant == pl]) for pl in s.plants}
+    if not s.args.no_figures:
         from .figures import draw_all
         matrix = [r for r in rows if r.variant is None]
         series = {(r.path, r.method, r.plant): r.series for r in matrix if r.series is not None}
         load_t = next((r.figures.load_time_s for r in matrix if r.path == LOAD_PAIR[1]
                        and r.figures.load_time_s is not None), 20.0)
-        figures = draw_all(series, plants, out, load_time=load_t, jobs=jobs)
-    conditions = _conditions(regions, out, not args.no_figures)
-    t3 = time.perf_counter()
-    cpu = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu_s = sum(u.ru_utime + u.ru_stime for u in cpu) - cpu0   # joined pool workers are children
+        s.figures = draw_all(series, s.plants, s.out, load_time=load_t, jobs=s.jobs)
+    s.conditions = _conditions(s.regions, s.out, not s.args.no_figures)
+    s.t3 = time.perf_counter()
+
+
+def _meta(s: _Study) -> Meta:
+    """The command's facts for the files: selection, times, CPU use, machine, versions."""
+    args, rows = s.args, s.rows
+    cpu_s = _cpu_s() - s.cpu0
     loop = [r.metrics["wall_time_s"] for r in rows]
-    meta = Meta(command=_command(args), date=datetime.datetime.now().strftime("%Y-%m-%d %H:%M"),
-                machine=machine(), plants=plants, methods=methods, paths=paths, jobs=jobs,
-                overrides=list(args.overrides), duration=args.duration, n_cases=total, n_matrix=len(cases),
-                wall_runs_s=t2 - t0, wall_figures_s=t3 - t2, wall_s=t3 - t0, cpu_s=cpu_s,
+    return Meta(command=_command(args), date=datetime.datetime.now().strftime("%Y-%m-%d %H:%M"),
+                machine=machine(), plants=s.plants, methods=s.methods, paths=s.paths, jobs=s.jobs,
+                overrides=list(args.overrides), duration=args.duration, n_cases=s.n_total, n_matrix=s.n_matrix,
+                wall_runs_s=s.t2 - s.t0, wall_figures_s=s.t3 - s.t2, wall_s=s.t3 - s.t0, cpu_s=cpu_s,
                 engine_s=sum(r.engine_time_s for r in rows),
-                load_note=_load_note(load0, t3 - t0, cpu_s, jobs),
-                n_matrix_cpu_share=sum(loop[: len(cases)]) / sum(loop) if sum(loop) > 0 else 1.0,
+                load_note=_load_note(s.load0, s.t3 - s.t0, cpu_s, s.jobs),
+                n_matrix_cpu_share=sum(loop[: s.n_matrix]) / sum(loop) if sum(loop) > 0 else 1.0,
                 versions=versions())
-    report = Report(rows, outcomes, meta, figures, conditions=conditions)
+
+
+def _write_files(s: _Study, meta: Meta) -> str | None:
+    """results.csv, results.json, report.md (and ``--markdown``'s copy); the error line if one cannot be
+    written."""
+    rows, outcomes, out = s.rows, s.outcomes, s.out
+    report = Report(rows, outcomes, meta, s.figures, conditions=s.conditions)
     try:
         outputs.atomic_write(out / "results.csv", results_csv(rows))
         outputs.atomic_write(out / "results.json", outputs.dumps_json(results_record(meta, outcomes, rows)))
         outputs.atomic_write(out / "report.md", report.text())
-        if args.markdown:
-            md = Path(args.markdown)
+        if s.args.markdown:
+            md = Path(s.args.markdown)
             rel = os.path.relpath(out.resolve(), md.resolve().parent)
-            outputs.atomic_write(md, Report(rows, outcomes, meta, figures, conditions=conditions,
+            outputs.atomic_write(md, Report(rows, outcomes, meta, s.figures, conditions=s.conditions,
                                             link_prefix="" if rel == "." else rel + "/").text())
     except OSError as exc:
-        return _error(f"--out {out}: cannot write: {exc.strerror or exc}")
-
-    _print_summary(outcomes, plants, meta, out, figures, args.markdown)
-    bad = [f"{r.label} {r.method} {r.plant}" for r in rows if not r.complete]
-    if bad:
-        print(f"{PROG}: runs that diverged: {'; '.join(bad)} (in the files with \"complete\": false)", file=sys.stderr)
-        return EXIT_INCOMPLETE
-    return EXIT_OK
+        return f"--out {out}: cannot write: {exc.strerror or exc}"
+    return None
 
 
 def _print_summary(outcomes, plants, meta, out, figures, markdown) -> None:
