@@ -21,6 +21,7 @@ from .errors import (EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageErro
 from .plants import PLANTS
 from .progress import ProgressBar
 from .scenario import METHODS, Scenario, ScenarioError, load_scenario, scenario_dict
+from .tomlfile import InputError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -342,8 +343,11 @@ def _cmd_view(args) -> int:
 from .reproduction.command import add_parser as _add_reproduce  # noqa: E402  (its logic lives in reproduction/command.py)
 from .sweep.command import add_parser as _add_sweep  # noqa: E402  (its logic lives in sweep/)
 from .tune.command import add_parser as _add_tune  # noqa: E402  (its logic lives in tune/)
+from .logs.command import add_excite_parser as _add_excite  # noqa: E402  (its logic lives in logs/)
+from .logs.command import add_log_parser as _add_log  # noqa: E402
 
-COMMANDS = (_add_run, _add_compare, _add_scenarios, _add_view, _add_reproduce, _add_sweep, _add_tune)
+COMMANDS = (_add_run, _add_compare, _add_scenarios, _add_view, _add_reproduce, _add_sweep, _add_tune, _add_log,
+            _add_excite)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -364,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except SystemExit as exc:           # --help / --version: argparse exits; return its status instead
         return exc.code if isinstance(exc.code, int) else 0
-    except (UsageError, ScenarioError) as exc:
+    except (UsageError, InputError) as exc:     # InputError: every file's one-line error (scenario, sweep, log...)
         return report_error(str(exc))
     except BrokenPipeError:             # `mecanum-twin ... | head`: the reader left; that is not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

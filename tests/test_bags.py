@@ -352,3 +352,17 @@ def test_convert_writes_nothing_on_error(tmp_path, small_bag):
     assert not out.exists()
     log = convert_bag(small_bag, write_map(tmp_path, f"[voltage]\n{VOLT}"), out)
     np.testing.assert_array_equal(read_log(out).U, log.U)
+
+
+def test_log_convert_command(tmp_path, small_bag, capsys):
+    from mecanum_twin.cli import main
+
+    out = tmp_path / "log.csv"
+    topics = write_map(tmp_path, f"[voltage]\n{VOLT}")
+    assert main(["log", "convert", str(small_bag), "--topics", str(topics), "--out", str(out)]) == 0
+    np.testing.assert_array_equal(read_log(out).U, bag_to_log(small_bag, topics).U)
+    bad = write_map(tmp_path, f'[voltage]\n{VOLT}[pose]\ntopic = "/odom"\n', "bad.toml")
+    out2 = tmp_path / "never.csv"
+    assert main(["log", "convert", str(small_bag), "--topics", str(bad), "--out", str(out2)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not in the bag" in err[0] and not out2.exists()

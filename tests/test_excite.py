@@ -214,3 +214,21 @@ def test_a_refused_program_writes_nothing(tmp_path):
     with pytest.raises(ExcitationError):
         write_experiment(tmp_path / "out", amplitude=6.0, **SHORT)
     assert not (tmp_path / "out").exists()
+
+
+def test_excite_command_writes_a_program_the_twin_can_play(tmp_path, capsys):
+    from mecanum_twin.cli import main
+    from mecanum_twin.scenario import load_scenario
+
+    out = tmp_path / "exp"
+    assert main(["excite", "--seconds", "10", "--seed", "3", "--out", str(out)]) == 0
+    log = read_log(out / "program.csv")
+    np.testing.assert_array_equal(log.U, excitation(10.0, seed=3).U)     # the command is the function
+    sc = load_scenario(out / "excite.toml")
+    assert sc.controller == "program" and sc.duration == 10.0
+    # refused: more than the floor's traction; one line, exit 2, nothing written
+    bad = tmp_path / "bad"
+    capsys.readouterr()
+    assert main(["excite", "--seconds", "10", "--amplitude", "8", "--out", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "amplitude" in err[0] and not bad.exists()
