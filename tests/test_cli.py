@@ -322,7 +322,7 @@ def test_compare_on_processes_sigint_keeps_the_running_runs(tmp_path):
     marks.mkdir()
     proc = subprocess.Popen([sys.executable, "-c", _IN_LOOP, str(marks), "compare", CIRCLE, "--quiet", "--jobs", "2",
                              "--methods", "pid,rstsm-hgo,stsm-hosmo", "--set", "duration=300", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     try:
         deadline = time.monotonic() + 120
         while len(list(marks.iterdir())) < 2 and time.monotonic() < deadline and proc.poll() is None:
@@ -330,8 +330,11 @@ def test_compare_on_processes_sigint_keeps_the_running_runs(tmp_path):
         assert proc.poll() is None and len(list(marks.iterdir())) == 2
         proc.send_signal(signal.SIGINT)
         stdout, err = proc.communicate(timeout=120)
-    finally:
-        proc.kill()
+    finally:     # the whole process group: a failed run must not leave its 300 s workers behind
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
     err = err.decode()
     assert proc.returncode == 130, err
     assert "Traceback" not in err
