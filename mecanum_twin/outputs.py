@@ -11,18 +11,7 @@ import numpy as np
 
 from .files import atomic_write, csv_text, dumps_json, float_table_csv, number_cell
 from .scenario import scenario_dict
-
-# Fixed columns of timeseries.csv: (Result attribute, column names).
-BASE_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("q", ("x", "y", "theta")),
-    ("q_ref", ("x_d", "y_d", "theta_d")),
-    ("q_hat", ("x_hat", "y_hat", "theta_hat")),
-    ("q_v_hat", ("vx_hat", "vy_hat", "omega_hat")),
-    ("q_v", ("vx", "vy", "omega")),
-    ("tau", ("tau_x", "tau_y", "tau_theta")),
-    ("U", ("U1", "U2", "U3", "U4")),
-    ("wheel_speed", ("w1", "w2", "w3", "w4")),
-)
+from .series import csv_columns
 
 # Metrics that depend on the machine, not on the run (left out when comparing runs for determinism).
 TIMING_KEYS = ("wall_time_s", "realtime_factor")
@@ -33,33 +22,16 @@ def metrics_record(result) -> dict:
     """What metrics.json holds: the run's metrics, its message, and the scenario summary."""
     rec = dict(result.metrics)
     rec.setdefault("complete", result.complete)
-    rec["status"] = result.status          # complete, diverged or interrupted
+    rec["status"] = result.status          # complete, diverged or interrupted (Result.status)
     rec["message"] = result.message
     if result.scenario is not None:
         rec["scenario"] = scenario_dict(result.scenario)
     return rec
 
 
-def _named_columns(prefix: str, arr: np.ndarray) -> list[tuple[str, np.ndarray]]:
-    """``s`` of shape (n, 3) -> s1, s2, s3; a scalar series keeps its bare name."""
-    arr = np.asarray(arr, float)
-    if arr.ndim == 1:
-        return [(prefix, arr)]
-    arr = arr.reshape(len(arr), -1)
-    return [(f"{prefix}{i + 1}", arr[:, i]) for i in range(arr.shape[1])]
-
-
 def timeseries_columns(result) -> list[tuple[str, np.ndarray]]:
-    """The CSV's columns in order: t, the fixed ones, controller internals (s, c_hat, ...), slip (twin)."""
-    cols: list[tuple[str, np.ndarray]] = [("t", np.asarray(result.t, float))]
-    for attr, names in BASE_COLUMNS:
-        arr = np.asarray(getattr(result, attr), float)
-        cols += [(name, arr[:, i]) for i, name in enumerate(names)]
-    for name, arr in result.internals.items():
-        cols += _named_columns(name, arr)
-    if result.slip is not None:
-        cols += _named_columns("slip", result.slip)
-    return cols
+    """The CSV's columns in order (:func:`mecanum_twin.series.csv_columns`, from the series declaration)."""
+    return csv_columns(result)
 
 
 def timeseries_csv(result) -> str:

@@ -17,14 +17,15 @@ class PlantInfo:
 
     ``q_v`` (B, 3): true generalized velocity (xdot, ydot, thetadot). ``wheel_speed`` (B, 4) [rad/s], or None:
     kinematic, derived by the loop. ``slip`` (B, 4) [m/s]: contact slip speed where the plant has contacts.
-    ``extra``: plant-specific diagnostics, name -> (B, n), logged for kept runs. ``slip`` and ``extra`` may be
-    given as zero-argument functions: they are then computed when first read (the loop reads them only when it
-    keeps some run's series), from the plant's state at that time, so read them before the next step."""
+    ``diagnostics``: plant-specific figures, name -> (B, n), logged for kept runs (``Result.diagnostics``).
+    ``slip`` and ``diagnostics`` may be given as zero-argument functions: they are then computed when first
+    read (the loop reads them only when it keeps some run's series), from the plant's state at that time, so
+    read them before the next step."""
 
-    __slots__ = ("q_v", "wheel_speed", "_slip", "_extra")
+    __slots__ = ("q_v", "wheel_speed", "_slip", "_diagnostics")
 
-    def __init__(self, q_v: np.ndarray, wheel_speed: np.ndarray | None, slip=None, extra=None):
-        self.q_v, self.wheel_speed, self._slip, self._extra = q_v, wheel_speed, slip, extra
+    def __init__(self, q_v: np.ndarray, wheel_speed: np.ndarray | None, slip=None, diagnostics=None):
+        self.q_v, self.wheel_speed, self._slip, self._diagnostics = q_v, wheel_speed, slip, diagnostics
 
     @property
     def slip(self) -> np.ndarray | None:
@@ -33,10 +34,10 @@ class PlantInfo:
         return self._slip
 
     @property
-    def extra(self) -> dict | None:
-        if callable(self._extra):
-            self._extra = self._extra()
-        return self._extra
+    def diagnostics(self) -> dict | None:
+        if callable(self._diagnostics):
+            self._diagnostics = self._diagnostics()
+        return self._diagnostics
 
 
 class Plant(ABC):

@@ -13,7 +13,7 @@ import rerun as rr
 
 from ..params import Params
 from .geometry import robot_geometry
-from .panels import LIMIT_COLOR, LOG_KEYS, LOGGED, RUN_COLOR_NAMES, RUN_COLORS, quantities_for
+from .panels import LIMIT_COLOR, LOGGED, RUN_COLOR_NAMES, RUN_COLORS, quantities_for
 
 TIMELINE = "sim_time"
 ARROW_SECONDS = 2.0      # the velocity arrow is the distance the reference velocity covers in this time [s]
@@ -149,7 +149,7 @@ class RunLogger:
     def rows(self, log: dict, k0: int, k1: int) -> None:
         if k1 <= k0:
             return
-        d = {k: np.asarray(v[k0:k1]) for k, v in log.items() if k in LOG_KEYS}
+        d = {k: np.asarray(v[k0:k1]) for k, v in log.items()}
         rec, root, g = self.rec, self.spec.root, self.geo
         t = d["t"]
         tcol = [rr.TimeColumn(TIMELINE, duration=t)]

@@ -212,7 +212,7 @@ class MujocoPlant(Plant):
         q_v[:, 2] = 2 * (x * z - w * y) * qv[:, 3] + 2 * (y * z + w * x) * qv[:, 4] + (1 - 2 * (x * x + y * y)) * qv[:, 5]
         # slip and the chassis figures only if read (the loop reads them for the runs it keeps)
         return PlantInfo(q_v=q_v, wheel_speed=qv[:, self._wheel_dof], slip=self.contact_slip,
-                         extra=self._chassis_figures)
+                         diagnostics=self._chassis_figures)
 
     def _chassis_figures(self) -> dict:
         return {"chassis_height": self._qpos[:, 2:3].copy(), "chassis_tilt": self.chassis_tilt()[:, None]}

@@ -1,0 +1,324 @@
+"""The closed loop of Fig. 2 for a batch of runs, one control period at a time (:class:`ClosedLoop`).
+
+    plant.measure() -> sensor -> observer.update() -> controller.compute() -> voltage map (23) -> plant.step(U)
+
+:meth:`ClosedLoop.step` is that line; events, the supply limit, divergence, logging and Ctrl-C are its named
+helpers. Time runs in chunks of :data:`CHUNK_STEPS` control steps: the reference is sampled per chunk, and the
+metrics, the kept runs' series, the monitors and the progress hook are updated per chunk (:class:`SeriesLog`).
+"""
+from __future__ import annotations
+
+import math
+import time as _time
+
+import numpy as np
+
+from .kinematics import VoltageMap, wheel_speeds
+from .metrics import RunningMetrics, tracking_error
+from .references import RefSample
+from .results import BatchResult, Result
+from .sensing import PoseSensor
+from .series import ARRAYS, GROUPS, of_source
+
+BLOWUP_LIMIT = 1e3   # |pose| [m, rad] beyond which a run is declared diverged (NaN fails the test too)
+CHUNK_STEPS = 100    # control steps per chunk: metrics, kept series, monitors and progress update per chunk
+
+
+class ClosedLoop:
+    """B runs of Fig. 2 sharing timing and block kinds: ``ClosedLoop(...).run(progress, method)``."""
+
+    def __init__(self, scs, plant, observer, controller, keep, monitors):  # noqa: PLR0913
+        self.scs, self.plant, self.observer, self.controller = scs, plant, observer, controller
+        B, base = len(scs), scs[0]
+        self.T = base.control_period
+        self.N = int(round(base.duration / self.T))
+        self.vmap = VoltageMap([s.params for s in scs])     # the controller's side of eq. (23): nominal parameters
+        self.supply = SupplyLimit([s.U_max for s in scs])
+        self.sensor = PoseSensor([s.sensing for s in scs], [s.seed for s in scs])
+        self.refs = _References([s.reference for s in scs])
+        self.events = _events(scs, self.T)
+        self.metrics = RunningMetrics(B, self.N, self.T)
+        self.t_grid = np.arange(self.N + 1) * self.T
+        self.log = SeriesLog(B, self.t_grid, keep, plant, monitors)
+        self.alive = np.ones(B, bool)
+        self.all_alive = True
+        self.k_last = np.full(B, self.N)     # each run's last row
+        self.stop = [("complete", "complete")] * B   # (status, message) per run
+        self.k = 0
+
+    # ------------------------------------------------------------------ Fig. 2, one control period
+    def step(self, k: int, j: int) -> bool:
+        """Control period ``k`` (row ``j`` of the chunk); False when the batch stops after it."""
+        self.apply_events(k)
+        self.info = self.plant.info()                                  # true velocities, wheel diagnostics
+        if k > 0:
+            self.y = self.sensor.measure(self.q, k)                    # pose measurement (noise, delay, ...)
+            self.est = self.observer.update(self.y, self.tau_applied, self.T, q_v_true=self.info.q_v)
+        self.tau = self.controller.compute(self.y, self.est, _Row(self.ref, j), self.T)
+        U = self.vmap.voltage(self.y[:, 2], self.tau)                  # voltage map (23)
+        self.U, self.tau_applied = self.supply.apply(self.vmap, self.y, self.tau, U)
+        self.log.step(j, self)
+        if self.diverged(k) and not self.alive.any():
+            return False
+        if k == self.N:
+            return False
+        self.plant.step(self.U, self.t_grid[k], self.T, active=None if self.all_alive else self.alive)
+        self.measure()
+        return True
+
+    def start(self) -> None:
+        scs = self.scs
+        self.plant.reset(np.array([s.q0 for s in scs], float), np.array([s.q_v0 for s in scs], float))
+        self.controller.reset()
+        self.q = self.plant.measure()
+        self.y = self.sensor.measure(self.q, 0)
+        self.est = self.observer.reset(self.y, np.zeros_like(self.y))
+        self.tau_applied = np.zeros((len(scs), 3))
+
+    def measure(self) -> None:
+        """The plant's pose; stopped runs read 0, so the divergence check is about the live runs."""
+        self.q = self.plant.measure()
+        if not self.all_alive:
+            self.q = np.where(self.alive[:, None], self.q, 0.0)
+
+    def apply_events(self, k: int) -> None:
+        ev = self.events.get(k)
+        if ev is not None:
+            self.plant.set_payload(*ev)
+
+    def diverged(self, k: int) -> bool:
+        """Stop the runs whose pose left :data:`BLOWUP_LIMIT` or whose voltages are not finite."""
+        q, U = self.q, self.U
+        # one reduction catches NaN/inf (comparison is False) and blow-up, for the runs still going
+        if np.abs(q).max() < BLOWUP_LIMIT and math.isfinite(U.sum()):
+            return False
+        bad = self.alive & ~((np.abs(q).max(1) < BLOWUP_LIMIT) & np.isfinite(U.sum(1)))
+        msg = f"diverged at t = {self.t_grid[k]:.3f} s (state non-finite or beyond {BLOWUP_LIMIT:g}); stopped"
+        for i in np.nonzero(bad)[0]:
+            self.k_last[i] = k
+            self.stop[i] = ("diverged", msg)
+        self.alive &= ~bad
+        self.all_alive = bool(self.alive.all())
+        self.q = np.where(self.alive[:, None], q, 0.0)     # keep the check about the live runs
+        return True
+
+    # ------------------------------------------------------------------ time in chunks
+    def run(self, progress, method: str) -> BatchResult:
+        self.start()
+        wall0 = _time.perf_counter()
+        with np.errstate(all="ignore"):          # a diverging run overflows; it is detected and stopped
+            try:
+                self.run_chunks(progress)
+            except KeyboardInterrupt:            # Ctrl-C: keep what was computed, marked incomplete
+                self.interrupted()
+        return self.results(_time.perf_counter() - wall0, method)
+
+    def run_chunks(self, progress) -> None:
+        k0, N = 0, self.N
+        while k0 <= N:
+            self.k0 = k0
+            self.ref = self.refs.sample(self.t_grid[k0:min(N + 1, k0 + CHUNK_STEPS)])
+            self.log.reference(self.ref)
+            for k in range(k0, min(N + 1, k0 + CHUNK_STEPS)):
+                self.k = k
+                if not self.step(k, k - k0):
+                    break
+            self.flush(k0, self.k + 1)
+            if progress is not None:
+                progress(min(self.k + 1, N), N)
+            if not self.alive.any() or self.k == N:
+                break
+            k0 = self.k + 1
+
+    def flush(self, k0: int, k1: int) -> None:
+        self.log.flush(self.metrics, k0, k1, self.k_last)
+
+    def interrupted(self) -> None:
+        """Mark the live runs interrupted after their last whole row and flush the rows done."""
+        k, k0 = self.k, self.k0
+        done = k - 1 if k > k0 else k0 - 1       # the row being computed may be half-written
+        msg = f"interrupted at t = {max(done, 0) * self.T:.3f} s"
+        for i in np.nonzero(self.alive)[0]:
+            self.k_last[i] = max(done, -1)
+            self.stop[i] = ("interrupted", msg)
+        if done >= k0:
+            self.flush(k0, done + 1)
+
+    def results(self, wall: float, method: str) -> BatchResult:
+        out = BatchResult()
+        out.wall_time_s = wall
+        for i, sc in enumerate(self.scs):
+            status, message = self.stop[i]
+            n = self.k_last[i] + 1
+            kw = dict(status=status, message=message, method=method, plant=sc.plant, wall_time_s=wall, scenario=sc)
+            res = Result(series=self.log.series(i, n), **kw) if i in self.log.logs else Result.empty(**kw)
+            res.metrics = (self.metrics.result(i, int(self.k_last[i]), res.complete, wall, method, sc.plant)
+                           if n > 0 else {})
+            out.append(res)
+        return out
+
+
+class SupplyLimit:
+    """``[supply] U_max``: each voltage clipped to ``[-U_max, U_max]``; the observer is told the force the
+    clipped voltages apply (eq. (23) inverted), the unlimited runs' ``tau`` as asked."""
+
+    def __init__(self, U_max):
+        U_max = np.array([np.inf if u is None else u for u in U_max])
+        self.limited = np.isfinite(U_max)
+        self.col = U_max[:, None]
+        self.any = bool(self.limited.any())
+
+    def apply(self, vmap: VoltageMap, y, tau, U):
+        """``(U applied, tau applied)``."""
+        if not self.any:
+            return U, tau
+        U = np.clip(U, -self.col, self.col)
+        return U, np.where(self.limited[:, None], vmap.tau(y[:, 2], U), tau)
+
+
+class SeriesLog:
+    """The logged series of :data:`mecanum_twin.series.SERIES`: per-chunk buffers for the batch, full-length
+    arrays for the kept runs, and the metrics fed per chunk.
+
+    Chunk buffers are (K, B, width): one contiguous row write per step, transposed once per chunk for the
+    metrics. ``loop`` series are buffered for every run (the metrics read them); ``plant`` series and the
+    groups for the kept runs only, as (K, kept, width), created when a value is first seen."""
+
+    def __init__(self, B: int, t_grid, keep, plant, monitors):
+        self.plant, self.monitors = plant, monitors
+        self.kept = np.array(keep, int)
+        self.slots = None if len(self.kept) == B else self.kept    # None: every run is kept
+        self.loop_series = [(s.name, s.read) for s in of_source("loop")]
+        self.plant_series = [(s.name, s.read) for s in of_source("plant")]
+        self.buf = {s.name: np.zeros((CHUNK_STEPS, B, s.width)) for s in of_source("loop")}
+        self.sparse: dict[str, np.ndarray] = {}      # kept runs only: plant series, group members (by log key)
+        self.members = {g.name: [] for g in GROUPS}   # each group's members seen, by log key, in order
+        n = len(t_grid)
+        self.logs = {i: {"t": t_grid, **{s.name: np.full((n, s.width), np.nan)
+                                         for s in ARRAYS if s.source != "time" and not s.optional}}
+                     for i in keep}
+
+    def reference(self, ref: RefSample) -> None:
+        for s in of_source("reference"):
+            self.buf[s.name] = s.read(ref)
+
+    def step(self, j: int, loop) -> None:
+        """Row ``j`` of the chunk from the loop's values of this step."""
+        for name, read in self.loop_series:
+            self.buf[name][j] = read(loop)
+        if not self.kept.size:
+            return
+        for name, read in self.plant_series:
+            val = read(loop)
+            if val is not None:
+                self._sparse(name, val, j)
+        for g in GROUPS:
+            for name, val in (g.read(loop) or {}).items():
+                key = g.prefix + name
+                if key not in self.sparse:
+                    self.members[g.name].append((key, name))
+                self._sparse(key, val, j)
+
+    def _sparse(self, key: str, val, j: int) -> None:
+        arr = self.sparse.get(key)
+        if arr is None:
+            rows = len(val) if self.slots is None else len(self.slots)
+            arr = self.sparse[key] = np.full((CHUNK_STEPS, rows, np.shape(val)[-1]), np.nan)
+        arr[j] = val if self.slots is None else val[self.slots]
+
+    def flush(self, metrics: RunningMetrics, k0: int, k1: int, k_last) -> None:
+        """Rows ``k0 .. k1-1`` of the chunk buffers into the metrics, the kept runs' series, the monitors."""
+        n = k1 - k0
+        if n <= 0:
+            return
+        self.feed_metrics(metrics, k0, n, k_last)
+        for slot, i in enumerate(self.kept):
+            m = int(np.clip(k_last[i] + 1 - k0, 0, n))
+            if m > 0:
+                self.write_kept(self.logs[i], slot, i, k0, m)
+        if self.monitors and self.kept.size:
+            i = self.kept[0]
+            for mon in self.monitors:
+                mon.on_chunk(self.logs[i], k0, k0 + max(0, min(n, int(k_last[i]) + 1 - k0)))
+
+    def feed_metrics(self, metrics: RunningMetrics, k0: int, n: int, k_last) -> None:
+        buf = self.buf
+        valid = np.arange(k0, k0 + n)[None, :] <= k_last[:, None]
+        # (B, axes, n), contiguous: every metric reduction runs along the last axis, the same for any B (the
+        # element-wise differences are taken before the transpose: one transpose each instead of two)
+        def per_run(x):
+            return np.ascontiguousarray(x.transpose(1, 2, 0))
+        e = per_run(tracking_error(buf["q_ref"][:n], buf["q"][:n]))
+        v_err = per_run(buf["q_v"][:n] - buf["q_v_hat"][:n])
+        metrics.update(k0, e, per_run(buf["U"][:n]), per_run(buf["tau"][:n]), v_err, valid)
+
+    def write_kept(self, log: dict, slot: int, i: int, k0: int, m: int) -> None:
+        """Run ``i``'s (kept slot ``slot``) rows ``k0 .. k0+m-1``."""
+        for name, arr in self.buf.items():
+            log[name][k0:k0 + m] = arr[:m, i]
+        for key, arr in self.sparse.items():
+            if key not in log:
+                log[key] = np.full((len(log["t"]), arr.shape[2]), np.nan)
+            log[key][k0:k0 + m] = arr[:m, slot]
+        if "wheel_speed" not in self.sparse:   # no-slip plant: omega = E R^-1 qdot (4), derived per chunk
+            log["wheel_speed"][k0:k0 + m] = wheel_speeds(self.plant.params[i], log["q"][k0:k0 + m, 2],
+                                                         log["q_v"][k0:k0 + m])
+
+    def series(self, i: int, n: int) -> dict:
+        """Run ``i``'s first ``n`` rows: the ``series`` of its :class:`Result`."""
+        log = self.logs[i]
+        out = {s.name: log[s.name][:n] for s in ARRAYS if s.name in log}
+        for g in GROUPS:
+            out[g.name] = {name: log[key][:n] for key, name in self.members[g.name]}
+        return out
+
+
+def _grouped(objs, key):
+    """Distinct objects (by ``key``) and each object's group index."""
+    seen: dict = {}
+    index = []
+    for o in objs:
+        index.append(seen.setdefault(key(o), len(seen)))
+    firsts = {}
+    for o, g in zip(objs, index):
+        firsts.setdefault(g, o)
+    return [firsts[g] for g in range(len(firsts))], np.array(index)
+
+
+class _References:
+    """Each run's reference sampled per chunk, laid out per step: (K, B, 3), so row j is a contiguous (B, 3)
+    array (numpy runs a (1, 3) or strided operand against (B, 3) several times slower). Runs on the same path
+    share one evaluation."""
+
+    def __init__(self, refs):
+        self.groups, self.index = _grouped(refs, lambda r: getattr(r, "key", None) or id(r))
+
+    def sample(self, t: np.ndarray) -> RefSample:
+        s = [g(t) for g in self.groups]
+        # np.take gives a C-contiguous (K, B, 3); x[:, index] would give a transposed layout
+        return RefSample(*(np.take(np.stack([getattr(x, f) for x in s], 1), self.index, axis=1)
+                           for f in ("q", "q_v", "q_a")))
+
+
+class _Row:
+    """Row j of a chunk's reference, with the :class:`RefSample` attribute names."""
+
+    __slots__ = ("q", "q_v", "q_a")
+
+    def __init__(self, ref: RefSample, j: int):
+        self.q, self.q_v, self.q_a = ref.q[j], ref.q_v[j], ref.q_a[j]
+
+
+def _events(scs, T: float) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Payload events by control step: ``{k: (mass (B,), which (B,))}``; an event at ``time`` acts from the
+    first step with ``k T >= time`` (to 1e-12 s)."""
+    B = len(scs)
+    out: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for i, sc in enumerate(scs):
+        for ev in sc.events:
+            k = max(0, math.ceil((ev.time - 1e-12) / T) - 1)
+            while k * T < ev.time - 1e-12:
+                k += 1
+            mass, which = out.setdefault(k, (np.zeros(B), np.zeros(B, bool)))
+            mass[i], which[i] = ev.mass, True
+    return out
