@@ -67,17 +67,6 @@ def chattering_index(U, dt: float) -> float:
     return float(np.sqrt(np.mean(hf**2)))
 
 
-def settling_time(t, err_norm, fraction: float = SETTLING_FRACTION[0], floor: float = SETTLING_FRACTION[1]) -> float:
-    """First time after which ``err_norm`` stays within ``fraction`` of its initial value (the 2 % criterion),
-    or ``floor`` if that is larger. NaN if it never settles. (Series form of the streamed metric.)"""
-    band = max(fraction * float(err_norm[0]), floor)
-    outside = np.nonzero(err_norm > band)[0]
-    if len(outside) == 0:
-        return 0.0
-    last = outside[-1]
-    return float(t[last + 1]) if last + 1 < len(t) else float("nan")
-
-
 def _prefix_sums(x: np.ndarray, m: np.ndarray, flat: bool = False) -> np.ndarray:
     """Per run i, the sum of ``x[i]`` over its first ``m[i]`` rows (last axis; ``flat``: the last two axes
     flattened, as ``x[i, :, :m].reshape(-1)``). ``x`` is zero past ``m``; a run that stopped mid-chunk is summed

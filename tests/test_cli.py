@@ -466,7 +466,7 @@ def test_progress_bar_silent_for_short_runs():
 
 def test_progress_bar_throttled_single_line():
     clock, buf = _Clock(), io.StringIO()
-    bar = ProgressBar("run", stream=buf, clock=clock)
+    bar = ProgressBar("run", stream=buf, clock=clock, tty=True)   # StringIO is no terminal
     n = 10_000
     for k in range(1, n + 1):
         clock.t = k * 5e-4             # 5 s in 10 000 steps
