@@ -37,7 +37,8 @@ FORCE_UNITS = ("N", "N", "N m")
 @dataclass(frozen=True)
 class Panel:
     """How the recording plots a series: one entity (``/runs/<label>/plots/<entity>``) with one panel per
-    component, in layout tab ``tab``. ``value``: (rows, components) from the log's rows (default: the series)."""
+    component, in layout tab ``tab`` (the panels of one tab side by side: they have as many components).
+    ``value``: (rows, components) from the log's rows (default: the series)."""
 
     entity: str
     tab: str
