@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+from operator import attrgetter
 
 import numpy as np
 
@@ -188,8 +189,9 @@ class SeriesLog:
         self.plant, self.monitors = plant, monitors
         self.kept = np.array(keep, int)
         self.slots = None if len(self.kept) == B else self.kept    # None: every run is kept
-        self.loop_series = [(s.name, s.read) for s in of_source("loop")]
-        self.plant_series = [(s.name, s.read) for s in of_source("plant")]
+        self.loop_series = [(s.name, attrgetter(s.read)) for s in of_source("loop")]
+        self.plant_series = [(s.name, attrgetter(s.read)) for s in of_source("plant")]
+        self.groups = [(g.name, g.prefix, attrgetter(g.read)) for g in GROUPS]
         self.buf = {s.name: np.zeros((CHUNK_STEPS, B, s.width)) for s in of_source("loop")}
         self.sparse: dict[str, np.ndarray] = {}      # kept runs only: plant series, group members (by log key)
         self.members = {g.name: [] for g in GROUPS}   # each group's members seen, by log key, in order
@@ -200,7 +202,7 @@ class SeriesLog:
 
     def reference(self, ref: RefSample) -> None:
         for s in of_source("reference"):
-            self.buf[s.name] = s.read(ref)
+            self.buf[s.name] = getattr(ref, s.read)
 
     def step(self, j: int, loop) -> None:
         """Row ``j`` of the chunk from the loop's values of this step."""
@@ -212,11 +214,11 @@ class SeriesLog:
             val = read(loop)
             if val is not None:
                 self._sparse(name, val, j)
-        for g in GROUPS:
-            for name, val in (g.read(loop) or {}).items():
-                key = g.prefix + name
+        for group, prefix, read in self.groups:
+            for name, val in (read(loop) or {}).items():
+                key = prefix + name
                 if key not in self.sparse:
-                    self.members[g.name].append((key, name))
+                    self.members[group].append((key, name))
                 self._sparse(key, val, j)
 
     def _sparse(self, key: str, val, j: int) -> None:

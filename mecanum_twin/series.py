@@ -1,7 +1,7 @@
 """The logged series, declared once: what the loop records per control step, and where each goes.
 
 Every entry of :data:`SERIES` says what a series is (name, components' units, meaning), where the loop reads
-it (``source`` in words, ``read`` in code) and where it goes: its ``timeseries.csv`` columns (none: not
+it (``source``, and ``read``: the attribute of the loop's step that holds it) and where it goes: its ``timeseries.csv`` columns (none: not
 written), its recording panel (none: not plotted). From it come the loop's buffers
 (:mod:`mecanum_twin.loop`), the :class:`~mecanum_twin.results.Result` attributes, the CSV columns
 (:mod:`mecanum_twin.outputs`), the CSV table of docs/outputs.md (:func:`csv_table`, checked by a test) and the
@@ -57,7 +57,8 @@ class Series:
     source: str                       # where it comes from (time, reference, loop, plant), see the module doc
     about: str                        # its meaning (docs/outputs.md)
     columns: tuple[str, ...] = ()     # timeseries.csv columns; () = not written
-    read: Callable | None = None      # loop: read(loop) -> (B, width); reference: read(RefSample) -> (K, B, width)
+    read: str = ""                    # attribute path: on the loop (``est.q``: ClosedLoop.est.q, (B, width)),
+                                      # on the chunk's RefSample for ``reference`` ((K, B, width))
     panel: Panel | None = None
     optional: bool = False            # absent where the plant does not report it
     unit_note: str = ""               # the units as docs/outputs.md writes them, where the list says too little
@@ -73,7 +74,7 @@ class Group:
 
     name: str                         # Result attribute (a dict)
     source: str
-    read: Callable                    # read(loop) -> dict or None
+    read: str                         # attribute path on the loop: a dict (name -> (B, n)) or None
     about: str
     prefix: str                       # key prefix of its members in the monitors' flat log
     csv: bool                         # members written to timeseries.csv (``e`` (n, 3) -> e1, e2, e3)
@@ -87,37 +88,37 @@ def _errors(d):
 SERIES: tuple[Series | Group, ...] = (
     Series("t", ("s",), "time", "time", ("t",)),
     Series("q", POSE_UNITS, "loop", "pose of the plant (what the controller measures, before measurement noise)",
-           ("x", "y", "theta"), read=lambda s: s.q,
+           ("x", "y", "theta"), read="q",
            panel=Panel("error", "e", "tracking error e = q_d − q (θ wrapped)", tuple(f"e_{a}" for a in XYT),
                        POSE_UNITS, _errors)),
-    Series("q_ref", POSE_UNITS, "reference", "reference `q_d(t)`", ("x_d", "y_d", "theta_d"), read=lambda r: r.q),
+    Series("q_ref", POSE_UNITS, "reference", "reference `q_d(t)`", ("x_d", "y_d", "theta_d"), read="q"),
     Series("q_v_ref", VELOCITY_UNITS, "reference", "reference velocity `qdot_d(t)` (world frame)",
-           read=lambda r: r.q_v),
+           read="q_v"),
     Series("q_hat", POSE_UNITS, "loop", "observer's pose estimate", ("x_hat", "y_hat", "theta_hat"),
-           read=lambda s: s.est.q,
+           read="est.q",
            panel=Panel("observer_position", "q−q̂", "the observer's position estimation error q − q̂",
                        tuple(f"{a}−{a}̂" for a in XYT), POSE_UNITS, lambda d: tracking_error(d["q"], d["q_hat"]))),
     Series("q_v_hat", VELOCITY_UNITS, "loop", "observer's velocity estimate `qhat_v` (world frame)",
-           ("vx_hat", "vy_hat", "omega_hat"), read=lambda s: s.est.q_v,
+           ("vx_hat", "vy_hat", "omega_hat"), read="est.q_v",
            panel=Panel("observer_velocity", "q−q̂", "the observer's velocity estimation error q̇ − q̇̂",
                        tuple(f"v{a}−v̂{a}" for a in XYT), VELOCITY_UNITS, lambda d: d["q_v"] - d["q_v_hat"])),
     Series("q_v", VELOCITY_UNITS, "loop",
            "true velocity `q_v` of the plant (world frame; not seen by the controller)", ("vx", "vy", "omega"),
-           read=lambda s: s.info.q_v),
+           read="info.q_v"),
     Series("tau", FORCE_UNITS, "loop",
            "generalized force asked for by the controller (world frame), before any supply limit",
-           ("tau_x", "tau_y", "tau_theta"), read=lambda s: s.tau,
+           ("tau_x", "tau_y", "tau_theta"), read="tau",
            panel=Panel("tau", "τ", "generalized force τ", tuple(f"τ_{a}" for a in XYT), FORCE_UNITS)),
     Series("U", ("V",) * 4, "loop", "motor voltages applied (after the `supply.U_max` clip), eq. (23)",
-           ("U1", "U2", "U3", "U4"), read=lambda s: s.U,
+           ("U1", "U2", "U3", "U4"), read="U",
            panel=Panel("voltage", "U", "motor voltages U, with the supply limit ±U_max (grey) where the scenario "
                        "sets one", tuple(f"U_{w}" for w in WHEELS), ("V",) * 4)),
     Series("wheel_speed", ("rad/s",) * 4, "plant",
            "wheel angular speeds, in the order of the rows of `E` (eq. 4)", ("w1", "w2", "w3", "w4"),   # the loop
            # derives it from q, q_v by eq. (4) where the plant reports none (no slip)
-           read=lambda s: s.info.wheel_speed,
+           read="info.wheel_speed",
            panel=Panel("wheel_speed", "ω", "wheel speeds ω", tuple(f"ω_{w}" for w in WHEELS), ("rad/s",) * 4)),
-    Group("internals", "controller", lambda s: s.controller.internals,
+    Group("internals", "controller", "controller.internals",
           "the controller's own per-step values (`Controller.internals`)", "", True, (
               Series("s", VELOCITY_UNITS, "controller",
                      "sliding variable: eq. (14) for STSM, eq. (20) for RSTSM (whose powers `beta` mix the units) "
@@ -130,10 +131,10 @@ SERIES: tuple[Series | Group, ...] = (
                      panel=Panel("c_hat", "s, ĉ", "adaptive gains ĉ (RSTSM)", tuple(f"ĉ_{a}" for a in XYT),
                                  ("",) * 3)))),
     Series("slip", ("m/s",) * 4, "plant", "contact slip speed of each wheel (MuJoCo plant only)",
-           ("slip1", "slip2", "slip3", "slip4"), read=lambda s: s.info.slip, optional=True,
+           ("slip1", "slip2", "slip3", "slip4"), read="info.slip", optional=True,
            panel=Panel("slip", "slip", "each wheel's contact slip speed (MuJoCo twin)",
                        tuple(f"slip_{w}" for w in WHEELS), ("m/s",) * 4)),
-    Group("diagnostics", "plant", lambda s: s.info.diagnostics,
+    Group("diagnostics", "plant", "info.diagnostics",
           "the plant's own figures (`PlantInfo.diagnostics`; twin: chassis_height, chassis_tilt)", "plant:", False),
 )
 

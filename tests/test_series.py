@@ -111,9 +111,9 @@ pkg.__path__ = list(spec.submodule_search_locations)   # the first module of it 
 sys.modules["mecanum_twin"] = pkg
 from mecanum_twin import series as S
 S.SERIES = S.SERIES + (S.Series(
-    "tau_xy", ("N",), "loop", "norm of the planar force", ("tau_xy",),
-    read=lambda s: np.hypot(s.tau[:, 0:1], s.tau[:, 1:2]),
-    panel=S.Panel("tau_xy", "|τ|", "planar force |τ_xy|", ("|τ_xy|",), ("N",))),)
+    "tau_applied", ("N", "N", "N m"), "loop", "the force the observer is told (after the supply limit)",
+    ("tau_ax", "tau_ay", "tau_atheta"), read="tau_applied",
+    panel=S.Panel("tau_applied", "τ", "applied force", ("τa_x", "τa_y", "τa_θ"), ("N", "N", "N m"))),)
 S.ARRAYS = tuple(s for s in S.SERIES if isinstance(s, S.Series))
 S.BY_NAME = {s.name: s for s in S.ARRAYS}
 from mecanum_twin.scenario import build_scenario
@@ -121,14 +121,17 @@ from mecanum_twin.simulate import simulate
 from mecanum_twin.outputs import timeseries_csv
 from mecanum_twin import recording
 from rerun.chunk import RrdReader
-res = simulate(build_scenario({"duration": 0.2}, "x.toml"))
-np.testing.assert_array_equal(res.tau_xy[:, 0], np.hypot(res.tau[:, 0], res.tau[:, 1]))
+res = simulate(build_scenario({"duration": 0.2, "supply": {"U_max": 3.0}}, "x.toml"))
+clipped = np.abs(res.U).max(1) >= 3.0
+assert clipped.any() and not clipped.all()
+np.testing.assert_allclose(res.tau_applied[~clipped], res.tau[~clipped], rtol=1e-9, atol=1e-9)
+assert np.abs(res.tau_applied[clipped] - res.tau[clipped]).max() > 1.0
 header = timeseries_csv(res).splitlines()[0].split(",")
-assert header[-1] == "tau_xy", header
+assert header[-3:] == ["tau_ax", "tau_ay", "tau_atheta"], header
 recording.write_recording([res], sys.argv[1], labels=["run"])
-got = [c for c in RrdReader(sys.argv[1]).store().stream() if c.entity_path == "/runs/run/plots/tau_xy"]
+got = [c for c in RrdReader(sys.argv[1]).store().stream() if c.entity_path == "/runs/run/plots/tau_applied"]
 assert got and any(not c.is_static for c in got)
-print("ok", len(res.tau_xy))
+print("ok", res.tau_applied.shape)
 """
 
 
@@ -138,4 +141,4 @@ def test_adding_a_series_is_one_entry(tmp_path):
     out = subprocess.run([sys.executable, "-c", textwrap.dedent(ADD_ONE_ENTRY), str(tmp_path / "x.rrd")],
                          cwd=ROOT, capture_output=True, text=True, timeout=240)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.split() == ["ok", "201"]
+    assert out.stdout.split() == ["ok", "(201,", "3)"]
