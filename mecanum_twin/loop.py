@@ -45,7 +45,11 @@ class ClosedLoop:
         self.all_alive = True
         self.k_last = np.full(B, self.N)     # each run's last row
         self.stop = [("complete", "complete")] * B   # (status, message) per run
-        self.k = 0
+        self.k0 = self.k = 0                 # the chunk's first step, the step being computed
+        # the step's values, (B, ...) each (what the logged series read, mecanum_twin.series): true pose q,
+        # measurement y, estimate est, plant info, controller force tau, voltages U, the force applied; and
+        # the chunk's reference sample
+        self.q = self.y = self.est = self.info = self.tau = self.U = self.tau_applied = self.ref = None
 
     # ------------------------------------------------------------------ Fig. 2, one control period
     def step(self, k: int, j: int) -> bool:
@@ -54,17 +58,17 @@ class ClosedLoop:
         self.info = self.plant.info()                                  # true velocities, wheel diagnostics
         if k > 0:
             self.y = self.sensor.measure(self.q, k)                    # pose measurement (noise, delay, ...)
-            self.est = self.observer.update(self.y, self.tau_applied, self.T, q_v_true=self.info.q_v)
-        self.tau = self.controller.compute(self.y, self.est, _Row(self.ref, j), self.T)
+            self.est = self.observer.update(self.y, self.tau_applied, self.T, q_v_true=self.info.q_v)  # observer
+        self.tau = self.controller.compute(self.y, self.est, _Row(self.ref, j), self.T)            # controller
         U = self.vmap.voltage(self.y[:, 2], self.tau)                  # voltage map (23)
-        self.U, self.tau_applied = self.supply.apply(self.vmap, self.y, self.tau, U)
-        self.log.step(j, self)
+        self.U, self.tau_applied = self.supply.apply(self.vmap, self.y, self.tau, U)   # [supply] U_max
+        self.log.step(j, self)                                         # row j of every logged series
         if self.diverged(k) and not self.alive.any():
             return False
         if k == self.N:
             return False
-        self.plant.step(self.U, self.t_grid[k], self.T, active=None if self.all_alive else self.alive)
-        self.measure()
+        self.plant.step(self.U, self.t_grid[k], self.T, active=None if self.all_alive else self.alive)  # plant
+        self.measure()                                                 # plant.measure() for step k + 1
         return True
 
     def start(self) -> None:
@@ -117,7 +121,6 @@ class ClosedLoop:
     def run_chunks(self, progress) -> None:
         k0, N = 0, self.N
         while k0 <= N:
-            self.k0 = k0
             self.ref = self.refs.sample(self.t_grid[k0:min(N + 1, k0 + CHUNK_STEPS)])
             self.log.reference(self.ref)
             for k in range(k0, min(N + 1, k0 + CHUNK_STEPS)):
@@ -129,7 +132,7 @@ class ClosedLoop:
                 progress(min(self.k + 1, N), N)
             if not self.alive.any() or self.k == N:
                 break
-            k0 = self.k + 1
+            self.k0 = k0 = self.k + 1
 
     def flush(self, k0: int, k1: int) -> None:
         self.log.flush(self.metrics, k0, k1, self.k_last)

@@ -1,8 +1,9 @@
 """The logged series, declared once: what the loop records per control step, and where each goes.
 
 Every entry of :data:`SERIES` says what a series is (name, components' units, meaning), where the loop reads
-it (``source``, and ``read``: the attribute of the loop's step that holds it) and where it goes: its ``timeseries.csv`` columns (none: not
-written), its recording panel (none: not plotted). From it come the loop's buffers
+it (``source``, and ``read``: the attribute of the loop's step that holds it) and where it goes: its
+``timeseries.csv`` columns (none: not written), its recording panel (none: not plotted). From it come the
+loop's buffers
 (:mod:`mecanum_twin.loop`), the :class:`~mecanum_twin.results.Result` attributes, the CSV columns
 (:mod:`mecanum_twin.outputs`), the CSV table of docs/outputs.md (:func:`csv_table`, checked by a test) and the
 recording's panels (:mod:`mecanum_twin.recording.panels`). Adding a logged signal is one entry here.
