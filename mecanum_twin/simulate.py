@@ -14,7 +14,8 @@ from .loop import BLOWUP_LIMIT, CHUNK_STEPS, ClosedLoop
 from .observers import Observer, make_observer
 from .plants import Plant, make_plant
 from .results import STATUSES, BatchResult, Result
-from .scenario import METHODS, Scenario, physics_step
+from . import methods
+from .scenario import Scenario, physics_step
 from .series import estimated_bytes
 
 KEEP_ALL_MAX_BYTES = 2**30   # simulate_batch's default keep: all runs' series only while they fit in this
@@ -133,8 +134,5 @@ def _kept(scs, keep) -> list[int]:
 
 
 def method_label(controller: Controller, observer: Observer) -> str:
-    """The preset name (``rstsm-hgo``) when the blocks are a preset's, else ``controller+observer``."""
-    for name, pair in METHODS.items():
-        if pair == (controller.name, observer.name):
-            return name
-    return f"{controller.name}+{observer.name}"
+    """The run's method label from its blocks' names (:func:`mecanum_twin.methods.method_label`, the one rule)."""
+    return methods.method_label(controller.name, observer.name)
