@@ -146,7 +146,7 @@ def _fmax(a) -> float:
 
 def max_xy_over(e, mask) -> float:
     """The position error over the samples in ``mask``: :func:`~mecanum_twin.metrics.max_xy_error` of the
-    per-axis maxima of |e| there (NaN for an empty window). (A candidate for metrics.py.)"""
+    per-axis maxima of |e| there (NaN for an empty window)."""
     e = np.asarray(e)[mask]
     return max_xy_error(np.max(np.abs(e[:, :2]), axis=0)) if len(e) else float("nan")
 
@@ -157,7 +157,7 @@ def extra_figures(res, load_time: float | None) -> Figures:
     if len(t) == 0:
         return Figures()
     f = Figures()
-    last = t >= t[-1] - LAST_WINDOW_S       # the window of metrics.compute_metrics
+    last = t >= t[-1] - LAST_WINDOW_S       # the window of the streamed metrics (metrics.LAST_WINDOW_S)
     f.pos_max_last_10s = max_xy_error(res.metrics["max_error_last_10s"])
     f.load_time_s = load_time
     # observer: pose and velocity estimation over the last 10 s, and the reference speed to scale them by

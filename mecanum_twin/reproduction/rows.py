@@ -2,7 +2,7 @@
 ``results.csv`` / ``results.json`` written from them (and read back by :func:`rows_from_json`).
 
 A row says what ran (path, method, plant, diagnostic variant, overrides), how it ended (complete, message), the
-run's metrics (:func:`mecanum_twin.metrics.compute_metrics`, as in ``metrics.json``) and the study's own
+run's metrics (``Result.metrics``, as in ``metrics.json``) and the study's own
 figures (:class:`Figures`, :class:`LoadEffect`). In the public files a case is named by its ``label``: the
 path, or ``path/variant`` for a diagnostic variant (:func:`label_of`, :func:`parse_label`).
 """
@@ -86,7 +86,7 @@ class CaseRow:
     overrides: tuple[str, ...]       # --duration, --set and the variant's own, as for --set
     complete: bool
     message: str
-    metrics: dict                    # metrics.compute_metrics
+    metrics: dict                    # Result.metrics (metrics.RunningMetrics.result)
     figures: Figures
     voltage_limit_V: float | None    # the scenario's supply limit (None: unlimited)
     load: LoadEffect | None = None

@@ -2,7 +2,7 @@
 Ray (docs/sweeps.md). ``run_sweep(file, out)`` is the notebook API; ``mecanum-twin sweep`` the command.
 
 Modules: :mod:`.spec` (the sweep file), :mod:`.expand` (runs, seeds, batches), :mod:`.backends` (a sweep's batch
-for :mod:`mecanum_twin.runner`), :mod:`.outputs` (runs.csv, summary.csv, sweep.json), :mod:`.run` (the loop), :mod:`.command` (the CLI).
+for :mod:`mecanum_twin.runner`), :mod:`.outputs` (runs.csv, summary.csv, sweep.json), :mod:`.findings` (findings.md: what the runs found), :mod:`.run` (the loop), :mod:`.command` (the CLI).
 """
 from .expand import Plan, Run, expand
 from .run import SweepOutcome, run_sweep

@@ -4,7 +4,8 @@
                       [--resume]
 
 SWEEP is a sweep file (docs/sweeps.md) or the name of a shipped one (``payload_mass``, ``eps_noise``,
-``mass_mc``). Writes ``DIR/runs.csv``, ``DIR/summary.csv``, ``DIR/sweep.json`` and prints the summary table. The batches run
+``mass_mc``). Writes ``DIR/runs.csv``, ``DIR/summary.csv``, ``DIR/sweep.json``, ``DIR/findings.md`` and prints the summary
+table and the findings. The batches run
 through :mod:`mecanum_twin.runner`.
 Exit 0 done, 1 some runs diverged or failed (recorded in the files) or batches were lost, 2 bad input,
 130 interrupted (finished runs are on disk: ``--resume`` runs the rest).
