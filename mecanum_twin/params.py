@@ -19,6 +19,7 @@ import numpy as np
 from .tomlfile import Option
 
 Vec3 = tuple[float, float, float]
+Vec4 = tuple[float, float, float, float]
 
 
 def _field(default, unit: str, doc: str, *, lo=0.0, lo_open=True, hi=None):
@@ -26,7 +27,8 @@ def _field(default, unit: str, doc: str, *, lo=0.0, lo_open=True, hi=None):
     the allowed values, which the scenario validator reads): > 0 unless said otherwise; an upper bound given
     here is excluded too (the (0, 1) of ``eps`` and the powers of (20))."""
     kind = "vector" if isinstance(default, tuple) else "number"
-    opt = Option(kind, default, doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi is not None, unit=unit)
+    n = len(default) if isinstance(default, tuple) else 3
+    opt = Option(kind, default, doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi is not None, unit=unit, n=n)
     return field(default=default, metadata={"option": opt})
 
 
@@ -80,6 +82,19 @@ class Params:
     hosmo_L: Vec3 = _field((1.285, 1.285, 46.41), "", "HOSMO perturbation-derivative bound L per axis")
     # --- payload carried on the chassis (0 = none); its inertia is a plate of the chassis footprint
     payload_mass: float = _field(0.0, "kg", "mass carried from the start", lo_open=False)
+    # --- effects of a real robot the paper leaves out (docs/twin.md, "Effects"); the plant reads them, the
+    # controllers and observers do not. Each default is the paper's model: at the defaults nothing changes.
+    F_c: float = _field(0.0, "N m", "dry (Coulomb) friction torque of each wheel's gearbox and bearings, at the "
+                        "wheel axle (the motor-side torque times r_e); dead band |U| < R_a F_c / (k_a r_e)",
+                        lo_open=False)
+    roller_damping: float = _field(0.0, "N m s/rad", "viscous friction of each roller's bearing (twin only)",
+                                   lo_open=False)
+    floor_friction: float = _field(1.0, "", "Coulomb coefficient of the rollers on the floor (twin only)")
+    R_a_scale: Vec4 = _field((1.0, 1.0, 1.0, 1.0), "", "per-wheel factor on R_a (plant only)")
+    k_a_scale: Vec4 = _field((1.0, 1.0, 1.0, 1.0), "", "per-wheel factor on k_a (plant only)")
+    k_b_scale: Vec4 = _field((1.0, 1.0, 1.0, 1.0), "", "per-wheel factor on k_b (plant only)")
+    k_v_scale: Vec4 = _field((1.0, 1.0, 1.0, 1.0), "", "per-wheel factor on k_v (plant only)", lo_open=False)
+    motor_delay: float = _field(0.0, "s", "delay from the voltage command to the motors", lo_open=False)
 
     def __post_init__(self) -> None:
         if self.J_1 is None:
@@ -119,6 +134,20 @@ class Params:
         return self.r_e * self.k_a / self.R_a
 
     @property
+    def per_wheel(self) -> bool:
+        """Whether the four motors differ (a ``*_scale`` field not all ones)."""
+        return any(getattr(self, n) != (1.0, 1.0, 1.0, 1.0) for n in WHEEL_SCALES)
+
+    def wheel_motor(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per wheel (4,): ``k_a/R_a`` [N m/(V)] motor-side torque per volt and ``k_a k_b/R_a + k_v``
+        [N m s/rad] motor-side damping, with the ``*_scale`` factors (at all ones: the scalars' exact bits)."""
+        R_a = self.R_a * np.asarray(self.R_a_scale)
+        k_a = self.k_a * np.asarray(self.k_a_scale)
+        k_b = self.k_b * np.asarray(self.k_b_scale)
+        k_v = self.k_v * np.asarray(self.k_v_scale)
+        return k_a / R_a, k_a * k_b / R_a + k_v
+
+    @property
     def motor_damping(self) -> float:
         """``r_e^2 (k_a k_b / R_a + k_v)``: wheel torque per wheel speed [N m s / rad]."""
         return self.r_e**2 * (self.k_a * self.k_b / self.R_a + self.k_v)
@@ -128,6 +157,7 @@ class Params:
 PARAM_OPTIONS: dict[str, Option] = {f.name: f.metadata["option"] for f in dataclasses.fields(Params)}
 PARAM_NAMES = tuple(PARAM_OPTIONS)
 VECTOR_PARAMS = tuple(n for n, o in PARAM_OPTIONS.items() if o.kind == "vector")
+WHEEL_SCALES = ("R_a_scale", "k_a_scale", "k_b_scale", "k_v_scale")   # per-wheel motor factors, 4-vectors
 
 
 # ---------------------------------------------------------------- model matrices, eqs. (3)-(7)
@@ -229,3 +259,17 @@ class ModelCoeffs:
         """Eq. (6) with eq. (3)'s C and D: the drift of the ideal model, (B, 3)."""
         q_v = np.asarray(q_v, dtype=float)
         return -self.lam * q_v - self.g * self.coriolis_force(q_v)
+
+
+# the fields of the effects the paper leaves out (docs/twin.md, "Effects"): at their defaults, the paper's model
+EFFECT_FIELDS = ("F_c", "roller_damping", "floor_friction", *WHEEL_SCALES, "motor_delay")
+
+
+def params_dict(p: Params) -> dict:
+    """``dataclasses.asdict(p)`` without the effect fields that are at their defaults (:data:`EFFECT_FIELDS`): a
+    run of the paper's model writes the same summary (metrics.json, recordings) as before the effects existed."""
+    out = dataclasses.asdict(p)
+    for name in EFFECT_FIELDS:
+        if out[name] == PARAM_OPTIONS[name].default:
+            del out[name]
+    return out

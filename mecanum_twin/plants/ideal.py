@@ -20,7 +20,7 @@ from ..blocks import Option, as_batch, check_options
 from ..disturbances import DisturbanceTable
 from .. import expint
 from ..kinematics import VoltageMap
-from ..params import ModelCoeffs, Params, coriolis_xy
+from ..params import E_matrix, M_matrix, ModelCoeffs, Params, coriolis_xy
 from .base import Plant, PlantInfo, payload_rows, per_run
 
 
@@ -62,9 +62,15 @@ class IdealPlant(Plant):
     def _build(self) -> None:
         self.model = ModelCoeffs.of(self.params)
         self.vmap = VoltageMap(self.params)
+        self._effects = _Effects.of(self.params, self.model)   # None: the paper's model (every default)
+        if self._effects is not None:
+            self.model = self._effects.model
         self._g = np.ascontiguousarray(self.model.g.T)       # (3, B)
         self._kc = self.model.kc[:, 0].copy()                # (B,)
         self._cache: dict[float, tuple] = {}
+        self._delays = np.array([p.motor_delay for p in self.params])
+        self._delayed = bool(np.any(self._delays > 0.0))
+        self._history: list[tuple[float, np.ndarray]] = []
 
     @property
     def x(self) -> np.ndarray:
@@ -91,6 +97,7 @@ class IdealPlant(Plant):
         B = len(self.params)
         self._p = np.array(np.broadcast_to(np.asarray(q, float), (B, 3)).T, order="C")
         self._v = np.array(np.broadcast_to(np.asarray(q_v, float), (B, 3)).T, order="C")
+        self._history = []
 
     def _accel(self, theta, q_v, Fa, Fb, W):
         """The non-stiff part of q_v': ``G (R(theta) F + delta) - G C(q_v) q_v`` (``-lam q_v`` is exact), (3, B).
@@ -109,10 +116,16 @@ class IdealPlant(Plant):
             cx, cy = coriolis_xy(self._kc, q_v[0], q_v[1], q_v[2])
             n[0] -= cx
             n[1] -= cy                 # (C q_v)_theta = 0
+        if self._effects is not None:
+            self._effects.add_forces(n, s, c, q_v)
         n *= self._g
         return n
 
     def step(self, U, t: float, dt: float, active=None) -> None:
+        if self._delayed:
+            U = self._delay_line(np.asarray(U, float), t)
+        if self._effects is not None:
+            U = self._effects.drive(np.asarray(U, float))
         F = self.vmap.robot_force_rows(U)      # motor force in robot frame, (3, B), constant over the step (ZOH)
         n, h, coef, offsets = self._substeps(dt)
         W = self.delta(t, dt, offsets) + F * _Z   # delta + (0, 0, f_theta) at every stage time, (stages, 3, B)
@@ -156,6 +169,23 @@ class IdealPlant(Plant):
             v = Ev * v + f1v * nu + f2v * s2 + f3v * nc
         self._p, self._v = p, v
 
+    def _delay_line(self, U: np.ndarray, t: float) -> np.ndarray:
+        """``motor_delay``: the voltage each run's motors get over ``[t, t + dt)``, the command of the latest step
+        that started at or before ``t - delay`` (zero before the first): the delay on the step grid, exact for a
+        whole number of control periods (docs/twin.md, "Effects")."""
+        hist = self._history
+        hist.append((t, np.array(U, float)))
+        out = np.zeros_like(hist[-1][1])
+        times = np.array([h[0] for h in hist])
+        for i, d in enumerate(self._delays):
+            k = int(np.searchsorted(times, t - d + 1e-9 * max(1.0, abs(t)), side="right")) - 1
+            if k >= 0:
+                out[i] = hist[k][1][i]
+        keep = int(np.searchsorted(times, t - float(np.max(self._delays)) + 1e-9 * max(1.0, abs(t)), side="right")) - 1
+        if keep > 0:
+            del hist[:keep]
+        return out
+
     def measure(self) -> np.ndarray:
         return self._p.T.copy()
 
@@ -167,6 +197,73 @@ class IdealPlant(Plant):
         mass, which = payload_rows(mass, which, len(self.params))
         self.params = tuple(p.replace(payload_mass=float(m)) if w else p for p, m, w in zip(self.params, mass, which))
         self._build()
+
+
+class _Effects:
+    """The ideal plant's share of the effects the paper leaves out (docs/twin.md, "Effects"; docs/equations.md):
+
+    * per-wheel motors (``R_a_scale`` .. ``k_v_scale``): eq. (3)'s ``D`` becomes ``r_e^2 E^T diag(d_i) E`` with
+      ``d_i = k_a,i k_b,i / R_a,i + k_v,i``, and the input gain per wheel ``r_e k_a,i / R_a,i``. Its x, y diagonal
+      is still isotropic (``sum d_i / r^2``), so the diagonal stays in the exactly integrated linear part (``lam``)
+      and the off-diagonal rest (``D - diag D``, a few percent of it for a few-percent spread) joins the forcing
+      in the robot frame;
+    * Coulomb friction ``F_c`` at each wheel (Karnopp's stick-slip model): ``-F_c sign(omega_i)`` while the wheel
+      turns faster than ``F_c / (r_e^2 d_i)`` (the speed at which the motor's own damping equals F_c); below that,
+      the wheel sticks: friction cancels the motor torque up to F_c. A forcing term, evaluated at every stage.
+
+    Built only for a batch with some effect (else the plant's arithmetic is the paper's, untouched)."""
+
+    def __init__(self, model, gain_ratio, rest, E, F_c, tau_gain, w_stick):
+        self.model, self.gain_ratio, self.rest, self.E = model, gain_ratio, rest, E
+        self.F_c, self.tau_gain, self.w_stick = F_c, tau_gain, w_stick
+        self.friction = bool(np.any(F_c > 0.0))
+        self.coupled = bool(np.any(rest != 0.0))
+        self.tau_m = None
+
+    @staticmethod
+    def of(ps: tuple[Params, ...], model: ModelCoeffs) -> "_Effects | None":
+        if not any(p.per_wheel or p.F_c > 0.0 for p in ps):
+            return None
+        B = len(ps)
+        lam = model.lam.copy()
+        gain_ratio = np.ones((4, B))
+        rest = np.zeros((3, 3, B))
+        E = np.ascontiguousarray(np.array([E_matrix(p) for p in ps]).transpose(1, 2, 0))   # (4, 3, B)
+        tau_gain = np.empty((4, B))     # wheel torque per volt r_e k_a,i / R_a,i
+        w_stick = np.empty((4, B))
+        for i, p in enumerate(ps):
+            g, d = p.wheel_motor()
+            tau_gain[:, i] = p.r_e * g
+            w_stick[:, i] = p.F_c / (p.r_e**2 * d)
+            if p.per_wheel:
+                gain_ratio[:, i] = g / (p.k_a / p.R_a)
+                Ei = E[:, :, i]
+                D = p.r_e**2 * (Ei.T * d) @ Ei
+                lam[i] = np.diag(D) / np.diag(M_matrix(p))
+                rest[:, :, i] = D - np.diag(np.diag(D))
+        coeffs = ModelCoeffs(g=model.g, lam=lam, kc=model.kc)
+        return _Effects(coeffs, gain_ratio, rest, E, np.array([p.F_c for p in ps]), tau_gain, w_stick)
+
+    def drive(self, U: np.ndarray) -> np.ndarray:
+        """The voltages scaled to the nominal gain per wheel (the voltage map's ``r_e k_a/R_a``), (B, 4); keeps
+        each wheel's motor torque ``r_e k_a,i U_i / R_a,i`` for the friction's sticking test."""
+        self.tau_m = self.tau_gain * U.T
+        return U * self.gain_ratio.T
+
+    def add_forces(self, n, s, c, q_v) -> None:
+        """Add the damping's off-diagonal rest and the wheels' friction, world frame, to ``n`` (3, B)."""
+        vr = np.stack([s * q_v[0] - c * q_v[1], c * q_v[0] + s * q_v[1], q_v[2]])   # robot-frame velocity
+        f = np.zeros_like(vr)
+        if self.coupled:
+            f -= np.einsum("ijb,jb->ib", self.rest, vr)
+        if self.friction:
+            w = np.einsum("ijb,jb->ib", self.E, vr)                                # wheel speeds (4, B)
+            stick = np.abs(w) <= self.w_stick
+            tau_f = np.where(stick, -np.clip(self.tau_m, -self.F_c, self.F_c), -self.F_c * np.sign(w))
+            f += np.einsum("ijb,ib->jb", self.E, tau_f)                            # E^T tau_f
+        n[0] += s * f[0] + c * f[1]
+        n[1] += s * f[1] - c * f[0]
+        n[2] += f[2]
 
 
 def _phi_columns(lam: np.ndarray, h: float, kmax: int) -> tuple[list, list]:

@@ -37,16 +37,21 @@ ROLLER_HANDEDNESS = np.array([-1.0, 1.0, -1.0, 1.0])  # s_i: omega_i r = v_cx + 
 N_ROLLERS = 10                 # per wheel; contour ripple ~2e-5 m for the ellipsoid below (8: 5e-5, 12: 1e-5)
 ROLLER_MINOR = 0.4             # roller ellipsoid minor semi-axis b, as a fraction of r
 ROLLER_MASS_FRACTION = 0.1     # of m_2, shared by the N rollers; the hub carries the rest (assembly = m_2, J_2, J_3)
-FRICTION = 1.0                 # Coulomb coefficient roller/floor (rubber on a hard floor)
+FRICTION = Params().floor_friction  # Coulomb coefficient roller/floor (rubber on a hard floor): Params' default
 CONTACT_SOLREF = (0.004, 1.0)  # contact time constant [s] (>= 2x the 1 ms default step), critical damping
 CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)  # impedance: stiffer than the default (0.9, 0.95) to cut creep
 IMPRATIO = 100.0               # elliptic cones: friction rows 100x harder than normal rows (slip suppression)
 SOLVER_ITERATIONS = 20         # Newton converges in ~2-5; the cap only bounds rare hard steps
 SOLVER_TOLERANCE = 1e-10       # Newton is quadratic near the solution: tight tolerance is cheap
+# wheel friction loss (F_c > 0): much harder than MuJoCo's default (0.02 s; 0.9, 0.95), whose softness lets a
+# wheel below the dead band creep at 23 % of its frictionless speed; these: 0.01 % (docs/twin.md, "Effects")
+FRICTIONLOSS_SOLREF = (0.002, 1.0)
+FRICTIONLOSS_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 CHASSIS_THICKNESS = 0.05       # [m] only for the chassis roll/pitch inertias (Table 1 gives J_1 about z only)
 
 # --- integration of the motor damping (docs/twin.md, "Integrator") -------------------------------------
-FIDELITY = MUJOCO_OPTIONS["fidelity"].choices  # default: theta-method on the motor damping; fast: backward Euler
+FIDELITY = MUJOCO_OPTIONS["fidelity"].choices
+ACTUATORS = MUJOCO_OPTIONS["actuator"].choices  # default: <general> with eq. (2)'s motor law; <dcmotor>: MuJoCo's  # default: theta-method on the motor damping; fast: backward Euler
 
 # contact sensor per roller (found, force in the contact frame, position): the plant's slip report reads
 # these instead of the solver's per-contact arrays, so it is computed for the whole batch in numpy
@@ -173,6 +178,16 @@ def wheel_joint_damping(p: Params, theta: float) -> float:
     return theta * p.motor_damping
 
 
+def wheel_motor_params(p: Params, theta: float = 0.0) -> list[tuple[float, float, float, float]]:
+    """Per wheel: ``(gear, gain, bias_velocity, joint_damping)`` of :func:`motor_actuator_params` and
+    :func:`wheel_joint_damping` with the per-wheel factors ``R_a_scale`` .. ``k_v_scale`` (docs/twin.md,
+    "Effects"). Four motors alike (the default): the scalar functions themselves, so the model is unchanged."""
+    if not p.per_wheel:
+        return [(*motor_actuator_params(p, theta), wheel_joint_damping(p, theta))] * 4
+    gain, damp = p.wheel_motor()   # k_a/R_a and k_a k_b/R_a + k_v per wheel, in the scalars' order
+    return [(p.r_e, float(g), -(1.0 - theta) * float(d), theta * (p.r_e**2 * float(d))) for g, d in zip(gain, damp)]
+
+
 def theta_method_ratio(x, theta):
     """Time constant a theta-method step gives a first-order lag, over the true one, at ``x = h / tau``:
     ``v+ = v (1 - (1 - theta) x) / (1 + theta x)``, so ``tau' / tau = -x / ln((1 - (1 - theta) x) / (1 + theta x))``
@@ -215,7 +230,8 @@ def damping_split(p: Params, h: float) -> float:
 
 def build_robot_spec(p: Params, *, timestep: float = 1e-3, fidelity: str = "default", integrator: str = "discrete",
                      impratio: float = IMPRATIO, noslip_iterations: int = 0,
-                     iterations: int = SOLVER_ITERATIONS, rollers: int = N_ROLLERS) -> mujoco.MjSpec:
+                     iterations: int = SOLVER_ITERATIONS, rollers: int = N_ROLLERS,
+                     actuator: str = "general", lifted: bool = False, nsample: int | None = None) -> mujoco.MjSpec:
     """The robot (chassis, payload, 4 wheels x ``N_ROLLERS`` rollers, 4 motors) and the physics options.
 
     Integrator ``discrete`` solves the contacts in the same metric ``M + h D`` that integrates the motors'
@@ -229,10 +245,20 @@ def build_robot_spec(p: Params, *, timestep: float = 1e-3, fidelity: str = "defa
 
     ``integrator`` other than ``discrete`` (diagnostics) keeps the fast setting's actuator and solver.
     ``rollers`` (per wheel) is exposed for diagnostics (docs/fidelity.md); the default is the model.
+    ``actuator``: ``"general"`` (the model: eq. (2)'s motor law, exact) or ``"dcmotor"`` (MuJoCo's own DC motor,
+    one constant ``sqrt(k_a k_b)``: docs/twin.md, "Effects"; it keeps the whole motor damping in the actuator, as
+    ``fast``). ``lifted``: the robot on a stand, its wheels in the air (contacts and gravity off, the chassis welded
+    to the world at the model's reference pose: theta = pi/2 at the origin, the plant's default reset). ``nsample``:
+    the length of each motor's ctrl history (default: what ``motor_delay`` needs, none without a delay); the
+    plant gives every run of a batch the longest, since a batch's models must share one state layout.
+    The effects of ``Params`` (``F_c``, ``roller_damping``, ``floor_friction``, the per-wheel factors,
+    ``motor_delay``) enter here; at their defaults the model is the paper's, element for element.
     """
     if fidelity not in FIDELITY:
         raise ValueError(f"unknown fidelity {fidelity!r}; allowed: {', '.join(FIDELITY)}")
-    split = fidelity == "default" and integrator == "discrete"
+    if actuator not in ACTUATORS:
+        raise ValueError(f"unknown actuator {actuator!r}; allowed: {', '.join(ACTUATORS)}")
+    split = fidelity == "default" and integrator == "discrete" and actuator == "general"
     theta = damping_split(p, timestep) if split else 0.0
     spec = mujoco.MjSpec()
     spec.modelname = "mecanum"
@@ -241,9 +267,15 @@ def build_robot_spec(p: Params, *, timestep: float = 1e-3, fidelity: str = "defa
     _set_physics_options(spec.option, timestep=timestep, integrator=integrator, impratio=impratio,
                          iterations=iterations, noslip_iterations=noslip_iterations, pgs=split)
     geo = roller_geometry(p.r, rollers)
-    roller_cls = _add_defaults(spec, geo)
+    roller_cls = _add_defaults(spec, geo, p)
     chassis = _add_chassis(spec, p)
-    _add_wheels(spec, chassis, p, geo, theta, roller_cls)
+    if nsample is None:
+        nsample = delay_samples(p.motor_delay, timestep) if p.motor_delay > 0.0 else 0
+    _add_wheels(spec, chassis, p, geo, theta, roller_cls, actuator, nsample)
+    if lifted:   # on a stand: no floor, no weight, the chassis welded to the world at its reference pose
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_GRAVITY
+        spec.add_equality(name="stand", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
+                          name1="chassis", solref=list(FRICTIONLOSS_SOLREF))
     return spec
 
 
@@ -264,7 +296,7 @@ def _set_physics_options(opt, *, timestep, integrator, impratio, iterations, nos
     opt.enableflags |= mujoco.mjtEnableBit.mjENBL_DIAGEXACT
 
 
-def _add_defaults(spec: mujoco.MjSpec, geo: RollerGeometry):
+def _add_defaults(spec: mujoco.MjSpec, geo: RollerGeometry, p: Params):
     """Default classes: contacts only roller <-> floor (rollers never touch each other, the hub or the
     chassis); returns the rollers' class."""
     main = spec.default
@@ -275,12 +307,14 @@ def _add_defaults(spec: mujoco.MjSpec, geo: RollerGeometry):
     roller_cls.geom.type = mujoco.mjtGeom.mjGEOM_ELLIPSOID
     roller_cls.geom.size = [geo.a, geo.b, geo.b]
     roller_cls.geom.contype = CONTACT_BITS
-    roller_cls.geom.friction = [FRICTION, 0.0, 0.0]
+    roller_cls.geom.friction = [p.floor_friction, 0.0, 0.0]
     roller_cls.geom.solref = list(CONTACT_SOLREF)
     roller_cls.geom.solimp = list(CONTACT_SOLIMP)
     roller_cls.geom.rgba = [0.15, 0.15, 0.15, 1]
     roller_cls.joint.type = mujoco.mjtJoint.mjJNT_HINGE
     roller_cls.joint.axis = [1, 0, 0]
+    if p.roller_damping > 0.0:          # the rollers' bearings (0: frictionless, the paper's ideal rollers)
+        roller_cls.joint.damping = [p.roller_damping, 0.0, 0.0]
     return roller_cls
 
 
@@ -305,18 +339,24 @@ def _add_chassis(spec: mujoco.MjSpec, p: Params):
     return chassis
 
 
-def _add_wheels(spec: mujoco.MjSpec, chassis, p: Params, geo: RollerGeometry, theta: float, roller_cls) -> None:
+def _add_wheels(spec: mujoco.MjSpec, chassis, p: Params, geo: RollerGeometry, theta: float, roller_cls,
+                actuator: str = "general", nsample: int = 0) -> None:
     """The four wheels (hub on a hinge, its rollers on their own hinges) and their motors; ``theta`` is the
     joint's share of the motor damping (:func:`damping_split`)."""
     m_roller = ROLLER_MASS_FRACTION * p.m_2 / geo.n
-    gear, gain, bias_v = motor_actuator_params(p, theta)
+    motors = wheel_motor_params(p, theta)
     hub_I = _hub_inertia(p, geo, m_roller)
     I_r = _roller_inertia(m_roller, geo)
     for i, ((sx, sy), s) in enumerate(zip(WHEEL_CORNERS, ROLLER_HANDEDNESS), start=1):
+        gear, gain, bias_v, joint_damping = motors[i - 1]
         wheel = chassis.add_body(name=f"wheel{i}", pos=[sx * p.l_1, sy * p.l_2, 0.0])
-        wheel.add_joint(name=f"wheel{i}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
-                        armature=p.J_m * p.r_e**2,           # reflected rotor inertia (eq. 3: J_m r_e^2)
-                        damping=wheel_joint_damping(p, theta))
+        joint = wheel.add_joint(name=f"wheel{i}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
+                                armature=p.J_m * p.r_e**2,           # reflected rotor inertia (eq. 3: J_m r_e^2)
+                                damping=joint_damping)
+        if p.F_c > 0.0:   # gearbox and bearings: dry friction at the wheel axle (a friction-loss constraint)
+            joint.frictionloss = p.F_c
+            joint.solref_friction = list(FRICTIONLOSS_SOLREF)
+            joint.solimp_friction = list(FRICTIONLOSS_SOLIMP)
         wheel.ipos = [0, 0, 0]
         wheel.mass = p.m_2 - geo.n * m_roller
         wheel.inertia = hub_I.tolist()
@@ -332,20 +372,46 @@ def _add_wheels(spec: mujoco.MjSpec, chassis, p: Params, geo: RollerGeometry, th
             roller.explicitinertial = True
             roller.add_joint(roller_cls, name=f"wheel{i}_roller{k}")
             roller.add_geom(roller_cls, name=f"wheel{i}_roller{k}")
-        spec.add_actuator(name=f"motor{i}", target=f"wheel{i}", trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                          dyntype=mujoco.mjtDyn.mjDYN_NONE, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
-                          biastype=mujoco.mjtBias.mjBIAS_AFFINE, gear=[gear, 0, 0, 0, 0, 0],
-                          gainprm=[gain] + [0.0] * 9, biasprm=[0.0, 0.0, bias_v] + [0.0] * 7)
+        if actuator == "dcmotor":
+            act = _add_dcmotor(spec, p, i, joint)
+        else:
+            act = spec.add_actuator(name=f"motor{i}", target=f"wheel{i}", trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                                    dyntype=mujoco.mjtDyn.mjDYN_NONE, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+                                    biastype=mujoco.mjtBias.mjBIAS_AFFINE, gear=[gear, 0, 0, 0, 0, 0],
+                                    gainprm=[gain] + [0.0] * 9, biasprm=[0.0, 0.0, bias_v] + [0.0] * 7)
+        if nsample > 0:   # the engine's own ring buffer of ctrl; read at time - delay (zero-order hold)
+            act.nsample = nsample
+            act.delay = p.motor_delay
 
 
-def _add_floor(spec: mujoco.MjSpec) -> None:
+def delay_samples(delay: float, timestep: float) -> int:
+    """Length of an actuator's ctrl history for a delay of ``delay`` seconds at physics step ``timestep``: the
+    samples it spans plus two (the one being read and a margin)."""
+    return int(math.ceil(delay / timestep - 1e-9)) + 2
+
+
+def _add_dcmotor(spec: mujoco.MjSpec, p: Params, i: int, joint):
+    """MuJoCo's ``<dcmotor>`` for wheel i (one constant ``K = sqrt(k_a k_b)``, resistance ``R_a``, gear
+    ``r_e``); the motor's viscous friction ``k_v`` goes to the joint as ``r_e^2 k_v`` (the joint's damping
+    attribute; the ``fast`` setting's backward Euler on it), and ``F_c`` stays the joint's friction loss."""
+    w = i - 1
+    R_a = p.R_a * p.R_a_scale[w]
+    k_a, k_b = p.k_a * p.k_a_scale[w], p.k_b * p.k_b_scale[w]
+    joint.damping = [p.r_e**2 * (p.k_v * p.k_v_scale[w]), 0.0, 0.0]
+    act = spec.add_actuator(name=f"motor{i}", target=f"wheel{i}", trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                            gear=[p.r_e, 0, 0, 0, 0, 0])
+    act.set_to_dcmotor(motorconst=[k_a, k_b], resistance=R_a)
+    return act
+
+
+def _add_floor(spec: mujoco.MjSpec, friction: float = FRICTION) -> None:
     spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
                      rgb1=[0.2, 0.3, 0.4], rgb2=[0.3, 0.4, 0.5], width=300, height=300)
     spec.add_material(name="grid", texrepeat=[8, 8], reflectance=0.1,
                       textures=["", "grid"] + [""] * 8)
     spec.worldbody.add_light(name="sun", pos=[0, 0, 5], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[10, 10, 0.1], material="grid",
-                            contype=0, conaffinity=CONTACT_BITS, condim=3, friction=[FRICTION, 0.0, 0.0],
+                            contype=0, conaffinity=CONTACT_BITS, condim=3, friction=[friction, 0.0, 0.0],
                             solref=list(CONTACT_SOLREF), solimp=list(CONTACT_SOLIMP))
 
 
@@ -366,7 +432,7 @@ def build_scene_spec(p: Params, **options) -> mujoco.MjSpec:
     :func:`build_robot_spec`)."""
     spec = build_robot_spec(p, **options)
     spec.modelname = "mecanum_scene"
-    _add_floor(spec)
+    _add_floor(spec, p.floor_friction)
     _add_contact_sensors(spec, options.get("rollers", N_ROLLERS))
     return spec
 

@@ -13,4 +13,8 @@ MUJOCO_OPTIONS = {
     "noslip_iterations": Option("int", None, "noslip solver iterations", lo=0),
     "iterations": Option("int", None, "main solver iterations", lo=1),
     "rollers": Option("int", None, "rollers per wheel", lo=3),
+    "actuator": Option("choice", "general", "motor model: 'general' (eq. (2)'s motor law, k_a != k_b exact) or "
+                       "'dcmotor' (MuJoCo's <dcmotor>, one constant sqrt(k_a k_b); docs/twin.md)",
+                       choices=("general", "dcmotor")),
+    "lifted": Option("bool", False, "the robot on a stand: wheels in the air (contacts and gravity off)"),
 }

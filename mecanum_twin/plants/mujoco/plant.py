@@ -28,7 +28,7 @@ from ...kinematics import wheel_speeds
 from ...params import Params
 from .options import MUJOCO_MAX_STEP, MUJOCO_OPTIONS
 from ..base import Plant, PlantInfo, payload_rows, per_run
-from .model import ROLLER_SENSOR_DIM, build_model, payload_inertia
+from .model import ROLLER_SENSOR_DIM, build_model, delay_samples, payload_inertia
 
 DELTA_BLOCK = 1000  # physics steps of delta(t) evaluated per call of each run's disturbance
 SETTLE_TIME = 0.1   # [s] of zero-voltage stepping in reset() to let the contacts take the weight
@@ -76,9 +76,12 @@ class MujocoPlant(Plant):
         if not 0.0 < self.h <= MUJOCO_MAX_STEP * (1 + 1e-12):
             raise ValueError(f"physics_step must be in (0, {MUJOCO_MAX_STEP:g}] s, got {physics_step}")
         built: dict[Params, mujoco.MjModel] = {}
+        # motor delays: every run's motors get the longest history (one state layout for the batch)
+        nsample = max(delay_samples(p.motor_delay, self.h) if p.motor_delay > 0.0 else 0 for p in self.params)
+        history = {"nsample": nsample} if nsample else {}
         for p in self.params:
             if p not in built:
-                built[p] = build_model(p, timestep=self.h, **self.options)
+                built[p] = build_model(p, timestep=self.h, **self.options, **history)
         self.models = [copy.copy(built[p]) for p in self.params]   # one per run: payload is per run
         m = self.model = self.models[0]
         self.threads = default_threads(B) if threads is None else int(threads)
@@ -87,6 +90,7 @@ class MujocoPlant(Plant):
         self._qpos, self._qvel, self._ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self._xfrc, self._time = b.bind("xfrc_applied"), b.bind("time")
         self._sens, self._cvel, self._subtree_com = b.bind("sensordata"), b.bind("cvel"), b.bind("subtree_com")
+        self._history = b.bind("history") if m.nhistory else None   # the actuators' delay lines (motor_delay)
         self.chassis_id = m.body("chassis").id
         self.payload_id = m.body("payload").id
         self._wheel_dof = np.array([m.jnt_dofadr[m.joint(f"wheel{i}").id] for i in range(1, 5)])
@@ -123,6 +127,8 @@ class MujocoPlant(Plant):
         q_v = np.broadcast_to(np.asarray(q_v, float), (B, 3))
         b, qpos, qvel = self.batch, self._qpos, self._qvel
         b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        if self._history is not None:   # motor delay: the reset ring buffer (zero voltage at -n h .. -h)
+            hist0 = self._history.copy()
         psi = q[:, 2] - math.pi / 2
         qpos[:, 0:2] = q[:, :2]
         qpos[:, 2] = self._r
@@ -144,6 +150,8 @@ class MujocoPlant(Plant):
             qvel[i, self._wheel_dof] = wheel_speeds(p, q[i, 2], q_v[i])
         self._time[:] = 0.0
         self._ctrl[:] = 0.0
+        if self._history is not None:   # the settling's samples carry times up to SETTLE_TIME: back to t = 0's
+            self._history[:] = hist0
         self._xfrc[:] = 0.0
         b.forward()
         self._theta = q[:, 2].astype(float).copy()
