@@ -135,6 +135,43 @@ def test_per_wheel_factors_ideal():
     np.testing.assert_allclose(q1, q2, rtol=1e-9, atol=1e-12)
 
 
+def test_per_wheel_factors_ideal_against_solve_ivp():
+    """The per-wheel ideal plant (diagonal of D exact, its off-diagonal rest and the friction with the forcing)
+    against eq. (2) with the full D = r_e^2 E^T diag(d_i) E, Coulomb friction while moving, by DOP853."""
+    from scipy.integrate import solve_ivp
+
+    from mecanum_twin.kinematics import robot_to_world
+    from mecanum_twin.params import M_matrix, ModelCoeffs
+
+    q = P.replace(k_a_scale=(1.06, 0.95, 1.0, 0.97), R_a_scale=(1.0, 1.04, 0.98, 1.0), k_v_scale=(1, 2, 1, 0.5),
+                  F_c=0.05)
+    U = U_for(P, [0.3, 0.2, 0.6])            # every wheel well above its dead band all along
+    g, d = q.wheel_motor()
+    E = E_matrix(q)
+    D = q.r_e**2 * (E.T * d) @ E
+    m = np.diag(M_matrix(q))
+    model = ModelCoeffs.of(q)
+
+    def rhs(t, x):
+        th, v = x[2], x[3:]
+        vr = np.asarray(world_to_robot(th, v[None])[0])
+        w = E @ vr
+        f = E.T @ (q.r_e * g * U - q.F_c * np.sign(w)) - D @ vr
+        return np.concatenate([v, (robot_to_world(th, f[None])[0] - model.coriolis_force(v[None])[0]) / m])
+
+    T = 0.5
+    ref = solve_ivp(rhs, (0, T), np.array([*START, 0.0, 0.0, 0.0]), method="DOP853", rtol=1e-11, atol=1e-13,
+                    first_step=1e-5)
+    # start moving (the friction's sign is set) before comparing: from 0.02 s on
+    pl = IdealPlant(q, NoDisturbance(), max_step=1e-3)
+    pl.reset(START, [0, 0, 0])
+    for k in range(50):
+        pl.step(U[None], k * 0.01, 0.01)
+    x_ref = ref.y[:, -1]
+    np.testing.assert_allclose(pl.measure()[0], x_ref[:3], atol=2e-5)
+    np.testing.assert_allclose(pl.info().q_v[0], x_ref[3:], atol=2e-5)
+
+
 def test_per_wheel_factors_both_plants():
     """A weaker wheel 2 and a stronger wheel 1 on a straight run: the robot turns and drifts, alike on both."""
     pytest.importorskip("mujoco")

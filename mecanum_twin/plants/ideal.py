@@ -56,6 +56,7 @@ class IdealPlant(Plant):
         self.params = as_batch(params)
         self.delta = DisturbanceTable(per_run(disturbances, len(self.params)))
         self.max_step = float(max_step)
+        self._history: list[tuple[float, np.ndarray]] = []   # motor_delay: the commands still to come out
         self._build()
         self._p = self._v = np.zeros((3, len(self.params)))
 
@@ -70,7 +71,6 @@ class IdealPlant(Plant):
         self._cache: dict[float, tuple] = {}
         self._delays = np.array([p.motor_delay for p in self.params])
         self._delayed = bool(np.any(self._delays > 0.0))
-        self._history: list[tuple[float, np.ndarray]] = []
 
     @property
     def x(self) -> np.ndarray:
