@@ -7,6 +7,10 @@ matrix) and treats the slow remainder (rotation of the motor forces with theta, 
 second (fourth) order. Fixed steps
 keep the loop cheap; a test checks the result against ``scipy.integrate.solve_ivp`` (DOP853, rtol 1e-12).
 A ``solve_ivp`` call per control period would cost more than the whole loop budget.
+
+The effects beyond the paper that ``Params`` may switch on (per-wheel motors, dry friction ``F_c``, a motor
+delay: docs/twin.md, "Effects"; docs/equations.md) are handled by :class:`_Effects` and the delay line; at
+their defaults neither exists and the arithmetic is the paper's model's.
 """
 from __future__ import annotations
 

@@ -59,7 +59,8 @@ class MujocoPlant(Plant):
     given to :meth:`step` must be a whole number of them; also available as :attr:`h`. ``options``
     (:data:`MUJOCO_OPTIONS`) go to the model builder: ``fidelity`` (``"default"`` | ``"fast"``, docs/twin.md)
     and, for diagnostics, ``integrator``, ``impratio``, ``noslip_iterations``, ``iterations``, ``rollers``;
-    the defaults are the documented model. ``threads``: the batch's thread pool (default: the CPUs this
+    ``actuator`` (``"general"`` | ``"dcmotor"``) and ``lifted`` (docs/twin.md, "Effects"); the defaults are the
+    documented model. ``threads``: the batch's thread pool (default: the CPUs this
     process may use, at most B). ``models[i]`` is run i's ``MjModel``; ``data(i)`` gives its state as an
     ``MjData``."""
 
