@@ -17,7 +17,7 @@ from . import disturbances as dist
 from . import files
 from .controllers import CONTROLLERS
 from .observers import OBSERVERS
-from .params import PARAM_NAMES, PARAM_OPTIONS, Params
+from .params import PARAM_NAMES, PARAM_OPTIONS, Params, params_dict
 from .plants import PLANT_OPTIONS, PLANTS
 from .plants.mujoco.options import MUJOCO_MAX_STEP
 from .references import REFERENCES
@@ -362,6 +362,6 @@ def scenario_dict(sc: Scenario) -> dict:
         "observer": sc.observer, "observer_options": sc.observer_options,
         "duration": sc.duration, "control_period": sc.control_period, "integration_step": sc.integration_step,
         "seed": sc.seed, "U_max": sc.U_max, "q0": sc.q0.tolist(), "q_v0": sc.q_v0.tolist(),
-        "params": dataclasses.asdict(sc.params), "plant_params": dataclasses.asdict(sc.plant_params),
+        "params": params_dict(sc.params), "plant_params": params_dict(sc.plant_params),
         "raw": sc.raw,
     }
