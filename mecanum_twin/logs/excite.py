@@ -160,6 +160,35 @@ def excitation(seconds: float = 60.0, amplitude=None, mode: str = "floor", kind:
     Raises :class:`ExcitationError` (one line naming the argument) for bad arguments, a program that does
     not fit in ``seconds``, or a floor program leaving ``area``, exceeding ``max_speed`` or needing more than
     the floor's ``friction`` at a wheel (:func:`excursion`)."""
+    dirs = _check_arguments(seconds, mode, kind, dt, seed, supply, rest, friction, directions)
+    requested = _amplitudes(AMPLITUDE_V[kind] if amplitude is None else amplitude, dirs)
+    amp, notes = _within_supply(requested, supply)
+    unit = _part_unit(kind, band, clock, dt)
+    n, n_rest, n_stair, n_part = _layout(seconds, rest, mode, dirs, unit, dt)
+    U, parts = _program(n, n_rest, n_stair, n_part, unit, dirs, amp, kind, band, clock, dt, seed, params)
+    meta = {"mode": mode, "kind": kind, "seconds": float(seconds), "dt": float(dt), "seed": seed,
+            "directions": list(dirs), "amplitude": amp.tolist(), "requested_amplitude": requested.tolist(),
+            "supply": float(supply), "rest": float(rest), "parts": parts,
+            "volts_per_wheel_speed": volts_per_wheel_speed(params)}
+    if kind == "multisine":
+        meta["band"] = [float(b) for b in band]
+    else:
+        seq_period = (2 ** prbs_register(n_part, dt, clock) - 1) * clock     # its lowest line is 1 / period
+        meta.update(clock=float(clock), band=[1.0 / seq_period, PRBS_3DB / clock])
+    log = Log(np.arange(n) * dt, U, metadata={"voltage_source": "commanded", "seed": seed, "control_period": float(dt)})
+    if mode == "floor":
+        ex = excursion(log, params, friction)
+        meta.update(area=float(area), max_speed=float(max_speed), friction=float(friction), excursion=ex)
+        _check_floor(ex, amp, area, max_speed, friction)
+    what = (f"the chassis centre within {area:g} m of its start, speed <= {max_speed:g} m/s, traction within "
+            f"friction {friction:g} (ideal model)" if mode == "floor" else "wheels in the air: not for the floor")
+    notes.insert(0, f"identification program (mecanum_twin.logs.excite): {kind}, {mode}; {what}")
+    log.metadata.update(notes="; ".join(notes), excitation=meta)
+    return log
+
+
+def _check_arguments(seconds, mode, kind, dt, seed, supply, rest, friction, directions) -> tuple:
+    """The arguments that need no computation, checked; the directions as a tuple."""
     _check(mode in MODES, "mode", mode, ", ".join(MODES))
     _check(kind in KINDS, "kind", kind, ", ".join(KINDS))
     _check(isinstance(dt, (int, float)) and 0 < dt <= 0.1, "dt", dt, "a sample period in (0, 0.1] s")
@@ -171,25 +200,37 @@ def excitation(seconds: float = 60.0, amplitude=None, mode: str = "floor", kind:
     dirs = tuple(directions)
     _check(len(dirs) > 0 and len(set(dirs)) == len(dirs) and set(dirs) <= set(DIRECTIONS), "directions", dirs,
            f"distinct names among {', '.join(DIRECTIONS)}")
-    requested = _amplitudes(AMPLITUDE_V[kind] if amplitude is None else amplitude, dirs)
+    return dirs
+
+
+def _within_supply(requested: np.ndarray, supply: float) -> tuple[np.ndarray, list[str]]:
+    """The amplitudes scaled down to the supply limit (a warning and a note when any is)."""
     amp = np.minimum(requested, supply)
     notes = []
     if np.any(requested > supply):
         msg = (f"excite: amplitude {requested.tolist()} V scaled down to {amp.tolist()} V: the supply limit is "
                f"supply = {supply:g} V")
-        warnings.warn(msg, stacklevel=2)
+        warnings.warn(msg, stacklevel=3)
         notes.append(msg.removeprefix("excite: "))
+    return amp, notes
+
+
+def _part_unit(kind: str, band, clock: float, dt: float) -> int:
+    """The samples a part's length is a whole multiple of: the multisine's period 1/f_0, or the PRBS clock."""
     if kind == "multisine":
         f0, f1 = (float(b) for b in band)
         _check(0 < f0 < f1 <= 0.5 / dt, "band", list(band), f"0 < f_0 < f_1 <= {0.5 / dt:g} Hz (the Nyquist "
                                                          f"frequency of dt = {dt:g} s)")
         per = 1.0 / (f0 * dt)
         _check(abs(per - round(per)) < 1e-6 * per, "band", list(band), f"f_0 with 1/f_0 a whole number of dt = {dt:g} s")
-        unit = round(per)                                  # a part is whole periods
-    else:
-        m = clock / dt
-        _check(m >= 1 - 1e-9 and abs(m - round(m)) < 1e-6 * m, "clock", clock, f"a whole multiple of dt = {dt:g} s")
-        unit = int(round(m))
+        return round(per)                                  # a part is whole periods
+    m = clock / dt
+    _check(m >= 1 - 1e-9 and abs(m - round(m)) < 1e-6 * m, "clock", clock, f"a whole multiple of dt = {dt:g} s")
+    return int(round(m))
+
+
+def _layout(seconds, rest, mode, dirs, unit: int, dt: float) -> tuple[int, int, int, int]:
+    """Samples in all, per rest, per staircase (lifted) and per part; a program that does not fit is refused."""
     n = int(round(seconds / dt))
     n_rest = int(round(rest / dt))
     n_stair = int(round(STAIR_HOLD_S / dt)) * len(STAIR_LEVELS) if mode == "lifted" else 0
@@ -199,6 +240,11 @@ def excitation(seconds: float = 60.0, amplitude=None, mode: str = "floor", kind:
         need = (n - budget + unit * len(dirs)) * dt
         raise ExcitationError(f"excite: seconds = {seconds:g}: too short for {len(dirs)} parts of at least "
                               f"{unit * dt:g} s with rests of {rest:g} s; allowed: >= {need:g} s")
+    return n, n_rest, n_stair, n_part
+
+
+def _program(n, n_rest, n_stair, n_part, unit, dirs, amp, kind, band, clock, dt, seed, params):  # noqa: PLR0913
+    """The wheel voltages (n, 4): rest, then per direction its part (and, lifted, its staircase) and a rest."""
     rng = np.random.default_rng(seed)
     patterns = dict(zip(DIRECTIONS, direction_patterns(params)))
     U = np.zeros((n, 4))
@@ -206,7 +252,7 @@ def excitation(seconds: float = 60.0, amplitude=None, mode: str = "floor", kind:
     k = n_rest
     for d, a in zip(dirs, amp):
         if kind == "multisine":
-            s = multisine(n_part, dt, (f0, f1), shift=float(rng.integers(0, unit)) * dt)
+            s = multisine(n_part, dt, tuple(float(b) for b in band), shift=float(rng.integers(0, unit)) * dt)
         else:
             s = prbs(n_part, dt, clock, rng)
         U[k:k + n_part] = a * s[:, None] * patterns[d]
@@ -220,37 +266,23 @@ def excitation(seconds: float = 60.0, amplitude=None, mode: str = "floor", kind:
                           "amplitude": float(a)})
             k += n_stair
         k += n_rest
-    t = np.arange(n) * dt
-    meta = {"mode": mode, "kind": kind, "seconds": float(seconds), "dt": float(dt), "seed": seed,
-            "directions": list(dirs), "amplitude": amp.tolist(), "requested_amplitude": requested.tolist(),
-            "supply": float(supply), "rest": float(rest), "parts": parts,
-            "volts_per_wheel_speed": volts_per_wheel_speed(params)}
-    if kind == "multisine":
-        meta["band"] = [f0, f1]
-    else:
-        seq_period = (2 ** prbs_register(n_part, dt, clock) - 1) * clock     # its lowest line is 1 / period
-        meta.update(clock=float(clock), band=[1.0 / seq_period, PRBS_3DB / clock])
-    log = Log(t, U, metadata={"voltage_source": "commanded", "seed": seed, "control_period": float(dt)})
-    if mode == "floor":
-        ex = excursion(log, params, friction)
-        meta.update(area=float(area), max_speed=float(max_speed), friction=float(friction), excursion=ex)
-        if ex["distance"] > area:
-            raise ExcitationError(f"excite: amplitude = {amp.tolist()} V moves the chassis centre {ex['distance']:.3g} m "
-                                  f"from its start on the ideal model; allowed: within area = {area:g} m (lower the "
-                                  "amplitude, raise the band's low end, or enlarge area)")
-        if ex["speed"] > max_speed:
-            raise ExcitationError(f"excite: amplitude = {amp.tolist()} V drives the chassis at {ex['speed']:.3g} m/s on "
-                                  f"the ideal model; allowed: at most max_speed = {max_speed:g} m/s (lower the amplitude)")
-        if ex["traction"] > 1.0:
-            raise ExcitationError(f"excite: amplitude = {amp.tolist()} V needs {ex['traction']:.3g} times the floor's "
-                                  f"friction (friction = {friction:g}) at a wheel on the ideal model, so the rollers would slip; "
-                                  f"allowed: at most 1 times (an amplitude up to about "
-                                  f"{float(amp.max()) / ex['traction']:.3g} V, or mode lifted)")
-    what = (f"the chassis centre within {area:g} m of its start, speed <= {max_speed:g} m/s, traction within "
-            f"friction {friction:g} (ideal model)" if mode == "floor" else "wheels in the air: not for the floor")
-    notes.insert(0, f"identification program (mecanum_twin.logs.excite): {kind}, {mode}; {what}")
-    log.metadata.update(notes="; ".join(notes), excitation=meta)
-    return log
+    return U, parts
+
+
+def _check_floor(ex: dict, amp: np.ndarray, area: float, max_speed: float, friction: float) -> None:
+    """A floor program must stay in ``area``, under ``max_speed`` and within the floor's traction."""
+    if ex["distance"] > area:
+        raise ExcitationError(f"excite: amplitude = {amp.tolist()} V moves the chassis centre {ex['distance']:.3g} m "
+                              f"from its start on the ideal model; allowed: within area = {area:g} m (lower the "
+                              "amplitude, raise the band's low end, or enlarge area)")
+    if ex["speed"] > max_speed:
+        raise ExcitationError(f"excite: amplitude = {amp.tolist()} V drives the chassis at {ex['speed']:.3g} m/s on "
+                              f"the ideal model; allowed: at most max_speed = {max_speed:g} m/s (lower the amplitude)")
+    if ex["traction"] > 1.0:
+        raise ExcitationError(f"excite: amplitude = {amp.tolist()} V needs {ex['traction']:.3g} times the floor's "
+                              f"friction (friction = {friction:g}) at a wheel on the ideal model, so the rollers would slip; "
+                              f"allowed: at most 1 times (an amplitude up to about "
+                              f"{float(amp.max()) / ex['traction']:.3g} V, or mode lifted)")
 
 
 def excursion(log: Log, params: Params = Params(), friction: float = FRICTION) -> dict:
