@@ -152,6 +152,8 @@ def _add_run(sub) -> None:
     live.add_argument("--spawn", action="store_true", help="stream live to a spawned Rerun viewer")
     live.add_argument("--connect", metavar="ADDR", help="stream live to a running Rerun viewer at ADDR")
     p.add_argument("--view", action="store_true", help="watch the run in MuJoCo's viewer (MuJoCo plant only)")
+    p.add_argument("--log-out", metavar="LOG.csv", help="also write the run as a robot log (docs/logs.md, 'Logs the "
+                   "twin writes'): the pose the controller saw, the applied voltages, the [sensing] encoders")
     p.set_defaults(func=_cmd_run)
 
 
@@ -173,6 +175,8 @@ def _cmd_run(args) -> int:
     _out_dir(out)             # fail now, not after a long run
     if args.rrd:
         _out_file(args.rrd, "--rrd")
+    if args.log_out:
+        _out_file(args.log_out, "--log-out")
     live = None
     if want_live:   # streams while the run goes; with --rrd it also writes the file as it streams
         try:
@@ -190,6 +194,8 @@ def _cmd_run(args) -> int:
     paths = _write_run(result, out)       # an interrupted or diverged run too: what it had, marked incomplete
     print(run_summary(result))
     print(f"  wrote {paths['metrics']} and {paths['timeseries'].name}")
+    if args.log_out:
+        _write_log_out(result, args.log_out)
     if live is not None:
         try:
             live.finish(result)
@@ -200,6 +206,16 @@ def _cmd_run(args) -> int:
     if args.rrd:
         print(f"  wrote {args.rrd}")
     return _exit_status([result])
+
+
+def _write_log_out(result, path) -> None:
+    from .logs.logout import write_result_log
+
+    try:
+        write_result_log(path, result)
+    except OSError as exc:
+        raise UsageError(f"--log-out {path}: cannot write: {exc.strerror or exc}") from None
+    print(f"  wrote {path}")
 
 
 def _write_recording(rec, results, path, labels) -> None:

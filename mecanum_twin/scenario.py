@@ -189,9 +189,7 @@ def _sensing(src, raw, T: float) -> SensorSpec:
         if every < 1 or abs(every * T - sp) > 1e-9 * sp:
             raise _err(src, "sensing.sample_period", f"{sp:g} s; allowed: a whole multiple of control_period {T:g} s")
     defaults = {k: o.default for k, o in SENSING_OPTIONS.items()}
-    return SensorSpec(noise_std=sens.get("noise_std", defaults["noise_std"]),
-                      quantization=sens.get("quantization", defaults["quantization"]),
-                      sample_every=every, delay_steps=sens.get("delay_steps", defaults["delay_steps"]))
+    return SensorSpec(sample_every=every, **{k: sens.get(k, d) for k, d in defaults.items() if k != "sample_period"})
 
 
 def _timing(src, raw):

@@ -11,6 +11,17 @@ Per run and control step ``k`` (docs/scenarios.md, ``[sensing]``):
 
 Noise is drawn in blocks of :data:`BLOCK` samples per run from the run's own generator, so a run's stream
 does not depend on the batch it is in.
+
+The wheel encoders (:func:`encoder_readings`) are what a log of the run records (``run --log-out``,
+docs/logs.md); the closed loop never reads them (the paper's controller uses the pose only), so their keys
+change no run's numbers. Per run, from the plant's wheel speeds ``w_k`` at ``t_k = k T``:
+
+1. the wheel angle, integrated over each control period by the trapezoid rule from ``phi_0 = 0``, rounded
+   to the nearest count of ``2 pi / encoder_counts_per_rev`` (0: an ideal encoder, not rounded);
+2. the reported speed: ``tachometer``, the plant's speed at ``t_k``; or ``counts``, the difference of the
+   counted angles over the last control period divided by ``T`` (none in row 0);
+3. plus white Gaussian noise ``wheel_speed_noise_std``, from a generator of its own
+   (``default_rng([seed, ENCODER_STREAM])``): the pose sensor's stream (``default_rng(seed)``) is untouched.
 """
 from __future__ import annotations
 
@@ -32,7 +43,17 @@ SENSING_OPTIONS = {
                             "a whole multiple of control_period", lo=0.0, lo_open=True, unit="s"),
     "delay_steps": Option("int", 0, "the observer and controller see the sample of delay_steps control periods "
                           "ago", lo=0, hi=1000),
+    # the wheel encoders: what a log of the run records (run --log-out); the loop does not read them
+    "encoder_counts_per_rev": Option("int", 0, "counts per wheel revolution of the wheel encoders; the logged "
+                                     "angles are whole counts (0: an ideal encoder)", lo=0, hi=10**9),
+    "wheel_speed_noise_std": Option("number", 0.0, "standard deviation of white Gaussian noise on each logged "
+                                    "wheel speed, drawn from seed (a stream of its own)", lo=0.0, unit="rad/s"),
+    "wheel_speed_source": Option("choice", "tachometer", "the logged wheel speed: the plant's at the sample "
+                                 "(tachometer) or the counted angle's difference over the last control period "
+                                 "(counts)", choices=("tachometer", "counts")),
 }
+ENCODER_STREAM = 1       # the encoders' generator is default_rng([seed, ENCODER_STREAM]); the pose sensor's is
+                         # default_rng(seed), which they leave untouched
 
 
 @dataclass(frozen=True)
@@ -43,11 +64,46 @@ class SensorSpec:
     quantization: tuple = (0.0, 0.0, 0.0)    # [m, m, rad] resolution per axis; 0 = continuous
     sample_every: int = 1                    # control periods between samples
     delay_steps: int = 0                     # control periods of transport delay
+    # the wheel encoders (logged only; the pose sensor and the loop do not read them)
+    encoder_counts_per_rev: int = 0          # 0 = an ideal encoder
+    wheel_speed_noise_std: float = 0.0       # [rad/s]
+    wheel_speed_source: str = "tachometer"   # or "counts"
 
     @property
     def ideal(self) -> bool:
+        """The pose sensor gives the true pose (the encoders play no part: the loop never reads them)."""
         return (not any(self.noise_std) and not any(self.quantization) and self.sample_every == 1
                 and self.delay_steps == 0)
+
+    @property
+    def encoder_ideal(self) -> bool:
+        """The logged wheel speeds are the plant's and the angles unquantized."""
+        return (self.encoder_counts_per_rev == 0 and self.wheel_speed_noise_std == 0
+                and self.wheel_speed_source == "tachometer")
+
+
+def encoder_readings(spec: SensorSpec, T: float, wheel_speed: np.ndarray, seed: int):
+    """One run's encoders (module doc): ``(phi, w)``, each (n, 4), from the plant's wheel speeds (n, 4) [rad/s]
+    at ``t_k = k T``. ``phi`` [rad] starts at 0; ``w`` [rad/s] is NaN in row 0 for ``counts``. The noise is the
+    first ``4 n`` draws of the run's encoder stream, so a shorter (diverged) run's noise is a prefix of it."""
+    ws = np.asarray(wheel_speed, float)
+    n = len(ws)
+    phi = np.zeros_like(ws)
+    if n > 1:
+        phi[1:] = np.cumsum(0.5 * T * (ws[:-1] + ws[1:]), axis=0)
+    cpr = spec.encoder_counts_per_rev
+    if cpr:
+        res = 2 * np.pi / cpr
+        phi = np.round(phi / res) * res + 0.0       # + 0.0: no -0.0
+    if spec.wheel_speed_source == "counts":
+        w = np.full_like(ws, np.nan)
+        w[1:] = np.diff(phi, axis=0) / T
+    else:
+        w = ws.copy()
+    if spec.wheel_speed_noise_std:
+        rng = np.random.default_rng([seed, ENCODER_STREAM])
+        w = w + spec.wheel_speed_noise_std * rng.standard_normal((n, 4))
+    return phi, w
 
 
 class PoseSensor:

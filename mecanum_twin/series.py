@@ -92,6 +92,9 @@ SERIES: tuple[Series | Group, ...] = (
            ("x", "y", "theta"), read="q",
            panel=Panel("error", "e", "tracking error e = q_d − q (θ wrapped)", tuple(f"e_{a}" for a in XYT),
                        POSE_UNITS, _errors)),
+    Series("y", POSE_UNITS, "loop", "measured pose the observer and controller see: `q` with `[sensing]` applied "
+           "(noise, quantization, sample-and-hold, delay); not in timeseries.csv (`run --log-out` writes it)",
+           read="y"),
     Series("q_ref", POSE_UNITS, "reference", "reference `q_d(t)`", ("x_d", "y_d", "theta_d"), read="q"),
     Series("q_v_ref", VELOCITY_UNITS, "reference", "reference velocity `qdot_d(t)` (world frame)",
            read="q_v"),

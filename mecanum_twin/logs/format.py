@@ -77,6 +77,8 @@ METADATA = {
     "sensing": MetaKey(dict, "the scenario's [sensing] table"),
     "disturbance": MetaKey(dict, "the scenario's [disturbance] table"),
     "events": MetaKey(list, "the scenario's events (disturbance and payload changes)"),
+    "status": MetaKey(str, "how the twin's run ended (run --log-out): its rows are what it computed",
+                      choices=("complete", "diverged", "interrupted")),
 }
 
 

@@ -1,0 +1,70 @@
+"""A run of the loop as a robot log (``mecanum-twin run ... --log-out LOG.csv``, docs/logs.md "Logs the twin
+writes"): what a robot running the scenario would have logged.
+
+* ``t``, ``U1``..``U4``: the control grid and the voltages applied (after the supply clip), held over
+  ``[t_k, t_k+1)``; ``voltage_source = "measured"``: in the twin the applied voltage is the terminal voltage;
+* ``x, y, theta``: the pose the observer and the controller saw (the ``y`` series: ``[sensing]``'s noise,
+  quantization, sample-and-hold and delay applied);
+* ``w1``..``w4``, ``phi1``..``phi4``: the wheel encoders of ``[sensing]`` (:func:`mecanum_twin.sensing.
+  encoder_readings`) from the plant's wheel speeds;
+* ``payload_mass``: the plant's payload per row, when the scenario has payload events;
+* metadata: the scenario's provenance (:func:`.run.provenance`, which replay reads to apply the disturbance
+  and the events), ``pose_convention = "paper"``, and ``status``: a diverged or interrupted run is written
+  with the rows it computed, marked so.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..loop import _events
+from ..scenario import scenario_dict
+from ..sensing import encoder_readings
+from .format import MAX_VOLTAGE_V, Log, LogError, write_log
+from .run import provenance
+
+
+def payload_rows(sc, n: int) -> np.ndarray | None:
+    """The plant's payload mass [kg] over rows ``0 .. n-1`` (an event acts from the step the loop applies it
+    at, :func:`mecanum_twin.loop._events`), or None when the scenario has no payload event."""
+    if not sc.events:
+        return None
+    mass = np.full(n, float(sc.plant_params.payload_mass))
+    for k, (m, _) in sorted(_events([sc], sc.control_period).items()):
+        mass[k:] = m[0]
+    return mass
+
+
+def _finite_rows(result) -> int:
+    """Rows before the first one whose voltages are not a log's (non-finite or above :data:`MAX_VOLTAGE_V`:
+    a diverged run's last row)."""
+    bad = np.flatnonzero(~np.all(np.isfinite(result.U) & (np.abs(result.U) <= MAX_VOLTAGE_V), axis=1))
+    return int(bad[0]) if bad.size else len(result.U)
+
+
+def result_log(result) -> Log:
+    """The log of a kept run's :class:`~mecanum_twin.results.Result` (module doc). A run with fewer than two
+    rows a log can hold is a :class:`LogError`."""
+    sc = result.scenario
+    n = _finite_rows(result)
+    if n < 2:
+        raise LogError(f"log: the run has {n} row{'s' * (n != 1)} with finite voltages; allowed: at least 2 rows")
+
+    def rows(a):                      # an optional column: inf (a diverging state) is not sampled
+        a = np.asarray(a, float)[:n]
+        return np.where(np.isfinite(a), a, np.nan)
+    phi, w = encoder_readings(sc.sensing, sc.control_period, np.asarray(result.wheel_speed, float)[:n], sc.seed)
+    meta = provenance(scenario_dict(sc))
+    meta["pose_convention"] = "paper"
+    meta["status"] = result.status
+    meta["notes"] = ("from the twin's run (mecanum-twin run --log-out): the pose the controller saw, the applied U, "
+                     "the [sensing] encoders" + ("" if result.complete else f"; {result.message}"))
+    payload = payload_rows(sc, n)
+    return Log(np.asarray(result.t, float)[:n], np.asarray(result.U, float)[:n], w=rows(w), phi=rows(phi),
+               pose=rows(result.y), payload_mass=payload, metadata=meta)
+
+
+def write_result_log(path, result) -> Log:
+    """Write :func:`result_log` atomically at ``path`` (``OSError`` when it cannot be written)."""
+    log = result_log(result)
+    write_log(path, log)
+    return log
