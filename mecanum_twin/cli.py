@@ -213,6 +213,9 @@ def _write_log_out(result, path) -> None:
 
     try:
         write_result_log(path, result)
+    except InputError as exc:       # a run with too few rows a log can hold: the run's own status stands
+        warn(f"--log-out {path}: not written: {exc}")
+        return
     except OSError as exc:
         raise UsageError(f"--log-out {path}: cannot write: {exc.strerror or exc}") from None
     print(f"  wrote {path}")

@@ -45,7 +45,7 @@ SENSING_OPTIONS = {
                           "ago", lo=0, hi=1000),
     # the wheel encoders: what a log of the run records (run --log-out); the loop does not read them
     "encoder_counts_per_rev": Option("int", 0, "counts per wheel revolution of the wheel encoders; the logged "
-                                     "angles are whole counts (0: an ideal encoder)", lo=0, hi=10**9),
+                                     "angles are whole counts (0: an ideal encoder)", lo=0),
     "wheel_speed_noise_std": Option("number", 0.0, "standard deviation of white Gaussian noise on each logged "
                                     "wheel speed, drawn from seed (a stream of its own)", lo=0.0, unit="rad/s"),
     "wheel_speed_source": Option("choice", "tachometer", "the logged wheel speed: the plant's at the sample "

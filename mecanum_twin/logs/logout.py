@@ -42,12 +42,14 @@ def _finite_rows(result) -> int:
 
 
 def result_log(result) -> Log:
-    """The log of a kept run's :class:`~mecanum_twin.results.Result` (module doc). A run with fewer than two
-    rows a log can hold is a :class:`LogError`."""
+    """The log of a kept run's :class:`~mecanum_twin.results.Result` (module doc). Rows from the first whose
+    voltages a log cannot hold (not finite, or above :data:`MAX_VOLTAGE_V`: a diverging run) on are left out,
+    and the notes say so; fewer than two rows left is a :class:`LogError`."""
     sc = result.scenario
     n = _finite_rows(result)
     if n < 2:
-        raise LogError(f"log: the run has {n} row{'s' * (n != 1)} with finite voltages; allowed: at least 2 rows")
+        raise LogError(f"log: the run has {n} row{'s' * (n != 1)} with voltages a log holds (finite, |U| <= "
+                       f"{MAX_VOLTAGE_V:g} V); allowed: at least 2 rows")
 
     def rows(a):                      # an optional column: inf (a diverging state) is not sampled
         a = np.asarray(a, float)[:n]
@@ -58,6 +60,9 @@ def result_log(result) -> Log:
     meta["status"] = result.status
     meta["notes"] = ("from the twin's run (mecanum-twin run --log-out): the pose the controller saw, the applied U, "
                      "the [sensing] encoders" + ("" if result.complete else f"; {result.message}"))
+    if n < len(result.t):
+        meta["notes"] += (f"; the rows from t = {float(result.t[n]):.6g} s on are left out: voltages not finite or "
+                          f"above {MAX_VOLTAGE_V:g} V")
     payload = payload_rows(sc, n)
     return Log(np.asarray(result.t, float)[:n], np.asarray(result.U, float)[:n], w=rows(w), phi=rows(phi),
                pose=rows(result.y), payload_mass=payload, metadata=meta)

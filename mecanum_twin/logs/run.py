@@ -1,7 +1,8 @@
 """A run the twin already made, as a log: ``timeseries.csv`` and ``metrics.json`` of a run directory
 (docs/outputs.md) into a :class:`~mecanum_twin.logs.format.Log`, with the scenario's provenance in the
 metadata. The pose is the plant's, before measurement noise, and ``U`` the voltages applied (after the
-supply clip): a noiseless log, for the round trip of a twin run through replay."""
+supply clip): a noiseless log, for the round trip of a twin run through replay. (``run --log-out`` writes
+the log with the scenario's sensing applied instead: :mod:`.logout`.)"""
 from __future__ import annotations
 
 import csv
@@ -10,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .format import GROUPS, REQUIRED, Log, LogError, _check_values
+from .format import GROUPS, METADATA, REQUIRED, Log, LogError, _check_values
 
 COLUMNS = REQUIRED + GROUPS["w"] + GROUPS["pose"]      # what timeseries.csv gives a log
 
@@ -58,9 +59,12 @@ def run_to_log(run_dir) -> Log:
     metrics = run_dir / "metrics.json"
     if metrics.exists():
         try:
-            meta = provenance(json.loads(metrics.read_text()).get("scenario", {}))
+            record = json.loads(metrics.read_text())
+            meta = provenance(record.get("scenario", {}))
         except (OSError, ValueError) as exc:
             raise LogError(f"{metrics}: cannot read: {exc}".splitlines()[0]) from None
+        if record.get("status") in METADATA["status"].choices:     # complete, diverged or interrupted
+            meta["status"] = record["status"]
     meta["notes"] = f"from the twin's run {run_dir}: the plant's pose before measurement noise, the applied U"
 
     def stack(names):
