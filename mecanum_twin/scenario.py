@@ -72,13 +72,13 @@ def _physics_step(plant: str, T: float, h: float | None) -> float:
 
 # ------------------------------------------------------------------ declarations
 # The most control steps (duration / control_period) a run may have. The loop allocates per control step the
-# time grid (one float) and, for each run whose series are kept (every run of `mecanum-twin run`), about 40
-# floats (q, q_ref, q_v_ref, q_hat, q_v_hat, q_v, tau: 3 each; U, wheel speeds: 4 each; the controller's s and
-# c_hat; slip; the twin's diagnostics), about 320 bytes; timeseries.csv then takes about 20 bytes per number.
-# 4e6 steps (67 min at the default 1 ms) is 1.3 GB of series per kept run: a longer run cannot be kept in
+# time grid (one float) and, for each run whose series are kept (every run of `mecanum-twin run`), about 43
+# floats (q, y, q_ref, q_v_ref, q_hat, q_v_hat, q_v, tau: 3 each; U, wheel speeds: 4 each; the controller's s
+# and c_hat; slip; the twin's diagnostics), about 344 bytes; timeseries.csv then takes about 20 bytes per number.
+# 4e6 steps (67 min at the default 1 ms) is 1.4 GB of series per kept run: a longer run cannot be kept in
 # memory on an ordinary machine. The longest shipped run is 40 s at 0.25 ms, 160 000 steps (25 times fewer).
 MAX_CONTROL_STEPS = 4_000_000
-BYTES_PER_KEPT_STEP = 320
+BYTES_PER_KEPT_STEP = 344
 
 # The top-level keys (the tables below have their own declarations)
 TOP_OPTIONS: dict[str, Option] = {

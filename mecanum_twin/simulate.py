@@ -80,7 +80,7 @@ def simulate_batch(scenarios, *, keep=None, plant: Plant | None = None, observer
     ``keep``: indices of the runs whose full time series are kept, ``()`` for metrics only, or ``"all"``.
     The others carry their metrics only, so a large batch needs memory for its state, not for B time series.
     The default (None) keeps all while their series' estimate (:func:`keep_all_bytes`) is at most
-    :data:`KEEP_ALL_MAX_BYTES` (1 GiB: about 98 runs of 40 s at 1 ms); above it, a ValueError naming ``keep=``
+    :data:`KEEP_ALL_MAX_BYTES` (1 GiB: about 90 runs of 40 s at 1 ms); above it, a ValueError naming ``keep=``
     and the estimate, before anything runs. The scenarios must share :func:`batch_key` (use
     :func:`group_batches` to split a mixed list). ``monitors`` see run ``keep[0]``.
     """

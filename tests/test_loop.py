@@ -49,7 +49,7 @@ def test_default_keep_refuses_a_batch_whose_series_do_not_fit():
     with pytest.raises(ValueError) as err:
         simulate_batch([sc] * 500)          # refused before anything is built or run
     msg = str(err.value)
-    assert "\n" not in msg and "keep=" in msg and "5.1 GiB" in msg
+    assert "\n" not in msg and "keep=" in msg and "5.5 GiB" in msg
     assert sim.keep_all_bytes([sc] * 500) == 8 * 500 * 40001 * sum(s.width for s in ARRAYS)
 
 
