@@ -1,0 +1,401 @@
+"""Replay a log on a plant (docs/logs.md, "Replay"): the logged voltages drive the plant open loop (no
+controller, no observer) from the logged state, and the prediction is compared with what was logged.
+
+:func:`predict` is the core: the log is cut into pieces (its gaps, and ``segment_s`` for multiple shooting),
+each piece is one run of ONE batch of the plant, for each parameter set given (B = parameter sets x pieces,
+parameter-set-major: run ``b = p * S + s``). :func:`compare` reduces a :class:`Prediction` to the errors of
+replay.json.
+
+Timing: every piece runs on a grid of the plant's step ``h`` (:func:`grid_step`) in its own time from its
+first sample; each sample time is rounded to the nearest grid point (``Prediction.time_shift_s`` is the
+largest shift, 0 for a log on the grid: every log the twin makes). The batch steps from one grid point where
+some piece has a sample to the next, each piece holding its latest voltage, so a regular log is stepped
+exactly as the closed loop stepped it (one ``plant.step(U, k h, h)`` per sample).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import disturbances as dist
+from ..kinematics import E_pinv_T, robot_to_world, wheel_speeds
+from ..params import Params
+from ..plants import PLANTS, make_plant
+from ..plants.mujoco.options import MUJOCO_MAX_STEP
+from .format import Log, LogError
+
+SIGNALS = ("w1", "w2", "w3", "w4", "x", "y", "theta", "i1", "i2", "i3", "i4")
+
+
+@dataclass(frozen=True)
+class _Shifted:
+    """A disturbance seen from a piece that starts at ``offset`` [s] of the log: ``d(offset + t)``."""
+
+    d: object
+    offset: float
+
+    def __call__(self, t):
+        return self.d(self.offset + np.asarray(t, float))
+
+
+@dataclass
+class Prediction:
+    """What :func:`predict` gives. Arrays are per parameter set ``p`` over the log's rows: ``pose`` (P, N, 3),
+    ``q_v`` (P, N, 3), ``w`` (P, N, 4) and ``i`` (P, N, 4) (None where the log has no currents) predicted at
+    each logged sample time, each row by the piece it falls in, NaN for rows not reached (interrupted).
+    ``pieces``: the row ranges ``[start, stop)`` replayed, each restarted from the logged state; ``piece_of``
+    (N,) the piece index of each row. ``initial_velocity``: ``"wheel speeds"`` (the no-slip inverse of eq. (4)
+    of the logged ``w``) or ``"rest"`` (the log has none). ``h``: the grid step [s]; ``time_shift_s``: the
+    largest shift of a sample time onto it. ``interrupted``: Ctrl-C stopped it (rows after ``rows_done``
+    of each piece are NaN). ``engine_time_s``: the plant's own engine time (0 for the ideal plant)."""
+
+    plant: str
+    params: tuple[Params, ...]
+    pieces: tuple[tuple[int, int], ...]
+    piece_of: np.ndarray
+    pose: np.ndarray
+    q_v: np.ndarray
+    w: np.ndarray
+    i: np.ndarray | None
+    initial_velocity: str
+    disturbance: str
+    h: float
+    time_shift_s: float
+    steps: int = 0
+    interrupted: bool = False
+    wall_s: float = 0.0
+    engine_time_s: float = 0.0
+
+    @property
+    def batch_size(self) -> int:
+        return len(self.params) * len(self.pieces)
+
+
+# ------------------------------------------------------------------ the pieces and the grid
+def pieces(log: Log, segment_s: float | None = None) -> tuple[tuple[int, int], ...]:
+    """The log's segments (its gaps), each cut every ``segment_s`` seconds from its first sample."""
+    out = []
+    for a, b in log.segments:
+        if segment_s is None:
+            out.append((a, b))
+            continue
+        if not segment_s > 0:
+            raise LogError(f"--segment {segment_s!r}; allowed: a number of seconds > 0")
+        k = np.floor((log.t[a:b] - log.t[a]) / segment_s + 1e-9).astype(int)
+        cuts = (np.flatnonzero(np.diff(k)) + 1 + a).tolist()
+        bounds = [a, *cuts, b]
+        out += list(zip(bounds[:-1], bounds[1:]))
+    return tuple(out)
+
+
+def grid_step(log: Log, plant: str, integration_step: float | None = None) -> float:
+    """The plant's step [s]: ``integration_step`` if given; else the log's ``control_period`` (metadata of a
+    twin's log) or its median sample interval, cut for the twin into the fewest equal steps of at most
+    :data:`MUJOCO_MAX_STEP` (the scenarios' own rule: a 1 ms control period steps the twin at 1 ms)."""
+    if integration_step is not None:
+        h = float(integration_step)
+    else:
+        h = float(log.metadata.get("control_period") or np.median(np.diff(log.t)))
+        if plant == "mujoco" and h > MUJOCO_MAX_STEP:
+            h = h / math.ceil(h / MUJOCO_MAX_STEP - 1e-9)
+    if not h > 0 or (plant == "mujoco" and h > MUJOCO_MAX_STEP * (1 + 1e-12)):
+        raise LogError(f"integration step {h!r} s; allowed: > 0" + (f" and at most {MUJOCO_MAX_STEP:g} s for the "
+                                                                     "MuJoCo plant" if plant == "mujoco" else ""))
+    return h
+
+
+def _state_at(v: np.ndarray, row: int, a: int, b: int) -> np.ndarray:
+    """Columns of ``v`` (N, m) at ``row``: the logged value where sampled, else the nearest sample of rows
+    ``[a, b)`` (NaN where a column has none)."""
+    out = np.array(v[row], float)
+    for j in np.flatnonzero(~np.isfinite(out)):
+        ok = np.flatnonzero(np.isfinite(v[a:b, j]))
+        if ok.size:
+            out[j] = v[a + ok[np.argmin(np.abs(ok - (row - a)))], j]
+    return out
+
+
+def initial_state(log: Log, p: Params, row: int, a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pose and velocity (world) at ``row`` (of segment ``[a, b)``): the logged pose (``(0, 0, pi/2)`` when the
+    log has none), and ``q_v = R(theta) E^+ w`` from the logged wheel speeds, the no-slip inverse of eq. (4)
+    (``E^+ = ((E^T)^+)^T``, :func:`~mecanum_twin.kinematics.E_pinv_T`), or zero without wheel speeds."""
+    q = np.array([0.0, 0.0, math.pi / 2]) if log.pose is None else _state_at(log.pose, row, a, b)
+    q = np.where(np.isfinite(q), q, [0.0, 0.0, math.pi / 2])
+    if log.w is None:
+        return q, np.zeros(3)
+    w = _state_at(log.w, row, a, b)
+    w = np.where(np.isfinite(w), w, 0.0)
+    return q, robot_to_world(q[2], w @ E_pinv_T(p))
+
+
+# ------------------------------------------------------------------ what the log's metadata asks for
+def log_params(log: Log) -> Params:
+    """The plant's parameters a twin's log names (metadata ``params``), else Table 1's."""
+    from ..scenario import _params   # noqa: PLC0415  (the scenario's [params] check, one declaration)
+
+    if "params" not in log.metadata:
+        return Params()
+    return _params("log metadata", "params", dict(log.metadata["params"]), Params())
+
+
+def log_disturbance(log: Log):
+    """The disturbance of the scenario a twin's log came from (metadata ``disturbance``), else None: a
+    robot's log carries none."""
+    from ..scenario import _disturbance   # noqa: PLC0415
+
+    if "disturbance" not in log.metadata:
+        return None
+    return _disturbance("log metadata", dict(log.metadata["disturbance"]))
+
+
+def payload_schedule(log: Log, base: float) -> np.ndarray | None:
+    """The payload mass [kg] to carry over each row's interval, (N,), or None when nothing changes it: the
+    log's ``payload_mass`` column (held between samples), or the payload events of a twin's log (an event at
+    ``time`` acts from the first sample at or after it, as in the closed loop)."""
+    if log.payload_mass is not None:
+        m = np.array(log.payload_mass, float)
+        ok = np.isfinite(m)
+        idx = np.maximum.accumulate(np.where(ok, np.arange(len(m)), -1))
+        return np.where(idx >= 0, m[np.maximum(idx, 0)], base)
+    events = log.metadata.get("events")
+    if not events:
+        return None
+    from ..scenario import _events   # noqa: PLC0415
+
+    m = np.full(len(log.t), base)
+    for ev in _events("log metadata", list(events), math.inf):
+        m[log.t >= ev.time - 1e-12] = ev.mass
+    return m
+
+
+def motor_current(p: Params, U: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The motor law of docs/equations.md (item 6), solved for the current, per wheel:
+    ``i = (U - k_b r_e omega) / R_a`` [A] (no inductance), with the per-wheel factors ``*_scale``."""
+    R_a = p.R_a * np.asarray(p.R_a_scale)
+    k_b = p.k_b * np.asarray(p.k_b_scale)
+    return (U - k_b * p.r_e * w) / R_a
+
+
+# ------------------------------------------------------------------ the core
+def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None = None,
+            segment_s: float | None = None, plant_options: dict | None = None, disturbance=None, *,
+            integration_step: float | None = None, progress=None) -> Prediction:
+    """Drive ``plant`` (``"ideal"`` | ``"mujoco"``) with the log's voltages, open loop, from the logged state
+    of each piece (:func:`pieces`, :func:`initial_state`), for each of ``params`` (one ``Params`` or a list;
+    default :func:`log_params`), all in one batch. ``disturbance``: a ``delta(t)`` callable (log time); default
+    :func:`log_disturbance` (a twin's log's own), else none. ``plant_options``: the plant's ``OPTIONS``.
+    ``progress(k, K)`` is called now and then. Ctrl-C returns what was computed, ``interrupted`` set."""
+    import time
+
+    if plant not in PLANTS:
+        raise LogError(f"plant {plant!r}; allowed: {', '.join(PLANTS)}")
+    ps = [log_params(log)] if params is None else ([params] if isinstance(params, Params) else list(params))
+    if not ps:
+        raise ValueError("predict: params is an empty list")
+    cut = pieces(log, segment_s)
+    S, P, N = len(cut), len(ps), len(log.t)
+    h = grid_step(log, plant, integration_step)
+    # each piece's samples on its own grid
+    local = [np.rint((log.t[a:b] - log.t[a]) / h).astype(np.int64) for a, b in cut]
+    shift = max(float(np.max(np.abs(n * h - (log.t[a:b] - log.t[a])))) for n, (a, b) in zip(local, cut))
+    for n, (a, _) in zip(local, cut):
+        bad = np.flatnonzero(np.diff(n) < 1)
+        if bad.size:
+            k = a + bad[0] + 1
+            raise LogError(f"log: row {k}: t = {log.t[k]!r} is {log.t[k] - log.t[k - 1]:.3g} s after the row before, "
+                           f"less than half the plant's step {h:g} s; allowed: an integration_step below the "
+                           "shortest sample interval")
+    grid = np.unique(np.concatenate(local))
+    J = len(grid)
+    at = np.full((S, J), -1, np.int64)   # the log row of piece s at grid point j, or -1
+    for s, (n, (a, _)) in enumerate(zip(local, cut)):
+        at[s, np.searchsorted(grid, n)] = np.arange(a, a + len(n))
+    last = np.array([n[-1] for n in local])
+
+    if disturbance is None:
+        disturbance = log_disturbance(log)
+    d_name = "none" if disturbance is None else type(disturbance).__name__
+    if disturbance is None:
+        disturbance = dist.NoDisturbance()
+    run_params = [p for p in ps for _ in cut]
+    t0 = [float(log.t[a]) for a, _ in cut]
+    run_dist = [disturbance if off == 0.0 else _Shifted(disturbance, off) for _ in ps for off in t0]
+    q0 = np.empty((P * S, 3))
+    qv0 = np.empty((P * S, 3))
+    for ip, p in enumerate(ps):
+        for s, (a, b) in enumerate(cut):
+            seg = next((sa, sb) for sa, sb in log.segments if sa <= a < sb)
+            q0[ip * S + s], qv0[ip * S + s] = initial_state(log, p, a, *seg)
+    payload = payload_schedule(log, ps[0].payload_mass)
+    carried = np.array([p.payload_mass for p in run_params])
+
+    wall0 = time.perf_counter()
+    pl = make_plant(plant, run_params, run_dist, integration_step=h, **(plant_options or {}))
+    pose = np.full((P, N, 3), np.nan)
+    q_v = np.full((P, N, 3), np.nan)
+    w_plant = np.full((P, N, 4), np.nan) if plant == "mujoco" else None
+    U = np.zeros((P * S, 4))
+    interrupted = False
+    steps = 0
+    try:
+        pl.reset(q0, qv0)
+        for j in range(J):
+            rows = at[:, j]
+            has = rows >= 0
+            if has.any():
+                r = rows[has]
+                q, info = pl.measure(), pl.info()
+                for ip in range(P):
+                    sel = ip * S + np.flatnonzero(has)
+                    pose[ip, r], q_v[ip, r] = q[sel], info.q_v[sel]
+                    if w_plant is not None:
+                        w_plant[ip, r] = info.wheel_speed[sel]
+                U[np.tile(has, P)] = np.tile(log.U[r], (P, 1))
+                if payload is not None:
+                    want = np.tile(np.where(has, payload[np.maximum(rows, 0)], np.nan), P)
+                    change = np.isfinite(want) & (want != carried)
+                    if change.any():
+                        pl.set_payload(np.where(change, want, carried), change)
+                        carried = np.where(change, want, carried)
+            if j + 1 == J:
+                break
+            active = np.tile(grid[j] < last, P)
+            pl.step(U, float(grid[j] * h), float((grid[j + 1] - grid[j]) * h),
+                    active=None if active.all() else active)
+            steps += 1
+            if progress is not None and j % 1000 == 0:
+                progress(j, J - 1)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        pl.close()
+    wall = time.perf_counter() - wall0
+
+    w = np.full((P, N, 4), np.nan)
+    for ip, p in enumerate(ps):
+        w[ip] = w_plant[ip] if w_plant is not None else wheel_speeds(p, pose[ip, :, 2], q_v[ip])
+    cur = None
+    if log.i is not None:
+        cur = np.stack([motor_current(p, log.U, w[ip]) for ip, p in enumerate(ps)])
+    piece_of = np.zeros(N, np.int64)
+    for s, (a, b) in enumerate(cut):
+        piece_of[a:b] = s
+    return Prediction(plant=plant, params=tuple(ps), pieces=cut, piece_of=piece_of, pose=pose, q_v=q_v, w=w, i=cur,
+                      initial_velocity="rest" if log.w is None else "wheel speeds", disturbance=d_name, h=h,
+                      time_shift_s=shift, steps=steps, interrupted=interrupted, wall_s=wall,
+                      engine_time_s=float(getattr(pl, "engine_time_s", 0.0)))
+
+
+# ------------------------------------------------------------------ the comparison
+def logged(log: Log) -> dict[str, np.ndarray]:
+    """The logged signals a replay compares, name -> (N,) (NaN where not sampled)."""
+    out = {}
+    if log.w is not None:
+        out.update({f"w{j + 1}": log.w[:, j] for j in range(4)})
+    if log.pose is not None:
+        out.update({c: log.pose[:, j] for j, c in enumerate(("x", "y", "theta"))})
+    if log.i is not None:
+        out.update({f"i{j + 1}": log.i[:, j] for j in range(4)})
+    return out
+
+
+def predicted(pred: Prediction, p: int = 0) -> dict[str, np.ndarray]:
+    """Parameter set ``p``'s predicted signals, name -> (N,), with the names of :func:`logged`."""
+    out = {f"w{j + 1}": pred.w[p, :, j] for j in range(4)}
+    out.update({c: pred.pose[p, :, j] for j, c in enumerate(("x", "y", "theta"))})
+    if pred.i is not None:
+        out.update({f"i{j + 1}": pred.i[p, :, j] for j in range(4)})
+    return out
+
+
+def signal_errors(log: Log, pred: Prediction, p: int = 0) -> dict[str, dict]:
+    """Per logged signal: ``rms_error``, ``max_error`` (of predicted - logged, over the rows where both exist)
+    and ``rms_error_pct`` (100 rms_error / the logged signal's RMS over those rows)."""
+    have, got = logged(log), predicted(pred, p)
+    out = {}
+    for name in SIGNALS:
+        if name not in have or name not in got:
+            continue
+        ok = np.isfinite(have[name]) & np.isfinite(got[name])
+        if not ok.any():
+            continue
+        e = got[name][ok] - have[name][ok]
+        rms = float(np.sqrt(np.mean(e * e)))
+        ref = float(np.sqrt(np.mean(have[name][ok] ** 2)))
+        out[name] = {"rms_error": rms, "max_error": float(np.max(np.abs(e))),
+                     "rms_error_pct": 100.0 * rms / ref if ref > 0 else None, "samples": int(ok.sum())}
+    return out
+
+
+def pose_drift(log: Log, pred: Prediction, p: int = 0) -> list[dict]:
+    """Per piece, the pose error (predicted - logged) at its last row where both exist."""
+    out = []
+    for a, b in pred.pieces:
+        item = {"t_start": float(log.t[a]), "t_end": float(log.t[b - 1]), "dx": None, "dy": None, "dtheta": None,
+                "distance": None}
+        if log.pose is not None:
+            ok = np.flatnonzero(np.isfinite(log.pose[a:b]).all(1) & np.isfinite(pred.pose[p, a:b]).all(1))
+            if ok.size:
+                k = a + ok[-1]
+                e = pred.pose[p, k] - log.pose[k]
+                item.update(t_end=float(log.t[k]), dx=float(e[0]), dy=float(e[1]), dtheta=float(e[2]),
+                            distance=float(math.hypot(e[0], e[1])))
+        out.append(item)
+    return out
+
+
+def noise_level(log: Log) -> dict[str, float | None]:
+    """The log's own noise per signal, from its high-frequency content: the RMS of the second differences of
+    consecutive samples (within each segment) over ``sqrt(6)``, the standard deviation of white noise added to
+    a signal smooth at the sampling rate (``n_{k+1} - 2 n_k + n_{k-1}`` has variance ``6 sigma^2``). A smooth
+    signal's own curvature adds ``(dt^2 x'')^2``: an upper bound, exact for white noise on a straight line."""
+    out = {}
+    for name, v in logged(log).items():
+        d2 = []
+        for a, b in log.segments:
+            x = v[a:b][np.isfinite(v[a:b])]
+            if len(x) >= 3:
+                d2.append(x[2:] - 2 * x[1:-1] + x[:-2])
+        d2 = np.concatenate(d2) if d2 else np.empty(0)
+        out[name] = float(np.sqrt(np.mean(d2 * d2)) / math.sqrt(6.0)) if d2.size else None
+    return out
+
+
+def compare(log: Log, preds: dict[str, Prediction]) -> dict:
+    """replay.json's object: ``{plant: {signal: {rms_error, max_error, rms_error_pct, samples}}}`` for each
+    plant replayed, plus ``pose_drift`` ({plant: per piece}), ``log_noise`` ({signal: std}) and ``replay``
+    (how it was run)."""
+    out: dict = {name: signal_errors(log, pred) for name, pred in preds.items()}
+    out["pose_drift"] = {name: pose_drift(log, pred) for name, pred in preds.items()}
+    out["log_noise"] = noise_level(log)
+    any_pred = next(iter(preds.values()))
+    out["replay"] = {
+        "plants": list(preds), "rows": len(log.t), "duration_s": float(log.t[-1] - log.t[0]),
+        "pieces": len(any_pred.pieces), "segments": len(log.segments),
+        "initial_velocity": any_pred.initial_velocity,
+        "disturbance": any_pred.disturbance,
+        "step_s": {n: pr.h for n, pr in preds.items()},
+        "time_shift_s": {n: pr.time_shift_s for n, pr in preds.items()},
+        "currents": "i = (U - k_b r_e w) / R_a from the logged U and the predicted w (docs/equations.md, 6)"
+                    if log.i is not None else None,
+        "interrupted": any(pr.interrupted for pr in preds.values()),
+        "wall_s": {n: pr.wall_s for n, pr in preds.items()},
+    }
+    return out
+
+
+def replay_table(log: Log, preds: dict[str, Prediction]) -> tuple[list[str], np.ndarray]:
+    """replay.csv's header and rows: ``t``, ``piece``, the logged ``U`` and signals, then each plant's
+    predicted signals as ``<plant>_<signal>``."""
+    have = logged(log)
+    cols = {"t": log.t, "piece": next(iter(preds.values())).piece_of.astype(float),
+            **{f"U{j + 1}": log.U[:, j] for j in range(4)}, **have}
+    for name, pred in preds.items():
+        cols.update({f"{name}_{k}": v for k, v in predicted(pred).items() if k in have or not k.startswith("i")})
+    return list(cols), np.column_stack(list(cols.values()))
+
+
+__all__ = ["Prediction", "predict", "compare", "pieces", "grid_step", "initial_state", "log_params",
+           "log_disturbance", "motor_current", "signal_errors", "pose_drift", "noise_level", "replay_table"]
