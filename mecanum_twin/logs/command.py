@@ -71,3 +71,132 @@ def _cmd_excite(args) -> int:
     print(f"wrote {csv_path} (play it on the robot) and {toml_path} (`{PROG} run {toml_path}` plays it on the "
           f"{args.plant} plant)")
     return EXIT_OK
+
+
+# ------------------------------------------------------------------ replay
+def add_replay_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("replay", help="replay a log's voltages open loop on a plant and compare",
+                              description="Drive the plant with a log's voltages, open loop (no controller, no "
+                              "observer), from the logged initial state, and compare the prediction with the log "
+                              "(docs/logs.md, 'Replay'). LOG: a CSV log, a run directory (run --out DIR) or, "
+                              "with --topics, a ROS 2 bag.")
+    p.add_argument("log", metavar="LOG", help="the CSV log (or a run directory, or a bag with --topics)")
+    p.add_argument("--plant", type=choice_arg(("ideal", "mujoco", "both")), default="both",
+                   help="ideal, mujoco or both (default both)")
+    p.add_argument("--params", metavar="FILE.toml", help="a file with a [plant_params] table (as 'identify' writes)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="plant_params.NAME=VALUE or plant_options.PLANT.NAME=VALUE (repeatable)")
+    p.add_argument("--segment", type=seconds_arg, metavar="SECONDS", default=None,
+                   help="restart from the logged state every SECONDS (multiple shooting; gaps always split)")
+    p.add_argument("--topics", metavar="MAP.toml", default=None, help="LOG is a ROS 2 bag read through this topic map")
+    p.add_argument("--out", default="replay", metavar="DIR", help="output directory (default ./replay)")
+    p.add_argument("--rrd", metavar="FILE", default=None, help="also write a Rerun recording")
+    p.set_defaults(func=_cmd_replay)
+    return p
+
+
+def _read_any_log(path: str, topics: str | None):
+    from .format import read_log
+    from .run import run_to_log
+
+    if topics is not None:
+        from .bag import bag_to_log
+
+        return bag_to_log(path, topics)
+    if Path(path).is_dir():
+        return run_to_log(path)
+    return read_log(path)
+
+
+def replay_settings(log, params_file: str | None, sets: list[str], plants: list[str]):
+    """The plant's parameters (the log's own, then ``--params FILE``'s ``[plant_params]``, then ``--set
+    plant_params.*``) and each plant's options (``--set plant_options.PLANT.*``), checked by the scenario's
+    declarations; a bad key or value is one line (exit 2)."""
+    from ..plants import PLANT_OPTIONS
+    from ..scenario import ScenarioError, _params, parse_value
+    from ..tomlfile import check_declared, read_toml
+    from .replay import log_params
+
+    params = log_params(log)
+    if params_file is not None:
+        raw, _ = read_toml(Path(params_file), ScenarioError, "params file")
+        if not isinstance(raw.get("plant_params"), dict):
+            raise ScenarioError(f"{params_file}: no [plant_params] table; allowed: a file with a [plant_params] table "
+                                "of Params fields (docs/scenarios.md)")
+        params = _params(params_file, "plant_params", raw["plant_params"], params)
+    over: dict = {}
+    options: dict = {p: {} for p in plants}
+    for item in sets:
+        if "=" not in item:
+            raise ScenarioError(f"--set: {item!r}: expected KEY=VALUE, e.g. plant_params.R_a=2.0")
+        key, value = (s.strip() for s in item.split("=", 1))
+        parts = key.split(".")
+        if len(parts) == 2 and parts[0] == "plant_params":
+            over[parts[1]] = parse_value(value)
+        elif len(parts) == 3 and parts[0] == "plant_options" and parts[1] in PLANT_OPTIONS:
+            if parts[1] in options:
+                options[parts[1]][parts[2]] = parse_value(value)
+            check_declared(ScenarioError, "--set", f"plant_options.{parts[1]}", {parts[2]: parse_value(value)},
+                           PLANT_OPTIONS[parts[1]], f"plant_options.{parts[1]}")
+        else:
+            raise ScenarioError(f"--set: {key}: unknown key; allowed: plant_params.NAME, plant_options.PLANT.NAME "
+                                f"(PLANT: {', '.join(PLANT_OPTIONS)})")
+    if over:
+        params = _params("--set", "plant_params", over, params)
+    return params, options
+
+
+def _cmd_replay(args) -> int:
+    from ..errors import EXIT_INTERRUPTED, make_out_dir
+    from ..files import atomic_write, float_table_csv, write_json
+    from . import replay
+
+    plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
+    log = _read_any_log(args.log, args.topics)
+    params, options = replay_settings(log, args.params, args.set, plants)
+    if "mujoco" in plants:
+        from ..errors import require_plant
+
+        require_plant("mujoco", "--plant")
+    out = make_out_dir(args.out)
+    if args.rrd is not None:
+        try:
+            check_writable(Path(args.rrd))
+        except OSError as exc:
+            raise UsageError(f"--rrd {args.rrd}: cannot write: {exc.strerror or exc}") from None
+    preds = {}
+    interrupted = False
+    try:
+        for name in plants:
+            pred = replay.predict(log, name, params, args.segment, options[name])
+            preds[name] = pred
+            if pred.interrupted:
+                interrupted = True
+                break
+    except KeyboardInterrupt:
+        interrupted = True
+    if not preds:
+        print("interrupted before any prediction: nothing written")
+        return EXIT_INTERRUPTED
+    report = replay.compare(log, preds)
+    report["replay"]["interrupted"] = interrupted
+    report["replay"]["log"] = str(args.log)
+    header, table = replay.replay_table(log, preds)
+    atomic_write(out / "replay.csv", float_table_csv(header, table))
+    write_json(out / "replay.json", report)
+    if args.rrd is not None:
+        from ..recording.replay import write_replay_recording
+
+        write_replay_recording(args.rrd, log, preds)
+    first = next(iter(preds.values()))
+    print(f"replayed {args.log}: {len(log.t)} rows, {len(first.pieces)} piece(s), from the logged pose with "
+          f"{'the velocity of the logged wheel speeds' if first.initial_velocity == 'wheel speeds' else 'zero velocity (no wheel speeds in the log: assumed at rest)'}; "
+          f"disturbance: {first.disturbance}")
+    for name, sig in ((n, report[n]) for n in preds):
+        cells = ", ".join(f"{s} {v['rms_error']:.3g} ({v['rms_error_pct']:.2g} %)" if v["rms_error_pct"] is not None
+                          else f"{s} {v['rms_error']:.3g}" for s, v in sig.items())
+        drift = [d["distance"] for d in report["pose_drift"][name] if d["distance"] is not None]
+        print(f"  {name}: RMS error {cells}" + (f"; end-of-piece drift max {max(drift):.3g} m" if drift else ""))
+    print(f"wrote {out / 'replay.json'}, {out / 'replay.csv'}" + (f", {args.rrd}" if args.rrd else "")
+          + (" (interrupted: partial)" if interrupted else ""))
+    return EXIT_INTERRUPTED if interrupted else EXIT_OK

@@ -85,6 +85,8 @@ def pieces(log: Log, segment_s: float | None = None) -> tuple[tuple[int, int], .
             raise LogError(f"--segment {segment_s!r}; allowed: a number of seconds > 0")
         k = np.floor((log.t[a:b] - log.t[a]) / segment_s + 1e-9).astype(int)
         cuts = (np.flatnonzero(np.diff(k)) + 1 + a).tolist()
+        if cuts and b - cuts[-1] < 2:      # a last piece of one sample compares nothing: it joins the one before
+            cuts.pop()
         bounds = [a, *cuts, b]
         out += list(zip(bounds[:-1], bounds[1:]))
     return tuple(out)
