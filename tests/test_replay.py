@@ -219,3 +219,14 @@ def test_unknown_plant_and_bad_segment_are_log_errors(ideal_run):
     with pytest.raises(LogError):
         pieces(ideal_run[0], -1.0)
     assert math.isfinite(predict(ideal_run[0], "ideal", segment_s=0.5).pose[0, -1, 0])
+
+
+def test_a_payload_event_of_the_log_replays_exactly(tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", "circle", "--set", "duration=1", "--set",
+                 'events=[{kind="payload", time=0.5, mass=20.0}]', "--out", str(out)]) == 0
+    log = run_to_log(out)
+    assert log.metadata["events"]
+    np.testing.assert_array_equal(predict(log, "ideal").pose[0], log.pose)
+    log.metadata.pop("events")
+    assert not np.array_equal(predict(log, "ideal").pose[0], log.pose)

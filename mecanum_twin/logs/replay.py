@@ -233,39 +233,39 @@ def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None
     payload = payload_schedule(log, ps[0].payload_mass)
     carried = np.array([p.payload_mass for p in run_params])
 
+    # per grid point, laid out ahead (J, B, ...): each piece's held row (its latest sample), its voltages,
+    # whether it still runs; the loop then only copies rows (its Python is a small part of the engine's time)
+    jj = np.maximum.accumulate(np.where(at >= 0, np.arange(J), 0), axis=1)
+    held = np.take_along_axis(at, jj, 1).T                       # (J, S): every piece samples at its grid 0
+    U_grid = np.ascontiguousarray(np.tile(log.U[held], (1, P, 1)))        # (J, B, 4)
+    running = np.tile(grid[:, None] < last[None, :], (1, P))            # (J, B)
+    all_running = running.all(1)
+    pay_grid = None if payload is None else np.tile(payload[held], (1, P))
+    dts = np.diff(grid) * h
+    B = P * S
+    qb = np.full((J, B, 3), np.nan)
+    vb = np.full((J, B, 3), np.nan)
+    wb = np.full((J, B, 4), np.nan) if plant == "mujoco" else None
+
     wall0 = time.perf_counter()
     pl = make_plant(plant, run_params, run_dist, integration_step=h, **(plant_options or {}))
-    pose = np.full((P, N, 3), np.nan)
-    q_v = np.full((P, N, 3), np.nan)
-    w_plant = np.full((P, N, 4), np.nan) if plant == "mujoco" else None
-    U = np.zeros((P * S, 4))
     interrupted = False
     steps = 0
     try:
         pl.reset(q0, qv0)
         for j in range(J):
-            rows = at[:, j]
-            has = rows >= 0
-            if has.any():
-                r = rows[has]
-                q, info = pl.measure(), pl.info()
-                for ip in range(P):
-                    sel = ip * S + np.flatnonzero(has)
-                    pose[ip, r], q_v[ip, r] = q[sel], info.q_v[sel]
-                    if w_plant is not None:
-                        w_plant[ip, r] = info.wheel_speed[sel]
-                U[np.tile(has, P)] = np.tile(log.U[r], (P, 1))
-                if payload is not None:
-                    want = np.tile(np.where(has, payload[np.maximum(rows, 0)], np.nan), P)
-                    change = np.isfinite(want) & (want != carried)
-                    if change.any():
-                        pl.set_payload(np.where(change, want, carried), change)
-                        carried = np.where(change, want, carried)
+            qb[j] = pl.measure()
+            info = pl.info()
+            vb[j] = info.q_v
+            if wb is not None:
+                wb[j] = info.wheel_speed
+            if pay_grid is not None and (pay_grid[j] != carried).any():
+                change = pay_grid[j] != carried
+                pl.set_payload(pay_grid[j], change)
+                carried = pay_grid[j].copy()
             if j + 1 == J:
                 break
-            active = np.tile(grid[j] < last, P)
-            pl.step(U, float(grid[j] * h), float((grid[j + 1] - grid[j]) * h),
-                    active=None if active.all() else active)
+            pl.step(U_grid[j], float(grid[j] * h), float(dts[j]), active=None if all_running[j] else running[j])
             steps += 1
             if progress is not None and j % 1000 == 0:
                 progress(j, J - 1)
@@ -275,6 +275,18 @@ def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None
         pl.close()
     wall = time.perf_counter() - wall0
 
+    pose = np.full((P, N, 3), np.nan)
+    q_v = np.full((P, N, 3), np.nan)
+    w_plant = np.full((P, N, 4), np.nan)
+    for s in range(S):
+        js = np.flatnonzero(at[s] >= 0)
+        rows = at[s, js]
+        for ip in range(P):
+            pose[ip, rows], q_v[ip, rows] = qb[js, ip * S + s], vb[js, ip * S + s]
+            if wb is not None:
+                w_plant[ip, rows] = wb[js, ip * S + s]
+    if wb is None:
+        w_plant = None
     w = np.full((P, N, 4), np.nan)
     for ip, p in enumerate(ps):
         w[ip] = w_plant[ip] if w_plant is not None else wheel_speeds(p, pose[ip, :, 2], q_v[ip])
