@@ -230,3 +230,12 @@ def test_a_payload_event_of_the_log_replays_exactly(tmp_path):
     np.testing.assert_array_equal(predict(log, "ideal").pose[0], log.pose)
     log.metadata.pop("events")
     assert not np.array_equal(predict(log, "ideal").pose[0], log.pose)
+
+
+def test_samples_closer_than_half_the_step_name_the_file_and_row(tmp_path, capsys):
+    t = np.array([0.0, 0.001, 0.0012, 0.002, 0.003])
+    path = tmp_path / "close.csv"
+    write_log(path, Log(t, np.zeros((5, 4)), metadata={"control_period": 0.001}))
+    assert main(["replay", str(path), "--plant", "ideal", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and str(path) in err and "row 2" in err

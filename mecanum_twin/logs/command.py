@@ -150,6 +150,7 @@ def _cmd_replay(args) -> int:
     from ..errors import EXIT_INTERRUPTED, make_out_dir
     from ..files import atomic_write, float_table_csv, write_json
     from . import replay
+    from .format import LogError
 
     plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
     log = _read_any_log(args.log, args.topics)
@@ -168,7 +169,10 @@ def _cmd_replay(args) -> int:
     interrupted = False
     try:
         for name in plants:
-            pred = replay.predict(log, name, params, args.segment, options[name])
+            try:
+                pred = replay.predict(log, name, params, args.segment, options[name])
+            except LogError as exc:     # the log's rows and timing: named with its file
+                raise LogError(f"{args.log}: {str(exc).removeprefix('log: ')}") from None
             preds[name] = pred
             if pred.interrupted:
                 interrupted = True
