@@ -1,0 +1,15 @@
+"""Identifying the plant's parameters from logs (issue 18; docs/calibration.md): the fit file (:mod:`.spec`), the
+solver over a given residual with the batched Jacobian (:mod:`.solve`), and the identifiability analysis
+(:mod:`.identifiability`).
+
+The residual is a function the caller gives: a list of parameter vectors (one batch) in, a list of weighted
+residual vectors out. Not wired yet: the ``identify`` command and the replay-based residual (``logs.replay``'s
+``predict`` over the log's segments, :func:`~.solve.params_residual` turning it into a :data:`~.solve.Residual`).
+"""
+from .identifiability import Analysis, Identification, analyze, identify, intervals
+from .solve import FitResult, Residual, fit, jacobian, params_residual
+from .spec import FD_STEP, FITTABLE, FitError, FitParam, FitSpec, load_fit, parse_fit, signal_weights, weighted_residual
+
+__all__ = ["Analysis", "Identification", "analyze", "identify", "intervals", "FitResult", "Residual", "fit",
+           "jacobian", "params_residual", "FD_STEP", "FITTABLE", "FitError", "FitParam", "FitSpec", "load_fit",
+           "parse_fit", "signal_weights", "weighted_residual"]

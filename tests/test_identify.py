@@ -1,0 +1,344 @@
+"""Identification machinery (issue 18; docs/calibration.md): the fit file, the batched Jacobian, the solver, the
+95 % intervals (with their coverage over repeated noisy data sets) and the identifiability flags.
+
+Most tests use small synthetic residual models (no plant). The end-to-end test drives the ideal plant with a
+rollout helper of its own (:func:`_rollout`), a TEST HELPER to be replaced by ``logs.replay.predict``."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import binom
+
+from mecanum_twin.disturbances import NoDisturbance
+from mecanum_twin.identify import (FD_STEP, FitError, analyze, fit, identify, intervals, jacobian, load_fit,
+                                   params_residual, parse_fit, signal_weights, weighted_residual)
+from mecanum_twin.params import E_matrix, Params
+from mecanum_twin.plants import IdealPlant
+from mecanum_twin.tomlfile import InputError
+
+T = np.linspace(0.0, 1.0, 40)
+
+
+def spec_of(fit_table: dict, **options):
+    return parse_fit({"plant": "ideal", "fit": fit_table, "options": options})
+
+
+def exp_model(v):
+    """y = a exp(-b t) + c: smooth and nonlinear in b."""
+    a, b, c = v
+    return a * np.exp(-b * T) + c
+
+
+# keys chosen among the real fields only for their bounds; the synthetic models read the values as numbers
+ABC = {"plant_params.m_1": {"lo": 1.0, "hi": 20.0, "log": True, "init": 5.0},       # a
+       "plant_params.r_e": {"lo": 0.5, "hi": 50.0, "log": True, "init": 2.0},       # b
+       "plant_params.F_c": {"lo": 0.0, "hi": 5.0, "init": 0.5}}                    # c (linear, may be 0)
+TRUTH = np.array([7.0, 3.0, 1.2])
+
+
+def residual_of(model, y, sigma=1.0):
+    return lambda vs: [(model(v) - y) / sigma for v in vs]
+
+
+# ------------------------------------------------------------------ 1. the fit file
+def test_fit_file_parsed(tmp_path):
+    f = tmp_path / "fit.toml"
+    f.write_text('plant = "mujoco"\n[fit]\n"plant_params.m_1" = { lo = 4.0, hi = 12.0 }\n'
+                 '"plant_params.k_v" = { lo = 1e-4, hi = 1e-2, log = true }\n'
+                 '"plant_params.J_m" = { lo = 1e-7, hi = 5e-6, log = true, init = 5.7e-7 }\n'
+                 '"plant_params.k_a_scale[2]" = { lo = 0.8, hi = 1.2 }\n'
+                 '[fit.plant_params]\nF_c = { lo = 0.0, hi = 0.5 }\n'
+                 '[signals]\nw = { noise = 0.05 }\ntheta = { noise = 0.002, weight = 2.0 }\n'
+                 '[options]\nsegment = 2.0\nmax_evaluations = 30\ntolerance = 1e-10\nsigma = "given"\n')
+    s = load_fit(f)
+    assert s.plant == "mujoco" and s.labels == ["m_1", "k_v", "J_m", "k_a_scale[2]", "F_c"]
+    assert s.fd_step == FD_STEP["mujoco"] == 1e-3 and load_fit(f, plant="ideal").fd_step == FD_STEP["ideal"]
+    m1, kv, jm, ka2, fc = s.params
+    assert (m1.init, m1.nominal, kv.log, jm.init, ka2.index, ka2.init, fc.init) == (7.0, 7.0, True, 5.7e-7, 2, 1.0, 0.0)
+    assert s.options.segment == 2.0 and s.options.max_evaluations == 30 and s.options.sigma == "given"
+    p = s.to_params([8.0, 2e-3, 1e-6, 0.9, 0.1])
+    assert p.m_1 == 8.0 and p.k_a_scale == (1.0, 1.0, 0.9, 1.0) and p.F_c == 0.1
+    assert p.J_1 == Params(m_1=8.0).J_1           # a derived J_1 moves with m_1
+    w = signal_weights(s, ["w1", "theta", "x"], default_noise={"x": 0.01})
+    assert w == {"w1": 1 / 0.05, "theta": 2.0 / 0.002, "x": 1 / 0.01}
+    r = weighted_residual({"w1": np.array([1.0, 2.0]), "theta": np.zeros(2), "x": np.ones(2)},
+                          {"w1": np.array([0.9, np.nan]), "theta": np.zeros(2), "x": np.zeros(2)}, w)
+    assert np.allclose(r, [0.1 / 0.05, 0, 0, 100, 100])
+
+
+def test_scaled_space():
+    """z = 1 at init; a step dz is a relative change of about dz (log: exactly a factor e^dz); linear at init 0
+    is scaled by the bounds' width."""
+    s = spec_of(ABC)
+    a, b, c = s.params
+    for p in s.params:
+        assert p.to_z(p.init) == 1.0 and np.isclose(p.to_x(p.to_z(p.init * 1.3 + 0.01)), p.init * 1.3 + 0.01)
+    assert np.isclose(a.to_x(1.0 + 1e-3) / a.init, np.exp(1e-3))
+    assert np.isclose(c.to_x(1.0 + 1e-3) - c.init, 1e-3 * 0.5)
+    c0 = parse_fit({"fit": {"plant_params.F_c": {"lo": 0.0, "hi": 0.4}}}).params[0]
+    assert c0.init == 0.0 and c0.ref == 0.4 and np.isclose(c0.to_x(1.5), 0.2)
+    assert a.to_x(100.0) == a.hi and a.to_x(100.0, clip=False) > a.hi
+
+
+@pytest.mark.parametrize("fit_table, options, match", [
+    ({"plant_params.mass": {"lo": 1, "hi": 2}}, {}, r"fit\.plant_params\.mass: unknown; allowed: m_1, m_2"),
+    ({"plant_params.eps": {"lo": 0.01, "hi": 0.1}}, {}, "a controller or observer gain"),
+    ({"params.m_1": {"lo": 1, "hi": 2}}, {}, "not a fittable key"),
+    ({"plant_params.m_1": {"lo": 9.0, "hi": 4.0}}, {}, "lo = 9 is not below hi = 4"),
+    ({"plant_params.m_1": {"lo": 4.0, "hi": 4.0}}, {}, "lo = 4 is not below hi = 4"),
+    ({"plant_params.m_1": {"lo": 4.0, "hi": 12.0, "init": 13.0}}, {}, r"m_1\.init: 13 is outside the bounds"),
+    ({"plant_params.m_1": {"lo": 8.0, "hi": 12.0}}, {}, "the nominal value 7 .* is outside the bounds"),
+    ({"plant_params.F_c": {"lo": -1.0, "hi": 1.0}}, {}, r"F_c\.lo: -1 is out of range; allowed: >= 0"),
+    ({"plant_params.m_1": {"lo": 0.0, "hi": 12.0}}, {}, r"m_1\.lo: 0 is out of range; allowed: > 0"),
+    ({"plant_params.F_c": {"lo": 0.0, "hi": 1.0, "log": True}}, {}, "a log scale needs lo > 0"),
+    ({"plant_params.k_a_scale": {"lo": 0.8, "hi": 1.2}}, {}, r"fit its entries, plant_params\.k_a_scale\[0\]"),
+    ({"plant_params.k_a_scale[4]": {"lo": 0.8, "hi": 1.2}}, {}, r"index 4 is out of range; allowed: 0 \.\. 3"),
+    ({"plant_params.m_1[0]": {"lo": 1, "hi": 9}}, {}, "a scalar: no"),
+    ({"plant_params.m_1": {"lo": 1}}, {}, r"m_1\.hi: missing"),
+    ({"plant_params.m_1": {"lo": 1, "hi": 9, "scale": "log"}}, {}, r"m_1\.scale: unknown key; allowed: hi, init"),
+    ({"plant_params.m_1": 5.0}, {}, "expected a table"),
+    ({}, {}, "empty: name at least one"),
+    ({"plant_params.m_1": {"lo": 1, "hi": 9}}, {"iterations": 5}, r"options\.iterations: unknown key"),
+    ({"plant_params.m_1": {"lo": 1, "hi": 9}}, {"fd_step": 0.0}, r"options\.fd_step: 0 is out of range"),
+    ({"plant_params.m_1": {"lo": 1, "hi": 9}}, {"sigma": "known"}, "unknown value 'known'; allowed: fit, given"),
+])
+def test_bad_fit_files(fit_table, options, match):
+    with pytest.raises(FitError, match=match) as e:
+        parse_fit({"plant": "ideal", "fit": fit_table, "options": options}, "f.toml")
+    assert isinstance(e.value, InputError) and "\n" not in str(e.value) and str(e.value).startswith("f.toml: ")
+
+
+def test_bad_fit_files_top_level(tmp_path):
+    for raw, match in (({"fit": {}, "plant": "gazebo"}, "plant: unknown value 'gazebo'; allowed: ideal, mujoco"),
+                       ({"plant": "ideal"}, "fit: missing"),
+                       ({"fit": {"plant_params.m_1": {"lo": 1, "hi": 9}}, "bounds": 1}, "bounds: unknown key"),
+                       ({"fit": {"plant_params.m_1": {"lo": 1, "hi": 9}}, "signals": {"w5": {"noise": 1}}},
+                        r"signals\.w5: unknown key"),
+                       ({"fit": {"plant_params.m_1": {"lo": 1, "hi": 9}}, "signals": {"w": {"noise": 0}}},
+                        r"signals\.w\.noise: 0 is out of range"),
+                       ({"fit": {"plant_params.m_1": {"lo": 1, "hi": 9}},
+                         "signals": {"w": {"noise": 1}, "w2": {"noise": 1}}}, "w2 is given twice")):
+        with pytest.raises(FitError, match=match):
+            parse_fit(raw, "f.toml")
+    with pytest.raises(FitError, match="fit file not found"):
+        load_fit(tmp_path / "none.toml")
+    (tmp_path / "bad.toml").write_text("[fit\n")
+    with pytest.raises(FitError, match="not valid TOML"):
+        load_fit(tmp_path / "bad.toml")
+
+
+# ------------------------------------------------------------------ 2. the batched Jacobian and the solver
+class Counting:
+    """A residual that records the size of every batch it is called with."""
+
+    def __init__(self, fn):
+        self.fn, self.calls = fn, []
+
+    def __call__(self, vs):
+        self.calls.append(len(vs))
+        return self.fn(vs)
+
+
+def test_jacobian_is_one_batch_and_bit_identical_to_one_at_a_time():
+    y = exp_model(TRUTH)
+    s = spec_of(ABC)
+    lo, hi = (np.array([p.z_bounds[k] for p in s.params]) for k in (0, 1))
+    fz_of = lambda f: (lambda zs: f([np.array([p.to_x(zi) for p, zi in zip(s.params, z)]) for z in zs]))  # noqa
+    z = np.array([1.1, 0.9, hi[2]])               # the third at its upper bound: stepped backwards
+    for scheme, n_runs in (("forward", 4), ("central", 7)):
+        batched = Counting(residual_of(exp_model, y))
+        J, r0 = jacobian(fz_of(batched), z, None, 1e-6, lo, hi, scheme)
+        assert batched.calls == [n_runs]          # r0 and every column in ONE call
+        single = Counting(residual_of(exp_model, y))
+        J1, r1 = jacobian(lambda zs: [fz_of(single)([zi])[0] for zi in zs], z, None, 1e-6, lo, hi, scheme)
+        assert single.calls == [1] * n_runs and np.array_equal(J, J1) and np.array_equal(r0, r1)
+        a, b, c = (s.params[k].to_x(z[k]) for k in range(3))
+        exact = np.stack([a * np.exp(-b * T), -a * b * T * np.exp(-b * T), np.full(T.size, s.params[2].ref)], 1)
+        assert np.allclose(J, exact, rtol=1e-4, atol=1e-6)
+    J2, _ = jacobian(fz_of(residual_of(exp_model, y)), z, r0, 1e-6, lo, hi)     # r0 given: n runs only
+    assert np.array_equal(J2, jacobian(fz_of(residual_of(exp_model, y)), z, None, 1e-6, lo, hi)[0])
+
+
+@pytest.mark.parametrize("speculative", [False, True])
+def test_fit_recovers_identifiable_parameters_and_counts_batches(speculative):
+    counted = Counting(residual_of(exp_model, exp_model(TRUTH)))
+    s = spec_of(ABC, speculative=speculative)
+    res = fit(counted, s)
+    assert res.status == "converged" and np.allclose(res.values, TRUTH, rtol=1e-7)
+    assert res.batches == len(counted.calls) and res.runs == sum(counted.calls)
+    if speculative:     # each trial point's batch holds the Jacobian's points too: one batch per evaluation
+        assert set(counted.calls) == {4} and len(counted.calls) == res.nfev
+    else:               # a trial point alone, or a whole Jacobian (3 columns) in one batch
+        assert set(counted.calls) == {1, 3} and counted.calls.count(3) == res.njev
+
+
+def test_budget_bounds_and_interrupt():
+    y = exp_model(TRUTH)
+    res = fit(residual_of(exp_model, y), spec_of(ABC, max_evaluations=2))
+    assert res.status == "max_evaluations" and res.nfev <= 2
+    # the truth's c = 1.2 lies above hi = 1.0: the estimate stops at the bound (trf stays strictly inside)
+    res = fit(residual_of(exp_model, y), spec_of(ABC | {"plant_params.F_c": {"lo": 0.0, "hi": 1.0, "init": 0.5}}))
+    assert 1.0 - 1e-9 < res.values[2] <= 1.0
+    # Ctrl-C inside the 6th batch: the best point evaluated so far comes back, marked interrupted
+    calls = []
+
+    def interrupted(vs):
+        calls.append(1)
+        if len(calls) == 6:
+            raise KeyboardInterrupt
+        return residual_of(exp_model, y)(vs)
+    res = fit(interrupted, spec_of(ABC))
+    start = 0.5 * float(np.sum((exp_model(spec_of(ABC).init_values()) - y) ** 2))
+    assert res.status == "interrupted" and res.cost < start and res.J is None
+    assert np.isclose(res.cost, 0.5 * np.sum((exp_model(res.values) - y) ** 2))
+    calls.clear()
+    idf = identify(interrupted, spec_of(ABC))
+    assert idf.status == "interrupted" and all(v["ci95"] is None for v in idf.parameters().values())
+
+
+# ------------------------------------------------------------------ 3. identifiability
+def test_intervals_formula():
+    """Linear model y = X b + e: the textbook interval b_j +- t_{m-n} s sqrt((X^T X)^-1_jj), s^2 = SSR/(m-n);
+    a parameter on a null eigenvector gets an infinite interval, one off it a finite one."""
+    rng = np.random.default_rng(3)
+    X = rng.standard_normal((30, 3))
+    r = rng.standard_normal(30)
+    cov, half = intervals(r, X)
+    s2 = r @ r / 27
+    from scipy.stats import norm, t
+    assert np.allclose(half, t.ppf(0.975, 27) * np.sqrt(s2 * np.diag(np.linalg.inv(X.T @ X))), rtol=1e-10)
+    assert np.allclose(cov, s2 * np.linalg.inv(X.T @ X), rtol=1e-8)
+    assert np.allclose(intervals(r, X, "given")[1], norm.ppf(0.975) * np.sqrt(np.diag(np.linalg.inv(X.T @ X))))
+    Xs = np.column_stack([X[:, 0], X[:, 0], X[:, 1]])       # columns 0 and 1 equal: their difference is free
+    _, half = intervals(r, Xs)
+    assert np.isinf(half[:2]).all() and np.isfinite(half[2])
+
+
+def test_non_separable_pair_is_flagged_with_its_combination_and_refitted():
+    """A model that depends on a/b only: a/b is recovered, b is frozen at its nominal value, and the result says
+    which combination the data determine."""
+    def model(v):
+        a, b, c = v
+        return np.exp(-(a / b) * T) + c * T
+    fit_table = {"plant_params.m_1": {"lo": 1.0, "hi": 20.0, "log": True},      # a, nominal 7
+                 "plant_params.R_a": {"lo": 0.5, "hi": 5.0, "log": True},       # b, nominal 1.9
+                 "plant_params.F_c": {"lo": 0.0, "hi": 2.0, "init": 0.5}}      # c
+    truth = np.array([9.0, 2.5, 0.8])
+    s = spec_of(fit_table)
+    idf = identify(residual_of(model, model(truth)), s)
+    par = idf.parameters()
+    assert list(idf.frozen) == [1] and len(idf.rounds) == 2 and idf.status == "converged"
+    b = par["plant_params.R_a"]
+    assert b["identifiable"] is False and b["value"] == 1.9 and b["ci95"] is None
+    assert "m_1/R_a is determined, m_1 and R_a separately are not" in b["reason"] and "frozen" in b["reason"]
+    a = par["plant_params.m_1"]
+    assert a["identifiable"] is True and "m_1/R_a is determined" in a["reason"]
+    assert np.isclose(a["value"] / 1.9, truth[0] / truth[1], rtol=1e-7)          # the combination is right
+    assert np.isclose(par["plant_params.F_c"]["value"], 0.8, rtol=1e-7)
+    # a product: a * b determined when the model depends on a b
+    s2 = spec_of(fit_table)
+    an = analyze(fit(residual_of(lambda v: np.exp(-v[0] * v[1] * T / 20) + v[2] * T,
+                                 np.exp(-truth[0] * truth[1] * T / 20) + truth[2] * T), s2), s2)
+    assert [d.text for d in an.directions] == ["m_1*R_a is determined, m_1 and R_a separately are not"]
+
+
+def test_weakly_determined_parameter_flagged_by_its_interval():
+    """A parameter with a tiny, noisy effect: its interval is wider than the threshold, it is frozen with that
+    reason, and the others are still fitted."""
+    rng = np.random.default_rng(1)
+    def model(v):
+        a, b, c = v
+        return a * np.exp(-b * T) + 1e-3 * c
+    y = model(TRUTH) + 0.05 * rng.standard_normal(T.size)
+    idf = identify(residual_of(model, y), spec_of(ABC))
+    par = idf.parameters()
+    assert list(idf.frozen) == [2] and par["plant_params.F_c"]["identifiable"] is False
+    assert "95 % interval is +-" in par["plant_params.F_c"]["reason"] and "threshold +-50 %" in par["plant_params.F_c"]["reason"]
+    for k, x in zip(("plant_params.m_1", "plant_params.r_e"), TRUTH[:2]):
+        lo, hi = par[k]["ci95"]
+        assert par[k]["identifiable"] and lo < x < hi
+
+
+def coverage(sigma_mode: str, n_sets: int, noise: float = 0.05) -> np.ndarray:
+    """For each of ``n_sets`` noisy data sets of the same truth: whether each parameter's 95 % interval covers
+    the truth, (n_sets, 3)."""
+    y0 = exp_model(TRUTH)
+    s = spec_of(ABC, sigma=sigma_mode)
+    hits = np.zeros((n_sets, 3), bool)
+    for seed in range(n_sets):
+        y = y0 + noise * np.random.default_rng(seed).standard_normal(T.size)
+        res = fit(residual_of(exp_model, y, noise if sigma_mode == "given" else 1.0), s)
+        assert res.status == "converged"
+        an = analyze(res, s)
+        hits[seed] = (an.ci[:, 0] <= TRUTH) & (TRUTH <= an.ci[:, 1])
+    return hits
+
+
+@pytest.mark.parametrize("sigma_mode", ["fit", "given"])
+def test_interval_coverage(sigma_mode):
+    """Over 200 noisy data sets of the same truth, each parameter's 95 % interval covers the truth in 180 to 198
+    of them (0.90-0.99). For a true 95 % coverage this band fails with probability 0.16 % per parameter; a true
+    coverage of 80 % passes it with probability 1e-4, one of 50 % with 1e-33 (intervals 40x too narrow, issue
+    18's trial, cover far less than 50 %)."""
+    n = 200
+    assert binom.cdf(179, n, 0.95) + binom.sf(198, n, 0.95) < 2e-3 and binom.sf(179, n, 0.80) < 2e-4
+    rate = coverage(sigma_mode, n).mean(axis=0)
+    assert np.all((rate >= 0.90) & (rate <= 0.99)), rate
+
+
+# ------------------------------------------------------------------ 4. end to end on the ideal plant
+DT, N_STEPS = 1e-3, 600
+
+
+def _program(p: Params) -> np.ndarray:
+    """Voltages shaped in (v_x, v_y, omega) and mapped through E (issue 18's finding (1)), multisines whose band
+    reaches the motors' ~2 ms time constant (finding (4)), (N_STEPS, 4)."""
+    t = np.arange(N_STEPS) * DT
+    sines = lambda fs, ph: sum(a * np.sin(2 * np.pi * f * t + q) for a, f, q in zip((1.0, 0.5, 0.3), fs, ph))  # noqa
+    v = np.stack([sines((3, 47, 181), (0, 1, 2)), sines((5, 71, 233), (0.3, 1.7, 0)),
+                  sines((2, 59, 199), (0.8, 0.4, 1)) / (p.l_1 + p.l_2)], -1)
+    return 1.3 * v @ (E_matrix(p) * p.r).T
+
+
+def _rollout(params: list[Params], U: np.ndarray) -> np.ndarray:
+    """TEST HELPER, to be replaced by logs.replay.predict: one batch of the ideal plant driven open loop by ``U``
+    from rest; pose and world velocity after every control period, (B, N_STEPS, 6)."""
+    pl = IdealPlant(params, NoDisturbance(), max_step=DT)
+    pl.reset(np.zeros(3), np.zeros(3))
+    out = np.empty((len(params), N_STEPS, 6))
+    for k in range(N_STEPS):
+        pl.step(np.broadcast_to(U[k], (len(params), 4)), k * DT, DT)
+        out[:, k, :3] = pl.measure()
+        out[:, k, 3:] = pl.info().q_v
+    return out
+
+
+def test_ideal_plant_motor_gain_and_damping_recovered_and_k_a_R_a_flagged():
+    """Noise-free data from the ideal plant with k_a +8 % and k_v +30 %: without currents only k_a/R_a and the
+    damping k_a k_b/R_a + k_v are determined, so fitting k_a, R_a and k_v flags R_a (frozen at nominal) with the
+    combination named, and the motor gain and damping come back to 0.5 %. The Jacobian's batch gives the same
+    bits as its runs one at a time (the plant's batches do not mix runs)."""
+    P = Params()
+    truth = P.replace(k_a=P.k_a * 1.08, k_v=P.k_v * 1.3)
+    U = _program(P)
+    y = _rollout([truth], U)[0]
+    scale = np.array([1e-3, 1e-3, 1e-3, 1e-2, 1e-2, 1e-2])     # ~ the signals' noise levels: m, rad, m/s, rad/s
+    s = parse_fit({"plant": "ideal", "fit": {"plant_params.k_a": {"lo": 0.005, "hi": 0.03, "log": True},
+                                             "plant_params.R_a": {"lo": 1.0, "hi": 4.0, "log": True},
+                                             "plant_params.k_v": {"lo": 1e-4, "hi": 1e-2, "log": True}}})
+    residual = params_residual(s, lambda ps: [((o - y) / scale).ravel() for o in _rollout(ps, U)])
+    idf = identify(residual, s)
+    par = idf.parameters()
+    assert list(idf.frozen) == [1] and idf.status == "converged"
+    assert "k_a/R_a is determined, k_a and R_a separately are not" in par["plant_params.R_a"]["reason"]
+    got = s.to_params(idf.result.values)
+    for name in ("motor_gain", "motor_damping"):
+        assert abs(getattr(got, name) / getattr(truth, name) - 1) < 5e-3
+    assert abs(got.k_a / truth.k_a - 1) < 5e-3 and abs(got.k_v / truth.k_v - 1) < 5e-3   # R_a's truth is nominal
+    # batch versus one at a time, bit for bit, at the optimum of the first round
+    z = np.ones(3)
+    lo, hi = np.array([p.z_bounds[0] for p in s.params]), np.array([p.z_bounds[1] for p in s.params])
+    fz = lambda zs: residual([np.array([p.to_x(zi) for p, zi in zip(s.params, zz)]) for zz in zs])  # noqa
+    J, r0 = jacobian(fz, z, None, FD_STEP["ideal"], lo, hi)
+    J1, r1 = jacobian(lambda zs: [fz([zz])[0] for zz in zs], z, None, FD_STEP["ideal"], lo, hi)
+    assert np.array_equal(J, J1) and np.array_equal(r0, r1)
