@@ -5,6 +5,8 @@ Most tests use small synthetic residual models (no plant). The end-to-end test d
 rollout helper of its own (:func:`_rollout`), a TEST HELPER to be replaced by ``logs.replay.predict``."""
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from scipy.stats import binom
@@ -228,6 +230,8 @@ def test_non_separable_pair_is_flagged_with_its_combination_and_refitted():
     idf = identify(residual_of(model, model(truth)), s)
     par = idf.parameters()
     assert list(idf.frozen) == [1] and len(idf.rounds) == 2 and idf.status == "converged"
+    json.loads(json.dumps({"parameters": par, "correlation": idf.correlation()}))     # identify.json's shape
+    assert idf.correlation()["labels"] == ["m_1", "F_c"]
     b = par["plant_params.R_a"]
     assert b["identifiable"] is False and b["value"] == 1.9 and b["ci95"] is None
     assert "m_1/R_a is determined, m_1 and R_a separately are not" in b["reason"] and "frozen" in b["reason"]
@@ -342,3 +346,58 @@ def test_ideal_plant_motor_gain_and_damping_recovered_and_k_a_R_a_flagged():
     J, r0 = jacobian(fz, z, None, FD_STEP["ideal"], lo, hi)
     J1, r1 = jacobian(lambda zs: [fz([zz])[0] for zz in zs], z, None, FD_STEP["ideal"], lo, hi)
     assert np.array_equal(J, J1) and np.array_equal(r0, r1)
+
+
+def _currents(params: list[Params], U: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """TEST HELPER: the motor currents ``i = (U - k_b r_e omega) / R_a`` of each run's wheel speeds ``omega``
+    (eq. (3)'s motor model), (B, N_STEPS, 4), from ``_rollout``'s output."""
+    from mecanum_twin.kinematics import wheel_speeds
+    return np.stack([(U - p.k_b * p.r_e * wheel_speeds(p, o[:, 2], o[:, 3:])) / p.R_a for p, o in zip(params, out)])
+
+
+def test_ideal_plant_currents_separate_k_a_and_R_a():
+    """With the currents logged as well, k_a, R_a and k_v are each determined: none is flagged, and all three
+    come back to 0.5 % from noise-free data (truth k_a +8 %, R_a -5 %, k_v +30 %)."""
+    P = Params()
+    truth = P.replace(k_a=P.k_a * 1.08, R_a=P.R_a * 0.95, k_v=P.k_v * 1.3)
+    U = _program(P)
+    scale = np.array([1e-3, 1e-3, 1e-3, 1e-2, 1e-2, 1e-2])
+
+    def signals(ps):
+        out = _rollout(ps, U)
+        return [np.concatenate([(o / scale).ravel(), (i / 1e-2).ravel()]) for o, i in zip(out, _currents(ps, U, out))]
+    y = signals([truth])[0]
+    s = parse_fit({"plant": "ideal", "fit": {"plant_params.k_a": {"lo": 0.005, "hi": 0.03, "log": True},
+                                             "plant_params.R_a": {"lo": 1.0, "hi": 4.0, "log": True},
+                                             "plant_params.k_v": {"lo": 1e-4, "hi": 1e-2, "log": True}}})
+    idf = identify(params_residual(s, lambda ps: [r - y for r in signals(ps)]), s)
+    assert idf.frozen == {} and idf.status == "converged" and len(idf.rounds) == 1
+    got = s.to_params(idf.result.values)
+    for name in ("k_a", "R_a", "k_v"):
+        assert abs(getattr(got, name) / getattr(truth, name) - 1) < 5e-3, name
+    assert all(v["identifiable"] for v in idf.parameters().values())
+
+
+def test_ideal_plant_translation_only_leaves_an_inertia_combination():
+    """Excitation in v_x, v_y only (omega = 0): J_1 has no effect (flagged, frozen), and m_1 and J_m enter only
+    through M_11 = m_1 + 4 m_2 + (J_2 + J_m r_e^2) 4/r^2 (eq. 3, no C term without rotation): their direction is
+    flagged, the larger member frozen at nominal, and M_11 itself comes back to 0.5 %."""
+    from mecanum_twin.params import M_matrix
+    P = Params()
+    truth = P.replace(m_1=8.0, J_1=P.J_1 * 1.2, J_m=P.J_m * 1.25)
+    t = np.arange(N_STEPS) * DT
+    sines = lambda fs, ph: sum(a * np.sin(2 * np.pi * f * t + q) for a, f, q in zip((1.0, 0.5, 0.3), fs, ph))  # noqa
+    v = np.stack([sines((3, 47, 181), (0, 1, 2)), sines((5, 71, 233), (0.3, 1.7, 0)), 0 * t], -1)
+    U = 1.3 * v @ (E_matrix(P) * P.r).T
+    y = _rollout([truth], U)[0]
+    scale = np.array([1e-3, 1e-3, 1e-3, 1e-2, 1e-2, 1e-2])
+    s = parse_fit({"plant": "ideal", "fit": {"plant_params.m_1": {"lo": 3.0, "hi": 15.0, "log": True},
+                                             "plant_params.J_1": {"lo": 0.05, "hi": 1.0, "log": True},
+                                             "plant_params.J_m": {"lo": 1e-7, "hi": 5e-6, "log": True}}})
+    idf = identify(params_residual(s, lambda ps: [((o - y) / scale).ravel() for o in _rollout(ps, U)]), s)
+    par = idf.parameters()
+    assert sorted(idf.frozen) == [1, 2]
+    assert "does not depend on it" in par["plant_params.J_1"]["reason"]
+    assert "is determined, m_1 and J_m separately are not" in par["plant_params.J_m"]["reason"]
+    got = s.to_params(idf.result.values)
+    assert abs(M_matrix(got)[0, 0] / M_matrix(truth)[0, 0] - 1) < 5e-3
