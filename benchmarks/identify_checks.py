@@ -9,7 +9,11 @@ helper is to be replaced by ``logs.replay.predict``). Printed:
    40 samples, noise 0.05), for sigma = "fit" and "given";
 2. the forward-difference Jacobian's error against the step on the ideal plant (k_a, R_a, k_v at nominal, 0.6 s
    at 1 kHz, pose and velocity), relative to a central difference at 1e-5 (truncation ~1e-10);
-3. the end-to-end identification of tests/test_identify.py (k_a, R_a, k_v): wall time, rounds, batches, runs.
+3. the end-to-end identification of tests/test_identify.py (k_a, R_a, k_v): wall time, rounds, batches, runs;
+4. (unless ``--no-twin``) the MuJoCo twin's Jacobian against the step (k_a, k_v, m_1 at nominal, 0.3 s at 1 kHz,
+   the same program): each column's norm and each parameter's 95 % half-width (noise known: 1 mm, 1 mrad,
+   0.01 m/s, 0.01 rad/s) relative to the step 1e-3's, and each column's jitter (the difference between the
+   forward and backward differences over their mean).
 """
 from __future__ import annotations
 
@@ -37,6 +41,7 @@ from mecanum_twin.params import Params  # noqa: E402
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=1000)
+    ap.add_argument("--no-twin", action="store_true", help="skip the MuJoCo twin's step check")
     a = ap.parse_args()
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
 
@@ -79,6 +84,43 @@ def main() -> None:
           + ", ".join(s.params[i].label for i in idf.frozen))
     print(f"   motor gain error {got.motor_gain / truth.motor_gain - 1:+.1e}, damping error "
           f"{got.motor_damping / truth.motor_damping - 1:+.1e}")
+
+    if not a.no_twin:
+        twin_step(P)
+
+
+def twin_step(P: Params) -> None:
+    from mecanum_twin.identify import intervals   # noqa: PLC0415
+    U = T._program(P)[:300]
+    y = T._rollout([P], U, "mujoco")[0]
+    scale = np.array([1e-3, 1e-3, 1e-3, 1e-2, 1e-2, 1e-2])
+    s = parse_fit({"plant": "mujoco", "fit": {"plant_params.k_a": {"lo": 0.005, "hi": 0.03, "log": True},
+                                              "plant_params.k_v": {"lo": 1e-4, "hi": 1e-2, "log": True},
+                                              "plant_params.m_1": {"lo": 3.0, "hi": 15.0, "log": True}}})
+    residual = params_residual(s, lambda ps: [((o - y) / scale).ravel() for o in T._rollout(ps, U, "mujoco")])
+    lo = np.array([p.z_bounds[0] for p in s.params])
+    hi = np.array([p.z_bounds[1] for p in s.params])
+
+    def fz(zs):
+        return residual([np.array([p.to_x(zi) for p, zi in zip(s.params, z)]) for z in zs])
+    z = np.ones(3)
+    t0 = time.perf_counter()
+    r0 = fz([z])[0]
+    t_run = time.perf_counter() - t0
+    rows = {}
+    for h in (1e-2, 3e-3, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1.5e-8):
+        Jf, _ = jacobian(fz, z, r0, h, lo, hi)
+        Jb, _ = jacobian(fz, z, r0, h, lo, z - 1e-12)          # hi at z: every column stepped backwards
+        J = Jf
+        _, half = intervals(r0, J, "given")
+        jitter = np.linalg.norm(Jf - Jb, axis=0) / np.linalg.norm(0.5 * (Jf + Jb), axis=0)
+        rows[h] = (np.linalg.norm(J, axis=0), half, jitter)
+    n_ref, h_ref, _ = rows[1e-3]
+    print(f"\n4. twin (0.3 s at 1 kHz, one run {t_run:.2f} s): against the step; norms and half-widths / those at 1e-3 "
+          "for (k_a, k_v, m_1)")
+    for h, (nrm, half, jit) in rows.items():
+        print(f"   h = {h:8.1e}: column norm x " + ", ".join(f"{v:.3g}" for v in nrm / n_ref)
+              + "; 95 % half-width x " + ", ".join(f"{v:.3g}" for v in half / h_ref) + "; jitter " + ", ".join(f"{v:.2g}" for v in jit))
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ from mecanum_twin.disturbances import NoDisturbance
 from mecanum_twin.identify import (FD_STEP, FitError, analyze, fit, identify, intervals, jacobian, load_fit,
                                    params_residual, parse_fit, signal_weights, weighted_residual)
 from mecanum_twin.params import E_matrix, Params
-from mecanum_twin.plants import IdealPlant
+from mecanum_twin.plants import IdealPlant, make_plant
 from mecanum_twin.tomlfile import InputError
 
 T = np.linspace(0.0, 1.0, 40)
@@ -146,10 +146,14 @@ def test_jacobian_is_one_batch_and_bit_identical_to_one_at_a_time():
     s = spec_of(ABC)
     lo, hi = (np.array([p.z_bounds[k] for p in s.params]) for k in (0, 1))
     fz_of = lambda f: (lambda zs: f([np.array([p.to_x(zi) for p, zi in zip(s.params, z)]) for z in zs]))  # noqa
-    z = np.array([1.1, 0.9, hi[2]])               # the third at its upper bound: stepped backwards
+    z = np.array([1.0, 1.0, hi[2]])      # at init (where 1 + h - 1 < 1 - (1 - h)); the third at its upper bound
     for scheme, n_runs in (("forward", 4), ("central", 7)):
-        batched = Counting(residual_of(exp_model, y))
+        seen = []
+        batched = Counting(lambda vs: seen.extend(vs) or residual_of(exp_model, y)(vs))
         J, r0 = jacobian(fz_of(batched), z, None, 1e-6, lo, hi, scheme)
+        if scheme == "forward":     # up where there is room (rounding of z +- h must not turn it), down at hi
+            zs = [np.array([p.to_z(x) for p, x in zip(s.params, v)]) for v in seen[1:]]
+            assert zs[0][0] > z[0] and zs[1][1] > z[1] and zs[2][2] < z[2]
         assert batched.calls == [n_runs]          # r0 and every column in ONE call
         single = Counting(residual_of(exp_model, y))
         J1, r1 = jacobian(lambda zs: [fz_of(single)([zi])[0] for zi in zs], z, None, 1e-6, lo, hi, scheme)
@@ -304,13 +308,14 @@ def _program(p: Params) -> np.ndarray:
     return 1.3 * v @ (E_matrix(p) * p.r).T
 
 
-def _rollout(params: list[Params], U: np.ndarray) -> np.ndarray:
-    """TEST HELPER, to be replaced by logs.replay.predict: one batch of the ideal plant driven open loop by ``U``
-    from rest; pose and world velocity after every control period, (B, N_STEPS, 6)."""
-    pl = IdealPlant(params, NoDisturbance(), max_step=DT)
+def _rollout(params: list[Params], U: np.ndarray, plant: str = "ideal") -> np.ndarray:
+    """TEST HELPER, to be replaced by logs.replay.predict: one batch of the plant driven open loop by ``U`` from
+    rest; pose and world velocity after every control period, (B, len(U), 6)."""
+    pl = (IdealPlant(params, NoDisturbance(), max_step=DT) if plant == "ideal"
+          else make_plant(plant, params, NoDisturbance(), integration_step=DT))
     pl.reset(np.zeros(3), np.zeros(3))
-    out = np.empty((len(params), N_STEPS, 6))
-    for k in range(N_STEPS):
+    out = np.empty((len(params), len(U), 6))
+    for k in range(len(U)):
         pl.step(np.broadcast_to(U[k], (len(params), 4)), k * DT, DT)
         out[:, k, :3] = pl.measure()
         out[:, k, 3:] = pl.info().q_v

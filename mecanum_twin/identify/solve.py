@@ -47,7 +47,8 @@ def jacobian(fz: Callable[[list[np.ndarray]], list[np.ndarray]], z: np.ndarray, 
     n = z.size
     up = np.minimum(z + h, hi)
     down = np.maximum(z - h, lo)
-    use_up = (up - z) >= (z - down)          # the side with room (forward unless at the upper bound)
+    # forward unless the forward point would pass the upper bound; then the side with more room
+    use_up = (z + h <= hi) | ((up - z) >= (z - down))
     if scheme == "forward":
         ends = [np.where(use_up, up, down)]
     else:
