@@ -12,7 +12,7 @@ import pytest
 from scipy.stats import binom
 
 from mecanum_twin.disturbances import NoDisturbance
-from mecanum_twin.identify import (FD_STEP, FitError, analyze, fit, identify, intervals, jacobian, load_fit,
+from mecanum_twin.identify import (FD_STEP, FitError, ResidualError, analyze, fit, identify, intervals, jacobian, load_fit,
                                    params_residual, parse_fit, signal_weights, weighted_residual)
 from mecanum_twin.params import E_matrix, Params
 from mecanum_twin.plants import IdealPlant, make_plant
@@ -55,6 +55,7 @@ def test_fit_file_parsed(tmp_path):
     s = load_fit(f)
     assert s.plant == "mujoco" and s.labels == ["m_1", "k_v", "J_m", "k_a_scale[2]", "F_c"]
     assert s.fd_step == FD_STEP["mujoco"] == 1e-3 and load_fit(f, plant="ideal").fd_step == FD_STEP["ideal"]
+    assert s.fd_scheme == "central" and load_fit(f, plant="ideal").fd_scheme == "forward"
     m1, kv, jm, ka2, fc = s.params
     assert (m1.init, m1.nominal, kv.log, jm.init, ka2.index, ka2.init, fc.init) == (7.0, 7.0, True, 5.7e-7, 2, 1.0, 0.0)
     assert s.options.segment == 2.0 and s.options.max_evaluations == 30 and s.options.sigma == "given"
@@ -165,17 +166,18 @@ def test_jacobian_is_one_batch_and_bit_identical_to_one_at_a_time():
     assert np.array_equal(J2, jacobian(fz_of(residual_of(exp_model, y)), z, None, 1e-6, lo, hi)[0])
 
 
-@pytest.mark.parametrize("speculative", [False, True])
-def test_fit_recovers_identifiable_parameters_and_counts_batches(speculative):
+@pytest.mark.parametrize("speculative, scheme", [(False, "forward"), (True, "forward"), (False, "central")])
+def test_fit_recovers_identifiable_parameters_and_counts_batches(speculative, scheme):
     counted = Counting(residual_of(exp_model, exp_model(TRUTH)))
-    s = spec_of(ABC, speculative=speculative)
+    s = spec_of(ABC, speculative=speculative, fd_scheme=scheme)
     res = fit(counted, s)
     assert res.status == "converged" and np.allclose(res.values, TRUTH, rtol=1e-7)
     assert res.batches == len(counted.calls) and res.runs == sum(counted.calls)
+    n_jac = 3 if scheme == "forward" else 6
     if speculative:     # each trial point's batch holds the Jacobian's points too: one batch per evaluation
-        assert set(counted.calls) == {4} and len(counted.calls) == res.nfev
-    else:               # a trial point alone, or a whole Jacobian (3 columns) in one batch
-        assert set(counted.calls) == {1, 3} and counted.calls.count(3) == res.njev
+        assert set(counted.calls) == {1 + n_jac} and len(counted.calls) == res.nfev
+    else:               # a trial point alone, or a whole Jacobian (3 columns, or 6 points central) in one batch
+        assert set(counted.calls) == {1, n_jac} and counted.calls.count(n_jac) == res.njev
 
 
 def test_budget_bounds_and_interrupt():
@@ -200,6 +202,16 @@ def test_budget_bounds_and_interrupt():
     calls.clear()
     idf = identify(interrupted, spec_of(ABC))
     assert idf.status == "interrupted" and all(v["ci95"] is None for v in idf.parameters().values())
+
+
+def test_broken_residual_is_named():
+    y = exp_model(TRUTH)
+    with pytest.raises(ResidualError, match=r"not finite \(a run diverged\?\) at m_1 = 5, r_e = 2, F_c = 0.5"):
+        fit(lambda vs: [np.full(T.size, np.nan) for _ in vs], spec_of(ABC))
+    with pytest.raises(ResidualError, match="has 39 entries, not 40"):
+        fit(lambda vs: [(exp_model(v) - y)[: 40 if v[0] == 5.0 else 39] for v in vs], spec_of(ABC))
+    with pytest.raises(ResidualError, match="returned 1 vectors for 3 parameter sets"):
+        fit(lambda vs: [exp_model(vs[0]) - y], spec_of(ABC))
 
 
 # ------------------------------------------------------------------ 3. identifiability
@@ -406,3 +418,32 @@ def test_ideal_plant_translation_only_leaves_an_inertia_combination():
     assert "is determined, m_1 and J_m separately are not" in par["plant_params.J_m"]["reason"]
     got = s.to_params(idf.result.values)
     assert abs(M_matrix(got)[0, 0] / M_matrix(truth)[0, 0] - 1) < 5e-3
+
+
+def test_twin_motor_constants_recovered_and_k_a_R_a_flagged():
+    """The same on the MuJoCo twin (0.3 s at 1 kHz, the same program, on the floor; its defaults: central
+    differences, step 1e-3): R_a flagged as not separable from k_a, k_a and k_v recovered to 0.5 % from
+    noise-free data. (Forward differences at 1e-3 leave k_a and R_a 9.5e-3 apart and miss the flag.)"""
+    P = Params()
+    truth = P.replace(k_a=P.k_a * 1.08, k_v=P.k_v * 1.3)
+    U = _program(P)[:300]
+    y = _rollout([truth], U, "mujoco")[0]
+    scale = np.array([1e-3, 1e-3, 1e-3, 1e-2, 1e-2, 1e-2])
+    s = parse_fit({"plant": "mujoco", "fit": {"plant_params.k_a": {"lo": 0.005, "hi": 0.03, "log": True},
+                                              "plant_params.R_a": {"lo": 1.0, "hi": 4.0, "log": True},
+                                              "plant_params.k_v": {"lo": 1e-4, "hi": 1e-2, "log": True}}})
+    assert (s.fd_step, s.fd_scheme) == (1e-3, "central")
+    idf = identify(params_residual(s, lambda ps: [((o - y) / scale).ravel() for o in _rollout(ps, U, "mujoco")]), s)
+    par = idf.parameters()
+    assert list(idf.frozen) == [1] and idf.status == "converged"
+    assert "k_a/R_a is determined, k_a and R_a separately are not" in par["plant_params.R_a"]["reason"]
+    got = s.to_params(idf.result.values)
+    assert abs(got.k_a / truth.k_a - 1) < 5e-3 and abs(got.k_v / truth.k_v - 1) < 5e-3
+    # the twin's batch gives each run's bits as alone: the Jacobian too (its central 2n points)
+    s2 = parse_fit({"plant": "mujoco", "fit": {"plant_params.k_a": {"lo": 0.005, "hi": 0.03, "log": True}}})
+    residual = params_residual(s2, lambda ps: [((o - y[:100]) / scale).ravel() for o in _rollout(ps, U[:100], "mujoco")])
+    fz = lambda zs: residual([np.array([s2.params[0].to_x(zz[0])]) for zz in zs])  # noqa
+    lo, hi = (np.array([b]) for b in s2.params[0].z_bounds)
+    J, r0 = jacobian(fz, np.ones(1), None, 1e-3, lo, hi, "central")
+    J1, r1 = jacobian(lambda zs: [fz([zz])[0] for zz in zs], np.ones(1), None, 1e-3, lo, hi, "central")
+    assert np.array_equal(J, J1) and np.array_equal(r0, r1)

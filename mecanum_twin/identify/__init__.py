@@ -7,9 +7,9 @@ residual vectors out. Not wired yet: the ``identify`` command and the replay-bas
 ``predict`` over the log's segments, :func:`~.solve.params_residual` turning it into a :data:`~.solve.Residual`).
 """
 from .identifiability import Analysis, Identification, analyze, identify, intervals
-from .solve import FitResult, Residual, fit, jacobian, params_residual
-from .spec import FD_STEP, FITTABLE, FitError, FitParam, FitSpec, load_fit, parse_fit, signal_weights, weighted_residual
+from .solve import FitResult, Residual, ResidualError, fit, jacobian, params_residual
+from .spec import FD_SCHEME, FD_STEP, FITTABLE, FitError, FitParam, FitSpec, load_fit, parse_fit, signal_weights, weighted_residual
 
-__all__ = ["Analysis", "Identification", "analyze", "identify", "intervals", "FitResult", "Residual", "fit",
-           "jacobian", "params_residual", "FD_STEP", "FITTABLE", "FitError", "FitParam", "FitSpec", "load_fit",
+__all__ = ["Analysis", "Identification", "analyze", "identify", "intervals", "FitResult", "Residual", "ResidualError", "fit",
+           "jacobian", "params_residual", "FD_SCHEME", "FD_STEP", "FITTABLE", "FitError", "FitParam", "FitSpec", "load_fit",
            "parse_fit", "signal_weights", "weighted_residual"]

@@ -79,6 +79,11 @@ def jacobian(fz: Callable[[list[np.ndarray]], list[np.ndarray]], z: np.ndarray, 
     return J, r0
 
 
+class ResidualError(RuntimeError):
+    """The residual function broke its contract: a vector not finite (a run diverged), of another length than
+    the others, or not one per parameter set."""
+
+
 @dataclass
 class FitResult:
     """A fit: ``values`` has one entry per spec parameter (a frozen one at its nominal value); ``z``, ``J`` and
@@ -113,6 +118,7 @@ class _Evaluator:
         self.best: tuple[float, np.ndarray, np.ndarray] | None = None
         self.history: list[float] = []
         self.cache: dict[bytes, np.ndarray] = {}
+        self.size: int | None = None
 
     def values(self, z: np.ndarray) -> np.ndarray:
         v = self.fixed.copy()
@@ -125,8 +131,15 @@ class _Evaluator:
         self.runs += len(zs)
         rs = [np.asarray(r, float) for r in self.residual([self.values(z) for z in zs])]
         if len(rs) != len(zs):
-            raise ValueError(f"the residual returned {len(rs)} vectors for {len(zs)} parameter sets")
+            raise ResidualError(f"the residual returned {len(rs)} vectors for {len(zs)} parameter sets")
         for z, r in zip(zs, rs):
+            if self.size is None:
+                self.size = r.size
+            if r.size != self.size or not np.all(np.isfinite(r)):
+                at = ", ".join(f"{p.label} = {v:.6g}" for p, v in zip(self.spec.params, self.values(z)))
+                why = (f"has {r.size} entries, not {self.size}" if r.size != self.size
+                       else "is not finite (a run diverged?)")
+                raise ResidualError(f"the residual {why} at {at}")
             c = 0.5 * float(r @ r)
             self.history.append(c)
             if self.best is None or c < self.best[0]:
@@ -170,7 +183,7 @@ def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start:
         if key in ev.cache:
             return ev.cache[key]
         if o.speculative:
-            J, r = jacobian(ev, z, None, h, lo, hi, o.fd_scheme)
+            J, r = jacobian(ev, z, None, h, lo, hi, spec.fd_scheme)
             jac_cache.clear()
             jac_cache[key] = J
             return r
@@ -180,7 +193,7 @@ def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start:
         key = np.asarray(z, float).tobytes()
         if key in jac_cache:
             return jac_cache[key]
-        J, _ = jacobian(ev, z, ev.cache.get(key), h, lo, hi, o.fd_scheme)
+        J, _ = jacobian(ev, z, ev.cache.get(key), h, lo, hi, spec.fd_scheme)
         jac_cache.clear()
         jac_cache[key] = J
         return J

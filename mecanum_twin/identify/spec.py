@@ -38,6 +38,12 @@ FITTABLE = tuple(n for n in PARAM_OPTIONS if n not in TUNABLE)
 # model is smooth (exact exponential integrator, no contacts): 1e-6 keeps the truncation error (~h) and the
 # rounding error (~1e-16 / h relative) both near 1e-6 of the slope.
 FD_STEP = {"mujoco": 1e-3, "ideal": 1e-6}
+# The difference scheme per plant. At the twin's large step a forward difference errs by about h/2 of a column
+# (its second-order term), with opposite signs for two parameters the model sees only as a ratio: k_a and R_a
+# (log scale) then come out 1e-2 apart in the singular values (measured: 9.5e-3 of the largest, above the
+# collinearity threshold, so not flagged), where central differences cancel that term (2.2e-9: flagged) and
+# average the contact jitter. They cost 2n runs a Jacobian instead of n: still one batch.
+FD_SCHEME = {"mujoco": "central", "ideal": "forward"}
 
 # Residual signals a [signals] table may weight: the log's columns (logs/format.py) and the groups w, i, pose.
 SIGNALS = ("w1", "w2", "w3", "w4", "x", "y", "theta", "i1", "i2", "i3", "i4")
@@ -103,7 +109,7 @@ class FitOptions:
     max_evaluations: int = 100          # residual batches (least_squares' max_nfev)
     tolerance: float = 1e-8             # least_squares' ftol, xtol and gtol
     fd_step: float | None = None        # None: FD_STEP of the plant
-    fd_scheme: str = "forward"          # or "central" (2n runs per Jacobian instead of n)
+    fd_scheme: str | None = None        # "forward" or "central" (2n runs per Jacobian); None: FD_SCHEME of the plant
     sigma: str = "fit"                  # "fit": s^2 = SSR/(m-n), Student t; "given": residuals in noise units
     max_ci_rel: float = 0.5             # flag a parameter whose 95 % half-width exceeds this share of its value
     collinear_tol: float = 1e-3         # flag a direction whose singular value is below this x the largest
@@ -126,6 +132,10 @@ class FitSpec:
     @property
     def fd_step(self) -> float:
         return self.options.fd_step if self.options.fd_step is not None else FD_STEP[self.plant]
+
+    @property
+    def fd_scheme(self) -> str:
+        return self.options.fd_scheme if self.options.fd_scheme is not None else FD_SCHEME[self.plant]
 
     def init_values(self) -> np.ndarray:
         return np.array([p.init for p in self.params])
@@ -284,5 +294,5 @@ def weighted_residual(pred: dict[str, np.ndarray], logged: dict[str, np.ndarray]
     return np.concatenate(parts) if parts else np.zeros(0)
 
 
-__all__ = ["FITTABLE", "FD_STEP", "SIGNALS", "FitError", "FitParam", "FitOptions", "FitSpec", "load_fit",
+__all__ = ["FITTABLE", "FD_STEP", "FD_SCHEME", "SIGNALS", "FitError", "FitParam", "FitOptions", "FitSpec", "load_fit",
            "parse_fit", "signal_weights", "weighted_residual"]
