@@ -262,6 +262,35 @@ def test_non_separable_pair_is_flagged_with_its_combination_and_refitted():
     assert [d.text for d in an.directions] == ["m_1*R_a is determined, m_1 and R_a separately are not"]
 
 
+def test_outputs_identified_toml_and_tables():
+    """identified.toml reads back (tomllib) into the declared [plant_params] with the identified bits, a vector
+    entry whole; the frozen one says why; the tables name every parameter."""
+    import tomllib
+    from mecanum_twin.identify.outputs import correlation_table, identified_toml, parameter_table, summary
+    from mecanum_twin.params import PARAM_OPTIONS
+    from mecanum_twin.tomlfile import check_declared
+
+    def model(v):
+        a, b, c = v
+        return np.exp(-(a / b) * T) + c * T
+    s = spec_of({"plant_params.m_1": {"lo": 1.0, "hi": 20.0, "log": True},
+                 "plant_params.R_a": {"lo": 0.5, "hi": 5.0, "log": True},
+                 "plant_params.k_a_scale[2]": {"lo": 0.5, "hi": 2.0}})
+    idf = identify(residual_of(model, model(np.array([9.0, 2.5, 0.8]))), s)
+    text = identified_toml(idf, header="from lab.csv")
+    raw = tomllib.loads(text)
+    table = check_declared(InputError, "identified.toml", "plant_params", raw["plant_params"], PARAM_OPTIONS)
+    assert table == {"m_1": idf.result.values[0], "R_a": 1.9, "k_a_scale": (1.0, 1.0, idf.result.values[2], 1.0)}
+    assert "R_a = 1.9   # not identifiable, R_a: m_1/R_a is determined" in text and text.startswith("# from lab.csv")
+    assert "# [params]\n# m_1 = " in text
+    js = summary(idf)
+    assert js["frozen"] == ["plant_params.R_a"] and js["rounds"] == 2 and js["status"] == "converged"
+    assert js["evaluations"] == idf.evaluations and js["runs"] > js["batches"] > 0
+    tab = parameter_table(idf)
+    assert "| `R_a` | Ohm | 1.9 | 1.9 | - | **no** |" in tab and "| `k_a_scale[2]` |" in tab
+    assert correlation_table(idf).splitlines()[0] == "| | `m_1` | `k_a_scale[2]` |"
+
+
 def test_weakly_determined_parameter_flagged_by_its_interval():
     """A parameter with a tiny, noisy effect: its interval is wider than the threshold, it is frozen with that
     reason, and the others are still fitted."""

@@ -1,6 +1,7 @@
 """Identifying the plant's parameters from logs (issue 18; docs/calibration.md): the fit file (:mod:`.spec`), the
-solver over a given residual with the batched Jacobian (:mod:`.solve`), and the identifiability analysis
-(:mod:`.identifiability`).
+solver over a given residual with the batched Jacobian (:mod:`.solve`), the identifiability analysis
+(:mod:`.identifiability`) and what a result writes (:mod:`.outputs`: identified.toml, identify.json's parameter
+part, report.md's tables).
 
 The residual is a function the caller gives: a list of parameter vectors (one batch) in, a list of weighted
 residual vectors out. Not wired yet: the ``identify`` command and the replay-based residual (``logs.replay``'s

@@ -94,7 +94,7 @@ class Analysis:
     directions: list[Direction]
     no_effect: tuple[int, ...]  # spec indices of parameters the residual does not depend on
 
-    def to_freeze(self, spec: FitSpec, values: np.ndarray) -> dict[int, str]:
+    def to_freeze(self, spec: FitSpec) -> dict[int, str]:
         """The parameters to freeze at their nominal values this round, with the reason: every parameter without
         effect, and one per undetermined direction (its largest member; on a tie the later one in the file, so
         the earlier keeps the determined combination); where neither exists, the one with the widest interval
@@ -254,7 +254,7 @@ def identify(residual: Residual, spec: FitSpec, *, max_rounds: int | None = None
             an = None
             break
         an = analyze(res, spec)
-        new = an.to_freeze(spec, res.values)
+        new = an.to_freeze(spec)
         if not new or len(rounds) > limit:
             break
         for d in an.directions:
