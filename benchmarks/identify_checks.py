@@ -69,7 +69,8 @@ def main() -> None:
         return residual([np.array([p.to_x(zi) for p, zi in zip(s.params, z)]) for z in zs])
     z = np.ones(3)
     ref, _ = jacobian(fz, z, None, 1e-5, lo, hi, "central")
-    print("\n2. ideal plant: forward-difference Jacobian against the step (max over columns of |J_h - J_ref| / |J_ref|)")
+    print("\n2. ideal plant: forward-difference Jacobian against the step "
+          "(max over columns of |J_h - J_ref| / |J_ref|)")
     for h in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1.5e-8, 1e-9, 1e-10):
         J, _ = jacobian(fz, z, None, h, lo, hi)
         err = np.max(np.linalg.norm(J - ref, axis=0) / np.linalg.norm(ref, axis=0))
@@ -120,7 +121,8 @@ def twin_step(P: Params) -> None:
           "for (k_a, k_v, m_1)")
     for h, (nrm, half, jit) in rows.items():
         print(f"   h = {h:8.1e}: column norm x " + ", ".join(f"{v:.3g}" for v in nrm / n_ref)
-              + "; 95 % half-width x " + ", ".join(f"{v:.3g}" for v in half / h_ref) + "; jitter " + ", ".join(f"{v:.2g}" for v in jit))
+              + "; 95 % half-width x " + ", ".join(f"{v:.3g}" for v in half / h_ref)
+              + "; jitter " + ", ".join(f"{v:.2g}" for v in jit))
 
 
 if __name__ == "__main__":

@@ -12,8 +12,8 @@ import pytest
 from scipy.stats import binom
 
 from mecanum_twin.disturbances import NoDisturbance
-from mecanum_twin.identify import (FD_STEP, FitError, ResidualError, analyze, fit, identify, intervals, jacobian, load_fit,
-                                   params_residual, parse_fit, signal_weights, weighted_residual)
+from mecanum_twin.identify import (FD_STEP, FitError, ResidualError, analyze, fit, identify, intervals, jacobian,
+                                   load_fit, params_residual, parse_fit, signal_weights, weighted_residual)
 from mecanum_twin.params import E_matrix, Params
 from mecanum_twin.plants import IdealPlant, make_plant
 from mecanum_twin.tomlfile import InputError
@@ -230,6 +230,7 @@ def test_intervals_formula():
     Xs = np.column_stack([X[:, 0], X[:, 0], X[:, 1]])       # columns 0 and 1 equal: their difference is free
     _, half = intervals(r, Xs)
     assert np.isinf(half[:2]).all() and np.isfinite(half[2])
+    assert np.isinf(intervals(r[:3], X[:3])[1]).all()     # no degree of freedom left for s^2
 
 
 def test_non_separable_pair_is_flagged_with_its_combination_and_refitted():
@@ -260,6 +261,13 @@ def test_non_separable_pair_is_flagged_with_its_combination_and_refitted():
     an = analyze(fit(residual_of(lambda v: np.exp(-v[0] * v[1] * T / 20) + v[2] * T,
                                  np.exp(-truth[0] * truth[1] * T / 20) + truth[2] * T), s2), s2)
     assert [d.text for d in an.directions] == ["m_1*R_a is determined, m_1 and R_a separately are not"]
+    # two linear parameters: a sum (F_c's nominal is 0, floor_friction's 1; the model sees c + 2 f only)
+    s3 = spec_of({"plant_params.F_c": {"lo": 0.0, "hi": 2.0, "init": 0.5},
+                  "plant_params.floor_friction": {"lo": 0.2, "hi": 3.0}})
+    lin = lambda v: np.exp(-(v[0] + 2 * v[1]) * T)    # noqa: E731
+    idf3 = identify(residual_of(lin, lin(np.array([0.7, 1.1]))), s3)
+    assert "F_c + 2 floor_friction is determined, F_c and floor_friction separately are not" in idf3.frozen[0]
+    assert np.isclose(idf3.result.values[0] + 2 * idf3.result.values[1], 0.7 + 2 * 1.1, rtol=1e-7)
 
 
 def test_outputs_identified_toml_and_tables():
@@ -302,7 +310,8 @@ def test_weakly_determined_parameter_flagged_by_its_interval():
     idf = identify(residual_of(model, y), spec_of(ABC))
     par = idf.parameters()
     assert list(idf.frozen) == [2] and par["plant_params.F_c"]["identifiable"] is False
-    assert "95 % interval is +-" in par["plant_params.F_c"]["reason"] and "threshold +-50 %" in par["plant_params.F_c"]["reason"]
+    why = par["plant_params.F_c"]["reason"]
+    assert "95 % interval is +-" in why and "threshold +-50 %" in why
     for k, x in zip(("plant_params.m_1", "plant_params.r_e"), TRUTH[:2]):
         lo, hi = par[k]["ci95"]
         assert par[k]["identifiable"] and lo < x < hi
@@ -470,7 +479,8 @@ def test_twin_motor_constants_recovered_and_k_a_R_a_flagged():
     assert abs(got.k_a / truth.k_a - 1) < 5e-3 and abs(got.k_v / truth.k_v - 1) < 5e-3
     # the twin's batch gives each run's bits as alone: the Jacobian too (its central 2n points)
     s2 = parse_fit({"plant": "mujoco", "fit": {"plant_params.k_a": {"lo": 0.005, "hi": 0.03, "log": True}}})
-    residual = params_residual(s2, lambda ps: [((o - y[:100]) / scale).ravel() for o in _rollout(ps, U[:100], "mujoco")])
+    residual = params_residual(s2, lambda ps: [((o - y[:100]) / scale).ravel()
+                                               for o in _rollout(ps, U[:100], "mujoco")])
     fz = lambda zs: residual([np.array([s2.params[0].to_x(zz[0])]) for zz in zs])  # noqa
     lo, hi = (np.array([b]) for b in s2.params[0].z_bounds)
     J, r0 = jacobian(fz, np.ones(1), None, 1e-3, lo, hi, "central")

@@ -9,8 +9,9 @@ residual vectors out. Not wired yet: the ``identify`` command and the replay-bas
 """
 from .identifiability import Analysis, Identification, analyze, identify, intervals
 from .solve import FitResult, Residual, ResidualError, fit, jacobian, params_residual
-from .spec import FD_SCHEME, FD_STEP, FITTABLE, FitError, FitParam, FitSpec, load_fit, parse_fit, signal_weights, weighted_residual
+from .spec import (FD_SCHEME, FD_STEP, FITTABLE, FitError, FitParam, FitSpec, load_fit, parse_fit, signal_weights,
+                   weighted_residual)
 
-__all__ = ["Analysis", "Identification", "analyze", "identify", "intervals", "FitResult", "Residual", "ResidualError", "fit",
-           "jacobian", "params_residual", "FD_SCHEME", "FD_STEP", "FITTABLE", "FitError", "FitParam", "FitSpec", "load_fit",
-           "parse_fit", "signal_weights", "weighted_residual"]
+__all__ = ["Analysis", "Identification", "analyze", "identify", "intervals", "FitResult", "Residual",
+           "ResidualError", "fit", "jacobian", "params_residual", "FD_SCHEME", "FD_STEP", "FITTABLE", "FitError",
+           "FitParam", "FitSpec", "load_fit", "parse_fit", "signal_weights", "weighted_residual"]

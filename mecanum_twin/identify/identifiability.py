@@ -102,7 +102,8 @@ class Analysis:
         ps, o = spec.params, spec.options
         out: dict[int, str] = {}
         for i in self.no_effect:
-            out[i] = f"the residual does not depend on it (Jacobian column 0); frozen at its nominal value {ps[i].nominal:g}"
+            out[i] = ("the residual does not depend on it (Jacobian column 0); frozen at its nominal value "
+                      f"{ps[i].nominal:g}")
         for d in self.directions:
             cands = [i for i in d.members if i not in out]
             if not cands:
@@ -236,7 +237,8 @@ class Identification:
         if an is None:
             return {"labels": [], "matrix": []}
         labels = [self.spec.params[i].label for i in an.free]
-        return {"labels": labels, "matrix": [[None if not np.isfinite(x) else float(x) for x in row] for row in an.corr]}
+        matrix = [[None if not np.isfinite(x) else float(x) for x in row] for row in an.corr]
+        return {"labels": labels, "matrix": matrix}
 
 
 def identify(residual: Residual, spec: FitSpec, *, max_rounds: int | None = None) -> Identification:

@@ -40,7 +40,8 @@ def identified_toml(idf: Identification, base: Params = Params(), *, header: str
     values = identified_values(idf, base)
     for name, v in values.items():
         note = "; ".join(f"{k}: {reasons[k]}" for k in reasons if k == name or k.startswith(name + "["))
-        lines.append(f"{name} = {_toml_value(v)}" + (f"   # not identifiable, {note}" if name in frozen or note else ""))
+        comment = f"   # not identifiable, {note}" if name in frozen or note else ""
+        lines.append(f"{name} = {_toml_value(v)}{comment}")
     lines += ["", "# The same values for the controller's model (uncomment to give the controller the identified",
               "# robot too; the paper's controller is designed on its nominal Table 1):", "# [params]"]
     lines += [f"# {name} = {_toml_value(v)}" for name, v in values.items()]

@@ -281,7 +281,8 @@ def signal_weights(spec: FitSpec, signals, default_noise: dict[str, float] | Non
     return out
 
 
-def weighted_residual(pred: dict[str, np.ndarray], logged: dict[str, np.ndarray], weights: dict[str, float]) -> np.ndarray:
+def weighted_residual(pred: dict[str, np.ndarray], logged: dict[str, np.ndarray],
+                      weights: dict[str, float]) -> np.ndarray:
     """One parameter set's residual vector: ``weight_s (pred_s - logged_s)`` for each signal ``s`` with a
     nonzero weight, in the order of ``weights``, concatenated (NaN samples, where a signal was not logged, are
     dropped; their positions are the same for every parameter set, so the vector's length is too)."""
