@@ -67,17 +67,21 @@ def component_view(qty, i: int, specs: list[RunSpec]) -> rrb.TimeSeriesView:
                               plot_legend=rrb.PlotLegend(visible=False))
 
 
+def scene_eye(center, extent: float) -> rrb.EyeControls3D:
+    """The 3D view's eye: behind and above the path's centre, far enough to see a path of ``extent`` [m]."""
+    cx, cy = center
+    e = max(extent, 0.6)
+    return rrb.EyeControls3D(position=(cx - 0.8 * e, cy - 1.7 * e, 1.4 * e), look_target=(cx, cy, 0.0),
+                             eye_up=(0.0, 0.0, 1.0))
+
+
 def scene_view(specs: list[RunSpec], center, extent: float) -> rrb.Spatial3DView:
     trail_range = rrb.VisibleTimeRanges(timeline=TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                         end=rrb.TimeRangeBoundary.cursor_relative())
-    cx, cy = center
-    e = max(extent, 0.6)
     return rrb.Spatial3DView(
         name="3D", origin="/", contents=[f"{s.root}/scene/**" for s in specs],
         overrides={f"{s.root}/scene/trail": trail_range for s in specs},
-        line_grid=rrb.LineGrid3D(visible=True, spacing=0.1),
-        eye_controls=rrb.EyeControls3D(position=(cx - 0.8 * e, cy - 1.7 * e, 1.4 * e),
-                                       look_target=(cx, cy, 0.0), eye_up=(0.0, 0.0, 1.0)))
+        line_grid=rrb.LineGrid3D(visible=True, spacing=0.1), eye_controls=scene_eye(center, extent))
 
 
 def blueprint(specs: list[RunSpec], center=(0.0, 0.0), extent: float = 1.0, peak: float | None = None) -> rrb.Blueprint:

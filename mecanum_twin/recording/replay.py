@@ -10,6 +10,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from .geometry import robot_geometry
+from .layout import scene_eye
 from .logger import TIMELINE, _lighter, _quat_z
 from .panels import RUN_COLORS
 from .sinks import Stream
@@ -80,8 +81,13 @@ def write_replay_recording(path, log, preds: dict) -> None:
                 views.append(rrb.TimeSeriesView(name=f"{sym}_{j + 1} [{unit}]", origin=base))
         trail_range = rrb.VisibleTimeRanges(timeline=TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                             end=rrb.TimeRangeBoundary.cursor_relative())
+        xy = np.concatenate([p[:, :2] for *_, p, _ in entities if p is not None])
+        xy = xy[np.isfinite(xy).all(1)]
+        lo, hi = (xy.min(0), xy.max(0)) if len(xy) else (np.zeros(2), np.zeros(2))
         scene = rrb.Spatial3DView(name="3D: logged (ghost) and predicted", origin="/scene",
-                                  overrides={f"/scene/{n}/trail": trail_range for n, *_ in entities})
+                                  overrides={f"/scene/{n}/trail": trail_range for n, *_ in entities},
+                                  line_grid=rrb.LineGrid3D(visible=True, spacing=0.1),
+                                  eye_controls=scene_eye((lo + hi) / 2, float(np.max(hi - lo))))
         rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(scene, rrb.Grid(*views)), collapse_panels=True),
                            make_active=True, make_default=True)
         stream.close()
