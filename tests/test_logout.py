@@ -1,9 +1,5 @@
 """``run --log-out``: a run written as a robot log (docs/logs.md, "Logs the twin writes"), and the wheel
 encoders of ``[sensing]`` (mecanum_twin/sensing.py) that it records."""
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +12,6 @@ from mecanum_twin.scenario import load_scenario
 from mecanum_twin.sensing import ENCODER_STREAM, PoseSensor, SensorSpec, encoder_readings
 from mecanum_twin.simulate import simulate
 
-MAIN = Path("/work/main")          # the code before the encoders, for the unchanged-numbers check
 NOISY = ["sensing.noise_std=[1e-3, 1e-3, 2e-3]", "sensing.quantization=[1e-4, 1e-4, 1e-3]",
          "sensing.sample_period=0.002", "sensing.delay_steps=2", "seed=5"]
 ENCODERS = ["sensing.encoder_counts_per_rev=512", "sensing.wheel_speed_noise_std=0.2",
@@ -113,23 +108,6 @@ def test_the_encoders_change_no_number_of_the_run():
     for name in ("q", "y", "q_hat", "q_v_hat", "tau", "U", "wheel_speed"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     assert a.metrics["rms_error"] == b.metrics["rms_error"]
-
-
-@pytest.mark.skipif(not (MAIN / "mecanum_twin" / "sensing.py").exists(), reason="needs /work/main's code")
-@pytest.mark.skipif("encoder_readings" in (MAIN / "mecanum_twin" / "sensing.py").read_text()
-                    if (MAIN / "mecanum_twin" / "sensing.py").exists() else True,
-                    reason="/work/main already has the encoders")
-def test_a_noisy_run_writes_the_same_timeseries_as_before_the_encoders(tmp_path):
-    """timeseries.csv of a noisy-pose run, byte for byte, by the code before the encoders (/work/main) and
-    by this code with the encoders on and --log-out."""
-    sets = [x for s in NOISY for x in ("--set", s)]
-    old = tmp_path / "old"
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    subprocess.run([sys.executable, "-m", "mecanum_twin.cli", "run", "circle", "--quiet", "--out", str(old),
-                    "--set", "duration=0.3", *sets], cwd=MAIN, env=env, check=True, capture_output=True)
-    rc, _ = _cli(tmp_path, *NOISY, *ENCODERS)
-    assert rc == 0
-    assert (tmp_path / "run" / "timeseries.csv").read_bytes() == (old / "timeseries.csv").read_bytes()
 
 
 def test_payload_events_give_the_payload_column(tmp_path):
