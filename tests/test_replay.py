@@ -239,3 +239,24 @@ def test_samples_closer_than_half_the_step_name_the_file_and_row(tmp_path, capsy
     assert main(["replay", str(path), "--plant", "ideal", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and str(path) in err and "row 2" in err
+
+
+def test_a_twin_log_replays_with_its_own_step_and_plant_options(tmp_path):
+    """A twin run with a non-default physics step and plant option: its log carries both, and replay uses
+    them, so the run still replays on the twin bit for bit."""
+    from mecanum_twin.cli import main
+    from mecanum_twin.logs import read_log
+    from mecanum_twin.logs.replay import predict
+
+    pytest.importorskip("mujoco")
+    log_path = tmp_path / "log.csv"
+    assert main(["run", "circle", "--plant", "mujoco", "--quiet", "--set", "duration=0.2", "--set",
+                 "integration_step=0.0005", "--set", 'plant_options.mujoco.fidelity="fast"',
+                 "--out", str(tmp_path / "run"), "--log-out", str(log_path)]) == 0
+    log = read_log(log_path)
+    assert log.metadata["integration_step"] == 0.0005
+    assert log.metadata["plant_options"]["mujoco"] == {"fidelity": "fast"}
+    pred = predict(log, "mujoco")
+    np.testing.assert_array_equal(pred.w[0], log.w)
+    other = predict(log, "mujoco", plant_options={})          # the default fidelity: a different twin
+    assert not np.array_equal(other.w[0], log.w)

@@ -110,7 +110,8 @@ def _read_any_log(path: str, topics: str | None):
 
 def replay_settings(log, params_file: str | None, sets: list[str], plants: list[str]):
     """The plant's parameters (the log's own, then ``--params FILE``'s ``[plant_params]``, then ``--set
-    plant_params.*``) and each plant's options (``--set plant_options.PLANT.*``), checked by the scenario's
+    plant_params.*``) and each plant's options (the log's own ``plant_options``, then ``--set
+    plant_options.PLANT.*``), checked by the scenario's
     declarations; a bad key or value is one line (exit 2)."""
     from ..plants import PLANT_OPTIONS
     from ..scenario import ScenarioError, _params, parse_value
@@ -125,7 +126,8 @@ def replay_settings(log, params_file: str | None, sets: list[str], plants: list[
                                 "of Params fields (docs/scenarios.md)")
         params = _params(params_file, "plant_params", raw["plant_params"], params)
     over: dict = {}
-    options: dict = {p: {} for p in plants}
+    logged = log.metadata.get("plant_options") or {}          # a twin's log: its scenario's options, then --set
+    options: dict = {p: dict(logged.get(p, {})) for p in plants}
     for item in sets:
         if "=" not in item:
             raise ScenarioError(f"--set: {item!r}: expected KEY=VALUE, e.g. plant_params.R_a=2.0")

@@ -73,6 +73,8 @@ METADATA = {
     "method": MetaKey(str, "the controller preset"),
     "seed": MetaKey(int, "the scenario's seed"),
     "control_period": MetaKey(float, "s", positive=True),
+    "integration_step": MetaKey(float, "s; the scenario's plant step (replay steps the plant at it)", positive=True),
+    "plant_options": MetaKey(dict, "the scenario's [plant_options] table (replay passes the replayed plant's on)"),
     "params": MetaKey(dict, "the plant's parameters (a Params table)"),
     "sensing": MetaKey(dict, "the scenario's [sensing] table"),
     "disturbance": MetaKey(dict, "the scenario's [disturbance] table"),

@@ -96,6 +96,8 @@ def grid_step(log: Log, plant: str, integration_step: float | None = None) -> fl
     """The plant's step [s]: ``integration_step`` if given; else the log's ``control_period`` (metadata of a
     twin's log) or its median sample interval, cut for the twin into the fewest equal steps of at most
     :data:`MUJOCO_MAX_STEP` (the scenarios' own rule: a 1 ms control period steps the twin at 1 ms)."""
+    if integration_step is None:
+        integration_step = log.metadata.get("integration_step")      # a twin's log: its scenario's own step
     if integration_step is not None:
         h = float(integration_step)
     else:
@@ -194,6 +196,8 @@ def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None
     if plant not in PLANTS:
         raise LogError(f"plant {plant!r}; allowed: {', '.join(PLANTS)}")
     ps = [log_params(log)] if params is None else ([params] if isinstance(params, Params) else list(params))
+    if plant_options is None:           # a twin's log: the options its scenario gave this plant
+        plant_options = dict((log.metadata.get("plant_options") or {}).get(plant, {}))
     if not ps:
         raise ValueError("predict: params is an empty list")
     cut = pieces(log, segment_s)

@@ -33,7 +33,8 @@ def provenance(scenario: dict) -> dict:
     meta = {"robot": f"mecanum-twin ({scenario.get('plant')})", "voltage_source": "measured",
             "scenario": scenario.get("name"), "scenario_file": scenario.get("source"),
             "plant": scenario.get("plant"), "method": scenario.get("method"), "seed": scenario.get("seed"),
-            "control_period": scenario.get("control_period"), "params": scenario.get("plant_params"),
+            "control_period": scenario.get("control_period"), "integration_step": scenario.get("integration_step"),
+            "plant_options": raw.get("plant_options"), "params": scenario.get("plant_params"),
             "sensing": raw.get("sensing"), "disturbance": raw.get("disturbance"), "events": raw.get("events")}
     return {k: _without_none(v) for k, v in meta.items() if v is not None}
 
