@@ -362,11 +362,12 @@ def _cmd_view(args) -> int:
 from .reproduction.command import add_parser as _add_reproduce  # noqa: E402  (its logic lives in reproduction/command.py)
 from .sweep.command import add_parser as _add_sweep  # noqa: E402  (its logic lives in sweep/)
 from .tune.command import add_parser as _add_tune  # noqa: E402  (its logic lives in tune/)
+from .identify.command import add_parser as _add_identify  # noqa: E402  (its logic lives in identify/)
 from .logs.command import add_excite_parser as _add_excite  # noqa: E402  (its logic lives in logs/)
 from .logs.command import add_log_parser as _add_log, add_replay_parser as _add_replay  # noqa: E402
 
 COMMANDS = (_add_run, _add_compare, _add_scenarios, _add_view, _add_reproduce, _add_sweep, _add_tune, _add_log,
-            _add_excite, _add_replay)
+            _add_excite, _add_replay, _add_identify)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,144 @@
+"""``mecanum-twin identify``: argument parsing, the files it writes and its printing; the work is
+:func:`mecanum_twin.identify.run.identify_logs` (docs/calibration.md, "The command").
+
+Exit: 0 converged; 1 not converged (the budget ran out or the solver failed: every file is written, status
+said); 2 bad input (one line, nothing written); 130 Ctrl-C (the best estimate so far is written, marked
+interrupted)."""
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from ..errors import EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, choice_arg, seconds_arg
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("identify", help="fit the plant's parameters to logs, with 95 % intervals and a "
+                              "validation on data the fit never saw",
+                              description="Identify the plant parameters a fit file names from logs (CSV, a run "
+                              "directory, or ROS 2 bags with --topics) by least squares on the replay over "
+                              "pieces restarted from the logged state; flag what the data cannot determine; "
+                              "validate on --validate logs or, without them, on every 4th piece "
+                              "(docs/calibration.md).")
+    p.add_argument("logs", nargs="+", metavar="LOG", help="the fit logs")
+    p.add_argument("--fit", required=True, metavar="SPEC.toml", help="the fit file ([fit], [signals], [options])")
+    p.add_argument("--plant", type=choice_arg(("ideal", "mujoco")), default=None,
+                   help="ideal or mujoco (default: the fit file's plant)")
+    p.add_argument("--validate", nargs="+", default=[], metavar="LOG",
+                   help="validation logs (default: every 4th piece of the fit logs, held out)")
+    p.add_argument("--segment", type=seconds_arg, metavar="SECONDS", default=None,
+                   help="restart from the logged state every SECONDS (default: the fit file's options.segment, "
+                        "else 2 s)")
+    p.add_argument("--params", metavar="FILE.toml", default=None,
+                   help="the nominal parameters: a [plant_params] table (default Table 1's)")
+    p.add_argument("--topics", metavar="MAP.toml", default=None, help="the LOGs are ROS 2 bags read through this map")
+    p.add_argument("--out", default="identify", metavar="DIR", help="output directory (default ./identify)")
+    p.set_defaults(func=_cmd_identify)
+    return p
+
+
+def _nominal(params_file: str | None):
+    from ..params import Params
+
+    if params_file is None:
+        return Params()
+    from ..scenario import ScenarioError, _params
+    from ..tomlfile import read_toml
+
+    raw, _ = read_toml(Path(params_file), ScenarioError, "params file")
+    if not isinstance(raw.get("plant_params"), dict):
+        raise ScenarioError(f"{params_file}: no [plant_params] table; allowed: a file with a [plant_params] table "
+                            "of Params fields (as identify writes)")
+    return _params(params_file, "plant_params", raw["plant_params"], Params())
+
+
+def _g(x) -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.4g}"
+
+
+def error_table(res) -> str:
+    """report.md's errors: per signal the fit's RMS, the validation's with the nominal and the identified
+    parameters, and the logs' noise floor (1 sigma)."""
+    sigs = [s for s in res.fit if s != "weighted"] or list(res.noise)
+    v = res.validation or {}
+    rows = ["| signal | noise floor | fit (identified) | validation, nominal | validation, identified |",
+            "|---|---|---|---|---|"]
+    for s in sigs:
+        rows.append(f"| `{s}` | {_g(res.noise.get(s))} | {_g(res.fit.get(s))} | {_g(v.get('nominal', {}).get(s))} | "
+                    f"{_g(v.get('identified', {}).get(s))} |")
+    rows.append(f"| all, noise units | 1 | {_g(res.fit.get('weighted'))} | {_g(v.get('nominal', {}).get('weighted'))} | "
+                f"{_g(v.get('identified', {}).get('weighted'))} |")
+    return "\n".join(rows) + "\n"
+
+
+def report_md(res, logs: list[str], validate: list[str], fit_file: str, plant: str) -> str:
+    from .outputs import correlation_table, parameter_table
+
+    j = res.to_json()
+    lines = [f"# Identification ({res.status})", "",
+             f"`{PROG} identify {' '.join(logs)} --fit {fit_file} --plant {plant}"
+             + (f" --validate {' '.join(validate)}" if validate else "") + "`", "",
+             f"Status **{res.status}** ({res.idf.result.message}); {j['iterations']} Jacobians, {j['evaluations']} "
+             f"trial points, {j['rounds']} round(s), {res.replays} replays; {res.pieces_fit} pieces fitted, "
+             f"validation on {res.validation_source}; wall {res.wall_s:.3g} s, engine {res.engine_s:.3g} s.", ""]
+    lines += [f"**Warning: {w}.**" for w in res.warnings] + ([""] if res.warnings else [])
+    lines += ["## Parameters", "", parameter_table(res.idf), "## Correlation", "", correlation_table(res.idf),
+              "## Errors (RMS of predicted - logged, in each signal's unit)", "",
+              "The noise floor is each signal's noise level (the fit file's [signals], else estimated from the log's "
+              "second differences: an upper bound where the signal itself curves at the sampling rate).", "",
+              error_table(res)]
+    lines += ["Not written yet: the figures (residuals, predicted against logged, convergence) and a Rerun recording "
+              "of the validation replay (`mecanum-twin replay LOG --params identified.toml --rrd FILE` writes "
+              "one).", ""]
+    return "\n".join(lines)
+
+
+def _cmd_identify(args) -> int:
+    from ..errors import make_out_dir, require_plant
+    from ..files import atomic_write, write_json
+    from ..logs.command import _read_any_log
+    from ..logs.format import LogError
+    from .outputs import identified_toml
+    from .run import identify_logs
+    from .spec import load_fit
+
+    base = _nominal(args.params)
+    spec = load_fit(args.fit, base, plant=args.plant)
+    if spec.plant == "mujoco":
+        require_plant("mujoco", "--plant")
+
+    def read(path):
+        try:
+            return _read_any_log(path, args.topics)
+        except LogError as exc:
+            msg = str(exc)
+            raise LogError(msg if msg.startswith(str(path)) else f"{path}: {msg.removeprefix('log: ')}") from None
+
+    logs = [read(p) for p in args.logs]
+    vlogs = [read(p) for p in args.validate]
+    from .run import check_logs
+
+    check_logs(logs, args.logs, spec, vlogs, args.validate)      # refuse before creating --out
+    out = make_out_dir(args.out)
+    res = identify_logs(logs, spec, validate=vlogs, segment_s=args.segment, base=base, names=args.logs,
+                        validate_names=args.validate)
+    header = (f"logs: {', '.join(args.logs)}; plant: {spec.plant}"
+              + ("; INTERRUPTED: the best estimate so far" if res.status == "interrupted" else ""))
+    atomic_write(out / "identified.toml", identified_toml(res.idf, base, header=header))
+    write_json(out / "identify.json", res.to_json())
+    atomic_write(out / "report.md", report_md(res, args.logs, args.validate, args.fit, spec.plant))
+    for key, e in res.idf.parameters().items():
+        ci = "" if e["ci95"] is None else f" [{e['ci95'][0]:.5g}, {e['ci95'][1]:.5g}]"
+        flag = "" if e["identifiable"] else f"  NOT IDENTIFIABLE: {e['reason']}"
+        print(f"  {key.removeprefix('plant_params.')}: {e['nominal']:.5g} -> {e['value']:.5g}{ci}{flag}")
+    if res.validation:
+        print(f"  RMS in noise units: fit {res.fit['weighted']:.3g}; validation nominal "
+              f"{res.validation['nominal']['weighted']:.3g}, identified {res.validation['identified']['weighted']:.3g}")
+    for w in res.warnings:
+        print(f"  warning: {w}")
+    print(f"{res.status}: wrote {out / 'identified.toml'}, {out / 'identify.json'}, {out / 'report.md'} "
+          f"({res.wall_s:.3g} s, engine {res.engine_s:.3g} s)")
+    if res.status == "interrupted":
+        return EXIT_INTERRUPTED
+    return EXIT_OK if res.status == "converged" else EXIT_INCOMPLETE

@@ -1,0 +1,329 @@
+"""Identification from logs (issue 18; docs/calibration.md, "The command"): the replay-based residual over all
+logs' pieces, the checks of what the logs can tell, the held-out validation, and what the command writes.
+
+:func:`identify_logs` is the library call behind ``mecanum-twin identify``:
+
+* every fit log is cut into pieces (:func:`mecanum_twin.logs.replay.pieces`: its gaps, and every ``segment``
+  seconds: multiple shooting), each restarted from the logged state;
+* without ``--validate`` logs, every 4th piece (pieces 3, 7, 11, ... counted over all fit logs in order; with
+  fewer than 4 pieces the last one, when there are 2 or more) is held out for the validation and never fitted;
+* one call of the residual is ONE ``predict`` per log with the whole list of candidate parameter sets (so a
+  Jacobian is one batch per log); per signal ``s`` logged, ``(predicted_s - logged_s) / noise_s`` over the
+  fitted rows where the log has a sample (the NaN cells are dropped by the log's own mask, the same for every
+  parameter set), ``noise_s`` from the fit file's ``[signals]`` or else estimated from each log with
+  :func:`~mecanum_twin.logs.replay.noise_level` (never the signal's norm);
+* refused, in one line (:class:`~.spec.FitError`, exit 2): a log whose voltages never change (no excitation),
+  a fitted parameter whose signals (:data:`NEEDS`) no fit log has, ``--validate`` logs with other signal
+  columns than the fit logs.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..params import Params
+from .identifiability import Identification, identify
+from .solve import params_residual
+from .spec import SIGNAL_GROUPS, FitError, FitSpec
+
+DEFAULT_SEGMENT_S = 2.0     # s: pieces when neither --segment nor the fit file's options.segment says
+HOLD_OUT_EVERY = 4          # without --validate, every 4th piece is held out
+MUCH_WORSE = 2.0            # validation RMS (noise units) above this x the fit's: "validation much worse than fit"
+
+# Which logged signals a fitted parameter needs (any one group of the tuple suffices), from the physics:
+# the wheel-side quantities (motor constants, rotor inertia, per-wheel factors, gearbox friction, delay) act
+# on each wheel's torque: only the wheel speeds (or the currents) see a wheel by itself; through the chassis
+# pose the four wheels' effects are summed and mixed with the chassis inertia, and dry friction F_c shows as
+# the dead band of each wheel's speed. The chassis quantities (masses, inertias, geometry, payload, the
+# rollers' floor contact) move the chassis: wheel speeds or pose.
+_WHEEL = ("w", "i")
+_CHASSIS = ("w", "pose")
+NEEDS: dict[str, tuple[str, ...]] = {
+    **{n: _WHEEL for n in ("R_a", "k_a", "k_b", "k_v", "J_m", "r_e", "motor_delay", "R_a_scale", "k_a_scale",
+                           "k_b_scale", "k_v_scale")},
+    "F_c": ("w",),
+    "roller_damping": ("w",),
+    **{n: _CHASSIS for n in ("m_1", "m_2", "J_1", "J_2", "J_3", "r", "l_1", "l_2", "payload_mass",
+                             "floor_friction")},
+}
+GROUP_NAMES = {"w": "wheel speeds (w1..w4)", "i": "currents (i1..i4)", "pose": "pose (x, y, theta)"}
+
+
+def _group_of(signal: str) -> str:
+    return next(g for g, members in SIGNAL_GROUPS.items() if signal in members)
+
+
+def log_signals(log) -> tuple[str, ...]:
+    """The signals a log carries (at least one sample), in replay's order."""
+    from ..logs.replay import SIGNALS, logged
+
+    have = logged(log)
+    return tuple(s for s in SIGNALS if s in have and np.isfinite(have[s]).any())
+
+
+# ------------------------------------------------------------------ checks
+def check_logs(logs: Sequence, names: Sequence[str], spec: FitSpec, validate: Sequence = (),
+               validate_names: Sequence[str] = ()) -> None:
+    """Refuse (FitError, one line) what the fit cannot use; see the module's docstring."""
+    for log, name in zip(logs, names):
+        if not log_signals(log):
+            raise FitError(f"{name}: no logged signal (wheel speeds, pose or currents); allowed: a log with at "
+                           "least one of them to compare the prediction with")
+        if len(log.t) < 3 or not np.any(np.ptp(log.U, axis=0) > 0):
+            raise FitError(f"{name}: no excitation: the voltages U1..U4 are constant over the log, so its data "
+                           "cannot tell the parameters apart; allowed: a log of a varying program "
+                           "(mecanum-twin excite writes one)")
+    groups = {_group_of(s) for log in logs for s in log_signals(log)}
+    for p in spec.params:
+        need = NEEDS.get(p.name, _CHASSIS)
+        if not groups & set(need):
+            raise FitError(f"{spec.source}: {p.key}: the fit logs have no {' or '.join(GROUP_NAMES[g] for g in need)}, "
+                           f"which it needs (docs/calibration.md, 'Which signals a parameter needs'); they have: "
+                           f"{', '.join(GROUP_NAMES[g] for g in sorted(groups)) or 'none'}")
+    fit_cols = sorted({s for log in logs for s in log_signals(log)})
+    for log, name in zip(validate, validate_names):
+        cols = sorted(log_signals(log))
+        if cols != fit_cols:
+            raise FitError(f"--validate {name}: its signal columns ({', '.join(cols)}) differ from the fit logs' "
+                           f"({', '.join(fit_cols)}); allowed: validation logs with the same columns")
+
+
+# ------------------------------------------------------------------ pieces, weights, residual
+def split_pieces(logs: Sequence, segment_s: float | None, hold_out: bool) -> tuple[list[tuple], list[tuple]]:
+    """Per log, the pieces fitted and the pieces held out: ``(fit, held)``, each a list (per log) of tuples of
+    row ranges. ``hold_out``: every :data:`HOLD_OUT_EVERY`-th piece over all logs in order (the last piece
+    when there are fewer; none with a single piece)."""
+    from ..logs.replay import pieces
+
+    per = [pieces(log, segment_s) for log in logs]
+    flat = [(k, pc) for k, ps in enumerate(per) for pc in ps]
+    held_idx: set[int] = set()
+    if hold_out:
+        held_idx = {j for j in range(len(flat)) if j % HOLD_OUT_EVERY == HOLD_OUT_EVERY - 1}
+        if not held_idx and len(flat) >= 2:
+            held_idx = {len(flat) - 1}
+    fit = [tuple(pc for j, (k2, pc) in enumerate(flat) if k2 == k and j not in held_idx) for k in range(len(logs))]
+    held = [tuple(pc for j, (k2, pc) in enumerate(flat) if k2 == k and j in held_idx) for k in range(len(logs))]
+    return fit, held
+
+
+def with_pieces(log, cut: tuple):
+    """``log`` whose segments are exactly the row ranges ``cut``: ``predict(..., segment_s=None)`` replays those
+    pieces only (the other rows stay NaN)."""
+    return dataclasses.replace(log, segments=tuple(cut))
+
+
+def noise_floor(spec: FitSpec, log) -> dict[str, float]:
+    """Per signal of ``log``: the noise (1 sigma) its residual is divided by: the fit file's ``[signals]``
+    noise, else the log's own estimate (:func:`~mecanum_twin.logs.replay.noise_level`); an estimate of 0 (a
+    signal constant to the bit) takes the smallest positive one of its group, else 1 (the signal's unit)."""
+    from ..logs.replay import noise_level
+
+    est = noise_level(log)
+    out = {}
+    for s in log_signals(log):
+        given = spec.signals.get(s, {}).get("noise")
+        if given is not None:
+            out[s] = float(given)
+            continue
+        v = est.get(s)
+        if not v or not v > 0:
+            group = [est.get(t) for t in SIGNAL_GROUPS[_group_of(s)] if est.get(t)]
+            v = min(group) if group else 1.0
+        out[s] = float(v)
+    return out
+
+
+def _mask(log, cut: tuple) -> dict[str, np.ndarray]:
+    from ..logs.replay import logged
+
+    rows = np.zeros(len(log.t), bool)
+    for a, b in cut:
+        rows[a:b] = True
+    have = logged(log)
+    return {s: rows & np.isfinite(have[s]) for s in log_signals(log)}
+
+
+@dataclass
+class _Part:
+    """One log's share of the residual: its pieces, the rows compared per signal, the factors."""
+
+    log: object
+    cut: tuple
+    mask: dict[str, np.ndarray]
+    factor: dict[str, float]       # weight / noise per signal (0: dropped)
+
+
+def _parts(spec: FitSpec, logs: Sequence, cuts: Sequence[tuple], noises: Sequence[dict]) -> list[_Part]:
+    out = []
+    for log, cut, noise in zip(logs, cuts, noises):
+        if not cut:
+            continue
+        f = {s: spec.signals.get(s, {}).get("weight", 1.0) / noise[s] for s in noise}
+        out.append(_Part(with_pieces(log, cut), tuple(cut), _mask(log, cut), f))
+    return out
+
+
+class _Replays:
+    """Counts the engine time and the replays; raises KeyboardInterrupt where a replay was interrupted."""
+
+    def __init__(self, plant: str, plant_options: dict | None):
+        self.plant, self.options = plant, plant_options
+        self.engine_s = 0.0
+        self.calls = 0
+
+    def __call__(self, log, params: list[Params]):
+        from ..logs.replay import predict
+
+        pred = predict(log, self.plant, params, None, self.options)
+        self.calls += 1
+        self.engine_s += pred.engine_time_s
+        if pred.interrupted:
+            raise KeyboardInterrupt
+        return pred
+
+
+def _residual_fn(parts: list[_Part], replay: _Replays) -> Callable[[list[Params]], list[np.ndarray]]:
+    from ..logs.replay import logged, predicted
+
+    logged_parts = [logged(pt.log) for pt in parts]
+
+    def fn(ps: list[Params]) -> list[np.ndarray]:
+        chunks: list[list[np.ndarray]] = [[] for _ in ps]
+        for pt, have in zip(parts, logged_parts):
+            pred = replay(pt.log, ps)
+            for k in range(len(ps)):
+                got = predicted(pred, k)
+                for s, f in pt.factor.items():
+                    if f == 0.0:
+                        continue
+                    m = pt.mask[s]
+                    chunks[k].append(f * (got[s][m] - have[s][m]))
+        return [np.concatenate(c) if c else np.zeros(0) for c in chunks]
+    return fn
+
+
+def signal_rms(parts: list[_Part], replay: _Replays, ps: list[Params]) -> list[dict[str, float]]:
+    """Per parameter set: the RMS of predicted - logged per signal over the parts' compared rows (in the
+    signal's unit), pooled over the logs; ``"weighted"``: the RMS of all weighted cells (noise units)."""
+    from ..logs.replay import logged, predicted
+
+    sums = [dict() for _ in ps]
+    for pt in parts:
+        have = logged(pt.log)
+        pred = replay(pt.log, ps)
+        for k in range(len(ps)):
+            got = predicted(pred, k)
+            for s, f in pt.factor.items():
+                m = pt.mask[s]
+                e = got[s][m] - have[s][m]
+                a, n, wa, wn = sums[k].get(s, (0.0, 0, 0.0, 0))
+                sums[k][s] = (a + float(e @ e), n + e.size, wa + float((f * e) @ (f * e)), wn + e.size)
+    out = []
+    for acc in sums:
+        d = {s: math.sqrt(a / n) if n else float("nan") for s, (a, n, _, _) in acc.items()}
+        wa = sum(v[2] for v in acc.values())
+        wn = sum(v[3] for v in acc.values())
+        d["weighted"] = math.sqrt(wa / wn) if wn else float("nan")
+        out.append(d)
+    return out
+
+
+# ------------------------------------------------------------------ the whole
+@dataclass
+class IdentifyResult:
+    idf: Identification
+    base: Params
+    identified: Params
+    fit: dict[str, float]                       # per signal RMS over the fitted pieces, identified parameters
+    validation: dict[str, dict[str, float]] | None   # {"nominal": {...}, "identified": {...}} or None
+    validation_source: str                      # "--validate logs" / "held-out pieces (every 4th)" / "none"
+    noise: dict[str, float]                     # per signal noise floor (mean over the fit logs)
+    pieces_fit: int
+    pieces_held: int
+    wall_s: float
+    engine_s: float
+    replays: int
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def status(self) -> str:
+        return self.idf.status
+
+    def to_json(self) -> dict:
+        from .outputs import summary
+
+        out = summary(self.idf)
+        out.update(fit=self.fit, validation=self.validation, validation_source=self.validation_source,
+                   noise_floor=self.noise, pieces={"fit": self.pieces_fit, "held_out": self.pieces_held},
+                   wall_s=self.wall_s, engine_s=self.engine_s, replays=self.replays, warnings=self.warnings)
+        return out
+
+
+def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, validate: Sequence = (),
+                  segment_s: float | None = None, base: Params = Params(), names: Sequence[str] | None = None,
+                  validate_names: Sequence[str] | None = None, plant_options: dict | None = None) -> IdentifyResult:
+    """Identify ``spec``'s parameters from ``logs`` (:class:`~mecanum_twin.logs.format.Log`) on ``plant``
+    (default the spec's), nominal ``base``; validated on ``validate`` logs, else on held-out pieces. A
+    KeyboardInterrupt during the fit gives the best estimate so far (status ``"interrupted"``); one during the
+    validation leaves it None."""
+    t0 = time.perf_counter()
+    plant = plant or spec.plant
+    names = list(names or [f"log {k + 1}" for k in range(len(logs))])
+    validate_names = list(validate_names or [f"validation log {k + 1}" for k in range(len(validate))])
+    if not logs:
+        raise FitError("identify: no log given; allowed: one or more logs")
+    check_logs(logs, names, spec, validate, validate_names)
+    seg = segment_s if segment_s is not None else (spec.options.segment or DEFAULT_SEGMENT_S)
+    fit_cuts, held_cuts = split_pieces(logs, seg, hold_out=not validate)
+    if not any(fit_cuts):
+        raise FitError("identify: nothing left to fit after holding out the validation pieces; allowed: a longer "
+                       "log, a shorter --segment, or --validate logs")
+    noises = [noise_floor(spec, log) for log in logs]
+    replay = _Replays(plant, plant_options)
+    fit_parts = _parts(spec, logs, fit_cuts, noises)
+    residual = params_residual(spec, _residual_fn(fit_parts, replay), base)
+    idf = identify(residual, spec)
+    identified = spec.to_params(idf.result.values, base)
+    warnings: list[str] = []
+    fit_rms: dict[str, float] = {}
+    validation = None
+    source = "none"
+    try:
+        fit_rms = signal_rms(fit_parts, replay, [identified])[0]
+        if validate:
+            from ..logs.replay import pieces
+
+            vnoise = [noise_floor(spec, log) for log in validate]
+            vparts = _parts(spec, validate, [pieces(log, seg) for log in validate], vnoise)
+            source = "--validate logs"
+        else:
+            vparts = _parts(spec, logs, held_cuts, noises)
+            source = f"held-out pieces (every {HOLD_OUT_EVERY}th of the fit logs' {seg:g} s pieces)" if vparts else "none"
+        if vparts:
+            nom, ide = signal_rms(vparts, replay, [base, identified])
+            validation = {"nominal": nom, "identified": ide}
+            if ide["weighted"] > MUCH_WORSE * fit_rms["weighted"]:
+                warnings.append(f"validation much worse than fit: {ide['weighted']:.3g} against {fit_rms['weighted']:.3g} "
+                                "(RMS in noise units): an unmodelled effect, or overfitting")
+    except KeyboardInterrupt:
+        warnings.append("interrupted during the validation: no validation errors")
+        if idf.status != "interrupted":
+            idf.result.status = "interrupted"
+    pooled: dict[str, list[float]] = {}
+    for nz in noises:
+        for s, v in nz.items():
+            pooled.setdefault(s, []).append(v)
+    noise = {s: float(np.mean(v)) for s, v in pooled.items()}
+    return IdentifyResult(idf, base, identified, fit_rms, validation, source, noise,
+                          sum(len(c) for c in fit_cuts), sum(len(c) for c in held_cuts) if not validate else 0,
+                          time.perf_counter() - t0, replay.engine_s, replay.calls, warnings)
+
+
+__all__ = ["NEEDS", "DEFAULT_SEGMENT_S", "HOLD_OUT_EVERY", "IdentifyResult", "identify_logs", "check_logs",
+           "split_pieces", "noise_floor", "log_signals"]
