@@ -38,13 +38,18 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key, dotted for tables (trajectory.omega=0.5, params.m_1=9); "
                         "VALUE is a TOML value, else a bare string; repeat for several keys")
+    p.add_argument("--params", metavar="FILE.toml", help="the plant's parameters from a file's [plant_params] table "
+                   "(as identify writes: identified.toml), applied before --set")
     p.add_argument("--out", metavar="DIR", help="output directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _load(args, **fixed: str) -> Scenario:
-    """The scenario file with ``--set`` applied, then ``fixed`` (``--method``/``--plant`` shorthands win)."""
-    overrides = list(args.overrides) + [f"{k}={v}" for k, v in fixed.items() if v is not None]
+    """The scenario file with ``--params``, then ``--set`` applied, then ``fixed`` (``--method``/``--plant`` win)."""
+    from .identify.command import params_overrides
+
+    overrides = (params_overrides(args.params) + list(args.overrides)
+                 + [f"{k}={v}" for k, v in fixed.items() if v is not None])
     return load_scenario(args.scenario, overrides)
 
 

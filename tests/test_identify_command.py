@@ -183,3 +183,21 @@ def test_noise_weights_from_the_log_not_the_norm():
     assert 0.8e-4 < nz["x"] < 1.3e-4 and 0.8e-4 < nz["y"] < 1.3e-4, nz
     given = parse_fit({"plant": "ideal", "fit": FIT, "signals": {"w": {"noise": 0.1}}})
     assert noise_floor(given, noisy)["w1"] == 0.1
+
+
+def test_run_params_reads_identified_toml(tmp_path):
+    """``run --params identified.toml`` gives the plant the identified values (before --set): the twin's log
+    of the run names them, bit for bit."""
+    from mecanum_twin.logs.excite import write_experiment
+    from mecanum_twin.logs.format import read_log
+
+    _, scenario = write_experiment(tmp_path / "ex", 10.0)
+    (tmp_path / "identified.toml").write_text("[plant_params]\nk_a = 0.014197383990968787\nm_1 = 8.1\n"
+                                              "k_a_scale = [1.0, 1.01, 1.0, 0.99]\n")
+    assert main(["run", str(scenario), "--quiet", "--params", str(tmp_path / "identified.toml"), "--set",
+                 "plant_params.m_1=8.2", "--out", str(tmp_path / "r"), "--log-out", str(tmp_path / "r.csv")]) == 0
+    p = read_log(tmp_path / "r.csv").metadata["params"]
+    assert p["k_a"] == 0.014197383990968787 and p["m_1"] == 8.2 and p["k_a_scale"] == [1.0, 1.01, 1.0, 0.99]
+    (tmp_path / "bad.toml").write_text("[params]\nk_a = 1.0\n")
+    assert main(["run", str(scenario), "--quiet", "--params", str(tmp_path / "bad.toml"), "--out",
+                 str(tmp_path / "r2")]) == 2

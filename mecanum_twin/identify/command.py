@@ -14,7 +14,7 @@ from ..errors import EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, choice_ar
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("identify", help="fit the plant's parameters to logs, with 95 % intervals and a "
+    p = subparsers.add_parser("identify", help="fit the plant's parameters to logs, with 95 %% intervals and a "
                               "validation on data the fit never saw",
                               description="Identify the plant parameters a fit file names from logs (CSV, a run "
                               "directory, or ROS 2 bags with --topics) by least squares on the replay over "
@@ -142,3 +142,22 @@ def _cmd_identify(args) -> int:
     if res.status == "interrupted":
         return EXIT_INTERRUPTED
     return EXIT_OK if res.status == "converged" else EXIT_INCOMPLETE
+
+
+def params_overrides(params_file: str | None) -> list[str]:
+    """``run``/``compare --params FILE``: the file's ``[plant_params]`` table (identified.toml) as ``--set
+    plant_params.NAME=VALUE`` overrides, checked by the scenario's declarations like any ``--set``."""
+    if params_file is None:
+        return []
+    from ..scenario import ScenarioError
+    from ..tomlfile import read_toml
+
+    raw, _ = read_toml(Path(params_file), ScenarioError, "params file")
+    table = raw.get("plant_params")
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{params_file}: no [plant_params] table; allowed: a file with a [plant_params] table "
+                            "of Params fields (as identify writes)")
+
+    def toml(v) -> str:
+        return "[" + ", ".join(toml(x) for x in v) + "]" if isinstance(v, list) else repr(v)
+    return [f"plant_params.{k}={toml(v)}" for k, v in table.items()]
