@@ -201,3 +201,13 @@ def test_run_params_reads_identified_toml(tmp_path):
     (tmp_path / "bad.toml").write_text("[params]\nk_a = 1.0\n")
     assert main(["run", str(scenario), "--quiet", "--params", str(tmp_path / "bad.toml"), "--out",
                  str(tmp_path / "r2")]) == 2
+
+
+def test_same_result_for_one_and_two_jobs():
+    """--jobs 2 splits each log's pieces over two processes; the residual's order is piece-major, so the fit
+    is the same, bit for bit (values, intervals, errors)."""
+    log = make_log(TRUTH)
+    one = identify_logs([log], spec(), segment_s=0.5, jobs=1)
+    two = identify_logs([log], spec(), segment_s=0.5, jobs=2)
+    assert np.array_equal(one.idf.result.values, two.idf.result.values)
+    assert one.idf.parameters() == two.idf.parameters() and one.fit == two.fit and one.validation == two.validation

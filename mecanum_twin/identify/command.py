@@ -10,7 +10,7 @@ import argparse
 import math
 from pathlib import Path
 
-from ..errors import EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, choice_arg, seconds_arg
+from ..errors import EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, choice_arg, count_arg, seconds_arg
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -32,6 +32,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "else 2 s)")
     p.add_argument("--params", metavar="FILE.toml", default=None,
                    help="the nominal parameters: a [plant_params] table (default Table 1's)")
+    p.add_argument("--jobs", type=count_arg, default=1, metavar="N",
+                   help="processes to split each batch's replays over (each log's pieces in N chunks; the same "
+                        "result for any N; default 1)")
     p.add_argument("--topics", metavar="MAP.toml", default=None, help="the LOGs are ROS 2 bags read through this map")
     p.add_argument("--out", default="identify", metavar="DIR", help="output directory (default ./identify)")
     p.set_defaults(func=_cmd_identify)
@@ -122,7 +125,7 @@ def _cmd_identify(args) -> int:
     check_logs(logs, args.logs, spec, vlogs, args.validate)      # refuse before creating --out
     out = make_out_dir(args.out)
     res = identify_logs(logs, spec, validate=vlogs, segment_s=args.segment, base=base, names=args.logs,
-                        validate_names=args.validate)
+                        validate_names=args.validate, jobs=args.jobs)
     header = (f"logs: {', '.join(args.logs)}; plant: {spec.plant}"
               + ("; INTERRUPTED: the best estimate so far" if res.status == "interrupted" else ""))
     atomic_write(out / "identified.toml", identified_toml(res.idf, base, header=header))

@@ -169,42 +169,100 @@ def _parts(spec: FitSpec, logs: Sequence, cuts: Sequence[tuple], noises: Sequenc
     return out
 
 
-class _Replays:
-    """Counts the engine time and the replays; raises KeyboardInterrupt where a replay was interrupted."""
+def _chunk_residuals(log, cut: tuple, mask: dict, factor: dict, plant: str, options, ps: list[Params]):
+    """One replay of the pieces ``cut`` of ``log`` for every parameter set: per set, the weighted residual in
+    piece-major order (per piece, per signal, its compared rows), and the engine time. The order depends on
+    the pieces only, so splitting the pieces over processes gives the same vector, bit for bit."""
+    from ..logs.replay import logged, predict, predicted
 
-    def __init__(self, plant: str, plant_options: dict | None):
-        self.plant, self.options = plant, plant_options
+    pred = predict(with_pieces(log, cut), plant, ps, None, options)
+    if pred.interrupted:
+        raise KeyboardInterrupt
+    have = logged(log)
+    out = []
+    for k in range(len(ps)):
+        got = predicted(pred, k)
+        parts = []
+        for a, b in cut:
+            for s, f in factor.items():
+                if f == 0.0:
+                    continue
+                m = mask[s][a:b]
+                parts.append(f * (got[s][a:b][m] - have[s][a:b][m]))
+        out.append(np.concatenate(parts) if parts else np.zeros(0))
+    return out, pred.engine_time_s
+
+
+_WORK: dict = {}
+
+
+def _worker_init(parts, plant, options) -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's: it stops waiting and writes
+    _WORK.update(parts=parts, plant=plant, options=options)
+
+
+def _worker(k: int, cut: tuple, ps: list[Params]):
+    pt = _WORK["parts"][k]
+    return _chunk_residuals(pt.log, cut, pt.mask, pt.factor, _WORK["plant"], _WORK["options"], ps)
+
+
+class _Replays:
+    """The residual's replays: in this process, or with ``jobs > 1`` each log's pieces split into ``jobs``
+    contiguous chunks over a process pool (same vector: piece-major order). Counts replays and engine time."""
+
+    def __init__(self, plant: str, plant_options: dict | None, jobs: int = 1):
+        self.plant, self.options, self.jobs = plant, plant_options, max(1, int(jobs))
         self.engine_s = 0.0
         self.calls = 0
+        self.pool = None
+        self.pool_parts: list | None = None
 
-    def __call__(self, log, params: list[Params]):
-        from ..logs.replay import predict
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
 
-        pred = predict(log, self.plant, params, None, self.options)
-        self.calls += 1
-        self.engine_s += pred.engine_time_s
-        if pred.interrupted:
-            raise KeyboardInterrupt
-        return pred
+    def _chunks(self, cut: tuple) -> list[tuple]:
+        n = min(self.jobs, len(cut))
+        bounds = np.linspace(0, len(cut), n + 1).round().astype(int)
+        return [tuple(cut[a:b]) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+    def residuals(self, parts: list["_Part"], ps: list[Params]) -> list[np.ndarray]:
+        """Per parameter set, the weighted residual over ``parts`` (logs in order, pieces in order)."""
+        if self.jobs == 1:
+            chunks = []
+            for pt in parts:
+                r, e = _chunk_residuals(pt.log, pt.cut, pt.mask, pt.factor, self.plant, self.options, ps)
+                self.calls += 1
+                self.engine_s += e
+                chunks.append(r)
+        else:
+            if self.pool is None or self.pool_parts is not parts:
+                self.close()
+                import multiprocessing
+                from concurrent.futures import ProcessPoolExecutor
+
+                from ..runner import limit_blas_threads
+
+                limit_blas_threads()
+                self.pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context(),
+                                                initializer=_worker_init, initargs=(parts, self.plant, self.options))
+                self.pool_parts = parts
+            futures = [self.pool.submit(_worker, k, c, ps) for k, pt in enumerate(parts) for c in self._chunks(pt.cut)]
+            chunks = []
+            for f in futures:
+                r, e = f.result()
+                self.calls += 1
+                self.engine_s += e
+                chunks.append(r)
+        return [np.concatenate([c[k] for c in chunks]) if chunks else np.zeros(0) for k in range(len(ps))]
 
 
 def _residual_fn(parts: list[_Part], replay: _Replays) -> Callable[[list[Params]], list[np.ndarray]]:
-    from ..logs.replay import logged, predicted
-
-    logged_parts = [logged(pt.log) for pt in parts]
-
     def fn(ps: list[Params]) -> list[np.ndarray]:
-        chunks: list[list[np.ndarray]] = [[] for _ in ps]
-        for pt, have in zip(parts, logged_parts):
-            pred = replay(pt.log, ps)
-            for k in range(len(ps)):
-                got = predicted(pred, k)
-                for s, f in pt.factor.items():
-                    if f == 0.0:
-                        continue
-                    m = pt.mask[s]
-                    chunks[k].append(f * (got[s][m] - have[s][m]))
-        return [np.concatenate(c) if c else np.zeros(0) for c in chunks]
+        return replay.residuals(parts, ps)
     return fn
 
 
@@ -213,10 +271,16 @@ def signal_rms(parts: list[_Part], replay: _Replays, ps: list[Params]) -> list[d
     signal's unit), pooled over the logs; ``"weighted"``: the RMS of all weighted cells (noise units)."""
     from ..logs.replay import logged, predicted
 
+    from ..logs.replay import predict
+
     sums = [dict() for _ in ps]
     for pt in parts:
         have = logged(pt.log)
-        pred = replay(pt.log, ps)
+        pred = predict(pt.log, replay.plant, ps, None, replay.options)
+        replay.calls += 1
+        replay.engine_s += pred.engine_time_s
+        if pred.interrupted:
+            raise KeyboardInterrupt
         for k in range(len(ps)):
             got = predicted(pred, k)
             for s, f in pt.factor.items():
@@ -267,9 +331,12 @@ class IdentifyResult:
 
 def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, validate: Sequence = (),
                   segment_s: float | None = None, base: Params = Params(), names: Sequence[str] | None = None,
-                  validate_names: Sequence[str] | None = None, plant_options: dict | None = None) -> IdentifyResult:
+                  validate_names: Sequence[str] | None = None, plant_options: dict | None = None,
+                  jobs: int = 1) -> IdentifyResult:
     """Identify ``spec``'s parameters from ``logs`` (:class:`~mecanum_twin.logs.format.Log`) on ``plant``
-    (default the spec's), nominal ``base``; validated on ``validate`` logs, else on held-out pieces. A
+    (default the spec's), nominal ``base``; validated on ``validate`` logs, else on held-out pieces. ``jobs``:
+    processes the fit's replays are split over (each log's pieces in contiguous chunks, the residual in
+    piece-major order: the same result, bit for bit, for any number; the validation runs here). A
     KeyboardInterrupt during the fit gives the best estimate so far (status ``"interrupted"``); one during the
     validation leaves it None."""
     t0 = time.perf_counter()
@@ -285,10 +352,13 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
         raise FitError("identify: nothing left to fit after holding out the validation pieces; allowed: a longer "
                        "log, a shorter --segment, or --validate logs")
     noises = [noise_floor(spec, log) for log in logs]
-    replay = _Replays(plant, plant_options)
+    replay = _Replays(plant, plant_options, jobs)
     fit_parts = _parts(spec, logs, fit_cuts, noises)
     residual = params_residual(spec, _residual_fn(fit_parts, replay), base)
-    idf = identify(residual, spec)
+    try:
+        idf = identify(residual, spec)
+    finally:
+        replay.close()
     identified = spec.to_params(idf.result.values, base)
     warnings: list[str] = []
     fit_rms: dict[str, float] = {}
