@@ -4,7 +4,7 @@
 
 The data: ``excite``'s default 60 s floor program (multisines 0.5-200 Hz in (v_x, v_y, omega) through E)
 played on the ideal plant with hidden parameters (k_a +8 %, R_a -5 %, k_v +30 %, m_1 +10 %, k_b -4 %,
-J_1 -10 %), logged noise-free with wheel speeds, pose and currents; fitted over 2 s pieces (every 4th
+wheel 2's k_a_scale +5 %), logged noise-free with wheel speeds, pose and currents; fitted over 2 s pieces (every 4th
 held out) with :func:`mecanum_twin.identify.run.identify_logs`, the command's library call. Printed beside
 each target: the ideal model's wall time (target: under 60 s on this machine); and, on the twin (unless
 ``--no-twin``), a ``--twin-seconds`` cut of the same data (the twin's full 60 s does not fit a test budget
@@ -34,13 +34,13 @@ from mecanum_twin.logs.replay import motor_current, predict  # noqa: E402
 from mecanum_twin.params import Params  # noqa: E402
 
 P = Params()
-TRUTH = P.replace(k_a=P.k_a * 1.08, R_a=P.R_a * 0.95, k_v=P.k_v * 1.3, m_1=P.m_1 * 1.1, k_b=P.k_b * 0.96, J_1=P.J_1 * 0.9)
+TRUTH = P.replace(k_a=P.k_a * 1.08, R_a=P.R_a * 0.95, k_v=P.k_v * 1.3, m_1=P.m_1 * 1.1, k_b=P.k_b * 0.96, k_a_scale=(1.0, 1.05, 1.0, 1.0))
 FIT = {"plant_params.k_a": {"lo": 0.005, "hi": 0.03, "log": True},
        "plant_params.R_a": {"lo": 1.0, "hi": 4.0, "log": True},
        "plant_params.k_v": {"lo": 1e-4, "hi": 1e-2, "log": True},
        "plant_params.m_1": {"lo": 4.0, "hi": 12.0},
        "plant_params.k_b": {"lo": 0.005, "hi": 0.03, "log": True},
-       "plant_params.J_1": {"lo": 0.1, "hi": 1.0, "log": True}}
+       "plant_params.k_a_scale[1]": {"lo": 0.8, "hi": 1.2}}
 
 
 def data(plant: str, seconds: float | None = None) -> Log:
@@ -58,7 +58,8 @@ def show(name: str, res, target: str) -> None:
           f"{res.replays} replays, {len(res.idf.rounds)} round(s), frozen {list(res.idf.frozen)}")
     for key, e in par.items():
         n = key.removeprefix("plant_params.")
-        t = getattr(TRUTH, n)
+        t = getattr(TRUTH, n.split("[")[0])
+        t = t[int(n[-2])] if "[" in n else t
         err = "" if t == 0 else f" ({100 * (e['value'] / t - 1):+.3f} %)"
         print(f"  {n}: truth {t:.6g} -> {e['value']:.6g}{err}, ci95 {e['ci95']}")
 
