@@ -7,6 +7,7 @@ import json
 import tomllib
 
 import numpy as np
+import pytest
 
 from mecanum_twin.cli import main
 from mecanum_twin.identify import parse_fit
@@ -211,3 +212,28 @@ def test_same_result_for_one_and_two_jobs():
     two = identify_logs([log], spec(), segment_s=0.5, jobs=2)
     assert np.array_equal(one.idf.result.values, two.idf.result.values)
     assert one.idf.parameters() == two.idf.parameters() and one.fit == two.fit and one.validation == two.validation
+
+
+def test_twin_noise_free_recovery_with_a_validation_log():
+    """On the twin: 0.5 s of the program's x part (data from the twin itself, one piece each, so the replay
+    restarts where the data started), k_a +8 %, k_v +30 %; fitting k_a, R_a, k_v from wheel speeds and pose
+    flags the pair and brings the motor gain and the damping back to 0.5 % (measured: 3e-6); the validation log
+    (the y part of another seed) drops to rounding level. The noise is given in [signals]: the levels
+    estimated from noise-free twin data are rounding noise (1e-10 on a heading that hardly moves), whose
+    weights would let the contact jitter rule the fit."""
+    pytest.importorskip("mujoco")
+    truth = P.replace(k_a=P.k_a * 1.08, k_v=P.k_v * 1.3)
+
+    def twin_log(seed, a, b):
+        ex = program(seed).slice(a, b)
+        pr = predict(ex, "mujoco", truth)
+        return Log(ex.t, ex.U, w=pr.w[0], pose=pr.pose[0], metadata={"control_period": 0.001})
+
+    s = parse_fit({"plant": "mujoco", "signals": {"w": {"noise": 0.01}, "pose": {"noise": 1e-4}},
+                   "fit": {k: FIT[k] for k in ("plant_params.k_a", "plant_params.R_a", "plant_params.k_v")}})
+    res = identify_logs([twin_log(0, 200, 700)], s, validate=[twin_log(1, 900, 1400)], segment_s=10.0)
+    assert res.status == "converged" and list(res.idf.frozen) == [1]
+    for name in ("motor_gain", "motor_damping"):
+        assert abs(getattr(res.identified, name) / getattr(truth, name) - 1) < 5e-3, name
+    assert res.validation["identified"]["weighted"] < 1e-3 * res.validation["nominal"]["weighted"]
+    assert res.engine_s > 0

@@ -3,9 +3,9 @@ solver over a given residual with the batched Jacobian (:mod:`.solve`), the iden
 (:mod:`.identifiability`) and what a result writes (:mod:`.outputs`: identified.toml, identify.json's parameter
 part, report.md's tables).
 
-The residual is a function the caller gives: a list of parameter vectors (one batch) in, a list of weighted
-residual vectors out. Not wired yet: the ``identify`` command and the replay-based residual (``logs.replay``'s
-``predict`` over the log's segments, :func:`~.solve.params_residual` turning it into a :data:`~.solve.Residual`).
+The residual is a function of a list of parameter vectors (one batch) in, a list of weighted residual vectors
+out. :mod:`.run` builds it from the replay over the logs' pieces (``identify_logs``, the library call of the
+``identify`` command, :mod:`.command`).
 """
 from .identifiability import Analysis, Identification, analyze, identify, intervals
 from .solve import FitResult, Residual, ResidualError, fit, jacobian, params_residual

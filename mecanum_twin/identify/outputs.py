@@ -7,7 +7,7 @@
   per-signal errors it gets from the replay, and ``engine_s``);
 * :func:`parameter_table`: report.md's parameter table, and :func:`correlation_table` its correlation matrix.
 
-Not wired yet: the command that writes them (docs/calibration.md).
+The ``identify`` command (:mod:`.command`) writes them, with the errors of :mod:`.run`.
 """
 from __future__ import annotations
 
