@@ -34,7 +34,8 @@ from mecanum_twin.logs.replay import motor_current, predict  # noqa: E402
 from mecanum_twin.params import Params  # noqa: E402
 
 P = Params()
-TRUTH = P.replace(k_a=P.k_a * 1.08, R_a=P.R_a * 0.95, k_v=P.k_v * 1.3, m_1=P.m_1 * 1.1, k_b=P.k_b * 0.96, k_a_scale=(1.0, 1.05, 1.0, 1.0))
+TRUTH = P.replace(k_a=P.k_a * 1.08, R_a=P.R_a * 0.95, k_v=P.k_v * 1.3, m_1=P.m_1 * 1.1, k_b=P.k_b * 0.96,
+                  k_a_scale=(1.0, 1.05, 1.0, 1.0))
 FIT = {"plant_params.k_a": {"lo": 0.005, "hi": 0.03, "log": True},
        "plant_params.R_a": {"lo": 1.0, "hi": 4.0, "log": True},
        "plant_params.k_v": {"lo": 1e-4, "hi": 1e-2, "log": True},

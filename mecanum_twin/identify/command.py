@@ -70,7 +70,8 @@ def error_table(res) -> str:
     for s in sigs:
         rows.append(f"| `{s}` | {_g(res.noise.get(s))} | {_g(res.fit.get(s))} | {_g(v.get('nominal', {}).get(s))} | "
                     f"{_g(v.get('identified', {}).get(s))} |")
-    rows.append(f"| all, noise units | 1 | {_g(res.fit.get('weighted'))} | {_g(v.get('nominal', {}).get('weighted'))} | "
+    rows.append(f"| all, noise units | 1 | {_g(res.fit.get('weighted'))} | "
+                f"{_g(v.get('nominal', {}).get('weighted'))} | "
                 f"{_g(v.get('identified', {}).get('weighted'))} |")
     return "\n".join(rows) + "\n"
 
@@ -152,7 +153,8 @@ def params_overrides(params_file: str | None) -> list[str]:
     plant_params.NAME=VALUE`` overrides, checked by the scenario's declarations like any ``--set``."""
     if params_file is None:
         return []
-    from ..scenario import ScenarioError
+    from ..params import Params
+    from ..scenario import ScenarioError, _params
     from ..tomlfile import read_toml
 
     raw, _ = read_toml(Path(params_file), ScenarioError, "params file")
@@ -160,6 +162,7 @@ def params_overrides(params_file: str | None) -> list[str]:
     if not isinstance(table, dict):
         raise ScenarioError(f"{params_file}: no [plant_params] table; allowed: a file with a [plant_params] table "
                             "of Params fields (as identify writes)")
+    _params(params_file, "plant_params", table, Params())     # a bad key or value named with this file
 
     def toml(v) -> str:
         return "[" + ", ".join(toml(x) for x in v) + "]" if isinstance(v, list) else repr(v)

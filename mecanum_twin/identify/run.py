@@ -374,13 +374,14 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
             source = "--validate logs"
         else:
             vparts = _parts(spec, logs, held_cuts, noises)
-            source = f"held-out pieces (every {HOLD_OUT_EVERY}th of the fit logs' {seg:g} s pieces)" if vparts else "none"
+            source = (f"held-out pieces (every {HOLD_OUT_EVERY}th of the fit logs' {seg:g} s pieces)" if vparts
+                      else "none")
         if vparts:
             nom, ide = signal_rms(vparts, replay, [base, identified])
             validation = {"nominal": nom, "identified": ide}
             if ide["weighted"] > MUCH_WORSE * fit_rms["weighted"]:
-                warnings.append(f"validation much worse than fit: {ide['weighted']:.3g} against {fit_rms['weighted']:.3g} "
-                                "(RMS in noise units): an unmodelled effect, or overfitting")
+                warnings.append(f"validation much worse than fit: {ide['weighted']:.3g} against "
+                                f"{fit_rms['weighted']:.3g} (RMS in noise units): an unmodelled effect, or overfitting")
     except KeyboardInterrupt:
         warnings.append("interrupted during the validation: no validation errors")
         if idf.status != "interrupted":
