@@ -38,13 +38,18 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key, dotted for tables (trajectory.omega=0.5, params.m_1=9); "
                         "VALUE is a TOML value, else a bare string; repeat for several keys")
+    p.add_argument("--params", metavar="FILE.toml", help="the plant's parameters from a file's [plant_params] table "
+                   "(as identify writes: identified.toml), applied before --set")
     p.add_argument("--out", metavar="DIR", help="output directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _load(args, **fixed: str) -> Scenario:
-    """The scenario file with ``--set`` applied, then ``fixed`` (``--method``/``--plant`` shorthands win)."""
-    overrides = list(args.overrides) + [f"{k}={v}" for k, v in fixed.items() if v is not None]
+    """The scenario file with ``--params``, then ``--set`` applied, then ``fixed`` (``--method``/``--plant`` win)."""
+    from .identify.command import params_overrides
+
+    overrides = (params_overrides(args.params) + list(args.overrides)
+                 + [f"{k}={v}" for k, v in fixed.items() if v is not None])
     return load_scenario(args.scenario, overrides)
 
 
@@ -362,11 +367,12 @@ def _cmd_view(args) -> int:
 from .reproduction.command import add_parser as _add_reproduce  # noqa: E402  (its logic lives in reproduction/command.py)
 from .sweep.command import add_parser as _add_sweep  # noqa: E402  (its logic lives in sweep/)
 from .tune.command import add_parser as _add_tune  # noqa: E402  (its logic lives in tune/)
+from .identify.command import add_parser as _add_identify  # noqa: E402  (its logic lives in identify/)
 from .logs.command import add_excite_parser as _add_excite  # noqa: E402  (its logic lives in logs/)
 from .logs.command import add_log_parser as _add_log, add_replay_parser as _add_replay  # noqa: E402
 
 COMMANDS = (_add_run, _add_compare, _add_scenarios, _add_view, _add_reproduce, _add_sweep, _add_tune, _add_log,
-            _add_excite, _add_replay)
+            _add_excite, _add_replay, _add_identify)
 
 
 def build_parser() -> argparse.ArgumentParser:
