@@ -43,6 +43,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="fix a scenario key for every run, as the file's [set] (duration=4 for a quick look); "
                         "VALUE is a TOML value; repeat for several keys")
+    p.add_argument("--params", metavar="FILE.toml", help="the plant's parameters from a file's [plant_params] table "
+                   "(as identify writes: identified.toml), applied to the base scenario before the sweep's keys")
     p.add_argument("--out", metavar="DIR", help="output directory (default: runs/sweep-<name>)")
     p.add_argument("--resume", action="store_true",
                    help="run only the runs missing in DIR (an interrupted sweep of the same file)")
@@ -70,6 +72,17 @@ def _claims(out: Path) -> None:
         print(f"wrote {out}/claims.md (no heat maps: {exc})")
 
 
+def _apply_params(sweep, params_file: str | None) -> None:
+    """``--params FILE``: the file's ``[plant_params]`` into the base scenario, so the sweep's [set], grids and
+    draws (relative ones included) and ``--set`` apply on top of it, as on ``run``."""
+    from ..identify.command import params_overrides
+    from .expand import set_key
+
+    for item in params_overrides(params_file):
+        k, v = item.split("=", 1)
+        set_key(sweep.base_raw, k, parse_value(v), str(params_file), f"--params {params_file}")
+
+
 def main(args) -> int:
     from .outputs import format_summary, incomplete_message, read_findings
     from .run import run_sweep
@@ -78,6 +91,7 @@ def main(args) -> int:
     try:
         check_backend(args.backend, args.address)
         sweep = load_sweep(args.sweep, **max_runs_kwargs(args))
+        _apply_params(sweep, args.params)
         for item in args.overrides:
             if "=" not in item:
                 return _error(f"--set: {item!r}: expected KEY=VALUE, e.g. duration=4")

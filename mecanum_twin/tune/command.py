@@ -52,6 +52,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "do not depend on it)")
     add_backend_options(p, "tune")
     add_max_runs_option(p)
+    p.add_argument("--params", metavar="FILE.toml", help="the plant's parameters from a file's [plant_params] table "
+                   "(as identify writes: identified.toml), applied to every run's scenario before the file's [set]")
     p.add_argument("--out", metavar="DIR", help="output directory (default: runs/tune-<name>-<plant>)")
     p.add_argument("--resume", action="store_true",
                    help="go on from DIR/history.csv: generations found there are read back, not simulated")
@@ -110,6 +112,11 @@ class _Tune:
 def _main(args) -> int:
     check_backend(args.backend, args.address)
     spec = load_tune(args.tune_file, plant=args.plant, budget=args.budget, **max_runs_kwargs(args))
+    if args.params is not None:                       # identified.toml: under the file's [set], as on run
+        from ..identify.command import params_overrides
+        from ..scenario import parse_value
+        file_params = dict(item.split("=", 1) for item in params_overrides(args.params))
+        spec.set_overrides = {**{k: parse_value(v) for k, v in file_params.items()}, **spec.set_overrides}
     bad = _duration_error(spec, args.duration)
     if bad is not None:
         return _error(bad)
