@@ -8,7 +8,19 @@ import io
 import textwrap
 from pathlib import Path
 
+import numpy as np
+import pytest
+from scipy.stats import binom
+
 from mecanum_twin.cli import main
+from mecanum_twin.identify import parse_fit
+from mecanum_twin.identify.run import identify_logs
+from mecanum_twin.logs.excite import excitation
+from mecanum_twin.logs.format import Log
+from mecanum_twin.logs.replay import predict
+from mecanum_twin.params import Params
+
+P = Params()
 
 IDENTIFIED = "[plant_params]\nm_1 = 11.5\nk_v = 0.004\n"      # as identify writes it (plus a commented [params])
 BASE = """
@@ -73,8 +85,7 @@ def test_sweep_params_file_is_the_base_scenario_s_plant_params(tmp_path):
     sw = load_sweep(tmp_path / "g.toml")
     _apply_params(sw, str(ident))
     runs = expand(sw).runs
-    assert [r.raw["plant_params"]["m_1"] for r in runs] == [9.0, 9.0, 10.0, 10.0] or \
-        sorted(r.raw["plant_params"]["m_1"] for r in runs) == [9.0, 9.0, 10.0, 10.0]
+    assert sorted(r.raw["plant_params"]["m_1"] for r in runs) == [9.0, 9.0, 10.0, 10.0]
     assert all(r.raw["plant_params"]["k_v"] == 0.004 for r in runs)
     assert main(["sweep", str(tmp_path / "a.toml"), "--params", str(tmp_path / "bad.toml"), "--out",
                  str(tmp_path / "od"), *argv]) == 2
@@ -117,3 +128,78 @@ def test_tune_params_file_is_every_run_s_plant_params(tmp_path, capsys):
     assert tune("ta.toml", "od", "--params", str(tmp_path / "bad.toml")) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "bad.toml" in err and "[plant_params]" in err
+
+
+# ------------------------------------------------------------------ coverage through the replay
+COVERAGE_SEEDS = 30
+COVERAGE_BAND = (24, 30)          # of 30: a true 95 % lands in it with p >= 0.999, a true 50 % with p <= 0.001
+W_NOISE = 0.02                    # rad/s, white, on each wheel speed (the program's wheel speeds: 0.077 RMS)
+
+
+def _short_program(a: int = 200, b: int = 700) -> Log:
+    """0.5 s (the x part) of a 3 s excite program: multisines 2-200 Hz in (v_x, v_y, omega) through E."""
+    return excitation(seconds=3.0, dt=0.001, band=(2.0, 200.0), rest=0.2, seed=0).slice(a, b)
+
+
+def coverage(n: int, sigma: str = "fit") -> dict[str, int]:
+    """How many of ``n`` noisy logs of one truth (k_a +8 %, k_v +30 %; the ideal plant's wheel speeds from
+    logs.replay.predict plus white noise of W_NOISE, seeds 0..n-1, the level given in [signals]) give 95 %
+    intervals that cover the truth, per parameter, each log through identify_logs."""
+    truth = P.replace(k_a=P.k_a * 1.08, k_v=P.k_v * 1.3)
+    ex = _short_program()
+    w0 = predict(ex, "ideal", truth).w[0]
+    clean = Log(ex.t, ex.U, w=w0, metadata={"control_period": 0.001})
+    spec = parse_fit({"plant": "ideal", "signals": {"w": {"noise": W_NOISE}}, "options": {"sigma": sigma},
+                      "fit": {"plant_params.k_a": {"lo": 0.005, "hi": 0.03, "log": True},
+                              "plant_params.k_v": {"lo": 1e-4, "hi": 1e-2, "log": True}}})
+    hits = {"plant_params.k_a": 0, "plant_params.k_v": 0}
+    for seed in range(n):
+        w = w0 + np.random.default_rng(seed).normal(0.0, W_NOISE, w0.shape)
+        res = identify_logs([Log(ex.t, ex.U, w=w, metadata={"control_period": 0.001})], spec, validate=[clean],
+                            segment_s=10.0)
+        assert res.status == "converged"
+        par = res.idf.parameters()
+        for key in hits:
+            a, b = par[key]["ci95"]
+            hits[key] += a <= getattr(truth, key.removeprefix("plant_params.")) <= b
+    return hits
+
+
+def test_interval_coverage_through_the_replay():
+    """Issue 18's coverage test on the real chain (:func:`coverage`, 30 logs, about 11 s): each parameter's
+    95 % interval covers the truth in 24 to 30 of the 30 (the band is checked here to tell 95 % from 50 % with
+    probability 0.999 both ways; measured 30 and 28). Over 200 seeds: docs/calibration.md, "Intervals"."""
+    n, (lo, hi) = COVERAGE_SEEDS, COVERAGE_BAND
+    assert binom.cdf(hi, n, 0.95) - binom.cdf(lo - 1, n, 0.95) >= 0.999       # a true 95 % passes
+    assert binom.cdf(hi, n, 0.50) - binom.cdf(lo - 1, n, 0.50) <= 0.001       # a true 50 % fails
+    hits = coverage(n)
+    assert all(lo <= h <= hi for h in hits.values()), hits
+
+
+# ------------------------------------------------------------------ lifted data
+def test_lifted_data_do_not_determine_the_chassis_mass():
+    """On the twin on its stand (plant_options.mujoco.lifted: contacts and gravity off, the chassis welded):
+    0.3 s of the program, truth k_v +30 %, m_1 +10 %, wheel speeds only, white noise 0.02 rad/s given.
+    Fitting k_v with m_1: m_1 is flagged (its interval far past +-50 %: the data do not determine it) and
+    frozen at its nominal value; k_v comes back inside its interval, to 1 %. The mass is not quite absent
+    from lifted twin data: the soft weld lets the chassis pitch against the wheels' reaction torque, so
+    noise-free data would fix it (docs/calibration.md, "Lifted data")."""
+    pytest.importorskip("mujoco")
+    opt = {"lifted": True}
+    truth = P.replace(k_v=P.k_v * 1.3, m_1=P.m_1 * 1.1)
+    ex = _short_program(200, 500)
+    w0 = predict(ex, "mujoco", truth, plant_options=opt).w[0]
+    w = w0 + np.random.default_rng(0).normal(0.0, 0.02, w0.shape)
+    spec = parse_fit({"plant": "mujoco", "signals": {"w": {"noise": 0.02}},
+                      "fit": {"plant_params.k_v": {"lo": 1e-4, "hi": 1e-2, "log": True},
+                              "plant_params.m_1": {"lo": 4.0, "hi": 12.0}}})
+    res = identify_logs([Log(ex.t, ex.U, w=w, metadata={"control_period": 0.001})], spec,
+                        validate=[Log(ex.t, ex.U, w=w0, metadata={"control_period": 0.001})], segment_s=10.0,
+                        plant_options=opt)
+    par = res.idf.parameters()
+    m = par["plant_params.m_1"]
+    assert m["identifiable"] is False and m["value"] == P.m_1 and m["ci95"] is None
+    assert "the data do not determine it" in m["reason"] or "does not depend on it" in m["reason"]
+    kv = par["plant_params.k_v"]
+    assert kv["identifiable"] is True and kv["ci95"][0] <= truth.k_v <= kv["ci95"][1]
+    assert abs(res.identified.k_v / truth.k_v - 1) < 0.01
