@@ -15,6 +15,7 @@ exactly as the closed loop stepped it (one ``plant.step(U, k h, h)`` per sample)
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -191,8 +192,6 @@ def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None
     default :func:`log_params`), all in one batch. ``disturbance``: a ``delta(t)`` callable (log time); default
     :func:`log_disturbance` (a twin's log's own), else none. ``plant_options``: the plant's ``OPTIONS``.
     ``progress(k, K)`` is called now and then. Ctrl-C returns what was computed, ``interrupted`` set."""
-    import time
-
     if plant not in PLANTS:
         raise LogError(f"plant {plant!r}; allowed: {', '.join(PLANTS)}")
     ps = [log_params(log)] if params is None else ([params] if isinstance(params, Params) else list(params))
@@ -201,9 +200,48 @@ def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None
     if not ps:
         raise ValueError("predict: params is an empty list")
     cut = pieces(log, segment_s)
-    S, P, N = len(cut), len(ps), len(log.t)
     h = grid_step(log, plant, integration_step)
-    # each piece's samples on its own grid
+    g = _piece_grid(log, cut, h)
+    if disturbance is None:
+        disturbance = log_disturbance(log)
+    d_name = "none" if disturbance is None else type(disturbance).__name__
+    if disturbance is None:
+        disturbance = dist.NoDisturbance()
+    run_params = [p for p in ps for _ in cut]
+    run_dist = [disturbance if off == 0.0 else _Shifted(disturbance, off)
+                for _ in ps for off in (float(log.t[a]) for a, _ in cut)]
+    drive = _Drive(log, g, ps, len(cut), h, plant == "mujoco")
+    initial = _initial_states(log, ps, cut)
+    wall0 = time.perf_counter()
+    pl = make_plant(plant, run_params, run_dist, integration_step=h, **(plant_options or {}))
+    drive.run(pl, initial, [p.payload_mass for p in run_params], progress)
+    drive.wall = time.perf_counter() - wall0
+    pose, q_v, w = drive.at_log_rows(ps)
+    cur = None
+    if log.i is not None:
+        cur = np.stack([motor_current(p, log.U, w[ip]) for ip, p in enumerate(ps)])
+    piece_of = np.zeros(len(log.t), np.int64)
+    for s, (a, b) in enumerate(cut):
+        piece_of[a:b] = s
+    return Prediction(plant=plant, params=tuple(ps), pieces=cut, piece_of=piece_of, pose=pose, q_v=q_v, w=w, i=cur,
+                      initial_velocity="rest" if log.w is None else "wheel speeds", disturbance=d_name, h=h,
+                      time_shift_s=g.shift, steps=drive.steps, interrupted=drive.interrupted, wall_s=drive.wall,
+                      engine_time_s=float(getattr(pl, "engine_time_s", 0.0)))
+
+
+@dataclass
+class _Grid:
+    """The pieces' samples on the plant's step grid: ``grid`` the union of the pieces' grid points (in steps
+    of ``h``), ``at[s, j]`` the log row of piece s at grid point j (-1: none), ``last[s]`` its last point."""
+
+    grid: np.ndarray
+    at: np.ndarray
+    last: np.ndarray
+    shift: float          # the largest |sample time - its grid point| [s]
+
+
+def _piece_grid(log: Log, cut, h: float) -> _Grid:
+    """Each piece's samples on its own grid (rounded to the step ``h``; two samples on one point are refused)."""
     local = [np.rint((log.t[a:b] - log.t[a]) / h).astype(np.int64) for a, b in cut]
     shift = max(float(np.max(np.abs(n * h - (log.t[a:b] - log.t[a])))) for n, (a, b) in zip(local, cut))
     for n, (a, _) in zip(local, cut):
@@ -214,96 +252,90 @@ def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None
                            f"less than half the plant's step {h:g} s; allowed: an integration_step below the "
                            "shortest sample interval")
     grid = np.unique(np.concatenate(local))
-    J = len(grid)
-    at = np.full((S, J), -1, np.int64)   # the log row of piece s at grid point j, or -1
+    at = np.full((len(cut), len(grid)), -1, np.int64)
     for s, (n, (a, _)) in enumerate(zip(local, cut)):
         at[s, np.searchsorted(grid, n)] = np.arange(a, a + len(n))
-    last = np.array([n[-1] for n in local])
+    return _Grid(grid, at, np.array([n[-1] for n in local]), shift)
 
-    if disturbance is None:
-        disturbance = log_disturbance(log)
-    d_name = "none" if disturbance is None else type(disturbance).__name__
-    if disturbance is None:
-        disturbance = dist.NoDisturbance()
-    run_params = [p for p in ps for _ in cut]
-    t0 = [float(log.t[a]) for a, _ in cut]
-    run_dist = [disturbance if off == 0.0 else _Shifted(disturbance, off) for _ in ps for off in t0]
-    q0 = np.empty((P * S, 3))
-    qv0 = np.empty((P * S, 3))
+
+def _initial_states(log: Log, ps, cut) -> tuple[np.ndarray, np.ndarray]:
+    """Pose and velocity (B, 3) at each piece's first row, per parameter set (run ``ip * S + s``)."""
+    S = len(cut)
+    q0 = np.empty((len(ps) * S, 3))
+    qv0 = np.empty((len(ps) * S, 3))
     for ip, p in enumerate(ps):
         for s, (a, b) in enumerate(cut):
             seg = next((sa, sb) for sa, sb in log.segments if sa <= a < sb)
             q0[ip * S + s], qv0[ip * S + s] = initial_state(log, p, a, *seg)
-    payload = payload_schedule(log, ps[0].payload_mass)
-    carried = np.array([p.payload_mass for p in run_params])
+    return q0, qv0
 
-    # per grid point, laid out ahead (J, B, ...): each piece's held row (its latest sample), its voltages,
-    # whether it still runs; the loop then only copies rows (its Python is a small part of the engine's time)
-    jj = np.maximum.accumulate(np.where(at >= 0, np.arange(J), 0), axis=1)
-    held = np.take_along_axis(at, jj, 1).T                       # (J, S): every piece samples at its grid 0
-    U_grid = np.ascontiguousarray(np.tile(log.U[held], (1, P, 1)))        # (J, B, 4)
-    running = np.tile(grid[:, None] < last[None, :], (1, P))            # (J, B)
-    all_running = running.all(1)
-    pay_grid = None if payload is None else np.tile(payload[held], (1, P))
-    dts = np.diff(grid) * h
-    B = P * S
-    qb = np.full((J, B, 3), np.nan)
-    vb = np.full((J, B, 3), np.nan)
-    wb = np.full((J, B, 4), np.nan) if plant == "mujoco" else None
 
-    wall0 = time.perf_counter()
-    pl = make_plant(plant, run_params, run_dist, integration_step=h, **(plant_options or {}))
-    interrupted = False
-    steps = 0
-    try:
-        pl.reset(q0, qv0)
-        for j in range(J):
-            qb[j] = pl.measure()
-            info = pl.info()
-            vb[j] = info.q_v
-            if wb is not None:
-                wb[j] = info.wheel_speed
-            if pay_grid is not None and (pay_grid[j] != carried).any():
-                change = pay_grid[j] != carried
-                pl.set_payload(pay_grid[j], change)
-                carried = pay_grid[j].copy()
-            if j + 1 == J:
-                break
-            pl.step(U_grid[j], float(grid[j] * h), float(dts[j]), active=None if all_running[j] else running[j])
-            steps += 1
-            if progress is not None and j % 1000 == 0:
-                progress(j, J - 1)
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        pl.close()
-    wall = time.perf_counter() - wall0
+class _Drive:
+    """The batch's inputs laid out per grid point ahead (J, B, ...): each piece's held row (its latest sample),
+    its voltages, whether it still runs; :meth:`run` then only copies rows (its Python is a small part of the
+    engine's time) and records the plant's pose, velocity (and the twin's wheel speeds) at every point."""
 
-    pose = np.full((P, N, 3), np.nan)
-    q_v = np.full((P, N, 3), np.nan)
-    w_plant = np.full((P, N, 4), np.nan)
-    for s in range(S):
-        js = np.flatnonzero(at[s] >= 0)
-        rows = at[s, js]
-        for ip in range(P):
-            pose[ip, rows], q_v[ip, rows] = qb[js, ip * S + s], vb[js, ip * S + s]
-            if wb is not None:
-                w_plant[ip, rows] = wb[js, ip * S + s]
-    if wb is None:
-        w_plant = None
-    w = np.full((P, N, 4), np.nan)
-    for ip, p in enumerate(ps):
-        w[ip] = w_plant[ip] if w_plant is not None else wheel_speeds(p, pose[ip, :, 2], q_v[ip])
-    cur = None
-    if log.i is not None:
-        cur = np.stack([motor_current(p, log.U, w[ip]) for ip, p in enumerate(ps)])
-    piece_of = np.zeros(N, np.int64)
-    for s, (a, b) in enumerate(cut):
-        piece_of[a:b] = s
-    return Prediction(plant=plant, params=tuple(ps), pieces=cut, piece_of=piece_of, pose=pose, q_v=q_v, w=w, i=cur,
-                      initial_velocity="rest" if log.w is None else "wheel speeds", disturbance=d_name, h=h,
-                      time_shift_s=shift, steps=steps, interrupted=interrupted, wall_s=wall,
-                      engine_time_s=float(getattr(pl, "engine_time_s", 0.0)))
+    def __init__(self, log: Log, g: _Grid, ps, S: int, h: float, wheels: bool):
+        self.g, self.S, self.P, self.h, self.N = g, S, len(ps), h, len(log.t)
+        J, B = len(g.grid), self.P * S
+        jj = np.maximum.accumulate(np.where(g.at >= 0, np.arange(J), 0), axis=1)
+        held = np.take_along_axis(g.at, jj, 1).T                       # (J, S): every piece samples at its grid 0
+        self.U = np.ascontiguousarray(np.tile(log.U[held], (1, self.P, 1)))        # (J, B, 4)
+        self.running = np.tile(g.grid[:, None] < g.last[None, :], (1, self.P))    # (J, B)
+        self.all_running = self.running.all(1)
+        payload = payload_schedule(log, ps[0].payload_mass)
+        self.pay = None if payload is None else np.tile(payload[held], (1, self.P))
+        self.qb = np.full((J, B, 3), np.nan)
+        self.vb = np.full((J, B, 3), np.nan)
+        self.wb = np.full((J, B, 4), np.nan) if wheels else None
+        self.steps, self.interrupted, self.wall = 0, False, 0.0
+
+    def run(self, pl, initial, carried, progress) -> None:
+        grid = self.g.grid
+        dts = np.diff(grid) * self.h
+        carried = np.array(carried)
+        try:
+            pl.reset(*initial)
+            for j in range(len(grid)):
+                self.qb[j] = pl.measure()
+                info = pl.info()
+                self.vb[j] = info.q_v
+                if self.wb is not None:
+                    self.wb[j] = info.wheel_speed
+                if self.pay is not None and (self.pay[j] != carried).any():
+                    change = self.pay[j] != carried
+                    pl.set_payload(self.pay[j], change)
+                    carried = self.pay[j].copy()
+                if j + 1 == len(grid):
+                    break
+                pl.step(self.U[j], float(grid[j] * self.h), float(dts[j]),
+                        active=None if self.all_running[j] else self.running[j])
+                self.steps += 1
+                if progress is not None and j % 1000 == 0:
+                    progress(j, len(grid) - 1)
+        except KeyboardInterrupt:
+            self.interrupted = True
+        finally:
+            pl.close()
+
+    def at_log_rows(self, ps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pose, velocity (P, N, 3) and wheel speeds (P, N, 4) at the log's rows (NaN where not reached); the
+        ideal plant's wheel speeds are eq. (4)'s, from its pose and velocity."""
+        N = self.N
+        pose = np.full((self.P, N, 3), np.nan)
+        q_v = np.full((self.P, N, 3), np.nan)
+        w_plant = np.full((self.P, N, 4), np.nan)
+        for s in range(self.S):
+            js = np.flatnonzero(self.g.at[s] >= 0)
+            rows = self.g.at[s, js]
+            for ip in range(self.P):
+                pose[ip, rows], q_v[ip, rows] = self.qb[js, ip * self.S + s], self.vb[js, ip * self.S + s]
+                if self.wb is not None:
+                    w_plant[ip, rows] = self.wb[js, ip * self.S + s]
+        w = np.full((self.P, N, 4), np.nan)
+        for ip, p in enumerate(ps):
+            w[ip] = w_plant[ip] if self.wb is not None else wheel_speeds(p, pose[ip, :, 2], q_v[ip])
+        return pose, q_v, w
 
 
 # ------------------------------------------------------------------ the comparison
