@@ -134,6 +134,19 @@ def _params(src, key, table, base: Params) -> Params:
     return base.replace(**check_declared(ScenarioError, src, key, table, PARAM_OPTIONS))
 
 
+def read_params_file(path, base: Params | None = None) -> tuple[dict, Params]:
+    """A ``--params FILE`` (``identified.toml`` as ``identify`` writes it): its ``[plant_params]`` table, checked
+    against the ``Params`` declarations (a bad key or value named with the file), and ``base`` (default
+    Table 1) with it applied. The one reader for ``run``, ``compare``, ``sweep``, ``tune``, ``replay`` and
+    ``identify``."""
+    raw, _ = read_toml(Path(path), ScenarioError, "params file")
+    table = raw.get("plant_params")
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{path}: no [plant_params] table; allowed: a file with a [plant_params] table of "
+                            "Params fields (as identify writes it; docs/scenarios.md)")
+    return table, _params(str(path), "plant_params", table, Params() if base is None else base)
+
+
 def _kind(src, key, table, registry: dict, default_kind: str):
     """A table with a ``kind`` (the class in ``registry``) and that kind's declared keys: the kind and the
     checked keyword arguments. A key of another kind names the ones this kind takes."""

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
 
 from ..errors import EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, choice_arg, count_arg, seconds_arg
 
@@ -43,17 +42,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def _nominal(params_file: str | None):
     from ..params import Params
+    from ..scenario import read_params_file
 
-    if params_file is None:
-        return Params()
-    from ..scenario import ScenarioError, _params
-    from ..tomlfile import read_toml
-
-    raw, _ = read_toml(Path(params_file), ScenarioError, "params file")
-    if not isinstance(raw.get("plant_params"), dict):
-        raise ScenarioError(f"{params_file}: no [plant_params] table; allowed: a file with a [plant_params] table "
-                            "of Params fields (as identify writes)")
-    return _params(params_file, "plant_params", raw["plant_params"], Params())
+    return Params() if params_file is None else read_params_file(params_file)[1]
 
 
 def _g(x) -> str:
@@ -153,16 +144,9 @@ def params_overrides(params_file: str | None) -> list[str]:
     plant_params.NAME=VALUE`` overrides, checked by the scenario's declarations like any ``--set``."""
     if params_file is None:
         return []
-    from ..params import Params
-    from ..scenario import ScenarioError, _params
-    from ..tomlfile import read_toml
+    from ..scenario import read_params_file
 
-    raw, _ = read_toml(Path(params_file), ScenarioError, "params file")
-    table = raw.get("plant_params")
-    if not isinstance(table, dict):
-        raise ScenarioError(f"{params_file}: no [plant_params] table; allowed: a file with a [plant_params] table "
-                            "of Params fields (as identify writes)")
-    _params(params_file, "plant_params", table, Params())     # a bad key or value named with this file
+    table, _ = read_params_file(params_file)      # checked here: a bad key or value named with this file
 
     def toml(v) -> str:
         return "[" + ", ".join(toml(x) for x in v) + "]" if isinstance(v, list) else repr(v)

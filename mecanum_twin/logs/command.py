@@ -114,17 +114,13 @@ def replay_settings(log, params_file: str | None, sets: list[str], plants: list[
     plant_options.PLANT.*``), checked by the scenario's
     declarations; a bad key or value is one line (exit 2)."""
     from ..plants import PLANT_OPTIONS
-    from ..scenario import ScenarioError, _params, parse_value
-    from ..tomlfile import check_declared, read_toml
+    from ..scenario import ScenarioError, _params, parse_value, read_params_file
+    from ..tomlfile import check_declared
     from .replay import log_params
 
     params = log_params(log)
     if params_file is not None:
-        raw, _ = read_toml(Path(params_file), ScenarioError, "params file")
-        if not isinstance(raw.get("plant_params"), dict):
-            raise ScenarioError(f"{params_file}: no [plant_params] table; allowed: a file with a [plant_params] table "
-                                "of Params fields (docs/scenarios.md)")
-        params = _params(params_file, "plant_params", raw["plant_params"], params)
+        params = read_params_file(params_file, params)[1]
     over: dict = {}
     logged = log.metadata.get("plant_options") or {}          # a twin's log: its scenario's options, then --set
     options: dict = {p: dict(logged.get(p, {})) for p in plants}
