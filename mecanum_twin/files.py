@@ -1,4 +1,4 @@
-"""Plain files: the one atomic writer, JSON, CSV cells, number cells, and the one name sanitizer.
+"""Plain files: the one atomic writer, JSON, CSV cells, number cells, TOML values, and the one name sanitizer.
 
 Every file the package writes goes through :func:`atomic_write` (a temporary file in the same directory,
 then ``os.replace``), so an interrupted or failed write leaves the previous file or the new one, never
@@ -124,3 +124,22 @@ def number_cell(v, fmt: str = ".3g") -> str:
     if v is None or (isinstance(v, (float, np.floating)) and math.isnan(v)):
         return "-"
     return format(v, fmt)
+
+
+def toml_value(v) -> str:
+    """``v`` as a one-line TOML value (floats at full precision: ``repr`` is valid TOML, inf and nan too)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    if isinstance(v, str):     # a TOML basic string: JSON's escapes, plus DEL, which TOML forbids raw
+        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
+    if isinstance(v, dict):
+        items = (f"{k if re.fullmatch(r'[A-Za-z0-9_-]+', str(k)) else toml_value(str(k))} = {toml_value(x)}"
+                 for k, x in v.items())
+        return "{" + ", ".join(items) + "}"
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    raise TypeError(f"no TOML value for {type(v).__name__}")

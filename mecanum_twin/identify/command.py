@@ -144,10 +144,8 @@ def params_overrides(params_file: str | None) -> list[str]:
     plant_params.NAME=VALUE`` overrides, checked by the scenario's declarations like any ``--set``."""
     if params_file is None:
         return []
+    from ..files import toml_value
     from ..scenario import read_params_file
 
     table, _ = read_params_file(params_file)      # checked here: a bad key or value named with this file
-
-    def toml(v) -> str:
-        return "[" + ", ".join(toml(x) for x in v) + "]" if isinstance(v, list) else repr(v)
-    return [f"plant_params.{k}={toml(v)}" for k, v in table.items()]
+    return [f"plant_params.{k}={toml_value(v)}" for k, v in table.items()]

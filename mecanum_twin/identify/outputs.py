@@ -13,14 +13,9 @@ from __future__ import annotations
 
 import math
 
+from ..files import toml_value
 from ..params import Params
 from .identifiability import Identification
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(float(v))          # repr: the shortest string that reads back to the same float
 
 
 def identified_values(idf: Identification, base: Params = Params()) -> dict[str, object]:
@@ -41,10 +36,10 @@ def identified_toml(idf: Identification, base: Params = Params(), *, header: str
     for name, v in values.items():
         note = "; ".join(f"{k}: {reasons[k]}" for k in reasons if k == name or k.startswith(name + "["))
         comment = f"   # not identifiable, {note}" if name in frozen or note else ""
-        lines.append(f"{name} = {_toml_value(v)}{comment}")
+        lines.append(f"{name} = {toml_value(v)}{comment}")
     lines += ["", "# The same values for the controller's model (uncomment to give the controller the identified",
               "# robot too; the paper's controller is designed on its nominal Table 1):", "# [params]"]
-    lines += [f"# {name} = {_toml_value(v)}" for name, v in values.items()]
+    lines += [f"# {name} = {toml_value(v)}" for name, v in values.items()]
     return "\n".join(lines) + "\n"
 
 

@@ -36,12 +36,12 @@ import numpy as np
 from scipy.signal import max_len_seq
 
 from ..disturbances import NoDisturbance
-from ..files import atomic_write
+from ..files import atomic_write, toml_value
 from ..kinematics import VoltageMap, world_to_robot
 from ..params import M_C, E_matrix, ModelCoeffs, Params
 from ..plants.ideal import IdealPlant
 from ..tomlfile import InputError
-from .format import METADATA, Log, MetaKey, toml_value, write_log
+from .format import METADATA, Log, MetaKey, write_log
 
 DIRECTIONS = ("x", "y", "omega")     # the robot-frame velocity (v_x, v_y, omega) of eq. (3): E's columns
 MODES = ("floor", "lifted")

@@ -18,7 +18,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..files import atomic_write, float_table_csv
+from ..files import atomic_write, float_table_csv, toml_value
 from ..tomlfile import InputError
 
 MAX_VOLTAGE_V = 1000.0      # |U| above this is plainly wrong (a unit mix-up: mV, raw PWM counts)
@@ -103,25 +103,6 @@ def check_metadata(src: str, key: str, value, where: str = "") -> None:
         raise LogError(f"{at}: {value!r}; allowed: a number > 0")
     if key == "ignore_columns" and not all(isinstance(c, str) for c in value):
         raise LogError(f"{at}: {value!r}; allowed: a list of column names")
-
-
-def toml_value(v) -> str:
-    """``v`` as a one-line TOML value (floats at full precision: ``repr`` is valid TOML, inf and nan too)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    if isinstance(v, (float, np.floating)):
-        return repr(float(v))
-    if isinstance(v, str):     # a TOML basic string: JSON's escapes, plus DEL, which TOML forbids raw
-        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
-    if isinstance(v, dict):
-        items = (f"{k if re.fullmatch(r'[A-Za-z0-9_-]+', str(k)) else toml_value(str(k))} = {toml_value(x)}"
-                 for k, x in v.items())
-        return "{" + ", ".join(items) + "}"
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    raise TypeError(f"no TOML value for {type(v).__name__}")
 
 
 def _parse_metadata(src: str, lines: list[str]) -> dict:

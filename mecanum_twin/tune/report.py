@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 
 from ..data import SCENARIO_DIR
-from ..files import atomic_write
+from ..files import atomic_write, toml_value
 from .objective import PENALTY, RunScore, describe
 from .spec import TuneError, TuneSpec, read_toml
 
@@ -66,13 +66,9 @@ def read_history(path: Path, spec: TuneSpec) -> list[dict]:
 
 
 # ------------------------------------------------------------------ tuned.toml
-def _toml_value(v) -> str:
-    return "[" + ", ".join(repr(float(x)) for x in v) + "]" if isinstance(v, list) else repr(float(v))
-
-
 def set_args(params: dict) -> str:
     """The tuned gains as ``--set`` options for ``mecanum-twin run``."""
-    return " ".join(f"--set 'params.{k}={_toml_value(v)}'" for k, v in params.items())
+    return " ".join(f"--set 'params.{k}={toml_value(v)}'" for k, v in params.items())
 
 
 def tuned_toml(spec: TuneSpec, params: dict, summary: str) -> str:
@@ -81,7 +77,7 @@ def tuned_toml(spec: TuneSpec, params: dict, summary: str) -> str:
              "# Use: paste the [params] table into a scenario file, or pass the gains to run/compare as",
              f"#   {set_args(params)}",
              "[params]"]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in params.items()]
+    lines += [f"{k} = {toml_value(v)}" for k, v in params.items()]
     return "\n".join(lines) + "\n"
 
 
