@@ -41,7 +41,7 @@ from ..kinematics import VoltageMap, world_to_robot
 from ..params import M_C, E_matrix, ModelCoeffs, Params
 from ..plants.ideal import IdealPlant
 from ..tomlfile import InputError
-from .format import METADATA, Log, MetaKey, write_log
+from .format import Log, write_log
 
 DIRECTIONS = ("x", "y", "omega")     # the robot-frame velocity (v_x, v_y, omega) of eq. (3): E's columns
 MODES = ("floor", "lifted")
@@ -59,10 +59,6 @@ GRAVITY = 9.81
 STAIR_LEVELS = (1.0, 0.5, 0.25, 0.1, -0.1, -0.25, -0.5, -1.0)   # lifted: held levels, times the amplitude
 STAIR_HOLD_S = 0.25          # lifted: each level held this long [s] (the lifted wheel settles in ~1 ms)
 PRBS_3DB = 0.443             # a PRBS's power spectrum sinc^2(f T_c) is half its peak at 0.443 / T_c
-
-# the log's metadata says how the program was made (one declared key, as every metadata key)
-METADATA.setdefault("excitation", MetaKey(dict, "how an identification program was made (logs.excite): mode, "
-                                                "kind, band or clock, amplitudes, parts, supply, bounds"))
 
 
 class ExcitationError(InputError):

@@ -81,6 +81,8 @@ METADATA = {
     "events": MetaKey(list, "the scenario's events (disturbance and payload changes)"),
     "status": MetaKey(str, "how the twin's run ended (run --log-out): its rows are what it computed",
                       choices=("complete", "diverged", "interrupted")),
+    "excitation": MetaKey(dict, "how an identification program was made (logs.excite): mode, kind, band or clock, "
+                                "amplitudes, parts, supply, bounds"),
 }
 
 
