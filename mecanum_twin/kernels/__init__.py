@@ -1,0 +1,26 @@
+"""Compiled per-step arithmetic of the built-in blocks (numba), written once: the block classes call these
+functions on the Python loop, and the compiled chunk loop calls the same ones (issue 19).
+
+:func:`jit` is the one decorator every kernel uses, so the compile options are declared in one place:
+
+* ``fastmath=False``: keep IEEE order of operations, so a kernel gives the bits of numpy's element-wise
+  arithmetic (numpy and numba both call the C library's sin, cos, exp and pow on this machine's CPU).
+* ``error_model="numpy"``: a division by zero gives inf/nan as in numpy (a diverging run is detected by the
+  loop and stopped) rather than raising ``ZeroDivisionError``.
+* ``cache=True``: compiled once per machine and kept on disk; numba writes next to the sources when it can
+  and otherwise under the user's cache directory (``NUMBA_CACHE_DIR`` overrides), so an installed wheel in a
+  read-only site-packages works too.
+* ``nogil=True``: the twin's threads and a user's own threads may run kernels side by side.
+"""
+from __future__ import annotations
+
+import numba
+
+_OPTIONS = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+
+
+def jit(fn=None, **options):
+    """``numba.njit`` with the project's options (above); ``@jit`` or ``@jit(inline="always")``."""
+    if fn is None:
+        return lambda f: numba.njit(f, **_OPTIONS, **options)
+    return numba.njit(fn, **_OPTIONS, **options)
