@@ -203,3 +203,31 @@ def test_lifted_data_do_not_determine_the_chassis_mass():
     kv = par["plant_params.k_v"]
     assert kv["identifiable"] is True and kv["ci95"][0] <= truth.k_v <= kv["ci95"][1]
     assert abs(res.identified.k_v / truth.k_v - 1) < 0.01
+
+
+def _offset_start_log(truth: Params, offset: float) -> tuple[Log, tuple]:
+    """The 3 s program of test_identify_command played on the ideal plant with ``truth``, noise-free, except
+    that the pose at the first row of every 0.5 s piece is off by ``offset`` (m, and rad on theta): the worst
+    case of pose noise at a piece's start, which the replay takes as the piece's initial pose."""
+    ex = excitation(seconds=3.0, dt=0.001, band=(2.0, 200.0), rest=0.2, seed=0)
+    pr = predict(ex, "ideal", truth)
+    pose = pr.pose[0].copy()
+    starts = np.arange(0, len(ex.t), 500)
+    pose[starts] += offset * np.array([1.0, -1.0, 1.0])
+    return Log(ex.t, ex.U, w=pr.w[0], pose=pose, metadata={"control_period": 0.001}), starts
+
+
+@pytest.mark.parametrize("profiled", [True, False])
+def test_pose_offsets_at_the_pieces_starts_are_profiled_out(profiled):
+    """A piece restarted from a noisy logged pose carries that noise as a constant error over all its rows:
+    without profiling it out (``options.pose_offsets = false``) the fit explains it with the parameters (offsets
+    of 1 mm and 1 mrad: the damping 2.8 % off); profiled out (the default) both come back to 0.01 % (the
+    heading offset's turn of the path is left, first order) from the same data."""
+    truth = P.replace(k_v=P.k_v * 1.3, m_1=P.m_1 * 1.1)
+    log, _ = _offset_start_log(truth, 1e-3)
+    fit = {"plant_params.k_v": {"lo": 1e-4, "hi": 1e-2, "log": True}, "plant_params.m_1": {"lo": 4.0, "hi": 12.0}}
+    spec = parse_fit({"plant": "ideal", "fit": fit, "signals": {"w": {"noise": 0.01}, "pose": {"noise": 1e-4}},
+                      "options": {"pose_offsets": profiled}})
+    res = identify_logs([log], spec, segment_s=0.5)
+    err = max(abs(res.identified.k_v / truth.k_v - 1), abs(res.identified.m_1 / truth.m_1 - 1))
+    assert (err < 1e-3) if profiled else (err > 1e-2), err

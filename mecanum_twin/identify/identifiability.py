@@ -110,7 +110,7 @@ class Analysis:
                 continue
             size = {i: abs(d.dz[self.free.index(i)]) for i in cands}
             top = max(size.values())
-            pick = [i for i in cands if size[i] >= top * (1 - 1e-6)][-1]
+            pick = [i for i in cands if size[i] >= top * (1 - TIE)][-1]
             out[pick] = (f"{d.text} (singular value {d.ratio:.1e} of the largest); frozen at its nominal value "
                          f"{ps[pick].nominal:g}")
         if out:
@@ -121,6 +121,13 @@ class Analysis:
             out[i] = (f"its 95 % interval is +-{_pct(rel)} of its value (threshold +-{_pct(o.max_ci_rel)}): the data "
                       f"do not determine it; frozen at its nominal value {ps[i].nominal:g}")
         return out
+
+
+# Members of an undetermined direction whose |dz| are within this share of the largest count as tied (the
+# later one in the file is frozen): a ratio such as k_a/R_a has equal components, which the twin's contact
+# jitter tilts (with a tolerance of 1e-6 test_twin_noise_free_recovery_with_a_validation_log froze k_a, not R_a,
+# once the pose offsets were profiled out: the choice must not hang on rounding).
+TIE = 0.05
 
 
 def _pct(x: float) -> str:

@@ -51,6 +51,7 @@ NEEDS: dict[str, tuple[str, ...]] = {
     **{n: _CHASSIS for n in ("m_1", "m_2", "J_1", "J_2", "J_3", "r", "l_1", "l_2", "payload_mass",
                              "floor_friction")},
 }
+POSE_OFFSET_SIGNALS = ("x", "y", "theta")   # a shift of these leaves the model unchanged (piece_error)
 GROUP_NAMES = {"w": "wheel speeds (w1..w4)", "i": "currents (i1..i4)", "pose": "pose (x, y, theta)"}
 
 
@@ -157,6 +158,7 @@ class _Part:
     cut: tuple
     mask: dict[str, np.ndarray]
     factor: dict[str, float]       # weight / noise per signal (0: dropped)
+    offsets: frozenset = frozenset()   # the signals whose per-piece mean error is profiled out (piece_error)
 
 
 def _parts(spec: FitSpec, logs: Sequence, cuts: Sequence[tuple], noises: Sequence[dict]) -> list[_Part]:
@@ -165,11 +167,30 @@ def _parts(spec: FitSpec, logs: Sequence, cuts: Sequence[tuple], noises: Sequenc
         if not cut:
             continue
         f = {s: spec.signals.get(s, {}).get("weight", 1.0) / noise[s] for s in noise}
-        out.append(_Part(with_pieces(log, cut), tuple(cut), _mask(log, cut), f))
+        offsets = frozenset(POSE_OFFSET_SIGNALS) if spec.options.pose_offsets else frozenset()
+        out.append(_Part(with_pieces(log, cut), tuple(cut), _mask(log, cut), f, offsets))
     return out
 
 
-def _chunk_residuals(log, cut: tuple, mask: dict, factor: dict, plant: str, options, ps: list[Params]):
+def piece_error(got: np.ndarray, have: np.ndarray, m: np.ndarray, offset: bool) -> np.ndarray:
+    """Predicted - logged over one piece's compared rows ``m``; with ``offset``, less its mean: the piece's
+    initial pose offset, profiled out.
+
+    Why: a piece starts from the logged pose, whose noise is then a constant error over the whole piece (every
+    row of it, not one), which least squares would explain with the parameters: measured on the ideal model
+    (10 s excite program, 6 parameters, pose noise 1e-4 m only) it biased ``k_b`` by +3.7 % against a 95 %
+    interval of +-0.6 %. The plant on a flat floor is invariant under a shift of the pose, so the best initial
+    offset is the mean error (variable projection, exact for x and y; for theta to first order, a heading
+    offset also turning the piece's path by it: a 1e-4 rad offset over a 5 cm path moves it 5e-6 m).
+    ``options.pose_offsets = false`` keeps the logged start as it is."""
+    e = got[m] - have[m]
+    if offset and e.size:
+        e = e - e.mean()
+    return e
+
+
+def _chunk_residuals(log, cut: tuple, mask: dict, factor: dict, offsets: frozenset, plant: str, options,
+                     ps: list[Params]):
     """One replay of the pieces ``cut`` of ``log`` for every parameter set: per set, the weighted residual in
     piece-major order (per piece, per signal, its compared rows), and the engine time. The order depends on
     the pieces only, so splitting the pieces over processes gives the same vector, bit for bit."""
@@ -187,8 +208,7 @@ def _chunk_residuals(log, cut: tuple, mask: dict, factor: dict, plant: str, opti
             for s, f in factor.items():
                 if f == 0.0:
                     continue
-                m = mask[s][a:b]
-                parts.append(f * (got[s][a:b][m] - have[s][a:b][m]))
+                parts.append(f * piece_error(got[s][a:b], have[s][a:b], mask[s][a:b], s in offsets))
         out.append(np.concatenate(parts) if parts else np.zeros(0))
     return out, pred.engine_time_s
 
@@ -205,7 +225,7 @@ def _worker_init(parts, plant, options) -> None:
 
 def _worker(k: int, cut: tuple, ps: list[Params]):
     pt = _WORK["parts"][k]
-    return _chunk_residuals(pt.log, cut, pt.mask, pt.factor, _WORK["plant"], _WORK["options"], ps)
+    return _chunk_residuals(pt.log, cut, pt.mask, pt.factor, pt.offsets, _WORK["plant"], _WORK["options"], ps)
 
 
 class _Replays:
@@ -234,7 +254,7 @@ class _Replays:
         if self.jobs == 1:
             chunks = []
             for pt in parts:
-                r, e = _chunk_residuals(pt.log, pt.cut, pt.mask, pt.factor, self.plant, self.options, ps)
+                r, e = _chunk_residuals(pt.log, pt.cut, pt.mask, pt.factor, pt.offsets, self.plant, self.options, ps)
                 self.calls += 1
                 self.engine_s += e
                 chunks.append(r)
@@ -284,10 +304,10 @@ def signal_rms(parts: list[_Part], replay: _Replays, ps: list[Params]) -> list[d
         for k in range(len(ps)):
             got = predicted(pred, k)
             for s, f in pt.factor.items():
-                m = pt.mask[s]
-                e = got[s][m] - have[s][m]
-                a, n, wa, wn = sums[k].get(s, (0.0, 0, 0.0, 0))
-                sums[k][s] = (a + float(e @ e), n + e.size, wa + float((f * e) @ (f * e)), wn + e.size)
+                for a0, b0 in pt.cut:
+                    e = piece_error(got[s][a0:b0], have[s][a0:b0], pt.mask[s][a0:b0], s in pt.offsets)
+                    a, n, wa, wn = sums[k].get(s, (0.0, 0, 0.0, 0))
+                    sums[k][s] = (a + float(e @ e), n + e.size, wa + float((f * e) @ (f * e)), wn + e.size)
     out = []
     for acc in sums:
         d = {s: math.sqrt(a / n) if n else float("nan") for s, (a, n, _, _) in acc.items()}

@@ -53,7 +53,7 @@ _TOP = {"plant", "description", "fit", "signals", "options"}
 _PARAM_KEYS = {"lo", "hi", "log", "init"}
 _SIGNAL_KEYS = {"noise", "weight"}
 _OPTION_KEYS = {"segment", "max_evaluations", "tolerance", "fd_step", "fd_scheme", "sigma", "max_ci_rel",
-                "collinear_tol", "speculative"}
+                "collinear_tol", "speculative", "pose_offsets"}
 _KEY_RE = re.compile(r"plant_params\.([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?")
 
 
@@ -114,6 +114,7 @@ class FitOptions:
     max_ci_rel: float = 0.5             # flag a parameter whose 95 % half-width exceeds this share of its value
     collinear_tol: float = 1e-3         # flag a direction whose singular value is below this x the largest
     speculative: bool = False           # each residual batch also runs the Jacobian's points (one batch/iteration)
+    pose_offsets: bool = True           # profile out each piece's initial pose offset (run.py: POSE_OFFSET_SIGNALS)
 
 
 @dataclass(frozen=True)
@@ -265,8 +266,9 @@ def _options(src: str, table) -> FitOptions:
         o["fd_scheme"] = check_choice(FitError, src, w + "fd_scheme", table["fd_scheme"], ("forward", "central"))
     if "sigma" in table:
         o["sigma"] = check_choice(FitError, src, w + "sigma", table["sigma"], ("fit", "given"))
-    if "speculative" in table:
-        o["speculative"] = check_bool(FitError, src, w + "speculative", table["speculative"])
+    for k in ("speculative", "pose_offsets"):
+        if k in table:
+            o[k] = check_bool(FitError, src, w + k, table[k])
     return FitOptions(**o)
 
 
