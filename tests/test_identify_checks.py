@@ -231,3 +231,76 @@ def test_pose_offsets_at_the_pieces_starts_are_profiled_out(profiled):
     res = identify_logs([log], spec, segment_s=0.5)
     err = max(abs(res.identified.k_v / truth.k_v - 1), abs(res.identified.m_1 / truth.m_1 - 1))
     assert (err < 1e-3) if profiled else (err > 1e-2), err
+
+
+def _delay_log(truth: Params, noise: float = 0.01) -> Log:
+    ex = excitation(seconds=3.0, dt=0.001, band=(2.0, 200.0), rest=0.2, seed=0)
+    pr = predict(ex, "ideal", truth)
+    rng = np.random.default_rng(0)
+    return Log(ex.t, ex.U, w=pr.w[0] + rng.normal(0, noise, pr.w[0].shape),
+               pose=pr.pose[0] + rng.normal(0, 1e-4, pr.pose[0].shape), metadata={"control_period": 0.001})
+
+
+def test_a_delay_is_profiled_over_its_values():
+    """A motor delay on the control grid is piecewise constant in the residual (no derivative): fitted as a
+    profile over listed values, the others fitted at each. Truth 2 ms, k_a +8 %, k_v +30 %, wheel noise 0.01
+    rad/s: the delay comes back as 2 ms with a 95 % set of that value alone (the next values' chi-square is
+    1e4 and more above it), and k_a, k_v inside their intervals."""
+    truth = P.replace(k_a=P.k_a * 1.08, k_v=P.k_v * 1.3, motor_delay=0.002)
+    fit = {"plant_params.k_a": {"lo": 0.005, "hi": 0.03, "log": True},
+           "plant_params.k_v": {"lo": 1e-4, "hi": 1e-2, "log": True},
+           "plant_params.motor_delay": {"values": [0.0, 0.001, 0.002, 0.003]}}
+    spec = parse_fit({"plant": "ideal", "fit": fit, "signals": {"w": {"noise": 0.01}, "pose": {"noise": 1e-4}}})
+    res = identify_logs([_delay_log(truth)], spec, segment_s=0.5)
+    par = res.idf.parameters()
+    d = par["plant_params.motor_delay"]
+    assert res.status == "converged" and d["value"] == 0.002 and d["ci95"] == [0.002, 0.002]
+    assert d["identifiable"] is True and d["profile"]["inside95"] == [False, False, True, False]
+    assert res.identified.motor_delay == 0.002
+    for n in ("k_a", "k_v"):
+        lo, hi = par[f"plant_params.{n}"]["ci95"]
+        assert lo <= getattr(truth, n) <= hi, n
+
+
+def test_a_profile_the_data_cannot_tell_is_flagged():
+    """Two delays between the same control steps drive the ideal plant alike (its delay line takes the latest
+    command at or before t - delay: 1.1 and 1.2 ms both mean two periods): both within the threshold, flagged."""
+    fit = {"plant_params.k_v": {"lo": 1e-4, "hi": 1e-2, "log": True},
+           "plant_params.motor_delay": {"values": [0.0011, 0.0012]}}
+    spec = parse_fit({"plant": "ideal", "fit": fit, "signals": {"w": {"noise": 0.01}, "pose": {"noise": 1e-4}}})
+    res = identify_logs([_delay_log(P.replace(k_v=P.k_v * 1.3)).slice(0, 1000)], spec, segment_s=0.5)
+    d = res.idf.parameters()["plant_params.motor_delay"]
+    assert d["identifiable"] is False and d["ci95"] == [0.0011, 0.0012]
+    assert d["reason"].startswith("every value of the profile is within the 95 % threshold")
+
+
+def test_profile_threshold_is_the_chi_square_quantile():
+    from mecanum_twin.identify.identifiability import CHI2_95, Profile
+
+    assert abs(CHI2_95 - 3.841458820694124) < 1e-12
+    p = Profile(0, (1.0, 2.0, 3.0, 4.0), [10.0 + 3.84, 10.0, 10.0 + 3.85, float("nan")], ["converged"] * 3 + ["not run"],
+                1, 1.0)
+    assert p.inside == [True, True, False, False]
+    assert Profile(0, (1.0, 2.0), [12.0, 10.0], ["converged"] * 2, 1, 0.5).inside == [False, True]   # 4 > 3.84
+
+
+@pytest.mark.parametrize("entry, says", [
+    ({"values": [0.0, 0.001], "lo": 0.0}, "fit.plant_params.motor_delay.lo: not with values"),
+    ({"values": [0.001]}, "allowed: a list of at least 2 numbers"),
+    ({"values": [0.002, 0.001]}, "not strictly increasing"),
+    ({"values": [0.0, -0.001]}, "fit.plant_params.motor_delay.values"),
+])
+def test_bad_profiles_are_one_line(entry, says):
+    from mecanum_twin.identify.spec import FitError
+
+    with pytest.raises(FitError) as e:
+        parse_fit({"plant": "ideal", "fit": {"plant_params.motor_delay": entry}})
+    assert says in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_second_profiled_parameter_is_refused():
+    from mecanum_twin.identify.spec import FitError
+
+    with pytest.raises(FitError, match="a second profiled parameter"):
+        parse_fit({"plant": "ideal", "fit": {"plant_params.motor_delay": {"values": [0.0, 0.001]},
+                                             "plant_params.F_c": {"values": [0.0, 0.01]}}})

@@ -15,6 +15,7 @@
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -208,6 +209,7 @@ class Identification:
     frozen: dict[int, str] = field(default_factory=dict)
     rounds: list[FitResult] = field(default_factory=list)
     notes: dict[int, str] = field(default_factory=dict)    # free parameters carrying a frozen one's combination
+    profile: "Profile | None" = None                        # the profiled parameter's values and their costs
 
     @property
     def status(self) -> str:
@@ -228,7 +230,9 @@ class Identification:
         an = self.analysis
         for i, p in enumerate(self.spec.params):
             entry = {"nominal": p.nominal, "value": float(self.result.values[i]), "unit": p.unit}
-            if i in self.frozen:
+            if self.profile is not None and i == self.profile.index:
+                entry.update(self.profile.entry())
+            elif i in self.frozen:
                 entry.update(ci95=None, identifiable=False, reason=self.frozen[i])
             elif an is not None:
                 k = an.free.index(i)
@@ -248,13 +252,85 @@ class Identification:
         return {"labels": labels, "matrix": matrix}
 
 
+CHI2_95 = float(special.chdtri(1, 0.05))   # 3.841: chi-square quantile, 1 degree of freedom, 95 %
+
+
+@dataclass
+class Profile:
+    """A parameter fitted over a list of values (``{ values = [..] }``): at each value the others are fitted,
+    ``ssr`` is the sum of squared residuals there. The estimate is the value of least SSR; the 95 % set the
+    values whose ``(SSR - SSR_min) / s^2`` is within :data:`CHI2_95` (the likelihood-ratio test of one
+    parameter; ``s^2 = SSR_min / (m - n)`` with ``sigma = "fit"``, 1 with ``"given"``). On a grid the set's
+    ends are as fine as the grid: the true interval may reach halfway to the next value."""
+
+    index: int
+    values: tuple[float, ...]
+    ssr: list[float]
+    status: list[str]
+    chosen: int
+    s2: float
+
+    @property
+    def inside(self) -> list[bool]:
+        best = self.ssr[self.chosen]
+        return [bool((c - best) / self.s2 <= CHI2_95) if math.isfinite(c) else False for c in self.ssr]
+
+    def entry(self) -> dict:
+        inside = [v for v, ok in zip(self.values, self.inside) if ok]
+        if not inside:
+            return {"ci95": None, "identifiable": None, "reason": "no profile: the fit was interrupted"}
+        every = len(inside) == len(self.values)
+        tried = ", ".join(f"{v:g}: {(c - self.ssr[self.chosen]) / self.s2:.3g}" for v, c in zip(self.values, self.ssr))
+        reason = (f"profiled over {len(self.values)} values (chi-square above the best, 95 % threshold "
+                  f"{CHI2_95:.2f}: {tried})")
+        if every:
+            reason = "every value of the profile is within the 95 % threshold: the data do not determine it; " + reason
+        return {"ci95": [min(inside), max(inside)], "identifiable": not every, "reason": reason,
+                "profile": {"values": list(self.values), "ssr": list(self.ssr), "status": list(self.status),
+                            "inside95": self.inside}}
+
+
 def identify(residual: Residual, spec: FitSpec, *, max_rounds: int | None = None) -> Identification:
     """Fit, flag, freeze the flagged at nominal, refit (from the last estimate) until nothing new is flagged
     (at most ``max_rounds`` refits, default the number of parameters). An interrupted fit stops the rounds and
-    is returned as it stands (no intervals)."""
-    frozen: dict[int, str] = {}
+    is returned as it stands (no intervals). With a profiled parameter (``values``) that is done at each of its
+    values (each from the previous value's estimate), and the value of least SSR wins (:class:`Profile`)."""
+    j = next((i for i, p in enumerate(spec.params) if p.values), None)
+    if j is None:
+        return _identify(residual, spec, max_rounds=max_rounds)
+    tries: list[Identification] = []
+    start = spec.init_values()
+    for v in spec.params[j].values:
+        at = dataclasses.replace(spec, params=tuple(dataclasses.replace(p, nominal=v, init=v) if i == j else p
+                                                    for i, p in enumerate(spec.params)))
+        start[j] = v
+        idf = _identify(residual, at, frozen={j: "profiled"}, start=start, max_rounds=max_rounds)
+        tries.append(idf)
+        if idf.status == "interrupted":
+            break
+        start = idf.result.values.copy()
+    ssr = [t.result.ssr if t.status != "interrupted" else math.nan for t in tries]
+    ssr += [math.nan] * (len(spec.params[j].values) - len(tries))
+    k = int(np.nanargmin(ssr)) if np.isfinite(ssr).any() else len(tries) - 1
+    best = tries[k]
+    m, n = best.result.residual.size, len(best.result.free) + 1
+    s2 = 1.0 if spec.options.sigma == "given" else (ssr[k] / (m - n) if m > n else math.inf)
+    status = [t.status for t in tries] + ["not run"] * (len(ssr) - len(tries))
+    frozen = {i: r for i, r in best.frozen.items() if i != j}
+    rounds = [r for t in tries for r in t.rounds]
+    out = Identification(spec, best.result, best.analysis, frozen, rounds, best.notes,
+                         Profile(j, spec.params[j].values, ssr, status, k, s2))
+    if tries[-1].status == "interrupted":
+        out.result = tries[-1].result if not np.isfinite(ssr).any() else best.result
+        out.result.status = "interrupted"
+    return out
+
+
+def _identify(residual: Residual, spec: FitSpec, *, frozen: dict[int, str] | None = None,
+              start: np.ndarray | None = None, max_rounds: int | None = None) -> Identification:
+    frozen = dict(frozen or {})
     notes: dict[int, str] = {}
-    res = fit(residual, spec)
+    res = fit(residual, spec, frozen=tuple(frozen), start=start)
     rounds = [res]
     limit = len(spec.params) if max_rounds is None else max_rounds
     an = None

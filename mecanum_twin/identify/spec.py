@@ -50,7 +50,7 @@ SIGNALS = ("w1", "w2", "w3", "w4", "x", "y", "theta", "i1", "i2", "i3", "i4")
 SIGNAL_GROUPS = {"w": ("w1", "w2", "w3", "w4"), "i": ("i1", "i2", "i3", "i4"), "pose": ("x", "y", "theta")}
 
 _TOP = {"plant", "description", "fit", "signals", "options"}
-_PARAM_KEYS = {"lo", "hi", "log", "init"}
+_PARAM_KEYS = {"lo", "hi", "log", "init", "values"}
 _SIGNAL_KEYS = {"noise", "weight"}
 _OPTION_KEYS = {"segment", "max_evaluations", "tolerance", "fd_step", "fd_scheme", "sigma", "max_ci_rel",
                 "collinear_tol", "speculative", "pose_offsets"}
@@ -74,6 +74,7 @@ class FitParam:
     init: float
     nominal: float     # the base parameters' value: where a parameter the data cannot determine is frozen
     unit: str
+    values: tuple[float, ...] = ()   # a profiled parameter: fitted by trying each value (identifiability.identify)
 
     @property
     def label(self) -> str:
@@ -179,6 +180,10 @@ def parse_fit(raw: dict, src: str = "<fit>", base: Params = Params(), *, plant: 
     if not flat:
         raise fail(FitError, src, "fit", "empty: name at least one plant_params key to fit")
     params = tuple(_param(src, f"fit.{k}", k, v, base) for k, v in flat.items())
+    profiled = [p.key for p in params if p.values]
+    if len(profiled) > 1:
+        raise fail(FitError, src, f"fit.{profiled[1]}", f"a second profiled parameter (after {profiled[0]}); "
+                                                        "allowed: one parameter with values")
     return FitSpec(plant=kind, params=params, signals=_signals(src, raw.get("signals", {})),
                    options=_options(src, raw.get("options", {})), source=src, description=desc)
 
@@ -203,6 +208,8 @@ def _param(src: str, where: str, key: str, v, base: Params) -> FitParam:
     if not isinstance(v, dict):
         raise fail(FitError, src, where, "expected a table { lo = .., hi = .. [, log = true] [, init = ..] }")
     check_table(FitError, src, where, v, _PARAM_KEYS)
+    if "values" in v:
+        return _profiled(src, where, key, name, index, v, base, opt)
     for k in ("lo", "hi"):
         if k not in v:
             raise fail(FitError, src, f"{where}.{k}", "missing: a fitted parameter needs both lo and hi")
@@ -225,6 +232,25 @@ def _param(src: str, where: str, key: str, v, base: Params) -> FitParam:
                                              f"[{lo:g}, {hi:g}]; widen them or give init")
     return FitParam(key=key, name=name, index=index, lo=lo, hi=hi, log=log, init=init, nominal=nominal,
                     unit=opt.unit)
+
+
+def _profiled(src: str, where: str, key: str, name: str, index, v: dict, base: Params, opt) -> FitParam:
+    """``{ values = [..] }``: a parameter the residual is not smooth in (a delay on the step grid, a count),
+    fitted by a profile over the listed values (:func:`~.identifiability.identify`); no lo/hi/log/init."""
+    other = sorted(set(v) - {"values"})
+    if other:
+        raise fail(FitError, src, f"{where}.{other[0]}", "not with values (a profiled parameter takes its values "
+                                                          "only); allowed: values, or lo/hi/log/init")
+    vals = v["values"]
+    if not isinstance(vals, list) or len(vals) < 2:
+        raise fail(FitError, src, f"{where}.values", f"{vals!r}; allowed: a list of at least 2 numbers")
+    xs = [check_number(FitError, src, f"{where}.values", x, **opt.bounds) for x in vals]
+    if sorted(set(xs)) != xs:
+        raise fail(FitError, src, f"{where}.values", f"{vals!r} is not strictly increasing; allowed: distinct "
+                                                     "values in increasing order")
+    nominal = float(getattr(base, name) if index is None else getattr(base, name)[index])
+    return FitParam(key=key, name=name, index=index, lo=xs[0], hi=xs[-1], log=False, init=xs[0],
+                    nominal=nominal, unit=opt.unit, values=tuple(xs))
 
 
 def _signals(src: str, table) -> dict[str, dict[str, float]]:
