@@ -13,39 +13,22 @@ from collections.abc import Sequence
 import numpy as np
 
 from .blocks import Option, as_batch, check_options, stacked
-from .observers import Estimate, power_sign
+from .kernels import controllers as _k
+from .kernels.blocks import rows
+from .kernels.controllers import (adaptive_law_rate, bracket, double_power_surface,  # noqa: F401 (the laws)
+                                  linear_surface, pid_law, super_twisting)
+from .kernels.blocks import power_sign, signed_sqrt  # noqa: F401 (Remark 1)
+from .observers import Estimate
 from .params import ModelCoeffs, Params
 from .references import RefSample
 
 SWITCHING = ("integral", "sign")
 
 
-def signed_sqrt(x):
-    """``[x]^(1/2)`` (Remark 1), with sqrt rather than a general power: it runs every control step."""
-    return np.copysign(np.sqrt(np.abs(x)), x)
-
-
-def linear_surface(c, eps_p, epshat_v):
-    """Eq. (14): ``shat = c eps_p + epshat_v``."""
-    return c * eps_p + epshat_v
-
-
-def double_power_surface(c, eps_p, epshat_v, beta_1, beta_2):
-    """Eq. (20): ``shat = c [eps_p]^beta_1 + [epshat_v]^beta_2``."""
-    return c * power_sign(eps_p, beta_1) + power_sign(epshat_v, beta_2)
-
-
-def adaptive_law_rate(c_hat, eps_p, eta_delta, gamma, Delta):
-    """Eq. (21), the rate of ``chat`` per axis (the dot is lost in the paper):
-    ``chat' = eta_delta (eps_p^2 / (|eps_p| + Delta) - gamma |eps_p| chat)``."""
-    a = np.abs(eps_p)
-    return eta_delta * (eps_p**2 / (a + Delta) - gamma * a * c_hat)
-
-
 def equivalent_control(model: ModelCoeffs, c, epshat_v, q_a_ref, q_v_hat, v):
-    """Eqs. (17)-(19)/(22) bracket with the stabilizing sign:
+    """Eqs. (17)-(19)/(22) bracket (:func:`~mecanum_twin.kernels.controllers.bracket`) on arrays:
     ``tau = (1/g)(c epshat_v + qddot_d - f(qhat_v) + v)``, ``v`` the robust (super-twisting) part."""
-    return (c * epshat_v + q_a_ref - model.f(q_v_hat) + v) / model.g
+    return bracket(c, epshat_v, q_a_ref, model.f(q_v_hat), v, model.g)
 
 
 class Controller(ABC):
@@ -55,11 +38,14 @@ class Controller(ABC):
 
     A controller class declares its options (``OPTIONS``, checked by :func:`~mecanum_twin.blocks.check_options`
     and by the scenario validator) and the :class:`~mecanum_twin.params.Params` gains it reads (``GAINS``:
-    what a tune of it may change)."""
+    what a tune of it may change). A built-in one also has a compiled ``kernel`` and ``kernel_args`` (the
+    convention: :mod:`mecanum_twin.kernels.blocks`); a controller without them runs on the Python loop."""
 
     name = "controller"
     OPTIONS: dict[str, Option] = {}
     GAINS: tuple[str, ...] = ()
+    kernel = None                        # the compiled compute, where there is one
+    INTERNALS: tuple[str, ...] = ()      # the kernel's internals_out rows, by name
 
     def __init__(self, params: Params | Sequence[Params]):
         self.runs = as_batch(params)
@@ -76,8 +62,30 @@ class Controller(ABC):
     @abstractmethod
     def compute(self, q: np.ndarray, est: Estimate, ref: RefSample, dt: float) -> np.ndarray: ...
 
+    def kernel_args(self, dt: float) -> tuple:
+        """The kernel's parameter and state arrays (see :mod:`mecanum_twin.kernels.blocks`)."""
+        raise NotImplementedError(f"{type(self).__name__} has no kernel")
 
-class PID(Controller):
+    def _model_arrays(self) -> tuple:
+        m = self.model
+        return m.g, m.lam, m.kc
+
+
+class _Compiled(Controller):
+    """A controller whose ``compute`` is its kernel's: one call per control step, outputs in new arrays."""
+
+    def compute(self, q, est, ref, dt):
+        shape = (self.batch_size, 3)
+        tau = np.empty(shape)
+        internals = np.empty((len(self.INTERNALS),) + shape)
+        self.kernel(self.kernel_args(dt), rows(q, shape), rows(est.q_v, shape), rows(ref.q, shape),
+                    rows(ref.q_v, shape), rows(ref.q_a, shape), float(dt), tau, internals)
+        if self.INTERNALS:
+            self.internals = dict(zip(self.INTERNALS, internals))
+        return tau
+
+
+class PID(_Compiled):
     """Eq. (24): ``v = k_p eps_p + k_d epshat_v + k_I int_0^t eps_p`` (paper's minus signs dropped: they are
     destabilizing for ``eps = q_d - q``).
 
@@ -89,6 +97,7 @@ class PID(Controller):
     OPTIONS = {"mode": Option("choice", "computed_torque", "computed torque on the nominal model, or tau = v",
                               choices=("computed_torque", "direct"))}
     GAINS = ("k_p", "k_d", "k_I")
+    kernel = staticmethod(_k.pid_step)
 
     def __init__(self, params, mode: str = "computed_torque"):
         super().__init__(params)
@@ -99,31 +108,28 @@ class PID(Controller):
     def reset(self):
         self.integral = np.zeros((self.batch_size, 3))
 
-    def compute(self, q, est, ref, dt):
-        eps_p = ref.q - q
-        epshat_v = ref.q_v - est.q_v
-        self.integral = self.integral + eps_p * dt
-        v = self.kp * eps_p + self.kd * epshat_v + self.ki * self.integral
-        if self.mode == "direct":
-            return v
-        return equivalent_control(self.model, 0.0, epshat_v, ref.q_a, est.q_v, v)
+    def kernel_args(self, dt):
+        return (self.kp, self.kd, self.ki, self.integral, self.mode == "direct", *self._model_arrays())
 
 
 _SWITCHING = Option("choice", "integral", "super-twisting in integral form, or the literal sign form of (19)/(22)",
                     choices=SWITCHING)
 
 
-class SuperTwisting(Controller):
+class SuperTwisting(_Compiled):
     """STSM, the design of ref. [20]: super-twisting on the linear surface (14).
 
     ``tau = (1/g)(c epshat_v + qddot_d - f(qhat_v) + k_1 [s]^(1/2) + w)`` with
-    ``switching="integral"``: ``w' = k_2 sgn(s)`` (the super-twisting algorithm the gain rule belongs to), or
-    ``switching="sign"``: ``w = k_2 sgn(s)`` (eqs. 19/22 read literally, with the stabilizing sign).
+    ``switching="integral"``: ``w' = k_2 sgn(s)`` (the super-twisting algorithm the gain rule belongs to,
+    Euler on the integral state), or ``switching="sign"``: ``w = k_2 sgn(s)`` (eqs. 19/22 read literally, with
+    the stabilizing sign).
     """
 
     name = "stsm"
     OPTIONS = {"switching": _SWITCHING}
     GAINS = ("c", "k_1", "k_2")
+    kernel = staticmethod(_k.stsm_step)
+    INTERNALS = ("s",)
 
     def __init__(self, params, switching: str = "integral"):
         super().__init__(params)
@@ -135,35 +141,22 @@ class SuperTwisting(Controller):
     def reset(self):
         self.w = np.zeros((self.batch_size, 3))
 
-    def surface(self, eps_p, epshat_v):
-        return linear_surface(self.c, eps_p, epshat_v)
-
-    def robust_term(self, s, dt):
-        """Super-twisting part ``k_1 [s]^(1/2) + w`` (Euler on the integral state)."""
-        if self.switching == "sign":
-            return self.k1 * signed_sqrt(s) + self.k2 * np.sign(s)
-        v = self.k1 * signed_sqrt(s) + self.w
-        self.w = self.w + dt * self.k2 * np.sign(s)
-        return v
-
-    def compute(self, q, est, ref, dt):
-        eps_p = ref.q - q
-        epshat_v = ref.q_v - est.q_v
-        s = self.surface(eps_p, epshat_v)
-        v = self.robust_term(s, dt)
-        self.internals = {"s": s}
-        return equivalent_control(self.model, self.c, epshat_v, ref.q_a, est.q_v, v)
+    def kernel_args(self, dt):
+        return (self.c, self.k1, self.k2, self.switching == "sign", self.w, *self._model_arrays())
 
 
 class RobustSuperTwisting(SuperTwisting):
     """RSTSM: double-power surface (20), robust adaptive law (21), control law (22).
 
     ``chat`` starts at ``c`` and follows (21) (Euler); it replaces ``c`` in the surface (20) and in the bracket
-    of (22), where ``epshat_v`` stands for the paper's ``eps_v`` (output feedback).
+    of (22), where ``epshat_v`` stands for the paper's ``eps_v`` (output feedback). ``internals["c_hat"]`` is
+    the ``chat`` a step used.
     """
 
     name = "rstsm"
     GAINS = SuperTwisting.GAINS + ("beta_1", "beta_2", "eta_delta", "gamma", "Delta")
+    kernel = staticmethod(_k.rstsm_step)
+    INTERNALS = ("s", "c_hat")
 
     def __init__(self, params, switching: str = "integral"):
         super().__init__(params, switching)
@@ -174,15 +167,9 @@ class RobustSuperTwisting(SuperTwisting):
         super().reset()
         self.c_hat = self.c.copy()
 
-    def compute(self, q, est, ref, dt):
-        eps_p = ref.q - q
-        epshat_v = ref.q_v - est.q_v
-        s = double_power_surface(self.c_hat, eps_p, epshat_v, self.beta_1, self.beta_2)
-        v = self.robust_term(s, dt)
-        tau = equivalent_control(self.model, self.c_hat, epshat_v, ref.q_a, est.q_v, v)
-        self.internals = {"s": s, "c_hat": self.c_hat}   # c_hat is rebound, never mutated
-        self.c_hat = self.c_hat + dt * adaptive_law_rate(self.c_hat, eps_p, self.eta_delta, self.gamma, self.Delta)
-        return tau
+    def kernel_args(self, dt):
+        return (self.k1, self.k2, self.switching == "sign", self.w, self.c_hat, self.beta_1, self.beta_2,
+                self.eta_delta, self.gamma, self.Delta, *self._model_arrays())
 
 
 from .logs.playback import VoltageProgram  # noqa: E402  (here, below Controller, which it subclasses)

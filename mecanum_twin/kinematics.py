@@ -10,6 +10,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from .blocks import as_batch
+from .kernels import vmap as _k
+from .kernels.blocks import rows
+from .kernels.vmap import to_robot, to_world
 from .params import E_matrix, Params
 
 
@@ -23,7 +26,7 @@ def rotation(theta: np.ndarray | float) -> np.ndarray:
 def _planar(theta, v, axis):
     v = np.asarray(v, float)
     s, c = np.sin(theta), np.cos(theta)
-    if axis == 0:     # the hot loop's axis-major (3, B) arrays: contiguous rows
+    if axis == 0:     # axis-major (3, ...) arrays: contiguous rows
         out = np.empty(v.shape)
         out[2] = v[2]
         return s, c, v[0], v[1], out, (0, 1)
@@ -39,16 +42,14 @@ def world_to_robot(theta, v_world: np.ndarray, axis: int = -1) -> np.ndarray:
     """``R(theta)^{-1} v = R^T v = (s v_x - c v_y, c v_x + s v_y, w)``, without building the matrix; ``axis``
     is the axis of (x, y, theta): -1, or 0 for axis-major (3, ...) arrays."""
     s, c, vx, vy, out, (ix, iy) = _planar(theta, v_world, axis)
-    out[ix] = s * vx - c * vy
-    out[iy] = c * vx + s * vy
+    out[ix], out[iy] = to_robot(s, c, vx, vy)
     return out
 
 
 def robot_to_world(theta, v_robot: np.ndarray, axis: int = -1) -> np.ndarray:
     """``R(theta) v = (s v_x + c v_y, -c v_x + s v_y, w)`` (``axis`` as for :func:`world_to_robot`)."""
     s, c, vx, vy, out, (ix, iy) = _planar(theta, v_robot, axis)
-    out[ix] = s * vx + c * vy
-    out[iy] = s * vy - c * vx
+    out[ix], out[iy] = to_world(s, c, vx, vy)
     return out
 
 
@@ -77,31 +78,17 @@ def tau_from_voltage(p: Params, theta, U: np.ndarray) -> np.ndarray:
     return robot_to_world(theta, (np.asarray(U) @ E_matrix(p)) * p.motor_gain)
 
 
-def _rows_times(v: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """``sum_j cols[j] * v[j]`` per run, axis-major: (n, B) and the n columns stacked (n, m, B) -> (m, B), summed
-    in the order j = 0, 1, ... Element-wise only, so a run's numbers do not depend on the batch it is in (BLAS
-    kernels differ with the matrix shapes); contiguous rows of the batch and one product call (a (B, m) x (B, 1)
-    broadcast runs a 3-long inner loop in numpy, several times slower)."""
-    prod = cols * v[:, None, :]
-    out = prod[0] + prod[1]
-    for j in range(2, len(cols)):
-        out += prod[j]
-    return out
-
-
-def _axis_major(a: np.ndarray) -> np.ndarray:
-    """(B, n) -> (n, B), contiguous."""
-    return np.ascontiguousarray(a.T)
-
-
-def _batch_major(a: np.ndarray) -> np.ndarray:
-    """(n, B) -> (B, n), a new contiguous array."""
-    return a.T.copy()
+def _batch_rows(x, width: int) -> np.ndarray:
+    """``x`` (n, width) in the kernels' layout."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 2 or x.shape[1] != width:
+        raise ValueError(f"expected an array of shape (n, {width}), got {x.shape}")
+    return rows(x, x.shape)
 
 
 class VoltageMap:
-    """Eq. (23) and its inverse with the matrices built once per run (hot-loop form), (B, ...). The ``*_rows``
-    forms take and give axis-major arrays ((3, B) forces, (4, B) voltages), as the ideal plant keeps them."""
+    """Eq. (23) and its inverse with the matrices built once per run (hot-loop form), (B, ...); the arithmetic
+    is :mod:`mecanum_twin.kernels.vmap`'s. A map of one parameter set serves any number of rows."""
 
     def __init__(self, params: Params | Sequence[Params]):
         ps = as_batch(params)
@@ -110,18 +97,37 @@ class VoltageMap:
         self.EpT_cols = np.ascontiguousarray(EpT.transpose(2, 1, 0))   # (3, 4, B): column j as (4, B)
         self.Eg_cols = np.ascontiguousarray(Eg.transpose(2, 1, 0))     # (4, 3, B)
 
+    def _check(self, n: int) -> None:
+        P = self.Eg_cols.shape[2]
+        if P != 1 and P != n:
+            raise ValueError(f"a voltage map of {P} runs got {n} rows")
+
+    def _theta(self, theta, n: int) -> np.ndarray:
+        self._check(n)
+        return rows(theta, (n,))
+
     def voltage(self, theta, tau):
         """Eq. (23): ``U`` (B, 4) from ``tau`` (B, 3) at headings ``theta`` (B,)."""
-        return _batch_major(_rows_times(world_to_robot(theta, _axis_major(tau), axis=0), self.EpT_cols))
+        tau = _batch_rows(tau, 3)
+        U = np.empty((len(tau), 4))
+        _k.voltage(self.EpT_cols, self._theta(theta, len(tau)), tau, U)
+        return U
 
     def robot_force_rows(self, U):
         """``E^T (r_e k_a/R_a) U``: the motors' generalized force in the robot frame, (3, B) from ``U`` (B, 4)."""
-        return _rows_times(_axis_major(np.asarray(U, float)), self.Eg_cols)
+        U = _batch_rows(U, 4)
+        self._check(len(U))
+        F = np.empty((3, len(U)))
+        _k.robot_force_rows(self.Eg_cols, U, F)
+        return F
 
     def robot_force(self, U):
         """:meth:`robot_force_rows` as (B, 3)."""
-        return _batch_major(self.robot_force_rows(U))
+        return self.robot_force_rows(U).T.copy()
 
     def tau(self, theta, U):
         """Inverse of eq. (23): ``tau = R(theta) E^T (r_e k_a/R_a) U``, (B, 3)."""
-        return _batch_major(robot_to_world(theta, self.robot_force_rows(U), axis=0))
+        U = _batch_rows(U, 4)
+        tau = np.empty((len(U), 3))
+        _k.force(self.Eg_cols, self._theta(theta, len(U)), U, tau)
+        return tau

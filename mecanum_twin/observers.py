@@ -15,6 +15,9 @@ import numpy as np
 
 from .blocks import Option, as_batch, check_options, stacked
 from .expint import phi_functions
+from .kernels import observers as _k
+from .kernels.blocks import power_sign, rows  # noqa: F401 (power_sign: Remark 1, here for its callers)
+from .kernels.observers import nominal_accel
 from .params import ModelCoeffs, Params
 
 
@@ -26,14 +29,10 @@ class Estimate:
     q_v: np.ndarray
 
 
-def power_sign(x, p):
-    """Remark 1: ``[x]^p = |x|^p sgn(x)``."""
-    return np.copysign(np.abs(x) ** p, x)   # p > 0, so 0 maps to 0
-
-
 def nominal_input(model: ModelCoeffs, q_v_hat: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """``phi_0 + lam qhat_v``: the non-stiff part of the nominal acceleration ``f(qhat_v) + g tau`` (eqs. 6-8)."""
-    return model.g * (tau - model.coriolis_force(q_v_hat))
+    """``phi_0 + lam qhat_v``: the non-stiff part of the nominal acceleration ``f(qhat_v) + g tau`` (eqs. 6-8),
+    on arrays (:func:`~mecanum_twin.kernels.observers.nominal_accel`)."""
+    return nominal_accel(model.g, tau, model.coriolis_force(q_v_hat))
 
 
 class Observer(ABC):
@@ -42,11 +41,14 @@ class Observer(ABC):
     velocity: only the exact observer reads it.
 
     An observer class declares its options (``OPTIONS``, checked by :func:`~mecanum_twin.blocks.check_options`
-    and by the scenario validator) and the :class:`~mecanum_twin.params.Params` gains it reads (``GAINS``)."""
+    and by the scenario validator) and the :class:`~mecanum_twin.params.Params` gains it reads (``GAINS``).
+    A built-in one also has a compiled ``kernel`` and ``kernel_args`` (the convention:
+    :mod:`mecanum_twin.kernels.blocks`); an observer without them runs on the Python loop."""
 
     name = "observer"
     OPTIONS: dict[str, Option] = {}
     GAINS: tuple[str, ...] = ()
+    kernel = None                        # the compiled update, where there is one
 
     def __init__(self, params: Params | Sequence[Params]):
         self.runs = as_batch(params)
@@ -62,22 +64,52 @@ class Observer(ABC):
     @abstractmethod
     def update(self, q: np.ndarray, tau: np.ndarray, dt: float, q_v_true=None) -> Estimate: ...
 
+    def kernel_args(self, dt: float) -> tuple:
+        """The kernel's parameter and state arrays (see :mod:`mecanum_twin.kernels.blocks`)."""
+        raise NotImplementedError(f"{type(self).__name__} has no kernel")
 
-class ExactObserver(Observer):
+
+class _Compiled(Observer):
+    """An observer whose ``update`` is its kernel's; the estimate comes in new arrays (an :class:`Estimate`
+    kept by the caller is never changed afterwards)."""
+
+    def update(self, q, tau, dt, q_v_true=None):
+        shape = (self.batch_size, 3)
+        est = Estimate(np.empty(shape), np.empty(shape))
+        true = self._true_velocity(q_v_true, shape)
+        self.kernel(self.kernel_args(dt), rows(q, shape), rows(tau, shape), true, float(dt), est.q, est.q_v)
+        return est
+
+    def _true_velocity(self, q_v_true, shape):
+        return _NO_VELOCITY
+
+    def _state(self, x) -> np.ndarray:
+        """An initial state (B, 3), a new array."""
+        return np.array(rows(x, (self.batch_size, 3)))
+
+
+_NO_VELOCITY = np.zeros((0, 3))      # what the observers that do not read it get for the true velocity
+
+
+class ExactObserver(_Compiled):
     """Pass-through: the true pose and velocity (diagnosis: what the controllers do with perfect state)."""
 
     name = "exact"
+    kernel = staticmethod(_k.exact_step)
 
     def reset(self, q, q_v):
-        return Estimate(np.array(q, float), np.array(q_v, float))
+        return Estimate(self._state(q), self._state(q_v))
 
-    def update(self, q, tau, dt, q_v_true=None):
+    def _true_velocity(self, q_v_true, shape):
         if q_v_true is None:
             raise ValueError("the exact observer needs the plant's true velocity")
-        return Estimate(np.array(q, float), np.array(q_v_true, float))
+        return rows(q_v_true, shape)
+
+    def kernel_args(self, dt):
+        return ()
 
 
-class HighGainObserver(Observer):
+class HighGainObserver(_Compiled):
     """Eq. (8), per axis: ``qhat_p' = qhat_v + (alpha_1/eps) e_p``, ``qhat_v' = (alpha_2/eps^2) e_p + f(qhat_v) + g tau``.
 
     Discretized exactly for its linear part (the observer gains and the stiff ``-lam qhat_v`` of f): over a
@@ -87,56 +119,53 @@ class HighGainObserver(Observer):
 
     name = "hgo"
     GAINS = ("alpha_1", "alpha_2", "eps")
+    kernel = staticmethod(_k.hgo_step)
 
     def __init__(self, params):
         super().__init__(params)
         self.h1 = stacked(self.runs, "alpha_1") / stacked(self.runs, "eps")
         self.h2 = stacked(self.runs, "alpha_2") / stacked(self.runs, "eps") ** 2
-        self._cache: dict[float, tuple] = {}
+        self._cache: dict[float, np.ndarray] = {}
 
-    def _coefficients(self, dt: float):
+    def _coefficients(self, dt: float) -> np.ndarray:
         """Per run and axis, the exact discretization over ``dt``:
         ``z_new = P z + Gq q0 + Gu u + G1 (q1 - q0)`` for ``z = (qhat_p, qhat_v)``, with ``Gq = G0 bq`` and
-        ``G1`` already applied to ``bq = (h1, h2)``; ten (B, 3) arrays. Runs with equal gains share one expm."""
+        ``G1`` already applied to ``bq = (h1, h2)``; (10, B, 3), in :func:`~mecanum_twin.kernels.observers.
+        hgo_update`'s order. Runs with equal gains share one expm."""
         c = self._cache.get(dt)
         if c is None:
             out = np.empty((10,) + self.h1.shape)
-            memo: dict[tuple, np.ndarray] = {}
-            for b in range(self.batch_size):
-                for a in range(3):
-                    key = (self.h1[b, a], self.h2[b, a], self.model.lam[b, a])
-                    if key not in memo:
-                        h1, h2, lam = key
-                        e, p1, p2, _ = phi_functions(np.array([[-h1, 1.0], [-h2, -lam]]), dt)
-                        G0, G1 = dt * p1, dt * p2
-                        memo[key] = np.array([
-                            e[0, 0], e[0, 1], e[1, 0], e[1, 1],
-                            G0[0, 0] * h1 + G0[0, 1] * h2, G0[1, 0] * h1 + G0[1, 1] * h2,   # Gq (q0 enters via bq)
-                            G0[0, 1], G0[1, 1],                                             # Gu (bu = (0, 1))
-                            G1[0, 0] * h1 + G1[0, 1] * h2, G1[1, 0] * h1 + G1[1, 1] * h2])  # G1 bq
-                    out[:, b, a] = memo[key]
-            c = self._cache[dt] = tuple(out)
+            if dt > 0:
+                memo: dict[tuple, np.ndarray] = {}
+                for b in range(self.batch_size):
+                    for a in range(3):
+                        key = (self.h1[b, a], self.h2[b, a], self.model.lam[b, a])
+                        if key not in memo:
+                            h1, h2, lam = key
+                            e, p1, p2, _ = phi_functions(np.array([[-h1, 1.0], [-h2, -lam]]), dt)
+                            G0, G1 = dt * p1, dt * p2
+                            memo[key] = np.array([
+                                e[0, 0], e[0, 1], e[1, 0], e[1, 1],
+                                G0[0, 0] * h1 + G0[0, 1] * h2, G0[1, 0] * h1 + G0[1, 1] * h2,   # Gq (q0 via bq)
+                                G0[0, 1], G0[1, 1],                                             # Gu (bu = (0, 1))
+                                G1[0, 0] * h1 + G1[0, 1] * h2, G1[1, 0] * h1 + G1[1, 1] * h2])  # G1 bq
+                        out[:, b, a] = memo[key]
+            else:                                   # no step: the kernel only takes the measurement
+                out[:] = 0.0
+            c = self._cache[dt] = out
         return c
 
     def reset(self, q, q_v):
-        self.zp, self.zv = np.array(q, float), np.array(q_v, float)
+        self.zp, self.zv = self._state(q), self._state(q_v)
         self.q_prev = self.zp.copy()
-        return Estimate(self.zp, self.zv)
+        return Estimate(self.zp.copy(), self.zv.copy())
 
-    def update(self, q, tau, dt, q_v_true=None):
-        q = np.array(q, float)
-        if dt > 0:
-            P00, P01, P10, P11, Gq0, Gq1, Gu0, Gu1, G10, G11 = self._coefficients(dt)
-            u = nominal_input(self.model, self.zv, np.asarray(tau, float))
-            zp, zv, q0 = self.zp, self.zv, self.q_prev
-            dq = q - q0
-            self.zp = P00 * zp + P01 * zv + Gq0 * q0 + Gu0 * u + G10 * dq
-            self.zv = P10 * zp + P11 * zv + Gq1 * q0 + Gu1 * u + G11 * dq
-        self.q_prev = q
-        return Estimate(self.zp, self.zv)   # rebound each step, never mutated: the Estimate may keep them
+    def kernel_args(self, dt):
+        m = self.model
+        return (self._coefficients(dt), self.zp, self.zv, self.q_prev, m.g, m.kc)
 
 
-class HOSMO(Observer):
+class HOSMO(_Compiled):
     """High-order sliding-mode observer of ref. [20]: per axis a second-order robust exact (Levant)
     differentiator with a perturbation state, on the nominal model (notes, item 10):
 
@@ -152,6 +181,7 @@ class HOSMO(Observer):
     name = "hosmo"
     OPTIONS = {"max_step": Option("number", 1e-3, "longest explicit substep", lo=0.0, lo_open=True, unit="s")}
     GAINS = ("hosmo_L", "hosmo_lambda")
+    kernel = staticmethod(_k.hosmo_step)
 
     def __init__(self, params, max_step: float = 1e-3):
         super().__init__(params)
@@ -162,32 +192,18 @@ class HOSMO(Observer):
         self._cache: dict[float, tuple] = {}
 
     def reset(self, q, q_v):
-        self.z0, self.z1 = np.array(q, float), np.array(q_v, float)
+        self.z0, self.z1 = self._state(q), self._state(q_v)
         self.z2 = np.zeros_like(self.z0)
         self.q_prev = self.z0.copy()
-        return Estimate(self.z0, self.z1)
+        return Estimate(self.z0.copy(), self.z1.copy())
 
-    def update(self, q, tau, dt, q_v_true=None):
-        q = np.array(q, float)
-        tau = np.asarray(tau, float)
-        if dt > 0:
-            n = max(1, int(np.ceil(dt / self.max_step - 1e-9)))
-            h = dt / n
-            decay, gain, gain2 = self._factors(h)
-            k0h, k2h = h * self.k0, h * self.k2
-            z0, z1, z2 = self.z0, self.z1, self.z2
-            for i in range(n):
-                qi = self.q_prev + (q - self.q_prev) * (i / n)   # measurement at the substep's start (FOH)
-                e = qi - z0
-                r = np.cbrt(e)                                   # [e]^(1/3); [e]^(2/3) = r |r|
-                drive = z2 + nominal_input(self.model, z1, tau) + self.k1 * r
-                # z0 integrates z1's exact (exponential) path over the substep, not its start value
-                z0 = z0 + gain * z1 + gain2 * drive + k0h * (r * np.abs(r))
-                z1 = decay * z1 + gain * drive
-                z2 = z2 + k2h * np.sign(e)
-            self.z0, self.z1, self.z2 = z0, z1, z2   # rebound, never mutated: the Estimate may keep views
-        self.q_prev = q
-        return Estimate(self.z0, self.z1)
+    def kernel_args(self, dt):
+        n = max(1, int(np.ceil(dt / self.max_step - 1e-9))) if dt > 0 else 0
+        h = dt / n if n else 0.0
+        decay, gain, gain2 = self._factors(h)
+        m = self.model
+        return (n, h, decay, gain, gain2, self.k0, self.k1, self.k2, self.z0, self.z1, self.z2, self.q_prev,
+                m.g, m.kc)
 
     def _factors(self, h: float):
         """``e^{-lam h}``, ``int_0^h e^{-lam s} ds`` and ``int_0^h (1 - e^{-lam s})/lam ds`` per run and axis."""

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .kernels import jitable
 from .tomlfile import Option
 
 Vec3 = tuple[float, float, float]
@@ -213,14 +214,23 @@ def f_drift(p: Params, q_v: np.ndarray) -> np.ndarray:
     return -np.einsum("ij,...jk,...k->...i", np.linalg.inv(M_matrix(p)), C + D_matrix(p), q_v)
 
 
+@jitable
 def coriolis_xy(kc, xdot, ydot, thetadot):
     """Eq. (3)'s ``C(q_v) q_v = kc thetadot B q_v`` by components, ``B q_v = (ydot, -xdot, 0)``: its x and y
     components ``(kc thetadot ydot, -kc thetadot xdot)`` (the theta one is 0).
 
-    The one place the C term is computed (:meth:`ModelCoeffs.coriolis_force` and the ideal plant's
-    axis-major loop). Element-wise (no matrix product), so a run's numbers do not depend on the batch it is in."""
+    The one place the C term is computed (:meth:`ModelCoeffs.coriolis_force`, the ideal plant's axis-major
+    loop and the kernels, per run). Element-wise (no matrix product), so a run's numbers do not depend on the
+    batch it is in."""
     w = kc * thetadot
     return w * ydot, -(w * xdot)
+
+
+@jitable
+def drift(lam, g, q_v, C_q_v):
+    """Eq. (6) per axis with eq. (3)'s diagonal D and M: ``f(q_v) = -lam q_v - g C(q_v) q_v``, ``lam = D_ii/M_ii``,
+    ``g = 1/M_ii`` and ``C_q_v`` the axis's component of :func:`coriolis_xy` (0 for theta)."""
+    return -lam * q_v - g * C_q_v
 
 
 @dataclass(frozen=True)
@@ -258,7 +268,7 @@ class ModelCoeffs:
     def f(self, q_v: np.ndarray) -> np.ndarray:
         """Eq. (6) with eq. (3)'s C and D: the drift of the ideal model, (B, 3)."""
         q_v = np.asarray(q_v, dtype=float)
-        return -self.lam * q_v - self.g * self.coriolis_force(q_v)
+        return drift(self.lam, self.g, q_v, self.coriolis_force(q_v))
 
 
 # the fields of the effects the paper leaves out (docs/twin.md, "Effects"): at their defaults, the paper's model

@@ -11,10 +11,15 @@ functions on the Python loop, and the compiled chunk loop calls the same ones (i
   and otherwise under the user's cache directory (``NUMBA_CACHE_DIR`` overrides), so an installed wheel in a
   read-only site-packages works too.
 * ``nogil=True``: the twin's threads and a user's own threads may run kernels side by side.
+
+:func:`jitable` marks an equation's function (numpy-generic, one per equation): numpy code calls it on arrays
+as plain Python, and a kernel that calls it compiles it inline with the same arithmetic options. The built-in
+blocks' kernels and their calling convention: :mod:`mecanum_twin.kernels.blocks`.
 """
 from __future__ import annotations
 
 import numba
+from numba.extending import register_jitable
 
 _OPTIONS = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
@@ -24,3 +29,9 @@ def jit(fn=None, **options):
     if fn is None:
         return lambda f: numba.njit(f, **_OPTIONS, **options)
     return numba.njit(fn, **_OPTIONS, **options)
+
+
+def jitable(fn):
+    """An equation's function, kept plain Python for numpy callers and compiled (``fastmath`` off, numpy's
+    error model: the options above) where a kernel calls it."""
+    return register_jitable(fastmath=_OPTIONS["fastmath"], error_model=_OPTIONS["error_model"])(fn)

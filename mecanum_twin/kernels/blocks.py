@@ -1,0 +1,68 @@
+"""What the built-in blocks' kernels share: their calling convention, Remark 1's powers, the array layout.
+
+Each built-in controller and observer has a kernel: a compiled function over a batch of B runs that writes
+its outputs into arrays the caller provides and updates the block's state arrays in place. The block's Python
+method (``compute``, ``update``) calls it, so the Python loop and a compiled loop run the same code.
+
+Calling convention (one per block kind; every array C-contiguous float64, (B, 3) unless said):
+
+* controller ``kernel(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out)``: ``y`` the
+  measured pose, ``q_v_hat`` the observer's velocity, the reference's row; ``tau_out`` (B, 3) receives
+  ``tau``, ``internals_out`` (n, B, 3) the block's ``INTERNALS`` in their order (n = 0 for PID).
+* observer ``kernel(args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out)``: the pose measured now,
+  the force applied over the last ``dt``, the plant's true velocity (only the exact observer reads it); the
+  estimate for now into the two outputs. ``dt <= 0`` keeps the estimate and only takes the measurement.
+* ``args = block.kernel_args(dt)``: the block's parameter and state arrays (the objects the block mutates)
+  and the coefficients for the period ``dt``, as a tuple; read it after ``reset()`` (reset and a state
+  assigned from outside rebind the arrays).
+* ``block.kernel``: the kernel, or None for a block without one (a user's own numpy block);
+  :func:`kernel_of` says whether a block's own method is its kernel's (a subclass that overrides
+  ``compute``/``update`` runs on the Python path).
+
+The voltage map (23) and the supply limit: :mod:`mecanum_twin.kernels.vmap`.
+
+Bit-identity with the numpy formulas: each equation's function is one numpy-generic expression
+(:func:`~mecanum_twin.kernels.jitable`) evaluated per element in the order numpy evaluates it on arrays;
+``x ** 2`` is ``x * x`` in both (numpy's square, numba's integer power), ``np.sign`` and ``np.cbrt`` are numpy's
+rules and the C library's cbrt, and ``**`` with a float exponent is the C library's pow in both.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import jitable
+
+
+@jitable
+def power_sign(x, p):
+    """Remark 1: ``[x]^p = |x|^p sgn(x)``."""
+    return np.copysign(np.abs(x) ** p, x)   # p > 0, so 0 maps to 0
+
+
+@jitable
+def signed_sqrt(x):
+    """``[x]^(1/2)`` (Remark 1), with sqrt rather than a general power: it runs every control step."""
+    return np.copysign(np.sqrt(np.abs(x)), x)
+
+
+_F8 = np.dtype(float)
+
+
+def rows(x, shape: tuple, _nd=np.ndarray, _f8=_F8) -> np.ndarray:
+    """``x`` as a C-contiguous float64 array of ``shape``, the kernels' layout (no copy when it already is:
+    the check runs on every call of a block, hence the bound names)."""
+    if type(x) is _nd and x.shape == shape and x.dtype is _f8 and x.flags.c_contiguous:
+        return x
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), shape))
+
+
+def kernel_of(block, method: str):
+    """``block.kernel`` when ``method`` (``"compute"``, ``"update"``) is the one of the class that gave the
+    kernel, else None: a subclass overriding the method but not the kernel runs its own Python."""
+    kernel = getattr(block, "kernel", None)
+    if kernel is None:
+        return None
+    mro = type(block).__mro__
+    owner = next(c for c in mro if "kernel" in c.__dict__)
+    defines = next(c for c in mro if method in c.__dict__)
+    return kernel if issubclass(owner, defines) else None
