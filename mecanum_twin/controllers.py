@@ -16,8 +16,7 @@ from .blocks import Option, as_batch, check_options, stacked
 from .kernels import controllers as _k
 from .kernels.blocks import rows
 from .kernels.controllers import (adaptive_law_rate, bracket, double_power_surface,  # noqa: F401 (the laws)
-                                  linear_surface, pid_law, super_twisting)
-from .kernels.blocks import power_sign, signed_sqrt  # noqa: F401 (Remark 1)
+                                  linear_surface, pid_law, power_sign, signed_sqrt, super_twisting)
 from .observers import Estimate
 from .params import ModelCoeffs, Params
 from .references import RefSample

@@ -16,7 +16,8 @@ import numpy as np
 from .blocks import Option, as_batch, check_options, stacked
 from .expint import phi_functions
 from .kernels import observers as _k
-from .kernels.blocks import power_sign, rows  # noqa: F401 (power_sign: Remark 1, here for its callers)
+from .kernels.blocks import rows
+from .kernels.controllers import power_sign  # noqa: F401 (Remark 1, here for its callers)
 from .kernels.observers import nominal_accel
 from .params import ModelCoeffs, Params
 

@@ -1,4 +1,4 @@
-"""What the built-in blocks' kernels share: their calling convention, Remark 1's powers, the array layout.
+"""What the built-in blocks' kernels share: their calling convention and the array layout.
 
 Each built-in controller and observer has a kernel: a compiled function over a batch of B runs that writes
 its outputs into arrays the caller provides and updates the block's state arrays in place. The block's Python
@@ -18,6 +18,9 @@ Calling convention (one per block kind; every array C-contiguous float64, (B, 3)
 * ``block.kernel``: the kernel, or None for a block without one (a user's own numpy block);
   :func:`kernel_of` says whether a block's own method is its kernel's (a subclass that overrides
   ``compute``/``update`` runs on the Python path).
+* A compiled loop names the kernels it calls as module globals: numba never caches a jitted function that
+  takes a kernel as an argument or closes over one (it compiles again in every process), while a module-level
+  entry per kernel pair that passes them to a shared body taking them as arguments is cached.
 
 The voltage map (23) and the supply limit: :mod:`mecanum_twin.kernels.vmap`.
 
@@ -25,25 +28,15 @@ Bit-identity with the numpy formulas: each equation's function is one numpy-gene
 (:func:`~mecanum_twin.kernels.jitable`) evaluated per element in the order numpy evaluates it on arrays;
 ``x ** 2`` is ``x * x`` in both (numpy's square, numba's integer power), ``np.sign`` and ``np.cbrt`` are numpy's
 rules and the C library's cbrt, and ``**`` with a float exponent is the C library's pow in both.
+
+numba's on-disk cache of a kernel is invalidated when the kernel's own file changes, not when a function it
+calls from another file does (numba's documented limit): after editing such a function (``params.drift``,
+``params.coriolis_xy``) delete the cache (the ``*.nbi``/``*.nbc`` files under ``kernels/__pycache__``, or
+under ``NUMBA_CACHE_DIR`` where that is set).
 """
 from __future__ import annotations
 
 import numpy as np
-
-from . import jitable
-
-
-@jitable
-def power_sign(x, p):
-    """Remark 1: ``[x]^p = |x|^p sgn(x)``."""
-    return np.copysign(np.abs(x) ** p, x)   # p > 0, so 0 maps to 0
-
-
-@jitable
-def signed_sqrt(x):
-    """``[x]^(1/2)`` (Remark 1), with sqrt rather than a general power: it runs every control step."""
-    return np.copysign(np.sqrt(np.abs(x)), x)
-
 
 _F8 = np.dtype(float)
 

@@ -1,16 +1,31 @@
-"""The controllers' laws, PID (24), STSM (14) + super-twisting, RSTSM (20)-(22), and their kernels.
+"""The controllers' laws, PID (24), STSM (14) + super-twisting, RSTSM (20)-(22) with Remark 1's powers, and
+their kernels.
 
 Each law is one numpy-generic function (numpy callers pass arrays; the kernels call it per run and axis);
 each kernel follows the controller convention of :mod:`mecanum_twin.kernels.blocks`. Conventions of the
 laws (signs, ``eps_p = q_d - q``, ``epshat_v = qdot_d - qhat_v``): :mod:`mecanum_twin.controllers`.
+
+numba's cache follows this file only: after a change to ``params.drift`` or ``params.coriolis_xy`` clear the
+cache (:mod:`mecanum_twin.kernels.blocks`).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from . import jit, jitable
-from .blocks import power_sign, signed_sqrt
 from ..params import coriolis_xy, drift
+
+
+@jitable
+def power_sign(x, p):
+    """Remark 1: ``[x]^p = |x|^p sgn(x)``."""
+    return np.copysign(np.abs(x) ** p, x)   # p > 0, so 0 maps to 0
+
+
+@jitable
+def signed_sqrt(x):
+    """``[x]^(1/2)`` (Remark 1), with sqrt rather than a general power: it runs every control step."""
+    return np.copysign(np.sqrt(np.abs(x)), x)
 
 
 @jitable

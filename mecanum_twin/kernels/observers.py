@@ -1,6 +1,8 @@
 """The observers' discrete updates, the HGO (8) and the HOSMO of ref. [20], the exact pass-through, and their
 kernels (observer convention of :mod:`mecanum_twin.kernels.blocks`). The discretizations themselves are
 described in :mod:`mecanum_twin.observers`; the coefficients that depend on the period come from there.
+numba's cache follows this file only: after a change to ``params.coriolis_xy`` clear the cache
+(:mod:`mecanum_twin.kernels.blocks`).
 """
 from __future__ import annotations
 
