@@ -414,3 +414,18 @@ def test_a_block_without_its_own_kernel_runs_on_the_python_path():
     assert kernel_of(HighGainObserver(PS), "update") is HighGainObserver.kernel
     assert kernel_of(_PIDWithState(PS), "compute") is PID.kernel    # compute untouched: the kernel stands
     assert kernel_of(RobustSuperTwisting(PS), "compute") is RobustSuperTwisting.kernel
+
+
+def test_a_division_by_zero_gives_numpy_inf_not_an_exception():
+    """numpy's error model in the laws' functions too (they compile inside the kernels): a diverging run
+    overflows to inf/nan as the numpy loop did, and the loop's divergence check stops it."""
+    rng = np.random.default_rng(17)
+    ctl = RobustSuperTwisting(PS)
+    old = OldSTSM(ctl)
+    zero_g = ModelCoeffs(g=np.zeros((B, 3)), lam=ctl.model.lam, kc=ctl.model.kc)
+    ctl.model = old.model = zero_g
+    y, est, ref = _controller_inputs(rng)
+    with np.errstate(all="ignore"):
+        want = old.compute(y, est, ref, DT)
+    assert not np.isfinite(want).any()
+    _equal(ctl.compute(y, est, ref, DT), want, "tau with g = 0")
