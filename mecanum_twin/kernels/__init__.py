@@ -13,7 +13,7 @@ functions on the Python loop, and the compiled chunk loop calls the same ones (i
 * ``nogil=True``: the twin's threads and a user's own threads may run kernels side by side.
 
 :func:`jitable` marks an equation's function (numpy-generic, one per equation): numpy code calls it on arrays
-as plain Python, and a kernel that calls it compiles it inline with the same arithmetic options. The built-in
+as plain Python, and a kernel that calls it compiles it along, with the same arithmetic options. The built-in
 blocks' kernels and their calling convention: :mod:`mecanum_twin.kernels.blocks`.
 """
 from __future__ import annotations
