@@ -304,3 +304,24 @@ def test_a_second_profiled_parameter_is_refused():
     with pytest.raises(FitError, match="a second profiled parameter"):
         parse_fit({"plant": "ideal", "fit": {"plant_params.motor_delay": {"values": [0.0, 0.001]},
                                              "plant_params.F_c": {"values": [0.0, 0.01]}}})
+
+
+@pytest.mark.parametrize("directions", [("x", "y"), ("x", "y", "omega")])
+def test_chassis_inertias_need_translation_and_rotation(directions):
+    """m_1 and J_1 from an excite program: translation alone leaves J_1 without effect (flagged, frozen);
+    with rotation too both come back to 0.5 % (noise-free, the noise levels given). With J_m fitted as well one
+    combination stays undetermined either way (docs/calibration.md, "Identifiability flags")."""
+    truth = P.replace(m_1=P.m_1 * 1.1, J_1=P.J_1 * 0.9)
+    ex = excitation(3.0, dt=0.001, band=(2.0, 200.0), rest=0.2, seed=0, directions=directions)
+    pr = predict(ex, "ideal", truth)
+    log = Log(ex.t, ex.U, w=pr.w[0], pose=pr.pose[0], metadata={"control_period": 0.001})
+    fit = {"plant_params.m_1": {"lo": 4.0, "hi": 12.0}, "plant_params.J_1": {"lo": 0.1, "hi": 1.0, "log": True}}
+    spec = parse_fit({"plant": "ideal", "fit": fit, "signals": {"w": {"noise": 0.01}, "pose": {"noise": 1e-4}}})
+    res = identify_logs([log], spec, segment_s=0.5)
+    par = res.idf.parameters()
+    assert abs(res.identified.m_1 / truth.m_1 - 1) < 5e-3
+    if "omega" in directions:
+        assert not res.idf.frozen and abs(res.identified.J_1 / truth.J_1 - 1) < 5e-3
+    else:
+        assert par["plant_params.J_1"]["identifiable"] is False
+        assert "the residual does not depend on it" in par["plant_params.J_1"]["reason"]
