@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .kernels.ideal import disturbance_stages, sinusoid
 from .tomlfile import Option
 
 
@@ -35,8 +36,7 @@ class Sinusoidal:
             object.__setattr__(self, "_" + k, np.asarray(getattr(self, k), float))
 
     def __call__(self, t):
-        t = np.asarray(t, float)[..., None]
-        return self._amplitude * np.sin(self.omega * t + self._phase) + self._bias
+        return sinusoid(self._amplitude, self.omega, self._phase, self._bias, np.asarray(t, float)[..., None])
 
 
 @dataclass(frozen=True)
@@ -70,16 +70,22 @@ EVENTS = {"payload": PayloadStep}                                   # a scenario
 
 
 class DisturbanceTable:
-    """delta(t) of B runs, evaluated ahead for :data:`BLOCK` control steps at a time: one vectorized call per
-    distinct disturbance per block instead of one per run per step (the plants call it every control step).
+    """delta(t) of B runs at the plant's stage times, one evaluation per distinct disturbance (group).
 
     ``table(t, dt, offsets)`` is delta at the times ``t + offsets`` (the plant's stage times within the
     control step starting at ``t``), axis-major as the ideal plant keeps its state: shape (len(offsets), 3, B),
-    or (..., 1) when every run has the same disturbance. Step times are ``k dt`` exactly as the loop computes
-    them, so a run's values do not depend on the block or the batch it falls in.
+    or (..., 1) when every run has the same disturbance; :meth:`group_values` gives it per group, (S, 3, G).
+
+    When every disturbance is a built-in one (:class:`Sinusoidal`, :class:`NoDisturbance`: :attr:`builtin`),
+    the compiled :func:`~mecanum_twin.kernels.ideal.disturbance_stages` evaluates them from
+    :meth:`kernel_args` (the ideal plant's kernel calls it itself). Otherwise (a user's own callable, numpy) they
+    are evaluated ahead for :data:`BLOCK` control steps at a time, one vectorized call per group per block.
+    Step times are ``k dt`` exactly as the loop computes them, so a run's values do not depend on the block or
+    the batch it falls in (and equal ``t + offsets``).
     """
 
     BLOCK = 500
+    BUILTIN = (Sinusoidal, NoDisturbance)   # the kinds the kernel evaluates
 
     def __init__(self, disturbances):
         self.disturbances = list(disturbances)
@@ -93,28 +99,50 @@ class DisturbanceTable:
                 g = len(uniq)
                 uniq.append(d)
             index.append(g)
-        self.groups, self.index = uniq, np.array(index)
+        self.groups, self.index = uniq, np.array(index, np.int64)
+        self.builtin = all(type(g) in self.BUILTIN for g in uniq)
+        self._dist = _kernel_args(uniq if self.builtin else [], len(uniq), self.index)
         self._key = None
 
     @property
     def batch_size(self) -> int:
         return len(self.disturbances)
 
+    def kernel_args(self) -> tuple:
+        """``(amp (G, 3), omega (G,), phase (G, 3), bias (G, 3), on (G,), index (B,))``: the kernel's ``dist``
+        (zeros, ``on`` 0, for a table that is not :attr:`builtin`)."""
+        return self._dist
+
     def __call__(self, t: float, dt: float, offsets: np.ndarray) -> np.ndarray:
+        vals = self.group_values(t, dt, offsets)
+        return vals if len(self.groups) == 1 else vals[..., self.index]
+
+    def group_values(self, t: float, dt: float, offsets: np.ndarray) -> np.ndarray:
+        """delta at ``t + offsets`` per group, (S, 3, G)."""
+        if self.builtin:
+            offsets = np.ascontiguousarray(offsets, float)
+            out = np.empty((len(offsets), 3, len(self.groups)))
+            disturbance_stages(self._dist, float(t), offsets, out)
+            return out
         k = round(t / dt)
         if k * dt != t:                      # off the control grid: evaluate this step alone
-            vals = np.stack([g(t + offsets) for g in self.groups], -1)[None]
-            j = 0
-        else:
-            key = (dt, offsets.tobytes())
-            if self._key != key or not 0 <= k - self._k0 < self.BLOCK:
-                times = (np.arange(k, k + self.BLOCK) * dt)[:, None] + offsets
-                self._vals = np.stack([g(times) for g in self.groups], -1)   # (BLOCK, S, 3, G)
-                self._key, self._k0 = key, k
-            vals, j = self._vals, k - self._k0
-        if len(self.groups) == 1:
-            return vals[j]
-        return vals[j][..., self.index]
+            return np.stack([g(t + offsets) for g in self.groups], -1)
+        key = (dt, offsets.tobytes())
+        if self._key != key or not 0 <= k - self._k0 < self.BLOCK:
+            times = (np.arange(k, k + self.BLOCK) * dt)[:, None] + offsets
+            self._vals = np.stack([g(times) for g in self.groups], -1)   # (BLOCK, S, 3, G)
+            self._key, self._k0 = key, k
+        return self._vals[k - self._k0]
+
+
+def _kernel_args(groups, G: int, index: np.ndarray) -> tuple:
+    """The kernel's ``dist`` for the built-in ``groups`` (the module docstring of mecanum_twin/kernels/ideal.py)."""
+    amp, phase, bias = np.zeros((G, 3)), np.zeros((G, 3)), np.zeros((G, 3))
+    omega, on = np.zeros(G), np.zeros(G, np.int64)
+    for g, d in enumerate(groups):
+        if isinstance(d, Sinusoidal):
+            amp[g], omega[g], phase[g], bias[g], on[g] = d._amplitude, d.omega, d._phase, d._bias, 1
+    return amp, omega, phase, bias, on, index
 
 
 def _same(a, b) -> bool:

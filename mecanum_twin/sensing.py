@@ -10,7 +10,7 @@ Per run and control step ``k`` (docs/scenarios.md, ``[sensing]``):
 3. the controller sees the held sample of ``delay_steps`` control periods ago (the first sample before that).
 
 Noise is drawn in blocks of :data:`BLOCK` samples per run from the run's own generator, so a run's stream
-does not depend on the batch it is in.
+does not depend on the batch it is in. The per-step arithmetic is compiled (mecanum_twin/kernels/sensing.py).
 
 The wheel encoders (:func:`encoder_readings`) are what a log of the run records (``run --log-out``,
 docs/logs.md); the closed loop never reads them (the paper's controller uses the pose only), so their keys
@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .kernels import sensing as _k
 from .tomlfile import Option
 
 BLOCK = 1000
@@ -107,54 +108,63 @@ def encoder_readings(spec: SensorSpec, T: float, wheel_speed: np.ndarray, seed: 
 
 
 class PoseSensor:
-    """B pose sensors. ``measure(q, k)`` maps the true poses (B, 3) at control step ``k`` to measurements."""
+    """B pose sensors. ``measure(q, k)`` maps the true poses (B, 3) at control step ``k`` to measurements.
+
+    The arithmetic is the compiled :func:`~mecanum_twin.kernels.sensing.pose_measure` (its module docstring:
+    the contract), called by :meth:`measure` and, with :meth:`kernel_args`, by a compiled chunk loop; the
+    noise is drawn here in numpy, ahead (:meth:`ready`)."""
 
     def __init__(self, specs, seeds):
         self.specs = list(specs)
-        self.noise = np.array([s.noise_std for s in self.specs], float)
-        self.quant = np.array([s.quantization for s in self.specs], float)
-        self.every = np.array([s.sample_every for s in self.specs])
-        self.delay = np.array([s.delay_steps for s in self.specs])
+        self.noise = np.array([s.noise_std for s in self.specs], float).reshape(-1, 3)
+        self.quant = np.array([s.quantization for s in self.specs], float).reshape(-1, 3)
+        self.every = np.array([s.sample_every for s in self.specs], np.int64)
+        self.delay = np.array([s.delay_steps for s in self.specs], np.int64)
         self.rngs = [np.random.default_rng(seed) for seed in seeds]
         self.noisy = bool(np.any(self.noise > 0))
         self.quantized = bool(np.any(self.quant > 0))
         self.ideal = all(s.ideal for s in self.specs)
         B = len(self.specs)
-        self._z = np.zeros((B, BLOCK, 3))
-        self._j = BLOCK                      # samples drawn from the current block
-        self._held = None
-        self._hist = np.zeros((int(self.delay.max()) + 1, B, 3)) if B else np.zeros((1, 0, 3))
-        self._rows = np.arange(B)
+        flags = np.zeros(3, np.int64)
+        flags[_k.S_IDEAL], flags[_k.S_NOISY], flags[_k.S_DELAYED] = self.ideal, self.noisy, self.delay.any()
+        self._z = np.zeros((B, 2 * BLOCK if self.noisy else 0, 3))   # noise drawn ahead, from sample cnt[0]
+        self._cnt = np.zeros(3, np.int64)
+        hist = np.zeros((int(self.delay.max()) + 1 if B else 1, B, 3))
+        self._args = (flags, self.noise, self.quant, self.every, self.delay, self._z, self._cnt,
+                      np.zeros((B, 3)), hist)
+
+    kernel = staticmethod(_k.pose_measure)
+
+    def kernel_args(self) -> tuple:
+        """``args`` of ``kernel(args, q, k, y)``: the sensor's own arrays, updated in place."""
+        return self._args
 
     def measure(self, q: np.ndarray, k: int) -> np.ndarray:
         if self.ideal:
             return q
-        take = (k % self.every) == 0                      # (B,) runs sampling at this step
-        if self.noisy or self.quantized or self._held is None or not take.all():
-            y = q
-            if self.noisy:
-                y = q + self.noise * self._draw()
-            if self.quantized:
-                step = np.where(self.quant > 0, self.quant, 1.0)
-                y = np.where(self.quant > 0, np.round(y / step) * step, y)
-            held = y if self._held is None else np.where(take[:, None], y, self._held)
-        else:
-            held = q
-        self._held = held
-        if not self.delay.any():
-            return held
-        depth = len(self._hist)
-        self._hist[k % depth] = held
-        back = np.minimum(self.delay, k)                 # before d samples exist, the first one
-        return self._hist[(k - back) % depth, self._rows]
+        q = np.ascontiguousarray(q, float)
+        self.ready(1)
+        y = np.empty(q.shape)
+        _k.pose_measure(self._args, q, int(k), y)
+        return y
 
-    def _draw(self) -> np.ndarray:
-        """One standard-normal 3-vector per run (a new block from each run's generator when one runs out)."""
-        if self._j == BLOCK:
+    def ready(self, n: int) -> None:
+        """Noise drawn ahead for at least ``n`` <= :data:`BLOCK` more steps: each noisy run's generator gives
+        blocks of :data:`BLOCK` 3-vectors, in order, so its stream does not depend on the batch or on when the
+        blocks are drawn."""
+        if not self.noisy:
+            return
+        z, cnt = self._z, self._cnt
+        j, end = int(cnt[0]), int(cnt[1])
+        if end - j >= n:
+            return
+        if n > BLOCK:
+            raise ValueError(f"PoseSensor.ready: at most {BLOCK} steps ahead, asked for {n}")
+        z[:, :end - j] = z[:, j:end].copy()
+        end -= j
+        while end < n:
             for i, rng in enumerate(self.rngs):
                 if self.noise[i].any():
-                    self._z[i] = rng.standard_normal((BLOCK, 3))
-            self._j = 0
-        z = self._z[:, self._j]
-        self._j += 1
-        return z
+                    z[i, end:end + BLOCK] = rng.standard_normal((BLOCK, 3))
+            end += BLOCK
+        cnt[0], cnt[1] = 0, end

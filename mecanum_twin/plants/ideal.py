@@ -9,8 +9,11 @@ keep the loop cheap; a test checks the result against ``scipy.integrate.solve_iv
 A ``solve_ivp`` call per control period would cost more than the whole loop budget.
 
 The effects beyond the paper that ``Params`` may switch on (per-wheel motors, dry friction ``F_c``, a motor
-delay: docs/twin.md, "Effects"; docs/equations.md) are handled by :class:`_Effects` and the delay line; at
+delay: docs/twin.md, "Effects"; docs/equations.md) are set up by :class:`_Effects` and the delay line; at
 their defaults neither exists and the arithmetic is the paper's model's.
+
+The per-step arithmetic is compiled (mecanum_twin/kernels/ideal.py); the ETD coefficients are computed here in
+numpy, once per control period and payload.
 """
 from __future__ import annotations
 
@@ -23,8 +26,9 @@ from collections.abc import Sequence
 from ..blocks import Option, as_batch, check_options
 from ..disturbances import DisturbanceTable
 from .. import expint
+from ..kernels import ideal as _k
 from ..kinematics import VoltageMap
-from ..params import E_matrix, M_matrix, ModelCoeffs, Params, coriolis_xy
+from ..params import E_matrix, M_matrix, ModelCoeffs, Params
 from .base import Plant, PlantInfo, payload_rows, per_run
 
 
@@ -36,159 +40,141 @@ def ideal_rhs(model: ModelCoeffs, vmap: VoltageMap, U, delta_fn, t: float, x: np
     return np.concatenate([x[3:], (model.f(q_v) + model.g * (tau + delta_fn(t)))[0]])
 
 
-_Z = np.array([0.0, 0.0, 1.0])[:, None]
-
-
 class IdealPlant(Plant):
     """Eq. (2) with ``tau`` from the voltages, for B runs; ``include_C`` keeps the paper's C term (default on).
 
-    The state and every coefficient are kept axis-major, (3, B): each hot-loop operation is then one
-    contiguous row op over the batch (numpy runs (B, 3) column ops and (B, 1) broadcasts several times slower).
-    The interface stays batch-major, (B, 3)."""
+    The per-step arithmetic is the compiled kernel :func:`~mecanum_twin.kernels.ideal.ideal_step` (its module
+    docstring: the contract), the one copy: :meth:`step` calls it, and a compiled chunk loop calls
+    :attr:`kernel` with :meth:`kernel_args` itself. The state and every coefficient are kept axis-major, (3, B)
+    rows over the batch; the interface stays batch-major, (B, 3)."""
 
     OPTIONS = {
         "include_C": Option("bool", True, "keep the C term of eq. (3)"),
-        "scheme": Option("choice", "etd2", "exponential integrator: ETD2RK or ETDRK4", choices=("etd2", "etdrk4")),
+        "scheme": Option("choice", "etd2", "exponential integrator: ETD2RK or ETDRK4", choices=_k.SCHEMES),
     }
+    kernel = staticmethod(_k.ideal_step)
 
     def __init__(self, params: Params | Sequence[Params], disturbances, *, max_step: float = 5e-3, **options):
         """``max_step`` [s]: the longest sub-step; each control period ``dt`` is cut into the fewest equal
         sub-steps no longer than it (``ceil(dt / max_step)``, within 1e-9). ``options``: :attr:`OPTIONS`."""
         opts = check_options(type(self), options)
         self.scheme, self.include_C = opts["scheme"], opts["include_C"]
-        self._advance = {"etd2": self._step_etd2, "etdrk4": self._step_etdrk4}[self.scheme]
         self.params = as_batch(params)
-        self.delta = DisturbanceTable(per_run(disturbances, len(self.params)))
+        B = len(self.params)
+        self.delta = DisturbanceTable(per_run(disturbances, B))
         self.max_step = float(max_step)
-        self._history: list[tuple[float, np.ndarray]] = []   # motor_delay: the commands still to come out
+        self._cache: dict[float, _Coefficients] = {}
+        self._model = None
         self._build()
-        self._p = self._v = np.zeros((3, len(self.params)))
+        X = np.zeros((6, B))                     # rows q_p, q_v
+        self._p, self._v = X[:3], X[3:]
+        # the motor delay line: a ring of the commands still to come out (grown by _reserve)
+        self._ring, self._hist_t, self._hist_U = np.zeros(2, np.int64), np.zeros(8), np.zeros((8, B, 4))
+        self._state = (X, np.zeros((4, B)), self._ring, self._hist_t, self._hist_U, np.zeros((B, 4)),
+                       np.zeros((13, 4)))
+        self._all = np.ones(B, bool)
 
     def _build(self) -> None:
+        """The kernel's model arrays from ``params`` (again on a payload change: written into the same arrays,
+        and the cached ETD coefficients recomputed in place, so :meth:`kernel_args` stays valid)."""
         self.model = ModelCoeffs.of(self.params)
         self.vmap = VoltageMap(self.params)
-        self._effects = _Effects.of(self.params, self.model)   # None: the paper's model (every default)
-        if self._effects is not None:
-            self.model = self._effects.model
-        self._g = np.ascontiguousarray(self.model.g.T)       # (3, B)
-        self._kc = self.model.kc[:, 0].copy()                # (B,)
-        self._cache: dict[float, tuple] = {}
+        eff = self._effects = _Effects.of(self.params, self.model)   # None: the paper's model (every default)
+        if eff is not None:
+            self.model = eff.model
+        B = len(self.params)
         self._delays = np.array([p.motor_delay for p in self.params])
         self._delayed = bool(np.any(self._delays > 0.0))
+        flags = np.zeros(_k.N_FLAGS, np.int64)
+        flags[_k.F_INCLUDE_C] = self.include_C
+        flags[_k.F_EFFECTS] = eff is not None
+        flags[_k.F_COUPLED] = eff is not None and eff.coupled
+        flags[_k.F_FRICTION] = eff is not None and eff.friction
+        flags[_k.F_DELAYED] = self._delayed
+        flags[_k.F_SCHEME] = _k.SCHEMES.index(self.scheme)
+        flags[_k.F_DIST] = self.delta.builtin
+        run = np.stack([self.model.kc[:, 0], np.zeros(B) if eff is None else eff.F_c, self._delays])
+        wheel = (np.zeros((3, 4, B)) if eff is None else np.stack([eff.gain_ratio, eff.tau_gain, eff.w_stick]))
+        rest = np.zeros((3, 3, B)) if eff is None else eff.rest
+        E = np.zeros((4, 3, B)) if eff is None else eff.E
+        arrays = (flags, np.ascontiguousarray(self.model.g.T), run, self.vmap.Eg_cols, wheel, rest, E)
+        if self._model is None:
+            self._model = tuple(np.ascontiguousarray(a) for a in arrays)
+        else:
+            for old, new in zip(self._model, arrays):
+                old[...] = new
+            for dt, c in self._cache.items():
+                c.C[...] = self._coefficients(c.h)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the whole step runs compiled (every disturbance a built-in one): a compiled chunk loop may
+        call :attr:`kernel`; otherwise :meth:`step` evaluates the disturbances in numpy ahead of it."""
+        return self.delta.builtin
+
+    def kernel_args(self, dt: float) -> tuple:
+        """The arguments ``args`` of ``kernel(args, U, t, active)`` for control period ``dt``: the plant's own
+        arrays (updated in place by :meth:`reset` and :meth:`set_payload`), with room in the motor delay line
+        for any number of steps of ``dt``."""
+        c = self._substeps(dt)
+        if self._delayed:
+            self._reserve(math.ceil(float(np.max(self._delays)) / dt) + 4)
+        return (self._model, c.args, self._state, self.delta.kernel_args())
 
     @property
     def x(self) -> np.ndarray:
         """The state ``[q_p, q_v]`` of each run, (B, 6)."""
-        return np.concatenate([self._p, self._v]).T.copy()
+        return self._state[0].T.copy()
 
-    def _substeps(self, dt: float):
-        """Substeps of a control period ``dt``: their number, length, the ETD coefficients (a tuple of (3, B)
-        arrays, in closed form: element-wise, so a run's do not depend on the batch) and the stage offsets
-        where delta is needed (ETD2RK t + i h, ETDRK4 also the midpoints)."""
-        f = self._cache.get(dt)
-        if f is None:
+    def _coefficients(self, h: float) -> np.ndarray:
+        """The ETD coefficients of sub-step ``h``, stacked (K, 3, B) (closed form, element-wise: a run's do not
+        depend on the batch)."""
+        lam = np.ascontiguousarray(self.model.lam.T)
+        coef = _etd2_coefficients(lam, h) if self.scheme == "etd2" else _etd_coefficients(lam, h)
+        return np.ascontiguousarray(np.stack(coef))
+
+    def _substeps(self, dt: float) -> "_Coefficients":
+        """Substeps of a control period ``dt`` (cached): their number, length, the ETD coefficients and the
+        stage offsets where delta is needed (ETD2RK t + i h, ETDRK4 also the midpoints)."""
+        c = self._cache.get(dt)
+        if c is None:
             n = max(1, math.ceil(dt / self.max_step - 1e-9))
             h = dt / n
-            lam = np.ascontiguousarray(self.model.lam.T)
-            if self.scheme == "etd2":
-                coef, offsets = _etd2_coefficients(lam, h), h * np.arange(n + 1)
-            else:
-                coef, offsets = _etd_coefficients(lam, h), h * np.arange(2 * n + 1) / 2
-            f = self._cache[dt] = (n, h, coef, offsets)
-        return f
+            offsets = h * np.arange(n + 1) if self.scheme == "etd2" else h * np.arange(2 * n + 1) / 2
+            c = self._cache[dt] = _Coefficients(n, h, self._coefficients(h), offsets, len(self.delta.groups))
+        return c
 
     def reset(self, q, q_v) -> None:
         B = len(self.params)
-        self._p = np.array(np.broadcast_to(np.asarray(q, float), (B, 3)).T, order="C")
-        self._v = np.array(np.broadcast_to(np.asarray(q_v, float), (B, 3)).T, order="C")
-        self._history = []
-
-    def _accel(self, theta, q_v, Fa, Fb, W):
-        """The non-stiff part of q_v': ``G (R(theta) F + delta) - G C(q_v) q_v`` (``-lam q_v`` is exact), (3, B).
-
-        ``R(theta) F = (s fx + c fy, s fy - c fx, f_theta)`` (eq. 1) is ``s Fa + c Fb`` in x, y with
-        ``Fa = (fx, fy)``, ``Fb = (fy, -fx)`` (2, B); ``W`` (3, B) holds f_theta plus delta(t) at the stage time;
-        ``theta`` is (B,)."""
-        s, c = np.sin(theta), np.cos(theta)
-        n = np.empty_like(W)
-        xy = n[:2]
-        np.multiply(s, Fa, out=xy)
-        xy += c * Fb
-        xy += W[:2]
-        n[2] = W[2]
-        if self.include_C:
-            cx, cy = coriolis_xy(self._kc, q_v[0], q_v[1], q_v[2])
-            n[0] -= cx
-            n[1] -= cy                 # (C q_v)_theta = 0
-        if self._effects is not None:
-            self._effects.add_forces(n, s, c, q_v)
-        n *= self._g
-        return n
+        self._p[...] = np.broadcast_to(np.asarray(q, float), (B, 3)).T
+        self._v[...] = np.broadcast_to(np.asarray(q_v, float), (B, 3)).T
+        self._ring[:] = 0
 
     def step(self, U, t: float, dt: float, active=None) -> None:
+        B = len(self.params)
+        U = np.ascontiguousarray(np.broadcast_to(np.asarray(U, float), (B, 4)))
+        c = self._substeps(dt)
+        if not self.delta.builtin:               # a user's own disturbance: numpy, ahead of the kernel
+            c.dvals[...] = self.delta.group_values(t, dt, c.offsets)
         if self._delayed:
-            U = self._delay_line(np.asarray(U, float), t)
-        if self._effects is not None:
-            U = self._effects.drive(np.asarray(U, float))
-        F = self.vmap.robot_force_rows(U)      # motor force in robot frame, (3, B), constant over the step (ZOH)
-        n, h, coef, offsets = self._substeps(dt)
-        W = self.delta(t, dt, offsets) + F * _Z   # delta + (0, 0, f_theta) at every stage time, (stages, 3, B)
-        Fb = np.empty_like(F[:2])
-        Fb[0] = F[1]
-        np.negative(F[0], out=Fb[1])
-        self._advance(F[:2], Fb, W, coef, n)
+            self._reserve(int(self._ring[1]) + 1)
+        act = self._all if active is None else np.ascontiguousarray(active, bool)
+        _k.ideal_step((self._model, c.args, self._state, self.delta.kernel_args()), U, float(t), act)
 
-    def _step_etd2(self, Fa, Fb, W, coef, n):
-        """Cox-Matthews ETD2RK: exact for the linear part, second order in the slow remainder."""
-        Ep, Ev, f1p, f1v, f2p, f2v = coef
-        p, v = self._p, self._v
-        for i in range(n):
-            nu = self._accel(p[2], v, Fa, Fb, W[i])
-            pa, va = p + Ep * v + f1p * nu, Ev * v + f1v * nu
-            d = self._accel(pa[2], va, Fa, Fb, W[i + 1]) - nu
-            p, v = pa + f2p * d, va + f2v * d
-        self._p, self._v = p, v
-
-    def _step_etdrk4(self, Fa, Fb, W, coef, n):
-        """Cox-Matthews ETDRK4: exact for the linear part, fourth order in the slow remainder."""
-        (E2p, E2v, Ep, Ev, q2p, q2v, f1p, f1v, f2p, f2v, f3p, f3v) = coef
-        p, v = self._p, self._v
-
-        def acc(p, v, W):
-            return self._accel(p[2], v, Fa, Fb, W)
-        for i in range(n):   # delta at t_i, t_i + h/2 and t_i + h for every substep
-            W0, Wm, W1 = W[2 * i], W[2 * i + 1], W[2 * i + 2]
-            # e^{A s} (p, v) = (p + Ep v, Ev v); the q*, f* columns are phi-functions acting on (0, n)
-            pu, vu = p + E2p * v, E2v * v
-            nu = acc(p, v, W0)
-            pa, va = pu + q2p * nu, vu + q2v * nu
-            na = acc(pa, va, Wm)
-            pb, vb = pu + q2p * na, vu + q2v * na
-            nb = acc(pb, vb, Wm)
-            m = 2 * nb - nu
-            pc, vc = pa + E2p * va + q2p * m, E2v * va + q2v * m
-            nc = acc(pc, vc, W1)
-            s2 = na + nb
-            p = p + Ep * v + f1p * nu + f2p * s2 + f3p * nc
-            v = Ev * v + f1v * nu + f2v * s2 + f3v * nc
-        self._p, self._v = p, v
-
-    def _delay_line(self, U: np.ndarray, t: float) -> np.ndarray:
-        """``motor_delay``: the voltage each run's motors get over ``[t, t + dt)``, the command of the latest step
-        that started at or before ``t - delay`` (zero before the first): the delay on the step grid, exact for a
-        whole number of control periods (docs/twin.md, "Effects")."""
-        hist = self._history
-        hist.append((t, np.array(U, float)))
-        out = np.zeros_like(hist[-1][1])
-        times = np.array([h[0] for h in hist])
-        for i, d in enumerate(self._delays):
-            k = int(np.searchsorted(times, t - d + 1e-9 * max(1.0, abs(t)), side="right")) - 1
-            if k >= 0:
-                out[i] = hist[k][1][i]
-        keep = int(np.searchsorted(times, t - float(np.max(self._delays)) + 1e-9 * max(1.0, abs(t)), side="right")) - 1
-        if keep > 0:
-            del hist[:keep]
-        return out
+    def _reserve(self, n: int) -> None:
+        """Room for ``n`` entries in the motor delay line (grown by doubling, the entries kept in order)."""
+        cap = len(self._hist_t)
+        if n <= cap:
+            return
+        new = max(n, 2 * cap)
+        start, count = int(self._ring[0]), int(self._ring[1])
+        order = (start + np.arange(count)) % cap
+        hist_t, hist_U = np.zeros(new), np.zeros((new,) + self._hist_U.shape[1:])
+        hist_t[:count], hist_U[:count] = self._hist_t[order], self._hist_U[order]
+        self._hist_t, self._hist_U = hist_t, hist_U
+        self._ring[:] = (0, count)
+        s = self._state
+        self._state = (*s[:3], hist_t, hist_U, *s[5:])
 
     def measure(self) -> np.ndarray:
         return self._p.T.copy()
@@ -203,6 +189,20 @@ class IdealPlant(Plant):
         self._build()
 
 
+class _Coefficients:
+    """One control period's sub-steps: ``n`` of length ``h``, the ETD coefficients ``C`` (K, 3, B), the stage
+    offsets (S,), and ``dvals`` (S, 3, G), delta at the stages per disturbance group; ``args`` is the kernel's
+    ``coef``."""
+
+    def __init__(self, n: int, h: float, C: np.ndarray, offsets: np.ndarray, groups: int):
+        self.n, self.h, self.C, self.offsets = n, h, C, np.ascontiguousarray(offsets, float)
+        self.dvals = np.zeros((len(self.offsets), 3, groups))
+        self.args = (self.C, self.offsets, self.dvals)
+
+    def __iter__(self):      # (n, h, coefficients, offsets), as _substeps gave before the kernel
+        return iter((self.n, self.h, tuple(self.C), self.offsets))
+
+
 class _Effects:
     """The ideal plant's share of the effects the paper leaves out (docs/twin.md, "Effects"; docs/equations.md):
 
@@ -215,14 +215,14 @@ class _Effects:
       turns faster than ``F_c / (r_e^2 d_i)`` (the speed at which the motor's own damping equals F_c); below that,
       the wheel sticks: friction cancels the motor torque up to F_c. A forcing term, evaluated at every stage.
 
-    Built only for a batch with some effect (else the plant's arithmetic is the paper's, untouched)."""
+    Built only for a batch with some effect (else the plant's arithmetic is the paper's, untouched); the kernel's
+    ``effect_forces`` and the voltage scaling of ``ideal_step`` apply them."""
 
     def __init__(self, model, gain_ratio, rest, E, F_c, tau_gain, w_stick):
         self.model, self.gain_ratio, self.rest, self.E = model, gain_ratio, rest, E
         self.F_c, self.tau_gain, self.w_stick = F_c, tau_gain, w_stick
         self.friction = bool(np.any(F_c > 0.0))
         self.coupled = bool(np.any(rest != 0.0))
-        self.tau_m = None
 
     @staticmethod
     def of(ps: tuple[Params, ...], model: ModelCoeffs) -> "_Effects | None":
@@ -247,27 +247,6 @@ class _Effects:
                 rest[:, :, i] = D - np.diag(np.diag(D))
         coeffs = ModelCoeffs(g=model.g, lam=lam, kc=model.kc)
         return _Effects(coeffs, gain_ratio, rest, E, np.array([p.F_c for p in ps]), tau_gain, w_stick)
-
-    def drive(self, U: np.ndarray) -> np.ndarray:
-        """The voltages scaled to the nominal gain per wheel (the voltage map's ``r_e k_a/R_a``), (B, 4); keeps
-        each wheel's motor torque ``r_e k_a,i U_i / R_a,i`` for the friction's sticking test."""
-        self.tau_m = self.tau_gain * U.T
-        return U * self.gain_ratio.T
-
-    def add_forces(self, n, s, c, q_v) -> None:
-        """Add the damping's off-diagonal rest and the wheels' friction, world frame, to ``n`` (3, B)."""
-        vr = np.stack([s * q_v[0] - c * q_v[1], c * q_v[0] + s * q_v[1], q_v[2]])   # robot-frame velocity
-        f = np.zeros_like(vr)
-        if self.coupled:
-            f -= np.einsum("ijb,jb->ib", self.rest, vr)
-        if self.friction:
-            w = np.einsum("ijb,jb->ib", self.E, vr)                                # wheel speeds (4, B)
-            stick = np.abs(w) <= self.w_stick
-            tau_f = np.where(stick, -np.clip(self.tau_m, -self.F_c, self.F_c), -self.F_c * np.sign(w))
-            f += np.einsum("ijb,ib->jb", self.E, tau_f)                            # E^T tau_f
-        n[0] += s * f[0] + c * f[1]
-        n[1] += s * f[1] - c * f[0]
-        n[2] += f[2]
 
 
 def _phi_columns(lam: np.ndarray, h: float, kmax: int) -> tuple[list, list]:
