@@ -24,7 +24,7 @@ plant keeps them, and updates them in place on ``set_payload``/``reset``):
   ``flags[F_DIST]``, else by the caller: a user's own numpy disturbance);
 * ``state``: ``X`` (6, B) rows ``q_p``, ``q_v``; ``tau_m`` (4, B) the wheels' motor torque (friction);
   ``ring`` (2,) int64 start and length of the motor-delay line ``hist_t`` (cap,), ``hist_U`` (cap, B, 4);
-  ``Ud`` (B, 4) scratch for the delayed voltages; ``work`` (13, 4) scratch;
+  ``Ud`` (B, 4) scratch for the delayed voltages;
 * ``dist``: the disturbance table's :func:`disturbance_stages` arguments plus ``index`` (B,) int64, each
   run's group.
 
@@ -73,16 +73,6 @@ def disturbance_stages(dist, t, offsets, out):
 
 # ------------------------------------------------------------------ eq. (2)'s right-hand side
 @jit
-def robot_force(Eg, U, b):
-    """``E^T (r_e k_a/R_a) U`` (eqs. (3)/(23)): run b's motor force in the robot frame, summed over the voltage
-    columns j = 0..3 in order (VoltageMap.robot_force_rows's order)."""
-    f0 = Eg[0, 0, b] * U[0] + Eg[1, 0, b] * U[1] + Eg[2, 0, b] * U[2] + Eg[3, 0, b] * U[3]
-    f1 = Eg[0, 1, b] * U[0] + Eg[1, 1, b] * U[1] + Eg[2, 1, b] * U[2] + Eg[3, 1, b] * U[3]
-    f2 = Eg[0, 2, b] * U[0] + Eg[1, 2, b] * U[1] + Eg[2, 2, b] * U[2] + Eg[3, 2, b] * U[3]
-    return f0, f1, f2
-
-
-@jit
 def _sign(x):
     """numpy's sign: 0 for +-0, nan for nan."""
     if x > 0.0:
@@ -102,130 +92,122 @@ def _clip(x, lo, hi):
     return x
 
 
-@jit
-def effect_forces(model, tau_m, s, c, v0, v1, v2, b):
-    """The effects' forcing on run b in the world frame (docs/twin.md, "Effects"): the damping's off-diagonal
+@jit(inline="always")
+def effect_forces(fl, par, s, c, v0, v1, v2):
+    """The effects' forcing on a run in the world frame (docs/twin.md, "Effects"): the damping's off-diagonal
     rest ``-rest v_r`` and the wheels' Karnopp friction mapped back by ``E^T``, rotated by eq. (1)'s ``R``;
     ``v_r = R^T q_v`` is the robot-frame velocity. Returns the three components to add.
 
     The sums run in index order from 0.0, as numpy's einsum did for B > 1 (for B = 1 its SIMD reduction added
     the wheel speed's three terms in another order; only the sticking test reads them, and the rest's rows each
     have a zero on the diagonal, so their order does not matter)."""
-    flags, run, wheel, rest, E = model[0], model[2], model[4], model[5], model[6]
+    Fc, R, E, stick, tau_m = par[2], par[3], par[4], par[5], par[6]
     vr0, vr1, vr2 = s * v0 - c * v1, c * v0 + s * v1, v2
     f0 = f1 = f2 = 0.0
-    if flags[F_COUPLED]:
-        f0 = f0 - ((0.0 + rest[0, 0, b] * vr0) + rest[0, 1, b] * vr1 + rest[0, 2, b] * vr2)
-        f1 = f1 - ((0.0 + rest[1, 0, b] * vr0) + rest[1, 1, b] * vr1 + rest[1, 2, b] * vr2)
-        f2 = f2 - ((0.0 + rest[2, 0, b] * vr0) + rest[2, 1, b] * vr1 + rest[2, 2, b] * vr2)
-    if flags[F_FRICTION]:
-        Fc = run[RUN_FC, b]
+    if fl[2]:                     # coupled: the rest of D
+        f0 = f0 - ((0.0 + R[0] * vr0) + R[1] * vr1 + R[2] * vr2)
+        f1 = f1 - ((0.0 + R[3] * vr0) + R[4] * vr1 + R[5] * vr2)
+        f2 = f2 - ((0.0 + R[6] * vr0) + R[7] * vr1 + R[8] * vr2)
+    if fl[3]:                     # friction
         t0 = t1 = t2 = 0.0        # E^T tau_f, summed over the wheels in order
         for i in range(4):
-            w = (0.0 + E[i, 0, b] * vr0) + E[i, 1, b] * vr1 + E[i, 2, b] * vr2        # wheel speed, eq. (4)
-            if abs(w) <= wheel[WH_STICK, i, b]:    # sticking: friction cancels the motor torque up to F_c
-                tf = -_clip(tau_m[i, b], -Fc, Fc)
+            w = (0.0 + E[3 * i] * vr0) + E[3 * i + 1] * vr1 + E[3 * i + 2] * vr2        # wheel speed, eq. (4)
+            if abs(w) <= stick[i]:     # sticking: friction cancels the motor torque up to F_c
+                tf = -_clip(tau_m[i], -Fc, Fc)
             else:
                 tf = -Fc * _sign(w)
-            t0 += E[i, 0, b] * tf
-            t1 += E[i, 1, b] * tf
-            t2 += E[i, 2, b] * tf
+            t0 += E[3 * i] * tf
+            t1 += E[3 * i + 1] * tf
+            t2 += E[3 * i + 2] * tf
         f0 += t0
         f1 += t1
         f2 += t2
     return s * f0 + c * f1, s * f1 - c * f0, f2
 
 
-@jit
-def accel(model, tau_m, out, theta, v, fx, fy, w0, w1, w2, b):
-    """The non-stiff part of q_v' for run b (eqs. (2)/(5)): ``G (R(theta) F + delta) - G C(q_v) q_v`` plus the
-    effects' forcing (``-lam q_v`` is integrated exactly). ``R(theta) F = (s fx + c fy, s fy - c fx, f_theta)``
-    (eq. (1)); ``w`` = delta at the stage plus ``(0, 0, f_theta)``. Writes ``out`` (3,)."""
-    flags, g, run = model[0], model[1], model[2]
+@jit(inline="always")
+def accel(fl, par, theta, v, fx, fy, w):
+    """The non-stiff part of q_v' (eqs. (2)/(5)): ``G (R(theta) F + delta) - G C(q_v) q_v`` plus the effects'
+    forcing (``-lam q_v`` is integrated exactly). ``R(theta) F = (s fx + c fy, s fy - c fx, f_theta)`` (eq. (1));
+    ``w`` = delta at the stage plus ``(0, 0, f_theta)``. ``fl``, ``par``: :func:`run_params`."""
+    g, kc = par[0], par[1]
     s, c = math.sin(theta), math.cos(theta)
-    n0 = s * fx + c * fy + w0
-    n1 = s * fy + c * (-fx) + w1
-    n2 = w2
-    if flags[F_INCLUDE_C]:
-        cx, cy = _coriolis(run[RUN_KC, b], v[0], v[1], v[2])
+    n0 = s * fx + c * fy + w[0]
+    n1 = s * fy + c * (-fx) + w[1]
+    n2 = w[2]
+    if fl[0]:
+        cx, cy = _coriolis(kc, v[0], v[1], v[2])
         n0 -= cx
         n1 -= cy                  # (C q_v)_theta = 0
-    if flags[F_EFFECTS]:
-        e0, e1, e2 = effect_forces(model, tau_m, s, c, v[0], v[1], v[2], b)
+    if fl[1]:
+        e0, e1, e2 = effect_forces(fl, par, s, c, v[0], v[1], v[2])
         n0 += e0
         n1 += e1
         n2 += e2
-    out[0] = n0 * g[0, b]
-    out[1] = n1 * g[1, b]
-    out[2] = n2 * g[2, b]
+    return n0 * g[0], n1 * g[1], n2 * g[2]
 
 
 # ------------------------------------------------------------------ the exponential integrators
-@jit
-def _stage(dvals, s, gi, fx, fy, fth, wk):
-    """delta at stage s plus the motor forcing ``(0, 0, f_theta)`` (``delta + F * (0, 0, 1)``), into ``wk``."""
-    wk[0] = dvals[s, 0, gi] + fx * 0.0
-    wk[1] = dvals[s, 1, gi] + fy * 0.0
-    wk[2] = dvals[s, 2, gi] + fth * 1.0
+# (3-vectors as tuples: element-wise, in the order numpy evaluated the (3, B) rows; arrays cross a function
+# boundary once per run, as each crossing costs an atomic reference count)
+@jit(inline="always")
+def _mul(a, x):
+    return a[0] * x[0], a[1] * x[1], a[2] * x[2]
 
 
-@jit
-def etd2_run(model, C, dvals, tau_m, X, work, n, b, gi, fx, fy, fth):
-    """Cox-Matthews ETD2RK over n sub-steps for run b: exact for the linear part ``-lam q_v``, second order in
-    the slow remainder. ``C`` = (e^{Ah} p<-v, v<-v, h phi_1 (p, v), h phi_2 (p, v)) columns."""
-    p, v, nu, pa, va, d, wk = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
-    for k in range(3):
-        p[k], v[k] = X[k, b], X[3 + k, b]
+@jit(inline="always")
+def _add(x, y):
+    return x[0] + y[0], x[1] + y[1], x[2] + y[2]
+
+
+@jit(inline="always")
+def _sub(x, y):
+    return x[0] - y[0], x[1] - y[1], x[2] - y[2]
+
+
+@jit(inline="always")
+def _stage(dvals, s, gi, fx, fy, fth):
+    """delta at stage s plus the motor forcing ``(0, 0, f_theta)`` (``delta + F * (0, 0, 1)``)."""
+    return dvals[s, 0, gi] + fx * 0.0, dvals[s, 1, gi] + fy * 0.0, dvals[s, 2, gi] + fth * 1.0
+
+
+@jit(inline="always")
+def etd2_run(fl, par, C, dvals, n, gi, fx, fy, fth, p, v):
+    """Cox-Matthews ETD2RK over n sub-steps for one run from ``(p, v)``: exact for the linear part
+    ``-lam q_v``, second order in the slow remainder. ``C`` = the run's (e^{Ah} p<-v, v<-v, h phi_1 (p, v),
+    h phi_2 (p, v)) columns, 3-tuples. Returns ``(p, v)``."""
+    Ep, Ev, f1p, f1v, f2p, f2v = C
     for i in range(n):
-        _stage(dvals, i, gi, fx, fy, fth, wk)
-        accel(model, tau_m, nu, p[2], v, fx, fy, wk[0], wk[1], wk[2], b)
-        for k in range(3):
-            pa[k] = p[k] + C[0, k, b] * v[k] + C[2, k, b] * nu[k]
-            va[k] = C[1, k, b] * v[k] + C[3, k, b] * nu[k]
-        _stage(dvals, i + 1, gi, fx, fy, fth, wk)
-        accel(model, tau_m, d, pa[2], va, fx, fy, wk[0], wk[1], wk[2], b)
-        for k in range(3):
-            dk = d[k] - nu[k]
-            p[k] = pa[k] + C[4, k, b] * dk
-            v[k] = va[k] + C[5, k, b] * dk
-    for k in range(3):
-        X[k, b], X[3 + k, b] = p[k], v[k]
+        nu = accel(fl, par, p[2], v, fx, fy, _stage(dvals, i, gi, fx, fy, fth))
+        pa = _add(_add(p, _mul(Ep, v)), _mul(f1p, nu))
+        va = _add(_mul(Ev, v), _mul(f1v, nu))
+        d = _sub(accel(fl, par, pa[2], va, fx, fy, _stage(dvals, i + 1, gi, fx, fy, fth)), nu)
+        p, v = _add(pa, _mul(f2p, d)), _add(va, _mul(f2v, d))
+    return p, v
 
 
-@jit
-def etdrk4_run(model, C, dvals, tau_m, X, work, n, b, gi, fx, fy, fth):
-    """Cox-Matthews ETDRK4 over n sub-steps for run b: exact for the linear part, fourth order in the slow
+@jit(inline="always")
+def etdrk4_run(fl, par, C, dvals, n, gi, fx, fy, fth, p, v):
+    """Cox-Matthews ETDRK4 over n sub-steps for one run: exact for the linear part, fourth order in the slow
     remainder; delta at t_i, t_i + h/2 and t_i + h. ``C`` = (e^{Ah/2}, e^{Ah}, (h/2) phi_1(Ah/2), and the
     weights of nu, (na + nb), nc), each as its (p, v) column acting on a velocity-only forcing."""
-    p, v, pu, vu, nu, pa, va, na, nb, nc, m, wk = (work[0], work[1], work[2], work[3], work[4], work[5],
-                                                   work[6], work[7], work[8], work[9], work[10], work[11])
-    for k in range(3):
-        p[k], v[k] = X[k, b], X[3 + k, b]
+    E2p, E2v, Ep, Ev, q2p, q2v, f1p, f1v, f2p, f2v, f3p, f3v = C
     for i in range(n):
-        for k in range(3):            # e^{A h/2} (p, v) = (p + E2p v, E2v v)
-            pu[k], vu[k] = p[k] + C[0, k, b] * v[k], C[1, k, b] * v[k]
-        _stage(dvals, 2 * i, gi, fx, fy, fth, wk)
-        accel(model, tau_m, nu, p[2], v, fx, fy, wk[0], wk[1], wk[2], b)
-        for k in range(3):
-            pa[k], va[k] = pu[k] + C[4, k, b] * nu[k], vu[k] + C[5, k, b] * nu[k]
-        _stage(dvals, 2 * i + 1, gi, fx, fy, fth, wk)
-        accel(model, tau_m, na, pa[2], va, fx, fy, wk[0], wk[1], wk[2], b)
-        for k in range(3):            # (pb, vb) kept in (pu, vu): pu, vu are not read again this sub-step
-            pu[k], vu[k] = pu[k] + C[4, k, b] * na[k], vu[k] + C[5, k, b] * na[k]
-        accel(model, tau_m, nb, pu[2], vu, fx, fy, wk[0], wk[1], wk[2], b)
-        for k in range(3):            # (pc, vc) kept in (pu, vu)
-            m[k] = 2.0 * nb[k] - nu[k]
-            pu[k] = pa[k] + C[0, k, b] * va[k] + C[4, k, b] * m[k]
-            vu[k] = C[1, k, b] * va[k] + C[5, k, b] * m[k]
-        _stage(dvals, 2 * i + 2, gi, fx, fy, fth, wk)
-        accel(model, tau_m, nc, pu[2], vu, fx, fy, wk[0], wk[1], wk[2], b)
-        for k in range(3):
-            s2 = na[k] + nb[k]
-            pk = p[k] + C[2, k, b] * v[k] + C[6, k, b] * nu[k] + C[8, k, b] * s2 + C[10, k, b] * nc[k]
-            v[k] = C[3, k, b] * v[k] + C[7, k, b] * nu[k] + C[9, k, b] * s2 + C[11, k, b] * nc[k]
-            p[k] = pk
-    for k in range(3):
-        X[k, b], X[3 + k, b] = p[k], v[k]
+        W0, Wm, W1 = (_stage(dvals, 2 * i, gi, fx, fy, fth), _stage(dvals, 2 * i + 1, gi, fx, fy, fth),
+                      _stage(dvals, 2 * i + 2, gi, fx, fy, fth))
+        pu, vu = _add(p, _mul(E2p, v)), _mul(E2v, v)          # e^{A h/2} (p, v) = (p + E2p v, E2v v)
+        nu = accel(fl, par, p[2], v, fx, fy, W0)
+        pa, va = _add(pu, _mul(q2p, nu)), _add(vu, _mul(q2v, nu))
+        na = accel(fl, par, pa[2], va, fx, fy, Wm)
+        pb, vb = _add(pu, _mul(q2p, na)), _add(vu, _mul(q2v, na))
+        nb = accel(fl, par, pb[2], vb, fx, fy, Wm)
+        m = _sub(_mul((2.0, 2.0, 2.0), nb), nu)
+        pc, vc = _add(_add(pa, _mul(E2p, va)), _mul(q2p, m)), _add(_mul(E2v, va), _mul(q2v, m))
+        nc = accel(fl, par, pc[2], vc, fx, fy, W1)
+        s2 = _add(na, nb)
+        p = _add(_add(_add(_add(p, _mul(Ep, v)), _mul(f1p, nu)), _mul(f2p, s2)), _mul(f3p, nc))
+        v = _add(_add(_add(_mul(Ev, v), _mul(f1v, nu)), _mul(f2v, s2)), _mul(f3v, nc))
+    return p, v
 
 
 # ------------------------------------------------------------------ the motor delay line
@@ -267,13 +249,14 @@ def delay_line(run, ring, hist_t, hist_U, U, t, out):
 # ------------------------------------------------------------------ one control period
 @jit
 def ideal_step(args, U, t, active):
-    """One control period of the ideal plant for every active run (module docstring: the contract)."""
+    """One control period of the ideal plant for every active run (module docstring: the contract). A run's
+    coefficients are read here into tuples (the scalar functions above take no arrays)."""
     model, coef, state, dist = args
-    flags, Eg, wheel = model[0], model[3], model[4]
+    flags, g, run, Eg, wheel, rest, E = model
     C, offsets, dvals = coef
-    X, tau_m, ring, hist_t, hist_U, Ud, work = state
+    X, tau_m, ring, hist_t, hist_U, Ud = state
     if flags[F_DELAYED]:
-        delay_line(model[2], ring, hist_t, hist_U, U, t, Ud)
+        delay_line(run, ring, hist_t, hist_U, U, t, Ud)
         U = Ud
     if flags[F_DIST]:
         disturbance_stages(dist, t, offsets, dvals)
@@ -281,18 +264,43 @@ def ideal_step(args, U, t, active):
     S = offsets.shape[0]
     rk4 = flags[F_SCHEME] == 1
     n = (S - 1) // 2 if rk4 else S - 1
-    u = work[12]
+    eff = flags[F_EFFECTS] != 0
+    fl = (flags[F_INCLUDE_C] != 0, eff, flags[F_COUPLED] != 0, flags[F_FRICTION] != 0)
     for b in range(X.shape[1]):
         if not active[b]:
             continue
-        for i in range(4):
-            u[i] = U[b, i]
-        if flags[F_EFFECTS]:          # per-wheel motors: the voltages scaled to the nominal gain per wheel
+        u = (U[b, 0], U[b, 1], U[b, 2], U[b, 3])
+        R, Em, stick, tm = (0.0,) * 9, (0.0,) * 12, (0.0,) * 4, (0.0,) * 4
+        if eff:                   # per-wheel motors: the voltages scaled to the nominal gain per wheel
+            tm = (wheel[WH_TAU_GAIN, 0, b] * u[0], wheel[WH_TAU_GAIN, 1, b] * u[1],
+                  wheel[WH_TAU_GAIN, 2, b] * u[2], wheel[WH_TAU_GAIN, 3, b] * u[3])
             for i in range(4):
-                tau_m[i, b] = wheel[WH_TAU_GAIN, i, b] * u[i]
-                u[i] = u[i] * wheel[WH_GAIN_RATIO, i, b]
-        fx, fy, fth = robot_force(Eg, u, b)      # constant over the period (zero-order hold)
+                tau_m[i, b] = tm[i]
+            u = (u[0] * wheel[WH_GAIN_RATIO, 0, b], u[1] * wheel[WH_GAIN_RATIO, 1, b],
+                 u[2] * wheel[WH_GAIN_RATIO, 2, b], u[3] * wheel[WH_GAIN_RATIO, 3, b])
+            R = (rest[0, 0, b], rest[0, 1, b], rest[0, 2, b], rest[1, 0, b], rest[1, 1, b], rest[1, 2, b],
+                 rest[2, 0, b], rest[2, 1, b], rest[2, 2, b])
+            Em = (E[0, 0, b], E[0, 1, b], E[0, 2, b], E[1, 0, b], E[1, 1, b], E[1, 2, b],
+                  E[2, 0, b], E[2, 1, b], E[2, 2, b], E[3, 0, b], E[3, 1, b], E[3, 2, b])
+            stick = (wheel[WH_STICK, 0, b], wheel[WH_STICK, 1, b], wheel[WH_STICK, 2, b], wheel[WH_STICK, 3, b])
+        par = ((g[0, b], g[1, b], g[2, b]), run[RUN_KC, b], run[RUN_FC, b], R, Em, stick, tm)
+        # E^T (r_e k_a/R_a) U, the motor force in the robot frame (eqs. (3)/(23)), summed over the voltage
+        # columns in order (VoltageMap.robot_force_rows's order); constant over the period (zero-order hold)
+        fx = Eg[0, 0, b] * u[0] + Eg[1, 0, b] * u[1] + Eg[2, 0, b] * u[2] + Eg[3, 0, b] * u[3]
+        fy = Eg[0, 1, b] * u[0] + Eg[1, 1, b] * u[1] + Eg[2, 1, b] * u[2] + Eg[3, 1, b] * u[3]
+        fth = Eg[0, 2, b] * u[0] + Eg[1, 2, b] * u[1] + Eg[2, 2, b] * u[2] + Eg[3, 2, b] * u[3]
+        p, v = (X[0, b], X[1, b], X[2, b]), (X[3, b], X[4, b], X[5, b])
         if rk4:
-            etdrk4_run(model, C, dvals, tau_m, X, work, n, b, index[b], fx, fy, fth)
+            Ck = ((C[0, 0, b], C[0, 1, b], C[0, 2, b]), (C[1, 0, b], C[1, 1, b], C[1, 2, b]),
+                  (C[2, 0, b], C[2, 1, b], C[2, 2, b]), (C[3, 0, b], C[3, 1, b], C[3, 2, b]),
+                  (C[4, 0, b], C[4, 1, b], C[4, 2, b]), (C[5, 0, b], C[5, 1, b], C[5, 2, b]),
+                  (C[6, 0, b], C[6, 1, b], C[6, 2, b]), (C[7, 0, b], C[7, 1, b], C[7, 2, b]),
+                  (C[8, 0, b], C[8, 1, b], C[8, 2, b]), (C[9, 0, b], C[9, 1, b], C[9, 2, b]),
+                  (C[10, 0, b], C[10, 1, b], C[10, 2, b]), (C[11, 0, b], C[11, 1, b], C[11, 2, b]))
+            p, v = etdrk4_run(fl, par, Ck, dvals, n, index[b], fx, fy, fth, p, v)
         else:
-            etd2_run(model, C, dvals, tau_m, X, work, n, b, index[b], fx, fy, fth)
+            C2 = ((C[0, 0, b], C[0, 1, b], C[0, 2, b]), (C[1, 0, b], C[1, 1, b], C[1, 2, b]),
+                  (C[2, 0, b], C[2, 1, b], C[2, 2, b]), (C[3, 0, b], C[3, 1, b], C[3, 2, b]),
+                  (C[4, 0, b], C[4, 1, b], C[4, 2, b]), (C[5, 0, b], C[5, 1, b], C[5, 2, b]))
+            p, v = etd2_run(fl, par, C2, dvals, n, index[b], fx, fy, fth, p, v)
+        X[0, b], X[1, b], X[2, b], X[3, b], X[4, b], X[5, b] = p[0], p[1], p[2], v[0], v[1], v[2]

@@ -70,8 +70,7 @@ class IdealPlant(Plant):
         self._p, self._v = X[:3], X[3:]
         # the motor delay line: a ring of the commands still to come out (grown by _reserve)
         self._ring, self._hist_t, self._hist_U = np.zeros(2, np.int64), np.zeros(8), np.zeros((8, B, 4))
-        self._state = (X, np.zeros((4, B)), self._ring, self._hist_t, self._hist_U, np.zeros((B, 4)),
-                       np.zeros((13, 4)))
+        self._state = (X, np.zeros((4, B)), self._ring, self._hist_t, self._hist_U, np.zeros((B, 4)))
         self._all = np.ones(B, bool)
 
     def _build(self) -> None:
@@ -152,7 +151,9 @@ class IdealPlant(Plant):
 
     def step(self, U, t: float, dt: float, active=None) -> None:
         B = len(self.params)
-        U = np.ascontiguousarray(np.broadcast_to(np.asarray(U, float), (B, 4)))
+        U = np.asarray(U, float)
+        if U.shape != (B, 4) or not U.flags.c_contiguous:     # (np.broadcast_to costs 10 us: only if needed)
+            U = np.ascontiguousarray(np.broadcast_to(U, (B, 4)))
         c = self._substeps(dt)
         if not self.delta.builtin:               # a user's own disturbance: numpy, ahead of the kernel
             c.dvals[...] = self.delta.group_values(t, dt, c.offsets)
