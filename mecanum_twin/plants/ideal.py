@@ -102,7 +102,7 @@ class IdealPlant(Plant):
         else:
             for old, new in zip(self._model, arrays):
                 old[...] = new
-            for dt, c in self._cache.items():
+            for c in self._cache.values():
                 c.C[...] = self._coefficients(c.h)
 
     @property
@@ -114,7 +114,8 @@ class IdealPlant(Plant):
     def kernel_args(self, dt: float) -> tuple:
         """The arguments ``args`` of ``kernel(args, U, t, active)`` for control period ``dt``: the plant's own
         arrays (updated in place by :meth:`reset` and :meth:`set_payload`), with room in the motor delay line
-        for any number of steps of ``dt``."""
+        for any number of steps of ``dt`` (a :meth:`step` of a shorter period may grow it: then take them
+        again)."""
         c = self._substeps(dt)
         if self._delayed:
             self._reserve(math.ceil(float(np.max(self._delays)) / dt) + 4)
