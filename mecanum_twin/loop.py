@@ -5,15 +5,26 @@
 :meth:`ClosedLoop.step` is that line; events, the supply limit, divergence, logging and Ctrl-C are its named
 helpers. Time runs in chunks of :data:`CHUNK_STEPS` control steps: the reference is sampled per chunk, and the
 metrics, the kept runs' series, the monitors and the progress hook are updated per chunk (:class:`SeriesLog`).
+
+When every block is a built-in with a kernel (the built-in controllers and observers, the ideal plant with
+built-in disturbances), each chunk's steps run instead in one compiled call of the same kernels in the same
+order (:mod:`mecanum_twin.kernels.chunk`, driven by :class:`_CompiledChunks`): the same bits, the per-chunk numpy
+work unchanged. ``ClosedLoop(..., compiled=False)`` or ``MECANUM_TWIN_COMPILED=0`` in the environment keeps every
+batch on the Python loop (a block of the user's own always runs there).
 """
 from __future__ import annotations
 
 import math
+import os
 import time as _time
 from operator import attrgetter
 
 import numpy as np
 
+from .kernels import chunk as _chunk
+from .kernels.blocks import kernel_of
+from .kernels.ideal import ideal_step
+from .kernels.vmap import supply_limit
 from .kinematics import VoltageMap, wheel_speeds
 from .metrics import RunningMetrics, tracking_error
 from .references import RefSample
@@ -21,15 +32,18 @@ from .results import BatchResult, Result
 from .sensing import PoseSensor
 from .series import ARRAYS, GROUPS, of_source
 
-BLOWUP_LIMIT = 1e3   # |pose| [m, rad] beyond which a run is declared diverged (NaN fails the test too)
+BLOWUP_LIMIT = _chunk.BLOWUP_LIMIT   # |pose| [m, rad] beyond which a run is declared diverged (NaN fails it too)
 CHUNK_STEPS = 100    # control steps per chunk: metrics, kept series, monitors and progress update per chunk
+COMPILED_ENV = "MECANUM_TWIN_COMPILED"   # "0": every batch on the Python loop (ClosedLoop's compiled=False)
 
 
 class ClosedLoop:
     """B runs of Fig. 2 sharing timing and block kinds: ``ClosedLoop(...).run(progress, method)``."""
 
-    def __init__(self, scs, plant, observer, controller, keep, monitors):  # noqa: PLR0913
+    def __init__(self, scs, plant, observer, controller, keep, monitors, compiled: bool = True):  # noqa: PLR0913
+        """``compiled``: run the chunks compiled where every block has a kernel (False: the Python loop)."""
         self.scs, self.plant, self.observer, self.controller = scs, plant, observer, controller
+        self.compiled = compiled and os.environ.get(COMPILED_ENV, "1") != "0"
         B, base = len(scs), scs[0]
         self.T = base.control_period
         self.N = int(round(base.duration / self.T))
@@ -46,6 +60,7 @@ class ClosedLoop:
         self.k_last = np.full(B, self.N)     # each run's last row
         self.stop = [("complete", "complete")] * B   # (status, message) per run
         self.k0 = self.k = 0                 # the chunk's first step, the step being computed
+        self.done, self.flushed = -1, 0      # the last step whose row is whole; rows before `flushed` are flushed
         # the step's values, (B, ...) each (what the logged series read, mecanum_twin.series): true pose q,
         # measurement y, estimate est, plant info, controller force tau, voltages U, the force applied; and
         # the chunk's reference sample
@@ -98,14 +113,16 @@ class ClosedLoop:
         if np.abs(q).max() < BLOWUP_LIMIT and math.isfinite(U.sum()):
             return False
         bad = self.alive & ~((np.abs(q).max(1) < BLOWUP_LIMIT) & np.isfinite(U.sum(1)))
-        msg = f"diverged at t = {self.t_grid[k]:.3f} s (state non-finite or beyond {BLOWUP_LIMIT:g}); stopped"
         for i in np.nonzero(bad)[0]:
             self.k_last[i] = k
-            self.stop[i] = ("diverged", msg)
+            self.stop[i] = ("diverged", self.diverged_message(k))
         self.alive &= ~bad
         self.all_alive = bool(self.alive.all())
         self.q = np.where(self.alive[:, None], q, 0.0)     # keep the check about the live runs
         return True
+
+    def diverged_message(self, k: int) -> str:
+        return f"diverged at t = {self.t_grid[k]:.3f} s (state non-finite or beyond {BLOWUP_LIMIT:g}); stopped"
 
     # ------------------------------------------------------------------ time in chunks
     def run(self, progress, method: str) -> BatchResult:
@@ -120,13 +137,20 @@ class ClosedLoop:
 
     def run_chunks(self, progress) -> None:
         k0, N = 0, self.N
+        fast = _CompiledChunks.of(self) if self.compiled else None
         while k0 <= N:
-            self.ref = self.refs.sample(self.t_grid[k0:min(N + 1, k0 + CHUNK_STEPS)])
+            k1 = min(N + 1, k0 + CHUNK_STEPS)
+            self.ref = self.refs.sample(self.t_grid[k0:k1])
             self.log.reference(self.ref)
-            for k in range(k0, min(N + 1, k0 + CHUNK_STEPS)):
-                self.k = k
-                if not self.step(k, k - k0):
-                    break
+            if fast is not None:
+                fast.chunk(k0, k1)
+            else:
+                for k in range(k0, k1):
+                    self.k = k
+                    going = self.step(k, k - k0)
+                    self.done = k
+                    if not going:
+                        break
             self.flush(k0, self.k + 1)
             if progress is not None:
                 progress(min(self.k + 1, N), N)
@@ -135,18 +159,20 @@ class ClosedLoop:
             self.k0 = k0 = self.k + 1
 
     def flush(self, k0: int, k1: int) -> None:
+        """Rows ``k0 .. k1-1``, ``k0`` the chunk's first step."""
         self.log.flush(self.metrics, k0, k1, self.k_last)
+        self.flushed = k1
 
     def interrupted(self) -> None:
-        """Mark the live runs interrupted after their last whole row and flush the rows done."""
-        k, k0 = self.k, self.k0
-        done = k - 1 if k > k0 else k0 - 1       # the row being computed may be half-written
+        """Mark the live runs interrupted after their last whole row and flush the rows not flushed yet (an
+        interrupt after the chunk's flush, in the progress hook, flushes nothing again)."""
+        done = self.done        # a step being computed may be half-written: the step before it
         msg = f"interrupted at t = {max(done, 0) * self.T:.3f} s"
         for i in np.nonzero(self.alive)[0]:
             self.k_last[i] = max(done, -1)
             self.stop[i] = ("interrupted", msg)
-        if done >= k0:
-            self.flush(k0, done + 1)
+        if done >= self.flushed:
+            self.flush(self.flushed, done + 1)
 
     def results(self, wall: float, method: str) -> BatchResult:
         out = BatchResult()
@@ -169,15 +195,17 @@ class SupplyLimit:
     def __init__(self, U_max):
         U_max = np.array([np.inf if u is None else u for u in U_max])
         self.limited = np.isfinite(U_max)
-        self.col = U_max[:, None]
+        self.U_max, self.col = U_max, U_max[:, None]
         self.any = bool(self.limited.any())
 
     def apply(self, vmap: VoltageMap, y, tau, U):
-        """``(U applied, tau applied)``."""
+        """``(U applied, tau applied)`` (the kernel :func:`~mecanum_twin.kernels.vmap.supply_limit`)."""
         if not self.any:
             return U, tau
-        U = np.clip(U, -self.col, self.col)
-        return U, np.where(self.limited[:, None], vmap.tau(y[:, 2], U), tau)
+        U_out, tau_out = np.empty_like(U), np.empty_like(tau)
+        supply_limit(vmap.Eg_cols, self.limited, self.U_max, np.ascontiguousarray(y[:, 2]), tau, U, U_out,
+                     tau_out)
+        return U_out, tau_out
 
 
 class SeriesLog:
@@ -223,6 +251,16 @@ class SeriesLog:
                 if key not in self.sparse:
                     self.members[group].append((key, name))
                 self._sparse(key, val, j)
+
+    def filled(self, group: str, names, arrays) -> None:
+        """Chunk buffers of group members that a compiled loop fills itself: ``arrays[i]`` (K, kept, width) for
+        member ``names[i]`` (the layout :meth:`step` gives them)."""
+        if not self.kept.size:
+            return
+        prefix = next(g.prefix for g in GROUPS if g.name == group)
+        for name, arr in zip(names, arrays):
+            self.members[group].append((prefix + name, name))
+            self.sparse[prefix + name] = arr
 
     def _sparse(self, key: str, val, j: int) -> None:
         arr = self.sparse.get(key)
@@ -276,6 +314,67 @@ class SeriesLog:
         for g in GROUPS:
             out[g.name] = {name: log[key][:n] for key, name in self.members[g.name]}
         return out
+
+
+class _CompiledChunks:
+    """A chunk's steps in compiled calls (:mod:`mecanum_twin.kernels.chunk`): one call per chunk, or per part of
+    it between payload events (applied in Python before their step). The loop's values of a step live in
+    arrays carried from call to call; the calls write the :class:`SeriesLog` chunk buffers (and the kept runs'
+    controller internals) and the per-run stop state. Ctrl-C arrives between calls: a chunk's call takes about
+    0.5 ms at B = 1 and about 15 ms at B = 500 (benchmarks/loop_speed.py), and the rows of the calls done are
+    kept."""
+
+    PLANT_METHODS = ("step", "measure", "info")     # the ideal plant's methods the compiled loop stands in for
+
+    @staticmethod
+    def of(loop: ClosedLoop) -> "_CompiledChunks | None":
+        """The compiled driver of ``loop``, or None where some block has no kernel the chunk loop knows (a user's
+        own block, a subclass overriding a kernel's method, a user's own disturbance, the MuJoCo plant)."""
+        plant = loop.plant
+        if not (all(kernel_of(plant, m) is ideal_step for m in _CompiledChunks.PLANT_METHODS)
+                and getattr(plant, "compiled", False)):
+            return None
+        fn = _chunk.entry(kernel_of(loop.controller, "compute"), kernel_of(loop.observer, "update"))
+        return None if fn is None else _CompiledChunks(loop, fn)
+
+    def __init__(self, loop: ClosedLoop, fn):
+        self.lp, self.fn = loop, fn
+        B, ctrl = len(loop.scs), loop.controller
+        names = ctrl.INTERNALS
+        state = [np.array(loop.q, float), np.zeros((B, 3)), np.array(loop.y, float), np.array(loop.est.q, float),
+                 np.array(loop.est.q_v, float), np.array(loop.tau_applied, float), np.zeros((B, 3)),
+                 np.zeros((B, 4)), np.zeros(B), np.zeros((B, 4)), np.zeros((len(names), B, 3))]
+        loop.k_last = loop.k_last.astype(np.int64)
+        self.args = (loop.vmap.EpT_cols, loop.vmap.Eg_cols, loop.supply.limited, loop.supply.U_max, float(loop.T),
+                     loop.t_grid, loop.alive, loop.k_last, *(np.ascontiguousarray(a) for a in state))
+        log = loop.log
+        internals = np.full((len(names), CHUNK_STEPS, len(log.kept), 3), np.nan)
+        log.filled("internals", names, list(internals))
+        self.bufs = (*(log.buf[s] for s in ("q", "y", "q_hat", "q_v_hat", "q_v", "tau", "U")), internals,
+                     np.ascontiguousarray(log.kept, np.int64))
+        self.event_steps = sorted(loop.events)
+        _chunk.announce_compile(fn, f"{ctrl.name}-{loop.observer.name}")
+
+    def chunk(self, k0: int, k1: int) -> None:
+        """Steps ``k0 .. k1-1`` (one chunk); ``loop.k``/``loop.done``: the last step computed."""
+        lp, T = self.lp, self.lp.T
+        ref = tuple(np.ascontiguousarray(getattr(lp.ref, f)) for f in ("q", "q_v", "q_a"))
+        ka = k0
+        while ka < k1:
+            lp.apply_events(ka)
+            kb = next((e for e in self.event_steps if ka < e < k1), k1)
+            lp.sensor.ready(kb - ka)
+            was = lp.alive.copy()
+            k = self.fn(lp.controller.kernel_args(T), lp.observer.kernel_args(T), lp.plant.kernel_args(T),
+                        lp.sensor.kernel_args(), self.args, ref, self.bufs, ka, kb, k0, lp.N)
+            lp.k = lp.done = k
+            if not lp.alive.all():
+                for i in np.nonzero(was & ~lp.alive)[0]:
+                    lp.stop[i] = ("diverged", lp.diverged_message(int(lp.k_last[i])))
+                lp.all_alive = False
+            if k < kb - 1 or k == lp.N:
+                return
+            ka = kb
 
 
 def _grouped(objs, key):

@@ -1,0 +1,193 @@
+"""The compiled chunk loop (issue 19): the steps of one chunk of the closed loop in one compiled call, when
+every block of the batch is a built-in with a kernel. :class:`mecanum_twin.loop.ClosedLoop` drives it; its
+``step`` (the Python loop) is the reference and runs whenever some block has no kernel.
+
+Per control step ``k`` (row ``j = k - k0`` of the chunk), in :meth:`ClosedLoop.step`'s order and with its
+kernels: the plant's true velocity; for ``k > 0`` the pose sensor and the observer; the controller; the
+voltage map (23); the supply limit; row ``j`` of the chunk buffers; divergence per run (the alive mask); then,
+unless the batch stops, the plant step and its pose (stopped runs read 0). Payload events stay Python: a call
+ends before an event step. The same functions in the same order give the same bits as the Python loop.
+
+Cache: numba never caches a compiled function that takes a kernel as an argument or closes over one, so each
+(controller, observer) pair has a module-level entry point (:data:`ENTRIES`) whose kernels are globals and
+which passes them to the shared body; each compiles on its first call and is then read from numba's on-disk
+cache. numba checks the cache against this file only: after editing a kernel in another file (controllers,
+observers, vmap, sensing, ideal) delete the cache (the ``*.nbi``/``*.nbc`` files under ``kernels/__pycache__``,
+or under ``NUMBA_CACHE_DIR``), as :mod:`mecanum_twin.kernels.blocks` says for the kernels themselves.
+
+Arguments (every array C-contiguous float64 unless said; B runs, K = the chunk's rows):
+
+* ``loop = (EpT_cols, Eg_cols, limited (B,) bool, U_max (B,), T, t_grid (N+1,), alive (B,) bool, k_last (B,)
+  int64, q, q_v, y, q_hat, q_v_hat, tau_applied, tau, U (B, 4), theta (B,), U_asked (B, 4), internals (n, B,
+  3))``: the voltage map's and supply limit's matrices, the timing, the per-run stop state (updated in place:
+  a run that diverges at step ``k`` gets ``alive`` False and ``k_last = k``) and the step's values, carried
+  from one call to the next (``q`` the pose for the first step, ``y``, the estimate and ``tau_applied`` from
+  the step before);
+* ``ref = (q, q_v, q_a)``, each (K, B, 3): the chunk's reference sample;
+* ``bufs = (q, y, q_hat, q_v_hat, q_v, tau, U, internals, slots)``: the chunk buffers of
+  :class:`~mecanum_twin.loop.SeriesLog`, (K, B, width) each, ``internals`` (n, K, kept, 3) the controller's
+  internals of the kept runs ``slots`` (int64);
+* ``ka, kb, k0, N``: the steps ``ka .. kb-1`` of the chunk starting at ``k0``, of a run of ``N`` steps.
+
+Returns the last step computed: ``kb - 1``, or the step after which the batch stops (step ``N``, or every
+run stopped).
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+
+from . import controllers as _kc
+from . import jit
+from . import observers as _ko
+from .ideal import ideal_step
+from .sensing import pose_measure
+from .vmap import supply_limit, voltage
+
+BLOWUP_LIMIT = 1e3   # |pose| beyond which a run has diverged: mecanum_twin.loop.BLOWUP_LIMIT is this one
+
+
+@jit
+def stopped(q, U, b):
+    """Run ``b``'s divergence test: ``|q| < BLOWUP_LIMIT`` on every axis (NaN fails it) and a finite sum of its
+    voltages (numpy's ``U.sum(1)`` order for four: from 0.0, in index order)."""
+    for a in range(q.shape[1]):
+        if not abs(q[b, a]) < BLOWUP_LIMIT:
+            return True
+    s = 0.0
+    for i in range(U.shape[1]):
+        s += U[b, i]
+    return not math.isfinite(s)
+
+
+@jit
+def _copy_row(src, dst, j):
+    for b in range(src.shape[0]):
+        for a in range(src.shape[1]):
+            dst[j, b, a] = src[b, a]
+
+
+@jit
+def chunk_body(ctrl, obs, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
+    """Steps ``ka .. kb-1`` on the ideal plant (the module docstring: the arguments)."""
+    EpT, Eg, limited, U_max, T, t_grid, alive, k_last, q, q_v, y, qh, qvh, tau_app, tau, U, theta, U_asked, \
+        internals = loop
+    ref_q, ref_qv, ref_qa = ref
+    bq, by, bqh, bqvh, bqv, btau, bU, bint, slots = bufs
+    X = pargs[2][0]                       # the plant's state (6, B): rows q_p, q_v
+    B = q.shape[0]
+    for k in range(ka, kb):
+        j = k - k0
+        for b in range(B):                # PlantInfo.q_v: the true velocity before the step
+            for a in range(3):
+                q_v[b, a] = X[3 + a, b]
+        if k > 0:
+            pose_measure(sargs, q, k, y)
+            obs(oargs, y, tau_app, q_v, T, qh, qvh)
+        ctrl(cargs, y, qvh, ref_q[j], ref_qv[j], ref_qa[j], T, tau, internals)
+        for b in range(B):
+            theta[b] = y[b, 2]
+        voltage(EpT, theta, tau, U_asked)                                   # (23)
+        supply_limit(Eg, limited, U_max, theta, tau, U_asked, U, tau_app)   # [supply] U_max
+        _copy_row(q, bq, j)
+        _copy_row(y, by, j)
+        _copy_row(qh, bqh, j)
+        _copy_row(qvh, bqvh, j)
+        _copy_row(q_v, bqv, j)
+        _copy_row(tau, btau, j)
+        _copy_row(U, bU, j)
+        for m in range(internals.shape[0]):
+            for s in range(slots.shape[0]):
+                for a in range(3):
+                    bint[m, j, s, a] = internals[m, slots[s], a]
+        live = False
+        for b in range(B):
+            if alive[b] and stopped(q, U, b):
+                alive[b] = False
+                k_last[b] = k
+            live = live or alive[b]
+        if not live or k == N:
+            return k
+        ideal_step(pargs, U, t_grid[k], alive)
+        for b in range(B):                # plant.measure(); stopped runs read 0
+            for a in range(3):
+                q[b, a] = X[a, b] if alive[b] else 0.0
+    return kb - 1
+
+
+# ------------------------------------------------------------------ one entry point per (controller, observer)
+# (the kernels as globals, so that numba caches each; the body is compiled into each entry)
+@jit
+def _pid_hgo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
+    return chunk_body(_kc.pid_step, _ko.hgo_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+
+
+@jit
+def _pid_hosmo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
+    return chunk_body(_kc.pid_step, _ko.hosmo_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+
+
+@jit
+def _pid_exact(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
+    return chunk_body(_kc.pid_step, _ko.exact_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+
+
+@jit
+def _stsm_hgo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
+    return chunk_body(_kc.stsm_step, _ko.hgo_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+
+
+@jit
+def _stsm_hosmo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
+    return chunk_body(_kc.stsm_step, _ko.hosmo_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+
+
+@jit
+def _stsm_exact(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
+    return chunk_body(_kc.stsm_step, _ko.exact_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+
+
+@jit
+def _rstsm_hgo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
+    return chunk_body(_kc.rstsm_step, _ko.hgo_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+
+
+@jit
+def _rstsm_hosmo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
+    return chunk_body(_kc.rstsm_step, _ko.hosmo_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0,
+                      N)
+
+
+@jit
+def _rstsm_exact(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
+    return chunk_body(_kc.rstsm_step, _ko.exact_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0,
+                      N)
+
+
+_CONTROLLERS = {_kc.pid_step: "pid", _kc.stsm_step: "stsm", _kc.rstsm_step: "rstsm"}
+_OBSERVERS = {_ko.hgo_step: "hgo", _ko.hosmo_step: "hosmo", _ko.exact_step: "exact"}
+ENTRIES = {("pid", "hgo"): _pid_hgo, ("pid", "hosmo"): _pid_hosmo, ("pid", "exact"): _pid_exact,
+           ("stsm", "hgo"): _stsm_hgo, ("stsm", "hosmo"): _stsm_hosmo, ("stsm", "exact"): _stsm_exact,
+           ("rstsm", "hgo"): _rstsm_hgo, ("rstsm", "hosmo"): _rstsm_hosmo, ("rstsm", "exact"): _rstsm_exact}
+
+
+def entry(controller_kernel, observer_kernel):
+    """The entry point of a controller and an observer kernel, or None (a kernel this table does not know:
+    a new block's kernel runs on the Python loop until it has an entry here)."""
+    c, o = _CONTROLLERS.get(controller_kernel), _OBSERVERS.get(observer_kernel)
+    return None if c is None or o is None else ENTRIES[(c, o)]
+
+
+def announce_compile(fn, what: str) -> None:
+    """One line on stderr before ``fn``'s first call in this process when numba's cache has nothing for it (the
+    first run on a machine, or after this file changed): it compiles for several seconds."""
+    if fn.signatures:
+        return
+    try:
+        cached = bool(fn._cache._cache_file._load_index())    # numba's index for this file's current stamp
+    except Exception:  # noqa: BLE001 (numba internals moved: say nothing rather than fail a run)
+        return
+    if not cached and os.environ.get("NUMBA_DISABLE_JIT") != "1":
+        print(f"mecanum-twin: compiling the chunk loop for {what} (numba's cache is empty; once per machine)",
+              file=sys.stderr, flush=True)
