@@ -184,14 +184,17 @@ def test_an_interrupt_inside_a_chunk_keeps_the_rows_before_it(monkeypatch, calls
 
 
 def test_shipped_scenarios_write_the_same_files(tmp_path, monkeypatch):
-    """`run` of every shipped scenario (3 s), compiled and on the Python loop: the same bytes of
-    timeseries.csv and the same metrics.json but for the wall time."""
+    """`run` of every shipped scenario (3 s; a payload event moved to 1.5 s), compiled and on the Python loop: the
+    same bytes of timeseries.csv and the same metrics.json but for the wall time."""
     for path in sorted(SCENARIO_DIR.glob("*.toml")):
+        sets = ["--set", "duration=3"]
+        if "[[events]]" in path.read_text():
+            sets += ["--set", 'events=[{kind="payload", time=1.5, mass=50.0}]']
         outs = []
         for env in ("1", "0"):
             monkeypatch.setenv(L.COMPILED_ENV, env)
             out = tmp_path / f"{path.stem}-{env}"
-            assert main(["run", str(path), "--quiet", "--set", "duration=3", "--out", str(out)]) == 0
+            assert main(["run", str(path), "--quiet", *sets, "--out", str(out)]) == 0
             outs.append(out)
         a, b = outs
         assert (a / "timeseries.csv").read_bytes() == (b / "timeseries.csv").read_bytes(), path.name
