@@ -1,0 +1,128 @@
+"""Speed of the closed loop on the ideal plant, the compiled chunk loop beside the Python loop (issue 19).
+
+    python benchmarks/loop_speed.py [--repeats 3] [--seconds 40] [--batch 500] [--batch-seconds 4] [--twin]
+
+RSTSM-HGO on the circle (the shipped scenario, its disturbance on), in this process, alternating the two paths
+(the Python loop with ``MECANUM_TWIN_COMPILED=0``), best of ``--repeats`` (load on a shared machine only slows a
+run down). Figures: the loop's own wall time (``Result.wall_time_s``: blocks built and the first compile
+excluded) per control step for one run (B = 1), and per run-step for a batch of ``--batch`` runs (metrics only,
+``keep=()``), each beside its target (issue 19: <= 5 us, <= 0.3 us); the process CPU time beside the wall time,
+and, for the compiled path, the share of the time in the compiled calls (the rest is the per-chunk numpy work:
+reference sampling, metrics, kept series). Both paths' numbers are checked equal before timing.
+
+``--twin``: the MuJoCo twin, one run of ``--batch-seconds``: the closed loop (the Python loop: the twin has no
+compiled path yet) against the engine's own time in it (``Result.engine_time_s``), target <= 1.5x.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # one core: no BLAS threads (numpy is imported below)
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from mecanum_twin import loop as L  # noqa: E402
+from mecanum_twin.machine import cpu_name  # noqa: E402
+from mecanum_twin.scenario import load_scenario  # noqa: E402
+from mecanum_twin.simulate import simulate_batch  # noqa: E402
+
+TARGET_ONE, TARGET_BATCH, TARGET_TWIN = 5.0, 0.3, 1.5   # us per control step, us per run-step, closed/bare
+
+
+class _CallTime:
+    """Wall time inside the compiled calls (the driver's entry point wrapped)."""
+
+    def __init__(self):
+        self.s = 0.0
+        real = L._CompiledChunks.__init__
+
+        def init(drv, loop, fn):
+            real(drv, loop, fn)
+
+            def timed(*a):
+                t0 = time.perf_counter()
+                out = fn(*a)
+                self.s += time.perf_counter() - t0
+                return out
+            drv.fn = timed
+        L._CompiledChunks.__init__ = init
+
+
+def _run(scs, compiled: bool, calls: _CallTime, keep):
+    os.environ[L.COMPILED_ENV] = "1" if compiled else "0"
+    calls.s = 0.0
+    c0 = time.process_time()
+    out = simulate_batch(scs, keep=keep)
+    cpu = time.process_time() - c0
+    if not all(r.complete for r in out):
+        raise SystemExit(f"a run did not complete: {out[0].message}")
+    return out, out.wall_time_s, cpu, calls.s
+
+
+def _same(a, b) -> bool:
+    return all(x.metrics.keys() == y.metrics.keys() and all(
+        x.metrics[k] == y.metrics[k] for k in x.metrics if k not in ("wall_time_s", "realtime_factor"))
+        for x, y in zip(a, b))
+
+
+def measure(scs, repeats: int, keep, calls: _CallTime) -> dict:
+    """Best of ``repeats`` per path: (wall, cpu, compiled-call share) in seconds."""
+    fast, _, _, _ = _run(scs, True, calls, keep)          # compiles or loads the cache
+    slow, _, _, _ = _run(scs, False, calls, keep)
+    if not _same(fast, slow):
+        raise SystemExit("the compiled and the Python loop disagree")
+    best = {True: (np.inf, np.inf, 0.0), False: (np.inf, np.inf, 0.0)}
+    for _ in range(repeats):
+        for compiled in (True, False):
+            _, wall, cpu, inside = _run(scs, compiled, calls, keep)
+            if wall < best[compiled][0]:
+                best[compiled] = (wall, cpu, inside)
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--seconds", type=float, default=40.0, help="one run's duration [s]")
+    ap.add_argument("--batch", type=int, default=500)
+    ap.add_argument("--batch-seconds", type=float, default=4.0, help="the batch's duration [s]")
+    ap.add_argument("--twin", action="store_true")
+    args = ap.parse_args()
+    print(f"{cpu_name()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, numpy {np.__version__}; "
+          f"load average {os.getloadavg()[0]:.1f}")
+    calls = _CallTime()
+    one = load_scenario("circle", [f"duration={args.seconds:g}"])
+    N = round(one.duration / one.control_period)
+    best = measure([one], args.repeats, [0], calls)
+    print(f"\nideal, one run (B = 1), RSTSM-HGO circle {args.seconds:g} s, {N} steps: us per control step")
+    for compiled, name in ((True, "compiled chunk loop"), (False, "Python loop")):
+        wall, cpu, inside = best[compiled]
+        extra = f", {100 * inside / wall:4.1f} % in the compiled calls" if compiled else ""
+        print(f"  {name:20s} {1e6 * wall / N:8.2f} us (cpu {1e6 * cpu / N:8.2f}){extra}"
+              + (f"   target <= {TARGET_ONE:g} us" if compiled else ""))
+    sc = load_scenario("circle", [f"duration={args.batch_seconds:g}"])
+    scs = [dataclasses.replace(sc, seed=i) for i in range(args.batch)]
+    N = round(sc.duration / sc.control_period)
+    best = measure(scs, args.repeats, (), calls)
+    print(f"\nideal, B = {args.batch} (metrics only), {args.batch_seconds:g} s, {N} steps: us per run-step")
+    for compiled, name in ((True, "compiled chunk loop"), (False, "Python loop")):
+        wall, cpu, inside = best[compiled]
+        extra = f", {100 * inside / wall:4.1f} % in the compiled calls" if compiled else ""
+        print(f"  {name:20s} {1e6 * wall / (N * len(scs)):8.3f} us (cpu {1e6 * cpu / (N * len(scs)):8.3f}){extra}"
+              + (f"   target <= {TARGET_BATCH:g} us" if compiled else ""))
+    if args.twin:
+        tw = load_scenario("circle", [f"duration={args.batch_seconds:g}", "plant=mujoco"])
+        res = min((simulate_batch([tw])[0] for _ in range(args.repeats)), key=lambda r: r.wall_time_s)
+        print(f"\ntwin, one run, {args.batch_seconds:g} s (Python loop): closed loop {res.wall_time_s:.3f} s, "
+              f"engine {res.engine_time_s:.3f} s: {res.wall_time_s / res.engine_time_s:.2f}x   "
+              f"target <= {TARGET_TWIN:g}x")
+
+
+if __name__ == "__main__":
+    main()
