@@ -318,6 +318,57 @@ def signal_rms(parts: list[_Part], replay: _Replays, ps: list[Params]) -> list[d
     return out
 
 
+# ------------------------------------------------------------------ what report.md's figures replay
+@dataclass
+class ReportPieces:
+    """The parts :func:`identify_logs` fitted and validated on: ``fit``, ``validation`` (:class:`_Part`, the
+    latter empty where nothing was validated), each part's source (an index into ``sources``: the fit logs'
+    names, then the ``--validate`` logs'), and the replay (its plant and options)."""
+
+    fit: list[_Part]
+    validation: list[_Part]
+    fit_source: list[int]
+    validation_source: list[int]
+    sources: list[str]
+    replay: _Replays
+
+
+def part_predictions(parts: Sequence[_Part], replay: _Replays, ps: list[Params]) -> list:
+    """Per part, the :class:`~mecanum_twin.logs.replay.Prediction` of its pieces for every parameter set of ``ps``
+    (one ``predict`` as the residual's: the part's log cut to its pieces, the replay's plant and options; rows
+    outside the pieces NaN). A Ctrl-C in a replay raises KeyboardInterrupt."""
+    from ..logs.replay import predict
+
+    out = []
+    for pt in parts:
+        pred = predict(pt.log, replay.plant, ps, None, replay.options)
+        if pred.interrupted:
+            raise KeyboardInterrupt
+        out.append(pred)
+    return out
+
+
+def part_residual(pt: _Part, pred, k: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Parameter set ``k``'s weighted residual over part ``pt`` from its prediction ``pred``: ``(rows, signals,
+    r)``, the cells of the fit's residual vector in its order (per piece, per signal, its compared rows):
+    ``r = weight (predicted - logged) / noise`` (:func:`_chunk_residuals`'s, cell for cell)."""
+    from ..logs.replay import logged, predicted
+
+    have, got = logged(pt.log), predicted(pred, k)
+    rows, sig, r = [], [], []
+    for a, b in pt.cut:
+        for s, f in pt.factor.items():
+            if f == 0.0:
+                continue
+            idx = a + np.flatnonzero(pt.mask[s][a:b])
+            rows.append(idx)
+            sig.append(np.full(idx.size, s, dtype=object))
+            r.append(f * (got[s][idx] - have[s][idx]))
+    if not rows:
+        return np.zeros(0, np.int64), np.zeros(0, object), np.zeros(0)
+    return np.concatenate(rows), np.concatenate(sig), np.concatenate(r)
+
+
 # ------------------------------------------------------------------ the whole
 @dataclass
 class IdentifyResult:
@@ -334,6 +385,7 @@ class IdentifyResult:
     engine_s: float
     replays: int
     warnings: list[str] = field(default_factory=list)
+    pieces: "ReportPieces | None" = field(default=None, repr=False)   # what report.md's figures replay
 
     @property
     def status(self) -> str:
@@ -384,6 +436,7 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
     fit_rms: dict[str, float] = {}
     validation = None
     source = "none"
+    vparts: list[_Part] = []
     try:
         fit_rms = signal_rms(fit_parts, replay, [identified])[0]
         if validate:
@@ -411,10 +464,15 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
         for s, v in nz.items():
             pooled.setdefault(s, []).append(v)
     noise = {s: float(np.mean(v)) for s, v in pooled.items()}
+    # the parts' sources, as _parts keeps them (a log without pieces gives no part)
+    vsource = ([len(logs) + k for k in range(len(validate))] if validate
+               else [k for k, c in enumerate(held_cuts) if c])[:len(vparts)]
+    rp = ReportPieces(fit_parts, vparts, [k for k, c in enumerate(fit_cuts) if c], vsource,
+                      names + validate_names, replay)
     return IdentifyResult(idf, base, identified, fit_rms, validation, source, noise,
                           sum(len(c) for c in fit_cuts), sum(len(c) for c in held_cuts) if not validate else 0,
-                          time.perf_counter() - t0, replay.engine_s, replay.calls, warnings)
+                          time.perf_counter() - t0, replay.engine_s, replay.calls, warnings, rp)
 
 
 __all__ = ["NEEDS", "DEFAULT_SEGMENT_S", "HOLD_OUT_EVERY", "IdentifyResult", "identify_logs", "check_logs",
-           "split_pieces", "noise_floor", "log_signals"]
+           "split_pieces", "noise_floor", "log_signals", "ReportPieces", "part_predictions", "part_residual"]

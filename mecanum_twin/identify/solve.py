@@ -103,6 +103,8 @@ class FitResult:
     runs: int = 0                    # parameter vectors evaluated in all
     wall_s: float = 0.0
     history: list[float] = field(default_factory=list)   # 0.5 SSR of every point evaluated, in order
+    trials: list[int] = field(default_factory=list)      # indices in history of the trial points (least_squares' fun)
+    accepted: list[int] = field(default_factory=list)    # indices in history of the points it accepted (jac called)
 
     @property
     def ssr(self) -> float:
@@ -170,27 +172,36 @@ def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start:
         r = ev([np.zeros(0)])[0]
         return FitResult(fixed, np.zeros(0), (), r, np.zeros((r.size, 0)), 0.5 * float(r @ r), "converged",
                          "nothing to fit: every parameter is frozen", batches=1, runs=1,
-                         wall_s=time.perf_counter() - t0, history=ev.history)
+                         wall_s=time.perf_counter() - t0, history=ev.history, trials=[0], accepted=[0])
     ps = [spec.params[i] for i in free]
     lo = np.array([p.z_bounds[0] for p in ps])
     hi = np.array([p.z_bounds[1] for p in ps])
     z0 = np.clip(np.array([float(p.to_z(start[i])) for p, i in zip(ps, free)]), lo, hi)
     h = spec.fd_step
     jac_cache: dict[bytes, np.ndarray] = {}
+    trial_at: dict[bytes, int] = {}      # a trial point's index in ev.history (the convergence figure's marks)
+    trials: list[int] = []
+    accepted: list[int] = []
 
     def fun(z):
         key = np.asarray(z, float).tobytes()
         if key in ev.cache:
             return ev.cache[key]
+        at = len(ev.history)                 # the batch's first point is z itself (speculative or not)
         if o.speculative:
             J, r = jacobian(ev, z, None, h, lo, hi, spec.fd_scheme)
             jac_cache.clear()
             jac_cache[key] = J
-            return r
-        return ev([np.array(z, float)])[0]
+        else:
+            r = ev([np.array(z, float)])[0]
+        trial_at[key] = at
+        trials.append(at)
+        return r
 
     def jac(z):
         key = np.asarray(z, float).tobytes()
+        if key in trial_at and trial_at[key] not in accepted:
+            accepted.append(trial_at[key])   # least_squares asks the Jacobian at x0 and at every accepted step
         if key in jac_cache:
             return jac_cache[key]
         J, _ = jacobian(ev, z, ev.cache.get(key), h, lo, hi, spec.fd_scheme)
@@ -205,7 +216,7 @@ def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start:
         c, z, r = ev.best if ev.best is not None else (np.nan, z0, np.zeros(0))
         return FitResult(ev.values(z), z, free, r, None, c, "interrupted",
                          "interrupted (Ctrl-C): the best point evaluated so far", batches=ev.batches, runs=ev.runs,
-                         wall_s=time.perf_counter() - t0, history=ev.history)
+                         wall_s=time.perf_counter() - t0, history=ev.history, trials=trials, accepted=accepted)
     z = np.asarray(sol.x, float)
     key = z.tobytes()
     J = jac_cache.get(key)
@@ -215,4 +226,4 @@ def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start:
     status = "converged" if sol.status > 0 else ("max_evaluations" if sol.status == 0 else "failed")
     return FitResult(ev.values(z), z, free, np.asarray(r, float), J, 0.5 * float(r @ r), status, str(sol.message),
                      nfev=int(sol.nfev), njev=int(sol.njev or 0), batches=ev.batches, runs=ev.runs,
-                     wall_s=time.perf_counter() - t0, history=ev.history)
+                     wall_s=time.perf_counter() - t0, history=ev.history, trials=trials, accepted=accepted)
