@@ -3,7 +3,7 @@
 
 Exit: 0 converged; 1 not converged (the budget ran out or the solver failed: every file is written, status
 said); 2 bad input (one line, nothing written); 130 Ctrl-C (the best estimate so far is written, marked
-interrupted)."""
+interrupted; a Ctrl-C while report.md's figures or validation.rrd are made leaves them out, report.md says so)."""
 from __future__ import annotations
 
 import argparse
@@ -67,7 +67,80 @@ def error_table(res) -> str:
     return "\n".join(rows) + "\n"
 
 
-def report_md(res, logs: list[str], validate: list[str], fit_file: str, plant: str) -> str:
+# report.md's sentence on how to read each figure
+READING = {
+    "residuals.png": "per signal group, (predicted - logged) / noise over time with the identified parameters in "
+                     "colour (bold: a 50 ms moving mean; faint: every sample) and the nominal ones in grey, on a "
+                     "scale linear inside +-1 noise level (grey band) and logarithmic outside; shaded: the "
+                     "validation pieces. A good fit is noise around 0 inside the band; a bold line away from 0 (an "
+                     "offset, or a drift along a piece) is a bias: a wrong or unmodelled parameter, or a piece's "
+                     "start (each piece starts from the logged, noisy, state); spikes at the same time on every "
+                     "wheel are contact events or something the model lacks.",
+    "predicted.png": "per logged signal, the logged values (dark), the nominal (dashed) and the identified "
+                     "(solid) predictions on the validation pieces, back to back (each restarted from the logged "
+                     "state; its log time at the top), with a zoom on the first piece's start where the pieces "
+                     "are long: the identified line should lie on the logged one where the nominal does not.",
+    "convergence.png": "the cost (0.5 SSR, noise units) of every parameter set the solver ran, in order, log "
+                       "scale: grey every point (the Jacobian's columns and the trial points), blue the accepted "
+                       "points, red crosses rejected trial steps, green dashed the cost of pure noise at the "
+                       "noise levels (half the number of cells); a dotted line where a round refits with "
+                       "parameters frozen. A flat tail of accepted points is convergence; one far above the green "
+                       "line is a model that does not explain the data.",
+}
+
+
+def report_extras(res, out) -> tuple[list[str], bool]:
+    """Draw report.md's figures and the validation recording into ``out``: report.md's lines on them (which
+    are missing and why: matplotlib not installed, nothing validated, a Ctrl-C) and whether a Ctrl-C stopped
+    them."""
+    from .figures import FIGURES, MissingMatplotlib, draw, report_data, require_matplotlib
+    from .outputs import RECORDED_ROWS, validation_recording
+
+    for name in (*FIGURES, "validation.rrd"):       # an earlier run's, which this report would not describe
+        (out / name).unlink(missing_ok=True)
+    lines = ["## Figures", ""]
+    data, stopped = None, None
+    try:
+        data = report_data(res)
+    except KeyboardInterrupt:
+        stopped = "interrupted (Ctrl-C) during the figures' replays"
+    try:
+        require_matplotlib()
+        try:
+            draw(data, res, out)
+        except KeyboardInterrupt:
+            stopped = stopped or "interrupted (Ctrl-C) while drawing"
+    except MissingMatplotlib as exc:
+        lines += [f"Figures not drawn ({', '.join(FIGURES)}): {exc}.", ""]
+    for name in FIGURES:
+        if (out / name).exists():
+            lines += [f"![{name}]({name})", "", f"**{name}**: {READING[name]}", ""]
+    missing = [n for n in FIGURES if not (out / n).exists()]
+    if missing and stopped:
+        lines += [f"Not drawn ({', '.join(missing)}): {stopped}.", ""]
+    lines += ["## Recording", ""]
+    rrd = out / "validation.rrd"
+    if data is None:
+        return lines + [f"`validation.rrd` not written: {stopped}.", ""], True
+    try:
+        stride = validation_recording(data, rrd)
+    except KeyboardInterrupt:
+        return lines + ["`validation.rrd` not written: interrupted (Ctrl-C) while writing it.", ""], True
+    if not stride:
+        return lines + [f"`validation.rrd` not written: nothing was validated (validation: {res.validation_source}).",
+                        ""], stopped is not None
+    every = "" if stride == 1 else (f", one row in {stride} of the pieces (at most {RECORDED_ROWS} rows; the "
+                                    "figures have them all)")
+    lines += [f"`validation.rrd` ({rrd.stat().st_size / 1e6:.2g} MB{every}): the validation replay for Rerun, "
+              f"`rerun {rrd}`: the logged robot as a grey ghost with its trail, the nominal (blue) and identified "
+              "(orange) predictions beside it in one 3-D view, and per wheel the logged and predicted wheel speeds "
+              "(and currents where logged), on the time axis of residuals.png (each piece restarted from the "
+              "logged state, its trail not joined to the one before).", ""]
+    return lines, stopped is not None
+
+
+def report_md(res, logs: list[str], validate: list[str], fit_file: str, plant: str,
+              extras: list[str] | None = None) -> str:
     from .outputs import correlation_table, parameter_table
 
     j = res.to_json()
@@ -83,9 +156,7 @@ def report_md(res, logs: list[str], validate: list[str], fit_file: str, plant: s
               "The noise floor is each signal's noise level (the fit file's [signals], else estimated from the log's "
               "second differences: an upper bound where the signal itself curves at the sampling rate).", "",
               error_table(res)]
-    lines += ["Not written yet: the figures (residuals, predicted against logged, convergence) and a Rerun recording "
-              "of the validation replay (`mecanum-twin replay LOG --params identified.toml --rrd FILE` writes "
-              "one).", ""]
+    lines += extras or []
     return "\n".join(lines)
 
 
@@ -122,7 +193,8 @@ def _cmd_identify(args) -> int:
               + ("; INTERRUPTED: the best estimate so far" if res.status == "interrupted" else ""))
     atomic_write(out / "identified.toml", identified_toml(res.idf, base, header=header))
     write_json(out / "identify.json", res.to_json())
-    atomic_write(out / "report.md", report_md(res, args.logs, args.validate, args.fit, spec.plant))
+    extras, stopped = report_extras(res, out)
+    atomic_write(out / "report.md", report_md(res, args.logs, args.validate, args.fit, spec.plant, extras))
     for key, e in res.idf.parameters().items():
         ci = "" if e["ci95"] is None else f" [{e['ci95'][0]:.5g}, {e['ci95'][1]:.5g}]"
         flag = "" if e["identifiable"] else f"  NOT IDENTIFIABLE: {e['reason']}"
@@ -132,9 +204,13 @@ def _cmd_identify(args) -> int:
               f"{res.validation['nominal']['weighted']:.3g}, identified {res.validation['identified']['weighted']:.3g}")
     for w in res.warnings:
         print(f"  warning: {w}")
-    print(f"{res.status}: wrote {out / 'identified.toml'}, {out / 'identify.json'}, {out / 'report.md'} "
-          f"({res.wall_s:.3g} s, engine {res.engine_s:.3g} s)")
-    if res.status == "interrupted":
+    extra = [n for n in ("residuals.png", "predicted.png", "convergence.png", "validation.rrd") if (out / n).exists()]
+    print(f"{res.status}: wrote {out / 'identified.toml'}, {out / 'identify.json'}, {out / 'report.md'}"
+          + (f" (with {', '.join(extra)})" if extra else "") + f" ({res.wall_s:.3g} s, engine {res.engine_s:.3g} s)")
+    if stopped:
+        print("  interrupted (Ctrl-C) while drawing report.md's figures or writing validation.rrd: report.md says "
+              "which are missing")
+    if res.status == "interrupted" or stopped:
         return EXIT_INTERRUPTED
     return EXIT_OK if res.status == "converged" else EXIT_INCOMPLETE
 

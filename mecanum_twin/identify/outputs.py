@@ -5,7 +5,9 @@
   table for the controller's model;
 * :func:`summary`: identify.json's parameter and solver part (the command adds ``fit`` and ``validation``, the
   per-signal errors it gets from the replay, and ``engine_s``);
-* :func:`parameter_table`: report.md's parameter table, and :func:`correlation_table` its correlation matrix.
+* :func:`parameter_table`: report.md's parameter table, and :func:`correlation_table` its correlation matrix;
+* :func:`validation_recording`: ``validation.rrd``, the Rerun recording of the validation replay (the logged
+  robot as a ghost beside the nominal and the identified predictions, :mod:`mecanum_twin.recording.replay`).
 
 The ``identify`` command (:mod:`.command`) writes them, with the errors of :mod:`.run`.
 """
@@ -85,3 +87,69 @@ def correlation_table(idf: Identification) -> str:
     for n, row in zip(c["labels"], c["matrix"]):
         rows.append(f"| `{n}` | " + " | ".join("-" if x is None else f"{x:+.2f}" for x in row) + " |")
     return "\n".join(rows) + "\n"
+
+
+RECORDED_ROWS = 10_000      # validation.rrd holds at most about this many rows (about 0.5 kB each per signal group)
+
+
+def recording_stride(data) -> int:
+    """Every how many rows of the validation pieces validation.rrd keeps: 1, or the smallest stride that keeps
+    at most :data:`RECORDED_ROWS` (a 1 kHz log's 10 s; each piece's first and last row always kept)."""
+    n = sum(b - a for pt in data.pieces.validation for a, b in pt.cut)
+    return max(1, -(-n // RECORDED_ROWS))
+
+
+def validation_log(data, stride: int = 1):
+    """The validation pieces of :class:`~.figures.ReportData` as one log on the figures' time axis (every
+    ``stride``-th row of each piece, and its last), with the nominal and identified predictions at its rows
+    and each row's piece: ``(log, {"nominal": Prediction, "identified": Prediction}, piece)``; None where
+    nothing was validated."""
+    import dataclasses
+
+    import numpy as np
+
+    from ..logs.format import Log
+    from .figures import IDENTIFIED, NOMINAL
+
+    rp = data.pieces
+    if not rp.validation:
+        return None
+    cols: dict[str, list] = {}
+    piece, n = [], 0
+    for pt, pred, src in zip(rp.validation, data.validation, rp.validation_source):
+        rows = np.concatenate([np.unique(np.r_[np.arange(a, b, stride), b - 1]) for a, b in pt.cut])
+        piece.append(n + pred.piece_of[rows])
+        n += len(pt.cut)
+        log = pt.log
+        got = {"t": log.t[rows] + data.offsets[src], "U": log.U[rows], "pose_p": pred.pose[:, rows],
+               "w_p": pred.w[:, rows], "i_p": None if pred.i is None else pred.i[:, rows]}
+        for name in ("w", "pose", "i"):
+            v = getattr(log, name)
+            got[name] = None if v is None else v[rows]
+        for k, v in got.items():
+            cols.setdefault(k, []).append(v)
+    cat = {k: (None if any(x is None for x in v) else np.concatenate(v, axis=1 if k.endswith("_p") else 0))
+           for k, v in cols.items()}
+    log = Log(cat["t"], cat["U"], w=cat["w"], pose=cat["pose"], i=cat["i"], metadata={},
+              segments=((0, len(cat["t"])),))
+    first = data.validation[0]
+    preds = {name: dataclasses.replace(first, params=(first.params[k],), pose=cat["pose_p"][k:k + 1],
+                                       w=cat["w_p"][k:k + 1], i=None if cat["i_p"] is None else cat["i_p"][k:k + 1],
+                                       pieces=(), piece_of=np.concatenate(piece))
+             for name, k in (("nominal", NOMINAL), ("identified", IDENTIFIED))}
+    return log, preds, np.concatenate(piece)
+
+
+def validation_recording(data, path) -> int:
+    """Write ``validation.rrd`` at ``path``: the validation pieces replayed (:func:`validation_log`, at
+    :func:`recording_stride`) through :func:`~mecanum_twin.recording.replay.write_replay_recording`, the
+    trails broken at each restart. Returns the stride; 0 (nothing written) where nothing was validated."""
+    from ..recording.replay import write_replay_recording
+
+    stride = recording_stride(data)
+    got = validation_log(data, stride)
+    if got is None:
+        return 0
+    log, preds, piece = got
+    write_replay_recording(path, log, preds, piece)
+    return stride

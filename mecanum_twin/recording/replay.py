@@ -27,15 +27,16 @@ def _pose_columns(rec, path, t, q, z):
         translation=np.column_stack([q[:, :2], np.full(len(t), z)]), quaternion=_quat_z(q[:, 2] - np.pi / 2)))
 
 
-def _trail(rec, path, t, q, z, color):
+def _trail(rec, path, t, q, z, color, piece=None):
     ok = np.isfinite(q).all(1)
     t, q = t[ok], q[ok]
     if len(t) < 2:
         return
     rec.log(path, rr.LineStrips3D.from_fields(colors=[color], radii=0.005), static=True)
     pts = np.column_stack([q[:, :2], np.full(len(t), z)])
-    rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t[1:])],
-                     columns=rr.LineStrips3D.columns(strips=np.stack([pts[:-1], pts[1:]], 1)))
+    keep = slice(None) if piece is None else np.diff(piece[ok]) == 0     # no segment across a restart
+    rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t[1:][keep])],
+                     columns=rr.LineStrips3D.columns(strips=np.stack([pts[:-1], pts[1:]], 1)[keep]))
 
 
 def _series(rec, path, t, v, name, color):
@@ -46,8 +47,10 @@ def _series(rec, path, t, v, name, color):
                          columns=rr.Scalars.columns(scalars=v[ok]))
 
 
-def write_replay_recording(path, log, preds: dict) -> None:
-    """Write the recording of ``preds`` ({plant: Prediction}) against ``log`` to ``path``."""
+def write_replay_recording(path, log, preds: dict, piece=None) -> None:
+    """Write the recording of ``preds`` ({plant: Prediction}) against ``log`` to ``path``. ``piece``: the piece
+    number of each row (N,), where the trails are not joined across a change (rows replayed apart, as the
+    validation pieces of ``identify``); None: one trail over all rows."""
     stream = Stream(path, False, None)
     try:
         rec = stream.rec
@@ -66,7 +69,7 @@ def write_replay_recording(path, log, preds: dict) -> None:
                 quaternions=g.box_quats, colors=[(*_lighter(col), 200) if ghost else col],
                 radii=0.004, fill_mode="majorwireframe" if ghost else "solid"), static=True)
             _pose_columns(rec, f"{root}/robot", t, pose, z)
-            _trail(rec, f"{root}/trail", t, pose, 0.004, col)
+            _trail(rec, f"{root}/trail", t, pose, 0.004, col, piece)
         panels = [("w", "ω", "rad/s", log.w, {n: pr.w[0] for n, pr in preds.items()})]
         if log.i is not None:
             panels.append(("i", "i", "A", log.i, {n: pr.i[0] for n, pr in preds.items()}))
