@@ -15,8 +15,9 @@ from rerun.chunk import RrdReader
 from mecanum_twin.cli import main
 from mecanum_twin.identify import figures
 from mecanum_twin.identify.outputs import validation_recording
-from mecanum_twin.identify.run import identify_logs, part_residual
+from mecanum_twin.identify.run import identify_logs, part_residual, part_series
 from mecanum_twin.logs.format import write_log
+from mecanum_twin.logs.replay import logged
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from test_identify_command import FIT, TRUTH, make_log, spec, write_fit  # noqa: E402
@@ -76,6 +77,16 @@ def test_figure_residuals_are_the_fits_residual_vector(result):
             f = rp.validation[0].factor[s]
             e = d["r"][d["validation"]] / f
             assert math.isclose(math.sqrt(np.mean(e * e)), result.validation[which][s], rel_tol=1e-9), (which, s)
+    # predicted.png's and validation.rrd's series minus the log are the residual's errors, row for row (the pose
+    # with each piece's profiled initial offset)
+    pt, pred = rp.fit[0], data.fit[0]
+    rows, sig, r = part_residual(pt, pred, figures.NOMINAL)          # nominal: errors well above rounding
+    got, have = part_series(pt, pred, figures.NOMINAL), logged(pt.log)
+    assert pt.offsets == {"x", "y", "theta"}
+    for s in ("w1", "x", "theta"):
+        m = sig == s
+        ulp = np.finfo(float).eps * np.nanmax(np.abs(have[s])) * pt.factor[s]      # the shift's rounding
+        np.testing.assert_allclose((got[s] - have[s])[rows[m]] * pt.factor[s], r[m], rtol=0, atol=8 * ulp)
     held = {(float(pt.log.t[a]), float(pt.log.t[b - 1])) for pt in rp.validation for a, b in pt.cut}
     assert held == {(0.75, 0.999), (1.75, 1.999), (2.75, 2.999)}
     d = series["w1"]

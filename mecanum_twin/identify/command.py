@@ -74,11 +74,12 @@ READING = {
                      "scale linear inside +-1 noise level (grey band) and logarithmic outside; shaded: the "
                      "validation pieces. A good fit is noise around 0 inside the band; a bold line away from 0 (an "
                      "offset, or a drift along a piece) is a bias: a wrong or unmodelled parameter, or a piece's "
-                     "start (each piece starts from the logged, noisy, state); spikes at the same time on every "
-                     "wheel are contact events or something the model lacks.",
+                     "start (each piece starts from the logged, noisy, state; the pose's constant part of that is "
+                     "profiled out where options.pose_offsets is on); spikes at the same time on every wheel are "
+                     "contact events or something the model lacks.",
     "predicted.png": "per logged signal, the logged values (dark), the nominal (dashed) and the identified "
                      "(solid) predictions on the validation pieces, back to back (each restarted from the logged "
-                     "state; its log time at the top), with a zoom on the first piece's start where the pieces "
+                     "state, the pose with the initial offset the fit profiles out; its log time at the top), with a zoom on the first piece's start where the pieces "
                      "are long: the identified line should lie on the logged one where the nominal does not.",
     "convergence.png": "the cost (0.5 SSR, noise units) of every parameter set the solver ran, in order, log "
                        "scale: grey every point (the Jacobian's columns and the trial points), blue the accepted "

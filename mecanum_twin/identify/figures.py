@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from ..logs.format import UNITS
-from ..logs.replay import SIGNALS, logged, predicted as predicted_signals
-from .run import GROUP_NAMES, IdentifyResult, part_predictions, part_residual
+from ..logs.replay import SIGNALS, logged
+from .run import GROUP_NAMES, IdentifyResult, part_predictions, part_residual, part_series
 from .spec import SIGNAL_GROUPS
 
 FIGURES = ("residuals.png", "predicted.png", "convergence.png")
@@ -245,17 +245,21 @@ def predicted(data: ReportData, out: Path) -> Path:
     zoom = min(ZOOM_S, first) if total > 4 * ZOOM_S else None     # a zoom of most of the plot says nothing more
     height, width = 1.55 * len(sigs) + 1.5, 13 if zoom else 10
     fig = Figure(figsize=(width, height))      # a fixed layout (inches): constrained costs seconds at 22 axes
-    fig.subplots_adjust(left=1.05 / width, right=1 - 0.2 / width, top=1 - 0.8 / height, bottom=0.75 / height,
+    fig.subplots_adjust(left=1.05 / width, right=1 - 0.2 / width, top=1 - 0.9 / height, bottom=0.75 / height,
                         hspace=0.3, wspace=0.25)
     axs = fig.subplots(len(sigs), 2 if zoom else 1, squeeze=False, sharex="col",
                        width_ratios=(3, 1) if zoom else None)
-    fig.suptitle(f"Predicted against logged on the {what}, back to back (dotted: a piece's start, restarted "
-                 "from the logged state; its log time above)", fontsize=10, y=1 - 0.15 / height)
+    fig.suptitle(f"Predicted against logged on the {what}, back to back\n(dotted: a piece's start, restarted "
+                 "from the logged state; its log time above" + ("; the pose with the initial offset the fit "
+                                                                "profiles out)" if any(pt.offsets for pt in parts)
+                                                                else ")"),
+                 fontsize=10, y=1 - 0.1 / height)
+    series = {(id(pt), k): part_series(pt, pred, k) for pt, pred in zip(parts, preds) for k in (NOMINAL, IDENTIFIED)}
     for i, s in enumerate(sigs):
-        mine = [(pt, pred, rows, tau) for pt, pred, rows, tau in pieces if s in pt.factor]
-        lines = {"logged": [(tau, logged(pt.log)[s][rows]) for pt, _, rows, tau in mine]}
+        mine = [(pt, rows, tau) for pt, _, rows, tau in pieces if s in pt.factor]
+        lines = {"logged": [(tau, logged(pt.log)[s][rows]) for pt, rows, tau in mine]}
         for k, name in ((NOMINAL, "nominal"), (IDENTIFIED, "identified")):
-            lines[name] = [(tau, predicted_signals(pred, k)[s][rows]) for _, pred, rows, tau in mine]
+            lines[name] = [(tau, series[id(pt), k][s][rows]) for pt, rows, tau in mine]
         for j, ax in enumerate(axs[i]):
             for name, segs in lines.items():
                 if j == 1:      # the zoom: its own samples, unreduced

@@ -102,14 +102,16 @@ def recording_stride(data) -> int:
 def validation_log(data, stride: int = 1):
     """The validation pieces of :class:`~.figures.ReportData` as one log on the figures' time axis (every
     ``stride``-th row of each piece, and its last), with the nominal and identified predictions at its rows
-    and each row's piece: ``(log, {"nominal": Prediction, "identified": Prediction}, piece)``; None where
-    nothing was validated."""
+    (the pose as the fit compares it, :func:`~.run.part_series`: each piece's initial offset profiled out where
+    ``options.pose_offsets``) and each row's piece: ``(log, {"nominal": Prediction, "identified":
+    Prediction}, piece)``; None where nothing was validated."""
     import dataclasses
 
     import numpy as np
 
     from ..logs.format import Log
     from .figures import IDENTIFIED, NOMINAL
+    from .run import part_series
 
     rp = data.pieces
     if not rp.validation:
@@ -121,7 +123,9 @@ def validation_log(data, stride: int = 1):
         piece.append(n + pred.piece_of[rows])
         n += len(pt.cut)
         log = pt.log
-        got = {"t": log.t[rows] + data.offsets[src], "U": log.U[rows], "pose_p": pred.pose[:, rows],
+        ser = [part_series(pt, pred, k) for k in range(len(pred.params))]     # the pose as the fit compares it
+        got = {"t": log.t[rows] + data.offsets[src], "U": log.U[rows],
+               "pose_p": np.stack([np.column_stack([d[c][rows] for c in ("x", "y", "theta")]) for d in ser]),
                "w_p": pred.w[:, rows], "i_p": None if pred.i is None else pred.i[:, rows]}
         for name in ("w", "pose", "i"):
             v = getattr(log, name)

@@ -351,7 +351,8 @@ def part_predictions(parts: Sequence[_Part], replay: _Replays, ps: list[Params])
 def part_residual(pt: _Part, pred, k: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Parameter set ``k``'s weighted residual over part ``pt`` from its prediction ``pred``: ``(rows, signals,
     r)``, the cells of the fit's residual vector in its order (per piece, per signal, its compared rows):
-    ``r = weight (predicted - logged) / noise`` (:func:`_chunk_residuals`'s, cell for cell)."""
+    ``r = weight piece_error(predicted, logged) / noise`` (:func:`_chunk_residuals`'s, cell for cell: the pose
+    less its piece's mean where ``options.pose_offsets`` profiles it out)."""
     from ..logs.replay import logged, predicted
 
     have, got = logged(pt.log), predicted(pred, k)
@@ -363,10 +364,32 @@ def part_residual(pt: _Part, pred, k: int = 0) -> tuple[np.ndarray, np.ndarray, 
             idx = a + np.flatnonzero(pt.mask[s][a:b])
             rows.append(idx)
             sig.append(np.full(idx.size, s, dtype=object))
-            r.append(f * (got[s][idx] - have[s][idx]))
+            r.append(f * piece_error(got[s][a:b], have[s][a:b], pt.mask[s][a:b], s in pt.offsets))
     if not rows:
         return np.zeros(0, np.int64), np.zeros(0, object), np.zeros(0)
     return np.concatenate(rows), np.concatenate(sig), np.concatenate(r)
+
+
+def part_series(pt: _Part, pred, k: int = 0) -> dict[str, np.ndarray]:
+    """Parameter set ``k``'s predicted signals over part ``pt`` as the fit compares them:
+    :func:`~mecanum_twin.logs.replay.predicted`, each piece of a signal in ``pt.offsets`` shifted by the
+    initial offset :func:`piece_error` profiles out (so predicted - logged is its error, row for row)."""
+    from ..logs.replay import logged, predicted
+
+    have, got = logged(pt.log), predicted(pred, k)
+    out = {}
+    for s, v in got.items():
+        if s not in pt.offsets or s not in pt.mask:
+            out[s] = v
+            continue
+        v = v.copy()
+        for a, b in pt.cut:
+            m = pt.mask[s][a:b]
+            raw = v[a:b][m] - have[s][a:b][m]
+            if raw.size:
+                v[a:b] -= (raw - piece_error(v[a:b], have[s][a:b], m, True))[0]
+        out[s] = v
+    return out
 
 
 # ------------------------------------------------------------------ the whole
@@ -475,4 +498,5 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
 
 
 __all__ = ["NEEDS", "DEFAULT_SEGMENT_S", "HOLD_OUT_EVERY", "IdentifyResult", "identify_logs", "check_logs",
-           "split_pieces", "noise_floor", "log_signals", "ReportPieces", "part_predictions", "part_residual"]
+           "split_pieces", "noise_floor", "log_signals", "ReportPieces", "part_predictions", "part_residual",
+           "part_series"]
