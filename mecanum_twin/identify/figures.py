@@ -296,7 +296,8 @@ def convergence(res: IdentifyResult, out: Path) -> Path:
     costs = np.concatenate([np.asarray(r.history, float) for r in idf.rounds]) if idf.rounds else np.zeros(0)
     pos = costs[np.isfinite(costs) & (costs > 0)]
     floor = float(pos.min()) * 0.5 if pos.size else 1e-30     # a cost of exactly 0 drawn at the bottom
-    x0, prev_free = 0, None
+    x0, prev_free, prev_value = 0, None, None
+    profile = idf.profile
     for n, r in enumerate(idf.rounds):
         c = np.maximum(np.asarray(r.history, float), floor)
         x = x0 + np.arange(len(c))
@@ -307,13 +308,21 @@ def convergence(res: IdentifyResult, out: Path) -> Path:
         ax.plot(x[rejected], c[rejected], "x", color="tab:red", ms=5, label="trial point, rejected" if first else None)
         acc = [i for i in r.accepted if i < len(c)]
         ax.plot(x[acc], c[acc], "o-", color="tab:blue", ms=4, lw=1.0, label="accepted point" if first else None)
-        if n > 0:
+        if profile is not None and (n == 0 or r.values[profile.index] != prev_value):
+            # a profiled parameter's next value starts its own rounds
+            text = f"{idf.spec.params[profile.index].label} = {r.values[profile.index]:g}"
+        elif n > 0:
             froze = [idf.spec.params[i].label for i in (prev_free or ()) if i not in r.free]
-            ax.axvline(x0 - 0.5, color="0.3", lw=0.8, ls=":")
-            ax.annotate(f"round {n + 1}" + (f": {', '.join(froze)} frozen" if froze else ""), (x0, 1.0),
-                        xycoords=("data", "axes fraction"), xytext=(3, -3), textcoords="offset points", va="top",
-                        fontsize=8, color="0.3")
+            text = f"round {n + 1}" + (f": {', '.join(froze)} frozen" if froze else "")
+        else:
+            text = None
+        if text is not None:
+            if n > 0:
+                ax.axvline(x0 - 0.5, color="0.3", lw=0.8, ls=":")
+            ax.annotate(text, (x0, 1.0), xycoords=("data", "axes fraction"), xytext=(3, -3),
+                        textcoords="offset points", va="top", fontsize=8, color="0.3", rotation=90 if profile else 0)
         prev_free, x0 = r.free, x0 + len(c)
+        prev_value = r.values[profile.index] if profile is not None else None
     m = max((r.residual.size for r in idf.rounds), default=0)
     if m:       # the cost of a residual of pure noise at the noise levels it is divided by
         ax.axhline(0.5 * m, color="tab:green", lw=0.9, ls="--", label=f"noise level: 0.5 x {m} cells")
