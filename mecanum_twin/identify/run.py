@@ -192,25 +192,15 @@ def piece_error(got: np.ndarray, have: np.ndarray, m: np.ndarray, offset: bool) 
 def _chunk_residuals(log, cut: tuple, mask: dict, factor: dict, offsets: frozenset, plant: str, options,
                      ps: list[Params]):
     """One replay of the pieces ``cut`` of ``log`` for every parameter set: per set, the weighted residual in
-    piece-major order (per piece, per signal, its compared rows), and the engine time. The order depends on
-    the pieces only, so splitting the pieces over processes gives the same vector, bit for bit."""
-    from ..logs.replay import logged, predict, predicted
+    piece-major order (:func:`part_residual`), and the engine time. The order depends on the pieces only, so
+    splitting the pieces over processes gives the same vector, bit for bit."""
+    from ..logs.replay import predict
 
+    pt = _Part(log, tuple(cut), mask, factor, offsets)
     pred = predict(with_pieces(log, cut), plant, ps, None, options)
     if pred.interrupted:
         raise KeyboardInterrupt
-    have = logged(log)
-    out = []
-    for k in range(len(ps)):
-        got = predicted(pred, k)
-        parts = []
-        for a, b in cut:
-            for s, f in factor.items():
-                if f == 0.0:
-                    continue
-                parts.append(f * piece_error(got[s][a:b], have[s][a:b], mask[s][a:b], s in offsets))
-        out.append(np.concatenate(parts) if parts else np.zeros(0))
-    return out, pred.engine_time_s
+    return [part_residual(pt, pred, k, cells_only=True)[2] for k in range(len(ps))], pred.engine_time_s
 
 
 _WORK: dict = {}
@@ -348,25 +338,37 @@ def part_predictions(parts: Sequence[_Part], replay: _Replays, ps: list[Params])
     return out
 
 
-def part_residual(pt: _Part, pred, k: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _cells(pt: _Part):
+    """The fit residual's cells in their order: per piece ``(a, b)``, per signal ``s`` with a factor ``f`` != 0
+    (the one place that order is written: the residual, the report's residual figure)."""
+    for a, b in pt.cut:
+        for s, f in pt.factor.items():
+            if f != 0.0:
+                yield a, b, s, f
+
+
+def part_residual(pt: _Part, pred, k: int = 0, *, cells_only: bool = False
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Parameter set ``k``'s weighted residual over part ``pt`` from its prediction ``pred``: ``(rows, signals,
-    r)``, the cells of the fit's residual vector in its order (per piece, per signal, its compared rows):
-    ``r = weight piece_error(predicted, logged) / noise`` (:func:`_chunk_residuals`'s, cell for cell: the pose
-    less its piece's mean where ``options.pose_offsets`` profiles it out)."""
+    r)``, the cells of the fit's residual vector in its order (:func:`_cells`):
+    ``r = weight piece_error(predicted, logged) / noise`` (the pose less its piece's mean where
+    ``options.pose_offsets`` profiles it out). ``cells_only``: ``rows`` and ``signals`` left empty (the fit's
+    residual needs ``r`` only)."""
     from ..logs.replay import logged, predicted
 
     have, got = logged(pt.log), predicted(pred, k)
     rows, sig, r = [], [], []
-    for a, b in pt.cut:
-        for s, f in pt.factor.items():
-            if f == 0.0:
-                continue
-            idx = a + np.flatnonzero(pt.mask[s][a:b])
+    for a, b, s, f in _cells(pt):
+        m = pt.mask[s][a:b]
+        if not cells_only:
+            idx = a + np.flatnonzero(m)
             rows.append(idx)
             sig.append(np.full(idx.size, s, dtype=object))
-            r.append(f * piece_error(got[s][a:b], have[s][a:b], pt.mask[s][a:b], s in pt.offsets))
-    if not rows:
+        r.append(f * piece_error(got[s][a:b], have[s][a:b], m, s in pt.offsets))
+    if not r:
         return np.zeros(0, np.int64), np.zeros(0, object), np.zeros(0)
+    if cells_only:
+        return np.zeros(0, np.int64), np.zeros(0, object), np.concatenate(r)
     return np.concatenate(rows), np.concatenate(sig), np.concatenate(r)
 
 

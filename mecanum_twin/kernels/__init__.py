@@ -7,9 +7,11 @@ functions on the Python loop, and the compiled chunk loop calls the same ones (i
   arithmetic (numpy and numba both call the C library's sin, cos, exp and pow on this machine's CPU).
 * ``error_model="numpy"``: a division by zero gives inf/nan as in numpy (a diverging run is detected by the
   loop and stopped) rather than raising ``ZeroDivisionError``.
-* ``cache=True``: compiled once per machine and kept on disk; numba writes next to the sources when it can
-  and otherwise under the user's cache directory (``NUMBA_CACHE_DIR`` overrides), so an installed wheel in a
-  read-only site-packages works too.
+* ``cache=True``: compiled once per machine and kept on disk, in :func:`cache_dir` (a user directory named
+  by a hash of the package's sources) unless ``NUMBA_CACHE_DIR`` is set: numba by itself writes next to the
+  sources and notices a change of a kernel's own file only, not of a function it calls from another file
+  (``params.drift``): a stale kernel would run silently. A writable user directory also serves an installed
+  wheel in a read-only site-packages, and every process of a pool or a Ray node on the machine shares it.
 * ``nogil=True``: the twin's threads and a user's own threads may run kernels side by side.
 
 :func:`jitable` marks an equation's function (numpy-generic, one per equation): numpy code calls it on arrays
@@ -18,8 +20,29 @@ blocks' kernels and their calling convention: :mod:`mecanum_twin.kernels.blocks`
 """
 from __future__ import annotations
 
+import hashlib
+import os
+from pathlib import Path
+
 import numba
 from numba.extending import register_jitable
+
+
+def cache_dir() -> Path:
+    """Where the compiled kernels are kept: ``$XDG_CACHE_HOME`` (else ``~/.cache``) /
+    ``mecanum-twin/numba/<hash>``, the hash of every ``.py`` file of the package (names and bytes: about 2 ms),
+    so any edit of the sources compiles afresh. Older directories are not removed (delete them at will)."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode())
+        h.update(f.read_bytes())
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "mecanum-twin" / "numba" / h.hexdigest()[:16]
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):       # the user's choice wins; this sets numba's own config, which
+    numba.config.CACHE_DIR = str(cache_dir())   # a user's own cached numba functions in this process share
 
 _OPTIONS = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 

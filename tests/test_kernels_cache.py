@@ -1,0 +1,37 @@
+"""Where the compiled kernels are cached (mecanum_twin.kernels.cache_dir): named by the package's sources, so
+an edit of any file (also one a kernel only calls into, which numba's own check misses) compiles afresh; a
+user's NUMBA_CACHE_DIR wins."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import mecanum_twin
+
+PKG = Path(mecanum_twin.__file__).resolve().parent
+PROBE = "import numba, mecanum_twin.kernels as k; print(k.cache_dir()); print(numba.config.CACHE_DIR)"
+
+
+def _probe(root: Path, env_extra: dict) -> list[str]:
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env.update(PYTHONPATH=str(root), **env_extra)
+    out = subprocess.run([sys.executable, "-c", PROBE], env=env, cwd=root, capture_output=True, text=True,
+                         check=True)
+    return out.stdout.split()
+
+
+def test_cache_dir_follows_every_source_file_and_the_user_s_choice(tmp_path):
+    root = tmp_path / "src"
+    shutil.copytree(PKG, root / "mecanum_twin", ignore=shutil.ignore_patterns("__pycache__"))
+    xdg = {"XDG_CACHE_HOME": str(tmp_path / "cache")}
+    first, used = _probe(root, xdg)
+    assert first == used and first.startswith(str(tmp_path / "cache" / "mecanum-twin" / "numba"))
+    assert _probe(root, xdg)[0] == first                              # the same sources, the same directory
+    params = root / "mecanum_twin" / "params.py"                       # a file kernels call into, not a kernel's
+    params.write_text(params.read_text() + "\n# an edit\n")
+    assert _probe(root, xdg)[0] != first
+    mine = str(tmp_path / "mine")
+    assert _probe(root, {**xdg, "NUMBA_CACHE_DIR": mine})[1] == mine
