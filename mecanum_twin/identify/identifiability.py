@@ -294,21 +294,20 @@ def identify(residual: Residual, spec: FitSpec, *, max_rounds: int | None = None
     """Fit, flag, freeze the flagged at nominal, refit (from the last estimate) until nothing new is flagged
     (at most ``max_rounds`` refits, default the number of parameters). An interrupted fit stops the rounds and
     is returned as it stands (no intervals). With a profiled parameter (``values``) that is done at each of its
-    values (each from the previous value's estimate), and the value of least SSR wins (:class:`Profile`)."""
+    values (each from the fit file's ``init``: measured, starting a value from the previous value's estimate
+    carried a friction frozen at 0 by a wrong delay into the right delay's fit), and the value of least SSR wins
+    (:class:`Profile`)."""
     j = next((i for i, p in enumerate(spec.params) if p.values), None)
     if j is None:
         return _identify(residual, spec, max_rounds=max_rounds)
     tries: list[Identification] = []
-    start = spec.init_values()
-    for v in spec.params[j].values:
+    for v in spec.params[j].values:   # each from the fit file's init: a value's estimate is not another's start
         at = dataclasses.replace(spec, params=tuple(dataclasses.replace(p, nominal=v, init=v) if i == j else p
                                                     for i, p in enumerate(spec.params)))
-        start[j] = v
-        idf = _identify(residual, at, frozen={j: "profiled"}, start=start, max_rounds=max_rounds)
+        idf = _identify(residual, at, frozen={j: "profiled"}, max_rounds=max_rounds)
         tries.append(idf)
         if idf.status == "interrupted":
             break
-        start = idf.result.values.copy()
     ssr = [t.result.ssr if t.status != "interrupted" else math.nan for t in tries]
     ssr += [math.nan] * (len(spec.params[j].values) - len(tries))
     k = int(np.nanargmin(ssr)) if np.isfinite(ssr).any() else len(tries) - 1
