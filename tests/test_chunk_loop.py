@@ -4,6 +4,9 @@ on the Python loop; the rows of an interrupted run kept."""
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -202,3 +205,26 @@ def test_shipped_scenarios_write_the_same_files(tmp_path, monkeypatch):
         for k in TIMING_KEYS:
             ma.pop(k), mb.pop(k)
         assert ma == mb, path.name
+
+
+ANNOUNCE = """
+import sys
+sys.path.insert(0, sys.argv[1])
+from mecanum_twin.kernels import chunk
+import probe
+chunk.announce_compile(probe.f, "probe")        # cold: one line
+probe.f(1.0)
+chunk.announce_compile(probe.f, "probe")        # compiled in this process: nothing
+"""
+
+
+def test_a_cold_first_call_says_it_compiles_once(tmp_path):
+    """The one line on stderr: before the first compile on a machine only, not again in the process, and not in
+    a later process that reads the cache (a tiny cached function stands in for an entry point)."""
+    (tmp_path / "probe.py").write_text("from mecanum_twin.kernels import jit\n\n\n@jit\ndef f(x):\n    return x + 1.0\n")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": os.pathsep.join(
+        [str(tmp_path), os.environ.get("PYTHONPATH", "")])}
+    runs = [subprocess.run([sys.executable, "-c", ANNOUNCE, str(tmp_path)], env=env, capture_output=True,
+                           text=True, check=True).stderr for _ in range(2)]
+    assert runs[0].count("compiling the chunk loop for probe") == 1 and "\n" not in runs[0].strip()
+    assert runs[1] == ""

@@ -10,10 +10,9 @@ ends before an event step. The same functions in the same order give the same bi
 
 Cache: numba never caches a compiled function that takes a kernel as an argument or closes over one, so each
 (controller, observer) pair has a module-level entry point (:data:`ENTRIES`) whose kernels are globals and
-which passes them to the shared body; each compiles on its first call and is then read from numba's on-disk
-cache. numba checks the cache against this file only: after editing a kernel in another file (controllers,
-observers, vmap, sensing, ideal) delete the cache (the ``*.nbi``/``*.nbc`` files under ``kernels/__pycache__``,
-or under ``NUMBA_CACHE_DIR``), as :mod:`mecanum_twin.kernels.blocks` says for the kernels themselves.
+which passes them to the shared body; each compiles on its first call (tens of seconds on a loaded 2-core
+machine, the body and every kernel it calls compiled into it) and is then read from the on-disk cache of
+:mod:`mecanum_twin.kernels` (a directory per state of the package's sources), about 0.2 s per process.
 
 Arguments (every array C-contiguous float64 unless said; B runs, K = the chunk's rows):
 
@@ -180,8 +179,9 @@ def entry(controller_kernel, observer_kernel):
 
 
 def announce_compile(fn, what: str) -> None:
-    """One line on stderr before ``fn``'s first call in this process when numba's cache has nothing for it (the
-    first run on a machine, or after this file changed): it compiles for several seconds."""
+    """One line on stderr before ``fn``'s first call in this process when the cache has nothing for it (the first
+    run on a machine, or after an edit of the package): it compiles for a while. Nothing once it is compiled
+    (or loaded) in this process."""
     if fn.signatures:
         return
     try:
