@@ -92,7 +92,7 @@ def _clip(x, lo, hi):
     return x
 
 
-@jit(inline="always")
+@jit
 def effect_forces(fl, par, s, c, v0, v1, v2):
     """The effects' forcing on a run in the world frame (docs/twin.md, "Effects"): the damping's off-diagonal
     rest ``-rest v_r`` and the wheels' Karnopp friction mapped back by ``E^T``, rotated by eq. (1)'s ``R``;
@@ -125,7 +125,7 @@ def effect_forces(fl, par, s, c, v0, v1, v2):
     return s * f0 + c * f1, s * f1 - c * f0, f2
 
 
-@jit(inline="always")
+@jit
 def accel(fl, par, theta, v, fx, fy, w):
     """The non-stiff part of q_v' (eqs. (2)/(5)): ``G (R(theta) F + delta) - G C(q_v) q_v`` plus the effects'
     forcing (``-lam q_v`` is integrated exactly). ``R(theta) F = (s fx + c fy, s fy - c fx, f_theta)`` (eq. (1));
