@@ -168,7 +168,9 @@ class ClosedLoop:
         interrupt after the chunk's flush, in the progress hook, flushes nothing again)."""
         done = self.done        # a step being computed may be half-written: the step before it
         msg = f"interrupted at t = {max(done, 0) * self.T:.3f} s"
-        for i in np.nonzero(self.alive)[0]:
+        # the live runs, and a run that stopped in the step cut short (its row not whole; or, compiled, in the
+        # call whose return the interrupt pre-empted)
+        for i in np.nonzero(self.alive | (self.k_last > done))[0]:
             self.k_last[i] = max(done, -1)
             self.stop[i] = ("interrupted", msg)
         if done >= self.flushed:
@@ -311,8 +313,9 @@ class SeriesLog:
         """Run ``i``'s first ``n`` rows: the ``series`` of its :class:`Result`."""
         log = self.logs[i]
         out = {s.name: log[s.name][:n] for s in ARRAYS if s.name in log}
-        for g in GROUPS:
-            out[g.name] = {name: log[key][:n] for key, name in self.members[g.name]}
+        for g in GROUPS:       # (a member not in the log: nothing of it flushed, an interrupt in the first chunk)
+            out[g.name] = {name: log[key][:n] if key in log else np.empty((0, self.sparse[key].shape[-1]))
+                           for key, name in self.members[g.name]}
         return out
 
 

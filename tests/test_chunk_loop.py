@@ -228,3 +228,28 @@ def test_a_cold_first_call_says_it_compiles_once(tmp_path):
                            text=True, check=True).stderr for _ in range(2)]
     assert runs[0].count("compiling the chunk loop for probe") == 1 and "\n" not in runs[0].strip()
     assert runs[1] == ""
+
+
+def test_an_interrupt_that_pre_empts_a_calls_return(monkeypatch):
+    """Ctrl-C delivered as a compiled call returns (the call's rows and stops not yet taken in): every run keeps
+    the rows of the calls before, and a run that diverged in the lost call is reported interrupted there too, with
+    no row it did not flush."""
+    scs = [_sc(), _sc(params={"c": [5000.0] * 3})]
+    whole = simulate_batch(scs)
+    real = L._CompiledChunks.__init__
+
+    def init(drv, loop, fn):
+        real(drv, loop, fn)
+
+        def lost(*a):
+            fn(*a)
+            if not loop.alive.all():
+                raise KeyboardInterrupt
+        drv.fn = lost
+
+    monkeypatch.setattr(L._CompiledChunks, "__init__", init)
+    ok, bad = simulate_batch(scs)
+    assert ok.status == bad.status == "interrupted" and len(ok.t) == len(bad.t)     # (here: in the first call)
+    assert len(ok.t) % L.CHUNK_STEPS == 0 and len(bad.t) <= len(whole[1].t)
+    np.testing.assert_array_equal(ok.q, whole[0].q[:len(ok.t)])
+    assert np.isfinite(bad.q).all()
