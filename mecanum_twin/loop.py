@@ -197,7 +197,7 @@ class SupplyLimit:
     def __init__(self, U_max):
         U_max = np.array([np.inf if u is None else u for u in U_max])
         self.limited = np.isfinite(U_max)
-        self.U_max, self.col = U_max, U_max[:, None]
+        self.U_max = U_max
         self.any = bool(self.limited.any())
 
     def apply(self, vmap: VoltageMap, y, tau, U):
@@ -323,9 +323,9 @@ class _CompiledChunks:
     """A chunk's steps in compiled calls (:mod:`mecanum_twin.kernels.chunk`): one call per chunk, or per part of
     it between payload events (applied in Python before their step). The loop's values of a step live in
     arrays carried from call to call; the calls write the :class:`SeriesLog` chunk buffers (and the kept runs'
-    controller internals) and the per-run stop state. Ctrl-C arrives between calls: a chunk's call takes about
-    0.5 ms at B = 1 and about 15 ms at B = 500 (benchmarks/loop_speed.py), and the rows of the calls done are
-    kept."""
+    controller internals) and the per-run stop state. Ctrl-C arrives between calls (a call takes about 0.1 ms at
+    B = 1 and 15 ms at B = 500, RSTSM-HGO: benchmarks/loop_speed.py's share in the compiled calls), and the rows
+    of the calls done are kept."""
 
     PLANT_METHODS = ("step", "measure", "info")     # the ideal plant's methods the compiled loop stands in for
 
