@@ -328,16 +328,21 @@ class _CompiledChunks:
     of the calls done are kept."""
 
     PLANT_METHODS = ("step", "measure", "info")     # the ideal plant's methods the compiled loop stands in for
+    # the step's values a declared ``loop`` series may read (mecanum_twin.series), by their index in the
+    # compiled loop's carried arrays (kernels/chunk.py, ``loop[8:]``); a series reading anything else (a new
+    # entry of SERIES) runs the batch on the Python loop
+    READS = {"q": 0, "info.q_v": 1, "y": 2, "est.q": 3, "est.q_v": 4, "tau_applied": 5, "tau": 6, "U": 7}
 
     @staticmethod
     def of(loop: ClosedLoop) -> "_CompiledChunks | None":
         """The compiled driver of ``loop``, or None where some block has no kernel the chunk loop knows (a user's
         own block, a subclass overriding a kernel's method, a user's own disturbance, the MuJoCo plant)."""
         plant = loop.plant
-        if not (all(kernel_of(plant, m) is ideal_step for m in _CompiledChunks.PLANT_METHODS)
-                and getattr(plant, "compiled", False)):
+        if not (all(_kernel(plant, m) is ideal_step for m in _CompiledChunks.PLANT_METHODS)
+                and getattr(plant, "compiled", False)
+                and all(s.read in _CompiledChunks.READS for s in of_source("loop"))):
             return None
-        fn = _chunk.entry(kernel_of(loop.controller, "compute"), kernel_of(loop.observer, "update"))
+        fn = _chunk.entry(_kernel(loop.controller, "compute"), _kernel(loop.observer, "update"))
         return None if fn is None else _CompiledChunks(loop, fn)
 
     def __init__(self, loop: ClosedLoop, fn):
@@ -353,8 +358,10 @@ class _CompiledChunks:
         log = loop.log
         internals = np.full((len(names), CHUNK_STEPS, len(log.kept), 3), np.nan)
         log.filled("internals", names, list(internals))
-        self.bufs = (*(log.buf[s] for s in ("q", "y", "q_hat", "q_v_hat", "q_v", "tau", "U")), internals,
-                     np.ascontiguousarray(log.kept, np.int64))
+        carried = self.args[8:]
+        series = of_source("loop")
+        self.bufs = (tuple(carried[self.READS[s.read]] for s in series), tuple(log.buf[s.name] for s in series),
+                     internals, np.ascontiguousarray(log.kept, np.int64))
         self.event_steps = sorted(loop.events)
         _chunk.announce_compile(fn, f"{ctrl.name}-{loop.observer.name}")
 
@@ -378,6 +385,15 @@ class _CompiledChunks:
             if k < kb - 1 or k == lp.N:
                 return
             ka = kb
+
+
+def _kernel(block, method: str):
+    """:func:`~mecanum_twin.kernels.blocks.kernel_of`, and None for a block that only forwards its attributes to
+    another (a wrapper whose class defines neither the kernel nor the method)."""
+    try:
+        return kernel_of(block, method)
+    except StopIteration:
+        return None
 
 
 def _grouped(objs, key):

@@ -23,8 +23,9 @@ Arguments (every array C-contiguous float64 unless said; B runs, K = the chunk's
   from one call to the next (``q`` the pose for the first step, ``y``, the estimate and ``tau_applied`` from
   the step before);
 * ``ref = (q, q_v, q_a)``, each (K, B, 3): the chunk's reference sample;
-* ``bufs = (q, y, q_hat, q_v_hat, q_v, tau, U, internals, slots)``: the chunk buffers of
-  :class:`~mecanum_twin.loop.SeriesLog`, (K, B, width) each, ``internals`` (n, K, kept, 3) the controller's
+* ``bufs = (logged, rows, internals, slots)``: ``rows[i]`` (K, B, width) the :class:`~mecanum_twin.loop.SeriesLog`
+  chunk buffer of a ``loop`` series, which gets row ``j`` from ``logged[i]``, one of the step's arrays above
+  (equal-typed tuples, so any number of declared series); ``internals`` (n, K, kept, 3) the controller's
   internals of the kept runs ``slots`` (int64);
 * ``ka, kb, k0, N``: the steps ``ka .. kb-1`` of the chunk starting at ``k0``, of a run of ``N`` steps.
 
@@ -73,7 +74,7 @@ def chunk_body(ctrl, obs, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k
     EpT, Eg, limited, U_max, T, t_grid, alive, k_last, q, q_v, y, qh, qvh, tau_app, tau, U, theta, U_asked, \
         internals = loop
     ref_q, ref_qv, ref_qa = ref
-    bq, by, bqh, bqvh, bqv, btau, bU, bint, slots = bufs
+    logged, rows, bint, slots = bufs
     X = pargs[2][0]                       # the plant's state (6, B): rows q_p, q_v
     B = q.shape[0]
     for k in range(ka, kb):
@@ -89,13 +90,8 @@ def chunk_body(ctrl, obs, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k
             theta[b] = y[b, 2]
         voltage(EpT, theta, tau, U_asked)                                   # (23)
         supply_limit(Eg, limited, U_max, theta, tau, U_asked, U, tau_app)   # [supply] U_max
-        _copy_row(q, bq, j)
-        _copy_row(y, by, j)
-        _copy_row(qh, bqh, j)
-        _copy_row(qvh, bqvh, j)
-        _copy_row(q_v, bqv, j)
-        _copy_row(tau, btau, j)
-        _copy_row(U, bU, j)
+        for i in range(len(logged)):
+            _copy_row(logged[i], rows[i], j)
         for m in range(internals.shape[0]):
             for s in range(slots.shape[0]):
                 for a in range(3):
