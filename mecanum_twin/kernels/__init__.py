@@ -24,8 +24,12 @@ import hashlib
 import os
 from pathlib import Path
 
-import numba
-from numba.extending import register_jitable
+# Intel's SVML (numba uses it when the icc_rt package is installed) vectorizes sin/cos with other bits than the
+# C library's that numpy calls: off, so the kernels give numpy's numbers (too late if numba is already imported).
+os.environ.setdefault("NUMBA_DISABLE_INTEL_SVML", "1")
+
+import numba  # noqa: E402
+from numba.extending import register_jitable  # noqa: E402
 
 
 def cache_dir() -> Path:
