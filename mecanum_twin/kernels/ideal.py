@@ -38,6 +38,7 @@ import numpy as np
 
 from . import jit
 from ..params import coriolis_xy
+from .vmap import motor_force
 
 # model flags (an int64 array, so one compiled kernel serves every configuration)
 F_INCLUDE_C, F_EFFECTS, F_COUPLED, F_FRICTION, F_DELAYED, F_SCHEME, F_DIST = range(7)
@@ -284,11 +285,10 @@ def ideal_step(args, U, t, active):
                   E[2, 0, b], E[2, 1, b], E[2, 2, b], E[3, 0, b], E[3, 1, b], E[3, 2, b])
             stick = (wheel[WH_STICK, 0, b], wheel[WH_STICK, 1, b], wheel[WH_STICK, 2, b], wheel[WH_STICK, 3, b])
         par = ((g[0, b], g[1, b], g[2, b]), run[RUN_KC, b], run[RUN_FC, b], R, Em, stick, tm)
-        # E^T (r_e k_a/R_a) U, the motor force in the robot frame (eqs. (3)/(23)), summed over the voltage
-        # columns in order (VoltageMap.robot_force_rows's order); constant over the period (zero-order hold)
-        fx = Eg[0, 0, b] * u[0] + Eg[1, 0, b] * u[1] + Eg[2, 0, b] * u[2] + Eg[3, 0, b] * u[3]
-        fy = Eg[0, 1, b] * u[0] + Eg[1, 1, b] * u[1] + Eg[2, 1, b] * u[2] + Eg[3, 1, b] * u[3]
-        fth = Eg[0, 2, b] * u[0] + Eg[1, 2, b] * u[1] + Eg[2, 2, b] * u[2] + Eg[3, 2, b] * u[3]
+        # the motor force in the robot frame (kernels.vmap.motor_force); constant over the period (zero-order hold)
+        fx = motor_force(Eg[0, 0, b], Eg[1, 0, b], Eg[2, 0, b], Eg[3, 0, b], u[0], u[1], u[2], u[3])
+        fy = motor_force(Eg[0, 1, b], Eg[1, 1, b], Eg[2, 1, b], Eg[3, 1, b], u[0], u[1], u[2], u[3])
+        fth = motor_force(Eg[0, 2, b], Eg[1, 2, b], Eg[2, 2, b], Eg[3, 2, b], u[0], u[1], u[2], u[3])
         p, v = (X[0, b], X[1, b], X[2, b]), (X[3, b], X[4, b], X[5, b])
         if rk4:
             Ck = ((C[0, 0, b], C[0, 1, b], C[0, 2, b]), (C[1, 0, b], C[1, 1, b], C[1, 2, b]),

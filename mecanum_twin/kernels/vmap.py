@@ -25,11 +25,19 @@ def to_world(s, c, vx, vy):
     return s * vx + c * vy, s * vy - c * vx
 
 
+@jitable
+def motor_force(e0, e1, e2, e3, u0, u1, u2, u3):
+    """One component of ``E^T (r_e k_a/R_a) U`` (eqs. (3)/(23)), the robot-frame motor force: the four voltage
+    columns ``e_j`` (a row of ``VoltageMap.Eg_cols``) times the voltages, summed in column order (the ideal
+    plant's kernel and the voltage map's both call it)."""
+    return e0 * u0 + e1 * u1 + e2 * u2 + e3 * u3
+
+
 @jit
 def _motor_force(Eg_cols, p, U, b, i):
     """Component ``i`` of ``E^T (r_e k_a/R_a) U_b`` (the robot-frame motor force), parameter set ``p``."""
-    return Eg_cols[0, i, p] * U[b, 0] + Eg_cols[1, i, p] * U[b, 1] + Eg_cols[2, i, p] * U[b, 2] \
-        + Eg_cols[3, i, p] * U[b, 3]
+    return motor_force(Eg_cols[0, i, p], Eg_cols[1, i, p], Eg_cols[2, i, p], Eg_cols[3, i, p],
+                       U[b, 0], U[b, 1], U[b, 2], U[b, 3])
 
 
 @jit
