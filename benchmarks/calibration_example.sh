@@ -55,13 +55,18 @@ print("fit (noise units)", round(d["fit"]["weighted"], 3), "validation nominal",
       round(d["validation"]["nominal"]["weighted"], 3), "identified", round(d["validation"]["identified"]["weighted"], 3),
       "status", d["status"], "wall", round(d["wall_s"], 1), "s")
 PY
+# the gains tuned on the identified parameters, and (for comparison) on the nominal model as shipped
 ( time mt tune rstsm_hgo --params id/identified.toml --out tune --jobs "$jobs" ) > tune.txt 2>&1
-gains=$(python -c "import tomllib; g = tomllib.load(open('tune/tuned.toml', 'rb'))['params']; print(' '.join('--set=params.%s=%s' % (k, str(v).replace(' ', '')) for k, v in g.items()))")
+( time mt tune rstsm_hgo --out tune-nominal --jobs "$jobs" ) > tune-nominal.txt 2>&1
+grep -E "objective default|candidates in" tune.txt tune-nominal.txt
+gains_of() { python -c "import tomllib, sys; g = tomllib.load(open(sys.argv[1], 'rb'))['params']; print(' '.join('--set=params.%s=%s' % (k, str(v).replace(' ', '')) for k, v in g.items()))" "$1"; }
 echo "| scenario (hidden twin, 40 s) | gains | max \|e_x\|, \|e_y\| last 10 s [m] | RMS position error last 10 s [m] |"
 echo "|---|---|---|---|"
-for sc in circle circle_load; do
-  for g in paper tuned; do
-    extra=(); [ "$g" = tuned ] && read -r -a extra <<< "$gains"
+for sc in circle circle_load eight anti_c; do
+  for g in paper tuned-nominal tuned-identified; do
+    extra=()
+    [ "$g" = tuned-nominal ] && read -r -a extra <<< "$(gains_of tune-nominal/tuned.toml)"
+    [ "$g" = tuned-identified ] && read -r -a extra <<< "$(gains_of tune/tuned.toml)"
     mt run "$sc" --method rstsm-hgo --set plant=mujoco --params hidden.toml "${extra[@]}" --quiet --out "check-$sc-$g" > /dev/null
     python -c "
 import json; m = json.load(open('check-$sc-$g/metrics.json'))
