@@ -3,10 +3,12 @@
 #   excite -> a hidden-parameter twin logged with noise -> identify on the twin -> tune rstsm_hgo on the
 #   identified parameters -> the tuned gains and the paper's checked on the hidden-parameter twin.
 #
-#   bash benchmarks/calibration_example.sh OUT_DIR [JOBS]      # about 25 min on 2 cores with JOBS=2
+#   bash benchmarks/calibration_example.sh OUT_DIR [JOBS]      # about 20 min on 2 cores with JOBS=2
 #
-# Prints the figures the doc quotes: the identified values with their intervals beside the truth, and the
-# tracking error of both gain sets on the hidden robot. Needs the package importable (the venv active).
+# Prints the figures the doc quotes: the identified values with their intervals beside the truth, the tunes'
+# verdicts, and the tracking error on the hidden robot of four gain sets: the paper's, tuned on the nominal
+# ideal model, tuned on the ideal model with the identified parameters, tuned on the identified twin.
+# Needs the package importable (the venv active).
 set -euo pipefail
 out="$(realpath -m "$1")"; jobs="${2:-2}"
 mkdir -p "$out" && cd "$out"
@@ -58,15 +60,19 @@ PY
 # the gains tuned on the identified parameters, and (for comparison) on the nominal model as shipped
 ( time mt tune rstsm_hgo --params id/identified.toml --out tune --jobs "$jobs" ) > tune.txt 2>&1
 ( time mt tune rstsm_hgo --out tune-nominal --jobs "$jobs" ) > tune-nominal.txt 2>&1
-grep -E "objective default|candidates in" tune.txt tune-nominal.txt
+# on the identified twin itself: runs shortened to 15 s (events at the same fraction), the file's budget
+( time mt tune rstsm_hgo --plant mujoco --params id/identified.toml --duration 15 --out tune-twin --jobs "$jobs" ) \
+  > tune-twin.txt 2>&1
+grep -hE "objective default|candidates in" tune.txt tune-nominal.txt tune-twin.txt
 gains_of() { python -c "import tomllib, sys; g = tomllib.load(open(sys.argv[1], 'rb'))['params']; print(' '.join('--set=params.%s=%s' % (k, str(v).replace(' ', '')) for k, v in g.items()))" "$1"; }
 echo "| scenario (hidden twin, 40 s) | gains | max \|e_x\|, \|e_y\| last 10 s [m] | RMS position error last 10 s [m] |"
 echo "|---|---|---|---|"
 for sc in circle circle_load eight anti_c; do
-  for g in paper tuned-nominal tuned-identified; do
+  for g in paper tuned-nominal tuned-identified tuned-identified-twin; do
     extra=()
     [ "$g" = tuned-nominal ] && read -r -a extra <<< "$(gains_of tune-nominal/tuned.toml)"
     [ "$g" = tuned-identified ] && read -r -a extra <<< "$(gains_of tune/tuned.toml)"
+    [ "$g" = tuned-identified-twin ] && read -r -a extra <<< "$(gains_of tune-twin/tuned.toml)"
     mt run "$sc" --method rstsm-hgo --set plant=mujoco --params hidden.toml "${extra[@]}" --quiet --out "check-$sc-$g" > /dev/null
     python -c "
 import json; m = json.load(open('check-$sc-$g/metrics.json'))
