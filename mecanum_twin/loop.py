@@ -338,11 +338,11 @@ class _CompiledChunks:
         """The compiled driver of ``loop``, or None where some block has no kernel the chunk loop knows (a user's
         own block, a subclass overriding a kernel's method, a user's own disturbance, the MuJoCo plant)."""
         plant = loop.plant
-        if not (all(_kernel(plant, m) is ideal_step for m in _CompiledChunks.PLANT_METHODS)
+        if not (all(kernel_of(plant, m) is ideal_step for m in _CompiledChunks.PLANT_METHODS)
                 and getattr(plant, "compiled", False)
                 and all(s.read in _CompiledChunks.READS for s in of_source("loop"))):
             return None
-        fn = _chunk.entry(_kernel(loop.controller, "compute"), _kernel(loop.observer, "update"))
+        fn = _chunk.entry(kernel_of(loop.controller, "compute"), kernel_of(loop.observer, "update"))
         return None if fn is None else _CompiledChunks(loop, fn)
 
     def __init__(self, loop: ClosedLoop, fn):
@@ -385,15 +385,6 @@ class _CompiledChunks:
             if k < kb - 1 or k == lp.N:
                 return
             ka = kb
-
-
-def _kernel(block, method: str):
-    """:func:`~mecanum_twin.kernels.blocks.kernel_of`, and None for a block that only forwards its attributes to
-    another (a wrapper whose class defines neither the kernel nor the method)."""
-    try:
-        return kernel_of(block, method)
-    except StopIteration:
-        return None
 
 
 def _grouped(objs, key):

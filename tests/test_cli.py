@@ -315,6 +315,12 @@ sys.exit(main(sys.argv[2:]))
 """
 
 
+# The Python loop (MECANUM_TWIN_COMPILED=0): the compiled loop runs these minutes-long runs in about a second,
+# before a signal can land in them; the command's Ctrl-C handling is the same on both paths, and the compiled
+# loop's interrupts are tested in tests/test_chunk_loop.py.
+_PYTHON_LOOP = {**os.environ, "MECANUM_TWIN_COMPILED": "0"}
+
+
 def test_compare_on_processes_sigint_keeps_the_running_runs(tmp_path):
     """SIGINT to the command (not to its workers) while two of three long runs are on the workers: those two stop
     where they are and are written marked interrupted; the third never starts; exit 130, no traceback."""
@@ -322,7 +328,7 @@ def test_compare_on_processes_sigint_keeps_the_running_runs(tmp_path):
     marks.mkdir()
     proc = subprocess.Popen([sys.executable, "-c", _IN_LOOP, str(marks), "compare", CIRCLE, "--quiet", "--jobs", "2",
                              "--methods", "pid,rstsm-hgo,stsm-hosmo", "--set", "duration=300", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, env=_PYTHON_LOOP)
     try:
         deadline = time.monotonic() + 120
         while len(list(marks.iterdir())) < 2 and time.monotonic() < deadline and proc.poll() is None:
@@ -349,7 +355,7 @@ def test_sigint_writes_the_run_marked_incomplete_and_exits_130(tmp_path):
     """A real SIGINT to the command while its loop runs (the progress bar shows the loop has started)."""
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "mecanum_twin.cli", "run", CIRCLE, "--set", "duration=200",
-                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_PYTHON_LOOP)
     try:
         seen, deadline = b"", time.monotonic() + 120
         while b"%" not in seen and time.monotonic() < deadline and proc.poll() is None:

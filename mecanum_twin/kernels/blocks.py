@@ -56,6 +56,8 @@ def kernel_of(block, method: str):
     if kernel is None:
         return None
     mro = type(block).__mro__
-    owner = next(c for c in mro if "kernel" in c.__dict__)
-    defines = next(c for c in mro if method in c.__dict__)
+    owner = next((c for c in mro if "kernel" in c.__dict__), None)
+    defines = next((c for c in mro if method in c.__dict__), None)
+    if owner is None or defines is None:    # attributes forwarded from another object (a wrapper): not ours
+        return None
     return kernel if issubclass(owner, defines) else None
