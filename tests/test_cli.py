@@ -321,6 +321,12 @@ sys.exit(main(sys.argv[2:]))
 _PYTHON_LOOP = {**os.environ, "MECANUM_TWIN_COMPILED": "0"}
 
 
+def _sigint_default() -> None:
+    """In the child, SIGINT back to its default: a suite started in the background (``nohup ... &``) hands its
+    children SIGINT ignored, and Python then installs no KeyboardInterrupt handler (the signal would do nothing)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_compare_on_processes_sigint_keeps_the_running_runs(tmp_path):
     """SIGINT to the command (not to its workers) while two of three long runs are on the workers: those two stop
     where they are and are written marked interrupted; the third never starts; exit 130, no traceback."""
@@ -328,7 +334,8 @@ def test_compare_on_processes_sigint_keeps_the_running_runs(tmp_path):
     marks.mkdir()
     proc = subprocess.Popen([sys.executable, "-c", _IN_LOOP, str(marks), "compare", CIRCLE, "--quiet", "--jobs", "2",
                              "--methods", "pid,rstsm-hgo,stsm-hosmo", "--set", "duration=300", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, env=_PYTHON_LOOP)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, env=_PYTHON_LOOP,
+                            preexec_fn=_sigint_default)
     try:
         deadline = time.monotonic() + 120
         while len(list(marks.iterdir())) < 2 and time.monotonic() < deadline and proc.poll() is None:
@@ -355,7 +362,8 @@ def test_sigint_writes_the_run_marked_incomplete_and_exits_130(tmp_path):
     """A real SIGINT to the command while its loop runs (the progress bar shows the loop has started)."""
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "mecanum_twin.cli", "run", CIRCLE, "--set", "duration=200",
-                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_PYTHON_LOOP)
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_PYTHON_LOOP,
+                            preexec_fn=_sigint_default)
     try:
         seen, deadline = b"", time.monotonic() + 120
         while b"%" not in seen and time.monotonic() < deadline and proc.poll() is None:
