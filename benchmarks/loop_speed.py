@@ -86,6 +86,16 @@ def measure(scs, repeats: int, keep, calls: _CallTime) -> dict:
     return best
 
 
+def show(best: dict, steps: int, digits: int, target: float) -> None:
+    """Both paths' figures per step (``steps``: control steps, or run-steps of a batch), the target beside the
+    compiled one."""
+    for compiled, name in ((True, "compiled chunk loop"), (False, "Python loop")):
+        wall, cpu, inside = best[compiled]
+        extra = f", {100 * inside / wall:4.1f} % in the compiled calls" if compiled else ""
+        print(f"  {name:20s} {1e6 * wall / steps:8.{digits}f} us (cpu {1e6 * cpu / steps:8.{digits}f}){extra}"
+              + (f"   target <= {target:g} us" if compiled else ""))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
@@ -101,21 +111,13 @@ def main() -> None:
     N = round(one.duration / one.control_period)
     best = measure([one], args.repeats, [0], calls)
     print(f"\nideal, one run (B = 1), RSTSM-HGO circle {args.seconds:g} s, {N} steps: us per control step")
-    for compiled, name in ((True, "compiled chunk loop"), (False, "Python loop")):
-        wall, cpu, inside = best[compiled]
-        extra = f", {100 * inside / wall:4.1f} % in the compiled calls" if compiled else ""
-        print(f"  {name:20s} {1e6 * wall / N:8.2f} us (cpu {1e6 * cpu / N:8.2f}){extra}"
-              + (f"   target <= {TARGET_ONE:g} us" if compiled else ""))
+    show(best, N, 2, TARGET_ONE)
     sc = load_scenario("circle", [f"duration={args.batch_seconds:g}"])
     scs = [dataclasses.replace(sc, seed=i) for i in range(args.batch)]
     N = round(sc.duration / sc.control_period)
     best = measure(scs, args.repeats, (), calls)
     print(f"\nideal, B = {args.batch} (metrics only), {args.batch_seconds:g} s, {N} steps: us per run-step")
-    for compiled, name in ((True, "compiled chunk loop"), (False, "Python loop")):
-        wall, cpu, inside = best[compiled]
-        extra = f", {100 * inside / wall:4.1f} % in the compiled calls" if compiled else ""
-        print(f"  {name:20s} {1e6 * wall / (N * len(scs)):8.3f} us (cpu {1e6 * cpu / (N * len(scs)):8.3f}){extra}"
-              + (f"   target <= {TARGET_BATCH:g} us" if compiled else ""))
+    show(best, N * len(scs), 3, TARGET_BATCH)
     if args.twin:
         tw = load_scenario("circle", [f"duration={args.batch_seconds:g}", "plant=mujoco"])
         res = min((simulate_batch([tw])[0] for _ in range(args.repeats)), key=lambda r: r.wall_time_s)

@@ -83,8 +83,8 @@ def test_ideal_max_step_is_a_maximum():
     dt = 1e-3
 
     def substeps(h):
-        n, hh, _, _ = IdealPlant(P, NoDisturbance(), max_step=h)._substeps(dt)
-        return n, hh
+        c = IdealPlant(P, NoDisturbance(), max_step=h)._substeps(dt)
+        return c.n, c.h
     assert substeps(4e-4) == substeps(3.5e-4) == (3, dt / 3)
     assert substeps(dt / 3)[0] == 3 and substeps(2.5e-4)[0] == 4 and substeps(5e-4)[0] == 2
     assert substeps(1e-3) == substeps(0.02) == (1, dt)

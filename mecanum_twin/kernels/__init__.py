@@ -34,7 +34,7 @@ from numba.extending import register_jitable  # noqa: E402
 
 def cache_dir() -> Path:
     """Where the compiled kernels are kept: ``$XDG_CACHE_HOME`` (else ``~/.cache``) /
-    ``mecanum-twin/numba/<hash>``, the hash of every ``.py`` file of the package (names and bytes: about 2 ms),
+    ``mecanum-twin/numba/<hash>``, the hash of every ``.py`` file of the package (names and bytes: about 7 ms here, once per process),
     so any edit of the sources compiles afresh. Older directories are not removed (delete them at will)."""
     root = Path(__file__).resolve().parents[1]
     h = hashlib.sha256()

@@ -201,9 +201,6 @@ class _Coefficients:
         self.dvals = np.zeros((len(self.offsets), 3, groups))
         self.args = (self.C, self.offsets, self.dvals)
 
-    def __iter__(self):      # (n, h, coefficients, offsets), as _substeps gave before the kernel
-        return iter((self.n, self.h, tuple(self.C), self.offsets))
-
 
 class _Effects:
     """The ideal plant's share of the effects the paper leaves out (docs/twin.md, "Effects"; docs/equations.md):
