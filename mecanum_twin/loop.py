@@ -23,7 +23,6 @@ import numpy as np
 
 from .kernels import chunk as _chunk
 from .kernels.blocks import kernel_of
-from .kernels.ideal import ideal_step
 from .kernels.vmap import supply_limit
 from .kinematics import VoltageMap, wheel_speeds
 from .metrics import RunningMetrics, tracking_error
@@ -264,6 +263,19 @@ class SeriesLog:
             self.members[group].append((prefix + name, name))
             self.sparse[prefix + name] = arr
 
+    def plant_buffers(self, spec) -> tuple:
+        """Chunk buffers (K, kept, width) that a compiled loop fills with the plant's series, ``spec`` its
+        ``(series or group, member or None, width)`` (the twin's ``KERNEL_SERIES``), registered as :meth:`step`
+        would register them."""
+        arrays = tuple(np.full((CHUNK_STEPS, len(self.kept), w), np.nan) for _, _, w in spec)
+        for (name, member, _), arr in zip(spec, arrays):
+            if member is None:
+                if self.kept.size:
+                    self.sparse[name] = arr
+            else:
+                self.filled(name, [member], [arr])
+        return arrays
+
     def _sparse(self, key: str, val, j: int) -> None:
         arr = self.sparse.get(key)
         if arr is None:
@@ -327,7 +339,7 @@ class _CompiledChunks:
     B = 1 and 15 ms at B = 500, RSTSM-HGO: benchmarks/loop_speed.py's share in the compiled calls), and the rows
     of the calls done are kept."""
 
-    PLANT_METHODS = ("step", "measure", "info")     # the ideal plant's methods the compiled loop stands in for
+    PLANT_METHODS = ("step", "measure", "info")     # the plant's methods the compiled loop stands in for
     # the step's values a declared ``loop`` series may read (mecanum_twin.series), by their index in the
     # compiled loop's carried arrays (kernels/chunk.py, ``loop[8:]``); a series reading anything else (a new
     # entry of SERIES) runs the batch on the Python loop
@@ -336,13 +348,15 @@ class _CompiledChunks:
     @staticmethod
     def of(loop: ClosedLoop) -> "_CompiledChunks | None":
         """The compiled driver of ``loop``, or None where some block has no kernel the chunk loop knows (a user's
-        own block, a subclass overriding a kernel's method, a user's own disturbance, the MuJoCo plant)."""
+        own block, a subclass overriding a kernel's method, a user's own disturbance on the ideal plant, the twin
+        on several threads or with its viewer)."""
         plant = loop.plant
-        if not (all(kernel_of(plant, m) is ideal_step for m in _CompiledChunks.PLANT_METHODS)
+        kernel = getattr(plant, "kernel", None)
+        if not (kernel is not None and all(kernel_of(plant, m) is kernel for m in _CompiledChunks.PLANT_METHODS)
                 and getattr(plant, "compiled", False)
                 and all(s.read in _CompiledChunks.READS for s in of_source("loop"))):
             return None
-        fn = _chunk.entry(kernel_of(loop.controller, "compute"), kernel_of(loop.observer, "update"))
+        fn = _chunk.entry(kernel_of(loop.controller, "compute"), kernel_of(loop.observer, "update"), kernel)
         return None if fn is None else _CompiledChunks(loop, fn)
 
     def __init__(self, loop: ClosedLoop, fn):
@@ -363,20 +377,30 @@ class _CompiledChunks:
         self.bufs = (tuple(carried[self.READS[s.read]] for s in series), tuple(log.buf[s.name] for s in series),
                      internals, np.ascontiguousarray(log.kept, np.int64))
         self.event_steps = sorted(loop.events)
+        # a plant that logs its own series in the compiled loop (the twin): their chunk buffers, kept runs only
+        self.plant_logged = log.plant_buffers(getattr(loop.plant, "KERNEL_SERIES", ()))
         _chunk.announce_compile(fn, f"{ctrl.name}-{loop.observer.name}")
 
     def chunk(self, k0: int, k1: int) -> None:
         """Steps ``k0 .. k1-1`` (one chunk); ``loop.k``/``loop.done``: the last step computed."""
-        lp, T = self.lp, self.lp.T
+        lp, T, plant = self.lp, self.lp.T, self.lp.plant
         ref = tuple(np.ascontiguousarray(getattr(lp.ref, f)) for f in ("q", "q_v", "q_a"))
+        span = getattr(plant, "kernel_span", None)      # a plant whose inputs are ready for a stretch of steps
         ka = k0
         while ka < k1:
             lp.apply_events(ka)
             kb = next((e for e in self.event_steps if ka < e < k1), k1)
+            if span is not None:
+                kb = span(lp.t_grid, ka, kb, T)
             lp.sensor.ready(kb - ka)
             was = lp.alive.copy()
-            k = self.fn(lp.controller.kernel_args(T), lp.observer.kernel_args(T), lp.plant.kernel_args(T),
-                        lp.sensor.kernel_args(), self.args, ref, self.bufs, ka, kb, k0, lp.N)
+            pargs = plant.kernel_args(T) if span is None else plant.kernel_args(T, self.plant_logged)
+            try:
+                k = self.fn(lp.controller.kernel_args(T), lp.observer.kernel_args(T), pargs,
+                            lp.sensor.kernel_args(), self.args, ref, self.bufs, ka, kb, k0, lp.N)
+            finally:
+                if span is not None:
+                    plant.kernel_done()
             lp.k = lp.done = k
             if not lp.alive.all():
                 for i in np.nonzero(was & ~lp.alive)[0]:

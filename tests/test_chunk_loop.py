@@ -61,7 +61,14 @@ def _same(a, b):
             else:
                 assert np.array_equal(v, y.series[name], equal_nan=True), (i, name)
         mx, my = ({k: v for k, v in m.items() if k not in TIMING_KEYS} for m in (x.metrics, y.metrics))
-        assert mx == my, i
+        assert mx.keys() == my.keys() and all(_same_value(mx[k], my[k]) for k in mx), (i, mx, my)
+
+
+def _same_value(a, b) -> bool:
+    """Equal, NaN equal to NaN (a diverged run's figures), lists element by element."""
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same_value(u, v) for u, v in zip(a, b))
+    return a == b or (isinstance(a, float) and isinstance(b, float) and a != a and b != b)
 
 
 def _both(monkeypatch, calls, scs, expect_compiled=True, **kw):

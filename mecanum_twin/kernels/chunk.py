@@ -41,6 +41,7 @@ import sys
 from . import controllers as _kc
 from . import jit
 from . import observers as _ko
+from . import ideal as _ki
 from .ideal import ideal_step
 from .sensing import pose_measure
 from .vmap import supply_limit, voltage
@@ -69,19 +70,17 @@ def _copy_row(src, dst, j):
 
 
 @jit
-def chunk_body(ctrl, obs, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    """Steps ``ka .. kb-1`` on the ideal plant (the module docstring: the arguments)."""
+def chunk_body(ctrl, obs, plant_info, plant_step, plant_measure, plant_log, cargs, oargs, pargs, sargs, loop, ref,
+               bufs, ka, kb, k0, N):
+    """Steps ``ka .. kb-1`` (the module docstring: the arguments); ``plant_*`` the plant's kernels (:func:`ideal_body`'s, or the twin's in :mod:`mecanum_twin.kernels.twin`)."""
     EpT, Eg, limited, U_max, T, t_grid, alive, k_last, q, q_v, y, qh, qvh, tau_app, tau, U, theta, U_asked, \
         internals = loop
     ref_q, ref_qv, ref_qa = ref
     logged, rows, bint, slots = bufs
-    X = pargs[2][0]                       # the plant's state (6, B): rows q_p, q_v
     B = q.shape[0]
     for k in range(ka, kb):
         j = k - k0
-        for b in range(B):                # PlantInfo.q_v: the true velocity before the step
-            for a in range(3):
-                q_v[b, a] = X[3 + a, b]
+        plant_info(pargs, q_v)            # PlantInfo.q_v: the true velocity before the step
         if k > 0:
             pose_measure(sargs, q, k, y)
             obs(oargs, y, tau_app, q_v, T, qh, qvh)
@@ -96,6 +95,7 @@ def chunk_body(ctrl, obs, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k
             for s in range(slots.shape[0]):
                 for a in range(3):
                     bint[m, j, s, a] = internals[m, slots[s], a]
+        plant_log(pargs, slots, j)        # the kept runs' plant series (read before the step)
         live = False
         for b in range(B):
             if alive[b] and stopped(q, U, b):
@@ -104,60 +104,66 @@ def chunk_body(ctrl, obs, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k
             live = live or alive[b]
         if not live or k == N:
             return k
-        ideal_step(pargs, U, t_grid[k], alive)
-        for b in range(B):                # plant.measure(); stopped runs read 0
-            for a in range(3):
-                q[b, a] = X[a, b] if alive[b] else 0.0
+        plant_step(pargs, U, t_grid[k], alive)
+        plant_measure(pargs, q, alive)    # plant.measure() for step k + 1; stopped runs read 0
     return kb - 1
 
 
 # ------------------------------------------------------------------ one entry point per (controller, observer)
-# (the kernels as globals, so that numba caches each; the body is compiled into each entry)
+# (the kernels as other modules' attributes, so that numba caches each entry: kernels passed from this module's
+# own globals were lowered as object addresses, which numba does not cache; the body is compiled into each entry)
 @jit
 def _pid_hgo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.pid_step, _ko.hgo_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+    return chunk_body(_kc.pid_step, _ko.hgo_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
+                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
 
 
 @jit
 def _pid_hosmo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.pid_step, _ko.hosmo_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+    return chunk_body(_kc.pid_step, _ko.hosmo_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
+                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
 
 
 @jit
 def _pid_exact(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.pid_step, _ko.exact_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+    return chunk_body(_kc.pid_step, _ko.exact_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
+                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
 
 
 @jit
 def _stsm_hgo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.stsm_step, _ko.hgo_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+    return chunk_body(_kc.stsm_step, _ko.hgo_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
+                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
 
 
 @jit
 def _stsm_hosmo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.stsm_step, _ko.hosmo_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+    return chunk_body(_kc.stsm_step, _ko.hosmo_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
+                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
 
 
 @jit
 def _stsm_exact(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.stsm_step, _ko.exact_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+    return chunk_body(_kc.stsm_step, _ko.exact_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
+                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
 
 
 @jit
 def _rstsm_hgo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.rstsm_step, _ko.hgo_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
+    return chunk_body(_kc.rstsm_step, _ko.hgo_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
+                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
 
 
 @jit
 def _rstsm_hosmo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.rstsm_step, _ko.hosmo_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0,
-                      N)
+    return chunk_body(_kc.rstsm_step, _ko.hosmo_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
+                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
 
 
 @jit
 def _rstsm_exact(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.rstsm_step, _ko.exact_step, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0,
-                      N)
+    return chunk_body(_kc.rstsm_step, _ko.exact_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
+                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
 
 
 _CONTROLLERS = {_kc.pid_step: "pid", _kc.stsm_step: "stsm", _kc.rstsm_step: "rstsm"}
@@ -167,11 +173,20 @@ ENTRIES = {("pid", "hgo"): _pid_hgo, ("pid", "hosmo"): _pid_hosmo, ("pid", "exac
            ("rstsm", "hgo"): _rstsm_hgo, ("rstsm", "hosmo"): _rstsm_hosmo, ("rstsm", "exact"): _rstsm_exact}
 
 
-def entry(controller_kernel, observer_kernel):
-    """The entry point of a controller and an observer kernel, or None (a kernel this table does not know:
-    a new block's kernel runs on the Python loop until it has an entry here)."""
+def entry(controller_kernel, observer_kernel, plant_kernel=ideal_step):
+    """The entry point of a controller's and an observer's kernel on the plant whose step kernel is
+    ``plant_kernel`` (the ideal plant's, or the twin's of :mod:`mecanum_twin.kernels.twin`), or None (a kernel
+    these tables do not know: a new block's kernel runs on the Python loop until it has an entry here)."""
     c, o = _CONTROLLERS.get(controller_kernel), _OBSERVERS.get(observer_kernel)
-    return None if c is None or o is None else ENTRIES[(c, o)]
+    if c is None or o is None:
+        return None
+    if plant_kernel is ideal_step:
+        return ENTRIES[(c, o)]
+    twin = sys.modules.get(f"{__package__}.twin")     # imported by the twin plant, which holds its kernel
+    if twin is None or plant_kernel is not twin.twin_step:
+        return None
+    from .twin_chunk import ENTRIES as TWIN  # noqa: PLC0415  (the twin's entries: only with the twin)
+    return TWIN[(c, o)]
 
 
 def announce_compile(fn, what: str) -> None:

@@ -304,3 +304,27 @@ def ideal_step(args, U, t, active):
                   (C[4, 0, b], C[4, 1, b], C[4, 2, b]), (C[5, 0, b], C[5, 1, b], C[5, 2, b]))
             p, v = etd2_run(fl, par, C2, dvals, n, index[b], fx, fy, fth, p, v)
         X[0, b], X[1, b], X[2, b], X[3, b], X[4, b], X[5, b] = p[0], p[1], p[2], v[0], v[1], v[2]
+
+
+# ------------------------------------------------------------------ the chunk loop's plant kernels (chunk_body)
+@jit
+def ideal_info(pargs, q_v):
+    """The ideal plant's ``PlantInfo.q_v``: the true velocity before the step (rows 3..5 of its state)."""
+    X = pargs[2][0]
+    for b in range(q_v.shape[0]):
+        for a in range(3):
+            q_v[b, a] = X[3 + a, b]
+
+
+@jit
+def ideal_measure(pargs, q, alive):
+    """The ideal plant's ``measure()``; stopped runs read 0."""
+    X = pargs[2][0]
+    for b in range(q.shape[0]):
+        for a in range(3):
+            q[b, a] = X[a, b] if alive[b] else 0.0
+
+
+@jit
+def ideal_log(pargs, slots, j):
+    """The ideal plant logs no series of its own (the loop derives the wheel speeds by eq. (4))."""

@@ -24,6 +24,7 @@ import mujoco.batch
 import numpy as np
 
 from ...blocks import as_batch, check_options
+from ...kernels import twin as _kt
 from ...kinematics import wheel_speeds
 from ...params import Params
 from .options import MUJOCO_MAX_STEP, MUJOCO_OPTIONS
@@ -65,6 +66,10 @@ class MujocoPlant(Plant):
     ``MjData``."""
 
     OPTIONS = MUJOCO_OPTIONS
+    kernel = staticmethod(_kt.twin_step)   # the compiled chunk loop's step (kernels/twin.py: the contract)
+    # the plant series the compiled loop logs itself for the kept runs: (series or group, member, width)
+    KERNEL_SERIES = (("wheel_speed", None, 4), ("slip", None, 4), ("diagnostics", "chassis_height", 1),
+                     ("diagnostics", "chassis_tilt", 1))
 
     def __init__(self, params: Params | Sequence[Params], disturbances, *, physics_step: float = 1e-3,
                  view: bool = False, threads: int | None = None, **options):
@@ -104,6 +109,7 @@ class MujocoPlant(Plant):
         self._root = m.body_rootid[self._roller_body[0, 0]]
         self._r = np.array([p.r for p in self.params])
         self._dblock: np.ndarray | None = None   # (B, K, 3) disturbance evaluated ahead (see _delta)
+        self._mirror = None                      # the compiled loop's MjData per run (kernel_args)
         self._dt0 = 0.0
         self._theta = np.zeros(B)
         self._all = np.arange(B)
@@ -157,6 +163,7 @@ class MujocoPlant(Plant):
         b.forward()
         self._theta = q[:, 2].astype(float).copy()
         self._dblock = None
+        self._mirror = None
 
     def step(self, U, t: float, dt: float, active: np.ndarray | None = None) -> None:
         """Hold voltages ``U`` (B, 4) for ``dt`` (``round(dt/h)`` physics steps); ``delta(t)`` is applied to
@@ -197,13 +204,81 @@ class MujocoPlant(Plant):
         The disturbances are functions of time (vectorized over it), so they are evaluated ahead for
         ``DELTA_BLOCK`` physics steps and rows are served from that block while the requested times fall on
         its grid; any other t (a new run, an irregular call) re-evaluates."""
-        blk = self._dblock
-        j = round((t - self._dt0) / self.h)
-        if blk is None or j < 0 or j + n > blk.shape[1] or abs(self._dt0 + j * self.h - t) > 1e-9:
+        j = self._block_row(t, n)
+        if j is None:
             self._dt0, j = t, 0
             times = t + self.h * np.arange(max(n, DELTA_BLOCK))
-            blk = self._dblock = np.stack([np.reshape(d(times), (-1, 3)) for d in self.disturbances])
-        return blk, j
+            self._dblock = np.stack([np.reshape(d(times), (-1, 3)) for d in self.disturbances])
+        return self._dblock, j
+
+    def _block_row(self, t: float, n: int) -> int | None:
+        """The row of the evaluated block at time ``t`` if it holds the n physics steps from there, else None."""
+        blk = self._dblock
+        if blk is None:
+            return None
+        j = round((t - self._dt0) / self.h)
+        if j < 0 or j + n > blk.shape[1] or abs(self._dt0 + j * self.h - t) > 1e-9:
+            return None
+        return j
+
+    # --- the compiled chunk loop (kernels/twin.py) ------------------------------------------------------
+    @property
+    def compiled(self) -> bool:
+        """Whether a compiled chunk loop may step this plant: one thread (a batch of one, or ``threads=1``, as
+        the pools' workers run), no viewer. It steps each run's own ``MjData`` in turn; a batch on several
+        threads stays on the Python loop and MuJoCo's thread pool."""
+        return self.viewer is None and (self.batch_size == 1 or self.threads == 1)
+
+    def kernel_span(self, t_grid, ka: int, kb: int, dt: float) -> int:
+        """Get the disturbance block ready for control steps ``ka ..``: the step where the next call must
+        start (at most ``kb``), the block then serving every physics step before it (as :meth:`step` would)."""
+        n = round(dt / self.h)
+        _, j0 = self._delta(float(t_grid[ka]), n)
+        self._cursor = np.array([j0], np.int64)
+        k = ka + 1
+        while k < kb and self._block_row(float(t_grid[k]), n) == j0 + (k - ka) * n:
+            k += 1
+        return k
+
+    def kernel_args(self, dt: float, logged: tuple) -> tuple:
+        """``args`` of the twin's kernels (kernels/twin.py) for control period ``dt`` after :meth:`kernel_span`:
+        each run's ``MjData`` (made after a reset, its state the batch row's, then ``mj_forward`` as
+        :meth:`reset` ends) loaded with the batch row's state; ``logged`` the kept runs' chunk buffers of
+        :data:`KERNEL_SERIES`. :meth:`kernel_done` after the call puts the state back."""
+        n = round(dt / self.h)
+        if n < 1 or abs(n * self.h - dt) > 1e-9 * max(1.0, dt):
+            raise ValueError(f"dt={dt} must be a positive multiple of the physics step {self.h}")
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        if self._mirror is None:
+            datas = [mujoco.MjData(m) for m in self.models]
+            for m, d, row in zip(self.models, datas, self.batch.state):
+                mujoco.mj_setState(m, d, row, spec)
+                mujoco.mj_forward(m, d)
+            fields = ("qpos", "qvel", "ctrl", "xfrc_applied", "sensordata", "cvel", "subtree_com")
+            addr = np.array([[m._address for m in self.models], [d._address for d in datas]]
+                            + [[getattr(d, f).ctypes.data for d in datas] for f in fields], np.uint64)
+            m = self.model
+            B, nw, nr, dim = self._sens_shape
+            dims = np.array([n, self.chassis_id, self._root, nw, nr, dim, m.nq, m.nv, m.nu, m.nsensordata, m.nbody],
+                            np.int64)
+            self._mirror = (datas, addr, dims, np.zeros(1))
+        else:
+            for m, d, row in zip(self.models, self._mirror[0], self.batch.state):
+                mujoco.mj_setState(m, d, row, spec)
+        datas, addr, dims, engine = self._mirror
+        dims[_kt.D_NSTEP] = n
+        return (addr, dims, self._wheel_dof, self._roller_body_flat, self._theta, self._dblock, self._cursor, engine,
+                logged)
+
+    def kernel_done(self) -> None:
+        """After a compiled call: each run's state back into its batch row, the time inside ``mj_step`` added to
+        :attr:`engine_time_s`."""
+        datas, _, _, engine = self._mirror
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        for m, d, row in zip(self.models, datas, self.batch.state):
+            mujoco.mj_getState(m, d, row, spec)
+        self.engine_time_s += float(engine[0])
+        engine[0] = 0.0
 
     def measure(self) -> np.ndarray:
         """(B, 3): x, y of the chassis origin and theta (unwrapped)."""
