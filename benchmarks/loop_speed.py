@@ -10,8 +10,10 @@ excluded) per control step for one run (B = 1), and per run-step for a batch of 
 and, for the compiled path, the share of the time in the compiled calls (the rest is the per-chunk numpy work:
 reference sampling, metrics, kept series). Both paths' numbers are checked equal before timing.
 
-``--twin``: the MuJoCo twin, one run of ``--batch-seconds``: the closed loop (the Python loop: the twin has no
-compiled path yet) against the engine's own time in it (``Result.engine_time_s``), target <= 1.5x.
+``--twin``: the MuJoCo twin, one run of ``--batch-seconds``: the closed loop's wall time, compiled and on the
+Python loop, each against the bare engine: the time inside MuJoCo's ``mj_step`` calls of the compiled run
+(``Result.engine_time_s``; the Python loop's own figure also counts MuJoCo's Batch wrapper, shown beside it),
+target <= 1.5x.
 """
 from __future__ import annotations
 
@@ -120,11 +122,22 @@ def main() -> None:
     show(best, N * len(scs), 3, TARGET_BATCH)
     if args.twin:
         tw = load_scenario("circle", [f"duration={args.batch_seconds:g}", "plant=mujoco"])
-        res = min((simulate_batch([tw])[0] for _ in range(args.repeats)), key=lambda r: r.wall_time_s)
-        print(f"\ntwin, one run, {args.batch_seconds:g} s (Python loop): closed loop {res.wall_time_s:.3f} s, "
-              f"engine {res.engine_time_s:.3f} s: {res.wall_time_s / res.engine_time_s:.2f}x   "
-              f"target <= {TARGET_TWIN:g}x")
-
+        best = {}
+        for _ in range(args.repeats):
+            for compiled in (True, False):
+                os.environ[L.COMPILED_ENV] = "1" if compiled else "0"
+                res = simulate_batch([tw])[0]
+                if compiled not in best or res.wall_time_s < best[compiled].wall_time_s:
+                    best[compiled] = res
+        if not _same([best[True]], [best[False]]):
+            raise SystemExit("the compiled and the Python loop disagree on the twin")
+        bare = best[True].engine_time_s
+        print(f"\ntwin, one run, {args.batch_seconds:g} s: closed loop against the bare engine (mj_step calls "
+              f"{bare:.3f} s)")
+        for compiled, name in ((True, "compiled chunk loop"), (False, "Python loop")):
+            r = best[compiled]
+            extra = f"   target <= {TARGET_TWIN:g}x" if compiled else f" (its Batch calls {r.engine_time_s:.3f} s)"
+            print(f"  {name:20s} {r.wall_time_s:7.3f} s  {r.wall_time_s / bare:5.2f}x{extra}")
 
 if __name__ == "__main__":
     main()
