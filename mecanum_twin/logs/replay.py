@@ -15,13 +15,16 @@ exactly as the closed loop stepped it (one ``plant.step(U, k h, h)`` per sample)
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import disturbances as dist
+from ..kernels import drive as _kd
 from ..kinematics import E_pinv_T, robot_to_world, wheel_speeds
+from ..loop import COMPILED_ENV
 from ..params import Params
 from ..plants import PLANTS, make_plant
 from ..plants.mujoco.options import MUJOCO_MAX_STEP
@@ -208,8 +211,8 @@ def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None
     if disturbance is None:
         disturbance = dist.NoDisturbance()
     run_params = [p for p in ps for _ in cut]
-    run_dist = [disturbance if off == 0.0 else _Shifted(disturbance, off)
-                for _ in ps for off in (float(log.t[a]) for a, _ in cut)]
+    run_dist = [disturbance if off == 0.0 or isinstance(disturbance, dist.NoDisturbance)   # (zero at every time)
+                else _Shifted(disturbance, off) for _ in ps for off in (float(log.t[a]) for a, _ in cut)]
     drive = _Drive(log, g, ps, len(cut), h, plant == "mujoco")
     initial = _initial_states(log, ps, cut)
     wall0 = time.perf_counter()
@@ -290,33 +293,82 @@ class _Drive:
         self.wb = np.full((J, B, 4), np.nan) if wheels else None
         self.steps, self.interrupted, self.wall = 0, False, 0.0
 
+    STRETCH = 1000    # grid steps per compiled call at most (about 30 ms at 160 runs: Ctrl-C waits no longer)
+
     def run(self, pl, initial, carried, progress) -> None:
-        grid = self.g.grid
-        dts = np.diff(grid) * self.h
+        """Step ``pl`` over the grid from ``initial``, recording every point; on the ideal plant in compiled
+        stretches (:meth:`_compiled`) unless ``MECANUM_TWIN_COMPILED=0``, else one ``pl.step`` per point."""
         carried = np.array(carried)
         try:
             pl.reset(*initial)
-            for j in range(len(grid)):
-                self.qb[j] = pl.measure()
-                info = pl.info()
-                self.vb[j] = info.q_v
-                if self.wb is not None:
-                    self.wb[j] = info.wheel_speed
-                if self.pay is not None and (self.pay[j] != carried).any():
-                    change = self.pay[j] != carried
-                    pl.set_payload(self.pay[j], change)
-                    carried = self.pay[j].copy()
-                if j + 1 == len(grid):
-                    break
-                pl.step(self.U[j], float(grid[j] * self.h), float(dts[j]),
-                        active=None if self.all_running[j] else self.running[j])
-                self.steps += 1
-                if progress is not None and j % 1000 == 0:
-                    progress(j, len(grid) - 1)
+            if os.environ.get(COMPILED_ENV, "1") != "0" and _kd.accepts(pl):
+                self._compiled(pl, carried, progress)
+            else:
+                self._python(pl, carried, progress)
         except KeyboardInterrupt:
             self.interrupted = True
         finally:
             pl.close()
+
+    def _payload(self, pl, j: int, carried: np.ndarray) -> np.ndarray:
+        """The payload carried from grid point ``j`` on (set on the plant where it changes there)."""
+        if self.pay is not None and (self.pay[j] != carried).any():
+            pl.set_payload(self.pay[j], self.pay[j] != carried)
+            carried = self.pay[j].copy()
+        return carried
+
+    def _python(self, pl, carried, progress) -> None:
+        """The reference: per grid point, record, apply the payload, one ``pl.step`` to the next point."""
+        grid = self.g.grid
+        dts = np.diff(grid) * self.h
+        for j in range(len(grid)):
+            self.qb[j] = pl.measure()
+            info = pl.info()
+            self.vb[j] = info.q_v
+            if self.wb is not None:
+                self.wb[j] = info.wheel_speed
+            carried = self._payload(pl, j, carried)
+            if j + 1 == len(grid):
+                break
+            pl.step(self.U[j], float(grid[j] * self.h), float(dts[j]),
+                    active=None if self.all_running[j] else self.running[j])
+            self.steps += 1
+            if progress is not None and j % 1000 == 0:
+                progress(j, len(grid) - 1)
+
+    def _compiled(self, pl, carried, progress) -> None:
+        """:meth:`_python`'s steps in calls of :func:`mecanum_twin.kernels.drive.drive`, one per stretch of equal
+        step, without a payload change inside and at most :data:`STRETCH` steps (Ctrl-C lands between calls):
+        the same kernel with the same arguments, so the same bits. A disturbance the plant does not evaluate
+        itself (numpy: a later piece's shifted one) is evaluated ahead per step, as ``pl.step`` does."""
+        grid = self.g.grid
+        J = len(grid)
+        t = grid * self.h                      # float(grid[j] * h) of each step, as the Python loop has them
+        dts = np.diff(grid) * self.h
+        cuts = np.flatnonzero(np.diff(dts) != 0) + 1            # where the step changes
+        if self.pay is not None:
+            cuts = np.union1d(cuts, np.flatnonzero((self.pay[1:] != self.pay[:-1]).any(1)) + 1)
+        ends = iter(np.append(cuts[cuts < J - 1], J - 1).tolist())
+        self.qb[0] = pl.measure()
+        self.vb[0] = pl.info().q_v
+        ja, end = 0, next(ends)
+        while ja < J - 1:
+            carried = self._payload(pl, ja, carried)
+            if ja == end:
+                end = next(ends)
+            jb = min(end, ja + self.STRETCH)
+            dt = float(dts[ja])
+            args = pl.kernel_args(dt)
+            fill = not pl.compiled
+            dvals = (np.stack([pl.delta.group_values(float(t[j]), dt, args[1][1]) for j in range(ja, jb)]) if fill
+                     else np.zeros((0, 0, 0, 0)))
+            _kd.drive(args, self.U, t, self.running, dvals, fill, self.qb, self.vb, ja, jb)
+            self.steps += jb - ja
+            if progress is not None:
+                for j in range(-(-ja // 1000) * 1000, jb, 1000):
+                    progress(j, J - 1)
+            ja = jb
+        self._payload(pl, J - 1, carried)
 
     def at_log_rows(self, ps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pose, velocity (P, N, 3) and wheel speeds (P, N, 4) at the log's rows (NaN where not reached); the
