@@ -42,11 +42,15 @@ def calls(monkeypatch):
 
 
 def _both(monkeypatch, log, **kw):
-    """The prediction on the Python loop and compiled."""
-    monkeypatch.setenv(COMPILED_ENV, "0")
-    ref = predict(log, "ideal", **kw)
-    monkeypatch.setenv(COMPILED_ENV, "1")
-    return ref, predict(log, "ideal", **kw)
+    """The prediction on the Python loop and compiled, each with the progress calls it made."""
+    out = []
+    for flag in ("0", "1"):
+        monkeypatch.setenv(COMPILED_ENV, flag)
+        seen = []
+        pred = predict(log, "ideal", progress=lambda k, n: seen.append((k, n)), **kw)
+        pred.progress_calls = seen
+        out.append(pred)
+    return out
 
 
 def _same(a, b):
@@ -56,6 +60,7 @@ def _same(a, b):
         if x is not None:
             np.testing.assert_array_equal(x, y, err_msg=f)
     assert (a.steps, a.interrupted, a.pieces, a.h) == (b.steps, b.interrupted, b.pieces, b.h)
+    assert a.progress_calls == b.progress_calls and a.progress_calls[0] == (0, a.steps)
 
 
 @pytest.mark.parametrize("segment_s", [None, 0.3])
@@ -76,6 +81,16 @@ def test_without_a_disturbance_every_piece_runs_on_the_plants_own_disturbance(tw
     ref, got = _both(monkeypatch, log, params=PARAMS, segment_s=0.25)
     _same(ref, got)
     assert calls == [(0, 120), (120, 240), (240, 250)]
+
+
+def test_a_long_log_in_calls_of_at_most_stretch_steps(twin_log, calls, monkeypatch):
+    # 3 s of the twin's voltages without a state logged: starts at rest; progress every 1000 steps as before
+    U = np.concatenate([twin_log.U[:1000]] * 3 + [twin_log.U[:1]])
+    log = Log(np.arange(3001) * 1e-3, U, metadata={"control_period": 1e-3})
+    ref, got = _both(monkeypatch, log)
+    _same(ref, got)
+    assert got.progress_calls == [(0, 3000), (1000, 3000), (2000, 3000)]
+    assert calls == [(0, 1000), (1000, 2000), (2000, 3000)]
 
 
 def test_payload_changes_and_an_irregular_log(twin_log, calls, monkeypatch):
