@@ -10,7 +10,9 @@ Timing: every piece runs on a grid of the plant's step ``h`` (:func:`grid_step`)
 first sample; each sample time is rounded to the nearest grid point (``Prediction.time_shift_s`` is the
 largest shift, 0 for a log on the grid: every log the twin makes). The batch steps from one grid point where
 some piece has a sample to the next, each piece holding its latest voltage, so a regular log is stepped
-exactly as the closed loop stepped it (one ``plant.step(U, k h, h)`` per sample).
+exactly as the closed loop stepped it (one ``plant.step(U, k h, h)`` per sample). On the ideal plant those
+steps run in compiled calls of its own kernel (:mod:`mecanum_twin.kernels.drive`): the same numbers, and
+``MECANUM_TWIN_COMPILED=0`` keeps the Python loop.
 """
 from __future__ import annotations
 
@@ -293,7 +295,7 @@ class _Drive:
         self.wb = np.full((J, B, 4), np.nan) if wheels else None
         self.steps, self.interrupted, self.wall = 0, False, 0.0
 
-    STRETCH = 1000    # grid steps per compiled call at most (about 30 ms at 160 runs: Ctrl-C waits no longer)
+    STRETCH = 1000    # grid steps per compiled call at most (about 30 ms at 210 runs: Ctrl-C waits no longer)
 
     def run(self, pl, initial, carried, progress) -> None:
         """Step ``pl`` over the grid from ``initial``, recording every point; on the ideal plant in compiled
