@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mecanum_twin.cli import main
-from mecanum_twin.disturbances import NoDisturbance
+from mecanum_twin.disturbances import DisturbanceTable, NoDisturbance
 from mecanum_twin.kernels import drive as _kd
 from mecanum_twin.logs import Log
 from mecanum_twin.logs import replay
@@ -69,18 +69,21 @@ def test_compiled_replay_of_a_twin_log_is_the_python_loops_bit_for_bit(segment_s
     ref, got = _both(monkeypatch, twin_log, params=PARAMS, segment_s=segment_s)
     _same(ref, got)
     assert ref.disturbance == "Sinusoidal" and np.isfinite(got.pose).all()
-    # 1000 steps (300 with pieces) in stretches of at most STRETCH: one call each, none on the Python loop
+    # 1000 steps (299 with pieces: the longest piece's) in stretches of at most STRETCH: one call each, none on the Python loop
     assert calls == ([(0, 1000)] if segment_s is None else [(0, 299)])
     assert not np.array_equal(got.pose[0], got.pose[1]) and not np.array_equal(got.w[0], got.w[2])
 
 
-def test_without_a_disturbance_every_piece_runs_on_the_plants_own_disturbance(twin_log, calls, monkeypatch):
+def test_without_a_disturbance_no_piece_evaluates_one_in_numpy(twin_log, calls, monkeypatch):
     log = Log(twin_log.t, twin_log.U, w=twin_log.w, pose=twin_log.pose,
               metadata={k: v for k, v in twin_log.metadata.items() if k != "disturbance"})
     monkeypatch.setattr(replay._Drive, "STRETCH", 120)
+    numpy_delta = []        # a later piece's zero disturbance is not shifted: the kernel's table, never numpy
+    real = DisturbanceTable.group_values
+    monkeypatch.setattr(DisturbanceTable, "group_values", lambda *a: numpy_delta.append(1) or real(*a))
     ref, got = _both(monkeypatch, log, params=PARAMS, segment_s=0.25)
     _same(ref, got)
-    assert calls == [(0, 120), (120, 240), (240, 250)]
+    assert calls == [(0, 120), (120, 240), (240, 250)] and len(got.pieces) == 4 and numpy_delta == []
 
 
 def test_a_long_log_in_calls_of_at_most_stretch_steps(twin_log, calls, monkeypatch):
