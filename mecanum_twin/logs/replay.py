@@ -382,6 +382,8 @@ class _Drive:
         for s in range(self.S):
             js = np.flatnonzero(self.g.at[s] >= 0)
             rows = self.g.at[s, js]
+            if js[-1] - js[0] == rows[-1] - rows[0] == len(js) - 1:     # a log on the grid: slices copy faster
+                js, rows = slice(js[0], js[-1] + 1), slice(rows[0], rows[-1] + 1)
             for ip in range(self.P):
                 pose[ip, rows], q_v[ip, rows] = self.qb[js, ip * self.S + s], self.vb[js, ip * self.S + s]
                 if self.wb is not None:
