@@ -15,12 +15,12 @@ batch on the Python loop (a block of the user's own always runs there).
 from __future__ import annotations
 
 import math
-import os
 import time as _time
 from operator import attrgetter
 
 import numpy as np
 
+from . import kernels
 from .kernels import chunk as _chunk
 from .kernels.blocks import kernel_of
 from .kernels.vmap import supply_limit
@@ -33,7 +33,7 @@ from .series import ARRAYS, GROUPS, of_source
 
 BLOWUP_LIMIT = _chunk.BLOWUP_LIMIT   # |pose| [m, rad] beyond which a run is declared diverged (NaN fails it too)
 CHUNK_STEPS = 100    # control steps per chunk: metrics, kept series, monitors and progress update per chunk
-COMPILED_ENV = "MECANUM_TWIN_COMPILED"   # "0": every batch on the Python loop (ClosedLoop's compiled=False)
+COMPILED_ENV = kernels.COMPILED_ENV   # "0": every batch on the Python loop (ClosedLoop's compiled=False)
 
 
 class ClosedLoop:
@@ -42,7 +42,7 @@ class ClosedLoop:
     def __init__(self, scs, plant, observer, controller, keep, monitors, compiled: bool = True):  # noqa: PLR0913
         """``compiled``: run the chunks compiled where every block has a kernel (False: the Python loop)."""
         self.scs, self.plant, self.observer, self.controller = scs, plant, observer, controller
-        self.compiled = compiled and os.environ.get(COMPILED_ENV, "1") != "0"
+        self.compiled = compiled and kernels.enabled()
         B, base = len(scs), scs[0]
         self.T = base.control_period
         self.N = int(round(base.duration / self.T))
@@ -379,7 +379,7 @@ class _CompiledChunks:
         self.event_steps = sorted(loop.events)
         # a plant that logs its own series in the compiled loop (the twin): their chunk buffers, kept runs only
         self.plant_logged = log.plant_buffers(getattr(loop.plant, "KERNEL_SERIES", ()))
-        _chunk.announce_compile(fn, f"{ctrl.name}-{loop.observer.name}")
+        _chunk.announce_compile(fn, f"the chunk loop for {ctrl.name}-{loop.observer.name}")
 
     def chunk(self, k0: int, k1: int) -> None:
         """Steps ``k0 .. k1-1`` (one chunk); ``loop.k``/``loop.done``: the last step computed."""

@@ -219,9 +219,9 @@ import sys
 sys.path.insert(0, sys.argv[1])
 from mecanum_twin.kernels import chunk
 import probe
-chunk.announce_compile(probe.f, "probe")        # cold: one line
+chunk.announce_compile(probe.f, "the chunk loop for probe")   # cold: one line
 probe.f(1.0)
-chunk.announce_compile(probe.f, "probe")        # compiled in this process: nothing
+chunk.announce_compile(probe.f, "the chunk loop for probe")   # compiled in this process: nothing
 """
 
 

@@ -50,6 +50,14 @@ if not os.environ.get("NUMBA_CACHE_DIR"):       # the user's choice wins; this s
 
 _OPTIONS = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
+COMPILED_ENV = "MECANUM_TWIN_COMPILED"   # "0": the loops (closed loop, replay) keep to their Python path
+
+
+def enabled() -> bool:
+    """Whether the loops may run their compiled paths (not where ``MECANUM_TWIN_COMPILED=0``; read per run, so
+    a test or a benchmark may switch it)."""
+    return os.environ.get(COMPILED_ENV, "1") != "0"
+
 
 def jit(fn=None, **options):
     """``numba.njit`` with the project's options (above); ``@jit`` or ``@jit(inline="always")``."""

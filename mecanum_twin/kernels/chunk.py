@@ -193,12 +193,12 @@ def announce_compile(fn, what: str) -> None:
     """One line on stderr before ``fn``'s first call in this process when the cache has nothing for it (the first
     run on a machine, or after an edit of the package): it compiles for a while. Nothing once it is compiled
     (or loaded) in this process."""
-    if fn.signatures:
+    if getattr(fn, "signatures", True):     # compiled in this process (or not a numba function: a test's wrapper)
         return
     try:
         cached = bool(fn._cache._cache_file._load_index())    # numba's index for this file's current stamp
     except Exception:  # noqa: BLE001 (numba internals moved: say nothing rather than fail a run)
         return
     if not cached and os.environ.get("NUMBA_DISABLE_JIT") != "1":
-        print(f"mecanum-twin: compiling the chunk loop for {what} (numba's cache is empty; once per machine)",
+        print(f"mecanum-twin: compiling {what} (numba's cache is empty; once per machine)",
               file=sys.stderr, flush=True)

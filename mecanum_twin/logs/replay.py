@@ -17,16 +17,16 @@ steps run in compiled calls of its own kernel (:mod:`mecanum_twin.kernels.drive`
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import disturbances as dist
+from .. import kernels
 from ..kernels import drive as _kd
+from ..kernels.chunk import announce_compile
 from ..kinematics import E_pinv_T, robot_to_world, wheel_speeds
-from ..loop import COMPILED_ENV
 from ..params import Params
 from ..plants import PLANTS, make_plant
 from ..plants.mujoco.options import MUJOCO_MAX_STEP
@@ -303,7 +303,7 @@ class _Drive:
         carried = np.array(carried)
         try:
             pl.reset(*initial)
-            if os.environ.get(COMPILED_ENV, "1") != "0" and _kd.accepts(pl):
+            if kernels.enabled() and _kd.accepts(pl):
                 self._compiled(pl, carried, progress)
             else:
                 self._python(pl, carried, progress)
@@ -343,6 +343,7 @@ class _Drive:
         step, without a payload change inside and at most :data:`STRETCH` steps (Ctrl-C lands between calls):
         the same kernel with the same arguments, so the same bits. A disturbance the plant does not evaluate
         itself (numpy: a later piece's shifted one) is evaluated ahead per step, as ``pl.step`` does."""
+        announce_compile(_kd.drive, "the replay's steps")
         grid = self.g.grid
         J = len(grid)
         t = grid * self.h                      # float(grid[j] * h) of each step, as the Python loop has them
