@@ -26,7 +26,7 @@ from .kernels.blocks import kernel_of
 from .kernels.ideal import ideal_step
 from .kernels.vmap import supply_limit
 from .kinematics import VoltageMap, wheel_speeds
-from .metrics import RunningMetrics, tracking_error
+from .metrics import RunningMetrics
 from .references import RefSample
 from .results import BatchResult, Result
 from .sensing import PoseSensor
@@ -226,6 +226,7 @@ class SeriesLog:
         self.plant_series = [(s.name, attrgetter(s.read)) for s in of_source("plant")]
         self.groups = [(g.name, g.prefix, attrgetter(g.read)) for g in GROUPS]
         self.buf = {s.name: np.zeros((CHUNK_STEPS, B, s.width)) for s in of_source("loop")}
+        self.ref_index = np.arange(B, dtype=np.int64)   # run b's column of the reference buffers
         self.sparse: dict[str, np.ndarray] = {}      # kept runs only: plant series, group members (by log key)
         self.members = {g.name: [] for g in GROUPS}   # each group's members seen, by log key, in order
         n = len(t_grid)
@@ -287,15 +288,10 @@ class SeriesLog:
                 mon.on_chunk(self.logs[i], k0, k0 + max(0, min(n, int(k_last[i]) + 1 - k0)))
 
     def feed_metrics(self, metrics: RunningMetrics, k0: int, n: int, k_last) -> None:
+        """The chunk's first ``n`` rows into the metrics, read in the buffers' own (K, B, width) layout."""
         buf = self.buf
-        valid = np.arange(k0, k0 + n)[None, :] <= k_last[:, None]
-        # (B, axes, n), contiguous: every metric reduction runs along the last axis, the same for any B (the
-        # element-wise differences are taken before the transpose: one transpose each instead of two)
-        def per_run(x):
-            return np.ascontiguousarray(x.transpose(1, 2, 0))
-        e = per_run(tracking_error(buf["q_ref"][:n], buf["q"][:n]))
-        v_err = per_run(buf["q_v"][:n] - buf["q_v_hat"][:n])
-        metrics.update(k0, e, per_run(buf["U"][:n]), per_run(buf["tau"][:n]), v_err, valid)
+        metrics.update(k0, n, buf["q_ref"], self.ref_index, buf["q"], buf["q_v"], buf["q_v_hat"], buf["U"],
+                       buf["tau"], k_last)
 
     def write_kept(self, log: dict, slot: int, i: int, k0: int, m: int) -> None:
         """Run ``i``'s (kept slot ``slot``) rows ``k0 .. k0+m-1``."""

@@ -1,8 +1,8 @@
 """Run metrics: tracking error, settling, effort, chattering (docs/outputs.md defines each).
 
-They are computed as the run goes (:class:`RunningMetrics`, one update per chunk of control steps for the
-whole batch), so a thousand runs never need a thousand full time series. Chunks are laid out (B, axes, K):
-every reduction runs along the last, contiguous axis, the same way for a run alone as for it in a batch.
+They are computed as the run goes (:class:`RunningMetrics`, one compiled update per chunk of control steps for
+the whole batch, :mod:`mecanum_twin.kernels.metrics`), so a thousand runs never need a thousand full time series.
+Each run's sums are numpy's pairwise sums over its own rows, the same for a run alone as for it in a batch.
 """
 from __future__ import annotations
 
@@ -10,6 +10,9 @@ import math
 
 import numpy as np
 from scipy.signal import butter, sosfilt, sosfilt_zi
+
+from .kernels import metrics as _kernel
+from .kernels.metrics import wrap_angle, xy_error
 
 LAST_WINDOW_S = 10.0    # [s] the paper's steady-state window: "over the last 10 s" in every table and claim
 SETTLING_FRACTION = 0.02, 1e-6   # the 2 % band of the initial position error, and its floor [m]
@@ -19,20 +22,16 @@ CHATTER_CUTOFF_HZ = 5.0          # chattering index: voltage content above this 
 
 def position_error(e):
     """Position error magnitude ``|(e_x, e_y)|`` [m] of a tracking error (..., 3): the one definition behind
-    every RMS, settling and response figure (the streamed metrics compute the same hypot)."""
+    every RMS, settling and response figure (:func:`~mecanum_twin.kernels.metrics.xy_error`, which the streamed
+    metrics call)."""
     e = np.asarray(e)
-    return np.hypot(e[..., 0], e[..., 1])
+    return xy_error(e[..., 0], e[..., 1])
 
 
 def max_xy_error(max_error_last_window) -> float:
     """The larger of the x and y entries of ``max_error_last_10s`` [m]: the accuracy figure of the README
     table and the paper's claims (the paper reads its error plots per axis)."""
     return float(max(max_error_last_window[0], max_error_last_window[1]))
-
-
-def wrap_angle(a):
-    """Angle error mapped to (-pi, pi]."""
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 def tracking_error(q_ref, q):
@@ -67,26 +66,17 @@ def chattering_index(U, dt: float) -> float:
     return float(np.sqrt(np.mean(hf**2)))
 
 
-def _prefix_sums(x: np.ndarray, m: np.ndarray, flat: bool = False) -> np.ndarray:
-    """Per run i, the sum of ``x[i]`` over its first ``m[i]`` rows (last axis; ``flat``: the last two axes
-    flattened, as ``x[i, :, :m].reshape(-1)``). ``x`` is zero past ``m``; a run that stopped mid-chunk is summed
-    over its own rows only, because numpy's pairwise summation groups terms by their count: zero padding would
-    change the last bits, and the run must give the numbers it gives alone."""
-    B, K = len(x), x.shape[-1]
-    out = (x.reshape(B, -1) if flat else x).sum(-1)
-    for i in np.nonzero(m < K)[0]:
-        xi = x[i, ..., :m[i]]
-        out[i] = (xi.reshape(-1) if flat else xi).sum(-1)
-    return out
-
-
 class RunningMetrics:
     """The ``metrics.json`` figures of B runs, accumulated chunk by chunk.
 
-    ``update(k0, chunk, valid)`` takes rows ``k0 .. k0+K-1`` of every run as (B, axes, K) arrays (``e``
-    tracking error, ``U``, ``tau``, ``v_err`` = q_v - q_v_hat) and ``valid`` (B, K), False for rows after a
-    run stopped. The last window is that of the scheduled run (``t >= duration - 10 s``); a run that stops
-    earlier reports its window figures over the part of that window it reached (NaN if none).
+    ``update(k0, n, ref_q, ref_index, q, q_v, q_v_hat, U, tau, k_last)`` takes rows ``k0 .. k0+n-1`` of every
+    run from the loop's chunk buffers, (K, B, width) each (``ref_q`` (K, G, 3) per reference group, run ``b``'s
+    being group ``ref_index[b]``): the tracking error ``e`` (:func:`tracking_error` of the reference and ``q``),
+    ``U``, ``tau`` and ``v_err = q_v - q_v_hat``; a run's rows after ``k_last[b]`` (it stopped) do not count.
+    The last window is that of the scheduled run (``t >= duration - 10 s``); a run that stops earlier reports
+    its window figures over the part of that window it reached (NaN if none). One compiled call per chunk
+    (:func:`mecanum_twin.kernels.metrics.update`, numpy's and scipy's arithmetic in their order), the same for
+    the Python loop and the compiled loop, and for a run alone or in a batch.
     """
 
     def __init__(self, B: int, n_steps: int, T: float):
@@ -96,48 +86,18 @@ class RunningMetrics:
         self.win_max, self.win_sq_pos, self.win_n = np.full((B, 3), -np.inf), z.copy(), z.copy()
         self.peak_U, self.peak_tau, self.effort = np.zeros(B), z3.copy(), z.copy()
         self.pos0 = np.full(B, np.nan)
-        self.last_out, self.first_in = np.full(B, -1), np.full(B, -1)
+        self.last_out, self.first_in = np.full(B, -1, np.int64), np.full(B, -1, np.int64)
         self.sos = chatter_filter(T)
-        self.zi = None
+        self.zi0 = np.ascontiguousarray(sosfilt_zi(self.sos))     # the state at rest for a unit input
+        self.zi = np.zeros((B, 4, len(self.sos), 2))                # per run and voltage, from k0 = 0's voltages
         self.hf_sq = z.copy()
+        # the kernel's state: these arrays, updated in place
+        self.state = (self.sq_e, self.sq_v, self.n, self.win_max, self.win_sq_pos, self.win_n, self.peak_U,
+                      self.peak_tau, self.effort, self.pos0, self.last_out, self.first_in, self.hf_sq, self.zi)
 
-    def update(self, k0: int, e, U, tau, v_err, valid) -> None:
-        K = e.shape[-1]
-        B = len(e)
-        ks = k0 + np.arange(K)
-        pos = np.hypot(e[:, 0], e[:, 1])                     # (B, K)
-        if k0 == 0:
-            self.pos0 = pos[:, 0].copy()
-            self.zi = sosfilt_zi(self.sos)[:, None, None, :] * U[None, :, :, 0, None]
-        everywhere = bool(valid.all())
-        m = valid.sum(-1)                                     # valid rows are a prefix of each run's chunk
-        def masked(x, fill=0.0):                              # rows after a run stopped do not count
-            return x if everywhere else np.where(valid[:, None, :] if x.ndim == 3 else valid, x, fill)
-        def sums(x, flat=False):                              # x masked; see _prefix_sums
-            return _prefix_sums(x, m, flat) if not everywhere else (x.reshape(B, -1) if flat else x).sum(-1)
-        self.sq_e += sums(masked(e * e))
-        self.sq_v += sums(masked(v_err * v_err))
-        self.n += valid.sum(-1)
-        if ks[-1] >= self.k_window:
-            in_win = valid & (ks >= self.k_window)
-            self.win_max = np.maximum(self.win_max, np.where(in_win[:, None, :], np.abs(e), -np.inf).max(-1))
-            self.win_sq_pos += sums(np.where(in_win, pos * pos, 0.0))
-            self.win_n += in_win.sum(-1)
-        absU = masked(np.abs(U))
-        self.peak_U = np.maximum(self.peak_U, absU.reshape(B, -1).max(-1))
-        self.peak_tau = np.maximum(self.peak_tau, masked(np.abs(tau)).max(-1))
-        self.effort += sums(absU, flat=True)
-        band = np.maximum(SETTLING_FRACTION[0] * self.pos0, SETTLING_FRACTION[1])
-        out = masked(pos > band[:, None], False)
-        has = out.any(-1)
-        self.last_out = np.where(has, k0 + K - 1 - np.argmax(out[:, ::-1], -1), self.last_out)
-        waiting = self.first_in < 0
-        if waiting.any():
-            inside = masked(pos <= RESPONSE_FRACTION * self.pos0[:, None], False)
-            new = waiting & inside.any(-1)
-            self.first_in = np.where(new, k0 + np.argmax(inside, -1), self.first_in)
-        hf, self.zi = sosfilt(self.sos, U, axis=-1, zi=self.zi)
-        self.hf_sq += sums(masked(hf * hf), flat=True)
+    def update(self, k0: int, n: int, ref_q, ref_index, q, q_v, q_v_hat, U, tau, k_last) -> None:  # noqa: PLR0913
+        _kernel.update(self.state, self.sos, self.zi0, ref_q, ref_index, q, q_v, q_v_hat, U, tau, k0, n,
+                       k_last, self.k_window, (*SETTLING_FRACTION, RESPONSE_FRACTION))
 
     def result(self, i: int, k_last: int, complete: bool, wall: float, method: str, plant: str) -> dict:
         """Run i's figures, its last row being ``k_last``."""
