@@ -214,9 +214,10 @@ class SeriesLog:
     """The logged series of :data:`mecanum_twin.series.SERIES`: per-chunk buffers for the batch, full-length
     arrays for the kept runs, and the metrics fed per chunk.
 
-    Chunk buffers are (K, B, width): one contiguous row write per step, transposed once per chunk for the
-    metrics. ``loop`` series are buffered for every run (the metrics read them); ``plant`` series and the
-    groups for the kept runs only, as (K, kept, width), created when a value is first seen."""
+    Chunk buffers are (K, B, width): one contiguous row write per step, read in that layout by the metrics'
+    kernel. ``loop`` series are buffered for every run (the metrics read them); ``reference`` series per group
+    of runs on the same path, (K, G, width), run i's column ``ref_index[i]``; ``plant`` series and the groups for
+    the kept runs only, as (K, kept, width), created when a value is first seen."""
 
     def __init__(self, B: int, t_grid, keep, plant, monitors):
         self.plant, self.monitors = plant, monitors
@@ -226,7 +227,8 @@ class SeriesLog:
         self.plant_series = [(s.name, attrgetter(s.read)) for s in of_source("plant")]
         self.groups = [(g.name, g.prefix, attrgetter(g.read)) for g in GROUPS]
         self.buf = {s.name: np.zeros((CHUNK_STEPS, B, s.width)) for s in of_source("loop")}
-        self.ref_index = np.arange(B, dtype=np.int64)   # run b's column of the reference buffers
+        self.ref_names = {s.name for s in of_source("reference")}   # buffers of the reference's groups, (K, G, w)
+        self.ref_index = np.arange(B, dtype=np.int64)                  # run b's column of those
         self.sparse: dict[str, np.ndarray] = {}      # kept runs only: plant series, group members (by log key)
         self.members = {g.name: [] for g in GROUPS}   # each group's members seen, by log key, in order
         n = len(t_grid)
@@ -234,9 +236,11 @@ class SeriesLog:
                                          for s in ARRAYS if s.source != "time" and not s.optional}}
                      for i in keep}
 
-    def reference(self, ref: RefSample) -> None:
+    def reference(self, ref: "_Sample") -> None:
+        """The chunk's reference sample, per group of runs."""
         for s in of_source("reference"):
-            self.buf[s.name] = getattr(ref, s.read)
+            self.buf[s.name] = getattr(ref.grouped, s.read)
+        self.ref_index = ref.index
 
     def step(self, j: int, loop) -> None:
         """Row ``j`` of the chunk from the loop's values of this step."""
@@ -296,7 +300,7 @@ class SeriesLog:
     def write_kept(self, log: dict, slot: int, i: int, k0: int, m: int) -> None:
         """Run ``i``'s (kept slot ``slot``) rows ``k0 .. k0+m-1``."""
         for name, arr in self.buf.items():
-            log[name][k0:k0 + m] = arr[:m, i]
+            log[name][k0:k0 + m] = arr[:m, self.ref_index[i] if name in self.ref_names else i]
         for key, arr in self.sparse.items():
             if key not in log:
                 log[key] = np.full((len(log["t"]), arr.shape[2]), np.nan)
@@ -364,7 +368,7 @@ class _CompiledChunks:
     def chunk(self, k0: int, k1: int) -> None:
         """Steps ``k0 .. k1-1`` (one chunk); ``loop.k``/``loop.done``: the last step computed."""
         lp, T = self.lp, self.lp.T
-        ref = tuple(np.ascontiguousarray(getattr(lp.ref, f)) for f in ("q", "q_v", "q_a"))
+        ref = lp.ref.kernel_args()
         ka = k0
         while ka < k1:
             lp.apply_events(ka)
@@ -396,26 +400,53 @@ def _grouped(objs, key):
 
 
 class _References:
-    """Each run's reference sampled per chunk, laid out per step: (K, B, 3), so row j is a contiguous (B, 3)
-    array (numpy runs a (1, 3) or strided operand against (B, 3) several times slower). Runs on the same path
-    share one evaluation."""
+    """Each run's reference sampled per chunk: one evaluation per group of runs on the same path
+    (:meth:`sample`: a :class:`_Sample`)."""
 
     def __init__(self, refs):
-        self.groups, self.index = _grouped(refs, lambda r: getattr(r, "key", None) or id(r))
+        self.groups, index = _grouped(refs, lambda r: getattr(r, "key", None) or id(r))
+        self.index = index.astype(np.int64)
 
-    def sample(self, t: np.ndarray) -> RefSample:
+    def sample(self, t: np.ndarray) -> "_Sample":
         s = [g(t) for g in self.groups]
-        # np.take gives a C-contiguous (K, B, 3); x[:, index] would give a transposed layout
-        return RefSample(*(np.take(np.stack([getattr(x, f) for x in s], 1), self.index, axis=1)
-                           for f in ("q", "q_v", "q_a")))
+        return _Sample(RefSample(*(np.stack([getattr(x, f) for x in s], 1) for f in ("q", "q_v", "q_a"))),
+                       self.index)
+
+
+class _Sample:
+    """A chunk's reference sample: ``grouped`` (a :class:`RefSample` of (K, G, 3) arrays, one column per group of
+    runs on the same path) and ``index`` (B,) int64, run b's column. ``q``, ``q_v``, ``q_a`` are per run,
+    (K, B, 3) C-contiguous (row j a contiguous (B, 3): numpy runs a strided operand several times slower), made
+    on first use: the Python loop's controller reads them; the compiled loop and the metrics read the groups."""
+
+    def __init__(self, grouped: RefSample, index: np.ndarray):
+        self.grouped, self.index = grouped, index
+        self._runs: dict[str, np.ndarray] = {}
+
+    def _per_run(self, f: str) -> np.ndarray:
+        x = self._runs.get(f)
+        if x is None:
+            g = getattr(self.grouped, f)
+            # np.take gives a C-contiguous (K, B, 3); x[:, index] would give a transposed layout
+            x = self._runs[f] = g if g.shape[1] == len(self.index) else np.take(g, self.index, axis=1)
+        return x
+
+    q = property(lambda self: self._per_run("q"))
+    q_v = property(lambda self: self._per_run("q_v"))
+    q_a = property(lambda self: self._per_run("q_a"))
+
+    def kernel_args(self) -> tuple:
+        """The compiled chunk loop's ``ref`` argument (:mod:`mecanum_twin.kernels.chunk`)."""
+        g = self.grouped
+        return (*(np.ascontiguousarray(x) for x in (g.q, g.q_v, g.q_a)), self.index)
 
 
 class _Row:
-    """Row j of a chunk's reference, with the :class:`RefSample` attribute names."""
+    """Row j of a chunk's reference, per run, with the :class:`RefSample` attribute names."""
 
     __slots__ = ("q", "q_v", "q_a")
 
-    def __init__(self, ref: RefSample, j: int):
+    def __init__(self, ref: "_Sample", j: int):
         self.q, self.q_v, self.q_a = ref.q[j], ref.q_v[j], ref.q_a[j]
 
 

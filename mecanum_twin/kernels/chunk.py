@@ -22,7 +22,9 @@ Arguments (every array C-contiguous float64 unless said; B runs, K = the chunk's
   a run that diverges at step ``k`` gets ``alive`` False and ``k_last = k``) and the step's values, carried
   from one call to the next (``q`` the pose for the first step, ``y``, the estimate and ``tau_applied`` from
   the step before);
-* ``ref = (q, q_v, q_a)``, each (K, B, 3): the chunk's reference sample;
+* ``ref = (q, q_v, q_a, index)``: the chunk's reference sample per group of runs on the same path, each
+  (K, G, 3), and run b's group ``index[b]`` (B,) int64 (one evaluation per path; row ``j`` is expanded to the
+  runs for the controller, unless G = B and the groups are the runs);
 * ``bufs = (logged, rows, internals, slots)``: ``rows[i]`` (K, B, width) the :class:`~mecanum_twin.loop.SeriesLog`
   chunk buffer of a ``loop`` series, which gets row ``j`` from ``logged[i]``, one of the step's arrays above
   (equal-typed tuples, so any number of declared series); ``internals`` (n, K, kept, 3) the controller's
@@ -37,6 +39,8 @@ from __future__ import annotations
 import math
 import os
 import sys
+
+import numpy as np
 
 from . import controllers as _kc
 from . import jit
@@ -69,23 +73,38 @@ def _copy_row(src, dst, j):
 
 
 @jit
+def _expand(ref_q, ref_qv, ref_qa, index, j, rq, rqv, rqa):
+    """Row ``j`` of the groups' reference into the runs' rows (B, 3)."""
+    for b in range(rq.shape[0]):
+        g = index[b]
+        for a in range(3):
+            rq[b, a], rqv[b, a], rqa[b, a] = ref_q[j, g, a], ref_qv[j, g, a], ref_qa[j, g, a]
+
+
+@jit
 def chunk_body(ctrl, obs, cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
     """Steps ``ka .. kb-1`` on the ideal plant (the module docstring: the arguments)."""
     EpT, Eg, limited, U_max, T, t_grid, alive, k_last, q, q_v, y, qh, qvh, tau_app, tau, U, theta, U_asked, \
         internals = loop
-    ref_q, ref_qv, ref_qa = ref
+    ref_q, ref_qv, ref_qa, ref_index = ref
     logged, rows, bint, slots = bufs
     X = pargs[2][0]                       # the plant's state (6, B): rows q_p, q_v
     B = q.shape[0]
+    shared = ref_q.shape[1] < B           # runs share a path: row j expanded into these per step
+    rq, rqv, rqa = np.empty((B, 3)), np.empty((B, 3)), np.empty((B, 3))
     for k in range(ka, kb):
         j = k - k0
+        if shared:
+            _expand(ref_q, ref_qv, ref_qa, ref_index, j, rq, rqv, rqa)
+        else:
+            rq, rqv, rqa = ref_q[j], ref_qv[j], ref_qa[j]
         for b in range(B):                # PlantInfo.q_v: the true velocity before the step
             for a in range(3):
                 q_v[b, a] = X[3 + a, b]
         if k > 0:
             pose_measure(sargs, q, k, y)
             obs(oargs, y, tau_app, q_v, T, qh, qvh)
-        ctrl(cargs, y, qvh, ref_q[j], ref_qv[j], ref_qa[j], T, tau, internals)
+        ctrl(cargs, y, qvh, rq, rqv, rqa, T, tau, internals)
         for b in range(B):
             theta[b] = y[b, 2]
         voltage(EpT, theta, tau, U_asked)                                   # (23)
