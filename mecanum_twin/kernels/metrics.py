@@ -67,20 +67,26 @@ def _block_sum(a, lo, n):
 
 
 @jit
-def pairwise_sum(a, lo, n):
+def pairwise_stacks():
+    """The work arrays of :func:`pairwise_sum` (its walk's stacks: 64 levels of halving, any length), allocated
+    by the caller once for many sums."""
+    return np.empty((3 * 64, 2), np.int64), np.empty(64)
+
+
+@jit
+def pairwise_sum(a, lo, n, tasks, sums):
     """numpy's pairwise sum of ``a[lo:lo+n]`` (numpy/_core/src/umath/loops_utils.h.src, ``pairwise_sum``): a
     run of at most 128 terms is :func:`_block_sum`; a longer one is split at ``n/2`` rounded down to a multiple
-    of 8, the halves summed so and added. Walked with explicit stacks: numba's cache loads a recursive function
-    broken (a segmentation fault in the next process)."""
+    of 8, the halves summed so and added. Walked with explicit stacks (``tasks``, ``sums``:
+    :func:`pairwise_stacks`): numba's cache loads a recursive function broken (a segmentation fault in the next
+    process)."""
     if n <= _BLOCK:
         return _block_sum(a, lo, n)
-    task_lo, task_n = np.empty(3 * 64, np.int64), np.empty(3 * 64, np.int64)   # n = -1: add the last two sums
-    sums = np.empty(64)
-    task_lo[0], task_n[0] = lo, n
+    tasks[0, 0], tasks[0, 1] = lo, n            # (first, count); count -1: add the last two sums
     t, v = 1, 0
     while t > 0:
         t -= 1
-        lo_, n_ = task_lo[t], task_n[t]
+        lo_, n_ = tasks[t, 0], tasks[t, 1]
         if n_ < 0:
             v -= 1
             sums[v - 1] = sums[v - 1] + sums[v]
@@ -90,17 +96,18 @@ def pairwise_sum(a, lo, n):
         else:
             n2 = n_ // 2
             n2 -= n2 % 8
-            task_n[t] = -1                                        # after both halves: left + right
-            task_lo[t + 1], task_n[t + 1] = lo_ + n2, n_ - n2     # then the right half
-            task_lo[t + 2], task_n[t + 2] = lo_, n2               # the left half first
+            tasks[t, 1] = -1                                      # after both halves: left + right
+            tasks[t + 1, 0], tasks[t + 1, 1] = lo_ + n2, n_ - n2  # then the right half
+            tasks[t + 2, 0], tasks[t + 2, 1] = lo_, n2            # the left half first
             t += 3
     return sums[0]
 
 
 @jit
-def numpy_sum(a, n):
-    """``a[:n].sum()`` as numpy computes it for a contiguous row: 0.0 (add's identity) plus the pairwise sum."""
-    return 0.0 + pairwise_sum(a, 0, n)
+def numpy_sum(a, lo, n, tasks, sums):
+    """``a[lo:lo+n].sum()`` as numpy computes it for a contiguous row: 0.0 (add's identity) plus the pairwise
+    sum."""
+    return 0.0 + pairwise_sum(a, lo, n, tasks, sums)
 
 
 @jit
@@ -154,9 +161,9 @@ def update(state, sos, zi0, ref_q, ref_index, q, q_v, q_v_hat, U, tau, k0, n, k_
         zi = state
     B = q.shape[1]
     settle, settle_floor, response = fractions
-    e2, v2 = np.empty((3, n)), np.empty((3, n))
-    u1, h2 = np.empty(4 * n), np.empty(4 * n)     # flat: voltage a's rows at a*m .. a*m+m-1
-    w2 = np.empty(n)
+    # each run's terms, in numpy's order: axis a's rows at a*n .. a*n+m-1; the voltages flat, a*m .. a*m+m-1
+    e2, v2, u1, h2, w2 = np.empty(3 * n), np.empty(3 * n), np.empty(4 * n), np.empty(4 * n), np.empty(n)
+    tasks, sums = pairwise_stacks()
     in_reach = k0 + n - 1 >= k_window             # the chunk reaches the last window
     for b in range(B):
         g = ref_index[b]
@@ -178,10 +185,10 @@ def update(state, sos, zi0, ref_q, ref_index, q, q_v, q_v_hat, U, tau, k0, n, k_
             e0, e1 = ref_q[j, g, 0] - q[j, b, 0], ref_q[j, g, 1] - q[j, b, 1]
             e_t = wrap_angle(ref_q[j, g, 2] - q[j, b, 2])
             pos = xy_error(e0, e1)
-            e2[0, j], e2[1, j], e2[2, j] = e0 * e0, e1 * e1, e_t * e_t
+            e2[j], e2[n + j], e2[2 * n + j] = e0 * e0, e1 * e1, e_t * e_t
             for a in range(3):
                 d = q_v[j, b, a] - q_v_hat[j, b, a]
-                v2[a, j] = d * d
+                v2[a * n + j] = d * d
             pt0, pt1, pt2 = _max(pt0, abs(tau[j, b, 0])), _max(pt1, abs(tau[j, b, 1])), _max(pt2, abs(tau[j, b, 2]))
             k = k0 + j
             if k >= k_window:
@@ -207,12 +214,12 @@ def update(state, sos, zi0, ref_q, ref_index, q, q_v, q_v_hat, U, tau, k0, n, k_
         for t in range(4 * m):
             h2[t] *= h2[t]
         for a in range(3):
-            sq_e[b, a] += numpy_sum(e2[a], m)
-            sq_v[b, a] += numpy_sum(v2[a], m)
+            sq_e[b, a] += numpy_sum(e2, a * n, m, tasks, sums)
+            sq_v[b, a] += numpy_sum(v2, a * n, m, tasks, sums)
         count[b] += m
         if in_reach:
-            win_sq_pos[b] += numpy_sum(w2, m)
+            win_sq_pos[b] += numpy_sum(w2, 0, m, tasks, sums)
             win_n[b] += n_win
-        effort[b] += numpy_sum(u1, 4 * m)
-        hf_sq[b] += numpy_sum(h2, 4 * m)
+        effort[b] += numpy_sum(u1, 0, 4 * m, tasks, sums)
+        hf_sq[b] += numpy_sum(h2, 0, 4 * m, tasks, sums)
 
