@@ -1,0 +1,146 @@
+"""The streamed metrics' kernel (mecanum_twin/kernels/metrics.py) against numpy and scipy: numpy's pairwise sums
+and scipy's sosfilt bit for bit, and a chunk's metrics, with runs stopping mid-chunk, equal to numpy's
+reductions over each run's own rows."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.signal import sosfilt, sosfilt_zi
+
+from mecanum_twin.kernels import metrics as km
+from mecanum_twin.metrics import RESPONSE_FRACTION, SETTLING_FRACTION, RunningMetrics, chatter_filter, tracking_error
+
+RNG = np.random.default_rng(19)
+
+
+def _terms(n):
+    """Terms of mixed signs and magnitudes (2**-40 .. 2**40): any other grouping of their sum changes its bits."""
+    return RNG.standard_normal(n) * np.exp2(RNG.integers(-40, 40, n))
+
+
+def _bits(x):
+    return np.asarray(x, float).view(np.int64)
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 100, 128, 129, 400, 1000, 4099])
+def test_the_kernels_sums_are_numpys_pairwise_sums(n):
+    stacks = km.pairwise_stacks()
+    rows = [_terms(n) for _ in range(20)]
+    got = [km.numpy_sum(np.concatenate([_terms(5), r]), 5, n, *stacks) for r in rows]   # at an offset
+    assert np.array_equal(_bits(got), _bits([r.sum() for r in rows]))
+    if n > 8:   # the test can fail: a plain running sum, or numpy's sum from its first term, differs
+        assert not np.array_equal(_bits([np.cumsum(r)[-1] for r in rows]), _bits([r.sum() for r in rows]))
+        assert not np.array_equal(_bits([r[0] + km.pairwise_sum(r, 1, n - 1, *stacks) for r in rows]),
+                                  _bits([r.sum() for r in rows]))
+
+
+def test_the_kernels_filter_is_scipys_sosfilt():
+    sos = chatter_filter(1e-3)
+    U = RNG.standard_normal((3, 4, 257)) * 10.0
+    zi = sosfilt_zi(sos)[None, None] * U[:, :, :1, None]              # (runs, voltages, sections, 2)
+    want, zf = sosfilt(sos, U, axis=-1, zi=np.moveaxis(zi, 2, 0).copy())
+    for b in range(3):
+        x = U[b].reshape(-1).copy()
+        km.sosfilt4(sos, zi, b, x, 257)
+        assert np.array_equal(_bits(x.reshape(4, 257)), _bits(want[b]))
+    assert np.array_equal(_bits(np.moveaxis(zi, 2, 0)), _bits(zf))
+
+
+def _chunks(B, K, n_chunks):
+    """Chunk buffers (K, B, width) of B runs on one reference path (its (K, 1, 3) column)."""
+    def buf(w, scale, runs=B):
+        return [RNG.standard_normal((K, runs, w)) * scale for _ in range(n_chunks)]
+    ref, q = buf(3, 0.05, 1), buf(3, 0.05)
+    for c in q:
+        c[..., 2] *= 100.0                                   # headings that wrap
+    return ref, q, buf(3, 1.0), buf(3, 1.0), buf(4, 12.0), buf(3, 40.0)
+
+
+def _expected(chunks, K, k_last, k_window, T):
+    """Run by run, numpy's reductions over the run's own rows of each chunk (contiguous rows, as numpy sums them),
+    and scipy's sosfilt with its state carried: the metrics' definitions written plainly."""
+    ref, q, q_v, q_v_hat, U, tau = chunks
+    sos = chatter_filter(T)
+    out = []
+    for b in range(len(k_last)):
+        f = dict(sq_e=np.zeros(3), sq_v=np.zeros(3), n=0.0, win_max=np.full(3, -np.inf), win_sq_pos=0.0, win_n=0.0,
+                 peak_U=0.0, peak_tau=np.zeros(3), effort=0.0, hf_sq=0.0, last_out=-1, first_in=-1)
+        zi = None
+        for c in range(len(q)):
+            k0 = c * K
+            m = int(np.clip(k_last[b] + 1 - k0, 0, K))
+            e = np.ascontiguousarray(tracking_error(ref[c][:, 0], q[c][:, b]).T)      # (3, K)
+            pos = np.hypot(e[0], e[1])
+            u = np.ascontiguousarray(U[c][:, b].T)
+            if c == 0:
+                f["pos0"] = pos[0]
+                zi = sosfilt_zi(sos)[:, None, :] * u[None, :, 0, None]
+            hf, zi = sosfilt(sos, u, axis=-1, zi=zi)
+            v = np.ascontiguousarray((q_v[c][:, b] - q_v_hat[c][:, b]).T)
+            e, pos, u, hf, v = e[:, :m], pos[:m], u[:, :m], hf[:, :m], v[:, :m]
+            ks = k0 + np.arange(m)
+            f["sq_e"] += (e * e).sum(-1)
+            f["sq_v"] += (v * v).sum(-1)
+            f["n"] += m
+            if k0 + K - 1 >= k_window:
+                win = ks >= k_window
+                if win.any():
+                    f["win_max"] = np.maximum(f["win_max"], np.abs(e[:, win]).max(-1))
+                f["win_sq_pos"] += np.where(win, pos * pos, 0.0).sum()
+                f["win_n"] += win.sum()
+            if m:
+                f["peak_U"] = max(f["peak_U"], np.abs(u).max())
+                f["peak_tau"] = np.maximum(f["peak_tau"], np.abs(np.ascontiguousarray(tau[c][:m, b].T)).max(-1))
+            f["effort"] += np.abs(u).reshape(-1).sum()
+            f["hf_sq"] += (hf * hf).reshape(-1).sum()
+            band = max(SETTLING_FRACTION[0] * f["pos0"], SETTLING_FRACTION[1])
+            out_k = ks[pos > band]
+            f["last_out"] = int(out_k[-1]) if len(out_k) else f["last_out"]
+            in_k = ks[pos <= RESPONSE_FRACTION * f["pos0"]]
+            if f["first_in"] < 0 and len(in_k):
+                f["first_in"] = int(in_k[0])
+        out.append(f)
+    return out
+
+
+def test_a_chunks_metrics_are_numpys_reductions_over_each_runs_own_rows():
+    """Five runs over three 100-row chunks, the last window starting in the second: one complete, one stopping
+    mid-chunk (row 37 of the second), one at the first row of a chunk, one at the last row of the first, one
+    stopping in the first row of all."""
+    B, K, T = 5, 100, 1e-3
+    k_last = np.array([299, 137, 200, 99, 0], np.int64)
+    chunks = _chunks(B, K, 3)
+    ref, q, q_v, q_v_hat, U, tau = chunks
+    for c in range(3):           # run 1 near the path after its first row: a response and a settling time
+        q[c][:, 1, :2] = ref[c][:, 0, :2] + 1e-4 * RNG.standard_normal((K, 2))
+    q[0][0, 1, :2] += 0.05
+    met = RunningMetrics(B, 3 * K - 1, T)
+    met.k_window = 150
+    for c in range(3):
+        met.update(c * K, K, ref[c], np.zeros(B, np.int64), q[c], q_v[c], q_v_hat[c], U[c], tau[c], k_last)
+    want = _expected(chunks, K, k_last, met.k_window, T)
+    assert want[1]["first_in"] == 1 and want[1]["last_out"] == 0 and want[0]["win_n"] == 150
+    assert want[1]["win_n"] == 0 and want[4]["n"] == 1
+    for b, f in enumerate(want):
+        for key, v in f.items():
+            got = getattr(met, key)[b]
+            assert np.array_equal(np.asarray(got, float).view(np.int64), np.asarray(v, float).view(np.int64)), \
+                (b, key, got, v)
+
+
+def test_a_run_stopped_mid_chunk_gives_the_numbers_it_gives_alone():
+    """A run stopping at row 37 of a chunk, in a batch, and alone with only its rows: the same bits (numpy's
+    pairwise sum groups terms by their count, so zero padding would not do)."""
+    B, K, T = 3, 100, 1e-3
+    chunks = _chunks(B, K, 2)
+    k_last = np.array([199, 137, 199], np.int64)
+    batch, alone = RunningMetrics(B, 199, T), RunningMetrics(1, 199, T)
+    for c in range(2):
+        ref, q, q_v, q_v_hat, U, tau = (x[c] for x in chunks)
+        batch.update(c * K, K, ref, np.zeros(B, np.int64), q, q_v, q_v_hat, U, tau, k_last)
+        n = 100 if c == 0 else 38
+        own = (np.ascontiguousarray(x[:, 1:2]) for x in (q, q_v, q_v_hat, U, tau))
+        alone.update(c * K, n, ref, np.zeros(1, np.int64), *own, np.array([10**6]))
+    for a, b in zip(batch.state, alone.state):
+        assert np.array_equal(np.asarray(a[1], float).view(np.int64), np.asarray(b[0], float).view(np.int64))
+    assert batch.result(1, 137, False, 1.0, "m", "ideal") == alone.result(0, 137, False, 1.0, "m", "ideal")
