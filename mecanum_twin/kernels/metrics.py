@@ -35,34 +35,32 @@ def xy_error(e_x, e_y):
     return np.hypot(e_x, e_y)
 
 
-@jit
+@jit(inline="always")
 def _block_sum(a, lo, n):
     """numpy's pairwise sum of a run of ``n <= 128`` terms ``a[lo:lo+n]``: ``n < 8`` a plain loop from 0.0;
     else eight accumulators over the blocks of eight, combined ``((r0+r1)+(r2+r3))+((r4+r5)+(r6+r7))``, then
-    the rest added in order."""
+    the rest added in order. (Over a view with range indices: numba then drops its negative-index checks, twice
+    as fast as offsets into ``a``.)"""
+    x = a[lo:lo + n]
     if n < 8:
         res = 0.0
-        for i in range(lo, lo + n):
-            res += a[i]
+        for i in range(n):
+            res += x[i]
         return res
-    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-    i = lo + 8
-    end = lo + n - n % 8
-    while i < end:
-        r0 += a[i]
-        r1 += a[i + 1]
-        r2 += a[i + 2]
-        r3 += a[i + 3]
-        r4 += a[i + 4]
-        r5 += a[i + 5]
-        r6 += a[i + 6]
-        r7 += a[i + 7]
-        i += 8
+    r0, r1, r2, r3, r4, r5, r6, r7 = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
+    n8 = n - n % 8
+    for i in range(8, n8, 8):
+        r0 += x[i]
+        r1 += x[i + 1]
+        r2 += x[i + 2]
+        r3 += x[i + 3]
+        r4 += x[i + 4]
+        r5 += x[i + 5]
+        r6 += x[i + 6]
+        r7 += x[i + 7]
     res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < lo + n:
-        res += a[i]
-        i += 1
+    for i in range(n8, n):
+        res += x[i]
     return res
 
 
@@ -73,7 +71,7 @@ def pairwise_stacks():
     return np.empty((3 * 64, 2), np.int64), np.empty(64)
 
 
-@jit
+@jit(inline="always")
 def pairwise_sum(a, lo, n, tasks, sums):
     """numpy's pairwise sum of ``a[lo:lo+n]`` (numpy/_core/src/umath/loops_utils.h.src, ``pairwise_sum``): a
     run of at most 128 terms is :func:`_block_sum`; a longer one is split at ``n/2`` rounded down to a multiple
@@ -103,7 +101,7 @@ def pairwise_sum(a, lo, n, tasks, sums):
     return sums[0]
 
 
-@jit
+@jit(inline="always")
 def numpy_sum(a, lo, n, tasks, sums):
     """``a[lo:lo+n].sum()`` as numpy computes it for a contiguous row: 0.0 (add's identity) plus the pairwise
     sum."""
