@@ -409,8 +409,11 @@ class _References:
 
     def sample(self, t: np.ndarray) -> "_Sample":
         s = [g(t) for g in self.groups]
-        return _Sample(RefSample(*(np.stack([getattr(x, f) for x in s], 1) for f in ("q", "q_v", "q_a"))),
-                       self.index)
+
+        def columns(f):     # (K, G, 3); one path (a run alone, a batch on one path): a view, no copy
+            return (np.ascontiguousarray(getattr(s[0], f)[:, None]) if len(s) == 1 else
+                    np.stack([getattr(x, f) for x in s], 1))
+        return _Sample(RefSample(columns("q"), columns("q_v"), columns("q_a")), self.index)
 
 
 class _Sample:
