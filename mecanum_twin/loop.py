@@ -7,10 +7,12 @@ helpers. Time runs in chunks of :data:`CHUNK_STEPS` control steps: the reference
 metrics, the kept runs' series, the monitors and the progress hook are updated per chunk (:class:`SeriesLog`).
 
 When every block is a built-in with a kernel (the built-in controllers and observers, the ideal plant with
-built-in disturbances), each chunk's steps run instead in one compiled call of the same kernels in the same
-order (:mod:`mecanum_twin.kernels.chunk`, driven by :class:`_CompiledChunks`): the same bits, the per-chunk numpy
-work unchanged. ``ClosedLoop(..., compiled=False)`` or ``MECANUM_TWIN_COMPILED=0`` in the environment keeps every
-batch on the Python loop (a block of the user's own always runs there).
+built-in disturbances, the twin on one thread), each chunk's steps run instead in one compiled call of the same
+kernels in the same order (:mod:`mecanum_twin.kernels.chunk`, driven by :class:`_CompiledChunks`): the same bits.
+The per-chunk work is the same on both paths: the reference sampled once per path, the metrics' one compiled
+update (:mod:`mecanum_twin.kernels.metrics`), the kept runs' series. ``ClosedLoop(..., compiled=False)`` or
+``MECANUM_TWIN_COMPILED=0`` in the environment keeps every batch on the Python loop (a block of the user's own
+always runs there).
 """
 from __future__ import annotations
 
@@ -25,7 +27,7 @@ from .kernels import chunk as _chunk
 from .kernels.blocks import kernel_of
 from .kernels.vmap import supply_limit
 from .kinematics import VoltageMap, wheel_speeds
-from .metrics import RunningMetrics, tracking_error
+from .metrics import RunningMetrics
 from .references import RefSample
 from .results import BatchResult, Result
 from .sensing import PoseSensor
@@ -213,9 +215,10 @@ class SeriesLog:
     """The logged series of :data:`mecanum_twin.series.SERIES`: per-chunk buffers for the batch, full-length
     arrays for the kept runs, and the metrics fed per chunk.
 
-    Chunk buffers are (K, B, width): one contiguous row write per step, transposed once per chunk for the
-    metrics. ``loop`` series are buffered for every run (the metrics read them); ``plant`` series and the
-    groups for the kept runs only, as (K, kept, width), created when a value is first seen."""
+    Chunk buffers are (K, B, width): one contiguous row write per step, read in that layout by the metrics'
+    kernel. ``loop`` series are buffered for every run (the metrics read them); ``reference`` series per group
+    of runs on the same path, (K, G, width), run i's column ``ref_index[i]``; ``plant`` series and the groups for
+    the kept runs only, as (K, kept, width), created when a value is first seen."""
 
     def __init__(self, B: int, t_grid, keep, plant, monitors):
         self.plant, self.monitors = plant, monitors
@@ -225,6 +228,8 @@ class SeriesLog:
         self.plant_series = [(s.name, attrgetter(s.read)) for s in of_source("plant")]
         self.groups = [(g.name, g.prefix, attrgetter(g.read)) for g in GROUPS]
         self.buf = {s.name: np.zeros((CHUNK_STEPS, B, s.width)) for s in of_source("loop")}
+        self.ref_names = {s.name for s in of_source("reference")}   # buffers of the reference's groups, (K, G, w)
+        self.ref_index = np.arange(B, dtype=np.int64)                  # run b's column of those
         self.sparse: dict[str, np.ndarray] = {}      # kept runs only: plant series, group members (by log key)
         self.members = {g.name: [] for g in GROUPS}   # each group's members seen, by log key, in order
         n = len(t_grid)
@@ -232,9 +237,11 @@ class SeriesLog:
                                          for s in ARRAYS if s.source != "time" and not s.optional}}
                      for i in keep}
 
-    def reference(self, ref: RefSample) -> None:
+    def reference(self, ref: "_Sample") -> None:
+        """The chunk's reference sample, per group of runs."""
         for s in of_source("reference"):
-            self.buf[s.name] = getattr(ref, s.read)
+            self.buf[s.name] = getattr(ref.grouped, s.read)
+        self.ref_index = ref.index
 
     def step(self, j: int, loop) -> None:
         """Row ``j`` of the chunk from the loop's values of this step."""
@@ -299,20 +306,15 @@ class SeriesLog:
                 mon.on_chunk(self.logs[i], k0, k0 + max(0, min(n, int(k_last[i]) + 1 - k0)))
 
     def feed_metrics(self, metrics: RunningMetrics, k0: int, n: int, k_last) -> None:
+        """The chunk's first ``n`` rows into the metrics, read in the buffers' own (K, B, width) layout."""
         buf = self.buf
-        valid = np.arange(k0, k0 + n)[None, :] <= k_last[:, None]
-        # (B, axes, n), contiguous: every metric reduction runs along the last axis, the same for any B (the
-        # element-wise differences are taken before the transpose: one transpose each instead of two)
-        def per_run(x):
-            return np.ascontiguousarray(x.transpose(1, 2, 0))
-        e = per_run(tracking_error(buf["q_ref"][:n], buf["q"][:n]))
-        v_err = per_run(buf["q_v"][:n] - buf["q_v_hat"][:n])
-        metrics.update(k0, e, per_run(buf["U"][:n]), per_run(buf["tau"][:n]), v_err, valid)
+        metrics.update(k0, n, buf["q_ref"], self.ref_index, buf["q"], buf["q_v"], buf["q_v_hat"], buf["U"],
+                       buf["tau"], k_last)
 
     def write_kept(self, log: dict, slot: int, i: int, k0: int, m: int) -> None:
         """Run ``i``'s (kept slot ``slot``) rows ``k0 .. k0+m-1``."""
         for name, arr in self.buf.items():
-            log[name][k0:k0 + m] = arr[:m, i]
+            log[name][k0:k0 + m] = arr[:m, self.ref_index[i] if name in self.ref_names else i]
         for key, arr in self.sparse.items():
             if key not in log:
                 log[key] = np.full((len(log["t"]), arr.shape[2]), np.nan)
@@ -384,7 +386,7 @@ class _CompiledChunks:
     def chunk(self, k0: int, k1: int) -> None:
         """Steps ``k0 .. k1-1`` (one chunk); ``loop.k``/``loop.done``: the last step computed."""
         lp, T, plant = self.lp, self.lp.T, self.lp.plant
-        ref = tuple(np.ascontiguousarray(getattr(lp.ref, f)) for f in ("q", "q_v", "q_a"))
+        ref = lp.ref.kernel_args()
         span = getattr(plant, "kernel_span", None)      # a plant whose inputs are ready for a stretch of steps
         ka = k0
         while ka < k1:
@@ -424,26 +426,56 @@ def _grouped(objs, key):
 
 
 class _References:
-    """Each run's reference sampled per chunk, laid out per step: (K, B, 3), so row j is a contiguous (B, 3)
-    array (numpy runs a (1, 3) or strided operand against (B, 3) several times slower). Runs on the same path
-    share one evaluation."""
+    """Each run's reference sampled per chunk: one evaluation per group of runs on the same path
+    (:meth:`sample`: a :class:`_Sample`)."""
 
     def __init__(self, refs):
-        self.groups, self.index = _grouped(refs, lambda r: getattr(r, "key", None) or id(r))
+        self.groups, index = _grouped(refs, lambda r: getattr(r, "key", None) or id(r))
+        self.index = index.astype(np.int64)
 
-    def sample(self, t: np.ndarray) -> RefSample:
+    def sample(self, t: np.ndarray) -> "_Sample":
         s = [g(t) for g in self.groups]
-        # np.take gives a C-contiguous (K, B, 3); x[:, index] would give a transposed layout
-        return RefSample(*(np.take(np.stack([getattr(x, f) for x in s], 1), self.index, axis=1)
-                           for f in ("q", "q_v", "q_a")))
+
+        def columns(f):     # (K, G, 3); one path (a run alone, a batch on one path): a view, no copy
+            return (np.ascontiguousarray(getattr(s[0], f)[:, None]) if len(s) == 1 else
+                    np.stack([getattr(x, f) for x in s], 1))
+        return _Sample(RefSample(columns("q"), columns("q_v"), columns("q_a")), self.index)
+
+
+class _Sample:
+    """A chunk's reference sample: ``grouped`` (a :class:`RefSample` of (K, G, 3) arrays, one column per group of
+    runs on the same path) and ``index`` (B,) int64, run b's column. ``q``, ``q_v``, ``q_a`` are per run,
+    (K, B, 3) C-contiguous (row j a contiguous (B, 3): numpy runs a strided operand several times slower), made
+    on first use: the Python loop's controller reads them; the compiled loop and the metrics read the groups."""
+
+    def __init__(self, grouped: RefSample, index: np.ndarray):
+        self.grouped, self.index = grouped, index
+        self._runs: dict[str, np.ndarray] = {}
+
+    def _per_run(self, f: str) -> np.ndarray:
+        x = self._runs.get(f)
+        if x is None:
+            g = getattr(self.grouped, f)
+            # np.take gives a C-contiguous (K, B, 3); x[:, index] would give a transposed layout
+            x = self._runs[f] = g if g.shape[1] == len(self.index) else np.take(g, self.index, axis=1)
+        return x
+
+    q = property(lambda self: self._per_run("q"))
+    q_v = property(lambda self: self._per_run("q_v"))
+    q_a = property(lambda self: self._per_run("q_a"))
+
+    def kernel_args(self) -> tuple:
+        """The compiled chunk loop's ``ref`` argument (:mod:`mecanum_twin.kernels.chunk`)."""
+        g = self.grouped
+        return (*(np.ascontiguousarray(x) for x in (g.q, g.q_v, g.q_a)), self.index)
 
 
 class _Row:
-    """Row j of a chunk's reference, with the :class:`RefSample` attribute names."""
+    """Row j of a chunk's reference, per run, with the :class:`RefSample` attribute names."""
 
     __slots__ = ("q", "q_v", "q_a")
 
-    def __init__(self, ref: RefSample, j: int):
+    def __init__(self, ref: "_Sample", j: int):
         self.q, self.q_v, self.q_a = ref.q[j], ref.q_v[j], ref.q_a[j]
 
 

@@ -5,11 +5,13 @@ every block of the batch is a built-in with a kernel. :class:`mecanum_twin.loop.
 Per control step ``k`` (row ``j = k - k0`` of the chunk), in :meth:`ClosedLoop.step`'s order and with its
 kernels: the plant's true velocity; for ``k > 0`` the pose sensor and the observer; the controller; the
 voltage map (23); the supply limit; row ``j`` of the chunk buffers; divergence per run (the alive mask); then,
-unless the batch stops, the plant step and its pose (stopped runs read 0). Payload events stay Python: a call
-ends before an event step. The same functions in the same order give the same bits as the Python loop.
+unless the batch stops, the plant step and its pose (stopped runs read 0), through the plant's four kernels
+(``info``, ``step``, ``measure``, and ``log`` for its kept runs' own series: the ideal plant's in
+:mod:`~mecanum_twin.kernels.ideal`, the twin's in :mod:`~mecanum_twin.kernels.twin`, whose entries are in
+:mod:`~mecanum_twin.kernels.twin_chunk`). Payload events stay Python: a call ends before an event step. The same functions in the same order give the same bits as the Python loop.
 
 Cache: numba never caches a compiled function that takes a kernel as an argument or closes over one, so each
-(controller, observer) pair has a module-level entry point (:data:`ENTRIES`) whose kernels are globals and
+(controller, observer) pair has a module-level entry point (:data:`ENTRIES`) naming its kernels as other modules' attributes and
 which passes them to the shared body; each compiles on its first call (tens of seconds on a loaded 2-core
 machine, the body and every kernel it calls compiled into it) and is then read from the on-disk cache of
 :mod:`mecanum_twin.kernels` (a directory per state of the package's sources), about 0.2 s per process.
@@ -22,7 +24,9 @@ Arguments (every array C-contiguous float64 unless said; B runs, K = the chunk's
   a run that diverges at step ``k`` gets ``alive`` False and ``k_last = k``) and the step's values, carried
   from one call to the next (``q`` the pose for the first step, ``y``, the estimate and ``tau_applied`` from
   the step before);
-* ``ref = (q, q_v, q_a)``, each (K, B, 3): the chunk's reference sample;
+* ``ref = (q, q_v, q_a, index)``: the chunk's reference sample per group of runs on the same path, each
+  (K, G, 3), and run b's group ``index[b]`` (B,) int64 (one evaluation per path; row ``j`` is expanded to the
+  runs for the controller, unless G = B and the groups are the runs);
 * ``bufs = (logged, rows, internals, slots)``: ``rows[i]`` (K, B, width) the :class:`~mecanum_twin.loop.SeriesLog`
   chunk buffer of a ``loop`` series, which gets row ``j`` from ``logged[i]``, one of the step's arrays above
   (equal-typed tuples, so any number of declared series); ``internals`` (n, K, kept, 3) the controller's
@@ -37,6 +41,8 @@ from __future__ import annotations
 import math
 import os
 import sys
+
+import numpy as np
 
 from . import controllers as _kc
 from . import jit
@@ -70,21 +76,37 @@ def _copy_row(src, dst, j):
 
 
 @jit
+def _expand(ref_q, ref_qv, ref_qa, index, j, rq, rqv, rqa):
+    """Row ``j`` of the groups' reference into the runs' rows (B, 3)."""
+    for b in range(rq.shape[0]):
+        g = index[b]
+        for a in range(3):
+            rq[b, a], rqv[b, a], rqa[b, a] = ref_q[j, g, a], ref_qv[j, g, a], ref_qa[j, g, a]
+
+
+@jit
 def chunk_body(ctrl, obs, plant_info, plant_step, plant_measure, plant_log, cargs, oargs, pargs, sargs, loop, ref,
                bufs, ka, kb, k0, N):
-    """Steps ``ka .. kb-1`` (the module docstring: the arguments); ``plant_*`` the plant's kernels (:func:`ideal_body`'s, or the twin's in :mod:`mecanum_twin.kernels.twin`)."""
+    """Steps ``ka .. kb-1`` (the module docstring: the arguments); ``plant_*`` the plant's kernels (the ideal
+    plant's, :mod:`mecanum_twin.kernels.ideal`, or the twin's, :mod:`mecanum_twin.kernels.twin`)."""
     EpT, Eg, limited, U_max, T, t_grid, alive, k_last, q, q_v, y, qh, qvh, tau_app, tau, U, theta, U_asked, \
         internals = loop
-    ref_q, ref_qv, ref_qa = ref
+    ref_q, ref_qv, ref_qa, ref_index = ref
     logged, rows, bint, slots = bufs
     B = q.shape[0]
+    shared = ref_q.shape[1] < B           # runs share a path: row j expanded into these per step
+    rq, rqv, rqa = np.empty((B, 3)), np.empty((B, 3)), np.empty((B, 3))
     for k in range(ka, kb):
         j = k - k0
+        if shared:
+            _expand(ref_q, ref_qv, ref_qa, ref_index, j, rq, rqv, rqa)
+        else:
+            rq, rqv, rqa = ref_q[j], ref_qv[j], ref_qa[j]
         plant_info(pargs, q_v)            # PlantInfo.q_v: the true velocity before the step
         if k > 0:
             pose_measure(sargs, q, k, y)
             obs(oargs, y, tau_app, q_v, T, qh, qvh)
-        ctrl(cargs, y, qvh, ref_q[j], ref_qv[j], ref_qa[j], T, tau, internals)
+        ctrl(cargs, y, qvh, rq, rqv, rqa, T, tau, internals)
         for b in range(B):
             theta[b] = y[b, 2]
         voltage(EpT, theta, tau, U_asked)                                   # (23)
