@@ -110,6 +110,7 @@ class MujocoPlant(Plant):
         self._r = np.array([p.r for p in self.params])
         self._dblock: np.ndarray | None = None   # (B, K, 3) disturbance evaluated ahead (see _delta)
         self._mirror = None                      # the compiled loop's MjData per run (kernel_args)
+        self._cursor = np.zeros(1, np.int64)     # the block row of its next physics step (kernel_span)
         self._dt0 = 0.0
         self._theta = np.zeros(B)
         self._all = np.arange(B)
@@ -234,7 +235,7 @@ class MujocoPlant(Plant):
         start (at most ``kb``), the block then serving every physics step before it (as :meth:`step` would)."""
         n = round(dt / self.h)
         _, j0 = self._delta(float(t_grid[ka]), n)
-        self._cursor = np.array([j0], np.int64)
+        self._cursor[0] = j0
         k = ka + 1
         while k < kb and self._block_row(float(t_grid[k]), n) == j0 + (k - ka) * n:
             k += 1
