@@ -218,13 +218,17 @@ class SeriesLog:
     Chunk buffers are (K, B, width): one contiguous row write per step, read in that layout by the metrics'
     kernel. ``loop`` series are buffered for every run (the metrics read them); ``reference`` series per group
     of runs on the same path, (K, G, width), run i's column ``ref_index[i]``; ``plant`` series and the groups for
-    the kept runs only, as (K, kept, width), created when a value is first seen."""
+    the kept runs only, as (K, kept, width), created when a value is first seen. With no run kept, only the
+    ``loop`` series the metrics read are written (:attr:`written`): the others would never be read."""
+
+    METRICS_READ = ("q", "q_v", "q_v_hat", "U", "tau")    # the loop series :meth:`feed_metrics` passes on
 
     def __init__(self, B: int, t_grid, keep, plant, monitors):
         self.plant, self.monitors = plant, monitors
         self.kept = np.array(keep, int)
         self.slots = None if len(self.kept) == B else self.kept    # None: every run is kept
-        self.loop_series = [(s.name, attrgetter(s.read)) for s in of_source("loop")]
+        self.written = {s.name for s in of_source("loop") if len(self.kept) or s.name in self.METRICS_READ}
+        self.loop_series = [(s.name, attrgetter(s.read)) for s in of_source("loop") if s.name in self.written]
         self.plant_series = [(s.name, attrgetter(s.read)) for s in of_source("plant")]
         self.groups = [(g.name, g.prefix, attrgetter(g.read)) for g in GROUPS]
         self.buf = {s.name: np.zeros((CHUNK_STEPS, B, s.width)) for s in of_source("loop")}
@@ -308,8 +312,7 @@ class SeriesLog:
     def feed_metrics(self, metrics: RunningMetrics, k0: int, n: int, k_last) -> None:
         """The chunk's first ``n`` rows into the metrics, read in the buffers' own (K, B, width) layout."""
         buf = self.buf
-        metrics.update(k0, n, buf["q_ref"], self.ref_index, buf["q"], buf["q_v"], buf["q_v_hat"], buf["U"],
-                       buf["tau"], k_last)
+        metrics.update(k0, n, buf["q_ref"], self.ref_index, *(buf[name] for name in self.METRICS_READ), k_last)
 
     def write_kept(self, log: dict, slot: int, i: int, k0: int, m: int) -> None:
         """Run ``i``'s (kept slot ``slot``) rows ``k0 .. k0+m-1``."""
@@ -376,8 +379,9 @@ class _CompiledChunks:
         log.filled("internals", names, list(internals))
         carried = self.args[8:]
         series = of_source("loop")
+        write = np.array([s.name in log.written for s in series], bool)     # the rows of the others: never read
         self.bufs = (tuple(carried[self.READS[s.read]] for s in series), tuple(log.buf[s.name] for s in series),
-                     internals, np.ascontiguousarray(log.kept, np.int64))
+                     write, internals, np.ascontiguousarray(log.kept, np.int64))
         self.event_steps = sorted(loop.events)
         # a plant that logs its own series in the compiled loop (the twin): their chunk buffers, kept runs only
         self.plant_logged = log.plant_buffers(getattr(loop.plant, "KERNEL_SERIES", ()))

@@ -27,8 +27,9 @@ Arguments (every array C-contiguous float64 unless said; B runs, K = the chunk's
 * ``ref = (q, q_v, q_a, index)``: the chunk's reference sample per group of runs on the same path, each
   (K, G, 3), and run b's group ``index[b]`` (B,) int64 (one evaluation per path; row ``j`` is expanded to the
   runs for the controller, unless G = B and the groups are the runs);
-* ``bufs = (logged, rows, internals, slots)``: ``rows[i]`` (K, B, width) the :class:`~mecanum_twin.loop.SeriesLog`
-  chunk buffer of a ``loop`` series, which gets row ``j`` from ``logged[i]``, one of the step's arrays above
+* ``bufs = (logged, rows, write, internals, slots)``: ``rows[i]`` (K, B, width) the
+  :class:`~mecanum_twin.loop.SeriesLog` chunk buffer of a ``loop`` series, which gets row ``j`` from
+  ``logged[i]``, one of the step's arrays above, where ``write[i]`` (bool: a series nobody reads is not copied)
   (equal-typed tuples, so any number of declared series); ``internals`` (n, K, kept, 3) the controller's
   internals of the kept runs ``slots`` (int64);
 * ``ka, kb, k0, N``: the steps ``ka .. kb-1`` of the chunk starting at ``k0``, of a run of ``N`` steps.
@@ -92,7 +93,7 @@ def chunk_body(ctrl, obs, plant_info, plant_step, plant_measure, plant_log, carg
     EpT, Eg, limited, U_max, T, t_grid, alive, k_last, q, q_v, y, qh, qvh, tau_app, tau, U, theta, U_asked, \
         internals = loop
     ref_q, ref_qv, ref_qa, ref_index = ref
-    logged, rows, bint, slots = bufs
+    logged, rows, write, bint, slots = bufs
     B = q.shape[0]
     shared = ref_q.shape[1] < B           # runs share a path: row j expanded into these per step
     rq, rqv, rqa = np.empty((B, 3)), np.empty((B, 3)), np.empty((B, 3))
@@ -112,7 +113,8 @@ def chunk_body(ctrl, obs, plant_info, plant_step, plant_measure, plant_log, carg
         voltage(EpT, theta, tau, U_asked)                                   # (23)
         supply_limit(Eg, limited, U_max, theta, tau, U_asked, U, tau_app)   # [supply] U_max
         for i in range(len(logged)):
-            _copy_row(logged[i], rows[i], j)
+            if write[i]:
+                _copy_row(logged[i], rows[i], j)
         for m in range(internals.shape[0]):
             for s in range(slots.shape[0]):
                 for a in range(3):
