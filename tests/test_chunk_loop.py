@@ -132,6 +132,20 @@ def test_kept_subsets(monkeypatch, calls, keep):
     _both(monkeypatch, calls, [_sc(seed=i) for i in range(4)], keep=keep)
 
 
+@pytest.mark.parametrize("compiled", ["1", "0"])
+def test_with_no_run_kept_only_the_metrics_series_are_written(monkeypatch, compiled):
+    """keep=() skips the rows of the loop series the metrics do not read: the figures are those of the same
+    batch with every run kept (a series the metrics read but not written would leave them reading zeros)."""
+    monkeypatch.setenv(L.COMPILED_ENV, compiled)
+    scs = [_sc(seed=i, **({"supply": {"U_max": 3.0}} if i == 1 else {})) for i in range(3)]
+    alone, kept = simulate_batch(scs, keep=()), simulate_batch(scs, keep="all")
+    for x, y in zip(alone, kept):
+        mx, my = ({k: v for k, v in m.items() if k not in TIMING_KEYS} for m in (x.metrics, y.metrics))
+        assert mx.keys() == my.keys() and all(_same_value(mx[k], my[k]) for k in mx)
+    log = L.SeriesLog(3, np.arange(3.0), (), None, [])
+    assert log.written == set(L.SeriesLog.METRICS_READ) < {name for name in log.buf}
+
+
 def test_the_ideal_plants_options_and_effects(monkeypatch, calls):
     effects = {"F_c": 0.4, "motor_delay": 0.003, "R_a_scale": [1.0, 1.05, 0.95, 1.0]}
     scs = [_sc(plant_params=effects), _sc(plant_params={"motor_delay": 0.0015})]
