@@ -14,6 +14,10 @@ reference sampling, metrics, kept series). Both paths' numbers are checked equal
 Python loop, each against the bare engine: the time inside MuJoCo's ``mj_step`` calls of the compiled run
 (``Result.engine_time_s``; the Python loop's own figure also counts MuJoCo's Batch wrapper, shown beside it),
 target <= 1.5x.
+
+``--kernels``: each kernel of the B = ``--batch`` chunk loop timed alone, called from Python on the batch's own
+arguments (its per-call overhead, about 3 us, included: a few ns per run), in ns per run: where the compiled
+calls' time goes.
 """
 from __future__ import annotations
 
@@ -98,6 +102,40 @@ def show(best: dict, steps: int, digits: int, target: float) -> None:
               + (f"   target <= {target:g} us" if compiled else ""))
 
 
+def kernel_times(sc, B: int, repeats: int = 200) -> None:
+    """Each block kernel of ``B`` runs of ``sc`` alone, ns per run (the loop started, one step's arguments)."""
+    from mecanum_twin.kernels import sensing as ks, vmap as kv  # noqa: PLC0415
+    from mecanum_twin.simulate import build_blocks  # noqa: PLC0415
+    scs = [dataclasses.replace(sc, seed=i) for i in range(B)]
+    plant, obs, ctrl = build_blocks(scs)
+    lp = L.ClosedLoop(scs, plant, obs, ctrl, (), ())
+    lp.start()
+    T, z = lp.T, (lambda w: np.zeros((B, w)))
+    y, q, qv, qh, qvh, tau, tau_app, U, Ua = (np.array(lp.y), np.array(lp.y), z(3), z(3), z(3), z(3), z(3),
+                                              z(4), z(4))
+    ref = np.ascontiguousarray(np.broadcast_to(lp.refs.sample(lp.t_grid[:1]).q[0], (B, 3)))
+    th, ints, alive = np.ascontiguousarray(y[:, 2]), np.zeros((len(ctrl.INTERNALS), B, 3)), np.ones(B, bool)
+    ca, oa, pa, sa = ctrl.kernel_args(T), obs.kernel_args(T), plant.kernel_args(T), lp.sensor.kernel_args()
+    lp.sensor.ready(repeats + 1)
+    calls = {"controller": lambda: ctrl.kernel(ca, y, qvh, ref, z(3), z(3), T, tau, ints),
+             "observer": lambda: obs.kernel(oa, y, tau_app, qv, T, qh, qvh),
+             "voltage map (23)": lambda: kv.voltage(lp.vmap.EpT_cols, th, tau, Ua),
+             "supply limit": lambda: kv.supply_limit(lp.vmap.Eg_cols, lp.supply.limited, lp.supply.U_max, th, tau,
+                                                     Ua, U, tau_app),
+             "ideal plant": lambda: plant.kernel(pa, U, 0.0, alive),
+             "pose sensor": lambda: ks.pose_measure(sa, q, 1, y)}
+    print(f"\nkernels alone, B = {B}, ns per run (best of 3 x {repeats} calls)")
+    for name, f in calls.items():
+        f()
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                f()
+            best = min(best, (time.perf_counter() - t0) / repeats / B * 1e9)
+        print(f"  {name:18s} {best:7.1f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
@@ -105,6 +143,7 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=500)
     ap.add_argument("--batch-seconds", type=float, default=4.0, help="the batch's duration [s]")
     ap.add_argument("--twin", action="store_true")
+    ap.add_argument("--kernels", action="store_true")
     args = ap.parse_args()
     print(f"{cpu_name()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, numpy {np.__version__}; "
           f"load average {os.getloadavg()[0]:.1f}")
@@ -120,6 +159,8 @@ def main() -> None:
     best = measure(scs, args.repeats, (), calls)
     print(f"\nideal, B = {args.batch} (metrics only), {args.batch_seconds:g} s, {N} steps: us per run-step")
     show(best, N * len(scs), 3, TARGET_BATCH)
+    if args.kernels:
+        kernel_times(sc, args.batch)
     if args.twin:
         tw = load_scenario("circle", [f"duration={args.batch_seconds:g}", "plant=mujoco"])
         best = {}
