@@ -4,7 +4,9 @@ B runs advance together: one ``mujoco.batch.Batch`` (MuJoCo's own thread pool ov
 bit-identical to one ``MjData`` per run at any thread count), each run on its own ``MjModel`` (built from its
 ``Params``, copied per run so that a payload change on run i leaves run j alone). What the plant reads back
 (pose, velocities, wheel speeds, contact slip) comes from the batch's bound arrays in numpy, for the whole
-batch at once; the only Python per physics step is the disturbance write and the batch call.
+batch at once; the only Python per physics step is the disturbance write and the batch call. On one thread a
+compiled chunk loop steps each run's own ``MjData`` instead, with the same arithmetic compiled
+(:meth:`kernel_args`, :mod:`mecanum_twin.kernels.twin`), its state through the batch rows.
 
 Conventions are the paper's: pose ``(x, y, theta)`` with ``theta = psi + pi/2`` (``psi`` the chassis yaw,
 eq. 1), the disturbance ``delta(t)`` of eq. (26) a world-frame generalized force ``(F_x, F_y, M_z)`` on the
