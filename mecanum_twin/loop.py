@@ -24,7 +24,7 @@ import numpy as np
 
 from . import kernels
 from .kernels import chunk as _chunk
-from .kernels.blocks import kernel_of
+from .kernels.blocks import kernel_of, plant_kernel
 from .kernels.vmap import supply_limit
 from .kinematics import VoltageMap, wheel_speeds
 from .metrics import RunningMetrics
@@ -344,7 +344,6 @@ class _CompiledChunks:
     B = 1 and 15 ms at B = 500, RSTSM-HGO: benchmarks/loop_speed.py's share in the compiled calls), and the rows
     of the calls done are kept."""
 
-    PLANT_METHODS = ("step", "measure", "info")     # the plant's methods the compiled loop stands in for
     # the step's values a declared ``loop`` series may read (mecanum_twin.series), by their index in the
     # compiled loop's carried arrays (kernels/chunk.py, ``loop[8:]``); a series reading anything else (a new
     # entry of SERIES) runs the batch on the Python loop
@@ -356,9 +355,8 @@ class _CompiledChunks:
         own block, a subclass overriding a kernel's method, a user's own disturbance on the ideal plant, the twin
         on several threads or with its viewer)."""
         plant = loop.plant
-        kernel = getattr(plant, "kernel", None)
-        if not (kernel is not None and all(kernel_of(plant, m) is kernel for m in _CompiledChunks.PLANT_METHODS)
-                and getattr(plant, "compiled", False)
+        kernel = plant_kernel(plant)
+        if not (kernel is not None and getattr(plant, "compiled", False)
                 and all(s.read in _CompiledChunks.READS for s in of_source("loop"))):
             return None
         fn = _chunk.entry(kernel_of(loop.controller, "compute"), kernel_of(loop.observer, "update"), kernel)
@@ -383,30 +381,26 @@ class _CompiledChunks:
         self.bufs = (tuple(carried[self.READS[s.read]] for s in series), tuple(log.buf[s.name] for s in series),
                      write, internals, np.ascontiguousarray(log.kept, np.int64))
         self.event_steps = sorted(loop.events)
-        # a plant that logs its own series in the compiled loop (the twin): their chunk buffers, kept runs only
-        self.plant_logged = log.plant_buffers(getattr(loop.plant, "KERNEL_SERIES", ()))
+        # the series a plant logs itself in the compiled loop (the twin's): their chunk buffers, kept runs only
+        self.plant_logged = log.plant_buffers(loop.plant.KERNEL_SERIES)
         _chunk.announce_compile(fn, f"the chunk loop for {ctrl.name}-{loop.observer.name}")
 
     def chunk(self, k0: int, k1: int) -> None:
         """Steps ``k0 .. k1-1`` (one chunk); ``loop.k``/``loop.done``: the last step computed."""
         lp, T, plant = self.lp, self.lp.T, self.lp.plant
         ref = lp.ref.kernel_args()
-        span = getattr(plant, "kernel_span", None)      # a plant whose inputs are ready for a stretch of steps
         ka = k0
         while ka < k1:
             lp.apply_events(ka)
-            kb = next((e for e in self.event_steps if ka < e < k1), k1)
-            if span is not None:
-                kb = span(lp.t_grid, ka, kb, T)
+            kb = plant.kernel_span(lp.t_grid, ka, next((e for e in self.event_steps if ka < e < k1), k1), T)
             lp.sensor.ready(kb - ka)
             was = lp.alive.copy()
-            pargs = plant.kernel_args(T) if span is None else plant.kernel_args(T, self.plant_logged)
+            pargs = plant.kernel_args(T, self.plant_logged)
             try:
                 k = self.fn(lp.controller.kernel_args(T), lp.observer.kernel_args(T), pargs,
                             lp.sensor.kernel_args(), self.args, ref, self.bufs, ka, kb, k0, lp.N)
             finally:
-                if span is not None:
-                    plant.kernel_done()
+                plant.kernel_done()
             lp.k = lp.done = k
             if not lp.alive.all():
                 for i in np.nonzero(was & ~lp.alive)[0]:

@@ -61,3 +61,17 @@ def kernel_of(block, method: str):
     if owner is None or defines is None:    # attributes forwarded from another object (a wrapper): not ours
         return None
     return kernel if issubclass(owner, defines) else None
+
+
+PLANT_METHODS = ("step", "measure", "info")     # the plant's methods a compiled loop stands in for
+
+
+def plant_kernel(plant):
+    """``plant.kernel`` (its step's kernel) when the plant's ``step``, ``measure`` and ``info`` are those of the
+    class that gave it, not a subclass's nor the instance's own (a wrapper: a test's): a compiled loop (the chunk
+    loop, a replay's drive) may then stand in for them. Else None: the Python loop runs."""
+    own = getattr(plant, "__dict__", {})
+    if any(m in own for m in PLANT_METHODS):
+        return None
+    kernel = getattr(plant, "kernel", None)
+    return kernel if kernel is not None and all(kernel_of(plant, m) is kernel for m in PLANT_METHODS) else None

@@ -21,16 +21,14 @@ Arguments (C-contiguous; B runs, J grid points):
 from __future__ import annotations
 
 from . import jit
-from .blocks import kernel_of
+from .blocks import plant_kernel
 from .ideal import ideal_step
-
-PLANT_METHODS = ("step", "measure", "info")     # the ideal plant's methods a compiled drive stands in for
 
 
 def accepts(plant) -> bool:
     """Whether :func:`drive` may stand in for ``plant``'s Python steps: its ``step``/``measure``/``info`` are the
-    ideal plant's (not a subclass's or an instance's own: a wrapper such as a test's runs on the Python loop)."""
-    return all(kernel_of(plant, m) is ideal_step and m not in vars(plant) for m in PLANT_METHODS)
+    ideal plant's (:func:`~mecanum_twin.kernels.blocks.plant_kernel`)."""
+    return plant_kernel(plant) is ideal_step
 
 
 @jit

@@ -111,15 +111,26 @@ class IdealPlant(Plant):
         call :attr:`kernel`; otherwise :meth:`step` evaluates the disturbances in numpy ahead of it."""
         return self.delta.builtin
 
-    def kernel_args(self, dt: float) -> tuple:
+    KERNEL_SERIES = ()   # the compiled loop logs no series of the plant's own (it derives the wheel speeds)
+
+    def kernel_span(self, t_grid, ka: int, kb: int, dt: float) -> int:
+        """The compiled chunk loop's hook before a call of steps ``ka .. kb-1``: where the call must end (the
+        twin's disturbance blocks may end it earlier); here nothing to prepare, ``kb``."""
+        return kb
+
+    def kernel_args(self, dt: float, logged: tuple = ()) -> tuple:
         """The arguments ``args`` of ``kernel(args, U, t, active)`` for control period ``dt``: the plant's own
         arrays (updated in place by :meth:`reset` and :meth:`set_payload`), with room in the motor delay line
         for any number of steps of ``dt`` (a :meth:`step` of a shorter period may grow it: then take them
-        again)."""
+        again). ``logged``: the chunk buffers of :data:`KERNEL_SERIES` (none)."""
         c = self._substeps(dt)
         if self._delayed:
             self._reserve(math.ceil(float(np.max(self._delays)) / dt) + 4)
         return (self._model, c.args, self._state, self.delta.kernel_args())
+
+    def kernel_done(self) -> None:
+        """The compiled chunk loop's hook after a call: the kernels wrote the plant's own arrays, nothing to put
+        back."""
 
     @property
     def x(self) -> np.ndarray:
