@@ -75,6 +75,17 @@ def _coriolis_row(kc, q_v, b):
     return (cx, cy, 0.0)
 
 
+@jit(inline="always")
+def _twisting(k_1, k_2, sign_form, w, s, dt, b, a):
+    """Run ``b``'s, axis ``a``'s super-twisting part ``v`` of STSM and RSTSM (:func:`super_twisting`): in the
+    literal sign form ``k_2 sgn(s)`` itself, else the integral state ``w``, advanced by Euler after its use."""
+    if sign_form:
+        return super_twisting(k_1[b, a], s, k_2[b, a] * np.sign(s))
+    v = super_twisting(k_1[b, a], s, w[b, a])
+    w[b, a] = w[b, a] + dt * k_2[b, a] * np.sign(s)
+    return v
+
+
 @jit
 def pid_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out):
     """PID (24): ``args = (k_p, k_d, k_I, integral, direct, g, lam, kc)``; ``direct``: ``tau = v``, else the
@@ -106,11 +117,7 @@ def stsm_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_
             eps_p = ref_q[b, a] - y[b, a]
             epshat_v = ref_q_v[b, a] - q_v_hat[b, a]
             s = linear_surface(c[b, a], eps_p, epshat_v)
-            if sign_form:
-                v = super_twisting(k_1[b, a], s, k_2[b, a] * np.sign(s))
-            else:
-                v = super_twisting(k_1[b, a], s, w[b, a])
-                w[b, a] = w[b, a] + dt * k_2[b, a] * np.sign(s)
+            v = _twisting(k_1, k_2, sign_form, w, s, dt, b, a)
             f_hat = drift(lam[b, a], g[b, a], q_v_hat[b, a], C[a])
             tau_out[b, a] = bracket(c[b, a], epshat_v, ref_q_a[b, a], f_hat, v, g[b, a])
             internals_out[0, b, a] = s
@@ -129,11 +136,7 @@ def rstsm_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals
             epshat_v = ref_q_v[b, a] - q_v_hat[b, a]
             ch = c_hat[b, a]
             s = double_power_surface(ch, eps_p, epshat_v, beta_1[b, a], beta_2[b, a])
-            if sign_form:
-                v = super_twisting(k_1[b, a], s, k_2[b, a] * np.sign(s))
-            else:
-                v = super_twisting(k_1[b, a], s, w[b, a])
-                w[b, a] = w[b, a] + dt * k_2[b, a] * np.sign(s)
+            v = _twisting(k_1, k_2, sign_form, w, s, dt, b, a)
             f_hat = drift(lam[b, a], g[b, a], q_v_hat[b, a], C[a])
             tau_out[b, a] = bracket(ch, epshat_v, ref_q_a[b, a], f_hat, v, g[b, a])
             internals_out[0, b, a] = s
