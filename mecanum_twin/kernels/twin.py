@@ -22,12 +22,41 @@ from __future__ import annotations
 
 import math
 
-from . import jit
+import numpy as np
+
+from . import jit, jitable
 from .engine import f64_array, mj_step, now
 
 A_MODEL, A_DATA, A_QPOS, A_QVEL, A_CTRL, A_XFRC, A_SENSOR, A_CVEL, A_SUBTREE_COM = range(9)
 D_NSTEP, D_CHASSIS, D_ROOT, D_WHEELS, D_ROLLERS, D_SENSOR_DIM, D_NQ, D_NV, D_NU, D_NSENSOR, D_NBODY = range(11)
 DIMS = 11
+
+
+# ------------------------------------------------------------------ the formulas (numpy arrays or compiled scalars)
+@jitable
+def quat_yaw(w, x, y, z):
+    """Yaw of the unit quaternion ``(w, x, y, z)``."""
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+@jitable
+def unwrapped(theta, yaw):
+    """The heading nearest ``theta`` whose angle is ``yaw`` (a continuous theta across +-pi)."""
+    return theta + (yaw - theta + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@jitable
+def yaw_rate(w, x, y, z, wx, wy, wz):
+    """The world-z component of the body-frame angular velocity ``(wx, wy, wz)``: ``(R^T e_z) . omega``."""
+    return 2 * (x * z - w * y) * wx + 2 * (y * z + w * x) * wy + (1 - 2 * (x * x + y * y)) * wz
+
+
+@jitable
+def tilt(x, y):
+    """Angle between the body z axis and the vertical [rad] (``R^T e_z``'s z entry, clipped: NaN stays NaN)."""
+    return np.arccos(np.minimum(np.maximum(1 - 2 * (x * x + y * y), -1.0), 1.0))
+
+
 
 
 @jit
@@ -38,10 +67,9 @@ def twin_info(pargs, q_v):
     for b in range(q_v.shape[0]):
         qp = f64_array(addr[A_QPOS, b], dims[D_NQ])
         qv = f64_array(addr[A_QVEL, b], dims[D_NV])
-        w, x, y, z = qp[3], qp[4], qp[5], qp[6]
         q_v[b, 0] = qv[0]
         q_v[b, 1] = qv[1]
-        q_v[b, 2] = 2 * (x * z - w * y) * qv[3] + 2 * (y * z + w * x) * qv[4] + (1 - 2 * (x * x + y * y)) * qv[5]
+        q_v[b, 2] = yaw_rate(qp[3], qp[4], qp[5], qp[6], qv[3], qv[4], qv[5])
 
 
 @jit
@@ -67,10 +95,7 @@ def twin_step(pargs, U, t, alive):
             mj_step(addr[A_MODEL, b], addr[A_DATA, b])
             spent += now() - t0
         qp = f64_array(addr[A_QPOS, b], dims[D_NQ])
-        w, x, y, z = qp[3], qp[4], qp[5], qp[6]
-        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)) + math.pi / 2
-        th = theta[b]
-        theta[b] = th + (yaw - th + math.pi) % (2.0 * math.pi) - math.pi
+        theta[b] = unwrapped(theta[b], quat_yaw(qp[3], qp[4], qp[5], qp[6]) + math.pi / 2)
     cursor[0] = j0 + n
     engine[0] += spent
 
@@ -114,10 +139,17 @@ def contact_slip(pargs, b, out):
 
 
 @jit
+def contact_slips(pargs, out):
+    """:func:`contact_slip` of every run into ``out`` (B, 4)."""
+    for b in range(out.shape[0]):
+        contact_slip(pargs, b, out[b])
+
+
+@jit
 def twin_log(pargs, slots, j):
     """Row ``j`` of the kept runs' plant series (``PlantInfo``'s wheel speeds, slip and diagnostics)."""
     addr, dims, wheel_dof = pargs[0], pargs[1], pargs[2]
-    speed, slip, height, tilt = pargs[8]
+    speed, slip, height, angle = pargs[8]
     for s in range(slots.shape[0]):
         b = slots[s]
         qp = f64_array(addr[A_QPOS, b], dims[D_NQ])
@@ -126,6 +158,4 @@ def twin_log(pargs, slots, j):
             speed[j, s, i] = qv[wheel_dof[i]]
         contact_slip(pargs, b, slip[j, s])
         height[j, s, 0] = qp[2]
-        x, y = qp[4], qp[5]
-        c = 1 - 2 * (x * x + y * y)
-        tilt[j, s, 0] = math.acos(1.0 if c > 1.0 else (-1.0 if c < -1.0 else c))   # NaN stays NaN, as np.clip's
+        angle[j, s, 0] = tilt(qp[4], qp[5])

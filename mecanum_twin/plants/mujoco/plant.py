@@ -39,8 +39,7 @@ SETTLE_TIME = 0.1   # [s] of zero-voltage stepping in reset() to let the contact
 
 def _yaw(quat: np.ndarray) -> np.ndarray:
     """Yaw of unit quaternions ``(B, 4)`` (w, x, y, z)."""
-    w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return _kt.quat_yaw(quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3])
 
 
 def _world_z_row(quat: np.ndarray) -> np.ndarray:
@@ -107,8 +106,18 @@ class MujocoPlant(Plant):
         # roller body of each contact sensor (wheel-major, as model._add_contact_sensors orders them)
         self._roller_body = np.array([[m.body(f"wheel{i}_roller{k}").id for k in range(nr)] for i in range(1, 5)])
         self._roller_body_flat = self._roller_body.ravel()
-        self._sens_shape = (B, 4, nr, ROLLER_SENSOR_DIM)
         self._root = m.body_rootid[self._roller_body[0, 0]]
+        # the twin kernels' sizes (kernels/twin.py ``dims``; the physics steps per period set per call)
+        self._dims = np.array([0, self.chassis_id, self._root, 4, nr, ROLLER_SENSOR_DIM, m.nq, m.nv, m.nu,
+                               m.nsensordata, m.nbody], np.int64)
+        # the kernels' view of the batch's own rows (contact_slip on the Python path): each run's row address
+        rows = np.zeros((_kt.A_SUBTREE_COM + 1, B), np.uint64)
+        for a, arr in ((_kt.A_QPOS, self._qpos), (_kt.A_QVEL, self._qvel), (_kt.A_SENSOR, self._sens),
+                       (_kt.A_CVEL, self._cvel), (_kt.A_SUBTREE_COM, self._subtree_com)):
+            if not arr[0].flags.c_contiguous:      # MuJoCo's Batch lays each run's field out contiguously
+                raise RuntimeError("mujoco.batch.Batch binds a field's row non-contiguously: kernels/twin.py needs it")
+            rows[a] = arr.ctypes.data + arr.strides[0] * np.arange(B, dtype=np.uint64)
+        self._rows = (rows, self._dims, self._wheel_dof, self._roller_body_flat)
         self._r = np.array([p.r for p in self.params])
         self._dblock: np.ndarray | None = None   # (B, K, 3) disturbance evaluated ahead (see _delta)
         self._mirror = None                      # the compiled loop's MjData per run (kernel_args)
@@ -191,9 +200,7 @@ class MujocoPlant(Plant):
             b.step(ids)
             engine += time.perf_counter() - t0
         self.engine_time_s += engine
-        yaw = _yaw(self._qpos[sel, 3:7]) + math.pi / 2   # unwrap: continuous theta
-        th = self._theta[sel]
-        self._theta[sel] = th + (yaw - th + math.pi) % (2.0 * math.pi) - math.pi
+        self._theta[sel] = _kt.unwrapped(self._theta[sel], _yaw(self._qpos[sel, 3:7]) + math.pi / 2)
         if self.viewer is not None:
             if not self.viewer.is_running():
                 raise RuntimeError("viewer closed")
@@ -260,11 +267,7 @@ class MujocoPlant(Plant):
             fields = ("qpos", "qvel", "ctrl", "xfrc_applied", "sensordata", "cvel", "subtree_com")
             addr = np.array([[m._address for m in self.models], [d._address for d in datas]]
                             + [[getattr(d, f).ctypes.data for d in datas] for f in fields], np.uint64)
-            m = self.model
-            B, nw, nr, dim = self._sens_shape
-            dims = np.array([n, self.chassis_id, self._root, nw, nr, dim, m.nq, m.nv, m.nu, m.nsensordata, m.nbody],
-                            np.int64)
-            self._mirror = (datas, addr, dims, np.zeros(1))
+            self._mirror = (datas, addr, self._dims.copy(), np.zeros(1))
         else:
             for m, d, row in zip(self.models, self._mirror[0], self.batch.state):
                 mujoco.mj_setState(m, d, row, spec)
@@ -292,11 +295,9 @@ class MujocoPlant(Plant):
 
     def info(self) -> PlantInfo:
         qv, qp = self._qvel, self._qpos
-        w, x, y, z = qp[:, 3], qp[:, 4], qp[:, 5], qp[:, 6]
         q_v = np.empty((self.batch_size, 3))
         q_v[:, 0:2] = qv[:, 0:2]                          # linear part of the free joint is already world frame
-        # world-z component of the body-frame angular velocity: (R^T e_z) . omega_body
-        q_v[:, 2] = 2 * (x * z - w * y) * qv[:, 3] + 2 * (y * z + w * x) * qv[:, 4] + (1 - 2 * (x * x + y * y)) * qv[:, 5]
+        q_v[:, 2] = _kt.yaw_rate(qp[:, 3], qp[:, 4], qp[:, 5], qp[:, 6], qv[:, 3], qv[:, 4], qv[:, 5])
         # slip and the chassis figures only if read (the loop reads them for the runs it keeps)
         return PlantInfo(q_v=q_v, wheel_speed=qv[:, self._wheel_dof], slip=self.contact_slip,
                          diagnostics=self._chassis_figures)
@@ -309,21 +310,11 @@ class MujocoPlant(Plant):
         [m/s], normal-force-weighted over that wheel's contacts; NaN if the wheel is off the floor. From the
         last physics step's forward pass, like the solver's constraint velocity ``J qvel``: each roller's
         contact sensor gives the contact point and normal force, the roller's spatial velocity ``cvel`` (about
-        its tree's centre of mass, world axes) the material velocity there; the floor normal is +z."""
-        B, nw, nr, dim = self._sens_shape
-        s = self._sens.reshape(B, nw * nr, dim)
-        fn = s[:, :, 1]
-        run, k = np.nonzero((s[:, :, 0] > 0) & (fn > 0))             # the rollers touching the floor
-        cv = self._cvel[run, self._roller_body_flat[k]]              # [omega, v at the tree's com], world axes
-        r = s[run, k, 4:7] - self._subtree_com[run, self._root]
-        vx = cv[:, 3] + cv[:, 1] * r[:, 2] - cv[:, 2] * r[:, 1]      # v + omega x r, horizontal part
-        vy = cv[:, 4] + cv[:, 2] * r[:, 0] - cv[:, 0] * r[:, 2]
-        f = fn[run, k]
-        key = run * nw + k // nr
-        num = np.bincount(key, f * np.hypot(vx, vy), minlength=B * nw)
-        den = np.bincount(key, f, minlength=B * nw)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(den > 0, num / den, np.nan).reshape(B, nw)
+        its tree's centre of mass, world axes) the material velocity there; the floor normal is +z. The
+        compiled loop's own kernel (:func:`~mecanum_twin.kernels.twin.contact_slip`) over the batch's rows."""
+        out = np.empty((self.batch_size, 4))
+        _kt.contact_slips(self._rows, out)
+        return out
 
     def chassis_height(self) -> np.ndarray:
         """(B,): height of the chassis frame origin (the axle plane) above the floor [m]."""
@@ -331,8 +322,7 @@ class MujocoPlant(Plant):
 
     def chassis_tilt(self) -> np.ndarray:
         """(B,): angle between the chassis z axis and the vertical [rad] (the z entry of :func:`_world_z_row`)."""
-        x, y = self._qpos[:, 4], self._qpos[:, 5]
-        return np.arccos(np.minimum(np.maximum(1 - 2 * (x * x + y * y), -1.0), 1.0))   # clip, minus its wrapper
+        return _kt.tilt(self._qpos[:, 4], self._qpos[:, 5])
 
     def data(self, i: int = 0) -> mujoco.MjData:
         """Run i's state as a new ``MjData`` with its position-, velocity- and acceleration-dependent fields
