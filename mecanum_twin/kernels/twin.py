@@ -1,7 +1,9 @@
 """The MuJoCo twin's side of the compiled chunk loop (:func:`mecanum_twin.kernels.chunk.chunk_body`): its
 ``PlantInfo.q_v``, its step (MuJoCo's ``mj_step`` per physics step, :mod:`mecanum_twin.kernels.engine`), its
-pose, and the kept runs' plant series, each the arithmetic of :class:`~mecanum_twin.plants.mujoco.MujocoPlant`'s
-numpy method of the same name in the same order per element (the same bits: tests/test_kernels_twin.py).
+pose, and the kept runs' plant series. One copy of each formula: the yaw, the unwrapped heading, the yaw rate
+and the tilt are jitable functions that :class:`~mecanum_twin.plants.mujoco.MujocoPlant`'s numpy methods call
+on arrays and these kernels on scalars, and the plant's ``contact_slip`` is :func:`contact_slip` over its
+batch's rows (the same bits on both paths: tests/test_kernels_twin.py).
 
 ``pargs = plant.kernel_args(dt)`` (:meth:`MujocoPlant.kernel_args` builds them; each run on its own ``MjData``,
 its state copied from the plant's batch row and back after each call):
