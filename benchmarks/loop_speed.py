@@ -1,14 +1,20 @@
 """Speed of the closed loop on the ideal plant, the compiled chunk loop beside the Python loop (issue 19).
 
     python benchmarks/loop_speed.py [--repeats 3] [--seconds 40] [--batch 500] [--batch-seconds 4] [--twin]
+                                    [--kernels] [--threads]
 
-RSTSM-HGO on the circle (the shipped scenario, its disturbance on), in this process, alternating the two paths
+RSTSM-HGO on the circle (the shipped scenario, its disturbance on), in this process, alternating the paths
 (the Python loop with ``MECANUM_TWIN_COMPILED=0``), best of ``--repeats`` (load on a shared machine only slows a
 run down). Figures: the loop's own wall time (``Result.wall_time_s``: blocks built and the first compile
 excluded) per control step for one run (B = 1), and per run-step for a batch of ``--batch`` runs (metrics only,
 ``keep=()``), each beside its target (issue 19: <= 5 us, <= 0.3 us); the process CPU time beside the wall time,
-and, for the compiled path, the share of the time in the compiled calls (the rest is the per-chunk numpy work:
-reference sampling, metrics, kept series). Both paths' numbers are checked equal before timing.
+and, for the compiled path on one thread, the share of the time in the compiled calls (the rest is the
+per-chunk numpy work: reference sampling, metrics, kept series). The batch runs compiled as it does by default
+(its parts on this process's CPUs, :mod:`mecanum_twin.threads`), compiled on one thread (``threads=1``, as in
+a pool's worker) and on the Python loop. Every path's numbers are checked equal before timing.
+
+``--threads``: batches of two parts of n runs on two threads against one thread, for several n: where a part
+pays for its thread (the ideal plant's ``RUNS_PER_THREAD``).
 
 ``--twin``: the MuJoCo twin, one run of ``--batch-seconds``: the closed loop's wall time, compiled and on the
 Python loop, each against the bare engine: the time inside MuJoCo's ``mj_step`` calls of the compiled run
@@ -36,7 +42,9 @@ import numpy as np  # noqa: E402
 from mecanum_twin import loop as L  # noqa: E402
 from mecanum_twin.machine import cpu_name  # noqa: E402
 from mecanum_twin.scenario import load_scenario  # noqa: E402
+from mecanum_twin.plants.ideal import IdealPlant  # noqa: E402
 from mecanum_twin.simulate import simulate_batch  # noqa: E402
+from mecanum_twin.threads import thread_count  # noqa: E402
 
 TARGET_ONE, TARGET_BATCH, TARGET_TWIN = 5.0, 0.3, 1.5   # us per control step, us per run-step, closed/bare
 
@@ -60,11 +68,11 @@ class _CallTime:
         L._CompiledChunks.__init__ = init
 
 
-def _run(scs, compiled: bool, calls: _CallTime, keep):
+def _run(scs, compiled: bool, calls: _CallTime, keep, threads=None):
     os.environ[L.COMPILED_ENV] = "1" if compiled else "0"
     calls.s = 0.0
     c0 = time.process_time()
-    out = simulate_batch(scs, keep=keep)
+    out = simulate_batch(scs, keep=keep, threads=threads)
     cpu = time.process_time() - c0
     if not all(r.complete for r in out):
         raise SystemExit(f"a run did not complete: {out[0].message}")
@@ -77,29 +85,33 @@ def _same(a, b) -> bool:
         for x, y in zip(a, b))
 
 
-def measure(scs, repeats: int, keep, calls: _CallTime) -> dict:
-    """Best of ``repeats`` per path: (wall, cpu, compiled-call share) in seconds."""
-    fast, _, _, _ = _run(scs, True, calls, keep)          # compiles or loads the cache
-    slow, _, _, _ = _run(scs, False, calls, keep)
-    if not _same(fast, slow):
-        raise SystemExit("the compiled and the Python loop disagree")
-    best = {True: (np.inf, np.inf, 0.0), False: (np.inf, np.inf, 0.0)}
+PATHS = {"compiled": (True, None), "compiled, 1 thread": (True, 1), "Python loop": (False, None)}
+
+
+def measure(scs, repeats: int, keep, calls: _CallTime, paths=("compiled", "Python loop")) -> dict:
+    """Best of ``repeats`` per path (:data:`PATHS`: compiled on the default threads, on one, or the Python loop):
+    (wall, cpu, compiled-call share) in seconds."""
+    first = {p: _run(scs, PATHS[p][0], calls, keep, PATHS[p][1])[0] for p in paths}   # compiles or loads
+    if not all(_same(first[paths[0]], first[p]) for p in paths):
+        raise SystemExit(f"the paths disagree: {', '.join(paths)}")
+    best = {p: (np.inf, np.inf, 0.0) for p in paths}
     for _ in range(repeats):
-        for compiled in (True, False):
-            _, wall, cpu, inside = _run(scs, compiled, calls, keep)
-            if wall < best[compiled][0]:
-                best[compiled] = (wall, cpu, inside)
+        for p in paths:
+            _, wall, cpu, inside = _run(scs, PATHS[p][0], calls, keep, PATHS[p][1])
+            if wall < best[p][0]:
+                best[p] = (wall, cpu, inside)
     return best
 
 
-def show(best: dict, steps: int, digits: int, target: float) -> None:
-    """Both paths' figures per step (``steps``: control steps, or run-steps of a batch), the target beside the
-    compiled one."""
-    for compiled, name in ((True, "compiled chunk loop"), (False, "Python loop")):
-        wall, cpu, inside = best[compiled]
-        extra = f", {100 * inside / wall:4.1f} % in the compiled calls" if compiled else ""
+def show(best: dict, steps: int, digits: int, target: float, threads: int = 1) -> None:
+    """Each path's figures per step (``steps``: control steps, or run-steps of a batch), the target beside the
+    first; ``threads``: the default path's thread count (the compiled calls' share is shown on one thread)."""
+    for i, (p, (wall, cpu, inside)) in enumerate(best.items()):
+        name = f"compiled, {threads} threads" if p == "compiled" and threads > 1 else p
+        one = PATHS[p][0] and (threads == 1 or PATHS[p][1] == 1)
+        extra = f", {100 * inside / wall:4.1f} % in the compiled calls" if one else ""
         print(f"  {name:20s} {1e6 * wall / steps:8.{digits}f} us (cpu {1e6 * cpu / steps:8.{digits}f}){extra}"
-              + (f"   target <= {target:g} us" if compiled else ""))
+              + (f"   target <= {target:g} us" if i == 0 else ""))
 
 
 def kernel_times(sc, B: int, repeats: int = 200) -> None:
@@ -136,6 +148,25 @@ def kernel_times(sc, B: int, repeats: int = 200) -> None:
         print(f"  {name:18s} {best:7.1f}")
 
 
+def part_sizes(sc, repeats: int, calls: _CallTime) -> None:
+    """A batch of ``2 n`` runs on two threads (parts of ``n``) against one thread, per run-step: what the ideal
+    plant's ``RUNS_PER_THREAD`` is read from."""
+    N = round(sc.duration / sc.control_period)
+    print(f"\nideal, two parts of n runs on two threads against one thread, {sc.duration:g} s: us per run-step "
+          f"(RUNS_PER_THREAD = {IdealPlant.RUNS_PER_THREAD})")
+    saved, IdealPlant.RUNS_PER_THREAD = IdealPlant.RUNS_PER_THREAD, 1
+    try:
+        for n in (4, 16, 32, 64, 250):
+            scs = [dataclasses.replace(sc, seed=i) for i in range(2 * n)]
+            PATHS["compiled, 2 threads"] = (True, 2)
+            best = measure(scs, repeats, (), calls, ("compiled, 2 threads", "compiled, 1 thread"))
+            two, one = (best[p][0] / (N * 2 * n) * 1e6 for p in ("compiled, 2 threads", "compiled, 1 thread"))
+            print(f"  n = {n:4d}: two threads {two:6.3f} us, one {one:6.3f} us: {one / two:4.2f}x")
+    finally:
+        IdealPlant.RUNS_PER_THREAD = saved
+        PATHS.pop("compiled, 2 threads", None)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
@@ -144,21 +175,25 @@ def main() -> None:
     ap.add_argument("--batch-seconds", type=float, default=4.0, help="the batch's duration [s]")
     ap.add_argument("--twin", action="store_true")
     ap.add_argument("--kernels", action="store_true")
+    ap.add_argument("--threads", action="store_true")
     args = ap.parse_args()
     print(f"{cpu_name()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, numpy {np.__version__}; "
           f"load average {os.getloadavg()[0]:.1f}")
     calls = _CallTime()
     one = load_scenario("circle", [f"duration={args.seconds:g}"])
     N = round(one.duration / one.control_period)
-    best = measure([one], args.repeats, [0], calls)
+    best = measure([one], args.repeats, [0], calls)          # one run: one thread
     print(f"\nideal, one run (B = 1), RSTSM-HGO circle {args.seconds:g} s, {N} steps: us per control step")
     show(best, N, 2, TARGET_ONE)
     sc = load_scenario("circle", [f"duration={args.batch_seconds:g}"])
     scs = [dataclasses.replace(sc, seed=i) for i in range(args.batch)]
     N = round(sc.duration / sc.control_period)
-    best = measure(scs, args.repeats, (), calls)
+    best = measure(scs, args.repeats, (), calls, tuple(PATHS))
+    n = thread_count(None, len(scs), IdealPlant.RUNS_PER_THREAD)
     print(f"\nideal, B = {args.batch} (metrics only), {args.batch_seconds:g} s, {N} steps: us per run-step")
-    show(best, N * len(scs), 3, TARGET_BATCH)
+    show(best, N * len(scs), 3, TARGET_BATCH, n)
+    if args.threads:
+        part_sizes(sc, args.repeats, calls)
     if args.kernels:
         kernel_times(sc, args.batch)
     if args.twin:

@@ -129,14 +129,24 @@ class ClosedLoop:
     def run(self, progress, method: str) -> BatchResult:
         self.start()
         wall0 = _time.perf_counter()
-        with np.errstate(all="ignore"):          # a diverging run overflows; it is detected and stopped
-            try:
-                self.run_chunks(progress)
-            except KeyboardInterrupt:            # Ctrl-C: keep what was computed, marked incomplete
-                self.interrupted()
+        self.compute(progress)
         return self.results(_time.perf_counter() - wall0, method)
 
-    def run_chunks(self, progress) -> None:
+    def compute(self, progress, cancel=None) -> None:
+        """Every chunk after :meth:`start`; ``cancel`` (a ``threading.Event``, :mod:`mecanum_twin.threads`):
+        once set, stop after the chunk as Ctrl-C does."""
+        with np.errstate(all="ignore"):          # a diverging run overflows; it is detected and stopped
+            try:
+                self.run_chunks(progress, cancel)
+            except KeyboardInterrupt:            # Ctrl-C: keep what was computed, marked incomplete
+                self.interrupted()
+
+    @property
+    def runs_compiled(self) -> bool:
+        """Whether the chunks run compiled (:class:`_CompiledChunks`), not on the Python loop."""
+        return self.compiled and _CompiledChunks.entry(self) is not None
+
+    def run_chunks(self, progress, cancel=None) -> None:
         k0, N = 0, self.N
         fast = _CompiledChunks.of(self) if self.compiled else None
         while k0 <= N:
@@ -156,6 +166,9 @@ class ClosedLoop:
             if progress is not None:
                 progress(min(self.k + 1, N), N)
             if not self.alive.any() or self.k == N:
+                break
+            if cancel is not None and cancel.is_set():
+                self.interrupted()
                 break
             self.k0 = k0 = self.k + 1
 
@@ -350,16 +363,21 @@ class _CompiledChunks:
     READS = {"q": 0, "info.q_v": 1, "y": 2, "est.q": 3, "est.q_v": 4, "tau_applied": 5, "tau": 6, "U": 7}
 
     @staticmethod
-    def of(loop: ClosedLoop) -> "_CompiledChunks | None":
-        """The compiled driver of ``loop``, or None where some block has no kernel the chunk loop knows (a user's
-        own block, a subclass overriding a kernel's method, a user's own disturbance on the ideal plant, the twin
-        on several threads or with its viewer)."""
+    def entry(loop: ClosedLoop):
+        """The compiled entry point for ``loop``'s blocks, or None where some block has no kernel the chunk loop
+        knows (a user's own block, a subclass overriding a kernel's method, a user's own disturbance on the ideal
+        plant, the twin on several threads or with its viewer)."""
         plant = loop.plant
         kernel = plant_kernel(plant)
         if not (kernel is not None and getattr(plant, "compiled", False)
                 and all(s.read in _CompiledChunks.READS for s in of_source("loop"))):
             return None
-        fn = _chunk.entry(kernel_of(loop.controller, "compute"), kernel_of(loop.observer, "update"), kernel)
+        return _chunk.entry(kernel_of(loop.controller, "compute"), kernel_of(loop.observer, "update"), kernel)
+
+    @staticmethod
+    def of(loop: ClosedLoop) -> "_CompiledChunks | None":
+        """The compiled driver of ``loop``, or None (:meth:`entry`)."""
+        fn = _CompiledChunks.entry(loop)
         return None if fn is None else _CompiledChunks(loop, fn)
 
     def __init__(self, loop: ClosedLoop, fn):

@@ -15,6 +15,12 @@ def cpu_name() -> str:
         return platform.processor() or platform.machine() or "unknown CPU"
 
 
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask where the OS has one): the default thread count of a
+    batch (:mod:`mecanum_twin.threads`) and of the twin's MuJoCo pool."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def numpy_simd() -> str:
     """The highest of numpy's dispatch targets this CPU runs (``X86_V3``, ``X86_V4``, ...): on an AVX-512 CPU
     numpy evaluates some float64 functions with its own kernels, so results differ between CPU families in the

@@ -64,7 +64,8 @@ class BatchResult(list):
     """The results of :func:`~mecanum_twin.simulate.simulate_batch`, one :class:`Result` per scenario, in
     order. ``engine_time_s``: the batch's wall time inside the plant's physics engine
     (:attr:`Plant.engine_time_s`; 0 on the ideal plant), the floor that the loop's own work is measured
-    against."""
+    against; a batch on several threads (:mod:`mecanum_twin.threads`) sums its parts' (it may then exceed
+    the wall time)."""
 
     wall_time_s: float = 0.0
     engine_time_s: float = 0.0

@@ -66,11 +66,10 @@ class BatchOut:
 
 def simulate_scenarios(scs, keep=None, progress=None, threads: int | None = None):
     """The one call of :func:`~mecanum_twin.simulate.simulate_batch` behind every batch. ``threads``: the
-    twin's MjData thread pool (1 in a pool worker: the processes already share the cores)."""
+    batch's threads (1 in a pool worker: the processes already share the cores; None: the CPUs)."""
     from .simulate import simulate_batch
 
-    extra = {"threads": threads} if threads is not None and scs and scs[0].plant == "mujoco" else {}
-    return simulate_batch(scs, keep=keep, progress=progress, **extra)
+    return simulate_batch(scs, keep=keep, progress=progress, threads=threads)
 
 
 def run_batch(job: Job, items: Sequence, progress=None, threads: int | None = None) -> BatchOut:

@@ -12,11 +12,12 @@ from __future__ import annotations
 from .controllers import Controller, make_controller
 from .loop import BLOWUP_LIMIT, CHUNK_STEPS, ClosedLoop
 from .observers import Observer, make_observer
-from .plants import Plant, make_plant
+from .plants import Plant, make_plant, plant_class
 from .results import STATUSES, BatchResult, Result
 from . import methods
 from .scenario import Scenario, physics_step
 from .series import estimated_bytes
+from .threads import part_bounds, run_parts, thread_count
 
 KEEP_ALL_MAX_BYTES = 2**30   # simulate_batch's default keep: all runs' series only while they fit in this
 
@@ -74,7 +75,8 @@ def simulate(sc: Scenario, *, plant: Plant | None = None, observer: Observer | N
 
 
 def simulate_batch(scenarios, *, keep=None, plant: Plant | None = None, observer: Observer | None = None,
-                   controller: Controller | None = None, progress=None, monitors=(), **plant_options) -> BatchResult:
+                   controller: Controller | None = None, progress=None, monitors=(), threads: int | None = None,
+                   **plant_options) -> BatchResult:
     """Run B scenarios together; ``batch[i]`` has the numbers ``simulate(scenarios[i])`` gives.
 
     ``keep``: indices of the runs whose full time series are kept, ``()`` for metrics only, or ``"all"``.
@@ -83,6 +85,11 @@ def simulate_batch(scenarios, *, keep=None, plant: Plant | None = None, observer
     :data:`KEEP_ALL_MAX_BYTES` (1 GiB: about 90 runs of 40 s at 1 ms); above it, a ValueError naming ``keep=``
     and the estimate, before anything runs. The scenarios must share :func:`batch_key` (use
     :func:`group_batches` to split a mixed list). ``monitors`` see run ``keep[0]``.
+
+    ``threads``: the threads the batch may use (default: the CPUs this process may use; 1 in a pool's worker).
+    A batch that runs compiled is cut into that many parts, one thread each (:mod:`mecanum_twin.threads`: the
+    same numbers), where each part keeps the plant's ``RUNS_PER_THREAD`` runs; not with blocks or monitors of
+    the caller's own. Where the batch stays whole, the twin's MuJoCo pool gets them.
     """
     scs = list(scenarios)
     if not scs:
@@ -93,6 +100,12 @@ def simulate_batch(scenarios, *, keep=None, plant: Plant | None = None, observer
             raise ValueError(f"scenario {i} ({sc.name}) differs from scenario 0 ({scs[0].name}) in timing, plant "
                              "or block kinds; split the list with mecanum_twin.simulate.group_batches")
     keep = _kept(scs, keep)
+    if plant is None and observer is None and controller is None and not monitors:
+        out = _on_threads(scs, keep, progress, threads, plant_options)
+        if out is not None:
+            return out
+    if threads is not None and plant is None and plant_class(scs[0].plant).POOL_THREADS:
+        plant_options = {**plant_options, "threads": threads}
     plant, observer, controller = build_blocks(scs, plant, observer, controller, **plant_options)
     for block in (plant, observer, controller):
         n = getattr(block, "batch_size", None)
@@ -107,6 +120,39 @@ def simulate_batch(scenarios, *, keep=None, plant: Plant | None = None, observer
     out.engine_time_s = float(getattr(plant, "engine_time_s", 0.0))
     for res in out:
         res.engine_time_s = out.engine_time_s / len(out)
+    return out
+
+
+def _on_threads(scs, keep, progress, threads, plant_options) -> BatchResult | None:
+    """The batch cut into parts on threads of their own (:mod:`mecanum_twin.threads`), or None where it runs on
+    one thread: too few runs per part, or blocks that do not run compiled (the first part built tells)."""
+    cls = plant_class(scs[0].plant)
+    n = thread_count(threads, len(scs), cls.RUNS_PER_THREAD)
+    if n == 1:
+        return None
+    if cls.POOL_THREADS:            # each part's own pool: one thread (the parts are the threads)
+        plant_options = {**plant_options, "threads": 1}
+    loops = []
+    try:
+        for lo, hi in part_bounds(len(scs), n):
+            part = scs[lo:hi]
+            lp = ClosedLoop(part, *build_blocks(part, **plant_options), [i - lo for i in keep if lo <= i < hi], ())
+            loops.append(lp)
+            if not lp.runs_compiled:
+                return None
+        for lp in loops:
+            lp.start()
+        out = run_parts(loops, progress, method_label(loops[0].controller, loops[0].observer))
+    finally:
+        for lp in loops:
+            lp.plant.close()
+    # the time inside the engine summed over the parts (side by side, it may exceed the wall time); a run's: its
+    # share of its part's
+    engine = [float(getattr(lp.plant, "engine_time_s", 0.0)) for lp in loops]
+    out.engine_time_s = sum(engine)
+    shares = [e / len(lp.scs) for e, lp in zip(engine, loops) for _ in lp.scs]
+    for res, share in zip(out, shares):
+        res.engine_time_s = share
     return out
 
 

@@ -1,6 +1,7 @@
 """The compiled chunk loop on the MuJoCo twin (kernels/twin.py, kernels/engine.py) against the Python loop on
 MuJoCo's Batch: the same series (the plant's own: wheel speeds, slip, chassis figures), metrics and stops, bit
-for bit; a batch on several threads stays on the Python loop."""
+for bit; a plant with MuJoCo's pool on several threads stays on the Python loop (a batch split into parts on
+threads: tests/test_batch_threads.py)."""
 from __future__ import annotations
 
 import numpy as np
@@ -50,9 +51,10 @@ def test_a_diverging_twin_run_stops(monkeypatch, calls):
     assert [r.status for r in batch] == ["complete", "diverged"]
 
 
-def test_several_threads_stay_on_the_python_loop(monkeypatch, calls):
+def test_a_plant_with_a_pool_of_several_threads_stays_on_the_python_loop(monkeypatch, calls):
     scs = [_tw(), _tw(seed=3)]
-    _both(monkeypatch, calls, scs, expect_compiled=False, threads=2)
+    plant, _, _ = build_blocks(scs, threads=2)     # the caller's own plant: MuJoCo's pool, not parts on threads
+    _both(monkeypatch, calls, scs, expect_compiled=False, plant=plant)
 
 
 def test_an_interrupted_twin_run_keeps_its_rows(monkeypatch, calls):

@@ -307,9 +307,11 @@ def test_engine_time_is_the_time_inside_the_step_calls():
     wall = time.perf_counter() - t0
     assert 0 < pl.engine_time_s - e0 < wall
     scs = [load_scenario("circle", {"plant": plant, "duration": 0.05}) for plant in ("mujoco", "mujoco")]
-    batch = simulate_batch(scs)
-    assert batch.engine_time_s > 0 and sum(r.engine_time_s for r in batch) == pytest.approx(batch.engine_time_s)
-    assert batch.engine_time_s < batch.wall_time_s + 1.0   # + the settling before the loop's clock starts
+    for threads in (1, 2):                                # one part, or two side by side (their sum)
+        batch = simulate_batch(scs, threads=threads)
+        assert batch.engine_time_s > 0 and sum(r.engine_time_s for r in batch) == pytest.approx(batch.engine_time_s)
+        # + the settling before the loop's clock starts
+        assert batch.engine_time_s < threads * batch.wall_time_s + 1.0
     ideal = simulate_batch([load_scenario("circle", {"duration": 0.05})])
     assert ideal.engine_time_s == 0.0 and ideal[0].engine_time_s == 0.0
 
@@ -322,7 +324,8 @@ def test_slip_and_chassis_figures_only_for_kept_runs(monkeypatch):
     calls = []
     slip = MujocoPlant.contact_slip
     monkeypatch.setattr(MujocoPlant, "contact_slip", lambda self: calls.append(1) or slip(self))
-    scs = [load_scenario("circle", {"plant": "mujoco", "duration": 0.02}) for _ in range(2)]
+    monkeypatch.setenv("MECANUM_TWIN_COMPILED", "0")     # the Python loop calls the method (the compiled one
+    scs = [load_scenario("circle", {"plant": "mujoco", "duration": 0.02}) for _ in range(2)]   # its kernel)
     simulate_batch(scs, keep=())
     assert calls == []
     res = simulate_batch(scs, keep=[1])

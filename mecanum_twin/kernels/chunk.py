@@ -213,12 +213,16 @@ def entry(controller_kernel, observer_kernel, plant_kernel=ideal_step):
     return TWIN[(c, o)]
 
 
+_ANNOUNCED: set = set()
+
+
 def announce_compile(fn, what: str) -> None:
     """One line on stderr before ``fn``'s first call in this process when the cache has nothing for it (the first
     run on a machine, or after an edit of the package): it compiles for a while. Nothing once it is compiled
     (or loaded) in this process."""
-    if getattr(fn, "signatures", True):     # compiled in this process (or not a numba function: a test's wrapper)
-        return
+    if getattr(fn, "signatures", True) or fn in _ANNOUNCED:   # compiled in this process (or not a numba
+        return                                                 # function: a test's wrapper), or said already
+    _ANNOUNCED.add(fn)                                         # (the parts of a batch on several threads)
     try:
         cached = bool(fn._cache._cache_file._load_index())    # numba's index for this file's current stamp
     except Exception:  # noqa: BLE001 (numba internals moved: say nothing rather than fail a run)

@@ -6,10 +6,21 @@ from .base import Plant, PlantInfo
 from .ideal import IdealPlant
 from .mujoco.options import MUJOCO_OPTIONS
 
-__all__ = ["Plant", "PlantInfo", "IdealPlant", "make_plant", "PLANTS", "PLANT_OPTIONS"]
+__all__ = ["Plant", "PlantInfo", "IdealPlant", "make_plant", "plant_class", "PLANTS", "PLANT_OPTIONS"]
 
 PLANTS = ("ideal", "mujoco")
 PLANT_OPTIONS = {"ideal": IdealPlant.OPTIONS, "mujoco": MUJOCO_OPTIONS}   # what a scenario may set per plant
+
+
+def plant_class(kind: str) -> type[Plant]:
+    """The class of the plant ``kind`` (the twin's imports MuJoCo: only when asked)."""
+    if kind == "ideal":
+        return IdealPlant
+    if kind == "mujoco":
+        from .mujoco.plant import MujocoPlant  # noqa: PLC0415
+
+        return MujocoPlant
+    raise ValueError(f"unknown plant {kind!r}; allowed: {', '.join(PLANTS)}")
 
 
 def make_plant(kind: str, params, disturbances, *, integration_step: float, **options) -> Plant:
@@ -17,10 +28,6 @@ def make_plant(kind: str, params, disturbances, *, integration_step: float, **op
 
     ``integration_step`` is the scenario's (:func:`mecanum_twin.scenario.physics_step`): the ideal plant's
     ``max_step`` (a maximum), the twin's ``physics_step`` (exact). ``options``: the plant's ``OPTIONS``."""
-    if kind == "ideal":
-        return IdealPlant(params, disturbances, max_step=integration_step, **options)
-    if kind == "mujoco":
-        from .mujoco.plant import MujocoPlant  # noqa: PLC0415  (imports MuJoCo: only when asked)
-
-        return MujocoPlant(params, disturbances, physics_step=integration_step, **options)
-    raise ValueError(f"unknown plant {kind!r}; allowed: {', '.join(PLANTS)}")
+    cls = plant_class(kind)
+    step = {"max_step": integration_step} if cls is IdealPlant else {"physics_step": integration_step}
+    return cls(params, disturbances, **step, **options)

@@ -81,6 +81,11 @@ class Plant(ABC):
 
     params: tuple[Params, ...]
     engine_time_s: float = 0.0   # wall time spent inside a physics engine so far (0: the plant has none)
+    # a batch on several threads (mecanum_twin.threads): the fewest runs worth a thread of their own on the
+    # compiled path (0: never split, as for a plant of the user's own), and whether the plant takes a
+    # ``threads`` option for a pool of its own
+    RUNS_PER_THREAD: int = 0
+    POOL_THREADS: bool = False
 
     @property
     def batch_size(self) -> int:

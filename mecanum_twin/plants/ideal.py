@@ -53,6 +53,9 @@ class IdealPlant(Plant):
         "scheme": Option("choice", "etd2", "exponential integrator: ETD2RK or ETDRK4", choices=_k.SCHEMES),
     }
     kernel = staticmethod(_k.ideal_step)
+    # below about 32 runs a part's per-chunk Python work (it holds the GIL) outweighs its compiled calls
+    # (benchmarks/loop_speed.py --threads)
+    RUNS_PER_THREAD = 32
 
     def __init__(self, params: Params | Sequence[Params], disturbances, *, max_step: float = 5e-3, **options):
         """``max_step`` [s]: the longest sub-step; each control period ``dt`` is cut into the fewest equal

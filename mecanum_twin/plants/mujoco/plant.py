@@ -28,6 +28,7 @@ import numpy as np
 from ...blocks import as_batch, check_options
 from ...kernels import twin as _kt
 from ...kinematics import wheel_speeds
+from ...machine import usable_cpus
 from ...params import Params
 from .options import MUJOCO_MAX_STEP, MUJOCO_OPTIONS
 from ..base import Plant, PlantInfo, payload_rows, per_run
@@ -49,8 +50,7 @@ def _world_z_row(quat: np.ndarray) -> np.ndarray:
 
 
 def default_threads(batch_size: int) -> int:
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return max(1, min(batch_size, cpus))
+    return max(1, min(batch_size, usable_cpus()))
 
 
 class MujocoPlant(Plant):
@@ -67,7 +67,9 @@ class MujocoPlant(Plant):
     ``MjData``."""
 
     OPTIONS = MUJOCO_OPTIONS
-    kernel = staticmethod(_kt.twin_step)   # the compiled chunk loop's step (kernels/twin.py: the contract)
+    kernel = staticmethod(_kt.twin_step)
+    RUNS_PER_THREAD = 1      # one run's engine steps outweigh a part's per-chunk Python work
+    POOL_THREADS = True   # the compiled chunk loop's step (kernels/twin.py: the contract)
     # the plant series the compiled loop logs itself for the kept runs: (series or group, member, width)
     KERNEL_SERIES = (("wheel_speed", None, 4), ("slip", None, 4), ("diagnostics", "chassis_height", 1),
                      ("diagnostics", "chassis_tilt", 1))
