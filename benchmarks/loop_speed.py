@@ -85,31 +85,33 @@ def _same(a, b) -> bool:
         for x, y in zip(a, b))
 
 
+# the paths timed: name -> (compiled, threads): on the default threads, on one, or the Python loop
 PATHS = {"compiled": (True, None), "compiled, 1 thread": (True, 1), "Python loop": (False, None)}
+ONE_RUN = {p: PATHS[p] for p in ("compiled", "Python loop")}
 
 
-def measure(scs, repeats: int, keep, calls: _CallTime, paths=("compiled", "Python loop")) -> dict:
-    """Best of ``repeats`` per path (:data:`PATHS`: compiled on the default threads, on one, or the Python loop):
-    (wall, cpu, compiled-call share) in seconds."""
-    first = {p: _run(scs, PATHS[p][0], calls, keep, PATHS[p][1])[0] for p in paths}   # compiles or loads
-    if not all(_same(first[paths[0]], first[p]) for p in paths):
+def measure(scs, repeats: int, keep, calls: _CallTime, paths: dict) -> dict:
+    """Best of ``repeats`` per path of ``paths`` (as :data:`PATHS`): (wall, cpu, compiled-call share) in
+    seconds."""
+    first = {p: _run(scs, c, calls, keep, n)[0] for p, (c, n) in paths.items()}   # compiles or loads
+    if not all(_same(next(iter(first.values())), out) for out in first.values()):
         raise SystemExit(f"the paths disagree: {', '.join(paths)}")
     best = {p: (np.inf, np.inf, 0.0) for p in paths}
     for _ in range(repeats):
-        for p in paths:
-            _, wall, cpu, inside = _run(scs, PATHS[p][0], calls, keep, PATHS[p][1])
+        for p, (compiled, threads) in paths.items():
+            _, wall, cpu, inside = _run(scs, compiled, calls, keep, threads)
             if wall < best[p][0]:
                 best[p] = (wall, cpu, inside)
     return best
 
 
-def show(best: dict, steps: int, digits: int, target: float, threads: int = 1) -> None:
+def show(best: dict, paths: dict, steps: int, digits: int, target: float, threads: int = 1) -> None:
     """Each path's figures per step (``steps``: control steps, or run-steps of a batch), the target beside the
     first; ``threads``: the default path's thread count (the compiled calls' share is shown on one thread)."""
     for i, (p, (wall, cpu, inside)) in enumerate(best.items()):
         name = f"compiled, {threads} threads" if p == "compiled" and threads > 1 else p
-        one = PATHS[p][0] and (threads == 1 or PATHS[p][1] == 1)
-        extra = f", {100 * inside / wall:4.1f} % in the compiled calls" if one else ""
+        compiled, n = paths[p]
+        extra = f", {100 * inside / wall:4.1f} % in the compiled calls" if compiled and (threads == 1 or n == 1) else ""
         print(f"  {name:20s} {1e6 * wall / steps:8.{digits}f} us (cpu {1e6 * cpu / steps:8.{digits}f}){extra}"
               + (f"   target <= {target:g} us" if i == 0 else ""))
 
@@ -158,13 +160,11 @@ def part_sizes(sc, repeats: int, calls: _CallTime) -> None:
     try:
         for n in (4, 16, 32, 64, 250):
             scs = [dataclasses.replace(sc, seed=i) for i in range(2 * n)]
-            PATHS["compiled, 2 threads"] = (True, 2)
-            best = measure(scs, repeats, (), calls, ("compiled, 2 threads", "compiled, 1 thread"))
-            two, one = (best[p][0] / (N * 2 * n) * 1e6 for p in ("compiled, 2 threads", "compiled, 1 thread"))
+            best = measure(scs, repeats, (), calls, {"two": (True, 2), "one": (True, 1)})
+            two, one = (best[p][0] / (N * 2 * n) * 1e6 for p in ("two", "one"))
             print(f"  n = {n:4d}: two threads {two:6.3f} us, one {one:6.3f} us: {one / two:4.2f}x")
     finally:
         IdealPlant.RUNS_PER_THREAD = saved
-        PATHS.pop("compiled, 2 threads", None)
 
 
 def main() -> None:
@@ -182,16 +182,16 @@ def main() -> None:
     calls = _CallTime()
     one = load_scenario("circle", [f"duration={args.seconds:g}"])
     N = round(one.duration / one.control_period)
-    best = measure([one], args.repeats, [0], calls)          # one run: one thread
+    best = measure([one], args.repeats, [0], calls, ONE_RUN)          # one run: one thread
     print(f"\nideal, one run (B = 1), RSTSM-HGO circle {args.seconds:g} s, {N} steps: us per control step")
-    show(best, N, 2, TARGET_ONE)
+    show(best, ONE_RUN, N, 2, TARGET_ONE)
     sc = load_scenario("circle", [f"duration={args.batch_seconds:g}"])
     scs = [dataclasses.replace(sc, seed=i) for i in range(args.batch)]
     N = round(sc.duration / sc.control_period)
-    best = measure(scs, args.repeats, (), calls, tuple(PATHS))
+    best = measure(scs, args.repeats, (), calls, PATHS)
     n = thread_count(None, len(scs), IdealPlant.RUNS_PER_THREAD)
     print(f"\nideal, B = {args.batch} (metrics only), {args.batch_seconds:g} s, {N} steps: us per run-step")
-    show(best, N * len(scs), 3, TARGET_BATCH, n)
+    show(best, PATHS, N * len(scs), 3, TARGET_BATCH, n)
     if args.threads:
         part_sizes(sc, args.repeats, calls)
     if args.kernels:

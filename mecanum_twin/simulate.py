@@ -100,38 +100,49 @@ def simulate_batch(scenarios, *, keep=None, plant: Plant | None = None, observer
             raise ValueError(f"scenario {i} ({sc.name}) differs from scenario 0 ({scs[0].name}) in timing, plant "
                              "or block kinds; split the list with mecanum_twin.simulate.group_batches")
     keep = _kept(scs, keep)
-    if plant is None and observer is None and controller is None and not monitors:
-        out = _on_threads(scs, keep, progress, threads, plant_options)
-        if out is not None:
-            return out
-    if threads is not None and plant is None and plant_class(scs[0].plant).POOL_THREADS:
-        plant_options = {**plant_options, "threads": threads}
-    plant, observer, controller = build_blocks(scs, plant, observer, controller, **plant_options)
-    for block in (plant, observer, controller):
-        n = getattr(block, "batch_size", None)
-        if n != len(scs):
-            raise ValueError(f"{type(block).__name__} was built for {n} run(s) but the batch has {len(scs)}: "
-                             "build it from the list of the runs' parameters")
-    try:
-        loop = ClosedLoop(scs, plant, observer, controller, keep, monitors)
-        out = loop.run(progress, method_label(controller, observer))
-    finally:
-        plant.close()
-    out.engine_time_s = float(getattr(plant, "engine_time_s", 0.0))
-    for res in out:
-        res.engine_time_s = out.engine_time_s / len(out)
+    own = plant is not None or observer is not None or controller is not None or bool(monitors)
+    parts = None if own else _on_threads(scs, keep, progress, threads, plant_options)
+    if parts is not None:
+        out, plants = parts
+    else:
+        if plant is None:
+            plant_options = _with_pool(plant_options, scs[0].plant, threads)
+        plant, observer, controller = build_blocks(scs, plant, observer, controller, **plant_options)
+        for block in (plant, observer, controller):
+            n = getattr(block, "batch_size", None)
+            if n != len(scs):
+                raise ValueError(f"{type(block).__name__} was built for {n} run(s) but the batch has {len(scs)}: "
+                                 "build it from the list of the runs' parameters")
+        try:
+            loop = ClosedLoop(scs, plant, observer, controller, keep, monitors)
+            out = loop.run(progress, method_label(controller, observer))
+        finally:
+            plant.close()
+        plants = [plant]
+    # the time inside the engine: the batch's summed over its parts' plants (side by side, it may exceed the
+    # wall time), a run's its share of its part's
+    engine = [float(getattr(p, "engine_time_s", 0.0)) for p in plants]
+    out.engine_time_s = sum(engine)
+    for res, share in zip(out, [e / p.batch_size for e, p in zip(engine, plants) for _ in range(p.batch_size)]):
+        res.engine_time_s = share
     return out
 
 
-def _on_threads(scs, keep, progress, threads, plant_options) -> BatchResult | None:
-    """The batch cut into parts on threads of their own (:mod:`mecanum_twin.threads`), or None where it runs on
-    one thread: too few runs per part, or blocks that do not run compiled (the first part built tells)."""
-    cls = plant_class(scs[0].plant)
-    n = thread_count(threads, len(scs), cls.RUNS_PER_THREAD)
+def _with_pool(plant_options: dict, kind: str, threads: int | None) -> dict:
+    """``plant_options`` with ``threads`` for the plant's own pool where it has one (the twin's MuJoCo pool)."""
+    if threads is None or not plant_class(kind).POOL_THREADS:
+        return plant_options
+    return {**plant_options, "threads": threads}
+
+
+def _on_threads(scs, keep, progress, threads, plant_options):
+    """The batch cut into parts on threads of their own (:mod:`mecanum_twin.threads`): its results and the
+    parts' plants; or None where it runs on one thread: too few runs per part, or blocks that do not run
+    compiled (the first part built tells)."""
+    n = thread_count(threads, len(scs), plant_class(scs[0].plant).RUNS_PER_THREAD)
     if n == 1:
         return None
-    if cls.POOL_THREADS:            # each part's own pool: one thread (the parts are the threads)
-        plant_options = {**plant_options, "threads": 1}
+    plant_options = _with_pool(plant_options, scs[0].plant, 1)    # the parts are the threads
     loops = []
     try:
         for lo, hi in part_bounds(len(scs), n):
@@ -146,14 +157,7 @@ def _on_threads(scs, keep, progress, threads, plant_options) -> BatchResult | No
     finally:
         for lp in loops:
             lp.plant.close()
-    # the time inside the engine summed over the parts (side by side, it may exceed the wall time); a run's: its
-    # share of its part's
-    engine = [float(getattr(lp.plant, "engine_time_s", 0.0)) for lp in loops]
-    out.engine_time_s = sum(engine)
-    shares = [e / len(lp.scs) for e, lp in zip(engine, loops) for _ in lp.scs]
-    for res, share in zip(out, shares):
-        res.engine_time_s = share
-    return out
+    return out, [lp.plant for lp in loops]
 
 
 def keep_all_bytes(scs) -> int:

@@ -60,19 +60,23 @@ def run_parts(loops, progress, method: str) -> BatchResult:
     # each thread in a copy of this context: numpy's error state (a caller's np.errstate) and the like
     threads = [threading.Thread(target=contextvars.copy_context().run, args=(work, i), daemon=True,
                                 name=f"mecanum-twin batch part {i}") for i in range(n)]
+    shown = -1
+
+    def report() -> None:
+        nonlocal shown
+        if progress is not None and min(steps) != shown:
+            shown = min(steps)
+            progress(shown, N)
+
     wall0 = time.perf_counter()
     for t in threads:
         t.start()
     try:
-        shown = -1
         for t in threads:
             while t.is_alive():
                 t.join(POLL_S)
-                if progress is not None and min(steps) != shown:
-                    shown = min(steps)
-                    progress(shown, N)
-        if progress is not None and min(steps) != shown:
-            progress(min(steps), N)
+                report()
+        report()                       # a part that ended before its thread was looked at
     except KeyboardInterrupt:          # Ctrl-C (or the progress hook's): every part stops after its chunk
         cancel.set()
         for t in threads:

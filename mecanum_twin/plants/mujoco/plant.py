@@ -67,9 +67,9 @@ class MujocoPlant(Plant):
     ``MjData``."""
 
     OPTIONS = MUJOCO_OPTIONS
-    kernel = staticmethod(_kt.twin_step)
+    kernel = staticmethod(_kt.twin_step)   # the compiled chunk loop's step (kernels/twin.py: the contract)
     RUNS_PER_THREAD = 1      # one run's engine steps outweigh a part's per-chunk Python work
-    POOL_THREADS = True   # the compiled chunk loop's step (kernels/twin.py: the contract)
+    POOL_THREADS = True      # ``threads``: MuJoCo's pool
     # the plant series the compiled loop logs itself for the kept runs: (series or group, member, width)
     KERNEL_SERIES = (("wheel_speed", None, 4), ("slip", None, 4), ("diagnostics", "chassis_height", 1),
                      ("diagnostics", "chassis_tilt", 1))
