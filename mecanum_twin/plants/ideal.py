@@ -53,8 +53,8 @@ class IdealPlant(Plant):
         "scheme": Option("choice", "etd2", "exponential integrator: ETD2RK or ETDRK4", choices=_k.SCHEMES),
     }
     kernel = staticmethod(_k.ideal_step)
-    # below about 32 runs a part's per-chunk Python work (it holds the GIL) outweighs its compiled calls
-    # (benchmarks/loop_speed.py --threads)
+    # a part's per-chunk Python work holds the GIL: parts of 4 runs were slower than one thread, of 16 a little
+    # faster (benchmarks/loop_speed.py --threads); 32 keeps a margin
     RUNS_PER_THREAD = 32
 
     def __init__(self, params: Params | Sequence[Params], disturbances, *, max_step: float = 5e-3, **options):
