@@ -31,11 +31,11 @@ from pathlib import Path  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mecanum_twin.kinematics import world_to_robot  # noqa: E402
-from mecanum_twin.machine import cpu_name  # noqa: E402
-from mecanum_twin.params import E_matrix  # noqa: E402
+from mecanum_twin.model.kinematics import world_to_robot  # noqa: E402
+from mecanum_twin.io.machine import cpu_name  # noqa: E402
+from mecanum_twin.model.params import E_matrix  # noqa: E402
 from mecanum_twin.plants.mujoco.plant import MujocoPlant  # noqa: E402
-from mecanum_twin.scenario import load_scenario  # noqa: E402
+from mecanum_twin.sim.scenario import load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_PLANT, TARGET_LOOP = 0.80, 0.75

@@ -12,7 +12,7 @@
 set -euo pipefail
 out="$(realpath -m "$1")"; jobs="${2:-2}"
 mkdir -p "$out" && cd "$out"
-mt() { python -m mecanum_twin.cli "$@"; }
+mt() { python -m mecanum_twin.cli.main "$@"; }
 
 # The hidden robot: 8 kg chassis (nominal 7), dry friction 0.01 N m per wheel, wheels 2 and 3 with motor
 # gains +5 % and -4 %, a 1 ms motor delay; pose noise 1e-4 m (2e-4 rad), tachometer noise 0.02 rad/s.

@@ -233,7 +233,7 @@ def _nudged(x, y):
 def nudge(func: str, scenario: str, method: str, plant: str) -> str:
     import numpy as np
 
-    import mecanum_twin.controllers as controllers
+    import mecanum_twin.blocks.controllers as controllers
     from mecanum_twin import load_scenario, simulate_batch
 
     def run():

@@ -17,13 +17,13 @@ import time
 
 import numpy as np
 
-from mecanum_twin.disturbances import NoDisturbance
-from mecanum_twin.kinematics import world_to_robot
-from mecanum_twin.params import E_matrix, ModelCoeffs, Params
+from mecanum_twin.model.disturbances import NoDisturbance
+from mecanum_twin.model.kinematics import world_to_robot
+from mecanum_twin.model.params import E_matrix, ModelCoeffs, Params
 from mecanum_twin.plants.mujoco.model import step_time_constant
 from mecanum_twin.plants.mujoco.plant import MujocoPlant
-from mecanum_twin.scenario import load_scenario
-from mecanum_twin.simulate import simulate
+from mecanum_twin.sim.scenario import load_scenario
+from mecanum_twin.sim.simulate import simulate
 
 P = Params()
 SETTINGS = (("general", {}), ("general fast", {"fidelity": "fast"}), ("dcmotor", {"actuator": "dcmotor"}))

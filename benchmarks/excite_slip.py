@@ -26,11 +26,11 @@ import time
 
 import numpy as np
 
-from mecanum_twin.disturbances import NoDisturbance
-from mecanum_twin.kinematics import wheel_speeds
+from mecanum_twin.model.disturbances import NoDisturbance
+from mecanum_twin.model.kinematics import wheel_speeds
 from mecanum_twin.logs import Log
 from mecanum_twin.logs.excite import direction_patterns, excitation, excursion, multisine, null_direction
-from mecanum_twin.params import Params
+from mecanum_twin.model.params import Params
 from mecanum_twin.plants import make_plant
 
 P = Params()

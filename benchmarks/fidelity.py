@@ -35,10 +35,10 @@ import mujoco
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from mecanum_twin.disturbances import NoDisturbance
-from mecanum_twin.kinematics import world_to_robot
-from mecanum_twin.machine import cpu_name
-from mecanum_twin.params import E_matrix, ModelCoeffs, Params
+from mecanum_twin.model.disturbances import NoDisturbance
+from mecanum_twin.model.kinematics import world_to_robot
+from mecanum_twin.io.machine import cpu_name
+from mecanum_twin.model.params import E_matrix, ModelCoeffs, Params
 from mecanum_twin.plants.mujoco import model as mjcf
 from mecanum_twin.plants.mujoco.plant import MujocoPlant
 
@@ -267,8 +267,8 @@ def integrators(p: Params, lines, repeats: int = 25, sim_ms: float = 100.0):
 
 # ----------------------------------------------------------------------------------------- closed loop
 def closed(scenario, method, plant, **over):
-    from mecanum_twin.scenario import load_scenario
-    from mecanum_twin.simulate import simulate
+    from mecanum_twin.sim.scenario import load_scenario
+    from mecanum_twin.sim.simulate import simulate
 
     sc = load_scenario(ROOT / "scenarios" / f"{scenario}.toml", overrides={"plant": plant, "method": method, **over})
     t0 = time.perf_counter()

@@ -19,12 +19,12 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from mecanum_twin.controllers import Controller  # noqa: E402
+from mecanum_twin.blocks.controllers import Controller  # noqa: E402
 from mecanum_twin.data import SCENARIO_DIR  # noqa: E402
-from mecanum_twin.observers import Estimate, Observer  # noqa: E402
+from mecanum_twin.blocks.observers import Estimate, Observer  # noqa: E402
 from mecanum_twin.plants.base import Plant, PlantInfo  # noqa: E402
-from mecanum_twin.scenario import load_scenario  # noqa: E402
-from mecanum_twin.simulate import build_blocks, simulate  # noqa: E402
+from mecanum_twin.sim.scenario import load_scenario  # noqa: E402
+from mecanum_twin.sim.simulate import build_blocks, simulate  # noqa: E402
 
 CIRCLE = SCENARIO_DIR / "circle.toml"
 METHODS = ["pid", "stsm-hosmo", "rstsm-hosmo", "rstsm-hgo"]

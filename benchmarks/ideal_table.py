@@ -17,9 +17,9 @@ import time
 from pathlib import Path
 
 from mecanum_twin.data import SCENARIO_DIR
-from mecanum_twin.experiments import Case, run_cases
-from mecanum_twin.machine import cpu_name
-from mecanum_twin.metrics import LAST_WINDOW_S, max_xy_error
+from mecanum_twin.sim.experiments import Case, run_cases
+from mecanum_twin.io.machine import cpu_name
+from mecanum_twin.sim.metrics import LAST_WINDOW_S, max_xy_error
 
 ROOT = Path(__file__).resolve().parent.parent     # README.md (--write: a checkout)
 METHODS = ["pid", "stsm-hosmo", "rstsm-hosmo", "rstsm-hgo"]

@@ -34,8 +34,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]     # this checkout's package and its test helpers
 import test_identify as T  # noqa: E402
 
-from mecanum_twin.identify import identify, jacobian, params_residual, parse_fit  # noqa: E402
-from mecanum_twin.params import Params  # noqa: E402
+from mecanum_twin.studies.identify import identify, jacobian, params_residual, parse_fit  # noqa: E402
+from mecanum_twin.model.params import Params  # noqa: E402
 
 
 def main() -> None:
@@ -91,7 +91,7 @@ def main() -> None:
 
 
 def twin_step(P: Params) -> None:
-    from mecanum_twin.identify import intervals   # noqa: PLC0415
+    from mecanum_twin.studies.identify import intervals   # noqa: PLC0415
     U = T._program(P)[:300]
     y = T._rollout([P], U, "mujoco")[0]
     scale = np.array([1e-3, 1e-3, 1e-3, 1e-2, 1e-2, 1e-2])

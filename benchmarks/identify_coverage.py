@@ -7,7 +7,7 @@ The data: ``excite``'s floor program of ``--seconds`` (x, y and omega parts) pla
 speed benchmark's hidden parameters (benchmarks/identify_speed.py: k_a +8 %, R_a -5 %, k_v +30 %, m_1 +10 %,
 k_b -4 %, wheel 2's k_a_scale +5 %), wheel speeds, pose and currents, plus white noise per seed (0.05 rad/s,
 1e-4 m and rad, 0.01 A, each times its ``--noise`` factor), the levels given in ``[signals]``; fitted over 1 s
-pieces with :func:`mecanum_twin.identify.run.identify_logs`. Prints, per seed, each parameter's error and
+pieces with :func:`mecanum_twin.studies.identify.run.identify_logs`. Prints, per seed, each parameter's error and
 whether its interval covers the truth; then per parameter the count covered, the mean error and the mean
 half-width. A true 95 % covers 27 to 30 of 30 seeds with probability 0.94 (scipy.stats.binom).
 """
@@ -28,10 +28,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from identify_speed import FIT, TRUTH  # noqa: E402
 
-from mecanum_twin.identify import parse_fit  # noqa: E402
-from mecanum_twin.identify.run import identify_logs  # noqa: E402
+from mecanum_twin.studies.identify import parse_fit  # noqa: E402
+from mecanum_twin.studies.identify.run import identify_logs  # noqa: E402
 from mecanum_twin.logs.excite import excitation  # noqa: E402
-from mecanum_twin.logs.format import Log  # noqa: E402
+from mecanum_twin.io.logfile import Log  # noqa: E402
 from mecanum_twin.logs.replay import motor_current, predict  # noqa: E402
 
 LEVELS = {"w": 0.05, "pose": 1e-4, "i": 0.01}

@@ -5,7 +5,7 @@
 The data: ``excite``'s default 60 s floor program (multisines 0.5-200 Hz in (v_x, v_y, omega) through E)
 played on the ideal plant with hidden parameters (k_a +8 %, R_a -5 %, k_v +30 %, m_1 +10 %, k_b -4 %,
 wheel 2's k_a_scale +5 %), logged noise-free with wheel speeds, pose and currents; fitted over 2 s pieces (every 4th
-held out) with :func:`mecanum_twin.identify.run.identify_logs`, the command's library call, the noise levels
+held out) with :func:`mecanum_twin.studies.identify.run.identify_logs`, the command's library call, the noise levels
 given in ``[signals]`` (0.05 rad/s, 1e-4 m and rad, 0.01 A: noise-free logs need them, docs/calibration.md).
 Printed beside each target: the ideal model's wall time (target: under 60 s on this machine); and, on the twin
 (unless ``--no-twin``), the same kind of program ``--twin-seconds`` long (``excite --seconds``: x, y and omega
@@ -33,12 +33,12 @@ from pathlib import Path  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mecanum_twin.identify import parse_fit  # noqa: E402
-from mecanum_twin.identify.run import identify_logs  # noqa: E402
+from mecanum_twin.studies.identify import parse_fit  # noqa: E402
+from mecanum_twin.studies.identify.run import identify_logs  # noqa: E402
 from mecanum_twin.logs.excite import excitation  # noqa: E402
-from mecanum_twin.logs.format import Log  # noqa: E402
+from mecanum_twin.io.logfile import Log  # noqa: E402
 from mecanum_twin.logs.replay import motor_current, predict  # noqa: E402
-from mecanum_twin.params import Params  # noqa: E402
+from mecanum_twin.model.params import Params  # noqa: E402
 
 P = Params()
 TRUTH = P.replace(k_a=P.k_a * 1.08, R_a=P.R_a * 0.95, k_v=P.k_v * 1.3, m_1=P.m_1 * 1.1, k_b=P.k_b * 0.96,

@@ -10,7 +10,7 @@ excluded) per control step for one run (B = 1), and per run-step for a batch of 
 ``keep=()``), each beside its target (issue 19: <= 5 us, <= 0.3 us); the process CPU time beside the wall time,
 and, for the compiled path on one thread, the share of the time in the compiled calls (the rest is the
 per-chunk numpy work: reference sampling, metrics, kept series). The batch runs compiled as it does by default
-(its parts on this process's CPUs, :mod:`mecanum_twin.threads`), compiled on one thread (``threads=1``, as in
+(its parts on this process's CPUs, :mod:`mecanum_twin.sim.threads`), compiled on one thread (``threads=1``, as in
 a pool's worker) and on the Python loop. Every path's numbers are checked equal before timing.
 
 ``--threads``: batches of two parts of n runs on two threads against one thread, for several n: where a part
@@ -39,12 +39,12 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from mecanum_twin import loop as L  # noqa: E402
-from mecanum_twin.machine import cpu_name  # noqa: E402
-from mecanum_twin.scenario import load_scenario  # noqa: E402
+from mecanum_twin.sim import loop as L  # noqa: E402
+from mecanum_twin.io.machine import cpu_name  # noqa: E402
+from mecanum_twin.sim.scenario import load_scenario  # noqa: E402
 from mecanum_twin.plants.ideal import IdealPlant  # noqa: E402
-from mecanum_twin.simulate import simulate_batch  # noqa: E402
-from mecanum_twin.threads import thread_count  # noqa: E402
+from mecanum_twin.sim.simulate import simulate_batch  # noqa: E402
+from mecanum_twin.sim.threads import thread_count  # noqa: E402
 
 TARGET_ONE, TARGET_BATCH, TARGET_TWIN = 5.0, 0.3, 1.5   # us per control step, us per run-step, closed/bare
 
@@ -118,8 +118,8 @@ def show(best: dict, paths: dict, steps: int, digits: int, target: float, thread
 
 def kernel_times(sc, B: int, repeats: int = 200) -> None:
     """Each block kernel of ``B`` runs of ``sc`` alone, ns per run (the loop started, one step's arguments)."""
-    from mecanum_twin.kernels import sensing as ks, vmap as kv  # noqa: PLC0415
-    from mecanum_twin.simulate import build_blocks  # noqa: PLC0415
+    from mecanum_twin.blocks import sensing_kernels as ks, vmap as kv  # noqa: PLC0415
+    from mecanum_twin.sim.simulate import build_blocks  # noqa: PLC0415
     scs = [dataclasses.replace(sc, seed=i) for i in range(B)]
     plant, obs, ctrl = build_blocks(scs)
     lp = L.ClosedLoop(scs, plant, obs, ctrl, (), ())

@@ -9,9 +9,9 @@ out="$(realpath -m "$1")"; src="$(realpath "${2:-$(dirname "${BASH_SOURCE[0]}")/
 mkdir -p "$out"
 export PYTHONPATH="$src" MPLBACKEND=Agg
 cd "$out"
-python -m mecanum_twin.cli reproduce --out "$out/reproduce" --jobs 2 > "$out/reproduce.log" 2>&1 || echo "reproduce exit $?" >> "$out/status"
+python -m mecanum_twin.cli.main reproduce --out "$out/reproduce" --jobs 2 > "$out/reproduce.log" 2>&1 || echo "reproduce exit $?" >> "$out/status"
 for s in payload_mass mass_mc eps_noise paper_conditions paper_conditions_twin; do
-    python -m mecanum_twin.cli sweep "$s" --out "$out/sweep-$s" --quiet > "$out/sweep-$s.log" 2>&1 || echo "sweep $s exit $?" >> "$out/status"
+    python -m mecanum_twin.cli.main sweep "$s" --out "$out/sweep-$s" --quiet > "$out/sweep-$s.log" 2>&1 || echo "sweep $s exit $?" >> "$out/status"
 done
 python "$src/benchmarks/ideal_table.py" > "$out/ideal_table.md" 2>&1 || echo "ideal_table exit $?" >> "$out/status"
 echo done >> "$out/status"

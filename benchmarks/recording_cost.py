@@ -35,8 +35,8 @@ def main() -> None:
     ap.add_argument("--keep", metavar="DIR", help="keep the recordings here (default: a temporary directory)")
     args = ap.parse_args()
 
-    from mecanum_twin.scenario import load_scenario
-    from mecanum_twin.simulate import simulate
+    from mecanum_twin.sim.scenario import load_scenario
+    from mecanum_twin.sim.simulate import simulate
 
     plants = ["ideal", "mujoco"]
     scenarios = {p: load_scenario(args.scenario, {"plant": p, "method": "rstsm-hgo"}) for p in plants}

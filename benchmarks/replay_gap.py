@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mecanum_twin.cli import main
+from mecanum_twin.cli.main import main
 from mecanum_twin.logs import Log, write_log
-from mecanum_twin.params import E_matrix, Params
+from mecanum_twin.model.params import E_matrix, Params
 
 DIRECTIONS = {"v_x = 0.15": (0.15, 0.0, 0.0), "v_y = 0.15": (0.0, 0.15, 0.0), "omega_z = 0.5": (0.0, 0.0, 0.5)}
 SCENARIO = """name = "steady"

@@ -28,10 +28,10 @@ import time  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mecanum_twin.cli import main  # noqa: E402
+from mecanum_twin.cli.main import main  # noqa: E402
 from mecanum_twin.logs import replay  # noqa: E402
 from mecanum_twin.logs.run import run_to_log  # noqa: E402
-from mecanum_twin.machine import cpu_name  # noqa: E402
+from mecanum_twin.io.machine import cpu_name  # noqa: E402
 
 TARGET = 0.75
 

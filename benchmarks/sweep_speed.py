@@ -28,11 +28,11 @@ from pathlib import Path
 import numpy as np
 
 from mecanum_twin import simulate_batch
-from mecanum_twin.simulate import group_batches
-from mecanum_twin.outputs import TIMING_KEYS
-from mecanum_twin.scenario import build_scenario
-from mecanum_twin.sweep import expand, load_sweep, run_sweep
-from mecanum_twin.sweep.outputs import machine, versions
+from mecanum_twin.sim.simulate import group_batches
+from mecanum_twin.sim.outputs import TIMING_KEYS
+from mecanum_twin.sim.scenario import build_scenario
+from mecanum_twin.studies.sweep import expand, load_sweep, run_sweep
+from mecanum_twin.studies.sweep.outputs import machine, versions
 
 START_S = 5.0            # allowance for starting the worker processes (target 1)
 SCALING_TARGET = 1.8     # 2 workers against 1 (target 3)

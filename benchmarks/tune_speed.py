@@ -15,9 +15,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from mecanum_twin.cli import main
+from mecanum_twin.cli.main import main
 from mecanum_twin.data import SCENARIO_DIR
-from mecanum_twin.machine import cpu_name
+from mecanum_twin.io.machine import cpu_name
 
 TUNE = SCENARIO_DIR / "tune" / "rstsm_hgo.toml"
 TARGET_S, TARGET_RATIO = 300.0, 2.0

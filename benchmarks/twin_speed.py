@@ -31,13 +31,13 @@ import time  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mecanum_twin.kinematics import world_to_robot  # noqa: E402
-from mecanum_twin.machine import cpu_name  # noqa: E402
-from mecanum_twin.params import E_matrix  # noqa: E402
+from mecanum_twin.model.kinematics import world_to_robot  # noqa: E402
+from mecanum_twin.io.machine import cpu_name  # noqa: E402
+from mecanum_twin.model.params import E_matrix  # noqa: E402
 from mecanum_twin.plants import make_plant  # noqa: E402
-from mecanum_twin.scenario import load_scenario  # noqa: E402
-from mecanum_twin.scenario import physics_step as plant_step  # noqa: E402
-from mecanum_twin.simulate import build_blocks, simulate  # noqa: E402
+from mecanum_twin.sim.scenario import load_scenario  # noqa: E402
+from mecanum_twin.sim.scenario import physics_step as plant_step  # noqa: E402
+from mecanum_twin.sim.simulate import build_blocks, simulate  # noqa: E402
 
 TARGET_RT, TARGET_RATIO, TARGET_OWN = 15.0, 1.5, 0.25
 

@@ -3,9 +3,9 @@
 Notebook API: ``load_scenario(path, overrides=...)``, ``simulate(scenario) -> Result`` and
 ``simulate_batch(scenarios) -> BatchResult`` (many runs at once, ``batch[i]`` a :class:`Result`).
 """
-from .params import Params
-from .scenario import Scenario, ScenarioError, load_scenario
-from .simulate import BatchResult, Result, simulate, simulate_batch
+from mecanum_twin.model.params import Params
+from mecanum_twin.sim.scenario import Scenario, ScenarioError, load_scenario
+from mecanum_twin.sim.simulate import BatchResult, Result, simulate, simulate_batch
 
 __all__ = ["Params", "Scenario", "ScenarioError", "Result", "BatchResult", "load_scenario", "simulate",
            "simulate_batch"]

@@ -10,13 +10,13 @@ from pathlib import Path
 
 import pytest
 
-from mecanum_twin.cli import main
-from mecanum_twin.scenario import MAX_CONTROL_STEPS
-from mecanum_twin.sweep import SweepError, load_sweep
-from mecanum_twin.sweep.expand import expand
-from mecanum_twin.sweep.spec import plan_size
-from mecanum_twin.tomlfile import MAX_RUNS
-from mecanum_twin.tune.spec import TuneError, load_tune
+from mecanum_twin.cli.main import main
+from mecanum_twin.sim.scenario import MAX_CONTROL_STEPS
+from mecanum_twin.studies.sweep import SweepError, load_sweep
+from mecanum_twin.studies.sweep.expand import expand
+from mecanum_twin.studies.sweep.spec import plan_size
+from mecanum_twin.io.tomlfile import MAX_RUNS
+from mecanum_twin.studies.tune.spec import TuneError, load_tune
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -231,7 +231,7 @@ def test_tune_duration_too_long_is_refused(tmp_path, capsys):
 
 def test_the_step_limit_is_far_above_every_shipped_run():
     """The longest shipped run is 40 s at 0.25 ms (paper_conditions' shortest period): 160 000 steps."""
-    from mecanum_twin.sweep.spec import shipped_sweeps
+    from mecanum_twin.studies.sweep.spec import shipped_sweeps
 
     longest = 0.0
     for name in shipped_sweeps():
@@ -257,7 +257,7 @@ def test_tuning_a_gain_the_method_does_not_use_is_refused(method, gain, used, tm
 
 def test_shipped_tunes_tune_only_gains_their_method_reads():
     from mecanum_twin.data import SCENARIO_DIR
-    from mecanum_twin.tune.spec import method_gains
+    from mecanum_twin.studies.tune.spec import method_gains
 
     for p in sorted((SCENARIO_DIR / "tune").glob("*.toml")):
         spec = load_tune(p)

@@ -355,7 +355,7 @@ def test_convert_writes_nothing_on_error(tmp_path, small_bag):
 
 
 def test_log_convert_command(tmp_path, small_bag, capsys):
-    from mecanum_twin.cli import main
+    from mecanum_twin.cli.main import main
 
     out = tmp_path / "log.csv"
     topics = write_map(tmp_path, f"[voltage]\n{VOLT}")

@@ -2,9 +2,10 @@
 import numpy as np
 import pytest
 
-from mecanum_twin import load_scenario, simulate, simulate_batch
+from mecanum_twin import load_scenario, simulate_batch
+from mecanum_twin import simulate
 from mecanum_twin.data import SCENARIO_DIR
-from mecanum_twin.simulate import group_batches
+from mecanum_twin.sim.simulate import group_batches
 
 CIRCLE = SCENARIO_DIR / "circle.toml"
 SERIES = ("q", "q_hat", "q_v_hat", "q_v", "tau", "U", "wheel_speed")
@@ -81,7 +82,7 @@ def test_mixed_timing_needs_grouping():
 
 
 def test_a_block_built_for_one_run_is_refused_in_a_batch():
-    from mecanum_twin.controllers import PID
+    from mecanum_twin.blocks.controllers import PID
 
     scs = _mixed(duration=0.1)[:2]
     with pytest.raises(ValueError, match="built for 1 run"):

@@ -10,8 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from mecanum_twin.disturbances import NoDisturbance, Sinusoidal
-from mecanum_twin.params import Params
+from mecanum_twin.model.disturbances import NoDisturbance, Sinusoidal
+from mecanum_twin.model.params import Params
 from mecanum_twin.plants import make_plant
 from mecanum_twin.plants.ideal import IdealPlant
 
@@ -140,8 +140,8 @@ def _python(code: str) -> subprocess.CompletedProcess:
 
 
 def test_package_does_not_import_mujoco():
-    r = _python("import sys, mecanum_twin, mecanum_twin.scenario, mecanum_twin.plants, mecanum_twin.plants.mujoco, "
-                "mecanum_twin.cli\n"
+    r = _python("import sys, mecanum_twin, mecanum_twin.sim.scenario, mecanum_twin.plants, mecanum_twin.plants.mujoco, "
+                "mecanum_twin.cli.main\n"
                 "from mecanum_twin.plants import PLANT_OPTIONS\n"
                 "print(sorted(m for m in sys.modules if m == 'mujoco' or m.startswith('mujoco.')))")
     assert r.returncode == 0, r.stderr
@@ -152,7 +152,7 @@ def test_missing_mujoco_is_a_one_line_error(tmp_path):
     """With MuJoCo unimportable, the ideal plant still runs and ``--plant mujoco`` is refused in one line."""
     run = f"['run', 'circle', '--set', 'duration=0.01', '--quiet', '--out', {str(tmp_path)!r}"
     r = _python("import sys\nsys.modules['mujoco'] = None\n"
-                "from mecanum_twin.cli import main\n"
+                "from mecanum_twin.cli.main import main\n"
                 f"assert main({run}]) == 0\n"
                 f"sys.exit(main({run}, '--plant', 'mujoco']))")
     assert r.returncode == 2, r.stderr

@@ -1,4 +1,4 @@
-"""A batch on several threads (mecanum_twin/threads.py): parts of contiguous runs, each its own compiled closed
+"""A batch on several threads (mecanum_twin/sim/threads.py): parts of contiguous runs, each its own compiled closed
 loop, give the whole batch's bits on one thread; the thread count's rules; Ctrl-C and an error in a part."""
 from __future__ import annotations
 
@@ -8,12 +8,13 @@ import threading
 import numpy as np
 import pytest
 
-from mecanum_twin import simulate, simulate_batch
-from mecanum_twin import loop as L
-from mecanum_twin import threads as TH
+from mecanum_twin import simulate
+from mecanum_twin import simulate_batch
+from mecanum_twin.sim import loop as L
+from mecanum_twin.sim import threads as TH
 from mecanum_twin.plants.ideal import IdealPlant
-from mecanum_twin.scenario import build_scenario
-from mecanum_twin.simulate import build_blocks
+from mecanum_twin.sim.scenario import build_scenario
+from mecanum_twin.sim.simulate import build_blocks
 from test_chunk_loop import _same, calls  # noqa: F401  (calls: the fixture)
 
 PER = IdealPlant.RUNS_PER_THREAD
@@ -40,7 +41,7 @@ def parts(monkeypatch):
         seen.append([len(lp.scs) for lp in loops])
         return real(loops, progress, method)
 
-    monkeypatch.setattr(sys.modules["mecanum_twin.simulate"], "run_parts", spy)
+    monkeypatch.setattr(sys.modules["mecanum_twin.sim.simulate"], "run_parts", spy)
     return seen
 
 

@@ -1,4 +1,4 @@
-"""The compiled chunk loop (mecanum_twin/kernels/chunk.py) against the Python loop (ClosedLoop.step): the same
+"""The compiled chunk loop (mecanum_twin/sim/chunk.py) against the Python loop (ClosedLoop.step): the same
 series, metrics and stops, bit for bit, for every block kind and the loop's features; a block of the user's own
 on the Python loop; the rows of an interrupted run kept."""
 from __future__ import annotations
@@ -11,15 +11,16 @@ import sys
 import numpy as np
 import pytest
 
-from mecanum_twin import simulate, simulate_batch
-from mecanum_twin import loop as L
-from mecanum_twin.cli import main
-from mecanum_twin.controllers import RobustSuperTwisting
+from mecanum_twin import simulate
+from mecanum_twin import simulate_batch
+from mecanum_twin.sim import loop as L
+from mecanum_twin.cli.main import main
+from mecanum_twin.blocks.controllers import RobustSuperTwisting
 from mecanum_twin.data import SCENARIO_DIR
-from mecanum_twin.outputs import TIMING_KEYS
+from mecanum_twin.sim.outputs import TIMING_KEYS
 from mecanum_twin.plants.ideal import IdealPlant
-from mecanum_twin.scenario import build_scenario
-from mecanum_twin.simulate import build_blocks
+from mecanum_twin.sim.scenario import build_scenario
+from mecanum_twin.sim.simulate import build_blocks
 
 
 def _sc(**over):
@@ -231,7 +232,7 @@ def test_shipped_scenarios_write_the_same_files(tmp_path, monkeypatch):
 ANNOUNCE = """
 import sys
 sys.path.insert(0, sys.argv[1])
-from mecanum_twin.kernels import chunk
+from mecanum_twin import compiled as chunk
 import probe
 chunk.announce_compile(probe.f, "the chunk loop for probe")   # cold: one line
 probe.f(1.0)
@@ -242,7 +243,7 @@ chunk.announce_compile(probe.f, "the chunk loop for probe")   # compiled in this
 def test_a_cold_first_call_says_it_compiles_once(tmp_path):
     """The one line on stderr: before the first compile on a machine only, not again in the process, and not in
     a later process that reads the cache (a tiny cached function stands in for an entry point)."""
-    (tmp_path / "probe.py").write_text("from mecanum_twin.kernels import jit\n\n\n@jit\ndef f(x):\n    return x + 1.0\n")
+    (tmp_path / "probe.py").write_text("from mecanum_twin.compiled import jit\n\n\n@jit\ndef f(x):\n    return x + 1.0\n")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": os.pathsep.join(
         [str(tmp_path), os.environ.get("PYTHONPATH", "")])}
     runs = [subprocess.run([sys.executable, "-c", ANNOUNCE, str(tmp_path)], env=env, capture_output=True,

@@ -20,12 +20,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mecanum_twin import load_scenario, simulate
-from mecanum_twin import cli, files
-from mecanum_twin.cli import main
+from mecanum_twin import load_scenario
+from mecanum_twin import simulate
+from mecanum_twin.cli import main as cli
+from mecanum_twin.io import files
+from mecanum_twin.cli.main import main
 from mecanum_twin.data import SCENARIO_DIR
-from mecanum_twin.outputs import TIMING_KEYS, format_table
-from mecanum_twin.progress import ProgressBar
+from mecanum_twin.sim.outputs import TIMING_KEYS, format_table
+from mecanum_twin.io.progress import ProgressBar
 
 ROOT = Path(__file__).resolve().parents[1]
 CIRCLE = str(ROOT / "scenarios" / "circle.toml")
@@ -303,14 +305,14 @@ def test_compare_on_processes_equals_one_after_another(tmp_path):
 # that lands in the loops, whatever the machine's load (the pool's workers are forked with the patch)
 _IN_LOOP = """
 import os, pathlib, sys
-import mecanum_twin.runner as r
+import mecanum_twin.sim.runner as r
 real, marks = r.simulate_scenarios, pathlib.Path(sys.argv[1])
 def marked(scs, keep=None, progress=None, threads=None):
     def in_loop(k, n):
         (marks / str(os.getpid())).touch()
     return real(scs, keep, in_loop, threads)
 r.simulate_scenarios = marked
-from mecanum_twin.cli import main
+from mecanum_twin.cli.main import main
 sys.exit(main(sys.argv[2:]))
 """
 
@@ -361,7 +363,7 @@ def test_compare_on_processes_sigint_keeps_the_running_runs(tmp_path):
 def test_sigint_writes_the_run_marked_incomplete_and_exits_130(tmp_path):
     """A real SIGINT to the command while its loop runs (the progress bar shows the loop has started)."""
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "mecanum_twin.cli", "run", CIRCLE, "--set", "duration=200",
+    proc = subprocess.Popen([sys.executable, "-m", "mecanum_twin.cli.main", "run", CIRCLE, "--set", "duration=200",
                              "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_PYTHON_LOOP,
                             preexec_fn=_sigint_default)
     try:

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from mecanum_twin.scenario import METHODS, build_scenario
-from mecanum_twin.simulate import simulate
+from mecanum_twin.sim.scenario import METHODS, build_scenario
+from mecanum_twin.sim.simulate import simulate
 
 # Bounds on the max |error| over the last 4 s of a 12 s circle with disturbance (26): measured values are
 # 10-100x below these (docs/equations.md); a flipped sign in any law diverges by orders of magnitude.

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from mecanum_twin.reproduction import claims
-from mecanum_twin.reproduction.rows import CaseRow, Figures
+from mecanum_twin.studies.reproduction import claims
+from mecanum_twin.studies.reproduction.rows import CaseRow, Figures
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -84,7 +84,7 @@ def test_spread_table_covers_every_figure_a_rule_names(monkeypatch):
     for both plants, and every claim records at least one comparison."""
     import json
 
-    from mecanum_twin.reproduction.rows import rows_from_json
+    from mecanum_twin.studies.reproduction.rows import rows_from_json
     named, seen = set(), []
     orig = claims.Runs.compared
 

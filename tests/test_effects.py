@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from mecanum_twin.disturbances import NoDisturbance
-from mecanum_twin.kinematics import world_to_robot
-from mecanum_twin.params import EFFECT_FIELDS, PARAM_OPTIONS, E_matrix, Params, params_dict
+from mecanum_twin.model.disturbances import NoDisturbance
+from mecanum_twin.model.kinematics import world_to_robot
+from mecanum_twin.model.params import EFFECT_FIELDS, PARAM_OPTIONS, E_matrix, Params, params_dict
 from mecanum_twin.plants.ideal import IdealPlant
-from mecanum_twin.scenario import ScenarioError, load_scenario
+from mecanum_twin.sim.scenario import ScenarioError, load_scenario
 
 P = Params()
 START = [0.0, 0.0, math.pi / 2]       # the twin's reference pose (where `lifted` welds the chassis)
@@ -140,8 +140,8 @@ def test_per_wheel_factors_ideal_against_solve_ivp():
     against eq. (2) with the full D = r_e^2 E^T diag(d_i) E, Coulomb friction while moving, by DOP853."""
     from scipy.integrate import solve_ivp
 
-    from mecanum_twin.kinematics import robot_to_world
-    from mecanum_twin.params import M_matrix, ModelCoeffs
+    from mecanum_twin.model.kinematics import robot_to_world
+    from mecanum_twin.model.params import M_matrix, ModelCoeffs
 
     q = P.replace(k_a_scale=(1.06, 0.95, 1.0, 0.97), R_a_scale=(1.0, 1.04, 0.98, 1.0), k_v_scale=(1, 2, 1, 0.5),
                   F_c=0.05)

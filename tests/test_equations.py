@@ -13,16 +13,16 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from mecanum_twin.controllers import (PID, RobustSuperTwisting, SuperTwisting, adaptive_law_rate,
-                                      double_power_surface, equivalent_control, linear_surface, signed_sqrt)
-from mecanum_twin.disturbances import DisturbanceTable, NoDisturbance, PayloadStep, Sinusoidal
-from mecanum_twin.kinematics import (E_pinv_T, VoltageMap, robot_to_world, rotation, tau_from_voltage,
-                                     voltage_from_tau, wheel_speeds, world_to_robot)
-from mecanum_twin.observers import HOSMO, Estimate, HighGainObserver, nominal_input, power_sign
-from mecanum_twin.params import (B_matrix, C_matrix, D_matrix, E_matrix, EtE, G_diag, M_C, M_matrix, ModelCoeffs,
-                                 Params, coriolis_xy, f_drift)
+from mecanum_twin.blocks.controllers import (PID, RobustSuperTwisting, SuperTwisting, adaptive_law_rate,
+    double_power_surface, equivalent_control, linear_surface, signed_sqrt)
+from mecanum_twin.model.disturbances import DisturbanceTable, NoDisturbance, PayloadStep, Sinusoidal
+from mecanum_twin.model.kinematics import (E_pinv_T, VoltageMap, robot_to_world, rotation, tau_from_voltage,
+    voltage_from_tau, wheel_speeds, world_to_robot)
+from mecanum_twin.blocks.observers import HOSMO, Estimate, HighGainObserver, nominal_input, power_sign
+from mecanum_twin.model.params import (B_matrix, C_matrix, D_matrix, E_matrix, EtE, G_diag, M_C, M_matrix, ModelCoeffs,
+    Params, coriolis_xy, f_drift)
 from mecanum_twin.plants.ideal import IdealPlant, ideal_rhs
-from mecanum_twin.references import Circle, RefSample
+from mecanum_twin.model.references import Circle, RefSample
 
 # Two parameter sets that differ in every field the equations read (run 0 has a payload, an explicit J_1;
 # run 1 derives J_1 and J_2). Gains are off Table 1 on purpose: gamma is large enough that (21)'s leakage
@@ -597,8 +597,8 @@ def test_supply_limit_clips_the_mapped_voltage_and_the_observer_is_told_the_clip
     # not a function of its own (it lives in the loop): a 20 ms run that soon asks for more than 10 V
     from pathlib import Path
 
-    from mecanum_twin.scenario import load_scenario
-    from mecanum_twin.simulate import simulate
+    from mecanum_twin.sim.scenario import load_scenario
+    from mecanum_twin.sim.simulate import simulate
     sc = load_scenario(Path(__file__).resolve().parent.parent / "scenarios/circle.toml",
                        ["duration=0.02", "supply.U_max=10.0"])
     assert not any(sc.sensing.noise_std)          # the measured pose is the true one

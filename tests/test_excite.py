@@ -9,14 +9,14 @@ import tomllib
 import numpy as np
 import pytest
 
-from mecanum_twin.kinematics import robot_to_world
+from mecanum_twin.model.kinematics import robot_to_world
 from mecanum_twin.logs import read_log
 from mecanum_twin.logs.excite import (ExcitationError, direction_patterns, excitation, excursion, multisine,
-                                      null_direction, prbs, volts_per_wheel_speed, write_experiment)
-from mecanum_twin.logs.playback import VoltageProgram
-from mecanum_twin.params import E_matrix, Params
-from mecanum_twin.scenario import build_scenario
-from mecanum_twin.simulate import simulate
+    null_direction, prbs, volts_per_wheel_speed, write_experiment)
+from mecanum_twin.blocks.playback import VoltageProgram
+from mecanum_twin.model.params import E_matrix, Params
+from mecanum_twin.sim.scenario import build_scenario
+from mecanum_twin.sim.simulate import simulate
 
 P = Params()
 SHORT = dict(seconds=6.0, rest=0.5, band=(1.0, 200.0))     # 3 parts of 1.5 s (whole 1 s periods)
@@ -56,7 +56,7 @@ def test_multisine_energy_lies_in_the_stated_band():
         lines = S[inside & (np.abs(f - np.round(f)) < 1e-9)]
         assert len(lines) == 200 and lines.min() > 0.5 * lines.max()     # flat: equal lines (to the ZOH)
     # the band's top reaches the motors' corner frequency on the floor, 1 / (2 pi M_11 / D_11)
-    from mecanum_twin.params import D_matrix, M_matrix
+    from mecanum_twin.model.params import D_matrix, M_matrix
     tau = M_matrix(P)[0, 0] / D_matrix(P)[0, 0]
     assert 1e-3 < tau < 2e-3 and ex["band"][1] > 1 / (2 * math.pi * tau)
 
@@ -217,8 +217,8 @@ def test_a_refused_program_writes_nothing(tmp_path):
 
 
 def test_excite_command_writes_a_program_the_twin_can_play(tmp_path, capsys):
-    from mecanum_twin.cli import main
-    from mecanum_twin.scenario import load_scenario
+    from mecanum_twin.cli.main import main
+    from mecanum_twin.sim.scenario import load_scenario
 
     out = tmp_path / "exp"
     assert main(["excite", "--seconds", "10", "--seed", "3", "--out", str(out)]) == 0

@@ -3,8 +3,8 @@ declared in one place but not carried through the others."""
 import numpy as np
 import pytest
 
-from mecanum_twin.scenario import load_scenario
-from mecanum_twin.sensing import SENSING_OPTIONS, PoseSensor, SensorSpec, encoder_readings
+from mecanum_twin.sim.scenario import load_scenario
+from mecanum_twin.blocks.sensing import SENSING_OPTIONS, PoseSensor, SensorSpec, encoder_readings
 
 # A value other than the default for every [sensing] key: a new sensor effect needs one here (the tests below
 # then check that the sensor's shortcut for an ideal sensor does not skip it).

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from mecanum_twin.disturbances import Sinusoidal
-from mecanum_twin.kinematics import VoltageMap, wheel_speeds
-from mecanum_twin.params import ModelCoeffs, Params
+from mecanum_twin.model.disturbances import Sinusoidal
+from mecanum_twin.model.kinematics import VoltageMap, wheel_speeds
+from mecanum_twin.model.params import ModelCoeffs, Params
 from mecanum_twin.plants.ideal import IdealPlant, ideal_rhs
 
 P = Params()

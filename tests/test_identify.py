@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from scipy.stats import binom
 
-from mecanum_twin.disturbances import NoDisturbance
-from mecanum_twin.identify import (FD_STEP, FitError, ResidualError, analyze, fit, identify, intervals, jacobian,
-                                   load_fit, params_residual, parse_fit, signal_weights, weighted_residual)
-from mecanum_twin.params import E_matrix, Params
+from mecanum_twin.model.disturbances import NoDisturbance
+from mecanum_twin.studies.identify import (FD_STEP, FitError, ResidualError, analyze, fit, identify, intervals, jacobian,
+    load_fit, params_residual, parse_fit, signal_weights, weighted_residual)
+from mecanum_twin.model.params import E_matrix, Params
 from mecanum_twin.plants import IdealPlant, make_plant
-from mecanum_twin.tomlfile import InputError
+from mecanum_twin.io.tomlfile import InputError
 
 T = np.linspace(0.0, 1.0, 40)
 
@@ -274,9 +274,9 @@ def test_outputs_identified_toml_and_tables():
     """identified.toml reads back (tomllib) into the declared [plant_params] with the identified bits, a vector
     entry whole; the frozen one says why; the tables name every parameter."""
     import tomllib
-    from mecanum_twin.identify.outputs import correlation_table, identified_toml, parameter_table, summary
-    from mecanum_twin.params import PARAM_OPTIONS
-    from mecanum_twin.tomlfile import check_declared
+    from mecanum_twin.studies.identify.outputs import correlation_table, identified_toml, parameter_table, summary
+    from mecanum_twin.model.params import PARAM_OPTIONS
+    from mecanum_twin.io.tomlfile import check_declared
 
     def model(v):
         a, b, c = v
@@ -406,7 +406,7 @@ def test_ideal_plant_motor_gain_and_damping_recovered_and_k_a_R_a_flagged():
 def _currents(params: list[Params], U: np.ndarray, out: np.ndarray) -> np.ndarray:
     """TEST HELPER: the motor currents ``i = (U - k_b r_e omega) / R_a`` of each run's wheel speeds ``omega``
     (eq. (3)'s motor model), (B, N_STEPS, 4), from ``_rollout``'s output."""
-    from mecanum_twin.kinematics import wheel_speeds
+    from mecanum_twin.model.kinematics import wheel_speeds
     return np.stack([(U - p.k_b * p.r_e * wheel_speeds(p, o[:, 2], o[:, 3:])) / p.R_a for p, o in zip(params, out)])
 
 
@@ -437,7 +437,7 @@ def test_ideal_plant_translation_only_leaves_an_inertia_combination():
     """Excitation in v_x, v_y only (omega = 0): J_1 has no effect (flagged, frozen), and m_1 and J_m enter only
     through M_11 = m_1 + 4 m_2 + (J_2 + J_m r_e^2) 4/r^2 (eq. 3, no C term without rotation): their direction is
     flagged, the larger member frozen at nominal, and M_11 itself comes back to 0.5 %."""
-    from mecanum_twin.params import M_matrix
+    from mecanum_twin.model.params import M_matrix
     P = Params()
     truth = P.replace(m_1=8.0, J_1=P.J_1 * 1.2, J_m=P.J_m * 1.25)
     t = np.arange(N_STEPS) * DT

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 from scipy.stats import binom
 
-from mecanum_twin.cli import main
-from mecanum_twin.identify import parse_fit
-from mecanum_twin.identify.run import identify_logs
+from mecanum_twin.cli.main import main
+from mecanum_twin.studies.identify import parse_fit
+from mecanum_twin.studies.identify.run import identify_logs
 from mecanum_twin.logs.excite import excitation
-from mecanum_twin.logs.format import Log
+from mecanum_twin.io.logfile import Log
 from mecanum_twin.logs.replay import predict
-from mecanum_twin.params import Params
+from mecanum_twin.model.params import Params
 
 P = Params()
 
@@ -68,9 +68,9 @@ seed = 7
 def test_sweep_params_file_is_the_base_scenario_s_plant_params(tmp_path):
     """``sweep --params identified.toml``: the same runs.csv as a base scenario with the file's values in its
     [plant_params]; the sweep's own keys win (a grid over m_1 keeps its values); a bad file: exit 2."""
-    from mecanum_twin.sweep.command import _apply_params
-    from mecanum_twin.sweep.expand import expand
-    from mecanum_twin.sweep.spec import load_sweep
+    from mecanum_twin.cli.sweep import _apply_params
+    from mecanum_twin.studies.sweep.expand import expand
+    from mecanum_twin.studies.sweep.spec import load_sweep
 
     ident, base, with_ = _files(tmp_path)
     for name, b in (("a", base), ("b", with_), ("c", base)):
@@ -275,7 +275,7 @@ def test_a_profile_the_data_cannot_tell_is_flagged():
 
 
 def test_profile_threshold_is_the_chi_square_quantile():
-    from mecanum_twin.identify.identifiability import CHI2_95, Profile
+    from mecanum_twin.studies.identify.identifiability import CHI2_95, Profile
 
     assert abs(CHI2_95 - 3.841458820694124) < 1e-12
     p = Profile(0, (1.0, 2.0, 3.0, 4.0), [10.0 + 3.84, 10.0, 10.0 + 3.85, float("nan")], ["converged"] * 3 + ["not run"],
@@ -291,7 +291,7 @@ def test_profile_threshold_is_the_chi_square_quantile():
     ({"values": [0.0, -0.001]}, "fit.plant_params.motor_delay.values"),
 ])
 def test_bad_profiles_are_one_line(entry, says):
-    from mecanum_twin.identify.spec import FitError
+    from mecanum_twin.studies.identify.spec import FitError
 
     with pytest.raises(FitError) as e:
         parse_fit({"plant": "ideal", "fit": {"plant_params.motor_delay": entry}})
@@ -299,7 +299,7 @@ def test_bad_profiles_are_one_line(entry, says):
 
 
 def test_a_second_profiled_parameter_is_refused():
-    from mecanum_twin.identify.spec import FitError
+    from mecanum_twin.studies.identify.spec import FitError
 
     with pytest.raises(FitError, match="a second profiled parameter"):
         parse_fit({"plant": "ideal", "fit": {"plant_params.motor_delay": {"values": [0.0, 0.001]},

@@ -1,4 +1,4 @@
-"""``mecanum-twin identify`` and :func:`mecanum_twin.identify.run.identify_logs` (issue 18; docs/calibration.md,
+"""``mecanum-twin identify`` and :func:`mecanum_twin.studies.identify.run.identify_logs` (issue 18; docs/calibration.md,
 "The command"): logs made here from an ``excite`` program (logs.excite.excitation) driven through the ideal
 plant with hidden parameters (logs.replay.predict), so every case is a few seconds."""
 from __future__ import annotations
@@ -9,13 +9,13 @@ import tomllib
 import numpy as np
 import pytest
 
-from mecanum_twin.cli import main
-from mecanum_twin.identify import parse_fit
-from mecanum_twin.identify.run import identify_logs, split_pieces
+from mecanum_twin.cli.main import main
+from mecanum_twin.studies.identify import parse_fit
+from mecanum_twin.studies.identify.run import identify_logs, split_pieces
 from mecanum_twin.logs.excite import excitation
-from mecanum_twin.logs.format import Log, write_log
+from mecanum_twin.io.logfile import Log, write_log
 from mecanum_twin.logs.replay import motor_current, predict
-from mecanum_twin.params import Params
+from mecanum_twin.model.params import Params
 
 P = Params()
 TRUTH = P.replace(k_a=P.k_a * 1.08, k_v=P.k_v * 1.3, m_1=P.m_1 * 1.1)
@@ -173,7 +173,7 @@ def test_not_converged_exit_1_and_interrupt_exit_130(tmp_path, monkeypatch):
 def test_noise_weights_from_the_log_not_the_norm():
     """The residual divides each signal by its noise: a log with wheel-speed noise 0.05 rad/s and pose noise
     1e-4 m gets noise floors near those (the estimate from second differences), never the signals' RMS."""
-    from mecanum_twin.identify.run import noise_floor
+    from mecanum_twin.studies.identify.run import noise_floor
 
     log = make_log(TRUTH)
     rng = np.random.default_rng(1)
@@ -190,7 +190,7 @@ def test_run_params_reads_identified_toml(tmp_path):
     """``run --params identified.toml`` gives the plant the identified values (before --set): the twin's log
     of the run names them, bit for bit."""
     from mecanum_twin.logs.excite import write_experiment
-    from mecanum_twin.logs.format import read_log
+    from mecanum_twin.io.logfile import read_log
 
     _, scenario = write_experiment(tmp_path / "ex", 10.0)
     (tmp_path / "identified.toml").write_text("[plant_params]\nk_a = 0.014197383990968787\nm_1 = 8.1\n"

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from mecanum_twin.cli import main
-from mecanum_twin.identify import figures
-from mecanum_twin.identify.outputs import validation_recording
-from mecanum_twin.identify.run import identify_logs, part_residual, part_series
-from mecanum_twin.logs.format import write_log
+from mecanum_twin.cli.main import main
+from mecanum_twin.studies.identify import figures
+from mecanum_twin.studies.identify.outputs import validation_recording
+from mecanum_twin.studies.identify.run import identify_logs, part_residual, part_series
+from mecanum_twin.io.logfile import write_log
 from mecanum_twin.logs.replay import logged
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
@@ -136,7 +136,7 @@ def test_command_writes_figures_and_the_validation_recording(tmp_path):
 
 def test_recording_keeps_at_most_its_rows(result, tmp_path, monkeypatch):
     """Above RECORDED_ROWS the recording keeps one row in ``stride`` of each piece, and every piece's last."""
-    import mecanum_twin.identify.outputs as outputs
+    import mecanum_twin.studies.identify.outputs as outputs
 
     data = figures.report_data(result)
     monkeypatch.setattr(outputs, "RECORDED_ROWS", 100)

@@ -11,13 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mecanum_twin.controllers import PID, Controller, RobustSuperTwisting, SuperTwisting
-from mecanum_twin.kernels.blocks import kernel_of
-from mecanum_twin.kernels.vmap import supply_limit
-from mecanum_twin.kinematics import VoltageMap
-from mecanum_twin.observers import HOSMO, Estimate, ExactObserver, HighGainObserver
-from mecanum_twin.params import ModelCoeffs, Params
-from mecanum_twin.references import RefSample
+from mecanum_twin.blocks.controllers import PID, Controller, RobustSuperTwisting, SuperTwisting
+from mecanum_twin.blocks.kernels import kernel_of
+from mecanum_twin.model.vmap import supply_limit
+from mecanum_twin.model.kinematics import VoltageMap
+from mecanum_twin.blocks.observers import HOSMO, Estimate, ExactObserver, HighGainObserver
+from mecanum_twin.model.params import ModelCoeffs, Params
+from mecanum_twin.model.references import RefSample
 
 B, STEPS, DT = 7, 6, 1e-3
 GAIN_FIELDS = ("c", "k_1", "k_2", "beta_1", "beta_2", "gamma", "Delta", "eta_delta", "alpha_1", "alpha_2", "eps",

@@ -1,4 +1,4 @@
-"""Where the compiled kernels are cached (mecanum_twin.kernels.cache_dir): named by the package's sources, so
+"""Where the compiled kernels are cached (mecanum_twin.compiled.cache_dir): named by the package's sources, so
 an edit of any file (also one a kernel only calls into, which numba's own check misses) compiles afresh; a
 user's NUMBA_CACHE_DIR wins."""
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 import mecanum_twin
 
 PKG = Path(mecanum_twin.__file__).resolve().parent
-PROBE = "import numba, mecanum_twin.kernels as k; print(k.cache_dir()); print(numba.config.CACHE_DIR)"
+PROBE = "import numba, mecanum_twin.compiled as k; print(k.cache_dir()); print(numba.config.CACHE_DIR)"
 
 
 def _probe(root: Path, env_extra: dict) -> list[str]:

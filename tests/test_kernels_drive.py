@@ -1,4 +1,4 @@
-"""Replay on the ideal plant in compiled stretches (mecanum_twin/kernels/drive.py, issue 19): the same bits as
+"""Replay on the ideal plant in compiled stretches (mecanum_twin/sim/drive.py, issue 19): the same bits as
 the Python loop (``MECANUM_TWIN_COMPILED=0``) on a twin-made log, with multiple shooting, several parameter sets
 (the effects and the motor delay among them), payload changes, an irregular log and a log without a
 disturbance; Ctrl-C between calls keeps what was computed."""
@@ -7,15 +7,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mecanum_twin.cli import main
-from mecanum_twin.disturbances import DisturbanceTable, NoDisturbance
-from mecanum_twin.kernels import drive as _kd
+from mecanum_twin.cli.main import main
+from mecanum_twin.model.disturbances import DisturbanceTable, NoDisturbance
+from mecanum_twin.sim import drive as _kd
 from mecanum_twin.logs import Log
 from mecanum_twin.logs import replay
 from mecanum_twin.logs.replay import predict
 from mecanum_twin.logs.run import run_to_log
-from mecanum_twin.loop import COMPILED_ENV
-from mecanum_twin.params import Params
+from mecanum_twin.sim.loop import COMPILED_ENV
+from mecanum_twin.model.params import Params
 from mecanum_twin.plants.ideal import IdealPlant
 
 PARAMS = [Params(), Params(R_a=2.1, motor_delay=0.0035), Params(F_c=0.02, k_a_scale=(1.0, 1.05, 1.0, 0.97))]

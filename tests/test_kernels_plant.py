@@ -1,4 +1,4 @@
-"""The compiled kernels of the ideal plant, the disturbances and the pose sensor (mecanum_twin/kernels/ideal.py,
+"""The compiled kernels of the ideal plant, the disturbances and the pose sensor (mecanum_twin/plants/ideal_kernels.py,
 kernels/sensing.py) against the numpy code they replaced, copied below as the reference: the same bits
 (``np.array_equal``), step by step, for both schemes, sub-steps, the C term on and off, the effects (per-wheel
 motors, dry friction, the motor delay), disturbances per run, a payload event, a stopped run, B = 1 and 5;
@@ -10,14 +10,14 @@ import numba
 import numpy as np
 import pytest
 
-from mecanum_twin.blocks import as_batch, check_options
-from mecanum_twin.disturbances import DisturbanceTable, NoDisturbance, Sinusoidal, _same
-from mecanum_twin.kernels import ideal as kideal
-from mecanum_twin.kernels import sensing as ksensing
-from mecanum_twin.params import E_matrix, M_matrix, ModelCoeffs, Params, coriolis_xy
+from mecanum_twin.blocks.base import check_options
+from mecanum_twin.model.disturbances import DisturbanceTable, NoDisturbance, Sinusoidal, _same
+from mecanum_twin.plants import ideal_kernels as kideal
+from mecanum_twin.blocks import sensing_kernels as ksensing
+from mecanum_twin.model.params import E_matrix, M_matrix, ModelCoeffs, Params, as_batch, coriolis_xy
 from mecanum_twin.plants.base import PlantInfo, payload_rows, per_run
 from mecanum_twin.plants.ideal import IdealPlant, _etd2_coefficients, _etd_coefficients
-from mecanum_twin.sensing import BLOCK, PoseSensor, SensorSpec
+from mecanum_twin.blocks.sensing import BLOCK, PoseSensor, SensorSpec
 
 
 # ================================================================== the reference: the numpy code before the kernels

@@ -7,10 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mecanum_twin import simulate, simulate_batch
-from mecanum_twin import loop as L
-from mecanum_twin.scenario import build_scenario
-from mecanum_twin.simulate import build_blocks
+from mecanum_twin import simulate
+from mecanum_twin import simulate_batch
+from mecanum_twin.sim import loop as L
+from mecanum_twin.sim.scenario import build_scenario
+from mecanum_twin.sim.simulate import build_blocks
 from test_chunk_loop import _both, _python, _same, calls  # noqa: F401  (calls: the fixture)
 
 

@@ -1,16 +1,16 @@
 """``run --log-out``: a run written as a robot log (docs/logs.md, "Logs the twin writes"), and the wheel
-encoders of ``[sensing]`` (mecanum_twin/sensing.py) that it records."""
+encoders of ``[sensing]`` (mecanum_twin/blocks/sensing.py) that it records."""
 
 import numpy as np
 import pytest
 
-from mecanum_twin.cli import main
+from mecanum_twin.cli.main import main
 from mecanum_twin.logs import read_log
-from mecanum_twin.logs.format import COLUMNS
+from mecanum_twin.io.logfile import COLUMNS
 from mecanum_twin.logs.logout import result_log
-from mecanum_twin.scenario import load_scenario
-from mecanum_twin.sensing import ENCODER_STREAM, PoseSensor, SensorSpec, encoder_readings
-from mecanum_twin.simulate import simulate
+from mecanum_twin.sim.scenario import load_scenario
+from mecanum_twin.blocks.sensing import ENCODER_STREAM, PoseSensor, SensorSpec, encoder_readings
+from mecanum_twin.sim.simulate import simulate
 
 NOISY = ["sensing.noise_std=[1e-3, 1e-3, 2e-3]", "sensing.quantization=[1e-4, 1e-4, 1e-3]",
          "sensing.sample_period=0.002", "sensing.delay_steps=2", "seed=5"]

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from mecanum_twin.logs import GAP_THRESHOLD_S, MAX_VOLTAGE_V, Log, LogError, read_log, write_log
-from mecanum_twin.logs.format import METADATA, toml_value
-from mecanum_twin.tomlfile import InputError
+from mecanum_twin.io.logfile import METADATA, toml_value
+from mecanum_twin.io.tomlfile import InputError
 
 HEADER = "t,U1,U2,U3,U4"
 DOC = Path(__file__).resolve().parents[1] / "docs" / "logs.md"
@@ -265,7 +265,7 @@ def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
     log = _full_log()
     p = tmp_path / "a.csv"
     p.write_text("old\n")
-    import mecanum_twin.files as files
+    import mecanum_twin.io.files as files
 
     def boom(*a, **k):
         raise OSError("disk full")
@@ -287,10 +287,10 @@ def test_bags_without_rosbags_name_the_extra(tmp_path, monkeypatch):
 def test_a_twin_run_as_a_log(tmp_path, capsys):
     """A run directory (the CLI's own output) read as a log: the same doubles, its provenance, and wheel
     speeds that are the documented rows of E applied to the logged velocity."""
-    from mecanum_twin.cli import main
-    from mecanum_twin.kinematics import wheel_speeds
+    from mecanum_twin.cli.main import main
+    from mecanum_twin.model.kinematics import wheel_speeds
     from mecanum_twin.logs.run import run_to_log
-    from mecanum_twin.params import Params
+    from mecanum_twin.model.params import Params
 
     run = tmp_path / "run"
     assert main(["run", "circle_load", "--set", "duration=0.3", "--set", "seed=3", "--set",
@@ -327,7 +327,7 @@ def test_a_run_directory_without_a_timeseries(tmp_path):
 def test_the_docs_wheel_table_is_E_and_the_twins_layout():
     import re
 
-    from mecanum_twin.params import E_matrix, Params
+    from mecanum_twin.model.params import E_matrix, Params
     from mecanum_twin.plants.mujoco.model import WHEEL_CORNERS
     section = DOC.read_text().split("### Conventions", 1)[1].split("###", 1)[0]
     rows = [line.split("|")[1:5] for line in section.splitlines() if re.match(r"\| [1-4] \|", line)]

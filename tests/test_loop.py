@@ -6,12 +6,13 @@ import importlib
 import numpy as np
 import pytest
 
-from mecanum_twin import simulate, simulate_batch
-from mecanum_twin.results import STATUSES, Result
-from mecanum_twin.scenario import build_scenario
-from mecanum_twin.series import ARRAYS
+from mecanum_twin import simulate
+from mecanum_twin import simulate_batch
+from mecanum_twin.sim.results import STATUSES, Result
+from mecanum_twin.sim.scenario import build_scenario
+from mecanum_twin.sim.series import ARRAYS
 
-sim = importlib.import_module("mecanum_twin.simulate")   # the module (the package's `simulate` is the function)
+sim = importlib.import_module("mecanum_twin.sim.simulate")   # the module (the package's `simulate` is the function)
 
 
 def _sc(**over):

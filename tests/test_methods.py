@@ -1,10 +1,11 @@
-"""The method presets are declared once (mecanum_twin.methods.PRESETS): every table that names methods is
+"""The method presets are declared once (mecanum_twin.blocks.methods.PRESETS): every table that names methods is
 derived from it, and a run's method label is one answer wherever it is asked."""
-from mecanum_twin import cli, methods
-from mecanum_twin.reproduction import claims, figures
-from mecanum_twin.reproduction.cases import MATRIX_METHODS
-from mecanum_twin.scenario import METHODS, TOP_OPTIONS, load_scenario
-from mecanum_twin.simulate import simulate
+from mecanum_twin.cli import main as cli
+from mecanum_twin.blocks import methods
+from mecanum_twin.studies.reproduction import claims, figures
+from mecanum_twin.studies.reproduction.cases import MATRIX_METHODS
+from mecanum_twin.sim.scenario import METHODS, TOP_OPTIONS, load_scenario
+from mecanum_twin.sim.simulate import simulate
 
 
 def test_every_table_of_methods_is_the_presets():

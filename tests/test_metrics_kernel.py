@@ -1,4 +1,4 @@
-"""The streamed metrics' kernel (mecanum_twin/kernels/metrics.py) against numpy and scipy: numpy's pairwise sums
+"""The streamed metrics' kernel (mecanum_twin/sim/metrics_kernel.py) against numpy and scipy: numpy's pairwise sums
 and scipy's sosfilt bit for bit, and a chunk's metrics, with runs stopping mid-chunk, equal to numpy's
 reductions over each run's own rows."""
 from __future__ import annotations
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.signal import sosfilt, sosfilt_zi
 
-from mecanum_twin.kernels import metrics as km
-from mecanum_twin.metrics import RESPONSE_FRACTION, SETTLING_FRACTION, RunningMetrics, chatter_filter, tracking_error
+from mecanum_twin.sim import metrics_kernel as km
+from mecanum_twin.sim.metrics import RESPONSE_FRACTION, SETTLING_FRACTION, RunningMetrics, chatter_filter, tracking_error
 
 RNG = np.random.default_rng(19)
 

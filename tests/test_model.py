@@ -2,9 +2,8 @@
 import numpy as np
 import pytest
 
-from mecanum_twin.kinematics import E_pinv_T, rotation, tau_from_voltage, voltage_from_tau, wheel_speeds
-from mecanum_twin.params import (ModelCoeffs, Params, C_matrix, D_matrix, E_matrix, G_diag, M_C, M_matrix,
-                                 f_drift)
+from mecanum_twin.model.kinematics import E_pinv_T, rotation, tau_from_voltage, voltage_from_tau, wheel_speeds
+from mecanum_twin.model.params import ModelCoeffs, Params, C_matrix, D_matrix, E_matrix, G_diag, M_C, M_matrix, f_drift
 
 P = Params()
 

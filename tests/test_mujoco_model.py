@@ -10,7 +10,7 @@ import pytest
 mujoco = pytest.importorskip("mujoco")   # the twin is optional: without MuJoCo these tests are skipped
 
 from mecanum_twin.plants.mujoco import model as mjcf  # noqa: E402
-from mecanum_twin.params import E_matrix, M_C, Params
+from mecanum_twin.model.params import E_matrix, M_C, Params
 
 P0 = Params()
 P_ALT = Params().replace(r=0.06, m_1=10.0, l_1=0.2, l_2=0.3)   # a scenario override of geometry and mass

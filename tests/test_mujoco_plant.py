@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from mecanum_twin.disturbances import NoDisturbance, Sinusoidal
-from mecanum_twin.kinematics import rotation, world_to_robot
-from mecanum_twin.params import D_matrix, E_matrix, ModelCoeffs, Params
+from mecanum_twin.model.disturbances import NoDisturbance, Sinusoidal
+from mecanum_twin.model.kinematics import rotation, world_to_robot
+from mecanum_twin.model.params import D_matrix, E_matrix, ModelCoeffs, Params
 from mecanum_twin.plants import make_plant
 
 mujoco = pytest.importorskip("mujoco")   # the twin is optional: without MuJoCo these tests are skipped
@@ -29,7 +29,7 @@ def steady_voltages(p: Params, v_robot) -> np.ndarray:
 
 
 class Const:
-    """A constant world-frame disturbance, vectorized over time like mecanum_twin.disturbances."""
+    """A constant world-frame disturbance, vectorized over time like mecanum_twin.model.disturbances."""
 
     def __init__(self, f):
         self.f = np.asarray(f, float)

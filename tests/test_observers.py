@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from mecanum_twin.disturbances import NoDisturbance
-from mecanum_twin.kinematics import VoltageMap
-from mecanum_twin.observers import HOSMO, ExactObserver, HighGainObserver, power_sign
-from mecanum_twin.params import ModelCoeffs, Params
+from mecanum_twin.model.disturbances import NoDisturbance
+from mecanum_twin.model.kinematics import VoltageMap
+from mecanum_twin.blocks.observers import HOSMO, ExactObserver, HighGainObserver, power_sign
+from mecanum_twin.model.params import ModelCoeffs, Params
 from mecanum_twin.plants.ideal import IdealPlant
 
 P = Params()

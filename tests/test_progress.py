@@ -1,7 +1,7 @@
 """The progress bar: redrawn with carriage returns on a terminal, plain lines (or nothing) elsewhere."""
 import io
 
-from mecanum_twin.progress import PLAIN_STEP_PERCENT, ProgressBar, is_terminal
+from mecanum_twin.io.progress import PLAIN_STEP_PERCENT, ProgressBar, is_terminal
 
 
 class _Clock:

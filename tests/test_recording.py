@@ -12,9 +12,10 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
-from mecanum_twin import recording, simulate
-from mecanum_twin.metrics import position_error
-from mecanum_twin.scenario import build_scenario
+from mecanum_twin import recording
+from mecanum_twin import simulate
+from mecanum_twin.sim.metrics import position_error
+from mecanum_twin.sim.scenario import build_scenario
 
 
 @pytest.fixture(autouse=True)
@@ -331,7 +332,7 @@ def test_view_without_display_or_file(tmp_path, monkeypatch, capsys):
 
 
 def test_geometry_follows_params():
-    from mecanum_twin.params import Params
+    from mecanum_twin.model.params import Params
 
     p = Params().replace(l_1=0.3, r=0.06)
     g = recording.robot_geometry(p)
@@ -347,7 +348,7 @@ def test_geometry_follows_params():
 def test_compare_of_four_runs_is_laid_out_to_be_read(runs, tmp_path):
     """The layout a 4-run compare opens with (docs/img/compare4.png): the position error of every run top left
     with the one legend, in a corner above the data; elsewhere one panel per component, short titles, no legend."""
-    from mecanum_twin.metrics import LAST_WINDOW_S
+    from mecanum_twin.sim.metrics import LAST_WINDOW_S
     from mecanum_twin.recording import layout
 
     rstsm, pid = runs

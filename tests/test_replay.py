@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from mecanum_twin.cli import main
+from mecanum_twin.cli.main import main
 from mecanum_twin.logs import Log, LogError, write_log
 from mecanum_twin.logs import replay
 from mecanum_twin.logs.replay import compare, initial_state, motor_current, noise_level, pieces, predict
 from mecanum_twin.logs.run import run_to_log
-from mecanum_twin.params import Params
+from mecanum_twin.model.params import Params
 
 
 def _run(tmp_path_factory, plant):
@@ -81,7 +81,7 @@ def test_initial_velocity_is_the_no_slip_inverse_of_the_wheel_speeds_or_zero(ide
     a = 500                                                   # in motion
     p = Params()
     q, q_v = initial_state(log, p, a, 0, len(log))
-    from mecanum_twin.kinematics import wheel_speeds
+    from mecanum_twin.model.kinematics import wheel_speeds
 
     np.testing.assert_allclose(wheel_speeds(p, q[2], q_v), log.w[a], rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(q, log.pose[a])
@@ -244,7 +244,7 @@ def test_samples_closer_than_half_the_step_name_the_file_and_row(tmp_path, capsy
 def test_a_twin_log_replays_with_its_own_step_and_plant_options(tmp_path):
     """A twin run with a non-default physics step and plant option: its log carries both, and replay uses
     them, so the run still replays on the twin bit for bit."""
-    from mecanum_twin.cli import main
+    from mecanum_twin.cli.main import main
     from mecanum_twin.logs import read_log
     from mecanum_twin.logs.replay import predict
 

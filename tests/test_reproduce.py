@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from mecanum_twin.cli import main
-from mecanum_twin.outputs import dumps_json
-from mecanum_twin.reproduction import causes, claims
-from mecanum_twin.reproduction.cases import PATHS, VARIANTS, build_cases, duration_overrides
-from mecanum_twin.reproduction.rows import CaseRow, Figures, LoadEffect, label_of, parse_label, rows_from_json
+from mecanum_twin.cli.main import main
+from mecanum_twin.sim.outputs import dumps_json
+from mecanum_twin.studies.reproduction import causes, claims
+from mecanum_twin.studies.reproduction.cases import PATHS, VARIANTS, build_cases, duration_overrides
+from mecanum_twin.studies.reproduction.rows import CaseRow, Figures, LoadEffect, label_of, parse_label, rows_from_json
 
 METHODS = ("pid", "rstsm-hgo")
 TINY = ["--methods", ",".join(METHODS), "--paths", "circle,circle_load", "--duration", "2", "--jobs", "2", "--quiet"]

@@ -1,4 +1,4 @@
-"""The one batch runner (mecanum_twin.runner): every command goes through it, Ctrl-C keeps what the running
+"""The one batch runner (mecanum_twin.sim.runner): every command goes through it, Ctrl-C keeps what the running
 batches computed, tune on Ray gives the numbers of tune on local processes, one check per shared option."""
 from __future__ import annotations
 
@@ -7,12 +7,13 @@ import json
 
 import pytest
 
-from mecanum_twin import cli, runner
+from mecanum_twin.cli import main as cli
+from mecanum_twin.sim import runner
 from mecanum_twin.data import SCENARIO_DIR
-from mecanum_twin.runner import BatchOut, Job, Runner
-from mecanum_twin.scenario import load_scenario
-from mecanum_twin.sweep import run_sweep
-from mecanum_twin.sweep.spec import MAX_BATCH, MIN_BATCHES
+from mecanum_twin.sim.runner import BatchOut, Job, Runner
+from mecanum_twin.sim.scenario import load_scenario
+from mecanum_twin.studies.sweep import run_sweep
+from mecanum_twin.studies.sweep.spec import MAX_BATCH, MIN_BATCHES
 
 from test_sweep import SMALL, _table, _write
 from test_tune import _files, _tune
@@ -154,8 +155,8 @@ def test_max_runs_option_reaches_the_plan_count(tmp_path, capsys):
     """``--max-runs`` is passed to the functions that count a plan (sweep: 8 runs; tune: 10 x 1)."""
     import inspect
 
-    from mecanum_twin.sweep.spec import load_sweep
-    from mecanum_twin.tune.spec import load_tune
+    from mecanum_twin.studies.sweep.spec import load_sweep
+    from mecanum_twin.studies.tune.spec import load_tune
 
     if not all("max_runs" in inspect.signature(f).parameters for f in (load_sweep, load_tune)):
         pytest.skip("load_sweep / load_tune take no max_runs yet (the plan-size limit is another branch's)")

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mecanum_twin import disturbances as dist
-from mecanum_twin.cli import main
-from mecanum_twin.scenario import ScenarioError, build_scenario, load_scenario
+from mecanum_twin.model import disturbances as dist
+from mecanum_twin.cli.main import main
+from mecanum_twin.sim.scenario import ScenarioError, build_scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.toml"))
@@ -181,14 +181,14 @@ def test_variants_differ_from_circle_only_where_they_say():
 
 def test_docs_name_every_key():
     """docs/scenarios.md must document every key the validator accepts (read from the declarations)."""
-    from mecanum_twin import scenario as S
-    from mecanum_twin.controllers import CONTROLLERS
-    from mecanum_twin.disturbances import DISTURBANCES, EVENTS
-    from mecanum_twin.observers import OBSERVERS
-    from mecanum_twin.params import PARAM_NAMES
+    from mecanum_twin.sim import scenario as S
+    from mecanum_twin.blocks import CONTROLLERS
+    from mecanum_twin.model.disturbances import DISTURBANCES, EVENTS
+    from mecanum_twin.blocks import OBSERVERS
+    from mecanum_twin.model.params import PARAM_NAMES
     from mecanum_twin.plants import PLANT_OPTIONS
-    from mecanum_twin.references import REFERENCES
-    from mecanum_twin.sensing import SENSING_OPTIONS
+    from mecanum_twin.model.references import REFERENCES
+    from mecanum_twin.blocks.sensing import SENSING_OPTIONS
 
     doc = (ROOT / "docs" / "scenarios.md").read_text()
     keys = set(S._TOP) | set(PARAM_NAMES) | {"kind"} | set(S.INITIAL_OPTIONS) | set(S.SUPPLY_OPTIONS)

@@ -1,4 +1,4 @@
-"""The series declaration (mecanum_twin/series.py) drives the Result, timeseries.csv, docs/outputs.md and the
+"""The series declaration (mecanum_twin/sim/series.py) drives the Result, timeseries.csv, docs/outputs.md and the
 recording: every declared series appears in each, nothing else does, and a new entry is enough to add one."""
 from __future__ import annotations
 
@@ -13,12 +13,13 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from mecanum_twin import recording, simulate, simulate_batch
-from mecanum_twin.outputs import timeseries_csv
+from mecanum_twin import recording, simulate_batch
+from mecanum_twin import simulate
+from mecanum_twin.sim.outputs import timeseries_csv
 from mecanum_twin.plants import PlantInfo
-from mecanum_twin.scenario import build_scenario
-from mecanum_twin.series import ARRAYS, GROUPS, SERIES, Group, csv_table
-from mecanum_twin.simulate import build_blocks
+from mecanum_twin.sim.scenario import build_scenario
+from mecanum_twin.sim.series import ARRAYS, GROUPS, SERIES, Group, csv_table
+from mecanum_twin.sim.simulate import build_blocks
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -71,7 +72,7 @@ def test_csv_header_is_the_declared_columns_in_order(twin_like):
 
 def test_docs_table_is_the_declaration():
     text = (ROOT / "docs" / "outputs.md").read_text(encoding="utf-8")
-    assert csv_table() in text, "docs/outputs.md's timeseries.csv table: paste mecanum_twin.series.csv_table()"
+    assert csv_table() in text, "docs/outputs.md's timeseries.csv table: paste mecanum_twin.sim.series.csv_table()"
     rows = csv_table().splitlines()[2:]
     assert len(rows) == sum(1 for s in SERIES for x in (s.members if isinstance(s, Group) else (s,)) if x.columns)
     for c in _declared_columns():      # each column named, or the end of a range `U1` .. `U4`
@@ -116,9 +117,9 @@ S.SERIES = S.SERIES + (S.Series(
     panel=S.Panel("tau_applied", "τ", "applied force", ("τa_x", "τa_y", "τa_θ"), ("N", "N", "N m"))),)
 S.ARRAYS = tuple(s for s in S.SERIES if isinstance(s, S.Series))
 S.BY_NAME = {s.name: s for s in S.ARRAYS}
-from mecanum_twin.scenario import build_scenario
-from mecanum_twin.simulate import simulate
-from mecanum_twin.outputs import timeseries_csv
+from mecanum_twin.sim.scenario import build_scenario
+from mecanum_twin.sim.simulate import simulate
+from mecanum_twin.sim.outputs import timeseries_csv
 from mecanum_twin import recording
 from rerun.chunk import RrdReader
 res = simulate(build_scenario({"duration": 0.2, "supply": {"U_max": 3.0}}, "x.toml"))

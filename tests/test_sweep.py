@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mecanum_twin import cli
-from mecanum_twin.outputs import TIMING_KEYS
-from mecanum_twin.sweep import POSE_NOISE_KEY, SWEEP_DIR, SweepError, expand, load_sweep, run_sweep
-from mecanum_twin import runner
-from mecanum_twin.sweep.spec import MAX_BATCH, MIN_BATCHES
+from mecanum_twin.cli import main as cli
+from mecanum_twin.sim.outputs import TIMING_KEYS
+from mecanum_twin.studies.sweep import POSE_NOISE_KEY, SWEEP_DIR, SweepError, expand, load_sweep, run_sweep
+from mecanum_twin.sim import runner
+from mecanum_twin.studies.sweep.spec import MAX_BATCH, MIN_BATCHES
 
 # Two methods x PID gains that hold or diverge within 0.05 s (k_p = 1e6) x 2 noise levels: 8 runs of 0.3 s,
 # in batches of 2 (4 batches); the diverged run must be recorded and the others must go on.
@@ -265,8 +265,8 @@ def test_resume_after_an_interruption_equals_an_uninterrupted_sweep(tmp_path, re
 
 
 # the command, with each batch held back 0.5 s after it is computed: the kill lands while batches remain
-_SLOW = ("import sys, time; import mecanum_twin.runner as b; real = b.simulate_scenarios; "
-         "b.simulate_scenarios = lambda *a, **k: (real(*a, **k), time.sleep(0.5))[0]; from mecanum_twin.cli import main; "
+_SLOW = ("import sys, time; import mecanum_twin.sim.runner as b; real = b.simulate_scenarios; "
+         "b.simulate_scenarios = lambda *a, **k: (real(*a, **k), time.sleep(0.5))[0]; from mecanum_twin.cli.main import main; "
          "sys.exit(main(sys.argv[1:]))")
 
 
@@ -285,7 +285,7 @@ def test_killed_sweep_keeps_finished_batches_and_resumes(tmp_path, reference):
         proc.wait()
     n = len(list((out / "parts").glob("batch-*.json")))
     assert 1 <= n < 4 and not (out / "runs.csv").exists()      # killed: nothing but the parts was written
-    rc = subprocess.run([sys.executable, "-m", "mecanum_twin.cli", *args, "--resume"], capture_output=True, text=True)
+    rc = subprocess.run([sys.executable, "-m", "mecanum_twin.cli.main", *args, "--resume"], capture_output=True, text=True)
     assert rc.returncode == 1, rc.stderr          # 1: the diverged PID runs
     assert _table(out / "runs.csv") == _table(reference / "runs.csv")
     assert json.loads((out / "sweep.json").read_text())["sessions"][-1]["resumed_with"] == 2 * n
@@ -310,13 +310,13 @@ def test_ray_and_local_give_identical_runs(tmp_path, local_ray, reference):
 # ------------------------------------------------------------------ claims over a sweep
 def test_claim_regions_judge_like_reproduce(tmp_path, capsys):
     """A one-point sweep of the four methods gets the verdicts `reproduce` gives the same four runs."""
-    from mecanum_twin.reproduction.cases import extra_figures
-    from mecanum_twin.reproduction.claims import evaluate
-    from mecanum_twin.reproduction.rows import CaseRow
-    from mecanum_twin.scenario import METHODS, load_scenario
+    from mecanum_twin.studies.reproduction.cases import extra_figures
+    from mecanum_twin.studies.reproduction.claims import evaluate
+    from mecanum_twin.studies.reproduction.rows import CaseRow
+    from mecanum_twin.sim.scenario import METHODS, load_scenario
     from mecanum_twin.data import SCENARIO_DIR
-    from mecanum_twin.simulate import simulate
-    from mecanum_twin.sweep.claims import claim_regions
+    from mecanum_twin.sim.simulate import simulate
+    from mecanum_twin.studies.sweep.claims import claim_regions
 
     f = _write(tmp_path, 'base = "circle"\nmethods = "all"\nseed = 1\n[set]\nduration = 1.0\n'
                          '[grid]\ncontrol_period = [0.002]\n')

@@ -1,4 +1,4 @@
-"""A sweep's findings (mecanum_twin.sweep.findings): counts per method and plant, the varied keys that separate
+"""A sweep's findings (mecanum_twin.studies.sweep.findings): counts per method and plant, the varied keys that separate
 the failed runs from the complete ones, best and worst; written by the sweep to sweep.json and findings.md and
 recomputed identically from the directory."""
 from __future__ import annotations
@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from mecanum_twin.files import csv_cell, dumps_json
-from mecanum_twin.sweep import run_sweep
-from mecanum_twin.sweep import findings as fd
-from mecanum_twin.sweep.outputs import incomplete_message, read_findings
+from mecanum_twin.io.files import csv_cell, dumps_json
+from mecanum_twin.studies.sweep import run_sweep
+from mecanum_twin.studies.sweep import findings as fd
+from mecanum_twin.studies.sweep.outputs import incomplete_message, read_findings
 
 KEYS = ["plant_params.m_1", "plant_params.k_a", "plant_params.R_a"]
 HEAD = ["run", "point", "draw", "method", "plant", *KEYS, "seed", "status", "reason", "max_xy_error"]
@@ -125,7 +125,7 @@ def test_a_real_sweep_writes_its_findings(tmp_path, capsys):
     assert "2 of 4 complete, 2 diverged; the failed runs have params.k_p[0] high" in f["text"]
     assert incomplete_message(f, "o/findings.md") == "2 of 4 pid runs diverged: see o/findings.md"
     assert (out / "findings.md").read_text() == fd.markdown(f)
-    # the same from the directory alone, as `python -m mecanum_twin.sweep.findings DIR` computes it
+    # the same from the directory alone, as `python -m mecanum_twin.studies.sweep.findings DIR` computes it
     assert json.loads(dumps_json(fd.from_dir(out))) == f
     assert read_findings(out) == f
     assert fd.main([str(out)]) == 0

@@ -11,11 +11,11 @@ from pathlib import Path
 import pytest
 
 from mecanum_twin import load_scenario
-from mecanum_twin.cli import main
+from mecanum_twin.cli.main import main
 from mecanum_twin.data import SCENARIO_DIR
-from mecanum_twin.tune.objective import PENALTY
-from mecanum_twin.tune.report import tuned_overrides
-from mecanum_twin.tune.spec import load_tune
+from mecanum_twin.studies.tune.objective import PENALTY
+from mecanum_twin.studies.tune.report import tuned_overrides
+from mecanum_twin.studies.tune.spec import load_tune
 
 # A 1 s circle starting on the path (so the start offset does not set the error); gains set per test;
 # disturbance (26) keeps the error away from zero.
@@ -179,6 +179,6 @@ def test_cli_options_are_checked(tmp_path, capsys):
 
 
 def test_a_shipped_tune_loads_by_name():
-    from mecanum_twin.tune.spec import load_tune
+    from mecanum_twin.studies.tune.spec import load_tune
 
     assert load_tune("rstsm_hgo").name == "rstsm_hgo" and load_tune("pid").method == "pid"

@@ -6,10 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mecanum_twin.cli import main
-from mecanum_twin.params import M_matrix, Params
-from mecanum_twin.scenario import METHODS, load_scenario
-from mecanum_twin.simulate import simulate
+from mecanum_twin.cli.main import main
+from mecanum_twin.model.params import M_matrix, Params
+from mecanum_twin.sim.scenario import METHODS, load_scenario
+from mecanum_twin.sim.simulate import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.toml"))

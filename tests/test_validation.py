@@ -1,4 +1,4 @@
-"""The declarations (:class:`mecanum_twin.tomlfile.Option`) drive validation: every declared bound is enforced with
+"""The declarations (:class:`mecanum_twin.io.tomlfile.Option`) drive validation: every declared bound is enforced with
 the declared range in the message, a changed declaration changes what is accepted, the declared defaults are
 the constructors' own, the blocks built from Python check their options through the same declarations, the
 declared GAINS are the gains each block reads, and docs/scenarios.md's tables say what the declarations say."""
@@ -13,17 +13,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mecanum_twin import scenario as S
-from mecanum_twin.blocks import check_options
-from mecanum_twin.controllers import CONTROLLERS, PID
-from mecanum_twin.disturbances import DISTURBANCES, EVENTS, Sinusoidal
-from mecanum_twin.observers import HOSMO, OBSERVERS
-from mecanum_twin.params import PARAM_OPTIONS, Params
+from mecanum_twin.sim import scenario as S
+from mecanum_twin.blocks.base import check_options
+from mecanum_twin.blocks.controllers import PID
+from mecanum_twin.blocks import CONTROLLERS
+from mecanum_twin.model.disturbances import DISTURBANCES, EVENTS, Sinusoidal
+from mecanum_twin.blocks.observers import HOSMO
+from mecanum_twin.blocks import OBSERVERS
+from mecanum_twin.model.params import PARAM_OPTIONS, Params
 from mecanum_twin.plants import PLANT_OPTIONS
-from mecanum_twin.references import REFERENCES
-from mecanum_twin.scenario import ScenarioError, build_scenario
-from mecanum_twin.sensing import SENSING_OPTIONS, SensorSpec
-from mecanum_twin.tomlfile import InputError, Option
+from mecanum_twin.model.references import REFERENCES
+from mecanum_twin.sim.scenario import ScenarioError, build_scenario
+from mecanum_twin.blocks.sensing import SENSING_OPTIONS, SensorSpec
+from mecanum_twin.io.tomlfile import InputError, Option
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -179,7 +181,7 @@ class _Recording(Params):
 
 
 def _program():
-    from mecanum_twin.logs.format import Log
+    from mecanum_twin.io.logfile import Log
 
     return Log(t=np.array([0.0, 1.0]), U=np.zeros((2, 4)))
 
@@ -190,7 +192,7 @@ _ARGS = {"program": (_program(),)}     # blocks that cannot be built without an 
 @pytest.mark.parametrize("registry, kind", [(CONTROLLERS, k) for k in CONTROLLERS] + [(OBSERVERS, k) for k in OBSERVERS])
 def test_declared_gains_are_the_gains_each_block_reads(registry, kind):
     """GAINS: the fields a block reads beyond the robot's model (its nominal eqs. (3)-(7), ModelCoeffs)."""
-    from mecanum_twin.params import ModelCoeffs
+    from mecanum_twin.model.params import ModelCoeffs
 
     p = _Recording()
     _Recording.read = set()          # what construction itself read (every field) does not count

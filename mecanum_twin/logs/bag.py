@@ -1,4 +1,4 @@
-"""ROS 2 bags (MCAP or sqlite3) into a :class:`~mecanum_twin.logs.format.Log`, read with ``rosbags`` (the
+"""ROS 2 bags (MCAP or sqlite3) into a :class:`~mecanum_twin.io.logfile.Log`, read with ``rosbags`` (the
 optional ``ros`` extra; no ROS installation), driven by a small TOML topic map (docs/logs.md, "ROS 2 bags").
 
 Time base: the union of the four voltage streams' stamps, each motor's voltage held from its own last
@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..tomlfile import check_choice, check_table, read_toml
-from .format import (GAP_THRESHOLD_S, GROUPS, POSE_OFFSETS, REQUIRED, Log, LogError, _check_values, check_metadata,
-                     derive_speeds, split_segments, unwrap_heading, write_log)
+from mecanum_twin.io.tomlfile import check_choice, check_table, read_toml
+from mecanum_twin.io.logfile import (GAP_THRESHOLD_S, GROUPS, POSE_OFFSETS, REQUIRED, Log, LogError, check_values,
+    check_metadata, derive_speeds, split_segments, unwrap_heading, write_log)
 
 SECTIONS = ("metadata", "voltage", "current", "joints", "pose", "resample")
 SIGNAL_KEYS = ("topic", "field", "index", "scale", "battery")
@@ -307,7 +307,7 @@ def _build_log(bag, src, tmap, types, msgs) -> Log:
     if "pose" in opt:
         meta["pose_convention"] = "paper"
     t = (base - base[0]) / 1e9          # base holds start: never empty
-    _check_values(bag, {"t": t, **{f"U{j + 1}": U[:, j] for j in range(4)}}, lambda k: f"t = {float(t[k])!r} s")
+    check_values(bag, {"t": t, **{f"U{j + 1}": U[:, j] for j in range(4)}}, lambda k: f"t = {float(t[k])!r} s")
     derived = "w" not in opt and "phi" in opt
     if derived:
         opt["w"] = derive_speeds(t, opt["phi"], split_segments(t, meta.get("gap_threshold", GAP_THRESHOLD_S)))

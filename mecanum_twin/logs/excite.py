@@ -35,13 +35,13 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import max_len_seq
 
-from ..disturbances import NoDisturbance
-from ..files import atomic_write, toml_value
-from ..kinematics import VoltageMap, world_to_robot
-from ..params import M_C, E_matrix, ModelCoeffs, Params
-from ..plants.ideal import IdealPlant
-from ..tomlfile import InputError
-from .format import Log, write_log
+from mecanum_twin.model.disturbances import NoDisturbance
+from mecanum_twin.io.files import atomic_write, toml_value
+from mecanum_twin.model.kinematics import VoltageMap, world_to_robot
+from mecanum_twin.model.params import M_C, E_matrix, ModelCoeffs, Params
+from mecanum_twin.plants.ideal import IdealPlant
+from mecanum_twin.io.tomlfile import InputError
+from mecanum_twin.io.logfile import Log, write_log
 
 DIRECTIONS = ("x", "y", "omega")     # the robot-frame velocity (v_x, v_y, omega) of eq. (3): E's columns
 MODES = ("floor", "lifted")
@@ -363,7 +363,7 @@ def scenario_text(log: Log, program: str = "program.csv", name: str = "excite", 
 def write_experiment(out_dir, seconds: float = 60.0, amplitude=None, mode: str = "floor", kind: str = "multisine",
                      *, name: str = "excite", plant: str = "ideal", **options) -> tuple[Path, Path]:
     """Make the program (:func:`excitation`, with ``options`` passed on) and write ``out_dir/program.csv``
-    (the log, :func:`~mecanum_twin.logs.format.write_log`: the CSV to play on a robot) and
+    (the log, :func:`~mecanum_twin.io.logfile.write_log`: the CSV to play on a robot) and
     ``out_dir/excite.toml`` (the scenario that plays it on either plant). Nothing is written when the
     program is refused. Returns the two paths."""
     log = excitation(seconds, amplitude, mode, kind, **options)

@@ -5,7 +5,7 @@ writes"): what a robot running the scenario would have logged.
   ``[t_k, t_k+1)``; ``voltage_source = "measured"``: in the twin the applied voltage is the terminal voltage;
 * ``x, y, theta``: the pose the observer and the controller saw (the ``y`` series: ``[sensing]``'s noise,
   quantization, sample-and-hold and delay applied);
-* ``w1``..``w4``, ``phi1``..``phi4``: the wheel encoders of ``[sensing]`` (:func:`mecanum_twin.sensing.
+* ``w1``..``w4``, ``phi1``..``phi4``: the wheel encoders of ``[sensing]`` (:func:`mecanum_twin.blocks.sensing.
   encoder_readings`) from the plant's wheel speeds;
 * ``payload_mass``: the plant's payload per row, when the scenario has payload events;
 * metadata: the scenario's provenance (:func:`.run.provenance`, which replay reads to apply the disturbance
@@ -16,20 +16,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..loop import _events
-from ..scenario import scenario_dict
-from ..sensing import encoder_readings
-from .format import MAX_VOLTAGE_V, Log, LogError, write_log
-from .run import provenance
+from mecanum_twin.sim.loop import events_by_step
+from mecanum_twin.sim.scenario import scenario_dict
+from mecanum_twin.blocks.sensing import encoder_readings
+from mecanum_twin.io.logfile import MAX_VOLTAGE_V, Log, LogError, write_log
+from mecanum_twin.logs.run import provenance
 
 
 def payload_rows(sc, n: int) -> np.ndarray | None:
     """The plant's payload mass [kg] over rows ``0 .. n-1`` (an event acts from the step the loop applies it
-    at, :func:`mecanum_twin.loop._events`), or None when the scenario has no payload event."""
+    at, :func:`mecanum_twin.sim.loop.events_by_step`), or None when the scenario has no payload event."""
     if not sc.events:
         return None
     mass = np.full(n, float(sc.plant_params.payload_mass))
-    for k, (m, _) in sorted(_events([sc], sc.control_period).items()):
+    for k, (m, _) in sorted(events_by_step([sc], sc.control_period).items()):
         mass[k:] = m[0]
     return mass
 
@@ -42,7 +42,7 @@ def _finite_rows(result) -> int:
 
 
 def result_log(result) -> Log:
-    """The log of a kept run's :class:`~mecanum_twin.results.Result` (module doc). Rows from the first whose
+    """The log of a kept run's :class:`~mecanum_twin.sim.results.Result` (module doc). Rows from the first whose
     voltages a log cannot hold (not finite, or above :data:`MAX_VOLTAGE_V`: a diverging run) on are left out,
     and the notes say so; fewer than two rows left is a :class:`LogError`."""
     sc = result.scenario

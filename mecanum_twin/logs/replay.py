@@ -11,7 +11,7 @@ first sample; each sample time is rounded to the nearest grid point (``Predictio
 largest shift, 0 for a log on the grid: every log the twin makes). The batch steps from one grid point where
 some piece has a sample to the next, each piece holding its latest voltage, so a regular log is stepped
 exactly as the closed loop stepped it (one ``plant.step(U, k h, h)`` per sample). On the ideal plant those
-steps run in compiled calls of its own kernel (:mod:`mecanum_twin.kernels.drive`): the same numbers, and
+steps run in compiled calls of its own kernel (:mod:`mecanum_twin.sim.drive`): the same numbers, and
 ``MECANUM_TWIN_COMPILED=0`` keeps the Python loop.
 """
 from __future__ import annotations
@@ -22,15 +22,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import disturbances as dist
-from .. import kernels
-from ..kernels import drive as _kd
-from ..kernels.chunk import announce_compile
-from ..kinematics import E_pinv_T, robot_to_world, wheel_speeds
-from ..params import Params
-from ..plants import PLANTS, make_plant
-from ..plants.mujoco.options import MUJOCO_MAX_STEP
-from .format import Log, LogError
+from mecanum_twin.model import disturbances as dist
+from mecanum_twin import compiled as kernels
+from mecanum_twin.sim import drive as _kd
+from mecanum_twin.compiled import announce_compile
+from mecanum_twin.model.kinematics import E_pinv_T, robot_to_world, wheel_speeds
+from mecanum_twin.model.params import Params
+from mecanum_twin.plants import PLANTS, make_plant
+from mecanum_twin.plants.mujoco.options import MUJOCO_MAX_STEP
+from mecanum_twin.io.logfile import Log, LogError
 
 SIGNALS = ("w1", "w2", "w3", "w4", "x", "y", "theta", "i1", "i2", "i3", "i4")
 
@@ -130,7 +130,7 @@ def _state_at(v: np.ndarray, row: int, a: int, b: int) -> np.ndarray:
 def initial_state(log: Log, p: Params, row: int, a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
     """Pose and velocity (world) at ``row`` (of segment ``[a, b)``): the logged pose (``(0, 0, pi/2)`` when the
     log has none), and ``q_v = R(theta) E^+ w`` from the logged wheel speeds, the no-slip inverse of eq. (4)
-    (``E^+ = ((E^T)^+)^T``, :func:`~mecanum_twin.kinematics.E_pinv_T`), or zero without wheel speeds."""
+    (``E^+ = ((E^T)^+)^T``, :func:`~mecanum_twin.model.kinematics.E_pinv_T`), or zero without wheel speeds."""
     q = np.array([0.0, 0.0, math.pi / 2]) if log.pose is None else _state_at(log.pose, row, a, b)
     q = np.where(np.isfinite(q), q, [0.0, 0.0, math.pi / 2])
     if log.w is None:
@@ -143,21 +143,21 @@ def initial_state(log: Log, p: Params, row: int, a: int, b: int) -> tuple[np.nda
 # ------------------------------------------------------------------ what the log's metadata asks for
 def log_params(log: Log) -> Params:
     """The plant's parameters a twin's log names (metadata ``params``), else Table 1's."""
-    from ..scenario import _params   # noqa: PLC0415  (the scenario's [params] check, one declaration)
+    from mecanum_twin.sim.scenario import parse_params   # noqa: PLC0415  (the scenario's [params] check, one declaration)
 
     if "params" not in log.metadata:
         return Params()
-    return _params("log metadata", "params", dict(log.metadata["params"]), Params())
+    return parse_params("log metadata", "params", dict(log.metadata["params"]), Params())
 
 
 def log_disturbance(log: Log):
     """The disturbance of the scenario a twin's log came from (metadata ``disturbance``), else None: a
     robot's log carries none."""
-    from ..scenario import _disturbance   # noqa: PLC0415
+    from mecanum_twin.sim.scenario import parse_disturbance   # noqa: PLC0415
 
     if "disturbance" not in log.metadata:
         return None
-    return _disturbance("log metadata", dict(log.metadata["disturbance"]))
+    return parse_disturbance("log metadata", dict(log.metadata["disturbance"]))
 
 
 def payload_schedule(log: Log, base: float) -> np.ndarray | None:
@@ -172,10 +172,10 @@ def payload_schedule(log: Log, base: float) -> np.ndarray | None:
     events = log.metadata.get("events")
     if not events:
         return None
-    from ..scenario import _events   # noqa: PLC0415
+    from mecanum_twin.sim.scenario import parse_events   # noqa: PLC0415
 
     m = np.full(len(log.t), base)
-    for ev in _events("log metadata", list(events), math.inf):
+    for ev in parse_events("log metadata", list(events), math.inf):
         m[log.t >= ev.time - 1e-12] = ev.mass
     return m
 
@@ -339,7 +339,7 @@ class _Drive:
                 progress(j, len(grid) - 1)
 
     def _compiled(self, pl, carried, progress) -> None:
-        """:meth:`_python`'s steps in calls of :func:`mecanum_twin.kernels.drive.drive`, one per stretch of equal
+        """:meth:`_python`'s steps in calls of :func:`mecanum_twin.sim.drive.drive`, one per stretch of equal
         step, without a payload change inside and at most :data:`STRETCH` steps (Ctrl-C lands between calls):
         the same kernel with the same arguments, so the same bits. A disturbance the plant does not evaluate
         itself (numpy: a later piece's shifted one) is evaluated ahead per step, as ``pl.step`` does."""

@@ -1,5 +1,5 @@
 """A run the twin already made, as a log: ``timeseries.csv`` and ``metrics.json`` of a run directory
-(docs/outputs.md) into a :class:`~mecanum_twin.logs.format.Log`, with the scenario's provenance in the
+(docs/outputs.md) into a :class:`~mecanum_twin.io.logfile.Log`, with the scenario's provenance in the
 metadata. The pose is the plant's, before measurement noise, and ``U`` the voltages applied (after the
 supply clip): a noiseless log, for the round trip of a twin run through replay. (``run --log-out`` writes
 the log with the scenario's sensing applied instead: :mod:`.logout`.)"""
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .format import GROUPS, METADATA, REQUIRED, Log, LogError, _check_values
+from mecanum_twin.io.logfile import GROUPS, METADATA, REQUIRED, Log, LogError, check_values
 
 COLUMNS = REQUIRED + GROUPS["w"] + GROUPS["pose"]      # what timeseries.csv gives a log
 
@@ -55,7 +55,7 @@ def run_to_log(run_dir) -> Log:
     if missing:
         raise LogError(f"{ts}: no column {', '.join(missing)}; required: {', '.join(COLUMNS)} (a run's timeseries)")
     cols = {c: table[:, header.index(c)] for c in COLUMNS}
-    _check_values(str(ts), cols, lambda k: f"line {k + 2}")
+    check_values(str(ts), cols, lambda k: f"line {k + 2}")
     meta = {}
     metrics = run_dir / "metrics.json"
     if metrics.exists():

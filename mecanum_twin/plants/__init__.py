@@ -2,9 +2,9 @@
 
 Importing this package does not import MuJoCo: the twin's options are declared in ``mujoco/options.py``
 (no MuJoCo import), and its plant is imported by :func:`make_plant` only when asked for."""
-from .base import Plant, PlantInfo
-from .ideal import IdealPlant
-from .mujoco.options import MUJOCO_OPTIONS
+from mecanum_twin.plants.base import Plant, PlantInfo
+from mecanum_twin.plants.ideal import IdealPlant
+from mecanum_twin.plants.mujoco.options import MUJOCO_OPTIONS
 
 __all__ = ["Plant", "PlantInfo", "IdealPlant", "make_plant", "plant_class", "PLANTS", "PLANT_OPTIONS"]
 
@@ -17,7 +17,7 @@ def plant_class(kind: str) -> type[Plant]:
     if kind == "ideal":
         return IdealPlant
     if kind == "mujoco":
-        from .mujoco.plant import MujocoPlant  # noqa: PLC0415
+        from mecanum_twin.plants.mujoco.plant import MujocoPlant  # noqa: PLC0415
 
         return MujocoPlant
     raise ValueError(f"unknown plant {kind!r}; allowed: {', '.join(PLANTS)}")
@@ -26,7 +26,7 @@ def plant_class(kind: str) -> type[Plant]:
 def make_plant(kind: str, params, disturbances, *, integration_step: float, **options) -> Plant:
     """Build a plant for a batch (``params``, ``disturbances``: see the batch convention in ``base.py``).
 
-    ``integration_step`` is the scenario's (:func:`mecanum_twin.scenario.physics_step`): the ideal plant's
+    ``integration_step`` is the scenario's (:func:`mecanum_twin.sim.scenario.physics_step`): the ideal plant's
     ``max_step`` (a maximum), the twin's ``physics_step`` (exact). ``options``: the plant's ``OPTIONS``."""
     cls = plant_class(kind)
     step = {"max_step": integration_step} if cls is IdealPlant else {"physics_step": integration_step}

@@ -1,10 +1,10 @@
 """The plant interface: motor voltages in, measured pose out (Fig. 2's "robot" block), for a batch of runs.
 
 The batch convention, followed by both plants (and by the observers and controllers, through
-:func:`~mecanum_twin.blocks.as_batch`):
+:func:`~mecanum_twin.blocks.base.as_batch`):
 
 * ``B`` runs advance together; a single run is a batch of one. ``params`` is a sequence of B :class:`Params`
-  or one ``Params`` (then B = 1), never anything else (:func:`~mecanum_twin.blocks.as_batch`).
+  or one ``Params`` (then B = 1), never anything else (:func:`~mecanum_twin.blocks.base.as_batch`).
 * ``disturbances`` is a sequence of B callables ``delta(t)``, or one callable shared by all B runs
   (:func:`per_run`).
 * Every array in or out has the batch as its leading axis: pose and velocities (B, 3), voltages (B, 4), a
@@ -24,7 +24,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from ..params import Params
+from mecanum_twin.model.params import Params
 
 
 def per_run(disturbances, batch_size: int) -> tuple:
@@ -81,7 +81,7 @@ class Plant(ABC):
 
     params: tuple[Params, ...]
     engine_time_s: float = 0.0   # wall time spent inside a physics engine so far (0: the plant has none)
-    # a batch on several threads (mecanum_twin.threads): the fewest runs worth a thread of their own on the
+    # a batch on several threads (mecanum_twin.sim.threads): the fewest runs worth a thread of their own on the
     # compiled path (0: never split, as for a plant of the user's own), and whether the plant takes a
     # ``threads`` option for a pool of its own
     RUNS_PER_THREAD: int = 0

@@ -12,7 +12,7 @@ The effects beyond the paper that ``Params`` may switch on (per-wheel motors, dr
 delay: docs/twin.md, "Effects"; docs/equations.md) are set up by :class:`_Effects` and the delay line; at
 their defaults neither exists and the arithmetic is the paper's model's.
 
-The per-step arithmetic is compiled (mecanum_twin/kernels/ideal.py); the ETD coefficients are computed here in
+The per-step arithmetic is compiled (mecanum_twin/plants/ideal_kernels.py); the ETD coefficients are computed here in
 numpy, once per control period and payload.
 """
 from __future__ import annotations
@@ -23,13 +23,13 @@ import numpy as np
 
 from collections.abc import Sequence
 
-from ..blocks import Option, as_batch, check_options
-from ..disturbances import DisturbanceTable
-from .. import expint
-from ..kernels import ideal as _k
-from ..kinematics import VoltageMap
-from ..params import E_matrix, M_matrix, ModelCoeffs, Params
-from .base import Plant, PlantInfo, payload_rows, per_run
+from mecanum_twin.blocks.base import Option, check_options
+from mecanum_twin.model.disturbances import DisturbanceTable
+from mecanum_twin.model import expint
+from mecanum_twin.plants import ideal_kernels as _k
+from mecanum_twin.model.kinematics import VoltageMap
+from mecanum_twin.model.params import E_matrix, M_matrix, ModelCoeffs, Params, as_batch
+from mecanum_twin.plants.base import Plant, PlantInfo, payload_rows, per_run
 
 
 def ideal_rhs(model: ModelCoeffs, vmap: VoltageMap, U, delta_fn, t: float, x: np.ndarray) -> np.ndarray:
@@ -43,7 +43,7 @@ def ideal_rhs(model: ModelCoeffs, vmap: VoltageMap, U, delta_fn, t: float, x: np
 class IdealPlant(Plant):
     """Eq. (2) with ``tau`` from the voltages, for B runs; ``include_C`` keeps the paper's C term (default on).
 
-    The per-step arithmetic is the compiled kernel :func:`~mecanum_twin.kernels.ideal.ideal_step` (its module
+    The per-step arithmetic is the compiled kernel :func:`~mecanum_twin.plants.ideal_kernels.ideal_step` (its module
     docstring: the contract), the one copy: :meth:`step` calls it, and a compiled chunk loop calls
     :attr:`kernel` with :meth:`kernel_args` itself. The state and every coefficient are kept axis-major, (3, B)
     rows over the batch; the interface stays batch-major, (B, 3)."""

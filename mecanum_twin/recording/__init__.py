@@ -16,13 +16,13 @@ streamed while it goes), ``sinks`` (file, viewer). docs/recording.md.
 """
 from __future__ import annotations
 
-from .geometry import RobotGeometry, WheelGeometry, robot_geometry
-from .layout import blueprint
-from .live import LiveRecorder
-from .logger import ARROW_SECONDS, TIMELINE, RunLogger, RunSpec, run_markdown
-from .panels import QUANTITIES, result_log
-from .sinks import APP_ID, has_display, view
-from .write import write_recording
+from mecanum_twin.recording.geometry import RobotGeometry, WheelGeometry, robot_geometry
+from mecanum_twin.recording.layout import blueprint
+from mecanum_twin.recording.live import LiveRecorder
+from mecanum_twin.recording.logger import ARROW_SECONDS, TIMELINE, RunLogger, RunSpec, run_markdown
+from mecanum_twin.recording.panels import QUANTITIES, result_log
+from mecanum_twin.recording.sinks import APP_ID, has_display, view
+from mecanum_twin.recording.write import write_recording
 
 __all__ = ["APP_ID", "ARROW_SECONDS", "QUANTITIES", "TIMELINE", "LiveRecorder", "RobotGeometry", "RunLogger",
            "RunSpec", "WheelGeometry", "blueprint", "has_display", "result_log", "robot_geometry", "run_markdown",

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import Params
+from mecanum_twin.model.params import Params
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ def robot_geometry(params: Params) -> RobotGeometry:
     :func:`mecanum_twin.plants.mujoco.model.build_robot_spec` for ``params``."""
     import mujoco  # noqa: PLC0415  (heavy; only when a recording is made)
 
-    from ..plants.mujoco.model import build_robot_spec  # noqa: PLC0415
+    from mecanum_twin.plants.mujoco.model import build_robot_spec  # noqa: PLC0415
 
     m = build_robot_spec(params).compile()
     chassis = m.body("chassis").id

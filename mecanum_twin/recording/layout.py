@@ -20,9 +20,9 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ..metrics import LAST_WINDOW_S, position_error, tracking_error
-from .logger import ARROW_SECONDS, TIMELINE, RunSpec
-from .panels import QUANTITIES
+from mecanum_twin.sim.metrics import LAST_WINDOW_S, position_error, tracking_error
+from mecanum_twin.recording.logger import ARROW_SECONDS, TIMELINE, RunSpec
+from mecanum_twin.recording.panels import QUANTITIES
 
 HEADLINE_TITLE = f"|e| [m], last {LAST_WINDOW_S:g} s"
 TITLE_CHARS = 14        # fits beside a panel's buttons in a 200-point-wide grid cell (docs/img/compare4-2x.png)

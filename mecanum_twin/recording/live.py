@@ -7,11 +7,11 @@ import weakref
 
 import rerun as rr
 
-from ..params import Params
-from .layout import about_markdown, blueprint, view_box
-from .logger import RunLogger, RunSpec
-from .panels import result_log
-from .sinks import Stream
+from mecanum_twin.model.params import Params
+from mecanum_twin.recording.layout import about_markdown, blueprint, view_box
+from mecanum_twin.recording.logger import RunLogger, RunSpec
+from mecanum_twin.recording.panels import result_log
+from mecanum_twin.recording.sinks import Stream
 
 LIVE_SEND_INTERVAL_S = 0.2   # coalesce the loop's 100-step chunks into one send per this much wall time
 

@@ -1,6 +1,6 @@
 """Logging one run into a recording stream, in columns (``send_columns``): static drawing and series
 styles first, then rows ``k0:k1`` of the run's log as often as they come (a finished run: once; live: per
-chunk), then the run's text. The same code serves a finished :class:`~mecanum_twin.simulate.Result` and a
+chunk), then the run's text. The same code serves a finished :class:`~mecanum_twin.sim.simulate.Result` and a
 live run, so both give the same recording."""
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 import rerun as rr
 
-from ..params import Params
-from .geometry import robot_geometry
-from .panels import LIMIT_COLOR, LOGGED, RUN_COLOR_NAMES, RUN_COLORS, quantities_for
+from mecanum_twin.model.params import Params
+from mecanum_twin.recording.geometry import robot_geometry
+from mecanum_twin.recording.panels import LIMIT_COLOR, LOGGED, RUN_COLOR_NAMES, RUN_COLORS, quantities_for
 
 TIMELINE = "sim_time"
 ARROW_SECONDS = 2.0      # the velocity arrow is the distance the reference velocity covers in this time [s]
@@ -227,7 +227,7 @@ def _fmt(v) -> str:
 
 def run_markdown(res, spec: RunSpec) -> str:
     """The run's scenario, method, parameters and metrics as markdown (the recording explains itself)."""
-    from ..scenario import scenario_dict  # noqa: PLC0415
+    from mecanum_twin.sim.scenario import scenario_dict  # noqa: PLC0415
 
     lines = [f"# {spec.label}: {res.method} on the {res.plant} plant", "",
              f"*{res.message}*; drawn in {spec.color_name}.", ""]

@@ -1,6 +1,6 @@
 """The time-series panels: what each plots, from which of the loop's log arrays, and how it is titled.
 
-The panels are the series declaration's (each :class:`mecanum_twin.series.Series` with a ``panel``), plus
+The panels are the series declaration's (each :class:`mecanum_twin.sim.series.Series` with a ``panel``), plus
 the position-error summary; :data:`TABS` orders them in the layout.
 
 A quantity is logged per run as one entity ``/runs/<label>/plots/<entity>`` holding all its components;
@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..metrics import position_error, tracking_error
-from ..series import SERIES, Group
+from mecanum_twin.sim.metrics import position_error, tracking_error
+from mecanum_twin.sim.series import SERIES, Group
 
 # Tableau 10: distinguishable runs (3-D deck, trail and every plot line of a run share its colour)
 RUN_COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
@@ -50,7 +50,7 @@ TABS = ("e", "τ", "U", "ω", "s, ĉ", "q−q̂", "slip")
 
 
 def _declared() -> list[Quantity]:
-    """The panels of the series declaration (mecanum_twin.series.SERIES), in declaration order."""
+    """The panels of the series declaration (mecanum_twin.sim.series.SERIES), in declaration order."""
     out = []
     for s in SERIES:
         for x, key in ((m, s.prefix + m.name) for m in s.members) if isinstance(s, Group) else ((s, s.name),):
@@ -66,7 +66,7 @@ LOGGED = (POSITION_ERROR, *QUANTITIES)
 
 
 def result_log(res) -> dict[str, np.ndarray]:
-    """A :class:`~mecanum_twin.results.Result`'s arrays under the monitor hook's ``log`` keys (what the logger
+    """A :class:`~mecanum_twin.sim.results.Result`'s arrays under the monitor hook's ``log`` keys (what the logger
     consumes): every declared series the run has, each group's members under their prefixed keys."""
     d = {}
     for s in SERIES:

@@ -9,11 +9,11 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .geometry import robot_geometry
-from .layout import scene_eye
-from .logger import TIMELINE, _lighter, _quat_z
-from .panels import RUN_COLORS
-from .sinks import Stream
+from mecanum_twin.recording.geometry import robot_geometry
+from mecanum_twin.recording.layout import scene_eye
+from mecanum_twin.recording.logger import TIMELINE, _lighter, _quat_z
+from mecanum_twin.recording.panels import RUN_COLORS
+from mecanum_twin.recording.sinks import Stream
 
 LOGGED_COLOR = (200, 200, 200)
 

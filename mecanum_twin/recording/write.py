@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import rerun as rr
 
-from ..params import Params
-from .layout import about_markdown, blueprint, error_peak, view_box
-from .logger import RunLogger, RunSpec, safe_label
-from .panels import result_log
-from .sinks import Stream
+from mecanum_twin.model.params import Params
+from mecanum_twin.recording.layout import about_markdown, blueprint, error_peak, view_box
+from mecanum_twin.recording.logger import RunLogger, RunSpec, safe_label
+from mecanum_twin.recording.panels import result_log
+from mecanum_twin.recording.sinks import Stream
 
 
 def unique_labels(labels: list[str]) -> list[str]:

@@ -7,7 +7,7 @@ __all__ = ["MujocoPlant"]
 
 def __getattr__(name: str):
     if name == "MujocoPlant":
-        from .plant import MujocoPlant  # noqa: PLC0415  (imports MuJoCo)
+        from mecanum_twin.plants.mujoco.plant import MujocoPlant  # noqa: PLC0415  (imports MuJoCo)
 
         return MujocoPlant
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,4 +1,4 @@
-"""The MuJoCo twin of the robot, built with ``mujoco.MjSpec`` from a :class:`~mecanum_twin.params.Params`.
+"""The MuJoCo twin of the robot, built with ``mujoco.MjSpec`` from a :class:`~mecanum_twin.model.params.Params`.
 
 Everything physical comes from ``Params`` (so a scenario override of ``m_1`` or ``r`` changes the model);
 the choices the paper leaves open (roller count and shape, contact settings) are module constants,
@@ -26,8 +26,8 @@ import mujoco
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from ...params import ModelCoeffs, Params
-from .options import MUJOCO_OPTIONS
+from mecanum_twin.model.params import ModelCoeffs, Params
+from mecanum_twin.plants.mujoco.options import MUJOCO_OPTIONS
 
 # --- wheel layout: row i of E (eq. 4) ------------------------------------------------------------------
 WHEEL_CORNERS = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], dtype=float)  # (sign of x/l_1, sign of y/l_2)
@@ -443,7 +443,7 @@ def build_model(p: Params, **options) -> mujoco.MjModel:
 
 
 # --- the committed XML files ---------------------------------------------------------------------------
-from ...data import MODELS_DIR  # noqa: E402  (shipped with the package)
+from mecanum_twin.data import MODELS_DIR  # noqa: E402  (shipped with the package)
 
 
 def robot_xml(p: Params | None = None) -> str:

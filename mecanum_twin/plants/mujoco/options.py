@@ -1,5 +1,5 @@
 """The twin's plant options, declared without importing MuJoCo (the scenario validator reads them)."""
-from ...blocks import Option
+from mecanum_twin.blocks.base import Option
 
 MUJOCO_MAX_STEP = 1e-3   # [s] the twin's physics step at most (contact and motor stiffness)
 

@@ -6,7 +6,7 @@ bit-identical to one ``MjData`` per run at any thread count), each run on its ow
 (pose, velocities, wheel speeds, contact slip) comes from the batch's bound arrays in numpy, for the whole
 batch at once; the only Python per physics step is the disturbance write and the batch call. On one thread a
 compiled chunk loop steps each run's own ``MjData`` instead, with the same arithmetic compiled
-(:meth:`kernel_args`, :mod:`mecanum_twin.kernels.twin`), its state through the batch rows.
+(:meth:`kernel_args`, :mod:`mecanum_twin.plants.mujoco.kernels`), its state through the batch rows.
 
 Conventions are the paper's: pose ``(x, y, theta)`` with ``theta = psi + pi/2`` (``psi`` the chassis yaw,
 eq. 1), the disturbance ``delta(t)`` of eq. (26) a world-frame generalized force ``(F_x, F_y, M_z)`` on the
@@ -25,14 +25,14 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from ...blocks import as_batch, check_options
-from ...kernels import twin as _kt
-from ...kinematics import wheel_speeds
-from ...machine import usable_cpus
-from ...params import Params
-from .options import MUJOCO_MAX_STEP, MUJOCO_OPTIONS
-from ..base import Plant, PlantInfo, payload_rows, per_run
-from .model import ROLLER_SENSOR_DIM, build_model, delay_samples, payload_inertia
+from mecanum_twin.blocks.base import check_options
+from mecanum_twin.plants.mujoco import kernels as _kt
+from mecanum_twin.model.kinematics import wheel_speeds
+from mecanum_twin.io.machine import usable_cpus
+from mecanum_twin.model.params import Params, as_batch
+from mecanum_twin.plants.mujoco.options import MUJOCO_MAX_STEP, MUJOCO_OPTIONS
+from mecanum_twin.plants.base import Plant, PlantInfo, payload_rows, per_run
+from mecanum_twin.plants.mujoco.model import ROLLER_SENSOR_DIM, build_model, delay_samples, payload_inertia
 
 DELTA_BLOCK = 1000  # physics steps of delta(t) evaluated per call of each run's disturbance
 SETTLE_TIME = 0.1   # [s] of zero-voltage stepping in reset() to let the contacts take the weight
@@ -313,7 +313,7 @@ class MujocoPlant(Plant):
         last physics step's forward pass, like the solver's constraint velocity ``J qvel``: each roller's
         contact sensor gives the contact point and normal force, the roller's spatial velocity ``cvel`` (about
         its tree's centre of mass, world axes) the material velocity there; the floor normal is +z. The
-        compiled loop's own kernel (:func:`~mecanum_twin.kernels.twin.contact_slip`) over the batch's rows."""
+        compiled loop's own kernel (:func:`~mecanum_twin.plants.mujoco.kernels.contact_slip`) over the batch's rows."""
         out = np.empty((self.batch_size, 4))
         _kt.contact_slips(self._rows, out)
         return out

@@ -1,0 +1,204 @@
+"""``mecanum-twin log convert`` (a ROS 2 bag to the CSV log format) and ``mecanum-twin excite`` (an
+identification experiment): argument parsing and printing only; the work is :mod:`.bag` and :mod:`.excite`.
+Their errors are :class:`~mecanum_twin.io.tomlfile.InputError` lines (exit 2, nothing written)."""
+from __future__ import annotations
+
+import argparse
+import warnings
+from pathlib import Path
+
+from mecanum_twin.io.errors import EXIT_OK, PROG, UsageError, choice_arg, seconds_arg, warn
+from mecanum_twin.io.files import check_writable
+from mecanum_twin.logs import excite
+
+
+def add_log_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("log", help="robot logs: convert a ROS 2 bag to the CSV log format",
+                              description="Robot logs in the project's CSV format (docs/logs.md).")
+    sub = p.add_subparsers(dest="log_command", metavar="ACTION", required=True)
+    c = sub.add_parser("convert", help="a ROS 2 bag (MCAP or sqlite3) to a CSV log through a topic map",
+                       description="Read a ROS 2 bag with rosbags (the 'ros' extra; no ROS installation) through "
+                       "a TOML topic map (docs/logs.md, 'ROS 2 bags') and write the CSV log.")
+    c.add_argument("bag", metavar="BAG", help="the bag's directory (or its .mcap / .db3 file)")
+    c.add_argument("--topics", required=True, metavar="MAP.toml", help="the topic map")
+    c.add_argument("--out", required=True, metavar="LOG.csv", help="the CSV log to write")
+    c.set_defaults(func=_cmd_convert)
+    return p
+
+
+def _cmd_convert(args) -> int:
+    from mecanum_twin.logs.bag import convert_bag
+
+    out = Path(args.out)
+    try:
+        check_writable(out)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
+    log = convert_bag(args.bag, args.topics, out)
+    print(f"wrote {out}: {len(log.t)} rows over {log.t[-1] - log.t[0]:.3f} s, {len(log.segments)} segment(s)")
+    return EXIT_OK
+
+
+def add_excite_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("excite", help="write an identification experiment (a voltage program)",
+                              description="A voltage program shaped in the robot's directions (v_x, v_y, omega) "
+                              "and mapped through eq. (3)'s E: program.csv to play on a robot, and a scenario "
+                              "that plays it on either plant (docs/logs.md, 'Experiment design').")
+    p.add_argument("--seconds", type=seconds_arg, default=60.0, help="length of the program [s] (default 60)")
+    p.add_argument("--amplitude", type=float, metavar="V", default=None,
+                   help="peak wheel voltage of each direction's part [V] (default: "
+                        + ", ".join(f"{v:g} V for {k}" for k, v in excite.AMPLITUDE_V.items()) + ")")
+    p.add_argument("--mode", type=choice_arg(excite.MODES), default="floor",
+                   help=f"{' or '.join(excite.MODES)} (default floor: stays within {excite.AREA_M:g} m and "
+                        f"under {excite.MAX_SPEED:g} m/s on the ideal model)")
+    p.add_argument("--kind", type=choice_arg(excite.KINDS), default="multisine",
+                   help=f"{' or '.join(excite.KINDS)} (default multisine, {excite.BAND_HZ[0]:g}-{excite.BAND_HZ[1]:g} Hz)")
+    p.add_argument("--seed", type=int, default=0, help="draws the multisines' shifts and the PRBS registers")
+    p.add_argument("--plant", type=choice_arg(("ideal", "mujoco")), default="ideal",
+                   help="the plant the written scenario names (default ideal; --plant on run overrides it)")
+    p.add_argument("--out", default="excite", metavar="DIR", help="output directory (default ./excite)")
+    p.set_defaults(func=_cmd_excite)
+    return p
+
+
+def _cmd_excite(args) -> int:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UserWarning)
+        csv_path, toml_path = excite.write_experiment(args.out, args.seconds, args.amplitude, args.mode, args.kind,
+                                                      seed=args.seed, plant=args.plant)
+    for w in caught:
+        warn(str(w.message))
+    print(f"wrote {csv_path} (play it on the robot) and {toml_path} (`{PROG} run {toml_path}` plays it on the "
+          f"{args.plant} plant)")
+    return EXIT_OK
+
+
+# ------------------------------------------------------------------ replay
+def add_replay_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("replay", help="replay a log's voltages open loop on a plant and compare",
+                              description="Drive the plant with a log's voltages, open loop (no controller, no "
+                              "observer), from the logged initial state, and compare the prediction with the log "
+                              "(docs/logs.md, 'Replay'). LOG: a CSV log, a run directory (run --out DIR) or, "
+                              "with --topics, a ROS 2 bag.")
+    p.add_argument("log", metavar="LOG", help="the CSV log (or a run directory, or a bag with --topics)")
+    p.add_argument("--plant", type=choice_arg(("ideal", "mujoco", "both")), default="both",
+                   help="ideal, mujoco or both (default both)")
+    p.add_argument("--params", metavar="FILE.toml", help="a file with a [plant_params] table (as 'identify' writes)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="plant_params.NAME=VALUE or plant_options.PLANT.NAME=VALUE (repeatable)")
+    p.add_argument("--segment", type=seconds_arg, metavar="SECONDS", default=None,
+                   help="restart from the logged state every SECONDS (multiple shooting; gaps always split)")
+    p.add_argument("--topics", metavar="MAP.toml", default=None, help="LOG is a ROS 2 bag read through this topic map")
+    p.add_argument("--out", default="replay", metavar="DIR", help="output directory (default ./replay)")
+    p.add_argument("--rrd", metavar="FILE", default=None, help="also write a Rerun recording")
+    p.set_defaults(func=_cmd_replay)
+    return p
+
+
+def _read_any_log(path: str, topics: str | None):
+    from mecanum_twin.io.logfile import read_log
+    from mecanum_twin.logs.run import run_to_log
+
+    if topics is not None:
+        from mecanum_twin.logs.bag import bag_to_log
+
+        return bag_to_log(path, topics)
+    if Path(path).is_dir():
+        return run_to_log(path)
+    return read_log(path)
+
+
+def replay_settings(log, params_file: str | None, sets: list[str], plants: list[str]):
+    """The plant's parameters (the log's own, then ``--params FILE``'s ``[plant_params]``, then ``--set
+    plant_params.*``) and each plant's options (the log's own ``plant_options``, then ``--set
+    plant_options.PLANT.*``), checked by the scenario's
+    declarations; a bad key or value is one line (exit 2)."""
+    from mecanum_twin.plants import PLANT_OPTIONS
+    from mecanum_twin.sim.scenario import ScenarioError, parse_params, parse_value, read_params_file
+    from mecanum_twin.io.tomlfile import check_declared
+    from mecanum_twin.logs.replay import log_params
+
+    params = log_params(log)
+    if params_file is not None:
+        params = read_params_file(params_file, params)[1]
+    over: dict = {}
+    logged = log.metadata.get("plant_options") or {}          # a twin's log: its scenario's options, then --set
+    options: dict = {p: dict(logged.get(p, {})) for p in plants}
+    for item in sets:
+        if "=" not in item:
+            raise ScenarioError(f"--set: {item!r}: expected KEY=VALUE, e.g. plant_params.R_a=2.0")
+        key, value = (s.strip() for s in item.split("=", 1))
+        parts = key.split(".")
+        if len(parts) == 2 and parts[0] == "plant_params":
+            over[parts[1]] = parse_value(value)
+        elif len(parts) == 3 and parts[0] == "plant_options" and parts[1] in PLANT_OPTIONS:
+            if parts[1] in options:
+                options[parts[1]][parts[2]] = parse_value(value)
+            check_declared(ScenarioError, "--set", f"plant_options.{parts[1]}", {parts[2]: parse_value(value)},
+                           PLANT_OPTIONS[parts[1]], f"plant_options.{parts[1]}")
+        else:
+            raise ScenarioError(f"--set: {key}: unknown key; allowed: plant_params.NAME, plant_options.PLANT.NAME "
+                                f"(PLANT: {', '.join(PLANT_OPTIONS)})")
+    if over:
+        params = parse_params("--set", "plant_params", over, params)
+    return params, options
+
+
+def _cmd_replay(args) -> int:
+    from mecanum_twin.io.errors import EXIT_INTERRUPTED, make_out_dir
+    from mecanum_twin.io.files import atomic_write, float_table_csv, write_json
+    from mecanum_twin.logs import replay
+    from mecanum_twin.io.logfile import LogError
+
+    plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
+    log = _read_any_log(args.log, args.topics)
+    params, options = replay_settings(log, args.params, args.set, plants)
+    if "mujoco" in plants:
+        from mecanum_twin.io.errors import require_plant
+
+        require_plant("mujoco", "--plant")
+    out = make_out_dir(args.out)
+    if args.rrd is not None:
+        try:
+            check_writable(Path(args.rrd))
+        except OSError as exc:
+            raise UsageError(f"--rrd {args.rrd}: cannot write: {exc.strerror or exc}") from None
+    preds = {}
+    interrupted = False
+    try:
+        for name in plants:
+            try:
+                pred = replay.predict(log, name, params, args.segment, options[name])
+            except LogError as exc:     # the log's rows and timing: named with its file
+                raise LogError(f"{args.log}: {str(exc).removeprefix('log: ')}") from None
+            preds[name] = pred
+            if pred.interrupted:
+                interrupted = True
+                break
+    except KeyboardInterrupt:
+        interrupted = True
+    if not preds:
+        print("interrupted before any prediction: nothing written")
+        return EXIT_INTERRUPTED
+    report = replay.compare(log, preds)
+    report["replay"]["interrupted"] = interrupted
+    report["replay"]["log"] = str(args.log)
+    header, table = replay.replay_table(log, preds)
+    atomic_write(out / "replay.csv", float_table_csv(header, table))
+    write_json(out / "replay.json", report)
+    if args.rrd is not None:
+        from mecanum_twin.recording.replay import write_replay_recording
+
+        write_replay_recording(args.rrd, log, preds)
+    first = next(iter(preds.values()))
+    print(f"replayed {args.log}: {len(log.t)} rows, {len(first.pieces)} piece(s), from the logged pose with "
+          f"{'the velocity of the logged wheel speeds' if first.initial_velocity == 'wheel speeds' else 'zero velocity (no wheel speeds in the log: assumed at rest)'}; "
+          f"disturbance: {first.disturbance}")
+    for name, sig in ((n, report[n]) for n in preds):
+        cells = ", ".join(f"{s} {v['rms_error']:.3g} ({v['rms_error_pct']:.2g} %)" if v["rms_error_pct"] is not None
+                          else f"{s} {v['rms_error']:.3g}" for s, v in sig.items())
+        drift = [d["distance"] for d in report["pose_drift"][name] if d["distance"] is not None]
+        print(f"  {name}: RMS error {cells}" + (f"; end-of-piece drift max {max(drift):.3g} m" if drift else ""))
+    print(f"wrote {out / 'replay.json'}, {out / 'replay.csv'}" + (f", {args.rrd}" if args.rrd else "")
+          + (" (interrupted: partial)" if interrupted else ""))
+    return EXIT_INTERRUPTED if interrupted else EXIT_OK

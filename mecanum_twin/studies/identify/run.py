@@ -1,0 +1,502 @@
+"""Identification from logs (issue 18; docs/calibration.md, "The command"): the replay-based residual over all
+logs' pieces, the checks of what the logs can tell, the held-out validation, and what the command writes.
+
+:func:`identify_logs` is the library call behind ``mecanum-twin identify``:
+
+* every fit log is cut into pieces (:func:`mecanum_twin.logs.replay.pieces`: its gaps, and every ``segment``
+  seconds: multiple shooting), each restarted from the logged state;
+* without ``--validate`` logs, every 4th piece (pieces 3, 7, 11, ... counted over all fit logs in order; with
+  fewer than 4 pieces the last one, when there are 2 or more) is held out for the validation and never fitted;
+* one call of the residual is ONE ``predict`` per log with the whole list of candidate parameter sets (so a
+  Jacobian is one batch per log); per signal ``s`` logged, ``(predicted_s - logged_s) / noise_s`` over the
+  fitted rows where the log has a sample (the NaN cells are dropped by the log's own mask, the same for every
+  parameter set), ``noise_s`` from the fit file's ``[signals]`` or else estimated from each log with
+  :func:`~mecanum_twin.logs.replay.noise_level` (never the signal's norm);
+* refused, in one line (:class:`~.spec.FitError`, exit 2): a log whose voltages never change (no excitation),
+  a fitted parameter whose signals (:data:`NEEDS`) no fit log has, ``--validate`` logs with other signal
+  columns than the fit logs.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mecanum_twin.model.params import Params
+from mecanum_twin.studies.identify.identifiability import Identification, identify, summary
+from mecanum_twin.studies.identify.solve import params_residual
+from mecanum_twin.studies.identify.spec import SIGNAL_GROUPS, FitError, FitSpec
+
+DEFAULT_SEGMENT_S = 2.0     # s: pieces when neither --segment nor the fit file's options.segment says
+HOLD_OUT_EVERY = 4          # without --validate, every 4th piece is held out
+MUCH_WORSE = 2.0            # validation RMS (noise units) above this x the fit's: "validation much worse than fit"
+
+# Which logged signals a fitted parameter needs (any one group of the tuple suffices), from the physics:
+# the wheel-side quantities (motor constants, rotor inertia, per-wheel factors, gearbox friction, delay) act
+# on each wheel's torque: only the wheel speeds (or the currents) see a wheel by itself; through the chassis
+# pose the four wheels' effects are summed and mixed with the chassis inertia, and dry friction F_c shows as
+# the dead band of each wheel's speed. The chassis quantities (masses, inertias, geometry, payload, the
+# rollers' floor contact) move the chassis: wheel speeds or pose.
+_WHEEL = ("w", "i")
+_CHASSIS = ("w", "pose")
+NEEDS: dict[str, tuple[str, ...]] = {
+    **{n: _WHEEL for n in ("R_a", "k_a", "k_b", "k_v", "J_m", "r_e", "motor_delay", "R_a_scale", "k_a_scale",
+                           "k_b_scale", "k_v_scale")},
+    "F_c": ("w",),
+    "roller_damping": ("w",),
+    **{n: _CHASSIS for n in ("m_1", "m_2", "J_1", "J_2", "J_3", "r", "l_1", "l_2", "payload_mass",
+                             "floor_friction")},
+}
+POSE_OFFSET_SIGNALS = ("x", "y", "theta")   # a shift of these leaves the model unchanged (piece_error)
+GROUP_NAMES = {"w": "wheel speeds (w1..w4)", "i": "currents (i1..i4)", "pose": "pose (x, y, theta)"}
+
+
+def _group_of(signal: str) -> str:
+    return next(g for g, members in SIGNAL_GROUPS.items() if signal in members)
+
+
+def log_signals(log) -> tuple[str, ...]:
+    """The signals a log carries (at least one sample), in replay's order."""
+    from mecanum_twin.logs.replay import SIGNALS, logged
+
+    have = logged(log)
+    return tuple(s for s in SIGNALS if s in have and np.isfinite(have[s]).any())
+
+
+# ------------------------------------------------------------------ checks
+def check_logs(logs: Sequence, names: Sequence[str], spec: FitSpec, validate: Sequence = (),
+               validate_names: Sequence[str] = ()) -> None:
+    """Refuse (FitError, one line) what the fit cannot use; see the module's docstring."""
+    for log, name in zip(logs, names):
+        if not log_signals(log):
+            raise FitError(f"{name}: no logged signal (wheel speeds, pose or currents); allowed: a log with at "
+                           "least one of them to compare the prediction with")
+        if len(log.t) < 3 or not np.any(np.ptp(log.U, axis=0) > 0):
+            raise FitError(f"{name}: no excitation: the voltages U1..U4 are constant over the log, so its data "
+                           "cannot tell the parameters apart; allowed: a log of a varying program "
+                           "(mecanum-twin excite writes one)")
+    groups = {_group_of(s) for log in logs for s in log_signals(log)}
+    for p in spec.params:
+        need = NEEDS.get(p.name, _CHASSIS)
+        if not groups & set(need):
+            raise FitError(f"{spec.source}: {p.key}: the fit logs have no {' or '.join(GROUP_NAMES[g] for g in need)}, "
+                           f"which it needs (docs/calibration.md, 'Which signals a parameter needs'); they have: "
+                           f"{', '.join(GROUP_NAMES[g] for g in sorted(groups)) or 'none'}")
+    fit_cols = sorted({s for log in logs for s in log_signals(log)})
+    for log, name in zip(validate, validate_names):
+        cols = sorted(log_signals(log))
+        if cols != fit_cols:
+            raise FitError(f"--validate {name}: its signal columns ({', '.join(cols)}) differ from the fit logs' "
+                           f"({', '.join(fit_cols)}); allowed: validation logs with the same columns")
+
+
+# ------------------------------------------------------------------ pieces, weights, residual
+def split_pieces(logs: Sequence, segment_s: float | None, hold_out: bool) -> tuple[list[tuple], list[tuple]]:
+    """Per log, the pieces fitted and the pieces held out: ``(fit, held)``, each a list (per log) of tuples of
+    row ranges. ``hold_out``: every :data:`HOLD_OUT_EVERY`-th piece over all logs in order (the last piece
+    when there are fewer; none with a single piece)."""
+    from mecanum_twin.logs.replay import pieces
+
+    per = [pieces(log, segment_s) for log in logs]
+    flat = [(k, pc) for k, ps in enumerate(per) for pc in ps]
+    held_idx: set[int] = set()
+    if hold_out:
+        held_idx = {j for j in range(len(flat)) if j % HOLD_OUT_EVERY == HOLD_OUT_EVERY - 1}
+        if not held_idx and len(flat) >= 2:
+            held_idx = {len(flat) - 1}
+    fit = [tuple(pc for j, (k2, pc) in enumerate(flat) if k2 == k and j not in held_idx) for k in range(len(logs))]
+    held = [tuple(pc for j, (k2, pc) in enumerate(flat) if k2 == k and j in held_idx) for k in range(len(logs))]
+    return fit, held
+
+
+def with_pieces(log, cut: tuple):
+    """``log`` whose segments are exactly the row ranges ``cut``: ``predict(..., segment_s=None)`` replays those
+    pieces only (the other rows stay NaN)."""
+    return dataclasses.replace(log, segments=tuple(cut))
+
+
+def noise_floor(spec: FitSpec, log) -> dict[str, float]:
+    """Per signal of ``log``: the noise (1 sigma) its residual is divided by: the fit file's ``[signals]``
+    noise, else the log's own estimate (:func:`~mecanum_twin.logs.replay.noise_level`); an estimate of 0 (a
+    signal constant to the bit) takes the smallest positive one of its group, else 1 (the signal's unit)."""
+    from mecanum_twin.logs.replay import noise_level
+
+    est = noise_level(log)
+    out = {}
+    for s in log_signals(log):
+        given = spec.signals.get(s, {}).get("noise")
+        if given is not None:
+            out[s] = float(given)
+            continue
+        v = est.get(s)
+        if not v or not v > 0:
+            group = [est.get(t) for t in SIGNAL_GROUPS[_group_of(s)] if est.get(t)]
+            v = min(group) if group else 1.0
+        out[s] = float(v)
+    return out
+
+
+def _mask(log, cut: tuple) -> dict[str, np.ndarray]:
+    from mecanum_twin.logs.replay import logged
+
+    rows = np.zeros(len(log.t), bool)
+    for a, b in cut:
+        rows[a:b] = True
+    have = logged(log)
+    return {s: rows & np.isfinite(have[s]) for s in log_signals(log)}
+
+
+@dataclass
+class _Part:
+    """One log's share of the residual: its pieces, the rows compared per signal, the factors."""
+
+    log: object
+    cut: tuple
+    mask: dict[str, np.ndarray]
+    factor: dict[str, float]       # weight / noise per signal (0: dropped)
+    offsets: frozenset = frozenset()   # the signals whose per-piece mean error is profiled out (piece_error)
+
+
+def _parts(spec: FitSpec, logs: Sequence, cuts: Sequence[tuple], noises: Sequence[dict]) -> list[_Part]:
+    out = []
+    for log, cut, noise in zip(logs, cuts, noises):
+        if not cut:
+            continue
+        f = {s: spec.signals.get(s, {}).get("weight", 1.0) / noise[s] for s in noise}
+        offsets = frozenset(POSE_OFFSET_SIGNALS) if spec.options.pose_offsets else frozenset()
+        out.append(_Part(with_pieces(log, cut), tuple(cut), _mask(log, cut), f, offsets))
+    return out
+
+
+def piece_error(got: np.ndarray, have: np.ndarray, m: np.ndarray, offset: bool) -> np.ndarray:
+    """Predicted - logged over one piece's compared rows ``m``; with ``offset``, less its mean: the piece's
+    initial pose offset, profiled out.
+
+    Why: a piece starts from the logged pose, whose noise is then a constant error over the whole piece (every
+    row of it, not one), which least squares would explain with the parameters: measured on the ideal model
+    (10 s excite program, 6 parameters, pose noise 1e-4 m only) it biased ``k_b`` by +3.7 % against a 95 %
+    interval of +-0.6 %. The plant on a flat floor is invariant under a shift of the pose, so the best initial
+    offset is the mean error (variable projection, exact for x and y; for theta to first order, a heading
+    offset also turning the piece's path by it: a 1e-4 rad offset over a 5 cm path moves it 5e-6 m).
+    ``options.pose_offsets = false`` keeps the logged start as it is."""
+    e = got[m] - have[m]
+    if offset and e.size:
+        e = e - e.mean()
+    return e
+
+
+def _chunk_residuals(log, cut: tuple, mask: dict, factor: dict, offsets: frozenset, plant: str, options,
+                     ps: list[Params]):
+    """One replay of the pieces ``cut`` of ``log`` for every parameter set: per set, the weighted residual in
+    piece-major order (:func:`part_residual`), and the engine time. The order depends on the pieces only, so
+    splitting the pieces over processes gives the same vector, bit for bit."""
+    from mecanum_twin.logs.replay import predict
+
+    pt = _Part(log, tuple(cut), mask, factor, offsets)
+    pred = predict(with_pieces(log, cut), plant, ps, None, options)
+    if pred.interrupted:
+        raise KeyboardInterrupt
+    return [part_residual(pt, pred, k, cells_only=True)[2] for k in range(len(ps))], pred.engine_time_s
+
+
+_WORK: dict = {}
+
+
+def _worker_init(parts, plant, options) -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's: it stops waiting and writes
+    _WORK.update(parts=parts, plant=plant, options=options)
+
+
+def _worker(k: int, cut: tuple, ps: list[Params]):
+    pt = _WORK["parts"][k]
+    return _chunk_residuals(pt.log, cut, pt.mask, pt.factor, pt.offsets, _WORK["plant"], _WORK["options"], ps)
+
+
+class _Replays:
+    """The residual's replays: in this process, or with ``jobs > 1`` each log's pieces split into ``jobs``
+    contiguous chunks over a process pool (same vector: piece-major order). Counts replays and engine time."""
+
+    def __init__(self, plant: str, plant_options: dict | None, jobs: int = 1):
+        self.plant, self.options, self.jobs = plant, plant_options, max(1, int(jobs))
+        self.engine_s = 0.0
+        self.calls = 0
+        self.pool = None
+        self.pool_parts: list | None = None
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
+
+    def _chunks(self, cut: tuple) -> list[tuple]:
+        n = min(self.jobs, len(cut))
+        bounds = np.linspace(0, len(cut), n + 1).round().astype(int)
+        return [tuple(cut[a:b]) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+    def residuals(self, parts: list["_Part"], ps: list[Params]) -> list[np.ndarray]:
+        """Per parameter set, the weighted residual over ``parts`` (logs in order, pieces in order)."""
+        if self.jobs == 1:
+            chunks = []
+            for pt in parts:
+                r, e = _chunk_residuals(pt.log, pt.cut, pt.mask, pt.factor, pt.offsets, self.plant, self.options, ps)
+                self.calls += 1
+                self.engine_s += e
+                chunks.append(r)
+        else:
+            if self.pool is None or self.pool_parts is not parts:
+                self.close()
+                import multiprocessing
+                from concurrent.futures import ProcessPoolExecutor
+
+                from mecanum_twin.sim.runner import limit_blas_threads
+
+                limit_blas_threads()
+                self.pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context(),
+                                                initializer=_worker_init, initargs=(parts, self.plant, self.options))
+                self.pool_parts = parts
+            futures = [self.pool.submit(_worker, k, c, ps) for k, pt in enumerate(parts) for c in self._chunks(pt.cut)]
+            chunks = []
+            for f in futures:
+                r, e = f.result()
+                self.calls += 1
+                self.engine_s += e
+                chunks.append(r)
+        return [np.concatenate([c[k] for c in chunks]) if chunks else np.zeros(0) for k in range(len(ps))]
+
+
+def _residual_fn(parts: list[_Part], replay: _Replays) -> Callable[[list[Params]], list[np.ndarray]]:
+    def fn(ps: list[Params]) -> list[np.ndarray]:
+        return replay.residuals(parts, ps)
+    return fn
+
+
+def signal_rms(parts: list[_Part], replay: _Replays, ps: list[Params]) -> list[dict[str, float]]:
+    """Per parameter set: the RMS of predicted - logged per signal over the parts' compared rows (in the
+    signal's unit), pooled over the logs; ``"weighted"``: the RMS of all weighted cells (noise units)."""
+    from mecanum_twin.logs.replay import logged, predicted
+
+    from mecanum_twin.logs.replay import predict
+
+    sums = [dict() for _ in ps]
+    for pt in parts:
+        have = logged(pt.log)
+        pred = predict(pt.log, replay.plant, ps, None, replay.options)
+        replay.calls += 1
+        replay.engine_s += pred.engine_time_s
+        if pred.interrupted:
+            raise KeyboardInterrupt
+        for k in range(len(ps)):
+            got = predicted(pred, k)
+            for s, f in pt.factor.items():
+                for a0, b0 in pt.cut:
+                    e = piece_error(got[s][a0:b0], have[s][a0:b0], pt.mask[s][a0:b0], s in pt.offsets)
+                    a, n, wa, wn = sums[k].get(s, (0.0, 0, 0.0, 0))
+                    sums[k][s] = (a + float(e @ e), n + e.size, wa + float((f * e) @ (f * e)), wn + e.size)
+    out = []
+    for acc in sums:
+        d = {s: math.sqrt(a / n) if n else float("nan") for s, (a, n, _, _) in acc.items()}
+        wa = sum(v[2] for v in acc.values())
+        wn = sum(v[3] for v in acc.values())
+        d["weighted"] = math.sqrt(wa / wn) if wn else float("nan")
+        out.append(d)
+    return out
+
+
+# ------------------------------------------------------------------ what report.md's figures replay
+@dataclass
+class ReportPieces:
+    """The parts :func:`identify_logs` fitted and validated on: ``fit``, ``validation`` (:class:`_Part`, the
+    latter empty where nothing was validated), each part's source (an index into ``sources``: the fit logs'
+    names, then the ``--validate`` logs'), and the replay (its plant and options)."""
+
+    fit: list[_Part]
+    validation: list[_Part]
+    fit_source: list[int]
+    validation_source: list[int]
+    sources: list[str]
+    replay: _Replays
+
+
+def part_predictions(parts: Sequence[_Part], replay: _Replays, ps: list[Params]) -> list:
+    """Per part, the :class:`~mecanum_twin.logs.replay.Prediction` of its pieces for every parameter set of ``ps``
+    (one ``predict`` as the residual's: the part's log cut to its pieces, the replay's plant and options; rows
+    outside the pieces NaN). A Ctrl-C in a replay raises KeyboardInterrupt."""
+    from mecanum_twin.logs.replay import predict
+
+    out = []
+    for pt in parts:
+        pred = predict(pt.log, replay.plant, ps, None, replay.options)
+        if pred.interrupted:
+            raise KeyboardInterrupt
+        out.append(pred)
+    return out
+
+
+def _cells(pt: _Part):
+    """The fit residual's cells in their order: per piece ``(a, b)``, per signal ``s`` with a factor ``f`` != 0
+    (the one place that order is written: the residual, the report's residual figure)."""
+    for a, b in pt.cut:
+        for s, f in pt.factor.items():
+            if f != 0.0:
+                yield a, b, s, f
+
+
+def part_residual(pt: _Part, pred, k: int = 0, *, cells_only: bool = False
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Parameter set ``k``'s weighted residual over part ``pt`` from its prediction ``pred``: ``(rows, signals,
+    r)``, the cells of the fit's residual vector in its order (:func:`_cells`):
+    ``r = weight piece_error(predicted, logged) / noise`` (the pose less its piece's mean where
+    ``options.pose_offsets`` profiles it out). ``cells_only``: ``rows`` and ``signals`` left empty (the fit's
+    residual needs ``r`` only)."""
+    from mecanum_twin.logs.replay import logged, predicted
+
+    have, got = logged(pt.log), predicted(pred, k)
+    rows, sig, r = [], [], []
+    for a, b, s, f in _cells(pt):
+        m = pt.mask[s][a:b]
+        if not cells_only:
+            idx = a + np.flatnonzero(m)
+            rows.append(idx)
+            sig.append(np.full(idx.size, s, dtype=object))
+        r.append(f * piece_error(got[s][a:b], have[s][a:b], m, s in pt.offsets))
+    if not r:
+        return np.zeros(0, np.int64), np.zeros(0, object), np.zeros(0)
+    if cells_only:
+        return np.zeros(0, np.int64), np.zeros(0, object), np.concatenate(r)
+    return np.concatenate(rows), np.concatenate(sig), np.concatenate(r)
+
+
+def part_series(pt: _Part, pred, k: int = 0) -> dict[str, np.ndarray]:
+    """Parameter set ``k``'s predicted signals over part ``pt`` as the fit compares them:
+    :func:`~mecanum_twin.logs.replay.predicted`, each piece of a signal in ``pt.offsets`` shifted by the
+    initial offset :func:`piece_error` profiles out (so predicted - logged is its error, row for row)."""
+    from mecanum_twin.logs.replay import logged, predicted
+
+    have, got = logged(pt.log), predicted(pred, k)
+    out = {}
+    for s, v in got.items():
+        if s not in pt.offsets or s not in pt.mask:
+            out[s] = v
+            continue
+        v = v.copy()
+        for a, b in pt.cut:
+            m = pt.mask[s][a:b]
+            raw = v[a:b][m] - have[s][a:b][m]
+            if raw.size:
+                v[a:b] -= (raw - piece_error(v[a:b], have[s][a:b], m, True))[0]
+        out[s] = v
+    return out
+
+
+# ------------------------------------------------------------------ the whole
+@dataclass
+class IdentifyResult:
+    idf: Identification
+    base: Params
+    identified: Params
+    fit: dict[str, float]                       # per signal RMS over the fitted pieces, identified parameters
+    validation: dict[str, dict[str, float]] | None   # {"nominal": {...}, "identified": {...}} or None
+    validation_source: str                      # "--validate logs" / "held-out pieces (every 4th)" / "none"
+    noise: dict[str, float]                     # per signal noise floor (mean over the fit logs)
+    pieces_fit: int
+    pieces_held: int
+    wall_s: float
+    engine_s: float
+    replays: int
+    warnings: list[str] = field(default_factory=list)
+    pieces: "ReportPieces | None" = field(default=None, repr=False)   # what report.md's figures replay
+
+    @property
+    def status(self) -> str:
+        return self.idf.status
+
+    def to_json(self) -> dict:
+        out = summary(self.idf)
+        out.update(fit=self.fit, validation=self.validation, validation_source=self.validation_source,
+                   noise_floor=self.noise, pieces={"fit": self.pieces_fit, "held_out": self.pieces_held},
+                   wall_s=self.wall_s, engine_s=self.engine_s, replays=self.replays, warnings=self.warnings)
+        return out
+
+
+def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, validate: Sequence = (),
+                  segment_s: float | None = None, base: Params = Params(), names: Sequence[str] | None = None,
+                  validate_names: Sequence[str] | None = None, plant_options: dict | None = None,
+                  jobs: int = 1) -> IdentifyResult:
+    """Identify ``spec``'s parameters from ``logs`` (:class:`~mecanum_twin.io.logfile.Log`) on ``plant``
+    (default the spec's), nominal ``base``; validated on ``validate`` logs, else on held-out pieces. ``jobs``:
+    processes the fit's replays are split over (each log's pieces in contiguous chunks, the residual in
+    piece-major order: the same result, bit for bit, for any number; the validation runs here). A
+    KeyboardInterrupt during the fit gives the best estimate so far (status ``"interrupted"``); one during the
+    validation leaves it None."""
+    t0 = time.perf_counter()
+    plant = plant or spec.plant
+    names = list(names or [f"log {k + 1}" for k in range(len(logs))])
+    validate_names = list(validate_names or [f"validation log {k + 1}" for k in range(len(validate))])
+    if not logs:
+        raise FitError("identify: no log given; allowed: one or more logs")
+    check_logs(logs, names, spec, validate, validate_names)
+    seg = segment_s if segment_s is not None else (spec.options.segment or DEFAULT_SEGMENT_S)
+    fit_cuts, held_cuts = split_pieces(logs, seg, hold_out=not validate)
+    if not any(fit_cuts):
+        raise FitError("identify: nothing left to fit after holding out the validation pieces; allowed: a longer "
+                       "log, a shorter --segment, or --validate logs")
+    noises = [noise_floor(spec, log) for log in logs]
+    replay = _Replays(plant, plant_options, jobs)
+    fit_parts = _parts(spec, logs, fit_cuts, noises)
+    residual = params_residual(spec, _residual_fn(fit_parts, replay), base)
+    try:
+        idf = identify(residual, spec)
+    finally:
+        replay.close()
+    identified = spec.to_params(idf.result.values, base)
+    warnings: list[str] = []
+    fit_rms: dict[str, float] = {}
+    validation = None
+    source = "none"
+    vparts: list[_Part] = []
+    try:
+        fit_rms = signal_rms(fit_parts, replay, [identified])[0]
+        if validate:
+            from mecanum_twin.logs.replay import pieces
+
+            vnoise = [noise_floor(spec, log) for log in validate]
+            vparts = _parts(spec, validate, [pieces(log, seg) for log in validate], vnoise)
+            source = "--validate logs"
+        else:
+            vparts = _parts(spec, logs, held_cuts, noises)
+            source = (f"held-out pieces (every {HOLD_OUT_EVERY}th of the fit logs' {seg:g} s pieces)" if vparts
+                      else "none")
+        if vparts:
+            nom, ide = signal_rms(vparts, replay, [base, identified])
+            validation = {"nominal": nom, "identified": ide}
+            if ide["weighted"] > MUCH_WORSE * fit_rms["weighted"]:
+                warnings.append(f"validation much worse than fit: {ide['weighted']:.3g} against "
+                                f"{fit_rms['weighted']:.3g} (RMS in noise units): an unmodelled effect, or overfitting")
+    except KeyboardInterrupt:
+        warnings.append("interrupted during the validation: no validation errors")
+        if idf.status != "interrupted":
+            idf.result.status = "interrupted"
+    pooled: dict[str, list[float]] = {}
+    for nz in noises:
+        for s, v in nz.items():
+            pooled.setdefault(s, []).append(v)
+    noise = {s: float(np.mean(v)) for s, v in pooled.items()}
+    # the parts' sources, as _parts keeps them (a log without pieces gives no part)
+    vsource = ([len(logs) + k for k in range(len(validate))] if validate
+               else [k for k, c in enumerate(held_cuts) if c])[:len(vparts)]
+    rp = ReportPieces(fit_parts, vparts, [k for k, c in enumerate(fit_cuts) if c], vsource,
+                      names + validate_names, replay)
+    return IdentifyResult(idf, base, identified, fit_rms, validation, source, noise,
+                          sum(len(c) for c in fit_cuts), sum(len(c) for c in held_cuts) if not validate else 0,
+                          time.perf_counter() - t0, replay.engine_s, replay.calls, warnings, rp)
+
+
+__all__ = ["NEEDS", "DEFAULT_SEGMENT_S", "HOLD_OUT_EVERY", "IdentifyResult", "identify_logs", "check_logs",
+           "split_pieces", "noise_floor", "log_signals", "ReportPieces", "part_predictions", "part_residual",
+           "part_series"]

@@ -1,0 +1,229 @@
+"""Least squares over a given residual, with the Jacobian's columns as the runs of one batch (docs/calibration.md).
+
+The residual is a function of a LIST of parameter vectors (values in the fit file's units, one entry per
+:attr:`FitSpec.params <mecanum_twin.studies.identify.spec.FitSpec.params>`), returning a list of residual vectors (each
+signal's error already weighted by its noise, :func:`~mecanum_twin.studies.identify.spec.weighted_residual`): one call
+is one batch of the plant, so a forward-difference Jacobian of n parameters is one call of n vectors.
+:func:`params_residual` builds it from a function of a list of :class:`~mecanum_twin.model.params.Params` (the form
+``logs.replay.predict`` takes).
+
+The solver (:func:`fit`) is ``scipy.optimize.least_squares`` (trust-region reflective, for the bounds) in the
+scaled space of :class:`~mecanum_twin.studies.identify.spec.FitParam` (z = 1 at init), with ``jac=`` the batched
+difference (:func:`jacobian`). A KeyboardInterrupt during a fit returns the best point evaluated so far,
+with status ``"interrupted"``.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from mecanum_twin.model.params import Params
+from mecanum_twin.studies.identify.spec import FitSpec
+
+Residual = Callable[[list[np.ndarray]], list[np.ndarray]]
+
+
+def params_residual(spec: FitSpec, fn: Callable[[list[Params]], list[np.ndarray]], base: Params = Params()) -> Residual:
+    """A :data:`Residual` from ``fn``, a function of a list of parameter sets (one batch) returning one residual
+    vector per set: each value vector becomes ``spec.to_params(values, base)``."""
+    def residual(values: list[np.ndarray]) -> list[np.ndarray]:
+        return fn([spec.to_params(v, base) for v in values])
+    return residual
+
+
+def jacobian(fz: Callable[[list[np.ndarray]], list[np.ndarray]], z: np.ndarray, r0: np.ndarray | None, h: float,
+             lo: np.ndarray, hi: np.ndarray, scheme: str = "forward") -> tuple[np.ndarray, np.ndarray]:
+    """The finite-difference Jacobian of ``fz`` at ``z`` (m, n), and ``r0 = fz([z])[0]``, in ONE call of ``fz``.
+
+    Forward: column j from ``z + h e_j``, stepped backwards where that passes the upper bound (as
+    ``mujoco.minimize.jacobian_fd``), divided by the step actually taken after clipping to the bounds. The
+    call holds the n perturbed points, plus ``z`` itself first when ``r0`` is None. Central: ``z +- h e_j``
+    (2n points), one-sided where a side is clipped."""
+    z = np.asarray(z, float)
+    n = z.size
+    up = np.minimum(z + h, hi)
+    down = np.maximum(z - h, lo)
+    # forward unless the forward point would pass the upper bound; then the side with more room
+    use_up = (z + h <= hi) | ((up - z) >= (z - down))
+    if scheme == "forward":
+        ends = [np.where(use_up, up, down)]
+    else:
+        ends = [up, down]
+    points = []
+    for e in ends:
+        for j in range(n):
+            zj = z.copy()
+            zj[j] = e[j]
+            points.append(zj)
+    rs = fz(([z] if r0 is None else []) + points)
+    if r0 is None:
+        r0, rs = np.asarray(rs[0], float), rs[1:]
+    R = np.array([np.asarray(r, float) for r in rs]).T        # (m, n) or (m, 2n)
+    if scheme == "forward":
+        step = ends[0] - z
+        J = (R - r0[:, None]) / step
+    else:
+        a, b = R[:, :n], R[:, n:]
+        s_up, s_dn = up - z, down - z
+        J = np.empty_like(a)
+        both = (s_up > 0) & (s_dn < 0)
+        J[:, both] = (a[:, both] - b[:, both]) / (s_up[both] - s_dn[both])
+        one = ~both
+        # one side clipped away: the other side's one-sided difference
+        for j in np.flatnonzero(one):
+            J[:, j] = (a[:, j] - r0) / s_up[j] if s_up[j] > 0 else (b[:, j] - r0) / s_dn[j]
+    return J, r0
+
+
+class ResidualError(RuntimeError):
+    """The residual function broke its contract: a vector not finite (a run diverged), of another length than
+    the others, or not one per parameter set."""
+
+
+@dataclass
+class FitResult:
+    """A fit: ``values`` has one entry per spec parameter (a frozen one at its nominal value); ``z``, ``J`` and
+    ``residual`` are at the returned point, over the free parameters only (``free``: their indices)."""
+
+    values: np.ndarray
+    z: np.ndarray
+    free: tuple[int, ...]
+    residual: np.ndarray
+    J: np.ndarray | None
+    cost: float                      # 0.5 * SSR, least_squares' convention
+    status: str                      # "converged", "max_evaluations", "interrupted", "failed"
+    message: str
+    nfev: int = 0
+    njev: int = 0
+    batches: int = 0                 # calls of the residual
+    runs: int = 0                    # parameter vectors evaluated in all
+    wall_s: float = 0.0
+    history: list[float] = field(default_factory=list)   # 0.5 SSR of every point evaluated, in order
+    trials: list[int] = field(default_factory=list)      # indices in history of the trial points (least_squares' fun)
+    accepted: list[int] = field(default_factory=list)    # indices in history of the points it accepted (jac called)
+
+    @property
+    def ssr(self) -> float:
+        return float(self.residual @ self.residual)
+
+
+class _Evaluator:
+    """The residual in the scaled space, counted, with the best point seen and a cache of the last points."""
+
+    def __init__(self, residual: Residual, spec: FitSpec, free: Sequence[int], fixed: np.ndarray):
+        self.residual, self.spec, self.free, self.fixed = residual, spec, tuple(free), fixed
+        self.batches = self.runs = 0
+        self.best: tuple[float, np.ndarray, np.ndarray] | None = None
+        self.history: list[float] = []
+        self.cache: dict[bytes, np.ndarray] = {}
+        self.size: int | None = None
+
+    def values(self, z: np.ndarray) -> np.ndarray:
+        v = self.fixed.copy()
+        for k, i in enumerate(self.free):
+            v[i] = float(self.spec.params[i].to_x(z[k]))
+        return v
+
+    def __call__(self, zs: list[np.ndarray]) -> list[np.ndarray]:
+        self.batches += 1
+        self.runs += len(zs)
+        rs = [np.asarray(r, float) for r in self.residual([self.values(z) for z in zs])]
+        if len(rs) != len(zs):
+            raise ResidualError(f"the residual returned {len(rs)} vectors for {len(zs)} parameter sets")
+        for z, r in zip(zs, rs):
+            if self.size is None:
+                self.size = r.size
+            if r.size != self.size or not np.all(np.isfinite(r)):
+                at = ", ".join(f"{p.label} = {v:.6g}" for p, v in zip(self.spec.params, self.values(z)))
+                why = (f"has {r.size} entries, not {self.size}" if r.size != self.size
+                       else "is not finite (a run diverged?)")
+                raise ResidualError(f"the residual {why} at {at}")
+            c = 0.5 * float(r @ r)
+            self.history.append(c)
+            if self.best is None or c < self.best[0]:
+                self.best = (c, np.array(z, float), r)
+        if len(self.cache) > 64:
+            self.cache.clear()
+        self.cache.update((np.asarray(z, float).tobytes(), r) for z, r in zip(zs, rs))
+        return rs
+
+
+def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start: np.ndarray | None = None) -> FitResult:
+    """Minimize ``|residual(values)|^2`` over the spec's parameters not in ``frozen`` (spec indices; those stay
+    at their nominal value), from ``start`` (values, default the spec's ``init``), within the bounds.
+
+    An iteration costs one batch for the trial point and one for the Jacobian (n runs forward, 2n central);
+    with ``options.speculative`` the trial point's batch carries the Jacobian's points too, so an accepted step
+    costs one batch and a rejected one wastes n runs (worth it where a batch of n + 1 costs about one run, as
+    on the vectorized ideal plant). ``options.max_evaluations`` bounds the trial points (least_squares'
+    ``max_nfev``); ``options.tolerance`` is its ftol, xtol and gtol."""
+    t0 = time.perf_counter()
+    o = spec.options
+    frozen = set(frozen)
+    free = tuple(i for i in range(len(spec.params)) if i not in frozen)
+    start = spec.init_values() if start is None else np.asarray(start, float)
+    fixed = np.array([p.nominal if i in frozen else start[i] for i, p in enumerate(spec.params)])
+    ev = _Evaluator(residual, spec, free, fixed)
+    if not free:
+        r = ev([np.zeros(0)])[0]
+        return FitResult(fixed, np.zeros(0), (), r, np.zeros((r.size, 0)), 0.5 * float(r @ r), "converged",
+                         "nothing to fit: every parameter is frozen", batches=1, runs=1,
+                         wall_s=time.perf_counter() - t0, history=ev.history, trials=[0], accepted=[0])
+    ps = [spec.params[i] for i in free]
+    lo = np.array([p.z_bounds[0] for p in ps])
+    hi = np.array([p.z_bounds[1] for p in ps])
+    z0 = np.clip(np.array([float(p.to_z(start[i])) for p, i in zip(ps, free)]), lo, hi)
+    h = spec.fd_step
+    jac_cache: dict[bytes, np.ndarray] = {}
+    trial_at: dict[bytes, int] = {}      # a trial point's index in ev.history (the convergence figure's marks)
+    trials: list[int] = []
+    accepted: list[int] = []
+
+    def fun(z):
+        key = np.asarray(z, float).tobytes()
+        if key in ev.cache:
+            return ev.cache[key]
+        at = len(ev.history)                 # the batch's first point is z itself (speculative or not)
+        if o.speculative:
+            J, r = jacobian(ev, z, None, h, lo, hi, spec.fd_scheme)
+            jac_cache.clear()
+            jac_cache[key] = J
+        else:
+            r = ev([np.array(z, float)])[0]
+        trial_at[key] = at
+        trials.append(at)
+        return r
+
+    def jac(z):
+        key = np.asarray(z, float).tobytes()
+        if key in trial_at and trial_at[key] not in accepted:
+            accepted.append(trial_at[key])   # least_squares asks the Jacobian at x0 and at every accepted step
+        if key in jac_cache:
+            return jac_cache[key]
+        J, _ = jacobian(ev, z, ev.cache.get(key), h, lo, hi, spec.fd_scheme)
+        jac_cache.clear()
+        jac_cache[key] = J
+        return J
+
+    try:
+        sol = least_squares(fun, z0, jac=jac, bounds=(lo, hi), method="trf", x_scale=1.0, max_nfev=o.max_evaluations,
+                            ftol=o.tolerance, xtol=o.tolerance, gtol=o.tolerance)
+    except KeyboardInterrupt:
+        c, z, r = ev.best if ev.best is not None else (np.nan, z0, np.zeros(0))
+        return FitResult(ev.values(z), z, free, r, None, c, "interrupted",
+                         "interrupted (Ctrl-C): the best point evaluated so far", batches=ev.batches, runs=ev.runs,
+                         wall_s=time.perf_counter() - t0, history=ev.history, trials=trials, accepted=accepted)
+    z = np.asarray(sol.x, float)
+    key = z.tobytes()
+    J = jac_cache.get(key)
+    if J is None:
+        J = jac(z)
+    r = fun(z)
+    status = "converged" if sol.status > 0 else ("max_evaluations" if sol.status == 0 else "failed")
+    return FitResult(ev.values(z), z, free, np.asarray(r, float), J, 0.5 * float(r @ r), status, str(sol.message),
+                     nfev=int(sol.nfev), njev=int(sol.njev or 0), batches=ev.batches, runs=ev.runs,
+                     wall_s=time.perf_counter() - t0, history=ev.history, trials=trials, accepted=accepted)
