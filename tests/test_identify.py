@@ -486,3 +486,43 @@ def test_twin_motor_constants_recovered_and_k_a_R_a_flagged():
     J, r0 = jacobian(fz, np.ones(1), None, 1e-3, lo, hi, "central")
     J1, r1 = jacobian(lambda zs: [fz([zz])[0] for zz in zs], np.ones(1), None, 1e-3, lo, hi, "central")
     assert np.array_equal(J, J1) and np.array_equal(r0, r1)
+
+
+# ------------------------------------------------------------------ the model's structure: exact null directions
+def _structural(keys, with_currents=False):
+    """The structural directions flagged at the nominal point when fitting ``keys`` (plant_params fields) from
+    logs without (or with) currents; a Jacobian is not needed: the directions come from the closed form."""
+    from mecanum_twin.model.params import Params
+    from mecanum_twin.studies.identify import parse_fit
+    from mecanum_twin.studies.identify.identifiability import structural_directions
+    from mecanum_twin.studies.identify.run import motor_structure
+    from mecanum_twin.studies.identify.solve import FitResult
+
+    bounds = {"k_a": (0.005, 0.03), "R_a": (0.5, 4.0), "k_b": (0.005, 0.05), "k_v": (1e-5, 1e-2), "m_1": (5, 50)}
+    spec = parse_fit({"plant": "ideal", "fit": {f"plant_params.{k}": {"lo": bounds[k][0], "hi": bounds[k][1],
+                                                                      "log": True} for k in keys}})
+    import mecanum_twin.studies.identify.run as run
+    logs = [object()]   # motor_structure reads a log's signals only (log_signals, stood in for below)
+    signals = ("w1", "w2", "w3", "w4", "x", "y", "theta") + (("i1", "i2", "i3", "i4") if with_currents else ())
+    orig, run.log_signals = run.log_signals, lambda log: signals
+    try:
+        st = motor_structure(spec, logs, Params())
+    finally:
+        run.log_signals = orig
+    if st is None:
+        return None
+    values = spec.init_values()
+    z = np.array([p.to_z(v) for p, v in zip(spec.params, values)], float)
+    res = FitResult(values, z, tuple(range(len(keys))), np.zeros(3), np.zeros((3, len(keys))), 0.0, "converged", "")
+    return [(tuple(spec.params[i].label for i in d.members), d.text) for d in structural_directions(res, spec, st)]
+
+
+def test_structural_directions_are_the_motor_combinations():
+    """k_a with R_a: only k_a/R_a is seen; k_b with k_v: only k_a k_b/R_a + k_v; m_1 is outside the motors and never
+    a member; with R_a, k_b and k_v all free the one null direction is (k_b, k_v); with currents there is none."""
+    assert _structural(("k_a", "R_a", "k_v", "m_1")) == [(("k_a", "R_a"), "k_a/R_a is determined, k_a and R_a "
+                                                          "separately are not")]
+    (members, _), = _structural(("m_1", "k_v", "R_a", "k_b"))
+    assert members == ("k_v", "k_b")
+    assert _structural(("k_a", "k_v", "m_1")) == []
+    assert _structural(("k_a", "R_a"), with_currents=True) is None

@@ -5,8 +5,14 @@ before their kernels (copied here as they were), so every operation and its orde
 reorders a sum or a product, or takes a power by another route, differs in the last bit somewhere among these
 inputs. Each check runs B = 7 runs whose gains differ, on inputs that mix ordinary values with exact zeros,
 negative zeros, tiny (subnormal) values and large ones, for several steps.
+
+Powers and cube roots in the references go through the C library (``math.pow``, ``math.cbrt``), as the kernels'
+do: on a CPU with AVX-512 numpy dispatches ``**``, ``np.power`` and ``np.cbrt`` to SIMD routines of its own,
+whose last bits differ from the C library's, so numpy's operators are no reference there.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
@@ -83,8 +89,12 @@ def old_f(model, q_v):
     return -model.lam * q_v - model.g * old_coriolis(model, q_v)
 
 
+_pow = np.vectorize(math.pow, otypes=[float])     # the C library's, as the kernels call (module docstring)
+_cbrt = np.vectorize(math.cbrt, otypes=[float])
+
+
 def old_power_sign(x, p):
-    return np.copysign(np.abs(x) ** p, x)
+    return np.copysign(_pow(np.abs(x), p), x)
 
 
 def old_signed_sqrt(x):
@@ -178,7 +188,7 @@ def old_hosmo_update(obs, st, q, tau, dt):
         for i in range(n):
             qi = st["q_prev"] + (q - st["q_prev"]) * (i / n)
             e = qi - z0
-            r = np.cbrt(e)
+            r = _cbrt(e)
             drive = z2 + old_nominal_input(obs.model, z1, tau) + obs.k1 * r
             z0 = z0 + gain * z1 + gain2 * drive + k0h * (r * np.abs(r))
             z1 = decay * z1 + gain * drive

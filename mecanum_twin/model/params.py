@@ -159,6 +159,15 @@ PARAM_OPTIONS: dict[str, Option] = {f.name: f.metadata["option"] for f in datacl
 PARAM_NAMES = tuple(PARAM_OPTIONS)
 VECTOR_PARAMS = tuple(n for n, o in PARAM_OPTIONS.items() if o.kind == "vector")
 WHEEL_SCALES = ("R_a_scale", "k_a_scale", "k_b_scale", "k_v_scale")   # per-wheel motor factors, 4-vectors
+# Eq. (2)'s motors act on the wheels only through ``motor_terms``: where no current is measured, these fields are
+# seen only through those combinations (a direction that keeps them is invisible to any data of the wheels or pose).
+MOTOR_FIELDS = ("R_a", "k_a", "k_b", "k_v", *WHEEL_SCALES)
+
+
+def motor_terms(p: "Params") -> np.ndarray:
+    """What the plants use of :data:`MOTOR_FIELDS`: per wheel ``k_a/R_a`` and ``k_a k_b/R_a + k_v``, (8,)
+    (:meth:`Params.wheel_motor`)."""
+    return np.concatenate(p.wheel_motor())
 
 
 # ---------------------------------------------------------------- model matrices, eqs. (3)-(7)

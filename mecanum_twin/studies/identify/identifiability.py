@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -79,8 +79,19 @@ class Direction:
 
     dz: np.ndarray              # over the free parameters, largest |entry| 1
     members: tuple[int, ...]    # spec indices of the parameters taking part
-    ratio: float                # its singular value / the largest (column-normalized Jacobian)
+    ratio: float                # its singular value / the largest (column-normalized Jacobian); 0 if structural
     text: str                   # "k_a/R_a is determined, k_a and R_a separately are not"
+    why: str = ""               # a structural direction: the model's reason (Structure.why)
+
+
+@dataclass(frozen=True)
+class Structure:
+    """What the model says of some fields: they enter the residual only through ``seen(values)`` (a closed form,
+    so its null directions are exact, whatever the noise of the residual's finite-difference Jacobian)."""
+
+    fields: frozenset           # the Params fields (FitParam.name) that enter only through ``seen``
+    seen: Callable[[np.ndarray], np.ndarray]   # spec values (one per spec parameter) -> the combinations
+    why: str                    # the reason, in words
 
 
 @dataclass
@@ -112,8 +123,8 @@ class Analysis:
             size = {i: abs(d.dz[self.free.index(i)]) for i in cands}
             top = max(size.values())
             pick = [i for i in cands if size[i] >= top * (1 - TIE)][-1]
-            out[pick] = (f"{d.text} (singular value {d.ratio:.1e} of the largest); frozen at its nominal value "
-                         f"{ps[pick].nominal:g}")
+            how = d.why or f"singular value {d.ratio:.1e} of the largest"
+            out[pick] = f"{d.text} ({how}); frozen at its nominal value {ps[pick].nominal:g}"
         if out:
             return out
         wide = [(self.rel[k], i) for k, i in enumerate(self.free) if self.rel[k] > o.max_ci_rel]
@@ -135,8 +146,45 @@ def _pct(x: float) -> str:
     return "inf" if not math.isfinite(x) else f"{100 * x:.3g} %"
 
 
-def analyze(result: FitResult, spec: FitSpec) -> Analysis:
-    """Intervals, correlations and undetermined directions of a fit at its optimum (``result.J``)."""
+STRUCTURE_STEP = 1e-6   # central-difference step of Structure.seen, in the scaled space
+STRUCTURE_RANK = 1e-8   # a singular value of seen's Jacobian below this x the largest is a null direction
+STRUCTURE_MEMBER = 1e-6  # |dz_j| below this (the largest 1) is the difference quotient's rounding, not a member
+
+
+def structural_directions(result: FitResult, spec: FitSpec, structure: Structure) -> list[Direction]:
+    """The exact null directions of ``structure``: over the free parameters among ``structure.fields``, the
+    directions that leave ``structure.seen`` unchanged (its Jacobian by central differences of the closed form)."""
+    free = result.free
+    ks = [k for k, i in enumerate(free) if spec.params[i].name in structure.fields]
+    if len(ks) < 2:
+        return []
+    cols = []
+    for k in ks:
+        p, i = spec.params[free[k]], free[k]
+        hi, lo = result.values.copy(), result.values.copy()
+        hi[i] = p.to_x(result.z[k] + STRUCTURE_STEP, clip=False)
+        lo[i] = p.to_x(result.z[k] - STRUCTURE_STEP, clip=False)
+        cols.append((structure.seen(hi) - structure.seen(lo)) / (2 * STRUCTURE_STEP))
+    C = np.column_stack(cols)
+    _, S, Vt = np.linalg.svd(C, full_matrices=True)
+    top = S[0] if S.size and S[0] > 0 else 1.0
+    rank = int(np.sum(S > STRUCTURE_RANK * top))
+    out = []
+    for v in Vt[rank:]:
+        dz = np.zeros(len(free))
+        dz[ks] = v
+        dz /= dz[np.argmax(np.abs(dz))]
+        dz[np.abs(dz) < STRUCTURE_MEMBER] = 0.0      # exact: every part of the direction counts, however small
+        members = tuple(free[k] for k in np.flatnonzero(dz))
+        if len(members) >= 2:
+            out.append(Direction(dz, members, 0.0, combination(spec, free, dz, members), structure.why))
+    return out
+
+
+def analyze(result: FitResult, spec: FitSpec, structure: Structure | None = None) -> Analysis:
+    """Intervals, correlations and undetermined directions of a fit at its optimum (``result.J``): those of the
+    Jacobian's SVD, and, given a ``structure``, its exact null directions (:func:`structural_directions`), which
+    replace an SVD direction over the same parameters."""
     o = spec.options
     free = result.free
     J = result.J
@@ -170,6 +218,10 @@ def analyze(result: FitResult, spec: FitSpec) -> Analysis:
             if len(members) < 2:
                 continue        # one parameter alone: a tiny column, the interval flag says it
             directions.append(Direction(dz, members, float(s), combination(spec, free, dz, members)))
+    if structure is not None:
+        exact = structural_directions(result, spec, structure)
+        taken = {d.members for d in exact}
+        directions = exact + [d for d in directions if d.members not in taken]
     return Analysis(free, cov, correlation(cov), half, ci, rel, singular, directions, no_effect)
 
 
@@ -290,7 +342,8 @@ class Profile:
                             "inside95": self.inside}}
 
 
-def identify(residual: Residual, spec: FitSpec, *, max_rounds: int | None = None) -> Identification:
+def identify(residual: Residual, spec: FitSpec, *, max_rounds: int | None = None,
+             structure: Structure | None = None) -> Identification:
     """Fit, flag, freeze the flagged at nominal, refit (from the last estimate) until nothing new is flagged
     (at most ``max_rounds`` refits, default the number of parameters). An interrupted fit stops the rounds and
     is returned as it stands (no intervals). With a profiled parameter (``values``) that is done at each of its
@@ -299,12 +352,12 @@ def identify(residual: Residual, spec: FitSpec, *, max_rounds: int | None = None
     (:class:`Profile`)."""
     j = next((i for i, p in enumerate(spec.params) if p.values), None)
     if j is None:
-        return _identify(residual, spec, max_rounds=max_rounds)
+        return _identify(residual, spec, max_rounds=max_rounds, structure=structure)
     tries: list[Identification] = []
     for v in spec.params[j].values:   # each from the fit file's init: a value's estimate is not another's start
         at = dataclasses.replace(spec, params=tuple(dataclasses.replace(p, nominal=v, init=v) if i == j else p
                                                     for i, p in enumerate(spec.params)))
-        idf = _identify(residual, at, frozen={j: "profiled"}, max_rounds=max_rounds)
+        idf = _identify(residual, at, frozen={j: "profiled"}, max_rounds=max_rounds, structure=structure)
         tries.append(idf)
         if idf.status == "interrupted":
             break
@@ -326,7 +379,8 @@ def identify(residual: Residual, spec: FitSpec, *, max_rounds: int | None = None
 
 
 def _identify(residual: Residual, spec: FitSpec, *, frozen: dict[int, str] | None = None,
-              start: np.ndarray | None = None, max_rounds: int | None = None) -> Identification:
+              start: np.ndarray | None = None, max_rounds: int | None = None,
+              structure: Structure | None = None) -> Identification:
     frozen = dict(frozen or {})
     notes: dict[int, str] = {}
     res = fit(residual, spec, frozen=tuple(frozen), start=start)
@@ -337,7 +391,7 @@ def _identify(residual: Residual, spec: FitSpec, *, frozen: dict[int, str] | Non
         if res.status == "interrupted" or res.J is None:
             an = None
             break
-        an = analyze(res, spec)
+        an = analyze(res, spec, structure)
         new = an.to_freeze(spec)
         if not new or len(rounds) > limit:
             break

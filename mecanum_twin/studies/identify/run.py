@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mecanum_twin.model.params import Params
-from mecanum_twin.studies.identify.identifiability import Identification, identify, summary
+from mecanum_twin.model.params import MOTOR_FIELDS, Params, motor_terms
+from mecanum_twin.studies.identify.identifiability import Identification, Structure, identify, summary
 from mecanum_twin.studies.identify.solve import params_residual
 from mecanum_twin.studies.identify.spec import SIGNAL_GROUPS, FitError, FitSpec
 
@@ -68,6 +68,16 @@ def log_signals(log) -> tuple[str, ...]:
 
 
 # ------------------------------------------------------------------ checks
+
+def motor_structure(spec: FitSpec, logs: Sequence, base: Params) -> Structure | None:
+    """Without currents in any fit log the motors' fields enter only through ``motor_terms`` (model/params.py):
+    the directions that keep those are flagged exactly, not from the noisy Jacobian. None where a log has
+    currents (they see ``R_a`` and ``k_b`` by themselves)."""
+    if any(_group_of(s) == "i" for log in logs for s in log_signals(log)):
+        return None
+    return Structure(frozenset(MOTOR_FIELDS), lambda values: motor_terms(spec.to_params(values, base)),
+                     "without currents the motors enter only through k_a/R_a and k_a k_b/R_a + k_v per wheel")
+
 def check_logs(logs: Sequence, names: Sequence[str], spec: FitSpec, validate: Sequence = (),
                validate_names: Sequence[str] = ()) -> None:
     """Refuse (FitError, one line) what the fit cannot use; see the module's docstring."""
@@ -451,7 +461,7 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
     fit_parts = _parts(spec, logs, fit_cuts, noises)
     residual = params_residual(spec, _residual_fn(fit_parts, replay), base)
     try:
-        idf = identify(residual, spec)
+        idf = identify(residual, spec, structure=motor_structure(spec, logs, base))
     finally:
         replay.close()
     identified = spec.to_params(idf.result.values, base)
