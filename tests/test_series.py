@@ -110,7 +110,7 @@ spec = importlib.util.find_spec("mecanum_twin")
 pkg = types.ModuleType("mecanum_twin")          # the package without its __init__, so that series.py is
 pkg.__path__ = list(spec.submodule_search_locations)   # the first module of it to load: then add one entry
 sys.modules["mecanum_twin"] = pkg
-from mecanum_twin import series as S
+from mecanum_twin.sim import series as S
 S.SERIES = S.SERIES + (S.Series(
     "tau_applied", ("N", "N", "N m"), "loop", "the force the observer is told (after the supply limit)",
     ("tau_ax", "tau_ay", "tau_atheta"), read="tau_applied",
