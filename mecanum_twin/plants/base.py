@@ -1,10 +1,10 @@
 """The plant interface: motor voltages in, measured pose out (Fig. 2's "robot" block), for a batch of runs.
 
 The batch convention, followed by both plants (and by the observers and controllers, through
-:func:`~mecanum_twin.blocks.base.as_batch`):
+:func:`~mecanum_twin.model.params.as_batch`):
 
 * ``B`` runs advance together; a single run is a batch of one. ``params`` is a sequence of B :class:`Params`
-  or one ``Params`` (then B = 1), never anything else (:func:`~mecanum_twin.blocks.base.as_batch`).
+  or one ``Params`` (then B = 1), never anything else (:func:`~mecanum_twin.model.params.as_batch`).
 * ``disturbances`` is a sequence of B callables ``delta(t)``, or one callable shared by all B runs
   (:func:`per_run`).
 * Every array in or out has the batch as its leading axis: pose and velocities (B, 3), voltages (B, 4), a
