@@ -59,6 +59,13 @@ def tilt(x, y):
     return np.arccos(np.minimum(np.maximum(1 - 2 * (x * x + y * y), -1.0), 1.0))
 
 
+# The numpy methods' forms of the two formulas that take an arc function: compiled over arrays, so they call the C
+# library's atan2 and acos as the kernels do (numpy's own SIMD versions on AVX-512 CPUs differ in the last bit,
+# and the heading feeds the loop back).
+quat_yaw_rows = jit(quat_yaw)
+tilt_rows = jit(tilt)
+
+
 
 
 @jit

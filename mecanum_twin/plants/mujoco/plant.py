@@ -40,7 +40,7 @@ SETTLE_TIME = 0.1   # [s] of zero-voltage stepping in reset() to let the contact
 
 def _yaw(quat: np.ndarray) -> np.ndarray:
     """Yaw of unit quaternions ``(B, 4)`` (w, x, y, z)."""
-    return _kt.quat_yaw(quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3])
+    return _kt.quat_yaw_rows(quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3])
 
 
 def _world_z_row(quat: np.ndarray) -> np.ndarray:
@@ -324,7 +324,7 @@ class MujocoPlant(Plant):
 
     def chassis_tilt(self) -> np.ndarray:
         """(B,): angle between the chassis z axis and the vertical [rad] (the z entry of :func:`_world_z_row`)."""
-        return _kt.tilt(self._qpos[:, 4], self._qpos[:, 5])
+        return _kt.tilt_rows(self._qpos[:, 4], self._qpos[:, 5])
 
     def data(self, i: int = 0) -> mujoco.MjData:
         """Run i's state as a new ``MjData`` with its position-, velocity- and acceleration-dependent fields
