@@ -1,17 +1,20 @@
-"""The same numbers on another machine: verdicts near their threshold say so, and the comparison script.
+"""The same numbers on another machine: verdicts near their threshold say so, the comparison of two tables
+(:mod:`mecanum_twin.studies.reproduction.spread`) and the harness's probe of numpy's math.
 
 docs/outputs.md, "The same numbers on another machine": the figures move by up to a few % between CPU
 families; a verdict decided by less than that carries a note, every verdict stays what the rule gives.
 """
 from __future__ import annotations
 
-import importlib.util
+import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
-from mecanum_twin.studies.reproduction import claims
+from mecanum_twin.studies.reproduction import claims, spread as cm
 from mecanum_twin.studies.reproduction.rows import CaseRow, Figures
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -82,8 +85,6 @@ def test_margin():
 def test_spread_table_covers_every_figure_a_rule_names(monkeypatch):
     """Each figure a rule passes to Runs.compared (on the committed reproduction's rows) has a measured spread
     for both plants, and every claim records at least one comparison."""
-    import json
-
     from mecanum_twin.studies.reproduction.rows import rows_from_json
     named, seen = set(), []
     orig = claims.Runs.compared
@@ -103,16 +104,16 @@ def test_spread_table_covers_every_figure_a_rule_names(monkeypatch):
         assert named <= set(claims.SPREAD[plant])
 
 
-# ------------------------------------------------------------------ benchmarks/cross_machine.py
-def _script():
-    spec = importlib.util.spec_from_file_location("cross_machine", ROOT / "benchmarks" / "cross_machine.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def test_the_claims_read_the_shipped_spread_file():
+    """claims.SPREAD is the file the harness wrote (python -m benchmarks study cross_machine ... --spread), and
+    that file names the command and the two tables it was measured from."""
+    body = json.loads(cm.SPREAD_FILE.read_text())
+    assert claims.SPREAD == body["spread"] and set(body["spread"]) == {"ideal", "mujoco"}
+    assert "--spread" in body["command"] and len(body["sources"]) == 2
 
 
+# ------------------------------------------------------------------ comparing two tables
 def test_compare_counts_cells_and_skips_timing(tmp_path):
-    cm = _script()
     head = "label,method,plant,pos_max_last_10s,settling_time_s,wall_time_s,realtime_factor\n"
     (tmp_path / "a.csv").write_text(head + "circle,pid,ideal,1.0e-3,4.0,5.0,8.0\ncircle,pid,mujoco,2.0e-3,nan,9,4\n")
     (tmp_path / "b.csv").write_text(head + "circle,pid,ideal,1.1e-3,4.0,6.0,7.0\ncircle,pid,mujoco,2.0e-3,nan,8,5\n")
@@ -127,7 +128,6 @@ def test_compare_counts_cells_and_skips_timing(tmp_path):
 
 
 def test_a_run_that_diverges_on_one_machine_only_is_matched_and_named(tmp_path):
-    cm = _script()
     head = "run,method,status,reason,pos_max_last_10s,wall_time_s\n"
     (tmp_path / "a.csv").write_text(head + "0,pid,complete,,1e-3,1\n1,pid,complete,,2e-3,1\n")
     (tmp_path / "b.csv").write_text(head + "0,pid,diverged,diverged at t = 9 s,nan,1\n1,pid,complete,,2e-3,1\n")
@@ -137,11 +137,14 @@ def test_a_run_that_diverges_on_one_machine_only_is_matched_and_named(tmp_path):
     assert r["columns"]["pos_max_last_10s"][:2] == (1, math.inf)
 
 
-def test_probe_agrees_with_the_c_library_without_avx512():
+def test_probe_agrees_with_the_c_library_without_avx512(tmp_path):
     """numpy 2.x computes sin, cos, exp, cbrt and power (float64) with the C library on a CPU without
     AVX-512; with it, numpy's SVML kernels (exp, cbrt, power, arctan2, ...) may give other bits."""
     from numpy._core._multiarray_umath import __cpu_features__
     if __cpu_features__.get("AVX512_SKX"):
         pytest.skip("AVX-512: numpy uses SVML here, not the C library")
-    out = _script().probe()
-    assert out.count(": ") >= 5 and all(" 0 of " in line for line in out.splitlines()[1:])
+    out = tmp_path / "probe.json"
+    subprocess.run([sys.executable, "-m", "benchmarks", "study", "cross_machine", "--probe", "--json", str(out)],
+                   cwd=ROOT, check=True, capture_output=True)
+    probe = json.loads(out.read_text())["data"]["probe"]
+    assert set(probe) == {"sin", "cos", "exp", "cbrt", "power"} and all(p["differ"] == 0 for p in probe.values())

@@ -15,7 +15,7 @@ from mecanum_twin.data import SCENARIO_DIR
 
 TUNE = SCENARIO_DIR / "tune" / "rstsm_hgo.toml"
 TARGET_S, TARGET_RATIO = 300.0, 2.0
-QUICK = {"budget": 8, "duration": 4.0}
+QUICK = {"budget": 24, "duration": 4.0}
 
 
 def run(rep, budget: int = 0, duration: float = 0.0, jobs: int = 1, out: str = "") -> int:

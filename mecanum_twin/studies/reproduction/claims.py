@@ -30,6 +30,7 @@ from mecanum_twin.blocks.methods import PRESETS
 from mecanum_twin.sim.metrics import LAST_WINDOW_S
 from mecanum_twin.studies.reproduction.cases import LOAD_WINDOW_S
 from mecanum_twin.studies.reproduction.rows import CaseRow, LoadEffect
+from mecanum_twin.studies.reproduction.spread import read_spread
 
 HOLDS, PART, NOT, NA = "holds", "holds only in part", "does not hold", "not measurable"
 SQRT10 = math.sqrt(10.0)      # half a decade: a value "is ~1e-k" if it rounds to 1e-k on a log axis
@@ -43,19 +44,10 @@ C_HAT_SETTLED = 0.01     # c_hat converged: peak-to-peak over the last window <=
 OBS_VELOCITY = 0.05      # observer: velocity-estimate RMS <= this x the reference velocity's RMS
 OBS_POSE_M = 1e-3        # observer: pose-estimate error <= this [m]
 ADAPT = 0.01             # c_hat adjusts: it moves by at least this share of its value
-# The largest relative difference of each figure between two CPU families (an AVX-512 Intel Xeon and an AVX2
-# AMD EPYC), same code, over all 64 rows of `reproduce`, rounded up to one digit: made by
-# `python benchmarks/cross_machine.py XEON/results.csv EPYC/results.csv --spread` (docs/outputs.md).
-SPREAD = {
-    "ideal": {"pos_max_last_10s": 0.006, "response_time_s": 0, "settling_time_s": 0, "chattering_last_10s_V": 0.006,
-              "c_hat_abs_max": 6e-08, "c_hat_ptp_last_10s_rel": 0.007, "velocity_estimation_rms_last_10s": 0.01,
-              "pose_estimation_max_last_10s": 0.04, "load_effect_m": 2e-09, "pos_max_after_load_m": 2e-08,
-              "pos_max_same_window_no_load_m": 1e-08, "c_hat_load_change_rel": 0.005},
-    "mujoco": {"pos_max_last_10s": 0.06, "response_time_s": 0, "settling_time_s": 0.04, "chattering_last_10s_V": 0.04,
-               "c_hat_abs_max": 2e-06, "c_hat_ptp_last_10s_rel": 0.03, "velocity_estimation_rms_last_10s": 0.02,
-               "pose_estimation_max_last_10s": 0.3, "load_effect_m": 0.03, "pos_max_after_load_m": 0.008,
-               "pos_max_same_window_no_load_m": 0.002, "c_hat_load_change_rel": 0.06},
-}
+# The largest relative difference of each figure between two CPU families, same code, over all rows of
+# `reproduce`, rounded up to one digit, per plant: measured by the benchmark harness into the shipped spread file
+# (:mod:`mecanum_twin.studies.reproduction.spread`, docs/outputs.md).
+SPREAD = read_spread()
 SAFETY = 2.0             # near the threshold: decided by less than this x the two sides' spreads together
 SPREAD_FLOOR = 1e-3      # the least spread assumed for a figure (one that did not move between the two machines)
 

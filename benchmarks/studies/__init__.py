@@ -1,0 +1,1 @@
+"""Studies: ``python -m benchmarks study NAME``, each module's ``run(rep, **options)``."""
