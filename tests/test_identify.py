@@ -1,8 +1,9 @@
 """Identification machinery (issue 18; docs/calibration.md): the fit file, the batched Jacobian, the solver, the
 95 % intervals (with their coverage over repeated noisy data sets) and the identifiability flags.
 
-Most tests use small synthetic residual models (no plant). The end-to-end test drives the ideal plant with a
-rollout helper of its own (:func:`_rollout`), a TEST HELPER to be replaced by ``logs.replay.predict``."""
+Most tests use small synthetic residual models (no plant). The end-to-end tests drive the plants open loop with
+:mod:`mecanum_twin.studies.identify.synthetic`'s program and rollout (the benchmark's identify_checks uses the
+same)."""
 from __future__ import annotations
 
 import json
@@ -11,36 +12,12 @@ import numpy as np
 import pytest
 from scipy.stats import binom
 
-from mecanum_twin.model.disturbances import NoDisturbance
 from mecanum_twin.studies.identify import (FD_STEP, FitError, ResidualError, analyze, fit, identify, intervals, jacobian,
     load_fit, params_residual, parse_fit, signal_weights, weighted_residual)
 from mecanum_twin.model.params import E_matrix, Params
-from mecanum_twin.plants import IdealPlant, make_plant
 from mecanum_twin.io.tomlfile import InputError
-
-T = np.linspace(0.0, 1.0, 40)
-
-
-def spec_of(fit_table: dict, **options):
-    return parse_fit({"plant": "ideal", "fit": fit_table, "options": options})
-
-
-def exp_model(v):
-    """y = a exp(-b t) + c: smooth and nonlinear in b."""
-    a, b, c = v
-    return a * np.exp(-b * T) + c
-
-
-# keys chosen among the real fields only for their bounds; the synthetic models read the values as numbers
-ABC = {"plant_params.m_1": {"lo": 1.0, "hi": 20.0, "log": True, "init": 5.0},       # a
-       "plant_params.r_e": {"lo": 0.5, "hi": 50.0, "log": True, "init": 2.0},       # b
-       "plant_params.F_c": {"lo": 0.0, "hi": 5.0, "init": 0.5}}                    # c (linear, may be 0)
-TRUTH = np.array([7.0, 3.0, 1.2])
-
-
-def residual_of(model, y, sigma=1.0):
-    return lambda vs: [(model(v) - y) / sigma for v in vs]
-
+from mecanum_twin.studies.identify.synthetic import (ABC, DT, N_STEPS, TRUTH, T, coverage, exp_model,
+    program as _program, residual_of, rollout as _rollout, spec_of)
 
 # ------------------------------------------------------------------ 1. the fit file
 def test_fit_file_parsed(tmp_path):
@@ -317,21 +294,6 @@ def test_weakly_determined_parameter_flagged_by_its_interval():
         assert par[k]["identifiable"] and lo < x < hi
 
 
-def coverage(sigma_mode: str, n_sets: int, noise: float = 0.05) -> np.ndarray:
-    """For each of ``n_sets`` noisy data sets of the same truth: whether each parameter's 95 % interval covers
-    the truth, (n_sets, 3)."""
-    y0 = exp_model(TRUTH)
-    s = spec_of(ABC, sigma=sigma_mode)
-    hits = np.zeros((n_sets, 3), bool)
-    for seed in range(n_sets):
-        y = y0 + noise * np.random.default_rng(seed).standard_normal(T.size)
-        res = fit(residual_of(exp_model, y, noise if sigma_mode == "given" else 1.0), s)
-        assert res.status == "converged"
-        an = analyze(res, s)
-        hits[seed] = (an.ci[:, 0] <= TRUTH) & (TRUTH <= an.ci[:, 1])
-    return hits
-
-
 @pytest.mark.parametrize("sigma_mode", ["fit", "given"])
 def test_interval_coverage(sigma_mode):
     """Over 200 noisy data sets of the same truth, each parameter's 95 % interval covers the truth in 180 to 198
@@ -345,33 +307,6 @@ def test_interval_coverage(sigma_mode):
 
 
 # ------------------------------------------------------------------ 4. end to end on the ideal plant
-DT, N_STEPS = 1e-3, 600
-
-
-def _program(p: Params) -> np.ndarray:
-    """Voltages shaped in (v_x, v_y, omega) and mapped through E (issue 18's finding (1)), multisines whose band
-    reaches the motors' ~2 ms time constant (finding (4)), (N_STEPS, 4)."""
-    t = np.arange(N_STEPS) * DT
-    sines = lambda fs, ph: sum(a * np.sin(2 * np.pi * f * t + q) for a, f, q in zip((1.0, 0.5, 0.3), fs, ph))  # noqa
-    v = np.stack([sines((3, 47, 181), (0, 1, 2)), sines((5, 71, 233), (0.3, 1.7, 0)),
-                  sines((2, 59, 199), (0.8, 0.4, 1)) / (p.l_1 + p.l_2)], -1)
-    return 1.3 * v @ (E_matrix(p) * p.r).T
-
-
-def _rollout(params: list[Params], U: np.ndarray, plant: str = "ideal") -> np.ndarray:
-    """TEST HELPER, to be replaced by logs.replay.predict: one batch of the plant driven open loop by ``U`` from
-    rest; pose and world velocity after every control period, (B, len(U), 6)."""
-    pl = (IdealPlant(params, NoDisturbance(), max_step=DT) if plant == "ideal"
-          else make_plant(plant, params, NoDisturbance(), integration_step=DT))
-    pl.reset(np.zeros(3), np.zeros(3))
-    out = np.empty((len(params), len(U), 6))
-    for k in range(len(U)):
-        pl.step(np.broadcast_to(U[k], (len(params), 4)), k * DT, DT)
-        out[:, k, :3] = pl.measure()
-        out[:, k, 3:] = pl.info().q_v
-    return out
-
-
 def test_ideal_plant_motor_gain_and_damping_recovered_and_k_a_R_a_flagged():
     """Noise-free data from the ideal plant with k_a +8 % and k_v +30 %: without currents only k_a/R_a and the
     damping k_a k_b/R_a + k_v are determined, so fitting k_a, R_a and k_v flags R_a (frozen at nominal) with the
