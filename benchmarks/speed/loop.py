@@ -90,7 +90,8 @@ def measure(scs, repeats: int, keep, calls: _CallTime, paths: dict) -> dict:
     return {p: b.value for p, b in rounds(fns, repeats, time_of=lambda v: v[0]).items()}
 
 
-def show(rep, key: str, best: dict, paths: dict, steps: int, digits: int, target: float, threads: int = 1):
+def show(rep, key: str, label: str, best: dict, paths: dict, steps: int, digits: int, target: float,
+         threads: int = 1) -> None:
     """Each path's figure per step (``steps``: control steps, or run-steps of a batch), the target beside the
     first; ``threads``: the default path's thread count (the compiled calls' share is shown on one thread)."""
     for i, (p, (wall, cpu, inside)) in enumerate(best.items()):
@@ -98,7 +99,7 @@ def show(rep, key: str, best: dict, paths: dict, steps: int, digits: int, target
         compiled, n = paths[p]
         note = f"cpu {1e6 * cpu / steps:.{digits}f} us" + (
             f", {100 * inside / wall:4.1f} % in the compiled calls" if compiled and (threads == 1 or n == 1) else "")
-        rep.figure(f"{key} {p}", f"{key}, {name}", 1e6 * wall / steps, "us", ("<=", target) if i == 0 else None,
+        rep.figure(f"{key} {p}", f"{label}, {name}", 1e6 * wall / steps, "us", ("<=", target) if i == 0 else None,
                    f".{digits}f", note)
 
 
@@ -185,14 +186,14 @@ def run(rep, repeats: int = 3, seconds: float = 40.0, batch: int = 500, batch_se
         N = round(one.duration / one.control_period)
         best = measure([one], repeats, [0], calls, ONE_RUN)          # one run: one thread
         rep.line(f"\nideal, one run (B = 1), {N} steps: us per control step")
-        show(rep, "one run", best, ONE_RUN, N, 2, TARGET_ONE)
+        show(rep, "one run", "ideal, one run", best, ONE_RUN, N, 2, TARGET_ONE)
         sc = load_scenario("circle", [f"duration={batch_seconds:g}"])
         scs = [dataclasses.replace(sc, seed=i) for i in range(batch)]
         N = round(sc.duration / sc.control_period)
         best = measure(scs, repeats, (), calls, PATHS)
         n = thread_count(None, len(scs), IdealPlant.RUNS_PER_THREAD)
         rep.line(f"\nideal, B = {batch} (metrics only), {N} steps: us per run-step")
-        show(rep, f"B = {batch}", best, PATHS, N * len(scs), 3, TARGET_BATCH, n)
+        show(rep, "batch", f"ideal, B = {batch}", best, PATHS, N * len(scs), 3, TARGET_BATCH, n)
         if threads:
             part_sizes(rep, sc, repeats, calls)
         if kernels:

@@ -29,7 +29,7 @@ from mecanum_twin.plants import make_plant
 P = Params()
 DT = 1e-3
 BAND_HZ = (1.0, 200.0)   # excite's default top, 1 s periods (so a 4 s program holds its three parts)
-QUICK = {"seconds": 2.0, "amplitudes": [6.0]}
+QUICK = {"amplitudes": [6.0]}
 
 
 def programs(seconds: float, amplitude: float, seed: int = 0) -> dict[str, np.ndarray]:

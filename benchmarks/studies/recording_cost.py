@@ -7,7 +7,7 @@ Per plant (ideal and the MuJoCo twin), the three alternated, best of ``repeats``
   ``run --spawn``/``--connect`` do; here into a file so it is measured without a viewer);
 * after:  ``simulate(sc)`` + ``write_recording([res], path)`` (as ``run --rrd``).
 
-Not pinned to a core: rerun encodes and writes on background threads, as it does in real use. The one-time
+After one untimed run (the first compiles or loads the kernels). Not pinned to a core: rerun encodes and writes on background threads, as it does in real use. The one-time
 cost of a process's first recording (import rerun, build the drawing geometry from the MJCF model) is
 printed apart: a CLI run pays it once. Targets: recording adds <= 20 %; a 40 s twin file < 50 MB.
 """
@@ -52,6 +52,7 @@ def run(rep, repeats: int = 3, scenario: str = "circle", duration: float = 0.0, 
             res = simulate(sc)
             recording.write_recording([res], str(out / f"after-{plant}.rrd"))
             return res
+        simulate(sc)        # untimed: the method's first run compiles or loads its kernels
         best = rounds({"bare": lambda sc=sc: simulate(sc), "live": live, "after": after}, repeats)
         mb = max((out / f"{m}-{plant}.rrd").stat().st_size for m in ("live", "after")) / 1e6
         r = {m: (best[m].s / best["bare"].s, best[m].cpu / best["bare"].cpu) for m in ("live", "after")}
