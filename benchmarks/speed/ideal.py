@@ -74,12 +74,14 @@ def run(rep, repeats: int = 3, duration: float = 0.0) -> int:
         n = round(sc0.duration / T)
         null = _wall(sc0, lambda: (_NullPlant(sc0.params), _NullObserver(sc0.params), _NullController(sc0.params)),
                      repeats)
-        rows.append(["(bare loop)", f"{T * 1e3:g}", f"{null:.3f}", f"{sc0.duration / null:.0f}", f"{null / n * 1e6:.1f}"])
+        rows.append(["(bare loop)", f"{T * 1e3:g}", f"{null:.3f}", f"{sc0.duration / null:.0f}",
+                     f"{null / n * 1e6:.1f}"])
         for m in METHODS:
             sc = load_scenario("circle", [f"control_period={T}", f'method="{m}"', *over])
             wall = _wall(sc, lambda: build_blocks(sc), repeats)
             rows.append([m, f"{T * 1e3:g}", f"{wall:.3f}", f"{sc.duration / wall:.0f}", f"{wall / n * 1e6:.1f}"])
             if T == 0.001:
-                rep.figure(f"rtf {m}", f"{m}, 1 ms: real-time factor", sc.duration / wall, "x", (">=", TARGET_RTF), ".0f")
+                rep.figure(f"rtf {m}", f"{m}, 1 ms: real-time factor", sc.duration / wall, "x", (">=", TARGET_RTF),
+                           ".0f")
     rep.table("methods", ["method", "T [ms]", "wall [s]", "real-time factor", "us per step"], rows)
     return 0

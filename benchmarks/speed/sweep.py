@@ -75,7 +75,8 @@ def run(rep, runs: int = 1000, mc_runs: int = 200, duration: float = 0.0, jobs: 
     nm = len(expand(mc).runs)
     rep.line(f"\n2. mass_mc, {nm} runs")
     w_local, _ = _sweep(mc, tmp / "mc_local", jobs=jobs)
-    rep.figure("mc local", f"mass_mc, local pool, {jobs} workers", w_local, "s", None, ".1f", f"{nm / w_local:.3g} runs/s")
+    rep.figure("mc local", f"mass_mc, local pool, {jobs} workers", w_local, "s", None, ".1f",
+               f"{nm / w_local:.3g} runs/s")
     if ray:
         try:
             w_ray, _ = _sweep(mc, tmp / "mc_ray", backend="ray", jobs=jobs)

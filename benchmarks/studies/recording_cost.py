@@ -7,7 +7,8 @@ Per plant (ideal and the MuJoCo twin), the three alternated, best of ``repeats``
   ``run --spawn``/``--connect`` do; here into a file so it is measured without a viewer);
 * after:  ``simulate(sc)`` + ``write_recording([res], path)`` (as ``run --rrd``).
 
-After one untimed run (the first compiles or loads the kernels). Not pinned to a core: rerun encodes and writes on background threads, as it does in real use. The one-time
+After one untimed run (the first compiles or loads the kernels). Not pinned to a core: rerun encodes and
+writes on background threads, as it does in real use. The one-time
 cost of a process's first recording (import rerun, build the drawing geometry from the MJCF model) is
 printed apart: a CLI run pays it once. Targets: recording adds <= 20 %; a 40 s twin file < 50 MB.
 """
