@@ -3,8 +3,9 @@
     python -m benchmarks speed loop|batch|twin|replay|identify|sweep|tune|ideal [--quick] [--OPTION VALUE ...]
     python -m benchmarks startup [--cold]
     python -m benchmarks study NAME [PATH ...] [--OPTION VALUE ...]
-    python -m benchmarks numbers OUT_DIR [CHECKOUT] | python -m benchmarks numbers --compare OLD NEW
-    python -m benchmarks docs [--quick]        # docs/performance.md and the README's performance blocks
+    python -m benchmarks numbers OUT_DIR [CHECKOUT]      # every number the docs print, into one directory
+    python -m benchmarks numbers OLD_DIR NEW_DIR --compare
+    python -m benchmarks docs [--quick] [--cold] [--only loop,replay,...]   # docs/performance.md, README blocks
 
 Run from a checkout's root. One timer (:mod:`benchmarks.timer`: best of N, the compared paths alternated in
 one run), one machine record (:mod:`benchmarks.machine`), one report (:mod:`benchmarks.report`: the lines

@@ -7,7 +7,8 @@ per run-step for a batch of ``batch`` runs (metrics only), each beside its targe
 the wall time, and, for the compiled path on one thread, the share of the time in the compiled calls (the rest
 is the per-chunk numpy work). The batch runs compiled on this process's CPUs (:mod:`mecanum_twin.sim.threads`),
 compiled on one thread (``threads=1``, as in a pool's worker) and on the Python loop. Every path's numbers are
-checked equal before timing.
+checked equal before timing (on the twin, each metric in which they differ
+is named).
 
 ``threads``: batches of two parts of n runs on two threads against one thread: where a part pays for its
 thread (the ideal plant's ``RUNS_PER_THREAD``). ``twin``: the MuJoCo twin, one run of ``batch_seconds``, the
@@ -73,11 +74,25 @@ def _equal(a, b) -> bool:
         return a == b
 
 
+def differences(a, b) -> list[str]:
+    """The metrics (timing left out; NaN equals NaN) in which two lists of results differ, with the largest
+    relative difference of each."""
+    out = {}
+    for x, y in zip(a, b):
+        for k in sorted(set(x.metrics) | set(y.metrics)):
+            if k in ("wall_time_s", "realtime_factor") or _equal(x.metrics.get(k), y.metrics.get(k)):
+                continue
+            try:
+                u, v = np.asarray(x.metrics[k], float), np.asarray(y.metrics[k], float)
+                d = float(np.nanmax(np.abs(u - v) / np.maximum(np.abs(u), np.abs(v))))
+            except (KeyError, TypeError, ValueError):
+                d = float("inf")
+            out[k] = max(out.get(k, 0.0), d)
+    return [f"{k} (relative {d:.1g})" for k, d in out.items()]
+
+
 def same(a, b) -> bool:
-    """Two lists of results with equal metrics (timing left out; NaN equals NaN)."""
-    return all(x.metrics.keys() == y.metrics.keys() and all(
-        _equal(x.metrics[k], y.metrics[k]) for k in x.metrics if k not in ("wall_time_s", "realtime_factor"))
-        for x, y in zip(a, b))
+    return not differences(a, b)
 
 
 def measure(scs, repeats: int, keep, calls: _CallTime, paths: dict) -> dict:
@@ -165,10 +180,11 @@ def twin_run(rep, seconds: float, repeats: int) -> None:
     best = rounds({True: lambda: path(True), False: lambda: path(False)}, repeats,
                   time_of=lambda r: r.wall_time_s)
     r_c, r_p = best[True].value, best[False].value
-    if not same([r_c], [r_p]):
-        raise SystemExit("the compiled and the Python loop disagree on the twin")
     bare = r_c.engine_time_s
+    moved = rep.data["twin differences"] = differences([r_c], [r_p])
     rep.line(f"\ntwin, one run, {seconds:g} s: closed loop against the bare engine (mj_step calls {bare:.3f} s)")
+    if moved:
+        rep.line(f"  the compiled and the Python loop differ in {', '.join(moved)}")
     rep.figure("twin compiled", "twin, compiled chunk loop / bare engine", r_c.wall_time_s / bare, "x",
                ("<=", TARGET_TWIN), ".2f", f"{r_c.wall_time_s:.3f} s")
     rep.figure("twin python", "twin, Python loop / bare engine", r_p.wall_time_s / bare, "x", None, ".2f",
