@@ -73,13 +73,16 @@ def _figure_rows(figs) -> list[str]:
     return ["| figure | measured | target |", "|---|---|---|", *rows] if rows else []
 
 
-def performance_md(runs: dict[str, dict], command: str) -> str:
+def performance_md(runs: dict[str, dict], command: str, quick: bool) -> str:
     rec = next(iter(runs.values()))["machine"]
     lines = ["# Performance", "",
              f"Every figure here was measured by `{command}` (each section's own command is above its table; run "
              "it alone to measure that section again), on the machine below. Figures are the best of their "
-             "repeats; a target is the one the project set for the figure.", "",
-             "## Machine", "", "| field | value |", "|---|---|"]
+             "repeats; a target is the one the project set for the figure.", ""]
+    if quick:
+        lines += ["This was a quick run: smaller batches, shorter runs and one repeat, as each section's setting line "
+                  "says, so its figures are not the targets' own; `python -m benchmarks docs` measures those.", ""]
+    lines += ["## Machine", "", "| field | value |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in rec.items()] + [""]
     for command_, title, _ in SECTIONS:
         r = runs.get(command_)
@@ -109,8 +112,8 @@ def results_block(runs: dict[str, dict]) -> list[str] | None:
     r = runs.get(RESULTS[0])
     if r is None or RESULTS[1] not in r["tables"]:
         return None
-    from benchmarks.studies.ideal_table import CAPTION   # noqa: PLC0415
-    return [CAPTION, "", *_tables(r)[RESULTS[1]].markdown(), "",
+    t = _tables(r)[RESULTS[1]]
+    return [t.title.strip(), "", *t.markdown(), "",
             f"Made by `python -m benchmarks {RESULTS[0]}` (the figures do not depend on the machine's speed)."]
 
 
@@ -136,7 +139,7 @@ def run(rep, quick: bool = False, cold: bool = False, only: list = (), readme: s
     if not runs:
         rep.line("no section measured: nothing written")
         return 1
-    Path(out).write_text(performance_md(runs, rep.command) + "\n")
+    Path(out).write_text(performance_md(runs, rep.command, quick) + "\n")
     rep.line(f"\nwrote {out} ({len(runs)} of {len(SECTIONS)} sections)")
     path = Path(readme)
     text = path.read_text() if path.exists() else ""

@@ -36,7 +36,7 @@ def run(rep, budget: int = 0, duration: float = 0.0, jobs: int = 1, out: str = "
                ("<=", TARGET_S) if not (budget or duration) else None, ".1f",
                f"search {m['search_s']:.1f} s, validation {m['checks_s']:.1f} s")
     rep.figure("ratio", "objective, paper's gains / tuned", tuning["default_objective"] / tuning["tuned_objective"],
-               "x", (">=", TARGET_RATIO), ".2f",
+               "x", (">=", TARGET_RATIO) if not (budget or duration) else None, ".2f",
                f"{tuning['default_objective']:.4g} / {tuning['tuned_objective']:.4g} on the tuning scenarios")
     for c in s["checks"]:
         rep.line(f"  {c['title']} ({c['plant']}): {c['verdict']}")

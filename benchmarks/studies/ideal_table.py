@@ -44,9 +44,8 @@ def run(rep, sweep: bool = True, jobs: int = 0) -> int:
             v += f" / {r.metrics['max_error_last_10s'][2]:.1e}"
         return v + ("" if r.complete else " (diverged)")
 
-    rep.line(CAPTION)
     rep.table("results", ["method", "paper (circle)"] + [t for _, t in SCENARIOS],
-              [[m, PAPER[m]] + [cell(s, m, True) for s, _ in SCENARIOS] for m in METHODS])
+              [[m, PAPER[m]] + [cell(s, m, True) for s, _ in SCENARIOS] for m in METHODS], CAPTION)
     if sweep:
         rows = []
         for m in METHODS:
