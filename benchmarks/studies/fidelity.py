@@ -1,7 +1,7 @@
 """Fidelity of the MuJoCo twin against the continuous model of eq. (2); writes docs/fidelity.md.
 
-    python benchmarks/fidelity.py [--quick] [--out docs/fidelity.md] [--no-closed-loop]
-    python benchmarks/fidelity.py --integrators     # only the integrator comparison of docs/twin.md
+    python -m benchmarks study fidelity [--quick] [--out docs/fidelity.md] [--closed-loop=false]
+    python -m benchmarks study fidelity --integrators     # only the integrator comparison of docs/twin.md
 
 Open loop (each figure measured here, nothing assumed; the twin runs of a section are one batch):
 
@@ -16,18 +16,14 @@ Closed loop: the four methods on circle, eight, anti_c, circle_load: position-er
 10 s on the twin, the ideal model, and the ideal model without the paper's C term; one case also with a 4x
 finer twin physics step, and contact slip statistics.
 
-``--integrators``: for each integrator/formulation option, the small-step time constants per axis and the
+``integrators``: for each integrator/formulation option, the small-step time constants per axis and the
 bare ``mj_step`` cost (one MjData, one core, CPU time of the stepping thread, best of repeats, options
 interleaved), per simulated ms.
 """
 from __future__ import annotations
 
-import argparse
-import datetime
 import math
 import os
-import platform
-import sys
 import time
 from pathlib import Path
 
@@ -37,12 +33,13 @@ from scipy.optimize import minimize_scalar
 
 from mecanum_twin.model.disturbances import NoDisturbance
 from mecanum_twin.model.kinematics import world_to_robot
-from mecanum_twin.io.machine import cpu_name
+from benchmarks.machine import line as machine_line, record
+from benchmarks.report import ROOT
 from mecanum_twin.model.params import E_matrix, ModelCoeffs, Params
 from mecanum_twin.plants.mujoco import model as mjcf
 from mecanum_twin.plants.mujoco.plant import MujocoPlant
 
-ROOT = Path(__file__).resolve().parents[1]
+QUICK = {"quick": True}
 METHODS = ("pid", "stsm-hosmo", "rstsm-hosmo", "rstsm-hgo")
 SCENARIOS = ("circle", "eight", "anti_c", "circle_load")
 AXES = (("v_x", np.array([1.0, 0, 0])), ("v_y", np.array([0, 1.0, 0])), ("omega_z", np.array([0, 0, 1.0])))
@@ -232,7 +229,7 @@ def _cruise_data(p: Params, m: mujoco.MjModel) -> mujoco.MjData:
     return d
 
 
-def integrators(p: Params, lines, repeats: int = 25, sim_ms: float = 100.0):
+def integrator_table(p: Params, lines, repeats: int = 25, sim_ms: float = 100.0):
     """The comparison table of docs/twin.md: accuracy per axis and bare engine cost per option."""
     rows = []
     for label, h, opts, edit in _options(p):
@@ -261,7 +258,6 @@ def integrators(p: Params, lines, repeats: int = 25, sim_ms: float = 100.0):
         c = min(cost)
         lines.append(f"| {label} | {h * 1e3:g} ms | {ratio[0]:.3f} | {ratio[1]:.3f} | {ratio[2]:.3f} | "
                      f"{ss[np.argmax(np.abs(ss - 1))]:.4f} | {c * 1e6:.1f} | {c / base:.2f} |")
-        print(lines[-1], flush=True)
     return rows
 
 
@@ -270,7 +266,7 @@ def closed(scenario, method, plant, **over):
     from mecanum_twin.sim.scenario import load_scenario
     from mecanum_twin.sim.simulate import simulate
 
-    sc = load_scenario(ROOT / "scenarios" / f"{scenario}.toml", overrides={"plant": plant, "method": method, **over})
+    sc = load_scenario(scenario, overrides={"plant": plant, "method": method, **over})
     t0 = time.perf_counter()
     res = simulate(sc)
     wall = time.perf_counter() - t0
@@ -291,7 +287,7 @@ def fmt(r):
     return f"{r['rms']:.2e}", f"{r['max']:.2e}", f"{r['th_max']:.1e}"
 
 
-def closed_loop(lines, quick):
+def closed_loop_tables(lines, quick):
     methods = METHODS if not quick else ("rstsm-hgo",)
     scen = SCENARIOS if not quick else ("circle",)
     lines += ["## 4. Closed loop: position error over the last 10 s [m] (heading max [rad])", "",
@@ -310,7 +306,7 @@ def closed_loop(lines, quick):
             slip = f"{tw['slip_med']:.1e} / {tw['slip_p99']:.1e}" if tw["complete"] and "slip_med" in tw else ""
             lines.append(f"| {s} | {m} | " + " | ".join(fmt(tw)) + " | " + " | ".join(fmt(idl)) + " | "
                          + " | ".join(fmt(noc)[:2]) + f" | {slip} |")
-            print(lines[-1], flush=True)
+            SHOW(lines[-1])
     lines += ["", "Convergence of the twin toward the ideal model (circle; control period unchanged): finer physics "
               "step (discretization of the motor damping), RK4 (no backward-Euler lag), more rollers (roller "
               "kinematics).", "",
@@ -329,56 +325,50 @@ def closed_loop(lines, quick):
             fine[(method, label)] = r
             lines.append(f"| {method} | {label} | " + " | ".join(fmt(r))
                          + f" | {r['slip_med']:.1e} / {r['slip_p99']:.1e} | {r['wall']:.1f} |")
-            print(lines[-1], flush=True)
+            SHOW(lines[-1])
         idl = rows[("circle", method)][1] if ("circle", method) in rows else closed("circle", method, "ideal")
         lines.append(f"| {method} | ideal model (reference) | " + " | ".join(fmt(idl)) + " | | |")
     lines.append("")
     return rows, fine
 
 
-def machine() -> str:
-    cpu = cpu_name()
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()}, Python {platform.python_version()}, MuJoCo {mujoco.__version__}"
+SHOW = print     # each closed-loop row as it comes: progress on the terminal (the report gets them at the end)
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="one closed-loop case, fewer physics steps")
-    ap.add_argument("--out", default=str(ROOT / "docs" / "fidelity.md"))
-    ap.add_argument("--no-closed-loop", action="store_true")
-    ap.add_argument("--integrators", action="store_true", help="only the integrator comparison (docs/twin.md)")
-    args = ap.parse_args(argv)
+def run(rep, quick: bool = False, out: str = str(ROOT / "docs" / "fidelity.md"), closed_loop: bool = True,
+        integrators: bool = False) -> int:
     p = Params()
-    if args.integrators:
+    machine = machine_line(record())
+    if integrators:
         if hasattr(os, "sched_setaffinity"):
             os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-        lines = [f"`python benchmarks/fidelity.py --integrators` on {datetime.date.today().isoformat()}, {machine()}, "
-                 "one core:", ""]
-        integrators(p, lines)
-        print("\n".join(lines))
-        return
+        lines = [f"`{rep.command}` on {machine}, one core:", ""]
+        integrator_table(p, lines)
+        for ln in lines:
+            rep.line(ln)
+        return 0
     t0 = time.perf_counter()
-    lines = ["# Fidelity of the MuJoCo twin", "",
-             f"Produced by `python benchmarks/fidelity.py{' ' + ' '.join(sys.argv[1:]) if sys.argv[1:] else ''}` "
-             f"on {datetime.date.today().isoformat()}, machine: {machine()}.", "",
+    lines = ["# Fidelity of the MuJoCo twin", "", f"Produced by `{rep.command}` on {machine}.", "",
              "Interpretation of each gap: see the notes under each table and the summary at the end; the model "
              "itself is described in docs/twin.md.", ""]
     kin = kinematics(p, lines)
-    worst = steps(p, lines, args.quick)
+    worst = steps(p, lines, quick)
     ripple(p, lines)
-    print("\n".join(lines), flush=True)
-    if not args.no_closed_loop:
+    for ln in lines:
+        rep.line(ln)
+    if closed_loop:
         n0 = len(lines)
-        closed_loop(lines, args.quick)
-        print("\n".join(lines[n0:]), flush=True)
+        closed_loop_tables(lines, quick)
+        rep.lines += lines[n0:]
     lines += [f"Total benchmark time {time.perf_counter() - t0:.0f} s.", ""]
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
     text = "\n".join(lines) + SUMMARY.format(lat=kin["v_y"], n=mjcf.N_ROLLERS, d1=worst[("default", 1e-3)],
                                              f1=worst[("fast", 1e-3)], theta=mjcf.damping_split(p, 1e-3))
-    tmp = Path(args.out).with_suffix(".tmp")
+    tmp = Path(out).with_suffix(".tmp")
     tmp.write_text(text)
-    tmp.replace(args.out)
-    print(f"wrote {args.out}")
+    tmp.replace(out)
+    rep.line(f"wrote {out}")
+    return 0
 
 
 SUMMARY = """
@@ -417,6 +407,3 @@ Each point is backed by a figure above (or named as not measured).
   by up to ~1 %.
 """
 
-
-if __name__ == "__main__":
-    main()

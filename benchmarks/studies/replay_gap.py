@@ -1,7 +1,5 @@
 """The twin-versus-ideal gap by replay (docs/logs.md, "Replay"), beside docs/fidelity.md's own route.
 
-    python benchmarks/replay_gap.py [--out DIR]
-
 1. A steady voltage program for each direction of docs/fidelity.md section 1 (``U = (D / gain) E v``, the
    ideal model's steady state for ``v`` = v_x 0.15 m/s, v_y 0.15 m/s, omega 0.5 rad/s in the robot frame),
    played open loop on the twin for 2 s (``mecanum-twin run`` of a ``controller.kind = "program"`` scenario,
@@ -12,7 +10,6 @@
 """
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import json
@@ -68,26 +65,21 @@ def steady_gain(work: Path, name: str, v) -> float:
     return dist("x", "y") / dist("ideal_x", "ideal_y")
 
 
-def main_(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=None, help="keep the runs here (default: a temporary directory)")
-    args = ap.parse_args(argv)
+def run(rep, out: str = "") -> int:
+    """``out``: keep the runs there (default: a temporary directory)."""
     with tempfile.TemporaryDirectory() as tmp:
-        work = Path(args.out or tmp)
+        work = Path(out or tmp)
         work.mkdir(parents=True, exist_ok=True)
-        print("1. steady voltages, 2 s, twin's mean speed over [0.5, 2] s / the ideal model's (replay)")
+        rep.line("1. steady voltages, 2 s, twin's mean speed over [0.5, 2] s / the ideal model's (replay)")
         for name, v in DIRECTIONS.items():
-            print(f"   {name:14s} twin / ideal = {steady_gain(work, name, v):.4f}")
+            rep.figure(f"gain {name}", f"{name}: twin / ideal", steady_gain(work, name, v), "", None, ".4f")
         circle = work / "circle"
         _quiet(["run", "circle", "--plant", "mujoco", "--set", "duration=10", "--out", str(circle / "twin")])
         _quiet(["replay", str(circle / "twin"), "--plant", "ideal", "--out", str(circle / "replay")])
-        rep = json.loads((circle / "replay" / "replay.json").read_text())
-        print("2. circle, closed loop on the twin, 10 s, replayed open loop on the ideal model (replay.json)")
-        for sig, e in rep["ideal"].items():
-            print(f"   {sig:6s} rms {e['rms_error']:.3g}  max {e['max_error']:.3g}  ({e['rms_error_pct']:.3g} % of RMS)")
-        print(f"   pose drift at 10 s: {rep['pose_drift']['ideal'][-1]['distance']:.3g} m; "
-              f"log noise w1 {rep['log_noise']['w1']:.2g} rad/s")
-
-
-if __name__ == "__main__":
-    main_()
+        got = json.loads((circle / "replay" / "replay.json").read_text())
+        rep.line("2. circle, closed loop on the twin, 10 s, replayed open loop on the ideal model (replay.json)")
+        for sig, e in got["ideal"].items():
+            rep.line(f"   {sig:6s} rms {e['rms_error']:.3g}  max {e['max_error']:.3g}  ({e['rms_error_pct']:.3g} % of RMS)")
+        rep.line(f"   pose drift at 10 s: {got['pose_drift']['ideal'][-1]['distance']:.3g} m; "
+                 f"log noise w1 {got['log_noise']['w1']:.2g} rad/s")
+    return 0
