@@ -366,3 +366,27 @@ def test_log_convert_command(tmp_path, small_bag, capsys):
     assert main(["log", "convert", str(small_bag), "--topics", str(bad), "--out", str(out2)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not in the bag" in err[0] and not out2.exists()
+
+
+def test_a_wheel_joint_the_messages_never_carry_is_refused(tmp_path, small_bag, capsys):
+    """The wheels are one group, given whole or not at all: a topic map naming a joint that no JointState
+    message carries is refused in one line (exit 2) naming the joint, the map and the names carried."""
+    from mecanum_twin.cli.main import main
+
+    topics = write_map(tmp_path, f'[voltage]\n{VOLT}[joints]\ntopic = "/js"\nwheels = {{ a = 1, b = 2, c = 3, e = 4 }}\n')
+    out = tmp_path / "never.csv"
+    assert main(["log", "convert", str(small_bag), "--topics", str(topics), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and not out.exists(), err
+    for needle in (str(topics), "joints.wheels: 'e' not in the JointState messages on /js",
+                   "names they carry: a, b, c, d"):
+        assert needle in err[0], (needle, err[0])
+
+
+def test_a_wheel_joint_without_the_others_velocity_is_refused(tmp_path):
+    msgs = [("/u", T0 + k * 10_000_000, multiarray([1, 2, 3, 4])) for k in range(5)]
+    msgs += [("/js", T0 + k * 10_000_000, joint_state(T0, "abcd", [1, 2, 3, 4], [5, 6, 7])) for k in range(5)]
+    bag = write_bag(tmp_path / "bag", StoragePlugin.MCAP, msgs)
+    topics = write_map(tmp_path, f'[voltage]\n{VOLT}[joints]\ntopic = "/js"\nwheels = {{ a = 1, b = 2, c = 3, d = 4 }}\n')
+    with pytest.raises(LogError, match=r"map.toml: joints.wheels: 'd': no velocity in the JointState messages on /js"):
+        bag_to_log(bag, topics)

@@ -169,9 +169,15 @@ def _pose_rows(bag, spec, msgtype, msgs):
     return ns, a
 
 
-def _joint_rows(bag, spec, msgs):
-    """(stamps, phi (n, 4) or None, w (n, 4) or None): joint name -> wheel column, sign applied."""
+def _joint_rows(bag, src, spec, msgs):
+    """(stamps, phi (n, 4) or None, w (n, 4) or None): joint name -> wheel column, sign applied. A wheel joint
+    that no message names is refused: the wheels are one group, given whole or not at all."""
     wheels, signs = spec["wheels"], spec.get("signs", {})
+    carried = dict.fromkeys(name for _, m in msgs for name in m.name)
+    missing = [name for name in wheels if name not in carried]
+    if missing:
+        raise LogError(f"{src}: joints.wheels: {', '.join(map(repr, missing))} not in the JointState messages on "
+                       f"{spec['topic']} of {bag}; names they carry: {', '.join(carried) or 'none'}")
     read = spec.get("read", ["position", "velocity"])
     ns, pos, vel = [], [], []
     for t, m in msgs:
@@ -189,6 +195,13 @@ def _joint_rows(bag, spec, msgs):
     pos, vel = np.array(pos).reshape(-1, 4), np.array(vel).reshape(-1, 4)
     phi = pos if "position" in read and np.isfinite(pos).any() else None
     w = vel if "velocity" in read and np.isfinite(vel).any() else None
+    names = {j - 1: name for name, j in wheels.items()}
+    for field, a in (("position", phi), ("velocity", w)):
+        empty = [names[j] for j in range(4) if a is not None and not np.isfinite(a[:, j]).any()]
+        if empty:
+            raise LogError(f"{src}: joints.wheels: {', '.join(map(repr, empty))}: no {field} in the JointState "
+                           f"messages on {spec['topic']} of {bag}, which the other wheels have; allowed: all four "
+                           f"wheels' {field} or none (joints.read)")
     if phi is None and w is None:
         raise LogError(f"{bag}: joints: no {' or '.join(read)} of the joints {', '.join(wheels)} on {spec['topic']}")
     return np.array(ns, np.int64), phi, w
@@ -286,7 +299,7 @@ def _build_log(bag, src, tmap, types, msgs) -> Log:
         if types[spec["topic"]] != "sensor_msgs/msg/JointState":
             raise LogError(f"{bag}: {spec['topic']} is {types[spec['topic']]}; allowed for joints: "
                            "sensor_msgs/msg/JointState")
-        ns, phi, w = _joint_rows(bag, spec, msgs[spec["topic"]])
+        ns, phi, w = _joint_rows(bag, src, spec, msgs[spec["topic"]])
         outputs.update({k: (ns, v) for k, v in (("phi", phi), ("w", w)) if v is not None})
     if "pose" in tmap:
         spec = tmap["pose"]
