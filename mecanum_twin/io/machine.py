@@ -38,17 +38,32 @@ def libc() -> str:
     return f"{name} {version}".strip() or "unknown"
 
 
-def machine() -> str:
-    """One line: CPU, cores, numpy's SIMD level, C library, system, Python (beside every measured figure)."""
-    return (f"{cpu_name()}, {os.cpu_count()} cores, numpy SIMD {numpy_simd()}, {libc()}, {platform.system()}, "
-            f"Python {platform.python_version()}")
+def mujoco_c() -> str | None:
+    """The MuJoCo C library's version (``mj_versionString``; the twin's numbers depend on it), None where the
+    ``mujoco`` package is not installed (imported only here, and only if installed)."""
+    import importlib.util
+
+    if importlib.util.find_spec("mujoco") is None:
+        return None
+    import mujoco
+
+    return mujoco.mj_versionString()
 
 
 def machine_info() -> dict:
-    """The same as fields (for JSON records): the CPU family, numpy's SIMD level and the C library are what
-    make two machines' results comparable bit for bit."""
+    """The machine record (JSON records carry it beside measured figures): the CPU family, numpy's SIMD level,
+    the C library and MuJoCo's C library are what make two machines' results comparable bit for bit."""
     return {"cpu": cpu_name(), "cores": os.cpu_count(), "numpy_simd": numpy_simd(), "libc": libc(),
-            "system": platform.system(), "arch": platform.machine(), "python": platform.python_version()}
+            "mujoco_c": mujoco_c(), "system": platform.system(), "arch": platform.machine(),
+            "python": platform.python_version()}
+
+
+def machine() -> str:
+    """:func:`machine_info` on one line (reports print it beside their measured figures)."""
+    m = machine_info()
+    mujoco = f"MuJoCo {m['mujoco_c']}, " if m["mujoco_c"] else ""
+    return (f"{m['cpu']}, {m['cores']} cores, numpy SIMD {m['numpy_simd']}, {m['libc']}, {mujoco}{m['system']}, "
+            f"Python {m['python']}")
 
 
 def versions(extra: tuple[str, ...] = ()) -> dict[str, str | None]:

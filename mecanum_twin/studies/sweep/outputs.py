@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from mecanum_twin.io.machine import machine_info
 from mecanum_twin.io.machine import versions as machine_versions
 from mecanum_twin.sim.metrics import max_xy_error
 from mecanum_twin.io.files import atomic_write, csv_cell
@@ -204,10 +203,6 @@ def format_summary(rows: list[dict], grid_keys: list[str], limit: int = 60) -> s
 # ------------------------------------------------------------------ sweep.json
 def versions() -> dict:
     return machine_versions(("ray",))
-
-
-def machine() -> dict:
-    return machine_info()
 
 
 # ------------------------------------------------------------------ findings

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mecanum_twin.io import files as run_outputs
+from mecanum_twin.io.machine import machine_info
 from mecanum_twin.io.progress import ProgressBar
 from mecanum_twin.studies.sweep import outputs as so
 from mecanum_twin.io.errors import check_count, make_out_dir, require_plant
@@ -148,7 +149,7 @@ def _start(s: _Session, prev: dict | None, backend: str, workers: int, address: 
               "fingerprint": plan.fingerprint, "runs": len(plan.runs), "batches": len(plan.batches),
               "points": len(plan.points), "batch_size": sweep.batch_size or "auto",
               "sessions": (prev or {}).get("sessions", []),
-              "versions": so.versions(), "machine": so.machine()}
+              "versions": so.versions(), "machine": machine_info()}
     s.this = {"started": datetime.datetime.now().isoformat(timespec="seconds"), "backend": backend,
               "workers": workers, "address": address, "resumed_with": len(s.records)}
     s.meta["sessions"].append(s.this)
