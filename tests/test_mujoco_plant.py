@@ -3,6 +3,7 @@ the paper's conventions; each run of a batch gives the numbers of the same run a
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -331,3 +332,58 @@ def test_slip_and_chassis_figures_only_for_kept_runs(monkeypatch):
     res = simulate_batch(scs, keep=[1])
     assert len(calls) == len(res[1].t) and res[1].slip.shape == (len(res[1].t), 4)
     assert np.isfinite(res[1].diagnostics["chassis_height"]).all() and res[0].slip is None
+
+
+def test_voltages_beyond_the_limit_are_refused_before_mujoco_sees_them():
+    """A run commanding a voltage beyond CTRL_LIMIT (or a non-finite one) is not stepped and its heading turns
+    NaN (so the loop stops it as diverged); the other runs of the batch step with their own voltages as alone."""
+    from mecanum_twin.plants.mujoco.kernels import CTRL_LIMIT
+
+    U = np.array([[2.0, -1.0, 3.0, 0.5], [2.0, -1.0, CTRL_LIMIT * 1.5, 0.5], [np.nan, 0.0, 0.0, 0.0]])
+    pl, alone = plant(3), plant(1)
+    pl.step(U, 0.0, 0.01)
+    alone.step(U[:1], 0.0, 0.01)
+    q = pl.measure()
+    np.testing.assert_array_equal(q[0], alone.measure()[0])
+    assert np.isnan(q[1:, 2]).all() and np.isfinite(q[1:, :2]).all()
+    assert (pl.data(1).ctrl == 0).all() and pl.data(1).time == 0.0 < pl.data(0).time   # never stepped
+    assert pl.data(1).warning[mujoco.mjtWarning.mjWARN_BADCTRL].number == 0
+    pl.step(np.where(np.isfinite(U), U, 0.0), 0.01, 0.01, active=np.array([True, False, False]))
+    assert pl.data(1).time == pl.data(2).time == 0.0
+
+
+DIVERGING = """
+from mecanum_twin import simulate, simulate_batch
+from mecanum_twin.sim.scenario import build_scenario
+from mecanum_twin.sim.simulate import build_blocks
+
+def tw(**over):
+    return build_scenario({"duration": 0.3, "plant": "mujoco", **over}, "twin.toml")
+
+bad = tw(params={"c": [5000.0] * 3})                  # a tune candidate whose voltages grow without bound
+r = simulate(bad)
+print("compiled", r.status, len(r.t))
+scs = [tw(), bad]
+plant, _, _ = build_blocks(scs, threads=2)             # MuJoCo's pool: the Python loop
+print("python", *[f"{r.status} {len(r.t)}" for r in simulate_batch(scs, plant=plant)])
+"""
+
+
+def test_a_diverging_twin_run_leaves_no_mujoco_warning_or_log(tmp_path):
+    """MuJoCo warns on stderr and writes MUJOCO_LOG.TXT into the working directory when it is given a huge
+    voltage (or the accelerations one causes): the twin stops the run first, on both loops."""
+    import os
+    import subprocess
+    import sys
+
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    out = subprocess.run([sys.executable, "-c", DIVERGING], cwd=tmp_path, env=env, capture_output=True, text=True,
+                         timeout=900)
+    assert out.returncode == 0, out.stderr
+    compiled, python = (line.split(maxsplit=1)[1].split() for line in out.stdout.splitlines())
+    assert compiled[0] == "diverged" and python[:2] == ["complete", "301"], out.stdout
+    assert python[2:] == compiled, out.stdout        # stopped at the same step on both loops
+    text = out.stdout + out.stderr
+    assert "WARNING" not in text and "Nan, Inf" not in text, text
+    assert list(tmp_path.iterdir()) == []

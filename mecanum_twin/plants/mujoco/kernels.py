@@ -32,6 +32,11 @@ from mecanum_twin.plants.mujoco.engine import f64_array, mj_step, now
 A_MODEL, A_DATA, A_QPOS, A_QVEL, A_CTRL, A_XFRC, A_SENSOR, A_CVEL, A_SUBTREE_COM = range(9)
 D_NSTEP, D_CHASSIS, D_ROOT, D_WHEELS, D_ROLLERS, D_SENSOR_DIM, D_NQ, D_NV, D_NU, D_NSENSOR, D_NBODY = range(11)
 DIMS = 11
+# [V]: a run commanding a voltage beyond this (or a non-finite one) is not stepped, its heading set to NaN, so
+# the loop stops it as diverged (its pose non-finite) before MuJoCo sees the voltage: far above any motor
+# supply, and far enough below the voltages whose accelerations reach MuJoCo's mjMAXVAL (where MuJoCo warns on
+# stderr, writes MUJOCO_LOG.TXT in the working directory and resets the run's data)
+CTRL_LIMIT = 1e7
 
 
 # ------------------------------------------------------------------ the formulas (numpy arrays or compiled scalars)
@@ -75,15 +80,28 @@ def twin_info(pargs, q_v):
 
 
 @jit
+def refused(U, b):
+    """Whether run ``b``'s voltages are beyond :data:`CTRL_LIMIT` or not finite (NaN fails the test)."""
+    for i in range(U.shape[1]):
+        if not abs(U[b, i]) <= CTRL_LIMIT:
+            return True
+    return False
+
+
+@jit
 def twin_step(pargs, U, t, alive):
     """``MujocoPlant.step(U, t, dt, active)``: the voltages held, delta written to the chassis before each of
-    the period's physics steps, ``mj_step``, then the heading unwrapped; stopped runs are not stepped."""
+    the period's physics steps, ``mj_step``, then the heading unwrapped; stopped runs are not stepped, nor a
+    run whose voltages are :func:`refused` (its heading NaN)."""
     addr, dims, theta, delta, cursor, engine = pargs[0], pargs[1], pargs[4], pargs[5], pargs[6], pargs[7]
     n, base = dims[D_NSTEP], 6 * dims[D_CHASSIS]
     j0 = cursor[0]
     spent = 0.0
     for b in range(U.shape[0]):
         if not alive[b]:
+            continue
+        if refused(U, b):
+            theta[b] = math.nan
             continue
         ctrl = f64_array(addr[A_CTRL, b], dims[D_NU])
         for i in range(dims[D_NU]):

@@ -182,10 +182,13 @@ class MujocoPlant(Plant):
     def step(self, U, t: float, dt: float, active: np.ndarray | None = None) -> None:
         """Hold voltages ``U`` (B, 4) for ``dt`` (``round(dt/h)`` physics steps); ``delta(t)`` is applied to
         each chassis every physics step as world-frame force (F_x, F_y, 0) and torque (0, 0, M_z) at its COM.
-        Runs with ``active[i]`` false are not stepped (their state stays as it was)."""
+        Runs with ``active[i]`` false are not stepped (their state stays as it was), nor a run whose voltages
+        are beyond :data:`~mecanum_twin.plants.mujoco.kernels.CTRL_LIMIT` or not finite: its heading turns NaN,
+        so the loop stops it as diverged, and MuJoCo never sees the voltage."""
         n = round(dt / self.h)
         if n < 1 or abs(n * self.h - dt) > 1e-9 * max(1.0, dt):
             raise ValueError(f"dt={dt} must be a positive multiple of the physics step {self.h}")
+        active = self._refuse(U, active)
         ids = None if active is None or np.all(active) else self._all[np.asarray(active, bool)]
         if ids is not None and len(ids) == 0:
             return
@@ -209,6 +212,16 @@ class MujocoPlant(Plant):
             b.get_data(0, self._vdata)
             mujoco.mj_forward(self.model, self._vdata)
             self.viewer.sync()
+
+    def _refuse(self, U, active):
+        """``active`` less the active runs whose voltages ``U`` the kernels' ``refused`` would refuse (their
+        heading set to NaN); ``active`` itself when there are none."""
+        ok = np.abs(np.asarray(U, float)).max(1) <= _kt.CTRL_LIMIT      # NaN fails the test
+        if ok.all():
+            return active
+        act = np.ones(self.batch_size, bool) if active is None else np.asarray(active, bool)
+        self._theta[act & ~ok] = math.nan
+        return act & ok
 
     def _delta(self, t: float, n: int) -> tuple[np.ndarray, int]:
         """Each run's delta at the n physics-step times from t: ``(block (B, K, 3), first index)``.
