@@ -486,3 +486,46 @@ def test_twin_motor_constants_recovered_and_k_a_R_a_flagged():
     J, r0 = jacobian(fz, np.ones(1), None, 1e-3, lo, hi, "central")
     J1, r1 = jacobian(lambda zs: [fz([zz])[0] for zz in zs], np.ones(1), None, 1e-3, lo, hi, "central")
     assert np.array_equal(J, J1) and np.array_equal(r0, r1)
+
+
+def test_each_iteration_is_reported_as_it_is_accepted():
+    """``progress`` sees the start and every accepted step (the points least_squares asks the Jacobian at),
+    with their cost, the step to them in the scaled space and the free parameters; the fit is unchanged."""
+    import io
+
+    from mecanum_twin.studies.identify.solve import IterationLines
+
+    y = exp_model(TRUTH) + 0.01 * np.sin(40 * T)
+    s = spec_of(ABC)
+    seen, lines = [], io.StringIO()
+    plain = IterationLines(lines, tty=False)
+
+    def progress(it):
+        seen.append(it)
+        plain(it)
+    res = fit(residual_of(exp_model, y), s, progress=progress)
+    alone = fit(residual_of(exp_model, y), s)
+    assert np.array_equal(res.values, alone.values) and res.history == alone.history
+    assert [it.iteration for it in seen] == list(range(len(res.accepted))) and len(seen) > 3
+    assert [it.cost for it in seen] == [res.history[i] for i in res.accepted]
+    assert seen[0].step == 0.0 and all(it.step > 0 for it in seen[1:])
+    assert list(seen[-1].values) == s.labels and list(seen[-1].values.values()) == list(res.values)
+    assert all(a.runs < b.runs for a, b in zip(seen, seen[1:]))
+    text = lines.getvalue()
+    assert "\r" not in text and text.splitlines() == [it.text() for it in seen]
+    first = text.splitlines()[0]
+    assert first.startswith("identify: iteration 0, cost ") and f"{s.labels[0]} 5," in first
+
+
+def test_on_a_terminal_the_iteration_line_is_redrawn():
+    import io
+
+    from mecanum_twin.studies.identify.solve import IterationLines
+
+    out = io.StringIO()
+    lines = IterationLines(out, tty=True)
+    res = fit(residual_of(exp_model, exp_model(TRUTH)), spec_of(ABC), progress=lines)
+    lines.close()
+    text = out.getvalue()
+    assert "\n" not in text and text.count("\r") == len(res.accepted) + 2 and text.endswith("\r")
+    assert "identify: iteration 0, " in text

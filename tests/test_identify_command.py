@@ -237,3 +237,18 @@ def test_twin_noise_free_recovery_with_a_validation_log():
         assert abs(getattr(res.identified, name) / getattr(truth, name) - 1) < 5e-3, name
     assert res.validation["identified"]["weighted"] < 1e-3 * res.validation["nominal"]["weighted"]
     assert res.engine_s > 0
+
+
+def test_the_command_prints_each_iteration_unless_quiet(tmp_path, capsys):
+    write_log(tmp_path / "a.csv", make_log(TRUTH))
+    fit = write_fit(tmp_path / "fit.toml", extra="[options]\nsegment = 0.5\n")
+    assert main(["identify", str(tmp_path / "a.csv"), "--fit", fit, "--out", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err.splitlines()
+    lines = [e for e in err if e.startswith("identify: iteration ")]
+    j = json.loads((tmp_path / "a" / "identify.json").read_text())
+    assert len(lines) >= j["iterations"] > 1 and lines[0].startswith("identify: iteration 0, cost ")
+    assert "\r" not in "".join(err) and all(", step " in e and "k_a " in e for e in lines)
+    assert main(["identify", str(tmp_path / "a.csv"), "--fit", fit, "--out", str(tmp_path / "q"), "--quiet"]) == 0
+    assert "identify: iteration" not in capsys.readouterr().err
+    q = json.loads((tmp_path / "q" / "identify.json").read_text())
+    assert q["parameters"] == j["parameters"] and q["fit"] == j["fit"]

@@ -36,6 +36,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "result for any N; default 1)")
     p.add_argument("--topics", metavar="MAP.toml", default=None, help="the LOGs are ROS 2 bags read through this map")
     p.add_argument("--out", default="identify", metavar="DIR", help="output directory (default ./identify)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines (each iteration of the fit)")
     p.set_defaults(func=_cmd_identify)
     return p
 
@@ -168,6 +169,7 @@ def _cmd_identify(args) -> int:
     from mecanum_twin.io.logfile import LogError
     from mecanum_twin.studies.identify.outputs import identified_toml
     from mecanum_twin.studies.identify.run import identify_logs
+    from mecanum_twin.studies.identify.solve import IterationLines
     from mecanum_twin.studies.identify.spec import load_fit
 
     base = _nominal(args.params)
@@ -188,8 +190,13 @@ def _cmd_identify(args) -> int:
 
     check_logs(logs, args.logs, spec, vlogs, args.validate)      # refuse before creating --out
     out = make_out_dir(args.out)
-    res = identify_logs(logs, spec, validate=vlogs, segment_s=args.segment, base=base, names=args.logs,
-                        validate_names=args.validate, jobs=args.jobs)
+    progress = None if args.quiet else IterationLines()
+    try:
+        res = identify_logs(logs, spec, validate=vlogs, segment_s=args.segment, base=base, names=args.logs,
+                            validate_names=args.validate, jobs=args.jobs, progress=progress)
+    finally:
+        if progress is not None:
+            progress.close()
     header = (f"logs: {', '.join(args.logs)}; plant: {spec.plant}"
               + ("; INTERRUPTED: the best estimate so far" if res.status == "interrupted" else ""))
     atomic_write(out / "identified.toml", identified_toml(res.idf, base, header=header))

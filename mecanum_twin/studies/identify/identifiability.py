@@ -290,21 +290,21 @@ class Profile:
                             "inside95": self.inside}}
 
 
-def identify(residual: Residual, spec: FitSpec, *, max_rounds: int | None = None) -> Identification:
+def identify(residual: Residual, spec: FitSpec, *, max_rounds: int | None = None, progress=None) -> Identification:
     """Fit, flag, freeze the flagged at nominal, refit (from the last estimate) until nothing new is flagged
     (at most ``max_rounds`` refits, default the number of parameters). An interrupted fit stops the rounds and
     is returned as it stands (no intervals). With a profiled parameter (``values``) that is done at each of its
     values (each from the fit file's ``init``: measured, starting a value from the previous value's estimate
     carried a friction frozen at 0 by a wrong delay into the right delay's fit), and the value of least SSR wins
-    (:class:`Profile`)."""
+    (:class:`Profile`). ``progress``: each fit's iterations (:func:`~mecanum_twin.studies.identify.solve.fit`)."""
     j = next((i for i, p in enumerate(spec.params) if p.values), None)
     if j is None:
-        return _identify(residual, spec, max_rounds=max_rounds)
+        return _identify(residual, spec, max_rounds=max_rounds, progress=progress)
     tries: list[Identification] = []
     for v in spec.params[j].values:   # each from the fit file's init: a value's estimate is not another's start
         at = dataclasses.replace(spec, params=tuple(dataclasses.replace(p, nominal=v, init=v) if i == j else p
                                                     for i, p in enumerate(spec.params)))
-        idf = _identify(residual, at, frozen={j: "profiled"}, max_rounds=max_rounds)
+        idf = _identify(residual, at, frozen={j: "profiled"}, max_rounds=max_rounds, progress=progress)
         tries.append(idf)
         if idf.status == "interrupted":
             break
@@ -326,10 +326,10 @@ def identify(residual: Residual, spec: FitSpec, *, max_rounds: int | None = None
 
 
 def _identify(residual: Residual, spec: FitSpec, *, frozen: dict[int, str] | None = None,
-              start: np.ndarray | None = None, max_rounds: int | None = None) -> Identification:
+              start: np.ndarray | None = None, max_rounds: int | None = None, progress=None) -> Identification:
     frozen = dict(frozen or {})
     notes: dict[int, str] = {}
-    res = fit(residual, spec, frozen=tuple(frozen), start=start)
+    res = fit(residual, spec, frozen=tuple(frozen), start=start, progress=progress)
     rounds = [res]
     limit = len(spec.params) if max_rounds is None else max_rounds
     an = None
@@ -349,7 +349,7 @@ def _identify(residual: Residual, spec: FitSpec, *, frozen: dict[int, str] | Non
                         notes[i] = (f"{d.text}; with {', '.join(partner)} frozen at nominal, this value carries the "
                                     "determined combination")
         frozen.update(new)
-        res = fit(residual, spec, frozen=tuple(frozen), start=res.values)
+        res = fit(residual, spec, frozen=tuple(frozen), start=res.values, progress=progress)
         rounds.append(res)
     return Identification(spec, res, an, frozen, rounds, notes)
 

@@ -427,13 +427,15 @@ class IdentifyResult:
 def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, validate: Sequence = (),
                   segment_s: float | None = None, base: Params = Params(), names: Sequence[str] | None = None,
                   validate_names: Sequence[str] | None = None, plant_options: dict | None = None,
-                  jobs: int = 1) -> IdentifyResult:
+                  jobs: int = 1, progress=None) -> IdentifyResult:
     """Identify ``spec``'s parameters from ``logs`` (:class:`~mecanum_twin.io.logfile.Log`) on ``plant``
     (default the spec's), nominal ``base``; validated on ``validate`` logs, else on held-out pieces. ``jobs``:
     processes the fit's replays are split over (each log's pieces in contiguous chunks, the residual in
     piece-major order: the same result, bit for bit, for any number; the validation runs here). A
     KeyboardInterrupt during the fit gives the best estimate so far (status ``"interrupted"``); one during the
-    validation leaves it None."""
+    validation leaves it None. ``progress``: each Gauss-Newton iteration of the fit
+    (:class:`~mecanum_twin.studies.identify.solve.Iteration`; :class:`~mecanum_twin.studies.identify.solve.IterationLines`
+    prints them)."""
     t0 = time.perf_counter()
     plant = plant or spec.plant
     names = list(names or [f"log {k + 1}" for k in range(len(logs))])
@@ -451,7 +453,7 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
     fit_parts = _parts(spec, logs, fit_cuts, noises)
     residual = params_residual(spec, _residual_fn(fit_parts, replay), base)
     try:
-        idf = identify(residual, spec)
+        idf = identify(residual, spec, progress=progress)
     finally:
         replay.close()
     identified = spec.to_params(idf.result.values, base)

@@ -10,10 +10,12 @@ is one batch of the plant, so a forward-difference Jacobian of n parameters is o
 The solver (:func:`fit`) is ``scipy.optimize.least_squares`` (trust-region reflective, for the bounds) in the
 scaled space of :class:`~mecanum_twin.studies.identify.spec.FitParam` (z = 1 at init), with ``jac=`` the batched
 difference (:func:`jacobian`). A KeyboardInterrupt during a fit returns the best point evaluated so far,
-with status ``"interrupted"``.
+with status ``"interrupted"``. ``progress`` sees each iteration as it is accepted (:class:`Iteration`;
+:class:`IterationLines` prints them).
 """
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -21,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
+from mecanum_twin.io.progress import is_terminal
 from mecanum_twin.model.params import Params
 from mecanum_twin.studies.identify.spec import FitSpec
 
@@ -111,6 +114,50 @@ class FitResult:
         return float(self.residual @ self.residual)
 
 
+@dataclass(frozen=True)
+class Iteration:
+    """One accepted point of a fit, as :func:`fit` gives it to its ``progress``: ``iteration`` 0 is the start;
+    ``step`` the length of the step to it in the scaled space (z = 1 at init; 0 at the start); ``values`` the
+    free parameters' values by label; ``runs`` the parameter vectors evaluated so far in this fit."""
+
+    iteration: int
+    cost: float                      # 0.5 * SSR
+    step: float
+    values: dict[str, float]
+    runs: int
+    elapsed_s: float
+
+    def text(self) -> str:
+        values = ", ".join(f"{k} {v:.6g}" for k, v in self.values.items())
+        return (f"identify: iteration {self.iteration}, cost {self.cost:.6g}, step {self.step:.3g}; {values} "
+                f"({self.runs} run{'s' * (self.runs != 1)}, {self.elapsed_s:.0f} s)")
+
+
+class IterationLines:
+    """A fit's ``progress`` on ``stream`` (default stderr): on a terminal one line redrawn per iteration, else
+    a plain line per iteration; :meth:`close` erases a drawn line (as :class:`~mecanum_twin.io.progress.ProgressBar`)."""
+
+    def __init__(self, stream=None, *, tty: bool | None = None):
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = is_terminal(self.stream) if tty is None else tty
+        self._last_len = 0
+
+    def __call__(self, it: Iteration) -> None:
+        line = it.text()
+        if self.tty:
+            self.stream.write("\r" + line + " " * max(0, self._last_len - len(line)))
+            self._last_len = len(line)
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self._last_len:
+            self.stream.write("\r" + " " * self._last_len + "\r")
+            self.stream.flush()
+            self._last_len = 0
+
+
 class _Evaluator:
     """The residual in the scaled space, counted, with the best point seen and a cache of the last points."""
 
@@ -152,7 +199,8 @@ class _Evaluator:
         return rs
 
 
-def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start: np.ndarray | None = None) -> FitResult:
+def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start: np.ndarray | None = None,
+        progress: Callable[[Iteration], None] | None = None) -> FitResult:
     """Minimize ``|residual(values)|^2`` over the spec's parameters not in ``frozen`` (spec indices; those stay
     at their nominal value), from ``start`` (values, default the spec's ``init``), within the bounds.
 
@@ -160,7 +208,8 @@ def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start:
     with ``options.speculative`` the trial point's batch carries the Jacobian's points too, so an accepted step
     costs one batch and a rejected one wastes n runs (worth it where a batch of n + 1 costs about one run, as
     on the vectorized ideal plant). ``options.max_evaluations`` bounds the trial points (least_squares'
-    ``max_nfev``); ``options.tolerance`` is its ftol, xtol and gtol."""
+    ``max_nfev``); ``options.tolerance`` is its ftol, xtol and gtol. ``progress``: called with each
+    :class:`Iteration` (the start, then every accepted step) when least_squares asks its Jacobian there."""
     t0 = time.perf_counter()
     o = spec.options
     frozen = set(frozen)
@@ -202,12 +251,24 @@ def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start:
         key = np.asarray(z, float).tobytes()
         if key in trial_at and trial_at[key] not in accepted:
             accepted.append(trial_at[key])   # least_squares asks the Jacobian at x0 and at every accepted step
+            if progress is not None:
+                report(np.asarray(z, float))
         if key in jac_cache:
             return jac_cache[key]
         J, _ = jacobian(ev, z, ev.cache.get(key), h, lo, hi, spec.fd_scheme)
         jac_cache.clear()
         jac_cache[key] = J
         return J
+
+    labels = [p.label for p in ps]
+    last: list[np.ndarray] = []
+
+    def report(z):
+        step = float(np.linalg.norm(z - last[0])) if last else 0.0
+        last[:] = [z]
+        v = ev.values(z)
+        progress(Iteration(len(accepted) - 1, ev.history[accepted[-1]], step,
+                           {lab: float(v[i]) for lab, i in zip(labels, free)}, ev.runs, time.perf_counter() - t0))
 
     try:
         sol = least_squares(fun, z0, jac=jac, bounds=(lo, hi), method="trf", x_scale=1.0, max_nfev=o.max_evaluations,
