@@ -417,3 +417,44 @@ def test_view_gives_the_viewer_room_for_a_large_file(tmp_path, monkeypatch):
     (cmd,) = calls
     assert cmd[1:3] == ["-m", "rerun"] and cmd[-1] == str(f)
     assert cmd[cmd.index("--server-memory-limit") + 1] == recording.sinks.VIEW_SERVER_MEMORY
+
+
+def test_replay_recording_shows_the_errors_the_paths_and_no_legend(tmp_path):
+    """``replay --rrd``: per signal the error predicted − logged of each plant (its own panel, beside the
+    overlaid values), the logged and predicted paths whole in the 3-D view, no panel with a legend; opened on
+    the wheel-speed errors."""
+    from mecanum_twin.cli.main import main
+    from mecanum_twin.logs.replay import log_params, predict
+    from mecanum_twin.logs.run import run_to_log
+    from mecanum_twin.recording.replay import write_replay_recording
+
+    assert main(["run", "circle", "--quiet", "--set", "duration=1", "--out", str(tmp_path / "run")]) == 0
+    log = run_to_log(tmp_path / "run")
+    heavy = predict(log, "ideal", log_params(log).replace(payload_mass=5.0), segment_s=0.5)   # errors well above 0
+    preds = {"ideal": predict(log, "ideal", segment_s=0.5), "heavy": heavy}
+    path = tmp_path / "replay.rrd"
+    write_replay_recording(path, log, preds, heavy.piece_of)
+    data, bp = read(path), blueprint_store(path)
+    for name, pred in preds.items():
+        for signal, have, got in [(f"w{j + 1}", log.w[:, j], pred.w[0][:, j]) for j in range(4)] + \
+                                 [(c, log.pose[:, j], pred.pose[0][:, j]) for j, c in enumerate(("x", "y", "theta"))]:
+            e = data[f"/errors/{signal}/{name}"]
+            np.testing.assert_allclose(e["t"], log.t, rtol=0, atol=1.5e-9)
+            np.testing.assert_array_equal(np.ravel(e["Scalars:scalars"]), got - have)
+            assert data[f"/plots/{signal}/{name}"]["Scalars:scalars"].size == len(log.t)
+    assert np.abs(data["/errors/w1/heavy"]["Scalars:scalars"]).max() > 1e-3
+    for name, pose in (("logged", log.pose), ("ideal", preds["ideal"].pose[0]), ("heavy", heavy.pose[0])):
+        strips = np.array(data[f"/scene/{name}/path"]["static"]["LineStrips3D:strips"])   # the whole path, static
+        assert strips.shape == (len(log.t) - len(heavy.pieces), 2, 3)       # not joined across a restart
+        np.testing.assert_allclose(strips[0, :, :2], pose[:2, :2], rtol=1e-6)     # float32 points
+        assert f"/scene/{name}/trail" in data
+    views = {k[1:]: c for k, c in bp.items() if c.get("ViewBlueprint:class_identifier") == ["TimeSeries"]}
+    titles = sorted(c["ViewBlueprint:display_name"][0] for c in views.values())
+    assert titles == sorted([f"{d}{s} [{u}]" for d in ("", "Δ") for s, u in
+                             [(f"ω_{j}", "rad/s") for j in range(1, 5)] + [("x", "m"), ("y", "m"), ("θ", "rad")]])
+    for v in views:
+        assert bp[f"/{v}/PlotLegend"]["PlotLegend:visible"] == [False]
+    tabs = next(c for c in bp.values() if c.get("ContainerBlueprint:container_kind") == [1])        # 1: Tabs
+    assert tabs["ContainerBlueprint:active_tab"] == tabs["ContainerBlueprint:contents"][:1]
+    names = [bp["/" + c]["ContainerBlueprint:display_name"][0] for c in tabs["ContainerBlueprint:contents"]]
+    assert names == ["Δω", "Δx,y,θ", "ω", "x,y,θ"]
