@@ -3,7 +3,7 @@
     python benchmarks/batch_speed.py [--runs 1000] [--duration 40] [--alone 20] [--jobs 2] [--no-twin]
 
 Ideal model: ``--runs`` circles (RSTSM-HGO, disturbance 26), each with its own plant ``m_1`` drawn uniformly
-within +/-20 % (seeded; the controller keeps the nominal 7 kg), through ``mecanum_twin.sim.experiments.run_cases``
+within +/-20 % (seeded; the controller keeps the nominal 7 kg), through ``mecanum_twin.sim.runner.run_cases``
 (batches on ``--jobs`` processes, metrics only). Printed: wall time (target < 20 s for 1000 x 40 s on 2 cores),
 runs per second, the ratio to ``--alone`` of the same runs each simulated alone, one at a time, on one core (the
 pre-batch path), scaling from 1 to 2 workers, and the peak RSS of a worker (target < 2 GB).
@@ -27,7 +27,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mecanum_twin.data import SCENARIO_DIR  # noqa: E402
-from mecanum_twin.sim.experiments import Case, load_case, run_cases  # noqa: E402
+from mecanum_twin.sim.runner import Case, load_case, run_cases  # noqa: E402
 from mecanum_twin.io.machine import cpu_name  # noqa: E402
 from mecanum_twin.sim.simulate import simulate  # noqa: E402
 

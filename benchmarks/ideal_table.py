@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from mecanum_twin.data import SCENARIO_DIR
-from mecanum_twin.sim.experiments import Case, run_cases
+from mecanum_twin.sim.runner import Case, run_cases
 from mecanum_twin.io.machine import cpu_name
 from mecanum_twin.sim.metrics import LAST_WINDOW_S, max_xy_error
 

@@ -305,13 +305,13 @@ def test_compare_on_processes_equals_one_after_another(tmp_path):
 # that lands in the loops, whatever the machine's load (the pool's workers are forked with the patch)
 _IN_LOOP = """
 import os, pathlib, sys
-import mecanum_twin.sim.runner as r
-real, marks = r.simulate_scenarios, pathlib.Path(sys.argv[1])
+import mecanum_twin.sim.simulate as s
+real, marks = s.simulate_batch, pathlib.Path(sys.argv[1])
 def marked(scs, keep=None, progress=None, threads=None):
     def in_loop(k, n):
         (marks / str(os.getpid())).touch()
-    return real(scs, keep, in_loop, threads)
-r.simulate_scenarios = marked
+    return real(scs, keep=keep, progress=in_loop, threads=threads)
+s.simulate_batch = marked
 from mecanum_twin.cli.main import main
 sys.exit(main(sys.argv[2:]))
 """

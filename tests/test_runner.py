@@ -1,5 +1,5 @@
-"""The one batch runner (mecanum_twin.sim.runner): every command goes through it, Ctrl-C keeps what the running
-batches computed, tune on Ray gives the numbers of tune on local processes, one check per shared option."""
+"""The one runner (mecanum_twin.sim.runner): every command goes through it, Ctrl-C keeps what the running
+tasks computed, tune on Ray gives the numbers of tune on local processes, one check per shared option."""
 from __future__ import annotations
 
 import csv
@@ -10,7 +10,8 @@ import pytest
 from mecanum_twin.cli import main as cli
 from mecanum_twin.sim import runner
 from mecanum_twin.data import SCENARIO_DIR
-from mecanum_twin.sim.runner import BatchOut, Job, Runner
+from mecanum_twin.sim import simulate
+from mecanum_twin.sim.runner import BatchOut, Recipe, Runner, run_batch
 from mecanum_twin.sim.scenario import load_scenario
 from mecanum_twin.studies.sweep import run_sweep
 from mecanum_twin.studies.sweep.spec import MAX_BATCH, MIN_BATCHES
@@ -23,15 +24,17 @@ CIRCLE = str(SCENARIO_DIR / "circle.toml")
 
 @pytest.fixture
 def spy(monkeypatch):
-    """Every batch any command runs in this process, as ``(row function, number of items)``."""
+    """Every batch any command hands the runner in this process, as ``(row function, number of items)``."""
     calls = []
-    real = runner.run_batch
+    real = runner.Runner.run
 
-    def spying(job, items, *a, **k):
-        calls.append((getattr(job.row, "func", job.row).__name__, len(items)))
-        return real(job, items, *a, **k)
+    def spying(self, fn, tasks, *a, **k):
+        tasks = list(tasks)
+        assert fn is run_batch
+        calls.extend((getattr(r.row, "func", r.row).__name__, len(items)) for _, (r, items) in tasks)
+        return real(self, fn, tasks, *a, **k)
 
-    monkeypatch.setattr(runner, "run_batch", spying)
+    monkeypatch.setattr(runner.Runner, "run", spying)
     return calls
 
 
@@ -54,7 +57,7 @@ def test_every_command_runs_its_batches_through_the_runner(tmp_path, spy, capsys
 
 def _cut_second(monkeypatch, at_step: int = 50):
     """Ctrl-C (what SIGINT raises in the main thread) inside the loop of the second batch run here."""
-    real, seen = runner.simulate_scenarios, []
+    real, seen = simulate.simulate_batch, []
 
     def ctrl_c_in_second(scs, keep=None, progress=None, threads=None):
         seen.append(len(scs))
@@ -62,9 +65,9 @@ def _cut_second(monkeypatch, at_step: int = 50):
         def bar(k, n):
             if len(seen) == 2 and k >= at_step:
                 raise KeyboardInterrupt
-        return real(scs, keep, bar, threads)
+        return real(scs, keep=keep, progress=bar, threads=threads)
 
-    monkeypatch.setattr(runner, "simulate_scenarios", ctrl_c_in_second)
+    monkeypatch.setattr(simulate, "simulate_batch", ctrl_c_in_second)
     return seen
 
 
@@ -76,10 +79,10 @@ def test_ctrl_c_keeps_what_the_running_batch_computed(monkeypatch):
     """Here (one worker): the batch that was running comes back with its runs marked interrupted, the batches
     after it never run, then KeyboardInterrupt."""
     seen = _cut_second(monkeypatch)
-    job = Job(load=lambda item: load_scenario(CIRCLE, {"duration": 1.0, "method": item}), row=_row)
+    recipe = Recipe(load=lambda item: load_scenario(CIRCLE, {"duration": 1.0, "method": item}), row=_row)
     got = []
     with Runner(1) as r, pytest.raises(KeyboardInterrupt):
-        for key, out in r.run(job, [(0, ["pid"]), (1, ["rstsm-hgo"]), (2, ["stsm-hosmo"])]):
+        for key, out in r.run(run_batch, [(k, (recipe, [m])) for k, m in enumerate(("pid", "rstsm-hgo", "stsm-hosmo"))]):
             got.append((key, out))
     assert seen == [1, 1] and [k for k, _ in got] == [0, 1]
     assert got[0][1].rows[0][1] == "complete" and not got[0][1].interrupted
@@ -109,7 +112,7 @@ def test_a_batch_function_sees_the_runs_interrupted_by_status():
     class Res:
         status, complete, message, metrics = "interrupted", False, "stopped by the user", {}
 
-    out = runner._out(Job(load=None, row=lambda it, sc, res: res.status), [("a", None, Res())])
+    out = runner._out(Recipe(load=None, row=lambda it, sc, res: res.status), [("a", None, Res())])
     assert out == BatchOut(["interrupted"], True)
 
 

@@ -18,7 +18,7 @@ import pytest
 from mecanum_twin.cli import main as cli
 from mecanum_twin.sim.outputs import TIMING_KEYS
 from mecanum_twin.studies.sweep import POSE_NOISE_KEY, SWEEP_DIR, SweepError, expand, load_sweep, run_sweep
-from mecanum_twin.sim import runner
+from mecanum_twin.sim import runner, simulate
 from mecanum_twin.studies.sweep.spec import MAX_BATCH, MIN_BATCHES
 
 # Two methods x PID gains that hold or diverge within 0.05 s (k_p = 1e6) x 2 noise levels: 8 runs of 0.3 s,
@@ -219,14 +219,14 @@ def test_cli_prints_summary_and_exits_1_on_diverged_runs(tmp_path, capsys):
 
 
 def test_a_run_that_raises_is_recorded(tmp_path, monkeypatch):
-    real = runner.simulate_scenarios
+    real = simulate.simulate_batch
 
     def flaky(scenarios, *a, **k):     # the eps = 0.02 runs raise, inside the batch and again alone
         if any(sc.params.eps == 0.02 for sc in scenarios):
             raise FloatingPointError("boom\nsecond line")
         return real(scenarios, *a, **k)
 
-    monkeypatch.setattr(runner, "simulate_scenarios", flaky)
+    monkeypatch.setattr(simulate, "simulate_batch", flaky)
     res = run_sweep(_write(tmp_path, SMALL), tmp_path / "o", jobs=1)
     rows = list(csv.DictReader(open(tmp_path / "o" / "runs.csv")))
     errs = [r for r in rows if r["status"] == "error"]
@@ -265,8 +265,8 @@ def test_resume_after_an_interruption_equals_an_uninterrupted_sweep(tmp_path, re
 
 
 # the command, with each batch held back 0.5 s after it is computed: the kill lands while batches remain
-_SLOW = ("import sys, time; import mecanum_twin.sim.runner as b; real = b.simulate_scenarios; "
-         "b.simulate_scenarios = lambda *a, **k: (real(*a, **k), time.sleep(0.5))[0]; from mecanum_twin.cli.main import main; "
+_SLOW = ("import sys, time; import mecanum_twin.sim.simulate as b; real = b.simulate_batch; "
+         "b.simulate_batch = lambda *a, **k: (real(*a, **k), time.sleep(0.5))[0]; from mecanum_twin.cli.main import main; "
          "sys.exit(main(sys.argv[1:]))")
 
 
@@ -363,7 +363,7 @@ def test_ray_retries_a_task_whose_worker_died(tmp_path, local_ray):
     assert got == {i: [{"run": i}] for i in range(3)} and len(list(tmp_path.glob("died-*"))) == 3
     (tmp_path / "again").mkdir()        # no retry allowed: the batch is lost, and said so
     lost = dict(session.map(_dies_once, [(9, (9, str(tmp_path / "again")))], max_retries=0))
-    assert isinstance(lost[9], runner.BatchLost) and "Ray task failed" in lost[9].why
+    assert isinstance(lost[9], runner.TaskLost) and "Ray task failed" in lost[9].why
 
 
 def test_reproduce_reports_where_the_claims_hold_over_a_sweep(tmp_path, capsys):

@@ -302,26 +302,30 @@ def _compare_dir(sc: Scenario) -> str:
 
 
 def _compare_runs(scs, jobs: int, out: Path, quiet: bool):
-    """The runs through the batch runner (:func:`mecanum_twin.sim.experiments.run_scenarios`), each written as it
-    ends: on ``jobs`` processes (one progress bar), or one after another here (``jobs`` 1, each run its bar)."""
-    from mecanum_twin.sim.experiments import run_scenarios
+    """The runs through the runner (:func:`mecanum_twin.sim.runner.run_cases`), each written as it ends: on
+    ``jobs`` processes (one progress bar), or one after another here (``jobs`` 1, each run its bar)."""
+    from mecanum_twin.sim.runner import result_row, run_cases
 
     n = len(scs)
     bar = None if quiet or jobs == 1 else ProgressBar(f"compare ({n} runs on {jobs} processes)")
 
-    written = []
+    done = {}
 
     def write(i, res):
         _write_run(res, out / _compare_dir(scs[i]))    # written as each run ends: an interrupt keeps them
-        written.append(i)
+        done[i] = res
         if bar is not None:
-            bar(len(written), n)
+            bar(len(done), n)
 
-    def run_bar(i):
+    def run_bar(idx):
+        i = idx[0]
         return None if quiet else ProgressBar(f"{method_label(scs[i])} on {scs[i].plant} ({i + 1}/{n})")
 
+    interrupted = False
     try:
-        done, interrupted = run_scenarios(scs, jobs, write, run_bar)
+        run_cases(scs, jobs, load=None, row=result_row, on_row=write, bar=run_bar)
+    except KeyboardInterrupt:                        # the runs that ended (interrupted ones too) are written
+        interrupted = True
     except (TypeError, ValueError, RuntimeError) as exc:   # a block that could not be built
         raise UsageError(f"{scs[0].source}: a run could not start: {exc}") from None
     finally:

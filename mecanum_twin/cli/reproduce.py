@@ -3,7 +3,7 @@
     mecanum-twin reproduce [--out DIR] [--plants ideal,mujoco] [--jobs N] [--quiet] [--duration S] [--set K=V]
 
 Runs the four methods on circle, eight, anti-C (all with disturbance 26) and circle + 50 kg at 20 s, on each
-plant, in parallel processes (:func:`mecanum_twin.sim.experiments.run_cases`), plus a few diagnostic variants
+plant, in parallel processes (:func:`mecanum_twin.sim.runner.run_cases`), plus a few diagnostic variants
 that *measure* why the twin and the ideal model differ (the paper's C term removed, a 24 V supply, 24 rollers
 per wheel, a 0.25 ms physics step). Writes ``results.csv``, ``results.json``, ``report.md`` (tables, the claims table with
 verdicts from :mod:`mecanum_twin.studies.reproduction.claims`, the ideal-versus-twin section) and PNG figures
@@ -29,7 +29,7 @@ from mecanum_twin.sim import outputs
 from mecanum_twin.io.errors import (EXIT_INCOMPLETE, EXIT_OK, PROG, count_arg, make_out_dir, parse_list, require_plant,
     seconds_arg)
 from mecanum_twin.io.errors import report_error as _error
-from mecanum_twin.sim.experiments import run_cases
+from mecanum_twin.sim.runner import run_cases
 from mecanum_twin.plants import PLANTS
 from mecanum_twin.io.progress import ProgressBar
 from mecanum_twin.studies.reproduction.cases import (LOAD_PAIR, MATRIX_METHODS, PATHS, SCENARIO_DIR, add_load_effects,
@@ -239,7 +239,7 @@ def _run_all(s: _Study) -> None:
     bar = None if args.quiet else ProgressBar("reproduce", delay=0.0)
     try:
         todo = cases + diag
-        s.rows = run_cases(todo, s.jobs, bar, load=load_study_case, row=case_row, order=cost_order(todo))
+        s.rows = run_cases(todo, s.jobs, load=load_study_case, row=case_row, order=cost_order(todo), progress=bar)
     finally:
         if bar is not None:
             bar.close()

@@ -1,5 +1,6 @@
 """A batch on several threads: its runs cut into contiguous parts, each part a batch of its own (its own
-blocks and :class:`~mecanum_twin.sim.loop.ClosedLoop`) on a thread of its own, all at once.
+blocks and :class:`~mecanum_twin.sim.loop.ClosedLoop`) on a thread of its own, all at once (the words *run*,
+*batch*, *part*, *chunk*: :mod:`mecanum_twin.sim.runner`, which spreads batches over processes).
 
 Only where every part runs compiled (:attr:`ClosedLoop.runs_compiled`): the compiled calls release the GIL,
 so the parts use the cores side by side; on the Python loop they would only wait for each other's GIL. A run's

@@ -199,84 +199,48 @@ def piece_error(got: np.ndarray, have: np.ndarray, m: np.ndarray, offset: bool) 
     return e
 
 
-def _chunk_residuals(log, cut: tuple, mask: dict, factor: dict, offsets: frozenset, plant: str, options,
-                     ps: list[Params]):
-    """One replay of the pieces ``cut`` of ``log`` for every parameter set: per set, the weighted residual in
-    piece-major order (:func:`part_residual`), and the engine time. The order depends on the pieces only, so
-    splitting the pieces over processes gives the same vector, bit for bit."""
+def _pieces_residuals(pt: _Part, cut: tuple, plant: str, options, ps: list[Params]):
+    """The task of the residual: one replay of the pieces ``cut`` of part ``pt`` for every parameter set: per
+    set, the weighted residual in piece-major order (:func:`part_residual`), and the engine time. The order
+    depends on the pieces only, so splitting the pieces over workers gives the same vector, bit for bit."""
     from mecanum_twin.logs.replay import predict
 
-    pt = _Part(log, tuple(cut), mask, factor, offsets)
-    pred = predict(with_pieces(log, cut), plant, ps, None, options)
+    pt = dataclasses.replace(pt, cut=tuple(cut))
+    pred = predict(with_pieces(pt.log, cut), plant, ps, None, options)
     if pred.interrupted:
         raise KeyboardInterrupt
     return [part_residual(pt, pred, k, cells_only=True)[2] for k in range(len(ps))], pred.engine_time_s
 
 
-_WORK: dict = {}
-
-
-def _worker_init(parts, plant, options) -> None:
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's: it stops waiting and writes
-    _WORK.update(parts=parts, plant=plant, options=options)
-
-
-def _worker(k: int, cut: tuple, ps: list[Params]):
-    pt = _WORK["parts"][k]
-    return _chunk_residuals(pt.log, cut, pt.mask, pt.factor, pt.offsets, _WORK["plant"], _WORK["options"], ps)
-
-
 class _Replays:
-    """The residual's replays: in this process, or with ``jobs > 1`` each log's pieces split into ``jobs``
-    contiguous chunks over a process pool (same vector: piece-major order). Counts replays and engine time."""
+    """The residual's replays through the runner (:class:`mecanum_twin.sim.runner.Runner`: here, or with
+    ``jobs > 1`` on a pool of processes): one task per contiguous group of a log's pieces, ``jobs`` groups per
+    log (same vector: piece-major order). Counts replays and engine time."""
 
     def __init__(self, plant: str, plant_options: dict | None, jobs: int = 1):
         self.plant, self.options, self.jobs = plant, plant_options, max(1, int(jobs))
         self.engine_s = 0.0
         self.calls = 0
-        self.pool = None
-        self.pool_parts: list | None = None
+        self.runner = None
 
     def close(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
-            self.pool = None
-
-    def _chunks(self, cut: tuple) -> list[tuple]:
-        n = min(self.jobs, len(cut))
-        bounds = np.linspace(0, len(cut), n + 1).round().astype(int)
-        return [tuple(cut[a:b]) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        if self.runner is not None:
+            self.runner.close()
+            self.runner = None
 
     def residuals(self, parts: list["_Part"], ps: list[Params]) -> list[np.ndarray]:
         """Per parameter set, the weighted residual over ``parts`` (logs in order, pieces in order)."""
-        if self.jobs == 1:
-            chunks = []
-            for pt in parts:
-                r, e = _chunk_residuals(pt.log, pt.cut, pt.mask, pt.factor, pt.offsets, self.plant, self.options, ps)
-                self.calls += 1
-                self.engine_s += e
-                chunks.append(r)
-        else:
-            if self.pool is None or self.pool_parts is not parts:
-                self.close()
-                import multiprocessing
-                from concurrent.futures import ProcessPoolExecutor
+        from mecanum_twin.sim.runner import Runner, contiguous
 
-                from mecanum_twin.sim.runner import limit_blas_threads
-
-                limit_blas_threads()
-                self.pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=multiprocessing.get_context(),
-                                                initializer=_worker_init, initargs=(parts, self.plant, self.options))
-                self.pool_parts = parts
-            futures = [self.pool.submit(_worker, k, c, ps) for k, pt in enumerate(parts) for c in self._chunks(pt.cut)]
-            chunks = []
-            for f in futures:
-                r, e = f.result()
-                self.calls += 1
-                self.engine_s += e
-                chunks.append(r)
+        if self.runner is None:
+            self.runner = Runner(self.jobs)
+        groups = [(pt, cut) for pt in parts for cut in contiguous(pt.cut, self.jobs)]
+        chunks = []
+        for r, e in self.runner.run_all(_pieces_residuals, [(j, (pt, cut, self.plant, self.options, ps))
+                                                            for j, (pt, cut) in enumerate(groups)]):
+            self.calls += 1
+            self.engine_s += e
+            chunks.append(r)
         return [np.concatenate([c[k] for c in chunks]) if chunks else np.zeros(0) for k in range(len(ps))]
 
 

@@ -1,6 +1,6 @@
 """The paper's Section 5 experiment matrix: which cases run, and what each worker returns.
 
-Cases run in batches on worker processes (:func:`mecanum_twin.sim.experiments.run_cases` with
+Cases run in batches on worker processes (:func:`mecanum_twin.sim.runner.run_cases` with
 :func:`load_study_case` and :func:`case_row`); each case's :class:`~.rows.CaseRow` holds the run's
 metrics, the figures the report needs beyond them (observer errors, steady-state voltage and chattering, slip,
 chassis height and tilt) and decimated series for the figures (plus the full-rate error of circle /
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mecanum_twin.data import SCENARIO_DIR
-from mecanum_twin.sim.experiments import Case, load_case
+from mecanum_twin.sim.runner import Case, load_case
 from mecanum_twin.sim.metrics import LAST_WINDOW_S, chattering_index, max_xy_error
 from mecanum_twin.plants import PLANTS
 from mecanum_twin.sim.scenario import METHODS, duration_overrides  # noqa: F401  (duration_overrides lives in scenario.py; reproduce imports it from here)
@@ -79,7 +79,7 @@ class StudyCase:
 
     @property
     def case(self) -> Case:
-        """The case for :mod:`mecanum_twin.sim.experiments`: the shipped scenario file and the overrides."""
+        """The case for :func:`mecanum_twin.sim.runner.run_cases`: the shipped scenario file and the overrides."""
         return Case(str(SCENARIO_DIR / f"{self.path}.toml"), self.method, self.plant, self.overrides, self.label)
 
 
@@ -110,7 +110,7 @@ def cost_order(cases: list[StudyCase]) -> list[int]:
 
 # ------------------------------------------------------------------ one case (worker process)
 def load_study_case(case: StudyCase):
-    """The scenario of a study case (the loader :func:`mecanum_twin.sim.experiments.run_cases` is given)."""
+    """The scenario of a study case (the loader :func:`mecanum_twin.sim.runner.run_cases` is given)."""
     return load_case(case.case)
 
 

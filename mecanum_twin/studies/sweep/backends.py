@@ -1,5 +1,5 @@
-"""What a sweep's batch is for the batch runner (:mod:`mecanum_twin.sim.runner`, which runs it here, on a local
-process pool or as Ray tasks).
+"""What a sweep's batch is for the runner (:mod:`mecanum_twin.sim.runner`, which runs it as a task here, on a
+local process pool or on Ray).
 
 A batch's items are ``(run id, scenario table)``: plain data, so a Ray worker on another machine needs
 the package installed, not the sweep's files. Each run's row is a record (:func:`.outputs.record`); a run
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from functools import partial
 
-from mecanum_twin.sim.runner import Job
+from mecanum_twin.sim.runner import Recipe
 from mecanum_twin.studies.sweep.outputs import record
 
 
@@ -33,6 +33,6 @@ def _reason(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def sweep_job(source: str) -> Job:
-    """The runner's job for the runs of a sweep file ``source`` (metrics only cross the processes)."""
-    return Job(load=partial(load_item, source), row=item_record, failed=item_error, keep=())
+def sweep_recipe(source: str) -> Recipe:
+    """The recipe of the batches of a sweep file ``source`` (metrics only cross the processes)."""
+    return Recipe(load=partial(load_item, source), row=item_record, failed=item_error, keep=())

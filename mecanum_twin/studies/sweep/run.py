@@ -18,8 +18,8 @@ from mecanum_twin.io import files as run_outputs
 from mecanum_twin.io.progress import ProgressBar
 from mecanum_twin.studies.sweep import outputs as so
 from mecanum_twin.io.errors import check_count, make_out_dir, require_plant
-from mecanum_twin.sim.runner import RAY_MAX_RETRIES, BatchLost, Runner, check_backend
-from mecanum_twin.studies.sweep.backends import sweep_job
+from mecanum_twin.sim.runner import RAY_MAX_RETRIES, Runner, TaskLost, check_backend, run_batch
+from mecanum_twin.studies.sweep.backends import sweep_recipe
 from mecanum_twin.studies.sweep.expand import Plan, cost_order, expand
 from mecanum_twin.studies.sweep.spec import Sweep, SweepError, load_sweep
 
@@ -160,9 +160,10 @@ def _run_batches(s: _Session, runner: Runner, todo: list[int], progress: bool, o
     """Run the batches ``todo``, each written to its part file as it finishes; then, however the stream ends
     (done, batches lost, Ctrl-C, an error), write the sweep's files from what is on disk."""
     plan = s.plan
-    payloads = [(b, [(rid, plan.runs[rid].raw) for rid in plan.batches[b]]) for b in todo]
-    stream = runner.run(sweep_job(plan.source), payloads)
-    bar = _Bar(s.sweep.name, sum(len(p[1]) for p in payloads), len(s.records), len(plan.runs)) if progress else None
+    recipe = sweep_recipe(plan.source)
+    tasks = [(b, (recipe, [(rid, plan.runs[rid].raw) for rid in plan.batches[b]])) for b in todo]
+    stream = runner.run(run_batch, tasks)
+    bar = _Bar(s.sweep.name, sum(len(plan.batches[b]) for b in todo), len(s.records), len(plan.runs)) if progress else None
     t0 = time.perf_counter()
     try:
         with closing(stream):
@@ -184,7 +185,7 @@ def _run_batches(s: _Session, runner: Runner, todo: list[int], progress: bool, o
 def _keep_batch(s: _Session, b: int, out_b) -> bool:
     """One batch back from the runner: its part file written and its records kept; False (nothing kept) for a
     batch lost (noted in ``s.lost``) or one that Ctrl-C stopped (not a result: its runs stay missing)."""
-    if isinstance(out_b, BatchLost):
+    if isinstance(out_b, TaskLost):
         s.lost.append((b, out_b.why))
         return False
     if out_b.interrupted:

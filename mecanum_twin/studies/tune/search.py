@@ -1,6 +1,6 @@
 """The search: :func:`scipy.optimize.differential_evolution` with ``vectorized=True``, so each generation's
 whole population x the tuning scenarios is one :func:`mecanum_twin.simulate_batch` call (split over
-``jobs`` processes or Ray's CPUs by the batch runner, in order, so the numbers do not depend on ``jobs``).
+``jobs`` processes or Ray's CPUs by the runner, in order, so the numbers do not depend on ``jobs``).
 
 DE works on the unit cube; :class:`~mecanum_twin.studies.tune.spec.Space` maps it to gains (linear or log). The
 initial population is a Latin hypercube drawn from the tune's seed, with the base scenario's gains as its
@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mecanum_twin.io.progress import ProgressBar
-from mecanum_twin.sim.runner import Job, LostError
-from mecanum_twin.sim.runner import Runner as BatchRunner
+from mecanum_twin.sim.runner import LostError, Recipe, contiguous, run_batch
+from mecanum_twin.sim.runner import Runner as TaskRunner
 from mecanum_twin.sim.scenario import load_scenario
 from mecanum_twin.studies.tune.objective import RunScore, aggregate, score_run
 from mecanum_twin.studies.tune.spec import RunSpec, TuneError, TuneSpec, run_overrides
@@ -38,28 +38,26 @@ def item_row(item, sc, res) -> dict:
 
 # Each ``(scenario path, overrides)`` loaded in the worker, metrics only; a diverging candidate overflows on its
 # way out: expected (penalized), so numpy's warnings are off.
-TUNE_JOB = Job(load=load_item, row=item_row, keep=(), quiet_fp=True)
+TUNE_RECIPE = Recipe(load=load_item, row=item_row, keep=(), quiet_fp=True)
 
 
 class Runner:
-    """Runs lists of ``(path, overrides)`` through the batch runner (:class:`mecanum_twin.sim.runner.Runner`: here,
-    ``jobs`` local processes, or Ray): contiguous chunks, one batch each, results in the order given (so
+    """Runs lists of ``(path, overrides)`` through the runner (:class:`mecanum_twin.sim.runner.Runner`: here,
+    ``jobs`` local processes, or Ray): contiguous slices, one batch task each, results in the order given (so
     ``jobs`` changes the speed, never the numbers). Ctrl-C (a run that came back interrupted) raises
     ``KeyboardInterrupt``: a generation is whole or not at all."""
 
     def __init__(self, jobs: int = 1, progress: bool = False, backend: str = "local", address: str | None = None):
-        self.runner = BatchRunner(jobs, backend, address)
+        self.runner = TaskRunner(jobs, backend, address)
         self.progress = progress        # a progress bar on stderr for in-process batches
 
     def run(self, items: list[tuple[str, dict]], label: str = "batch") -> list[dict]:
         if not items:
             return []
-        n = min(self.runner.workers, len(items))
-        bounds = np.linspace(0, len(items), n + 1).round().astype(int)
-        batches = [(k, items[a:b]) for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:]))]
+        tasks = [(k, (TUNE_RECIPE, part)) for k, part in enumerate(contiguous(items, self.runner.workers))]
         bar = (lambda key: ProgressBar(f"  {label}")) if self.progress else None
         try:
-            outs = self.runner.run_all(TUNE_JOB, batches, bar)
+            outs = self.runner.run_all(run_batch, tasks, bar)
         except LostError as exc:
             raise TuneError(f"--backend {self.runner.backend}: {label}: {exc}; rerun with --resume") from None
         return [row for out in outs for row in out.rows]
