@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 
 import pytest
 
@@ -11,7 +12,7 @@ from mecanum_twin.cli import main as cli
 from mecanum_twin.sim import runner
 from mecanum_twin.data import SCENARIO_DIR
 from mecanum_twin.sim import simulate
-from mecanum_twin.sim.runner import BatchOut, Recipe, Runner, run_batch
+from mecanum_twin.sim.runner import BatchOut, LostError, Recipe, Runner, TaskLost, run_batch
 from mecanum_twin.sim.scenario import load_scenario
 from mecanum_twin.studies.sweep import run_sweep
 from mecanum_twin.studies.sweep.spec import MAX_BATCH, MIN_BATCHES
@@ -114,6 +115,29 @@ def test_a_batch_function_sees_the_runs_interrupted_by_status():
 
     out = runner._out(Recipe(load=None, row=lambda it, sc, res: res.status), [("a", None, Res())])
     assert out == BatchOut(["interrupted"], True)
+
+
+def _square_where(x):
+    return x * x, os.getpid()
+
+
+def _dies_at_one(x):
+    if x == 1:
+        os._exit(1)          # a worker that dies (an OOM kill, a crash in a library)
+    return x
+
+
+def test_any_task_function_runs_on_the_pool_and_comes_back_in_order():
+    """A task is any module-level function: its values in the order given, computed in the pool's workers; a
+    worker that dies is a lost task (run) or a LostError (run_all), not a hang."""
+    with Runner(2) as r:
+        got = r.run_all(_square_where, [(k, (k,)) for k in range(6)])
+    assert [v for v, _ in got] == [k * k for k in range(6)] and os.getpid() not in {pid for _, pid in got}
+    with Runner(2) as r:
+        out = dict(r.run(_dies_at_one, [(k, (k,)) for k in range(3)]))
+    assert isinstance(out[1], TaskLost) and "worker process died" in out[1].why
+    with Runner(2) as r, pytest.raises(LostError, match="worker process died"):
+        r.run_all(_dies_at_one, [(k, (k,)) for k in range(3)])
 
 
 def test_tune_on_ray_gives_the_history_of_local_processes(tmp_path):

@@ -32,7 +32,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--params", metavar="FILE.toml", default=None,
                    help="the nominal parameters: a [plant_params] table (default Table 1's)")
     p.add_argument("--jobs", type=count_arg, default=1, metavar="N",
-                   help="processes to split each batch's replays over (each log's pieces in N chunks; the same "
+                   help="processes to split each batch's replays over (each log's pieces in N groups; the same "
                         "result for any N; default 1)")
     p.add_argument("--topics", metavar="MAP.toml", default=None, help="the LOGs are ROS 2 bags read through this map")
     p.add_argument("--out", default="identify", metavar="DIR", help="output directory (default ./identify)")

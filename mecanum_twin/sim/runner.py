@@ -17,6 +17,11 @@ The words, as the package uses them:
 * a *worker*: where a task executes: this process, a process of the local pool, or a Ray task; ``jobs``: how
   many (the commands' ``--jobs``).
 
+What runs each, from the smallest: ``ClosedLoop.run_chunks`` (a run's chunks, :mod:`mecanum_twin.sim.loop`),
+``run_parts`` (a batch's parts, :mod:`mecanum_twin.sim.threads`), ``simulate_batch`` (a batch,
+:mod:`mecanum_twin.sim.simulate`), :func:`run_batch` (a batch as a task), :meth:`Runner.run` and
+:meth:`Runner.run_all` (tasks on the workers), :func:`run_cases` (cases).
+
 :meth:`Runner.run` yields ``(key, value)`` for every ``(key, args)`` task as it finishes, in any order (a
 :class:`TaskLost` for one that did not come back: a worker that died, a Ray task given up after its retries);
 :meth:`Runner.run_all` gives the values in the order given. A task's value does not depend on its worker, and

@@ -235,13 +235,13 @@ class _Replays:
         if self.runner is None:
             self.runner = Runner(self.jobs)
         groups = [(pt, cut) for pt in parts for cut in contiguous(pt.cut, self.jobs)]
-        chunks = []
+        per_group = []
         for r, e in self.runner.run_all(_pieces_residuals, [(j, (pt, cut, self.plant, self.options, ps))
                                                             for j, (pt, cut) in enumerate(groups)]):
             self.calls += 1
             self.engine_s += e
-            chunks.append(r)
-        return [np.concatenate([c[k] for c in chunks]) if chunks else np.zeros(0) for k in range(len(ps))]
+            per_group.append(r)
+        return [np.concatenate([g[k] for g in per_group]) if per_group else np.zeros(0) for k in range(len(ps))]
 
 
 def _residual_fn(parts: list[_Part], replay: _Replays) -> Callable[[list[Params]], list[np.ndarray]]:
@@ -404,7 +404,7 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
                   jobs: int = 1) -> IdentifyResult:
     """Identify ``spec``'s parameters from ``logs`` (:class:`~mecanum_twin.io.logfile.Log`) on ``plant``
     (default the spec's), nominal ``base``; validated on ``validate`` logs, else on held-out pieces. ``jobs``:
-    processes the fit's replays are split over (each log's pieces in contiguous chunks, the residual in
+    processes the fit's replays are split over (each log's pieces in contiguous groups, the residual in
     piece-major order: the same result, bit for bit, for any number; the validation runs here). A
     KeyboardInterrupt during the fit gives the best estimate so far (status ``"interrupted"``); one during the
     validation leaves it None."""

@@ -19,7 +19,7 @@ from mecanum_twin.io.progress import ProgressBar
 from mecanum_twin.studies.sweep import outputs as so
 from mecanum_twin.io.errors import check_count, make_out_dir, require_plant
 from mecanum_twin.sim.runner import RAY_MAX_RETRIES, Runner, TaskLost, check_backend, run_batch
-from mecanum_twin.studies.sweep.backends import sweep_recipe
+from mecanum_twin.studies.sweep.recipe import sweep_recipe
 from mecanum_twin.studies.sweep.expand import Plan, cost_order, expand
 from mecanum_twin.studies.sweep.spec import Sweep, SweepError, load_sweep
 
