@@ -28,8 +28,8 @@ What runs each, from the smallest: ``ClosedLoop.run_chunks`` (a run's chunks, :m
 batched runs give the numbers the runs give alone, so where a task runs changes the speed, never the results.
 
 Ctrl-C (:meth:`Runner.run`): the tasks running stop where they are and their values still come (a batch's runs
-marked ``interrupted``, with what they computed; on Ray, running tasks are cancelled and their values lost),
-tasks not started never run, then ``KeyboardInterrupt`` is raised. A value that comes back ``interrupted``
+marked ``interrupted``, with what they computed; a task that raises on Ctrl-C gives none; on Ray, running tasks
+are cancelled and their values lost), tasks not started never run, then ``KeyboardInterrupt`` is raised. A value that comes back ``interrupted``
 (Ctrl-C reached a batch's loop) stops the runner the same way. (A Ctrl-C that lands in the caller's own code,
 between two values, closes the generator instead: the workers are stopped and the tasks still running are lost.)
 """
@@ -294,10 +294,9 @@ class Runner:
         given to it as ``progress=`` and closed when it ends."""
         tasks = list(tasks)
         if self._ray is not None:
-            return self._stopping(self._ray.map(_ray_task, [(k, (fn, args)) for k, args in tasks],
-                                                self.ray_retries))
+            return _stopping(self._ray.map(_ray_task, [(k, (fn, args)) for k, args in tasks], self.ray_retries))
         if min(self.jobs, len(tasks)) <= 1:
-            return self._here(fn, tasks, bar)
+            return _stopping(_here(fn, tasks, bar))
         return self._pooled(fn, tasks)
 
     def run_all(self, fn: Callable, tasks: Sequence[tuple], bar: Callable | None = None) -> list:
@@ -310,29 +309,7 @@ class Runner:
             got[k] = out
         return [got[k] for k, _ in tasks]
 
-    # ---------------------------------------------------------------- where tasks run
-    @staticmethod
-    def _here(fn, tasks, bar):
-        for key, args in tasks:
-            b = bar(key) if bar is not None else None
-            try:
-                out = fn(*args) if b is None else fn(*args, progress=b)
-            finally:
-                if b is not None:
-                    b.close()
-            yield key, out
-            if getattr(out, "interrupted", False):   # the loop caught Ctrl-C: the batch ended early; stop here
-                raise KeyboardInterrupt
-
-    @staticmethod
-    def _stopping(stream):
-        """Ray's stream, stopped (KeyboardInterrupt) after a value that came back interrupted."""
-        with closing(stream):
-            for key, out in stream:
-                yield key, out
-                if getattr(out, "interrupted", False):
-                    raise KeyboardInterrupt
-
+    # ---------------------------------------------------------------- the pool
     def _open_pool(self):
         if self._pool is None:
             self._saved = _limit_blas_threads()
@@ -415,6 +392,27 @@ class Runner:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+def _here(fn, tasks, bar):
+    for key, args in tasks:
+        b = bar(key) if bar is not None else None
+        try:
+            out = fn(*args) if b is None else fn(*args, progress=b)
+        finally:
+            if b is not None:
+                b.close()
+        yield key, out
+
+
+def _stopping(stream):
+    """``stream``, stopped (KeyboardInterrupt) after a value that came back interrupted (the loop caught Ctrl-C:
+    the batch ended early)."""
+    with closing(stream):
+        for key, out in stream:
+            yield key, out
+            if getattr(out, "interrupted", False):
+                raise KeyboardInterrupt
 
 
 def _result(f):
@@ -505,15 +503,14 @@ def run_cases(cases: Sequence, jobs: int | None = None, *, load: Callable | None
     Ctrl-C: the batches running stop where they are and their rows still reach ``on_row`` (runs marked
     interrupted, with what they computed); batches not started never run; then ``KeyboardInterrupt`` is raised
     (:class:`Runner`'s rule). A batch lost with its worker raises :class:`LostError`."""
-    jobs = jobs or os.cpu_count() or 1
     order = list(range(len(cases))) if order is None else list(order)
     items = [(cases[i], cases[i] if load is None else load(cases[i])) for i in order]
-    plan = plan_batches([sc for _, sc in items], jobs)
     recipe = Recipe(load=itemgetter(1), row=partial(_pair_row, row), keep=None if keep_series else ())
-    tasks = [(tuple(idx), (recipe, [items[p] for p in idx])) for idx in plan]
     rows: list = [None] * len(cases)
     done = 0
     with Runner(jobs) as runner:
+        tasks = [(tuple(idx), (recipe, [items[p] for p in idx]))
+                 for idx in plan_batches([sc for _, sc in items], runner.jobs)]
         for idx, out in runner.run(run_batch, tasks, bar and (lambda idx: bar([order[p] for p in idx]))):
             if isinstance(out, TaskLost):
                 raise LostError(f"a batch was lost: {out.why}")
