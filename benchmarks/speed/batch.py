@@ -1,7 +1,7 @@
 """Many runs at once: the batched loop against runs one at a time, and the twin's batch against its bare engine.
 
 Ideal model: ``runs`` circles (RSTSM-HGO, disturbance 26), each with its own plant ``m_1`` drawn uniformly
-within +/-20 % (seeded; the controller keeps the nominal 7 kg), through ``mecanum_twin.sim.experiments.run_cases``
+within +/-20 % (seeded; the controller keeps the nominal 7 kg), through ``mecanum_twin.sim.runner.run_cases``
 (batches on ``jobs`` processes, metrics only): wall time (target < 20 s for 1000 x 40 s on 2 cores), runs per
 second, scaling from 1 to ``jobs`` workers, the peak RSS of a worker (target < 2 GB), and the ratio to ``alone``
 of the same runs each simulated alone, one at a time (the pre-batch path).
@@ -24,7 +24,7 @@ from benchmarks.speed.twin import cruise_voltages, least
 from benchmarks.timer import best_of, rounds
 from mecanum_twin.data import SCENARIO_DIR
 from mecanum_twin.plants.mujoco.plant import MujocoPlant
-from mecanum_twin.sim.experiments import Case, load_case, run_cases
+from mecanum_twin.sim.runner import Case, load_case, run_cases
 from mecanum_twin.sim.scenario import load_scenario
 from mecanum_twin.sim.simulate import simulate, simulate_batch
 

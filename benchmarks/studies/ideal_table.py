@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from benchmarks.timer import best_of
 from mecanum_twin.data import SCENARIO_DIR
-from mecanum_twin.sim.experiments import Case, run_cases
+from mecanum_twin.sim.runner import Case, run_cases
 from mecanum_twin.sim.metrics import LAST_WINDOW_S, max_xy_error
 
 METHODS = ["pid", "stsm-hosmo", "rstsm-hosmo", "rstsm-hgo"]
