@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import io
 import os
 import re
 import secrets
@@ -52,6 +53,14 @@ def atomic_write(path: str | os.PathLike, data: str | bytes) -> None:
         tmp.unlink(missing_ok=True)
         raise
 
+
+
+def write_png(path: str | os.PathLike, fig, dpi: int) -> Path:
+    """A matplotlib ``Figure`` as a PNG at ``path``, written whole or not at all (:func:`atomic_write`)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=dpi, format="png")
+    atomic_write(path, buf.getvalue())
+    return Path(path)
 
 def check_writable(path: str | os.PathLike) -> None:
     """Raise ``OSError`` unless a file can be written at ``path`` the way :func:`atomic_write` does it

@@ -16,12 +16,12 @@ matplotlib is the optional extra ``report`` and is imported only here, when a fi
 """
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from mecanum_twin.io.files import write_png
 from mecanum_twin.io.logfile import UNITS
 from mecanum_twin.logs.replay import SIGNALS, logged
 from mecanum_twin.studies.identify.run import GROUP_NAMES, IdentifyResult, part_predictions, part_residual, part_series
@@ -161,15 +161,6 @@ def _by_piece(d: dict[str, np.ndarray], mean_s: float | None = None) -> list[tup
     return segs if mean_s is None else [(t, _moving_mean(t, v, mean_s)) for t, v in segs]
 
 
-def _png(fig, path: Path) -> Path:
-    from mecanum_twin.io.files import atomic_write
-
-    buf = io.BytesIO()
-    fig.savefig(buf, dpi=DPI, format="png")
-    atomic_write(path, buf.getvalue())
-    return path
-
-
 def _source_marks(ax, data: ReportData, label: bool) -> None:
     rp = data.pieces
     if len(data.offsets) < 2:
@@ -213,7 +204,7 @@ def residuals(data: ReportData, out: Path) -> Path:
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
         _source_marks(ax, data, ax is axs[0])
     axs[-1].set_xlabel("t [s]" + (" (logs one after the other)" if len(data.offsets) > 1 else ""))
-    return _png(fig, out)
+    return write_png(out, fig, DPI)
 
 
 def _back_to_back(parts, preds) -> tuple[list, list]:
@@ -283,7 +274,7 @@ def predicted(data: ReportData, out: Path) -> Path:
         axs[-1, 1].set_xlabel("[s]")
     fig.legend(*axs[0, 0].get_legend_handles_labels(), loc="lower center", ncol=3, fontsize=8)
     axs[-1, 0].set_xlabel(f"time in the {what.split(' (')[0]}, back to back [s]")
-    return _png(fig, out)
+    return write_png(out, fig, DPI)
 
 
 def convergence(res: IdentifyResult, out: Path) -> Path:
@@ -332,7 +323,7 @@ def convergence(res: IdentifyResult, out: Path) -> Path:
     ax.set_title(f"Convergence: {len(idf.rounds)} round(s), status {idf.status}", fontsize=10)
     ax.grid(True, which="major", alpha=0.3)
     fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=4, fontsize=8)
-    return _png(fig, out)
+    return write_png(out, fig, DPI)
 
 
 def draw(data: ReportData | None, res: IdentifyResult, out_dir: Path) -> list[Path]:

@@ -9,11 +9,11 @@ Input: ``series[(path, method, plant)]``, the decimated arrays of :func:`mecanum
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
+from mecanum_twin.io.files import write_png
 from mecanum_twin.blocks.methods import PRESETS
 
 INSTALL_HINT = "pip install 'mecanum-twin[report]' (or: pip install 'matplotlib>=3.8')"
@@ -49,17 +49,6 @@ def _grid(plants, nrows, title, height=2.6, width=6.0, sharey="row"):
         axs[0, j].set_title(PLANT_TITLES.get(pl, pl))
         axs[-1, j].set_xlabel("t [s]")
     return fig, axs
-
-
-def _save(fig, path: Path) -> Path:
-    """Write the PNG next to its final name, then rename: an interrupted report never leaves half a figure."""
-    tmp = path.with_name(f".{path.name}.part")
-    try:
-        fig.savefig(tmp, dpi=DPI, format="png")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
 
 
 def _methods(series, path, plant):
@@ -102,7 +91,7 @@ def paths(series, plants, path, title, out: Path) -> Path:
         axs[1, j].set_ylim(lo[1] - pad, hi[1] + pad)
         axs[1, j].set_title("start (first second)", fontsize=9)
     _legend(axs)
-    return _save(fig, out)
+    return write_png(out, fig, DPI)
 
 
 # ------------------------------------------------------------------ Figs. 6, 12: tracking errors
@@ -121,7 +110,7 @@ def errors(series, plants, path, title, out: Path, event_time=None) -> Path:
             if event_time is not None:
                 axs[i, j].axvline(event_time, color="k", lw=0.8, ls=":")
     _legend(axs)
-    return _save(fig, out)
+    return write_png(out, fig, DPI)
 
 
 # ------------------------------------------------------------------ Fig. 7: sliding surfaces
@@ -140,7 +129,7 @@ def surfaces(series, plants, out: Path, path="circle") -> Path:
             axs[i, j].set_ylabel(f"|s_{i + 1}|")
             axs[i, j].grid(True, alpha=0.3)
     _legend(axs)
-    return _save(fig, out)
+    return write_png(out, fig, DPI)
 
 
 # ------------------------------------------------------------------ Figs. 8, 13: c_hat
@@ -160,7 +149,7 @@ def c_hat(series, plants, path, title, out: Path, event_time=None) -> Path:
             if event_time is not None:
                 axs[i, j].axvline(event_time, color="k", lw=0.8, ls=":")
     _legend(axs)
-    return _save(fig, out)
+    return write_png(out, fig, DPI)
 
 
 # ------------------------------------------------------------------ Fig. 9: observers
@@ -193,7 +182,7 @@ def observers(series, plants, out: Path, path="circle") -> Path:
             a.grid(True, alpha=0.3)
     _legend(axs)
     _legend(axs, 3)
-    return _save(fig, out)
+    return write_png(out, fig, DPI)
 
 
 # ------------------------------------------------------------------ Fig. 10: control inputs
@@ -224,7 +213,7 @@ def _envelope_rows(series, plants, path, key, ncomp, title, ylabel, out: Path, t
             ax.set_ylabel(ylabel)
             ax.grid(True, alpha=0.3)
     _legend(axs, fontsize=6, loc="lower left", ncol=ncomp)
-    return _save(fig, out)
+    return write_png(out, fig, DPI)
 
 
 def voltages(series, plants, out: Path, path="circle") -> Path:
@@ -249,7 +238,7 @@ def slip(series, plants, out: Path, path="circle") -> Path | None:
     ax.set_ylabel("slip [m/s]")
     ax.grid(True, alpha=0.3)
     _legend(axs)
-    return _save(fig, out)
+    return write_png(out, fig, DPI)
 
 
 # ------------------------------------------------------------------ all of them

@@ -15,7 +15,7 @@ from mecanum_twin.studies.reproduction.rows import CaseRow, Meta
 W = f"{LAST_WINDOW_S:g} s"
 
 
-def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
+def md_table(header: list[str], rows: list[list[str]]) -> list[str]:
     esc = [[str(c).replace("|", "\\|") for c in r] for r in rows]
     return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in esc]
 
@@ -102,14 +102,14 @@ class Report:
              "Each verdict is computed from the measured numbers by the rule named in the table (rules below, "
              "`mecanum_twin/studies/reproduction/claims.py`); nothing is set by hand.", ""]
         head = ["#", "claim (Section 5)"] + [f"{p}" for p in self.plants]
-        L += _md_table(head, [[c.id, c.text] + [oc[p][c.id].verdict for p in self.plants] for c in CLAIMS])
+        L += md_table(head, [[c.id, c.text] + [oc[p][c.id].verdict for p in self.plants] for c in CLAIMS])
         L += ["", "### Measured figures and why", ""]
         rows = []
         for c in CLAIMS:
             for i, p in enumerate(self.plants):
                 o = oc[p][c.id]
                 rows.append([c.id if i == 0 else "", c.text if i == 0 else "", p, o.measured, f"**{o.verdict}**", o.why])
-        L += _md_table(["#", "claim", "plant", "measured", "verdict", "why"], rows)
+        L += md_table(["#", "claim", "plant", "measured", "verdict", "why"], rows)
         if "ideal" in oc and "mujoco" in oc:
             broken = twin_breaks(oc["ideal"], oc["mujoco"])
             gained = twin_only(oc["ideal"], oc["mujoco"])
@@ -151,7 +151,7 @@ class Report:
                                  f"{m['peak_voltage_V']:.0f} ({f.peak_voltage_last_10s_V:.0f})",
                                  f"{m['control_effort_Vs']:.0f}", f"{f.chattering_last_10s_V:.3g}",
                                  f"{math.hypot(ve[0], ve[1]):.1e}", f"{m['realtime_factor']:.1f}"])
-            L += [f"### {PATH_TITLES.get(path, path)}", ""] + _md_table(head, rows) + [""]
+            L += [f"### {PATH_TITLES.get(path, path)}", ""] + md_table(head, rows) + [""]
         return L
 
     def load_section(self) -> list[str]:
@@ -174,7 +174,7 @@ class Report:
                 f"`circle_load` against `circle` (the same scenario without the load), over the {w:g} s after the "
                 f"step at {t_l:g} s: max position error without and with the load, the load's effect "
                 "max |e_load - e_circle|, the same difference before the step (0: the runs are identical until "
-                "then), and how far c_hat moves against the no-load run.", ""] + _md_table(
+                "then), and how far c_hat moves against the no-load run.", ""] + md_table(
             ["method", "plant", "max e, no load [m]", "max e, load [m]", "load effect [m]", "difference before [m]",
              "c_hat change"], rows) + [""]
 
@@ -208,7 +208,7 @@ class Report:
                              f"{i.figures.peak_voltage_last_10s_V:.0f} / {f.peak_voltage_last_10s_V:.0f}",
                              f"{1e6 * _nan(f.chassis_height_ptp_last_10s_m):.1f}",
                              f"{_nan(f.tilt_max_last_10s_deg):.2g}"])
-        L += _md_table(head, rows) + [""]
+        L += md_table(head, rows) + [""]
         L += self.diagnostics_table()
         L += ["### What causes the difference (measured)", ""]
         L += causes.causes(self.rows, self.paths, self.methods)
@@ -232,7 +232,7 @@ class Report:
         if all(c == "-" for r in rows for c in r[3:]):
             return []
         return ["Diagnostic variants on the circle (one thing changed each; accuracy figure [m]): "
-                + "; ".join(f"*{k}*: {v.title}" for k, v in VARIANTS.items() if k != "noC") + ".", ""] + _md_table(
+                + "; ".join(f"*{k}*: {v.title}" for k, v in VARIANTS.items() if k != "noC") + ".", ""] + md_table(
             ["method", "ideal", "twin", "twin, 24 rollers", "twin, 0.25 ms step", f"ideal, {SUPPLY_V:g} V supply",
              f"twin, {SUPPLY_V:g} V supply", "twin slip p99, 10 / 24 rollers [mm/s]"], rows) + [""]
 

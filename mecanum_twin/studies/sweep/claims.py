@@ -19,7 +19,8 @@ from pathlib import Path
 
 from mecanum_twin.studies.reproduction.claims import CLAIMS, HOLDS, NA, NOT, PART, evaluate
 from mecanum_twin.studies.reproduction.rows import CaseRow, Figures
-from mecanum_twin.studies.reproduction.report import _md_table as format_md_table   # the report's own table writer
+from mecanum_twin.io.files import write_png
+from mecanum_twin.studies.reproduction.report import md_table   # the report's own table writer
 
 SHORT_VERDICT = {HOLDS: "holds", PART: "part", NOT: "no", NA: "n/a"}
 _TEXT = {"run", "point", "draw", "method", "plant", "seed", "status", "reason"}
@@ -130,7 +131,7 @@ def claims_markdown(reg: ClaimRegions) -> str:
     head = ["plant", *reg.keys, *reg.measurable]
     rows = [[plant, *(vals[k] for k in reg.keys), *(_cell(reg, c, i) for c in reg.measurable)]
             for i, (plant, _, vals) in enumerate(reg.points)]
-    lines += ["", *format_md_table(head, rows), "",
+    lines += ["", *md_table(head, rows), "",
               "holds / part / no: the claim's verdict (holds, holds only in part, does not hold); with Monte Carlo "
               "draws, the share of draws where it holds."]
     return "\n".join(lines) + "\n"
@@ -162,7 +163,7 @@ def heatmaps(reg: ClaimRegions, out: str | Path) -> list[Path]:
 
     import numpy as np
 
-    from mecanum_twin.studies.reproduction.figures import _save, require_matplotlib
+    from mecanum_twin.studies.reproduction.figures import DPI, require_matplotlib
 
     Figure = require_matplotlib()
     out = Path(out)
@@ -204,5 +205,5 @@ def heatmaps(reg: ClaimRegions, out: str | Path) -> list[Path]:
             ax.set_axis_off()
         if im is not None:
             fig.colorbar(im, ax=axs, shrink=0.8, label="holds")
-        paths.append(_save(fig, out / f"claim_{cid}.png"))
+        paths.append(write_png(out / f"claim_{cid}.png", fig, DPI))
     return paths
