@@ -33,12 +33,15 @@ def warn(message: str) -> None:
     print(f"{PROG}: {message}", file=sys.stderr)
 
 
-def _choice_problem(value: str, allowed) -> str | None:
-    return None if value in allowed else f"unknown value {value!r}; allowed: {', '.join(allowed)}"
+def choice_problem(v, allowed) -> str | None:
+    """What is wrong with ``v`` as one of ``allowed`` (the one wording of a file's keys and the command line's
+    options), or None."""
+    return None if v in allowed else f"unknown value {v!r}; allowed: {', '.join(str(a) for a in allowed)}"
 
 
 def check_choice(option: str, value: str, allowed) -> str:
-    problem = _choice_problem(value, allowed)
+    """``value`` of the command-line ``option`` if it is one of ``allowed``, else a :class:`UsageError`."""
+    problem = choice_problem(value, allowed)
     if problem:
         raise UsageError(f"{option}: {problem}")
     return value
@@ -95,7 +98,7 @@ def seconds_arg(text: str) -> float:
 def choice_arg(allowed):
     """argparse ``type`` of an option with a fixed set of values (the one-line error lists them)."""
     def parse(text: str) -> str:
-        problem = _choice_problem(text, allowed)
+        problem = choice_problem(text, allowed)
         if problem:
             raise argparse.ArgumentTypeError(problem)
         return text

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mecanum_twin.io.errors import choice_problem
 from mecanum_twin.io.files import NAME_RE
 
 # The most runs a sweep or a tune may plan (``max_runs=`` of load_sweep / expand / load_tune raises it, e.g. for
@@ -151,8 +152,9 @@ def check_name(error, src, key, v) -> str:
 
 def check_choice(error: type[InputError], src, key, v, allowed):
     """``v`` if it is one of ``allowed``, else a one-line ``error``."""
-    if v not in allowed:
-        raise error(f"{src}: {key}: unknown value {v!r}; allowed: {', '.join(str(a) for a in allowed)}")
+    problem = choice_problem(v, allowed)
+    if problem:
+        raise error(f"{src}: {key}: {problem}")
     return v
 
 
