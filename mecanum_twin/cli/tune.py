@@ -25,7 +25,7 @@ from mecanum_twin.sim.scenario import ScenarioError, load_scenario
 from mecanum_twin.studies.tune import checks as checks_mod
 from mecanum_twin.studies.tune import report
 from mecanum_twin.studies.tune.objective import describe
-from mecanum_twin.studies.tune.search import Runner, run_search
+from mecanum_twin.studies.tune.search import Evaluator, run_search
 from mecanum_twin.studies.tune.spec import TuneError, TuneSpec, load_tune, run_overrides
 
 from mecanum_twin.io.errors import (EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, count_arg, make_out_dir, require_plant,
@@ -184,7 +184,7 @@ def _search_and_check(t: _Tune, previous) -> bool:
         t.say(f"  generation {o.generations}/{spec.generations}: best objective {o.best.objective:.4g} "
               f"({len(o.candidates)} candidates, {time.perf_counter() - t.t0:.1f} s)")
 
-    with Runner(args.jobs, progress=not args.quiet, backend=args.backend, address=args.address) as runner:
+    with Evaluator(args.jobs, progress=not args.quiet, backend=args.backend, address=args.address) as runner:
         t.where = _where(args.backend, runner.runner.workers)
         try:
             t.outcome = run_search(spec, runner, previous=previous, on_generation=on_generation,

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from mecanum_twin.plants import PLANTS
 from mecanum_twin.sim.scenario import load_scenario
 from mecanum_twin.studies.tune.objective import RunScore, aggregate
-from mecanum_twin.studies.tune.search import Runner, score_items
+from mecanum_twin.studies.tune.search import Evaluator, score_items
 from mecanum_twin.studies.tune.spec import RunSpec, TuneSpec, run_overrides
 
 
@@ -86,7 +86,7 @@ def plan(spec: TuneSpec, duration: float | None = None) -> list[CheckResult]:
     return checks
 
 
-def run_checks(spec: TuneSpec, tuned: dict, runner: Runner, duration: float | None = None,
+def run_checks(spec: TuneSpec, tuned: dict, runner: Evaluator, duration: float | None = None,
                progress=None) -> list[CheckResult]:
     """Run every planned check with the default gains (``{}``) and the ``tuned`` param overrides; each check
     is one batch. ``progress(check)`` after each."""

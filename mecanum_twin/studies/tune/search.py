@@ -19,7 +19,7 @@ import numpy as np
 
 from mecanum_twin.io.progress import ProgressBar
 from mecanum_twin.sim.runner import LostError, Recipe, contiguous, run_batch
-from mecanum_twin.sim.runner import Runner as TaskRunner
+from mecanum_twin.sim.runner import Runner
 from mecanum_twin.sim.scenario import load_scenario
 from mecanum_twin.studies.tune.objective import RunScore, aggregate, score_run
 from mecanum_twin.studies.tune.spec import RunSpec, TuneError, TuneSpec, run_overrides
@@ -41,14 +41,14 @@ def item_row(item, sc, res) -> dict:
 TUNE_RECIPE = Recipe(load=load_item, row=item_row, keep=(), quiet_fp=True)
 
 
-class Runner:
+class Evaluator:
     """Runs lists of ``(path, overrides)`` through the runner (:class:`mecanum_twin.sim.runner.Runner`: here,
     ``jobs`` local processes, or Ray): contiguous slices, one batch task each, results in the order given (so
     ``jobs`` changes the speed, never the numbers). Ctrl-C (a run that came back interrupted) raises
     ``KeyboardInterrupt``: a generation is whole or not at all."""
 
     def __init__(self, jobs: int = 1, progress: bool = False, backend: str = "local", address: str | None = None):
-        self.runner = TaskRunner(jobs, backend, address)
+        self.runner = Runner(jobs, backend, address)
         self.progress = progress        # a progress bar on stderr for in-process batches
 
     def run(self, items: list[tuple[str, dict]], label: str = "batch") -> list[dict]:
@@ -73,7 +73,7 @@ class Runner:
         return False
 
 
-def score_items(spec: TuneSpec, runs: list[RunSpec], plant: str, candidates: list[dict], runner: Runner,
+def score_items(spec: TuneSpec, runs: list[RunSpec], plant: str, candidates: list[dict], runner: Evaluator,
                 duration: float | None = None, extra: dict | None = None, label: str = "batch"
                 ) -> list[list[RunScore]]:
     """Score each candidate (a dict of param overrides; ``{}``: the scenarios' own gains) on ``runs``:
@@ -122,7 +122,7 @@ def start_point(spec: TuneSpec) -> np.ndarray:
     return spec.space.start(sc.params)
 
 
-def run_search(spec: TuneSpec, runner: Runner, *, previous: list[dict] | None = None,
+def run_search(spec: TuneSpec, runner: Evaluator, *, previous: list[dict] | None = None,
                on_generation=None, duration: float | None = None) -> SearchOutcome:
     """Run DE over ``spec.generations`` generations of ``spec.population`` candidates.
 
