@@ -1,4 +1,5 @@
-"""``python -m benchmarks docs``: docs/performance.md and the README's two performance blocks, from one run.
+"""``python -m benchmarks docs``: docs/performance.md and the generated blocks of README.md and docs/results.md,
+from one run.
 
 Each section below is run as its own process (``python -m benchmarks ... --json FILE``: a pinned core or a
 changed environment stays in it), with ``--quick`` where the docs run is quick; docs/performance.md gets the
@@ -6,7 +7,9 @@ machine record, then per section the command, what it ran, its figures beside th
 The README gets, between ``<!-- performance:speed -->`` and ``<!-- /performance:speed -->``, the headline speed
 figures (:data:`HEADLINES`), and between ``<!-- performance:results -->`` and ``<!-- /performance:results -->``
 the ideal-model results table; neither block carries the date, the machine or a load figure (those are in
-docs/performance.md). Without the markers README.md is left alone, and the run says so.
+docs/performance.md); docs/results.md gets the control-period and sign-form table between
+``<!-- performance:results-period -->`` and ``<!-- /performance:results-period -->``. A file without a block's
+markers is left alone for that block, and the run says so.
 """
 from __future__ import annotations
 
@@ -43,8 +46,9 @@ HEADLINES = (
     ("speed replay", "ratio", "replay on the twin / the bare engine"),
 )
 RESULTS = ("study ideal_table", "results")
-MARKERS = {"speed": ("<!-- performance:speed -->", "<!-- /performance:speed -->"),
-           "results": ("<!-- performance:results -->", "<!-- /performance:results -->")}
+PERIODS = ("study ideal_table", "periods")
+MARKERS = {which: (f"<!-- performance:{which} -->", f"<!-- /performance:{which} -->")
+           for which in ("speed", "results", "results-period")}
 QUICK = {"quick": True}
 
 
@@ -108,13 +112,14 @@ def speed_block(runs: dict[str, dict], command: str) -> list[str]:
              "[docs/performance.md](docs/performance.md)."])
 
 
-def results_block(runs: dict[str, dict]) -> list[str] | None:
-    r = runs.get(RESULTS[0])
-    if r is None or RESULTS[1] not in r["tables"]:
+def results_block(runs: dict[str, dict], which=RESULTS) -> list[str] | None:
+    """The ideal-model table ``which`` (section, table) as the block's lines, or None if it was not measured."""
+    r = runs.get(which[0])
+    if r is None or which[1] not in r["tables"]:
         return None
-    t = _tables(r)[RESULTS[1]]
+    t = _tables(r)[which[1]]
     return [t.title.strip(), "", *t.markdown(), "",
-            f"Made by `python -m benchmarks {RESULTS[0]}` (the figures do not depend on the machine's speed)."]
+            f"Made by `python -m benchmarks {which[0]}` (the figures do not depend on the machine's speed)."]
 
 
 def replace_block(text: str, which: str, body: list[str]) -> str | None:
@@ -127,7 +132,7 @@ def replace_block(text: str, which: str, body: list[str]) -> str | None:
 
 
 def run(rep, quick: bool = False, cold: bool = False, only: list = (), readme: str = str(ROOT / "README.md"),
-        out: str = str(ROOT / "docs" / "performance.md")) -> int:
+        out: str = str(ROOT / "docs" / "performance.md"), results: str = str(ROOT / "docs" / "results.md")) -> int:
     chosen = [s for s in SECTIONS if not only or s[0].split()[-1] in only]
     where = OUT / "docs"
     where.mkdir(parents=True, exist_ok=True)
@@ -141,19 +146,25 @@ def run(rep, quick: bool = False, cold: bool = False, only: list = (), readme: s
         return 1
     Path(out).write_text(performance_md(runs, rep.command, quick) + "\n")
     rep.line(f"\nwrote {out} ({len(runs)} of {len(SECTIONS)} sections)")
-    path = Path(readme)
+    blocks = {readme: {"speed": speed_block(runs, rep.command), "results": results_block(runs)},
+              results: {"results-period": results_block(runs, PERIODS)}}
+    for name, bodies in blocks.items():
+        _regenerate(rep, Path(name), bodies)
+    return 0
+
+
+def _regenerate(rep, path: Path, bodies: dict) -> None:
+    """``path``'s blocks replaced by ``bodies`` (which -> lines, None: not measured), written once if changed."""
     text = path.read_text() if path.exists() else ""
-    blocks = {"speed": speed_block(runs, rep.command), "results": results_block(runs)}
-    for which, body in blocks.items():
+    for which, body in bodies.items():
         if body is None:
-            rep.line(f"README: the {which} block not regenerated (its section was not measured)")
+            rep.line(f"{path.name}: the {which} block not regenerated (its section was not measured)")
             continue
         new = replace_block(text, which, body)
         if new is None:
-            rep.line(f"README: markers {' ... '.join(MARKERS[which])} not found: {path} left alone for this block")
+            rep.line(f"{path.name}: markers {' ... '.join(MARKERS[which])} not found: {path} left alone for this block")
             continue
         text = new
-        rep.line(f"README: the {which} block regenerated")
+        rep.line(f"{path.name}: the {which} block regenerated")
     if path.exists() and text != path.read_text():
         path.write_text(text)
-    return 0
