@@ -8,7 +8,7 @@ measured heading. The round trip is the projection ``E (E^T E)^{-1} E^T`` onto `
 rotation there and back: a program in that column space (the shaped programs of :mod:`.excite`) comes back
 to rounding (about 1e-15 V), not to the bit; a program's component in ``E``'s left null space (wheels that
 fight) is removed by eq. (23), so the loop cannot play it (drive the plant's ``step`` directly for that, as
-``benchmarks/excite_slip.py`` does).
+``python -m benchmarks study excite_slip`` does).
 """
 from __future__ import annotations
 

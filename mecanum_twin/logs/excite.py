@@ -5,7 +5,7 @@ Why shaped: the wheels' voltages then lie in ``E``'s column space, the only volt
 without the wheels fighting. A voltage component in ``E``'s left null space (``(1, 1, -1, -1)``: the two
 diagonals against each other) cannot be followed by rolling wheels; on the floor it makes the rollers slip
 (issue 18 measured 46 % of the wheel-speed RMS for independent per-motor multisines, against 4 % shaped;
-``benchmarks/excite_slip.py`` measures it here).
+``python -m benchmarks study excite_slip`` measures it here).
 
 A program is a sequence of parts, one per direction, with rests (zero volts) before, between and after
 them. Direction ``j``'s part drives wheel ``i`` with ``A_j s(t) E_ij / max_i |E_ij|`` (every wheel at

@@ -54,7 +54,7 @@ class IdealPlant(Plant):
     }
     kernel = staticmethod(_k.ideal_step)
     # a part's per-chunk Python work holds the GIL: parts of 4 runs were slower than one thread, of 16 a little
-    # faster (benchmarks/loop_speed.py --threads); 32 keeps a margin
+    # faster (python -m benchmarks speed loop --threads); 32 keeps a margin
     RUNS_PER_THREAD = 32
 
     def __init__(self, params: Params | Sequence[Params], disturbances, *, max_step: float = 5e-3, **options):

@@ -1,8 +1,8 @@
 """Run many cases (scenario x method x plant x overrides) through the batch runner, one row each.
 
-Shared by the README table script (``benchmarks/ideal_table.py``, the default :class:`Row`), ``mecanum-twin
-reproduce`` (its own loader and row, :mod:`mecanum_twin.studies.reproduction.cases`) and ``compare``
-(:func:`run_scenarios`). :func:`iter_cases` plans the batches (cases that can share one run as one
+Shared by the README table's study (``python -m benchmarks study ideal_table``, the default :class:`Row`),
+``mecanum-twin reproduce`` (its own loader and row, :mod:`mecanum_twin.studies.reproduction.cases`) and
+``compare`` (:func:`run_scenarios`). :func:`iter_cases` plans the batches (cases that can share one run as one
 ``simulate_batch``); :mod:`mecanum_twin.sim.runner` runs them (here, or on local processes) and is the one place
 that decides how batches are spread; :func:`run_cases` gives the rows in the order given.
 """

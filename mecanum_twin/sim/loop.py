@@ -355,8 +355,8 @@ class _CompiledChunks:
     it between payload events (applied in Python before their step). The loop's values of a step live in
     arrays carried from call to call; the calls write the :class:`SeriesLog` chunk buffers (and the kept runs'
     controller internals) and the per-run stop state. Ctrl-C arrives between calls (a call takes about 0.1 ms at
-    B = 1 and 15 ms at B = 500, RSTSM-HGO: benchmarks/loop_speed.py's share in the compiled calls), and the rows
-    of the calls done are kept."""
+    B = 1 and 15 ms at B = 500, RSTSM-HGO: ``python -m benchmarks speed loop``'s share in the compiled calls),
+    and the rows of the calls done are kept."""
 
     # the step's values a declared ``loop`` series may read (mecanum_twin.sim.series), by their index in the
     # compiled loop's carried arrays (kernels/chunk.py, ``loop[8:]``); a series reading anything else (a new
