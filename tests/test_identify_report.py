@@ -192,7 +192,7 @@ def test_not_converged_and_ctrl_c_still_write_the_report(tmp_path, monkeypatch):
     def stop(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(figures, "part_predictions", stop)
+    monkeypatch.setattr(figures, "report_data", stop)     # a Ctrl-C while the figures' data is gathered
     assert main(["identify", str(tmp_path / "a.csv"), "--fit", fit, "--out", str(tmp_path / "o3")]) == 130
     out = tmp_path / "o3"
     report = (out / "report.md").read_text()

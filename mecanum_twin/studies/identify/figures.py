@@ -10,7 +10,8 @@
   round, log scale, the points it accepted joined.
 
 The replays they draw are :func:`report_data`'s: one ``predict`` per part with the nominal and the identified
-parameters (:func:`~.run.part_predictions`), shared with the validation recording (:mod:`.outputs`).
+parameters (:func:`~.run.part_predictions`), those the fit's and the validation's errors came from, shared with
+the validation recording (:mod:`.outputs`).
 matplotlib is the optional extra ``report`` and is imported only here, when a figure is drawn (no pyplot:
 ``Figure`` objects rendered by Agg; each PNG written to a temporary name and renamed, ``files.atomic_write``).
 """
@@ -24,7 +25,8 @@ import numpy as np
 from mecanum_twin.io.files import write_png
 from mecanum_twin.io.logfile import UNITS
 from mecanum_twin.logs.replay import SIGNALS, logged
-from mecanum_twin.studies.identify.run import GROUP_NAMES, IdentifyResult, part_predictions, part_residual, part_series
+from mecanum_twin.studies.identify.run import (GROUP_NAMES, IDENTIFIED, NOMINAL, IdentifyResult, part_predictions,
+                                               part_residual, part_series)
 from mecanum_twin.studies.identify.spec import SIGNAL_GROUPS
 
 FIGURES = ("residuals.png", "predicted.png", "convergence.png")
@@ -33,7 +35,6 @@ ZOOM_S = 0.5              # s: the zoom of predicted.png, on the first piece's s
 MEAN_S = 0.05             # s: the moving mean of residuals.png (a bias or drift under the noise)
 BINS = 800                # runs of points per line drawn (_line): about one per pixel of the wider axes
 GAP = 0.02                # a later log starts this share of the total time after the one before (time axis)
-NOMINAL, IDENTIFIED = 0, 1     # the parameter sets of report_data's predictions, in this order
 COLORS = {"logged": "0.15", "nominal": "tab:orange", "identified": "tab:blue"}
 
 
@@ -86,8 +87,9 @@ def report_data(res: IdentifyResult) -> ReportData:
     """The replays the figures draw (two parameter sets per part); KeyboardInterrupt where Ctrl-C stops one."""
     rp = res.pieces
     ps = [res.base, res.identified]
-    return ReportData(res, part_predictions(rp.fit, rp.replay, ps), part_predictions(rp.validation, rp.replay, ps),
-                      _offsets(rp))
+    fit, val = rp.fit_predictions, rp.validation_predictions      # those the errors came from, unless Ctrl-C
+    return ReportData(res, fit if fit is not None else part_predictions(rp.fit, rp.replay, ps),
+                      val if val is not None else part_predictions(rp.validation, rp.replay, ps), _offsets(rp))
 
 
 def residual_series(data: ReportData, k: int) -> dict[str, dict[str, np.ndarray]]:

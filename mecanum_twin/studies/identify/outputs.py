@@ -93,8 +93,7 @@ def validation_log(data, stride: int = 1):
     import numpy as np
 
     from mecanum_twin.io.logfile import Log
-    from mecanum_twin.studies.identify.figures import IDENTIFIED, NOMINAL
-    from mecanum_twin.studies.identify.run import part_series
+    from mecanum_twin.studies.identify.run import IDENTIFIED, NOMINAL, part_series
 
     rp = data.pieces
     if not rp.validation:

@@ -51,6 +51,7 @@ NEEDS: dict[str, tuple[str, ...]] = {
     **{n: _CHASSIS for n in ("m_1", "m_2", "J_1", "J_2", "J_3", "r", "l_1", "l_2", "payload_mass",
                              "floor_friction")},
 }
+NOMINAL, IDENTIFIED = 0, 1     # the parameter sets of the errors' and the report's predictions, in this order
 POSE_OFFSET_SIGNALS = ("x", "y", "theta")   # a shift of these leaves the model unchanged (piece_error)
 GROUP_NAMES = {"w": "wheel speeds (w1..w4)", "i": "currents (i1..i4)", "pose": "pose (x, y, theta)"}
 
@@ -250,22 +251,16 @@ def _residual_fn(parts: list[_Part], replay: _Replays) -> Callable[[list[Params]
     return fn
 
 
-def signal_rms(parts: list[_Part], replay: _Replays, ps: list[Params]) -> list[dict[str, float]]:
-    """Per parameter set: the RMS of predicted - logged per signal over the parts' compared rows (in the
-    signal's unit), pooled over the logs; ``"weighted"``: the RMS of all weighted cells (noise units)."""
+def signal_rms(parts: list[_Part], preds: list) -> list[dict[str, float]]:
+    """Per parameter set of the parts' predictions ``preds`` (:func:`part_predictions`): the RMS of predicted -
+    logged per signal over the parts' compared rows (in the signal's unit), pooled over the logs; ``"weighted"``:
+    the RMS of all weighted cells (noise units)."""
     from mecanum_twin.logs.replay import logged, predicted
 
-    from mecanum_twin.logs.replay import predict
-
-    sums = [dict() for _ in ps]
-    for pt in parts:
+    sums = [dict() for _ in preds[0].params] if preds else []
+    for pt, pred in zip(parts, preds):
         have = logged(pt.log)
-        pred = predict(pt.log, replay.plant, ps, None, replay.options)
-        replay.calls += 1
-        replay.engine_s += pred.engine_time_s
-        if pred.interrupted:
-            raise KeyboardInterrupt
-        for k in range(len(ps)):
+        for k in range(len(sums)):
             got = predicted(pred, k)
             for s, f in pt.factor.items():
                 for a0, b0 in pt.cut:
@@ -295,17 +290,24 @@ class ReportPieces:
     validation_source: list[int]
     sources: list[str]
     replay: _Replays
+    # per part its prediction for (nominal, identified) (NOMINAL, IDENTIFIED), as the errors were computed from;
+    # None where a Ctrl-C stopped them
+    fit_predictions: list | None = None
+    validation_predictions: list | None = None
 
 
 def part_predictions(parts: Sequence[_Part], replay: _Replays, ps: list[Params]) -> list:
     """Per part, the :class:`~mecanum_twin.logs.replay.Prediction` of its pieces for every parameter set of ``ps``
     (one ``predict`` as the residual's: the part's log cut to its pieces, the replay's plant and options; rows
-    outside the pieces NaN). A Ctrl-C in a replay raises KeyboardInterrupt."""
+    outside the pieces NaN), counted in the replay's calls and engine time. A Ctrl-C in a replay raises
+    KeyboardInterrupt."""
     from mecanum_twin.logs.replay import predict
 
     out = []
     for pt in parts:
         pred = predict(pt.log, replay.plant, ps, None, replay.options)
+        replay.calls += 1
+        replay.engine_s += pred.engine_time_s
         if pred.interrupted:
             raise KeyboardInterrupt
         out.append(pred)
@@ -436,8 +438,10 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
     validation = None
     source = "none"
     vparts: list[_Part] = []
+    fit_preds = val_preds = None
     try:
-        fit_rms = signal_rms(fit_parts, replay, [identified])[0]
+        fit_preds = part_predictions(fit_parts, replay, [base, identified])
+        fit_rms = signal_rms(fit_parts, fit_preds)[IDENTIFIED]
         if validate:
             from mecanum_twin.logs.replay import pieces
 
@@ -449,7 +453,8 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
             source = (f"held-out pieces (every {HOLD_OUT_EVERY}th of the fit logs' {seg:g} s pieces)" if vparts
                       else "none")
         if vparts:
-            nom, ide = signal_rms(vparts, replay, [base, identified])
+            val_preds = part_predictions(vparts, replay, [base, identified])
+            nom, ide = signal_rms(vparts, val_preds)
             validation = {"nominal": nom, "identified": ide}
             if ide["weighted"] > MUCH_WORSE * fit_rms["weighted"]:
                 warnings.append(f"validation much worse than fit: {ide['weighted']:.3g} against "
@@ -467,7 +472,7 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
     vsource = ([len(logs) + k for k in range(len(validate))] if validate
                else [k for k, c in enumerate(held_cuts) if c])[:len(vparts)]
     rp = ReportPieces(fit_parts, vparts, [k for k, c in enumerate(fit_cuts) if c], vsource,
-                      names + validate_names, replay)
+                      names + validate_names, replay, fit_preds, val_preds if vparts else [])
     return IdentifyResult(idf, base, identified, fit_rms, validation, source, noise,
                           sum(len(c) for c in fit_cuts), sum(len(c) for c in held_cuts) if not validate else 0,
                           time.perf_counter() - t0, replay.engine_s, replay.calls, warnings, rp)
