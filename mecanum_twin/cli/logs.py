@@ -146,9 +146,7 @@ def replay_settings(log, params_file: str | None, sets: list[str], plants: list[
 
 def _cmd_replay(args) -> int:
     from mecanum_twin.io.errors import EXIT_INTERRUPTED, make_out_dir
-    from mecanum_twin.io.files import atomic_write, float_table_csv, write_json
-    from mecanum_twin.logs import replay
-    from mecanum_twin.io.logfile import LogError
+    from mecanum_twin.logs.replay_plants import replay_plants, write_replay
 
     plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
     log = _read_any_log(args.log, args.topics)
@@ -163,33 +161,12 @@ def _cmd_replay(args) -> int:
             check_writable(Path(args.rrd))
         except OSError as exc:
             raise UsageError(f"--rrd {args.rrd}: cannot write: {exc.strerror or exc}") from None
-    preds = {}
-    interrupted = False
-    try:
-        for name in plants:
-            try:
-                pred = replay.predict(log, name, params, args.segment, options[name])
-            except LogError as exc:     # the log's rows and timing: named with its file
-                raise LogError(f"{args.log}: {str(exc).removeprefix('log: ')}") from None
-            preds[name] = pred
-            if pred.interrupted:
-                interrupted = True
-                break
-    except KeyboardInterrupt:
-        interrupted = True
-    if not preds:
+    done = replay_plants(log, plants, params, args.segment, options, str(args.log))
+    if done is None:
         print("interrupted before any prediction: nothing written")
         return EXIT_INTERRUPTED
-    report = replay.compare(log, preds)
-    report["replay"]["interrupted"] = interrupted
-    report["replay"]["log"] = str(args.log)
-    header, table = replay.replay_table(log, preds)
-    atomic_write(out / "replay.csv", float_table_csv(header, table))
-    write_json(out / "replay.json", report)
-    if args.rrd is not None:
-        from mecanum_twin.recording.replay import write_replay_recording
-
-        write_replay_recording(args.rrd, log, preds)
+    paths = write_replay(out, log, done, args.rrd)
+    preds, report, interrupted = done.preds, done.report, done.interrupted
     first = next(iter(preds.values()))
     print(f"replayed {args.log}: {len(log.t)} rows, {len(first.pieces)} piece(s), from the logged pose with "
           f"{'the velocity of the logged wheel speeds' if first.initial_velocity == 'wheel speeds' else 'zero velocity (no wheel speeds in the log: assumed at rest)'}; "
@@ -199,6 +176,5 @@ def _cmd_replay(args) -> int:
                           else f"{s} {v['rms_error']:.3g}" for s, v in sig.items())
         drift = [d["distance"] for d in report["pose_drift"][name] if d["distance"] is not None]
         print(f"  {name}: RMS error {cells}" + (f"; end-of-piece drift max {max(drift):.3g} m" if drift else ""))
-    print(f"wrote {out / 'replay.json'}, {out / 'replay.csv'}" + (f", {args.rrd}" if args.rrd else "")
-          + (" (interrupted: partial)" if interrupted else ""))
+    print(f"wrote {', '.join(map(str, paths))}" + (" (interrupted: partial)" if interrupted else ""))
     return EXIT_INTERRUPTED if interrupted else EXIT_OK

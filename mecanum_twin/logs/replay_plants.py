@@ -1,0 +1,60 @@
+"""A log replayed on each plant in turn (``mecanum-twin replay``), and what the replay writes: ``replay.json``
+(:func:`~mecanum_twin.logs.replay.compare`), ``replay.csv`` (:func:`~mecanum_twin.logs.replay.replay_table`) and,
+on request, the Rerun recording (docs/logs.md, "Replay")."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from mecanum_twin.io.files import atomic_write, float_table_csv, write_json
+from mecanum_twin.io.logfile import Log, LogError
+from mecanum_twin.logs import replay
+
+
+@dataclass
+class Replayed:
+    """Each plant's :class:`~mecanum_twin.logs.replay.Prediction` (those done where a Ctrl-C stopped them), the
+    comparison with the log and whether it was interrupted."""
+
+    preds: dict
+    report: dict
+    interrupted: bool
+
+
+def replay_plants(log: Log, plants, params, segment_s, options: dict, source: str) -> Replayed | None:
+    """``log`` predicted on each of ``plants`` in turn (``options[plant]``: its options), compared with the log;
+    ``source`` names the log in its errors and in the report. A Ctrl-C keeps the plants done; None where it came
+    before the first."""
+    preds, interrupted = {}, False
+    try:
+        for name in plants:
+            try:
+                pred = replay.predict(log, name, params, segment_s, options[name])
+            except LogError as exc:     # the log's rows and timing: named with its file
+                raise LogError(f"{source}: {str(exc).removeprefix('log: ')}") from None
+            preds[name] = pred
+            if pred.interrupted:
+                interrupted = True
+                break
+    except KeyboardInterrupt:
+        interrupted = True
+    if not preds:
+        return None
+    report = replay.compare(log, preds)
+    report["replay"]["interrupted"] = interrupted
+    report["replay"]["log"] = source
+    return Replayed(preds, report, interrupted)
+
+
+def write_replay(out: Path, log: Log, done: Replayed, rrd: str | None = None) -> list[Path]:
+    """``replay.csv`` and ``replay.json`` in ``out`` (and the recording ``rrd``): the paths written."""
+    header, table = replay.replay_table(log, done.preds)
+    atomic_write(out / "replay.csv", float_table_csv(header, table))
+    write_json(out / "replay.json", done.report)
+    paths = [out / "replay.json", out / "replay.csv"]
+    if rrd is not None:
+        from mecanum_twin.recording.replay import write_replay_recording
+
+        write_replay_recording(rrd, log, done.preds)
+        paths.append(Path(rrd))
+    return paths
