@@ -30,7 +30,7 @@ def test_cache_dir_follows_every_source_file_and_the_user_s_choice(tmp_path):
     first, used = _probe(root, xdg)
     assert first == used and first.startswith(str(tmp_path / "cache" / "mecanum-twin" / "numba"))
     assert _probe(root, xdg)[0] == first                              # the same sources, the same directory
-    params = root / "mecanum_twin" / "params.py"                       # a file kernels call into, not a kernel's
+    params = root / "mecanum_twin" / "model" / "params.py"             # a file kernels call into, not a kernel's
     params.write_text(params.read_text() + "\n# an edit\n")
     assert _probe(root, xdg)[0] != first
     mine = str(tmp_path / "mine")

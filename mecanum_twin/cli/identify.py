@@ -13,9 +13,7 @@ from mecanum_twin.io.errors import EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, P
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("identify", help="fit the plant's parameters to logs, with 95 %% intervals and a "
-                              "validation on data the fit never saw",
-                              description="Identify the plant parameters a fit file names from logs (CSV, a run "
+    p = subparsers.add_parser("identify", description="Identify the plant parameters a fit file names from logs (CSV, a run "
                               "directory, or ROS 2 bags with --topics) by least squares on the replay over "
                               "pieces restarted from the logged state; flag what the data cannot determine; "
                               "validate on --validate logs or, without them, on every 4th piece "

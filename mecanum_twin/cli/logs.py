@@ -13,8 +13,7 @@ from mecanum_twin.logs import excite
 
 
 def add_log_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("log", help="robot logs: convert a ROS 2 bag to the CSV log format",
-                              description="Robot logs in the project's CSV format (docs/logs.md).")
+    p = subparsers.add_parser("log", description="Robot logs in the project's CSV format (docs/logs.md).")
     sub = p.add_subparsers(dest="log_command", metavar="ACTION", required=True)
     c = sub.add_parser("convert", help="a ROS 2 bag (MCAP or sqlite3) to a CSV log through a topic map",
                        description="Read a ROS 2 bag with rosbags (the 'ros' extra; no ROS installation) through "
@@ -40,8 +39,7 @@ def _cmd_convert(args) -> int:
 
 
 def add_excite_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("excite", help="write an identification experiment (a voltage program)",
-                              description="A voltage program shaped in the robot's directions (v_x, v_y, omega) "
+    p = subparsers.add_parser("excite", description="A voltage program shaped in the robot's directions (v_x, v_y, omega) "
                               "and mapped through eq. (3)'s E: program.csv to play on a robot, and a scenario "
                               "that plays it on either plant (docs/logs.md, 'Experiment design').")
     p.add_argument("--seconds", type=seconds_arg, default=60.0, help="length of the program [s] (default 60)")
@@ -75,8 +73,7 @@ def _cmd_excite(args) -> int:
 
 # ------------------------------------------------------------------ replay
 def add_replay_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("replay", help="replay a log's voltages open loop on a plant and compare",
-                              description="Drive the plant with a log's voltages, open loop (no controller, no "
+    p = subparsers.add_parser("replay", description="Drive the plant with a log's voltages, open loop (no controller, no "
                               "observer), from the logged initial state, and compare the prediction with the log "
                               "(docs/logs.md, 'Replay'). LOG: a CSV log, a run directory (run --out DIR) or, "
                               "with --topics, a ROS 2 bag.")

@@ -1,7 +1,9 @@
 """``mecanum-twin``: the command line. Argument parsing only; every command calls the library.
 
 Each command is a pair ``_add_<name>(subparsers)`` / ``_cmd_<name>(args) -> int`` listed in
-:data:`COMMANDS`; adding one is a new pair and one entry there.
+:data:`COMMANDS` with its one-line help; adding one is a new pair and one entry there. A command's module, and
+what its parser needs (the plants, the methods), is imported only when that command is asked for: the list of
+commands (``--help``) imports neither numpy nor numba.
 
 Exit statuses and the one-line errors are :mod:`mecanum_twin.io.errors` (docs/outputs.md): 0 done, 1 a run
 diverged, 2 bad input or an output that cannot be written (checked before the run), 130 interrupted (the
@@ -14,16 +16,14 @@ import importlib
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from mecanum_twin.io import files
-from mecanum_twin.blocks import methods
-from mecanum_twin.sim import outputs
 from mecanum_twin.io.errors import (EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, check_choice, count_arg,
     make_out_dir, parse_list, report_error, require_plant, warn)
-from mecanum_twin.plants import PLANTS
 from mecanum_twin.io.progress import ProgressBar
-from mecanum_twin.sim.scenario import METHODS, Scenario, ScenarioError, load_scenario, scenario_dict
-from mecanum_twin.io.tomlfile import InputError
+
+if TYPE_CHECKING:
+    from mecanum_twin.sim.scenario import Scenario
 
 
 class _Parser(argparse.ArgumentParser):
@@ -49,6 +49,7 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
 def _load(args, **fixed: str) -> Scenario:
     """The scenario file with ``--params``, then ``--set`` applied, then ``fixed`` (``--method``/``--plant`` win)."""
     from mecanum_twin.cli.identify import params_overrides
+    from mecanum_twin.sim.scenario import load_scenario
 
     overrides = (params_overrides(args.params) + list(args.overrides)
                  + [f"{k}={v}" for k, v in fixed.items() if v is not None])
@@ -65,11 +66,15 @@ def _recording(option: str):
 
 def method_label(sc: Scenario) -> str:
     """What ``Result.method`` will be (:func:`mecanum_twin.blocks.methods.method_label` of the scenario's blocks)."""
+    from mecanum_twin.blocks import methods
+
     return methods.method_label(sc.controller, sc.observer)
 
 
 def _out_dir(path: Path, option: str = "--out") -> None:
     """Create the output directory and check that files can be written in it: fail now, not after a long run."""
+    from mecanum_twin.io import files
+
     make_out_dir(path, option)
     try:
         files.check_writable(path / "metrics.json")
@@ -79,6 +84,8 @@ def _out_dir(path: Path, option: str = "--out") -> None:
 
 def _out_file(path: str, option: str) -> None:
     """Check before the run that ``path`` can be written (its directory is created if needed)."""
+    from mecanum_twin.io import files
+
     p = Path(path)
     try:
         p.resolve().parent.mkdir(parents=True, exist_ok=True)
@@ -89,6 +96,7 @@ def _out_file(path: str, option: str) -> None:
 
 def _simulate(sc: Scenario, label: str, quiet: bool, monitors=(), plant_options=None):
     """Build the blocks (a plant that rejects its options is a user error), then run with a progress bar."""
+    from mecanum_twin.sim.scenario import ScenarioError
     from mecanum_twin.sim.simulate import build_blocks, simulate
 
     try:
@@ -110,6 +118,8 @@ def _simulate(sc: Scenario, label: str, quiet: bool, monitors=(), plant_options=
 
 
 def _write_run(result, out: Path, option: str = "--out"):
+    from mecanum_twin.sim import outputs
+
     try:
         return outputs.write_run(result, out)
     except OSError as exc:
@@ -130,6 +140,8 @@ def _exit_status(results, interrupted: bool = False) -> int:
 
 def run_summary(result) -> str:
     """The few lines ``run`` prints: method, plant, per-axis errors, peak voltage, settling, speed, status."""
+    from mecanum_twin.io import files
+
     m, sc = result.metrics, result.scenario
     name = sc.name if sc is not None else "run"
     status = "complete" if result.complete else f"INCOMPLETE: {result.message}"
@@ -148,7 +160,10 @@ def run_summary(result) -> str:
 
 # ------------------------------------------------------------------ run
 def _add_run(sub) -> None:
-    p = sub.add_parser("run", help="run one scenario", description="Run one scenario; write DIR/metrics.json "
+    from mecanum_twin.blocks.methods import METHODS
+    from mecanum_twin.plants import PLANTS
+
+    p = sub.add_parser("run", description="Run one scenario; write DIR/metrics.json "
                        "and DIR/timeseries.csv (default DIR: runs/<name>-<method>-<plant>). Exit 1 if the run "
                        "diverged, 130 if interrupted (files still written, marked incomplete), 2 on bad input.")
     _add_scenario_args(p)
@@ -165,6 +180,10 @@ def _add_run(sub) -> None:
 
 
 def _cmd_run(args) -> int:
+    from mecanum_twin.blocks.methods import METHODS
+    from mecanum_twin.io import files
+    from mecanum_twin.plants import PLANTS
+
     if args.method is not None:
         check_choice("--method", args.method, METHODS)
     if args.plant is not None:
@@ -216,6 +235,7 @@ def _cmd_run(args) -> int:
 
 
 def _write_log_out(result, path) -> None:
+    from mecanum_twin.io.tomlfile import InputError
     from mecanum_twin.logs.logout import write_result_log
 
     try:
@@ -237,8 +257,10 @@ def _write_recording(rec, results, path, labels) -> None:
 
 # ------------------------------------------------------------------ compare
 def _add_compare(sub) -> None:
-    p = sub.add_parser("compare", help="run several methods (x plants) on one scenario",
-                       description="Run several methods (x plants) on the same scenario; print one table; write "
+    from mecanum_twin.blocks.methods import METHODS
+    from mecanum_twin.plants import PLANTS
+
+    p = sub.add_parser("compare", description="Run several methods (x plants) on the same scenario; print one table; write "
                        "DIR/<method>-<plant>/{metrics.json,timeseries.csv} and DIR/compare.{csv,json} "
                        "(default DIR: runs/<name>-compare). Exit 1 if any run diverged; 130 if interrupted (the runs done and "
                        "the interrupted one are written, and the table of them).")
@@ -253,6 +275,12 @@ def _add_compare(sub) -> None:
 
 
 def _cmd_compare(args) -> int:
+    from mecanum_twin.blocks.methods import METHODS
+    from mecanum_twin.io import files
+    from mecanum_twin.plants import PLANTS
+    from mecanum_twin.sim import outputs
+    from mecanum_twin.sim.scenario import scenario_dict
+
     methods = parse_list("--methods", args.methods, METHODS)
     plants = parse_list("--plants", args.plants, PLANTS) if args.plants is not None else None
     base = _load(args)                               # validates the file and --set once, up front
@@ -333,8 +361,7 @@ def _compare_runs(scs, jobs: int, out: Path, quiet: bool):
 
 # ------------------------------------------------------------------ scenarios
 def _add_scenarios(sub) -> None:
-    p = sub.add_parser("scenarios", help="list the shipped scenarios",
-                       description=f"List the scenarios shipped with the package, each with its one-line "
+    p = sub.add_parser("scenarios", description=f"List the scenarios shipped with the package, each with its one-line "
                        f"description. `{PROG} run NAME` runs one; copy its file (the last line says where "
                        "they are) to make your own.")
     p.set_defaults(func=_cmd_scenarios)
@@ -353,7 +380,7 @@ def _cmd_scenarios(args) -> int:
 
 # ------------------------------------------------------------------ view
 def _add_view(sub) -> None:
-    p = sub.add_parser("view", help="open a Rerun recording (.rrd) in the viewer")
+    p = sub.add_parser("view")
     p.add_argument("file", metavar="FILE.rrd")
     p.set_defaults(func=_cmd_view)
 
@@ -366,36 +393,73 @@ def _cmd_view(args) -> int:
 
 
 # ------------------------------------------------------------------ entry point
-from mecanum_twin.cli.reproduce import add_parser as _add_reproduce  # noqa: E402  (its logic lives in reproduction/command.py)
-from mecanum_twin.cli.sweep import add_parser as _add_sweep  # noqa: E402  (its logic lives in sweep/)
-from mecanum_twin.cli.tune import add_parser as _add_tune  # noqa: E402  (its logic lives in tune/)
-from mecanum_twin.cli.identify import add_parser as _add_identify  # noqa: E402  (its logic lives in identify/)
-from mecanum_twin.cli.logs import add_excite_parser as _add_excite  # noqa: E402  (its logic lives in logs/)
-from mecanum_twin.cli.logs import add_log_parser as _add_log, add_replay_parser as _add_replay  # noqa: E402
+# name: (module, its function adding the command's parser, the one-line help); None: this module. A command's
+# module is imported when that command is asked for (its parser built), not for the list of commands.
+COMMANDS = {
+    "run": (None, "_add_run", "run one scenario"),
+    "compare": (None, "_add_compare", "run several methods (x plants) on one scenario"),
+    "scenarios": (None, "_add_scenarios", "list the shipped scenarios"),
+    "view": (None, "_add_view", "open a Rerun recording (.rrd) in the viewer"),
+    "reproduce": ("mecanum_twin.cli.reproduce", "add_parser",     # its logic lives in studies/reproduction/
+                  "run the paper's experiment matrix on both plants; claims table, report, figures"),
+    "sweep": ("mecanum_twin.cli.sweep", "add_parser", "run a grid / Monte Carlo sweep of a scenario on local cores or Ray"),
+    "tune": ("mecanum_twin.cli.tune", "add_parser", "tune gains by differential evolution on batches; check them on "
+             "held-out paths, the other plant and noise"),
+    "log": ("mecanum_twin.cli.logs", "add_log_parser", "robot logs: convert a ROS 2 bag to the CSV log format"),
+    "excite": ("mecanum_twin.cli.logs", "add_excite_parser", "write an identification experiment (a voltage program)"),
+    "replay": ("mecanum_twin.cli.logs", "add_replay_parser", "replay a log's voltages open loop on a plant and compare"),
+    "identify": ("mecanum_twin.cli.identify", "add_parser", "fit the plant's parameters to logs, with 95 %% intervals "
+                 "and a validation on data the fit never saw"),
+}
 
-COMMANDS = (_add_run, _add_compare, _add_scenarios, _add_view, _add_reproduce, _add_sweep, _add_tune, _add_log,
-            _add_excite, _add_replay, _add_identify)
+
+class _OneCommand:
+    """The subparsers as a command's adder sees them: its ``add_parser`` gives the command its one-line help
+    from :data:`COMMANDS` (one place for it: the list of commands shows it without importing the command)."""
+
+    def __init__(self, sub, help: str):
+        self._sub, self._help = sub, help
+
+    def add_parser(self, name: str, **kw) -> argparse.ArgumentParser:
+        return self._sub.add_parser(name, help=self._help, **kw)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _asked(argv: list[str]) -> str | None:
+    """The command ``argv`` names (its first word not an option), or None."""
+    first = next((a for a in argv if not a.startswith("-")), None)
+    return first if first in COMMANDS else None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser for ``argv`` (default: this process's arguments): the whole parser of the command it names,
+    the others by name and help only (enough to list them, or to refuse an unknown one)."""
+    asked = _asked(sys.argv[1:] if argv is None else argv)
     parser = _Parser(prog=PROG, description="Digital twin of a four-Mecanum-wheel robot: the paper's "
                      "controllers and observers on the ideal model and on MuJoCo.",
                      epilog="Exit status: 0 done, 1 a run diverged, 130 interrupted (in both cases the run's "
                      "files are written, marked incomplete), 2 bad input. See docs/scenarios.md and docs/outputs.md.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for add in COMMANDS:
-        add(sub)
+    for name, (module, adder, help_line) in COMMANDS.items():
+        if name != asked:
+            sub.add_parser(name, help=help_line)
+            continue
+        add = globals()[adder] if module is None else getattr(importlib.import_module(module), adder)
+        add(_OneCommand(sub, help_line))
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
     try:
-        args = parser.parse_args(argv)
-        return args.func(args)
+        args = build_parser(argv).parse_args(argv)
+        from mecanum_twin.io.tomlfile import InputError   # every file's one-line error (scenario, sweep, log...)
+
+        try:
+            return args.func(args)
+        except InputError as exc:
+            return report_error(str(exc))
     except SystemExit as exc:           # --help / --version: argparse exits; return its status instead
         return exc.code if isinstance(exc.code, int) else 0
-    except (UsageError, InputError) as exc:     # InputError: every file's one-line error (scenario, sweep, log...)
+    except UsageError as exc:
         return report_error(str(exc))
     except BrokenPipeError:             # `mecanum-twin ... | head`: the reader left; that is not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

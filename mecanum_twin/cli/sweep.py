@@ -25,8 +25,7 @@ from mecanum_twin.studies.sweep.spec import MAX_BATCH, MIN_BATCHES, SweepError, 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
-        "sweep", help="run a grid / Monte Carlo sweep of a scenario on local cores or Ray",
-        description="Run every run of a sweep file (grids, zipped lists and Monte Carlo draws over scenario "
+        "sweep", description="Run every run of a sweep file (grids, zipped lists and Monte Carlo draws over scenario "
                     "keys, for several methods and plants) in batches spread over worker processes or Ray "
                     "tasks; write DIR/runs.csv (one row per run), DIR/summary.csv (per method, plant and grid "
                     "point) and DIR/sweep.json, and print the summary. Shipped sweeps: "

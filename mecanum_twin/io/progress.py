@@ -1,6 +1,8 @@
 """A one-line progress bar on stderr, for ``simulate(..., progress=bar)``.
 
 Short runs stay silent: nothing is drawn until ``delay`` seconds have passed, so a 1 s run prints nothing.
+The time left is estimated from the pace since the first report, so what came before it (the first chunk's
+compile of the kernels, :mod:`mecanum_twin.compiled`) does not count as progress.
 On a terminal the bar is one line redrawn with carriage returns, at most once per ``interval`` seconds, so it
 costs nothing next to the loop. Where the stream is not a terminal (CI, a log file, a pipe) there are no
 carriage returns: a plain line each time another :data:`PLAIN_STEP_PERCENT` of the run is done, which a log
@@ -42,9 +44,12 @@ class ProgressBar:
         self._drawn = False
         self._last_len = 0
         self._printed_step = -1            # plain lines: the last PLAIN_STEP_PERCENT step printed
+        self._first = None                 # (time, k) of the first report: the pace is measured from there
 
     def __call__(self, k: int, n: int) -> None:
         now = self._clock()
+        if self._first is None:
+            self._first = (now, k)
         if now < self._next and k < n:
             return
         if now - self._t0 < self.delay:    # finished before the delay: stay silent
@@ -59,7 +64,9 @@ class ProgressBar:
         frac = k / n if n > 0 else 1.0
         filled = int(round(self.width * frac))
         bar = "#" * filled + "-" * (self.width - filled)
-        eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
+        t1, k1 = self._first if self._first is not None else (self._t0, 0)
+        done = k - k1                      # the steps since the first report, in the seconds since it
+        eta = (self._t0 + elapsed - t1) * (n - k) / done if done > 0 else float("nan")
         eta_s = f"{eta:5.0f} s left" if eta == eta else "   ?  s left"
         return f"{self.label} [{bar}] {100 * frac:5.1f}%  {elapsed:5.0f} s elapsed, {eta_s}"
 

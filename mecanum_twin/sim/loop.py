@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+from contextlib import nullcontext
 from operator import attrgetter
 
 import numpy as np
@@ -62,6 +63,7 @@ class ClosedLoop:
         self.k_last = np.full(B, self.N)     # each run's last row
         self.stop = [("complete", "complete")] * B   # (status, message) per run
         self.k0 = self.k = 0                 # the chunk's first step, the step being computed
+        self.compile_s = 0.0                 # of compute()'s time, compiling or loading kernels (not the run's)
         self.done, self.flushed = -1, 0      # the last step whose row is whole; rows before `flushed` are flushed
         # the step's values, (B, ...) each (what the logged series read, mecanum_twin.sim.series): true pose q,
         # measurement y, estimate est, plant info, controller force tau, voltages U, the force applied; and
@@ -135,12 +137,16 @@ class ClosedLoop:
 
     def compute(self, progress, cancel=None) -> None:
         """Every chunk after :meth:`start`; ``cancel`` (a ``threading.Event``, :mod:`mecanum_twin.sim.threads`):
-        once set, stop after the chunk as Ctrl-C does."""
+        once set, stop after the chunk as Ctrl-C does. :attr:`compile_s`: the part of it the process spent
+        compiling kernels or loading them from numba's cache (:func:`mecanum_twin.compiled.compile_seconds`)."""
+        c0 = kernels.compile_seconds()
         with np.errstate(all="ignore"):          # a diverging run overflows; it is detected and stopped
             try:
                 self.run_chunks(progress, cancel)
             except KeyboardInterrupt:            # Ctrl-C: keep what was computed, marked incomplete
                 self.interrupted()
+            finally:
+                self.compile_s = kernels.compile_seconds() - c0
 
     @property
     def runs_compiled(self) -> bool:
@@ -150,20 +156,25 @@ class ClosedLoop:
     def run_chunks(self, progress, cancel=None) -> None:
         k0, N = 0, self.N
         fast = _CompiledChunks.of(self) if self.compiled else None
+        names = "-".join(getattr(b, "name", type(b).__name__) for b in (self.controller, self.observer))
+        names += f" on the {self.scs[0].plant} plant"
+        what = f"the chunk loop for {names}" if fast is not None else f"the kernels of {names}"
         while k0 <= N:
-            k1 = min(N + 1, k0 + CHUNK_STEPS)
-            self.ref = self.refs.sample(self.t_grid[k0:k1])
-            self.log.reference(self.ref)
-            if fast is not None:
-                fast.chunk(k0, k1)
-            else:
-                for k in range(k0, k1):
-                    self.k = k
-                    going = self.step(k, k - k0)
-                    self.done = k
-                    if not going:
-                        break
-            self.flush(k0, self.k + 1)
+            # the first chunk's first calls compile what the process has not: said on stderr, before the progress
+            with kernels.compile_notice(what) if k0 == 0 else nullcontext():
+                k1 = min(N + 1, k0 + CHUNK_STEPS)
+                self.ref = self.refs.sample(self.t_grid[k0:k1])
+                self.log.reference(self.ref)
+                if fast is not None:
+                    fast.chunk(k0, k1)
+                else:
+                    for k in range(k0, k1):
+                        self.k = k
+                        going = self.step(k, k - k0)
+                        self.done = k
+                        if not going:
+                            break
+                self.flush(k0, self.k + 1)
             if progress is not None:
                 progress(min(self.k + 1, N), N)
             if not self.alive.any() or self.k == N:
@@ -192,12 +203,16 @@ class ClosedLoop:
             self.flush(self.flushed, done + 1)
 
     def results(self, wall: float, method: str) -> BatchResult:
+        """The runs' results; ``wall``: the time of :meth:`compute` (a batch on threads: of all its parts), of
+        which :attr:`compile_s` is left out of every figure of speed (``wall_time_s``, ``realtime_factor``)."""
+        wall = max(wall - self.compile_s, 0.0)
         out = BatchResult()
-        out.wall_time_s = wall
+        out.wall_time_s, out.compile_s = wall, self.compile_s
         for i, sc in enumerate(self.scs):
             status, message = self.stop[i]
             n = self.k_last[i] + 1
-            kw = dict(status=status, message=message, method=method, plant=sc.plant, wall_time_s=wall, scenario=sc)
+            kw = dict(status=status, message=message, method=method, plant=sc.plant, wall_time_s=wall,
+                      compile_s=self.compile_s, scenario=sc)
             res = Result(series=self.log.series(i, n), **kw) if i in self.log.logs else Result.empty(**kw)
             res.metrics = (self.metrics.result(i, int(self.k_last[i]), res.complete, wall, method, sc.plant)
                            if n > 0 else {})
@@ -402,7 +417,7 @@ class _CompiledChunks:
         self.event_steps = sorted(loop.events)
         # the series a plant logs itself in the compiled loop (the twin's): their chunk buffers, kept runs only
         self.plant_logged = log.plant_buffers(loop.plant.KERNEL_SERIES)
-        kernels.announce_compile(fn, f"the chunk loop for {ctrl.name}-{loop.observer.name}")
+        self.loaded = False                   # fn compiled (or loaded from the cache) for its arguments
 
     def chunk(self, k0: int, k1: int) -> None:
         """Steps ``k0 .. k1-1`` (one chunk); ``loop.k``/``loop.done``: the last step computed."""
@@ -416,8 +431,12 @@ class _CompiledChunks:
             was = lp.alive.copy()
             pargs = plant.kernel_args(T, self.plant_logged)
             try:
-                k = self.fn(lp.controller.kernel_args(T), lp.observer.kernel_args(T), pargs,
-                            lp.sensor.kernel_args(), self.args, ref, self.bufs, ka, kb, k0, lp.N)
+                args = (lp.controller.kernel_args(T), lp.observer.kernel_args(T), pargs, lp.sensor.kernel_args(),
+                        self.args, ref, self.bufs, ka, kb, k0, lp.N)
+                if not self.loaded:           # on the compile clock, apart from the steps' time
+                    kernels.load(self.fn, args)
+                    self.loaded = True
+                k = self.fn(*args)
             finally:
                 plant.kernel_done()
             lp.k = lp.done = k

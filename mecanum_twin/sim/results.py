@@ -31,6 +31,8 @@ class Result:
     scenario: Scenario | None = field(default=None, repr=False)
     metrics: dict = field(default_factory=dict)
     engine_time_s: float = 0.0   # this run's share (1/B) of the batch's time inside the physics engine
+    compile_s: float = 0.0       # the batch's time compiling kernels or loading them from numba's cache, before
+                                 # its first steps: not in wall_time_s nor in metrics["realtime_factor"]
 
     def __post_init__(self):
         if self.status not in STATUSES:
@@ -69,3 +71,4 @@ class BatchResult(list):
 
     wall_time_s: float = 0.0
     engine_time_s: float = 0.0
+    compile_s: float = 0.0       # of the batch's time, compiling or loading kernels (left out of wall_time_s)

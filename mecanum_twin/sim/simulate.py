@@ -156,6 +156,10 @@ def _on_threads(scs, keep, progress, threads, plant_options):
         for lp in loops:
             lp.start()
         out = run_parts(loops, progress, method_label(loops[0].controller, loops[0].observer))
+        # the parts compile (or load) side by side, each waiting for numba's one compile at a time: the batch's
+        # compile time is theirs, not its loop's
+        out.compile_s = max(lp.compile_s for lp in loops)
+        out.wall_time_s = max(out.wall_time_s - out.compile_s, 0.0)
     finally:
         for lp in loops:
             lp.plant.close()
