@@ -43,11 +43,11 @@ from mecanum_twin.io.errors import PROG
 # C library's that numpy calls: off, so the kernels give numpy's numbers (too late if numba is already imported).
 os.environ.setdefault("NUMBA_DISABLE_INTEL_SVML", "1")
 
-# How long the first run of a method compiles where numba's cache has nothing (its chunk loop and the metrics'
-# kernel), as said before it starts: measured by `python -m benchmarks startup --cold` (docs/performance.md);
-# measure again after a change of the kernels. The replay's steps: REPLAY_COMPILE_S.
-COMPILE_S = 30
-REPLAY_COMPILE_S = 10
+# How long a first run compiles where numba's cache has nothing, as said before it starts [s]: a method's chunk
+# loop with the metrics' kernel (COMPILE_S), the replay's steps (REPLAY_COMPILE_S). Measured by
+# `python -m benchmarks startup --cold` (docs/performance.md); measure again after a change of the kernels.
+COMPILE_S = 35
+REPLAY_COMPILE_S = 11
 
 
 def cache_dir() -> Path:

@@ -260,7 +260,8 @@ def _add_compare(sub) -> None:
     from mecanum_twin.blocks.methods import METHODS
     from mecanum_twin.plants import PLANTS
 
-    p = sub.add_parser("compare", description="Run several methods (x plants) on the same scenario; print one table; write "
+    p = sub.add_parser("compare",
+                       description="Run several methods (x plants) on the same scenario; print one table; write "
                        "DIR/<method>-<plant>/{metrics.json,timeseries.csv} and DIR/compare.{csv,json} "
                        "(default DIR: runs/<name>-compare). Exit 1 if any run diverged; 130 if interrupted (the runs done and "
                        "the interrupted one are written, and the table of them).")
@@ -402,12 +403,14 @@ COMMANDS = {
     "view": (None, "_add_view", "open a Rerun recording (.rrd) in the viewer"),
     "reproduce": ("mecanum_twin.cli.reproduce", "add_parser",     # its logic lives in studies/reproduction/
                   "run the paper's experiment matrix on both plants; claims table, report, figures"),
-    "sweep": ("mecanum_twin.cli.sweep", "add_parser", "run a grid / Monte Carlo sweep of a scenario on local cores or Ray"),
+    "sweep": ("mecanum_twin.cli.sweep", "add_parser",
+              "run a grid / Monte Carlo sweep of a scenario on local cores or Ray"),
     "tune": ("mecanum_twin.cli.tune", "add_parser", "tune gains by differential evolution on batches; check them on "
              "held-out paths, the other plant and noise"),
     "log": ("mecanum_twin.cli.logs", "add_log_parser", "robot logs: convert a ROS 2 bag to the CSV log format"),
     "excite": ("mecanum_twin.cli.logs", "add_excite_parser", "write an identification experiment (a voltage program)"),
-    "replay": ("mecanum_twin.cli.logs", "add_replay_parser", "replay a log's voltages open loop on a plant and compare"),
+    "replay": ("mecanum_twin.cli.logs", "add_replay_parser",
+               "replay a log's voltages open loop on a plant and compare"),
     "identify": ("mecanum_twin.cli.identify", "add_parser", "fit the plant's parameters to logs, with 95 %% intervals "
                  "and a validation on data the fit never saw"),
 }

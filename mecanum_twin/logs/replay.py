@@ -25,7 +25,7 @@ import numpy as np
 from mecanum_twin.model import disturbances as dist
 from mecanum_twin import compiled as kernels
 from mecanum_twin.sim import drive as _kd
-from mecanum_twin.compiled import announce_compile
+from mecanum_twin.compiled import REPLAY_COMPILE_S, announce_compile
 from mecanum_twin.model.kinematics import E_pinv_T, robot_to_world, wheel_speeds
 from mecanum_twin.model.params import Params
 from mecanum_twin.plants import PLANTS, make_plant
@@ -343,7 +343,7 @@ class _Drive:
         step, without a payload change inside and at most :data:`STRETCH` steps (Ctrl-C lands between calls):
         the same kernel with the same arguments, so the same bits. A disturbance the plant does not evaluate
         itself (numpy: a later piece's shifted one) is evaluated ahead per step, as ``pl.step`` does."""
-        announce_compile(_kd.drive, "the replay's steps")
+        announce_compile(_kd.drive, "the replay's steps", REPLAY_COMPILE_S)
         grid = self.g.grid
         J = len(grid)
         t = grid * self.h                      # float(grid[j] * h) of each step, as the Python loop has them

@@ -161,7 +161,7 @@ class ClosedLoop:
         what = f"the chunk loop for {names}" if fast is not None else f"the kernels of {names}"
         while k0 <= N:
             # the first chunk's first calls compile what the process has not: said on stderr, before the progress
-            with kernels.compile_notice(what) if k0 == 0 else nullcontext():
+            with kernels.compile_notice(what, kernels.COMPILE_S if fast else None) if k0 == 0 else nullcontext():
                 k1 = min(N + 1, k0 + CHUNK_STEPS)
                 self.ref = self.refs.sample(self.t_grid[k0:k1])
                 self.log.reference(self.ref)
