@@ -13,7 +13,8 @@ from mecanum_twin.io.errors import EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, P
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("identify", description="Identify the plant parameters a fit file names from logs (CSV, a run "
+    p = subparsers.add_parser("identify",
+                              description="Identify the plant parameters a fit file names from logs (CSV, a run "
                               "directory, or ROS 2 bags with --topics) by least squares on the replay over "
                               "pieces restarted from the logged state; flag what the data cannot determine; "
                               "validate on --validate logs or, without them, on every 4th piece "

@@ -9,11 +9,11 @@ from pathlib import Path
 
 from mecanum_twin.io.errors import EXIT_OK, PROG, UsageError, choice_arg, seconds_arg, warn
 from mecanum_twin.io.files import check_writable
-from mecanum_twin.logs import excite
 
 
 def add_log_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("log", description="Robot logs in the project's CSV format (docs/logs.md).")
+    p = subparsers.add_parser("log",
+                              description="Robot logs in the project's CSV format (docs/logs.md).")
     sub = p.add_subparsers(dest="log_command", metavar="ACTION", required=True)
     c = sub.add_parser("convert", help="a ROS 2 bag (MCAP or sqlite3) to a CSV log through a topic map",
                        description="Read a ROS 2 bag with rosbags (the 'ros' extra; no ROS installation) through "
@@ -39,7 +39,10 @@ def _cmd_convert(args) -> int:
 
 
 def add_excite_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("excite", description="A voltage program shaped in the robot's directions (v_x, v_y, omega) "
+    from mecanum_twin.logs import excite   # scipy.signal: for this command only
+
+    p = subparsers.add_parser("excite",
+                              description="A voltage program shaped in the robot's directions (v_x, v_y, omega) "
                               "and mapped through eq. (3)'s E: program.csv to play on a robot, and a scenario "
                               "that plays it on either plant (docs/logs.md, 'Experiment design').")
     p.add_argument("--seconds", type=seconds_arg, default=60.0, help="length of the program [s] (default 60)")
@@ -60,6 +63,8 @@ def add_excite_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _cmd_excite(args) -> int:
+    from mecanum_twin.logs import excite
+
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UserWarning)
         csv_path, toml_path = excite.write_experiment(args.out, args.seconds, args.amplitude, args.mode, args.kind,
@@ -73,7 +78,8 @@ def _cmd_excite(args) -> int:
 
 # ------------------------------------------------------------------ replay
 def add_replay_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("replay", description="Drive the plant with a log's voltages, open loop (no controller, no "
+    p = subparsers.add_parser("replay",
+                              description="Drive the plant with a log's voltages, open loop (no controller, no "
                               "observer), from the logged initial state, and compare the prediction with the log "
                               "(docs/logs.md, 'Replay'). LOG: a CSV log, a run directory (run --out DIR) or, "
                               "with --topics, a ROS 2 bag.")

@@ -41,7 +41,8 @@ from mecanum_twin.studies.reproduction.rows import Meta, results_csv, results_re
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
-        "reproduce", description="Run the four methods on circle, eight, anti-C (disturbance 26) and circle + 50 kg at 20 s, on "
+        "reproduce",
+        description="Run the four methods on circle, eight, anti-C (disturbance 26) and circle + 50 kg at 20 s, on "
                     "each plant, in parallel; write DIR/results.{csv,json}, DIR/report.md (claims with verdicts "
                     "computed from the numbers, ideal model versus twin) and PNG figures (needs matplotlib: "
                     "pip install 'mecanum-twin[report]'). Exit 1 if a run diverged (files still written).")

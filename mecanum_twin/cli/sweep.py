@@ -25,7 +25,8 @@ from mecanum_twin.studies.sweep.spec import MAX_BATCH, MIN_BATCHES, SweepError, 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
-        "sweep", description="Run every run of a sweep file (grids, zipped lists and Monte Carlo draws over scenario "
+        "sweep",
+        description="Run every run of a sweep file (grids, zipped lists and Monte Carlo draws over scenario "
                     "keys, for several methods and plants) in batches spread over worker processes or Ray "
                     "tasks; write DIR/runs.csv (one row per run), DIR/summary.csv (per method, plant and grid "
                     "point) and DIR/sweep.json, and print the summary. Shipped sweeps: "

@@ -36,7 +36,8 @@ from mecanum_twin.sim.runner import BackendError, add_backend_options, add_max_r
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
-        "tune", description="Search the gains named in TUNE.toml (docs/tuning.md) with differential evolution, one batch "
+        "tune",
+        description="Search the gains named in TUNE.toml (docs/tuning.md) with differential evolution, one batch "
                     "of runs per generation; then run the default and the tuned gains on the tuning scenarios, "
                     "held-out paths, the other plant and under measurement noise. Writes DIR/history.csv (after "
                     "every generation), tuned.toml, report.md, summary.json and convergence.png (needs "
