@@ -401,7 +401,7 @@ COMMANDS = {
     "compare": (None, "_add_compare", "run several methods (x plants) on one scenario"),
     "scenarios": (None, "_add_scenarios", "list the shipped scenarios"),
     "view": (None, "_add_view", "open a Rerun recording (.rrd) in the viewer"),
-    "reproduce": ("mecanum_twin.cli.reproduce", "add_parser",     # its logic lives in studies/reproduction/
+    "reproduce": ("mecanum_twin.cli.reproduce", "add_parser",
                   "run the paper's experiment matrix on both plants; claims table, report, figures"),
     "sweep": ("mecanum_twin.cli.sweep", "add_parser",
               "run a grid / Monte Carlo sweep of a scenario on local cores or Ray"),
@@ -420,8 +420,8 @@ class _OneCommand:
     """The subparsers as a command's adder sees them: its ``add_parser`` gives the command its one-line help
     from :data:`COMMANDS` (one place for it: the list of commands shows it without importing the command)."""
 
-    def __init__(self, sub, help: str):
-        self._sub, self._help = sub, help
+    def __init__(self, sub, help_line: str):
+        self._sub, self._help = sub, help_line
 
     def add_parser(self, name: str, **kw) -> argparse.ArgumentParser:
         return self._sub.add_parser(name, help=self._help, **kw)
