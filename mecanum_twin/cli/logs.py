@@ -168,7 +168,12 @@ def _cmd_replay(args) -> int:
     if done is None:
         print("interrupted before any prediction: nothing written")
         return EXIT_INTERRUPTED
-    paths = write_replay(out, log, done, args.rrd)
+    paths = write_replay(out, log, done)
+    if args.rrd is not None:
+        from mecanum_twin.recording.replay import write_replay_recording
+
+        write_replay_recording(args.rrd, log, done.preds)
+        paths.append(Path(args.rrd))
     preds, report, interrupted = done.preds, done.report, done.interrupted
     first = next(iter(preds.values()))
     print(f"replayed {args.log}: {len(log.t)} rows, {len(first.pieces)} piece(s), from the logged pose with "

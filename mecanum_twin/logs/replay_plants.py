@@ -1,6 +1,6 @@
-"""A log replayed on each plant in turn (``mecanum-twin replay``), and what the replay writes: ``replay.json``
-(:func:`~mecanum_twin.logs.replay.compare`), ``replay.csv`` (:func:`~mecanum_twin.logs.replay.replay_table`) and,
-on request, the Rerun recording (docs/logs.md, "Replay")."""
+"""A log replayed on each plant in turn (``mecanum-twin replay``), and the files the replay writes: ``replay.json``
+(:func:`~mecanum_twin.logs.replay.compare`) and ``replay.csv`` (:func:`~mecanum_twin.logs.replay.replay_table`);
+docs/logs.md, "Replay". Its Rerun recording is :func:`mecanum_twin.recording.replay.write_replay_recording`'s."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -46,15 +46,9 @@ def replay_plants(log: Log, plants, params, segment_s, options: dict, source: st
     return Replayed(preds, report, interrupted)
 
 
-def write_replay(out: Path, log: Log, done: Replayed, rrd: str | None = None) -> list[Path]:
-    """``replay.csv`` and ``replay.json`` in ``out`` (and the recording ``rrd``): the paths written."""
+def write_replay(out: Path, log: Log, done: Replayed) -> list[Path]:
+    """``replay.json`` and ``replay.csv`` in ``out``: the paths written."""
     header, table = replay.replay_table(log, done.preds)
     atomic_write(out / "replay.csv", float_table_csv(header, table))
     write_json(out / "replay.json", done.report)
-    paths = [out / "replay.json", out / "replay.csv"]
-    if rrd is not None:
-        from mecanum_twin.recording.replay import write_replay_recording
-
-        write_replay_recording(rrd, log, done.preds)
-        paths.append(Path(rrd))
-    return paths
+    return [out / "replay.json", out / "replay.csv"]
