@@ -21,9 +21,11 @@ from pathlib import Path
 
 from benchmarks.report import OUT, ROOT, Figure, Table
 
+# The start-up figures' baseline: the last commit before the package was redrawn into its floors (docs/extending.md)
+BEFORE = "620a0f4"
 # (command, title, options of the docs run): each a section of docs/performance.md, in this order
 SECTIONS = (
-    ("startup", "Start-up: whole processes", []),
+    ("startup", "Start-up: whole processes, beside the commit before the redraw", ["--before", BEFORE]),
     ("speed loop", "The closed loop on the ideal plant: one run, a batch, the twin", ["--twin"]),
     ("speed batch", "Many runs at once: processes, and the twin's batch on threads", []),
     ("speed twin", "The twin: one run against the bare engine", []),
@@ -39,6 +41,8 @@ HEADLINES = (
     ("startup", "help", "`mecanum-twin --help`"),
     ("startup", "run", "warm `mecanum-twin run circle`, the whole process"),
     ("startup", "compare", "warm `mecanum-twin compare circle`, the whole process"),
+    ("startup", "cold run", "cold `mecanum-twin run circle` (empty caches, as after install)"),
+    ("startup", "cold compare", "cold `mecanum-twin compare circle` (empty caches)"),
     ("speed loop", "one run compiled", "ideal model, one run: per control step"),
     ("speed loop", "batch compiled", "ideal model, a batch: per run-step"),
     ("speed loop", "twin compiled", "twin, one run: closed loop / the bare engine"),
