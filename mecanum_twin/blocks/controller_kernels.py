@@ -10,8 +10,11 @@ cache (:mod:`mecanum_twin.blocks.kernels`).
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
+from mecanum_twin.blocks.kernels import controller_kernel
 from mecanum_twin.compiled import jit, jitable
 from mecanum_twin.model.params import coriolis_xy, drift
 
@@ -86,11 +89,56 @@ def _twisting(k_1, k_2, sign_form, w, s, dt, b, a):
     return v
 
 
+class PidArgs(NamedTuple):
+    """:func:`pid_step`'s arguments: the gains, the integral state (updated in place), ``direct`` (``tau = v``,
+    else the computed-torque bracket with ``c = 0``), the nominal model (``g``, ``lam``, ``kc``)."""
+    k_p: np.ndarray
+    k_d: np.ndarray
+    k_I: np.ndarray
+    integral: np.ndarray
+    direct: bool
+    g: np.ndarray
+    lam: np.ndarray
+    kc: np.ndarray
+
+
+class StsmArgs(NamedTuple):
+    """:func:`stsm_step`'s arguments: the gains, ``sign_form`` (the literal sign form), the integral state ``w``
+    (updated in place unless ``sign_form``), the nominal model."""
+    c: np.ndarray
+    k_1: np.ndarray
+    k_2: np.ndarray
+    sign_form: bool
+    w: np.ndarray
+    g: np.ndarray
+    lam: np.ndarray
+    kc: np.ndarray
+
+
+class RstsmArgs(NamedTuple):
+    """:func:`rstsm_step`'s arguments: the super-twisting gains and state as :class:`StsmArgs`, ``c_hat`` (updated
+    in place), the surface's powers and the adaptive law's gains, the nominal model."""
+    k_1: np.ndarray
+    k_2: np.ndarray
+    sign_form: bool
+    w: np.ndarray
+    c_hat: np.ndarray
+    beta_1: np.ndarray
+    beta_2: np.ndarray
+    eta_delta: np.ndarray
+    gamma: np.ndarray
+    Delta: np.ndarray
+    g: np.ndarray
+    lam: np.ndarray
+    kc: np.ndarray
+
+
+@controller_kernel(PidArgs)
 @jit
 def pid_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out):
-    """PID (24): ``args = (k_p, k_d, k_I, integral, direct, g, lam, kc)``; ``direct``: ``tau = v``, else the
-    computed-torque bracket with ``c = 0``. ``integral`` (Euler) is updated in place."""
-    k_p, k_d, k_I, integral, direct, g, lam, kc = args
+    """PID (24), ``args`` a :class:`PidArgs`; ``integral`` (Euler) is updated in place."""
+    k_p, k_d, k_I, integral, direct = args.k_p, args.k_d, args.k_I, args.integral, args.direct
+    g, lam, kc = args.g, args.lam, args.kc
     for b in range(y.shape[0]):
         C = _coriolis_row(kc, q_v_hat, b)
         for a in range(3):
@@ -105,12 +153,13 @@ def pid_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_o
                 tau_out[b, a] = bracket(0.0, epshat_v, ref_q_a[b, a], f_hat, v, g[b, a])
 
 
+@controller_kernel(StsmArgs)
 @jit
 def stsm_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out):
-    """STSM: surface (14), super-twisting, bracket (22) with ``c``. ``args = (c, k_1, k_2, sign_form, w, g,
-    lam, kc)``; ``w`` (Euler on ``w' = k_2 sgn(s)``) is updated in place unless ``sign_form``.
-    ``internals_out[0]``: ``s``."""
-    c, k_1, k_2, sign_form, w, g, lam, kc = args
+    """STSM: surface (14), super-twisting, bracket (22) with ``c``; ``args`` a :class:`StsmArgs`, ``w`` (Euler
+    on ``w' = k_2 sgn(s)``) updated in place unless ``sign_form``. ``internals_out[0]``: ``s``."""
+    c, k_1, k_2, sign_form, w = args.c, args.k_1, args.k_2, args.sign_form, args.w
+    g, lam, kc = args.g, args.lam, args.kc
     for b in range(y.shape[0]):
         C = _coriolis_row(kc, q_v_hat, b)
         for a in range(3):
@@ -123,12 +172,15 @@ def stsm_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_
             internals_out[0, b, a] = s
 
 
+@controller_kernel(RstsmArgs)
 @jit
 def rstsm_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out):
-    """RSTSM: surface (20), super-twisting, bracket (22) with ``chat``, adaptive law (21). ``args = (k_1, k_2,
-    sign_form, w, c_hat, beta_1, beta_2, eta_delta, gamma, Delta, g, lam, kc)``; ``w`` as for STSM and
-    ``chat`` (Euler) updated in place. ``internals_out``: ``s`` and the ``chat`` this step used."""
-    k_1, k_2, sign_form, w, c_hat, beta_1, beta_2, eta_delta, gamma, Delta, g, lam, kc = args
+    """RSTSM: surface (20), super-twisting, bracket (22) with ``chat``, adaptive law (21); ``args`` a
+    :class:`RstsmArgs`, ``w`` as for STSM and ``chat`` (Euler) updated in place. ``internals_out``: ``s`` and
+    the ``chat`` this step used."""
+    k_1, k_2, sign_form, w, c_hat = args.k_1, args.k_2, args.sign_form, args.w, args.c_hat
+    beta_1, beta_2, eta_delta, gamma, Delta = args.beta_1, args.beta_2, args.eta_delta, args.gamma, args.Delta
+    g, lam, kc = args.g, args.lam, args.kc
     for b in range(y.shape[0]):
         C = _coriolis_row(kc, q_v_hat, b)
         for a in range(3):

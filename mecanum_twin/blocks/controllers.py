@@ -65,9 +65,9 @@ class Controller(ABC):
         """The kernel's parameter and state arrays (see :mod:`mecanum_twin.blocks.kernels`)."""
         raise NotImplementedError(f"{type(self).__name__} has no kernel")
 
-    def _model_arrays(self) -> tuple:
+    def _model_arrays(self) -> dict:
         m = self.model
-        return m.g, m.lam, m.kc
+        return dict(g=m.g, lam=m.lam, kc=m.kc)
 
 
 class _Compiled(Controller):
@@ -108,7 +108,8 @@ class PID(_Compiled):
         self.integral = np.zeros((self.batch_size, 3))
 
     def kernel_args(self, dt):
-        return (self.kp, self.kd, self.ki, self.integral, self.mode == "direct", *self._model_arrays())
+        return _k.PidArgs(k_p=self.kp, k_d=self.kd, k_I=self.ki, integral=self.integral,
+                          direct=self.mode == "direct", **self._model_arrays())
 
 
 _SWITCHING = Option("choice", "integral", "super-twisting in integral form, or the literal sign form of (19)/(22)",
@@ -141,7 +142,8 @@ class SuperTwisting(_Compiled):
         self.w = np.zeros((self.batch_size, 3))
 
     def kernel_args(self, dt):
-        return (self.c, self.k1, self.k2, self.switching == "sign", self.w, *self._model_arrays())
+        return _k.StsmArgs(c=self.c, k_1=self.k1, k_2=self.k2, sign_form=self.switching == "sign", w=self.w,
+                           **self._model_arrays())
 
 
 class RobustSuperTwisting(SuperTwisting):
@@ -167,5 +169,6 @@ class RobustSuperTwisting(SuperTwisting):
         self.c_hat = self.c.copy()
 
     def kernel_args(self, dt):
-        return (self.k1, self.k2, self.switching == "sign", self.w, self.c_hat, self.beta_1, self.beta_2,
-                self.eta_delta, self.gamma, self.Delta, *self._model_arrays())
+        return _k.RstsmArgs(k_1=self.k1, k_2=self.k2, sign_form=self.switching == "sign", w=self.w,
+                            c_hat=self.c_hat, beta_1=self.beta_1, beta_2=self.beta_2, eta_delta=self.eta_delta,
+                            gamma=self.gamma, Delta=self.Delta, **self._model_arrays())

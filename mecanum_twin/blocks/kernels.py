@@ -13,14 +13,17 @@ Calling convention (one per block kind; every array C-contiguous float64, (B, 3)
   the force applied over the last ``dt``, the plant's true velocity (only the exact observer reads it); the
   estimate for now into the two outputs. ``dt <= 0`` keeps the estimate and only takes the measurement.
 * ``args = block.kernel_args(dt)``: the block's parameter and state arrays (the objects the block mutates)
-  and the coefficients for the period ``dt``, as a tuple; read it after ``reset()`` (reset and a state
+  and the coefficients for the period ``dt``, as the kernel's own :class:`~typing.NamedTuple` (``PidArgs``,
+  ``HgoArgs``, ...; the kernel reads its fields by name); read it after ``reset()`` (reset and a state
   assigned from outside rebind the arrays).
 * ``block.kernel``: the kernel, or None for a block without one (a user's own numpy block);
   :func:`kernel_of` says whether a block's own method is its kernel's (a subclass that overrides
   ``compute``/``update`` runs on the Python path).
-* A compiled loop names the kernels it calls as module globals: numba never caches a jitted function that
-  takes a kernel as an argument or closes over one (it compiles again in every process), while a module-level
-  entry per kernel pair that passes them to a shared body taking them as arguments is cached.
+* A kernel module registers each kernel for its arguments' class (:func:`controller_kernel`,
+  :func:`observer_kernel`); compiled code calls :func:`controller_step`/:func:`observer_step`, which numba
+  resolves, when it compiles the caller, to the kernel registered for the arguments' type. So one compiled
+  loop serves every block without taking a kernel as an argument (numba caches no function that does), and
+  a block the tables do not know (:func:`registered`) runs on the Python loop.
 
 The voltage map (23) and the supply limit: :mod:`mecanum_twin.model.vmap`.
 
@@ -35,6 +38,70 @@ calls from another file does (numba's documented limit): after editing such a fu
 under ``NUMBA_CACHE_DIR`` where that is set).
 """
 from __future__ import annotations
+
+from numba.extending import overload
+
+CONTROLLERS: dict = {}   # a controller kernel's arguments class -> the kernel (controller_kernel)
+OBSERVERS: dict = {}     # an observer kernel's arguments class -> the kernel (observer_kernel)
+
+
+def _register(table: dict, args_type):
+    def register(kernel):
+        if args_type in table:
+            raise ValueError(f"{args_type.__name__} has a kernel already: {table[args_type]}")
+        table[args_type] = kernel
+        return kernel
+    return register
+
+
+def controller_kernel(args_type):
+    """Decorator: ``kernel`` is the controller kernel for arguments of class ``args_type``."""
+    return _register(CONTROLLERS, args_type)
+
+
+def observer_kernel(args_type):
+    """Decorator: ``kernel`` is the observer kernel for arguments of class ``args_type``."""
+    return _register(OBSERVERS, args_type)
+
+
+def registered(table: dict, kernel, args) -> bool:
+    """Whether ``kernel`` is the one ``table`` (:data:`CONTROLLERS`, :data:`OBSERVERS`) holds for ``args``'
+    class: what :func:`controller_step`/:func:`observer_step` will call."""
+    return kernel is not None and table.get(type(args)) is kernel
+
+
+def controller_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out):
+    """The controller kernel registered for ``args``' class (the convention above)."""
+    CONTROLLERS[type(args)](args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out)
+
+
+def observer_step(args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out):
+    """The observer kernel registered for ``args``' class (the convention above)."""
+    OBSERVERS[type(args)](args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out)
+
+
+def _kernel_for(table: dict, args):
+    """The registered kernel of a numba type of arguments (a named tuple's class), or None (no match)."""
+    return table.get(getattr(args, "instance_class", None))
+
+
+@overload(controller_step)
+def _controller_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out):
+    kernel = _kernel_for(CONTROLLERS, args)
+    if kernel is not None:
+        return lambda args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out: kernel(
+            args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out)
+    return None
+
+
+@overload(observer_step)
+def _observer_step(args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out):
+    kernel = _kernel_for(OBSERVERS, args)
+    if kernel is not None:
+        return lambda args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out: kernel(
+            args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out)
+    return None
+
 
 def kernel_of(block, method: str):
     """``block.kernel`` when ``method`` (``"compute"``, ``"update"``) is the one of the class that gave the

@@ -6,8 +6,11 @@ numba's cache follows this file only: after a change to ``params.coriolis_xy`` c
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
+from mecanum_twin.blocks.kernels import observer_kernel
 from mecanum_twin.compiled import jit, jitable
 from mecanum_twin.model.params import coriolis_xy
 
@@ -42,20 +45,57 @@ def hosmo_substep(z0, z1, z2, e, u, k0h, k1, k2h, decay, gain, gain2):
             z2 + k2h * np.sign(e))
 
 
+class ExactArgs(NamedTuple):
+    """:func:`exact_step`'s arguments: none."""
+
+
+class HgoArgs(NamedTuple):
+    """:func:`hgo_step`'s arguments: ``coef`` (10, B, 3) the period's coefficients (:func:`hgo_update`), the
+    state ``zp, zv`` and the last measurement ``q_prev`` (updated in place), the nominal model's ``g``, ``kc``."""
+    coef: np.ndarray
+    zp: np.ndarray
+    zv: np.ndarray
+    q_prev: np.ndarray
+    g: np.ndarray
+    kc: np.ndarray
+
+
+class HosmoArgs(NamedTuple):
+    """:func:`hosmo_step`'s arguments: ``n`` substeps of ``h`` with their factors (:func:`hosmo_substep`), the
+    gains, the state ``z0, z1, z2`` and the last measurement ``q_prev`` (updated in place), the nominal model's
+    ``g``, ``kc``."""
+    n: int
+    h: float
+    decay: np.ndarray
+    gain: np.ndarray
+    gain2: np.ndarray
+    k0: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    z0: np.ndarray
+    z1: np.ndarray
+    z2: np.ndarray
+    q_prev: np.ndarray
+    g: np.ndarray
+    kc: np.ndarray
+
+
+@observer_kernel(ExactArgs)
 @jit
 def exact_step(args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out):
-    """The exact observer: the measured pose and the plant's true velocity, passed through (``args = ()``)."""
+    """The exact observer: the measured pose and the plant's true velocity, passed through (``args`` an empty
+    :class:`ExactArgs`)."""
     for b in range(y.shape[0]):
         for a in range(3):
             q_hat_out[b, a] = y[b, a]
             q_v_hat_out[b, a] = q_v_true[b, a]
 
 
+@observer_kernel(HgoArgs)
 @jit
 def hgo_step(args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out):
-    """HGO (8): ``args = (coef, zp, zv, q_prev, g, kc)``, ``coef`` (10, B, 3) the period's coefficients
-    (:func:`hgo_update`); the state ``zp, zv`` and the last measurement ``q_prev`` are updated in place."""
-    coef, zp, zv, q_prev, g, kc = args
+    """HGO (8), ``args`` a :class:`HgoArgs`; the state ``zp, zv`` and ``q_prev`` are updated in place."""
+    coef, zp, zv, q_prev, g, kc = args.coef, args.zp, args.zv, args.q_prev, args.g, args.kc
     for b in range(y.shape[0]):
         if dt > 0:
             cx, cy = coriolis_xy(kc[b, 0], zv[b, 0], zv[b, 1], zv[b, 2])
@@ -70,13 +110,14 @@ def hgo_step(args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out):
             q_v_hat_out[b, a] = zv[b, a]
 
 
+@observer_kernel(HosmoArgs)
 @jit
 def hosmo_step(args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out):
-    """HOSMO: ``args = (n, h, decay, gain, gain2, k0, k1, k2, z0, z1, z2, q_prev, g, kc)``: ``n`` substeps of
-    ``h`` with their factors (:func:`hosmo_substep`), the gains, the state ``z0, z1, z2`` and the last
-    measurement ``q_prev`` (both updated in place). The measurement at substep ``i`` is interpolated linearly
-    (first-order hold): ``q_prev + (q - q_prev) i / n``."""
-    n, h, decay, gain, gain2, k0, k1, k2, z0, z1, z2, q_prev, g, kc = args
+    """HOSMO, ``args`` a :class:`HosmoArgs` (the state and ``q_prev`` updated in place). The measurement at
+    substep ``i`` is interpolated linearly (first-order hold): ``q_prev + (q - q_prev) i / n``."""
+    n, h, decay, gain, gain2 = args.n, args.h, args.decay, args.gain, args.gain2
+    k0, k1, k2, z0, z1, z2 = args.k0, args.k1, args.k2, args.z0, args.z1, args.z2
+    q_prev, g, kc = args.q_prev, args.g, args.kc
     for b in range(y.shape[0]):
         if dt > 0:
             for i in range(n):

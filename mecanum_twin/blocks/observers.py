@@ -107,7 +107,7 @@ class ExactObserver(_Compiled):
         return rows(q_v_true, shape)
 
     def kernel_args(self, dt):
-        return ()
+        return _k.ExactArgs()
 
 
 class HighGainObserver(_Compiled):
@@ -163,7 +163,7 @@ class HighGainObserver(_Compiled):
 
     def kernel_args(self, dt):
         m = self.model
-        return (self._coefficients(dt), self.zp, self.zv, self.q_prev, m.g, m.kc)
+        return _k.HgoArgs(coef=self._coefficients(dt), zp=self.zp, zv=self.zv, q_prev=self.q_prev, g=m.g, kc=m.kc)
 
 
 class HOSMO(_Compiled):
@@ -203,8 +203,8 @@ class HOSMO(_Compiled):
         h = dt / n if n else 0.0
         decay, gain, gain2 = self._factors(h)
         m = self.model
-        return (n, h, decay, gain, gain2, self.k0, self.k1, self.k2, self.z0, self.z1, self.z2, self.q_prev,
-                m.g, m.kc)
+        return _k.HosmoArgs(n=n, h=h, decay=decay, gain=gain, gain2=gain2, k0=self.k0, k1=self.k1, k2=self.k2,
+                            z0=self.z0, z1=self.z1, z2=self.z2, q_prev=self.q_prev, g=m.g, kc=m.kc)
 
     def _factors(self, h: float):
         """``e^{-lam h}``, ``int_0^h e^{-lam s} ds`` and ``int_0^h (1 - e^{-lam s})/lam ds`` per run and axis."""

@@ -7,31 +7,32 @@ kernels: the plant's true velocity; for ``k > 0`` the pose sensor and the observ
 voltage map (23); the supply limit; row ``j`` of the chunk buffers; divergence per run (the alive mask); then,
 unless the batch stops, the plant step and its pose (stopped runs read 0), through the plant's four kernels
 (``info``, ``step``, ``measure``, and ``log`` for its kept runs' own series: the ideal plant's in
-:mod:`~mecanum_twin.plants.ideal_kernels`, the twin's in :mod:`~mecanum_twin.plants.mujoco.kernels`, whose entries are in
-:mod:`~mecanum_twin.sim.twin_chunk`). Payload events stay Python: a call ends before an event step. The same functions in the same order give the same bits as the Python loop.
+:mod:`~mecanum_twin.plants.ideal_kernels`, the twin's in :mod:`~mecanum_twin.plants.mujoco.kernels`). Payload
+events stay Python: a call ends before an event step. The same functions in the same order give the same bits as
+the Python loop.
 
-Cache: numba never caches a compiled function that takes a kernel as an argument or closes over one, so each
-(controller, observer) pair has a module-level entry point (:data:`ENTRIES`) naming its kernels as other modules' attributes and
-which passes them to the shared body; each compiles on its first call (tens of seconds on a loaded 2-core
-machine, the body and every kernel it calls compiled into it) and is then read from the on-disk cache of
-:mod:`mecanum_twin.compiled` (a directory per state of the package's sources), about 0.2 s per process.
+Entry points: one per plant, :func:`ideal_chunks` here and :func:`~mecanum_twin.sim.twin_chunk.twin_chunks` (in
+its own module, so that the ideal plant's never imports the twin's). The controller and the observer are not
+arguments: :func:`~mecanum_twin.blocks.kernels.controller_step` and
+:func:`~mecanum_twin.blocks.kernels.observer_step` call the kernel registered for the type of the block's
+arguments (:class:`~mecanum_twin.blocks.controller_kernels.PidArgs`, ...), so an entry compiles once per
+(controller, observer) it meets (tens of seconds on a loaded 2-core machine, the body and every kernel it calls
+compiled into it) and is then read from the on-disk cache of :mod:`mecanum_twin.compiled` (a directory per state
+of the package's sources). numba caches no function that takes a kernel as an argument unless it names the
+kernels as another module's attributes: each entry names its plant's four kernels so (``_ki.ideal_step``).
 
-Arguments (every array C-contiguous float64 unless said; B runs, K = the chunk's rows):
+Arguments (every array C-contiguous float64 unless said; B runs, K = the chunk's rows), named tuples:
 
-* ``loop = (EpT_cols, Eg_cols, limited (B,) bool, U_max (B,), T, t_grid (N+1,), alive (B,) bool, k_last (B,)
-  int64, q, q_v, y, q_hat, q_v_hat, tau_applied, tau, U (B, 4), theta (B,), U_asked (B, 4), internals (n, B,
-  3))``: the voltage map's and supply limit's matrices, the timing, the per-run stop state (updated in place:
-  a run that diverges at step ``k`` gets ``alive`` False and ``k_last = k``) and the step's values, carried
-  from one call to the next (``q`` the pose for the first step, ``y``, the estimate and ``tau_applied`` from
-  the step before);
-* ``ref = (q, q_v, q_a, index)``: the chunk's reference sample per group of runs on the same path, each
-  (K, G, 3), and run b's group ``index[b]`` (B,) int64 (one evaluation per path; row ``j`` is expanded to the
-  runs for the controller, unless G = B and the groups are the runs);
-* ``bufs = (logged, rows, write, internals, slots)``: ``rows[i]`` (K, B, width) the
-  :class:`~mecanum_twin.sim.loop.SeriesLog` chunk buffer of a ``loop`` series, which gets row ``j`` from
-  ``logged[i]``, one of the step's arrays above, where ``write[i]`` (bool: a series nobody reads is not copied)
-  (equal-typed tuples, so any number of declared series); ``internals`` (n, K, kept, 3) the controller's
-  internals of the kept runs ``slots`` (int64);
+* ``blocks`` (:class:`Blocks`): each block's ``kernel_args``, ``controller``, ``observer``, ``plant`` (the
+  plant's kernels' ``pargs``) and ``sensor``;
+* ``loop`` (:class:`Loop`): the voltage map's and the supply limit's matrices, the timing, the per-run stop
+  state (updated in place: a run that diverges at step ``k`` gets ``alive`` False and ``k_last = k``) and the
+  step's values ``step`` (:class:`Step`), carried from one call to the next;
+* ``ref`` (:class:`Ref`): the chunk's reference sample per group of runs on the same path, each (K, G, 3), and
+  run b's group ``index[b]`` (B,) int64 (one evaluation per path; row ``j`` is expanded to the runs for the
+  controller, unless G = B and the groups are the runs);
+* ``bufs`` (:class:`Bufs`): the :class:`~mecanum_twin.sim.loop.SeriesLog` chunk buffers and the kept runs'
+  controller internals;
 * ``ka, kb, k0, N``: the steps ``ka .. kb-1`` of the chunk starting at ``k0``, of a run of ``N`` steps.
 
 Returns the last step computed: ``kb - 1``, or the step after which the batch stops (step ``N``, or every
@@ -40,18 +41,92 @@ run stopped).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-from mecanum_twin.blocks import controller_kernels as _kc
-from mecanum_twin.compiled import jit
-from mecanum_twin.blocks import observer_kernels as _ko
-from mecanum_twin.plants import ideal_kernels as _ki
-from mecanum_twin.plants.ideal_kernels import ideal_step
+from mecanum_twin.blocks import controller_kernels as _kc  # noqa: F401  (registers the controllers' kernels)
+from mecanum_twin.blocks import observer_kernels as _ko  # noqa: F401  (registers the observers' kernels)
+from mecanum_twin.blocks.kernels import controller_step, observer_step
 from mecanum_twin.blocks.sensing_kernels import pose_measure
+from mecanum_twin.compiled import jit
 from mecanum_twin.model.vmap import supply_limit, voltage
+from mecanum_twin.plants import ideal_kernels as _ki
 
 BLOWUP_LIMIT = 1e3   # |pose| beyond which a run has diverged: mecanum_twin.sim.loop.BLOWUP_LIMIT is this one
+
+
+class Blocks(NamedTuple):
+    """Each block's ``kernel_args``: the controller's and the observer's pick their kernels (by type)."""
+    controller: tuple
+    observer: tuple
+    plant: tuple
+    sensor: tuple
+
+
+class StepInfo(NamedTuple):
+    """The plant's info the loop reads: ``q_v`` (B, 3), the true velocity before the step."""
+    q_v: np.ndarray
+
+
+class StepEstimate(NamedTuple):
+    """The observer's estimate ``q``, ``q_v`` (B, 3)."""
+    q: np.ndarray
+    q_v: np.ndarray
+
+
+class Step(NamedTuple):
+    """The step's values, carried from one call to the next, named as :class:`~mecanum_twin.sim.loop.ClosedLoop`'s
+    attributes, so a logged series' ``read`` path (``est.q``, ``info.q_v``) names its array here too: ``q`` the
+    pose for the first step; ``y``, ``est`` and ``tau_applied`` from the step before; ``tau`` (B, 3), ``U``
+    (B, 4), and the scratch ``theta`` (B,), ``U_asked`` (B, 4) (the voltages before the supply limit) and
+    ``internals`` (n, B, 3) (the controller's ``INTERNALS``)."""
+    q: np.ndarray
+    info: StepInfo
+    y: np.ndarray
+    est: StepEstimate
+    tau_applied: np.ndarray
+    tau: np.ndarray
+    U: np.ndarray
+    theta: np.ndarray
+    U_asked: np.ndarray
+    internals: np.ndarray
+
+
+class Loop(NamedTuple):
+    """The batch's side of the loop: the voltage map's ``EpT_cols`` and the supply limit's ``Eg_cols``,
+    ``limited`` (B,) bool, ``U_max`` (B,); the period ``T``, ``t_grid`` (N+1,); the stop state ``alive`` (B,)
+    bool and ``k_last`` (B,) int64; the step's values ``step``."""
+    EpT_cols: np.ndarray
+    Eg_cols: np.ndarray
+    limited: np.ndarray
+    U_max: np.ndarray
+    T: float
+    t_grid: np.ndarray
+    alive: np.ndarray
+    k_last: np.ndarray
+    step: Step
+
+
+class Ref(NamedTuple):
+    """A chunk's reference sample per group of runs on the same path, ``q``, ``q_v``, ``q_a`` (K, G, 3), and run
+    b's group ``index[b]`` (B,) int64."""
+    q: np.ndarray
+    q_v: np.ndarray
+    q_a: np.ndarray
+    index: np.ndarray
+
+
+class Bufs(NamedTuple):
+    """The chunk buffers: ``rows[i]`` (K, B, width) the :class:`~mecanum_twin.sim.loop.SeriesLog` buffer of a
+    ``loop`` series, which gets row ``j`` from ``logged[i]``, the array of :class:`Step` the series reads, where
+    ``write[i]`` (bool: a series nobody reads is not copied) (equal-typed tuples, so any number of declared
+    series); ``internals`` (n, K, kept, 3) the controller's internals of the kept runs ``slots`` (int64)."""
+    logged: tuple
+    rows: tuple
+    write: np.ndarray
+    internals: np.ndarray
+    slots: np.ndarray
 
 
 @jit
@@ -84,32 +159,32 @@ def _expand(ref_q, ref_qv, ref_qa, index, j, rq, rqv, rqa):
 
 
 @jit
-def chunk_body(ctrl, obs, plant_info, plant_step, plant_measure, plant_log, cargs, oargs, pargs, sargs, loop, ref,
-               bufs, ka, kb, k0, N):
+def chunk_body(plant_info, plant_step, plant_measure, plant_log, blocks, loop, ref, bufs, ka, kb, k0, N):
     """Steps ``ka .. kb-1`` (the module docstring: the arguments); ``plant_*`` the plant's kernels (the ideal
     plant's, :mod:`mecanum_twin.plants.ideal_kernels`, or the twin's, :mod:`mecanum_twin.plants.mujoco.kernels`)."""
-    EpT, Eg, limited, U_max, T, t_grid, alive, k_last, q, q_v, y, qh, qvh, tau_app, tau, U, theta, U_asked, \
-        internals = loop
-    ref_q, ref_qv, ref_qa, ref_index = ref
-    logged, rows, write, bint, slots = bufs
+    cargs, oargs, pargs, sargs = blocks.controller, blocks.observer, blocks.plant, blocks.sensor
+    st, T, alive, k_last = loop.step, loop.T, loop.alive, loop.k_last
+    q, q_v, y, qh, qvh = st.q, st.info.q_v, st.y, st.est.q, st.est.q_v
+    tau_app, tau, U, theta, U_asked, internals = st.tau_applied, st.tau, st.U, st.theta, st.U_asked, st.internals
+    logged, rows, write, bint, slots = bufs.logged, bufs.rows, bufs.write, bufs.internals, bufs.slots
     B = q.shape[0]
-    shared = ref_q.shape[1] < B           # runs share a path: row j expanded into these per step
+    shared = ref.q.shape[1] < B           # runs share a path: row j expanded into these per step
     rq, rqv, rqa = np.empty((B, 3)), np.empty((B, 3)), np.empty((B, 3))
     for k in range(ka, kb):
         j = k - k0
         if shared:
-            _expand(ref_q, ref_qv, ref_qa, ref_index, j, rq, rqv, rqa)
+            _expand(ref.q, ref.q_v, ref.q_a, ref.index, j, rq, rqv, rqa)
         else:
-            rq, rqv, rqa = ref_q[j], ref_qv[j], ref_qa[j]
+            rq, rqv, rqa = ref.q[j], ref.q_v[j], ref.q_a[j]
         plant_info(pargs, q_v)            # PlantInfo.q_v: the true velocity before the step
         if k > 0:
             pose_measure(sargs, q, k, y)
-            obs(oargs, y, tau_app, q_v, T, qh, qvh)
-        ctrl(cargs, y, qvh, rq, rqv, rqa, T, tau, internals)
+            observer_step(oargs, y, tau_app, q_v, T, qh, qvh)
+        controller_step(cargs, y, qvh, rq, rqv, rqa, T, tau, internals)
         for b in range(B):
             theta[b] = y[b, 2]
-        voltage(EpT, theta, tau, U_asked)                                   # (23)
-        supply_limit(Eg, limited, U_max, theta, tau, U_asked, U, tau_app)   # [supply] U_max
+        voltage(loop.EpT_cols, theta, tau, U_asked)                                          # (23)
+        supply_limit(loop.Eg_cols, loop.limited, loop.U_max, theta, tau, U_asked, U, tau_app)  # [supply] U_max
         for i in range(len(logged)):
             if write[i]:
                 _copy_row(logged[i], rows[i], j)
@@ -126,70 +201,14 @@ def chunk_body(ctrl, obs, plant_info, plant_step, plant_measure, plant_log, carg
             live = live or alive[b]
         if not live or k == N:
             return k
-        plant_step(pargs, U, t_grid[k], alive)
+        plant_step(pargs, U, loop.t_grid[k], alive)
         plant_measure(pargs, q, alive)    # plant.measure() for step k + 1; stopped runs read 0
     return kb - 1
 
 
-# ------------------------------------------------------------------ one entry point per (controller, observer)
-# (the kernels as other modules' attributes, so that numba caches each entry: kernels passed from this module's
-# own globals were lowered as object addresses, which numba does not cache; the body is compiled into each entry)
 @jit
-def _pid_hgo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.pid_step, _ko.hgo_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
-                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
-
-
-@jit
-def _pid_hosmo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.pid_step, _ko.hosmo_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
-                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
-
-
-@jit
-def _pid_exact(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.pid_step, _ko.exact_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
-                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
-
-
-@jit
-def _stsm_hgo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.stsm_step, _ko.hgo_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
-                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
-
-
-@jit
-def _stsm_hosmo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.stsm_step, _ko.hosmo_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
-                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
-
-
-@jit
-def _stsm_exact(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.stsm_step, _ko.exact_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
-                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
-
-
-@jit
-def _rstsm_hgo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.rstsm_step, _ko.hgo_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
-                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
-
-
-@jit
-def _rstsm_hosmo(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.rstsm_step, _ko.hosmo_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
-                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
-
-
-@jit
-def _rstsm_exact(cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N):
-    return chunk_body(_kc.rstsm_step, _ko.exact_step, _ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log,
-                      cargs, oargs, pargs, sargs, loop, ref, bufs, ka, kb, k0, N)
-
-
-CONTROLLER_KERNELS = {_kc.pid_step: "pid", _kc.stsm_step: "stsm", _kc.rstsm_step: "rstsm"}
-OBSERVER_KERNELS = {_ko.hgo_step: "hgo", _ko.hosmo_step: "hosmo", _ko.exact_step: "exact"}
-ENTRIES = {("pid", "hgo"): _pid_hgo, ("pid", "hosmo"): _pid_hosmo, ("pid", "exact"): _pid_exact,
-           ("stsm", "hgo"): _stsm_hgo, ("stsm", "hosmo"): _stsm_hosmo, ("stsm", "exact"): _stsm_exact,
-           ("rstsm", "hgo"): _rstsm_hgo, ("rstsm", "hosmo"): _rstsm_hosmo, ("rstsm", "exact"): _rstsm_exact}
+def ideal_chunks(blocks, loop, ref, bufs, ka, kb, k0, N):
+    """:func:`chunk_body` on the ideal plant (its kernels named as :mod:`~mecanum_twin.plants.ideal_kernels`'
+    attributes, so numba caches this entry)."""
+    return chunk_body(_ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log, blocks, loop, ref, bufs,
+                      ka, kb, k0, N)

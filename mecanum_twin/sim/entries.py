@@ -1,28 +1,31 @@
-"""The compiled chunk loop's entry point for a (controller, observer, plant) of built-in kernels: the ideal plant's
-entries are :mod:`mecanum_twin.sim.chunk`'s, the twin's :mod:`mecanum_twin.sim.twin_chunk`'s (imported only once the
-twin plant has loaded its kernels)."""
+"""The compiled chunk loop's entry point for a batch's blocks: :func:`~mecanum_twin.sim.chunk.ideal_chunks` on the
+ideal plant, :func:`~mecanum_twin.sim.twin_chunk.twin_chunks` on the twin (imported only once the twin plant has
+loaded its kernels), when the controller's and the observer's kernels are the ones registered for their
+arguments (:func:`~mecanum_twin.blocks.kernels.registered`)."""
 from __future__ import annotations
 
 import sys
 
+from mecanum_twin.blocks.kernels import CONTROLLERS, OBSERVERS, kernel_of, plant_kernel, registered
 from mecanum_twin.plants.ideal_kernels import ideal_step
-from mecanum_twin.sim.chunk import CONTROLLER_KERNELS, OBSERVER_KERNELS
-from mecanum_twin.sim.chunk import ENTRIES as IDEAL
+from mecanum_twin.sim.chunk import ideal_chunks
 
 TWIN_KERNELS = "mecanum_twin.plants.mujoco.kernels"   # the twin plant's kernels (it imports them)
 
 
-def entry(controller_kernel, observer_kernel, plant_kernel):
-    """The entry point of a controller's and an observer's kernel on the plant whose step kernel is
-    ``plant_kernel`` (the ideal plant's, or the twin's of :mod:`mecanum_twin.plants.mujoco.kernels`), or None (a kernel
-    these tables do not know: a new block's kernel runs on the Python loop until it has an entry here)."""
-    c, o = CONTROLLER_KERNELS.get(controller_kernel), OBSERVER_KERNELS.get(observer_kernel)
-    if c is None or o is None:
+def entry(controller, observer, plant, dt: float):
+    """The entry point for ``controller``, ``observer`` and ``plant`` at control period ``dt``, or None: a block
+    whose method is not its kernel's (:func:`~mecanum_twin.blocks.kernels.kernel_of`), a kernel not registered for
+    its block's arguments (a new block's kernel runs on the Python loop until its module registers it), a plant
+    other than the two."""
+    if not (registered(CONTROLLERS, kernel_of(controller, "compute"), controller.kernel_args(dt))
+            and registered(OBSERVERS, kernel_of(observer, "update"), observer.kernel_args(dt))):
         return None
-    if plant_kernel is ideal_step:
-        return IDEAL[(c, o)]
+    kernel = plant_kernel(plant)
+    if kernel is ideal_step:
+        return ideal_chunks
     twin = sys.modules.get(TWIN_KERNELS)     # imported by the twin plant, which holds its kernel
-    if twin is None or plant_kernel is not twin.twin_step:
+    if kernel is None or twin is None or kernel is not twin.twin_step:
         return None
-    from mecanum_twin.sim.twin_chunk import ENTRIES as TWIN  # noqa: PLC0415  (the twin's entries: only with the twin)
-    return TWIN[(c, o)]
+    from mecanum_twin.sim.twin_chunk import twin_chunks  # noqa: PLC0415  (the twin's entry: only with the twin)
+    return twin_chunks

@@ -25,7 +25,6 @@ import numpy as np
 from mecanum_twin import compiled as kernels
 from mecanum_twin.sim import chunk as _chunk
 from mecanum_twin.sim.entries import entry
-from mecanum_twin.blocks.kernels import kernel_of, plant_kernel
 from mecanum_twin.model.vmap import supply_limit
 from mecanum_twin.model.kinematics import VoltageMap, wheel_speeds
 from mecanum_twin.sim.metrics import RunningMetrics
@@ -353,27 +352,29 @@ class SeriesLog:
 class _CompiledChunks:
     """A chunk's steps in compiled calls (:mod:`mecanum_twin.sim.chunk`): one call per chunk, or per part of
     it between payload events (applied in Python before their step). The loop's values of a step live in
-    arrays carried from call to call; the calls write the :class:`SeriesLog` chunk buffers (and the kept runs'
-    controller internals) and the per-run stop state. Ctrl-C arrives between calls (a call takes about 0.1 ms at
-    B = 1 and 15 ms at B = 500, RSTSM-HGO: benchmarks/loop_speed.py's share in the compiled calls), and the rows
-    of the calls done are kept."""
+    arrays carried from call to call (:class:`~mecanum_twin.sim.chunk.Step`); the calls write the
+    :class:`SeriesLog` chunk buffers (and the kept runs' controller internals) and the per-run stop state. Ctrl-C
+    arrives between calls (benchmarks/loop_speed.py gives the share in the compiled calls), and the rows of the
+    calls done are kept."""
 
-    # the step's values a declared ``loop`` series may read (mecanum_twin.sim.series), by their index in the
-    # compiled loop's carried arrays (kernels/chunk.py, ``loop[8:]``); a series reading anything else (a new
-    # entry of SERIES) runs the batch on the Python loop
-    READS = {"q": 0, "info.q_v": 1, "y": 2, "est.q": 3, "est.q_v": 4, "tau_applied": 5, "tau": 6, "U": 7}
+    @staticmethod
+    def reads(step: _chunk.Step, series) -> list | None:
+        """The arrays of ``step`` that the ``loop`` series read (their ``read`` path, as on :class:`ClosedLoop`),
+        or None where one reads a value the compiled loop does not carry (a new entry of SERIES: the batch runs on
+        the Python loop)."""
+        try:
+            return [attrgetter(s.read)(step) for s in series]
+        except AttributeError:
+            return None
 
     @staticmethod
     def entry(loop: ClosedLoop):
         """The compiled entry point for ``loop``'s blocks, or None where some block has no kernel the chunk loop
         knows (a user's own block, a subclass overriding a kernel's method, a user's own disturbance on the ideal
-        plant, the twin on several threads or with its viewer)."""
-        plant = loop.plant
-        kernel = plant_kernel(plant)
-        if not (kernel is not None and getattr(plant, "compiled", False)
-                and all(s.read in _CompiledChunks.READS for s in of_source("loop"))):
+        plant, the twin on several threads or with its viewer) or a loop series reads what it does not carry."""
+        if not getattr(loop.plant, "compiled", False) or _CompiledChunks.reads(_CARRIED, of_source("loop")) is None:
             return None
-        return entry(kernel_of(loop.controller, "compute"), kernel_of(loop.observer, "update"), kernel)
+        return entry(loop.controller, loop.observer, loop.plant, loop.T)
 
     @staticmethod
     def of(loop: ClosedLoop) -> "_CompiledChunks | None":
@@ -385,20 +386,23 @@ class _CompiledChunks:
         self.lp, self.fn = loop, fn
         B, ctrl = len(loop.scs), loop.controller
         names = ctrl.INTERNALS
-        state = [np.array(loop.q, float), np.zeros((B, 3)), np.array(loop.y, float), np.array(loop.est.q, float),
-                 np.array(loop.est.q_v, float), np.array(loop.tau_applied, float), np.zeros((B, 3)),
-                 np.zeros((B, 4)), np.zeros(B), np.zeros((B, 4)), np.zeros((len(names), B, 3))]
+        c = np.ascontiguousarray
+        step = _chunk.Step(
+            q=c(loop.q, float), info=_chunk.StepInfo(q_v=np.zeros((B, 3))), y=c(loop.y, float),
+            est=_chunk.StepEstimate(q=c(loop.est.q, float), q_v=c(loop.est.q_v, float)),
+            tau_applied=c(loop.tau_applied, float), tau=np.zeros((B, 3)), U=np.zeros((B, 4)), theta=np.zeros(B),
+            U_asked=np.zeros((B, 4)), internals=np.zeros((len(names), B, 3)))
         loop.k_last = loop.k_last.astype(np.int64)
-        self.args = (loop.vmap.EpT_cols, loop.vmap.Eg_cols, loop.supply.limited, loop.supply.U_max, float(loop.T),
-                     loop.t_grid, loop.alive, loop.k_last, *(np.ascontiguousarray(a) for a in state))
+        self.loop = _chunk.Loop(EpT_cols=loop.vmap.EpT_cols, Eg_cols=loop.vmap.Eg_cols, limited=loop.supply.limited,
+                                U_max=loop.supply.U_max, T=float(loop.T), t_grid=loop.t_grid, alive=loop.alive,
+                                k_last=loop.k_last, step=step)
         log = loop.log
         internals = np.full((len(names), CHUNK_STEPS, len(log.kept), 3), np.nan)
         log.filled("internals", names, list(internals))
-        carried = self.args[8:]
         series = of_source("loop")
-        write = np.array([s.name in log.written for s in series], bool)     # the rows of the others: never read
-        self.bufs = (tuple(carried[self.READS[s.read]] for s in series), tuple(log.buf[s.name] for s in series),
-                     write, internals, np.ascontiguousarray(log.kept, np.int64))
+        self.bufs = _chunk.Bufs(logged=tuple(self.reads(step, series)), rows=tuple(log.buf[s.name] for s in series),
+                                write=np.array([s.name in log.written for s in series], bool),  # others: never read
+                                internals=internals, slots=np.ascontiguousarray(log.kept, np.int64))
         self.event_steps = sorted(loop.events)
         # the series a plant logs itself in the compiled loop (the twin's): their chunk buffers, kept runs only
         self.plant_logged = log.plant_buffers(loop.plant.KERNEL_SERIES)
@@ -414,10 +418,10 @@ class _CompiledChunks:
             kb = plant.kernel_span(lp.t_grid, ka, next((e for e in self.event_steps if ka < e < k1), k1), T)
             lp.sensor.ready(kb - ka)
             was = lp.alive.copy()
-            pargs = plant.kernel_args(T, self.plant_logged)
+            blocks = _chunk.Blocks(controller=lp.controller.kernel_args(T), observer=lp.observer.kernel_args(T),
+                                   plant=plant.kernel_args(T, self.plant_logged), sensor=lp.sensor.kernel_args())
             try:
-                k = self.fn(lp.controller.kernel_args(T), lp.observer.kernel_args(T), pargs,
-                            lp.sensor.kernel_args(), self.args, ref, self.bufs, ka, kb, k0, lp.N)
+                k = self.fn(blocks, self.loop, ref, self.bufs, ka, kb, k0, lp.N)
             finally:
                 plant.kernel_done()
             lp.k = lp.done = k
@@ -428,6 +432,11 @@ class _CompiledChunks:
             if k < kb - 1 or k == lp.N:
                 return
             ka = kb
+
+
+# a Step of placeholders: what the compiled loop carries, for the check of the series' read paths
+_CARRIED = _chunk.Step(*(_chunk.StepInfo(None) if f == "info" else _chunk.StepEstimate(None, None) if f == "est"
+                         else None for f in _chunk.Step._fields))
 
 
 def _grouped(objs, key):
@@ -482,9 +491,9 @@ class _Sample:
     q_a = property(lambda self: self._per_run("q_a"))
 
     def kernel_args(self) -> tuple:
-        """The compiled chunk loop's ``ref`` argument (:mod:`mecanum_twin.sim.chunk`)."""
-        g = self.grouped
-        return (*(np.ascontiguousarray(x) for x in (g.q, g.q_v, g.q_a)), self.index)
+        """The compiled chunk loop's ``ref`` argument (:class:`mecanum_twin.sim.chunk.Ref`)."""
+        g, c = self.grouped, np.ascontiguousarray
+        return _chunk.Ref(q=c(g.q), q_v=c(g.q_v), q_a=c(g.q_a), index=self.index)
 
 
 class _Row:
