@@ -8,6 +8,8 @@ negative zeros, tiny (subnormal) values and large ones, for several steps.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -83,8 +85,14 @@ def old_f(model, q_v):
     return -model.lam * q_v - model.g * old_coriolis(model, q_v)
 
 
+# numpy's float64 power and cbrt may take a SIMD path (AVX512) whose last bit differs from the C library's with
+# the operands' memory layout; the kernels call the C library's pow and cbrt, so the reference calls them too
+_pow = np.frompyfunc(math.pow, 2, 1)
+_cbrt = np.frompyfunc(math.cbrt, 1, 1)
+
+
 def old_power_sign(x, p):
-    return np.copysign(np.abs(x) ** p, x)
+    return np.copysign(_pow(np.abs(x), p).astype(float), x)
 
 
 def old_signed_sqrt(x):
@@ -178,7 +186,7 @@ def old_hosmo_update(obs, st, q, tau, dt):
         for i in range(n):
             qi = st["q_prev"] + (q - st["q_prev"]) * (i / n)
             e = qi - z0
-            r = np.cbrt(e)
+            r = _cbrt(e).astype(float)
             drive = z2 + old_nominal_input(obs.model, z1, tau) + obs.k1 * r
             z0 = z0 + gain * z1 + gain2 * drive + k0h * (r * np.abs(r))
             z1 = decay * z1 + gain * drive

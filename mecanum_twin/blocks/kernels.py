@@ -39,7 +39,8 @@ under ``NUMBA_CACHE_DIR`` where that is set).
 """
 from __future__ import annotations
 
-from numba.extending import overload
+import mecanum_twin.compiled  # noqa: F401  (first: it turns SVML off before numba is imported)
+from numba.extending import overload  # noqa: E402
 
 CONTROLLERS: dict = {}   # a controller kernel's arguments class -> the kernel (controller_kernel)
 OBSERVERS: dict = {}     # an observer kernel's arguments class -> the kernel (observer_kernel)

@@ -73,7 +73,8 @@ class IdealPlant(Plant):
         self._p, self._v = X[:3], X[3:]
         # the motor delay line: a ring of the commands still to come out (grown by _reserve)
         self._ring, self._hist_t, self._hist_U = np.zeros(2, np.int64), np.zeros(8), np.zeros((8, B, 4))
-        self._state = (X, np.zeros((4, B)), self._ring, self._hist_t, self._hist_U, np.zeros((B, 4)))
+        self._state = _k.IdealState(X=X, tau_m=np.zeros((4, B)), ring=self._ring, hist_t=self._hist_t,
+                                    hist_U=self._hist_U, Ud=np.zeros((B, 4)))
         self._all = np.ones(B, bool)
 
     def _build(self) -> None:
@@ -99,9 +100,10 @@ class IdealPlant(Plant):
         wheel = (np.zeros((3, 4, B)) if eff is None else np.stack([eff.gain_ratio, eff.tau_gain, eff.w_stick]))
         rest = np.zeros((3, 3, B)) if eff is None else eff.rest
         E = np.zeros((4, 3, B)) if eff is None else eff.E
-        arrays = (flags, np.ascontiguousarray(self.model.g.T), run, self.vmap.Eg_cols, wheel, rest, E)
+        arrays = _k.IdealModel(flags=flags, g=np.ascontiguousarray(self.model.g.T), run=run, Eg=self.vmap.Eg_cols,
+                               wheel=wheel, rest=rest, E=E)
         if self._model is None:
-            self._model = tuple(np.ascontiguousarray(a) for a in arrays)
+            self._model = _k.IdealModel(*(np.ascontiguousarray(a) for a in arrays))
         else:
             for old, new in zip(self._model, arrays):
                 old[...] = new
@@ -129,7 +131,7 @@ class IdealPlant(Plant):
         c = self._substeps(dt)
         if self._delayed:
             self._reserve(math.ceil(float(np.max(self._delays)) / dt) + 4)
-        return (self._model, c.args, self._state, self.delta.kernel_args())
+        return _k.IdealArgs(model=self._model, coef=c.args, state=self._state, dist=self.delta.kernel_args())
 
     def kernel_done(self) -> None:
         """The compiled chunk loop's hook after a call: the kernels wrote the plant's own arrays, nothing to put
@@ -138,7 +140,7 @@ class IdealPlant(Plant):
     @property
     def x(self) -> np.ndarray:
         """The state ``[q_p, q_v]`` of each run, (B, 6)."""
-        return self._state[0].T.copy()
+        return self._state.X.T.copy()
 
     def _coefficients(self, h: float) -> np.ndarray:
         """The ETD coefficients of sub-step ``h``, stacked (K, 3, B) (closed form, element-wise: a run's do not
@@ -175,7 +177,8 @@ class IdealPlant(Plant):
         if self._delayed:
             self._reserve(int(self._ring[1]) + 1)
         act = self._all if active is None else np.ascontiguousarray(active, bool)
-        _k.ideal_step((self._model, c.args, self._state, self.delta.kernel_args()), U, float(t), act)
+        _k.ideal_step(_k.IdealArgs(model=self._model, coef=c.args, state=self._state, dist=self.delta.kernel_args()),
+                      U, float(t), act)
 
     def _reserve(self, n: int) -> None:
         """Room for ``n`` entries in the motor delay line (grown by doubling, the entries kept in order)."""
@@ -189,8 +192,7 @@ class IdealPlant(Plant):
         hist_t[:count], hist_U[:count] = self._hist_t[order], self._hist_U[order]
         self._hist_t, self._hist_U = hist_t, hist_U
         self._ring[:] = (0, count)
-        s = self._state
-        self._state = (*s[:3], hist_t, hist_U, *s[5:])
+        self._state = self._state._replace(hist_t=hist_t, hist_U=hist_U)
 
     def measure(self) -> np.ndarray:
         return self._p.T.copy()
@@ -213,7 +215,7 @@ class _Coefficients:
     def __init__(self, n: int, h: float, C: np.ndarray, offsets: np.ndarray, groups: int):
         self.n, self.h, self.C, self.offsets = n, h, C, np.ascontiguousarray(offsets, float)
         self.dvals = np.zeros((len(self.offsets), 3, groups))
-        self.args = (self.C, self.offsets, self.dvals)
+        self.args = _k.IdealCoef(C=self.C, offsets=self.offsets, dvals=self.dvals)
 
 
 class _Effects:

@@ -12,17 +12,18 @@ Contract
 ``ideal_step(args, U, t, active)``: one control period of B runs, ``args = plant.kernel_args(dt)``;
 ``U`` (B, 4) float64 C-contiguous voltages held over ``[t, t + dt)``; ``active`` (B,) bool (False: the run has
 stopped; its state is left as it was). Writes the state arrays of ``args`` in place; returns nothing.
-``args = (model, coef, state, dist)``, tuples of arrays (:meth:`IdealPlant.kernel_args` builds them; the
-plant keeps them, and updates them in place on ``set_payload``/``reset``):
+``args`` an :class:`IdealArgs` ``(model, coef, state, dist)`` of named tuples of arrays
+(:meth:`IdealPlant.kernel_args` builds them; the plant keeps them, and updates them in place on
+``set_payload``/``reset``):
 
-* ``model``: ``flags`` (int64, indices ``F_*``), ``g`` (3, B) 1/M_ii, ``run`` (3, B) rows kc, F_c,
+* ``model`` (:class:`IdealModel`): ``flags`` (int64, indices ``F_*``), ``g`` (3, B) 1/M_ii, ``run`` (3, B) rows kc, F_c,
   motor_delay, ``Eg`` (4, 3, B) ``E^T r_e k_a / R_a`` by voltage column, ``wheel`` (3, 4, B) rows gain ratio,
   torque per volt, sticking speed, ``rest`` (3, 3, B) the damping's off-diagonal rest, ``E`` (4, 3, B) eq. (4);
-* ``coef`` (one per control period dt): ``C`` (K, 3, B) the ETD coefficients (K = 6 for ETD2RK, 12 for
+* ``coef`` (:class:`IdealCoef`, one per control period dt): ``C`` (K, 3, B) the ETD coefficients (K = 6 for ETD2RK, 12 for
   ETDRK4, in the order of ``_etd2_coefficients``/``_etd_coefficients``), ``offsets`` (S,) the stage times
   within the period, ``dvals`` (S, 3, G) delta at the stages per disturbance group (filled by the kernel when
   ``flags[F_DIST]``, else by the caller: a user's own numpy disturbance);
-* ``state``: ``X`` (6, B) rows ``q_p``, ``q_v``; ``tau_m`` (4, B) the wheels' motor torque (friction);
+* ``state`` (:class:`IdealState`): ``X`` (6, B) rows ``q_p``, ``q_v``; ``tau_m`` (4, B) the wheels' motor torque (friction);
   ``ring`` (2,) int64 start and length of the motor-delay line ``hist_t`` (cap,), ``hist_U`` (cap, B, 4);
   ``Ud`` (B, 4) scratch for the delayed voltages;
 * ``dist``: the disturbance table's :func:`disturbance_stages` arguments plus ``index`` (B,) int64, each
@@ -33,6 +34,7 @@ plant keeps them, and updates them in place on ``set_payload``/``reset``):
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -47,6 +49,44 @@ N_FLAGS = 7
 SCHEMES = ("etd2", "etdrk4")          # flags[F_SCHEME] is the index
 RUN_KC, RUN_FC, RUN_DELAY = range(3)  # rows of model's ``run``
 WH_GAIN_RATIO, WH_TAU_GAIN, WH_STICK = range(3)   # rows of model's ``wheel``
+
+
+
+
+class IdealModel(NamedTuple):
+    """The plant's model arrays (the module docstring)."""
+    flags: np.ndarray
+    g: np.ndarray
+    run: np.ndarray
+    Eg: np.ndarray
+    wheel: np.ndarray
+    rest: np.ndarray
+    E: np.ndarray
+
+
+class IdealCoef(NamedTuple):
+    """One control period's coefficients (the module docstring)."""
+    C: np.ndarray
+    offsets: np.ndarray
+    dvals: np.ndarray
+
+
+class IdealState(NamedTuple):
+    """The plant's state arrays (the module docstring)."""
+    X: np.ndarray
+    tau_m: np.ndarray
+    ring: np.ndarray
+    hist_t: np.ndarray
+    hist_U: np.ndarray
+    Ud: np.ndarray
+
+
+class IdealArgs(NamedTuple):
+    """:func:`ideal_step`'s ``args`` (the module docstring)."""
+    model: IdealModel
+    coef: IdealCoef
+    state: IdealState
+    dist: tuple
 
 
 _coriolis = jit(coriolis_xy)    # eq. (3)'s C q_v: params.coriolis_xy, the one source, compiled for scalars
@@ -232,10 +272,10 @@ def delay_line(run, ring, hist_t, hist_U, U, t, out):
 def ideal_step(args, U, t, active):
     """One control period of the ideal plant for every active run (module docstring: the contract). A run's
     coefficients are read here into tuples (the scalar functions above take no arrays)."""
-    model, coef, state, dist = args
-    flags, g, run, Eg, wheel, rest, E = model
-    C, offsets, dvals = coef
-    X, tau_m, ring, hist_t, hist_U, Ud = state
+    model, coef, state, dist = args.model, args.coef, args.state, args.dist
+    flags, g, run, Eg, wheel, rest, E = model.flags, model.g, model.run, model.Eg, model.wheel, model.rest, model.E
+    C, offsets, dvals = coef.C, coef.offsets, coef.dvals
+    X, tau_m, ring, hist_t, hist_U, Ud = state.X, state.tau_m, state.ring, state.hist_t, state.hist_U, state.Ud
     if flags[F_DELAYED]:
         delay_line(run, ring, hist_t, hist_U, U, t, Ud)
         U = Ud
@@ -290,7 +330,7 @@ def ideal_step(args, U, t, active):
 @jit
 def ideal_info(pargs, q_v):
     """The ideal plant's ``PlantInfo.q_v``: the true velocity before the step (rows 3..5 of its state)."""
-    X = pargs[2][0]
+    X = pargs.state.X
     for b in range(q_v.shape[0]):
         for a in range(3):
             q_v[b, a] = X[3 + a, b]
@@ -299,7 +339,7 @@ def ideal_info(pargs, q_v):
 @jit
 def ideal_measure(pargs, q, alive):
     """The ideal plant's ``measure()``; stopped runs read 0."""
-    X = pargs[2][0]
+    X = pargs.state.X
     for b in range(q.shape[0]):
         for a in range(3):
             q[b, a] = X[a, b] if alive[b] else 0.0

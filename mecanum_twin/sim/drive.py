@@ -9,7 +9,7 @@ caller bounds its length, so Ctrl-C lands between calls.
 
 Arguments (C-contiguous; B runs, J grid points):
 
-* ``pargs = plant.kernel_args(dt)``;
+* ``pargs = plant.kernel_args(dt)`` (:class:`~mecanum_twin.plants.ideal_kernels.IdealArgs`);
 * ``U`` (J, B, 4): the voltages held over each step; ``t`` (J,): each step's start time; ``active`` (J, B) bool:
   which runs still run;
 * ``dvals`` (jb - ja, S, 3, G): delta at the stages of each step of the stretch, copied into ``pargs``' own
@@ -34,8 +34,8 @@ def accepts(plant) -> bool:
 @jit
 def drive(pargs, U, t, active, dvals, fill, qb, vb, ja, jb):
     """Steps ``ja .. jb-1`` of a replay on the ideal plant (the module docstring: the arguments)."""
-    X = pargs[2][0]                      # the plant's state (6, B): rows q_p, q_v
-    own = pargs[1][2]                    # the plant's delta at the stages (S, 3, G)
+    X = pargs.state.X                    # the plant's state (6, B): rows q_p, q_v
+    own = pargs.coef.dvals               # the plant's delta at the stages (S, 3, G)
     for j in range(ja, jb):
         if fill:
             own[...] = dvals[j - ja]

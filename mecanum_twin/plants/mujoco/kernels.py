@@ -5,14 +5,15 @@ and the tilt are jitable functions that :class:`~mecanum_twin.plants.mujoco.Mujo
 on arrays and these kernels on scalars, and the plant's ``contact_slip`` is :func:`contact_slip` over its
 batch's rows (the same bits on both paths: tests/test_kernels_twin.py).
 
-``pargs = plant.kernel_args(dt)`` (:meth:`MujocoPlant.kernel_args` builds them; each run on its own ``MjData``,
-its state copied from the plant's batch row and back after each call):
+``pargs = plant.kernel_args(dt)``, a :class:`TwinArgs` (:meth:`MujocoPlant.kernel_args` builds them; each run
+on its own ``MjData``, its state copied from the plant's batch row and back after each call):
 
-* ``addr`` (9, B) uint64: rows :data:`A_MODEL` .. :data:`A_SUBTREE_COM`, the ``MjModel``, the ``MjData`` and
+* ``view`` (:class:`TwinView`, also what :func:`contact_slips` reads of the plant's own batch rows):
+  ``addr`` (9, B) uint64: rows :data:`A_MODEL` .. :data:`A_SUBTREE_COM`, the ``MjModel``, the ``MjData`` and
   the data's ``qpos``, ``qvel``, ``ctrl``, ``xfrc_applied``, ``sensordata``, ``cvel``, ``subtree_com``;
-* ``dims`` int64: :data:`D_NSTEP` physics steps per control period, the chassis body, the rollers' tree root,
+  ``dims`` int64: :data:`D_NSTEP` physics steps per control period, the chassis body, the rollers' tree root,
   wheels, rollers per wheel, a roller sensor's size, ``nq``, ``nv``, ``nu``, ``nsensordata``, ``nbody``;
-* ``wheel_dof`` (4,), ``roller_body`` (wheels x rollers,) int64: the wheels' dofs, each contact sensor's roller;
+  ``wheel_dof`` (4,), ``roller_body`` (wheels x rollers,) int64: the wheels' dofs, each contact sensor's roller;
 * ``theta`` (B,): the unwrapped heading (the plant's own array, updated in place);
 * ``delta`` (B, L, 3) the disturbance evaluated ahead (the plant's block) and ``cursor`` (1,) int64 the block
   row of the next physics step, advanced by each step;
@@ -23,6 +24,7 @@ its state copied from the plant's batch row and back after each call):
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -32,6 +34,24 @@ from mecanum_twin.plants.mujoco.engine import f64_array, mj_step, now
 A_MODEL, A_DATA, A_QPOS, A_QVEL, A_CTRL, A_XFRC, A_SENSOR, A_CVEL, A_SUBTREE_COM = range(9)
 D_NSTEP, D_CHASSIS, D_ROOT, D_WHEELS, D_ROLLERS, D_SENSOR_DIM, D_NQ, D_NV, D_NU, D_NSENSOR, D_NBODY = range(11)
 DIMS = 11
+
+
+class TwinView(NamedTuple):
+    """Where the kernels find each run's MuJoCo arrays, and the model's sizes (the module docstring)."""
+    addr: np.ndarray
+    dims: np.ndarray
+    wheel_dof: np.ndarray
+    roller_body: np.ndarray
+
+
+class TwinArgs(NamedTuple):
+    """The twin's kernels' ``pargs`` (the module docstring)."""
+    view: TwinView
+    theta: np.ndarray
+    delta: np.ndarray
+    cursor: np.ndarray
+    engine: np.ndarray
+    logged: tuple
 
 
 # ------------------------------------------------------------------ the formulas (numpy arrays or compiled scalars)
@@ -65,7 +85,7 @@ def tilt(x, y):
 def twin_info(pargs, q_v):
     """``MujocoPlant.info().q_v``: the free joint's linear velocity (world frame) and the world-z component of
     its body-frame angular velocity, ``(R^T e_z) . omega_body``."""
-    addr, dims = pargs[0], pargs[1]
+    addr, dims = pargs.view.addr, pargs.view.dims
     for b in range(q_v.shape[0]):
         qp = f64_array(addr[A_QPOS, b], dims[D_NQ])
         qv = f64_array(addr[A_QVEL, b], dims[D_NV])
@@ -78,7 +98,8 @@ def twin_info(pargs, q_v):
 def twin_step(pargs, U, t, alive):
     """``MujocoPlant.step(U, t, dt, active)``: the voltages held, delta written to the chassis before each of
     the period's physics steps, ``mj_step``, then the heading unwrapped; stopped runs are not stepped."""
-    addr, dims, theta, delta, cursor, engine = pargs[0], pargs[1], pargs[4], pargs[5], pargs[6], pargs[7]
+    addr, dims, theta, delta, cursor, engine = (pargs.view.addr, pargs.view.dims, pargs.theta, pargs.delta,
+                                                pargs.cursor, pargs.engine)
     n, base = dims[D_NSTEP], 6 * dims[D_CHASSIS]
     j0 = cursor[0]
     spent = 0.0
@@ -105,7 +126,7 @@ def twin_step(pargs, U, t, alive):
 @jit
 def twin_measure(pargs, q, alive):
     """``MujocoPlant.measure()``: the chassis origin's x, y and the unwrapped heading; stopped runs read 0."""
-    addr, dims, theta = pargs[0], pargs[1], pargs[4]
+    addr, dims, theta = pargs.view.addr, pargs.view.dims, pargs.theta
     for b in range(q.shape[0]):
         if alive[b]:
             qp = f64_array(addr[A_QPOS, b], dims[D_NQ])
@@ -115,10 +136,11 @@ def twin_measure(pargs, q, alive):
 
 
 @jit
-def contact_slip(pargs, b, out):
+def contact_slip(view, b, out):
     """``MujocoPlant.contact_slip()`` of run ``b`` into ``out`` (4,): per wheel, the normal-force-weighted
-    tangential speed of the roller surface over the floor at its contacts, NaN off the floor."""
-    addr, dims, roller_body = pargs[0], pargs[1], pargs[3]
+    tangential speed of the roller surface over the floor at its contacts, NaN off the floor; ``view`` a
+    :class:`TwinView`."""
+    addr, dims, roller_body = view.addr, view.dims, view.roller_body
     nw, nr, dim = dims[D_WHEELS], dims[D_ROLLERS], dims[D_SENSOR_DIM]
     sens = f64_array(addr[A_SENSOR, b], dims[D_NSENSOR])
     cvel = f64_array(addr[A_CVEL, b], 6 * dims[D_NBODY])
@@ -141,23 +163,23 @@ def contact_slip(pargs, b, out):
 
 
 @jit
-def contact_slips(pargs, out):
+def contact_slips(view, out):
     """:func:`contact_slip` of every run into ``out`` (B, 4)."""
     for b in range(out.shape[0]):
-        contact_slip(pargs, b, out[b])
+        contact_slip(view, b, out[b])
 
 
 @jit
 def twin_log(pargs, slots, j):
     """Row ``j`` of the kept runs' plant series (``PlantInfo``'s wheel speeds, slip and diagnostics)."""
-    addr, dims, wheel_dof = pargs[0], pargs[1], pargs[2]
-    speed, slip, height, angle = pargs[8]
+    addr, dims, wheel_dof = pargs.view.addr, pargs.view.dims, pargs.view.wheel_dof
+    speed, slip, height, angle = pargs.logged     # KERNEL_SERIES' order
     for s in range(slots.shape[0]):
         b = slots[s]
         qp = f64_array(addr[A_QPOS, b], dims[D_NQ])
         qv = f64_array(addr[A_QVEL, b], dims[D_NV])
         for i in range(wheel_dof.shape[0]):
             speed[j, s, i] = qv[wheel_dof[i]]
-        contact_slip(pargs, b, slip[j, s])
+        contact_slip(pargs.view, b, slip[j, s])
         height[j, s, 0] = qp[2]
         angle[j, s, 0] = tilt(qp[4], qp[5])

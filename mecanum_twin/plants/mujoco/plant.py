@@ -119,7 +119,8 @@ class MujocoPlant(Plant):
             if not arr[0].flags.c_contiguous:      # MuJoCo's Batch lays each run's field out contiguously
                 raise RuntimeError("mujoco.batch.Batch binds a field's row non-contiguously: kernels/twin.py needs it")
             rows[a] = arr.ctypes.data + arr.strides[0] * np.arange(B, dtype=np.uint64)
-        self._rows = (rows, self._dims, self._wheel_dof, self._roller_body_flat)
+        self._rows = _kt.TwinView(addr=rows, dims=self._dims, wheel_dof=self._wheel_dof,
+                                  roller_body=self._roller_body_flat)
         self._r = np.array([p.r for p in self.params])
         self._dblock: np.ndarray | None = None   # (B, K, 3) disturbance evaluated ahead (see _delta)
         self._mirror = None                      # the compiled loop's MjData per run (kernel_args)
@@ -275,8 +276,9 @@ class MujocoPlant(Plant):
                 mujoco.mj_setState(m, d, row, spec)
         datas, addr, dims, engine = self._mirror
         dims[_kt.D_NSTEP] = n
-        return (addr, dims, self._wheel_dof, self._roller_body_flat, self._theta, self._dblock, self._cursor, engine,
-                logged)
+        view = _kt.TwinView(addr=addr, dims=dims, wheel_dof=self._wheel_dof, roller_body=self._roller_body_flat)
+        return _kt.TwinArgs(view=view, theta=self._theta, delta=self._dblock, cursor=self._cursor, engine=engine,
+                            logged=logged)
 
     def kernel_done(self) -> None:
         """After a compiled call: each run's state back into its batch row, the time inside ``mj_step`` added to
