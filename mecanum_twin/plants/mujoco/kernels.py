@@ -8,7 +8,7 @@ batch's rows (the same bits on both paths: tests/test_kernels_twin.py).
 ``pargs = plant.kernel_args(dt)``, a :class:`TwinArgs` (:meth:`MujocoPlant.kernel_args` builds them; each run
 on its own ``MjData``, its state copied from the plant's batch row and back after each call):
 
-* ``view`` (:class:`TwinView`, also what :func:`contact_slips` reads of the plant's own batch rows):
+* ``mj`` (:class:`TwinView`, also what :func:`contact_slips` reads of the plant's own batch rows):
   ``addr`` (9, B) uint64: rows :data:`A_MODEL` .. :data:`A_SUBTREE_COM`, the ``MjModel``, the ``MjData`` and
   the data's ``qpos``, ``qvel``, ``ctrl``, ``xfrc_applied``, ``sensordata``, ``cvel``, ``subtree_com``;
   ``dims`` int64: :data:`D_NSTEP` physics steps per control period, the chassis body, the rollers' tree root,
@@ -46,7 +46,7 @@ class TwinView(NamedTuple):
 
 class TwinArgs(NamedTuple):
     """The twin's kernels' ``pargs`` (the module docstring)."""
-    view: TwinView
+    mj: TwinView
     theta: np.ndarray
     delta: np.ndarray
     cursor: np.ndarray
@@ -85,7 +85,7 @@ def tilt(x, y):
 def twin_info(pargs, q_v):
     """``MujocoPlant.info().q_v``: the free joint's linear velocity (world frame) and the world-z component of
     its body-frame angular velocity, ``(R^T e_z) . omega_body``."""
-    addr, dims = pargs.view.addr, pargs.view.dims
+    addr, dims = pargs.mj.addr, pargs.mj.dims
     for b in range(q_v.shape[0]):
         qp = f64_array(addr[A_QPOS, b], dims[D_NQ])
         qv = f64_array(addr[A_QVEL, b], dims[D_NV])
@@ -98,7 +98,7 @@ def twin_info(pargs, q_v):
 def twin_step(pargs, U, t, alive):
     """``MujocoPlant.step(U, t, dt, active)``: the voltages held, delta written to the chassis before each of
     the period's physics steps, ``mj_step``, then the heading unwrapped; stopped runs are not stepped."""
-    addr, dims, theta, delta, cursor, engine = (pargs.view.addr, pargs.view.dims, pargs.theta, pargs.delta,
+    addr, dims, theta, delta, cursor, engine = (pargs.mj.addr, pargs.mj.dims, pargs.theta, pargs.delta,
                                                 pargs.cursor, pargs.engine)
     n, base = dims[D_NSTEP], 6 * dims[D_CHASSIS]
     j0 = cursor[0]
@@ -126,7 +126,7 @@ def twin_step(pargs, U, t, alive):
 @jit
 def twin_measure(pargs, q, alive):
     """``MujocoPlant.measure()``: the chassis origin's x, y and the unwrapped heading; stopped runs read 0."""
-    addr, dims, theta = pargs.view.addr, pargs.view.dims, pargs.theta
+    addr, dims, theta = pargs.mj.addr, pargs.mj.dims, pargs.theta
     for b in range(q.shape[0]):
         if alive[b]:
             qp = f64_array(addr[A_QPOS, b], dims[D_NQ])
@@ -136,11 +136,11 @@ def twin_measure(pargs, q, alive):
 
 
 @jit
-def contact_slip(view, b, out):
+def contact_slip(mj, b, out):
     """``MujocoPlant.contact_slip()`` of run ``b`` into ``out`` (4,): per wheel, the normal-force-weighted
-    tangential speed of the roller surface over the floor at its contacts, NaN off the floor; ``view`` a
+    tangential speed of the roller surface over the floor at its contacts, NaN off the floor; ``mj`` a
     :class:`TwinView`."""
-    addr, dims, roller_body = view.addr, view.dims, view.roller_body
+    addr, dims, roller_body = mj.addr, mj.dims, mj.roller_body
     nw, nr, dim = dims[D_WHEELS], dims[D_ROLLERS], dims[D_SENSOR_DIM]
     sens = f64_array(addr[A_SENSOR, b], dims[D_NSENSOR])
     cvel = f64_array(addr[A_CVEL, b], 6 * dims[D_NBODY])
@@ -163,16 +163,16 @@ def contact_slip(view, b, out):
 
 
 @jit
-def contact_slips(view, out):
+def contact_slips(mj, out):
     """:func:`contact_slip` of every run into ``out`` (B, 4)."""
     for b in range(out.shape[0]):
-        contact_slip(view, b, out[b])
+        contact_slip(mj, b, out[b])
 
 
 @jit
 def twin_log(pargs, slots, j):
     """Row ``j`` of the kept runs' plant series (``PlantInfo``'s wheel speeds, slip and diagnostics)."""
-    addr, dims, wheel_dof = pargs.view.addr, pargs.view.dims, pargs.view.wheel_dof
+    addr, dims, wheel_dof = pargs.mj.addr, pargs.mj.dims, pargs.mj.wheel_dof
     speed, slip, height, angle = pargs.logged     # KERNEL_SERIES' order
     for s in range(slots.shape[0]):
         b = slots[s]
@@ -180,6 +180,6 @@ def twin_log(pargs, slots, j):
         qv = f64_array(addr[A_QVEL, b], dims[D_NV])
         for i in range(wheel_dof.shape[0]):
             speed[j, s, i] = qv[wheel_dof[i]]
-        contact_slip(pargs.view, b, slip[j, s])
+        contact_slip(pargs.mj, b, slip[j, s])
         height[j, s, 0] = qp[2]
         angle[j, s, 0] = tilt(qp[4], qp[5])

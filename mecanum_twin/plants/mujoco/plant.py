@@ -276,8 +276,8 @@ class MujocoPlant(Plant):
                 mujoco.mj_setState(m, d, row, spec)
         datas, addr, dims, engine = self._mirror
         dims[_kt.D_NSTEP] = n
-        view = _kt.TwinView(addr=addr, dims=dims, wheel_dof=self._wheel_dof, roller_body=self._roller_body_flat)
-        return _kt.TwinArgs(view=view, theta=self._theta, delta=self._dblock, cursor=self._cursor, engine=engine,
+        mj = _kt.TwinView(addr=addr, dims=dims, wheel_dof=self._wheel_dof, roller_body=self._roller_body_flat)
+        return _kt.TwinArgs(mj=mj, theta=self._theta, delta=self._dblock, cursor=self._cursor, engine=engine,
                             logged=logged)
 
     def kernel_done(self) -> None:
