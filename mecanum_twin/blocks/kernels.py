@@ -65,10 +65,10 @@ def observer_kernel(args_type):
     return _register(OBSERVERS, args_type)
 
 
-def registered(table: dict, kernel, args) -> bool:
-    """Whether ``kernel`` is the one ``table`` (:data:`CONTROLLERS`, :data:`OBSERVERS`) holds for ``args``'
-    class: what :func:`controller_step`/:func:`observer_step` will call."""
-    return kernel is not None and table.get(type(args)) is kernel
+def registered(table: dict, kernel) -> bool:
+    """Whether ``kernel`` is one of ``table``'s (:data:`CONTROLLERS`, :data:`OBSERVERS`): the one
+    :func:`controller_step`/:func:`observer_step` call for its arguments' class."""
+    return kernel is not None and any(k is kernel for k in table.values())
 
 
 def controller_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out):

@@ -1,7 +1,7 @@
 """The compiled chunk loop's entry point for a batch's blocks: :func:`~mecanum_twin.sim.chunk.ideal_chunks` on the
 ideal plant, :func:`~mecanum_twin.sim.twin_chunk.twin_chunks` on the twin (imported only once the twin plant has
-loaded its kernels), when the controller's and the observer's kernels are the ones registered for their
-arguments (:func:`~mecanum_twin.blocks.kernels.registered`)."""
+loaded its kernels), when the controller's and the observer's kernels are registered
+(:func:`~mecanum_twin.blocks.kernels.registered`)."""
 from __future__ import annotations
 
 import sys
@@ -13,13 +13,12 @@ from mecanum_twin.sim.chunk import ideal_chunks
 TWIN_KERNELS = "mecanum_twin.plants.mujoco.kernels"   # the twin plant's kernels (it imports them)
 
 
-def entry(controller, observer, plant, dt: float):
-    """The entry point for ``controller``, ``observer`` and ``plant`` at control period ``dt``, or None: a block
-    whose method is not its kernel's (:func:`~mecanum_twin.blocks.kernels.kernel_of`), a kernel not registered for
-    its block's arguments (a new block's kernel runs on the Python loop until its module registers it), a plant
-    other than the two."""
-    if not (registered(CONTROLLERS, kernel_of(controller, "compute"), controller.kernel_args(dt))
-            and registered(OBSERVERS, kernel_of(observer, "update"), observer.kernel_args(dt))):
+def entry(controller, observer, plant):
+    """The entry point for ``controller``, ``observer`` and ``plant``, or None: a block whose method is not its
+    kernel's (:func:`~mecanum_twin.blocks.kernels.kernel_of`), a kernel not registered (a new block's kernel runs on
+    the Python loop until its module registers it for its arguments' class), a plant other than the two."""
+    if not (registered(CONTROLLERS, kernel_of(controller, "compute"))
+            and registered(OBSERVERS, kernel_of(observer, "update"))):
         return None
     kernel = plant_kernel(plant)
     if kernel is ideal_step:

@@ -374,7 +374,7 @@ class _CompiledChunks:
         plant, the twin on several threads or with its viewer) or a loop series reads what it does not carry."""
         if not getattr(loop.plant, "compiled", False) or _CompiledChunks.reads(_CARRIED, of_source("loop")) is None:
             return None
-        return entry(loop.controller, loop.observer, loop.plant, loop.T)
+        return entry(loop.controller, loop.observer, loop.plant)
 
     @staticmethod
     def of(loop: ClosedLoop) -> "_CompiledChunks | None":
