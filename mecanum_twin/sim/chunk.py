@@ -12,19 +12,18 @@ events stay Python: a call ends before an event step. The same functions in the 
 the Python loop.
 
 Entry points: one per plant, :func:`ideal_chunks` here and :func:`~mecanum_twin.sim.twin_chunk.twin_chunks` (in
-its own module, so that the ideal plant's never imports the twin's). The controller and the observer are not
-arguments: :func:`~mecanum_twin.blocks.kernels.controller_step` and
-:func:`~mecanum_twin.blocks.kernels.observer_step` call the kernel registered for the type of the block's
-arguments (:class:`~mecanum_twin.blocks.controller_kernels.PidArgs`, ...), so an entry compiles once per
-(controller, observer) it meets (tens of seconds on a loaded 2-core machine, the body and every kernel it calls
-compiled into it) and is then read from the on-disk cache of :mod:`mecanum_twin.compiled` (a directory per state
-of the package's sources). numba caches no function that takes a kernel as an argument unless it names the
-kernels as another module's attributes: each entry names its plant's four kernels so (``_ki.ideal_step``).
+its own module, so that the ideal plant's never imports the twin's), each naming its plant's four kernels as
+another module's attributes (``_ki.ideal_step``: numba caches a function taking kernels as arguments only when
+they come so). The controller and the observer are data: each block's arguments as the
+:class:`~mecanum_twin.blocks.kernels.Choice` of its kernel among the registered ones, whose type is the same for
+every block, so an entry compiles once for every controller and observer (the body and every kernel compiled
+into it) and is then read from the on-disk cache of :mod:`mecanum_twin.compiled` (a directory per state of the
+package's sources).
 
 Arguments (every array C-contiguous float64 unless said; B runs, K = the chunk's rows), named tuples:
 
-* ``blocks`` (:class:`Blocks`): each block's ``kernel_args``, ``controller``, ``observer``, ``plant`` (the
-  plant's kernels' ``pargs``) and ``sensor``;
+* ``blocks`` (:class:`Blocks`): each block's ``kernel_args``, ``controller`` and ``observer`` as a
+  :class:`~mecanum_twin.blocks.kernels.Choice`, ``plant`` (the plant's kernels' ``pargs``) and ``sensor``;
 * ``loop`` (:class:`Loop`): the voltage map's and the supply limit's matrices, the timing, the per-run stop
   state (updated in place: a run that diverges at step ``k`` gets ``alive`` False and ``k_last = k``) and the
   step's values ``step`` (:class:`Step`), carried from one call to the next;
@@ -47,7 +46,8 @@ import numpy as np
 
 from mecanum_twin.blocks import controller_kernels as _kc  # noqa: F401  (registers the controllers' kernels)
 from mecanum_twin.blocks import observer_kernels as _ko  # noqa: F401  (registers the observers' kernels)
-from mecanum_twin.blocks.kernels import controller_step, observer_step
+from mecanum_twin.blocks.kernels import chosen_controller_step, chosen_observer_step
+from mecanum_twin.blocks.kernels import Choice
 from mecanum_twin.blocks.sensing_kernels import pose_measure
 from mecanum_twin.compiled import jit
 from mecanum_twin.model.vmap import supply_limit, voltage
@@ -57,9 +57,10 @@ BLOWUP_LIMIT = 1e3   # |pose| beyond which a run has diverged: mecanum_twin.sim.
 
 
 class Blocks(NamedTuple):
-    """Each block's ``kernel_args``: the controller's and the observer's pick their kernels (by type)."""
-    controller: tuple
-    observer: tuple
+    """Each block's ``kernel_args``, the controller's and the observer's as the
+    :class:`~mecanum_twin.blocks.kernels.Choice` of their kernel."""
+    controller: Choice
+    observer: Choice
     plant: tuple
     sensor: tuple
 
@@ -179,8 +180,8 @@ def chunk_body(plant_info, plant_step, plant_measure, plant_log, blocks, loop, r
         plant_info(pargs, q_v)            # PlantInfo.q_v: the true velocity before the step
         if k > 0:
             pose_measure(sargs, q, k, y)
-            observer_step(oargs, y, tau_app, q_v, T, qh, qvh)
-        controller_step(cargs, y, qvh, rq, rqv, rqa, T, tau, internals)
+            chosen_observer_step(oargs, y, tau_app, q_v, T, qh, qvh)
+        chosen_controller_step(cargs, y, qvh, rq, rqv, rqa, T, tau, internals)
         for b in range(B):
             theta[b] = y[b, 2]
         voltage(loop.EpT_cols, theta, tau, U_asked)                                          # (23)
