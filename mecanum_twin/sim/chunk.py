@@ -40,7 +40,7 @@ run stopped).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, get_type_hints
 
 import numpy as np
 
@@ -92,6 +92,17 @@ class Step(NamedTuple):
     theta: np.ndarray
     U_asked: np.ndarray
     internals: np.ndarray
+
+
+def carries(path: str) -> bool:
+    """Whether :class:`Step` holds an array at the attribute path ``path`` (a series' ``read``, ``est.q``): else a
+    series reading it runs its batch on the Python loop."""
+    t = Step
+    for name in path.split("."):
+        if name not in getattr(t, "_fields", ()):
+            return False
+        t = get_type_hints(t)[name]
+    return t is np.ndarray
 
 
 class Loop(NamedTuple):

@@ -359,21 +359,11 @@ class _CompiledChunks:
     calls done are kept."""
 
     @staticmethod
-    def reads(step: _chunk.Step, series) -> list | None:
-        """The arrays of ``step`` that the ``loop`` series read (their ``read`` path, as on :class:`ClosedLoop`),
-        or None where one reads a value the compiled loop does not carry (a new entry of SERIES: the batch runs on
-        the Python loop)."""
-        try:
-            return [attrgetter(s.read)(step) for s in series]
-        except AttributeError:
-            return None
-
-    @staticmethod
     def entry(loop: ClosedLoop):
         """The compiled entry point for ``loop``'s blocks, or None where some block has no kernel the chunk loop
         knows (a user's own block, a subclass overriding a kernel's method, a user's own disturbance on the ideal
         plant, the twin on several threads or with its viewer) or a loop series reads what it does not carry."""
-        if not getattr(loop.plant, "compiled", False) or _CompiledChunks.reads(_CARRIED, of_source("loop")) is None:
+        if not (getattr(loop.plant, "compiled", False) and all(_chunk.carries(s.read) for s in of_source("loop"))):
             return None
         return entry(loop.controller, loop.observer, loop.plant)
 
@@ -387,12 +377,12 @@ class _CompiledChunks:
         self.lp, self.fn = loop, fn
         B, ctrl = len(loop.scs), loop.controller
         names = ctrl.INTERNALS
-        c = np.ascontiguousarray
+        own = lambda x: np.array(x, float)      # noqa: E731  (a C-contiguous copy the calls write into)
         step = _chunk.Step(
-            q=c(loop.q, float), info=_chunk.StepInfo(q_v=np.zeros((B, 3))), y=c(loop.y, float),
-            est=_chunk.StepEstimate(q=c(loop.est.q, float), q_v=c(loop.est.q_v, float)),
-            tau_applied=c(loop.tau_applied, float), tau=np.zeros((B, 3)), U=np.zeros((B, 4)), theta=np.zeros(B),
-            U_asked=np.zeros((B, 4)), internals=np.zeros((len(names), B, 3)))
+            q=own(loop.q), info=_chunk.StepInfo(q_v=np.zeros((B, 3))), y=own(loop.y),
+            est=_chunk.StepEstimate(q=own(loop.est.q), q_v=own(loop.est.q_v)), tau_applied=own(loop.tau_applied),
+            tau=np.zeros((B, 3)), U=np.zeros((B, 4)), theta=np.zeros(B), U_asked=np.zeros((B, 4)),
+            internals=np.zeros((len(names), B, 3)))
         loop.k_last = loop.k_last.astype(np.int64)
         self.loop = _chunk.Loop(EpT_cols=loop.vmap.EpT_cols, Eg_cols=loop.vmap.Eg_cols, limited=loop.supply.limited,
                                 U_max=loop.supply.U_max, T=float(loop.T), t_grid=loop.t_grid, alive=loop.alive,
@@ -401,7 +391,8 @@ class _CompiledChunks:
         internals = np.full((len(names), CHUNK_STEPS, len(log.kept), 3), np.nan)
         log.filled("internals", names, list(internals))
         series = of_source("loop")
-        self.bufs = _chunk.Bufs(logged=tuple(self.reads(step, series)), rows=tuple(log.buf[s.name] for s in series),
+        self.bufs = _chunk.Bufs(logged=tuple(attrgetter(s.read)(step) for s in series),   # by the series' paths
+                                rows=tuple(log.buf[s.name] for s in series),
                                 write=np.array([s.name in log.written for s in series], bool),  # others: never read
                                 internals=internals, slots=np.ascontiguousarray(log.kept, np.int64))
         self.event_steps = sorted(loop.events)
@@ -434,11 +425,6 @@ class _CompiledChunks:
             if k < kb - 1 or k == lp.N:
                 return
             ka = kb
-
-
-# a Step of placeholders: what the compiled loop carries, for the check of the series' read paths
-_CARRIED = _chunk.Step(*(_chunk.StepInfo(None) if f == "info" else _chunk.StepEstimate(None, None) if f == "est"
-                         else None for f in _chunk.Step._fields))
 
 
 def _grouped(objs, key):
