@@ -8,7 +8,6 @@ import os
 import subprocess
 import sys
 
-import numba
 import numpy as np
 import pytest
 
@@ -18,7 +17,6 @@ from mecanum_twin.sim import loop as L
 from mecanum_twin.cli.main import main
 from mecanum_twin.blocks.controller_kernels import pid_step
 from mecanum_twin.blocks.controllers import PID, RobustSuperTwisting
-from mecanum_twin.blocks.kernels import CONTROLLERS, OBSERVERS, choice
 from mecanum_twin.compiled import jit
 from mecanum_twin.data import SCENARIO_DIR
 from mecanum_twin.sim.outputs import TIMING_KEYS
@@ -279,21 +277,6 @@ def test_an_interrupt_that_pre_empts_a_calls_return(monkeypatch):
     assert len(ok.t) % L.CHUNK_STEPS == 0 and len(bad.t) <= len(whole[1].t)
     np.testing.assert_array_equal(ok.q, whole[0].q[:len(ok.t)])
     assert np.isfinite(bad.q).all()
-
-
-def test_every_block_kind_passes_the_same_type_to_the_compiled_loop():
-    """The chunk loop compiles once for every controller and observer: each block's arguments, as the Choice of
-    its kernel among the registered ones, have one numba type whichever block it is (placeholders of the same
-    types for the others)."""
-    types = {"controller": set(), "observer": set()}
-    for method in ("pid", "stsm-hosmo", "rstsm-hgo"):
-        for observer in ({}, {"observer": {"kind": "exact"}}):
-            sc = _sc(method=method, **observer)
-            plant, obs, ctrl = build_blocks([sc, _sc(seed=3, method=method, **observer)])
-            obs.reset(np.zeros((2, 3)), np.zeros((2, 3)))
-            types["controller"].add(numba.typeof(choice(CONTROLLERS, ctrl.kernel_args(sc.control_period))))
-            types["observer"].add(numba.typeof(choice(OBSERVERS, obs.kernel_args(sc.control_period))))
-    assert len(types["controller"]) == len(types["observer"]) == 1, types
 
 
 class _OwnKernelPID(PID):

@@ -50,9 +50,10 @@ print(json.dumps({"hits": len(ideal_chunks.stats.cache_hits), "misses": len(idea
 """
 
 
-def test_the_chunk_loop_compiles_once_for_every_method_and_is_read_from_the_cache(tmp_path):
-    """The compiled chunk loop's entry (one per plant; the controller and the observer passed as data) compiles
-    once, on the first method, and every later process reads it from numba's on-disk cache, for any method."""
+def test_the_chunk_loops_entry_is_read_from_the_cache_in_a_later_process(tmp_path):
+    """The compiled chunk loop's entry (one per plant, its controller and observer picked by their arguments'
+    type) compiles once per (controller, observer) and is then read from numba's on-disk cache: a later process
+    compiles nothing, also with a second controller compiled in between."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "MECANUM_TWIN_COMPILED": "1"}
 
     def run(*controllers):
@@ -61,4 +62,5 @@ def test_the_chunk_loop_compiles_once_for_every_method_and_is_read_from_the_cach
         return json.loads(out.stdout.strip().splitlines()[-1])
 
     assert run("pid") == {"hits": 0, "misses": 1}                  # cold: compiled (and written)
-    assert run("stsm", "rstsm", "pid") == {"hits": 1, "misses": 0}  # read back once, for every controller
+    assert run("stsm") == {"hits": 0, "misses": 1}                 # another controller: its own specialization
+    assert run("pid", "stsm") == {"hits": 2, "misses": 0}          # both read back, nothing compiled

@@ -21,12 +21,10 @@ Calling convention (one per block kind; every array C-contiguous float64, (B, 3)
   ``compute``/``update`` runs on the Python path).
 * A kernel module registers each kernel for its arguments' class (:func:`controller_kernel`,
   :func:`observer_kernel`); compiled code calls :func:`controller_step`/:func:`observer_step`, which numba
-  resolves, when it compiles the caller, to the kernel registered for the arguments' type, or, to choose the
-  kernel at run time, :func:`chosen_controller_step`/:func:`chosen_observer_step` on a :func:`choice`. So one
-  compiled loop serves every block without taking a kernel as an argument (numba caches no function that
-  does), compiled once for all of them, and a block the tables do not know (:func:`registered`) runs on the
-  Python loop. An array field of an arguments class is (B, 3) unless annotated ``Annotated[np.ndarray, n]``
-  (:func:`placeholder`).
+  resolves, when it compiles the caller, to the kernel registered for the arguments' type, compiled in place
+  (its Python function inlined, with the kernels' options). So one compiled loop serves every block without
+  taking a kernel as an argument (numba caches no function that does), specialized for each (controller,
+  observer) it meets, and a block the tables do not know (:func:`registered`) runs on the Python loop.
 
 The voltage map (23) and the supply limit: :mod:`mecanum_twin.model.vmap`.
 
@@ -42,12 +40,7 @@ under ``NUMBA_CACHE_DIR`` where that is set).
 """
 from __future__ import annotations
 
-from typing import Annotated, NamedTuple, get_origin, get_type_hints
-
-import numpy as np
-
 from mecanum_twin.compiled import jit  # (first: it turns SVML off before numba is imported)
-from numba import literal_unroll  # noqa: E402
 from numba.extending import overload  # noqa: E402
 
 CONTROLLERS: dict = {}   # a controller kernel's arguments class -> the kernel (controller_kernel)
@@ -79,41 +72,6 @@ def registered(table: dict, kernel) -> bool:
     return kernel is not None and any(k is kernel for k in table.values())
 
 
-class Choice(NamedTuple):
-    """A block's kernel chosen at run time among every kernel of a table (:func:`choice`): ``members`` holds one
-    arguments tuple per kernel, in the table's order, the block's own at ``which`` and a :func:`placeholder` for
-    each other. Its numba type is the same whichever block it holds, so one compiled caller
-    (:func:`chosen_controller_step`, :func:`chosen_observer_step`) serves them all."""
-    which: int
-    members: tuple
-
-
-_PLACEHOLDERS: dict = {}
-
-
-def placeholder(args_type):
-    """``args_type``'s arguments for no runs, of the numba type of a block's own: each array field empty, of the
-    dimensions its annotation gives (``Annotated[np.ndarray, n]``; a plain ``np.ndarray`` is the convention's
-    (B, 3)), each ``bool``/``int``/``float`` field 0."""
-    out = _PLACEHOLDERS.get(args_type)
-    if out is None:
-        def empty(hint):
-            if hint in (bool, int, float):
-                return hint(0)
-            ndim = hint.__metadata__[0] if get_origin(hint) is Annotated else 2
-            return np.zeros((0,) * ndim)
-        hints = get_type_hints(args_type, include_extras=True)
-        out = _PLACEHOLDERS[args_type] = args_type(**{f: empty(hints[f]) for f in args_type._fields})
-    return out
-
-
-def choice(table: dict, args) -> Choice:
-    """``args`` (a block's ``kernel_args``) as the :class:`Choice` of its kernel among ``table``'s."""
-    kinds = list(table)
-    which = kinds.index(type(args))
-    return Choice(which=which, members=tuple(args if i == which else placeholder(k) for i, k in enumerate(kinds)))
-
-
 def controller_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out):
     """The controller kernel registered for ``args``' class (the convention above)."""
     CONTROLLERS[type(args)](args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out)
@@ -125,26 +83,25 @@ def observer_step(args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out):
 
 
 def _kernel_for(table: dict, args):
-    """The registered kernel of a numba type of arguments (a named tuple's class), or None (no match)."""
-    return table.get(getattr(args, "instance_class", None))
+    """The Python function of the kernel registered for a numba type of arguments (a named tuple's class), or
+    None: numba compiles it in place of the call, with the kernel's options (a call of the kernel's own
+    dispatcher from the overload would pass every array of the arguments once more per call)."""
+    kernel = table.get(getattr(args, "instance_class", None))
+    return None if kernel is None else kernel.py_func
 
 
-@overload(controller_step)
+# the options the kernels are compiled with (mecanum_twin.compiled.jit's), for the overloads that compile them
+_KERNEL_OPTIONS = {k: v for k, v in jit(lambda: None).targetoptions.items() if k in ("fastmath", "error_model")}
+
+
+@overload(controller_step, jit_options=_KERNEL_OPTIONS, inline="always")
 def _controller_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out):
-    kernel = _kernel_for(CONTROLLERS, args)
-    if kernel is not None:
-        return lambda args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out: kernel(
-            args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out)
-    return None
+    return _kernel_for(CONTROLLERS, args)
 
 
-@overload(observer_step)
+@overload(observer_step, jit_options=_KERNEL_OPTIONS, inline="always")
 def _observer_step(args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out):
-    kernel = _kernel_for(OBSERVERS, args)
-    if kernel is not None:
-        return lambda args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out: kernel(
-            args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out)
-    return None
+    return _kernel_for(OBSERVERS, args)
 
 
 def kernel_of(block, method: str):
@@ -173,23 +130,3 @@ def plant_kernel(plant):
         return None
     kernel = getattr(plant, "kernel", None)
     return kernel if kernel is not None and all(kernel_of(plant, m) is kernel for m in PLANT_METHODS) else None
-
-
-@jit
-def chosen_controller_step(choice, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out):
-    """The controller kernel of ``choice`` (a :class:`Choice` of :data:`CONTROLLERS`), on its block's arguments."""
-    i = 0
-    for args in literal_unroll(choice.members):
-        if i == choice.which:
-            controller_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out)
-        i += 1
-
-
-@jit
-def chosen_observer_step(choice, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out):
-    """The observer kernel of ``choice`` (a :class:`Choice` of :data:`OBSERVERS`), on its block's arguments."""
-    i = 0
-    for args in literal_unroll(choice.members):
-        if i == choice.which:
-            observer_step(args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out)
-        i += 1

@@ -6,7 +6,7 @@ numba's cache follows this file only: after a change to ``params.coriolis_xy`` c
 """
 from __future__ import annotations
 
-from typing import Annotated, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -52,7 +52,7 @@ class ExactArgs(NamedTuple):
 class HgoArgs(NamedTuple):
     """:func:`hgo_step`'s arguments: ``coef`` (10, B, 3) the period's coefficients (:func:`hgo_update`), the
     state ``zp, zv`` and the last measurement ``q_prev`` (updated in place), the nominal model's ``g``, ``kc``."""
-    coef: Annotated[np.ndarray, 3]
+    coef: np.ndarray
     zp: np.ndarray
     zv: np.ndarray
     q_prev: np.ndarray

@@ -14,16 +14,17 @@ the Python loop.
 Entry points: one per plant, :func:`ideal_chunks` here and :func:`~mecanum_twin.sim.twin_chunk.twin_chunks` (in
 its own module, so that the ideal plant's never imports the twin's), each naming its plant's four kernels as
 another module's attributes (``_ki.ideal_step``: numba caches a function taking kernels as arguments only when
-they come so). The controller and the observer are data: each block's arguments as the
-:class:`~mecanum_twin.blocks.kernels.Choice` of its kernel among the registered ones, whose type is the same for
-every block, so an entry compiles once for every controller and observer (the body and every kernel compiled
-into it) and is then read from the on-disk cache of :mod:`mecanum_twin.compiled` (a directory per state of the
-package's sources).
+they come so). The controller and the observer are not arguments:
+:func:`~mecanum_twin.blocks.kernels.controller_step` and :func:`~mecanum_twin.blocks.kernels.observer_step`
+compile in the kernel registered for the type of the block's arguments
+(:class:`~mecanum_twin.blocks.controller_kernels.PidArgs`, ...), so an entry compiles once per (controller,
+observer) it meets (the body and every kernel it calls compiled into it) and is then read from the on-disk cache
+of :mod:`mecanum_twin.compiled` (a directory per state of the package's sources).
 
 Arguments (every array C-contiguous float64 unless said; B runs, K = the chunk's rows), named tuples:
 
-* ``blocks`` (:class:`Blocks`): each block's ``kernel_args``, ``controller`` and ``observer`` as a
-  :class:`~mecanum_twin.blocks.kernels.Choice`, ``plant`` (the plant's kernels' ``pargs``) and ``sensor``;
+* ``blocks`` (:class:`Blocks`): each block's ``kernel_args``, ``controller``, ``observer`` (named tuples whose
+  class picks the kernel), ``plant`` (the plant's kernels' ``pargs``) and ``sensor``;
 * ``loop`` (:class:`Loop`): the voltage map's and the supply limit's matrices, the timing, the per-run stop
   state (updated in place: a run that diverges at step ``k`` gets ``alive`` False and ``k_last = k``) and the
   step's values ``step`` (:class:`Step`), carried from one call to the next;
@@ -46,8 +47,7 @@ import numpy as np
 
 from mecanum_twin.blocks import controller_kernels as _kc  # noqa: F401  (registers the controllers' kernels)
 from mecanum_twin.blocks import observer_kernels as _ko  # noqa: F401  (registers the observers' kernels)
-from mecanum_twin.blocks.kernels import chosen_controller_step, chosen_observer_step
-from mecanum_twin.blocks.kernels import Choice
+from mecanum_twin.blocks.kernels import controller_step, observer_step
 from mecanum_twin.blocks.sensing_kernels import pose_measure
 from mecanum_twin.compiled import jit
 from mecanum_twin.model.vmap import supply_limit, voltage
@@ -57,10 +57,9 @@ BLOWUP_LIMIT = 1e3   # |pose| beyond which a run has diverged: mecanum_twin.sim.
 
 
 class Blocks(NamedTuple):
-    """Each block's ``kernel_args``, the controller's and the observer's as the
-    :class:`~mecanum_twin.blocks.kernels.Choice` of their kernel."""
-    controller: Choice
-    observer: Choice
+    """Each block's ``kernel_args``: the controller's and the observer's name their kernels by their type."""
+    controller: tuple
+    observer: tuple
     plant: tuple
     sensor: tuple
 
@@ -176,27 +175,29 @@ def chunk_body(plant_info, plant_step, plant_measure, plant_log, blocks, loop, r
     plant's, :mod:`mecanum_twin.plants.ideal_kernels`, or the twin's, :mod:`mecanum_twin.plants.mujoco.kernels`)."""
     cargs, oargs, pargs, sargs = blocks.controller, blocks.observer, blocks.plant, blocks.sensor
     st, T, alive, k_last = loop.step, loop.T, loop.alive, loop.k_last
+    EpT, Eg, limited, U_max, t_grid = loop.EpT_cols, loop.Eg_cols, loop.limited, loop.U_max, loop.t_grid
+    ref_q, ref_qv, ref_qa, ref_index = ref.q, ref.q_v, ref.q_a, ref.index
     q, q_v, y, qh, qvh = st.q, st.info.q_v, st.y, st.est.q, st.est.q_v
     tau_app, tau, U, theta, U_asked, internals = st.tau_applied, st.tau, st.U, st.theta, st.U_asked, st.internals
     logged, rows, write, bint, slots = bufs.logged, bufs.rows, bufs.write, bufs.internals, bufs.slots
     B = q.shape[0]
-    shared = ref.q.shape[1] < B           # runs share a path: row j expanded into these per step
+    shared = ref_q.shape[1] < B           # runs share a path: row j expanded into these per step
     rq, rqv, rqa = np.empty((B, 3)), np.empty((B, 3)), np.empty((B, 3))
     for k in range(ka, kb):
         j = k - k0
         if shared:
-            _expand(ref.q, ref.q_v, ref.q_a, ref.index, j, rq, rqv, rqa)
+            _expand(ref_q, ref_qv, ref_qa, ref_index, j, rq, rqv, rqa)
         else:
-            rq, rqv, rqa = ref.q[j], ref.q_v[j], ref.q_a[j]
+            rq, rqv, rqa = ref_q[j], ref_qv[j], ref_qa[j]
         plant_info(pargs, q_v)            # PlantInfo.q_v: the true velocity before the step
         if k > 0:
             pose_measure(sargs, q, k, y)
-            chosen_observer_step(oargs, y, tau_app, q_v, T, qh, qvh)
-        chosen_controller_step(cargs, y, qvh, rq, rqv, rqa, T, tau, internals)
+            observer_step(oargs, y, tau_app, q_v, T, qh, qvh)
+        controller_step(cargs, y, qvh, rq, rqv, rqa, T, tau, internals)
         for b in range(B):
             theta[b] = y[b, 2]
-        voltage(loop.EpT_cols, theta, tau, U_asked)                                          # (23)
-        supply_limit(loop.Eg_cols, loop.limited, loop.U_max, theta, tau, U_asked, U, tau_app)  # [supply] U_max
+        voltage(EpT, theta, tau, U_asked)                                   # (23)
+        supply_limit(Eg, limited, U_max, theta, tau, U_asked, U, tau_app)   # [supply] U_max
         for i in range(len(logged)):
             if write[i]:
                 _copy_row(logged[i], rows[i], j)
@@ -213,7 +214,7 @@ def chunk_body(plant_info, plant_step, plant_measure, plant_log, blocks, loop, r
             live = live or alive[b]
         if not live or k == N:
             return k
-        plant_step(pargs, U, loop.t_grid[k], alive)
+        plant_step(pargs, U, t_grid[k], alive)
         plant_measure(pargs, q, alive)    # plant.measure() for step k + 1; stopped runs read 0
     return kb - 1
 

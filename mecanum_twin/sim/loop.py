@@ -25,7 +25,6 @@ import numpy as np
 from mecanum_twin import compiled as kernels
 from mecanum_twin.sim import chunk as _chunk
 from mecanum_twin.sim.entries import entry
-from mecanum_twin.blocks.kernels import CONTROLLERS, OBSERVERS, choice
 from mecanum_twin.model.vmap import supply_limit
 from mecanum_twin.model.kinematics import VoltageMap, wheel_speeds
 from mecanum_twin.sim.metrics import RunningMetrics
@@ -398,7 +397,7 @@ class _CompiledChunks:
         self.event_steps = sorted(loop.events)
         # the series a plant logs itself in the compiled loop (the twin's): their chunk buffers, kept runs only
         self.plant_logged = log.plant_buffers(loop.plant.KERNEL_SERIES)
-        kernels.announce_compile(fn, "the chunk loop (for every controller and observer)")
+        kernels.announce_compile(fn, f"the chunk loop for {ctrl.name}-{loop.observer.name}")
 
     def chunk(self, k0: int, k1: int) -> None:
         """Steps ``k0 .. k1-1`` (one chunk); ``loop.k``/``loop.done``: the last step computed."""
@@ -410,8 +409,7 @@ class _CompiledChunks:
             kb = plant.kernel_span(lp.t_grid, ka, next((e for e in self.event_steps if ka < e < k1), k1), T)
             lp.sensor.ready(kb - ka)
             was = lp.alive.copy()
-            blocks = _chunk.Blocks(controller=choice(CONTROLLERS, lp.controller.kernel_args(T)),
-                                   observer=choice(OBSERVERS, lp.observer.kernel_args(T)),
+            blocks = _chunk.Blocks(controller=lp.controller.kernel_args(T), observer=lp.observer.kernel_args(T),
                                    plant=plant.kernel_args(T, self.plant_logged), sensor=lp.sensor.kernel_args())
             try:
                 k = self.fn(blocks, self.loop, ref, self.bufs, ka, kb, k0, lp.N)
