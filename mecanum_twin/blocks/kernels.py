@@ -13,14 +13,18 @@ Calling convention (one per block kind; every array C-contiguous float64, (B, 3)
   the force applied over the last ``dt``, the plant's true velocity (only the exact observer reads it); the
   estimate for now into the two outputs. ``dt <= 0`` keeps the estimate and only takes the measurement.
 * ``args = block.kernel_args(dt)``: the block's parameter and state arrays (the objects the block mutates)
-  and the coefficients for the period ``dt``, as a tuple; read it after ``reset()`` (reset and a state
+  and the coefficients for the period ``dt``, as the kernel's own :class:`~typing.NamedTuple` (``PidArgs``,
+  ``HgoArgs``, ...; the kernel reads its fields by name); read it after ``reset()`` (reset and a state
   assigned from outside rebind the arrays).
 * ``block.kernel``: the kernel, or None for a block without one (a user's own numpy block);
   :func:`kernel_of` says whether a block's own method is its kernel's (a subclass that overrides
   ``compute``/``update`` runs on the Python path).
-* A compiled loop names the kernels it calls as module globals: numba never caches a jitted function that
-  takes a kernel as an argument or closes over one (it compiles again in every process), while a module-level
-  entry per kernel pair that passes them to a shared body taking them as arguments is cached.
+* A kernel module registers each kernel for its arguments' class (:func:`controller_kernel`,
+  :func:`observer_kernel`); compiled code calls :func:`controller_step`/:func:`observer_step`, which numba
+  resolves, when it compiles the caller, to the kernel registered for the arguments' type, compiled in place
+  (its Python function inlined, with the kernels' options). So one compiled loop serves every block without
+  taking a kernel as an argument (numba caches no function that does), specialized for each (controller,
+  observer) it meets, and a block the tables do not know (:func:`registered`) runs on the Python loop.
 
 The voltage map (23) and the supply limit: :mod:`mecanum_twin.model.vmap`.
 
@@ -35,6 +39,70 @@ calls from another file does (numba's documented limit): after editing such a fu
 under ``NUMBA_CACHE_DIR`` where that is set).
 """
 from __future__ import annotations
+
+from mecanum_twin.compiled import jit  # (first: it turns SVML off before numba is imported)
+from numba.extending import overload  # noqa: E402
+
+CONTROLLERS: dict = {}   # a controller kernel's arguments class -> the kernel (controller_kernel)
+OBSERVERS: dict = {}     # an observer kernel's arguments class -> the kernel (observer_kernel)
+
+
+def _register(table: dict, args_type):
+    def register(kernel):
+        if args_type in table:
+            raise ValueError(f"{args_type.__name__} has a kernel already: {table[args_type]}")
+        table[args_type] = kernel
+        return kernel
+    return register
+
+
+def controller_kernel(args_type):
+    """Decorator: ``kernel`` is the controller kernel for arguments of class ``args_type``."""
+    return _register(CONTROLLERS, args_type)
+
+
+def observer_kernel(args_type):
+    """Decorator: ``kernel`` is the observer kernel for arguments of class ``args_type``."""
+    return _register(OBSERVERS, args_type)
+
+
+def registered(table: dict, kernel) -> bool:
+    """Whether ``kernel`` is one of ``table``'s (:data:`CONTROLLERS`, :data:`OBSERVERS`): the one
+    :func:`controller_step`/:func:`observer_step` call for its arguments' class."""
+    return kernel is not None and any(k is kernel for k in table.values())
+
+
+def controller_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out):
+    """The controller kernel registered for ``args``' class (the convention above)."""
+    CONTROLLERS[type(args)](args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out)
+
+
+def observer_step(args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out):
+    """The observer kernel registered for ``args``' class (the convention above)."""
+    OBSERVERS[type(args)](args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out)
+
+
+def _kernel_for(table: dict, args):
+    """The Python function of the kernel registered for a numba type of arguments (a named tuple's class), or
+    None: numba compiles it in place of the call, with the kernel's options (a call of the kernel's own
+    dispatcher from the overload would pass every array of the arguments once more per call)."""
+    kernel = table.get(getattr(args, "instance_class", None))
+    return None if kernel is None else kernel.py_func
+
+
+# the options the kernels are compiled with (mecanum_twin.compiled.jit's), for the overloads that compile them
+_KERNEL_OPTIONS = {k: v for k, v in jit(lambda: None).targetoptions.items() if k in ("fastmath", "error_model")}
+
+
+@overload(controller_step, jit_options=_KERNEL_OPTIONS, inline="always")
+def _controller_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out):
+    return _kernel_for(CONTROLLERS, args)
+
+
+@overload(observer_step, jit_options=_KERNEL_OPTIONS, inline="always")
+def _observer_step(args, y, tau_applied, q_v_true, dt, q_hat_out, q_v_hat_out):
+    return _kernel_for(OBSERVERS, args)
+
 
 def kernel_of(block, method: str):
     """``block.kernel`` when ``method`` (``"compute"``, ``"update"``) is the one of the class that gave the
