@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mecanum_twin.io.files import user_cache
 from mecanum_twin.io.errors import PROG
 
 # Intel's SVML (numba uses it when the icc_rt package is installed) vectorizes sin/cos with other bits than the
@@ -60,8 +61,7 @@ def cache_dir() -> Path:
     for f in sorted(root.rglob("*.py")):
         h.update(f.relative_to(root).as_posix().encode())
         h.update(f.read_bytes())
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "mecanum-twin" / "numba" / h.hexdigest()[:16]
+    return user_cache() / "numba" / h.hexdigest()[:16]
 
 
 _OPTIONS = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)

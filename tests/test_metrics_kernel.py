@@ -144,3 +144,28 @@ def test_a_run_stopped_mid_chunk_gives_the_numbers_it_gives_alone():
     for a, b in zip(batch.state, alone.state):
         assert np.array_equal(np.asarray(a[1], float).view(np.int64), np.asarray(b[0], float).view(np.int64))
     assert batch.result(1, 137, False, 1.0, "m", "ideal") == alone.result(0, 137, False, 1.0, "m", "ideal")
+
+
+def test_the_chatter_filter_is_scipys_design_and_kept_in_the_user_cache(tmp_path):
+    """The high-pass sections and their rest state are scipy's bits, made once and then read from the user's cache
+    by a later process, which then never imports scipy.signal (a short run would spend most of its time there)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from scipy.signal import butter
+
+    from mecanum_twin.sim.metrics import CHATTER_CUTOFF_HZ
+
+    probe = ("import sys, json\nfrom mecanum_twin.sim.metrics import chatter_design\n"
+             "sos, zi = chatter_design(0.002)\n"
+             "print(json.dumps([sos.tolist(), zi.tolist(), 'scipy.signal' in sys.modules]))")
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path)}
+    runs = [json.loads(subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True,
+                                      check=True).stdout) for _ in range(2)]
+    sos = butter(2, CHATTER_CUTOFF_HZ, btype="highpass", fs=1.0 / 0.002, output="sos")
+    assert np.array_equal(np.array(runs[0][0]), sos) and runs[0][:2] == runs[1][:2]
+    np.testing.assert_array_equal(np.array(runs[0][1]), sosfilt_zi(sos))
+    assert runs[0][2] and not runs[1][2]                 # made with scipy once; read back without it
+    assert len(list((tmp_path / "mecanum-twin" / "filters").glob("*.json"))) == 1

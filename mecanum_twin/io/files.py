@@ -33,6 +33,12 @@ def _temp_name(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
 
 
+def user_cache() -> Path:
+    """The package's per-user cache: ``$XDG_CACHE_HOME`` (else ``~/.cache``) / ``mecanum-twin`` (compiled kernels,
+    filter designs); nothing in it is needed, all of it can be made again."""
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "mecanum-twin"
+
+
 def atomic_write(path: str | os.PathLike, data: str | bytes) -> None:
     """Write ``data`` (text as UTF-8, or bytes) to ``path`` via a temp file in the same directory and
     ``os.replace``. On any failure the temp file is removed and ``path`` is left as it was."""

@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from mecanum_twin.io.tomlfile import Option
 
@@ -158,6 +157,8 @@ class Waypoints(Reference):
         if np.any(np.diff(pts[:, 0]) <= 0):
             raise ValueError("waypoint times must increase strictly")
         self.t_end = pts[-1, 0]
+        from scipy.interpolate import CubicSpline   # noqa: PLC0415  (a user path only: scipy.interpolate is slow to import)
+
         self.spline = CubicSpline(pts[:, 0], pts[:, 1:], axis=0, bc_type=bc)
         self.key = ("waypoints", pts.tobytes(), bc)
 

@@ -6,11 +6,14 @@ Each run's sums are numpy's pairwise sums over its own rows, the same for a run 
 """
 from __future__ import annotations
 
+import functools
+import importlib.metadata
+import json
 import math
 
 import numpy as np
-from scipy.signal import butter, sosfilt, sosfilt_zi
 
+from mecanum_twin.io.files import atomic_write, user_cache
 from mecanum_twin.sim import metrics_kernel as _kernel
 from mecanum_twin.sim.metrics_kernel import wrap_angle, xy_error
 
@@ -51,7 +54,32 @@ def window_start(n_steps: int, T: float) -> int:
 def chatter_filter(T: float):
     """The chattering index's high-pass: 2nd-order Butterworth at :data:`CHATTER_CUTOFF_HZ` (second-order
     sections), causal, so it runs chunk by chunk with its state carried over."""
-    return butter(2, CHATTER_CUTOFF_HZ, btype="highpass", fs=1.0 / T, output="sos")
+    return chatter_design(T)[0]
+
+
+@functools.cache
+def chatter_design(T: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`chatter_filter`'s sections and their state at rest for a unit input: scipy's ``butter`` and
+    ``sosfilt_zi``, kept in the user's cache per control period and scipy version (their bits exactly: JSON's
+    floats round-trip), since importing scipy.signal takes longer than a short run. Made afresh where the cache
+    cannot be read or written."""
+    key = f"butter2-highpass-{CHATTER_CUTOFF_HZ!r}Hz-T{T!r}-scipy{importlib.metadata.version('scipy')}"
+    path = user_cache() / "filters" / f"{key}.json"
+    try:
+        sos, zi = json.loads(path.read_text())
+        return np.array(sos, float), np.array(zi, float)
+    except (OSError, ValueError):
+        pass
+    from scipy.signal import butter, sosfilt_zi   # noqa: PLC0415  (slow to import: only to make the cache)
+
+    sos = np.ascontiguousarray(butter(2, CHATTER_CUTOFF_HZ, btype="highpass", fs=1.0 / T, output="sos"))
+    zi = np.ascontiguousarray(sosfilt_zi(sos))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(path, json.dumps([sos.tolist(), zi.tolist()]))
+    except OSError:
+        pass      # a read-only home: made again next time
+    return sos, zi
 
 
 def chattering_index(U, dt: float) -> float:
@@ -60,8 +88,10 @@ def chattering_index(U, dt: float) -> float:
     U = np.asarray(U, float)
     if len(U) < 2 or not dt > 0:
         return 0.0
-    sos = chatter_filter(dt)
-    zi = sosfilt_zi(sos)[:, :, None] * U[0][None, None, :]
+    from scipy.signal import sosfilt   # noqa: PLC0415  (slow to import)
+
+    sos, zi0 = chatter_design(dt)
+    zi = zi0[:, :, None] * U[0][None, None, :]
     hf, _ = sosfilt(sos, U, axis=0, zi=zi)
     return float(np.sqrt(np.mean(hf**2)))
 
@@ -87,8 +117,7 @@ class RunningMetrics:
         self.peak_U, self.peak_tau, self.effort = np.zeros(B), z3.copy(), z.copy()
         self.pos0 = np.full(B, np.nan)
         self.last_out, self.first_in = np.full(B, -1, np.int64), np.full(B, -1, np.int64)
-        self.sos = chatter_filter(T)
-        self.zi0 = np.ascontiguousarray(sosfilt_zi(self.sos))     # the state at rest for a unit input
+        self.sos, self.zi0 = chatter_design(T)                     # zi0: the state at rest for a unit input
         self.zi = np.zeros((B, 4, len(self.sos), 2))                # per run and voltage, from k0 = 0's voltages
         self.hf_sq = z.copy()
         # the kernel's state: these arrays, updated in place
