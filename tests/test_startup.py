@@ -74,7 +74,7 @@ def test_the_real_time_factor_leaves_out_the_first_call_s_compile(monkeypatch, c
 
     def slow_load(fn, args):
         real_load(fn, args)
-        loaded.append(fn)
+        loaded.append((fn, len(fn.signatures)))
         with event.trigger_event("numba:compile", data={"dispatcher": fn, "args": (), "return_type": None}):
             time.sleep(SLEEP)
 
@@ -92,8 +92,10 @@ def test_the_real_time_factor_leaves_out_the_first_call_s_compile(monkeypatch, c
     assert len(said) == 1 and "compiling the chunk loop for rstsm-hgo on the ideal plant" in said[0]
     assert re.search(r"\.\.\. compiled in \d+\.\d s$", said[0]) and float(said[0].split()[-2]) >= SLEEP - 0.05
 
-    # the load ahead of the first call gave the call's own signature: one compiled version, nothing compiles again
-    assert len(loaded[0].signatures) == 1
+    # the load ahead of the first call gave the call's own signature: the calls added none (the entry holds one
+    # version per controller and observer, the other methods' from earlier runs in this process)
+    fn, after_load = loaded[0]
+    assert len(fn.signatures) == after_load
     monkeypatch.setattr(compiled, "load", real_load)
     again = simulate(sc)
     assert again.compile_s < SLEEP and "compiling" not in capsys.readouterr().err
