@@ -42,3 +42,7 @@ def __getattr__(name: str):
 
 def __dir__() -> list[str]:
     return sorted({*globals(), *__all__})
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))     # the lazy names too (a notebook's completion lists them)
