@@ -68,7 +68,7 @@ def chatter_design(T: float) -> tuple[np.ndarray, np.ndarray]:
     try:
         sos, zi = json.loads(path.read_text())
         return np.array(sos, float), np.array(zi, float)
-    except (OSError, ValueError):
+    except (OSError, ValueError, TypeError):      # absent, unreadable or not two tables: made again below
         pass
     from scipy.signal import butter, sosfilt_zi   # noqa: PLC0415  (slow to import: only to make the cache)
 
