@@ -268,3 +268,46 @@ def test_tune_errors_are_tune_errors(tmp_path):
     f = _write(tmp_path, "t.toml", TUNE.format(budget=10, population=5, gain="c"))
     with pytest.raises(TuneError, match="allowed: k_p"):
         load_tune(f)
+
+
+# --- logs without voltages, or with commands that disagree (docs/logs.md, "Commands") ------------------------
+def _speed_log(tmp_path, name="cmd.csv", twist_off=None):
+    import numpy as np
+
+    from mecanum_twin.io.logfile import Log, write_log
+    from mecanum_twin.logs.commands import twist_setpoints
+    from mecanum_twin.model.params import Params
+
+    t = np.arange(50) * 0.01
+    twist = np.column_stack([0.2 * np.sin(t), 0.1 * np.cos(t), 0.3 * t])
+    w_cmd = twist_setpoints(Params(), twist)
+    if twist_off is not None:
+        w_cmd[twist_off, 1] += 1.0
+    write_log(tmp_path / name, Log(t, w=w_cmd, w_cmd=w_cmd, twist_cmd=twist))
+    return str(tmp_path / name)
+
+
+def test_replay_of_a_log_without_voltages_is_one_line(tmp_path, capsys):
+    log = _speed_log(tmp_path)
+    _one_line_error(capsys, ["replay", log, "--plant", "ideal", "--out", str(tmp_path / "r")], tmp_path / "r",
+                    f"{log}: has no voltages (it has wheel-speed commands)", "replay", "allowed: a log with U1..U4")
+
+
+def test_identify_of_a_log_without_voltages_is_one_line(tmp_path, capsys):
+    log = _speed_log(tmp_path)
+    fit = tmp_path / "fit.toml"
+    fit.write_text('plant = "ideal"\n[fit]\n"plant_params.m_1" = { lo = 5.0, hi = 15.0 }\n')
+    _one_line_error(capsys, ["identify", log, "--fit", str(fit), "--out", str(tmp_path / "i")], tmp_path / "i",
+                    f"{log}: has no voltages (it has wheel-speed commands)", "identify")
+
+
+def test_a_log_whose_command_groups_disagree_is_one_line(tmp_path, capsys):
+    log = _speed_log(tmp_path, twist_off=12)
+    _one_line_error(capsys, ["replay", log, "--out", str(tmp_path / "r")], tmp_path / "r",
+                    f"{log}: row 12", "w_cmd2", "Params() defaults", "allowed: within 0.05 rad/s")
+
+
+def test_a_log_with_neither_inputs_nor_wheel_motion_is_one_line(tmp_path, capsys):
+    (tmp_path / "pose.csv").write_text("t,x,y,theta\n0,0,0,0\n1,1,1,1\n")
+    _one_line_error(capsys, ["replay", str(tmp_path / "pose.csv"), "--out", str(tmp_path / "r")], tmp_path / "r",
+                    "pose.csv: line 1: neither voltages, commands nor wheel motion")

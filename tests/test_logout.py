@@ -6,7 +6,7 @@ import pytest
 
 from mecanum_twin.cli.main import main
 from mecanum_twin.logs import read_log
-from mecanum_twin.io.logfile import COLUMNS
+from mecanum_twin.io.logfile import COLUMNS, INPUTS
 from mecanum_twin.logs.logout import result_log
 from mecanum_twin.sim.scenario import load_scenario
 from mecanum_twin.blocks.sensing import ENCODER_STREAM, PoseSensor, SensorSpec, encoder_readings
@@ -34,7 +34,8 @@ def test_the_written_log_reads_back_with_the_run_and_its_provenance(tmp_path, ca
     rc, path = _cli(tmp_path, *NOISY)
     assert rc == 0 and f"wrote {path}" in capsys.readouterr().out
     header = next(line for line in path.read_text().splitlines() if not line.startswith("#"))
-    assert header.split(",") == [c for c in COLUMNS if not c.startswith("i") and c != "payload_mass"]
+    commands = INPUTS["w_cmd"] + INPUTS["twist_cmd"]      # a voltage-driven run writes no command columns
+    assert header.split(",") == [c for c in COLUMNS if not c.startswith("i") and c != "payload_mass" and c not in commands]
     log = read_log(path)
     sc, res = _run(*NOISY)                               # the same run, in this process
     np.testing.assert_array_equal(log.t, res.t)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mecanum_twin.logs import GAP_THRESHOLD_S, MAX_VOLTAGE_V, Log, LogError, read_log, write_log
-from mecanum_twin.io.logfile import METADATA, toml_value
+from mecanum_twin.io.logfile import METADATA, log_text, toml_value
 from mecanum_twin.io.tomlfile import InputError
 
 HEADER = "t,U1,U2,U3,U4"
@@ -339,3 +339,103 @@ def test_the_docs_wheel_table_is_E_and_the_twins_layout():
         terms = re.fullmatch(r" `v_x ([+-]) v_y ([+-]) a omega` ", row).groups()
         a = p.l_1 + p.l_2
         np.testing.assert_allclose(E_row, [1.0, float(terms[0] + "1"), float(terms[1] + "1") * a], rtol=1e-15)
+
+
+# --- inputs: voltages, command groups, encoder-only ---------------------------------------------------
+def _command_log(n=30, seed=1, **groups):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 0.01
+    return Log(t, w=rng.normal(0, 5, (n, 4)), metadata={"robot": "ros bot"}, **groups)
+
+
+@pytest.mark.parametrize("groups, inputs, kinds, command, both", [
+    (("U",), "voltage", ("voltage",), None, False),
+    (("w_cmd",), "wheel_speed", ("wheel_speed",), "wheel_speed", False),
+    (("twist_cmd",), "twist", ("twist",), "twist", False),
+    (("U", "twist_cmd"), "voltage", ("voltage", "twist"), "twist", True),
+    (("w_cmd", "twist_cmd"), "wheel_speed", ("wheel_speed", "twist"), "wheel_speed", False),
+    ((), "none", (), None, False),
+])
+def test_a_log_says_what_drives_it_and_round_trips(tmp_path, groups, inputs, kinds, command, both):
+    rng = np.random.default_rng(2)
+    width = {"U": 4, "w_cmd": 4, "twist_cmd": 3}
+    log = _command_log(**{g: rng.normal(0, 2, (30, width[g])) for g in groups})
+    assert (log.inputs, log.input_kinds, log.command, log.voltage_and_command) == (inputs, kinds, command, both)
+    write_log(tmp_path / "c.csv", log)
+    back = read_log(tmp_path / "c.csv")
+    assert (back.inputs, back.input_kinds) == (inputs, kinds)
+    for name in ("t", "U", "w_cmd", "twist_cmd", "w"):
+        a, b = getattr(back, name), getattr(log, name)
+        assert (a is None) == (b is None)
+        if a is not None:
+            np.testing.assert_array_equal(a, b)
+    header = (tmp_path / "c.csv").read_text().splitlines()[1].split(",")
+    assert ("w_cmd1" in header) == ("w_cmd" in groups) and ("vx_cmd" in header) == ("twist_cmd" in groups)
+
+
+def test_a_voltage_logs_text_has_no_command_columns():
+    text = log_text(_full_log())
+    assert next(line for line in text.splitlines() if not line.startswith("#")) == ("t,U1,U2,U3,U4,w1,w2,w3,w4,phi1,phi2,phi3,phi4,x,y,theta,i1,i2,i3,i4,"
+                                      "payload_mass")
+
+
+def test_an_encoder_only_log_from_angles(tmp_path):
+    p = _write(tmp_path, "t,phi1,phi2,phi3,phi4\n0,0,0,0,0\n0.1,1,1,1,1\n0.2,2,2,2,2\n")
+    log = read_log(p)
+    assert log.inputs == "none" and log.U is None and log.w_derived
+    np.testing.assert_allclose(log.w, 10.0)
+
+
+@pytest.mark.parametrize("text, needles", [
+    ("t,x,y,theta\n0,0,0,0\n1,1,1,1\n", ["line 1", "neither voltages, commands nor wheel motion", "w_cmd1..w_cmd4",
+                                          "vx_cmd, vy_cmd, wz_cmd"]),
+    ("t,w_cmd1,w_cmd2,w_cmd3\n0,1,1,1\n1,1,1,1\n", ["line 1", "no column w_cmd4", "all of w_cmd1"]),
+    ("t,vx_cmd,vy_cmd,wz_cmd\n0,1,1,1\n0.1,1,,1\n", ["line 3", "vy_cmd", "empty", "finite number in every row"]),
+    ("t,w_cmd1,w_cmd2,w_cmd3,w_cmd4\n0,1,1,1,1\n0.1,1,1,nan,1\n", ["line 3", "w_cmd3", "finite number"]),
+])
+def test_bad_command_logs_are_one_line(tmp_path, text, needles):
+    _one_line_error(_write(tmp_path, text), *needles)
+
+
+def test_a_log_object_without_inputs_or_wheel_motion_is_refused():
+    with pytest.raises(LogError, match="neither voltages, commands nor wheel motion"):
+        Log(np.arange(3.0), pose=np.zeros((3, 3)))
+
+
+def test_a_twist_maps_through_E_with_the_logs_geometry():
+    from mecanum_twin.logs.commands import command_geometry, wheel_setpoints
+
+    twist = np.array([[0.3, -0.2, 0.5], [0.0, 0.1, -1.0]])
+    log = Log([0.0, 0.1], twist_cmd=twist, metadata={"params": {"r": 0.04, "l_1": 0.2, "l_2": 0.1}})
+    assert command_geometry(log)[1] == "the log's params"
+    vx, vy, wz = twist.T
+    a = 0.2 + 0.1                        # eq. (4)'s rows: r omega_i = v_x -+ v_y -+ a omega (docs/logs.md)
+    want = np.column_stack([vx - vy - a * wz, vx + vy + a * wz, vx - vy + a * wz, vx + vy - a * wz]) / 0.04
+    np.testing.assert_allclose(wheel_setpoints(log), want, rtol=1e-15)
+    bare = Log([0.0, 0.1], twist_cmd=twist)
+    from mecanum_twin.model.params import Params
+
+    p, b = Params(), Params().l_1 + Params().l_2
+    assert command_geometry(bare)[1] == "Params() defaults"
+    want = np.column_stack([vx - vy - b * wz, vx + vy + b * wz, vx - vy + b * wz, vx + vy - b * wz]) / p.r
+    np.testing.assert_allclose(wheel_setpoints(bare), want, rtol=1e-15)
+
+
+def test_two_command_groups_must_agree():
+    from mecanum_twin.logs.commands import COMMAND_ATOL_RAD_S, check_commands, twist_setpoints
+    from mecanum_twin.model.params import Params
+
+    rng = np.random.default_rng(3)
+    twist = rng.normal(0, 0.3, (20, 3))
+    w_cmd = twist_setpoints(Params(), twist)
+    check_commands("ok.csv", Log(np.arange(20) * 0.01, w_cmd=w_cmd * (1 + 0.04), twist_cmd=twist))
+    off = w_cmd.copy()
+    off[7, 2] += 2 * COMMAND_ATOL_RAD_S + 0.05 * abs(off[7, 2]) * 1.01
+    with pytest.raises(LogError) as err:
+        check_commands("bad.csv", Log(np.arange(20) * 0.01, w_cmd=off, twist_cmd=twist))
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith("bad.csv: row 7") and "w_cmd3" in msg and "Params() defaults" in msg
+    # the geometry is the log's: the same setpoints disagree with a twist of another robot's E
+    with pytest.raises(LogError, match="from the log's params"):
+        check_commands("geo.csv", Log(np.arange(20) * 0.01, w_cmd=w_cmd, twist_cmd=twist,
+                                      metadata={"params": {"l_1": 0.3}}))

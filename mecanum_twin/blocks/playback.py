@@ -41,6 +41,7 @@ class VoltageProgram(Controller):
         if src is None:
             raise ValueError("VoltageProgram needs a program: a Log or the path of a CSV log (controller.file)")
         self.program = src if isinstance(src, Log) else read_log(src)
+        self.program.require_voltage(str(src) if not isinstance(src, Log) else "log", "a voltage program")
         self.vmap = VoltageMap(self.runs)      # the loop's own map: the same nominal parameters
         self.reset()
 

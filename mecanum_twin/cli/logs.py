@@ -99,16 +99,22 @@ def add_replay_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _read_any_log(path: str, topics: str | None):
+    """The log at ``path`` (a CSV log, a run directory, or a bag through ``topics``), its two command groups
+    checked against each other (one line where they disagree)."""
     from mecanum_twin.io.logfile import read_log
+    from mecanum_twin.logs.commands import check_commands
     from mecanum_twin.logs.run import run_to_log
 
     if topics is not None:
         from mecanum_twin.logs.bag import bag_to_log
 
-        return bag_to_log(path, topics)
-    if Path(path).is_dir():
-        return run_to_log(path)
-    return read_log(path)
+        log = bag_to_log(path, topics)
+    elif Path(path).is_dir():
+        log = run_to_log(path)
+    else:
+        log = read_log(path)
+    check_commands(str(path), log)
+    return log
 
 
 def replay_settings(log, params_file: str | None, sets: list[str], plants: list[str]):
@@ -153,6 +159,7 @@ def _cmd_replay(args) -> int:
 
     plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
     log = _read_any_log(args.log, args.topics)
+    log.require_voltage(str(args.log), "replay")
     params, options = replay_settings(log, args.params, args.set, plants)
     if "mujoco" in plants:
         from mecanum_twin.io.errors import require_plant

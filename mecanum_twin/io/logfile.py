@@ -1,9 +1,12 @@
-"""The robot log format (docs/logs.md): a CSV of time, motor voltages and what was measured, with its
-metadata in leading ``# key = value`` lines (TOML values); :func:`read_log` and :func:`write_log`.
+"""The robot log format (docs/logs.md): a CSV of time, what drove the robot (motor voltages, wheel-speed
+setpoints or a body-twist command) and what was measured, with its metadata in leading ``# key = value``
+lines (TOML values); :func:`read_log` and :func:`write_log`.
 
 Conventions are the paper's: wheels numbered and signed as the rows of eq. (4)'s ``E``, pose ``(x, y,
-theta)`` with ``theta`` the heading of the robot's ``y_c`` axis (eq. 1). Row ``k``'s voltages are held over
-``[t_k, t_{k+1})``. Optional columns may be empty or ``nan`` where a signal was not sampled.
+theta)`` with ``theta`` the heading of the robot's ``y_c`` axis (eq. 1), a twist ``(v_x, v_y, omega)`` in the
+robot frame ``(x_c, y_c)`` of eq. (1). Row ``k``'s inputs are held over ``[t_k, t_{k+1})``. Optional
+(measured) columns may be empty or ``nan`` where a signal was not sampled; an input group is finite in every
+row.
 """
 from __future__ import annotations
 
@@ -26,8 +29,19 @@ GAP_THRESHOLD_S = 0.5       # a time step longer than this splits the log into s
 ABSOLUTE_TIME_S = 1e8       # a first t at or above this (1973 as a Unix time) is an absolute timestamp
 POSE_OFFSETS = {"paper": 0.0, "x_axis": math.pi / 2}   # theta (eq. 1) = logged angle + offset
 
-REQUIRED = ("t", "U1", "U2", "U3", "U4")
-# Log attribute -> its columns, in the order they are written; a group is given whole or not at all
+REQUIRED = ("t",)
+# The held inputs: Log attribute -> its columns, in the order they are written; finite in every row
+INPUTS = {
+    "U": ("U1", "U2", "U3", "U4"),                    # motor voltages [V]
+    "w_cmd": ("w_cmd1", "w_cmd2", "w_cmd3", "w_cmd4"),  # wheel-speed setpoints [rad/s]
+    "twist_cmd": ("vx_cmd", "vy_cmd", "wz_cmd"),      # body twist in the robot frame [m/s, m/s, rad/s]
+}
+# Log.inputs: what drives the log's robot, by its input group (the first given wins), or "none"
+INPUT_KINDS = {"U": "voltage", "w_cmd": "wheel_speed", "twist_cmd": "twist"}
+INPUT_NAMES = {"voltage": "voltages", "wheel_speed": "wheel-speed commands", "twist": "twist commands",
+               "none": "no inputs, only wheel motion"}
+WHEEL_MOTION = ("w", "phi")       # what an encoder-only log (no input group) must have
+# Measured signals: Log attribute -> its columns, in the order they are written; a group is given whole or not at all
 GROUPS = {
     "w": ("w1", "w2", "w3", "w4"),
     "phi": ("phi1", "phi2", "phi3", "phi4"),
@@ -35,9 +49,23 @@ GROUPS = {
     "i": ("i1", "i2", "i3", "i4"),
     "payload_mass": ("payload_mass",),
 }
-UNITS = {"t": "s", "U": "V", "w": "rad/s", "phi": "rad", "x": "m", "y": "m", "theta": "rad", "i": "A",
+UNITS = {"t": "s", "U": "V", "w_cmd": "rad/s", "twist_cmd": "m/s, m/s, rad/s", "w": "rad/s", "phi": "rad", "x": "m", "y": "m", "theta": "rad", "i": "A",
          "payload_mass": "kg"}
-COLUMNS = REQUIRED + tuple(c for cols in GROUPS.values() for c in cols)
+ALL_GROUPS = {**INPUTS, **GROUPS}
+COLUMNS = REQUIRED + tuple(c for cols in ALL_GROUPS.values() for c in cols)
+ALLOWED_INPUTS = ("voltages U1..U4, wheel-speed commands w_cmd1..w_cmd4, a twist command vx_cmd, vy_cmd, wz_cmd, "
+                  "or (an encoder-only log) wheel motion w1..w4 or phi1..phi4")
+
+
+def input_kinds(given) -> tuple[str, ...]:
+    """The input kinds (:data:`INPUT_KINDS`) whose group is among ``given`` (group names), in their order."""
+    return tuple(kind for name, kind in INPUT_KINDS.items() if name in given)
+
+
+def check_groups(src: str, given) -> None:
+    """One line unless the groups ``given`` (names of :data:`ALL_GROUPS`) drive or at least show wheel motion."""
+    if not input_kinds(given) and not any(g in given for g in WHEEL_MOTION):
+        raise LogError(f"{src}: neither voltages, commands nor wheel motion; allowed: {ALLOWED_INPUTS}")
 
 
 class LogError(InputError):
@@ -157,16 +185,24 @@ def split_segments(t: np.ndarray, gap: float) -> tuple[tuple[int, int], ...]:
     return tuple((a, b) for a, b in zip(bounds[:-1], bounds[1:]))
 
 
+_HELD_RULE = "t and every input column given, U1..U4, w_cmd1..w_cmd4 or vx_cmd, vy_cmd, wz_cmd, are required"
+
+
+def _held(cols) -> list[str]:
+    """The columns among ``cols`` that must be finite in every row: ``t`` and the input groups'."""
+    return [c for c in REQUIRED + tuple(c for g in INPUTS.values() for c in g) if c in cols]
+
+
 def check_values(src: str, cols: dict, where: Callable[[int], str]) -> None:
     """The value checks every log passes, on its columns by name; ``where(k)`` names row ``k``."""
     t = cols["t"]
     if len(t) < 2:
         raise LogError(f"{src}: {len(t)} sample{'s' * (len(t) != 1)}; allowed: at least 2 rows")
-    for name in REQUIRED:
+    for name in _held(cols):
         bad = np.flatnonzero(~np.isfinite(cols[name]))
         if bad.size:
             raise LogError(f"{src}: {where(bad[0])}: column {name} is {float(cols[name][bad[0]])!r}; allowed: a finite "
-                           "number in every row (t and U1..U4 are required)")
+                           f"number in every row ({_HELD_RULE})")
     back = np.flatnonzero(~(np.diff(t) > 0))
     if back.size:
         k = back[0] + 1
@@ -177,7 +213,7 @@ def check_values(src: str, cols: dict, where: Callable[[int], str]) -> None:
         if bad.size:
             raise LogError(f"{src}: {where(bad[0])}: column {name} is {float(v[bad[0]])!r}; allowed: a finite number "
                            "(or empty/nan where not sampled)")
-    for name in REQUIRED[1:]:
+    for name in (c for c in INPUTS["U"] if c in cols):
         bad = np.flatnonzero(np.abs(cols[name]) > MAX_VOLTAGE_V)
         if bad.size:
             raise LogError(f"{src}: {where(bad[0])}: column {name} = {float(cols[name][bad[0]])!r} V; allowed: "
@@ -191,15 +227,17 @@ def check_values(src: str, cols: dict, where: Callable[[int], str]) -> None:
 
 @dataclass
 class Log:
-    """A robot log in the paper's conventions. ``t`` (N,) [s], ``U`` (N, 4) [V] held over ``[t_k, t_{k+1})``;
-    optional ``w`` (N, 4) [rad/s], ``phi`` (N, 4) [rad], ``pose`` (N, 3) ``x, y, theta`` [m, m, rad] (eq. 1),
+    """A robot log in the paper's conventions. ``t`` (N,) [s]; its inputs, each held over ``[t_k, t_{k+1})`` and
+    each optional: ``U`` (N, 4) motor voltages [V], ``w_cmd`` (N, 4) wheel-speed setpoints [rad/s],
+    ``twist_cmd`` (N, 3) a body twist ``(v_x, v_y, omega)`` in the robot frame of eq. (1) [m/s, m/s, rad/s]
+    (:attr:`inputs` says which drives it; a log without any has wheel motion). Measured, optional: ``w`` (N, 4) [rad/s], ``phi`` (N, 4) [rad], ``pose`` (N, 3) ``x, y, theta`` [m, m, rad] (eq. 1),
     ``i`` (N, 4) [A], ``payload_mass`` (N,) [kg], NaN where not sampled. ``segments``: row ranges
     ``[start, stop)`` split at gaps longer than ``metadata["gap_threshold"]`` (default
     :data:`GAP_THRESHOLD_S`), computed when not given. ``w_derived``: ``w`` was derived from ``phi``
     (:func:`derive_speeds`), so it is not written."""
 
     t: np.ndarray
-    U: np.ndarray
+    U: np.ndarray | None = None
     w: np.ndarray | None = None
     phi: np.ndarray | None = None
     pose: np.ndarray | None = None
@@ -208,22 +246,22 @@ class Log:
     metadata: dict = field(default_factory=dict)
     segments: tuple[tuple[int, int], ...] | None = None
     w_derived: bool = False
+    w_cmd: np.ndarray | None = None
+    twist_cmd: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.t = np.asarray(self.t, float).reshape(-1)
         n = len(self.t)
-        self.U = np.asarray(self.U, float)
-        if self.U.shape != (n, 4):
-            raise LogError(f"log: U has shape {self.U.shape}; allowed: ({n}, 4) for {n} times")
-        for name, cols in GROUPS.items():
+        for name, cols in ALL_GROUPS.items():
             v = getattr(self, name)
             if v is None:
                 continue
             v = np.asarray(v, float)
             shape = (n,) if len(cols) == 1 else (n, len(cols))
             if v.shape != shape:
-                raise LogError(f"log: {name} has shape {v.shape}; allowed: {shape}")
+                raise LogError(f"log: {name} has shape {v.shape}; allowed: {shape} for {n} times")
             setattr(self, name, v)
+        check_groups("log", [name for name in ALL_GROUPS if getattr(self, name) is not None])
         for key, value in self.metadata.items():
             check_metadata("log", key, value)
         check_values("log", self.columns(), lambda k: f"row {k}")
@@ -233,10 +271,40 @@ class Log:
     def __len__(self) -> int:
         return len(self.t)
 
+    @property
+    def input_kinds(self) -> tuple[str, ...]:
+        """Every input the log holds, of ``voltage``, ``wheel_speed``, ``twist`` (in that order)."""
+        return input_kinds([name for name in INPUTS if getattr(self, name) is not None])
+
+    @property
+    def inputs(self) -> str:
+        """What drives the log's robot: ``voltage`` (``U``), else ``wheel_speed`` (``w_cmd``), else ``twist``
+        (``twist_cmd``), else ``none`` (an encoder-only log: wheel motion, nothing commanding it)."""
+        kinds = self.input_kinds
+        return kinds[0] if kinds else "none"
+
+    @property
+    def command(self) -> str | None:
+        """The command group a speed-commanded replay would use: ``wheel_speed`` where ``w_cmd`` is given (a
+        twist beside it is checked against it), else ``twist``, else None."""
+        return next((k for k in self.input_kinds if k != "voltage"), None)
+
+    @property
+    def voltage_and_command(self) -> bool:
+        """Both voltages and a command group are given (replay may use either)."""
+        return self.U is not None and self.command is not None
+
+    def require_voltage(self, src: str, what: str) -> None:
+        """One line (:class:`LogError`) unless the log has voltages: ``what`` (e.g. ``replay``) needs them."""
+        if self.U is None:
+            raise LogError(f"{src}: has no voltages (it has {INPUT_NAMES[self.inputs]}); {what} drives the plant "
+                           "by the voltages U1..U4, and wheel-speed or twist commands need a motor driver this "
+                           "version does not have; allowed: a log with U1..U4")
+
     def columns(self, written: bool = False) -> dict[str, np.ndarray]:
         """Column name -> values, in the file's order (``written``: without a derived ``w``)."""
-        cols = {"t": self.t, **{f"U{j + 1}": self.U[:, j] for j in range(4)}}
-        for name, names in GROUPS.items():
+        cols = {"t": self.t}
+        for name, names in ALL_GROUPS.items():
             v = getattr(self, name)
             if v is None or (written and name == "w" and self.w_derived):
                 continue
@@ -245,8 +313,8 @@ class Log:
 
     def slice(self, start: int, stop: int) -> "Log":
         """Rows ``[start, stop)`` as a log of their own (one segment, its own derived speeds kept)."""
-        opt = {name: (None if getattr(self, name) is None else getattr(self, name)[start:stop]) for name in GROUPS}
-        return Log(self.t[start:stop], self.U[start:stop], metadata=dict(self.metadata), segments=((0, stop - start),),
+        opt = {name: (None if getattr(self, name) is None else getattr(self, name)[start:stop]) for name in ALL_GROUPS}
+        return Log(self.t[start:stop], metadata=dict(self.metadata), segments=((0, stop - start),),
                    w_derived=self.w_derived, **opt)
 
 
@@ -275,7 +343,7 @@ def _column(src: str, name: str, cells: list[str], line_of: list[int], required:
         if not s:
             if required:
                 raise LogError(f"{src}: line {line_of[k]}: column {name} is empty; allowed: a finite number in "
-                               "every row (t and U1..U4 are required)")
+                               f"every row ({_HELD_RULE})")
             out[k] = np.nan
             continue
         try:
@@ -303,7 +371,8 @@ def read_log(path, *, gap_threshold: float | None = None) -> Log:
     body = lines[n_meta:]
     first = next((k for k, line in enumerate(body) if line.strip()), None)
     if first is None:
-        raise LogError(f"{src}: no header row; allowed: a header naming {', '.join(REQUIRED)} and optional columns")
+        raise LogError(f"{src}: no header row; allowed: a header naming t, U1..U4 (or a command group, or wheel "
+                       "motion) and optional columns")
     header_line, data = n_meta + first + 1, body[first + 1:]
     header = [h.strip() for h in next(csv.reader([body[first]]))]
     cols_at = _header_columns(src, header, header_line, meta.get("ignore_columns", []))
@@ -338,7 +407,8 @@ def _slow_columns(src, data, header_line, header, cols_at):
     for row, n in zip(rows, line_of):
         if len(row) != len(header):
             raise LogError(f"{src}: line {n}: {len(row)} cells; allowed: {len(header)}, one per header column")
-    cols = {name: _column(src, name, [r[j] for r in rows], line_of, name in REQUIRED) for name, j in cols_at.items()}
+    held = _held(cols_at)
+    cols = {name: _column(src, name, [r[j] for r in rows], line_of, name in held) for name, j in cols_at.items()}
     return cols, line_of
 
 
@@ -352,14 +422,20 @@ def _header_columns(src: str, header: list[str], line: int, ignore: list) -> dic
                            "others in the metadata's ignore_columns to skip them)")
         if name in COLUMNS:
             at[name] = j
-    for name in REQUIRED:
-        if name not in at:
-            raise LogError(f"{src}: line {line}: no column {name}; required: {', '.join(REQUIRED)}")
+    if "t" not in at:
+        raise LogError(f"{src}: line {line}: no column t; required: t, U1..U4 (or a command group, or wheel motion)")
+    for group in INPUTS.values():
+        given = [c for c in group if c in at]
+        if given and len(given) != len(group):
+            missing = [c for c in group if c not in at]
+            raise LogError(f"{src}: line {line}: no column {', '.join(missing)} ({', '.join(given)} given); "
+                           f"required: all of {', '.join(group)} or none")
     for group in GROUPS.values():
         given = [c for c in group if c in at]
         if given and len(given) != len(group):
             raise LogError(f"{src}: line {line}: columns {', '.join(given)} without "
                            f"{', '.join(c for c in group if c not in at)}; allowed: all of {', '.join(group)} or none")
+    check_groups(f"{src}: line {line}", [name for name, group in ALL_GROUPS.items() if group[0] in at])
     return {c: at[c] for c in COLUMNS if c in at}     # the canonical order
 
 
@@ -370,7 +446,7 @@ def _log_from_columns(src: str, cols: dict, meta: dict) -> Log:
         t = t - t[0]
 
     def group(name):
-        names = GROUPS[name]
+        names = ALL_GROUPS[name]
         if names[0] not in cols:
             return None
         return cols[names[0]] if len(names) == 1 else np.column_stack([cols[c] for c in names])
@@ -385,8 +461,8 @@ def _log_from_columns(src: str, cols: dict, meta: dict) -> Log:
     derived = w is None and phi is not None
     if derived:
         w = derive_speeds(t, phi, split_segments(t, meta.get("gap_threshold", GAP_THRESHOLD_S)))
-    return Log(t, np.column_stack([cols[f"U{j}"] for j in range(1, 5)]), w=w, phi=phi, pose=pose, i=group("i"),
-               payload_mass=group("payload_mass"), metadata=meta, w_derived=derived)
+    return Log(t, group("U"), w=w, phi=phi, pose=pose, i=group("i"), payload_mass=group("payload_mass"),
+               metadata=meta, w_derived=derived, w_cmd=group("w_cmd"), twist_cmd=group("twist_cmd"))
 
 
 def log_text(log: Log) -> str:

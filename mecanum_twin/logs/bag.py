@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from mecanum_twin.io.tomlfile import check_choice, check_table, read_toml
-from mecanum_twin.io.logfile import (GAP_THRESHOLD_S, GROUPS, POSE_OFFSETS, REQUIRED, Log, LogError, check_values,
+from mecanum_twin.io.logfile import (GAP_THRESHOLD_S, GROUPS, INPUTS, POSE_OFFSETS, Log, LogError, check_values,
     check_metadata, derive_speeds, split_segments, unwrap_heading, write_log)
 
 SECTIONS = ("metadata", "voltage", "current", "joints", "pose", "resample")
@@ -54,8 +54,8 @@ def read_topic_map(path) -> dict:
     check_table(LogError, src, "", m, SECTIONS)
     if "voltage" not in m:
         raise LogError(f"{src}: no [voltage] table; required: U1..U4, each {{topic, field}}")
-    check_table(LogError, src, "voltage", m["voltage"], REQUIRED[1:])
-    for k in REQUIRED[1:]:
+    check_table(LogError, src, "voltage", m["voltage"], INPUTS["U"])
+    for k in INPUTS["U"]:
         if k not in m["voltage"]:
             raise LogError(f"{src}: voltage.{k}: missing; required: U1, U2, U3, U4, each {{topic, field}}")
         _check_source(src, f"voltage.{k}", m["voltage"][k], SIGNAL_KEYS)
@@ -288,7 +288,7 @@ def _wanted_topics(tmap) -> dict[str, str]:
 
 def _build_log(bag, src, tmap, types, msgs) -> Log:
     mode = tmap.get("resample", {}).get("outputs", "stamps")
-    volts = [_series(src, f"voltage.{k}", tmap["voltage"][k], msgs) for k in REQUIRED[1:]]
+    volts = [_series(src, f"voltage.{k}", tmap["voltage"][k], msgs) for k in INPUTS["U"]]
     outputs = {}                                    # Log attribute -> (stamps, values)
     if "current" in tmap:
         cur = [_series(src, f"current.{k}", tmap["current"][k], msgs) for k in GROUPS["i"]]

@@ -199,6 +199,7 @@ def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None
     ``progress(k, K)`` is called now and then. Ctrl-C returns what was computed, ``interrupted`` set."""
     if plant not in PLANTS:
         raise LogError(f"plant {plant!r}; allowed: {', '.join(PLANTS)}")
+    log.require_voltage("log", "replay")
     ps = [log_params(log)] if params is None else ([params] if isinstance(params, Params) else list(params))
     if plant_options is None:           # a twin's log: the options its scenario gave this plant
         plant_options = dict((log.metadata.get("plant_options") or {}).get(plant, {}))

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mecanum_twin.io.logfile import GROUPS, METADATA, REQUIRED, Log, LogError, check_values
+from mecanum_twin.io.logfile import GROUPS, INPUTS, METADATA, REQUIRED, Log, LogError, check_values
 
-COLUMNS = REQUIRED + GROUPS["w"] + GROUPS["pose"]      # what timeseries.csv gives a log
+COLUMNS = REQUIRED + INPUTS["U"] + GROUPS["w"] + GROUPS["pose"]      # what timeseries.csv gives a log
 
 
 def _without_none(obj):
@@ -70,4 +70,4 @@ def run_to_log(run_dir) -> Log:
 
     def stack(names):
         return np.column_stack([cols[c] for c in names])
-    return Log(cols["t"], stack(REQUIRED[1:]), w=stack(GROUPS["w"]), pose=stack(GROUPS["pose"]), metadata=meta)
+    return Log(cols["t"], stack(INPUTS["U"]), w=stack(GROUPS["w"]), pose=stack(GROUPS["pose"]), metadata=meta)

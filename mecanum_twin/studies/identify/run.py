@@ -82,6 +82,8 @@ def motor_structure(spec: FitSpec, logs: Sequence, base: Params) -> Structure | 
 def check_logs(logs: Sequence, names: Sequence[str], spec: FitSpec, validate: Sequence = (),
                validate_names: Sequence[str] = ()) -> None:
     """Refuse (FitError, one line) what the fit cannot use; see the module's docstring."""
+    for log, name in zip([*logs, *validate], [*names, *validate_names]):
+        log.require_voltage(str(name), "identify")
     for log, name in zip(logs, names):
         if not log_signals(log):
             raise FitError(f"{name}: no logged signal (wheel speeds, pose or currents); allowed: a log with at "
