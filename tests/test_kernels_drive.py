@@ -11,7 +11,7 @@ from mecanum_twin.cli.main import main
 from mecanum_twin.model.disturbances import DisturbanceTable, NoDisturbance
 from mecanum_twin.sim import drive as _kd
 from mecanum_twin.logs import Log
-from mecanum_twin.logs import replay
+from mecanum_twin.sim import rollout
 from mecanum_twin.logs.replay import predict
 from mecanum_twin.logs.run import run_to_log
 from mecanum_twin.sim.loop import COMPILED_ENV
@@ -77,7 +77,7 @@ def test_compiled_replay_of_a_twin_log_is_the_python_loops_bit_for_bit(segment_s
 def test_without_a_disturbance_no_piece_evaluates_one_in_numpy(twin_log, calls, monkeypatch):
     log = Log(twin_log.t, twin_log.U, w=twin_log.w, pose=twin_log.pose,
               metadata={k: v for k, v in twin_log.metadata.items() if k != "disturbance"})
-    monkeypatch.setattr(replay._Drive, "STRETCH", 120)
+    monkeypatch.setattr(rollout, "STRETCH", 120)
     numpy_delta = []        # a later piece's zero disturbance is not shifted: the kernel's table, never numpy
     real = DisturbanceTable.group_values
     monkeypatch.setattr(DisturbanceTable, "group_values", lambda *a: numpy_delta.append(1) or real(*a))
@@ -121,7 +121,7 @@ def test_ctrl_c_between_calls_keeps_the_stretches_done(twin_log, monkeypatch):
     monkeypatch.setenv(COMPILED_ENV, "0")
     ref = predict(twin_log, "ideal", PARAMS)
     monkeypatch.setenv(COMPILED_ENV, "1")
-    monkeypatch.setattr(replay._Drive, "STRETCH", 250)
+    monkeypatch.setattr(rollout, "STRETCH", 250)
     real, n = _kd.drive, [0]
 
     def interrupted(*args):

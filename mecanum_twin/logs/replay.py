@@ -10,9 +10,9 @@ Timing: every piece runs on a grid of the plant's step ``h`` (:func:`grid_step`)
 first sample; each sample time is rounded to the nearest grid point (``Prediction.time_shift_s`` is the
 largest shift, 0 for a log on the grid: every log the twin makes). The batch steps from one grid point where
 some piece has a sample to the next, each piece holding its latest voltage, so a regular log is stepped
-exactly as the closed loop stepped it (one ``plant.step(U, k h, h)`` per sample). On the ideal plant those
-steps run in compiled calls of its own kernel (:mod:`mecanum_twin.sim.drive`): the same numbers, and
-``MECANUM_TWIN_COMPILED=0`` keeps the Python loop.
+exactly as the closed loop stepped it (one ``plant.step(U, k h, h)`` per sample): one
+:func:`mecanum_twin.sim.rollout.rollout` of the batch. The log's metadata is read once
+(:func:`mecanum_twin.logs.setup.log_setup`); a caller that predicts many times passes its ``setup``.
 """
 from __future__ import annotations
 
@@ -23,14 +23,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from mecanum_twin.model import disturbances as dist
-from mecanum_twin import compiled as kernels
-from mecanum_twin.sim import drive as _kd
-from mecanum_twin.compiled import REPLAY_COMPILE_S, announce_compile
-from mecanum_twin.model.kinematics import E_pinv_T, robot_to_world, wheel_speeds
+from mecanum_twin.model.kinematics import wheel_speeds
 from mecanum_twin.model.params import Params
 from mecanum_twin.plants import PLANTS, make_plant
 from mecanum_twin.plants.mujoco.options import MUJOCO_MAX_STEP
 from mecanum_twin.io.logfile import Log, LogError
+from mecanum_twin.logs.setup import LogSetup, log_setup
+from mecanum_twin.sim.rollout import HeldVoltages, rollout, velocity_from_wheels
 
 SIGNALS = ("w1", "w2", "w3", "w4", "x", "y", "theta", "i1", "i2", "i3", "i4")
 
@@ -98,16 +97,18 @@ def pieces(log: Log, segment_s: float | None = None) -> tuple[tuple[int, int], .
     return tuple(out)
 
 
-def grid_step(log: Log, plant: str, integration_step: float | None = None) -> float:
-    """The plant's step [s]: ``integration_step`` if given; else the log's ``control_period`` (metadata of a
-    twin's log) or its median sample interval, cut for the twin into the fewest equal steps of at most
+def grid_step(log: Log, plant: str, integration_step: float | None = None, setup: LogSetup | None = None) -> float:
+    """The plant's step [s]: ``integration_step`` if given; else the log's ``integration_step`` or
+    ``control_period`` (metadata of a twin's log, through ``setup``: :func:`~mecanum_twin.logs.setup.log_setup`)
+    or its median sample interval, cut for the twin into the fewest equal steps of at most
     :data:`MUJOCO_MAX_STEP` (the scenarios' own rule: a 1 ms control period steps the twin at 1 ms)."""
+    setup = log_setup(log) if setup is None else setup
     if integration_step is None:
-        integration_step = log.metadata.get("integration_step")      # a twin's log: its scenario's own step
+        integration_step = setup.integration_step      # a twin's log: its scenario's own step
     if integration_step is not None:
         h = float(integration_step)
     else:
-        h = float(log.metadata.get("control_period") or np.median(np.diff(log.t)))
+        h = float(setup.control_period or np.median(np.diff(log.t)))
         if plant == "mujoco" and h > MUJOCO_MAX_STEP:
             h = h / math.ceil(h / MUJOCO_MAX_STEP - 1e-9)
     if not h > 0 or (plant == "mujoco" and h > MUJOCO_MAX_STEP * (1 + 1e-12)):
@@ -137,47 +138,20 @@ def initial_state(log: Log, p: Params, row: int, a: int, b: int) -> tuple[np.nda
         return q, np.zeros(3)
     w = _state_at(log.w, row, a, b)
     w = np.where(np.isfinite(w), w, 0.0)
-    return q, robot_to_world(q[2], w @ E_pinv_T(p))
+    return q, velocity_from_wheels(p, q[2], w)
 
 
 # ------------------------------------------------------------------ what the log's metadata asks for
-def log_params(log: Log) -> Params:
+def log_params(log: Log, setup: LogSetup | None = None) -> Params:
     """The plant's parameters a twin's log names (metadata ``params``), else Table 1's."""
-    from mecanum_twin.sim.scenario import parse_params   # noqa: PLC0415  (the scenario's [params] check, one declaration)
-
-    if "params" not in log.metadata:
-        return Params()
-    return parse_params("log metadata", "params", dict(log.metadata["params"]), Params())
+    setup = log_setup(log) if setup is None else setup
+    return Params() if setup.params is None else setup.params
 
 
-def log_disturbance(log: Log):
+def log_disturbance(log: Log, setup: LogSetup | None = None):
     """The disturbance of the scenario a twin's log came from (metadata ``disturbance``), else None: a
     robot's log carries none."""
-    from mecanum_twin.sim.scenario import parse_disturbance   # noqa: PLC0415
-
-    if "disturbance" not in log.metadata:
-        return None
-    return parse_disturbance("log metadata", dict(log.metadata["disturbance"]))
-
-
-def payload_schedule(log: Log, base: float) -> np.ndarray | None:
-    """The payload mass [kg] to carry over each row's interval, (N,), or None when nothing changes it: the
-    log's ``payload_mass`` column (held between samples), or the payload events of a twin's log (an event at
-    ``time`` acts from the first sample at or after it, as in the closed loop)."""
-    if log.payload_mass is not None:
-        m = np.array(log.payload_mass, float)
-        ok = np.isfinite(m)
-        idx = np.maximum.accumulate(np.where(ok, np.arange(len(m)), -1))
-        return np.where(idx >= 0, m[np.maximum(idx, 0)], base)
-    events = log.metadata.get("events")
-    if not events:
-        return None
-    from mecanum_twin.sim.scenario import parse_events   # noqa: PLC0415
-
-    m = np.full(len(log.t), base)
-    for ev in parse_events("log metadata", list(events), math.inf):
-        m[log.t >= ev.time - 1e-12] = ev.mass
-    return m
+    return (log_setup(log) if setup is None else setup).disturbance
 
 
 def motor_current(p: Params, U: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -191,38 +165,46 @@ def motor_current(p: Params, U: np.ndarray, w: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------ the core
 def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None = None,
             segment_s: float | None = None, plant_options: dict | None = None, disturbance=None, *,
-            integration_step: float | None = None, progress=None) -> Prediction:
+            integration_step: float | None = None, progress=None, setup: LogSetup | None = None) -> Prediction:
     """Drive ``plant`` (``"ideal"`` | ``"mujoco"``) with the log's voltages, open loop, from the logged state
     of each piece (:func:`pieces`, :func:`initial_state`), for each of ``params`` (one ``Params`` or a list;
     default :func:`log_params`), all in one batch. ``disturbance``: a ``delta(t)`` callable (log time); default
     :func:`log_disturbance` (a twin's log's own), else none. ``plant_options``: the plant's ``OPTIONS``.
-    ``progress(k, K)`` is called now and then. Ctrl-C returns what was computed, ``interrupted`` set."""
+    ``setup``: the log's metadata read once (:func:`~mecanum_twin.logs.setup.log_setup`, read here when not
+    given). ``progress(k, K)`` is called now and then. Ctrl-C returns what was computed, ``interrupted`` set."""
     if plant not in PLANTS:
         raise LogError(f"plant {plant!r}; allowed: {', '.join(PLANTS)}")
     log.require_voltage("log", "replay")
-    ps = [log_params(log)] if params is None else ([params] if isinstance(params, Params) else list(params))
+    setup = log_setup(log) if setup is None else setup
+    ps = [log_params(log, setup)] if params is None else ([params] if isinstance(params, Params) else list(params))
     if plant_options is None:           # a twin's log: the options its scenario gave this plant
-        plant_options = dict((log.metadata.get("plant_options") or {}).get(plant, {}))
+        plant_options = setup.options_for(plant)
     if not ps:
         raise ValueError("predict: params is an empty list")
     cut = pieces(log, segment_s)
-    h = grid_step(log, plant, integration_step)
+    h = grid_step(log, plant, integration_step, setup)
     g = _piece_grid(log, cut, h)
     if disturbance is None:
-        disturbance = log_disturbance(log)
+        disturbance = setup.disturbance
     d_name = "none" if disturbance is None else type(disturbance).__name__
     if disturbance is None:
         disturbance = dist.NoDisturbance()
     run_params = [p for p in ps for _ in cut]
     run_dist = [disturbance if off == 0.0 or isinstance(disturbance, dist.NoDisturbance)   # (zero at every time)
                 else _Shifted(disturbance, off) for _ in ps for off in (float(log.t[a]) for a, _ in cut)]
-    drive = _Drive(log, g, ps, len(cut), h, plant == "mujoco")
+    held, running = _held_rows(g, len(ps))
+    payload = setup.payload_schedule(log, ps[0].payload_mass)
     initial = _initial_states(log, ps, cut)
     wall0 = time.perf_counter()
     pl = make_plant(plant, run_params, run_dist, integration_step=h, **(plant_options or {}))
-    drive.run(pl, initial, [p.payload_mass for p in run_params], progress)
-    drive.wall = time.perf_counter() - wall0
-    pose, q_v, w = drive.at_log_rows(ps)
+    try:
+        ro = rollout(pl, *initial, g.grid, h, HeldVoltages(np.ascontiguousarray(log.U[held])), running=running,
+                     payload=None if payload is None else payload[held], carried=[p.payload_mass for p in run_params],
+                     wheels=plant == "mujoco", progress=progress)
+    finally:
+        pl.close()
+    wall = time.perf_counter() - wall0
+    pose, q_v, w = _at_log_rows(g, ro, ps, len(cut), len(log.t))
     cur = None
     if log.i is not None:
         cur = np.stack([motor_current(p, log.U, w[ip]) for ip, p in enumerate(ps)])
@@ -231,7 +213,7 @@ def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None
         piece_of[a:b] = s
     return Prediction(plant=plant, params=tuple(ps), pieces=cut, piece_of=piece_of, pose=pose, q_v=q_v, w=w, i=cur,
                       initial_velocity="rest" if log.w is None else "wheel speeds", disturbance=d_name, h=h,
-                      time_shift_s=g.shift, steps=drive.steps, interrupted=drive.interrupted, wall_s=drive.wall,
+                      time_shift_s=g.shift, steps=ro.steps, interrupted=ro.interrupted, wall_s=wall,
                       engine_time_s=float(getattr(pl, "engine_time_s", 0.0)))
 
 
@@ -264,6 +246,15 @@ def _piece_grid(log: Log, cut, h: float) -> _Grid:
     return _Grid(grid, at, np.array([n[-1] for n in local]), shift)
 
 
+def _held_rows(g: _Grid, P: int) -> tuple[np.ndarray, np.ndarray]:
+    """The log row each run holds at each grid point (J, B: its piece's latest sample; every piece samples at
+    its grid 0) and whether it still runs there (J, B); run ``b = p * S + s``."""
+    J = len(g.grid)
+    jj = np.maximum.accumulate(np.where(g.at >= 0, np.arange(J), 0), axis=1)
+    held = np.take_along_axis(g.at, jj, 1).T                       # (J, S)
+    return np.tile(held, (1, P)), np.tile(g.grid[:, None] < g.last[None, :], (1, P))
+
+
 def _initial_states(log: Log, ps, cut) -> tuple[np.ndarray, np.ndarray]:
     """Pose and velocity (B, 3) at each piece's first row, per parameter set (run ``ip * S + s``)."""
     S = len(cut)
@@ -276,124 +267,26 @@ def _initial_states(log: Log, ps, cut) -> tuple[np.ndarray, np.ndarray]:
     return q0, qv0
 
 
-class _Drive:
-    """The batch's inputs laid out per grid point ahead (J, B, ...): each piece's held row (its latest sample),
-    its voltages, whether it still runs; :meth:`run` then only copies rows (its Python is a small part of the
-    engine's time) and records the plant's pose, velocity (and the twin's wheel speeds) at every point."""
-
-    def __init__(self, log: Log, g: _Grid, ps, S: int, h: float, wheels: bool):
-        self.g, self.S, self.P, self.h, self.N = g, S, len(ps), h, len(log.t)
-        J, B = len(g.grid), self.P * S
-        jj = np.maximum.accumulate(np.where(g.at >= 0, np.arange(J), 0), axis=1)
-        held = np.take_along_axis(g.at, jj, 1).T                       # (J, S): every piece samples at its grid 0
-        self.U = np.ascontiguousarray(np.tile(log.U[held], (1, self.P, 1)))        # (J, B, 4)
-        self.running = np.tile(g.grid[:, None] < g.last[None, :], (1, self.P))    # (J, B)
-        self.all_running = self.running.all(1)
-        payload = payload_schedule(log, ps[0].payload_mass)
-        self.pay = None if payload is None else np.tile(payload[held], (1, self.P))
-        self.qb = np.full((J, B, 3), np.nan)
-        self.vb = np.full((J, B, 3), np.nan)
-        self.wb = np.full((J, B, 4), np.nan) if wheels else None
-        self.steps, self.interrupted, self.wall = 0, False, 0.0
-
-    STRETCH = 1000    # grid steps per compiled call at most (about 30 ms at 210 runs: Ctrl-C waits no longer)
-
-    def run(self, pl, initial, carried, progress) -> None:
-        """Step ``pl`` over the grid from ``initial``, recording every point; on the ideal plant in compiled
-        stretches (:meth:`_compiled`) unless ``MECANUM_TWIN_COMPILED=0``, else one ``pl.step`` per point."""
-        carried = np.array(carried)
-        try:
-            pl.reset(*initial)
-            if kernels.enabled() and _kd.accepts(pl):
-                self._compiled(pl, carried, progress)
-            else:
-                self._python(pl, carried, progress)
-        except KeyboardInterrupt:
-            self.interrupted = True
-        finally:
-            pl.close()
-
-    def _payload(self, pl, j: int, carried: np.ndarray) -> np.ndarray:
-        """The payload carried from grid point ``j`` on (set on the plant where it changes there)."""
-        if self.pay is not None and (self.pay[j] != carried).any():
-            pl.set_payload(self.pay[j], self.pay[j] != carried)
-            carried = self.pay[j].copy()
-        return carried
-
-    def _python(self, pl, carried, progress) -> None:
-        """The reference: per grid point, record, apply the payload, one ``pl.step`` to the next point."""
-        grid = self.g.grid
-        dts = np.diff(grid) * self.h
-        for j in range(len(grid)):
-            self.qb[j] = pl.measure()
-            info = pl.info()
-            self.vb[j] = info.q_v
-            if self.wb is not None:
-                self.wb[j] = info.wheel_speed
-            carried = self._payload(pl, j, carried)
-            if j + 1 == len(grid):
-                break
-            pl.step(self.U[j], float(grid[j] * self.h), float(dts[j]),
-                    active=None if self.all_running[j] else self.running[j])
-            self.steps += 1
-            if progress is not None and j % 1000 == 0:
-                progress(j, len(grid) - 1)
-
-    def _compiled(self, pl, carried, progress) -> None:
-        """:meth:`_python`'s steps in calls of :func:`mecanum_twin.sim.drive.drive`, one per stretch of equal
-        step, without a payload change inside and at most :data:`STRETCH` steps (Ctrl-C lands between calls):
-        the same kernel with the same arguments, so the same bits. A disturbance the plant does not evaluate
-        itself (numpy: a later piece's shifted one) is evaluated ahead per step, as ``pl.step`` does."""
-        announce_compile(_kd.drive, "the replay's steps", REPLAY_COMPILE_S)
-        grid = self.g.grid
-        J = len(grid)
-        t = grid * self.h                      # float(grid[j] * h) of each step, as the Python loop has them
-        dts = np.diff(grid) * self.h
-        cuts = np.flatnonzero(np.diff(dts) != 0) + 1            # where the step changes
-        if self.pay is not None:
-            cuts = np.union1d(cuts, np.flatnonzero((self.pay[1:] != self.pay[:-1]).any(1)) + 1)
-        ends = iter(np.append(cuts[cuts < J - 1], J - 1).tolist())
-        self.qb[0] = pl.measure()
-        self.vb[0] = pl.info().q_v
-        ja, end = 0, next(ends)
-        while ja < J - 1:
-            carried = self._payload(pl, ja, carried)
-            if ja == end:
-                end = next(ends)
-            jb = min(end, ja + self.STRETCH)
-            dt = float(dts[ja])
-            args = pl.kernel_args(dt)
-            fill = not pl.compiled
-            dvals = (np.stack([pl.delta.group_values(float(t[j]), dt, args[1][1]) for j in range(ja, jb)]) if fill
-                     else np.zeros((0, 0, 0, 0)))
-            _kd.drive(args, self.U, t, self.running, dvals, fill, self.qb, self.vb, ja, jb)
-            self.steps += jb - ja
-            if progress is not None:
-                for j in range(-(-ja // 1000) * 1000, jb, 1000):
-                    progress(j, J - 1)
-            ja = jb
-        self._payload(pl, J - 1, carried)
-
-    def at_log_rows(self, ps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Pose, velocity (P, N, 3) and wheel speeds (P, N, 4) at the log's rows (NaN where not reached); the
-        ideal plant's wheel speeds are eq. (4)'s, from its pose and velocity."""
-        N = self.N
-        pose = np.full((self.P, N, 3), np.nan)
-        q_v = np.full((self.P, N, 3), np.nan)
-        w_plant = np.full((self.P, N, 4), np.nan)
-        for s in range(self.S):
-            js = np.flatnonzero(self.g.at[s] >= 0)
-            rows = self.g.at[s, js]
-            if js[-1] - js[0] == rows[-1] - rows[0] == len(js) - 1:     # a log on the grid: slices copy faster
-                js, rows = slice(js[0], js[-1] + 1), slice(rows[0], rows[-1] + 1)
-            for ip in range(self.P):
-                pose[ip, rows], q_v[ip, rows] = self.qb[js, ip * self.S + s], self.vb[js, ip * self.S + s]
-                if self.wb is not None:
-                    w_plant[ip, rows] = self.wb[js, ip * self.S + s]
-        w = np.full((self.P, N, 4), np.nan)
-        for ip, p in enumerate(ps):
-            w[ip] = w_plant[ip] if self.wb is not None else wheel_speeds(p, pose[ip, :, 2], q_v[ip])
-        return pose, q_v, w
+def _at_log_rows(g: _Grid, ro, ps, S: int, N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rollout's pose, velocity (P, N, 3) and wheel speeds (P, N, 4) at the log's rows (NaN where not
+    reached); without the plant's own wheel speeds, eq. (4)'s, from its pose and velocity."""
+    P = len(ps)
+    pose = np.full((P, N, 3), np.nan)
+    q_v = np.full((P, N, 3), np.nan)
+    w_plant = np.full((P, N, 4), np.nan)
+    for s in range(S):
+        js = np.flatnonzero(g.at[s] >= 0)
+        rows = g.at[s, js]
+        if js[-1] - js[0] == rows[-1] - rows[0] == len(js) - 1:     # a log on the grid: slices copy faster
+            js, rows = slice(js[0], js[-1] + 1), slice(rows[0], rows[-1] + 1)
+        for ip in range(P):
+            pose[ip, rows], q_v[ip, rows] = ro.pose[js, ip * S + s], ro.q_v[js, ip * S + s]
+            if ro.w is not None:
+                w_plant[ip, rows] = ro.w[js, ip * S + s]
+    w = np.full((P, N, 4), np.nan)
+    for ip, p in enumerate(ps):
+        w[ip] = w_plant[ip] if ro.w is not None else wheel_speeds(p, pose[ip, :, 2], q_v[ip])
+    return pose, q_v, w
 
 
 # ------------------------------------------------------------------ the comparison

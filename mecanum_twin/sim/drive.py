@@ -1,6 +1,6 @@
-"""A replay's grid steps in one compiled call (issue 19, "Replay and identification use it too"): the ideal
-plant driven open loop by a log's voltages (:class:`mecanum_twin.logs.replay._Drive`), calling the plant's own
-kernel :func:`~mecanum_twin.plants.ideal_kernels.ideal_step` (the one copy). ``_Drive.run``'s Python loop is the
+"""A rollout's grid steps in one compiled call: the ideal plant driven open loop by held voltages
+(:func:`mecanum_twin.sim.rollout.rollout`, which replay and identification use), calling the plant's own
+kernel :func:`~mecanum_twin.plants.ideal_kernels.ideal_step` (the one copy). The rollout's Python loop is the
 reference and runs for every other plant (the twin) and whenever the ideal plant's methods are not its kernel's.
 
 One call covers a stretch of grid steps of one control period ``dt`` (the coefficients of ``pargs`` are

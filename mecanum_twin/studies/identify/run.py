@@ -172,16 +172,19 @@ class _Part:
     mask: dict[str, np.ndarray]
     factor: dict[str, float]       # weight / noise per signal (0: dropped)
     offsets: frozenset = frozenset()   # the signals whose per-piece mean error is profiled out (piece_error)
+    setup: object = None           # the log's metadata, read once (mecanum_twin.logs.setup.LogSetup)
 
 
 def _parts(spec: FitSpec, logs: Sequence, cuts: Sequence[tuple], noises: Sequence[dict]) -> list[_Part]:
+    from mecanum_twin.logs.setup import log_setup
+
     out = []
     for log, cut, noise in zip(logs, cuts, noises):
         if not cut:
             continue
         f = {s: spec.signals.get(s, {}).get("weight", 1.0) / noise[s] for s in noise}
         offsets = frozenset(POSE_OFFSET_SIGNALS) if spec.options.pose_offsets else frozenset()
-        out.append(_Part(with_pieces(log, cut), tuple(cut), _mask(log, cut), f, offsets))
+        out.append(_Part(with_pieces(log, cut), tuple(cut), _mask(log, cut), f, offsets, log_setup(log)))
     return out
 
 
@@ -209,7 +212,7 @@ def _pieces_residuals(pt: _Part, cut: tuple, plant: str, options, ps: list[Param
     from mecanum_twin.logs.replay import predict
 
     pt = dataclasses.replace(pt, cut=tuple(cut))
-    pred = predict(with_pieces(pt.log, cut), plant, ps, None, options)
+    pred = predict(with_pieces(pt.log, cut), plant, ps, None, options, setup=pt.setup)
     if pred.interrupted:
         raise KeyboardInterrupt
     return [part_residual(pt, pred, k, cells_only=True)[2] for k in range(len(ps))], pred.engine_time_s
@@ -307,7 +310,7 @@ def part_predictions(parts: Sequence[_Part], replay: _Replays, ps: list[Params])
 
     out = []
     for pt in parts:
-        pred = predict(pt.log, replay.plant, ps, None, replay.options)
+        pred = predict(pt.log, replay.plant, ps, None, replay.options, setup=pt.setup)
         replay.calls += 1
         replay.engine_s += pred.engine_time_s
         if pred.interrupted:
