@@ -260,3 +260,55 @@ def test_a_twin_log_replays_with_its_own_step_and_plant_options(tmp_path):
     np.testing.assert_array_equal(pred.w[0], log.w)
     other = predict(log, "mujoco", plant_options={})          # the default fidelity: a different twin
     assert not np.array_equal(other.w[0], log.w)
+
+
+# --- where the parameters come from (docs/logs.md, "Replay": Parameters) ----------------------------------
+@pytest.fixture(scope="module")
+def heavy_run(tmp_path_factory):
+    """A twin's log (the ideal plant) whose header names a chassis of 11 kg (Table 1: 7 kg)."""
+    out = tmp_path_factory.mktemp("heavy")
+    assert main(["run", "circle", "--quiet", "--set", "duration=1", "--set", "params.m_1=11.0", "--out", str(out)]) == 0
+    return out
+
+
+def _replayed(args, out, capsys):
+    assert main(["replay", *args, "--plant", "ideal", "--out", str(out)]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    doc = json.loads((out / "replay.json").read_text())
+    return first, doc["replay"]["params"], doc["ideal"]
+
+
+def test_a_params_file_fills_the_rest_from_the_defaults_not_the_logs_header(heavy_run, tmp_path, capsys):
+    kv = tmp_path / "kv.toml"
+    kv.write_text("[plant_params]\nk_v = 0.0012\n")
+    line, src, err = _replayed([str(heavy_run), "--params", str(kv)], tmp_path / "a", capsys)
+    assert src["values"]["m_1"] == Params().m_1 != 11.0 and src["values"]["k_v"] == 0.0012
+    assert src["by_parameter"]["m_1"] == "Params() defaults" and src["by_parameter"]["k_v"] == str(kv)
+    assert line.startswith(f"parameters: k_v from {kv}; the other ") and "from Params() defaults" in line
+    assert err["w1"]["rms_error"] > 0.01
+    # the header only when asked: then it replays the run's pose bit for bit, and a file after it overrides it
+    line, src, err = _replayed([str(heavy_run), "--params", "log"], tmp_path / "b", capsys)
+    assert src["values"]["m_1"] == 11.0 and src["by_parameter"]["m_1"] == f"{heavy_run}'s metadata"
+    assert all(err[s]["rms_error"] == 0.0 for s in ("x", "y", "theta")) and err["w1"]["rms_error"] < 1e-12
+    line, src, _ = _replayed([str(heavy_run), "--params", "log", "--params", str(kv), "--set", "plant_params.R_a=2.0"],
+                             tmp_path / "c", capsys)
+    assert (src["values"]["m_1"], src["values"]["k_v"], src["values"]["R_a"]) == (11.0, 0.0012, 2.0)
+    assert src["applied"] == ["Params() defaults", f"{heavy_run}'s metadata", str(kv), "--set"]
+    assert line.startswith(f"parameters: R_a from --set; k_v from {kv}; ")
+    # no source at all: Table 1, for replay as for identify's nominal
+    _, src, _ = _replayed([str(heavy_run)], tmp_path / "d", capsys)
+    assert src["values"]["m_1"] == Params().m_1 and set(src["by_parameter"].values()) == {"Params() defaults"}
+
+
+def test_identify_takes_the_same_nominal(heavy_run):
+    from mecanum_twin.cli.identify import _nominal
+
+    assert _nominal(None) == Params()          # the rule's base: the log's header is not the nominal
+
+
+def test_params_log_of_a_log_without_params_is_one_line(tmp_path, capsys):
+    p = tmp_path / "robot.csv"
+    p.write_text("t,U1,U2,U3,U4,w1,w2,w3,w4\n0,1,1,1,1,0,0,0,0\n0.1,1,1,1,1,1,1,1,1\n0.2,1,1,1,1,1,1,1,1\n")
+    assert main(["replay", str(p), "--params", "log", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and f"--params log: {p} names no parameters" in err and not (tmp_path / "o").exists()

@@ -86,7 +86,10 @@ def add_replay_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("log", metavar="LOG", help="the CSV log (or a run directory, or a bag with --topics)")
     p.add_argument("--plant", type=choice_arg(("ideal", "mujoco", "both")), default="both",
                    help="ideal, mujoco or both (default both)")
-    p.add_argument("--params", metavar="FILE.toml", help="a file with a [plant_params] table (as 'identify' writes)")
+    p.add_argument("--params", action="append", default=[], metavar="FILE.toml|log",
+                   help="where the plant's parameters come from, over Params()'s defaults (Table 1), in the order "
+                        "given (repeatable): a file with a [plant_params] table (as 'identify' writes), or 'log' "
+                        "for the log's own metadata params (a twin's log); a parameter none names keeps its default")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="plant_params.NAME=VALUE or plant_options.PLANT.NAME=VALUE (repeatable)")
     p.add_argument("--segment", type=seconds_arg, metavar="SECONDS", default=None,
@@ -117,50 +120,18 @@ def _read_any_log(path: str, topics: str | None):
     return log
 
 
-def replay_settings(log, params_file: str | None, sets: list[str], plants: list[str]):
-    """The plant's parameters (the log's own, then ``--params FILE``'s ``[plant_params]``, then ``--set
-    plant_params.*``) and each plant's options (the log's own ``plant_options``, then ``--set
-    plant_options.PLANT.*``), checked by the scenario's
-    declarations; a bad key or value is one line (exit 2)."""
-    from mecanum_twin.plants import PLANT_OPTIONS
-    from mecanum_twin.sim.scenario import ScenarioError, parse_params, parse_value, read_params_file
-    from mecanum_twin.io.tomlfile import check_declared
-    from mecanum_twin.logs.replay import log_params
-
-    params = log_params(log)
-    if params_file is not None:
-        params = read_params_file(params_file, params)[1]
-    over: dict = {}
-    logged = log.metadata.get("plant_options") or {}          # a twin's log: its scenario's options, then --set
-    options: dict = {p: dict(logged.get(p, {})) for p in plants}
-    for item in sets:
-        if "=" not in item:
-            raise ScenarioError(f"--set: {item!r}: expected KEY=VALUE, e.g. plant_params.R_a=2.0")
-        key, value = (s.strip() for s in item.split("=", 1))
-        parts = key.split(".")
-        if len(parts) == 2 and parts[0] == "plant_params":
-            over[parts[1]] = parse_value(value)
-        elif len(parts) == 3 and parts[0] == "plant_options" and parts[1] in PLANT_OPTIONS:
-            if parts[1] in options:
-                options[parts[1]][parts[2]] = parse_value(value)
-            check_declared(ScenarioError, "--set", f"plant_options.{parts[1]}", {parts[2]: parse_value(value)},
-                           PLANT_OPTIONS[parts[1]], f"plant_options.{parts[1]}")
-        else:
-            raise ScenarioError(f"--set: {key}: unknown key; allowed: plant_params.NAME, plant_options.PLANT.NAME "
-                                f"(PLANT: {', '.join(PLANT_OPTIONS)})")
-    if over:
-        params = parse_params("--set", "plant_params", over, params)
-    return params, options
-
-
 def _cmd_replay(args) -> int:
     from mecanum_twin.io.errors import EXIT_INTERRUPTED, make_out_dir
     from mecanum_twin.logs.replay_plants import replay_plants, write_replay
 
     plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
+    from mecanum_twin.logs.param_sources import replay_settings
+    from mecanum_twin.logs.setup import log_setup
+
     log = _read_any_log(args.log, args.topics)
     log.require_voltage(str(args.log), "replay")
-    params, options = replay_settings(log, args.params, args.set, plants)
+    setup = log_setup(log)
+    sources, options = replay_settings(setup, args.params, args.set, plants, str(args.log))
     if "mujoco" in plants:
         from mecanum_twin.io.errors import require_plant
 
@@ -171,7 +142,9 @@ def _cmd_replay(args) -> int:
             check_writable(Path(args.rrd))
         except OSError as exc:
             raise UsageError(f"--rrd {args.rrd}: cannot write: {exc.strerror or exc}") from None
-    done = replay_plants(log, plants, params, args.segment, options, str(args.log))
+    print(sources.line())
+    done = replay_plants(log, plants, sources.params, args.segment, options, str(args.log), setup=setup,
+                         params_source=sources.to_json())
     if done is None:
         print("interrupted before any prediction: nothing written")
         return EXIT_INTERRUPTED

@@ -9,6 +9,7 @@ from pathlib import Path
 from mecanum_twin.io.files import atomic_write, float_table_csv, write_json
 from mecanum_twin.io.logfile import Log, LogError
 from mecanum_twin.logs import replay
+from mecanum_twin.model.params import params_dict
 
 
 @dataclass
@@ -21,15 +22,18 @@ class Replayed:
     interrupted: bool
 
 
-def replay_plants(log: Log, plants, params, segment_s, options: dict, source: str) -> Replayed | None:
+def replay_plants(log: Log, plants, params, segment_s, options: dict, source: str, *, setup=None,
+                  params_source: dict | None = None) -> Replayed | None:
     """``log`` predicted on each of ``plants`` in turn (``options[plant]``: its options), compared with the log;
-    ``source`` names the log in its errors and in the report. A Ctrl-C keeps the plants done; None where it came
-    before the first."""
+    ``source`` names the log in its errors and in the report; ``setup``: its metadata read once
+    (:func:`~mecanum_twin.logs.setup.log_setup`); ``params_source``: where the parameters came from
+    (:meth:`~mecanum_twin.logs.param_sources.ParamSources.to_json`), kept in the report with the values. A
+    Ctrl-C keeps the plants done; None where it came before the first."""
     preds, interrupted = {}, False
     try:
         for name in plants:
             try:
-                pred = replay.predict(log, name, params, segment_s, options[name])
+                pred = replay.predict(log, name, params, segment_s, options[name], setup=setup)
             except LogError as exc:     # the log's rows and timing: named with its file
                 raise LogError(f"{source}: {str(exc).removeprefix('log: ')}") from None
             preds[name] = pred
@@ -43,6 +47,8 @@ def replay_plants(log: Log, plants, params, segment_s, options: dict, source: st
     report = replay.compare(log, preds)
     report["replay"]["interrupted"] = interrupted
     report["replay"]["log"] = source
+    if params_source is not None:
+        report["replay"]["params"] = {**params_source, "values": params_dict(next(iter(preds.values())).params[0])}
     return Replayed(preds, report, interrupted)
 
 

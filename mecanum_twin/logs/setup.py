@@ -26,14 +26,16 @@ SRC = "log metadata"
 
 @dataclass(frozen=True)
 class LogSetup:
-    """The log's metadata as typed fields (read only: its tables are not to be changed). ``params``: the plant's parameters the log names (metadata
-    ``params`` over Table 1's), None where it names none; ``disturbance``: its scenario's ``delta(t)`` (log
-    time), None for none; ``events``: its payload and disturbance events, sorted by time; ``sensing``: its
-    ``[sensing]`` table, checked (replay does not apply it: the log holds what was sensed); ``plant_options``:
-    ``{plant: options}``, checked against each plant's declarations; ``integration_step``,
-    ``control_period`` [s] or None."""
+    """The log's metadata as typed fields (read only: its tables are not to be changed). ``params``: the
+    plant's parameters the log names (metadata ``params`` over Table 1's), None where it names none, and
+    ``params_named`` the fields it names; ``disturbance``: its scenario's ``delta(t)`` (log time), None for
+    none; ``events``: its payload and disturbance events, sorted by time; ``sensing``: its ``[sensing]``
+    table, checked (replay does not apply it: the log holds what was sensed); ``plant_options``: ``{plant:
+    options}``, checked against each plant's declarations; ``integration_step``, ``control_period`` [s] or
+    None."""
 
     params: Params | None = None
+    params_named: tuple[str, ...] = ()
     disturbance: object | None = None
     events: tuple = ()
     sensing: dict = field(default_factory=dict)
@@ -79,7 +81,8 @@ def log_setup(log: Log) -> LogSetup:
                        f"plant_options.{plant}")
         options[plant] = dict(table)
     step, period = meta.get("integration_step"), meta.get("control_period")
-    return LogSetup(params, disturbance, events, sensing, options,
+    named = tuple(meta["params"]) if "params" in meta else ()
+    return LogSetup(params, named, disturbance, events, sensing, options,
                     None if step is None else float(step), None if period is None else float(period))
 
 
