@@ -18,6 +18,7 @@ FLOORS = (
     ("plants",),
     ("sim",),
     ("logs", "recording"),
+    ("robot",),
     ("studies",),
     ("cli",),
     ("__init__",),

@@ -417,6 +417,7 @@ COMMANDS = {
                "replay a log's voltages open loop on a plant and compare"),
     "identify": ("mecanum_twin.cli.identify", "add_parser", "fit the plant's parameters to logs, with 95 %% intervals "
                  "and a validation on data the fit never saw"),
+    "robot": ("mecanum_twin.cli.robot", "add_parser", "a four-Mecanum base's URDF as [params] and a topic-map skeleton"),
 }
 
 
