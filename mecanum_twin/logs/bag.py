@@ -1,37 +1,74 @@
-"""ROS 2 bags (MCAP or sqlite3) into a :class:`~mecanum_twin.io.logfile.Log`, read with ``rosbags`` (the
-optional ``ros`` extra; no ROS installation), driven by a small TOML topic map (docs/logs.md, "ROS 2 bags").
+"""ROS bags (ROS 2: MCAP or sqlite3; ROS 1: .bag) into a :class:`~mecanum_twin.io.logfile.Log`, read with
+``rosbags``' ``AnyReader`` (the optional ``ros`` extra; no ROS installation), driven by a small TOML topic map
+(docs/logs.md, "ROS bags").
 
-Time base: the union of the four voltage streams' stamps, each motor's voltage held from its own last
-message (zero-order hold, as the log format holds row ``k`` over ``[t_k, t_{k+1})``), from the first
-moment all four have a value to the last voltage message. Outputs (wheel joints, pose, currents) are kept at
-their own stamps by default (``[resample] outputs = "stamps"``: their rows join the time base, with the
-voltages held there and other outputs empty), so nothing is interpolated; ``outputs = "interpolate"``
-instead interpolates each output linearly onto the voltage stamps (empty outside its own first and last
-message; the heading unwrapped first).
+Inputs (the log's held groups): motor voltages (``[voltage]``), a body-twist reference (``[reference]``, a
+``TwistStamped``), the wheel speeds a ``mecanum_drive_controller`` state reports (``[controller_state]``).
+Time base: the union of the input streams' stamps, each stream held from its own last message (zero-order
+hold, as the log format holds row ``k`` over ``[t_k, t_{k+1})``), from the first moment every input stream has a
+value to the last input message; a map without inputs (encoders and a pose only) takes the union of the
+outputs' stamps. Outputs (wheel joints, encoders, pose, currents) are kept at their own stamps by default
+(``[resample] outputs = "stamps"``: their rows join the time base, with the inputs held there and other outputs
+empty), so nothing is interpolated; ``outputs = "interpolate"`` instead interpolates each output linearly onto
+the input stamps (empty outside its own first and last message; the heading unwrapped first).
+
+Frames: a ROS twist is in ``base_link`` (REP 103: ``x`` forward, ``y`` left, ``z`` up), which is the paper's
+robot frame ``(x_c, y_c, z)`` (docs/logs.md, "Conventions"): ``vx_cmd, vy_cmd, wz_cmd = linear.x, linear.y,
+angular.z``, unchanged. A ROS yaw is the heading of ``x_c``: ``theta = yaw + pi/2`` (``convention = "x_axis"``).
 """
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 
+from mecanum_twin.io.files import toml_value
 from mecanum_twin.io.tomlfile import check_choice, check_table, read_toml
-from mecanum_twin.io.logfile import (GAP_THRESHOLD_S, GROUPS, POSE_OFFSETS, REQUIRED, Log, LogError, check_values,
-    check_metadata, derive_speeds, split_segments, unwrap_heading, write_log)
+from mecanum_twin.io.logfile import (GAP_THRESHOLD_S, GROUPS, INPUTS, POSE_OFFSETS, Log, LogError, check_groups,
+    check_values, check_metadata, derive_speeds, split_segments, unwrap_heading, write_log)
 
-SECTIONS = ("metadata", "voltage", "current", "joints", "pose", "resample")
+SECTIONS = ("metadata", "voltage", "reference", "controller_state", "current", "joints", "encoders", "pose",
+            "resample")
 SIGNAL_KEYS = ("topic", "field", "index", "scale", "battery")
 SOURCE_KEYS = ("topic", "field", "index")
-JOINT_KEYS = ("topic", "wheels", "signs", "read", "stamp")
+TICKS_KEYS = ("counts_per_turn", "gear")
+JOINT_KEYS = ("topic", "wheels", "signs", "scale", *TICKS_KEYS, "read", "stamp")
+ENCODER_KEYS = (*GROUPS["phi"], *TICKS_KEYS)
 POSE_KEYS = ("topic", "child_frame", "convention", "stamp")
 POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped",
               "nav_msgs/msg/Odometry", "tf2_msgs/msg/TFMessage")
+REFERENCE_KEYS = ("topic", "stamp")
+REFERENCE_TYPES = ("geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/Twist")
+STATE_KEYS = ("topic", "type", "wheels", "reference", "stamp")
+STATE_WHEELS = ("w", "w_cmd", "none")     # what the state's wheel speeds are taken as
+MECANUM_STATE = "control_msgs/msg/MecanumDriveControllerState"
+# The controllers' state messages the maps know, with their definitions: rosbags ships no control_msgs, so they
+# are registered in the typestore a bag without its own definitions is read with. MecanumDriveControllerState:
+# ros-controls/control_msgs, control_msgs/msg/MecanumDriveControllerState.msg (unchanged since 2023-03, 6.x).
+STATE_MSGS = {MECANUM_STATE: """std_msgs/Header header
+float64 front_left_wheel_velocity
+float64 back_left_wheel_velocity
+float64 back_right_wheel_velocity
+float64 front_right_wheel_velocity
+geometry_msgs/Twist reference_velocity
+"""}
+# Its wheel fields as eq. (4)'s rows 1..4 (front left, front right, rear right, rear left); the message's own
+# order is front left, back left, back right, front right. Its kinematics are eq. (4)'s rows (every wheel
+# positive forward), so no sign is flipped.
+STATE_WHEEL_FIELDS = ("front_left_wheel_velocity", "front_right_wheel_velocity", "back_right_wheel_velocity",
+                      "back_left_wheel_velocity")
 STAMPS = ("bag", "header")
 OUTPUTS = ("stamps", "interpolate")
 
 
 # --- the topic map ------------------------------------------------------------------------------------
+def _check_number(src, key, v, positive=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (positive and v <= 0):
+        raise LogError(f"{src}: {key}: {v!r}; allowed: a finite number{' > 0' if positive else ''}")
+
+
 def _check_source(src, key, v, keys):
     check_table(LogError, src, key, v, keys)
     for k in ("topic", "field"):
@@ -40,11 +77,66 @@ def _check_source(src, key, v, keys):
                            f"{'topic name' if k == 'topic' else 'field path such as data or pose.position.x'}")
     if "index" in v and (isinstance(v["index"], bool) or not isinstance(v["index"], int) or v["index"] < 0):
         raise LogError(f"{src}: {key}.index: {v['index']!r}; allowed: an integer >= 0 (an array element)")
-    if "scale" in v and (isinstance(v["scale"], bool) or not isinstance(v["scale"], (int, float))
-                         or not math.isfinite(v["scale"])):
-        raise LogError(f"{src}: {key}.scale: {v['scale']!r}; allowed: a finite number")
+    if "scale" in v:
+        _check_number(src, f"{key}.scale", v["scale"])
     if "battery" in v:
         _check_source(src, f"{key}.battery", v["battery"], SOURCE_KEYS)
+
+
+def _check_topic(src, key, v, what):
+    if not isinstance(v.get("topic"), str) or not v["topic"]:
+        raise LogError(f"{src}: {key}.topic: missing; allowed: {what}")
+
+
+def _check_ticks(src, key, v):
+    """``counts_per_turn`` (and ``gear``, default 1): ticks to radians, ``2 pi / (counts_per_turn gear)``."""
+    if "gear" in v and "counts_per_turn" not in v:
+        raise LogError(f"{src}: {key}.gear without {key}.counts_per_turn; allowed: both, or counts_per_turn alone")
+    for k in TICKS_KEYS:
+        if k in v:
+            _check_number(src, f"{key}.{k}", v[k], positive=True)
+
+
+def ticks_scale(spec) -> float:
+    """Radians per count of a ``[joints]`` or ``[encoders]`` table: ``2 pi / (counts_per_turn gear)`` (an
+    encoder of ``counts_per_turn`` counts per motor turn behind a ``gear``:1 reduction), 1 without them."""
+    if "counts_per_turn" not in spec:
+        return 1.0
+    return 2.0 * math.pi / (spec["counts_per_turn"] * spec.get("gear", 1.0))
+
+
+def map_groups(src, tmap) -> dict[str, str]:
+    """Log group -> the map's section that gives it (one source per group)."""
+    out = {}
+
+    def give(group, where):
+        if group in out:
+            raise LogError(f"{src}: {group} from both {out[group]} and {where}; allowed: one source per "
+                           "group (e.g. joints.read = [\"position\"], or controller_state.wheels = \"none\")")
+        out[group] = where
+
+    if "voltage" in tmap:
+        give("U", "[voltage]")
+    if "reference" in tmap:
+        give("twist_cmd", "[reference]")
+    st = tmap.get("controller_state")
+    if st is not None:
+        if st.get("reference", False):
+            give("twist_cmd", "controller_state.reference")
+        if st.get("wheels", "w") != "none":
+            give(st.get("wheels", "w"), f"controller_state (wheels = \"{st.get('wheels', 'w')}\")")
+    if "joints" in tmap:
+        read = tmap["joints"].get("read", ["position", "velocity"])
+        for field, group in (("position", "phi"), ("velocity", "w")):
+            if field in read:
+                give(group, f"[joints] (read {field})")
+    if "encoders" in tmap:
+        give("phi", "[encoders]")
+    if "current" in tmap:
+        give("i", "[current]")
+    if "pose" in tmap:
+        give("pose", "[pose]")
+    return out
 
 
 def read_topic_map(path) -> dict:
@@ -52,19 +144,27 @@ def read_topic_map(path) -> dict:
     src = str(path)
     m, _ = read_toml(Path(path), LogError, "topic map")
     check_table(LogError, src, "", m, SECTIONS)
-    if "voltage" not in m:
-        raise LogError(f"{src}: no [voltage] table; required: U1..U4, each {{topic, field}}")
-    check_table(LogError, src, "voltage", m["voltage"], REQUIRED[1:])
-    for k in REQUIRED[1:]:
-        if k not in m["voltage"]:
-            raise LogError(f"{src}: voltage.{k}: missing; required: U1, U2, U3, U4, each {{topic, field}}")
-        _check_source(src, f"voltage.{k}", m["voltage"][k], SIGNAL_KEYS)
+    if "voltage" in m:
+        check_table(LogError, src, "voltage", m["voltage"], INPUTS["U"])
+        for k in INPUTS["U"]:
+            if k not in m["voltage"]:
+                raise LogError(f"{src}: voltage.{k}: missing; required: U1, U2, U3, U4, each {{topic, field}}")
+            _check_source(src, f"voltage.{k}", m["voltage"][k], SIGNAL_KEYS)
     if "current" in m:
         check_table(LogError, src, "current", m["current"], GROUPS["i"])
         if set(m["current"]) != set(GROUPS["i"]):
             raise LogError(f"{src}: current: {', '.join(sorted(m['current']))}; allowed: all of i1..i4 or none")
         for k, v in m["current"].items():
             _check_source(src, f"current.{k}", v, SIGNAL_KEYS[:-1])
+    if "encoders" in m:
+        e = m["encoders"]
+        check_table(LogError, src, "encoders", e, ENCODER_KEYS)
+        if any(k not in e for k in GROUPS["phi"]):
+            raise LogError(f"{src}: encoders: {', '.join(k for k in GROUPS['phi'] if k in e) or 'no wheel'}; "
+                           "allowed: all of phi1..phi4, each {topic, field[, index][, scale]}")
+        for k in GROUPS["phi"]:
+            _check_source(src, f"encoders.{k}", e[k], SIGNAL_KEYS[:-1])
+        _check_ticks(src, "encoders", e)
     meta = m.get("metadata", {})
     if not isinstance(meta, dict):
         raise LogError(f"{src}: metadata: expected a table of log metadata keys")
@@ -74,22 +174,37 @@ def read_topic_map(path) -> dict:
     check_choice(LogError, src, "resample.outputs", m.get("resample", {}).get("outputs", "stamps"), OUTPUTS)
     if "joints" in m:
         _check_joints(src, m["joints"])
+    if "reference" in m:
+        r = m["reference"]
+        check_table(LogError, src, "reference", r, REFERENCE_KEYS)
+        _check_topic(src, "reference", r, "a geometry_msgs/TwistStamped (or Twist) topic")
+        check_choice(LogError, src, "reference.stamp", r.get("stamp", "bag"), STAMPS)
+    if "controller_state" in m:
+        c = m["controller_state"]
+        check_table(LogError, src, "controller_state", c, STATE_KEYS)
+        _check_topic(src, "controller_state", c, f"a {MECANUM_STATE} topic")
+        if c.get("type", MECANUM_STATE) not in STATE_MSGS:
+            raise LogError(f"{src}: controller_state.type: unknown state message type {c['type']!r}; allowed: "
+                           f"{', '.join(STATE_MSGS)}")
+        check_choice(LogError, src, "controller_state.wheels", c.get("wheels", "w"), STATE_WHEELS)
+        if not isinstance(c.get("reference", False), bool):
+            raise LogError(f"{src}: controller_state.reference: {c['reference']!r}; allowed: true or false")
+        check_choice(LogError, src, "controller_state.stamp", c.get("stamp", "bag"), STAMPS)
     if "pose" in m:
         p = m["pose"]
         check_table(LogError, src, "pose", p, POSE_KEYS)
-        if not isinstance(p.get("topic"), str):
-            raise LogError(f"{src}: pose.topic: missing; allowed: a PoseStamped, Odometry or /tf topic")
+        _check_topic(src, "pose", p, "a PoseStamped, Odometry or /tf topic")
         check_choice(LogError, src, "pose.convention", p.get("convention", "x_axis"), tuple(POSE_OFFSETS))
         check_choice(LogError, src, "pose.stamp", p.get("stamp", "bag"), STAMPS)
         if "child_frame" in p and not isinstance(p["child_frame"], str):
             raise LogError(f"{src}: pose.child_frame: {p['child_frame']!r}; allowed: a frame name")
+    check_groups(src, map_groups(src, m))
     return m
 
 
 def _check_joints(src, j):
     check_table(LogError, src, "joints", j, JOINT_KEYS)
-    if not isinstance(j.get("topic"), str):
-        raise LogError(f"{src}: joints.topic: missing; allowed: a sensor_msgs/JointState topic")
+    _check_topic(src, "joints", j, "a sensor_msgs/JointState topic")
     wheels = j.get("wheels")
     if not isinstance(wheels, dict) or sorted(wheels.values()) != [1, 2, 3, 4] or \
             any(isinstance(x, bool) for x in wheels.values()):
@@ -100,10 +215,53 @@ def _check_joints(src, j):
     for name, s in signs.items():
         if s not in (1, -1) or isinstance(s, bool):
             raise LogError(f"{src}: joints.signs.{name}: {s!r}; allowed: 1 or -1")
+    scale = j.get("scale", {})
+    check_table(LogError, src, "joints.scale", scale, tuple(wheels))
+    for name, f in scale.items():
+        _check_number(src, f"joints.scale.{name}", f, positive=True)
+    if scale and "counts_per_turn" in j:
+        raise LogError(f"{src}: joints.scale and joints.counts_per_turn; allowed: one of them (a factor per joint, "
+                       "or counts per turn for all)")
+    _check_ticks(src, "joints", j)
     read = j.get("read", ["position", "velocity"])
     if not isinstance(read, list) or not read or any(r not in ("position", "velocity") for r in read):
         raise LogError(f"{src}: joints.read: {read!r}; allowed: a non-empty list of position, velocity")
     check_choice(LogError, src, "joints.stamp", j.get("stamp", "bag"), STAMPS)
+
+
+def topic_map_skeleton(joints, signs, robot: str = "", source: str = "") -> str:
+    """A topic map for a ros2_control robot under ``mecanum_drive_controller``: the reference twist, the
+    joint states by name (``joints``: the wheel joints as eq. (4)'s rows 1..4, ``signs`` theirs), the
+    controller's state (commented: an alternative source of the wheel speeds), a motion-capture pose."""
+    def key(n):        # a bare key where TOML allows one, else a quoted one
+        return n if re.fullmatch(r"[A-Za-z0-9_-]+", n) else toml_value(n)
+
+    wheels = ", ".join(f"{key(n)} = {k + 1}" for k, n in enumerate(joints))
+    flip = ", ".join(f"{key(n)} = -1" for n, s in zip(joints, signs) if s < 0)
+    return f"""# A topic map (docs/logs.md, "ROS bags") for a ros2_control robot under mecanum_drive_controller{', from ' + source if source else ''}.
+# The topics are the controller's defaults and common names: edit them to what your robot records.
+[metadata]
+robot = {toml_value(robot or "robot")}
+
+[reference]                # geometry_msgs/TwistStamped in base_link -> vx_cmd, vy_cmd, wz_cmd (unchanged)
+topic = "/mecanum_drive_controller/reference"
+stamp = "bag"
+
+[joints]                   # sensor_msgs/JointState by name, in any order -> phi (position), w (velocity)
+topic = "/joint_states"
+wheels = {{ {wheels} }}
+signs = {{ {flip} }}
+# counts_per_turn = 4096   # joint states in encoder counts: radians = counts 2 pi / (counts_per_turn gear)
+# gear = 1.0
+
+# [controller_state]       # control_msgs/MecanumDriveControllerState: its wheel speeds as w (then drop
+# topic = "/mecanum_drive_controller/controller_state"   # "velocity" from joints.read), or as w_cmd
+# wheels = "w"
+
+[pose]                     # the motion-capture pose of base_link (or the controller's nav_msgs/Odometry)
+topic = "/mocap/base_link/pose"
+convention = "x_axis"
+"""
 
 
 # --- messages -----------------------------------------------------------------------------------------
@@ -170,9 +328,11 @@ def _pose_rows(bag, spec, msgtype, msgs):
 
 
 def _joint_rows(bag, src, spec, msgs):
-    """(stamps, phi (n, 4) or None, w (n, 4) or None): joint name -> wheel column, sign applied. A wheel joint
-    that no message names is refused: the wheels are one group, given whole or not at all."""
-    wheels, signs = spec["wheels"], spec.get("signs", {})
+    """(stamps, phi (n, 4) or None, w (n, 4) or None): joint name -> wheel column, its sign and scale (or the
+    ticks' radians per count) applied to position and velocity alike. A wheel joint that no message names is
+    refused: the wheels are one group, given whole or not at all."""
+    wheels, signs, scale = spec["wheels"], spec.get("signs", {}), spec.get("scale", {})
+    factor = {name: signs.get(name, 1) * scale.get(name, ticks_scale(spec)) for name in wheels}
     carried = dict.fromkeys(name for _, m in msgs for name in m.name)
     missing = [name for name in wheels if name not in carried]
     if missing:
@@ -185,7 +345,7 @@ def _joint_rows(bag, src, spec, msgs):
         p, v = np.full(4, np.nan), np.full(4, np.nan)
         for k, name in enumerate(m.name):
             if name in wheels:
-                j, s = wheels[name] - 1, signs.get(name, 1)
+                j, s = wheels[name] - 1, factor[name]
                 if k < len(m.position):
                     p[j] = s * m.position[k]
                 if k < len(m.velocity):
@@ -205,6 +365,32 @@ def _joint_rows(bag, src, spec, msgs):
     if phi is None and w is None:
         raise LogError(f"{bag}: joints: no {' or '.join(read)} of the joints {', '.join(wheels)} on {spec['topic']}")
     return np.array(ns, np.int64), phi, w
+
+
+def _twist_rows(bag, spec, msgtype, msgs):
+    """(stamps, (n, 3) ``vx_cmd, vy_cmd, wz_cmd``) of a ``TwistStamped`` or ``Twist`` reference: ``linear.x,
+    linear.y, angular.z`` in base_link, which is the paper's robot frame (module docstring)."""
+    if msgtype not in REFERENCE_TYPES:
+        raise LogError(f"{bag}: {spec['topic']} is {msgtype}; allowed for reference: {', '.join(REFERENCE_TYPES)}")
+    stamp = spec.get("stamp", "bag")
+    if stamp == "header" and msgtype == "geometry_msgs/msg/Twist":
+        raise LogError(f"{bag}: reference.stamp = \"header\": {spec['topic']} is a Twist, which has no header; "
+                       "allowed: stamp = \"bag\"")
+    ns = np.array([_stamp(m, stamp, t) for t, m in msgs], np.int64)
+    tw = [m.twist if msgtype == "geometry_msgs/msg/TwistStamped" else m for _, m in msgs]
+    return ns, np.array([[x.linear.x, x.linear.y, x.angular.z] for x in tw], float).reshape(-1, 3)
+
+
+def _state_rows(bag, spec, msgtype, msgs):
+    """(stamps, wheel speeds (n, 4) as eq. (4)'s rows, reference twist (n, 3)) of a controller's state."""
+    want = spec.get("type", MECANUM_STATE)
+    if msgtype != want:
+        raise LogError(f"{bag}: {spec['topic']} is {msgtype}: unknown state message type for controller_state; "
+                       f"allowed: {', '.join(STATE_MSGS)}")
+    ns = np.array([_stamp(m, spec.get("stamp", "bag"), t) for t, m in msgs], np.int64)
+    w = np.array([[getattr(m, f) for f in STATE_WHEEL_FIELDS] for _, m in msgs], float).reshape(-1, 4)
+    ref = [m.reference_velocity for _, m in msgs]
+    return ns, w, np.array([[r.linear.x, r.linear.y, r.angular.z] for r in ref], float).reshape(-1, 3)
 
 
 # --- resampling ---------------------------------------------------------------------------------------
@@ -238,26 +424,37 @@ def _on_base(base, ns, v, mode):
     return out.reshape((len(base),) + v.shape[1:])
 
 
+def typestore():
+    """ROS 2 Humble's message types with :data:`STATE_MSGS` registered: the types of a bag without its own
+    definitions (a ROS 1 bag and an MCAP file carry theirs, which win)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    for name, text in STATE_MSGS.items():
+        store.register(get_types_from_msg(text, name))
+    return store
+
+
 def bag_to_log(bag_path, topic_map_path) -> Log:
-    """Read the bag at ``bag_path`` (a rosbag2 directory or its .mcap/.db3 file) through the topic map at
-    ``topic_map_path`` into a :class:`Log` in the paper's conventions. Every problem is a one-line
-    :class:`LogError` naming the bag or the map, the topic or key, and what is allowed."""
+    """Read the bag at ``bag_path`` (a rosbag2 directory or its .mcap/.db3 file, or a ROS 1 .bag file) through
+    the topic map at ``topic_map_path`` into a :class:`Log` in the paper's conventions. Every problem is a
+    one-line :class:`LogError` naming the bag or the map, the topic or key, and what is allowed."""
     try:
         from rosbags.highlevel import AnyReader
-        from rosbags.typesys import Stores, get_typestore
     except ImportError:
-        raise LogError(f"{bag_path}: reading ROS 2 bags needs rosbags: pip install 'mecanum-twin[ros]'") from None
+        raise LogError(f"{bag_path}: reading ROS bags needs rosbags: pip install 'mecanum-twin[ros]'") from None
     tmap, src, bag = read_topic_map(topic_map_path), str(topic_map_path), str(bag_path)
     wanted = _wanted_topics(tmap)
     if not Path(bag_path).exists():
         raise LogError(f"{bag}: bag not found")
     try:
-        with AnyReader([Path(bag_path)], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        with AnyReader([Path(bag_path)], default_typestore=typestore()) as reader:
             types = {c.topic: c.msgtype for c in reader.connections}
             for topic, key in wanted.items():
                 if topic not in types:
                     raise LogError(f"{bag}: topic {topic!r} ({key} in {src}) not in the bag; topics: "
                                    f"{', '.join(sorted(types)) or 'none'}")
+            _check_types(bag, src, tmap, types)
             msgs = {t: [] for t in wanted}
             conns = [c for c in reader.connections if c.topic in wanted]
             for con, t, raw in reader.messages(connections=conns):
@@ -272,59 +469,117 @@ def bag_to_log(bag_path, topic_map_path) -> Log:
     return _build_log(bag, src, tmap, types, msgs)
 
 
+def _check_types(bag, src, tmap, types) -> None:
+    """Each section's topic of a type it reads, before any message is read (a type the typestore does not
+    know would otherwise fail as an unreadable bag)."""
+    allowed = {"joints": ("sensor_msgs/msg/JointState",), "pose": POSE_TYPES, "reference": REFERENCE_TYPES}
+    for sect, ok in allowed.items():
+        if sect in tmap and types[tmap[sect]["topic"]] not in ok:
+            raise LogError(f"{bag}: {tmap[sect]['topic']} is {types[tmap[sect]['topic']]}; allowed for {sect}: "
+                           f"{', '.join(ok)}")
+    if "controller_state" in tmap:
+        spec = tmap["controller_state"]
+        got, want = types[spec["topic"]], spec.get("type", MECANUM_STATE)
+        if got != want:
+            raise LogError(f"{bag}: {spec['topic']} is {got}: unknown state message type for controller_state "
+                           f"in {src}; allowed: {want}")
+    if "pose" in tmap and types[tmap["pose"]["topic"]] == "tf2_msgs/msg/TFMessage" and \
+            "child_frame" not in tmap["pose"]:
+        raise LogError(f"{src}: pose.child_frame: missing; required for a /tf topic (e.g. base_link)")
+
+
 def _wanted_topics(tmap) -> dict[str, str]:
     """Topic -> the first topic-map key that names it."""
     wanted: dict[str, str] = {}
-    for sect in ("voltage", "current"):
+    for sect in ("voltage", "current", "encoders"):
         for k, spec in tmap.get(sect, {}).items():
+            if not isinstance(spec, dict):      # encoders' counts_per_turn, gear
+                continue
             wanted.setdefault(spec["topic"], f"{sect}.{k}")
             if "battery" in spec:
                 wanted.setdefault(spec["battery"]["topic"], f"{sect}.{k}.battery")
-    for sect in ("joints", "pose"):
+    for sect in ("reference", "controller_state", "joints", "pose"):
         if sect in tmap:
             wanted.setdefault(tmap[sect]["topic"], f"{sect}.topic")
     return wanted
 
 
+def _stacked(streams):
+    """Per-wheel (stamps, values) series as one (stamps, (n, k)) series at their union, NaN where a wheel has
+    no sample."""
+    ns = np.unique(np.concatenate([c[0] for c in streams]))
+    return ns, np.column_stack([_on_base(ns, c[0], c[1], "stamps") for c in streams])
+
+
 def _build_log(bag, src, tmap, types, msgs) -> Log:
     mode = tmap.get("resample", {}).get("outputs", "stamps")
-    volts = [_series(src, f"voltage.{k}", tmap["voltage"][k], msgs) for k in REQUIRED[1:]]
-    outputs = {}                                    # Log attribute -> (stamps, values)
+    inputs = {}         # Log input group -> its streams [(stamps, values)], each held from its own last message
+    outputs = {}        # Log attribute -> (stamps, values)
+    if "voltage" in tmap:
+        inputs["U"] = [_series(src, f"voltage.{k}", tmap["voltage"][k], msgs) for k in INPUTS["U"]]
+    if "reference" in tmap:
+        spec = tmap["reference"]
+        inputs["twist_cmd"] = [_twist_rows(bag, spec, types[spec["topic"]], msgs[spec["topic"]])]
+    if "controller_state" in tmap:
+        spec = tmap["controller_state"]
+        ns, w, ref = _state_rows(bag, spec, types[spec["topic"]], msgs[spec["topic"]])
+        if spec.get("reference", False):
+            inputs["twist_cmd"] = [(ns, ref)]
+        wheels = spec.get("wheels", "w")
+        if wheels == "w_cmd":
+            inputs["w_cmd"] = [(ns, w)]
+        elif wheels == "w":
+            outputs["w"] = (ns, w)
+    for g in ("twist_cmd", "w_cmd"):      # a command message of NaN (no reference that period) is no command
+        for k, (ns, v) in enumerate(inputs.get(g, [])):
+            ok = np.isfinite(v).all(axis=1)
+            if not ok.any():
+                raise LogError(f"{bag}: {g}: no finite message on {_input_topic(tmap, g)}")
+            inputs[g][k] = (ns[ok], v[ok])
     if "current" in tmap:
-        cur = [_series(src, f"current.{k}", tmap["current"][k], msgs) for k in GROUPS["i"]]
-        ns = np.unique(np.concatenate([c[0] for c in cur]))
-        outputs["i"] = (ns, np.column_stack([_on_base(ns, c[0], c[1], "stamps") for c in cur]))
+        outputs["i"] = _stacked([_series(src, f"current.{k}", tmap["current"][k], msgs) for k in GROUPS["i"]])
+    if "encoders" in tmap:
+        e = tmap["encoders"]
+        ns, phi = _stacked([_series(src, f"encoders.{k}", e[k], msgs) for k in GROUPS["phi"]])
+        outputs["phi"] = (ns, phi * ticks_scale(e))
     if "joints" in tmap:
         spec = tmap["joints"]
-        if types[spec["topic"]] != "sensor_msgs/msg/JointState":
-            raise LogError(f"{bag}: {spec['topic']} is {types[spec['topic']]}; allowed for joints: "
-                           "sensor_msgs/msg/JointState")
         ns, phi, w = _joint_rows(bag, src, spec, msgs[spec["topic"]])
         outputs.update({k: (ns, v) for k, v in (("phi", phi), ("w", w)) if v is not None})
     if "pose" in tmap:
         spec = tmap["pose"]
-        mt = types[spec["topic"]]
-        if mt not in POSE_TYPES:
-            raise LogError(f"{bag}: {spec['topic']} is {mt}; allowed for pose: {', '.join(POSE_TYPES)}")
-        if mt == "tf2_msgs/msg/TFMessage" and "child_frame" not in tmap["pose"]:
-            raise LogError(f"{src}: pose.child_frame: missing; required for a /tf topic (e.g. base_link)")
-        outputs["pose"] = _pose_rows(bag, spec, mt, msgs[spec["topic"]])
-    base = np.unique(np.concatenate([v[0] for v in volts]))
-    start, stop = max(v[0].min() for v in volts), base[-1]
+        outputs["pose"] = _pose_rows(bag, spec, types[spec["topic"]], msgs[spec["topic"]])
+    streams = [st for group in inputs.values() for st in group]
+    if streams:
+        base = np.unique(np.concatenate([st[0] for st in streams]))
+        start, stop = max(st[0].min() for st in streams), base[-1]
+    elif mode == "interpolate":
+        raise LogError(f"{src}: resample.outputs = \"interpolate\" without an input ([voltage], [reference] or "
+                       "[controller_state]) to interpolate onto; allowed: \"stamps\" for a log of outputs only")
+    else:
+        base = np.zeros(0, np.int64)
+        start, stop = min(o[0].min() for o in outputs.values()), max(o[0].max() for o in outputs.values())
     if mode == "stamps":
         base = np.unique(np.concatenate([base] + [o[0] for o in outputs.values()]))
     base = base[(base >= start) & (base <= stop)]
-    U = np.column_stack([_held(*_sorted(ns, v), base) for ns, v in volts])
+    held = {g: np.column_stack([_held(*_sorted(ns, v), base).reshape(len(base), -1) for ns, v in group])
+            for g, group in inputs.items()}
     opt = {k: _on_base(base, ns, v, mode) for k, (ns, v) in outputs.items()}
     meta = {**tmap.get("metadata", {}), "bag": bag, "t_offset": int(base[0]) / 1e9}
     if "pose" in opt:
         meta["pose_convention"] = "paper"
     t = (base - base[0]) / 1e9          # base holds start: never empty
-    check_values(bag, {"t": t, **{f"U{j + 1}": U[:, j] for j in range(4)}}, lambda k: f"t = {float(t[k])!r} s")
+    check_values(bag, {"t": t, **{c: held[g][:, j] for g in held for j, c in enumerate(INPUTS[g])}},
+                 lambda k: f"t = {float(t[k])!r} s")
     derived = "w" not in opt and "phi" in opt
     if derived:
         opt["w"] = derive_speeds(t, opt["phi"], split_segments(t, meta.get("gap_threshold", GAP_THRESHOLD_S)))
-    return Log(t, U, metadata=meta, w_derived=derived, **opt)
+    return Log(t, metadata=meta, w_derived=derived, **held, **opt)
+
+
+def _input_topic(tmap, group) -> str:
+    return tmap["reference"]["topic"] if group == "twist_cmd" and "reference" in tmap else \
+        tmap["controller_state"]["topic"]
 
 
 def convert_bag(bag_path, topic_map_path, out_path) -> Log:
