@@ -262,12 +262,12 @@ def small_bag(tmp_path):
     (f"[voltage]\n{VOLT}[pose]\ntopic = \"/odom\"\n", "bag", ["topic '/odom'", "pose.topic", "not in the bag",
                                                               "topics: /js, /u"]),
     (f"[voltage]\n{VOLT.replace('/u', '/v', 1)}", "bag", ["topic '/v'", "voltage.U1", "not in the bag"]),
-    (f"[voltage]\n{VOLT}[joint]\ntopic = \"/js\"\n", "map", ["joint: unknown key", "allowed: current, joints"]),
+    (f"[voltage]\n{VOLT}[joint]\ntopic = \"/js\"\n", "map", ["joint: unknown key", "allowed: controller_state, current, encoders, joints"]),
     (f"[voltage]\n{VOLT}volts = 3\n", "map", ["voltage.volts: unknown key", "allowed: U1, U2, U3, U4"]),
     (f"[voltage]\n{VOLT.replace('index = 0', 'index = 0, offset = 1')}", "map",
      ["voltage.U1.offset: unknown key", "allowed: battery, field, index, scale, topic"]),
     ("[voltage]\n" + VOLT.split("\n", 1)[1], "map", ["voltage.U1: missing", "required: U1, U2, U3, U4"]),
-    ("[pose]\ntopic = \"/x\"\n", "map", ["no [voltage] table"]),
+    ("[pose]\ntopic = \"/x\"\n", "map", ["neither voltages, commands nor wheel motion"]),
     ("[voltage]\n" + VOLT.replace('field = "data"', 'field = "dat"', 1), "map",
      ["voltage.U1.field", "no field 'dat'", "std_msgs/msg/Float64MultiArray", "fields: layout, data"]),
     (f"[voltage]\n{VOLT.replace('index = 3', 'index = 9')}", "map", ["voltage.U4.index: 9", "length 4"]),
@@ -390,3 +390,281 @@ def test_a_wheel_joint_without_the_others_velocity_is_refused(tmp_path):
     topics = write_map(tmp_path, f'[voltage]\n{VOLT}[joints]\ntopic = "/js"\nwheels = {{ a = 1, b = 2, c = 3, d = 4 }}\n')
     with pytest.raises(LogError, match=r"map.toml: joints.wheels: 'd': no velocity in the JointState messages on /js"):
         bag_to_log(bag, topics)
+
+
+# --- a ros2_control robot under mecanum_drive_controller ----------------------------------------------
+from mecanum_twin.logs.bag import MECANUM_STATE, typestore  # noqa: E402
+from mecanum_twin.model.params import E_matrix, Params  # noqa: E402
+
+RS = typestore()              # Humble's types and control_msgs' MecanumDriveControllerState
+R = RS.types
+GEOMETRY = Params(r=0.0485, l_1=0.195, l_2=0.2275)
+# /joint_states in hardware order (the ros2_control tag's), not eq. (4)'s; the right-hand joints mirrored
+HARDWARE = ["front_left_wheel_joint", "front_right_wheel_joint", "rear_left_wheel_joint", "rear_right_wheel_joint"]
+HW_SIGN = np.array([1, -1, 1, -1])
+HW_WHEEL = [0, 1, 3, 2]       # eq. (4)'s row of each hardware joint: FL 1, FR 2, RL 4, RR 3 (0-based)
+
+
+def _vec(x, y, z):
+    return R["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=float(z))
+
+
+def _twist(v):
+    return R["geometry_msgs/msg/Twist"](linear=_vec(v[0], v[1], 0.0), angular=_vec(0.0, 0.0, v[2]))
+
+
+def reference(t):
+    """The twist sent at time t [s]: base_link's (x forward, y left, yaw rate), each component its own shape."""
+    return np.array([0.2 * math.sin(2 * t) + 0.05, -0.12 * math.cos(3 * t), 0.4 * math.sin(5 * t + 0.3)])
+
+
+def ros2_control_bag(path, storage, seconds=1.0):
+    """The reference at 20 Hz (TwistStamped), the controller's state at 50 Hz (its wheels the speeds the
+    reference asks for, front left, back left, back right, front right), /joint_states 2 ms later at 50 Hz in
+    hardware order with mirrored right-hand joints, a motion-capture PoseStamped at 100 Hz, the controller's
+    odometry at 50 Hz. Returns what was written, in eq. (4)'s order."""
+    E = E_matrix(GEOMETRY)
+    msgs, refs, states, joints, poses = [], [], [], [], []
+    for k in range(int(seconds * 20)):
+        ns = T0 + k * 50_000_000
+        v = reference(k * 0.05)
+        refs.append((ns, v))
+        msgs.append(("/mecanum_drive_controller/reference", ns,
+                     R["geometry_msgs/msg/TwistStamped"](header=_header(ns, "base_link"), twist=_twist(v))))
+    ref_ns = np.array([ns for ns, _ in refs])
+    phi = np.zeros(4)
+    for k in range(int(seconds * 50)):
+        ns = T0 + 1_000_000 + k * 20_000_000
+        v = refs[np.searchsorted(ref_ns, ns, side="right") - 1][1]
+        w = E @ v                                      # eq. (4)'s rows: FL, FR, RR, RL
+        phi = phi + 0.02 * w
+        states.append((ns, w, v))
+        msgs.append(("/mecanum_drive_controller/controller_state", ns, R[MECANUM_STATE](
+            header=_header(ns), front_left_wheel_velocity=w[0], back_left_wheel_velocity=w[3],
+            back_right_wheel_velocity=w[2], front_right_wheel_velocity=w[1], reference_velocity=_twist(v))))
+        js = R["sensor_msgs/msg/JointState"](header=_header(ns + 2_000_000, ""), name=HARDWARE,
+                                             position=HW_SIGN * phi[HW_WHEEL], velocity=HW_SIGN * w[HW_WHEEL],
+                                             effort=np.array([], float))
+        joints.append((ns + 2_000_000, phi.copy(), w))
+        msgs.append(("/joint_states", ns + 2_000_000, js))
+        odo = odometry(ns, 0.01 * k, 0.0, 0.02 * k)
+        msgs.append(("/mecanum_drive_controller/odometry", ns, odo))
+    for k in range(int(seconds * 100)):
+        ns = T0 + 500_000 + k * 10_000_000
+        x, y, yaw = 0.3 * k / 100, -0.1 * k / 100, math.pi - 0.8 + 0.02 * k     # the yaw passes pi
+        poses.append((ns, x, y, yaw))
+        msgs.append(("/mocap/base_link/pose", ns, R["geometry_msgs/msg/PoseStamped"](
+            header=_header(ns, "world"), pose=_pose(x, y, yaw))))
+    with Writer(path, version=9, storage_plugin=storage) as wr:
+        conns = {}
+        for topic, ns, msg in sorted(msgs, key=lambda m: m[1]):
+            if topic not in conns:
+                conns[topic] = wr.add_connection(topic, msg.__msgtype__, typestore=RS)
+            wr.write(conns[topic], ns, RS.serialize_cdr(msg, msg.__msgtype__))
+    return refs, states, joints, poses
+
+
+def _at(log, stamped):
+    """The log's rows at the stamps of ``stamped`` [(ns, ...)] within its span, and those entries. ``t_offset``
+    holds the first row's Unix time to about 0.2 us, far below the 0.5 ms between the bag's stamps."""
+    t = (np.array([s[0] for s in stamped]) - log.metadata["t_offset"] * 1e9) / 1e9
+    keep = (t > log.t[0] - 1e-6) & (t < log.t[-1] + 1e-6)
+    idx = np.abs(log.t[None, :] - t[keep, None]).argmin(axis=1)
+    np.testing.assert_allclose(log.t[idx], t[keep], rtol=0, atol=1e-6)
+    return idx, [s for s, k in zip(stamped, keep) if k]
+
+
+@pytest.fixture
+def robot_files(tmp_path):
+    """`mecanum-twin robot` on the ROS 2 Mecanum description of tests/test_urdf.py, whose wheel geometry is
+    GEOMETRY's: robot.toml and the topic-map skeleton robot_topics.toml."""
+    from mecanum_twin.cli.main import main
+    from tests.test_urdf import L1, L2, WHEEL, description
+
+    assert (WHEEL["r"], L1, L2) == (GEOMETRY.r, GEOMETRY.l_1, GEOMETRY.l_2)
+    urdf = tmp_path / "robot.urdf"
+    urdf.write_text(description())
+    assert main(["robot", str(urdf), "--out", str(tmp_path / "robot.toml")]) == 0
+    return tmp_path / "robot.toml", tmp_path / "robot_topics.toml"
+
+
+@pytest.mark.parametrize("storage", STORAGES, ids=lambda s: s.name.lower())
+def test_a_ros2_control_bag_through_the_urdf_skeleton(tmp_path, robot_files, storage, capsys):
+    """The step-by-step of docs/logs.md: robot URDF writes the topic map, log convert reads the bag with it.
+    The log's twist is the reference as sent (base_link = the robot frame, unchanged), its wheels eq. (4)'s rows
+    with the mirrored joints' signs undone, so that w = E twist at every joint sample; theta = yaw + pi/2."""
+    from mecanum_twin.cli.main import main
+
+    refs, states, joints, poses = ros2_control_bag(tmp_path / "bag", storage)
+    out = tmp_path / "log.csv"
+    assert main(["log", "convert", str(tmp_path / "bag"), "--topics", str(robot_files[1]), "--out", str(out)]) == 0
+    log = read_log(out)
+    assert log.inputs == "twist" and log.U is None and log.w_cmd is None
+    # the twist held from each reference message: at its stamps, exactly the values sent
+    rows, kept = _at(log, refs)
+    np.testing.assert_array_equal(log.twist_cmd[rows], [v for _, v in kept])
+    assert len(kept) == len(refs)
+    rows, kept = _at(log, joints)
+    np.testing.assert_array_equal(log.w[rows], [w for *_, w in kept])
+    np.testing.assert_array_equal(log.phi[rows], [p for _, p, _ in kept])
+    np.testing.assert_allclose(log.w[rows], log.twist_cmd[rows] @ E_matrix(GEOMETRY).T, rtol=1e-13, atol=1e-13)
+    # forward: all four wheels turn positive; a left strafe: wheels 2 and 4 forward, 1 and 3 back (eq. 4)
+    E = E_matrix(GEOMETRY)
+    assert (E @ [1, 0, 0] > 0).all() and list(np.sign(E @ [0, 1, 0])) == [-1, 1, -1, 1]
+    pr, kept = _at(log, poses)
+    np.testing.assert_allclose(log.pose[pr, :2], [(x, y) for _, x, y, _ in kept], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(log.pose[pr, 2], [yaw + math.pi / 2 for *_, yaw in kept], rtol=0, atol=1e-12)
+    assert np.all(np.diff(log.pose[pr, 2]) > 0)              # unwrapped through pi
+    assert log.metadata["robot"] == "lab_mecanum" and log.metadata["params"]["r"] == GEOMETRY.r
+
+
+CONTROLLER = """
+[metadata]
+params = { r = 0.0485, l_1 = 0.195, l_2 = 0.2275 }
+[controller_state]
+topic = "/mecanum_drive_controller/controller_state"
+stamp = "header"
+"""
+
+
+@pytest.mark.parametrize("extra, group", [
+    ('wheels = "w"\nreference = true\n[joints]\ntopic = "/joint_states"\nread = ["position"]\n'
+     'wheels = { front_left_wheel_joint = 1, front_right_wheel_joint = 2, rear_right_wheel_joint = 3, '
+     'rear_left_wheel_joint = 4 }\nsigns = { front_right_wheel_joint = -1, rear_right_wheel_joint = -1 }\n', "w"),
+    ('wheels = "w_cmd"\nreference = true\n[pose]\ntopic = "/mecanum_drive_controller/odometry"\n', "w_cmd"),
+])
+def test_the_controller_state(tmp_path, extra, group):
+    """The state's wheel speeds (front left, back left, back right, front right) land in eq. (4)'s rows, as the
+    measured w or as the setpoints w_cmd; its reference_velocity is the twist (from the same message, so
+    the two command groups agree row by row, as convert checks); odometry is a pose."""
+    from mecanum_twin.logs.bag import convert_bag
+
+    refs, states, joints, _ = ros2_control_bag(tmp_path / "bag", StoragePlugin.SQLITE3)
+    log = convert_bag(tmp_path / "bag", write_map(tmp_path, CONTROLLER + extra), tmp_path / "log.csv")
+    rows, kept = _at(log, states)
+    np.testing.assert_array_equal(getattr(log, group)[rows], [w for _, w, _ in kept])
+    if group == "w":
+        np.testing.assert_array_equal(log.twist_cmd[rows], [v for *_, v in kept])
+        jr, jk = _at(log, joints)
+        np.testing.assert_array_equal(log.phi[jr], [p for _, p, _ in jk])
+        assert log.inputs == "twist"
+    else:
+        assert log.inputs == "wheel_speed" and log.twist_cmd is not None   # both groups, and they agree
+        np.testing.assert_allclose(log.pose[rows, 2], 0.02 * np.arange(len(kept)) + math.pi / 2, atol=1e-12)
+
+
+def test_command_groups_that_disagree_are_refused(tmp_path, capsys):
+    """w_cmd from the state and its twist mapped through Table 1's E (no params given): they disagree."""
+    from mecanum_twin.cli.main import main
+
+    ros2_control_bag(tmp_path / "bag", StoragePlugin.MCAP)
+    text = CONTROLLER.replace("params = { r = 0.0485, l_1 = 0.195, l_2 = 0.2275 }\n", "") + \
+        'wheels = "w_cmd"\nreference = true\n'
+    out = tmp_path / "never.csv"
+    assert main(["log", "convert", str(tmp_path / "bag"), "--topics", str(write_map(tmp_path, text)),
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "mapped through eq. (4)'s E" in err[0] and not out.exists(), err
+
+
+def test_a_humble_bag_without_definitions_reads_through_the_registered_state(tmp_path):
+    """A sqlite3 bag recorded without message definitions (as Humble's rosbag2 records): rosbags does not ship
+    control_msgs, the map's reader registers MecanumDriveControllerState's definition."""
+    import sqlite3
+
+    from rosbags.highlevel import AnyReader
+
+    _, states, _, _ = ros2_control_bag(tmp_path / "bag", StoragePlugin.SQLITE3, seconds=0.2)
+    db = sqlite3.connect(next((tmp_path / "bag").glob("*.db3")))
+    db.execute("delete from message_definitions")
+    db.commit()
+    db.close()
+    with pytest.raises(KeyError):            # the types rosbags ships: the state is unknown
+        with AnyReader([tmp_path / "bag"], default_typestore=TS) as r:
+            con = next(c for c in r.connections if c.msgtype == MECANUM_STATE)
+            r.deserialize(next(r.messages(connections=[con]))[2], con.msgtype)
+    log = bag_to_log(tmp_path / "bag", write_map(tmp_path, CONTROLLER + 'wheels = "w"\nreference = true\n'))
+    rows, kept = _at(log, states)
+    np.testing.assert_array_equal(log.w[rows], [w for _, w, _ in kept])
+
+
+@pytest.mark.parametrize("text, needles", [
+    (CONTROLLER + 'type = "control_msgs/msg/SteeringControllerStatus"\n',
+     ["controller_state.type: unknown state message type", "allowed: control_msgs/msg/MecanumDriveControllerState"]),
+    (CONTROLLER.replace("/mecanum_drive_controller/controller_state", "/joint_states"),
+     ["/joint_states is sensor_msgs/msg/JointState: unknown state message type"]),
+    (CONTROLLER + '[joints]\ntopic = "/joint_states"\nwheels = { front_left_wheel_joint = 1, '
+     'front_right_wheel_joint = 2, rear_right_wheel_joint = 3, rear_left_wheel_joint = 4 }\n',
+     ["w from both controller_state", "and [joints] (read velocity)", "one source per group"]),
+    (CONTROLLER + 'wheels = "speed"\n', ["controller_state.wheels", "allowed: w, w_cmd, none"]),
+    ('[encoders]\nphi1 = { topic = "/e", field = "data", index = 0 }\n', ["encoders: phi1", "all of phi1..phi4"]),
+    ('[reference]\ntopic = "/joint_states"\n', ["/joint_states is sensor_msgs/msg/JointState", "allowed for "
+                                                "reference: geometry_msgs/msg/TwistStamped"]),
+    ('[joints]\ntopic = "/joint_states"\nwheels = { a = 1, b = 2, c = 3, d = 4 }\ngear = 3\n',
+     ["joints.gear without joints.counts_per_turn"]),
+])
+def test_bad_ros2_control_maps_are_one_line(tmp_path, text, needles):
+    ros2_control_bag(tmp_path / "bag", StoragePlugin.MCAP, seconds=0.2)
+    with pytest.raises(LogError) as err:
+        bag_to_log(tmp_path / "bag", write_map(tmp_path, text))
+    msg = str(err.value)
+    assert "\n" not in msg, msg
+    for n in needles:
+        assert n in msg, (n, msg)
+
+
+def test_a_ros1_bag_of_encoder_ticks_and_motion_capture(tmp_path):
+    """A course dataset: a ROS 1 bag with only the wheels' encoder ticks (Int32MultiArray in hardware order, the
+    right-hand motors mirrored, counted at the motor behind a gearbox) and a motion-capture PoseStamped; ticks
+    scaled to radians, 2 pi / (counts_per_turn gear), no input: a log of wheel motion."""
+    from rosbags.rosbag1 import Writer as Writer1
+
+    ts1 = get_typestore(Stores.ROS1_NOETIC)
+    T1 = ts1.types
+    counts, gear = 1024, 19.2
+    ticks, poses = [], []
+    path = tmp_path / "course.bag"
+    with Writer1(path) as w:
+        enc = w.add_connection("/encoders", "std_msgs/msg/Int32MultiArray", typestore=ts1)
+        moc = w.add_connection("/vrpn/robot/pose", "geometry_msgs/msg/PoseStamped", typestore=ts1)
+        lay = T1["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
+        for k in range(40):                       # 40 Hz for 1 s: FL, FR, RL, RR, the right ones negative forward
+            ns = T0 + k * 25_000_000
+            raw = np.array([37 * k, -41 * k, 43 * k * k // 10, -29 * k], np.int32)
+            ticks.append((ns, raw))
+            msg = T1["std_msgs/msg/Int32MultiArray"](layout=lay, data=raw)
+            w.write(enc, ns, ts1.serialize_ros1(msg, msg.__msgtype__))
+        for k in range(25):
+            ns = T0 + 3_000_000 + k * 40_000_000
+            poses.append((ns, 0.01 * k, 0.002 * k, 0.05 * k))
+            hdr = T1["std_msgs/msg/Header"](seq=k, stamp=T1["builtin_interfaces/msg/Time"](sec=ns // 10**9,
+                                            nanosec=ns % 10**9), frame_id="world")
+            p = T1["geometry_msgs/msg/Pose"](position=T1["geometry_msgs/msg/Point"](x=0.01 * k, y=0.002 * k, z=0.0),
+                                             orientation=T1["geometry_msgs/msg/Quaternion"](
+                                                 x=0.0, y=0.0, z=math.sin(0.025 * k), w=math.cos(0.025 * k)))
+            msg = T1["geometry_msgs/msg/PoseStamped"](header=hdr, pose=p)
+            w.write(moc, ns, ts1.serialize_ros1(msg, msg.__msgtype__))
+    text = f"""
+[encoders]
+counts_per_turn = {counts}
+gear = {gear}
+phi1 = {{ topic = "/encoders", field = "data", index = 0 }}
+phi2 = {{ topic = "/encoders", field = "data", index = 1, scale = -1 }}
+phi3 = {{ topic = "/encoders", field = "data", index = 3, scale = -1 }}
+phi4 = {{ topic = "/encoders", field = "data", index = 2 }}
+[pose]
+topic = "/vrpn/robot/pose"
+stamp = "header"
+"""
+    log = convert_bag(path, write_map(tmp_path, text), tmp_path / "log.csv")
+    assert log.inputs == "none" and log.U is None and log.w_derived
+    rows, kept = _at(log, ticks)
+    assert len(kept) == len(ticks)
+    want = np.array([raw[[0, 1, 3, 2]] * [1, -1, -1, 1] for _, raw in kept]) * 2 * math.pi / (counts * gear)
+    np.testing.assert_allclose(log.phi[rows], want, rtol=1e-15, atol=0)
+    assert (log.phi[rows][-1] > 0).all()                    # every wheel forward: the mirrored ones flipped
+    pr, kept = _at(log, poses)
+    np.testing.assert_allclose(log.pose[pr], [(x, y, yaw + math.pi / 2) for _, x, y, yaw in kept], atol=1e-12)
+    back = read_log(tmp_path / "log.csv")
+    np.testing.assert_array_equal(back.phi, log.phi)
+    assert back.inputs == "none"

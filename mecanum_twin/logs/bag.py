@@ -229,10 +229,12 @@ def _check_joints(src, j):
     check_choice(LogError, src, "joints.stamp", j.get("stamp", "bag"), STAMPS)
 
 
-def topic_map_skeleton(joints, signs, robot: str = "", source: str = "") -> str:
+def topic_map_skeleton(joints, signs, robot: str = "", source: str = "", geometry: dict | None = None) -> str:
     """A topic map for a ros2_control robot under ``mecanum_drive_controller``: the reference twist, the
     joint states by name (``joints``: the wheel joints as eq. (4)'s rows 1..4, ``signs`` theirs), the
-    controller's state (commented: an alternative source of the wheel speeds), a motion-capture pose."""
+    controller's state (commented: an alternative source of the wheel speeds), a motion-capture pose.
+    ``geometry`` (``r``, ``l_1``, ``l_2``) goes to the log's metadata ``params``: the ``E`` its twist maps
+    through (docs/logs.md, "Commands")."""
     def key(n):        # a bare key where TOML allows one, else a quoted one
         return n if re.fullmatch(r"[A-Za-z0-9_-]+", n) else toml_value(n)
 
@@ -242,6 +244,7 @@ def topic_map_skeleton(joints, signs, robot: str = "", source: str = "") -> str:
 # The topics are the controller's defaults and common names: edit them to what your robot records.
 [metadata]
 robot = {toml_value(robot or "robot")}
+{"params = " + toml_value(geometry) + "   # the geometry the twist maps through, eq. (4)" if geometry else ""}
 
 [reference]                # geometry_msgs/TwistStamped in base_link -> vx_cmd, vy_cmd, wz_cmd (unchanged)
 topic = "/mecanum_drive_controller/reference"
@@ -583,8 +586,12 @@ def _input_topic(tmap, group) -> str:
 
 
 def convert_bag(bag_path, topic_map_path, out_path) -> Log:
-    """``log convert``: the bag through the topic map, written to ``out_path`` as a CSV log (atomically: on
+    """``log convert``: the bag through the topic map, its two command groups checked against each other
+    (:func:`~mecanum_twin.logs.commands.check_commands`), written to ``out_path`` as a CSV log (atomically: on
     any error nothing is written). Returns the log."""
+    from mecanum_twin.logs.commands import check_commands
+
     log = bag_to_log(bag_path, topic_map_path)
+    check_commands(str(bag_path), log)
     write_log(out_path, log)
     return log

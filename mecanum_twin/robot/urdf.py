@@ -244,7 +244,8 @@ def read_urdf(path) -> RobotDescription:
         wheels.append(Wheel(j.name, body.name, tuple(map(float, a)), tuple(map(float, axis)),
                             1 if axis[1] > 0 else -1, r, how, m, J_axle, J_vert))
     chassis = [b for b in spec.bodies[1:] if b.name not in wheel_bodies]
-    return _describe(name, src, base, tuple(wheels), centre, parts(chassis), [b.name for b in chassis])
+    massive = [b.name for b in chassis if _inertial(b)[0] > 0]
+    return _describe(name, src, base, tuple(wheels), centre, parts(chassis), massive)
 
 
 def _describe(name, src, base, wheels, centre, chassis_parts, chassis_links) -> RobotDescription:
@@ -282,7 +283,7 @@ def _describe(name, src, base, wheels, centre, chassis_parts, chassis_links) -> 
     m_1 = sum(p[0] for p in chassis_parts)
     if m_1 > 0:
         params["m_1"] = m_1
-        read["m_1"] = "the inertials of " + ", ".join(chassis_links) + " (every link but the wheels')"
+        read["m_1"] = "the inertials of " + ", ".join(chassis_links) + " (the links with a mass but the wheels')"
         J_1 = _about_line(chassis_parts, centre, np.array([0.0, 0.0, 1.0]))
         if J_1 > 0:
             params["J_1"] = J_1
@@ -340,5 +341,6 @@ def write_robot(desc: RobotDescription, out, topics_out=None, table: str = "para
 
         joints = [w.joint for w in desc.wheels]
         signs = [w.sign for w in desc.wheels]
-        atomic_write(topics_out, topic_map_skeleton(joints, signs, robot=desc.name,
+        geometry = {k: desc.params[k] for k in ("r", "l_1", "l_2")}
+        atomic_write(topics_out, topic_map_skeleton(joints, signs, robot=desc.name, geometry=geometry,
                                                     source=f"the wheel joints of {desc.source}"))
