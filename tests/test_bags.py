@@ -668,3 +668,15 @@ stamp = "header"
     back = read_log(tmp_path / "log.csv")
     np.testing.assert_array_equal(back.phi, log.phi)
     assert back.inputs == "none"
+
+
+@pytest.mark.parametrize("keys, want", [
+    ("scale = { a = 2.0, c = 0.5 }\nsigns = { b = -1 }\n", [2.0, -2.0, 1.5, 4.0]),
+    ("counts_per_turn = 100\ngear = 2.5\nsigns = { d = -1 }\n", [x * 2 * math.pi / 250 for x in (1, 2, 3, -4)]),
+    ("counts_per_turn = 100\n", [x * 2 * math.pi / 100 for x in (1, 2, 3, 4)]),
+])
+def test_joint_states_in_counts_or_scaled(tmp_path, small_bag, keys, want):
+    """A joint's position and velocity times its sign and scale, or 2 pi / (counts_per_turn gear) for all."""
+    text = f'[voltage]\n{VOLT}[joints]\ntopic = "/js"\nwheels = {{ a = 1, b = 2, c = 3, d = 4 }}\n{keys}'
+    log = bag_to_log(small_bag, write_map(tmp_path, text))
+    np.testing.assert_allclose(log.phi, [want] * 5, rtol=1e-15, atol=0)
