@@ -204,3 +204,12 @@ def test_robot_command(urdf, tmp_path, capsys):
     assert main(["robot", str(bad), "--out", str(tmp_path / "never.toml")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "3 wheel joints" in err[0] and not (tmp_path / "never.toml").exists()
+
+
+def test_a_base_link_off_the_wheels_centre_is_named(tmp_path):
+    """A base_link at the rear axle: l_1, l_2 are measured from the wheels' centre, and a note says how far."""
+    p = tmp_path / "rear.urdf"
+    p.write_text(description({k: ((x + L1, y), ax, rpy) for k, ((x, y), ax, rpy) in CORNERS.items()}))
+    d = read_urdf(p)
+    assert d.params["l_1"] == pytest.approx(L1, abs=1e-15) and d.params["l_2"] == pytest.approx(L2, abs=1e-15)
+    assert any("off the wheels' centre" in n and str(L1) in n for n in d.notes), d.notes

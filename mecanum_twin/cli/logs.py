@@ -15,10 +15,10 @@ def add_log_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("log",
                               description="Robot logs in the project's CSV format (docs/logs.md).")
     sub = p.add_subparsers(dest="log_command", metavar="ACTION", required=True)
-    c = sub.add_parser("convert", help="a ROS 2 bag (MCAP or sqlite3) to a CSV log through a topic map",
-                       description="Read a ROS 2 bag with rosbags (the 'ros' extra; no ROS installation) through "
-                       "a TOML topic map (docs/logs.md, 'ROS 2 bags') and write the CSV log.")
-    c.add_argument("bag", metavar="BAG", help="the bag's directory (or its .mcap / .db3 file)")
+    c = sub.add_parser("convert", help="a ROS 2 (MCAP or sqlite3) or ROS 1 bag to a CSV log through a topic map",
+                       description="Read a ROS 2 or ROS 1 bag with rosbags (the 'ros' extra; no ROS installation) "
+                       "through a TOML topic map (docs/logs.md, 'ROS bags') and write the CSV log.")
+    c.add_argument("bag", metavar="BAG", help="the ROS 2 bag's directory (or its .mcap / .db3 file), or a ROS 1 .bag")
     c.add_argument("--topics", required=True, metavar="MAP.toml", help="the topic map")
     c.add_argument("--out", required=True, metavar="LOG.csv", help="the CSV log to write")
     c.set_defaults(func=_cmd_convert)

@@ -411,7 +411,7 @@ COMMANDS = {
               "run a grid / Monte Carlo sweep of a scenario on local cores or Ray"),
     "tune": ("mecanum_twin.cli.tune", "add_parser", "tune gains by differential evolution on batches; check them on "
              "held-out paths, the other plant and noise"),
-    "log": ("mecanum_twin.cli.logs", "add_log_parser", "robot logs: convert a ROS 2 bag to the CSV log format"),
+    "log": ("mecanum_twin.cli.logs", "add_log_parser", "robot logs: convert a ROS 2 or ROS 1 bag to the CSV log format"),
     "excite": ("mecanum_twin.cli.logs", "add_excite_parser", "write an identification experiment (a voltage program)"),
     "replay": ("mecanum_twin.cli.logs", "add_replay_parser",
                "replay a log's voltages open loop on a plant and compare"),

@@ -26,18 +26,21 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _cmd_robot(args) -> int:
-    from mecanum_twin.io.files import check_writable
-    from mecanum_twin.robot.urdf import WHEELS, read_urdf, write_robot
+    from mecanum_twin.io.files import atomic_write, check_writable
+    from mecanum_twin.logs.bag import topic_map_skeleton
+    from mecanum_twin.robot.urdf import WHEELS, read_urdf, topic_map_fields, write_robot
 
+    desc = read_urdf(args.urdf)           # a bad file refused before anything is made
     out = Path(args.out)
     topics = Path(args.topics_out) if args.topics_out else out.with_name(f"{out.stem}_topics.toml")
     for path, option in ((out, "--out"), (topics, "--topics-out")):
         try:
+            path.resolve().parent.mkdir(parents=True, exist_ok=True)
             check_writable(path)
         except OSError as exc:
             raise UsageError(f"{option} {path}: cannot write: {exc.strerror or exc}") from None
-    desc = read_urdf(args.urdf)
-    write_robot(desc, out, topics, args.table)
+    write_robot(desc, out, args.table)
+    atomic_write(topics, topic_map_skeleton(**topic_map_fields(desc)))
     print(f"{desc.source}: robot {desc.name!r}, base link {desc.base!r}; wheels as eq. (4)'s rows:")
     for k, w in enumerate(desc.wheels):
         print(f"  {k + 1} {WHEELS[k]:<11} {w.joint}  sign {w.sign:+d}")

@@ -283,7 +283,7 @@ def _describe(name, src, base, wheels, centre, chassis_parts, chassis_links) -> 
     m_1 = sum(p[0] for p in chassis_parts)
     if m_1 > 0:
         params["m_1"] = m_1
-        read["m_1"] = "the inertials of " + ", ".join(chassis_links) + " (the links with a mass but the wheels')"
+        read["m_1"] = "the inertials of " + ", ".join(chassis_links) + " (every link with a mass, the wheels' excepted)"
         J_1 = _about_line(chassis_parts, centre, np.array([0.0, 0.0, 1.0]))
         if J_1 > 0:
             params["J_1"] = J_1
@@ -332,15 +332,14 @@ def params_text(desc: RobotDescription, table: str = "params") -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_robot(desc: RobotDescription, out, topics_out=None, table: str = "params") -> None:
-    """Write ``out`` (the parameters table) and, when given, ``topics_out`` (the topic-map skeleton,
-    :func:`mecanum_twin.logs.bag.topic_map_skeleton`), each atomically."""
+def write_robot(desc: RobotDescription, out, table: str = "params") -> None:
+    """Write ``out``, the parameters table (:func:`params_text`), atomically."""
     atomic_write(out, params_text(desc, table))
-    if topics_out is not None:
-        from mecanum_twin.logs.bag import topic_map_skeleton
 
-        joints = [w.joint for w in desc.wheels]
-        signs = [w.sign for w in desc.wheels]
-        geometry = {k: desc.params[k] for k in ("r", "l_1", "l_2")}
-        atomic_write(topics_out, topic_map_skeleton(joints, signs, robot=desc.name, geometry=geometry,
-                                                    source=f"the wheel joints of {desc.source}"))
+
+def topic_map_fields(desc: RobotDescription) -> dict:
+    """The arguments of :func:`mecanum_twin.logs.bag.topic_map_skeleton` for this robot: its wheel joints in
+    eq. (4)'s order, their signs, its name and the geometry ``r, l_1, l_2`` its twist maps through."""
+    return {"joints": [w.joint for w in desc.wheels], "signs": [w.sign for w in desc.wheels], "robot": desc.name,
+            "source": f"the wheel joints of {desc.source}",
+            "geometry": {k: desc.params[k] for k in ("r", "l_1", "l_2")}}
