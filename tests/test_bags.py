@@ -668,6 +668,8 @@ stamp = "header"
     back = read_log(tmp_path / "log.csv")
     np.testing.assert_array_equal(back.phi, log.phi)
     assert back.inputs == "none"
+    with pytest.raises(LogError, match=r'resample.outputs = "interpolate" without an input'):
+        bag_to_log(path, write_map(tmp_path, text + '[resample]\noutputs = "interpolate"\n', "interp.toml"))
 
 
 @pytest.mark.parametrize("keys, want", [

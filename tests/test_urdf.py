@@ -128,6 +128,10 @@ def test_the_params_table_is_a_scenario_table(urdf, tmp_path):
     assert params.r == WHEEL["r"] and params.l_1 == pytest.approx(L1) and params.m_1 == pytest.approx(12.2)
     assert params.k_a == Params().k_a            # not in a URDF: Table 1's
     assert "not in a URDF: r_e, R_a, k_a" in out.read_text()
+    from mecanum_twin.sim.scenario import read_params_file
+
+    write_robot(read_urdf(urdf), tmp_path / "plant.toml", table="plant_params")   # a --params file
+    assert read_params_file(tmp_path / "plant.toml")[1] == params
 
 
 def test_values_it_cannot_read_are_named_with_the_default(tmp_path):
