@@ -240,7 +240,8 @@ def topic_map_skeleton(joints, signs, robot: str = "", source: str = "", geometr
 
     wheels = ", ".join(f"{key(n)} = {k + 1}" for k, n in enumerate(joints))
     flip = ", ".join(f"{key(n)} = -1" for n, s in zip(joints, signs) if s < 0)
-    return f"""# A topic map (docs/logs.md, "ROS bags") for a ros2_control robot under mecanum_drive_controller{', from ' + source if source else ''}.
+    origin = f"\n# Its wheels: {source}." if source else ""
+    return f"""# A topic map (docs/logs.md, "ROS bags") for a ros2_control robot under mecanum_drive_controller.{origin}
 # The topics are the controller's defaults and common names: edit them to what your robot records.
 [metadata]
 robot = {toml_value(robot or "robot")}
