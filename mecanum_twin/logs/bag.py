@@ -241,11 +241,11 @@ def topic_map_skeleton(joints, signs, robot: str = "", source: str = "", geometr
     wheels = ", ".join(f"{key(n)} = {k + 1}" for k, n in enumerate(joints))
     flip = ", ".join(f"{key(n)} = -1" for n, s in zip(joints, signs) if s < 0)
     origin = f"\n# Its wheels: {source}." if source else ""
+    params = f"\nparams = {toml_value(geometry)}   # the geometry the twist maps through, eq. (4)" if geometry else ""
     return f"""# A topic map (docs/logs.md, "ROS bags") for a ros2_control robot under mecanum_drive_controller.{origin}
 # The topics are the controller's defaults and common names: edit them to what your robot records.
 [metadata]
-robot = {toml_value(robot or "robot")}
-{"params = " + toml_value(geometry) + "   # the geometry the twist maps through, eq. (4)" if geometry else ""}
+robot = {toml_value(robot or "robot")}{params}
 
 [reference]                # geometry_msgs/TwistStamped in base_link -> vx_cmd, vy_cmd, wz_cmd (unchanged)
 topic = "/mecanum_drive_controller/reference"
