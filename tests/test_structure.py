@@ -17,7 +17,7 @@ FLOORS = (
     ("blocks",),
     ("plants",),
     ("sim",),
-    ("logs", "recording"),
+    ("logs", "recording", "robot"),
     ("studies",),
     ("cli",),
     ("__init__",),

@@ -411,12 +411,13 @@ COMMANDS = {
               "run a grid / Monte Carlo sweep of a scenario on local cores or Ray"),
     "tune": ("mecanum_twin.cli.tune", "add_parser", "tune gains by differential evolution on batches; check them on "
              "held-out paths, the other plant and noise"),
-    "log": ("mecanum_twin.cli.logs", "add_log_parser", "robot logs: convert a ROS 2 bag to the CSV log format"),
+    "log": ("mecanum_twin.cli.logs", "add_log_parser", "robot logs: convert a ROS 2 or ROS 1 bag to the CSV log format"),
     "excite": ("mecanum_twin.cli.logs", "add_excite_parser", "write an identification experiment (a voltage program)"),
     "replay": ("mecanum_twin.cli.logs", "add_replay_parser",
                "replay a log's voltages open loop on a plant and compare"),
     "identify": ("mecanum_twin.cli.identify", "add_parser", "fit the plant's parameters to logs, with 95 %% intervals "
                  "and a validation on data the fit never saw"),
+    "robot": ("mecanum_twin.cli.robot", "add_parser", "a four-Mecanum base's URDF as [params] and a topic-map skeleton"),
 }
 
 
