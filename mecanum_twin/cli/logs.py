@@ -94,6 +94,9 @@ def add_replay_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--topics", metavar="MAP.toml", default=None, help="LOG is a ROS 2 bag read through this topic map")
     p.add_argument("--out", default="replay", metavar="DIR", help="output directory (default ./replay)")
     p.add_argument("--rrd", metavar="FILE", default=None, help="also write a Rerun recording")
+    p.add_argument("--kinematic", action="store_true",
+                   help="the kinematic replay instead: the chassis moved by the logged wheel motion (no voltage "
+                        "needed), compared with the logged pose (docs/logs.md, 'Kinematic replay')")
     p.set_defaults(func=_cmd_replay)
     return p
 
@@ -157,6 +160,10 @@ def _cmd_replay(args) -> int:
     from mecanum_twin.io.errors import EXIT_INTERRUPTED, make_out_dir
     from mecanum_twin.logs.replay_plants import replay_plants, write_replay
 
+    if args.kinematic:
+        from mecanum_twin.cli.odometry import replay_kinematic
+
+        return replay_kinematic(args)
     plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
     log = _read_any_log(args.log, args.topics)
     log.require_voltage(str(args.log), "replay")

@@ -417,6 +417,8 @@ COMMANDS = {
                "replay a log's voltages open loop on a plant and compare"),
     "identify": ("mecanum_twin.cli.identify", "add_parser", "fit the plant's parameters to logs, with 95 %% intervals "
                  "and a validation on data the fit never saw"),
+    "odometry": ("mecanum_twin.cli.odometry", "add_parser", "calibrate the odometry from the wheels' encoders and a "
+                 "pose (no voltage needed), checked on a held-out log"),
 }
 
 

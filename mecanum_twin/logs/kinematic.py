@@ -9,7 +9,9 @@ The odometry model (:class:`Odometry`), per interval ``[t_k, t_k+1]`` of the log
 1. the wheel angles ``Phi(t)`` (:func:`wheel_angles`): the logged ``phi``, else the trapezoid integral of the
    logged ``w`` from 0 at each segment's first row; piecewise linear in time;
 2. the encoders' time offset ``tau`` (``time_offset``): the wheels at pose time ``t`` are ``Phi(t + tau)``
-   (a positive ``tau``: the encoders' time stamps lag the pose's), held at a segment's ends;
+   (a positive ``tau``: the encoders' time stamps lag the pose's); a replay predicts only the rows whose
+   ``t + tau`` lies within the segment's encoder data (:func:`known_rows`), the last ``tau`` of a segment (or the
+   first, for a negative ``tau``) is not known;
 3. the per-wheel scale ``s_j`` (``wheel_scale``: wheel ``j`` rolls on a radius ``r s_j``, or its encoder counts
    ``1 / s_j`` times the turns it reports);
 4. the robot-frame increment ``db = k . E^+ (s . dPhi)`` (:func:`body_increments`), with ``E^+ = (E^T E)^-1 E^T``
@@ -25,11 +27,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 
 import numpy as np
 
 from mecanum_twin.io.logfile import Log, LogError
-from mecanum_twin.io.tomlfile import InputError, Option, check_declared
+from mecanum_twin.io.tomlfile import InputError, Option, check_declared, read_toml
 from mecanum_twin.model.kinematics import E_pinv_T, robot_to_world
 from mecanum_twin.model.params import Params
 
@@ -67,6 +70,15 @@ def odometry_from_table(src: str, table: dict | None, params: Params) -> Odometr
     return Odometry(params, **{k: (tuple(v) if isinstance(v, (list, tuple)) else float(v)) for k, v in kw.items()})
 
 
+def read_odometry_file(path, params: Params) -> Odometry:
+    """The odometry of ``params`` and the ``[odometry]`` table of the TOML file at ``path`` (``odometry``
+    writes it; none: the nominal factors; no file: ``Odometry(params)``)."""
+    if path is None:
+        return Odometry(params)
+    raw, _ = read_toml(Path(path), InputError, "params file")
+    return odometry_from_table(str(path), raw.get("odometry"), params)
+
+
 def as_models(odos: Odometry | Sequence[Odometry]) -> tuple[Odometry, ...]:
     """One model or a sequence of them, as a tuple (one is a batch of one)."""
     return (odos,) if isinstance(odos, Odometry) else tuple(odos)
@@ -97,11 +109,18 @@ def wheel_angles(t: np.ndarray, w: np.ndarray | None, phi: np.ndarray | None, se
 
 
 def shifted_angles(t: np.ndarray, Phi: np.ndarray, tau: float) -> np.ndarray:
-    """Step 2: ``Phi(t + tau)`` (N, 4) over one segment's rows (linear between rows, held past its ends)."""
+    """Step 2: ``Phi(t + tau)`` (N, 4) over one segment's rows (linear between rows, held past its ends: only
+    :func:`known_rows` are the wheels')."""
     if tau == 0.0:
         return Phi
     ts = t + tau
     return np.stack([np.interp(ts, t, Phi[:, j]) for j in range(Phi.shape[1])], -1)
+
+
+def known_rows(t: np.ndarray, tau: float) -> np.ndarray:
+    """Which of one segment's rows ``t`` have their wheels known at ``t + tau`` (within ``[t_0, t_end]``)."""
+    ts = t + tau
+    return (ts >= t[0] - 1e-12) & (ts <= t[-1] + 1e-12)
 
 
 def forward_matrix(p: Params) -> np.ndarray:
@@ -134,19 +153,28 @@ def pose_rows(log: Log) -> np.ndarray:
 
 def replay_ideal(log: Log, odos: Odometry | Sequence[Odometry]) -> np.ndarray:
     """The kinematic replay on the ideal model: the poses (B, N, 3) the odometry models give at the log's rows,
-    each segment from its first row with a measured pose (earlier rows NaN)."""
+    each segment from its first row with a measured pose and known wheels (:func:`replay_rows`; other rows NaN)."""
     models = as_models(odos)
-    has = pose_rows(log)
     Phi = wheel_angles(log.t, log.w, log.phi, log.segments)
     out = np.full((len(models), len(log.t), 3), np.nan)
+    for i, odo in enumerate(models):
+        for (a, b), (k0, k1) in zip(log.segments, replay_rows(log, odo.time_offset)):
+            if k1 > k0:
+                dPhi = np.diff(shifted_angles(log.t[a:b], Phi[a:b], odo.time_offset)[k0 - a:k1 - a + 1], axis=0)
+                out[i, k0:k1 + 1] = integrate(log.pose[k0], body_increments(odo, dPhi))
+    return out
+
+
+def replay_rows(log: Log, tau: float) -> list[tuple[int, int]]:
+    """Per segment, the first and the last row a replay predicts: from the first row with a measured pose and known
+    wheels (:func:`known_rows`) to the last with known wheels; ``(0, 0)`` where there is none."""
+    has = pose_rows(log)
+    out = []
     for a, b in log.segments:
-        first = np.flatnonzero(has[a:b])
-        if not first.size:
-            continue
-        k0 = a + int(first[0])
-        for i, odo in enumerate(models):
-            dPhi = np.diff(shifted_angles(log.t[a:b], Phi[a:b], odo.time_offset)[k0 - a:], axis=0)
-            out[i, k0:b] = integrate(log.pose[k0], body_increments(odo, dPhi))
+        known = known_rows(log.t[a:b], tau)
+        start = np.flatnonzero(has[a:b] & known)
+        last = np.flatnonzero(known)
+        out.append((a + int(start[0]), a + int(last[-1])) if start.size else (0, 0))
     return out
 
 

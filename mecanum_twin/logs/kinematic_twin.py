@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from mecanum_twin.io.logfile import Log, LogError
-from mecanum_twin.logs.kinematic import (Odometry, as_models, forward_matrix, pose_rows, shifted_angles,
+from mecanum_twin.logs.kinematic import (Odometry, as_models, forward_matrix, replay_rows, shifted_angles,
                                          wheel_angles)
 from mecanum_twin.model.kinematics import robot_to_world
 from mecanum_twin.plants.mujoco.kernels import quat_yaw, unwrapped
@@ -67,7 +67,6 @@ def replay_twin(log: Log, odos: Odometry | Sequence[Odometry], *, h: float | Non
     ``integration_step``, else the largest step at most :data:`MUJOCO_MAX_STEP` that divides the median row
     interval)."""
     models = as_models(odos)
-    has = pose_rows(log)
     Phi = wheel_angles(log.t, log.w, log.phi, log.segments)
     dt_med = float(np.median(np.diff(log.t)))
     if h is None:
@@ -79,13 +78,11 @@ def replay_twin(log: Log, odos: Odometry | Sequence[Odometry], *, h: float | Non
         m = servo_model(odo.params, h)
         d = mujoco.MjData(m)
         dof = np.array([m.jnt_dofadr[m.joint(f"wheel{j}").id] for j in range(1, 5)])
-        for a, b in log.segments:
-            first = np.flatnonzero(has[a:b])
-            if not first.size or b - (a + int(first[0])) < 2:
+        for (a, b), (k0, k1) in zip(log.segments, replay_rows(log, odo.time_offset)):
+            if k1 <= k0:
                 continue
-            k0 = a + int(first[0])
-            t = log.t[k0:b]
-            dPhi = np.diff(shifted_angles(log.t[a:b], Phi[a:b], odo.time_offset)[k0 - a:], axis=0)
+            t = log.t[k0:k1 + 1]
+            dPhi = np.diff(shifted_angles(log.t[a:b], Phi[a:b], odo.time_offset)[k0 - a:k1 - a + 1], axis=0)
             steps = np.maximum(1, np.round(np.diff(t) / h).astype(int))
             setpoint = dPhi * np.asarray(odo.wheel_scale) / (steps * h)[:, None]
             q0 = log.pose[k0]

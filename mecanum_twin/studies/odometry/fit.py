@@ -3,7 +3,7 @@
 ``scipy.optimize.least_squares``.
 
 The residual: the pose's motion over windows of ``window`` seconds (starting every half window, within a
-segment, from one pose sample to the last one at most ``window`` later), each window's measured increment
+segment and ``max_offset`` clear of its ends, from one pose sample to the last one at most ``window`` later), each window's measured increment
 against the odometry's, both in the robot frame at the window's start: ``(dx_c, dy_c, L dtheta)`` with ``L``
 the nominal ``l_1 + l_2`` (a heading in metres at the wheels). The odometry's increment is read off one
 integration of the whole segment from the origin (:func:`~mecanum_twin.logs.kinematic.integrate`; a rotation
@@ -40,12 +40,14 @@ WINDOW_S = 1.0          # [s] the residual's window (module doc)
 MAX_OFFSET_S = 0.5      # [s] the time offset searched within +- this
 
 
-def windows(log: Log, window: float) -> list[np.ndarray]:
-    """Per segment, the (n, 2) rows (start, end) of the residual's windows (module doc)."""
+def windows(log: Log, window: float, margin: float = 0.0) -> list[np.ndarray]:
+    """Per segment, the (n, 2) rows (start, end) of the residual's windows (module doc), ``margin`` [s] clear of
+    the segment's ends (the encoders' data at ``t + time_offset`` known for every offset searched)."""
     has = pose_rows(log)
     out = []
     for a, b in log.segments:
-        rows = a + np.flatnonzero(has[a:b])
+        inner = (log.t[a:b] >= log.t[a] + margin) & (log.t[a:b] <= log.t[b - 1] - margin)
+        rows = a + np.flatnonzero(has[a:b] & inner)
         t = log.t[rows]
         if len(rows) < 2:
             out.append(np.zeros((0, 2), int))
@@ -87,42 +89,38 @@ def predicted_increments(log: Log, Phi: np.ndarray, odo: Odometry, wins: list[np
 
 
 def cross_correlation_offset(log: Log, Phi: np.ndarray, nominal: Params, max_offset: float = MAX_OFFSET_S) -> float:
-    """The encoders' time offset [s] at the peak of the cross-correlation of the pose's velocity with the wheels'
-    (eq. 4's forward kinematics of the nominal geometry, turned to the world by the measured heading), summed
-    over x, y and ``L omega``, on a uniform grid of the median row interval (the peak refined by a parabola
-    through its neighbours). Positive: the encoders lag."""
-    from scipy.signal import correlate, correlation_lags
-
+    """The encoders' time offset [s] at the peak of the cross-correlation of the wheels' velocity with the pose's,
+    summed over x, y and ``L omega``: the wheels' through eq. (4)'s forward kinematics of the nominal geometry,
+    turned to the world by the measured heading; on a uniform grid of the median row interval, the pose's rows the
+    same for every lag (the grid less ``max_offset`` at each end). Each lag's correlation is normalized by the
+    wheels' energy over the rows it takes (the correlation coefficient, which is largest where the two agree up to
+    a scale; the raw sum is not, where the motion's energy changes near the ends), to the grid's resolution (the fit
+    refines it). Positive: the encoders lag."""
     has = pose_rows(log)
     dt = float(np.median(np.diff(log.t)))
     L = nominal.l_1 + nominal.l_2
     nlag = int(math.ceil(max_offset / dt))
-    total = np.zeros(2 * nlag + 1)
+    num, energy = np.zeros(2 * nlag + 1), np.zeros(2 * nlag + 1)
     for a, b in log.segments:
         rows = a + np.flatnonzero(has[a:b])
-        if len(rows) < 4 * nlag + 8:
+        if len(rows) < 2 or log.t[rows[-1]] - log.t[rows[0]] < 4 * max_offset + 8 * dt:
             continue
         grid = np.arange(log.t[rows[0]], log.t[rows[-1]], dt)
         pose = np.column_stack([np.interp(grid, log.t[rows], log.pose[rows, j]) for j in range(3)])
         phi = np.column_stack([np.interp(grid, log.t[a:b], Phi[a:b, j]) for j in range(4)])
-        v_pose = np.gradient(pose, dt, axis=0)
-        v_body = np.gradient(phi, dt, axis=0) @ forward_matrix(nominal).T
-        v_wheel = robot_to_world(pose[:, 2], v_body)
-        for j, s in enumerate((1.0, 1.0, L)):
-            x, y = s * (v_wheel[:, j] - v_wheel[:, j].mean()), s * (v_pose[:, j] - v_pose[:, j].mean())
-            c = correlate(x, y, mode="full")
-            lags = correlation_lags(len(x), len(y), mode="full")
-            keep = np.abs(lags) <= nlag
-            total += c[keep]
-    if not np.any(total):
+        v_pose = np.gradient(pose, dt, axis=0) * [1.0, 1.0, L]
+        v_wheel = robot_to_world(pose[:, 2], np.gradient(phi, dt, axis=0) @ forward_matrix(nominal).T) * [1.0, 1.0, L]
+        v_pose -= v_pose.mean(axis=0)
+        v_wheel -= v_wheel.mean(axis=0)
+        n = len(grid)
+        ref = v_pose[nlag:n - nlag]
+        for k, lag in enumerate(range(-nlag, nlag + 1)):   # the wheels at t + lag dt against the pose at t
+            x = v_wheel[nlag + lag:n - nlag + lag]
+            num[k] += float(np.sum(x * ref))
+            energy[k] += float(np.sum(x * x))
+    if not np.all(energy > 0):
         return 0.0
-    k = int(np.argmax(total))
-    shift = 0.0
-    if 0 < k < len(total) - 1:
-        y0, y1, y2 = total[k - 1], total[k], total[k + 1]
-        den = y0 - 2 * y1 + y2
-        shift = 0.5 * (y0 - y2) / den if den else 0.0
-    return (k - nlag + shift) * dt
+    return (int(np.argmax(num / np.sqrt(energy))) - nlag) * dt
 
 
 @dataclass
@@ -173,7 +171,7 @@ def calibrate(log: Log, nominal: Params, what: tuple = FULL, *, window: float = 
     if what not in (FULL, PLAIN):
         raise ValueError(f"what: {what!r}; allowed: FULL or PLAIN")
     Phi = wheel_angles(log.t, log.w, log.phi, log.segments)
-    wins = windows(log, window)
+    wins = windows(log, window, max_offset)
     n = sum(len(w) for w in wins)
     k = 2 if what == PLAIN else 7
     if 3 * n < 2 * k:
@@ -205,12 +203,12 @@ def calibrate(log: Log, nominal: Params, what: tuple = FULL, *, window: float = 
     return Fit(_model(nominal, what, res.x), what, rms, int(res.nfev), wall, offset0, n)
 
 
-def slip_figures(log: Log, odo: Odometry, window: float = WINDOW_S) -> dict:
+def slip_figures(log: Log, odo: Odometry, window: float = WINDOW_S, margin: float = MAX_OFFSET_S) -> dict:
     """Per robot-frame direction (``x_c``, ``y_c``, rotation), the ratio of the motion the pose measured to the
     motion the odometry ``odo`` gives (least squares through the origin over the windows of the residual):
     below 1, the chassis moved less than its wheels say (slip)."""
     Phi = wheel_angles(log.t, log.w, log.phi, log.segments)
-    wins = windows(log, window)
+    wins = windows(log, window, margin)
     meas, pred = measured_increments(log, wins), predicted_increments(log, Phi, odo, wins)
     out = {}
     for j, name in enumerate(("x_c", "y_c", "rotation")):
