@@ -161,9 +161,7 @@ def _cmd_replay(args) -> int:
     from mecanum_twin.logs.replay_plants import replay_plants, write_replay
 
     if args.kinematic:
-        from mecanum_twin.cli.odometry import replay_kinematic
-
-        return replay_kinematic(args)
+        return _replay_kinematic(args)
     plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
     log = _read_any_log(args.log, args.topics)
     log.require_voltage(str(args.log), "replay")
@@ -200,3 +198,25 @@ def _cmd_replay(args) -> int:
         print(f"  {name}: RMS error {cells}" + (f"; end-of-piece drift max {max(drift):.3g} m" if drift else ""))
     print(f"wrote {', '.join(map(str, paths))}" + (" (interrupted: partial)" if interrupted else ""))
     return EXIT_INTERRUPTED if interrupted else EXIT_OK
+
+
+def _replay_kinematic(args) -> int:
+    """``replay LOG --kinematic``: the odometry of the log's own parameters, then ``--params FILE``'s
+    ``[plant_params]`` and ``[odometry]`` tables, then ``--set plant_params.*``."""
+    from mecanum_twin.io.errors import make_out_dir, require_plant
+    from mecanum_twin.logs.kinematic import read_odometry_file
+    from mecanum_twin.logs.kinematic_replay import kinematic_replay, summary_lines, write_kinematic
+
+    if args.segment is not None or args.rrd is not None:
+        raise UsageError("--kinematic: --segment and --rrd are the voltage replay's; allowed: without them")
+    plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
+    log = _read_any_log(args.log, args.topics)
+    odo = read_odometry_file(args.params, replay_settings(log, args.params, args.set, plants)[0])
+    if "mujoco" in plants:
+        require_plant("mujoco", "--plant")
+    out = make_out_dir(args.out)
+    done = kinematic_replay(log, odo, plants)
+    report, paths = write_kinematic(out, log, odo, done, str(args.log))
+    print("\n".join(summary_lines(report, plants)))
+    print(f"wrote {', '.join(map(str, paths))}")
+    return EXIT_OK

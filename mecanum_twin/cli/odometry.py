@@ -1,7 +1,7 @@
-"""``mecanum-twin odometry`` (the odometry calibration of a log of the wheels' encoders and an external pose) and
-``mecanum-twin replay LOG --kinematic`` (the kinematic replay): argument parsing and printing only; the work is
-:mod:`mecanum_twin.studies.odometry` and :mod:`mecanum_twin.logs.kinematic` (docs/calibration.md, "Odometry from
-encoders and a pose"; docs/logs.md, "Kinematic replay"). Bad input is one line, exit 2, nothing written."""
+"""``mecanum-twin odometry`` (the odometry calibration of a log of the wheels' encoders and an external pose):
+argument parsing and printing only; the work is :mod:`mecanum_twin.studies.odometry` (docs/calibration.md,
+"Odometry from encoders and a pose"). Bad input is one line, exit 2, nothing written. The kinematic replay is the
+replay command's ``--kinematic`` (:mod:`mecanum_twin.cli.logs`)."""
 from __future__ import annotations
 
 import argparse
@@ -83,36 +83,4 @@ def _cmd_odometry(args) -> int:
         print(f"  nominal / full: RMS {t['rms_ratio_nominal_over_full']:.3g}x, end {t['end_ratio_nominal_over_full']:.3g}x "
               f"(target >= {t['ratio_required']:g}x); full no worse than plain: {t['full_at_most_plain']}")
     print(f"wrote {', '.join(map(str, paths))}")
-    return EXIT_OK
-
-
-def replay_kinematic(args) -> int:
-    """``replay LOG --kinematic`` (the replay command's options): the odometry of the log's own parameters, then
-    ``--params FILE``'s ``[plant_params]`` and ``[odometry]`` tables, then ``--set plant_params.*``; writes
-    kinematic.json and kinematic.csv."""
-    from mecanum_twin.cli.logs import replay_settings
-    from mecanum_twin.io.errors import make_out_dir, require_plant
-    from mecanum_twin.io.files import atomic_write, float_table_csv, write_json
-    from mecanum_twin.logs.kinematic import kinematic_replay, read_odometry_file, replay_report
-
-    if args.segment is not None or args.rrd is not None:
-        raise UsageError("--kinematic: --segment and --rrd are for the voltage replay; allowed: without them")
-    plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
-    log = _read(args.log, args.topics)
-    params, _ = replay_settings(log, args.params, args.set, plants)
-    odo = read_odometry_file(args.params, params)
-    if "mujoco" in plants:
-        require_plant("mujoco", "--plant")
-    out = make_out_dir(args.out)
-    done = kinematic_replay(log, odo, plants)
-    report, header, table = replay_report(log, odo, done, str(args.log))
-    atomic_write(out / "kinematic.csv", float_table_csv(header, table))
-    write_json(out / "kinematic.json", report)
-    print(f"replayed {args.log} kinematically: {len(log.t)} rows, {len(log.segments)} segment(s), the wheels' "
-          f"{report['replay']['wheels']} through eq. (4)'s forward kinematics from the first measured pose")
-    for name in done:
-        e = report[name]
-        print(f"  {name}: position error RMS {e['position_rms']:.4g} m, at the end {e['position_end']:.4g} m; "
-              f"heading RMS {e['heading_rms']:.4g} rad, at the end {e['heading_end']:.4g} rad")
-    print(f"wrote {out / 'kinematic.json'}, {out / 'kinematic.csv'}")
     return EXIT_OK

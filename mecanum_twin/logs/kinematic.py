@@ -18,7 +18,10 @@ The odometry model (:class:`Odometry`), per interval ``[t_k, t_k+1]`` of the log
    the left inverse of eq. (4)'s ``E`` (:func:`mecanum_twin.model.kinematics.E_pinv_T`, transposed) and ``k``
    the slip factors per robot-frame direction (``slip``: ``x_c``, ``y_c``, rotation);
 5. heading ``theta_k+1 = theta_k + db_theta``, position ``p_k+1 = p_k + R(theta_k + db_theta / 2) (db_x, db_y)``
-   (eq. 1's ``R`` at the interval's mid heading: second order in the step) (:func:`integrate`).
+   (eq. 1's ``R`` at the interval's mid heading: second order in the step) (:func:`integrate`);
+6. a replay starts each segment from the pose that best fits the measured poses of its first :data:`START_S`
+   seconds through the odometry's own motion (:func:`start_pose`): one sample's noise would otherwise set the
+   heading of the whole replay.
 
 Everything is batched over a leading axis of odometry models (one model is a batch of one).
 """
@@ -35,6 +38,8 @@ from mecanum_twin.io.logfile import Log, LogError
 from mecanum_twin.io.tomlfile import InputError, Option, check_declared, read_toml
 from mecanum_twin.model.kinematics import E_pinv_T, robot_to_world
 from mecanum_twin.model.params import Params
+
+START_S = 0.5   # [s] the measured poses a replay's start pose is fitted to (start_pose)
 
 # The odometry's own factors beyond Params' r, l_1, l_2 (a calibrated file's [odometry] table, docs/logs.md)
 ODOMETRY_OPTIONS = {
@@ -161,8 +166,33 @@ def replay_ideal(log: Log, odos: Odometry | Sequence[Odometry]) -> np.ndarray:
         for (a, b), (k0, k1) in zip(log.segments, replay_rows(log, odo.time_offset)):
             if k1 > k0:
                 dPhi = np.diff(shifted_angles(log.t[a:b], Phi[a:b], odo.time_offset)[k0 - a:k1 - a + 1], axis=0)
-                out[i, k0:k1 + 1] = integrate(log.pose[k0], body_increments(odo, dPhi))
+                rel = integrate(np.zeros(3), body_increments(odo, dPhi))
+                out[i, k0:k1 + 1] = placed(start_pose(log, k0, rel), rel)
     return out
+
+
+def placed(q0: np.ndarray, rel: np.ndarray) -> np.ndarray:
+    """Poses ``rel`` (n, 3), integrated from the origin at heading 0 (:func:`integrate`), moved to start at ``q0``:
+    ``theta = theta_0 + theta_rel``, ``p = p_0 + Rot_z(theta_0) p_rel`` (what :func:`integrate` from ``q0`` gives:
+    eq. (1)'s ``R`` is a rotation)."""
+    c, s = math.cos(q0[2]), math.sin(q0[2])
+    x, y = rel[:, 0], rel[:, 1]
+    return np.column_stack([q0[0] + c * x - s * y, q0[1] + s * x + c * y, q0[2] + rel[:, 2]])
+
+
+def start_pose(log: Log, k0: int, rel: np.ndarray, seconds: float | None = None) -> np.ndarray:
+    """The replay's start pose at row ``k0``: the pose that, moved by the odometry's own motion ``rel`` (rows ``k0``
+    on, from the origin), best fits (least squares) the measured poses of the rows within ``seconds`` (default
+    :data:`START_S`) of ``k0``: their noise averaged, where one sample's heading noise alone would turn the whole
+    replay. ``theta_0`` the mean of ``theta_k - theta_rel,k``, then ``p_0`` the mean of ``p_k - Rot_z(theta_0)
+    p_rel,k``."""
+    span = START_S if seconds is None else seconds
+    n = int(np.searchsorted(log.t, log.t[k0] + span, side="right")) - k0
+    rows = np.flatnonzero(pose_rows(log)[k0:k0 + min(n, len(rel))])
+    meas, r = log.pose[k0 + rows], rel[rows]
+    th0 = float(np.mean(meas[:, 2] - r[:, 2]))
+    moved = placed(np.array([0.0, 0.0, th0]), r)
+    return np.array([*np.mean(meas[:, :2] - moved[:, :2], axis=0), th0])
 
 
 def replay_rows(log: Log, tau: float) -> list[tuple[int, int]]:
@@ -208,30 +238,3 @@ def pose_errors(log: Log, pred: np.ndarray) -> dict:
 
 def _rms(v) -> float:
     return float(math.sqrt(np.mean(np.square(v))))
-
-
-def kinematic_replay(log: Log, odo: Odometry, plants: Sequence[str], **twin) -> dict:
-    """The kinematic replay on each of ``plants`` (``"ideal"``, ``"mujoco"``: :func:`.kinematic_twin.replay_twin`
-    with ``twin``'s options): plant -> ``{"pose": (N, 3), "errors": pose_errors}``."""
-    out = {}
-    for name in plants:
-        if name == "ideal":
-            pose = replay_ideal(log, odo)[0]
-        else:
-            from mecanum_twin.logs.kinematic_twin import replay_twin   # mujoco: only when asked for
-            pose = replay_twin(log, odo, **twin)[0]
-        out[name] = {"pose": pose, "errors": pose_errors(log, pose)}
-    return out
-
-
-def replay_report(log: Log, odo: Odometry, done: dict, source: str) -> tuple[dict, list[str], np.ndarray]:
-    """kinematic.json's content, and kinematic.csv's header and table (t, the logged pose, each plant's)."""
-    report = {"replay": {"log": source, "kind": "kinematic", "rows": len(log.t), "segments": len(log.segments),
-                         "wheels": "phi" if log.phi is not None else "w",
-                         "odometry": {"r": odo.params.r, "l_1 + l_2": odo.params.l_1 + odo.params.l_2,
-                                      **{k: (list(v) if isinstance(v, tuple) else v)
-                                         for k, v in odo.factors().items()}}},
-              **{name: d["errors"] for name, d in done.items()}}
-    header = ["t", "x", "y", "theta"] + [f"{name}_{c}" for name in done for c in ("x", "y", "theta")]
-    table = np.column_stack([log.t, log.pose] + [d["pose"] for d in done.values()])
-    return report, header, table

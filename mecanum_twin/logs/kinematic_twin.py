@@ -21,8 +21,8 @@ import mujoco
 import numpy as np
 
 from mecanum_twin.io.logfile import Log, LogError
-from mecanum_twin.logs.kinematic import (Odometry, as_models, forward_matrix, replay_rows, shifted_angles,
-                                         wheel_angles)
+from mecanum_twin.logs.kinematic import (Odometry, as_models, body_increments, forward_matrix, integrate,
+                                         replay_rows, shifted_angles, start_pose, wheel_angles)
 from mecanum_twin.model.kinematics import robot_to_world
 from mecanum_twin.plants.mujoco.kernels import quat_yaw, unwrapped
 from mecanum_twin.plants.mujoco.model import build_scene_spec
@@ -85,7 +85,7 @@ def replay_twin(log: Log, odos: Odometry | Sequence[Odometry], *, h: float | Non
             dPhi = np.diff(shifted_angles(log.t[a:b], Phi[a:b], odo.time_offset)[k0 - a:k1 - a + 1], axis=0)
             steps = np.maximum(1, np.round(np.diff(t) / h).astype(int))
             setpoint = dPhi * np.asarray(odo.wheel_scale) / (steps * h)[:, None]
-            q0 = log.pose[k0]
+            q0 = start_pose(log, k0, integrate(np.zeros(3), body_increments(odo, dPhi)))
             _place(m, d, q0, dof)
             v0 = forward_matrix(odo.params) @ setpoint[0]       # the robot-frame twist of the first speeds
             d.qvel[0:2] = robot_to_world(q0[2], v0)[:2]

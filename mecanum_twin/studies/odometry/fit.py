@@ -37,6 +37,7 @@ from mecanum_twin.model.params import Params
 FULL = ("wheel_radii", "sum_l", "time_offset", "lateral_slip")
 PLAIN = ("r", "sum_l")
 WINDOW_S = 1.0          # [s] the residual's window (module doc)
+STRIDE = 0.5            # windows start every STRIDE * window (half overlapping)
 MAX_OFFSET_S = 0.5      # [s] the time offset searched within +- this
 
 
@@ -57,7 +58,7 @@ def windows(log: Log, window: float, margin: float = 0.0) -> list[np.ndarray]:
             end = int(np.searchsorted(t, t[start] + window * (1 + 1e-9), side="right")) - 1
             if end > start:
                 pairs.append((rows[start], rows[end]))
-            nxt = int(np.searchsorted(t, t[start] + 0.5 * window * (1 - 1e-9)))
+            nxt = int(np.searchsorted(t, t[start] + STRIDE * window * (1 - 1e-9)))
             start = max(nxt, start + 1)
         out.append(np.array(pairs, int).reshape(-1, 2))
     return out
