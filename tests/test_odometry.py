@@ -157,6 +157,10 @@ def test_bad_input_is_one_line(tmp_path, capsys):
         err = capsys.readouterr().err
         assert what in err and len(err.strip().splitlines()) == 1
         assert not (tmp_path / name / "odometry.toml").exists()
+    write_log(tmp_path / "short.csv", _log(Odometry(NOMINAL), seconds=1.0))
+    assert main(["odometry", str(tmp_path / "short.csv"), "--out", str(tmp_path / "short")]) == 2
+    err = capsys.readouterr().err
+    assert "window(s)" in err and len(err.strip().splitlines()) == 1
     (tmp_path / "bad.toml").write_text("[plant_params]\nr = 0.05\n[odometry]\nslip = [1.0, 2.0]\n")
     write_log(tmp_path / "ok.csv", _log(Odometry(NOMINAL), seconds=3.0))
     assert main(["replay", str(tmp_path / "ok.csv"), "--kinematic", "--plant", "ideal", "--params",
