@@ -91,6 +91,18 @@ def test_replay_reproduces_its_own_motion_and_a_batch_is_each_alone():
     assert seg["path_length"] > 0 and seg["position_end"] == e_nom["position_end"]
 
 
+def test_each_segment_is_replayed_from_its_own_start_and_reported():
+    a, b = _log(Odometry(NOMINAL), seconds=3.0), _log(Odometry(NOMINAL), seconds=3.0, q0=(1.0, 1.0, 0.0), k=1)
+    log = Log(np.concatenate([a.t, b.t + 5.0]), phi=np.concatenate([a.phi, b.phi + 7.0]),
+              pose=np.concatenate([a.pose, b.pose]))
+    assert len(log.segments) == 2
+    pred = replay_ideal(log, Odometry(NOMINAL))[0]
+    e = pose_errors(log, pred)
+    assert [s["rows"] for s in e["segments"]] == [[0, len(a.t)], [len(a.t), len(log.t)]]
+    assert e["position_rms"] < 2e-5 and np.allclose(pred[len(a.t)], b.pose[0], atol=1e-9)
+    assert e["position_end"] == pytest.approx(math.sqrt(np.mean([s["position_end"] ** 2 for s in e["segments"]])))
+
+
 def test_wheel_angles_from_speeds_are_the_trapezoid_of_each_segment():
     t = np.array([0.0, 0.1, 0.2, 1.0, 1.1])
     w = np.tile(np.array([[1.0], [3.0], [5.0], [2.0], [4.0]]), (1, 4))
