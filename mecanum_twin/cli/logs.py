@@ -97,6 +97,9 @@ def add_replay_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--topics", metavar="MAP.toml", default=None, help="LOG is a ROS 2 bag read through this topic map")
     p.add_argument("--out", default="replay", metavar="DIR", help="output directory (default ./replay)")
     p.add_argument("--rrd", metavar="FILE", default=None, help="also write a Rerun recording")
+    p.add_argument("--kinematic", action="store_true",
+                   help="the kinematic replay instead: the chassis moved by the logged wheel motion (no voltage "
+                        "needed), compared with the logged pose (docs/logs.md, 'Kinematic replay')")
     p.set_defaults(func=_cmd_replay)
     return p
 
@@ -124,6 +127,8 @@ def _cmd_replay(args) -> int:
     from mecanum_twin.io.errors import EXIT_INTERRUPTED, make_out_dir
     from mecanum_twin.logs.replay_plants import replay_plants, write_replay
 
+    if args.kinematic:
+        return _replay_kinematic(args)
     plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
     from mecanum_twin.logs.param_sources import replay_settings
     from mecanum_twin.logs.setup import log_setup
@@ -166,3 +171,25 @@ def _cmd_replay(args) -> int:
         print(f"  {name}: RMS error {cells}" + (f"; end-of-piece drift max {max(drift):.3g} m" if drift else ""))
     print(f"wrote {', '.join(map(str, paths))}" + (" (interrupted: partial)" if interrupted else ""))
     return EXIT_INTERRUPTED if interrupted else EXIT_OK
+
+
+def _replay_kinematic(args) -> int:
+    """``replay LOG --kinematic``: the odometry of the log's own parameters, then ``--params FILE``'s
+    ``[plant_params]`` and ``[odometry]`` tables, then ``--set plant_params.*``."""
+    from mecanum_twin.io.errors import make_out_dir, require_plant
+    from mecanum_twin.logs.kinematic import read_odometry_file
+    from mecanum_twin.logs.kinematic_replay import kinematic_replay, summary_lines, write_kinematic
+
+    if args.segment is not None or args.rrd is not None:
+        raise UsageError("--kinematic: --segment and --rrd are the voltage replay's; allowed: without them")
+    plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
+    log = _read_any_log(args.log, args.topics)
+    odo = read_odometry_file(args.params, replay_settings(log, args.params, args.set, plants)[0])
+    if "mujoco" in plants:
+        require_plant("mujoco", "--plant")
+    out = make_out_dir(args.out)
+    done = kinematic_replay(log, odo, plants)
+    report, paths = write_kinematic(out, log, odo, done, str(args.log))
+    print("\n".join(summary_lines(report, plants)))
+    print(f"wrote {', '.join(map(str, paths))}")
+    return EXIT_OK

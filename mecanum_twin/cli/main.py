@@ -418,6 +418,8 @@ COMMANDS = {
     "identify": ("mecanum_twin.cli.identify", "add_parser", "fit the plant's parameters to logs, with 95 %% intervals "
                  "and a validation on data the fit never saw"),
     "robot": ("mecanum_twin.cli.robot", "add_parser", "a four-Mecanum base's URDF as [params] and a topic-map skeleton"),
+    "odometry": ("mecanum_twin.cli.odometry", "add_parser", "calibrate the odometry from the wheels' encoders and a "
+                 "pose (no voltage needed), checked on a held-out log"),
 }
 
 
