@@ -174,17 +174,22 @@ def _cmd_replay(args) -> int:
 
 
 def _replay_kinematic(args) -> int:
-    """``replay LOG --kinematic``: the odometry of the log's own parameters, then ``--params FILE``'s
-    ``[plant_params]`` and ``[odometry]`` tables, then ``--set plant_params.*``."""
+    """``replay LOG --kinematic``: the parameters by replay's one rule (``Params()``'s defaults, each ``--params``
+    source in order, then ``--set plant_params.*``) and the ``[odometry]`` table of the last ``--params`` file."""
     from mecanum_twin.io.errors import make_out_dir, require_plant
     from mecanum_twin.logs.kinematic import read_odometry_file
     from mecanum_twin.logs.kinematic_replay import kinematic_replay, summary_lines, write_kinematic
+    from mecanum_twin.logs.param_sources import replay_settings
+    from mecanum_twin.logs.setup import log_setup
 
     if args.segment is not None or args.rrd is not None:
         raise UsageError("--kinematic: --segment and --rrd are the voltage replay's; allowed: without them")
     plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
     log = _read_any_log(args.log, args.topics)
-    odo = read_odometry_file(args.params, replay_settings(log, args.params, args.set, plants)[0])
+    sources, _ = replay_settings(log_setup(log), args.params, args.set, plants, str(args.log))
+    print(sources.line())
+    files = [src for src in args.params if src != "log"]
+    odo = read_odometry_file(files[-1] if files else None, sources.params)
     if "mujoco" in plants:
         require_plant("mujoco", "--plant")
     out = make_out_dir(args.out)
