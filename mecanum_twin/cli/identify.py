@@ -162,7 +162,7 @@ def report_md(res, logs: list[str], validate: list[str], fit_file: str, plant: s
 
 
 def _cmd_identify(args) -> int:
-    from mecanum_twin.io.errors import make_out_dir, require_plant
+    from mecanum_twin.io.errors import make_out_dir
     from mecanum_twin.io.files import atomic_write, write_json
     from mecanum_twin.cli.logs import _read_any_log
     from mecanum_twin.io.logfile import LogError
@@ -174,6 +174,7 @@ def _cmd_identify(args) -> int:
     base = _nominal(args.params)
     spec = load_fit(args.fit, base, plant=args.plant)
     if spec.plant == "mujoco":
+        from mecanum_twin.plants import require_plant  # noqa: PLC0415  (--help imports no plant)
         require_plant("mujoco", "--plant")
 
     def read(path):

@@ -138,7 +138,7 @@ def _cmd_replay(args) -> int:
     setup = log_setup(log)
     sources, options = replay_settings(setup, args.params, args.set, plants, str(args.log))
     if "mujoco" in plants:
-        from mecanum_twin.io.errors import require_plant
+        from mecanum_twin.plants import require_plant
 
         require_plant("mujoco", "--plant")
     out = make_out_dir(args.out)
@@ -176,7 +176,7 @@ def _cmd_replay(args) -> int:
 def _replay_kinematic(args) -> int:
     """``replay LOG --kinematic``: the parameters by replay's one rule (``Params()``'s defaults, each ``--params``
     source in order, then ``--set plant_params.*``) and the ``[odometry]`` table of the last ``--params`` file."""
-    from mecanum_twin.io.errors import make_out_dir, require_plant
+    from mecanum_twin.io.errors import make_out_dir
     from mecanum_twin.logs.kinematic import read_odometry_file
     from mecanum_twin.logs.kinematic_replay import kinematic_replay, summary_lines, write_kinematic
     from mecanum_twin.logs.param_sources import replay_settings
@@ -191,6 +191,7 @@ def _replay_kinematic(args) -> int:
     files = [src for src in args.params if src != "log"]
     odo = read_odometry_file(files[-1] if files else None, sources.params)
     if "mujoco" in plants:
+        from mecanum_twin.plants import require_plant  # noqa: PLC0415  (--help imports no plant)
         require_plant("mujoco", "--plant")
     out = make_out_dir(args.out)
     done = kinematic_replay(log, odo, plants)

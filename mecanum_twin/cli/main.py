@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from mecanum_twin.io.errors import (EXIT_INCOMPLETE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, check_choice, count_arg,
-    make_out_dir, parse_list, report_error, require_plant, warn)
+    make_out_dir, parse_list, report_error, warn)
 from mecanum_twin.io.progress import ProgressBar
 
 if TYPE_CHECKING:
@@ -189,6 +189,7 @@ def _cmd_run(args) -> int:
     if args.plant is not None:
         check_choice("--plant", args.plant, PLANTS)
     sc = _load(args, method=args.method, plant=args.plant)
+    from mecanum_twin.plants import require_plant  # noqa: PLC0415  (--help imports no plant)
     require_plant(sc.plant, "--plant mujoco" if args.plant else f"{sc.source}: plant")
     if args.view and sc.plant != "mujoco":
         raise UsageError("--view: needs the MuJoCo plant (--plant mujoco); the ideal model has no 3-D scene")
@@ -286,6 +287,7 @@ def _cmd_compare(args) -> int:
     plants = parse_list("--plants", args.plants, PLANTS) if args.plants is not None else None
     base = _load(args)                               # validates the file and --set once, up front
     plants = plants or [base.plant]
+    from mecanum_twin.plants import require_plant  # noqa: PLC0415  (--help imports no plant)
     for pl in plants:
         require_plant(pl, f"--plants {pl}" if args.plants else f"{base.source}: plant")
     rec = _recording("--rrd") if args.rrd else None

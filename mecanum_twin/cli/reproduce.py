@@ -26,11 +26,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mecanum_twin.sim import outputs
-from mecanum_twin.io.errors import (EXIT_INCOMPLETE, EXIT_OK, PROG, count_arg, make_out_dir, parse_list, require_plant,
+from mecanum_twin.io.errors import (EXIT_INCOMPLETE, EXIT_OK, PROG, count_arg, make_out_dir, parse_list,
     seconds_arg)
 from mecanum_twin.io.errors import report_error as _error
 from mecanum_twin.sim.runner import run_cases
-from mecanum_twin.plants import PLANTS
+from mecanum_twin.plants import PLANTS, require_plant
 from mecanum_twin.io.progress import ProgressBar
 from mecanum_twin.studies.reproduction.cases import (LOAD_PAIR, MATRIX_METHODS, PATHS, SCENARIO_DIR, add_load_effects,
     build_cases, cost_order, duration_overrides, load_study_case, case_row)

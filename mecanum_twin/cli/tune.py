@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from mecanum_twin.io.files import dumps_json
-from mecanum_twin.plants import PLANTS
+from mecanum_twin.plants import PLANTS, require_plant
 from mecanum_twin.sim.scenario import ScenarioError, load_scenario
 from mecanum_twin.studies.tune import checks as checks_mod
 from mecanum_twin.studies.tune import report
@@ -28,7 +28,7 @@ from mecanum_twin.studies.tune.objective import describe
 from mecanum_twin.studies.tune.search import Evaluator, run_search
 from mecanum_twin.studies.tune.spec import TuneError, TuneSpec, load_tune, run_overrides
 
-from mecanum_twin.io.errors import (EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, count_arg, make_out_dir, require_plant,
+from mecanum_twin.io.errors import (EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, count_arg, make_out_dir,
     seconds_arg)
 from mecanum_twin.io.errors import report_error as _error
 from mecanum_twin.sim.runner import BackendError, add_backend_options, add_max_runs_option, check_backend, max_runs_kwargs

@@ -6,7 +6,6 @@ allowed>``, no traceback, exit status 2.
 from __future__ import annotations
 
 import argparse
-import importlib
 import math
 import sys
 from pathlib import Path
@@ -104,16 +103,6 @@ def choice_arg(allowed):
         return text
     parse.__name__ = "choice"
     return parse
-
-
-def require_plant(plant: str, option: str) -> None:
-    """Fail before running if the plant's module cannot be imported (the MuJoCo twin is optional)."""
-    if plant != "mujoco":
-        return
-    try:
-        importlib.import_module("mecanum_twin.plants.mujoco.plant")
-    except ImportError as exc:
-        raise UsageError(f"{option}: cannot import the MuJoCo plant: {exc}") from None
 
 
 def make_out_dir(path, option: str = "--out") -> Path:

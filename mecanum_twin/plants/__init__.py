@@ -6,7 +6,7 @@ from mecanum_twin.plants.base import Plant, PlantInfo
 from mecanum_twin.plants.ideal import IdealPlant
 from mecanum_twin.plants.mujoco.options import MUJOCO_OPTIONS
 
-__all__ = ["Plant", "PlantInfo", "IdealPlant", "make_plant", "plant_class", "PLANTS", "PLANT_OPTIONS"]
+__all__ = ["Plant", "PlantInfo", "IdealPlant", "make_plant", "plant_class", "require_plant", "PLANTS", "PLANT_OPTIONS"]
 
 PLANTS = ("ideal", "mujoco")
 PLANT_OPTIONS = {"ideal": IdealPlant.OPTIONS, "mujoco": MUJOCO_OPTIONS}   # what a scenario may set per plant
@@ -21,6 +21,17 @@ def plant_class(kind: str) -> type[Plant]:
 
         return MujocoPlant
     raise ValueError(f"unknown plant {kind!r}; allowed: {', '.join(PLANTS)}")
+
+
+def require_plant(kind: str, option: str) -> None:
+    """Fail before running, in one line naming ``option``, if the plant ``kind`` cannot be imported (the MuJoCo
+    twin's library is optional)."""
+    from mecanum_twin.io.errors import UsageError  # noqa: PLC0415
+
+    try:
+        plant_class(kind)
+    except ImportError as exc:
+        raise UsageError(f"{option}: cannot import the MuJoCo plant: {exc}") from None
 
 
 def make_plant(kind: str, params, disturbances, *, integration_step: float, **options) -> Plant:

@@ -18,7 +18,8 @@ from mecanum_twin.io import files as run_outputs
 from mecanum_twin.io.machine import machine_info
 from mecanum_twin.io.progress import ProgressBar
 from mecanum_twin.studies.sweep import outputs as so
-from mecanum_twin.io.errors import check_count, make_out_dir, require_plant
+from mecanum_twin.io.errors import check_count, make_out_dir
+from mecanum_twin.plants import require_plant
 from mecanum_twin.sim.runner import RAY_MAX_RETRIES, Runner, TaskLost, check_backend, run_batch
 from mecanum_twin.studies.sweep.recipe import sweep_recipe
 from mecanum_twin.studies.sweep.expand import Plan, cost_order, expand
