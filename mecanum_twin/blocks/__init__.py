@@ -7,11 +7,12 @@ a subclass of :class:`~mecanum_twin.blocks.controllers.Controller` or
 """
 from __future__ import annotations
 
-from mecanum_twin.blocks.controllers import PID, Controller, RobustSuperTwisting, SuperTwisting
+from mecanum_twin.blocks.controllers import PID, Controller, Kinematic, RobustSuperTwisting, SuperTwisting
 from mecanum_twin.blocks.observers import HOSMO, ExactObserver, HighGainObserver, Observer
 from mecanum_twin.blocks.playback import VoltageProgram
 
-CONTROLLERS = {"pid": PID, "stsm": SuperTwisting, "rstsm": RobustSuperTwisting, "program": VoltageProgram}
+CONTROLLERS = {"pid": PID, "stsm": SuperTwisting, "rstsm": RobustSuperTwisting, "program": VoltageProgram,
+               "kinematic": Kinematic}
 OBSERVERS = {"hgo": HighGainObserver, "hosmo": HOSMO, "exact": ExactObserver}
 
 

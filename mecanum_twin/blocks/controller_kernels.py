@@ -17,6 +17,7 @@ import numpy as np
 from mecanum_twin.blocks.kernels import controller_kernel
 from mecanum_twin.compiled import jit, jitable
 from mecanum_twin.model.params import coriolis_xy, drift
+from mecanum_twin.model.vmap import to_robot
 
 
 @jitable
@@ -69,6 +70,13 @@ def bracket(c, epshat_v, q_a_ref, f_hat, v, g):
     """Eqs. (17)-(19)/(22) with the stabilizing sign: ``tau = (1/g)(c epshat_v + qddot_d - f(qhat_v) + v)``,
     ``f_hat = f(qhat_v)`` (eq. 6) and ``v`` the robust part."""
     return (c * epshat_v + q_a_ref - f_hat + v) / g
+
+
+@jitable
+def kinematic_law(K, eps_p, q_v_ref):
+    """The kinematic tracking law (world frame, per axis): ``v = qdot_d + K eps_p``, the reference velocity fed
+    forward plus the pose error's gain; the body twist is ``R(theta)^{-1} v`` (:func:`~mecanum_twin.model.vmap.to_robot`)."""
+    return q_v_ref + K * eps_p
 
 
 @jit
@@ -131,6 +139,25 @@ class RstsmArgs(NamedTuple):
     g: np.ndarray
     lam: np.ndarray
     kc: np.ndarray
+
+
+class KinematicArgs(NamedTuple):
+    """:func:`kinematic_step`'s arguments: the pose-error gain ``K`` (B, 3) [1/s]."""
+    K: np.ndarray
+
+
+@controller_kernel(KinematicArgs)
+@jit
+def kinematic_step(args, y, q_v_hat, ref_q, ref_q_v, ref_q_a, dt, tau_out, internals_out):
+    """The kinematic law (:func:`kinematic_law`) at the measured pose ``y``; ``tau_out`` receives the body twist
+    in the robot frame ``R(theta)^{-1} (qdot_d + K (q_d - y))`` (m/s, m/s, rad/s), ``theta`` the measured heading."""
+    K = args.K
+    for b in range(y.shape[0]):
+        v0 = kinematic_law(K[b, 0], ref_q[b, 0] - y[b, 0], ref_q_v[b, 0])
+        v1 = kinematic_law(K[b, 1], ref_q[b, 1] - y[b, 1], ref_q_v[b, 1])
+        v2 = kinematic_law(K[b, 2], ref_q[b, 2] - y[b, 2], ref_q_v[b, 2])
+        tau_out[b, 0], tau_out[b, 1] = to_robot(np.sin(y[b, 2]), np.cos(y[b, 2]), v0, v1)
+        tau_out[b, 2] = v2
 
 
 @controller_kernel(PidArgs)

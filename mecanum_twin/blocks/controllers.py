@@ -35,6 +35,9 @@ class Controller(ABC):
     the reference (each field (B, 3)). Holds its own integral states; ``internals`` exposes them for logging
     (each (B, 3)).
 
+    A speed-level controller (``DRIVE = "speed"``) returns instead the body twist in the robot frame (m/s, m/s,
+    rad/s), which the loop maps to wheel-speed setpoints by eq. (4) for the plant's drivers.
+
     A controller class declares its options (``OPTIONS``, checked by :func:`~mecanum_twin.blocks.base.check_options`
     and by the scenario validator) and the :class:`~mecanum_twin.model.params.Params` gains it reads (``GAINS``:
     what a tune of it may change). A built-in one also has a compiled ``kernel`` and ``kernel_args`` (the
@@ -45,6 +48,7 @@ class Controller(ABC):
     GAINS: tuple[str, ...] = ()
     kernel = None                        # the compiled compute, where there is one
     INTERNALS: tuple[str, ...] = ()      # the kernel's internals_out rows, by name
+    DRIVE = "voltage"                    # the drive its output needs: "voltage" (tau, eq. 23) or "speed" (a twist)
 
     def __init__(self, params: Params | Sequence[Params]):
         self.runs = as_batch(params)
@@ -172,3 +176,23 @@ class RobustSuperTwisting(SuperTwisting):
         return _k.RstsmArgs(k_1=self.k1, k_2=self.k2, sign_form=self.switching == "sign", w=self.w,
                             c_hat=self.c_hat, beta_1=self.beta_1, beta_2=self.beta_2, eta_delta=self.eta_delta,
                             gamma=self.gamma, Delta=self.Delta, **self._model_arrays())
+
+
+class Kinematic(_Compiled):
+    """The kinematic tracking law a lab runs above ros2_control's ``mecanum_drive_controller``, on a speed drive:
+    the body twist ``R(theta)^{-1} (qdot_d + K (q_d - q))`` in the robot frame (the reference velocity fed forward,
+    ``K = kin_k`` the pose-error gain per world axis, ``q`` the measured pose), which the loop maps to the wheels'
+    setpoints ``E twist`` (eq. 4) for the motor drivers (:mod:`mecanum_twin.blocks.drivers`). It reads no
+    velocity estimate and no model of the dynamics."""
+
+    name = "kinematic"
+    GAINS = ("kin_k",)
+    DRIVE = "speed"
+    kernel = staticmethod(_k.kinematic_step)
+
+    def __init__(self, params):
+        super().__init__(params)
+        self.K = stacked(self.runs, "kin_k")
+
+    def kernel_args(self, dt):
+        return _k.KinematicArgs(K=self.K)

@@ -4,6 +4,9 @@ the reproduction matrix, its claims' wording and its figures all read :data:`PRE
 line here.
 
 PID gets the HGO, the paper's own observer (a documented choice: the paper names no observer for its PID).
+``kinematic`` (a kinematic tracking law on a speed drive: the robot's motor drivers close the wheels' speed
+loops) gets the HGO too: its law reads the measured pose only, so the observer only fills the logged estimates.
+The paper's methods (:data:`PAPER_METHODS`) are the voltage-drive ones: the reproduction matrix runs those.
 """
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ class Preset:
     observer: str        # a key of observers.OBSERVERS
     label: str           # the display name (tables, figure legends, claims)
     color: str           # the matplotlib colour of its curves in the reproduction figures
+    drive: str = "voltage"   # the drive it commands: "voltage" (the paper's) or "speed" (the motor drivers')
 
 
 PRESETS: dict[str, Preset] = {
@@ -23,10 +27,13 @@ PRESETS: dict[str, Preset] = {
     "stsm-hosmo": Preset("stsm", "hosmo", "STSM-HOSMO", "tab:green"),
     "rstsm-hosmo": Preset("rstsm", "hosmo", "RSTSM-HOSMO", "tab:blue"),
     "rstsm-hgo": Preset("rstsm", "hgo", "RSTSM-HGO", "tab:red"),
+    "kinematic": Preset("kinematic", "hgo", "Kinematic", "tab:purple", drive="speed"),
 }
 
 # preset name -> (controller, observer): what a scenario's ``method`` key selects
 METHODS: dict[str, tuple[str, str]] = {name: (p.controller, p.observer) for name, p in PRESETS.items()}
+# the paper's methods (Section 5), on voltage drives: the reproduction matrix and compare's default
+PAPER_METHODS: tuple[str, ...] = tuple(name for name, p in PRESETS.items() if p.drive == "voltage")
 
 
 def method_label(controller: str, observer: str) -> str:

@@ -130,3 +130,21 @@ class VoltageMap:
         tau = np.empty((len(U), 3))
         _k.force(self.Eg_cols, self._theta(theta, len(U)), U, tau)
         return tau
+
+
+class SetpointMap:
+    """Eq. (4) on the controller's side of a speed drive: the wheel-speed setpoints ``w = E twist`` [rad/s] of a
+    robot-frame body twist, with the controller's (nominal) ``r`` and ``l_1 + l_2`` (as ros2_control's
+    ``mecanum_drive_controller`` uses its configured ones), (B, ...); the arithmetic is
+    :func:`mecanum_twin.model.vmap.setpoints`."""
+
+    def __init__(self, params: Params | Sequence[Params]):
+        ps = as_batch(params)
+        self.E_cols = np.ascontiguousarray(np.array([E_matrix(p) for p in ps]).transpose(2, 1, 0))   # (3, 4, B)
+
+    def wheels(self, twist):
+        """``w = E twist``, (B, 4) from ``twist`` (B, 3)."""
+        twist = _batch_rows(twist, 3)
+        W = np.empty((len(twist), 4))
+        _k.setpoints(self.E_cols, twist, W)
+        return W

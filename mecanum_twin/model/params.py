@@ -96,6 +96,23 @@ class Params:
     k_b_scale: Vec4 = _field((1.0, 1.0, 1.0, 1.0), "", "per-wheel factor on k_b (plant only)")
     k_v_scale: Vec4 = _field((1.0, 1.0, 1.0, 1.0), "", "per-wheel factor on k_v (plant only)", lo_open=False)
     motor_delay: float = _field(0.0, "s", "delay from the voltage command to the motors", lo_open=False)
+    # --- the motor drivers of a speed-driven robot (``[drive] kind = "speed"``; docs/equations.md, "The motor
+    # driver"): plant side, so ``[plant_params]`` sets the robot's own. The defaults are a PI tuned by
+    # mecanum_twin.blocks.drivers.pi_design at Table 1's parameters for a 100 rad/s speed loop (rounded to 3 digits)
+    drive_kp: float = _field(1.87, "V s/rad", "speed-loop proportional gain of each wheel's driver", lo_open=False)
+    drive_ki: float = _field(1020.0, "V/rad", "speed-loop integral gain of each wheel's driver", lo_open=False)
+    drive_kff: float = _field(10.2, "V s/rad", "feed-forward of the speed setpoint (the motor's volts per rad/s)",
+                              lo_open=False)
+    drive_period: float = _field(0.001, "s", "period of the drivers' speed loop: a whole divisor of control_period "
+                                 "and a whole multiple of the plant's physics step")
+    drive_counts: float = _field(0.0, "counts/turn", "encoder counts per wheel turn the drivers measure speed with "
+                                 "(0: the true wheel speed)", lo_open=False)
+    drive_kp_scale: Vec4 = _field((1.0, 1.0, 1.0, 1.0), "", "per-wheel factor on drive_kp", lo_open=False)
+    drive_ki_scale: Vec4 = _field((1.0, 1.0, 1.0, 1.0), "", "per-wheel factor on drive_ki", lo_open=False)
+    drive_kff_scale: Vec4 = _field((1.0, 1.0, 1.0, 1.0), "", "per-wheel factor on drive_kff", lo_open=False)
+    # --- the kinematic tracking controller (method ``kinematic``) above the drivers
+    kin_k: Vec3 = _field((5.0, 5.0, 5.0), "1/s", "pose-error gain K of the kinematic law, per world axis "
+                         "(x, y, theta)", lo_open=False)
 
     def __post_init__(self) -> None:
         if self.J_1 is None:
@@ -280,13 +297,17 @@ class ModelCoeffs:
 
 # the fields of the effects the paper leaves out (docs/twin.md, "Effects"): at their defaults, the paper's model
 EFFECT_FIELDS = ("F_c", "roller_damping", "floor_friction", *WHEEL_SCALES, "motor_delay")
+# the speed drive's fields (its drivers and the kinematic controller): read only by a speed-driven run
+DRIVE_FIELDS = ("drive_kp", "drive_ki", "drive_kff", "drive_period", "drive_counts", "drive_kp_scale",
+                "drive_ki_scale", "drive_kff_scale", "kin_k")
 
 
 def params_dict(p: Params) -> dict:
-    """``dataclasses.asdict(p)`` without the effect fields that are at their defaults (:data:`EFFECT_FIELDS`): a
-    run of the paper's model writes the same summary (metrics.json, recordings) as before the effects existed."""
+    """``dataclasses.asdict(p)`` without the effect and drive fields that are at their defaults (:data:`EFFECT_FIELDS`,
+    :data:`DRIVE_FIELDS`): a run of the paper's model writes the same summary (metrics.json, recordings) as before
+    they existed."""
     out = dataclasses.asdict(p)
-    for name in EFFECT_FIELDS:
+    for name in EFFECT_FIELDS + DRIVE_FIELDS:
         if out[name] == PARAM_OPTIONS[name].default:
             del out[name]
     return out

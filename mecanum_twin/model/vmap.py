@@ -95,3 +95,14 @@ def supply_limit(Eg_cols, limited, U_max, theta, tau, U, U_out, tau_out):
         else:
             for i in range(3):
                 tau_out[b, i] = tau[b, i]
+
+
+@jit
+def setpoints(E_cols, twist, W_out):
+    """Eq. (4) on a speed drive: the wheel-speed setpoints ``w = E twist`` (``twist`` the robot-frame body twist,
+    (B, 3)) per row into ``W_out`` (B, 4); ``E_cols`` (3, 4, P) column j of E as (4, P), summed in column order."""
+    one = E_cols.shape[2] == 1
+    for b in range(twist.shape[0]):
+        p = 0 if one else b
+        for i in range(4):
+            W_out[b, i] = E_cols[0, i, p] * twist[b, 0] + E_cols[1, i, p] * twist[b, 1] + E_cols[2, i, p] * twist[b, 2]

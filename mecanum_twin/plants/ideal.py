@@ -197,6 +197,11 @@ class IdealPlant(Plant):
     def measure(self) -> np.ndarray:
         return self._p.T.copy()
 
+    def read_wheels(self, dargs, t: float) -> None:
+        """A speed drive's wheel reading at ``t`` into the driver's arrays
+        (:func:`~mecanum_twin.plants.ideal_kernels.wheels_of_state`: eq. (4) and the trapezoid for the angle)."""
+        _k.wheels_of_state(self._state.X, dargs, float(t))
+
     def info(self) -> PlantInfo:
         # wheel speeds are pure kinematics here (no slip): the loop derives them for kept runs, per chunk
         return PlantInfo(q_v=self._v.T.copy(), wheel_speed=None)

@@ -40,7 +40,7 @@ import numpy as np
 
 from mecanum_twin.compiled import jit
 from mecanum_twin.model.params import coriolis_xy
-from mecanum_twin.model.vmap import motor_force
+from mecanum_twin.model.vmap import motor_force, to_robot
 from mecanum_twin.model.disturbances import disturbance_stages
 
 # model flags (an int64 array, so one compiled kernel serves every configuration)
@@ -348,3 +348,27 @@ def ideal_measure(pargs, q, alive):
 @jit
 def ideal_log(pargs, slots, j):
     """The ideal plant logs no series of its own (the loop derives the wheel speeds by eq. (4))."""
+
+
+@jit
+def wheels_of_state(X, dargs, t):
+    """The wheels as a speed drive's encoders see them (:mod:`mecanum_twin.blocks.driver_kernels`) on a plant
+    without wheel joints: each wheel's speed ``w = E R(theta)^{-1} q_v`` (eq. 4, no slip, ``dargs.E`` the plant's)
+    and its angle advanced by the trapezoid over the time since the last reading,
+    ``phi += (t - t_last) (w_last + w) / 2``, into ``dargs.phi``, ``dargs.w``; ``X`` (6, B) the plant's state."""
+    E, phi, w = dargs.E, dargs.phi, dargs.w
+    dt = t - dargs.t_last[0]
+    for b in range(phi.shape[0]):
+        vr0, vr1 = to_robot(math.sin(X[2, b]), math.cos(X[2, b]), X[3, b], X[4, b])
+        vr2 = X[5, b]
+        for i in range(4):
+            wn = E[i, 0, b] * vr0 + E[i, 1, b] * vr1 + E[i, 2, b] * vr2
+            phi[b, i] = phi[b, i] + 0.5 * dt * (w[b, i] + wn)
+            w[b, i] = wn
+    dargs.t_last[0] = t
+
+
+@jit
+def ideal_wheels(pargs, dargs, t):
+    """The chunk loop's wheel reading of the ideal plant (:func:`wheels_of_state` of its state)."""
+    wheels_of_state(pargs.state.X, dargs, t)

@@ -48,20 +48,24 @@ import numpy as np
 from mecanum_twin.blocks import controller_kernels as _kc  # noqa: F401  (registers the controllers' kernels)
 from mecanum_twin.blocks import observer_kernels as _ko  # noqa: F401  (registers the observers' kernels)
 from mecanum_twin.blocks.kernels import controller_step, observer_step
+from mecanum_twin.blocks.driver_kernels import DriverArgs, drive_tick
 from mecanum_twin.blocks.sensing_kernels import pose_measure
 from mecanum_twin.compiled import jit
-from mecanum_twin.model.vmap import supply_limit, voltage
+from mecanum_twin.model.vmap import force, setpoints, supply_limit, voltage
 from mecanum_twin.plants import ideal_kernels as _ki
 
 BLOWUP_LIMIT = 1e3   # |pose| beyond which a run has diverged: mecanum_twin.sim.loop.BLOWUP_LIMIT is this one
 
 
 class Blocks(NamedTuple):
-    """Each block's ``kernel_args``: the controller's and the observer's name their kernels by their type."""
+    """Each block's ``kernel_args``: the controller's and the observer's name their kernels by their type; the
+    speed drive's drivers' (:class:`~mecanum_twin.blocks.driver_kernels.DriverArgs`; :func:`no_driver` on a
+    voltage drive)."""
     controller: tuple
     observer: tuple
     plant: tuple
     sensor: tuple
+    driver: tuple
 
 
 class StepInfo(NamedTuple):
@@ -80,7 +84,8 @@ class Step(NamedTuple):
     attributes, so a logged series' ``read`` path (``est.q``, ``info.q_v``) names its array here too: ``q`` the
     pose for the first step; ``y``, ``est`` and ``tau_applied`` from the step before; ``tau`` (B, 3), ``U``
     (B, 4), and the scratch ``theta`` (B,), ``U_asked`` (B, 4) (the voltages before the supply limit) and
-    ``internals`` (n, B, 3) (the controller's ``INTERNALS``)."""
+    ``internals`` (n, B, 3) (the controller's ``INTERNALS``); on a speed drive ``twist`` (B, 3) the controller's
+    output and ``w_cmd`` (B, 4) the setpoints (``tau`` then the force of the drivers' voltages ``U``)."""
     q: np.ndarray
     info: StepInfo
     y: np.ndarray
@@ -91,6 +96,25 @@ class Step(NamedTuple):
     theta: np.ndarray
     U_asked: np.ndarray
     internals: np.ndarray
+    twist: np.ndarray
+    w_cmd: np.ndarray
+
+
+class Speed(NamedTuple):
+    """A speed drive's side of the loop: ``on`` (False: the voltage map), the drivers' ``ticks`` per control
+    period of ``h`` [s] each, the setpoint map's ``E_cols`` (3, 4, P), ``U_tick`` (B, 4) a later tick's voltages."""
+    on: bool
+    ticks: int
+    h: float
+    E_cols: np.ndarray
+    U_tick: np.ndarray
+
+
+def no_driver(B: int) -> DriverArgs:
+    """The ``driver`` of a voltage drive's :class:`Blocks` (never read)."""
+    z = np.zeros((B, 4))
+    return DriverArgs(kp=z, ki=z, kff=z, counts=np.zeros(B), U_max=np.zeros(B), h=np.zeros(1), integral=z, count=z,
+                      phi=z, w=z, t_last=np.zeros(1), w_meas=z, E=np.zeros((4, 3, B)))
 
 
 def carries(path: str) -> bool:
@@ -107,7 +131,7 @@ def carries(path: str) -> bool:
 class Loop(NamedTuple):
     """The batch's side of the loop: the voltage map's ``EpT_cols`` and the supply limit's ``Eg_cols``,
     ``limited`` (B,) bool, ``U_max`` (B,); the period ``T``, ``t_grid`` (N+1,); the stop state ``alive`` (B,)
-    bool and ``k_last`` (B,) int64; the step's values ``step``."""
+    bool and ``k_last`` (B,) int64; the step's values ``step``; the speed drive's ``speed`` (:class:`Speed`)."""
     EpT_cols: np.ndarray
     Eg_cols: np.ndarray
     limited: np.ndarray
@@ -117,6 +141,7 @@ class Loop(NamedTuple):
     alive: np.ndarray
     k_last: np.ndarray
     step: Step
+    speed: Speed
 
 
 class Ref(NamedTuple):
@@ -170,10 +195,15 @@ def _expand(ref_q, ref_qv, ref_qa, index, j, rq, rqv, rqa):
 
 
 @jit
-def chunk_body(plant_info, plant_step, plant_measure, plant_log, blocks, loop, ref, bufs, ka, kb, k0, N):
+def chunk_body(plant_info, plant_step, plant_measure, plant_log, plant_wheels, blocks, loop, ref, bufs, ka, kb,  # noqa: PLR0913
+               k0, N):
     """Steps ``ka .. kb-1`` (the module docstring: the arguments); ``plant_*`` the plant's kernels (the ideal
-    plant's, :mod:`mecanum_twin.plants.ideal_kernels`, or the twin's, :mod:`mecanum_twin.plants.mujoco.kernels`)."""
-    cargs, oargs, pargs, sargs = blocks.controller, blocks.observer, blocks.plant, blocks.sensor
+    plant's, :mod:`mecanum_twin.plants.ideal_kernels`, or the twin's, :mod:`mecanum_twin.plants.mujoco.kernels`;
+    ``plant_wheels`` the wheel reading of a speed drive's drivers)."""
+    cargs, oargs, pargs, sargs, dargs = blocks.controller, blocks.observer, blocks.plant, blocks.sensor, blocks.driver
+    sp = loop.speed
+    speed, ticks, hd, Es, U_tick, twist, w_cmd = sp.on, sp.ticks, sp.h, sp.E_cols, sp.U_tick, loop.step.twist, \
+        loop.step.w_cmd
     st, T, alive, k_last = loop.step, loop.T, loop.alive, loop.k_last
     EpT, Eg, limited, U_max, t_grid = loop.EpT_cols, loop.Eg_cols, loop.limited, loop.U_max, loop.t_grid
     ref_q, ref_qv, ref_qa, ref_index = ref.q, ref.q_v, ref.q_a, ref.index
@@ -181,6 +211,7 @@ def chunk_body(plant_info, plant_step, plant_measure, plant_log, blocks, loop, r
     tau_app, tau, U, theta, U_asked, internals = st.tau_applied, st.tau, st.U, st.theta, st.U_asked, st.internals
     logged, rows, write, bint, slots = bufs.logged, bufs.rows, bufs.write, bufs.internals, bufs.slots
     B = q.shape[0]
+    out = twist if speed else tau
     shared = ref_q.shape[1] < B           # runs share a path: row j expanded into these per step
     rq, rqv, rqa = np.empty((B, 3)), np.empty((B, 3)), np.empty((B, 3))
     for k in range(ka, kb):
@@ -193,11 +224,22 @@ def chunk_body(plant_info, plant_step, plant_measure, plant_log, blocks, loop, r
         if k > 0:
             pose_measure(sargs, q, k, y)
             observer_step(oargs, y, tau_app, q_v, T, qh, qvh)
-        controller_step(cargs, y, qvh, rq, rqv, rqa, T, tau, internals)
-        for b in range(B):
-            theta[b] = y[b, 2]
-        voltage(EpT, theta, tau, U_asked)                                   # (23)
-        supply_limit(Eg, limited, U_max, theta, tau, U_asked, U, tau_app)   # [supply] U_max
+        controller_step(cargs, y, qvh, rq, rqv, rqa, T, out, internals)   # tau, or a speed drive's twist
+        if not speed:
+            for b in range(B):
+                theta[b] = y[b, 2]
+            voltage(EpT, theta, tau, U_asked)                                   # (23)
+            supply_limit(Eg, limited, U_max, theta, tau, U_asked, U, tau_app)   # [supply] U_max
+        else:                                 # loop.SpeedDrive.command
+            setpoints(Es, twist, w_cmd)                                         # (4)
+            plant_wheels(pargs, dargs, t_grid[k])
+            drive_tick(dargs, w_cmd, U)                                         # the drivers' tick at t_k
+            for b in range(B):
+                theta[b] = y[b, 2]
+            force(Eg, theta, U, tau)                                            # (23) inverted
+            for b in range(B):
+                for a in range(3):
+                    tau_app[b, a] = tau[b, a]
         for i in range(len(logged)):
             if write[i]:
                 _copy_row(logged[i], rows[i], j)
@@ -215,6 +257,11 @@ def chunk_body(plant_info, plant_step, plant_measure, plant_log, blocks, loop, r
         if not live or k == N:
             return k
         plant_step(pargs, U, t_grid[k], alive)
+        for i in range(1, ticks if speed else 1):   # plants.driven.driven_step: the drivers' later ticks
+            ti = t_grid[k] + i * hd
+            plant_wheels(pargs, dargs, ti)
+            drive_tick(dargs, w_cmd, U_tick)
+            plant_step(pargs, U_tick, ti, alive)
         plant_measure(pargs, q, alive)    # plant.measure() for step k + 1; stopped runs read 0
     return kb - 1
 
@@ -223,5 +270,5 @@ def chunk_body(plant_info, plant_step, plant_measure, plant_log, blocks, loop, r
 def ideal_chunks(blocks, loop, ref, bufs, ka, kb, k0, N):
     """:func:`chunk_body` on the ideal plant (its kernels named as :mod:`~mecanum_twin.plants.ideal_kernels`'
     attributes, so numba caches this entry)."""
-    return chunk_body(_ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log, blocks, loop, ref, bufs,
-                      ka, kb, k0, N)
+    return chunk_body(_ki.ideal_info, _ki.ideal_step, _ki.ideal_measure, _ki.ideal_log, _ki.ideal_wheels, blocks,
+                      loop, ref, bufs, ka, kb, k0, N)

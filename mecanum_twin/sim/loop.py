@@ -2,6 +2,9 @@
 
     plant.measure() -> sensor -> observer.update() -> controller.compute() -> voltage map (23) -> plant.step(U)
 
+and on a speed drive (``[drive] kind = "speed"``) the controller's twist goes to the setpoint map (eq. 4) and the
+plant-side motor drivers instead (:class:`SpeedDrive`), which tick inside the plant's step.
+
 :meth:`ClosedLoop.step` is that line; events, the supply limit, divergence, logging and Ctrl-C are its named
 helpers. Time runs in chunks of :data:`CHUNK_STEPS` control steps: the reference is sampled per chunk, and the
 metrics, the kept runs' series, the monitors and the progress hook are updated per chunk (:class:`SeriesLog`).
@@ -27,12 +30,14 @@ from mecanum_twin import compiled as kernels
 from mecanum_twin.sim import chunk as _chunk
 from mecanum_twin.sim.entries import entry
 from mecanum_twin.model.vmap import supply_limit
-from mecanum_twin.model.kinematics import VoltageMap, wheel_speeds
+from mecanum_twin.model.kinematics import SetpointMap, VoltageMap, wheel_speeds
+from mecanum_twin.blocks.drivers import Driver
+from mecanum_twin.plants.driven import driven_step
 from mecanum_twin.sim.metrics import RunningMetrics
 from mecanum_twin.model.references import RefSample
 from mecanum_twin.sim.results import BatchResult, Result
 from mecanum_twin.blocks.sensing import PoseSensor
-from mecanum_twin.sim.series import ARRAYS, GROUPS, of_source
+from mecanum_twin.sim.series import ARRAYS, GROUPS, loop_series, of_source
 
 BLOWUP_LIMIT = _chunk.BLOWUP_LIMIT   # |pose| [m, rad] beyond which a run is declared diverged (NaN fails it too)
 CHUNK_STEPS = 100    # control steps per chunk: metrics, kept series, monitors and progress update per chunk
@@ -53,10 +58,12 @@ class ClosedLoop:
         self.supply = SupplyLimit([s.U_max for s in scs])
         self.sensor = PoseSensor([s.sensing for s in scs], [s.seed for s in scs])
         self.refs = _References([s.reference for s in scs])
+        self.drive_kind = getattr(base, "drive", "voltage")
+        self.drive = SpeedDrive(scs, plant) if self.drive_kind == "speed" else None   # None: the voltage map
         self.events = events_by_step(scs, self.T)
         self.metrics = RunningMetrics(B, self.N, self.T)
         self.t_grid = np.arange(self.N + 1) * self.T
-        self.log = SeriesLog(B, self.t_grid, keep, plant, monitors)
+        self.log = SeriesLog(B, self.t_grid, keep, plant, monitors, self.drive_kind)
         self.alive = np.ones(B, bool)
         self.all_alive = True
         self.k_last = np.full(B, self.N)     # each run's last row
@@ -68,6 +75,7 @@ class ClosedLoop:
         # measurement y, estimate est, plant info, controller force tau, voltages U, the force applied; and
         # the chunk's reference sample
         self.q = self.y = self.est = self.info = self.tau = self.U = self.tau_applied = self.ref = None
+        self.twist = self.w_cmd = None       # a speed drive's twist command and wheel-speed setpoints
 
     # ------------------------------------------------------------------ Fig. 2, one control period
     def step(self, k: int, j: int) -> bool:
@@ -78,14 +86,21 @@ class ClosedLoop:
             self.y = self.sensor.measure(self.q, k)                    # pose measurement (noise, delay, ...)
             self.est = self.observer.update(self.y, self.tau_applied, self.T, q_v_true=self.info.q_v)  # observer
         self.tau = self.controller.compute(self.y, self.est, _Row(self.ref, j), self.T)            # controller
-        U = self.vmap.voltage(self.y[:, 2], self.tau)                  # voltage map (23)
-        self.U, self.tau_applied = self.supply.apply(self.vmap, self.y, self.tau, U)   # [supply] U_max
+        if self.drive is None:
+            U = self.vmap.voltage(self.y[:, 2], self.tau)              # voltage map (23)
+            self.U, self.tau_applied = self.supply.apply(self.vmap, self.y, self.tau, U)   # [supply] U_max
+        else:
+            self.drive.command(self, k)                                # setpoint map (4), the drivers' tick
         self.log.step(j, self)                                         # row j of every logged series
         if self.diverged(k) and not self.alive.any():
             return False
         if k == self.N:
             return False
-        self.plant.step(self.U, self.t_grid[k], self.T, active=None if self.all_alive else self.alive)  # plant
+        active = None if self.all_alive else self.alive
+        if self.drive is None:
+            self.plant.step(self.U, self.t_grid[k], self.T, active=active)                          # plant
+        else:
+            driven_step(self.plant, self.drive.driver, self.w_cmd, self.U, self.t_grid[k], self.T, active)
         self.measure()                                                 # plant.measure() for step k + 1
         return True
 
@@ -93,6 +108,8 @@ class ClosedLoop:
         scs = self.scs
         self.plant.reset(np.array([s.q0 for s in scs], float), np.array([s.q_v0 for s in scs], float))
         self.controller.reset()
+        if self.drive is not None:
+            self.drive.driver.reset(self.plant)
         self.q = self.plant.measure()
         self.y = self.sensor.measure(self.q, 0)
         self.est = self.observer.reset(self.y, np.zeros_like(self.y))
@@ -219,6 +236,25 @@ class ClosedLoop:
         return out
 
 
+class SpeedDrive:
+    """A speed drive's two blocks: the setpoint map of eq. (4) on the controller's side (nominal ``r``,
+    ``l_1 + l_2``) and the motor drivers on the plant's (the plants' parameters, the scenario's supply limit,
+    :class:`~mecanum_twin.blocks.drivers.Driver`)."""
+
+    def __init__(self, scs, plant):
+        self.setpoints = SetpointMap([s.params for s in scs])
+        self.driver = Driver(plant.params, [s.U_max for s in scs])
+
+    def command(self, loop: ClosedLoop, k: int) -> None:
+        """The controller's output ``loop.tau`` is a body twist: ``loop.twist``; its setpoints ``loop.w_cmd``; the
+        drivers' tick at ``t_k`` gives ``loop.U``, and ``loop.tau``, ``loop.tau_applied`` become the force those
+        voltages apply (eq. 23 inverted, at the measured heading), what the observer is told."""
+        loop.twist = loop.tau
+        loop.w_cmd = self.setpoints.wheels(loop.twist)
+        loop.U = self.driver.tick(loop.plant, loop.t_grid[k], loop.w_cmd)
+        loop.tau = loop.tau_applied = loop.vmap.tau(loop.y[:, 2], loop.U)
+
+
 class SupplyLimit:
     """``[supply] U_max``: each voltage clipped to ``[-U_max, U_max]``; the observer is told the force the
     clipped voltages apply (eq. (23) inverted), the unlimited runs' ``tau`` as asked."""
@@ -251,22 +287,25 @@ class SeriesLog:
 
     METRICS_READ = ("q", "q_v", "q_v_hat", "U", "tau")    # the loop series :meth:`feed_metrics` passes on
 
-    def __init__(self, B: int, t_grid, keep, plant, monitors):
+    def __init__(self, B: int, t_grid, keep, plant, monitors, drive: str = "voltage"):  # noqa: PLR0913
+        """``drive``: the runs' drive (``voltage``, ``speed``), whose ``loop`` series are logged
+        (:func:`~mecanum_twin.sim.series.loop_series`)."""
         self.plant, self.monitors = plant, monitors
         self.kept = np.array(keep, int)
         self.slots = None if len(self.kept) == B else self.kept    # None: every run is kept
-        self.written = {s.name for s in of_source("loop") if len(self.kept) or s.name in self.METRICS_READ}
-        self.loop_series = [(s.name, attrgetter(s.read)) for s in of_source("loop") if s.name in self.written]
+        self.loop_arrays = loop_series(drive)
+        self.written = {s.name for s in self.loop_arrays if len(self.kept) or s.name in self.METRICS_READ}
+        self.loop_series = [(s.name, attrgetter(s.read)) for s in self.loop_arrays if s.name in self.written]
         self.plant_series = [(s.name, attrgetter(s.read)) for s in of_source("plant")]
         self.groups = [(g.name, g.prefix, attrgetter(g.read)) for g in GROUPS]
-        self.buf = {s.name: np.zeros((CHUNK_STEPS, B, s.width)) for s in of_source("loop")}
+        self.buf = {s.name: np.zeros((CHUNK_STEPS, B, s.width)) for s in self.loop_arrays}
         self.ref_names = {s.name for s in of_source("reference")}   # buffers of the reference's groups, (K, G, w)
         self.ref_index = np.arange(B, dtype=np.int64)                  # run b's column of those
         self.sparse: dict[str, np.ndarray] = {}      # kept runs only: plant series, group members (by log key)
         self.members = {g.name: [] for g in GROUPS}   # each group's members seen, by log key, in order
         n = len(t_grid)
-        self.logs = {i: {"t": t_grid, **{s.name: np.full((n, s.width), np.nan)
-                                         for s in ARRAYS if s.source != "time" and not s.optional}}
+        self.logs = {i: {"t": t_grid, **{s.name: np.full((n, s.width), np.nan) for s in ARRAYS
+                                         if s.source != "time" and (not s.optional or s in self.loop_arrays)}}
                      for i in keep}
 
     def reference(self, ref: "_Sample") -> None:
@@ -377,7 +416,7 @@ class _CompiledChunks:
         """The compiled entry point for ``loop``'s blocks, or None where some block has no kernel the chunk loop
         knows (a user's own block, a subclass overriding a kernel's method, a user's own disturbance on the ideal
         plant, the twin on several threads or with its viewer) or a loop series reads what it does not carry."""
-        if not (getattr(loop.plant, "compiled", False) and all(_chunk.carries(s.read) for s in of_source("loop"))):
+        if not (getattr(loop.plant, "compiled", False) and all(_chunk.carries(s.read) for s in loop.log.loop_arrays)):
             return None
         return entry(loop.controller, loop.observer, loop.plant)
 
@@ -396,15 +435,22 @@ class _CompiledChunks:
             q=own(loop.q), info=_chunk.StepInfo(q_v=np.zeros((B, 3))), y=own(loop.y),
             est=_chunk.StepEstimate(q=own(loop.est.q), q_v=own(loop.est.q_v)), tau_applied=own(loop.tau_applied),
             tau=np.zeros((B, 3)), U=np.zeros((B, 4)), theta=np.zeros(B), U_asked=np.zeros((B, 4)),
-            internals=np.zeros((len(names), B, 3)))
+            internals=np.zeros((len(names), B, 3)), twist=np.zeros((B, 3)), w_cmd=np.zeros((B, 4)))
         loop.k_last = loop.k_last.astype(np.int64)
+        drive = loop.drive
+        self.driver = (drive.driver.args if drive is not None else _chunk.no_driver(B))
+        speed = _chunk.Speed(on=drive is not None, ticks=drive.driver.ticks(loop.T) if drive is not None else 1,
+                             h=float(drive.driver.period if drive is not None else loop.T),
+                             E_cols=drive.setpoints.E_cols if drive is not None else np.zeros((3, 4, 1)),
+                             U_tick=np.zeros((B, 4)))
+        self.dt_plant = speed.h       # the plant's step per call: the drivers' period on a speed drive
         self.loop = _chunk.Loop(EpT_cols=loop.vmap.EpT_cols, Eg_cols=loop.vmap.Eg_cols, limited=loop.supply.limited,
                                 U_max=loop.supply.U_max, T=float(loop.T), t_grid=loop.t_grid, alive=loop.alive,
-                                k_last=loop.k_last, step=step)
+                                k_last=loop.k_last, step=step, speed=speed)
         log = loop.log
         internals = np.full((len(names), CHUNK_STEPS, len(log.kept), 3), np.nan)
         log.filled("internals", names, list(internals))
-        series = of_source("loop")
+        series = log.loop_arrays
         self.bufs = _chunk.Bufs(logged=tuple(attrgetter(s.read)(step) for s in series),   # by the series' paths
                                 rows=tuple(log.buf[s.name] for s in series),
                                 write=np.array([s.name in log.written for s in series], bool),  # others: never read
@@ -425,7 +471,8 @@ class _CompiledChunks:
             lp.sensor.ready(kb - ka)
             was = lp.alive.copy()
             blocks = _chunk.Blocks(controller=lp.controller.kernel_args(T), observer=lp.observer.kernel_args(T),
-                                   plant=plant.kernel_args(T, self.plant_logged), sensor=lp.sensor.kernel_args())
+                                   plant=plant.kernel_args(self.dt_plant, self.plant_logged),
+                                   sensor=lp.sensor.kernel_args(), driver=self.driver)
             try:
                 args = (blocks, self.loop, ref, self.bufs, ka, kb, k0, lp.N)
                 if not self.loaded:           # on the compile clock, apart from the steps' time

@@ -57,6 +57,7 @@ class Scenario:
     U_max: float | None
     sensing: SensorSpec
     raw: dict = field(repr=False, default_factory=dict)
+    drive: str = "voltage"    # [drive] kind: "voltage" (the paper's) or "speed" (the motor drivers' speed loops)
 
 
 def physics_step(sc: Scenario) -> float:
@@ -104,8 +105,14 @@ SUPPLY_OPTIONS: dict[str, Option] = {
     "U_max": Option("number", None, "each motor voltage is clipped to [-U_max, U_max] (default: unlimited)",
                     lo=0.0, lo_open=True, unit="V"),
 }
+DRIVES = ("voltage", "speed")
+DRIVE_OPTIONS: dict[str, Option] = {
+    "kind": Option("choice", "voltage", "what the controller commands: the motor voltages (the paper's loop), or "
+                   "wheel speeds that the robot's motor drivers track (a twist-level method: kinematic)",
+                   choices=DRIVES),
+}
 _TABLES = {"trajectory", "disturbance", "events", "initial", "params", "plant_params", "plant_options",
-           "controller", "observer", "supply", "sensing"}
+           "controller", "observer", "supply", "sensing", "drive"}
 _TOP = set(TOP_OPTIONS) | _TABLES
 
 
@@ -242,6 +249,36 @@ def _plant(src, raw, plant, T, h) -> dict:
     return checked[plant]
 
 
+def _whole(big: float, small: float) -> bool:
+    """Whether ``big / small`` is a whole number >= 1 (to 1e-9)."""
+    ratio = big / small
+    return ratio > 1 - 1e-9 and abs(ratio - round(ratio)) <= 1e-9 * ratio
+
+
+def _drive(src, raw, controller: str, plant: str, plant_params: Params, T: float, h: float) -> str:
+    """``[drive] kind``, checked against the controller (a twist needs a speed drive, a force a voltage drive)
+    and, for a speed drive, the driver period against the loop's and the plant's steps."""
+    drive = check_declared(ScenarioError, src, "drive", raw.get("drive", {}), DRIVE_OPTIONS, "[drive]")
+    kind = drive.get("kind", DRIVE_OPTIONS["kind"].default)
+    needs = CONTROLLERS[controller].DRIVE
+    if needs != kind:
+        allowed = ", ".join(n for n, c in CONTROLLERS.items() if c.DRIVE == kind)
+        raise _err(src, "drive.kind", f"{kind!r} cannot run controller {controller!r} (it commands a "
+                                      f"{'body twist' if needs == 'speed' else 'force, eq. (23)'}); allowed on a "
+                                      f"{kind} drive: {allowed}" + (" (method kinematic)" if kind == "speed" else
+                                      "; for kinematic set drive.kind = \"speed\""))
+    if kind == "speed":
+        hd = plant_params.drive_period
+        if not _whole(T, hd):
+            raise _err(src, "params.drive_period", f"{hd:g} s does not divide control_period {T:g} s; allowed: "
+                                                   f"control_period / drive_period a whole number >= 1")
+        if plant == "mujoco" and not _whole(hd, h):
+            raise _err(src, "params.drive_period", f"{hd:g} s is not a whole multiple of the MuJoCo plant's physics "
+                                                   f"step {h:g} s; allowed: drive_period / physics step a whole "
+                                                   f"number >= 1")
+    return kind
+
+
 def _initial(src, raw, reference):
     init = check_declared(ScenarioError, src, "initial", raw.get("initial", {}), INITIAL_OPTIONS, "[initial]")
     if "pose" in init and "offset" in init:
@@ -270,6 +307,7 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
     controller, c_opts = _kind(src, "controller", raw.get("controller", {}), CONTROLLERS, c_kind)
     observer, o_opts = _kind(src, "observer", raw.get("observer", {}), OBSERVERS, o_kind)
     plant_options = _plant(src, raw, plant, T, h)
+    drive = _drive(src, raw, controller, plant, plant_params, T, _physics_step(plant, T, h))
 
     reference = _reference(src, raw.get("trajectory", {"kind": "circle"}))
     disturbance = parse_disturbance(src, raw.get("disturbance", {"kind": "sinusoidal"}))
@@ -286,7 +324,8 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
                     controller_options=c_opts, observer=observer, observer_options=o_opts, params=params,
                     plant_params=plant_params, plant_options=plant_options, reference=reference,
                     disturbance=disturbance, events=events, q0=q0, q_v0=q_v0, duration=duration,
-                    control_period=T, integration_step=h, seed=seed, U_max=U_max, sensing=sensing, raw=raw)
+                    control_period=T, integration_step=h, seed=seed, U_max=U_max, sensing=sensing, raw=raw,
+                    drive=drive)
 
 
 def parse_value(text: str):
@@ -375,5 +414,5 @@ def scenario_dict(sc: Scenario) -> dict:
         "duration": sc.duration, "control_period": sc.control_period, "integration_step": sc.integration_step,
         "seed": sc.seed, "U_max": sc.U_max, "q0": sc.q0.tolist(), "q_v0": sc.q_v0.tolist(),
         "params": params_dict(sc.params), "plant_params": params_dict(sc.plant_params),
-        "raw": sc.raw,
+        "raw": sc.raw, **({"drive": sc.drive} if sc.drive != "voltage" else {}),
     }

@@ -63,6 +63,7 @@ class Series:
     panel: Panel | None = None
     optional: bool = False            # absent where the plant does not report it
     unit_note: str = ""               # the units as docs/outputs.md writes them, where the list says too little
+    drive: str = ""                   # "speed": logged by a speed-driven run only (absent, None, from the others)
 
     @property
     def width(self) -> int:
@@ -117,6 +118,12 @@ SERIES: tuple[Series | Group, ...] = (
            ("U1", "U2", "U3", "U4"), read="U",
            panel=Panel("voltage", "U", "motor voltages U, with the supply limit ±U_max (grey) where the scenario "
                        "sets one", tuple(f"U_{w}" for w in WHEELS), ("V",) * 4)),
+    Series("w_cmd", ("rad/s",) * 4, "loop", "wheel-speed setpoints the drivers track, `E` times the twist "
+           "command (eq. 4; speed drive only), held over the step", ("w_cmd1", "w_cmd2", "w_cmd3", "w_cmd4"),
+           read="w_cmd", optional=True, drive="speed"),
+    Series("twist_cmd", VELOCITY_UNITS, "loop", "body twist the controller commands, robot frame (speed drive "
+           "only; `tau` is then the force of the drivers' voltages at the step's first tick)",
+           ("vx_cmd", "vy_cmd", "wz_cmd"), read="twist", optional=True, drive="speed"),
     Series("wheel_speed", ("rad/s",) * 4, "plant",
            "wheel angular speeds, in the order of the rows of `E` (eq. 4)", ("w1", "w2", "w3", "w4"),   # the loop
            # derives it from q, q_v by eq. (4) where the plant reports none (no slip)
@@ -150,6 +157,12 @@ BY_NAME: dict[str, Series] = {s.name: s for s in ARRAYS}
 def of_source(source: str) -> tuple[Series, ...]:
     """The array series read from ``source`` (time, reference, loop, plant), in declaration order."""
     return tuple(s for s in ARRAYS if s.source == source)
+
+
+def loop_series(drive: str = "voltage") -> tuple[Series, ...]:
+    """The ``loop`` series a run on ``drive`` (``voltage``, ``speed``) logs: :func:`of_source` ``("loop")`` less
+    those of the other drive."""
+    return tuple(s for s in of_source("loop") if s.drive in ("", drive))
 
 
 def estimated_bytes(runs: int, rows: int) -> int:

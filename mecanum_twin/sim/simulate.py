@@ -32,7 +32,9 @@ def batch_key(sc: Scenario) -> tuple:
     def frozen(d):
         return tuple(sorted((k, repr(v)) for k, v in d.items()))
     return (sc.plant, sc.duration, sc.control_period, physics_step(sc), frozen(sc.plant_options),
-            sc.controller, frozen(sc.controller_options), sc.observer, frozen(sc.observer_options))
+            sc.controller, frozen(sc.controller_options), sc.observer, frozen(sc.observer_options)) + (
+        # a speed drive's runs also share it and their drivers' period
+        (sc.drive, sc.plant_params.drive_period) if getattr(sc, "drive", "voltage") != "voltage" else ())
 
 
 def group_batches(scenarios, max_size: int | None = None) -> list[list[int]]:

@@ -12,5 +12,5 @@ from mecanum_twin.sim.chunk import chunk_body
 @jit
 def twin_chunks(blocks, loop, ref, bufs, ka, kb, k0, N):
     """:func:`~mecanum_twin.sim.chunk.chunk_body` on the twin (the arguments: :mod:`mecanum_twin.sim.chunk`)."""
-    return chunk_body(_kt.twin_info, _kt.twin_step, _kt.twin_measure, _kt.twin_log, blocks, loop, ref, bufs,
-                      ka, kb, k0, N)
+    return chunk_body(_kt.twin_info, _kt.twin_step, _kt.twin_measure, _kt.twin_log, _kt.twin_wheels, blocks, loop,
+                      ref, bufs, ka, kb, k0, N)

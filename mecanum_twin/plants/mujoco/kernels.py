@@ -13,7 +13,8 @@ on its own ``MjData``, its state copied from the plant's batch row and back afte
   the data's ``qpos``, ``qvel``, ``ctrl``, ``xfrc_applied``, ``sensordata``, ``cvel``, ``subtree_com``;
   ``dims`` int64: :data:`D_NSTEP` physics steps per control period, the chassis body, the rollers' tree root,
   wheels, rollers per wheel, a roller sensor's size, ``nq``, ``nv``, ``nu``, ``nsensordata``, ``nbody``;
-  ``wheel_dof`` (4,), ``roller_body`` (wheels x rollers,) int64: the wheels' dofs, each contact sensor's roller;
+  ``wheel_dof`` (4,), ``roller_body`` (wheels x rollers,), ``wheel_qpos`` (4,) int64: the wheels' dofs, each
+  contact sensor's roller, the wheels' joint angles in ``qpos``;
 * ``theta`` (B,): the unwrapped heading (the plant's own array, updated in place);
 * ``delta`` (B, L, 3) the disturbance evaluated ahead (the plant's block) and ``cursor`` (1,) int64 the block
   row of the next physics step, advanced by each step;
@@ -47,6 +48,7 @@ class TwinView(NamedTuple):
     dims: np.ndarray
     wheel_dof: np.ndarray
     roller_body: np.ndarray
+    wheel_qpos: np.ndarray
 
 
 class TwinArgs(NamedTuple):
@@ -208,3 +210,25 @@ def twin_log(pargs, slots, j):
         contact_slip(pargs.mj, b, slip[j, s])
         height[j, s, 0] = qp[2]
         angle[j, s, 0] = tilt(qp[4], qp[5])
+
+
+@jit
+def read_wheels(mj, dargs, t):
+    """The wheels as a speed drive's encoders see them (:mod:`mecanum_twin.blocks.driver_kernels`): each wheel
+    joint's angle and speed into ``dargs.phi``, ``dargs.w`` (B, 4), the reading's time ``t``; ``mj`` a
+    :class:`TwinView` (the compiled loop's or the plant's own batch rows)."""
+    addr, dims, wheel_dof, wheel_qpos = mj.addr, mj.dims, mj.wheel_dof, mj.wheel_qpos
+    phi, w = dargs.phi, dargs.w
+    for b in range(phi.shape[0]):
+        qp = f64_array(addr[A_QPOS, b], dims[D_NQ])
+        qv = f64_array(addr[A_QVEL, b], dims[D_NV])
+        for i in range(4):
+            phi[b, i] = qp[wheel_qpos[i]]
+            w[b, i] = qv[wheel_dof[i]]
+    dargs.t_last[0] = t
+
+
+@jit
+def twin_wheels(pargs, dargs, t):
+    """The chunk loop's wheel reading (:func:`read_wheels` of the compiled loop's own ``MjData``)."""
+    read_wheels(pargs.mj, dargs, t)

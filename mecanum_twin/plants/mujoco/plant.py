@@ -120,7 +120,7 @@ class MujocoPlant(Plant):
                 raise RuntimeError("mujoco.batch.Batch binds a field's row non-contiguously: kernels/twin.py needs it")
             rows[a] = arr.ctypes.data + arr.strides[0] * np.arange(B, dtype=np.uint64)
         self._rows = _kt.TwinView(addr=rows, dims=self._dims, wheel_dof=self._wheel_dof,
-                                  roller_body=self._roller_body_flat)
+                                  roller_body=self._roller_body_flat, wheel_qpos=self._wheel_qpos)
         self._r = np.array([p.r for p in self.params])
         self._dblock: np.ndarray | None = None   # (B, K, 3) disturbance evaluated ahead (see _delta)
         self._mirror = None                      # the compiled loop's MjData per run (kernel_args)
@@ -289,7 +289,8 @@ class MujocoPlant(Plant):
                 mujoco.mj_setState(m, d, row, spec)
         datas, addr, dims, engine = self._mirror
         dims[_kt.D_NSTEP] = n
-        mj = _kt.TwinView(addr=addr, dims=dims, wheel_dof=self._wheel_dof, roller_body=self._roller_body_flat)
+        mj = _kt.TwinView(addr=addr, dims=dims, wheel_dof=self._wheel_dof, roller_body=self._roller_body_flat,
+                          wheel_qpos=self._wheel_qpos)
         return _kt.TwinArgs(mj=mj, theta=self._theta, delta=self._dblock, cursor=self._cursor, engine=engine,
                             logged=logged)
 
@@ -302,6 +303,11 @@ class MujocoPlant(Plant):
             mujoco.mj_getState(m, d, row, spec)
         self.engine_time_s += float(engine[0])
         engine[0] = 0.0
+
+    def read_wheels(self, dargs, t: float) -> None:
+        """A speed drive's wheel reading at ``t`` (the wheel joints' angles and speeds) into the driver's
+        arrays (:func:`~mecanum_twin.plants.mujoco.kernels.read_wheels`)."""
+        _kt.read_wheels(self._rows, dargs, float(t))
 
     def measure(self) -> np.ndarray:
         """(B, 3): x, y of the chassis origin and theta (unwrapped)."""
