@@ -10,7 +10,10 @@ from mecanum_twin.sim.simulate import simulate
 
 def test_every_table_of_methods_is_the_presets():
     names = set(methods.PRESETS)
-    assert set(METHODS) == names and set(MATRIX_METHODS) == names
+    assert set(METHODS) == names
+    # the reproduction matrix runs the paper's methods, the voltage-drive presets
+    assert set(MATRIX_METHODS) == set(methods.PAPER_METHODS) == {n for n, p in methods.PRESETS.items()
+                                                                  if p.drive == "voltage"}
     assert set(TOP_OPTIONS["method"].choices) == names
     # the figures draw only methods they have a colour for: a preset missing there would silently vanish
     assert set(figures.COLORS) == names and set(figures.LABELS) == names and set(claims.SHORT) == names

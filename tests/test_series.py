@@ -47,8 +47,10 @@ def twin_like():
     return simulate(sc, plant=_Reporting(plant))
 
 
-def _declared_columns() -> list[str]:
-    return [c for s in SERIES for x in (s.members if isinstance(s, Group) else (s,)) for c in x.columns]
+def _declared_columns(drive: str | None = "voltage") -> list[str]:
+    """The declared columns a run on ``drive`` writes (None: every drive's)."""
+    return [c for s in SERIES for x in (s.members if isinstance(s, Group) else (s,)) for c in x.columns
+            if drive is None or getattr(x, "drive", "") in ("", drive)]
 
 
 def test_names_are_unique_and_every_series_is_a_result_attribute(twin_like):
@@ -57,6 +59,9 @@ def test_names_are_unique_and_every_series_is_a_result_attribute(twin_like):
     n = len(twin_like.t)
     for s in ARRAYS:
         arr = getattr(twin_like, s.name)
+        if s.drive == "speed":          # a speed drive's series: absent from a voltage-driven run
+            assert arr is None, s.name
+            continue
         assert arr.shape == ((n,) if s.name == "t" else (n, s.width)), s.name
     assert set(twin_like.internals) == {"s", "c_hat"} and set(twin_like.diagnostics) == {"height"}
     np.testing.assert_array_equal(twin_like.diagnostics["height"][:, 0], twin_like.q_v[:, 2] + 1.0)
@@ -75,7 +80,7 @@ def test_docs_table_is_the_declaration():
     assert csv_table() in text, "docs/outputs.md's timeseries.csv table: paste mecanum_twin.sim.series.csv_table()"
     rows = csv_table().splitlines()[2:]
     assert len(rows) == sum(1 for s in SERIES for x in (s.members if isinstance(s, Group) else (s,)) if x.columns)
-    for c in _declared_columns():      # each column named, or the end of a range `U1` .. `U4`
+    for c in _declared_columns(None):      # each column named, or the end of a range `U1` .. `U4`
         assert any(f"`{c}`" in r or (f"`{c[:-1]}1` .. `" in r) for r in rows), c
 
 

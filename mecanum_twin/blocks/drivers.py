@@ -17,7 +17,8 @@ from mecanum_twin.blocks import driver_kernels as _k
 from mecanum_twin.compiled import rows
 from mecanum_twin.model.params import E_matrix, M_matrix, Params, as_batch, stacked
 
-GAINS = ("drive_kp", "drive_ki", "drive_kff", "drive_kp_scale", "drive_ki_scale", "drive_kff_scale")
+GAINS = ("drive_kp", "drive_ki", "drive_kff")   # what a tune of a speed-driven method may change (the per-wheel
+                                                # factors are the robot's, for identify)
 
 
 def wheel_motor_model(p: Params) -> tuple[float, float, float]:

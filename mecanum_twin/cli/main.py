@@ -257,7 +257,7 @@ def _write_recording(rec, results, path, labels) -> None:
 
 # ------------------------------------------------------------------ compare
 def _add_compare(sub) -> None:
-    from mecanum_twin.blocks.methods import METHODS
+    from mecanum_twin.blocks.methods import METHODS, PAPER_METHODS
     from mecanum_twin.plants import PLANTS
 
     p = sub.add_parser("compare",
@@ -266,7 +266,9 @@ def _add_compare(sub) -> None:
                        "(default DIR: runs/<name>-compare). Exit 1 if any run diverged; 130 if interrupted (the runs done and "
                        "the interrupted one are written, and the table of them).")
     _add_scenario_args(p)
-    p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated (default: {','.join(METHODS)})")
+    p.add_argument("--methods", default=",".join(PAPER_METHODS),
+                   help=f"comma-separated from {','.join(METHODS)} (default: the paper's, {','.join(PAPER_METHODS)}); "
+                        "kinematic runs the same robot with its motor drivers speed-driven (drive.kind = \"speed\")")
     p.add_argument("--plants", help=f"comma-separated from {','.join(PLANTS)} (default: the scenario's plant)")
     p.add_argument("--rrd", metavar="FILE", help="also write all runs into one Rerun recording")
     p.add_argument("--jobs", type=count_arg, metavar="N",
@@ -276,7 +278,7 @@ def _add_compare(sub) -> None:
 
 
 def _cmd_compare(args) -> int:
-    from mecanum_twin.blocks.methods import METHODS
+    from mecanum_twin.blocks.methods import METHODS, PRESETS
     from mecanum_twin.io import files
     from mecanum_twin.plants import PLANTS
     from mecanum_twin.sim import outputs
@@ -296,7 +298,9 @@ def _cmd_compare(args) -> int:
 
     runs = [(m, pl) for pl in plants for m in methods]
     jobs = min(args.jobs or os.cpu_count() or 1, len(runs))
-    scs = [_load(args, method=m, plant=pl) for m, pl in runs]   # every file and --set checked before any run
+    # every file and --set checked before any run; each method on the drive its preset commands
+    scs = [_load(args, method=m, plant=pl, **({"drive.kind": '"speed"'} if PRESETS[m].drive == "speed" else {}))
+           for m, pl in runs]
     results, dirs, interrupted = _compare_runs(scs, jobs, out, args.quiet)
     if not results:
         warn("interrupted before the first run ended; nothing written")

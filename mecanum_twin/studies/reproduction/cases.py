@@ -21,6 +21,7 @@ from mecanum_twin.data import SCENARIO_DIR
 from mecanum_twin.sim.runner import Case, load_case
 from mecanum_twin.sim.metrics import LAST_WINDOW_S, chattering_index, max_xy_error
 from mecanum_twin.plants import PLANTS
+from mecanum_twin.blocks.methods import PAPER_METHODS
 from mecanum_twin.sim.scenario import METHODS, duration_overrides  # noqa: F401  (duration_overrides lives in scenario.py; reproduce imports it from here)
 from mecanum_twin.sim.simulate import simulate
 from mecanum_twin.studies.reproduction.rows import CaseRow, Figures, LoadEffect, label_of
@@ -28,7 +29,7 @@ from mecanum_twin.studies.reproduction.rows import CaseRow, Figures, LoadEffect,
 PATHS = ("circle", "eight", "anti_c", "circle_load")          # scenarios/<path>.toml
 PATH_TITLES = {"circle": "circle (25) + (26)", "eight": "eight + (26)", "anti_c": "anti-C + (26)",
                "circle_load": "circle + (26) + 50 kg at 20 s"}
-MATRIX_METHODS = tuple(METHODS)                                 # every preset (methods.PRESETS): pid, stsm-hosmo, rstsm-hosmo, rstsm-hgo
+MATRIX_METHODS = PAPER_METHODS                                  # the paper's presets (methods.PAPER_METHODS): pid, stsm-hosmo, rstsm-hosmo, rstsm-hgo
 
 # A realistic supply for Table 1's motors (k_a = 0.013 N m/A, R_a = 1.9 Ohm: a small 12-24 V gear motor).
 # The paper gives none; the default runs have no limit. 24 V is the common mobile-robot battery voltage.

@@ -21,6 +21,8 @@ from mecanum_twin.io.tomlfile import (MAX_RUNS, InputError, check_choice, check_
 from mecanum_twin.io.tomlfile import flatten as _flatten
 from mecanum_twin.io.tomlfile import read_toml as _read_toml
 from mecanum_twin.model.params import VECTOR_PARAMS, Params
+from mecanum_twin.blocks.drivers import GAINS as DRIVER_GAINS
+from mecanum_twin.blocks.methods import PRESETS
 from mecanum_twin.plants import PLANTS
 from mecanum_twin.studies.reproduction.cases import PATHS   # the paper's experiment paths: the held-out default is those not tuned on
 from mecanum_twin.sim.scenario import METHODS, ScenarioError, duration_overrides, load_scenario, parse_value
@@ -28,7 +30,9 @@ from mecanum_twin.sim.scenario import METHODS, ScenarioError, duration_overrides
 # The gains a tune may change: the controllers' and observers' declared GAINS, never the robot's model (Table
 # 1's masses, motor constants...), which is what the twin is for, not a knob. A method may change only its own
 # blocks' (method_gains).
-TUNABLE = tuple(dict.fromkeys(g for reg in (CONTROLLERS, OBSERVERS) for cls in reg.values() for g in cls.GAINS))
+# A speed-driven method's tune may also change the motor drivers' gains (the lab's driver settings).
+TUNABLE = tuple(dict.fromkeys([g for reg in (CONTROLLERS, OBSERVERS) for cls in reg.values() for g in cls.GAINS]
+                              + list(DRIVER_GAINS)))
 # How a 3-vector gain is tuned: one value for all axes, one for x and y plus one for theta, or one per axis.
 AXES = {"shared": ((0, 1, 2),), "xy": ((0, 1), (2,)), "each": ((0,), (1,), (2,))}
 AXIS_SUFFIX = {(0, 1, 2): "", (0, 1): "_xy", (2,): "_theta", (0,): "_x", (1,): "_y"}
@@ -247,7 +251,7 @@ def method_gains(method: str) -> tuple[str, ...]:
     """The gains ``method``'s controller and observer read (their ``GAINS`` declarations): what a tune of it may
     change."""
     c, o = METHODS[method]
-    return CONTROLLERS[c].GAINS + OBSERVERS[o].GAINS
+    return CONTROLLERS[c].GAINS + OBSERVERS[o].GAINS + (DRIVER_GAINS if CONTROLLERS[c].DRIVE == "speed" else ())
 
 
 def _parameters(src, rows, method: str) -> Space:
@@ -439,7 +443,8 @@ def run_overrides(spec: TuneSpec, rs: RunSpec, plant: str, duration: float | Non
     """What every run of scenario ``rs`` in the tune gets: the method, the plant, the file's [set], and the
     duration (``duration``, else the file's ``duration``) with the scenario's events moved to the same
     fraction of the run (:func:`mecanum_twin.sim.scenario.duration_overrides`)."""
-    ov = {"method": spec.method, "plant": plant, **spec.set_overrides}
+    speed = {"drive.kind": "speed"} if PRESETS[spec.method].drive == "speed" else {}   # a speed-driven method's
+    ov = {"method": spec.method, "plant": plant, **speed, **spec.set_overrides}
     d = duration if duration is not None else spec.duration
     if d is not None:
         p = Path(rs.path)
