@@ -10,15 +10,14 @@ from mecanum_twin.sim.simulate import simulate
 
 def test_every_table_of_methods_is_the_presets():
     names = set(methods.PRESETS)
-    assert set(METHODS) == names
-    # the reproduction matrix runs the paper's methods, the voltage-drive presets
-    assert set(MATRIX_METHODS) == set(methods.PAPER_METHODS) == {n for n, p in methods.PRESETS.items()
-                                                                  if p.drive == "voltage"}
-    assert set(TOP_OPTIONS["method"].choices) == names
+    assert set(methods.METHODS) == names and set(TOP_OPTIONS["method"].choices) == names
+    # the reproduction matrix (and the studies' "all methods") runs the paper's methods, the voltage-drive presets
+    assert set(MATRIX_METHODS) == set(METHODS) == set(methods.PAPER_METHODS) == {
+        n for n, p in methods.PRESETS.items() if p.drive == "voltage"}
     # the figures draw only methods they have a colour for: a preset missing there would silently vanish
     assert set(figures.COLORS) == names and set(figures.LABELS) == names and set(claims.SHORT) == names
     for name, p in methods.PRESETS.items():
-        assert METHODS[name] == (p.controller, p.observer)
+        assert methods.METHODS[name] == (p.controller, p.observer)
         assert figures.LABELS[name] == claims.SHORT[name] == methods.display_name(name) == p.label
 
 

@@ -21,7 +21,8 @@ from mecanum_twin.model.params import PARAM_NAMES, PARAM_OPTIONS, Params, params
 from mecanum_twin.plants import PLANT_OPTIONS, PLANTS
 from mecanum_twin.plants.mujoco.options import MUJOCO_MAX_STEP
 from mecanum_twin.model.references import REFERENCES
-from mecanum_twin.blocks.methods import METHODS  # noqa: F401  (the presets; re-exported: scenario.METHODS is their old home)
+from mecanum_twin.blocks.methods import METHODS as PRESET_METHODS
+from mecanum_twin.blocks.methods import PAPER_METHODS
 from mecanum_twin.blocks.sensing import SENSING_OPTIONS, SensorSpec
 from mecanum_twin.io.tomlfile import (InputError, Option, check_choice, check_declared, check_option, check_table, fail,
     read_toml)
@@ -72,6 +73,10 @@ def _physics_step(plant: str, T: float, h: float | None) -> float:
     return T if plant == "ideal" else min(MUJOCO_MAX_STEP, T)
 
 
+# the paper's presets (voltage drives), by name: the old home of the methods' table, which the studies' "all
+# methods" and the tests read; a scenario's ``method`` is any preset (PRESET_METHODS: also kinematic)
+METHODS: dict[str, tuple[str, str]] = {name: PRESET_METHODS[name] for name in PAPER_METHODS}
+
 # ------------------------------------------------------------------ declarations
 # The most control steps (duration / control_period) a run may have. The loop allocates per control step the
 # time grid (one float) and, for each run whose series are kept (every run of `mecanum-twin run`), about 43
@@ -87,7 +92,7 @@ TOP_OPTIONS: dict[str, Option] = {
     "name": Option("name", None, "names the run and its output directory (default: the file name)"),
     "description": Option("string", None, "free text, copied into metrics.json"),
     "plant": Option("choice", "ideal", "the ideal model of eq. (2), or the MuJoCo twin", choices=PLANTS),
-    "method": Option("choice", "rstsm-hgo", "controller + observer preset", choices=tuple(METHODS)),
+    "method": Option("choice", "rstsm-hgo", "controller + observer preset", choices=tuple(PRESET_METHODS)),
     "duration": Option("number", 40.0, "simulated time; a whole number (>= 1) of control periods", lo=0.0,
                        lo_open=True, unit="s"),
     "control_period": Option("number", 0.001, "period T of the loop", lo=0.0, hi=1.0, lo_open=True, unit="s"),
@@ -303,7 +308,7 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
     params = parse_params(src, "params", raw.get("params", {}), Params())
     plant_params = parse_params(src, "plant_params", raw.get("plant_params", {}), params)
 
-    c_kind, o_kind = METHODS[method]
+    c_kind, o_kind = PRESET_METHODS[method]
     controller, c_opts = _kind(src, "controller", raw.get("controller", {}), CONTROLLERS, c_kind)
     observer, o_opts = _kind(src, "observer", raw.get("observer", {}), OBSERVERS, o_kind)
     plant_options = _plant(src, raw, plant, T, h)

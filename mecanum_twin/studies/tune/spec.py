@@ -25,7 +25,8 @@ from mecanum_twin.blocks.drivers import GAINS as DRIVER_GAINS
 from mecanum_twin.blocks.methods import PRESETS
 from mecanum_twin.plants import PLANTS
 from mecanum_twin.studies.reproduction.cases import PATHS   # the paper's experiment paths: the held-out default is those not tuned on
-from mecanum_twin.sim.scenario import METHODS, ScenarioError, duration_overrides, load_scenario, parse_value
+from mecanum_twin.blocks.methods import METHODS   # every preset, kinematic (on a speed drive) too
+from mecanum_twin.sim.scenario import ScenarioError, duration_overrides, load_scenario, parse_value
 
 # The gains a tune may change: the controllers' and observers' declared GAINS, never the robot's model (Table
 # 1's masses, motor constants...), which is what the twin is for, not a knob. A method may change only its own
