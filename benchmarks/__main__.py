@@ -11,7 +11,7 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # the benchmarks choose their threads; no BLAS threads on top
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-SPEED = ("loop", "batch", "twin", "replay", "identify", "sweep", "tune", "ideal")
+SPEED = ("loop", "batch", "twin", "replay", "identify", "sweep", "tune", "ideal", "drive")
 STUDIES = ("fidelity", "cross_machine", "dcmotor", "excite_slip", "identify_checks", "identify_coverage",
            "replay_gap", "recording_cost", "ideal_table")
 
