@@ -207,3 +207,18 @@ def test_a_speed_driven_robot_tracks_the_circle(plant, duration):
     late = np.abs(r.error[r.t > duration / 2])
     assert late[:, :2].max() < 1e-3 and late[:, 2].max() < 5e-3
     assert np.abs(r.error[0]).max() > 0.04                                  # it did start off the path
+
+
+def test_log_out_of_a_speed_run_carries_its_commands(tmp_path):
+    from mecanum_twin.io.logfile import read_log
+    from mecanum_twin.logs.logout import write_result_log
+
+    r = simulate(_speed(["duration=0.05"]))
+    write_result_log(tmp_path / "log.csv", r)
+    log = read_log(tmp_path / "log.csv")
+    assert log.U is None and log.inputs == "wheel_speed" and log.input_kinds == ("wheel_speed", "twist")
+    np.testing.assert_array_equal(log.w_cmd, r.w_cmd)
+    np.testing.assert_array_equal(log.twist_cmd, r.twist_cmd)
+    header = (tmp_path / "log.csv").read_text().splitlines()
+    assert any(line.startswith("t,") and "w_cmd1" in line and "vx_cmd" in line and "U1" not in line
+               for line in header)

@@ -8,6 +8,9 @@ writes"): what a robot running the scenario would have logged.
 * ``w1``..``w4``, ``phi1``..``phi4``: the wheel encoders of ``[sensing]`` (:func:`mecanum_twin.blocks.sensing.
   encoder_readings`) from the plant's wheel speeds;
 * ``payload_mass``: the plant's payload per row, when the scenario has payload events;
+* a speed-driven run (``[drive] kind = "speed"``) writes instead of the voltages what a ros2_control robot logs:
+  the wheel-speed setpoints ``w_cmd1``..``w_cmd4`` and the twist command ``vx_cmd, vy_cmd, wz_cmd`` (robot
+  frame), held like ``U`` (its drivers' voltages change within a control period and no such robot exposes them);
 * metadata: the scenario's provenance (:func:`.run.provenance`, which replay reads to apply the disturbance
   and the events), ``pose_convention = "paper"``, and ``status``: a diverged or interrupted run is written
   with the rows it computed, marked so.
@@ -58,14 +61,18 @@ def result_log(result) -> Log:
     meta = provenance(scenario_dict(sc))
     meta["pose_convention"] = "paper"
     meta["status"] = result.status
-    meta["notes"] = ("from the twin's run (mecanum-twin run --log-out): the pose the controller saw, the applied U, "
+    speed = result.w_cmd is not None
+    applied = "the wheel-speed setpoints and twist commands" if speed else "the applied U"
+    meta["notes"] = (f"from the twin's run (mecanum-twin run --log-out): the pose the controller saw, {applied}, "
                      "the [sensing] encoders" + ("" if result.complete else f"; {result.message}"))
     if n < len(result.t):
         meta["notes"] += (f"; the rows from t = {float(result.t[n]):.6g} s on are left out: voltages not finite or "
                           f"above {MAX_VOLTAGE_V:g} V")
     payload = payload_rows(sc, n)
-    return Log(np.asarray(result.t, float)[:n], np.asarray(result.U, float)[:n], w=rows(w), phi=rows(phi),
-               pose=rows(result.y), payload_mass=payload, metadata=meta)
+    held = (dict(w_cmd=np.asarray(result.w_cmd, float)[:n], twist_cmd=np.asarray(result.twist_cmd, float)[:n])
+            if speed else dict(U=np.asarray(result.U, float)[:n]))
+    return Log(np.asarray(result.t, float)[:n], w=rows(w), phi=rows(phi), pose=rows(result.y), payload_mass=payload,
+               metadata=meta, **held)
 
 
 def write_result_log(path, result) -> Log:
