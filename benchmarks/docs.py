@@ -34,6 +34,7 @@ SECTIONS = (
     ("speed identify", "Identification", []),
     ("speed sweep", "Sweeps", []),
     ("speed tune", "Gain tuning", []),
+    ("speed drive", "A speed-driven robot beside voltage-driven ones", []),
     ("study ideal_table", "Results on the ideal model", []),
 )
 # the README's speed block: (section, figure key, what the README calls it)
