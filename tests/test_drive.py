@@ -222,3 +222,38 @@ def test_log_out_of_a_speed_run_carries_its_commands(tmp_path):
     header = (tmp_path / "log.csv").read_text().splitlines()
     assert any(line.startswith("t,") and "w_cmd1" in line and "vx_cmd" in line and "U1" not in line
                for line in header)
+
+
+def test_tune_changes_the_kinematic_gains_and_the_drivers(tmp_path):
+    """A tiny tune of the kinematic method: its kin_k and the drivers' drive_kp are tunable (and only for it),
+    and its runs get a speed drive."""
+    from mecanum_twin.cli.main import main
+    from mecanum_twin.studies.tune.spec import TuneError, load_tune, method_gains, run_overrides
+
+    assert method_gains("kinematic") == ("kin_k", "drive_kp", "drive_ki", "drive_kff")
+    (tmp_path / "short.toml").write_text('duration = 0.3\n[initial]\noffset = [0.02, 0.0, 0.0]\n')
+    tune = tmp_path / "t.toml"
+    tune.write_text('method = "kinematic"\nscenarios = ["short.toml"]\nbudget = 5\n[search]\npopulation = 5\n'
+                    '[[parameters]]\nname = "kin_k"\naxes = "shared"\nbounds = [1.0, 20.0]\n'
+                    '[[parameters]]\nname = "drive_kp"\nbounds = [0.5, 5.0]\n'
+                    '[validation]\nheld_out = []\ntwin_duration = 0.2\n')
+    spec = load_tune(tune)
+    assert run_overrides(spec, spec.scenarios[0], "ideal")["drive.kind"] == "speed"
+    assert main(["tune", str(tune), "--out", str(tmp_path / "o"), "--quiet", "--no-figures", "--jobs", "1"]) == 0
+    assert (tmp_path / "o" / "history.csv").read_text().splitlines()[0].count("drive_kp") == 1
+    bad = tmp_path / "bad.toml"
+    bad.write_text(tune.read_text().replace('method = "kinematic"', 'method = "pid"'))
+    with pytest.raises(TuneError, match="'kin_k' is not used by method 'pid'"):
+        load_tune(bad)
+
+
+def test_compare_runs_kinematic_on_a_speed_drive_beside_a_torque_method(tmp_path, capsys):
+    from mecanum_twin.cli.main import main
+
+    out = tmp_path / "cmp"
+    assert main(["compare", "circle", "--methods", "rstsm-hgo,kinematic", "--set", "duration=0.05", "--jobs", "1",
+                 "--quiet", "--out", str(out)]) == 0
+    assert (out / "kinematic-ideal" / "metrics.json").is_file() and (out / "rstsm-hgo-ideal").is_dir()
+    header = (out / "kinematic-ideal" / "timeseries.csv").read_text().splitlines()[0]
+    assert "w_cmd1" in header and "vx_cmd" in header
+    assert "w_cmd1" not in (out / "rstsm-hgo-ideal" / "timeseries.csv").read_text().splitlines()[0]

@@ -49,6 +49,7 @@ class Controller(ABC):
     kernel = None                        # the compiled compute, where there is one
     INTERNALS: tuple[str, ...] = ()      # the kernel's internals_out rows, by name
     DRIVE = "voltage"                    # the drive its output needs: "voltage" (tau, eq. 23) or "speed" (a twist)
+    READS_ESTIMATE = True                # whether its output depends on the observer's estimate
 
     def __init__(self, params: Params | Sequence[Params]):
         self.runs = as_batch(params)
@@ -188,6 +189,7 @@ class Kinematic(_Compiled):
     name = "kinematic"
     GAINS = ("kin_k",)
     DRIVE = "speed"
+    READS_ESTIMATE = False
     kernel = staticmethod(_k.kinematic_step)
 
     def __init__(self, params):

@@ -249,10 +249,12 @@ def _bounds(src, key, v, n, scale):
 
 
 def method_gains(method: str) -> tuple[str, ...]:
-    """The gains ``method``'s controller and observer read (their ``GAINS`` declarations): what a tune of it may
-    change."""
+    """The gains ``method``'s controller and observer read (their ``GAINS`` declarations; the observer's only where
+    the controller reads its estimate), and a speed drive's the drivers': what a tune of it may change."""
     c, o = METHODS[method]
-    return CONTROLLERS[c].GAINS + OBSERVERS[o].GAINS + (DRIVER_GAINS if CONTROLLERS[c].DRIVE == "speed" else ())
+    ctrl = CONTROLLERS[c]
+    return (ctrl.GAINS + (OBSERVERS[o].GAINS if ctrl.READS_ESTIMATE else ())
+            + (DRIVER_GAINS if ctrl.DRIVE == "speed" else ()))
 
 
 def _parameters(src, rows, method: str) -> Space:
