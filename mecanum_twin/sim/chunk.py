@@ -4,8 +4,11 @@ every block of the batch is a built-in with a kernel. :class:`mecanum_twin.sim.l
 
 Per control step ``k`` (row ``j = k - k0`` of the chunk), in :meth:`ClosedLoop.step`'s order and with its
 kernels: the plant's true velocity; for ``k > 0`` the pose sensor and the observer; the controller; the
-voltage map (23); the supply limit; row ``j`` of the chunk buffers; divergence per run (the alive mask); then,
-unless the batch stops, the plant step and its pose (stopped runs read 0), through the plant's four kernels
+voltage map (23); the supply limit (on a speed drive instead: the setpoint map (4), the plant's wheel reading and
+the motor drivers' tick at ``t_k``, and eq. (23) inverted for the force the observer is told); row ``j`` of the
+chunk buffers; divergence per run (the alive mask); then,
+unless the batch stops, the plant step (on a speed drive one per driver tick, each later tick's voltages from the
+plant's state there, as :func:`mecanum_twin.plants.driven.driven_step`) and its pose (stopped runs read 0), through the plant's four kernels
 (``info``, ``step``, ``measure``, and ``log`` for its kept runs' own series: the ideal plant's in
 :mod:`~mecanum_twin.plants.ideal_kernels`, the twin's in :mod:`~mecanum_twin.plants.mujoco.kernels`). Payload
 events stay Python: a call ends before an event step. The same functions in the same order give the same bits as
