@@ -10,7 +10,7 @@ import pytest
 
 from mecanum_twin.model.disturbances import NoDisturbance
 from mecanum_twin.model.kinematics import world_to_robot
-from mecanum_twin.model.params import EFFECT_FIELDS, PARAM_OPTIONS, E_matrix, Params, params_dict
+from mecanum_twin.model.params import DRIVE_FIELDS, EFFECT_FIELDS, PARAM_OPTIONS, E_matrix, Params, params_dict
 from mecanum_twin.plants.ideal import IdealPlant
 from mecanum_twin.sim.scenario import ScenarioError, load_scenario
 
@@ -49,7 +49,8 @@ def test_fields_are_declared_with_units_and_default_to_the_paper():
         assert PARAM_OPTIONS[name].n == 4 and PARAM_OPTIONS[name].default == (1.0,) * 4
     assert not P.per_wheel and Params(k_b_scale=(1, 1, 1.01, 1)).per_wheel
     # the summary of a default run names none of them (metrics.json as before the effects existed)
-    assert set(params_dict(P)) == {f.name for f in dataclasses.fields(P)} - set(EFFECT_FIELDS)
+    # (the speed drive's fields, at their defaults, are left out as well: a voltage run's summary is unchanged)
+    assert set(params_dict(P)) == {f.name for f in dataclasses.fields(P)} - set(EFFECT_FIELDS) - set(DRIVE_FIELDS)
     assert params_dict(P.replace(F_c=0.1))["F_c"] == 0.1
 
 

@@ -51,7 +51,7 @@ def test_default_keep_refuses_a_batch_whose_series_do_not_fit():
         simulate_batch([sc] * 500)          # refused before anything is built or run
     msg = str(err.value)
     assert "\n" not in msg and "keep=" in msg and "5.5 GiB" in msg
-    assert sim.keep_all_bytes([sc] * 500) == 8 * 500 * 40001 * sum(s.width for s in ARRAYS)
+    assert sim.keep_all_bytes([sc] * 500) == 8 * 500 * 40001 * sum(s.width for s in ARRAYS if s.drive != "speed")
 
 
 def test_default_keep_keeps_all_under_the_limit_and_explicit_keep_overrides(monkeypatch):

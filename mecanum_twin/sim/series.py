@@ -165,9 +165,9 @@ def loop_series(drive: str = "voltage") -> tuple[Series, ...]:
     return tuple(s for s in of_source("loop") if s.drive in ("", drive))
 
 
-def estimated_bytes(runs: int, rows: int) -> int:
-    """Memory of ``runs`` kept runs' array series of ``rows`` rows (float64; groups not counted)."""
-    return 8 * runs * rows * sum(s.width for s in ARRAYS)
+def estimated_bytes(runs: int, rows: int, drive: str = "voltage") -> int:
+    """Memory of ``runs`` kept runs' array series of ``rows`` rows on ``drive`` (float64; groups not counted)."""
+    return 8 * runs * rows * sum(s.width for s in ARRAYS if s.drive in ("", drive))
 
 
 # ------------------------------------------------------------------ timeseries.csv

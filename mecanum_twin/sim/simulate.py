@@ -172,7 +172,7 @@ def keep_all_bytes(scs) -> int:
     """Estimated memory [bytes] of the series of every run of ``scs`` (one batch: a shared duration and period;
     the declared array series, float64, controller internals not counted)."""
     sc = scs[0]
-    return estimated_bytes(len(scs), int(round(sc.duration / sc.control_period)) + 1)
+    return estimated_bytes(len(scs), int(round(sc.duration / sc.control_period)) + 1, getattr(sc, "drive", "voltage"))
 
 
 def _kept(scs, keep) -> list[int]:
