@@ -257,3 +257,9 @@ def test_compare_runs_kinematic_on_a_speed_drive_beside_a_torque_method(tmp_path
     header = (out / "kinematic-ideal" / "timeseries.csv").read_text().splitlines()[0]
     assert "w_cmd1" in header and "vx_cmd" in header
     assert "w_cmd1" not in (out / "rstsm-hgo-ideal" / "timeseries.csv").read_text().splitlines()[0]
+
+
+def test_a_controller_of_the_other_drive_is_refused_by_the_loop():
+    sc = load_scenario("circle", ["duration=0.01"])
+    with pytest.raises(ValueError, match="drive"):
+        simulate(sc, controller=Kinematic(sc.params))

@@ -59,6 +59,10 @@ class ClosedLoop:
         self.sensor = PoseSensor([s.sensing for s in scs], [s.seed for s in scs])
         self.refs = _References([s.reference for s in scs])
         self.drive_kind = getattr(base, "drive", "voltage")
+        if getattr(controller, "DRIVE", "voltage") != self.drive_kind:
+            raise ValueError(f"controller {getattr(controller, 'name', type(controller).__name__)!r} commands a "
+                             f"{getattr(controller, 'DRIVE', 'voltage')} drive, the scenario's drive is "
+                             f"{self.drive_kind!r} ([drive] kind)")
         self.drive = SpeedDrive(scs, plant) if self.drive_kind == "speed" else None   # None: the voltage map
         self.events = events_by_step(scs, self.T)
         self.metrics = RunningMetrics(B, self.N, self.T)
