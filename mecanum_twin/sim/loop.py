@@ -104,7 +104,8 @@ class ClosedLoop:
         if self.drive is None:
             self.plant.step(self.U, self.t_grid[k], self.T, active=active)                          # plant
         else:
-            driven_step(self.plant, self.drive.driver, self.w_cmd, self.U, self.t_grid[k], self.T, active)
+            driven_step(self.plant, self.drive.driver, self.w_cmd, self.U, self.t_grid[k], self.T, active)  # plant,
+            # its motor drivers ticking inside the step
         self.measure()                                                 # plant.measure() for step k + 1
         return True
 
