@@ -263,3 +263,14 @@ def test_a_controller_of_the_other_drive_is_refused_by_the_loop():
     sc = load_scenario("circle", ["duration=0.01"])
     with pytest.raises(ValueError, match="drive"):
         simulate(sc, controller=Kinematic(sc.params))
+
+
+def test_a_sweep_runs_kinematic_on_a_speed_drive_and_its_driver_periods(tmp_path):
+    from mecanum_twin.cli.main import main
+
+    f = tmp_path / "s.toml"
+    f.write_text('base = "circle"\nmethods = ["rstsm-hgo", "kinematic"]\n[set]\nduration = 0.05\n'
+                 '[grid]\n"params.drive_period" = [0.001, 0.0005]\n')
+    assert main(["sweep", str(f), "--out", str(tmp_path / "o"), "--quiet", "--jobs", "1"]) == 0
+    rows = (tmp_path / "o" / "runs.csv").read_text().splitlines()
+    assert sum("kinematic" in r for r in rows) == 2 and sum("rstsm-hgo" in r for r in rows) == 2

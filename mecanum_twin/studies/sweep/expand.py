@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mecanum_twin.blocks.methods import PRESETS
 from mecanum_twin.sim.scenario import Scenario, ScenarioError, build_scenario
 from mecanum_twin.studies.sweep.spec import MAX_BATCH, MIN_BATCHES, Sweep, SweepError, check_size
 
@@ -110,7 +111,8 @@ def batch_length(groups: list[int], batch_size: int | None) -> int:
 
 def group_key(sc: Scenario) -> tuple:
     """Runs that can share one batch: the same timing and the same kinds of blocks."""
-    return (sc.duration, sc.control_period, sc.plant, sc.integration_step, sc.controller, sc.observer)
+    return (sc.duration, sc.control_period, sc.plant, sc.integration_step, sc.controller, sc.observer) + (
+        (sc.drive, sc.plant_params.drive_period) if sc.drive != "voltage" else ())   # a speed drive's period too
 
 
 def run_seed(sweep_seed: int, index: int) -> int:
@@ -213,6 +215,8 @@ def expand(sweep: Sweep, *, max_runs: int | None = None) -> Plan:
                     raw = copy.deepcopy(base)
                     seed = run_seed(sweep.seed, i)
                     raw.update(method=method, plant=plant, seed=seed)
+                    if PRESETS[method].drive == "speed":     # kinematic: the robot's drivers speed-driven
+                        raw["drive"] = {**raw.get("drive", {}), "kind": "speed"}
                     for k, v in values.items():
                         set_key(raw, k, v, src, sweep.origin[k])
                     desc = ", ".join(f"{k}={v!r}" for k, v in values.items())

@@ -28,6 +28,7 @@ from mecanum_twin.io.tomlfile import (MAX_RUNS, InputError, check_bool, check_in
     check_plan_size, check_str, flatten)
 from mecanum_twin.io.tomlfile import read_toml as _read_toml
 from mecanum_twin.plants import PLANTS
+from mecanum_twin.blocks.methods import METHODS as PRESET_METHODS
 from mecanum_twin.sim.scenario import METHODS, scenario_path
 
 SWEEP_DIR = SCENARIO_DIR / "sweeps"   # the shipped sweep files
@@ -229,11 +230,12 @@ def _draw(src, where, key, spec) -> Draw:
     return Draw(key, dist, float(a), float(b), rel)
 
 
-def _names(src, key, v, allowed, default) -> list[str]:
+def _names(src, key, v, allowed, default, every=None) -> list[str]:
+    """``v`` as a list of names from ``allowed``; ``"all"``: ``every`` (default ``allowed``)."""
     if v is None:
         return [default]
     if v == "all":
-        return list(allowed)
+        return list(allowed if every is None else every)
     if isinstance(v, str):
         v = [v]
     if not isinstance(v, list) or not v:
@@ -299,7 +301,9 @@ def _head(src: str, raw: dict, path: Path) -> dict[str, Any]:
     check_str(SweepError, src, "base", raw["base"])
     base_path = resolve_base(src, raw["base"], path.parent)
     base_raw, _ = read_toml(base_path, "scenario file")
-    methods = _names(src, "methods", raw.get("methods"), list(METHODS), base_raw.get("method", "rstsm-hgo"))
+    # "all": the paper's methods; kinematic when named (on a speed drive, expand.py)
+    methods = _names(src, "methods", raw.get("methods"), list(PRESET_METHODS), base_raw.get("method", "rstsm-hgo"),
+                     list(METHODS))
     plants = _names(src, "plants", raw.get("plants"), list(PLANTS), base_raw.get("plant", "ideal"))
     seed = _int(src, "seed", raw.get("seed", 0), 0)
     batch_size = _int(src, "batch_size", raw["batch_size"], 1) if "batch_size" in raw else None
