@@ -198,11 +198,14 @@ def test_python_loop_is_the_compiled_loop(plant, monkeypatch):
                             "realtime_factor": fast.metrics["realtime_factor"]}
 
 
-@pytest.mark.parametrize("plant, duration", [("ideal", 20.0), ("mujoco", 8.0)])
-def test_a_speed_driven_robot_tracks_the_circle(plant, duration):
-    """Kinematic + drivers on the circle under the disturbance (26): once the initial offset (5 cm, 0.05 rad)
-    has decayed (K = 5/s: 0.2 s), the pose stays within 1 mm and 5 mrad of the reference."""
-    r = simulate(_speed([f"duration={duration}", f'plant="{plant}"']))
+@pytest.mark.parametrize("plant, duration, period", [("ideal", 20.0, 0.001), ("ideal", 20.0, 0.01),
+                                                     ("mujoco", 8.0, 0.001)])
+def test_a_speed_driven_robot_tracks_the_circle(plant, duration, period):
+    """Kinematic + drivers on the circle under the disturbance (26), the loop and the drivers at ``period``:
+    once the initial offset (5 cm, 0.05 rad) has decayed (K = 5/s: 0.2 s), the pose stays within 1 mm and
+    5 mrad of the reference."""
+    r = simulate(_speed([f"duration={duration}", f'plant="{plant}"', f"control_period={period}",
+                         f"params.drive_period={period}"]))
     assert r.complete
     late = np.abs(r.error[r.t > duration / 2])
     assert late[:, :2].max() < 1e-3 and late[:, 2].max() < 5e-3
@@ -274,3 +277,26 @@ def test_a_sweep_runs_kinematic_on_a_speed_drive_and_its_driver_periods(tmp_path
     assert main(["sweep", str(f), "--out", str(tmp_path / "o"), "--quiet", "--jobs", "1"]) == 0
     rows = (tmp_path / "o" / "runs.csv").read_text().splitlines()
     assert sum("kinematic" in r for r in rows) == 2 and sum("rstsm-hgo" in r for r in rows) == 2
+
+
+def test_setpoints_replayed_through_the_drivers_give_the_closed_loops_motion():
+    """A speed-driven run's logged setpoints, played open loop through the drivers from its initial state (a
+    rollout of :class:`DriverSetpoints`, one tick per grid step; and whole steps of two ticks), give its motion:
+    the drivers' voltages depend only on the setpoints and the plant's state."""
+    from mecanum_twin.plants.driven import DriverSetpoints
+    from mecanum_twin.sim.rollout import rollout
+    from mecanum_twin.sim.simulate import build_blocks
+
+    sc = _speed(["duration=0.2", "control_period=0.002", "params.drive_period=0.002", "params.drive_counts=1024"])
+    r = simulate(sc)
+    plant = build_blocks(sc)[0]
+    n = len(r.t)
+    inputs = DriverSetpoints(Driver(plant.params), r.w_cmd[:, None], r.t)
+    ro = rollout(plant, sc.q0[None], sc.q_v0[None], np.arange(n), sc.control_period, inputs)
+    np.testing.assert_array_equal(ro.pose[:, 0], r.q)
+    # coarser steps: each of two driver periods, the ticks inside
+    plant.reset(sc.q0[None], sc.q_v0[None])
+    half = DriverSetpoints(Driver([p.replace(drive_period=0.001) for p in plant.params]), r.w_cmd[:, None], r.t)
+    for j in range(n - 1):
+        assert half.step(plant, j, sc.control_period).shape == (2, 1, 4)
+    assert np.abs(plant.measure()[0] - r.q[-1]).max() < 1e-3          # a faster driver: near the same path

@@ -73,13 +73,14 @@ class Driver:
             raise ValueError(f"drive_period {self.period:g} s does not divide the step {dt:g} s")
         return n
 
-    def reset(self, plant) -> None:
-        """Integrals to zero, the wheels read at ``t = 0`` and the encoders' counts taken there."""
+    def reset(self, plant, t: float = 0.0) -> None:
+        """Integrals to zero, the wheels read at ``t`` (the plant's state there) and the encoders' counts taken
+        there."""
         a = self.args
         for x in (a.integral, a.count, a.phi, a.w, a.w_meas):
             x[...] = 0.0
-        a.t_last[0] = 0.0
-        plant.read_wheels(a, 0.0)
+        a.t_last[0] = float(t)
+        plant.read_wheels(a, float(t))
         _k.encoder_reset(a)
 
     def tick(self, plant, t: float, w_set) -> np.ndarray:
