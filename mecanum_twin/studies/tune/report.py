@@ -14,7 +14,8 @@ from pathlib import Path
 from mecanum_twin.data import SCENARIO_DIR
 from mecanum_twin.io.files import atomic_write, toml_value
 from mecanum_twin.studies.tune.objective import PENALTY, RunScore, describe
-from mecanum_twin.studies.tune.spec import TuneError, TuneSpec, read_toml
+from mecanum_twin.io.tomlfile import read_toml
+from mecanum_twin.studies.tune.spec import TuneError, TuneSpec
 
 FIXED = ("generation", "candidate", "evaluation")
 PER_RUN = ("error", "heading", "effort", "score", "status")
@@ -83,7 +84,7 @@ def tuned_toml(spec: TuneSpec, params: dict, summary: str) -> str:
 
 def tuned_overrides(path: str | os.PathLike) -> dict:
     """A ``tuned.toml``'s gains as overrides for :func:`mecanum_twin.load_scenario` (``{"params.c": [..]}``)."""
-    raw = read_toml(Path(path))
+    raw = read_toml(Path(path), TuneError)[0]
     params = raw.get("params")
     if not isinstance(params, dict):
         raise TuneError(f"{path}: params: expected a [params] table of gains")

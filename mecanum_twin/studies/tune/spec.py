@@ -17,9 +17,7 @@ from mecanum_twin.blocks import CONTROLLERS
 from mecanum_twin.data import SCENARIO_DIR
 from mecanum_twin.blocks import OBSERVERS
 from mecanum_twin.io.tomlfile import (MAX_RUNS, InputError, check_choice, check_int, check_name, check_number,
-    check_plan_size, check_str, check_table)
-from mecanum_twin.io.tomlfile import flatten as _flatten
-from mecanum_twin.io.tomlfile import read_toml as _read_toml
+    check_plan_size, check_str, check_table, fail, flatten, read_toml)
 from mecanum_twin.model.params import VECTOR_PARAMS, Params
 from mecanum_twin.blocks.drivers import GAINS as DRIVER_GAINS
 from mecanum_twin.blocks.methods import PRESETS
@@ -173,35 +171,10 @@ class TuneSpec:
 
 
 # ------------------------------------------------------------------ validation helpers
-def _err(src, key, msg) -> TuneError:
-    return TuneError(f"{src}: {key}: {msg}")
-
-
-def _num(src, key, v, *, lo=None, hi=None, lo_open=False, integer=False):
-    """tomlfile's shared checks: an integer (``integer``) or a finite number, within the bounds."""
-    if integer:
-        return check_int(TuneError, src, key, v, lo=0 if lo is None else lo, hi=hi)
-    return check_number(TuneError, src, key, v, lo=lo, hi=hi, lo_open=lo_open)
-
-
-def _choice(src, key, v, allowed):
-    return check_choice(TuneError, src, key, v, allowed)
-
-
-def _table(src, key, v, allowed):
-    return check_table(TuneError, src, key, v, allowed)
-
-
 def _any_table(src, key, v) -> dict:
     if not isinstance(v, dict):
-        raise _err(src, key, f"expected a table of scenario keys, got {type(v).__name__} {v!r}")
+        raise fail(TuneError, src, key, f"expected a table of scenario keys, got {type(v).__name__} {v!r}")
     return v
-
-
-def flatten(table: dict, src: str = "", where: str = "") -> dict[str, Any]:
-    """A nested TOML table as dotted keys (``{"sensing": {"noise_std": x}}`` -> ``sensing.noise_std``); a key
-    given twice (quoted and nested) is a :class:`TuneError`: a key may appear once."""
-    return _flatten(TuneError, src, where, table)
 
 
 def scenario_path(name: str, base_dir: Path) -> Path:
@@ -214,18 +187,18 @@ def scenario_path(name: str, base_dir: Path) -> Path:
 
 def _scenario_list(src, key, v, base_dir, *, allow_empty=False) -> list[RunSpec]:
     if not isinstance(v, list) or (not v and not allow_empty) or not all(isinstance(s, str) for s in v):
-        raise _err(src, key, f"expected a {'' if allow_empty else 'non-empty '}list of scenario names (shipped: "
+        raise fail(TuneError, src, key, f"expected a {'' if allow_empty else 'non-empty '}list of scenario names (shipped: "
                              f"{', '.join(sorted(p.stem for p in SCENARIO_DIR.glob('*.toml')))}) or .toml paths, "
                              f"got {v!r}")
     if len(set(v)) != len(v):
-        raise _err(src, key, f"a scenario is named twice: {v!r}")
+        raise fail(TuneError, src, key, f"a scenario is named twice: {v!r}")
     out = []
     for i, s in enumerate(v):
         p = scenario_path(s, base_dir)
         if not p.is_file():
-            raise _err(src, f"{key}[{i}]", f"scenario {s!r} not found ({p})")
+            raise fail(TuneError, src, f"{key}[{i}]", f"scenario {s!r} not found ({p})")
         if any(o.name == p.stem for o in out):   # the name heads history.csv's columns
-            raise _err(src, f"{key}[{i}]", f"two scenarios named {p.stem!r}; allowed: distinct file names")
+            raise fail(TuneError, src, f"{key}[{i}]", f"two scenarios named {p.stem!r}; allowed: distinct file names")
         out.append(RunSpec(name=p.stem, path=str(p), key=f"{key}[{i}]"))
     return out
 
@@ -234,16 +207,16 @@ def _bounds(src, key, v, n, scale):
     """``[lo, hi]`` for all entries, or one ``[lo, hi]`` per entry."""
     rows = v if (isinstance(v, list) and v and all(isinstance(r, list) for r in v)) else [v] * n
     if len(rows) != n:
-        raise _err(src, key, f"expected [lo, hi] or {n} pairs [[lo, hi], ...], got {v!r}")
+        raise fail(TuneError, src, key, f"expected [lo, hi] or {n} pairs [[lo, hi], ...], got {v!r}")
     out = []
     for r in rows:
         if not isinstance(r, list) or len(r) != 2:
-            raise _err(src, key, f"expected [lo, hi] or {n} pairs [[lo, hi], ...], got {v!r}")
-        lo, hi = (_num(src, key, x) for x in r)
+            raise fail(TuneError, src, key, f"expected [lo, hi] or {n} pairs [[lo, hi], ...], got {v!r}")
+        lo, hi = (check_number(TuneError, src, key, x) for x in r)
         if not lo < hi:
-            raise _err(src, key, f"lower bound {lo!r} is not below the upper bound {hi!r}")
+            raise fail(TuneError, src, key, f"lower bound {lo!r} is not below the upper bound {hi!r}")
         if scale == "log" and lo <= 0:
-            raise _err(src, key, f"log scale needs positive bounds, got lower bound {lo!r}")
+            raise fail(TuneError, src, key, f"log scale needs positive bounds, got lower bound {lo!r}")
         out.append((float(lo), float(hi)))
     return out
 
@@ -259,32 +232,32 @@ def method_gains(method: str) -> tuple[str, ...]:
 
 def _parameters(src, rows, method: str) -> Space:
     if not isinstance(rows, list) or not rows:
-        raise _err(src, "parameters", "expected at least one [[parameters]] table (name, bounds, scale, axes)")
+        raise fail(TuneError, src, "parameters", "expected at least one [[parameters]] table (name, bounds, scale, axes)")
     dims, seen = [], set()
     for i, row in enumerate(rows):
         key = f"parameters[{i}]"
-        _table(src, key, row, _PARAM_KEYS)
+        check_table(TuneError, src, key, row, _PARAM_KEYS)
         if "name" not in row:
-            raise _err(src, f"{key}.name", f"required; allowed: {', '.join(TUNABLE)}")
-        name = _choice(src, f"{key}.name", row["name"], TUNABLE)
+            raise fail(TuneError, src, f"{key}.name", f"required; allowed: {', '.join(TUNABLE)}")
+        name = check_choice(TuneError, src, f"{key}.name", row["name"], TUNABLE)
         used = method_gains(method)
         if name not in used:
             c, o = METHODS[method]
-            raise _err(src, f"{key}.name", f"{name!r} is not used by method {method!r} (controller {c}, observer "
+            raise fail(TuneError, src, f"{key}.name", f"{name!r} is not used by method {method!r} (controller {c}, observer "
                                            f"{o}): it would not change a run; allowed: {', '.join(used)}")
         if name in seen:
-            raise _err(src, f"{key}.name", f"{name!r} is tuned twice")
+            raise fail(TuneError, src, f"{key}.name", f"{name!r} is tuned twice")
         seen.add(name)
-        scale = _choice(src, f"{key}.scale", row.get("scale", "linear"), SCALES)
+        scale = check_choice(TuneError, src, f"{key}.scale", row.get("scale", "linear"), SCALES)
         if name in VECTOR_PARAMS:
-            groups = AXES[_choice(src, f"{key}.axes", row.get("axes", "each"), list(AXES))]
+            groups = AXES[check_choice(TuneError, src, f"{key}.axes", row.get("axes", "each"), list(AXES))]
         else:
             if "axes" in row:
-                raise _err(src, f"{key}.axes", f"{name!r} is a scalar gain; axes applies to the 3-vector gains "
+                raise fail(TuneError, src, f"{key}.axes", f"{name!r} is a scalar gain; axes applies to the 3-vector gains "
                                                f"({', '.join(n for n in TUNABLE if n in VECTOR_PARAMS)})")
             groups = (None,)
         if "bounds" not in row:
-            raise _err(src, f"{key}.bounds", "required: [lo, hi], or one pair per tuned entry")
+            raise fail(TuneError, src, f"{key}.bounds", "required: [lo, hi], or one pair per tuned entry")
         bounds = _bounds(src, f"{key}.bounds", row["bounds"], len(groups), scale)
         dims += [Dim(name, g, lo, hi, scale) for g, (lo, hi) in zip(groups, bounds)]
     return Space(tuple(dims))
@@ -293,23 +266,19 @@ def _parameters(src, rows, method: str) -> Space:
 def _objective(src, table) -> Objective:
     from mecanum_twin.studies.tune.objective import EFFORTS, ERRORS
 
-    t = _table(src, "objective", table, {"error", "aggregate", "effort", "effort_weight", "voltage_limit"})
+    t = check_table(TuneError, src, "objective", table, {"error", "aggregate", "effort", "effort_weight", "voltage_limit"})
     d = Objective()
     vl = t.get("voltage_limit")
     return Objective(
-        error=_choice(src, "objective.error", t.get("error", d.error), list(ERRORS)),
-        aggregate=_choice(src, "objective.aggregate", t.get("aggregate", d.aggregate), AGGREGATES),
-        effort=_choice(src, "objective.effort", t.get("effort", d.effort), list(EFFORTS)),
-        effort_weight=float(_num(src, "objective.effort_weight", t.get("effort_weight", d.effort_weight), lo=0.0)),
-        voltage_limit=None if vl is None else float(_num(src, "objective.voltage_limit", vl, lo=0.0, lo_open=True)),
+        error=check_choice(TuneError, src, "objective.error", t.get("error", d.error), list(ERRORS)),
+        aggregate=check_choice(TuneError, src, "objective.aggregate", t.get("aggregate", d.aggregate), AGGREGATES),
+        effort=check_choice(TuneError, src, "objective.effort", t.get("effort", d.effort), list(EFFORTS)),
+        effort_weight=float(check_number(TuneError, src, "objective.effort_weight", t.get("effort_weight", d.effort_weight), lo=0.0)),
+        voltage_limit=None if vl is None else float(check_number(TuneError, src, "objective.voltage_limit", vl, lo=0.0, lo_open=True)),
     )
 
 
 # ------------------------------------------------------------------ the file
-def read_toml(path: Path) -> dict:
-    return _read_toml(path, TuneError)[0]
-
-
 def load_tune(path: str | Path, *, plant: str | None = None, budget: int | None = None,
               max_runs: int = MAX_RUNS) -> TuneSpec:
     """Read and validate a tune file (a path, or a shipped tune's name: ``rstsm_hgo``); ``plant``/``budget``
@@ -319,29 +288,29 @@ def load_tune(path: str | Path, *, plant: str | None = None, budget: int | None 
     shipped = SCENARIO_DIR / "tune" / f"{path.name}.toml"
     if not path.exists() and len(path.parts) == 1 and path.suffix != ".toml" and shipped.is_file():
         path = shipped
-    raw = read_toml(path)
+    raw = read_toml(path, TuneError)[0]
     return build_tune(raw, str(path), path.resolve().parent, plant=plant, budget=budget, max_runs=max_runs)
 
 
 def build_tune(raw: dict, src: str, base_dir: Path, *, plant=None, budget=None, max_runs: int = MAX_RUNS) -> TuneSpec:
-    _table(src, "", raw, _TOP)
+    check_table(TuneError, src, "", raw, _TOP)
     name = check_name(TuneError, src, "name", raw.get("name", Path(src).stem))
     desc = check_str(TuneError, src, "description", raw.get("description", ""))
     if "method" not in raw:
-        raise _err(src, "method", f"required; allowed: {', '.join(METHODS)}")
-    method = _choice(src, "method", raw["method"], list(METHODS))
-    plant = plant or _choice(src, "plant", raw.get("plant", "ideal"), list(PLANTS))   # --plant: argparse checks it
+        raise fail(TuneError, src, "method", f"required; allowed: {', '.join(METHODS)}")
+    method = check_choice(TuneError, src, "method", raw["method"], list(METHODS))
+    plant = plant or check_choice(TuneError, src, "plant", raw.get("plant", "ideal"), list(PLANTS))   # --plant: argparse checks it
     if "scenarios" not in raw:
-        raise _err(src, "scenarios", "required: the scenarios to tune on, e.g. [\"circle\", \"circle_load\"]")
+        raise fail(TuneError, src, "scenarios", "required: the scenarios to tune on, e.g. [\"circle\", \"circle_load\"]")
     scenarios = _scenario_list(src, "scenarios", raw["scenarios"], base_dir)
-    seed = _num(src, "seed", raw.get("seed", 0), lo=0, integer=True)
+    seed = check_int(TuneError, src, "seed", raw.get("seed", 0), lo=0)
     space = _parameters(src, raw.get("parameters"), method)
     population, strategy, mutation, recombination = _search(src, raw.get("search", {}), len(space), len(scenarios),
                                                             max_runs)
     budget = _budget(src, raw, budget, population, len(scenarios), max_runs)
     duration = raw.get("duration")
     if duration is not None:
-        duration = float(_num(src, "duration", duration, lo=0.0, lo_open=True))
+        duration = float(check_number(TuneError, src, "duration", duration, lo=0.0, lo_open=True))
     objective = _objective(src, raw.get("objective", {}))
     set_overrides = _set_overrides(src, raw.get("set", {}), space)
     held, noise, twin = _validation(src, raw.get("validation", {}), scenarios, base_dir)
@@ -358,23 +327,22 @@ def build_tune(raw: dict, src: str, base_dir: Path, *, plant=None, budget=None, 
 def _search(src: str, table, n_dims: int, n_scenarios: int, max_runs: int) -> tuple:
     """``[search]``: population (its runs per generation within ``max_runs``), strategy, mutation (a dither
     range), recombination."""
-    search = _table(src, "search", table, _SEARCH_KEYS)
-    population = _num(src, "search.population", search.get("population", max(5, 4 * n_dims)), lo=5,
-                      integer=True)
+    search = check_table(TuneError, src, "search", table, _SEARCH_KEYS)
+    population = check_int(TuneError, src, "search.population", search.get("population", max(5, 4 * n_dims)), lo=5)
     per_generation = f"runs per generation ({population:,} candidates x {n_scenarios} scenario(s))"
     check_plan_size(TuneError, src, "search.population", population * n_scenarios, max_runs, per_generation)
-    strategy = _choice(src, "search.strategy", search.get("strategy", "best1bin"), STRATEGIES)
+    strategy = check_choice(TuneError, src, "search.strategy", search.get("strategy", "best1bin"), STRATEGIES)
     mut = search.get("mutation", [0.5, 1.0])
     if isinstance(mut, list):
         if len(mut) != 2:
-            raise _err(src, "search.mutation", f"expected a number or [lo, hi] in [0, 2), got {mut!r}")
-        mutation = tuple(float(_num(src, "search.mutation", m, lo=0.0, hi=1.999)) for m in mut)
+            raise fail(TuneError, src, "search.mutation", f"expected a number or [lo, hi] in [0, 2), got {mut!r}")
+        mutation = tuple(float(check_number(TuneError, src, "search.mutation", m, lo=0.0, hi=1.999)) for m in mut)
         if mutation[0] > mutation[1]:
-            raise _err(src, "search.mutation", f"dither range {mut!r} is reversed")
+            raise fail(TuneError, src, "search.mutation", f"dither range {mut!r} is reversed")
     else:
-        m = float(_num(src, "search.mutation", mut, lo=0.0, hi=1.999))
+        m = float(check_number(TuneError, src, "search.mutation", mut, lo=0.0, hi=1.999))
         mutation = (m, m)
-    recombination = float(_num(src, "search.recombination", search.get("recombination", 0.7), lo=0.0, hi=1.0))
+    recombination = float(check_number(TuneError, src, "search.recombination", search.get("recombination", 0.7), lo=0.0, hi=1.0))
     return population, strategy, mutation, recombination
 
 
@@ -383,8 +351,8 @@ def _budget(src: str, raw: dict, budget, population, n_scenarios: int, max_runs:
     most ``max_runs`` runs."""
     if budget is None:
         if "budget" not in raw:
-            raise _err(src, "budget", "required: the number of candidates to evaluate (an integer)")
-        budget = _num(src, "budget", raw["budget"], lo=1, integer=True)
+            raise fail(TuneError, src, "budget", "required: the number of candidates to evaluate (an integer)")
+        budget = check_int(TuneError, src, "budget", raw["budget"], lo=1)
     if budget < population:
         where = f"{src}: budget" if "budget" in raw and budget == raw["budget"] else "--budget"
         raise TuneError(f"{where}: {budget} is less than one generation of {population} candidates "
@@ -399,10 +367,10 @@ def _budget(src: str, raw: dict, budget, population, n_scenarios: int, max_runs:
 
 def _set_overrides(src: str, table, space: Space) -> dict[str, Any]:
     """``[set]``: scenario keys every run gets, none of them one the tune sets itself."""
-    set_overrides = flatten(_any_table(src, "set", table), src, "set")
+    set_overrides = flatten(TuneError, src, "set", _any_table(src, "set", table))
     for k in set_overrides:
         if k in ("method", "plant", "duration") or k.startswith("params.") and k[7:] in {d.param for d in space.dims}:
-            raise _err(src, f"set.{k}", "set by the tune itself (method, plant, duration, the tuned gains): use "
+            raise fail(TuneError, src, f"set.{k}", "set by the tune itself (method, plant, duration, the tuned gains): use "
                                         "the tune file's own key or remove it")
     return set_overrides
 
@@ -410,7 +378,7 @@ def _set_overrides(src: str, table, space: Space) -> dict[str, Any]:
 def _validation(src: str, table, scenarios: list[RunSpec], base_dir: Path) -> tuple:
     """``[validation]``: the held-out scenarios (default: the paper's paths not tuned on), the noise check's
     overrides and the twin check's duration."""
-    val = _table(src, "validation", table, _VALID_KEYS)
+    val = check_table(TuneError, src, "validation", table, _VALID_KEYS)
     tuned_names = {s.name for s in scenarios}
     if "held_out" in val:
         held = _scenario_list(src, "validation.held_out", val["held_out"], base_dir, allow_empty=True)
@@ -419,9 +387,10 @@ def _validation(src: str, table, scenarios: list[RunSpec], base_dir: Path) -> tu
                               base_dir, allow_empty=True)
     overlap = [h.name for h in held if h.name in tuned_names]
     if overlap:
-        raise _err(src, "validation.held_out", f"{overlap[0]!r} is a tuning scenario, not a held-out one")
-    noise = flatten(_any_table(src, "validation.noise", val.get("noise", NOISE_DEFAULT)), src, "validation.noise")
-    twin = float(_num(src, "validation.twin_duration", val.get("twin_duration", TWIN_CHECK_S), lo=0.0,
+        raise fail(TuneError, src, "validation.held_out", f"{overlap[0]!r} is a tuning scenario, not a held-out one")
+    noise = flatten(TuneError, src, "validation.noise",
+                    _any_table(src, "validation.noise", val.get("noise", NOISE_DEFAULT)))
+    twin = float(check_number(TuneError, src, "validation.twin_duration", val.get("twin_duration", TWIN_CHECK_S), lo=0.0,
                       lo_open=True))
     return held, noise, twin
 
@@ -439,7 +408,7 @@ def _check_scenarios(spec: TuneSpec) -> None:
         try:
             load_scenario(rs.path, run_overrides(spec, rs, spec.plant) | extra)
         except ScenarioError as exc:
-            raise _err(spec.source, key, str(exc)) from None
+            raise fail(TuneError, spec.source, key, str(exc)) from None
 
 
 def run_overrides(spec: TuneSpec, rs: RunSpec, plant: str, duration: float | None = None) -> dict[str, Any]:
