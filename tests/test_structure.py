@@ -19,6 +19,7 @@ FLOORS = (
     ("sim",),
     ("logs", "recording"),
     ("studies",),
+    ("live",),
     ("cli",),
     ("__init__",),
 )

@@ -333,3 +333,16 @@ def convert_bag(bag_path, topic_map_path, out_path) -> Log:
     log = bag_to_log(bag_path, topic_map_path)
     write_log(out_path, log)
     return log
+
+
+# --- messages decoded elsewhere (the live twin's session log, mecanum_twin.live) -----------------------
+def map_topics(tmap: dict) -> dict[str, str]:
+    """The topics a checked topic map reads, each with the first key that names it."""
+    return _wanted_topics(tmap)
+
+
+def messages_to_log(source: str, map_src: str, tmap: dict, types: dict, msgs: dict) -> Log:
+    """The log of messages decoded elsewhere, ``msgs = {topic: [(record time ns, message), ...]}`` (every topic of
+    :func:`map_topics`, each with at least one message) of ``types = {topic: msgtype}``, through the checked topic
+    map ``tmap`` (read from ``map_src``): the rows :func:`bag_to_log` gives for a bag holding those messages."""
+    return _build_log(source, map_src, tmap, types, msgs)
