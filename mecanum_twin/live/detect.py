@@ -1,0 +1,332 @@
+"""Leaving the envelope, detected (docs/live.md, "The detector"): the innovations of the twin kept in step
+(measured minus predicted, per signal) tested for a change, with thresholds set from a false-alarm rate.
+
+The statistics, all on the innovation's **window means** (non-overlapping windows of ``window_s`` seconds; a
+signal not sampled in a window sits that window out):
+
+* normalised: ``u_s = (mean_s - bias_s) / sd_s``, with ``sd_s`` the standard deviation of a window mean of
+  signal s on nominal data: from a :class:`Calibration` (:func:`calibrate`, measured on a nominal stream), or,
+  from per-sample noise levels alone (``identify``'s estimate, :func:`mecanum_twin.logs.replay.noise_level`,
+  or given), ``sigma_s / sqrt(n_s)`` for ``n_s`` samples: white noise, no bias;
+* a chi-square test per window: ``T = u' C^-1 u`` over the signals sampled, with ``C`` the correlation matrix
+  of the window means (calibrated; the identity from noise levels alone), against ``chi2.isf(alpha, dof)``
+  (:func:`chi2_threshold`);
+* a two-sided CUSUM per signal, one step per window: ``g+ = max(0, g+ + v - k)``, ``g- = max(0, g- - v - k)``,
+  ``v = u_s / sqrt(f_s)`` with ``f_s`` the variance inflation of consecutive window means (their long-run
+  variance over their variance, :func:`calibrate`; 1 from noise levels alone), alarm when either exceeds
+  ``h`` (restarted at 0 after its alarm), ``h`` from Siegmund's approximation of the average run length
+  (:func:`siegmund_arl`, :func:`cusum_threshold`).
+
+The false-alarm rate ``F`` per hour is shared: half to the chi-square test (``alpha = (F / 2) window_s /
+3600`` per window, ``3600 / window_s`` windows an hour), half to the ``2 m`` one-sided CUSUMs of the m signals
+(each an average run length of ``4 m / F`` hours, in windows). The innovations of a twin restarted every
+segment are correlated in time (the pose restarts on a noisy sample and keeps its offset for the segment;
+the velocity from noisy wheel speeds drifts): the window means take out the sample-to-sample part, the
+calibrated correlation and inflation the rest, and the measured false-alarm rate (docs/live.md) says how well.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize, stats
+
+WINDOW_S = 0.1              # s: the window of the innovation's means
+FALSE_ALARMS_PER_HOUR = 1.0
+DRIFT = 0.5                 # CUSUM reference k: half the shift (in window-mean sd) it is tuned to
+PATTERN_FRACTION = 0.5      # a signal whose CUSUM is at this fraction of h joins a detection's pattern
+SIEGMUND_SHIFT = 1.166      # Siegmund's overshoot correction for Gaussian increments: b = h + 1.166
+WHEELS = ("w1", "w2", "w3", "w4")
+POSE = ("x", "y", "theta")
+
+
+# ------------------------------------------------------------------ the thresholds
+def chi2_threshold(alpha: float, dof: int) -> float:
+    """The chi-square test's threshold: ``P(chi2_dof > threshold) = alpha`` (``scipy.stats.chi2.isf``)."""
+    return float(stats.chi2.isf(alpha, dof))
+
+
+def siegmund_arl(h: float, k: float, mu: float = 0.0) -> float:
+    """Siegmund's approximation of a one-sided CUSUM's average run length (in steps) with reference ``k`` and
+    threshold ``h`` for unit-variance Gaussian increments of mean ``mu``: with ``d = mu - k``,
+    ``b = h + 1.166``: ``ARL = (exp(-2 d b) + 2 d b - 1) / (2 d^2)`` (``b^2`` at ``d = 0``)."""
+    d, b = mu - k, h + SIEGMUND_SHIFT
+    if abs(d) < 1e-12:
+        return b * b
+    return (math.exp(-2.0 * d * b) + 2.0 * d * b - 1.0) / (2.0 * d * d)
+
+
+def cusum_threshold(arl0: float, k: float) -> float:
+    """The threshold ``h`` whose in-control run length (:func:`siegmund_arl` at ``mu = 0``) is ``arl0`` steps
+    (``scipy.optimize.brentq``)."""
+    if not arl0 > siegmund_arl(0.0, k):
+        raise ValueError(f"average run length {arl0!r}; allowed: more than {siegmund_arl(0.0, k):.3g} steps")
+    hi = 1.0
+    while siegmund_arl(hi, k) < arl0:      # the ARL grows without bound in h: a bracket by doubling
+        hi *= 2.0
+    return float(optimize.brentq(lambda h: math.log(siegmund_arl(h, k)) - math.log(arl0), 0.0, hi, xtol=1e-12))
+
+
+def budget(false_alarms_per_hour: float, window_s: float, m: int) -> tuple[float, float]:
+    """The false-alarm budget (module doc): the chi-square test's probability per window and each one-sided
+    CUSUM's in-control average run length in windows."""
+    if not false_alarms_per_hour > 0:
+        raise ValueError(f"false_alarms_per_hour {false_alarms_per_hour!r}; allowed: > 0")
+    per_hour = 3600.0 / window_s                   # windows an hour
+    alpha = 0.5 * false_alarms_per_hour / per_hour
+    arl0 = per_hour * 2.0 * m / (0.5 * false_alarms_per_hour)    # 2 m one-sided CUSUMs share F / 2
+    return alpha, arl0
+
+
+# ------------------------------------------------------------------ what nominal innovations look like
+@dataclass
+class Calibration:
+    """The window means of nominal innovations, per signal: ``bias`` (m,) their mean, ``sd`` (m,) their standard
+    deviation, ``corr`` (m, m) their correlation, ``inflation`` (m,) the variance of the mean of ``group``
+    consecutive window means times ``group``, over their variance (1: uncorrelated in time); ``windows``: how
+    many window means it was measured on; ``samples`` (m,): the samples per window it saw (median)."""
+
+    signals: tuple[str, ...]
+    bias: np.ndarray
+    sd: np.ndarray
+    corr: np.ndarray
+    inflation: np.ndarray
+    windows: int
+    samples: np.ndarray
+    group: int = 1
+
+    def as_dict(self) -> dict:
+        return {"signals": list(self.signals), "bias": self.bias.tolist(), "sd": self.sd.tolist(),
+                "corr": self.corr.tolist(), "inflation": self.inflation.tolist(), "windows": self.windows,
+                "samples": self.samples.tolist(), "group": self.group}
+
+
+def window_means(t, innovations, window_s: float, t0: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Per non-overlapping window ``[t0 + j window_s, t0 + (j + 1) window_s)`` (``t0``: the first time): the mean
+    innovation of each signal (J, m) over its finite samples (NaN where none) and their counts (J, m)."""
+    t = np.asarray(t, float)
+    e = np.asarray(innovations, float)
+    t0 = float(t[0]) if t0 is None else float(t0)
+    j = np.floor((t - t0) / window_s + 1e-9).astype(np.int64)
+    J = int(j[-1]) + 1
+    ok = np.isfinite(e)
+    n = np.zeros((J, e.shape[1]))
+    s = np.zeros((J, e.shape[1]))
+    np.add.at(n, j, ok)
+    np.add.at(s, j, np.where(ok, e, 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, s / n, np.nan), n
+
+
+def calibrate(signals, t, innovations, window_s: float = WINDOW_S, group_s: float = 1.0) -> Calibration:
+    """A :class:`Calibration` from a nominal stream's innovations (``t`` (N,), ``innovations`` (N, m), NaN where
+    not sampled). The inflation is measured with groups of ``group_s`` seconds of windows (default one
+    segment of the tracker: its restarts bound the correlation)."""
+    means, n = window_means(t, innovations, window_s)
+    ok = np.isfinite(means).all(1)
+    u = means[ok]
+    if len(u) < 10:
+        raise ValueError(f"calibrate: {len(u)} windows with every signal sampled; allowed: at least 10")
+    bias = u.mean(0)
+    sd = u.std(0, ddof=1)
+    if not (sd > 0).all():
+        raise ValueError("calibrate: a signal's innovation does not vary; allowed: a nominal stream with noise")
+    corr = np.corrcoef(u, rowvar=False)
+    group = max(1, int(round(group_s / window_s)))
+    z = (u - bias) / sd
+    G = len(z) // group
+    if G >= 2 and group > 1:
+        gm = z[:G * group].reshape(G, group, -1).mean(1)
+        inflation = group * gm.var(0, ddof=1)
+    else:
+        inflation = np.ones(len(sd))
+    return Calibration(tuple(signals), bias, sd, corr, inflation, int(len(u)), np.median(n[ok], 0), group)
+
+
+# ------------------------------------------------------------------ the detector
+@dataclass
+class Detection:
+    """A detection: at time ``t`` (the end of the window that crossed), ``signals`` the signals that crossed
+    (a CUSUM over ``h``, or the chi-square's largest terms, :meth:`Detector.update`), ``tests`` which tests
+    fired (``"chi2"``, ``"cusum"``), ``chi2`` and ``chi2_threshold`` (the window's statistic and its threshold),
+    ``cusum`` ({signal: max(g+, g-)} of the signals crossed or at :data:`PATTERN_FRACTION` of ``h``, before the
+    restart), ``cusum_threshold`` ``h``; ``pattern`` the signals the kind is guessed from and ``kind``, ``guess``
+    the first guess (:func:`guess_kind`)."""
+
+    t: float
+    signals: tuple[str, ...]
+    tests: tuple[str, ...]
+    chi2: float
+    chi2_threshold: float
+    cusum: dict
+    cusum_threshold: float
+    pattern: tuple[str, ...]
+    kind: str
+    guess: str
+
+    def as_dict(self) -> dict:
+        return {"t": self.t, "signals": list(self.signals), "tests": list(self.tests), "chi2": self.chi2,
+                "chi2_threshold": self.chi2_threshold, "cusum": dict(self.cusum),
+                "cusum_threshold": self.cusum_threshold, "pattern": list(self.pattern), "kind": self.kind,
+                "guess": self.guess}
+
+
+def guess_kind(pattern) -> tuple[str, str]:
+    """The first guess at a detection's kind from the signals that left the envelope: ``(kind, words)``.
+    One wheel's speed alone: ``"wheel"``, that wheel's motor or roller; one wheel and the pose: ``"wheel
+    slip"``, that wheel slipping; three or four wheels, or two and the pose: ``"body"``, the mass (a payload) or
+    the floor; the pose alone: ``"pose"``, the pose sensor or an external force; else ``"unknown"``."""
+    wheels = [s for s in WHEELS if s in pattern]
+    pose = [s for s in POSE if s in pattern]
+    if len(wheels) == 1 and not pose:
+        return "wheel", f"wheel {wheels[0][1]}: its motor or roller"
+    if len(wheels) == 1:
+        return "wheel slip", f"wheel {wheels[0][1]} slipping (its roller or the floor under it)"
+    if len(wheels) >= 3 or (len(wheels) == 2 and pose):
+        return "body", "the mass (a payload) or the floor"
+    if pose and not wheels:
+        return "pose", "the pose alone: the pose sensor or an external force"
+    return "unknown", "signals " + ", ".join(pattern)
+
+
+class Detector:
+    """The detector of the module doc over ``signals`` (names: ``x``, ``y``, ``theta``, ``w1``..``w4`` are the ones
+    :func:`guess_kind` reads). ``noise``: per-sample standard deviation of each signal's innovation (a dict by
+    name or a sequence), used where no ``calibration`` is given; ``dt``: the stream's sample period [s] (a
+    number or one per signal: the samples a window expects, :meth:`state`); ``window_s``: the window;
+    ``false_alarms_per_hour``: the rate the thresholds are set for; ``drift``: the CUSUM's reference ``k``;
+    ``calibration``: a :class:`Calibration` of these signals (bias, window-mean sd, correlation, inflation).
+
+    :meth:`update` takes one sample's innovation vector at a time (NaN where a signal was not sampled) and
+    returns the detections of the windows it closed."""
+
+    def __init__(self, signals, noise=None, dt=0.001, window_s: float = WINDOW_S,
+                 false_alarms_per_hour: float = FALSE_ALARMS_PER_HOUR, *, drift: float = DRIFT,
+                 calibration: Calibration | None = None):
+        self.signals = tuple(signals)
+        m = len(self.signals)
+        if not window_s > 0:
+            raise ValueError(f"window_s {window_s!r}; allowed: > 0")
+        self.window_s, self.drift, self.rate = float(window_s), float(drift), float(false_alarms_per_hour)
+        self.dt = np.broadcast_to(np.asarray([dt[s] for s in self.signals] if isinstance(dt, dict) else dt, float),
+                                  (m,)).copy()
+        if calibration is not None:
+            if tuple(calibration.signals) != self.signals:
+                raise ValueError(f"calibration of {calibration.signals}; allowed: one of {self.signals}")
+            self.noise = None
+            self.bias, self.sd = calibration.bias.copy(), calibration.sd.copy()
+            self.corr, self.inflation = calibration.corr.copy(), calibration.inflation.copy()
+        else:
+            if noise is None:
+                raise ValueError("Detector: give noise (per-sample sd per signal) or a calibration")
+            self.noise = np.asarray([noise[s] for s in self.signals] if isinstance(noise, dict) else noise, float)
+            if self.noise.shape != (m,) or not (self.noise > 0).all():
+                raise ValueError(f"noise {noise!r}; allowed: {m} standard deviations > 0, one per signal")
+            self.bias, self.sd = np.zeros(m), None
+            self.corr, self.inflation = np.eye(m), np.ones(m)
+        self.alpha, self.arl0 = budget(self.rate, self.window_s, m)
+        self.h = cusum_threshold(self.arl0, self.drift)
+        self._chi2_h = {d: chi2_threshold(self.alpha, d) for d in range(1, m + 1)}
+        self.reset()
+
+    def reset(self) -> None:
+        """Every statistic back to its start (the next sample opens a window)."""
+        m = len(self.signals)
+        self.g_pos, self.g_neg = np.zeros(m), np.zeros(m)
+        self._sum, self._n = np.zeros(m), np.zeros(m)
+        self._j = None          # the open window's index
+        self._t0 = None
+        self.last_u = np.full(m, np.nan)
+        self.last_chi2, self.last_dof = 0.0, 0
+        self.windows = 0
+        self.detections: list[Detection] = []
+
+    def chi2_threshold(self, dof: int) -> float:
+        return self._chi2_h[dof]
+
+    def update(self, t: float, innovation) -> list[Detection]:
+        """One sample's innovation (m,) at time ``t``; the detections of the window(s) it closed (at most one:
+        the window before ``t``'s; a pause longer than a window closes the open one and skips the empty)."""
+        e = np.asarray(innovation, float)
+        if self._t0 is None:
+            self._t0 = float(t)
+        j = math.floor((float(t) - self._t0) / self.window_s + 1e-9)
+        out = []
+        if self._j is not None and j != self._j:
+            det = self._close(self._t0 + (self._j + 1) * self.window_s)
+            if det is not None:
+                out.append(det)
+        if self._j != j:
+            self._sum[:], self._n[:] = 0.0, 0.0
+            self._j = j
+        ok = np.isfinite(e)
+        self._sum += np.where(ok, e, 0.0)
+        self._n += ok
+        return out
+
+    def _close(self, t_end: float) -> Detection | None:
+        """The open window's statistics (module doc) and its detection, if any."""
+        sampled = self._n > 0
+        self.windows += 1
+        if not sampled.any():
+            return None
+        mean = self._sum[sampled] / self._n[sampled]
+        sd = self.sd[sampled] if self.sd is not None else self.noise[sampled] / np.sqrt(self._n[sampled])
+        u = (mean - self.bias[sampled]) / sd
+        self.last_u = np.full(len(self.signals), np.nan)
+        self.last_u[sampled] = u
+        C = self.corr[np.ix_(sampled, sampled)]
+        T = float(u @ np.linalg.solve(C, u))
+        dof = int(sampled.sum())
+        self.last_chi2, self.last_dof = T, dof
+        v = u / np.sqrt(self.inflation[sampled])
+        idx = np.flatnonzero(sampled)
+        self.g_pos[idx] = np.maximum(0.0, self.g_pos[idx] + v - self.drift)
+        self.g_neg[idx] = np.maximum(0.0, self.g_neg[idx] - v - self.drift)
+        g = np.maximum(self.g_pos, self.g_neg)
+        crossed = np.flatnonzero(g > self.h)
+        tests = []
+        names: list[str] = []
+        chi_h = self._chi2_h[dof]
+        if T > chi_h:
+            tests.append("chi2")
+            names += self._chi2_signals(idx, u)
+        if crossed.size:
+            tests.append("cusum")
+            names += [self.signals[i] for i in crossed]
+        if not tests:
+            return None
+        near = np.flatnonzero(g >= PATTERN_FRACTION * self.h)
+        pattern = tuple(s for s in self.signals if s in set(names) | {self.signals[i] for i in near})
+        kind, guess = guess_kind(pattern)
+        det = Detection(t=float(t_end), signals=tuple(s for s in self.signals if s in names), tests=tuple(tests),
+                        chi2=T, chi2_threshold=chi_h, cusum={self.signals[i]: float(g[i]) for i in near},
+                        cusum_threshold=self.h, pattern=pattern, kind=kind, guess=guess)
+        self.g_pos[crossed] = 0.0
+        self.g_neg[crossed] = 0.0
+        self.detections.append(det)
+        return det
+
+    def _chi2_signals(self, idx, u) -> list[str]:
+        """The chi-square's signals: those whose own term ``u_s^2`` is over the one-signal threshold at the same
+        ``alpha``, else the one with the largest term."""
+        big = np.flatnonzero(u * u > self._chi2_h[1])
+        if not big.size:
+            big = [int(np.argmax(u * u))]
+        return [self.signals[idx[i]] for i in big]
+
+    def state(self) -> dict:
+        """For the viewer: each signal's last normalised window mean ``u`` and CUSUM ``g+``, ``g-``, the thresholds,
+        the last window's chi-square and its threshold, the windows closed and the detections so far."""
+        return {"signals": list(self.signals), "u": self.last_u.tolist(), "g_pos": self.g_pos.tolist(),
+                "g_neg": self.g_neg.tolist(), "cusum_threshold": self.h, "chi2": self.last_chi2,
+                "chi2_dof": self.last_dof,
+                "chi2_threshold": self._chi2_h[self.last_dof] if self.last_dof else None,
+                "window_s": self.window_s, "samples_per_window": (self.window_s / self.dt).tolist(),
+                "alpha_per_window": self.alpha, "cusum_arl0_windows": self.arl0,
+                "false_alarms_per_hour": self.rate, "windows": self.windows, "detections": len(self.detections)}
+
+
+__all__ = ["Detector", "Detection", "Calibration", "calibrate", "window_means", "guess_kind", "chi2_threshold",
+           "siegmund_arl", "cusum_threshold", "budget", "WINDOW_S", "FALSE_ALARMS_PER_HOUR"]
