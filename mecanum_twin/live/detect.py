@@ -1,28 +1,31 @@
 """Leaving the envelope, detected (docs/live.md, "The detector"): the innovations of the twin kept in step
 (measured minus predicted, per signal) tested for a change, with thresholds set from a false-alarm rate.
 
-The statistics, all on the innovation's **window means** (non-overlapping windows of ``window_s`` seconds; a
-signal not sampled in a window sits that window out):
+Each innovation sample is normalised, ``z = (e - bias_s) / sigma_s``, by its signal's per-sample level
+``sigma_s``: from a :class:`Calibration` (:func:`calibrate`, measured on a nominal stream), or from noise
+levels alone (``identify``'s estimate, :func:`mecanum_twin.logs.replay.noise_level`, or given: white noise,
+no bias). The tests run on non-overlapping windows of ``window_s`` seconds (a signal not sampled in a window
+sits that window out):
 
-* normalised: ``u_s = (mean_s - bias_s) / sd_s``, with ``sd_s`` the standard deviation of a window mean of
-  signal s on nominal data: from a :class:`Calibration` (:func:`calibrate`, measured on a nominal stream), or,
-  from per-sample noise levels alone (``identify``'s estimate, :func:`mecanum_twin.logs.replay.noise_level`,
-  or given), ``sigma_s / sqrt(n_s)`` for ``n_s`` samples: white noise, no bias;
-* a chi-square test per window: ``T = u' C^-1 u`` over the signals sampled, with ``C`` the correlation matrix
-  of the window means (calibrated; the identity from noise levels alone), against ``chi2.isf(alpha, dof)``
-  (:func:`chi2_threshold`);
-* a two-sided CUSUM per signal, one step per window: ``g+ = max(0, g+ + v - k)``, ``g- = max(0, g- - v - k)``,
-  ``v = u_s / sqrt(f_s)`` with ``f_s`` the variance inflation of consecutive window means (their long-run
-  variance over their variance, :func:`calibrate`; 1 from noise levels alone), alarm when either exceeds
-  ``h`` (restarted at 0 after its alarm), ``h`` from Siegmund's approximation of the average run length
-  (:func:`siegmund_arl`, :func:`cusum_threshold`).
+* a chi-square test of the window's normalised innovations, the sum of squares over every sample of every
+  signal in the window: ``T = sum z^2`` over ``d`` samples, read as a scaled chi-square ``T / c ~ chi2(d / c)``
+  (mean ``d``, variance ``2 c d``: Satterthwaite's moment match), ``c`` the ratio of ``T``'s variance on
+  nominal windows to its white-noise value ``2 d`` (1 from noise levels alone): the threshold is
+  ``c chi2.isf(alpha, d / c)`` (:func:`scaled_chi2_threshold`). It sees a shift of the mean and a growth of the
+  spread alike;
+* a two-sided CUSUM per signal on the window means, one step per window: ``v = (mean_s - bias_s) / sd_s /
+  sqrt(f_s)``, ``sd_s`` the standard deviation of a window mean on nominal data (``sigma_s / sqrt(n_s)`` from
+  noise levels alone), ``f_s`` the variance inflation of consecutive window means (their long-run variance
+  over their variance; 1 from noise levels alone); ``g+ = max(0, g+ + v - k)``, ``g- = max(0, g- - v - k)``,
+  alarm when either exceeds ``h`` (restarted at 0 after its alarm), ``h`` from Siegmund's approximation of
+  the average run length (:func:`siegmund_arl`, :func:`cusum_threshold`).
 
 The false-alarm rate ``F`` per hour is shared: half to the chi-square test (``alpha = (F / 2) window_s /
 3600`` per window, ``3600 / window_s`` windows an hour), half to the ``2 m`` one-sided CUSUMs of the m signals
 (each an average run length of ``4 m / F`` hours, in windows). The innovations of a twin restarted every
 segment are correlated in time (the pose restarts on a noisy sample and keeps its offset for the segment;
-the velocity from noisy wheel speeds drifts): the window means take out the sample-to-sample part, the
-calibrated correlation and inflation the rest, and the measured false-alarm rate (docs/live.md) says how well.
+the velocity from noisy wheel speeds drifts): the calibration's ``c`` and ``f_s`` carry that correlation into
+the thresholds, and the measured false-alarm rate (docs/live.md) says how well.
 """
 from __future__ import annotations
 
@@ -36,15 +39,22 @@ WINDOW_S = 0.1              # s: the window of the innovation's means
 FALSE_ALARMS_PER_HOUR = 1.0
 DRIFT = 0.5                 # CUSUM reference k: half the shift (in window-mean sd) it is tuned to
 PATTERN_FRACTION = 0.5      # a signal whose CUSUM is at this fraction of h joins a detection's pattern
+DOMINANCE = 10.0            # a wheel's score this many times every other wheel's stands alone (guess_kind)
 SIEGMUND_SHIFT = 1.166      # Siegmund's overshoot correction for Gaussian increments: b = h + 1.166
 WHEELS = ("w1", "w2", "w3", "w4")
 POSE = ("x", "y", "theta")
 
 
 # ------------------------------------------------------------------ the thresholds
-def chi2_threshold(alpha: float, dof: int) -> float:
+def chi2_threshold(alpha: float, dof: float) -> float:
     """The chi-square test's threshold: ``P(chi2_dof > threshold) = alpha`` (``scipy.stats.chi2.isf``)."""
     return float(stats.chi2.isf(alpha, dof))
+
+
+def scaled_chi2_threshold(alpha: float, d: float, c: float = 1.0) -> float:
+    """The threshold of a sum of squares ``T`` of ``d`` normalised samples read as ``T / c ~ chi2(d / c)``
+    (module doc): ``c chi2.isf(alpha, d / c)``; ``c = 1`` is the plain chi-square of ``d`` degrees of freedom."""
+    return c * chi2_threshold(alpha, d / c)
 
 
 def siegmund_arl(h: float, k: float, mu: float = 0.0) -> float:
@@ -82,66 +92,83 @@ def budget(false_alarms_per_hour: float, window_s: float, m: int) -> tuple[float
 # ------------------------------------------------------------------ what nominal innovations look like
 @dataclass
 class Calibration:
-    """The window means of nominal innovations, per signal: ``bias`` (m,) their mean, ``sd`` (m,) their standard
-    deviation, ``corr`` (m, m) their correlation, ``inflation`` (m,) the variance of the mean of ``group``
-    consecutive window means times ``group``, over their variance (1: uncorrelated in time); ``windows``: how
-    many window means it was measured on; ``samples`` (m,): the samples per window it saw (median)."""
+    """Nominal innovations, per signal: ``bias`` (m,) their mean, ``sigma`` (m,) their per-sample standard
+    deviation; of their window means: ``sd`` (m,) the standard deviation, ``inflation`` (m,) the variance of the
+    mean of ``group`` consecutive window means times ``group``, over ``sd^2`` (1: uncorrelated in time);
+    ``chi2_scale`` the variance of the window's sum of squares over its white-noise value ``2 d`` (the module
+    doc's ``c``); ``windows``: how many windows it was measured on; ``samples`` (m,): samples per window
+    (median)."""
 
     signals: tuple[str, ...]
     bias: np.ndarray
+    sigma: np.ndarray
     sd: np.ndarray
-    corr: np.ndarray
     inflation: np.ndarray
+    chi2_scale: float
     windows: int
     samples: np.ndarray
     group: int = 1
 
     def as_dict(self) -> dict:
-        return {"signals": list(self.signals), "bias": self.bias.tolist(), "sd": self.sd.tolist(),
-                "corr": self.corr.tolist(), "inflation": self.inflation.tolist(), "windows": self.windows,
-                "samples": self.samples.tolist(), "group": self.group}
+        return {"signals": list(self.signals), "bias": self.bias.tolist(), "sigma": self.sigma.tolist(),
+                "sd": self.sd.tolist(), "inflation": self.inflation.tolist(), "chi2_scale": self.chi2_scale,
+                "windows": self.windows, "samples": self.samples.tolist(), "group": self.group}
+
+
+def window_index(t, window_s: float, t0: float | None = None) -> np.ndarray:
+    """Each time's window ``j`` of ``[t0 + j window_s, t0 + (j + 1) window_s)`` (``t0``: the first time), (N,)."""
+    t = np.asarray(t, float)
+    t0 = float(t[0]) if t0 is None else float(t0)
+    return np.floor((t - t0) / window_s + 1e-9).astype(np.int64)
+
+
+def window_sums(j, values) -> tuple[np.ndarray, np.ndarray]:
+    """Per window (``j`` from :func:`window_index`): the sum of each column's finite values (J, m) and their
+    count (J, m)."""
+    v = np.asarray(values, float)
+    J = int(j[-1]) + 1
+    ok = np.isfinite(v)
+    n = np.zeros((J, v.shape[1]))
+    s = np.zeros((J, v.shape[1]))
+    np.add.at(n, j, ok)
+    np.add.at(s, j, np.where(ok, v, 0.0))
+    return s, n
 
 
 def window_means(t, innovations, window_s: float, t0: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Per non-overlapping window ``[t0 + j window_s, t0 + (j + 1) window_s)`` (``t0``: the first time): the mean
-    innovation of each signal (J, m) over its finite samples (NaN where none) and their counts (J, m)."""
-    t = np.asarray(t, float)
-    e = np.asarray(innovations, float)
-    t0 = float(t[0]) if t0 is None else float(t0)
-    j = np.floor((t - t0) / window_s + 1e-9).astype(np.int64)
-    J = int(j[-1]) + 1
-    ok = np.isfinite(e)
-    n = np.zeros((J, e.shape[1]))
-    s = np.zeros((J, e.shape[1]))
-    np.add.at(n, j, ok)
-    np.add.at(s, j, np.where(ok, e, 0.0))
+    """Per window (:func:`window_index`): the mean innovation of each signal (J, m) over its finite samples (NaN
+    where none) and their counts (J, m)."""
+    s, n = window_sums(window_index(t, window_s, t0), innovations)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(n > 0, s / n, np.nan), n
 
 
 def calibrate(signals, t, innovations, window_s: float = WINDOW_S, group_s: float = 1.0) -> Calibration:
     """A :class:`Calibration` from a nominal stream's innovations (``t`` (N,), ``innovations`` (N, m), NaN where
-    not sampled). The inflation is measured with groups of ``group_s`` seconds of windows (default one
-    segment of the tracker: its restarts bound the correlation)."""
-    means, n = window_means(t, innovations, window_s)
-    ok = np.isfinite(means).all(1)
-    u = means[ok]
-    if len(u) < 10:
-        raise ValueError(f"calibrate: {len(u)} windows with every signal sampled; allowed: at least 10")
-    bias = u.mean(0)
-    sd = u.std(0, ddof=1)
-    if not (sd > 0).all():
+    not sampled), on the windows where every signal was sampled. The inflation is measured with groups of
+    ``group_s`` seconds of windows (default one segment of the tracker: its restarts bound the correlation)."""
+    e = np.asarray(innovations, float)
+    j = window_index(t, window_s)
+    s, n = window_sums(j, e)
+    full = (n > 0).all(1)
+    if full.sum() < 10:
+        raise ValueError(f"calibrate: {int(full.sum())} windows with every signal sampled; allowed: at least 10")
+    bias = np.nanmean(e, 0)
+    sigma = np.nanstd(e, 0, ddof=1)
+    if not (sigma > 0).all():
         raise ValueError("calibrate: a signal's innovation does not vary; allowed: a nominal stream with noise")
-    corr = np.corrcoef(u, rowvar=False)
+    u = s[full] / n[full]
+    sd = u.std(0, ddof=1)
     group = max(1, int(round(group_s / window_s)))
-    z = (u - bias) / sd
-    G = len(z) // group
-    if G >= 2 and group > 1:
-        gm = z[:G * group].reshape(G, group, -1).mean(1)
-        inflation = group * gm.var(0, ddof=1)
-    else:
-        inflation = np.ones(len(sd))
-    return Calibration(tuple(signals), bias, sd, corr, inflation, int(len(u)), np.median(n[ok], 0), group)
+    zm = (u - bias) / sd
+    G = len(zm) // group
+    inflation = (group * zm[:G * group].reshape(G, group, -1).mean(1).var(0, ddof=1) if G >= 2 and group > 1
+                 else np.ones(len(sd)))
+    q, d = window_sums(j, ((e - bias) / sigma) ** 2)
+    T, dof = q[full].sum(1), d[full].sum(1)
+    scale = float(np.var(T / np.sqrt(dof), ddof=1) / 2.0)       # Var(T) / (2 d), per window's own d
+    return Calibration(tuple(signals), bias, sigma, sd, inflation, scale, int(full.sum()), np.median(n[full], 0),
+                       group)
 
 
 # ------------------------------------------------------------------ the detector
@@ -172,13 +199,20 @@ class Detection:
                 "guess": self.guess}
 
 
-def guess_kind(pattern) -> tuple[str, str]:
-    """The first guess at a detection's kind from the signals that left the envelope: ``(kind, words)``.
-    One wheel's speed alone: ``"wheel"``, that wheel's motor or roller; one wheel and the pose: ``"wheel
-    slip"``, that wheel slipping; three or four wheels, or two and the pose: ``"body"``, the mass (a payload) or
-    the floor; the pose alone: ``"pose"``, the pose sensor or an external force; else ``"unknown"``."""
+def guess_kind(pattern, scores: dict | None = None) -> tuple[str, str]:
+    """The first guess at a detection's kind from the signals that left the envelope (``pattern``):
+    ``(kind, words)``. A wheel whose score (``scores``: its mean squared normalised innovation in the window,
+    1 nominal) is :data:`DOMINANCE` times every other wheel's (or the nominal 1) stands alone: the others
+    move with it through the chassis. One wheel's speed alone: ``"wheel"``, that wheel's motor or roller; one
+    wheel and the pose: ``"wheel slip"``, that wheel slipping; three or four wheels, or two and the pose:
+    ``"body"``, the mass (a payload) or the floor; the pose alone: ``"pose"``, the pose sensor or an external
+    force; else ``"unknown"``."""
     wheels = [s for s in WHEELS if s in pattern]
     pose = [s for s in POSE if s in pattern]
+    if scores is not None and len(wheels) >= 2:
+        ranked = sorted(wheels, key=lambda s: -scores.get(s, 0.0))
+        if scores.get(ranked[0], 0.0) >= DOMINANCE * max(scores.get(ranked[1], 0.0), 1.0):
+            wheels = ranked[:1]
     if len(wheels) == 1 and not pose:
         return "wheel", f"wheel {wheels[0][1]}: its motor or roller"
     if len(wheels) == 1:
@@ -196,10 +230,10 @@ class Detector:
     name or a sequence), used where no ``calibration`` is given; ``dt``: the stream's sample period [s] (a
     number or one per signal: the samples a window expects, :meth:`state`); ``window_s``: the window;
     ``false_alarms_per_hour``: the rate the thresholds are set for; ``drift``: the CUSUM's reference ``k``;
-    ``calibration``: a :class:`Calibration` of these signals (bias, window-mean sd, correlation, inflation).
+    ``calibration``: a :class:`Calibration` of these signals.
 
     :meth:`update` takes one sample's innovation vector at a time (NaN where a signal was not sampled) and
-    returns the detections of the windows it closed."""
+    returns the detections of the window it closed."""
 
     def __init__(self, signals, noise=None, dt=0.001, window_s: float = WINDOW_S,
                  false_alarms_per_hour: float = FALSE_ALARMS_PER_HOUR, *, drift: float = DRIFT,
@@ -211,43 +245,52 @@ class Detector:
         self.window_s, self.drift, self.rate = float(window_s), float(drift), float(false_alarms_per_hour)
         self.dt = np.broadcast_to(np.asarray([dt[s] for s in self.signals] if isinstance(dt, dict) else dt, float),
                                   (m,)).copy()
+        self.calibration = calibration
         if calibration is not None:
             if tuple(calibration.signals) != self.signals:
                 raise ValueError(f"calibration of {calibration.signals}; allowed: one of {self.signals}")
-            self.noise = None
-            self.bias, self.sd = calibration.bias.copy(), calibration.sd.copy()
-            self.corr, self.inflation = calibration.corr.copy(), calibration.inflation.copy()
+            self.bias, self.sigma = calibration.bias.copy(), calibration.sigma.copy()
+            self.inflation, self.c = calibration.inflation.copy(), float(calibration.chi2_scale)
         else:
             if noise is None:
                 raise ValueError("Detector: give noise (per-sample sd per signal) or a calibration")
-            self.noise = np.asarray([noise[s] for s in self.signals] if isinstance(noise, dict) else noise, float)
-            if self.noise.shape != (m,) or not (self.noise > 0).all():
+            sigma = np.asarray([noise[s] for s in self.signals] if isinstance(noise, dict) else noise, float)
+            if sigma.shape != (m,) or not (sigma > 0).all():
                 raise ValueError(f"noise {noise!r}; allowed: {m} standard deviations > 0, one per signal")
-            self.bias, self.sd = np.zeros(m), None
-            self.corr, self.inflation = np.eye(m), np.ones(m)
+            self.bias, self.sigma, self.inflation, self.c = np.zeros(m), sigma, np.ones(m), 1.0
         self.alpha, self.arl0 = budget(self.rate, self.window_s, m)
         self.h = cusum_threshold(self.arl0, self.drift)
-        self._chi2_h = {d: chi2_threshold(self.alpha, d) for d in range(1, m + 1)}
+        self._thresholds: dict[int, float] = {}
         self.reset()
 
     def reset(self) -> None:
         """Every statistic back to its start (the next sample opens a window)."""
         m = len(self.signals)
         self.g_pos, self.g_neg = np.zeros(m), np.zeros(m)
-        self._sum, self._n = np.zeros(m), np.zeros(m)
+        self._sum, self._sq, self._n = np.zeros(m), np.zeros(m), np.zeros(m)
         self._j = None          # the open window's index
         self._t0 = None
-        self.last_u = np.full(m, np.nan)
+        self.last_v = np.full(m, np.nan)
         self.last_chi2, self.last_dof = 0.0, 0
         self.windows = 0
         self.detections: list[Detection] = []
 
     def chi2_threshold(self, dof: int) -> float:
-        return self._chi2_h[dof]
+        """The chi-square threshold of a window of ``dof`` samples (:func:`scaled_chi2_threshold`)."""
+        dof = int(dof)
+        if dof not in self._thresholds:
+            self._thresholds[dof] = scaled_chi2_threshold(self.alpha, dof, self.c)
+        return self._thresholds[dof]
+
+    def window_sd(self, n) -> np.ndarray:
+        """The standard deviation of a window mean of ``n`` (m,) samples per signal: calibrated, else white."""
+        if self.calibration is not None:
+            return self.calibration.sd
+        return self.sigma / np.sqrt(np.asarray(n, float))
 
     def update(self, t: float, innovation) -> list[Detection]:
-        """One sample's innovation (m,) at time ``t``; the detections of the window(s) it closed (at most one:
-        the window before ``t``'s; a pause longer than a window closes the open one and skips the empty)."""
+        """One sample's innovation (m,) at time ``t``; the detections of the window it closed (at most one: a
+        pause longer than a window closes the open one and skips the empty ones)."""
         e = np.asarray(innovation, float)
         if self._t0 is None:
             self._t0 = float(t)
@@ -258,11 +301,42 @@ class Detector:
             if det is not None:
                 out.append(det)
         if self._j != j:
-            self._sum[:], self._n[:] = 0.0, 0.0
+            self._sum[:], self._sq[:], self._n[:] = 0.0, 0.0, 0.0
             self._j = j
         ok = np.isfinite(e)
-        self._sum += np.where(ok, e, 0.0)
+        z = np.where(ok, e - self.bias, 0.0)
+        self._sum += z
+        self._sq += (z / self.sigma) ** 2
         self._n += ok
+        return out
+
+    def run(self, t, innovations) -> list[Detection]:
+        """:meth:`update` over a whole stream at once (``t`` (N,), ``innovations`` (N, m)), its window sums
+        vectorised (:func:`window_sums`, summed in the samples' order): the same detections, the same state
+        after (the last window left open)."""
+        t = np.asarray(t, float)
+        e = np.asarray(innovations, float)
+        if not len(t):
+            return []
+        if self._j is not None:          # a window open from update(): this stream goes on from it
+            raise ValueError("Detector.run: after update(); allowed: run on a detector just made or reset")
+        self._t0 = float(t[0])
+        j = window_index(t, self.window_s, self._t0)
+        ok = np.isfinite(e)
+        z = np.where(ok, e - self.bias, 0.0)
+        s, _ = window_sums(j, z)
+        q, _ = window_sums(j, (z / self.sigma) ** 2)
+        n, _ = window_sums(j, ok.astype(float))
+        out = []
+        present = np.unique(j)
+        for a in present[:-1]:
+            self._sum[:], self._sq[:], self._n[:] = s[a], q[a], n[a]
+            det = self._close(self._t0 + (int(a) + 1) * self.window_s)
+            if det is not None:
+                out.append(det)
+        last = int(present[-1])
+        self._sum[:], self._sq[:], self._n[:] = s[last], q[last], n[last]
+        self._j = last
         return out
 
     def _close(self, t_end: float) -> Detection | None:
@@ -271,62 +345,64 @@ class Detector:
         self.windows += 1
         if not sampled.any():
             return None
-        mean = self._sum[sampled] / self._n[sampled]
-        sd = self.sd[sampled] if self.sd is not None else self.noise[sampled] / np.sqrt(self._n[sampled])
-        u = (mean - self.bias[sampled]) / sd
-        self.last_u = np.full(len(self.signals), np.nan)
-        self.last_u[sampled] = u
-        C = self.corr[np.ix_(sampled, sampled)]
-        T = float(u @ np.linalg.solve(C, u))
-        dof = int(sampled.sum())
-        self.last_chi2, self.last_dof = T, dof
-        v = u / np.sqrt(self.inflation[sampled])
         idx = np.flatnonzero(sampled)
+        dof = int(self._n.sum())
+        T = float(self._sq.sum())
+        self.last_chi2, self.last_dof = T, dof
+        mean = self._sum[idx] / self._n[idx]
+        v = mean / self.window_sd(self._n)[idx] / np.sqrt(self.inflation[idx])
+        self.last_v = np.full(len(self.signals), np.nan)
+        self.last_v[idx] = v
         self.g_pos[idx] = np.maximum(0.0, self.g_pos[idx] + v - self.drift)
         self.g_neg[idx] = np.maximum(0.0, self.g_neg[idx] - v - self.drift)
         g = np.maximum(self.g_pos, self.g_neg)
         crossed = np.flatnonzero(g > self.h)
-        tests = []
-        names: list[str] = []
-        chi_h = self._chi2_h[dof]
+        tests, names = [], set()
+        chi_h = self.chi2_threshold(dof)
         if T > chi_h:
             tests.append("chi2")
-            names += self._chi2_signals(idx, u)
+            names |= self._chi2_signals(idx)
         if crossed.size:
             tests.append("cusum")
-            names += [self.signals[i] for i in crossed]
+            names |= {self.signals[i] for i in crossed}
         if not tests:
             return None
-        near = np.flatnonzero(g >= PATTERN_FRACTION * self.h)
-        pattern = tuple(s for s in self.signals if s in set(names) | {self.signals[i] for i in near})
-        kind, guess = guess_kind(pattern)
+        near = {self.signals[i] for i in np.flatnonzero(g >= PATTERN_FRACTION * self.h)}
+        pattern = tuple(s for s in self.signals if s in names | near)
+        kind, guess = guess_kind(pattern, dict(zip(self.signals, self._scores())))
         det = Detection(t=float(t_end), signals=tuple(s for s in self.signals if s in names), tests=tuple(tests),
-                        chi2=T, chi2_threshold=chi_h, cusum={self.signals[i]: float(g[i]) for i in near},
+                        chi2=T, chi2_threshold=chi_h, cusum={self.signals[i]: float(g[i]) for i in range(len(g))
+                                                             if self.signals[i] in names | near},
                         cusum_threshold=self.h, pattern=pattern, kind=kind, guess=guess)
         self.g_pos[crossed] = 0.0
         self.g_neg[crossed] = 0.0
         self.detections.append(det)
         return det
 
-    def _chi2_signals(self, idx, u) -> list[str]:
-        """The chi-square's signals: those whose own term ``u_s^2`` is over the one-signal threshold at the same
-        ``alpha``, else the one with the largest term."""
-        big = np.flatnonzero(u * u > self._chi2_h[1])
-        if not big.size:
-            big = [int(np.argmax(u * u))]
-        return [self.signals[idx[i]] for i in big]
+    def _scores(self) -> np.ndarray:
+        """Each signal's share of the window's chi-square: its sum of squares over its samples (1 nominal)."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self._n > 0, self._sq / self._n, 0.0)
+
+    def _chi2_signals(self, idx) -> set[str]:
+        """The chi-square's signals: those whose own sum of squares is over its own threshold (its samples, the
+        same ``alpha`` and ``c``), else the one with the largest share."""
+        big = {self.signals[i] for i in idx if self._sq[i] > scaled_chi2_threshold(self.alpha, self._n[i], self.c)}
+        return big or {self.signals[int(np.argmax(self._scores()))]}
 
     def state(self) -> dict:
-        """For the viewer: each signal's last normalised window mean ``u`` and CUSUM ``g+``, ``g-``, the thresholds,
-        the last window's chi-square and its threshold, the windows closed and the detections so far."""
-        return {"signals": list(self.signals), "u": self.last_u.tolist(), "g_pos": self.g_pos.tolist(),
+        """For the viewer: each signal's last normalised window mean ``v`` and CUSUM ``g+``, ``g-``, the thresholds,
+        the last window's chi-square, its samples and its threshold, the windows closed and the detections."""
+        return {"signals": list(self.signals), "v": self.last_v.tolist(), "g_pos": self.g_pos.tolist(),
                 "g_neg": self.g_neg.tolist(), "cusum_threshold": self.h, "chi2": self.last_chi2,
                 "chi2_dof": self.last_dof,
-                "chi2_threshold": self._chi2_h[self.last_dof] if self.last_dof else None,
-                "window_s": self.window_s, "samples_per_window": (self.window_s / self.dt).tolist(),
-                "alpha_per_window": self.alpha, "cusum_arl0_windows": self.arl0,
-                "false_alarms_per_hour": self.rate, "windows": self.windows, "detections": len(self.detections)}
+                "chi2_threshold": self.chi2_threshold(self.last_dof) if self.last_dof else None,
+                "chi2_scale": self.c, "window_s": self.window_s,
+                "samples_per_window": (self.window_s / self.dt).tolist(), "alpha_per_window": self.alpha,
+                "cusum_arl0_windows": self.arl0, "false_alarms_per_hour": self.rate, "windows": self.windows,
+                "detections": len(self.detections)}
 
 
-__all__ = ["Detector", "Detection", "Calibration", "calibrate", "window_means", "guess_kind", "chi2_threshold",
-           "siegmund_arl", "cusum_threshold", "budget", "WINDOW_S", "FALSE_ALARMS_PER_HOUR"]
+__all__ = ["Detector", "Detection", "Calibration", "calibrate", "window_index", "window_sums", "window_means",
+           "guess_kind", "chi2_threshold", "scaled_chi2_threshold", "siegmund_arl", "cusum_threshold", "budget",
+           "WINDOW_S", "FALSE_ALARMS_PER_HOUR"]
