@@ -18,6 +18,7 @@ FLOORS = (
     ("plants",),
     ("sim",),
     ("logs", "recording"),
+    ("live",),
     ("studies",),
     ("cli",),
     ("__init__",),

@@ -5,7 +5,9 @@ Two parts, each for a batch of parameter sets (run ``b`` on ``params[b]``; one `
 * :class:`Tracker`, the twin in step: every ``segment_s`` seconds (and after a gap in the stream) the plant
   restarts from the measured state and is then driven, open loop, by the received voltages, as
   :func:`mecanum_twin.logs.replay.predict` does a log offline (its pieces, grid and initial state): fed the
-  rows of a log one by one it gives replay's numbers for the same pieces, bit for bit. Its prediction at
+  rows of a log one by one it gives replay's poses and velocities for the same pieces, bit for bit (the
+  twin's wheel speeds too; the ideal plant's are eq. (4) of its pose and velocity, evaluated per sample here
+  and over the whole log by replay: equal to the last bits of the matrix product). Its prediction at
   each received sample, against what was measured there, is the innovation the detector tests
   (:mod:`mecanum_twin.live.detect`).
 * :class:`Horizon`, the prediction ahead: from the measured state at time ``t`` over ``horizon_s`` seconds,
