@@ -18,8 +18,8 @@ FLOORS = (
     ("plants",),
     ("sim",),
     ("logs", "recording"),
-    ("studies",),
     ("live",),
+    ("studies",),
     ("cli",),
     ("__init__",),
 )
