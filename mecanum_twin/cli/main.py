@@ -417,6 +417,8 @@ COMMANDS = {
                "replay a log's voltages open loop on a plant and compare"),
     "identify": ("mecanum_twin.cli.identify", "add_parser", "fit the plant's parameters to logs, with 95 %% intervals "
                  "and a validation on data the fit never saw"),
+    "live": ("mecanum_twin.cli.live", "add_parser", "the twin beside a running robot over Zenoh: kept in step, "
+             "predicting ahead, detecting when the robot leaves it (and live fake-robot)"),
 }
 
 
