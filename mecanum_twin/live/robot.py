@@ -145,7 +145,7 @@ class Messages:
 def publish(session, log: Log, tmap: dict, src: str, *, scheme: str = "bridge", domain: int = 0,
             rate: float = 1.0, wait_s: float = 10.0, stop=None, on_row=None) -> dict:
     """Publish ``log`` over ``session`` in ``tmap``'s layout (module doc). Waits up to ``wait_s`` for a subscriber
-    of the first voltage topic before the clock starts; ``stop()`` true ends early. Returns counts."""
+    of every topic before the clock starts; ``stop()`` true ends early. Returns counts."""
     layout = Layout.of(tmap, src)
     missing = set(map_topics(tmap)) - set(layout.types())
     if missing:
@@ -155,9 +155,8 @@ def publish(session, log: Log, tmap: dict, src: str, *, scheme: str = "bridge", 
     msgs = Messages(log, layout, decoder, T)
     pubs = {topic: session.declare_publisher(keys.key_of(topic, types[0], scheme, domain))
             for topic, types in layout.types().items()}
-    first = pubs[layout.voltage[0][0]]
     until = time.monotonic() + wait_s
-    while not first.matching_status.matching and time.monotonic() < until:
+    while not all(p.matching_status.matching for p in pubs.values()) and time.monotonic() < until:
         time.sleep(0.01)
     sent, seq, late = 0, 0, 0
     start_wall, start_mono = time.time_ns(), time.monotonic()
