@@ -77,8 +77,9 @@ def logs(work):
             "slip": robot_log("circle_nominal", over, work / "slip.toml")[0]}
 
 
-def robot_thread(log, work, endpoint, *, scheme="bridge", rate=4.0, extra=None):
-    """The fake robot publishing ``log`` on ``endpoint`` from a thread; ``extra(session)`` publishes more first."""
+def robot_thread(log, work, endpoint, *, scheme="bridge", rate=4.0, extra=None, stop=None):
+    """The fake robot publishing ``log`` on ``endpoint`` from a thread; ``extra(session)`` publishes more first;
+    ``stop`` (an Event) set ends it early."""
     session = transport.open_session(listen=endpoint)
     out = {}
 
@@ -86,7 +87,8 @@ def robot_thread(log, work, endpoint, *, scheme="bridge", rate=4.0, extra=None):
         try:
             if extra is not None:
                 extra(session, out)
-            out.update(publish(session, log, read_topic_map(work / "map.toml"), "map", scheme=scheme, rate=rate))
+            out.update(publish(session, log, read_topic_map(work / "map.toml"), "map", scheme=scheme, rate=rate,
+                               stop=None if stop is None else stop.is_set))
         finally:
             out["done"] = True
     th = threading.Thread(target=go, daemon=True)
@@ -211,20 +213,20 @@ def test_a_robot_that_stops_publishing_ends_the_session_with_its_files(work, log
 
 def test_ctrl_c_ends_the_session_with_everything_written(work, logs, tmp_path):
     ep = free_endpoint()
-    th, zs, sent = robot_thread(logs["nominal"], work, ep, rate=1.0)
+    stop = threading.Event()
+    th, zs, sent = robot_thread(logs["nominal"], work, ep, rate=1.0, stop=stop)
     out = tmp_path / "s"
     p = subprocess.Popen([sys.executable, "-m", "mecanum_twin.cli.main", "live", "--connect", ep, "--topics",
                           str(work / "map.toml"), "--out", str(out), "--wait", "20"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          env={**os.environ, "PYTHONPATH": str(ROOT)})
     try:
-        deadline = time.monotonic() + 60
-        while "robot" not in sent and not sent.get("done") and time.monotonic() < deadline:
-            time.sleep(0.1)         # the robot starts publishing once the session has subscribed
+        assert "receiving" in p.stdout.readline()      # subscribed: the robot starts publishing
         time.sleep(1.5)
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=60)
     finally:
+        stop.set()
         if p.poll() is None:
             p.kill()
         th.join(20)
