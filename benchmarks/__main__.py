@@ -13,7 +13,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 SPEED = ("loop", "batch", "twin", "replay", "identify", "sweep", "tune", "ideal")
 STUDIES = ("fidelity", "cross_machine", "dcmotor", "excite_slip", "identify_checks", "identify_coverage",
-           "replay_gap", "recording_cost", "ideal_table")
+           "replay_gap", "recording_cost", "ideal_table", "live_detect")
 
 
 def _module(kind: str, name: str):

@@ -1,16 +1,21 @@
 """Leaving the envelope, detected (docs/live.md, "The detector"): the innovations of the twin kept in step
 (measured minus predicted, per signal) tested for a change, with thresholds set from a false-alarm rate.
 
-Each innovation sample is normalised, ``z = (e - bias_s) / sigma_s``, by its signal's per-sample level
-``sigma_s``: from a :class:`Calibration` (:func:`calibrate`, measured on a nominal stream), or from noise
-levels alone (``identify``'s estimate, :func:`mecanum_twin.logs.replay.noise_level`, or given: white noise,
-no bias). The tests run on non-overlapping windows of ``window_s`` seconds (a signal not sampled in a window
-sits that window out):
+Each innovation is taken less its signal's nominal bias, ``z = e - bias_s``, and scaled by nominal levels:
+from a :class:`Calibration` (:func:`calibrate`, measured on a nominal stream), or from per-sample noise levels
+``sigma_s`` alone (``identify``'s estimate, :func:`mecanum_twin.logs.replay.noise_level`, or given: white
+noise, no bias). The tests run on non-overlapping windows of ``window_s`` seconds (a signal not sampled in a
+window sits that window out):
 
-* a chi-square test of the window's normalised innovations, the sum of squares over every sample of every
-  signal in the window: ``T = sum z^2`` over ``d`` samples, read as a scaled chi-square ``T / c ~ chi2(d / c)``
-  (mean ``d``, variance ``2 c d``: Satterthwaite's moment match), ``c`` the ratio of ``T``'s variance on
-  nominal windows to its white-noise value ``2 d`` (1 from noise levels alone): the threshold is
+* a chi-square test of the window's normalised innovations: per signal, the scatter of its samples about
+  their window mean in units of its nominal spread there, ``sum (z - mean z)^2 / within_s^2`` (``n_s - 1``
+  degrees of freedom; ``within_s = sigma_s`` for white noise), plus the window mean's own
+  square in units of its nominal spread, ``(mean_s - bias_s)^2 / sd_s^2`` (one), summed over the signals:
+  ``T`` over ``d = sum n_s`` (:func:`window_statistic`); for white noise (noise levels alone, ``sd_s = sigma_s /
+  sqrt(n_s)``) it is the plain ``sum z^2``, while a calibrated ``sd_s`` carries the time correlation of the
+  window means (a restarted pose keeps its restart's noise for the segment). ``T`` is read as a scaled
+  chi-square ``T / c ~ chi2(d / c)`` (mean ``d``, variance ``2 c d``: Satterthwaite's moment match), ``c`` the
+  ratio of ``T``'s variance on nominal windows to ``2 d`` (1 from noise levels alone): the threshold is
   ``c chi2.isf(alpha, d / c)`` (:func:`scaled_chi2_threshold`). It sees a shift of the mean and a growth of the
   spread alike;
 * a two-sided CUSUM per signal on the window means, one step per window: ``v = (mean_s - bias_s) / sd_s /
@@ -24,7 +29,7 @@ The false-alarm rate ``F`` per hour is shared: half to the chi-square test (``al
 3600`` per window, ``3600 / window_s`` windows an hour), half to the ``2 m`` one-sided CUSUMs of the m signals
 (each an average run length of ``4 m / F`` hours, in windows). The innovations of a twin restarted every
 segment are correlated in time (the pose restarts on a noisy sample and keeps its offset for the segment;
-the velocity from noisy wheel speeds drifts): the calibration's ``c`` and ``f_s`` carry that correlation into
+the velocity from noisy wheel speeds drifts): the calibration's ``within_s``, ``sd_s``, ``c`` and ``f_s`` carry that correlation into
 the thresholds, and the measured false-alarm rate (docs/live.md) says how well.
 """
 from __future__ import annotations
@@ -93,15 +98,17 @@ def budget(false_alarms_per_hour: float, window_s: float, m: int) -> tuple[float
 @dataclass
 class Calibration:
     """Nominal innovations, per signal: ``bias`` (m,) their mean, ``sigma`` (m,) their per-sample standard
-    deviation; of their window means: ``sd`` (m,) the standard deviation, ``inflation`` (m,) the variance of the
+    deviation, ``within`` (m,) a sample's about its window's mean (``sigma`` for white noise; less where the
+    windows share an offset: a restarted pose's); of their window means: ``sd`` (m,) the standard deviation, ``inflation`` (m,) the variance of the
     mean of ``group`` consecutive window means times ``group``, over ``sd^2`` (1: uncorrelated in time);
-    ``chi2_scale`` the variance of the window's sum of squares over its white-noise value ``2 d`` (the module
+    ``chi2_scale`` the variance of the window's chi-square ``T`` over its white-noise value ``2 d`` (the module
     doc's ``c``); ``windows``: how many windows it was measured on; ``samples`` (m,): samples per window
     (median)."""
 
     signals: tuple[str, ...]
     bias: np.ndarray
     sigma: np.ndarray
+    within: np.ndarray
     sd: np.ndarray
     inflation: np.ndarray
     chi2_scale: float
@@ -111,7 +118,7 @@ class Calibration:
 
     def as_dict(self) -> dict:
         return {"signals": list(self.signals), "bias": self.bias.tolist(), "sigma": self.sigma.tolist(),
-                "sd": self.sd.tolist(), "inflation": self.inflation.tolist(), "chi2_scale": self.chi2_scale,
+                "within": self.within.tolist(), "sd": self.sd.tolist(), "inflation": self.inflation.tolist(), "chi2_scale": self.chi2_scale,
                 "windows": self.windows, "samples": self.samples.tolist(), "group": self.group}
 
 
@@ -143,32 +150,50 @@ def window_means(t, innovations, window_s: float, t0: float | None = None) -> tu
         return np.where(n > 0, s / n, np.nan), n
 
 
+def window_statistic(S, Q, n, sigma, sd=None) -> np.ndarray:
+    """The chi-square terms of windows, per signal (module doc): from the window sums ``S`` of the bias-free
+    innovations, ``Q`` of their squares and the counts ``n`` (..., m), the spread ``sigma`` (m,) of a sample
+    about its window's mean and the window mean's nominal ``sd`` (m,; None: white, ``sigma / sqrt(n)``):
+    ``(Q - S^2 / n) / sigma^2 + (S / n)^2 / sd^2``, 0 where ``n`` is 0. Summed over the signals it is the
+    window's ``T``."""
+    S, Q, n = (np.asarray(a, float) for a in (S, Q, n))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(n > 0, S / n, 0.0)
+        scatter = np.maximum(Q - S * mean, 0.0) / sigma**2
+        own = mean**2 / (sigma**2 / np.where(n > 0, n, 1.0) if sd is None else np.asarray(sd, float) ** 2)
+    return np.where(n > 0, scatter + own, 0.0)
+
+
 def calibrate(signals, t, innovations, window_s: float = WINDOW_S, group_s: float = 1.0) -> Calibration:
     """A :class:`Calibration` from a nominal stream's innovations (``t`` (N,), ``innovations`` (N, m), NaN where
     not sampled), on the windows where every signal was sampled. The inflation is measured with groups of
     ``group_s`` seconds of windows (default one segment of the tracker: its restarts bound the correlation)."""
     e = np.asarray(innovations, float)
     j = window_index(t, window_s)
-    s, n = window_sums(j, e)
-    full = (n > 0).all(1)
-    if full.sum() < 10:
-        raise ValueError(f"calibrate: {int(full.sum())} windows with every signal sampled; allowed: at least 10")
     bias = np.nanmean(e, 0)
     sigma = np.nanstd(e, 0, ddof=1)
     if not (sigma > 0).all():
         raise ValueError("calibrate: a signal's innovation does not vary; allowed: a nominal stream with noise")
-    u = s[full] / n[full]
+    z = e - bias
+    S, n = window_sums(j, z)
+    Q, _ = window_sums(j, z * z)
+    full = (n > 0).all(1)
+    if full.sum() < 10:
+        raise ValueError(f"calibrate: {int(full.sum())} windows with every signal sampled; allowed: at least 10")
+    u = S[full] / n[full]
     sd = u.std(0, ddof=1)
     group = max(1, int(round(group_s / window_s)))
-    zm = (u - bias) / sd
+    zm = u / sd
     G = len(zm) // group
     inflation = (group * zm[:G * group].reshape(G, group, -1).mean(1).var(0, ddof=1) if G >= 2 and group > 1
                  else np.ones(len(sd)))
-    q, d = window_sums(j, ((e - bias) / sigma) ** 2)
-    T, dof = q[full].sum(1), d[full].sum(1)
-    scale = float(np.var(T / np.sqrt(dof), ddof=1) / 2.0)       # Var(T) / (2 d), per window's own d
-    return Calibration(tuple(signals), bias, sigma, sd, inflation, scale, int(full.sum()), np.median(n[full], 0),
-                       group)
+    scatter = np.maximum(Q[full] - S[full] ** 2 / n[full], 0.0)
+    within = np.sqrt(scatter.sum(0) / np.maximum(n[full] - 1.0, 0.0).sum(0))
+    T = window_statistic(S[full], Q[full], n[full], within, sd).sum(1)
+    d = n[full].sum(1)
+    scale = float(np.var(T / np.sqrt(d), ddof=1) / 2.0)       # Var(T) / (2 d), per window's own d
+    return Calibration(tuple(signals), bias, sigma, within, sd, inflation, scale, int(full.sum()),
+                       np.median(n[full], 0), group)
 
 
 # ------------------------------------------------------------------ the detector
@@ -268,6 +293,7 @@ class Detector:
         m = len(self.signals)
         self.g_pos, self.g_neg = np.zeros(m), np.zeros(m)
         self._sum, self._sq, self._n = np.zeros(m), np.zeros(m), np.zeros(m)
+        self._terms = np.zeros(m)   # the last closed window's chi-square terms per signal
         self._j = None          # the open window's index
         self._t0 = None
         self.last_v = np.full(m, np.nan)
@@ -306,7 +332,7 @@ class Detector:
         ok = np.isfinite(e)
         z = np.where(ok, e - self.bias, 0.0)
         self._sum += z
-        self._sq += (z / self.sigma) ** 2
+        self._sq += z * z
         self._n += ok
         return out
 
@@ -325,7 +351,7 @@ class Detector:
         ok = np.isfinite(e)
         z = np.where(ok, e - self.bias, 0.0)
         s, _ = window_sums(j, z)
-        q, _ = window_sums(j, (z / self.sigma) ** 2)
+        q, _ = window_sums(j, z * z)
         n, _ = window_sums(j, ok.astype(float))
         out = []
         present = np.unique(j)
@@ -347,7 +373,10 @@ class Detector:
             return None
         idx = np.flatnonzero(sampled)
         dof = int(self._n.sum())
-        T = float(self._sq.sum())
+        cal = self.calibration
+        self._terms = window_statistic(self._sum, self._sq, self._n, self.sigma if cal is None else cal.within,
+                                       None if cal is None else cal.sd)
+        T = float(self._terms.sum())
         self.last_chi2, self.last_dof = T, dof
         mean = self._sum[idx] / self._n[idx]
         v = mean / self.window_sd(self._n)[idx] / np.sqrt(self.inflation[idx])
@@ -380,14 +409,15 @@ class Detector:
         return det
 
     def _scores(self) -> np.ndarray:
-        """Each signal's share of the window's chi-square: its sum of squares over its samples (1 nominal)."""
+        """Each signal's share of the window's chi-square: its terms over its samples (1 nominal)."""
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(self._n > 0, self._sq / self._n, 0.0)
+            return np.where(self._n > 0, self._terms / self._n, 0.0)
 
     def _chi2_signals(self, idx) -> set[str]:
-        """The chi-square's signals: those whose own sum of squares is over its own threshold (its samples, the
-        same ``alpha`` and ``c``), else the one with the largest share."""
-        big = {self.signals[i] for i in idx if self._sq[i] > scaled_chi2_threshold(self.alpha, self._n[i], self.c)}
+        """The chi-square's signals: those whose own terms are over their own threshold (its samples, the same
+        ``alpha`` and ``c``), else the one with the largest share."""
+        big = {self.signals[i] for i in idx
+               if self._terms[i] > scaled_chi2_threshold(self.alpha, self._n[i], self.c)}
         return big or {self.signals[int(np.argmax(self._scores()))]}
 
     def state(self) -> dict:
@@ -404,5 +434,5 @@ class Detector:
 
 
 __all__ = ["Detector", "Detection", "Calibration", "calibrate", "window_index", "window_sums", "window_means",
-           "guess_kind", "chi2_threshold", "scaled_chi2_threshold", "siegmund_arl", "cusum_threshold", "budget",
+           "window_statistic", "guess_kind", "chi2_threshold", "scaled_chi2_threshold", "siegmund_arl", "cusum_threshold", "budget",
            "WINDOW_S", "FALSE_ALARMS_PER_HOUR"]

@@ -1,0 +1,287 @@
+"""The live twin's prediction and detector, measured (docs/live.md, "The prediction" and "The detector"); the
+figures go into docs/live.md between ``<!-- live_detect -->`` and ``<!-- /live_detect -->``.
+
+The robot is the twin itself, run as a robot would be: the paper's circle (R = 0.5 m, pi/10 rad/s) without
+disturbance under RSTSM-HGO, started on its path, with hidden parameters that differ from Table 1
+(:data:`ROBOT`) and a real robot's sensing (:data:`SENSING`: pose at 100 Hz, wheel speeds at 500 Hz with
+noise, voltages at 1 kHz; the stream carries each sample once, NaN between). The twin beside it has the
+robot's parameters (a calibration that found them).
+
+1. The prediction ahead (:class:`mecanum_twin.live.predict.Horizon`) from the measured state every second of
+   a nominal run on the twin (``--seconds`` long, from 5 s on): its compute time on each plant, and its pose
+   1 s ahead against the pose measured then, open and closed loop.
+2. The detector (:class:`mecanum_twin.live.detect.Detector`, 0.1 s windows, one false alarm an hour) on the
+   innovations of the tracker (:class:`mecanum_twin.live.predict.Tracker`, 1 s segments) on the twin,
+   calibrated on one nominal run (:func:`mecanum_twin.live.detect.calibrate`) and run on another and on the
+   same run with a fault from ``ONSETS``: +20 kg on the chassis (a payload event), wheel 2's ``k_a`` -30 %
+   (its actuator's gain and the ``k_a`` share of its damping scaled, as ``Params.k_a_scale`` builds them),
+   wheel 1 slipping (its rollers' floor friction 0.05 against 1).
+3. The false-alarm rate over ``--hour-s`` seconds of nominal stream with the ideal plant as the robot and the
+   twin (an hour of the MuJoCo twin is too long for a benchmark): the innovations by
+   :func:`mecanum_twin.logs.replay.predict` (the tracker's numbers, checked on the first seconds), the
+   detector at 1, 10 and 100 false alarms an hour, each rate with its exact Poisson 95 % interval.
+"""
+from __future__ import annotations
+
+import math
+import re
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from scipy import stats
+
+from benchmarks.report import ROOT
+from mecanum_twin.io.logfile import Log
+from mecanum_twin.live.detect import Detector, calibrate
+from mecanum_twin.live.predict import Horizon, Tracker
+from mecanum_twin.logs import replay
+from mecanum_twin.logs.logout import result_log
+from mecanum_twin.sim.scenario import load_scenario
+from mecanum_twin.sim.simulate import build_blocks, simulate, simulate_batch
+
+W = math.pi / 10
+ROBOT = {"m_1": 7.6, "k_v": 0.0012, "R_a_scale": [1.03, 0.98, 1.0, 1.02], "roller_damping": 0.002}
+SENSING = {"noise_std": [5e-4, 5e-4, 2e-3], "sample_period": 0.01, "wheel_speed_noise_std": 0.05}
+POSE_EVERY, WHEEL_EVERY = 10, 2        # rows of the 1 kHz log: the pose at 100 Hz, the wheel speeds at 500 Hz
+SIGNALS = ("x", "y", "theta", "w1", "w2", "w3", "w4")
+FAULTS = ("payload +20 kg", "wheel 2 k_a -30 %", "wheel 1 slipping")
+ONSETS = (10.3, 10.8)                  # s: mid-segment, and just before the tracker's restart at 11 s
+RATES = (1.0, 10.0, 100.0)             # false alarms an hour configured for the false-alarm hour
+BLOCK = "live_detect"
+QUICK = {"hour_s": 600.0, "seconds": 12.0}
+
+
+# ------------------------------------------------------------------ the robot
+def robot_scenario(plant: str, duration: float, seed: int, payload_at: float | None = None):
+    over = {"plant": plant, "duration": duration, "seed": seed, "initial.offset": [0.0, 0.0, 0.0],
+            "initial.velocity": [0.5 * W, 0.0, -W]}
+    over.update({f"plant_params.{k}": v for k, v in ROBOT.items()})
+    over.update({f"sensing.{k}": v for k, v in SENSING.items()})
+    if payload_at is not None:
+        over["events"] = [{"kind": "payload", "time": payload_at, "mass": 20.0}]
+    return load_scenario("circle_nominal", over)
+
+
+class _Fault:
+    """A monitor of the loop that changes the twin's models from ``onset`` on (chunk boundaries: 0.1 s)."""
+
+    def __init__(self, plant, onset: float, apply):
+        self.plant, self.onset, self.apply, self.done = plant, onset, apply, False
+
+    def on_chunk(self, log, k0, k1):
+        if not self.done and k1 * 1e-3 >= self.onset - 1e-9:
+            for m in self.plant.models:
+                self.apply(m, self.plant.params[0])
+            self.plant.batch.set_models(self.plant.models)
+            self.done = True
+
+
+def _k_a_drop(wheel: int, factor: float):
+    """Wheel ``wheel``'s ``k_a`` times ``factor`` in a built model: the actuator's gain ``k_a / R_a`` and the
+    ``k_a k_b / R_a`` share of the damping ``k_a k_b / R_a + k_v`` (actuator and joint alike) scaled."""
+    def apply(m, p):
+        gain, damp = p.wheel_motor()
+        i = wheel - 1
+        k_v = p.k_v * p.k_v_scale[i]
+        ratio = (factor * (damp[i] - k_v) + k_v) / damp[i]
+        a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"motor{wheel}")
+        j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"wheel{wheel}")
+        m.actuator_gainprm[a, 0] *= factor
+        m.actuator_biasprm[a, 2] *= ratio
+        m.dof_damping[m.jnt_dofadr[j]] *= ratio
+    return apply
+
+
+def _slip(wheel: int, mu: float):
+    def apply(m, p):
+        for g in range(m.ngeom):
+            if (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "").startswith(f"wheel{wheel}_roller"):
+                m.geom_friction[g, 0] = mu
+                m.geom_priority[g] = 1          # their coefficient, not the floor's, is the contact's
+    return apply
+
+
+def stream(res, t_offset: float = 0.0):
+    """A run's log as the robot's stream: t, U, pose (NaN between its samples), wheel speeds (likewise)."""
+    lg = result_log(res)
+    n = len(lg.t)
+    pose, w = lg.pose.copy(), lg.w.copy()
+    pose[np.arange(n) % POSE_EVERY != 0] = np.nan
+    w[np.arange(n) % WHEEL_EVERY != 0] = np.nan
+    return lg.t + t_offset, lg.U, pose, w
+
+
+def robot_stream(duration: float, seed: int, fault: str | None = None, onset: float = ONSETS[0]):
+    sc = robot_scenario("mujoco", duration, seed, onset if fault == FAULTS[0] else None)
+    plant, monitors = None, ()
+    if fault in FAULTS[1:]:
+        plant = build_blocks(sc)[0]
+        monitors = [_Fault(plant, onset, _k_a_drop(2, 0.7) if fault == FAULTS[1] else _slip(1, 0.05))]
+    return sc, stream(simulate(sc, plant=plant, monitors=monitors))
+
+
+def innovations(plant: str, params, t, U, pose, w) -> tuple[np.ndarray, float]:
+    """The tracker's innovations (N, 7), measured minus predicted where sampled, and its time per sample [s]."""
+    tr = Tracker(plant, params, step=1e-3)
+    E = np.full((len(t), 7), np.nan)
+    t0 = time.perf_counter()
+    for k in range(len(t)):
+        s = tr.update(t[k], U[k], pose[k], w[k])
+        E[k, :3] = pose[k] - s.pose[0]
+        E[k, 3:] = w[k] - s.w[0]
+    return E, (time.perf_counter() - t0) / len(t)
+
+
+# ------------------------------------------------------------------ 1. the prediction
+def prediction(rep, seconds: float) -> None:
+    sc, (t, U, pose, w) = robot_stream(seconds + 1.0, 11)
+    p = sc.plant_params
+    nominal = load_scenario("circle_nominal")
+    starts = [k for k in range(len(t)) if t[k] >= 5.0 - 1e-9 and abs(t[k] - round(t[k])) < 1e-9
+              and t[k] + 1.0 <= t[-1] + 1e-9]
+    rep.line(f"1. prediction 1 s ahead from the measured state at t = {t[starts[0]]:.0f} .. {t[starts[-1]]:.0f} s "
+             f"({len(starts)} starts) of a nominal {seconds + 1:g} s run on the twin")
+    rows = []
+    for plant in ("ideal", "mujoco"):
+        for mode, scenario in (("open loop", None), ("closed loop", nominal)):
+            h = Horizon(plant, p, scenario=scenario)
+            first = h.predict(t[starts[0]], pose[starts[0]], w[starts[0]], U[starts[0]]).wall_s
+            walls, errs = [], []
+            for k in starts:
+                f = h.predict(t[k], pose[k], w[k], U[k])
+                walls.append(f.wall_s)
+                errs.append(float(np.hypot(*(f.pose[0, -1, :2] - pose[k + 1000, :2]))))
+            key = f"{plant} {mode}"
+            target = ("<=", 50.0 if plant == "ideal" else 250.0)
+            rep.figure(f"wall {key}", f"{key}: compute time of 1 s ahead (median)", 1e3 * np.median(walls), "ms",
+                       target, ".1f", note=f"max {1e3 * max(walls):.1f} ms; first call {1e3 * first:.0f} ms")
+            rep.figure(f"error {key}", f"{key}: pose error 1 s ahead (max over starts)", 100 * max(errs), "cm",
+                       ("<=", 5.0) if (plant, mode) == ("mujoco", "closed loop") else None, ".2f",
+                       note=f"median {100 * np.median(errs):.2f} cm")
+            rows.append([plant, mode, f"{1e3 * np.median(walls):.1f}", f"{1e3 * max(walls):.1f}",
+                         f"{100 * np.median(errs):.2f}", f"{100 * max(errs):.2f}"])
+    rep.table("prediction", ["plant", "mode", "time median [ms]", "time max [ms]", "error median [cm]",
+                             "error max [cm]"], rows, "The prediction 1 s ahead")
+
+
+# ------------------------------------------------------------------ 2. the faults
+def faults(rep, seconds: float) -> None:
+    sc, (t, U, pose, w) = robot_stream(20.0, 12)
+    E, per_sample = innovations("mujoco", sc.plant_params, t, U, pose, w)
+    cal = calibrate(SIGNALS, t, E)
+    rep.data["calibration"] = cal.as_dict()
+    rep.line(f"2. detector calibrated on a nominal 20 s run on the twin (seed 12): chi-square scale "
+             f"{cal.chi2_scale:.2f}, inflation " + ", ".join(f"{s} {v:.2f}" for s, v in zip(SIGNALS, cal.inflation)))
+    rep.figure("tracker per sample", "the tracker on the twin, per received sample", 1e6 * per_sample, "us",
+               ("<=", 1000.0), ".0f", note="1 kHz needs at most 1000 us")
+    d = Detector(SIGNALS, dt=1e-3, calibration=cal)
+    sc, (t, U, pose, w) = robot_stream(seconds, 13)
+    E, _ = innovations("mujoco", sc.plant_params, t, U, pose, w)
+    nominal = d.run(t, E)
+    rep.figure("nominal detections", f"nominal run (seed 13, {seconds:g} s): detections", len(nominal), "", None,
+               ".0f")
+    rows = [["none (nominal)", "-", f"{len(nominal)} in {seconds:g} s", "-", "-"]]
+    for fault in FAULTS:
+        for onset in ONSETS:
+            sc, (t, U, pose, w) = robot_stream(seconds, 13, fault, onset)
+            E, _ = innovations("mujoco", sc.plant_params, t, U, pose, w)
+            dets = Detector(SIGNALS, dt=1e-3, calibration=cal).run(t, E)
+            before = [x for x in dets if x.t <= onset]
+            after = [x for x in dets if x.t > onset]
+            delay = after[0].t - onset if after else math.inf
+            rep.figure(f"delay {fault} {onset}", f"{fault} at {onset:g} s: delay", delay, "s", ("<=", 0.5), ".2f",
+                       note=(f"{after[0].guess}; signals {', '.join(after[0].signals)}" if after
+                             else f"none in the {seconds - onset:.1f} s after the onset") +
+                       (f"; {len(before)} before the onset" if before else ""))
+            rows.append([fault, f"{onset:g}", f"{delay:.2f}" if after else f"none in {seconds - onset:.1f} s",
+                         after[0].kind if after else "-", ", ".join(after[0].signals) if after else "-"])
+    rep.table("faults", ["fault", "onset [s]", "delay [s]", "first guess", "signals crossed"], rows,
+              "Detection of each fault (twin as robot and as twin)")
+
+
+# ------------------------------------------------------------------ 3. the false-alarm hour
+def poisson_interval(count: int, exposure_h: float) -> tuple[float, float]:
+    """The exact (Garwood) 95 % interval of a Poisson rate from ``count`` events over ``exposure_h`` hours."""
+    lo = 0.0 if count == 0 else stats.chi2.ppf(0.025, 2 * count) / 2
+    hi = stats.chi2.ppf(0.975, 2 * count + 2) / 2
+    return lo / exposure_h, hi / exposure_h
+
+
+def hour_stream(hour_s: float, seed0: int, minute_s: float = 60.0):
+    """``hour_s`` seconds of nominal stream on the ideal plant: runs of ``minute_s`` s (seeds from ``seed0``),
+    end to end (each run's last row left out), as one log."""
+    n = int(round(hour_s / minute_s))
+    parts = []
+    for lo in range(0, n, 10):
+        scs = [robot_scenario("ideal", minute_s, seed0 + i) for i in range(lo, min(n, lo + 10))]
+        for i, res in zip(range(lo, n), simulate_batch(scs)):
+            t, U, pose, w = stream(res, i * minute_s)
+            parts.append((t[:-1], U[:-1], pose[:-1], w[:-1]))
+    t, U, pose, w = (np.concatenate(c) for c in zip(*parts))
+    return robot_scenario("ideal", minute_s, seed0).plant_params, Log(t, U, w=w, pose=pose)
+
+
+def replay_innovations(log: Log, p) -> np.ndarray:
+    pred = replay.predict(log, "ideal", p, segment_s=1.0, integration_step=1e-3)
+    return np.column_stack([log.pose - pred.pose[0], log.w - pred.w[0]])
+
+
+def false_alarm_hour(rep, hour_s: float) -> None:
+    t0 = time.perf_counter()
+    p, cal_log = hour_stream(300.0, 900)
+    cal = calibrate(SIGNALS, cal_log.t, replay_innovations(cal_log, p))
+    p, log = hour_stream(hour_s, 1000)
+    E = replay_innovations(log, p)
+    check = int(5.0 / 1e-3)
+    tr, _ = innovations("ideal", p, log.t[:check], log.U[:check], log.pose[:check], log.w[:check])
+    same = bool(np.allclose(tr, E[:check], rtol=0, atol=1e-12, equal_nan=True))
+    rep.line(f"3. false alarms over {hour_s:g} s of nominal stream, the ideal plant as robot and twin (calibrated "
+             f"on 300 s of other seeds; the tracker = replay on the first 5 s: {same}; "
+             f"{time.perf_counter() - t0:.0f} s to make)")
+    rows = []
+    for rate in RATES:
+        dets = Detector(SIGNALS, dt=1e-3, calibration=cal, false_alarms_per_hour=rate).run(log.t, E)
+        lo, hi = poisson_interval(len(dets), hour_s / 3600.0)
+        got = len(dets) / (hour_s / 3600.0)
+        rep.figure(f"false alarms {rate:g}", f"configured {rate:g}/h: measured", got, "/h", None, ".3g",
+                   note=f"{len(dets)} in {hour_s:g} s; 95 % interval {lo:.3g} .. {hi:.3g} /h")
+        rows.append([f"{rate:g}", str(len(dets)), f"{got:.3g}", f"{lo:.3g} .. {hi:.3g}",
+                     "yes" if lo <= rate else "no"])
+    rep.table("false alarms", ["configured [/h]", "detections", "measured [/h]", "95 % interval [/h]",
+                               "configured rate within or above"], rows,
+              f"False alarms over {hour_s:g} s of nominal stream (ideal plant)")
+
+
+# ------------------------------------------------------------------ the docs block
+def docs_block(rep) -> list[str]:
+    out = [f"Made by `{rep.command}`" + (f" ({rep.settings})" if rep.settings else "") + ":", ""]
+    for t in rep.tables.values():
+        out += [f"**{t.title}**", "", *t.markdown(), ""]
+    return out[:-1]
+
+
+def write_block(path: Path, body: list[str]) -> bool:
+    """``path``'s lines between the block's markers replaced by ``body``; False where the markers are absent."""
+    start, end = f"<!-- {BLOCK} -->", f"<!-- /{BLOCK} -->"
+    text = path.read_text() if path.exists() else ""
+    if start not in text or end not in text:
+        return False
+    path.write_text(re.sub(re.escape(start) + ".*?" + re.escape(end), lambda _: "\n".join([start, *body, end]), text,
+                           count=1, flags=re.S))
+    return True
+
+
+def run(rep, hour_s: float = 3600.0, seconds: float = 14.0, docs: str = str(ROOT / "docs" / "live.md")) -> int:
+    """``hour_s``: the false-alarm stream's length; ``seconds``: each fault run's; ``docs``: the file whose
+    block is rewritten (``""``: none)."""
+    rep.setting(f"twin as robot: circle at the paper's speed, faults at {', '.join(f'{o:g}' for o in ONSETS)} s "
+                f"of {seconds:g} s runs; false alarms over {hour_s:g} s on the ideal plant")
+    prediction(rep, seconds)
+    faults(rep, seconds)
+    false_alarm_hour(rep, hour_s)
+    if docs:
+        rep.line(f"{docs}: block {BLOCK} " + ("rewritten" if write_block(Path(docs), docs_block(rep)) else
+                                              "markers not found: left alone"))
+    return 0
