@@ -193,8 +193,9 @@ def test_wrong_type_and_malformed_payloads_are_counted_not_fatal(work, logs, tmp
     th.join(10)
     zs.close()
     per = doc["samples"]["per_topic"]
-    assert rc == 0 and per["/joint_states"]["wrong_type"] == 3 and per["/wheel_voltages"]["malformed"] == 3
-    assert doc["samples"]["decoded"] == sent["samples"] and (tmp_path / "s" / "session.csv").exists()
+    assert rc == 0 and per["/joint_states"]["wrong_type"] == 3 and per["/wheel_voltages"]["malformed"] == 3, doc
+    assert doc["samples"]["decoded"] == sent["samples"], (doc["samples"], sent)
+    assert (tmp_path / "s" / "session.csv").exists()
 
 
 def test_a_robot_that_stops_publishing_ends_the_session_with_its_files(work, logs, tmp_path, capsys):
