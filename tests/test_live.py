@@ -212,30 +212,65 @@ def test_a_robot_that_stops_publishing_ends_the_session_with_its_files(work, log
     assert len(read_log(tmp_path / "s" / "session.csv").t) == len(short.t)
 
 
-def test_ctrl_c_ends_the_session_with_everything_written(work, logs, tmp_path):
-    ep = free_endpoint()
-    stop = threading.Event()
-    th, zs, sent = robot_thread(logs["nominal"], work, ep, rate=1.0, stop=stop)
-    out = tmp_path / "s"
-    p = subprocess.Popen([sys.executable, "-m", "mecanum_twin.cli.main", "live", "--connect", ep, "--topics",
-                          str(work / "map.toml"), "--out", str(out), "--wait", "20"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+def _cli(*args):
+    return subprocess.Popen([sys.executable, "-m", "mecanum_twin.cli.main", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+
+
+def test_ctrl_c_ends_the_session_with_everything_written(work, tmp_path):
+    """``live fake-robot`` and ``live`` as the user runs them, each in its own process; Ctrl-C ends both."""
+    ep, out = free_endpoint(), tmp_path / "s"
+    robot = _cli("live", "fake-robot", "--scenario", "circle_nominal", "--set", "duration=8", "--topics",
+                 str(work / "map.toml"), "--faults", str(work / "slip.toml"), "--listen", ep, "--keys", "rmw_zenoh")
+    p = _cli("live", "--connect", ep, "--topics", str(work / "map.toml"), "--out", str(out), "--wait", "60")
     try:
-        assert "receiving" in p.stdout.readline()      # subscribed: the robot starts publishing
+        assert "receiving" in p.stdout.readline()       # subscribed
+        assert "publishing" in robot.stdout.readline()  # its run is done; it publishes once it sees the session
         time.sleep(1.5)
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=60)
+        robot.send_signal(signal.SIGINT)
+        _, robot_err = robot.communicate(timeout=60)
     finally:
-        stop.set()
-        if p.poll() is None:
-            p.kill()
-        th.join(20)
-        zs.close()
+        for q in (p, robot):
+            if q.poll() is None:
+                q.kill()
     doc = json.loads((out / "live.json").read_text())
     assert p.returncode == 130, err
+    assert robot.returncode == 130 and "interrupted" in robot_err
     assert doc["ended"] == "interrupted" and not doc["complete"] and doc["samples"]["decoded"] > 0
+    assert doc["key_schemes"]["/joint_states"] == ["rmw_zenoh"]
     assert len(read_log(out / "session.csv").t) > 100
+
+
+def test_the_prediction_is_published_back_as_a_path(work, logs, tmp_path):
+    paths = []
+
+    def listen(session, out):
+        dec = Decoder({"/twin/predicted_path": ("nav_msgs/msg/Path",)})
+        out["sub"] = session.declare_subscriber(
+            "twin/predicted_path", lambda s: paths.append(dec.decode("/twin/predicted_path", None,
+                                                                       s.payload.to_bytes())))
+    ep = free_endpoint()
+    th, zs, sent = robot_thread(logs["nominal"], work, ep, rate=8.0, extra=listen)
+    rc, doc = live(work, ep, tmp_path / "s")
+    th.join(10)
+    zs.close()
+    assert rc == 0 and len(paths) == doc["prediction"]["forecasts"] >= 6
+    msgtype, path = paths[0]
+    assert msgtype == "nav_msgs/msg/Path" and len(path.poses) == 101 and path.header.frame_id == "odom"
+
+
+def test_nothing_but_the_transport_imports_zenoh():
+    import ast
+
+    pkg = ROOT / "mecanum_twin"
+    importers = sorted(str(f.relative_to(pkg)) for f in pkg.rglob("*.py")
+                       if any(isinstance(n, (ast.Import, ast.ImportFrom)) and
+                              any(a.name.split(".")[0] == "zenoh" for a in n.names) |
+                              (isinstance(n, ast.ImportFrom) and (n.module or "").split(".")[0] == "zenoh")
+                              for n in ast.walk(ast.parse(f.read_text()))))
+    assert importers == ["live/transport.py"]
 
 
 # ------------------------------------------------------------------ a bag through the real-time source
