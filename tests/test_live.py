@@ -128,6 +128,20 @@ def test_decoder_counts_what_it_cannot_use():
     assert d.counts[("/j", "wrong_type")] == 1 and d.counts[("/j", "malformed")] == 1 and d.received["/j"] == 3
 
 
+def test_a_full_queue_counts_what_it_drops_and_the_session_says_so(work, capsys):
+    from mecanum_twin.live.session import Options, Session
+    from mecanum_twin.live.source import Feed, Sample, Store
+
+    feed = Feed(size=2)
+    for k in range(5):
+        feed.offer(Sample("/wheel_voltages", "std_msgs/msg/Float64MultiArray", k, None, k, 0))
+    assert feed.lost == 3 and len(feed.drain()) == 2
+    tmap = read_topic_map(work / "map.toml")
+    s = Session(tmap, "map", None, feed, Store(["/wheel_voltages"]), Options(publish=False), name="x")
+    s.check_end(time.monotonic())
+    assert "3 sample(s) lost" in capsys.readouterr().err and s.ended is None
+
+
 @pytest.mark.parametrize("text, needle", [
     ('[[fault]]\nkind = "melt"\ntime = 1.0\n', "fault[0].kind: unknown value 'melt'"),
     ('[[fault]]\nkind = "k_a"\ntime = 1.0\nwheel = 5\nfactor = 0.7\n', "fault[0].wheel"),
@@ -220,12 +234,14 @@ def _cli(*args):
 def test_ctrl_c_ends_the_session_with_everything_written(work, tmp_path):
     """``live fake-robot`` and ``live`` as the user runs them, each in its own process; Ctrl-C ends both."""
     ep, out = free_endpoint(), tmp_path / "s"
-    robot = _cli("live", "fake-robot", "--scenario", "circle_nominal", "--set", "duration=8", "--topics",
-                 str(work / "map.toml"), "--faults", str(work / "slip.toml"), "--listen", ep, "--keys", "rmw_zenoh")
+    (tmp_path / "k_a.toml").write_text('[[fault]]\nkind = "k_a"\ntime = 2.0\nwheel = 2\nfactor = 0.7\n')
+    robot = _cli("live", "fake-robot", "--scenario", "circle_nominal", "--set", "duration=4", "--topics",
+                 str(work / "map.toml"), "--faults", str(tmp_path / "k_a.toml"), "--listen", ep, "--keys", "rmw_zenoh")
     p = _cli("live", "--connect", ep, "--topics", str(work / "map.toml"), "--out", str(out), "--wait", "60")
     try:
         assert "receiving" in p.stdout.readline()       # subscribed
-        assert "publishing" in robot.stdout.readline()  # its run is done; it publishes once it sees the session
+        assert "publishing" in robot.stdout.readline()  # its run is done
+        assert "streaming" in robot.stdout.readline()   # it sees the session's subscribers
         time.sleep(1.5)
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=60)

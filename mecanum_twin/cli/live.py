@@ -197,7 +197,9 @@ def _cmd_fake_robot(args) -> int:
           flush=True)
     try:
         res = publish(zs, log, tmap, str(args.topics), scheme=args.keys, domain=args.domain, rate=args.rate,
-                      wait_s=args.wait, stop=stop.is_set)
+                      wait_s=args.wait, stop=stop.is_set, on_start=lambda subscribed: print(
+                          "fake-robot: " + ("a subscriber of every topic: streaming" if subscribed else
+                                            f"no subscriber after {args.wait:g} s: streaming anyway"), flush=True))
     except KeyboardInterrupt:
         warn("fake-robot: interrupted")
         return EXIT_INTERRUPTED

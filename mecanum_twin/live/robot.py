@@ -143,9 +143,10 @@ class Messages:
 
 
 def publish(session, log: Log, tmap: dict, src: str, *, scheme: str = "bridge", domain: int = 0,
-            rate: float = 1.0, wait_s: float = 10.0, stop=None, on_row=None) -> dict:
+            rate: float = 1.0, wait_s: float = 10.0, stop=None, on_row=None, on_start=None) -> dict:
     """Publish ``log`` over ``session`` in ``tmap``'s layout (module doc). Waits up to ``wait_s`` for a subscriber
-    of every topic before the clock starts; ``stop()`` true ends early. Returns counts."""
+    of every topic before the clock starts (then calls ``on_start(subscribed)``); ``stop()`` true ends early.
+    Returns counts."""
     layout = Layout.of(tmap, src)
     missing = set(map_topics(tmap)) - set(layout.types())
     if missing:
@@ -158,6 +159,8 @@ def publish(session, log: Log, tmap: dict, src: str, *, scheme: str = "bridge", 
     until = time.monotonic() + wait_s
     while not all(p.matching_status.matching for p in pubs.values()) and time.monotonic() < until:
         time.sleep(0.01)
+    if on_start is not None:
+        on_start(all(p.matching_status.matching for p in pubs.values()))
     sent, seq, late = 0, 0, 0
     start_wall, start_mono = time.time_ns(), time.monotonic()
     for k, t in enumerate(log.t):
