@@ -4,6 +4,7 @@ robot): argument parsing and printing only; the work is :mod:`mecanum_twin.live`
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import threading
 from pathlib import Path
@@ -13,7 +14,14 @@ from mecanum_twin.io.errors import (EXIT_INTERRUPTED, EXIT_OK, UsageError, choic
 
 
 def _rate(text: str) -> float:
-    return seconds_arg(text)
+    """argparse ``type`` of ``--rate``: a positive, finite factor on real time."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a positive factor on real time, got {text}")
+    return value
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:

@@ -94,10 +94,6 @@ class Layout:
         return out
 
 
-def log_has(a) -> bool:
-    return a is not None
-
-
 class Messages:
     """The robot's messages of row ``k`` of its log, serialized: ``due(k)`` -> [(topic, msgtype, CDR bytes)]."""
 
@@ -131,7 +127,7 @@ class Messages:
                 header=self._header(ns), name=names, position=sign * L.phi[k], velocity=sign * L.w[k],
                 effort=np.zeros(0))))
         ps = self.layout.pose
-        if ps and log_has(L.pose) and k % self.pose_every == 0:
+        if ps and L.pose is not None and k % self.pose_every == 0:
             x, y, th = L.pose[k]
             yaw = th - POSE_OFFSETS[ps.get("convention", "x_axis")]
             g = "geometry_msgs/msg/"

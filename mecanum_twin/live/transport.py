@@ -48,7 +48,3 @@ def open_session(*, listen: str | None = None, connect: str | None = None):
     except Exception as exc:  # noqa: BLE001  (zenoh's ZError: an endpoint that cannot be bound or is malformed)
         where = f"--listen {listen}" if listen else f"--connect {connect}"
         raise UsageError(f"{where}: cannot open a Zenoh session: {str(exc).splitlines()[0]}") from None
-
-
-def put(publisher, payload: bytes, attachment: bytes | None = None) -> None:
-    publisher.put(payload, attachment=attachment)
