@@ -15,7 +15,8 @@ robot's parameters (a calibration that found them).
    calibrated on one nominal run (:func:`mecanum_twin.live.detect.calibrate`) and run on another and on the
    same run with a fault from ``ONSETS``: +20 kg on the chassis (a payload event), wheel 2's ``k_a`` -30 %
    (its actuator's gain and the ``k_a`` share of its damping scaled, as ``Params.k_a_scale`` builds them),
-   wheel 1 slipping (its rollers' floor friction 0.05 against 1).
+   wheel 1 slipping (its rollers' floor friction 0.05 against 1); and the payload while the robot accelerates
+   from rest (the scenario's own start, 5 cm off its path), beside the same start without it.
 3. The false-alarm rate over ``--hour-s`` seconds of nominal stream with the ideal plant as the robot and the
    twin (an hour of the MuJoCo twin is too long for a benchmark): the innovations by
    :func:`mecanum_twin.logs.replay.predict` (the tracker's numbers, checked on the first seconds), the
@@ -34,7 +35,7 @@ from scipy import stats
 
 from benchmarks.report import ROOT
 from mecanum_twin.io.logfile import Log
-from mecanum_twin.live.detect import Detector, calibrate
+from mecanum_twin.live.detect import Detector, calibrate, window_means
 from mecanum_twin.live.predict import Horizon, Tracker
 from mecanum_twin.logs import replay
 from mecanum_twin.logs.logout import result_log
@@ -48,15 +49,19 @@ POSE_EVERY, WHEEL_EVERY = 10, 2        # rows of the 1 kHz log: the pose at 100 
 SIGNALS = ("x", "y", "theta", "w1", "w2", "w3", "w4")
 FAULTS = ("payload +20 kg", "wheel 2 k_a -30 %", "wheel 1 slipping")
 ONSETS = (10.3, 10.8)                  # s: mid-segment, and just before the tracker's restart at 11 s
+REST_ONSET, REST_SECONDS = 0.3, 3.0    # the payload while the robot accelerates from rest, and that run's length
 RATES = (1.0, 10.0, 100.0)             # false alarms an hour configured for the false-alarm hour
 BLOCK = "live_detect"
 QUICK = {"hour_s": 600.0, "seconds": 12.0}
 
 
 # ------------------------------------------------------------------ the robot
-def robot_scenario(plant: str, duration: float, seed: int, payload_at: float | None = None):
-    over = {"plant": plant, "duration": duration, "seed": seed, "initial.offset": [0.0, 0.0, 0.0],
-            "initial.velocity": [0.5 * W, 0.0, -W]}
+def robot_scenario(plant: str, duration: float, seed: int, payload_at: float | None = None, from_rest=False):
+    """The robot's scenario: on its path at its speed, or (``from_rest``) the scenario's own start, at rest
+    5 cm off the path, which the controller makes up for with a hard acceleration in the first second."""
+    over = {"plant": plant, "duration": duration, "seed": seed}
+    if not from_rest:
+        over.update({"initial.offset": [0.0, 0.0, 0.0], "initial.velocity": [0.5 * W, 0.0, -W]})
     over.update({f"plant_params.{k}": v for k, v in ROBOT.items()})
     over.update({f"sensing.{k}": v for k, v in SENSING.items()})
     if payload_at is not None:
@@ -113,8 +118,8 @@ def stream(res, t_offset: float = 0.0):
     return lg.t + t_offset, lg.U, pose, w
 
 
-def robot_stream(duration: float, seed: int, fault: str | None = None, onset: float = ONSETS[0]):
-    sc = robot_scenario("mujoco", duration, seed, onset if fault == FAULTS[0] else None)
+def robot_stream(duration: float, seed: int, fault: str | None = None, onset: float = ONSETS[0], from_rest=False):
+    sc = robot_scenario("mujoco", duration, seed, onset if fault == FAULTS[0] else None, from_rest)
     plant, monitors = None, ()
     if fault in FAULTS[1:]:
         plant = build_blocks(sc)[0]
@@ -176,28 +181,38 @@ def faults(rep, seconds: float) -> None:
              f"{cal.chi2_scale:.2f}, inflation " + ", ".join(f"{s} {v:.2f}" for s, v in zip(SIGNALS, cal.inflation)))
     rep.figure("tracker per sample", "the tracker on the twin, per received sample", 1e6 * per_sample, "us",
                ("<=", 1000.0), ".0f", note="1 kHz needs at most 1000 us")
-    d = Detector(SIGNALS, dt=1e-3, calibration=cal)
-    sc, (t, U, pose, w) = robot_stream(seconds, 13)
-    E, _ = innovations("mujoco", sc.plant_params, t, U, pose, w)
-    nominal = d.run(t, E)
-    rep.figure("nominal detections", f"nominal run (seed 13, {seconds:g} s): detections", len(nominal), "", None,
-               ".0f")
-    rows = [["none (nominal)", "-", f"{len(nominal)} in {seconds:g} s", "-", "-"]]
-    for fault in FAULTS:
-        for onset in ONSETS:
-            sc, (t, U, pose, w) = robot_stream(seconds, 13, fault, onset)
-            E, _ = innovations("mujoco", sc.plant_params, t, U, pose, w)
-            dets = Detector(SIGNALS, dt=1e-3, calibration=cal).run(t, E)
-            before = [x for x in dets if x.t <= onset]
-            after = [x for x in dets if x.t > onset]
-            delay = after[0].t - onset if after else math.inf
-            rep.figure(f"delay {fault} {onset}", f"{fault} at {onset:g} s: delay", delay, "s", ("<=", 0.5), ".2f",
-                       note=(f"{after[0].guess}; signals {', '.join(after[0].signals)}" if after
-                             else f"none in the {seconds - onset:.1f} s after the onset") +
-                       (f"; {len(before)} before the onset" if before else ""))
-            rows.append([fault, f"{onset:g}", f"{delay:.2f}" if after else f"none in {seconds - onset:.1f} s",
-                         after[0].kind if after else "-", ", ".join(after[0].signals) if after else "-"])
-    rep.table("faults", ["fault", "onset [s]", "delay [s]", "first guess", "signals crossed"], rows,
+    rows = []
+    nominal = {}                        # from_rest -> the nominal run's window means (the same seed as the faults)
+    cases = [(None, None, False)] + [(fault, onset, False) for fault in FAULTS for onset in ONSETS]
+    cases += [(None, None, True), (FAULTS[0], REST_ONSET, True)]
+    for fault, onset, from_rest in cases:
+        length = REST_SECONDS if from_rest else seconds
+        sc, (t, U, pose, w) = robot_stream(length, 13, fault, onset if onset is not None else ONSETS[0], from_rest)
+        E, _ = innovations("mujoco", sc.plant_params, t, U, pose, w)
+        dets = Detector(SIGNALS, dt=1e-3, calibration=cal).run(t, E)
+        means = window_means(t, E, 0.1)[0]
+        name = (fault or "none (nominal)") + (", from rest" if from_rest else "")
+        if fault is None:
+            nominal[from_rest] = means
+            rep.figure(f"nominal detections{' from rest' if from_rest else ''}",
+                       f"{name} (seed 13): detections in {length:g} s", len(dets), "", None, ".0f")
+            rows.append([name, "-", f"{len(dets)} in {length:g} s", "-", "-", "-"])
+            continue
+        # the fault's own effect: the window means against the nominal run's of the same seed (the same noise),
+        # over the windows of the 0.5 s after the onset, in nominal standard deviations
+        j0 = int(round(onset / 0.1))
+        effect = float(np.nanmax(np.abs(means[j0:j0 + 5] - nominal[from_rest][j0:j0 + 5]) / cal.sd))
+        before = [x for x in dets if x.t <= onset]
+        after = [x for x in dets if x.t > onset]
+        delay = after[0].t - onset if after else math.inf
+        rep.figure(f"delay {name} {onset}", f"{name} at {onset:g} s: delay", delay, "s", ("<=", 0.5), ".2f",
+                   note=(f"{after[0].guess}; signals {', '.join(after[0].signals)}" if after
+                         else f"none in the {length - onset:.1f} s after the onset") +
+                   f"; its effect in 0.5 s: {effect:.2g} sd" + (f"; {len(before)} before the onset" if before else ""))
+        rows.append([name, f"{onset:g}", f"{delay:.2f}" if after else f"none in {length - onset:.1f} s",
+                     after[0].kind if after else "-", ", ".join(after[0].signals) if after else "-", f"{effect:.2g}"])
+    rep.table("faults", ["fault", "onset [s]", "delay [s]", "first guess", "signals crossed",
+                         "largest effect in 0.5 s [sd]"], rows,
               "Detection of each fault (twin as robot and as twin)")
 
 
