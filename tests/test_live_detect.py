@@ -157,12 +157,15 @@ def test_calibration_of_white_and_of_correlated_noise():
 
 
 # ------------------------------------------------------------------ the predictor
-def _log(seconds=2.5, dt=1e-3, seed=0):
-    """A log whose rows need not be physics: voltages, a pose and wheel speeds to restart from."""
+def _log(seconds=2.5, dt=1e-3, seed=0, jitter=0.0):
+    """A log whose rows need not be physics: voltages, a pose and wheel speeds to restart from; ``jitter``: each
+    sample time off its grid point by up to this fraction of ``dt``."""
     rng = np.random.default_rng(seed)
     t = np.arange(int(round(seconds / dt)) + 1) * dt
+    t = t + jitter * dt * rng.uniform(-1.0, 1.0, len(t))
     U = np.column_stack([3 * np.sin(2 * t + j) for j in range(4)])
-    pose = np.column_stack([0.1 * t, 0.5 + 0.02 * np.sin(t), -np.pi / 2 - 0.3 * t]) + 1e-4 * rng.standard_normal((len(t), 3))
+    pose = np.column_stack([0.1 * t, 0.5 + 0.02 * np.sin(t), -np.pi / 2 - 0.3 * t])
+    pose += 1e-4 * rng.standard_normal((len(t), 3))
     w = np.column_stack([2 + np.cos(t + j) for j in range(4)]) + 0.05 * rng.standard_normal((len(t), 4))
     return Log(t, U, w=w, pose=pose, metadata={"control_period": dt})
 
@@ -173,13 +176,14 @@ def _track(tr, log, rows, velocity=False):
     return (*out, np.stack([s.q_v for s in got], 1)) if velocity else out
 
 
-@pytest.mark.parametrize("plant, seconds, segment", [("ideal", 2.5, 1.0), ("mujoco", 0.25, 0.1)])
-def test_the_tracker_is_replay_bit_for_bit(plant, seconds, segment):
+@pytest.mark.parametrize("plant, seconds, segment, jitter", [("ideal", 2.5, 1.0, 0.0), ("ideal", 2.5, 0.37, 0.3),
+                                                             ("mujoco", 0.25, 0.1, 0.0)])
+def test_the_tracker_is_replay_bit_for_bit(plant, seconds, segment, jitter):
     """Fed a log's rows one by one, the tracker gives replay's predictions of the same pieces (every piece of two
     samples or more: replay joins a last piece of one sample to the one before, the stream cannot know it). The
     ideal plant's wheel speeds are eq. (4) of its pose and velocity, per sample here and over the whole log in
     replay: the same to the last bits of the matrix product."""
-    log = _log(seconds)
+    log = _log(seconds, jitter=jitter)
     p = Params()
     pred = replay.predict(log, plant, p, segment_s=segment)
     assert len(pred.pieces) >= 3

@@ -116,7 +116,7 @@ class Tracker:
     ``plant``: ``"ideal"`` | ``"mujoco"``; ``params``: one ``Params`` or a list (a batch: one plant, B runs);
     ``step``: the plant's step [s] (the stream's time is rounded onto its grid within each piece, as replay
     does; default :func:`default_step` of the first two samples' interval); ``plant_options``: the plant's
-    ``OPTIONS``; ``disturbance``: a ``delta(t)`` of piece-local time (default none)."""
+    ``OPTIONS``; ``gap_s``: a longer pause between samples restarts the pieces' clock (replay's segments)."""
 
     def __init__(self, plant: str = "ideal", params: Params | list[Params] | None = None, *,
                  segment_s: float = SEGMENT_S, step: float | None = None, plant_options: dict | None = None,
@@ -133,6 +133,8 @@ class Tracker:
         self.w = np.zeros(4)
         self.pieces = 0
         self._t0 = self._t_last = None      # the piece's first sample time, the previous sample's
+        self._origin, self._k = None, 0     # the first sample after the stream's start or a pause; the piece's
+                                            # index counted from there (replay cuts every segment_s from it)
         self._n_last = 0                    # the previous sample's grid point in its piece
         self._U = None                      # the voltages held since the previous sample (B, 4)
         self._pending = None                # the first sample, waiting for the second to fix the step
@@ -158,8 +160,9 @@ class Tracker:
 
     def update(self, t: float, U, pose=None, w=None) -> Step:
         """The twin at the sample ``t`` (module doc): restarted from the measured state where a new piece
-        starts (every ``segment_s`` s from the piece's first sample, or after a pause longer than ``gap_s``),
-        else stepped from the previous sample by its held voltages."""
+        starts (at the first sample of each ``segment_s`` s counted from the first sample after the stream's
+        start or a pause longer than ``gap_s``: replay's cuts), else stepped from the previous sample by its
+        held voltages."""
         t = float(t)
         if self._t_last is not None and not t > self._t_last:
             raise ValueError(f"sample time {t!r} after {self._t_last!r}; allowed: strictly increasing times")
@@ -176,10 +179,14 @@ class Tracker:
                 t_first, U_first = self._pending
                 self._pending = None
                 self._restart(t_first)
+                self._origin, self._k = t_first, 0
                 self._U = np.tile(U_first, (len(self.params), 1))
-        gap = self._t_last is not None and t - self._t_last > self.gap_s
-        new_piece = (self._t0 is None or gap
-                     or math.floor((t - self._t0) / self.segment_s + 1e-9) != 0)
+        if self._origin is None or (self._t_last is not None and t - self._t_last > self.gap_s):
+            self._origin, self._k, new_piece = t, 0, True
+        else:
+            k = math.floor((t - self._origin) / self.segment_s + 1e-9)
+            new_piece = self._t0 is None or k != self._k
+            self._k = k
         self._measured(pose, w)
         if new_piece:
             self._restart(t)
