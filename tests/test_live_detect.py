@@ -209,6 +209,14 @@ def test_the_tracker_finds_its_step_and_restarts_on_a_pause():
         tr.update(log.t[1], log.U[2])
 
 
+def test_the_innovation_of_a_step():
+    tr = Tracker("ideal", Params(), step=1e-3)
+    s = tr.update(0.0, np.zeros(4), [0.1, 0.2, 3.0], [1.0, 2.0, 3.0, 4.0])
+    e = s.innovation([0.15, 0.2, 3.0 - 2 * np.pi + 0.01], None)
+    assert np.allclose(e[:3], [0.05, 0.0, 0.01]) and np.isnan(e[3:]).all()
+    assert np.allclose(s.innovation(None, s.w[0] + 1.0)[3:], 1.0)
+
+
 def test_the_tracker_batched_equals_alone():
     log = _log(1.2)
     ps = [Params(), Params().replace(m_1=9.0, k_v=0.002)]
@@ -223,12 +231,14 @@ def test_the_open_loop_horizon_batched_equals_alone_and_holds_the_voltages():
     ps = [Params(), Params().replace(m_1=9.0)]
     q, w, U = np.array([0.1, 0.4, -1.4]), np.array([2.0, -1.0, 1.5, 0.5]), np.array([2.0, 1.0, -1.0, 0.5])
     f = Horizon("ideal", ps).predict(3.0, q, w, U)
-    assert f.mode == "open loop" and f.pose.shape == (2, 1001, 3) and f.t[-1] == pytest.approx(4.0)
+    assert f.mode == "open loop" and f.pose.shape == (2, 101, 3) and f.t[-1] == pytest.approx(4.0)
     assert np.array_equal(f.pose[:, 0], np.tile(q, (2, 1)))
     assert np.allclose(f.q_v[:, 0], [measured_velocity(p, q[2], w) for p in ps])
     for b, p in enumerate(ps):
         alone = Horizon("ideal", p).predict(3.0, q, w, U)
         assert np.array_equal(f.pose[b], alone.pose[0]) and np.array_equal(f.w[b], alone.w[0])
+    with pytest.raises(ValueError, match="sample_s"):
+        Horizon("ideal", ps, horizon_s=1.0, sample_s=0.3)
 
 
 def test_the_closed_loop_horizon_from_the_start_is_the_scenario_run():
@@ -238,7 +248,7 @@ def test_the_closed_loop_horizon_from_the_start_is_the_scenario_run():
     run = simulate(sc)
     h = Horizon("ideal", [sc.plant_params, sc.plant_params.replace(m_1=8.0)], scenario=sc)
     f = h.predict(0.0, sc.q0, np.zeros(4))
-    assert f.mode == "closed loop" and np.array_equal(f.pose[0], run.q)
+    assert f.mode == "closed loop" and np.array_equal(f.pose[0], run.q[::10])     # every 10 ms of the 1 ms loop
     alone = Horizon("ideal", sc.plant_params.replace(m_1=8.0), scenario=sc).predict(0.0, sc.q0, np.zeros(4))
     assert np.array_equal(f.pose[1], alone.pose[0])
 

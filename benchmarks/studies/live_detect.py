@@ -36,7 +36,7 @@ from scipy import stats
 from benchmarks.report import ROOT
 from mecanum_twin.io.logfile import Log
 from mecanum_twin.live.detect import Detector, calibrate, window_means
-from mecanum_twin.live.predict import Horizon, Tracker
+from mecanum_twin.live.predict import SIGNALS, Horizon, Tracker
 from mecanum_twin.logs import replay
 from mecanum_twin.logs.logout import result_log
 from mecanum_twin.sim.scenario import load_scenario
@@ -46,7 +46,6 @@ W = math.pi / 10
 ROBOT = {"m_1": 7.6, "k_v": 0.0012, "R_a_scale": [1.03, 0.98, 1.0, 1.02], "roller_damping": 0.002}
 SENSING = {"noise_std": [5e-4, 5e-4, 2e-3], "sample_period": 0.01, "wheel_speed_noise_std": 0.05}
 POSE_EVERY, WHEEL_EVERY = 10, 2        # rows of the 1 kHz log: the pose at 100 Hz, the wheel speeds at 500 Hz
-SIGNALS = ("x", "y", "theta", "w1", "w2", "w3", "w4")
 FAULTS = ("payload +20 kg", "wheel 2 k_a -30 %", "wheel 1 slipping")
 ONSETS = (10.3, 10.8)                  # s: mid-segment, and just before the tracker's restart at 11 s
 REST_ONSET, REST_SECONDS = 0.3, 3.0    # the payload while the robot accelerates from rest, and that run's length
@@ -133,9 +132,7 @@ def innovations(plant: str, params, t, U, pose, w) -> tuple[np.ndarray, float]:
     E = np.full((len(t), 7), np.nan)
     t0 = time.perf_counter()
     for k in range(len(t)):
-        s = tr.update(t[k], U[k], pose[k], w[k])
-        E[k, :3] = pose[k] - s.pose[0]
-        E[k, 3:] = w[k] - s.w[0]
+        E[k] = tr.update(t[k], U[k], pose[k], w[k]).innovation(pose[k], w[k])
     return E, (time.perf_counter() - t0) / len(t)
 
 
@@ -153,22 +150,25 @@ def prediction(rep, seconds: float) -> None:
         for mode, scenario in (("open loop", None), ("closed loop", nominal)):
             h = Horizon(plant, p, scenario=scenario)
             first = h.predict(t[starts[0]], pose[starts[0]], w[starts[0]], U[starts[0]]).wall_s
-            walls, errs = [], []
+            walls, cpus, errs = [], [], []
             for k in starts:
                 f = h.predict(t[k], pose[k], w[k], U[k])
                 walls.append(f.wall_s)
+                cpus.append(f.cpu_s)
                 errs.append(float(np.hypot(*(f.pose[0, -1, :2] - pose[k + 1000, :2]))))
             key = f"{plant} {mode}"
             target = ("<=", 50.0 if plant == "ideal" else 250.0)
             rep.figure(f"wall {key}", f"{key}: compute time of 1 s ahead (median)", 1e3 * np.median(walls), "ms",
-                       target, ".1f", note=f"max {1e3 * max(walls):.1f} ms; first call {1e3 * first:.0f} ms")
+                       target, ".1f", note=f"max {1e3 * max(walls):.1f} ms; CPU time median "
+                                           f"{1e3 * np.median(cpus):.1f} ms; first call {1e3 * first:.0f} ms")
             rep.figure(f"error {key}", f"{key}: pose error 1 s ahead (max over starts)", 100 * max(errs), "cm",
                        ("<=", 5.0) if (plant, mode) == ("mujoco", "closed loop") else None, ".2f",
                        note=f"median {100 * np.median(errs):.2f} cm")
             rows.append([plant, mode, f"{1e3 * np.median(walls):.1f}", f"{1e3 * max(walls):.1f}",
+                         f"{1e3 * np.median(cpus):.1f}",
                          f"{100 * np.median(errs):.2f}", f"{100 * max(errs):.2f}"])
-    rep.table("prediction", ["plant", "mode", "time median [ms]", "time max [ms]", "error median [cm]",
-                             "error max [cm]"], rows, "The prediction 1 s ahead")
+    rep.table("prediction", ["plant", "mode", "time median [ms]", "time max [ms]", "CPU time median [ms]",
+                             "error median [cm]", "error max [cm]"], rows, "The prediction 1 s ahead")
 
 
 # ------------------------------------------------------------------ 2. the faults

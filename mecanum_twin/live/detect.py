@@ -29,8 +29,8 @@ The false-alarm rate ``F`` per hour is shared: half to the chi-square test (``al
 3600`` per window, ``3600 / window_s`` windows an hour), half to the ``2 m`` one-sided CUSUMs of the m signals
 (each an average run length of ``4 m / F`` hours, in windows). The innovations of a twin restarted every
 segment are correlated in time (the pose restarts on a noisy sample and keeps its offset for the segment;
-the velocity from noisy wheel speeds drifts): the calibration's ``within_s``, ``sd_s``, ``c`` and ``f_s`` carry that correlation into
-the thresholds, and the measured false-alarm rate (docs/live.md) says how well.
+the velocity from noisy wheel speeds drifts): the calibration's ``within_s``, ``sd_s``, ``c`` and ``f_s`` carry
+that correlation into the thresholds, and the measured false-alarm rate (docs/live.md) says how well.
 """
 from __future__ import annotations
 
@@ -99,8 +99,9 @@ def budget(false_alarms_per_hour: float, window_s: float, m: int) -> tuple[float
 class Calibration:
     """Nominal innovations, per signal: ``bias`` (m,) their mean, ``sigma`` (m,) their per-sample standard
     deviation, ``within`` (m,) a sample's about its window's mean (``sigma`` for white noise; less where the
-    windows share an offset: a restarted pose's); of their window means: ``sd`` (m,) the standard deviation, ``inflation`` (m,) the variance of the
-    mean of ``group`` consecutive window means times ``group``, over ``sd^2`` (1: uncorrelated in time);
+    windows share an offset: a restarted pose's); of their window means: ``sd`` (m,) the standard deviation,
+    ``inflation`` (m,) the variance of the mean of ``group`` consecutive window means times ``group``, over
+    ``sd^2`` (1: uncorrelated in time);
     ``chi2_scale`` the variance of the window's chi-square ``T`` over its white-noise value ``2 d`` (the module
     doc's ``c``); ``windows``: how many windows it was measured on; ``samples`` (m,): samples per window
     (median)."""
@@ -118,7 +119,8 @@ class Calibration:
 
     def as_dict(self) -> dict:
         return {"signals": list(self.signals), "bias": self.bias.tolist(), "sigma": self.sigma.tolist(),
-                "within": self.within.tolist(), "sd": self.sd.tolist(), "inflation": self.inflation.tolist(), "chi2_scale": self.chi2_scale,
+                "within": self.within.tolist(), "sd": self.sd.tolist(), "inflation": self.inflation.tolist(),
+                "chi2_scale": self.chi2_scale,
                 "windows": self.windows, "samples": self.samples.tolist(), "group": self.group}
 
 
@@ -434,5 +436,5 @@ class Detector:
 
 
 __all__ = ["Detector", "Detection", "Calibration", "calibrate", "window_index", "window_sums", "window_means",
-           "window_statistic", "guess_kind", "chi2_threshold", "scaled_chi2_threshold", "siegmund_arl", "cusum_threshold", "budget",
-           "WINDOW_S", "FALSE_ALARMS_PER_HOUR"]
+           "window_statistic", "guess_kind", "chi2_threshold", "scaled_chi2_threshold", "siegmund_arl",
+           "cusum_threshold", "budget", "WINDOW_S", "FALSE_ALARMS_PER_HOUR"]

@@ -53,8 +53,10 @@ from mecanum_twin.plants.mujoco.options import MUJOCO_MAX_STEP
 from mecanum_twin.sim.loop import ClosedLoop
 from mecanum_twin.sim.scenario import Scenario
 
+SIGNALS = ("x", "y", "theta", "w1", "w2", "w3", "w4")    # the innovation's signals, in Step.innovation's order
 SEGMENT_S = 1.0      # s: the tracker's restart period (--segment)
 HORIZON_S = 1.0      # s: how far ahead the horizon prediction runs (--horizon)
+SAMPLE_S = 0.01      # s: the prediction's sample period (the cone a viewer draws)
 GAP_S = 0.5          # s: a longer pause in the stream restarts the tracker (the log format's gap threshold)
 
 
@@ -73,6 +75,14 @@ def default_step(plant: str, sample_period: float) -> float:
     if plant == "mujoco" and h > MUJOCO_MAX_STEP:
         h = h / math.ceil(h / MUJOCO_MAX_STEP - 1e-9)
     return h
+
+
+def _multiple(name: str, value: float, period: float, what: str) -> int:
+    """``value / period`` as a whole number >= 1, or a ValueError naming ``name``."""
+    n = round(value / period)
+    if n < 1 or abs(n * period - value) > 1e-9 * value:
+        raise ValueError(f"{name} {value!r}; allowed: a whole number (>= 1) of {what} {period:g} s")
+    return int(n)
 
 
 def measured_velocity(p: Params, theta, w) -> np.ndarray:
@@ -106,6 +116,18 @@ class Step:
     q_v: np.ndarray
     restarted: bool
     piece: int
+
+    def innovation(self, pose=None, w=None, run: int = 0) -> np.ndarray:
+        """Measured minus predicted for run ``run``, (7,) in :data:`SIGNALS`' order: ``x``, ``y``, ``theta`` (the
+        heading's difference wrapped into [-pi, pi)), ``w1``..``w4``; NaN where ``pose`` or ``w`` (the sample's
+        measurements, NaN or None where not sampled) has none."""
+        out = np.full(7, np.nan)
+        if pose is not None:
+            out[:3] = np.asarray(pose, float) - self.pose[run]
+            out[2] = (out[2] + math.pi) % (2.0 * math.pi) - math.pi
+        if w is not None:
+            out[3:] = np.asarray(w, float) - self.w[run]
+        return out
 
 
 class Tracker:
@@ -222,7 +244,7 @@ class Tracker:
 class Forecast:
     """A prediction ahead from time ``t0``: ``t`` (K,) [s] the times (stream time, from ``t0``), ``pose`` (B, K,
     3), ``q_v`` (B, K, 3), ``w`` (B, K, 4) per run; ``mode`` ``"open loop"`` | ``"closed loop"``; ``wall_s``
-    the time it took to compute."""
+    the time it took to compute, ``cpu_s`` the process's CPU time meanwhile."""
 
     t0: float
     t: np.ndarray
@@ -231,6 +253,7 @@ class Forecast:
     w: np.ndarray
     mode: str
     wall_s: float
+    cpu_s: float = 0.0
 
 
 class ShiftedReference(Reference):
@@ -280,28 +303,26 @@ class _FromState(ClosedLoop):
 class Horizon:
     """The prediction ahead (module doc): ``predict(t, pose, w, U)`` gives a :class:`Forecast` over
     ``horizon_s`` seconds from the measured state at ``t`` (``pose`` (3,), ``w`` (4,)), for each run of the
-    batch ``params``. ``scenario``: the :class:`~mecanum_twin.sim.scenario.Scenario` the robot runs (closed loop;
-    its control period is the grid); without it, open loop with ``U`` (4,) held, on a grid of ``step`` s
-    (default: 1 ms, or the scenario's physics step). The plant is built on the first call and reset on each."""
+    batch ``params``, every ``sample_s`` seconds. ``scenario``: the :class:`~mecanum_twin.sim.scenario.Scenario`
+    the robot runs (closed loop, stepped at its control period); without it, open loop with ``U`` (4,) held.
+    ``step``: the plant's step (default: 1 ms open loop, the scenario's physics step closed loop). The plant is
+    built on the first call and reset on each."""
 
     def __init__(self, plant: str = "ideal", params: Params | list[Params] | None = None, *,
                  horizon_s: float = HORIZON_S, scenario: Scenario | None = None, step: float | None = None,
-                 plant_options: dict | None = None):
+                 sample_s: float = SAMPLE_S, plant_options: dict | None = None):
         if plant not in PLANTS:
             raise ValueError(f"plant {plant!r}; allowed: {', '.join(PLANTS)}")
         self.kind, self.params, self.scenario = plant, _batch(Params() if params is None else params), scenario
         if scenario is not None:
             T = scenario.control_period
-            n = round(horizon_s / T)
-            if n < 1 or abs(n * T - horizon_s) > 1e-9 * horizon_s:
-                raise ValueError(f"horizon_s {horizon_s!r}; allowed: a whole number (>= 1) of the scenario's "
-                                 f"control period {T:g} s")
             h = step if step is not None else (scenario.integration_step or (T if plant == "ideal" else
                                                                              min(MUJOCO_MAX_STEP, T)))
         else:
-            h = 1e-3 if step is None else float(step)
-        self.horizon_s, self.h = float(horizon_s), float(h)
-        self.n = int(round(self.horizon_s / (self.h if scenario is None else scenario.control_period)))
+            h = T = 1e-3 if step is None else float(step)
+        self.every = _multiple("sample_s", sample_s, T, "the grid's period")
+        self.n = _multiple("horizon_s", horizon_s, sample_s, "sample_s") * self.every    # grid steps
+        self.horizon_s, self.sample_s, self.h, self.T = float(horizon_s), float(sample_s), float(h), float(T)
         self.options = dict(plant_options or {}) if plant_options is not None else (
             dict(scenario.plant_options) if scenario is not None and scenario.plant == plant else {})
         self.plant = None
@@ -312,7 +333,7 @@ class Horizon:
         return "open loop" if self.scenario is None else "closed loop"
 
     def predict(self, t: float, pose, w, U=None) -> Forecast:
-        wall0 = time.perf_counter()
+        wall0, cpu0 = time.perf_counter(), time.process_time()
         pose = np.asarray(pose, float)
         q0 = np.tile(pose, (len(self.params), 1))
         qv0 = np.stack([measured_velocity(p, pose[2], w) for p in self.params])
@@ -321,17 +342,18 @@ class Horizon:
                 raise ValueError("the open-loop prediction needs the voltages U to hold")
             out = self._open_loop(q0, qv0, np.asarray(U, float))
         else:
-            out = self._closed_loop(float(t), q0, qv0)
-        times = float(t) + np.arange(out[0].shape[1]) * (self.h if self.scenario is None
-                                                          else self.scenario.control_period)
-        return Forecast(float(t), times, *out, mode=self.mode, wall_s=time.perf_counter() - wall0)
+            out = tuple(a[:, ::self.every] for a in self._closed_loop(float(t), q0, qv0))
+        times = float(t) + np.arange(out[0].shape[1]) * self.sample_s
+        return Forecast(float(t), times, *out, mode=self.mode, wall_s=time.perf_counter() - wall0,
+                        cpu_s=time.process_time() - cpu0)
 
     def _open_loop(self, q0, qv0, U):
-        """The held voltages over ``n`` steps of ``h``: pose, velocity, wheel speeds at each grid point."""
+        """The held voltages, one plant step call per ``sample_s`` (the plant cuts it into its own steps):
+        pose, velocity, wheel speeds at each sample."""
         if self.plant is None:
             self.plant = make_plant(self.kind, self.params, dist.NoDisturbance(), integration_step=self.h,
                                     **self.options)
-        pl, B, n = self.plant, len(self.params), self.n
+        pl, B, n = self.plant, len(self.params), self.n // self.every
         pose, q_v = np.empty((B, n + 1, 3)), np.empty((B, n + 1, 3))
         w = np.empty((B, n + 1, 4)) if self.kind == "mujoco" else None
         UB = np.ascontiguousarray(np.tile(U, (B, 1)))
@@ -343,7 +365,7 @@ class Horizon:
             if w is not None:
                 w[:, k] = info.wheel_speed
             if k < n:
-                pl.step(UB, k * self.h, self.h)
+                pl.step(UB, k * self.sample_s, self.sample_s)
         if w is None:               # the ideal plant: eq. (4) of its pose and velocity
             w = np.stack([wheel_speeds(p, pose[b, :, 2], q_v[b]) for b, p in enumerate(self.params)])
         return pose, q_v, w
@@ -353,7 +375,7 @@ class Horizon:
         sc = self.scenario
         events = [dataclasses.replace(ev, time=ev.time - t) for ev in sc.events if t < ev.time <= t + self.horizon_s]
         return [dataclasses.replace(sc, plant=self.kind, plant_params=p, q0=q0[b], q_v0=qv0[b],
-                                    duration=self.n * sc.control_period, reference=ShiftedReference(sc.reference, t),
+                                    duration=self.n * self.T, reference=ShiftedReference(sc.reference, t),
                                     disturbance=shifted_disturbance(sc.disturbance, t), events=events,
                                     sensing=SensorSpec(), integration_step=self.h, plant_options=self.options)
                 for b, p in enumerate(self.params)]
@@ -396,5 +418,5 @@ class Horizon:
             self.plant.close()
 
 
-__all__ = ["SEGMENT_S", "HORIZON_S", "Tracker", "Step", "Horizon", "Forecast", "ShiftedReference",
-           "shifted_disturbance", "measured_velocity", "default_step"]
+__all__ = ["SIGNALS", "SEGMENT_S", "HORIZON_S", "SAMPLE_S", "Tracker", "Step", "Horizon", "Forecast",
+           "ShiftedReference", "shifted_disturbance", "measured_velocity", "default_step"]
