@@ -196,6 +196,19 @@ def test_the_tracker_is_replay_bit_for_bit(plant, seconds, segment, jitter):
         assert np.allclose(w[0], pred.w[0], rtol=0, atol=4 * np.finfo(float).eps * np.abs(pred.w[0]).max())
 
 
+def test_the_twin_restarts_at_the_measured_wheel_angles():
+    """Wheel angles 0 are the twin's default restart (the same bits); others move its rollers' phase."""
+    log = _log(0.15)
+    rows = range(len(log.t))
+
+    def track(phi):
+        tr = Tracker("mujoco", Params(), segment_s=0.05, step=1e-3)
+        return np.stack([tr.update(log.t[k], log.U[k], log.pose[k], log.w[k], phi).w[0] for k in rows])
+    none = track(None)
+    assert np.array_equal(track(np.zeros(4)), none)
+    assert not np.allclose(track(np.array([0.1, 0.2, 0.3, 0.4])), none, rtol=0, atol=1e-6)
+
+
 def test_the_tracker_finds_its_step_and_restarts_on_a_pause():
     log = _log(1.5)
     tr = Tracker("ideal", Params())

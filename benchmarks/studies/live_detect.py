@@ -11,7 +11,8 @@ robot's parameters (a calibration that found them).
    a nominal run on the twin (``--seconds`` long, from 5 s on): its compute time on each plant, and its pose
    1 s ahead against the pose measured then, open and closed loop.
 2. The detector (:class:`mecanum_twin.live.detect.Detector`, 0.1 s windows, one false alarm an hour) on the
-   innovations of the tracker (:class:`mecanum_twin.live.predict.Tracker`, 1 s segments) on the twin,
+   innovations of the tracker (:class:`mecanum_twin.live.predict.Tracker`, 1 s segments, its rollers restarted
+   at the measured wheel angles) on the twin,
    calibrated on one nominal run (:func:`mecanum_twin.live.detect.calibrate`) and run on another and on the
    same run with a fault from ``ONSETS``: +20 kg on the chassis (a payload event), wheel 2's ``k_a`` -30 %
    (its actuator's gain and the ``k_a`` share of its damping scaled, as ``Params.k_a_scale`` builds them),
@@ -108,13 +109,15 @@ def _slip(wheel: int, mu: float):
 
 
 def stream(res, t_offset: float = 0.0):
-    """A run's log as the robot's stream: t, U, pose (NaN between its samples), wheel speeds (likewise)."""
+    """A run's log as the robot's stream: t, U, pose (NaN between its samples), wheel speeds and wheel angles
+    (likewise: the joints' velocities and positions)."""
     lg = result_log(res)
     n = len(lg.t)
-    pose, w = lg.pose.copy(), lg.w.copy()
+    pose, w, phi = lg.pose.copy(), lg.w.copy(), lg.phi.copy()
     pose[np.arange(n) % POSE_EVERY != 0] = np.nan
     w[np.arange(n) % WHEEL_EVERY != 0] = np.nan
-    return lg.t + t_offset, lg.U, pose, w
+    phi[np.arange(n) % WHEEL_EVERY != 0] = np.nan
+    return lg.t + t_offset, lg.U, pose, w, phi
 
 
 def robot_stream(duration: float, seed: int, fault: str | None = None, onset: float = ONSETS[0], from_rest=False):
@@ -126,19 +129,19 @@ def robot_stream(duration: float, seed: int, fault: str | None = None, onset: fl
     return sc, stream(simulate(sc, plant=plant, monitors=monitors))
 
 
-def innovations(plant: str, params, t, U, pose, w) -> tuple[np.ndarray, float]:
+def innovations(plant: str, params, t, U, pose, w, phi=None) -> tuple[np.ndarray, float]:
     """The tracker's innovations (N, 7), measured minus predicted where sampled, and its time per sample [s]."""
     tr = Tracker(plant, params, step=1e-3)
     E = np.full((len(t), 7), np.nan)
     t0 = time.perf_counter()
     for k in range(len(t)):
-        E[k] = tr.update(t[k], U[k], pose[k], w[k]).innovation(pose[k], w[k])
+        E[k] = tr.update(t[k], U[k], pose[k], w[k], None if phi is None else phi[k]).innovation(pose[k], w[k])
     return E, (time.perf_counter() - t0) / len(t)
 
 
 # ------------------------------------------------------------------ 1. the prediction
 def prediction(rep, seconds: float) -> None:
-    sc, (t, U, pose, w) = robot_stream(seconds + 1.0, 11)
+    sc, (t, U, pose, w, _) = robot_stream(seconds + 1.0, 11)
     p = sc.plant_params
     nominal = load_scenario("circle_nominal")
     starts = [k for k in range(len(t)) if t[k] >= 5.0 - 1e-9 and abs(t[k] - round(t[k])) < 1e-9
@@ -173,10 +176,18 @@ def prediction(rep, seconds: float) -> None:
 
 # ------------------------------------------------------------------ 2. the faults
 def faults(rep, seconds: float) -> None:
-    sc, (t, U, pose, w) = robot_stream(20.0, 12)
-    E, per_sample = innovations("mujoco", sc.plant_params, t, U, pose, w)
+    sc, (t, U, pose, w, phi) = robot_stream(20.0, 12)
+    E, per_sample = innovations("mujoco", sc.plant_params, t, U, pose, w, phi)
     cal = calibrate(SIGNALS, t, E)
     rep.data["calibration"] = cal.as_dict()
+    without = calibrate(SIGNALS, t, innovations("mujoco", sc.plant_params, t, U, pose, w)[0])
+    rep.table("calibration", ["signal", "sample sd", "window-mean sd", "without wheel angles", "white noise's",
+                              "inflation", "without wheel angles"],
+              [[s, f"{cal.sigma[i]:.3g}", f"{cal.sd[i]:.3g}", f"{without.sd[i]:.3g}",
+                f"{cal.sigma[i] / math.sqrt(cal.samples[i]):.3g}", f"{cal.inflation[i]:.2f}",
+                f"{without.inflation[i]:.2f}"] for i, s in enumerate(SIGNALS)],
+              "The nominal innovations on the twin (m, rad, rad/s; the twin restarted at the measured wheel angles, "
+              "and without them)")
     rep.line(f"2. detector calibrated on a nominal 20 s run on the twin (seed 12): chi-square scale "
              f"{cal.chi2_scale:.2f}, inflation " + ", ".join(f"{s} {v:.2f}" for s, v in zip(SIGNALS, cal.inflation)))
     rep.figure("tracker per sample", "the tracker on the twin, per received sample", 1e6 * per_sample, "us",
@@ -187,8 +198,9 @@ def faults(rep, seconds: float) -> None:
     cases += [(None, None, True), (FAULTS[0], REST_ONSET, True)]
     for fault, onset, from_rest in cases:
         length = REST_SECONDS if from_rest else seconds
-        sc, (t, U, pose, w) = robot_stream(length, 13, fault, onset if onset is not None else ONSETS[0], from_rest)
-        E, _ = innovations("mujoco", sc.plant_params, t, U, pose, w)
+        sc, (t, U, pose, w, phi) = robot_stream(length, 13, fault, onset if onset is not None else ONSETS[0],
+                                                from_rest)
+        E, _ = innovations("mujoco", sc.plant_params, t, U, pose, w, phi)
         dets = Detector(SIGNALS, dt=1e-3, calibration=cal).run(t, E)
         means = window_means(t, E, 0.1)[0]
         name = (fault or "none (nominal)") + (", from rest" if from_rest else "")
@@ -232,7 +244,7 @@ def hour_stream(hour_s: float, seed0: int, minute_s: float = 60.0):
     for lo in range(0, n, 10):
         scs = [robot_scenario("ideal", minute_s, seed0 + i) for i in range(lo, min(n, lo + 10))]
         for i, res in zip(range(lo, n), simulate_batch(scs)):
-            t, U, pose, w = stream(res, i * minute_s)
+            t, U, pose, w, _ = stream(res, i * minute_s)
             parts.append((t[:-1], U[:-1], pose[:-1], w[:-1]))
     t, U, pose, w = (np.concatenate(c) for c in zip(*parts))
     return robot_scenario("ideal", minute_s, seed0).plant_params, Log(t, U, w=w, pose=pose)

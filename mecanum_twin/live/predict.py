@@ -5,7 +5,8 @@ Two parts, each for a batch of parameter sets (run ``b`` on ``params[b]``; one `
 * :class:`Tracker`, the twin in step: every ``segment_s`` seconds (and after a gap in the stream) the plant
   restarts from the measured state and is then driven, open loop, by the received voltages, as
   :func:`mecanum_twin.logs.replay.predict` does a log offline (its pieces, grid and initial state): fed the
-  rows of a log one by one it gives replay's poses and velocities for the same pieces, bit for bit (the
+  rows of a log one by one (without wheel angles: replay restarts the twin's wheels at phase 0, see below) it
+  gives replay's poses and velocities for the same pieces, bit for bit (the
   twin's wheel speeds too; the ideal plant's are eq. (4) of its pose and velocity, evaluated per sample here
   and over the whole log by replay: equal to the last bits of the matrix product). Its prediction at
   each received sample, against what was measured there, is the innovation the detector tests
@@ -22,6 +23,9 @@ What each assumes:
   twin at the wrong velocity;
 * the restart holds the newest sample of each signal received so far (replay, offline, may take the nearest
   sample after the row too: live, there is none yet);
+* the twin's wheels restart at the newest measured wheel angles where the stream has them (``phi``), so its
+  rollers meet the floor in the robot's phase (the encoders' zero read as the model's roller phase 0); without
+  them at phase 0, as replay restarts them; its rollers restart at rest;
 * no external disturbance and no payload change unless given (a robot's stream carries neither); the
   plant's parameters are the calibrated ones given (``--params``), constant;
 * a sample's voltages act from its time to the next sample's (the log format's zero-order hold);
@@ -131,9 +135,10 @@ class Step:
 
 
 class Tracker:
-    """The twin in step (module doc): ``update(t, U, pose, w)`` per received sample, in time order, gives the
-    twin's :class:`Step` at ``t``. ``U`` (4,) [V] is held from ``t`` to the next sample; ``pose`` (3,) and ``w``
-    (4,) are the measurements at ``t`` (NaN, or None, where not sampled in this row).
+    """The twin in step (module doc): ``update(t, U, pose, w, phi)`` per received sample, in time order, gives the
+    twin's :class:`Step` at ``t``. ``U`` (4,) [V] is held from ``t`` to the next sample; ``pose`` (3,), ``w``
+    (4,) and the wheel angles ``phi`` (4,) [rad] are the measurements at ``t`` (NaN, or None, where not sampled
+    in this row). Without ``phi`` it is replay's prediction of the same pieces.
 
     ``plant``: ``"ideal"`` | ``"mujoco"``; ``params``: one ``Params`` or a list (a batch: one plant, B runs);
     ``step``: the plant's step [s] (the stream's time is rounded onto its grid within each piece, as replay
@@ -153,6 +158,7 @@ class Tracker:
         self.plant = None
         self.pose = np.array([0.0, 0.0, math.pi / 2])     # the newest measured values (replay's defaults)
         self.w = np.zeros(4)
+        self.phi = None                                    # the newest wheel angles, where the stream has them
         self.pieces = 0
         self._t0 = self._t_last = None      # the piece's first sample time, the previous sample's
         self._origin, self._k = None, 0     # the first sample after the stream's start or a pause; the piece's
@@ -168,19 +174,24 @@ class Tracker:
         B = len(self.params)
         q0 = np.tile(self.pose, (B, 1))
         qv0 = np.stack([measured_velocity(p, self.pose[2], self.w) for p in self.params])
-        self.plant.reset(q0, qv0)
+        if self.phi is not None and self.kind == "mujoco":      # the rollers' phases: the robot's wheel angles
+            self.plant.reset(q0, qv0, wheel_angles=np.tile(self.phi, (B, 1)))
+        else:
+            self.plant.reset(q0, qv0)
         self._t0, self._n_last = t, 0
         self.pieces += 1
 
-    def _measured(self, pose, w) -> None:
+    def _measured(self, pose, w, phi=None) -> None:
         if pose is not None:
             pose = np.asarray(pose, float)
             self.pose = np.where(np.isfinite(pose), pose, self.pose)
         if w is not None:
             w = np.asarray(w, float)
             self.w = np.where(np.isfinite(w), w, self.w)
+        if phi is not None and np.isfinite(phi).all():
+            self.phi = np.array(phi, float)
 
-    def update(self, t: float, U, pose=None, w=None) -> Step:
+    def update(self, t: float, U, pose=None, w=None, phi=None) -> Step:
         """The twin at the sample ``t`` (module doc): restarted from the measured state where a new piece
         starts (at the first sample of each ``segment_s`` s counted from the first sample after the stream's
         start or a pause longer than ``gap_s``: replay's cuts), else stepped from the previous sample by its
@@ -192,7 +203,7 @@ class Tracker:
             if self.h is None:                              # the step follows from the first interval
                 if self._t_last is None:
                     self._t_last = t
-                    self._measured(pose, w)
+                    self._measured(pose, w, phi)
                     self._pending = (t, np.asarray(U, float))
                     return self._first_step(t)
                 self.h = default_step(self.kind, t - self._t_last)
@@ -209,7 +220,7 @@ class Tracker:
             k = math.floor((t - self._origin) / self.segment_s + 1e-9)
             new_piece = self._t0 is None or k != self._k
             self._k = k
-        self._measured(pose, w)
+        self._measured(pose, w, phi)
         if new_piece:
             self._restart(t)
             restarted = True
