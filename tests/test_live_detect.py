@@ -12,7 +12,8 @@ import pytest
 from mecanum_twin.io.logfile import Log
 from mecanum_twin.live import detect
 from mecanum_twin.live.detect import Detector, calibrate, guess_kind
-from mecanum_twin.live.predict import Horizon, ShiftedReference, Tracker, measured_velocity, shifted_disturbance
+from mecanum_twin.live.predict import (Horizon, ShiftedReference, Tracker, measured_velocity, shifted_disturbance,
+                                       wheel_null)
 from mecanum_twin.logs import replay
 from mecanum_twin.model import disturbances as dist
 from mecanum_twin.model.params import Params
@@ -128,6 +129,21 @@ def test_guess_kind_one_wheel_against_all_wheels():
     scores = {"w1": 3.0, "w2": 400.0, "w3": 2.0, "w4": 5.0}
     assert guess_kind(("w1", "w2", "w3", "w4"), scores)[1].startswith("wheel 2")
     assert guess_kind(("w1", "w2", "w3", "w4"), {**scores, "w2": 30.0})[0] == "body"
+    # the wheels off every rigid motion: a slip, not the body
+    assert guess_kind(("w1", "w2", "w3", "w4"), rigid_misfit=0.9)[0] == "wheel slip"
+    assert guess_kind(("w1", "w2", "w3", "w4"), rigid_misfit=0.5)[0] == "body"
+
+
+def test_wheel_null_is_off_every_rigid_motion():
+    from mecanum_twin.model.params import E_matrix
+    p = Params().replace(l_1=0.3, r=0.06)
+    n = wheel_null(p)
+    assert np.allclose(E_matrix(p).T @ n, 0.0, atol=1e-12) and np.linalg.norm(n) == pytest.approx(1.0)
+    assert np.allclose(np.abs(n), 0.5)
+    t, e = _noise(20.0, 100.0, 6, SIGMA)
+    e[t >= 10.0, 3:] += 3 * SIGMA[3] * n / 0.5            # every wheel by 3 sigma along the null direction
+    det = Detector(SIGNALS, SIGMA, dt=0.01, wheel_null=n).run(t, e)[0]
+    assert det.kind == "wheel slip" and det.t - 10.0 <= 0.2
 
 
 def test_update_and_run_give_the_same_detections():

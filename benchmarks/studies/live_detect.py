@@ -37,7 +37,7 @@ from scipy import stats
 from benchmarks.report import ROOT
 from mecanum_twin.io.logfile import Log
 from mecanum_twin.live.detect import Detector, calibrate, window_means
-from mecanum_twin.live.predict import SIGNALS, Horizon, Tracker
+from mecanum_twin.live.predict import SIGNALS, Horizon, Tracker, wheel_null
 from mecanum_twin.logs import replay
 from mecanum_twin.logs.logout import result_log
 from mecanum_twin.sim.scenario import load_scenario
@@ -201,7 +201,7 @@ def faults(rep, seconds: float) -> None:
         sc, (t, U, pose, w, phi) = robot_stream(length, 13, fault, onset if onset is not None else ONSETS[0],
                                                 from_rest)
         E, _ = innovations("mujoco", sc.plant_params, t, U, pose, w, phi)
-        dets = Detector(SIGNALS, dt=1e-3, calibration=cal).run(t, E)
+        dets = Detector(SIGNALS, dt=1e-3, calibration=cal, wheel_null=wheel_null(sc.plant_params)).run(t, E)
         means = window_means(t, E, 0.1)[0]
         name = (fault or "none (nominal)") + (", from rest" if from_rest else "")
         if fault is None:

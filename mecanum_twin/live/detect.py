@@ -45,6 +45,7 @@ FALSE_ALARMS_PER_HOUR = 1.0
 DRIFT = 0.5                 # CUSUM reference k: half the shift (in window-mean sd) it is tuned to
 PATTERN_FRACTION = 0.5      # a signal whose CUSUM is at this fraction of h joins a detection's pattern
 DOMINANCE = 10.0            # a wheel's score this many times every other wheel's stands alone (guess_kind)
+MISFIT = 0.8                # this share of the wheels' innovation off every rigid motion: a slip (guess_kind)
 SIEGMUND_SHIFT = 1.166      # Siegmund's overshoot correction for Gaussian increments: b = h + 1.166
 WHEELS = ("w1", "w2", "w3", "w4")
 POSE = ("x", "y", "theta")
@@ -226,20 +227,24 @@ class Detection:
                 "guess": self.guess}
 
 
-def guess_kind(pattern, scores: dict | None = None) -> tuple[str, str]:
+def guess_kind(pattern, scores: dict | None = None, rigid_misfit: float | None = None) -> tuple[str, str]:
     """The first guess at a detection's kind from the signals that left the envelope (``pattern``):
     ``(kind, words)``. A wheel whose score (``scores``: its mean squared normalised innovation in the window,
     1 nominal) is :data:`DOMINANCE` times every other wheel's (or the nominal 1) stands alone: the others
     move with it through the chassis. One wheel's speed alone: ``"wheel"``, that wheel's motor or roller; one
-    wheel and the pose: ``"wheel slip"``, that wheel slipping; three or four wheels, or two and the pose:
-    ``"body"``, the mass (a payload) or the floor; the pose alone: ``"pose"``, the pose sensor or an external
-    force; else ``"unknown"``."""
+    wheel and the pose: ``"wheel slip"``, that wheel slipping; several wheels whose innovations disagree with
+    any rigid motion of the chassis (``rigid_misfit``: the share of the wheels' window-mean innovation in the
+    null space of eq. (4)'s ``E^T``, at least :data:`MISFIT`): ``"wheel slip"``, a wheel slipping or its
+    rollers; three or four wheels, or two and the pose: ``"body"``, the mass (a payload) or the floor; the pose
+    alone: ``"pose"``, the pose sensor or an external force; else ``"unknown"``."""
     wheels = [s for s in WHEELS if s in pattern]
     pose = [s for s in POSE if s in pattern]
     if scores is not None and len(wheels) >= 2:
         ranked = sorted(wheels, key=lambda s: -scores.get(s, 0.0))
         if scores.get(ranked[0], 0.0) >= DOMINANCE * max(scores.get(ranked[1], 0.0), 1.0):
             wheels = ranked[:1]
+    if len(wheels) >= 2 and rigid_misfit is not None and rigid_misfit >= MISFIT:
+        return "wheel slip", "a wheel slipping, or its rollers: the wheel speeds disagree with any rigid motion"
     if len(wheels) == 1 and not pose:
         return "wheel", f"wheel {wheels[0][1]}: its motor or roller"
     if len(wheels) == 1:
@@ -257,15 +262,19 @@ class Detector:
     name or a sequence), used where no ``calibration`` is given; ``dt``: the stream's sample period [s] (a
     number or one per signal: the samples a window expects, :meth:`state`); ``window_s``: the window;
     ``false_alarms_per_hour``: the rate the thresholds are set for; ``drift``: the CUSUM's reference ``k``;
-    ``calibration``: a :class:`Calibration` of these signals.
+    ``calibration``: a :class:`Calibration` of these signals; ``wheel_null``: the wheel-speed direction no rigid
+    motion of the chassis makes (the null space of eq. (4)'s ``E^T``, :func:`mecanum_twin.live.predict.
+    wheel_null`), which :func:`guess_kind` reads as a slip.
 
     :meth:`update` takes one sample's innovation vector at a time (NaN where a signal was not sampled) and
     returns the detections of the window it closed."""
 
     def __init__(self, signals, noise=None, dt=0.001, window_s: float = WINDOW_S,
                  false_alarms_per_hour: float = FALSE_ALARMS_PER_HOUR, *, drift: float = DRIFT,
-                 calibration: Calibration | None = None):
+                 calibration: Calibration | None = None, wheel_null=None):
         self.signals = tuple(signals)
+        self.wheel_null = None if wheel_null is None else np.asarray(wheel_null, float) / np.linalg.norm(wheel_null)
+        self._wheels = [self.signals.index(s) for s in WHEELS] if set(WHEELS) <= set(self.signals) else None
         m = len(self.signals)
         if not window_s > 0:
             raise ValueError(f"window_s {window_s!r}; allowed: > 0")
@@ -400,7 +409,7 @@ class Detector:
             return None
         near = {self.signals[i] for i in np.flatnonzero(g >= PATTERN_FRACTION * self.h)}
         pattern = tuple(s for s in self.signals if s in names | near)
-        kind, guess = guess_kind(pattern, dict(zip(self.signals, self._scores())))
+        kind, guess = guess_kind(pattern, dict(zip(self.signals, self._scores())), self._misfit())
         det = Detection(t=float(t_end), signals=tuple(s for s in self.signals if s in names), tests=tuple(tests),
                         chi2=T, chi2_threshold=chi_h, cusum={self.signals[i]: float(g[i]) for i in range(len(g))
                                                              if self.signals[i] in names | near},
@@ -409,6 +418,15 @@ class Detector:
         self.g_neg[crossed] = 0.0
         self.detections.append(det)
         return det
+
+    def _misfit(self) -> float | None:
+        """The share of the wheels' window-mean innovation (bias removed) along ``wheel_null``: off every rigid
+        motion; None without the vector or a wheel unsampled."""
+        if self.wheel_null is None or self._wheels is None or not (self._n[self._wheels] > 0).all():
+            return None
+        u = self._sum[self._wheels] / self._n[self._wheels]
+        uu = float(u @ u)
+        return float((self.wheel_null @ u) ** 2 / uu) if uu > 0 else None
 
     def _scores(self) -> np.ndarray:
         """Each signal's share of the window's chi-square: its terms over its samples (1 nominal)."""
@@ -435,6 +453,6 @@ class Detector:
                 "detections": len(self.detections)}
 
 
-__all__ = ["Detector", "Detection", "Calibration", "calibrate", "window_index", "window_sums", "window_means",
+__all__ = ["MISFIT", "Detector", "Detection", "Calibration", "calibrate", "window_index", "window_sums", "window_means",
            "window_statistic", "guess_kind", "chi2_threshold", "scaled_chi2_threshold", "siegmund_arl",
            "cusum_threshold", "budget", "WINDOW_S", "FALSE_ALARMS_PER_HOUR"]

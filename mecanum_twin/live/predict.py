@@ -50,7 +50,7 @@ from mecanum_twin.blocks import make_controller, make_observer
 from mecanum_twin.blocks.sensing import SensorSpec
 from mecanum_twin.model import disturbances as dist
 from mecanum_twin.model.kinematics import E_pinv_T, robot_to_world, wheel_speeds
-from mecanum_twin.model.params import Params
+from mecanum_twin.model.params import E_matrix, Params
 from mecanum_twin.model.references import Reference
 from mecanum_twin.plants import PLANTS, make_plant
 from mecanum_twin.plants.mujoco.options import MUJOCO_MAX_STEP
@@ -94,6 +94,12 @@ def measured_velocity(p: Params, theta, w) -> np.ndarray:
     inverse of eq. (4), ``q_v = R(theta) E^+ w`` (eq. (3)'s kinematics; :func:`~mecanum_twin.model.kinematics.
     E_pinv_T`), (..., 3)."""
     return robot_to_world(theta, np.asarray(w, float) @ E_pinv_T(p))
+
+
+def wheel_null(p: Params) -> np.ndarray:
+    """The unit wheel-speed direction (4,) that no rigid motion of the chassis makes: the null space of eq. (4)'s
+    ``E^T`` (``E^T n = 0``; for the paper's ``E``, ``(-1, -1, 1, 1) / 2`` up to sign), by ``numpy.linalg.svd``."""
+    return np.linalg.svd(E_matrix(p).T)[2][-1]
 
 
 def _plant_state(pl, ps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -430,4 +436,4 @@ class Horizon:
 
 
 __all__ = ["SIGNALS", "SEGMENT_S", "HORIZON_S", "SAMPLE_S", "Tracker", "Step", "Horizon", "Forecast",
-           "ShiftedReference", "shifted_disturbance", "measured_velocity", "default_step"]
+           "ShiftedReference", "shifted_disturbance", "measured_velocity", "wheel_null", "default_step"]
