@@ -235,7 +235,7 @@ def test_ctrl_c_ends_the_session_with_everything_written(work, tmp_path):
     """``live fake-robot`` and ``live`` as the user runs them, each in its own process; Ctrl-C ends both."""
     ep, out = free_endpoint(), tmp_path / "s"
     (tmp_path / "k_a.toml").write_text('[[fault]]\nkind = "k_a"\ntime = 2.0\nwheel = 2\nfactor = 0.7\n')
-    robot = _cli("live", "fake-robot", "--scenario", "circle_nominal", "--set", "duration=4", "--topics",
+    robot = _cli("live", "fake-robot", "--scenario", "circle_nominal", "--set", "duration=6", "--topics",
                  str(work / "map.toml"), "--faults", str(tmp_path / "k_a.toml"), "--listen", ep, "--keys", "rmw_zenoh")
     p = _cli("live", "--connect", ep, "--topics", str(work / "map.toml"), "--out", str(out), "--wait", "60")
     try:
@@ -244,8 +244,8 @@ def test_ctrl_c_ends_the_session_with_everything_written(work, tmp_path):
         assert "streaming" in robot.stdout.readline()   # it sees the session's subscribers
         time.sleep(1.5)
         p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=60)
         robot.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
         _, robot_err = robot.communicate(timeout=60)
     finally:
         for q in (p, robot):

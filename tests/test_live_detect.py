@@ -12,7 +12,8 @@ import pytest
 from mecanum_twin.io.logfile import Log
 from mecanum_twin.live import detect
 from mecanum_twin.live.detect import Detector, calibrate, guess_kind
-from mecanum_twin.live.predict import Horizon, ShiftedReference, Tracker, measured_velocity, shifted_disturbance
+from mecanum_twin.live.predict import (Horizon, ShiftedReference, Tracker, measured_velocity, shifted_disturbance,
+                                       wheel_null)
 from mecanum_twin.logs import replay
 from mecanum_twin.model import disturbances as dist
 from mecanum_twin.model.params import Params
@@ -128,6 +129,21 @@ def test_guess_kind_one_wheel_against_all_wheels():
     scores = {"w1": 3.0, "w2": 400.0, "w3": 2.0, "w4": 5.0}
     assert guess_kind(("w1", "w2", "w3", "w4"), scores)[1].startswith("wheel 2")
     assert guess_kind(("w1", "w2", "w3", "w4"), {**scores, "w2": 30.0})[0] == "body"
+    # the wheels off every rigid motion: a slip, not the body
+    assert guess_kind(("w1", "w2", "w3", "w4"), rigid_misfit=0.9)[0] == "wheel slip"
+    assert guess_kind(("w1", "w2", "w3", "w4"), rigid_misfit=0.5)[0] == "body"
+
+
+def test_wheel_null_is_off_every_rigid_motion():
+    from mecanum_twin.model.params import E_matrix
+    p = Params().replace(l_1=0.3, r=0.06)
+    n = wheel_null(p)
+    assert np.allclose(E_matrix(p).T @ n, 0.0, atol=1e-12) and np.linalg.norm(n) == pytest.approx(1.0)
+    assert np.allclose(np.abs(n), 0.5)
+    t, e = _noise(20.0, 100.0, 6, SIGMA)
+    e[t >= 10.0, 3:] += 3 * SIGMA[3] * n / 0.5            # every wheel by 3 sigma along the null direction
+    det = Detector(SIGNALS, SIGMA, dt=0.01, wheel_null=n).run(t, e)[0]
+    assert det.kind == "wheel slip" and det.t - 10.0 <= 0.2
 
 
 def test_update_and_run_give_the_same_detections():
@@ -157,12 +173,15 @@ def test_calibration_of_white_and_of_correlated_noise():
 
 
 # ------------------------------------------------------------------ the predictor
-def _log(seconds=2.5, dt=1e-3, seed=0):
-    """A log whose rows need not be physics: voltages, a pose and wheel speeds to restart from."""
+def _log(seconds=2.5, dt=1e-3, seed=0, jitter=0.0):
+    """A log whose rows need not be physics: voltages, a pose and wheel speeds to restart from; ``jitter``: each
+    sample time off its grid point by up to this fraction of ``dt``."""
     rng = np.random.default_rng(seed)
     t = np.arange(int(round(seconds / dt)) + 1) * dt
+    t = t + jitter * dt * rng.uniform(-1.0, 1.0, len(t))
     U = np.column_stack([3 * np.sin(2 * t + j) for j in range(4)])
-    pose = np.column_stack([0.1 * t, 0.5 + 0.02 * np.sin(t), -np.pi / 2 - 0.3 * t]) + 1e-4 * rng.standard_normal((len(t), 3))
+    pose = np.column_stack([0.1 * t, 0.5 + 0.02 * np.sin(t), -np.pi / 2 - 0.3 * t])
+    pose += 1e-4 * rng.standard_normal((len(t), 3))
     w = np.column_stack([2 + np.cos(t + j) for j in range(4)]) + 0.05 * rng.standard_normal((len(t), 4))
     return Log(t, U, w=w, pose=pose, metadata={"control_period": dt})
 
@@ -173,13 +192,14 @@ def _track(tr, log, rows, velocity=False):
     return (*out, np.stack([s.q_v for s in got], 1)) if velocity else out
 
 
-@pytest.mark.parametrize("plant, seconds, segment", [("ideal", 2.5, 1.0), ("mujoco", 0.25, 0.1)])
-def test_the_tracker_is_replay_bit_for_bit(plant, seconds, segment):
+@pytest.mark.parametrize("plant, seconds, segment, jitter", [("ideal", 2.5, 1.0, 0.0), ("ideal", 2.5, 0.37, 0.3),
+                                                             ("mujoco", 0.25, 0.1, 0.0)])
+def test_the_tracker_is_replay_bit_for_bit(plant, seconds, segment, jitter):
     """Fed a log's rows one by one, the tracker gives replay's predictions of the same pieces (every piece of two
     samples or more: replay joins a last piece of one sample to the one before, the stream cannot know it). The
     ideal plant's wheel speeds are eq. (4) of its pose and velocity, per sample here and over the whole log in
     replay: the same to the last bits of the matrix product."""
-    log = _log(seconds)
+    log = _log(seconds, jitter=jitter)
     p = Params()
     pred = replay.predict(log, plant, p, segment_s=segment)
     assert len(pred.pieces) >= 3
@@ -190,6 +210,19 @@ def test_the_tracker_is_replay_bit_for_bit(plant, seconds, segment):
         assert np.array_equal(w[0], pred.w[0])
     else:
         assert np.allclose(w[0], pred.w[0], rtol=0, atol=4 * np.finfo(float).eps * np.abs(pred.w[0]).max())
+
+
+def test_the_twin_restarts_at_the_measured_wheel_angles():
+    """Wheel angles 0 are the twin's default restart (the same bits); others move its rollers' phase."""
+    log = _log(0.15)
+    rows = range(len(log.t))
+
+    def track(phi):
+        tr = Tracker("mujoco", Params(), segment_s=0.05, step=1e-3)
+        return np.stack([tr.update(log.t[k], log.U[k], log.pose[k], log.w[k], phi).w[0] for k in rows])
+    none = track(None)
+    assert np.array_equal(track(np.zeros(4)), none)
+    assert not np.allclose(track(np.array([0.1, 0.2, 0.3, 0.4])), none, rtol=0, atol=1e-6)
 
 
 def test_the_tracker_finds_its_step_and_restarts_on_a_pause():
@@ -203,6 +236,14 @@ def test_the_tracker_finds_its_step_and_restarts_on_a_pause():
     assert s.restarted and s.piece == 1
     with pytest.raises(ValueError, match="strictly increasing"):
         tr.update(log.t[1], log.U[2])
+
+
+def test_the_innovation_of_a_step():
+    tr = Tracker("ideal", Params(), step=1e-3)
+    s = tr.update(0.0, np.zeros(4), [0.1, 0.2, 3.0], [1.0, 2.0, 3.0, 4.0])
+    e = s.innovation([0.15, 0.2, 3.0 - 2 * np.pi + 0.01], None)
+    assert np.allclose(e[:3], [0.05, 0.0, 0.01]) and np.isnan(e[3:]).all()
+    assert np.allclose(s.innovation(None, s.w[0] + 1.0)[3:], 1.0)
 
 
 def test_the_tracker_batched_equals_alone():
@@ -219,12 +260,14 @@ def test_the_open_loop_horizon_batched_equals_alone_and_holds_the_voltages():
     ps = [Params(), Params().replace(m_1=9.0)]
     q, w, U = np.array([0.1, 0.4, -1.4]), np.array([2.0, -1.0, 1.5, 0.5]), np.array([2.0, 1.0, -1.0, 0.5])
     f = Horizon("ideal", ps).predict(3.0, q, w, U)
-    assert f.mode == "open loop" and f.pose.shape == (2, 1001, 3) and f.t[-1] == pytest.approx(4.0)
+    assert f.mode == "open loop" and f.pose.shape == (2, 101, 3) and f.t[-1] == pytest.approx(4.0)
     assert np.array_equal(f.pose[:, 0], np.tile(q, (2, 1)))
     assert np.allclose(f.q_v[:, 0], [measured_velocity(p, q[2], w) for p in ps])
     for b, p in enumerate(ps):
         alone = Horizon("ideal", p).predict(3.0, q, w, U)
         assert np.array_equal(f.pose[b], alone.pose[0]) and np.array_equal(f.w[b], alone.w[0])
+    with pytest.raises(ValueError, match="sample_s"):
+        Horizon("ideal", ps, horizon_s=1.0, sample_s=0.3)
 
 
 def test_the_closed_loop_horizon_from_the_start_is_the_scenario_run():
@@ -234,7 +277,7 @@ def test_the_closed_loop_horizon_from_the_start_is_the_scenario_run():
     run = simulate(sc)
     h = Horizon("ideal", [sc.plant_params, sc.plant_params.replace(m_1=8.0)], scenario=sc)
     f = h.predict(0.0, sc.q0, np.zeros(4))
-    assert f.mode == "closed loop" and np.array_equal(f.pose[0], run.q)
+    assert f.mode == "closed loop" and np.array_equal(f.pose[0], run.q[::10])     # every 10 ms of the 1 ms loop
     alone = Horizon("ideal", sc.plant_params.replace(m_1=8.0), scenario=sc).predict(0.0, sc.q0, np.zeros(4))
     assert np.array_equal(f.pose[1], alone.pose[0])
 

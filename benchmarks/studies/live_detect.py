@@ -11,11 +11,13 @@ robot's parameters (a calibration that found them).
    a nominal run on the twin (``--seconds`` long, from 5 s on): its compute time on each plant, and its pose
    1 s ahead against the pose measured then, open and closed loop.
 2. The detector (:class:`mecanum_twin.live.detect.Detector`, 0.1 s windows, one false alarm an hour) on the
-   innovations of the tracker (:class:`mecanum_twin.live.predict.Tracker`, 1 s segments) on the twin,
+   innovations of the tracker (:class:`mecanum_twin.live.predict.Tracker`, 1 s segments, its rollers restarted
+   at the measured wheel angles) on the twin,
    calibrated on one nominal run (:func:`mecanum_twin.live.detect.calibrate`) and run on another and on the
    same run with a fault from ``ONSETS``: +20 kg on the chassis (a payload event), wheel 2's ``k_a`` -30 %
    (its actuator's gain and the ``k_a`` share of its damping scaled, as ``Params.k_a_scale`` builds them),
-   wheel 1 slipping (its rollers' floor friction 0.05 against 1).
+   wheel 1 slipping (its rollers' floor friction 0.05 against 1); and the payload while the robot accelerates
+   from rest (the scenario's own start, 5 cm off its path), beside the same start without it.
 3. The false-alarm rate over ``--hour-s`` seconds of nominal stream with the ideal plant as the robot and the
    twin (an hour of the MuJoCo twin is too long for a benchmark): the innovations by
    :func:`mecanum_twin.logs.replay.predict` (the tracker's numbers, checked on the first seconds), the
@@ -34,8 +36,8 @@ from scipy import stats
 
 from benchmarks.report import ROOT
 from mecanum_twin.io.logfile import Log
-from mecanum_twin.live.detect import Detector, calibrate
-from mecanum_twin.live.predict import Horizon, Tracker
+from mecanum_twin.live.detect import Detector, calibrate, window_means
+from mecanum_twin.live.predict import SIGNALS, Horizon, Tracker, wheel_null
 from mecanum_twin.logs import replay
 from mecanum_twin.logs.logout import result_log
 from mecanum_twin.sim.scenario import load_scenario
@@ -45,18 +47,21 @@ W = math.pi / 10
 ROBOT = {"m_1": 7.6, "k_v": 0.0012, "R_a_scale": [1.03, 0.98, 1.0, 1.02], "roller_damping": 0.002}
 SENSING = {"noise_std": [5e-4, 5e-4, 2e-3], "sample_period": 0.01, "wheel_speed_noise_std": 0.05}
 POSE_EVERY, WHEEL_EVERY = 10, 2        # rows of the 1 kHz log: the pose at 100 Hz, the wheel speeds at 500 Hz
-SIGNALS = ("x", "y", "theta", "w1", "w2", "w3", "w4")
 FAULTS = ("payload +20 kg", "wheel 2 k_a -30 %", "wheel 1 slipping")
 ONSETS = (10.3, 10.8)                  # s: mid-segment, and just before the tracker's restart at 11 s
+REST_ONSET, REST_SECONDS = 0.3, 3.0    # the payload while the robot accelerates from rest, and that run's length
 RATES = (1.0, 10.0, 100.0)             # false alarms an hour configured for the false-alarm hour
 BLOCK = "live_detect"
 QUICK = {"hour_s": 600.0, "seconds": 12.0}
 
 
 # ------------------------------------------------------------------ the robot
-def robot_scenario(plant: str, duration: float, seed: int, payload_at: float | None = None):
-    over = {"plant": plant, "duration": duration, "seed": seed, "initial.offset": [0.0, 0.0, 0.0],
-            "initial.velocity": [0.5 * W, 0.0, -W]}
+def robot_scenario(plant: str, duration: float, seed: int, payload_at: float | None = None, from_rest=False):
+    """The robot's scenario: on its path at its speed, or (``from_rest``) the scenario's own start, at rest
+    5 cm off the path, which the controller makes up for with a hard acceleration in the first second."""
+    over = {"plant": plant, "duration": duration, "seed": seed}
+    if not from_rest:
+        over.update({"initial.offset": [0.0, 0.0, 0.0], "initial.velocity": [0.5 * W, 0.0, -W]})
     over.update({f"plant_params.{k}": v for k, v in ROBOT.items()})
     over.update({f"sensing.{k}": v for k, v in SENSING.items()})
     if payload_at is not None:
@@ -104,17 +109,19 @@ def _slip(wheel: int, mu: float):
 
 
 def stream(res, t_offset: float = 0.0):
-    """A run's log as the robot's stream: t, U, pose (NaN between its samples), wheel speeds (likewise)."""
+    """A run's log as the robot's stream: t, U, pose (NaN between its samples), wheel speeds and wheel angles
+    (likewise: the joints' velocities and positions)."""
     lg = result_log(res)
     n = len(lg.t)
-    pose, w = lg.pose.copy(), lg.w.copy()
+    pose, w, phi = lg.pose.copy(), lg.w.copy(), lg.phi.copy()
     pose[np.arange(n) % POSE_EVERY != 0] = np.nan
     w[np.arange(n) % WHEEL_EVERY != 0] = np.nan
-    return lg.t + t_offset, lg.U, pose, w
+    phi[np.arange(n) % WHEEL_EVERY != 0] = np.nan
+    return lg.t + t_offset, lg.U, pose, w, phi
 
 
-def robot_stream(duration: float, seed: int, fault: str | None = None, onset: float = ONSETS[0]):
-    sc = robot_scenario("mujoco", duration, seed, onset if fault == FAULTS[0] else None)
+def robot_stream(duration: float, seed: int, fault: str | None = None, onset: float = ONSETS[0], from_rest=False):
+    sc = robot_scenario("mujoco", duration, seed, onset if fault == FAULTS[0] else None, from_rest)
     plant, monitors = None, ()
     if fault in FAULTS[1:]:
         plant = build_blocks(sc)[0]
@@ -122,21 +129,19 @@ def robot_stream(duration: float, seed: int, fault: str | None = None, onset: fl
     return sc, stream(simulate(sc, plant=plant, monitors=monitors))
 
 
-def innovations(plant: str, params, t, U, pose, w) -> tuple[np.ndarray, float]:
+def innovations(plant: str, params, t, U, pose, w, phi=None) -> tuple[np.ndarray, float]:
     """The tracker's innovations (N, 7), measured minus predicted where sampled, and its time per sample [s]."""
     tr = Tracker(plant, params, step=1e-3)
     E = np.full((len(t), 7), np.nan)
     t0 = time.perf_counter()
     for k in range(len(t)):
-        s = tr.update(t[k], U[k], pose[k], w[k])
-        E[k, :3] = pose[k] - s.pose[0]
-        E[k, 3:] = w[k] - s.w[0]
+        E[k] = tr.update(t[k], U[k], pose[k], w[k], None if phi is None else phi[k]).innovation(pose[k], w[k])
     return E, (time.perf_counter() - t0) / len(t)
 
 
 # ------------------------------------------------------------------ 1. the prediction
 def prediction(rep, seconds: float) -> None:
-    sc, (t, U, pose, w) = robot_stream(seconds + 1.0, 11)
+    sc, (t, U, pose, w, _) = robot_stream(seconds + 1.0, 11)
     p = sc.plant_params
     nominal = load_scenario("circle_nominal")
     starts = [k for k in range(len(t)) if t[k] >= 5.0 - 1e-9 and abs(t[k] - round(t[k])) < 1e-9
@@ -148,56 +153,78 @@ def prediction(rep, seconds: float) -> None:
         for mode, scenario in (("open loop", None), ("closed loop", nominal)):
             h = Horizon(plant, p, scenario=scenario)
             first = h.predict(t[starts[0]], pose[starts[0]], w[starts[0]], U[starts[0]]).wall_s
-            walls, errs = [], []
+            walls, cpus, errs = [], [], []
             for k in starts:
                 f = h.predict(t[k], pose[k], w[k], U[k])
                 walls.append(f.wall_s)
+                cpus.append(f.cpu_s)
                 errs.append(float(np.hypot(*(f.pose[0, -1, :2] - pose[k + 1000, :2]))))
             key = f"{plant} {mode}"
             target = ("<=", 50.0 if plant == "ideal" else 250.0)
             rep.figure(f"wall {key}", f"{key}: compute time of 1 s ahead (median)", 1e3 * np.median(walls), "ms",
-                       target, ".1f", note=f"max {1e3 * max(walls):.1f} ms; first call {1e3 * first:.0f} ms")
+                       target, ".1f", note=f"max {1e3 * max(walls):.1f} ms; CPU time median "
+                                           f"{1e3 * np.median(cpus):.1f} ms; first call {1e3 * first:.0f} ms")
             rep.figure(f"error {key}", f"{key}: pose error 1 s ahead (max over starts)", 100 * max(errs), "cm",
                        ("<=", 5.0) if (plant, mode) == ("mujoco", "closed loop") else None, ".2f",
                        note=f"median {100 * np.median(errs):.2f} cm")
             rows.append([plant, mode, f"{1e3 * np.median(walls):.1f}", f"{1e3 * max(walls):.1f}",
+                         f"{1e3 * np.median(cpus):.1f}",
                          f"{100 * np.median(errs):.2f}", f"{100 * max(errs):.2f}"])
-    rep.table("prediction", ["plant", "mode", "time median [ms]", "time max [ms]", "error median [cm]",
-                             "error max [cm]"], rows, "The prediction 1 s ahead")
+    rep.table("prediction", ["plant", "mode", "time median [ms]", "time max [ms]", "CPU time median [ms]",
+                             "error median [cm]", "error max [cm]"], rows, "The prediction 1 s ahead")
 
 
 # ------------------------------------------------------------------ 2. the faults
 def faults(rep, seconds: float) -> None:
-    sc, (t, U, pose, w) = robot_stream(20.0, 12)
-    E, per_sample = innovations("mujoco", sc.plant_params, t, U, pose, w)
+    sc, (t, U, pose, w, phi) = robot_stream(20.0, 12)
+    E, per_sample = innovations("mujoco", sc.plant_params, t, U, pose, w, phi)
     cal = calibrate(SIGNALS, t, E)
     rep.data["calibration"] = cal.as_dict()
+    without = calibrate(SIGNALS, t, innovations("mujoco", sc.plant_params, t, U, pose, w)[0])
+    rep.table("calibration", ["signal", "sample sd", "window-mean sd", "without wheel angles", "white noise's",
+                              "inflation", "without wheel angles"],
+              [[s, f"{cal.sigma[i]:.3g}", f"{cal.sd[i]:.3g}", f"{without.sd[i]:.3g}",
+                f"{cal.sigma[i] / math.sqrt(cal.samples[i]):.3g}", f"{cal.inflation[i]:.2f}",
+                f"{without.inflation[i]:.2f}"] for i, s in enumerate(SIGNALS)],
+              "The nominal innovations on the twin (m, rad, rad/s; the twin restarted at the measured wheel angles, "
+              "and without them)")
     rep.line(f"2. detector calibrated on a nominal 20 s run on the twin (seed 12): chi-square scale "
              f"{cal.chi2_scale:.2f}, inflation " + ", ".join(f"{s} {v:.2f}" for s, v in zip(SIGNALS, cal.inflation)))
     rep.figure("tracker per sample", "the tracker on the twin, per received sample", 1e6 * per_sample, "us",
                ("<=", 1000.0), ".0f", note="1 kHz needs at most 1000 us")
-    d = Detector(SIGNALS, dt=1e-3, calibration=cal)
-    sc, (t, U, pose, w) = robot_stream(seconds, 13)
-    E, _ = innovations("mujoco", sc.plant_params, t, U, pose, w)
-    nominal = d.run(t, E)
-    rep.figure("nominal detections", f"nominal run (seed 13, {seconds:g} s): detections", len(nominal), "", None,
-               ".0f")
-    rows = [["none (nominal)", "-", f"{len(nominal)} in {seconds:g} s", "-", "-"]]
-    for fault in FAULTS:
-        for onset in ONSETS:
-            sc, (t, U, pose, w) = robot_stream(seconds, 13, fault, onset)
-            E, _ = innovations("mujoco", sc.plant_params, t, U, pose, w)
-            dets = Detector(SIGNALS, dt=1e-3, calibration=cal).run(t, E)
-            before = [x for x in dets if x.t <= onset]
-            after = [x for x in dets if x.t > onset]
-            delay = after[0].t - onset if after else math.inf
-            rep.figure(f"delay {fault} {onset}", f"{fault} at {onset:g} s: delay", delay, "s", ("<=", 0.5), ".2f",
-                       note=(f"{after[0].guess}; signals {', '.join(after[0].signals)}" if after
-                             else f"none in the {seconds - onset:.1f} s after the onset") +
-                       (f"; {len(before)} before the onset" if before else ""))
-            rows.append([fault, f"{onset:g}", f"{delay:.2f}" if after else f"none in {seconds - onset:.1f} s",
-                         after[0].kind if after else "-", ", ".join(after[0].signals) if after else "-"])
-    rep.table("faults", ["fault", "onset [s]", "delay [s]", "first guess", "signals crossed"], rows,
+    rows = []
+    nominal = {}                        # from_rest -> the nominal run's window means (the same seed as the faults)
+    cases = [(None, None, False)] + [(fault, onset, False) for fault in FAULTS for onset in ONSETS]
+    cases += [(None, None, True), (FAULTS[0], REST_ONSET, True)]
+    for fault, onset, from_rest in cases:
+        length = REST_SECONDS if from_rest else seconds
+        sc, (t, U, pose, w, phi) = robot_stream(length, 13, fault, onset if onset is not None else ONSETS[0],
+                                                from_rest)
+        E, _ = innovations("mujoco", sc.plant_params, t, U, pose, w, phi)
+        dets = Detector(SIGNALS, dt=1e-3, calibration=cal, wheel_null=wheel_null(sc.plant_params)).run(t, E)
+        means = window_means(t, E, 0.1)[0]
+        name = (fault or "none (nominal)") + (", from rest" if from_rest else "")
+        if fault is None:
+            nominal[from_rest] = means
+            rep.figure(f"nominal detections{' from rest' if from_rest else ''}",
+                       f"{name} (seed 13): detections in {length:g} s", len(dets), "", None, ".0f")
+            rows.append([name, "-", f"{len(dets)} in {length:g} s", "-", "-", "-"])
+            continue
+        # the fault's own effect: the window means against the nominal run's of the same seed (the same noise),
+        # over the windows of the 0.5 s after the onset, in nominal standard deviations
+        j0 = int(round(onset / 0.1))
+        effect = float(np.nanmax(np.abs(means[j0:j0 + 5] - nominal[from_rest][j0:j0 + 5]) / cal.sd))
+        before = [x for x in dets if x.t <= onset]
+        after = [x for x in dets if x.t > onset]
+        delay = after[0].t - onset if after else math.inf
+        rep.figure(f"delay {name} {onset}", f"{name} at {onset:g} s: delay", delay, "s", ("<=", 0.5), ".2f",
+                   note=(f"{after[0].guess}; signals {', '.join(after[0].signals)}" if after
+                         else f"none in the {length - onset:.1f} s after the onset") +
+                   f"; its effect in 0.5 s: {effect:.2g} sd" + (f"; {len(before)} before the onset" if before else ""))
+        rows.append([name, f"{onset:g}", f"{delay:.2f}" if after else f"none in {length - onset:.1f} s",
+                     after[0].kind if after else "-", ", ".join(after[0].signals) if after else "-", f"{effect:.2g}"])
+    rep.table("faults", ["fault", "onset [s]", "delay [s]", "first guess", "signals crossed",
+                         "largest effect in 0.5 s [sd]"], rows,
               "Detection of each fault (twin as robot and as twin)")
 
 
@@ -217,7 +244,7 @@ def hour_stream(hour_s: float, seed0: int, minute_s: float = 60.0):
     for lo in range(0, n, 10):
         scs = [robot_scenario("ideal", minute_s, seed0 + i) for i in range(lo, min(n, lo + 10))]
         for i, res in zip(range(lo, n), simulate_batch(scs)):
-            t, U, pose, w = stream(res, i * minute_s)
+            t, U, pose, w, _ = stream(res, i * minute_s)
             parts.append((t[:-1], U[:-1], pose[:-1], w[:-1]))
     t, U, pose, w = (np.concatenate(c) for c in zip(*parts))
     return robot_scenario("ideal", minute_s, seed0).plant_params, Log(t, U, w=w, pose=pose)

@@ -5,7 +5,8 @@ Two parts, each for a batch of parameter sets (run ``b`` on ``params[b]``; one `
 * :class:`Tracker`, the twin in step: every ``segment_s`` seconds (and after a gap in the stream) the plant
   restarts from the measured state and is then driven, open loop, by the received voltages, as
   :func:`mecanum_twin.logs.replay.predict` does a log offline (its pieces, grid and initial state): fed the
-  rows of a log one by one it gives replay's poses and velocities for the same pieces, bit for bit (the
+  rows of a log one by one (without wheel angles: replay restarts the twin's wheels at phase 0, see below) it
+  gives replay's poses and velocities for the same pieces, bit for bit (the
   twin's wheel speeds too; the ideal plant's are eq. (4) of its pose and velocity, evaluated per sample here
   and over the whole log by replay: equal to the last bits of the matrix product). Its prediction at
   each received sample, against what was measured there, is the innovation the detector tests
@@ -22,6 +23,9 @@ What each assumes:
   twin at the wrong velocity;
 * the restart holds the newest sample of each signal received so far (replay, offline, may take the nearest
   sample after the row too: live, there is none yet);
+* the twin's wheels restart at the newest measured wheel angles where the stream has them (``phi``), so its
+  rollers meet the floor in the robot's phase (the encoders' zero read as the model's roller phase 0); without
+  them at phase 0, as replay restarts them; its rollers restart at rest;
 * no external disturbance and no payload change unless given (a robot's stream carries neither); the
   plant's parameters are the calibrated ones given (``--params``), constant;
 * a sample's voltages act from its time to the next sample's (the log format's zero-order hold);
@@ -46,15 +50,17 @@ from mecanum_twin.blocks import make_controller, make_observer
 from mecanum_twin.blocks.sensing import SensorSpec
 from mecanum_twin.model import disturbances as dist
 from mecanum_twin.model.kinematics import E_pinv_T, robot_to_world, wheel_speeds
-from mecanum_twin.model.params import Params
+from mecanum_twin.model.params import E_matrix, Params
 from mecanum_twin.model.references import Reference
 from mecanum_twin.plants import PLANTS, make_plant
 from mecanum_twin.plants.mujoco.options import MUJOCO_MAX_STEP
 from mecanum_twin.sim.loop import ClosedLoop
 from mecanum_twin.sim.scenario import Scenario
 
+SIGNALS = ("x", "y", "theta", "w1", "w2", "w3", "w4")    # the innovation's signals, in Step.innovation's order
 SEGMENT_S = 1.0      # s: the tracker's restart period (--segment)
 HORIZON_S = 1.0      # s: how far ahead the horizon prediction runs (--horizon)
+SAMPLE_S = 0.01      # s: the prediction's sample period (the cone a viewer draws)
 GAP_S = 0.5          # s: a longer pause in the stream restarts the tracker (the log format's gap threshold)
 
 
@@ -75,11 +81,25 @@ def default_step(plant: str, sample_period: float) -> float:
     return h
 
 
+def _multiple(name: str, value: float, period: float, what: str) -> int:
+    """``value / period`` as a whole number >= 1, or a ValueError naming ``name``."""
+    n = round(value / period)
+    if n < 1 or abs(n * period - value) > 1e-9 * value:
+        raise ValueError(f"{name} {value!r}; allowed: a whole number (>= 1) of {what} {period:g} s")
+    return int(n)
+
+
 def measured_velocity(p: Params, theta, w) -> np.ndarray:
     """The velocity (world frame) the measured wheel speeds ``w`` (..., 4) give at heading ``theta``: the no-slip
     inverse of eq. (4), ``q_v = R(theta) E^+ w`` (eq. (3)'s kinematics; :func:`~mecanum_twin.model.kinematics.
     E_pinv_T`), (..., 3)."""
     return robot_to_world(theta, np.asarray(w, float) @ E_pinv_T(p))
+
+
+def wheel_null(p: Params) -> np.ndarray:
+    """The unit wheel-speed direction (4,) that no rigid motion of the chassis makes: the null space of eq. (4)'s
+    ``E^T`` (``E^T n = 0``; for the paper's ``E``, ``(-1, -1, 1, 1) / 2`` up to sign), by ``numpy.linalg.svd``."""
+    return np.linalg.svd(E_matrix(p).T)[2][-1]
 
 
 def _plant_state(pl, ps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -107,16 +127,29 @@ class Step:
     restarted: bool
     piece: int
 
+    def innovation(self, pose=None, w=None, run: int = 0) -> np.ndarray:
+        """Measured minus predicted for run ``run``, (7,) in :data:`SIGNALS`' order: ``x``, ``y``, ``theta`` (the
+        heading's difference wrapped into [-pi, pi)), ``w1``..``w4``; NaN where ``pose`` or ``w`` (the sample's
+        measurements, NaN or None where not sampled) has none."""
+        out = np.full(7, np.nan)
+        if pose is not None:
+            out[:3] = np.asarray(pose, float) - self.pose[run]
+            out[2] = (out[2] + math.pi) % (2.0 * math.pi) - math.pi
+        if w is not None:
+            out[3:] = np.asarray(w, float) - self.w[run]
+        return out
+
 
 class Tracker:
-    """The twin in step (module doc): ``update(t, U, pose, w)`` per received sample, in time order, gives the
-    twin's :class:`Step` at ``t``. ``U`` (4,) [V] is held from ``t`` to the next sample; ``pose`` (3,) and ``w``
-    (4,) are the measurements at ``t`` (NaN, or None, where not sampled in this row).
+    """The twin in step (module doc): ``update(t, U, pose, w, phi)`` per received sample, in time order, gives the
+    twin's :class:`Step` at ``t``. ``U`` (4,) [V] is held from ``t`` to the next sample; ``pose`` (3,), ``w``
+    (4,) and the wheel angles ``phi`` (4,) [rad] are the measurements at ``t`` (NaN, or None, where not sampled
+    in this row). Without ``phi`` it is replay's prediction of the same pieces.
 
     ``plant``: ``"ideal"`` | ``"mujoco"``; ``params``: one ``Params`` or a list (a batch: one plant, B runs);
     ``step``: the plant's step [s] (the stream's time is rounded onto its grid within each piece, as replay
     does; default :func:`default_step` of the first two samples' interval); ``plant_options``: the plant's
-    ``OPTIONS``; ``disturbance``: a ``delta(t)`` of piece-local time (default none)."""
+    ``OPTIONS``; ``gap_s``: a longer pause between samples restarts the pieces' clock (replay's segments)."""
 
     def __init__(self, plant: str = "ideal", params: Params | list[Params] | None = None, *,
                  segment_s: float = SEGMENT_S, step: float | None = None, plant_options: dict | None = None,
@@ -131,8 +164,11 @@ class Tracker:
         self.plant = None
         self.pose = np.array([0.0, 0.0, math.pi / 2])     # the newest measured values (replay's defaults)
         self.w = np.zeros(4)
+        self.phi = None                                    # the newest wheel angles, where the stream has them
         self.pieces = 0
         self._t0 = self._t_last = None      # the piece's first sample time, the previous sample's
+        self._origin, self._k = None, 0     # the first sample after the stream's start or a pause; the piece's
+                                            # index counted from there (replay cuts every segment_s from it)
         self._n_last = 0                    # the previous sample's grid point in its piece
         self._U = None                      # the voltages held since the previous sample (B, 4)
         self._pending = None                # the first sample, waiting for the second to fix the step
@@ -144,22 +180,28 @@ class Tracker:
         B = len(self.params)
         q0 = np.tile(self.pose, (B, 1))
         qv0 = np.stack([measured_velocity(p, self.pose[2], self.w) for p in self.params])
-        self.plant.reset(q0, qv0)
+        if self.phi is not None and self.kind == "mujoco":      # the rollers' phases: the robot's wheel angles
+            self.plant.reset(q0, qv0, wheel_angles=np.tile(self.phi, (B, 1)))
+        else:
+            self.plant.reset(q0, qv0)
         self._t0, self._n_last = t, 0
         self.pieces += 1
 
-    def _measured(self, pose, w) -> None:
+    def _measured(self, pose, w, phi=None) -> None:
         if pose is not None:
             pose = np.asarray(pose, float)
             self.pose = np.where(np.isfinite(pose), pose, self.pose)
         if w is not None:
             w = np.asarray(w, float)
             self.w = np.where(np.isfinite(w), w, self.w)
+        if phi is not None and np.isfinite(phi).all():
+            self.phi = np.array(phi, float)
 
-    def update(self, t: float, U, pose=None, w=None) -> Step:
+    def update(self, t: float, U, pose=None, w=None, phi=None) -> Step:
         """The twin at the sample ``t`` (module doc): restarted from the measured state where a new piece
-        starts (every ``segment_s`` s from the piece's first sample, or after a pause longer than ``gap_s``),
-        else stepped from the previous sample by its held voltages."""
+        starts (at the first sample of each ``segment_s`` s counted from the first sample after the stream's
+        start or a pause longer than ``gap_s``: replay's cuts), else stepped from the previous sample by its
+        held voltages."""
         t = float(t)
         if self._t_last is not None and not t > self._t_last:
             raise ValueError(f"sample time {t!r} after {self._t_last!r}; allowed: strictly increasing times")
@@ -167,7 +209,7 @@ class Tracker:
             if self.h is None:                              # the step follows from the first interval
                 if self._t_last is None:
                     self._t_last = t
-                    self._measured(pose, w)
+                    self._measured(pose, w, phi)
                     self._pending = (t, np.asarray(U, float))
                     return self._first_step(t)
                 self.h = default_step(self.kind, t - self._t_last)
@@ -176,11 +218,15 @@ class Tracker:
                 t_first, U_first = self._pending
                 self._pending = None
                 self._restart(t_first)
+                self._origin, self._k = t_first, 0
                 self._U = np.tile(U_first, (len(self.params), 1))
-        gap = self._t_last is not None and t - self._t_last > self.gap_s
-        new_piece = (self._t0 is None or gap
-                     or math.floor((t - self._t0) / self.segment_s + 1e-9) != 0)
-        self._measured(pose, w)
+        if self._origin is None or (self._t_last is not None and t - self._t_last > self.gap_s):
+            self._origin, self._k, new_piece = t, 0, True
+        else:
+            k = math.floor((t - self._origin) / self.segment_s + 1e-9)
+            new_piece = self._t0 is None or k != self._k
+            self._k = k
+        self._measured(pose, w, phi)
         if new_piece:
             self._restart(t)
             restarted = True
@@ -215,7 +261,7 @@ class Tracker:
 class Forecast:
     """A prediction ahead from time ``t0``: ``t`` (K,) [s] the times (stream time, from ``t0``), ``pose`` (B, K,
     3), ``q_v`` (B, K, 3), ``w`` (B, K, 4) per run; ``mode`` ``"open loop"`` | ``"closed loop"``; ``wall_s``
-    the time it took to compute."""
+    the time it took to compute, ``cpu_s`` the process's CPU time meanwhile."""
 
     t0: float
     t: np.ndarray
@@ -224,6 +270,7 @@ class Forecast:
     w: np.ndarray
     mode: str
     wall_s: float
+    cpu_s: float = 0.0
 
 
 class ShiftedReference(Reference):
@@ -273,28 +320,26 @@ class _FromState(ClosedLoop):
 class Horizon:
     """The prediction ahead (module doc): ``predict(t, pose, w, U)`` gives a :class:`Forecast` over
     ``horizon_s`` seconds from the measured state at ``t`` (``pose`` (3,), ``w`` (4,)), for each run of the
-    batch ``params``. ``scenario``: the :class:`~mecanum_twin.sim.scenario.Scenario` the robot runs (closed loop;
-    its control period is the grid); without it, open loop with ``U`` (4,) held, on a grid of ``step`` s
-    (default: 1 ms, or the scenario's physics step). The plant is built on the first call and reset on each."""
+    batch ``params``, every ``sample_s`` seconds. ``scenario``: the :class:`~mecanum_twin.sim.scenario.Scenario`
+    the robot runs (closed loop, stepped at its control period); without it, open loop with ``U`` (4,) held.
+    ``step``: the plant's step (default: 1 ms open loop, the scenario's physics step closed loop). The plant is
+    built on the first call and reset on each."""
 
     def __init__(self, plant: str = "ideal", params: Params | list[Params] | None = None, *,
                  horizon_s: float = HORIZON_S, scenario: Scenario | None = None, step: float | None = None,
-                 plant_options: dict | None = None):
+                 sample_s: float = SAMPLE_S, plant_options: dict | None = None):
         if plant not in PLANTS:
             raise ValueError(f"plant {plant!r}; allowed: {', '.join(PLANTS)}")
         self.kind, self.params, self.scenario = plant, _batch(Params() if params is None else params), scenario
         if scenario is not None:
             T = scenario.control_period
-            n = round(horizon_s / T)
-            if n < 1 or abs(n * T - horizon_s) > 1e-9 * horizon_s:
-                raise ValueError(f"horizon_s {horizon_s!r}; allowed: a whole number (>= 1) of the scenario's "
-                                 f"control period {T:g} s")
             h = step if step is not None else (scenario.integration_step or (T if plant == "ideal" else
                                                                              min(MUJOCO_MAX_STEP, T)))
         else:
-            h = 1e-3 if step is None else float(step)
-        self.horizon_s, self.h = float(horizon_s), float(h)
-        self.n = int(round(self.horizon_s / (self.h if scenario is None else scenario.control_period)))
+            h = T = 1e-3 if step is None else float(step)
+        self.every = _multiple("sample_s", sample_s, T, "the grid's period")
+        self.n = _multiple("horizon_s", horizon_s, sample_s, "sample_s") * self.every    # grid steps
+        self.horizon_s, self.sample_s, self.h, self.T = float(horizon_s), float(sample_s), float(h), float(T)
         self.options = dict(plant_options or {}) if plant_options is not None else (
             dict(scenario.plant_options) if scenario is not None and scenario.plant == plant else {})
         self.plant = None
@@ -305,7 +350,7 @@ class Horizon:
         return "open loop" if self.scenario is None else "closed loop"
 
     def predict(self, t: float, pose, w, U=None) -> Forecast:
-        wall0 = time.perf_counter()
+        wall0, cpu0 = time.perf_counter(), time.process_time()
         pose = np.asarray(pose, float)
         q0 = np.tile(pose, (len(self.params), 1))
         qv0 = np.stack([measured_velocity(p, pose[2], w) for p in self.params])
@@ -314,17 +359,18 @@ class Horizon:
                 raise ValueError("the open-loop prediction needs the voltages U to hold")
             out = self._open_loop(q0, qv0, np.asarray(U, float))
         else:
-            out = self._closed_loop(float(t), q0, qv0)
-        times = float(t) + np.arange(out[0].shape[1]) * (self.h if self.scenario is None
-                                                          else self.scenario.control_period)
-        return Forecast(float(t), times, *out, mode=self.mode, wall_s=time.perf_counter() - wall0)
+            out = tuple(a[:, ::self.every] for a in self._closed_loop(float(t), q0, qv0))
+        times = float(t) + np.arange(out[0].shape[1]) * self.sample_s
+        return Forecast(float(t), times, *out, mode=self.mode, wall_s=time.perf_counter() - wall0,
+                        cpu_s=time.process_time() - cpu0)
 
     def _open_loop(self, q0, qv0, U):
-        """The held voltages over ``n`` steps of ``h``: pose, velocity, wheel speeds at each grid point."""
+        """The held voltages, one plant step call per ``sample_s`` (the plant cuts it into its own steps):
+        pose, velocity, wheel speeds at each sample."""
         if self.plant is None:
             self.plant = make_plant(self.kind, self.params, dist.NoDisturbance(), integration_step=self.h,
                                     **self.options)
-        pl, B, n = self.plant, len(self.params), self.n
+        pl, B, n = self.plant, len(self.params), self.n // self.every
         pose, q_v = np.empty((B, n + 1, 3)), np.empty((B, n + 1, 3))
         w = np.empty((B, n + 1, 4)) if self.kind == "mujoco" else None
         UB = np.ascontiguousarray(np.tile(U, (B, 1)))
@@ -336,7 +382,7 @@ class Horizon:
             if w is not None:
                 w[:, k] = info.wheel_speed
             if k < n:
-                pl.step(UB, k * self.h, self.h)
+                pl.step(UB, k * self.sample_s, self.sample_s)
         if w is None:               # the ideal plant: eq. (4) of its pose and velocity
             w = np.stack([wheel_speeds(p, pose[b, :, 2], q_v[b]) for b, p in enumerate(self.params)])
         return pose, q_v, w
@@ -346,7 +392,7 @@ class Horizon:
         sc = self.scenario
         events = [dataclasses.replace(ev, time=ev.time - t) for ev in sc.events if t < ev.time <= t + self.horizon_s]
         return [dataclasses.replace(sc, plant=self.kind, plant_params=p, q0=q0[b], q_v0=qv0[b],
-                                    duration=self.n * sc.control_period, reference=ShiftedReference(sc.reference, t),
+                                    duration=self.n * self.T, reference=ShiftedReference(sc.reference, t),
                                     disturbance=shifted_disturbance(sc.disturbance, t), events=events,
                                     sensing=SensorSpec(), integration_step=self.h, plant_options=self.options)
                 for b, p in enumerate(self.params)]
@@ -389,5 +435,5 @@ class Horizon:
             self.plant.close()
 
 
-__all__ = ["SEGMENT_S", "HORIZON_S", "Tracker", "Step", "Horizon", "Forecast", "ShiftedReference",
-           "shifted_disturbance", "measured_velocity", "default_step"]
+__all__ = ["SIGNALS", "SEGMENT_S", "HORIZON_S", "SAMPLE_S", "Tracker", "Step", "Horizon", "Forecast",
+           "ShiftedReference", "shifted_disturbance", "measured_velocity", "wheel_null", "default_step"]

@@ -29,12 +29,11 @@ from mecanum_twin.io.files import atomic_write
 from mecanum_twin.io.logfile import POSE_OFFSETS, LogError, write_log
 from mecanum_twin.live import keys
 from mecanum_twin.live.detect import FALSE_ALARMS_PER_HOUR, WINDOW_S, Detector, calibrate
-from mecanum_twin.live.predict import HORIZON_S, SEGMENT_S, Horizon, Tracker
+from mecanum_twin.live.predict import HORIZON_S, SEGMENT_S, SIGNALS, Horizon, Tracker, wheel_null
 
 TICK_S = 0.05          # the session drains its source this often
 LAG_S = 0.05           # a row is taken once the newest voltage sample is this far past it
 MARGIN_S = 0.25        # the rows of a tick are built from the samples of this much before the last row taken
-SIGNALS = ("x", "y", "theta", "w1", "w2", "w3", "w4")
 PATH_TOPIC = "/twin/predicted_path"
 
 
@@ -69,6 +68,7 @@ class Stats:
     age_ns: list = field(default_factory=list)         # arrival - source time (rmw_zenoh's attachment)
     offset_ns: list = field(default_factory=list)      # arrival - header.stamp
     predict_s: list = field(default_factory=list)
+    predict_cpu_s: list = field(default_factory=list)
     horizon_err: list = field(default_factory=list)    # |predicted - measured| position a horizon ahead [m]
     skipped_rows: int = 0                              # rows too close to the one before for the tracker's step
 
@@ -83,8 +83,10 @@ class Session:
         self.stats = Stats()
         self.tracker = Tracker(opts.plant, opts.params, segment_s=opts.segment_s)
         self.horizon = Horizon(opts.plant, opts.params, horizon_s=opts.horizon_s, scenario=opts.scenario)
+        self.null = wheel_null(self.tracker.params[0])
         self.detector = None if opts.noise is None else Detector(
-            SIGNALS, noise=opts.noise, window_s=opts.window_s, false_alarms_per_hour=opts.false_alarms_per_hour)
+            SIGNALS, noise=opts.noise, window_s=opts.window_s, false_alarms_per_hour=opts.false_alarms_per_hour,
+            wheel_null=self.null)
         self.calibration, self.cal_rows, self.cal_error = None, ([], []), None
         self.t0_us = self.done_us = None
         self.detections, self.pending, self.forecasts = [], [], 0
@@ -146,23 +148,23 @@ class Session:
         take = np.flatnonzero((t_us > (self.done_us if self.done_us is not None else -1)) & (t_us <= last_u))
         pose = log.pose if log.pose is not None else np.full((len(t_us), 3), np.nan)
         w = log.w if log.w is not None else np.full((len(t_us), 4), np.nan)
+        phi = log.phi if log.phi is not None else np.full((len(t_us), 4), np.nan)
         for k in take:
-            self.row(int(t_us[k]), log.U[k], pose[k], w[k])
+            self.row(int(t_us[k]), log.U[k], pose[k], w[k], phi[k])
 
     # ------------------------------------------------------------------ one row
-    def row(self, t_us: int, U, pose, w) -> None:
+    def row(self, t_us: int, U, pose, w, phi=None) -> None:
         if self.t0_us is None:
             self.t0_us = t_us
         self.done_us = t_us
         t = (t_us - self.t0_us) / 1e6
         try:
-            step = self.tracker.update(t, U, pose, w)
+            step = self.tracker.update(t, U, pose, w, phi)
         except ValueError:
             self.stats.skipped_rows += 1
             return
         self.rows += 1
-        e = np.concatenate([pose - step.pose[0], w - step.w[0]])
-        e[2] = math.remainder(e[2], 2 * math.pi)    # headings unwrapped apart (each tick's rows) differ by turns
+        e = step.innovation(pose, w)     # theta wrapped: headings unwrapped apart (each tick's rows) differ by turns
         if step.restarted:
             self.predict(t, U)
         self.score(t, pose)
@@ -174,6 +176,7 @@ class Session:
         fc = self.horizon.predict(t, self.tracker.pose, self.tracker.w, U)
         self.forecasts += 1
         self.stats.predict_s.append(fc.wall_s)
+        self.stats.predict_cpu_s.append(fc.cpu_s)
         self.pending.append((fc.t[-1], fc.pose[0, -1, :2].copy()))
         if self.view is not None:
             self.view.forecast(t, fc.pose)
@@ -207,7 +210,7 @@ class Session:
                 warn(f"live: the detector is off: {exc}")
                 return
             self.detector = Detector(SIGNALS, window_s=self.o.window_s, calibration=self.calibration,
-                                     false_alarms_per_hour=self.o.false_alarms_per_hour)
+                                     false_alarms_per_hour=self.o.false_alarms_per_hour, wheel_null=self.null)
         windows = self.detector.windows
         for det in self.detector.update(t, e):
             self.detections.append(det)
@@ -232,7 +235,7 @@ class Session:
                 sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id="odom")
         g = "geometry_msgs/msg/"
         poses = []
-        for t, (x, y, th) in zip(fc.t[::10], fc.pose[0, ::10]):
+        for t, (x, y, th) in zip(fc.t, fc.pose[0]):
             yaw = th - self.offset
             poses.append(ts[g + "PoseStamped"](header=header(t), pose=ts[g + "Pose"](
                 position=ts[g + "Point"](x=float(x), y=float(y), z=0.0),
@@ -283,6 +286,7 @@ class Session:
             "prediction": {"plant": self.o.plant, "mode": self.horizon.mode, "segment_s": self.o.segment_s,
                            "horizon_s": self.o.horizon_s, "forecasts": self.forecasts,
                            "compute_ms": _pct(np.array(self.stats.predict_s) * 1e3),
+                           "compute_cpu_ms": _pct(np.array(self.stats.predict_cpu_s) * 1e3),
                            "position_error_at_horizon_m": _pct(self.stats.horizon_err, (50, 95))},
             "detector": {
                 "false_alarms_per_hour": self.o.false_alarms_per_hour,
