@@ -10,13 +10,15 @@ Per way: the samples sent and decoded, those lost (sent but never decoded, and t
 latencies: receive-and-decode (from the sample's arrival in Zenoh's callback to its decoded message) and
 source-to-decoded (from the sample's time on the robot's clock, which runs on this machine's wall clock, to its
 decoded message: the transport, the robot's own lateness and the decode together). Targets: no sample lost;
-receive-and-decode p99 <= 5 ms.
+receive-and-decode p99 <= 5 ms. The figures and the table go into docs/live.md between ``<!-- live_latency -->``
+and ``<!-- /live_latency -->``.
 """
 from __future__ import annotations
 
 import contextlib
 import io
 import json
+import re
 import socket
 import tempfile
 import threading
@@ -32,6 +34,8 @@ from mecanum_twin.live.robot import publish, robot_log
 from mecanum_twin.live.source import Feed, Store, ZenohSource, expected_types
 from mecanum_twin.logs.bag import read_topic_map
 
+ROOT = Path(__file__).resolve().parents[2]
+BLOCK = "live_latency"
 TARGET_P99_MS = 5.0
 QUICK = {"seconds": 4.0}
 MAP = """[voltage]
@@ -104,7 +108,28 @@ def session(log, tmap, ep, work: Path) -> dict:
             "late": sent["late_rows"], "predict": doc["prediction"]["compute_ms"]}
 
 
-def run(rep, seconds: float = 20.0, scenario: str = "circle_nominal") -> int:
+def docs_block(rep) -> list[str]:
+    out = [f"Made by `{rep.command}` ({rep.settings}):", ""]
+    out += [f"* {f.label}: {f.text()}" + (f" (target {f.target_text()})" if f.target_text() else "")
+            for f in rep.figures.values()]
+    for t in rep.tables.values():
+        out += ["", *t.markdown(), "", t.title]
+    return out
+
+
+def write_block(path: Path, body: list[str]) -> bool:
+    """``path``'s lines between the block's markers replaced by ``body``; False where the markers are absent."""
+    start, end = f"<!-- {BLOCK} -->", f"<!-- /{BLOCK} -->"
+    text = path.read_text() if path.exists() else ""
+    if start not in text or end not in text:
+        return False
+    path.write_text(re.sub(re.escape(start) + ".*?" + re.escape(end), lambda _: "\n".join([start, *body, end]), text,
+                           count=1, flags=re.S))
+    return True
+
+
+def run(rep, seconds: float = 20.0, scenario: str = "circle_nominal", docs: str = str(ROOT / "docs" / "live.md")) -> int:
+    """``seconds``: the stream's length; ``docs``: the file whose block is rewritten (``""``: none)."""
     with tempfile.TemporaryDirectory(prefix="live_latency-") as tmp:
         work = Path(tmp)
         (work / "map.toml").write_text(MAP)
@@ -131,4 +156,7 @@ def run(rep, seconds: float = 20.0, scenario: str = "circle_nominal") -> int:
                   "decode: arrival in Zenoh's callback to the decoded message; source-to-decoded: the sample's time "
                   "on the robot's clock to the decoded message; late rows: rows the robot published more than "
                   "10 ms after their time")
+    if docs:
+        rep.line(f"{docs}: block {BLOCK} " + ("rewritten" if write_block(Path(docs), docs_block(rep)) else
+                                              "markers not found: left alone"))
     return 0

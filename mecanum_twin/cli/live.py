@@ -147,14 +147,18 @@ def _cmd_live(args) -> int:
     else:
         params = read_params_file(args.params)[1] if args.params else Params()
     out = make_out_dir(Path(args.out))
+    if args.rrd:
+        from mecanum_twin.io.files import check_writable
+        try:
+            Path(args.rrd).resolve().parent.mkdir(parents=True, exist_ok=True)
+            check_writable(Path(args.rrd))
+        except OSError as exc:
+            raise UsageError(f"--rrd {args.rrd}: cannot write: {exc.strerror or exc}") from None
     opts = Options(plant=args.plant, params=params, scenario=scenario, segment_s=args.segment,
                    horizon_s=args.horizon, false_alarms_per_hour=args.false_alarms, calibrate_s=args.calibrate,
                    noise=_noise(args.noise), timeout_s=args.timeout, wait_s=args.wait, duration_s=args.duration,
                    domain=args.domain)
     view = None
-    if args.rrd or args.spawn:
-        from mecanum_twin.live.view import LiveView
-        view = LiveView(args.rrd, args.spawn)
     decoder = Decoder(expected_types(tmap, _types(args.types)))
     feed, zs, source = Feed(), None, None
     _sigint_to_keyboard_interrupt()
@@ -167,6 +171,9 @@ def _cmd_live(args) -> int:
             source = ZenohSource(zs, decoder, feed, args.domain)
             done, schemes = None, source.schemes
         store = Store(decoder.expected)
+        if args.rrd or args.spawn:
+            from mecanum_twin.live.view import LiveView
+            view = LiveView(args.rrd, args.spawn)
         session = Session(tmap, str(args.topics), decoder, feed, store, opts, name=args.bag or args.connect,
                           zsession=zs, view=view, source_done=done, schemes=schemes)
         print(f"live: receiving {', '.join(decoder.expected)} from {args.bag or args.connect}; Ctrl-C ends the "
