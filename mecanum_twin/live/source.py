@@ -8,7 +8,8 @@ map format for bags and live streams).
 
 Both put every decoded sample on a :class:`Feed`, a bounded queue the session drains; a full queue drops the
 sample and counts it (``lost``), and the session reports it when it happens and in ``live.json``: never silent.
-:class:`Store` keeps every drained sample for the session log and the newest one per topic for the estimator.
+:class:`Store` keeps every drained sample for the session log; the twin in step reads the rows it gives, each
+signal's newest value held (:class:`~mecanum_twin.live.predict.Tracker`).
 """
 from __future__ import annotations
 
@@ -165,19 +166,17 @@ class BagSource:
 
 
 class Store:
-    """Every drained sample by topic, in arrival order (the session log), and the newest per topic."""
+    """Every drained sample by topic, in arrival order (the session log)."""
 
     def __init__(self, topics):
         self.msgs: dict[str, list] = {t: [] for t in topics}
         self.types: dict[str, str] = {}
-        self.latest: dict[str, Sample] = {}
         self.count = 0
 
     def add(self, samples: list[Sample]) -> None:
         for s in samples:
             self.msgs[s.topic].append((s.record_ns, s.msg))
             self.types.setdefault(s.topic, s.msgtype)
-            self.latest[s.topic] = s
         self.count += len(samples)
 
     def complete(self) -> bool:
