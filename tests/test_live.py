@@ -77,7 +77,7 @@ def logs(work):
             "slip": robot_log("circle_nominal", over, work / "slip.toml")[0]}
 
 
-def robot_thread(log, work, endpoint, *, scheme="bridge", rate=4.0, extra=None, stop=None):
+def robot_thread(log, work, endpoint, *, scheme="bridge", rate=8.0, extra=None, stop=None):
     """The fake robot publishing ``log`` on ``endpoint`` from a thread; ``extra(session)`` publishes more first;
     ``stop`` (an Event) set ends it early."""
     session = transport.open_session(listen=endpoint)

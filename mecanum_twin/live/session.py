@@ -1,9 +1,9 @@
 """``mecanum-twin live``: one session beside a robot (docs/live.md).
 
 The source's samples are drained every :data:`TICK_S` into the :class:`~mecanum_twin.live.source.Store`; the
-rows a log of them gives (:meth:`Store.log`, the rows ``log convert`` gives) are taken in time order once the
-newest voltage sample is :data:`LAG_S` past them (outputs arriving a little after the voltages of their time
-still join their row). Each row drives the twin in step (:class:`~mecanum_twin.live.predict.Tracker`, restarted
+rows a log of them gives (:meth:`Store.log`, the rows ``log convert`` gives) are taken in time order once every
+output (pose, wheel speeds) has a sample at or after them, or the newest voltage sample is :data:`LAG_S` past
+them (an output that stopped), so outputs arriving after the voltages of their time still join their row. Each row drives the twin in step (:class:`~mecanum_twin.live.predict.Tracker`, restarted
 every segment); at each restart the prediction ahead (:class:`~mecanum_twin.live.predict.Horizon`) is computed,
 shown, published back (``nav_msgs/Path``) and, a horizon later, scored against the measured pose; the innovations
 (measured minus the tracker's, per signal) go to the detector (:class:`~mecanum_twin.live.detect.Detector`),
@@ -32,7 +32,7 @@ from mecanum_twin.live.detect import FALSE_ALARMS_PER_HOUR, WINDOW_S, Detector, 
 from mecanum_twin.live.predict import HORIZON_S, SEGMENT_S, SIGNALS, Horizon, Tracker, wheel_null
 
 TICK_S = 0.05          # the session drains its source this often
-LAG_S = 0.05           # a row is taken once the newest voltage sample is this far past it
+LAG_S = 0.5            # a row waits for the outputs of its time at most until the voltages are this far past it
 MARGIN_S = 0.25        # the rows of a tick are built from the samples of this much before the last row taken
 PATH_TOPIC = "/twin/predicted_path"
 
@@ -144,7 +144,11 @@ class Session:
             return
         off_us = round(log.metadata["t_offset"] * 1e6)
         t_us = off_us + np.rint(log.t * 1e6).astype(np.int64)
-        last_u = t_us[-1] - (0 if final else int(LAG_S * 1e6))
+        last_u = t_us[-1]
+        if not final:     # every output's newest sample at or after the row, or the voltages LAG_S past it
+            newest = [t_us[np.flatnonzero(np.isfinite(a[:, 0]))[-1]] for a in (log.pose, log.w)
+                      if a is not None and np.isfinite(a[:, 0]).any()]
+            last_u = max(min([last_u, *newest]), last_u - int(LAG_S * 1e6))
         take = np.flatnonzero((t_us > (self.done_us if self.done_us is not None else -1)) & (t_us <= last_u))
         pose = log.pose if log.pose is not None else np.full((len(t_us), 3), np.nan)
         w = log.w if log.w is not None else np.full((len(t_us), 4), np.nan)
