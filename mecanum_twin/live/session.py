@@ -129,10 +129,10 @@ class Session:
         samples = self.feed.drain()
         for s in samples:
             self.stats.decode_ns.append(s.decode_ns)
-            if s.record_ns != s.arrived_ns:
+            if s.sourced:
                 self.stats.age_ns.append(s.arrived_ns - s.record_ns)
             header = getattr(s.msg, "header", None)
-            if header is not None:
+            if header is not None and s.live:
                 self.stats.offset_ns.append(s.arrived_ns - (header.stamp.sec * 1_000_000_000 + header.stamp.nanosec))
         self.store.add(samples)
         if not samples and not final or not self.store.complete():

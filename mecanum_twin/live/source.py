@@ -36,6 +36,8 @@ class Sample:
     msg: object
     arrived_ns: int      # time.time_ns() when it arrived here
     decode_ns: int       # perf_counter_ns spent from its arrival to the decoded message
+    live: bool = True    # received over the transport (False: played from a bag, arrival times are the player's)
+    sourced: bool = False    # record_ns is the publisher's source timestamp (rmw_zenoh's attachment)
 
 
 def expected_types(tmap: dict, given: dict[str, str] | None = None) -> dict[str, tuple[str, ...]]:
@@ -85,11 +87,12 @@ class Feed:
         return out
 
 
-def _decoded(decoder: Decoder, feed: Feed, topic: str, msgtype, raw: bytes, record_ns, arrived_ns, t0) -> None:
+def _decoded(decoder: Decoder, feed: Feed, topic: str, msgtype, raw: bytes, record_ns, arrived_ns, t0,
+             live: bool = True) -> None:
     got = decoder.decode(topic, msgtype, raw)
     feed.offer(None if got is None else
                Sample(topic, got[0], arrived_ns if record_ns is None else record_ns, got[1], arrived_ns,
-                      time.perf_counter_ns() - t0))
+                      time.perf_counter_ns() - t0, live, live and record_ns is not None))
 
 
 class ZenohSource:
@@ -155,7 +158,7 @@ class BagSource:
                 if wait > 0:
                     time.sleep(wait)
                 _decoded(self.decoder, self.feed, con.topic, con.msgtype, bytes(raw), t, time.time_ns(),
-                         time.perf_counter_ns())
+                         time.perf_counter_ns(), live=False)
         finally:
             self.reader.close()
             self.done.set()
