@@ -188,6 +188,15 @@ def test_fake_robot_to_live_detects_a_slipping_wheel(work, logs, scheme, tmp_pat
     log = read_log(tmp_path / "slip" / "session.csv")
     assert len(log.t) == len(logs["slip"].t)
     assert np.allclose(log.U, logs["slip"].U, rtol=0, atol=1e-12)
+    # the rows taken as they arrived are the session log's rows: fed to a session at once, the same detections
+    from mecanum_twin.live.session import Options, Session
+
+    offline = Session(read_topic_map(work / "map.toml"), "map", None, None, None, Options(publish=False), name="x")
+    t_ns = np.rint(log.t * 1e9).astype(np.int64)       # the stream's time is from its first row
+    for k in range(len(log.t)):
+        offline.row(int(t_ns[k]), log.U[k], log.pose[k], log.w[k], log.phi[k])
+    got = json.loads((tmp_path / "slip" / "live.json").read_text())["detections"]
+    assert [(d.t, d.signals) for d in offline.detections] == [(d["t"], tuple(d["signals"])) for d in got]
 
 
 def test_wrong_type_and_malformed_payloads_are_counted_not_fatal(work, logs, tmp_path):

@@ -88,7 +88,7 @@ class Session:
             SIGNALS, noise=opts.noise, window_s=opts.window_s, false_alarms_per_hour=opts.false_alarms_per_hour,
             wheel_null=self.null)
         self.calibration, self.cal_rows, self.cal_error = None, ([], []), None
-        self.t0_us = self.done_us = None
+        self.t0_ns = self.done_ns = None
         self.detections, self.pending, self.forecasts = [], [], 0
         self.rows = 0
         self.ended, self.lost_told, self.publisher = None, 0, None
@@ -118,8 +118,8 @@ class Session:
             warn(f"live: the robot stopped publishing ({self.o.timeout_s:g} s without a sample); ending the "
                  "session, its files are written")
             self.ended = "robot stopped publishing"
-        elif self.o.duration_s is not None and self.t0_us is not None and self.done_us is not None and \
-                (self.done_us - self.t0_us) / 1e6 >= self.o.duration_s:
+        elif self.o.duration_s is not None and self.t0_ns is not None and \
+                (self.done_ns - self.t0_ns) / 1e9 >= self.o.duration_s:
             self.ended = "duration"
         if self.feed.lost > self.lost_told:
             warn(f"live: the session fell behind: {self.feed.lost} sample(s) lost so far (the queue was full)")
@@ -137,31 +137,31 @@ class Session:
         self.store.add(samples)
         if not samples and not final or not self.store.complete():
             return
-        since = None if self.done_us is None else self.done_us * 1000 - int(MARGIN_S * 1e9)
+        since = None if self.done_ns is None else self.done_ns - int(MARGIN_S * 1e9)
         try:
-            log = self.store.log(self.name, self.map_src, self.tmap, since)
+            log, start_ns = self.store.log(self.name, self.map_src, self.tmap, since, with_start=True)
         except LogError:
             return
-        off_us = round(log.metadata["t_offset"] * 1e6)
-        t_us = off_us + np.rint(log.t * 1e6).astype(np.int64)
-        last_u = t_us[-1]
+        t_ns = start_ns + np.rint(log.t * 1e9).astype(np.int64)    # exact: t_offset is a float of 1e9 s
+        last_u = t_ns[-1]
         if not final:     # every output's newest sample at or after the row, or the voltages LAG_S past it
-            newest = [t_us[np.flatnonzero(np.isfinite(a[:, 0]))[-1]] for a in (log.pose, log.w)
+            newest = [t_ns[np.flatnonzero(np.isfinite(a[:, 0]))[-1]] for a in (log.pose, log.w)
                       if a is not None and np.isfinite(a[:, 0]).any()]
-            last_u = max(min([last_u, *newest]), last_u - int(LAG_S * 1e6))
-        take = np.flatnonzero((t_us > (self.done_us if self.done_us is not None else -1)) & (t_us <= last_u))
-        pose = log.pose if log.pose is not None else np.full((len(t_us), 3), np.nan)
-        w = log.w if log.w is not None else np.full((len(t_us), 4), np.nan)
-        phi = log.phi if log.phi is not None else np.full((len(t_us), 4), np.nan)
+            last_u = max(min([last_u, *newest]), last_u - int(LAG_S * 1e9))
+        take = np.flatnonzero((t_ns > (self.done_ns if self.done_ns is not None else -1)) & (t_ns <= last_u))
+        pose = log.pose if log.pose is not None else np.full((len(t_ns), 3), np.nan)
+        w = log.w if log.w is not None else np.full((len(t_ns), 4), np.nan)
+        phi = log.phi if log.phi is not None else np.full((len(t_ns), 4), np.nan)
         for k in take:
-            self.row(int(t_us[k]), log.U[k], pose[k], w[k], phi[k])
+            self.row(int(t_ns[k]), log.U[k], pose[k], w[k], phi[k])
 
     # ------------------------------------------------------------------ one row
-    def row(self, t_us: int, U, pose, w, phi=None) -> None:
-        if self.t0_us is None:
-            self.t0_us = t_us
-        self.done_us = t_us
-        t = (t_us - self.t0_us) / 1e6
+    def row(self, t_ns: int, U, pose, w, phi=None) -> None:
+        """One row at ``t_ns`` (its record time, ns): the stream's time is from the first row."""
+        if self.t0_ns is None:
+            self.t0_ns = t_ns
+        self.done_ns = t_ns
+        t = (t_ns - self.t0_ns) / 1e9
         try:
             step = self.tracker.update(t, U, pose, w, phi)
         except ValueError:
@@ -234,7 +234,7 @@ class Session:
             self.publisher = self.zsession.declare_publisher(self.path_key)
 
         def header(t):
-            ns = self.t0_us * 1000 + int(round(t * 1e9))
+            ns = self.t0_ns + int(round(t * 1e9))
             return ts["std_msgs/msg/Header"](stamp=ts["builtin_interfaces/msg/Time"](
                 sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id="odom")
         g = "geometry_msgs/msg/"
@@ -286,7 +286,7 @@ class Session:
             "typestore_warm_s": d.warm_s,
             "rows": self.rows,
             "rows_skipped": self.stats.skipped_rows,
-            "stream_s": None if self.t0_us is None else (self.done_us - self.t0_us) / 1e6,
+            "stream_s": None if self.t0_ns is None else (self.done_ns - self.t0_ns) / 1e9,
             "prediction": {"plant": self.o.plant, "mode": self.horizon.mode, "segment_s": self.o.segment_s,
                            "horizon_s": self.o.horizon_s, "forecasts": self.forecasts,
                            "compute_ms": _pct(np.array(self.stats.predict_s) * 1e3),

@@ -186,14 +186,19 @@ class Store:
         """Whether every topic has a message (a log can be built)."""
         return all(self.msgs.values())
 
-    def log(self, name: str, map_src: str, tmap: dict, since_ns: int | None = None):
+    def log(self, name: str, map_src: str, tmap: dict, since_ns: int | None = None, with_start: bool = False):
         """The rows of the samples so far (those recorded at or after ``since_ns``) through the map: a
-        :class:`~mecanum_twin.io.logfile.Log`, or a one-line :class:`LogError`."""
+        :class:`~mecanum_twin.io.logfile.Log`, or a one-line :class:`LogError`. ``with_start``: also the record
+        time [ns] of its first row, exactly (the log's ``t_offset`` is a float of about 1e9 s: 0.2 us apart), the
+        first moment every voltage signal has a value (:func:`mecanum_twin.logs.bag.bag_to_log`'s time base)."""
         msgs = self.msgs if since_ns is None else {t: _since(rows, since_ns) for t, rows in self.msgs.items()}
         empty = [t for t, rows in msgs.items() if not rows]
         if empty:
             raise LogError(f"{name}: topic {empty[0]!r} has no messages")
-        return messages_to_log(name, map_src, tmap, self.types, msgs)
+        log = messages_to_log(name, map_src, tmap, self.types, msgs)
+        if not with_start:
+            return log
+        return log, max(min(r[0] for r in msgs[spec["topic"]]) for spec in tmap["voltage"].values())
 
 
 def _since(rows: list, since_ns: int) -> list:
