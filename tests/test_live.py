@@ -96,7 +96,7 @@ def robot_thread(log, work, endpoint, *, scheme="bridge", rate=8.0, extra=None, 
     return th, session, out
 
 
-def live(work, endpoint, out, *more, capsys=None):
+def live(work, endpoint, out, *more):
     rc = main(["live", "--connect", endpoint, "--topics", str(work / "map.toml"), "--out", str(out),
                "--timeout", "1", "--wait", "20", *more])
     return rc, json.loads((out / "live.json").read_text())
@@ -226,13 +226,14 @@ def test_a_robot_that_stops_publishing_ends_the_session_with_its_files(work, log
     short = logs["nominal"]
     th, zs, sent = robot_thread(short, work, ep, rate=8.0)
     t0 = time.monotonic()
-    rc, doc = live(work, ep, tmp_path / "s")
+    rc, doc = live(work, ep, tmp_path / "s", "--rrd", str(tmp_path / "s" / "live.rrd"))
     th.join(10)
     zs.close()
     err = capsys.readouterr().err
     assert rc == 0 and doc["ended"] == "robot stopped publishing" and doc["complete"]
     assert [line for line in err.splitlines() if "stopped publishing" in line] and time.monotonic() - t0 < 30
     assert len(read_log(tmp_path / "s" / "session.csv").t) == len(short.t)
+    assert (tmp_path / "s" / "live.rrd").stat().st_size > 10_000       # the view, written whole
 
 
 def _cli(*args):
