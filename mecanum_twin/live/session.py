@@ -91,7 +91,7 @@ class Session:
         self.t0_ns = self.done_ns = None
         self.detections, self.pending, self.forecasts = [], [], 0
         self.rows = 0
-        self.ended, self.lost_told, self.publisher = None, 0, None
+        self.ended, self.lost_told, self.publisher, self.row_problem = None, 0, None, None
         self.offset = POSE_OFFSETS[tmap["pose"].get("convention", "x_axis")] if "pose" in tmap else 0.0
 
     # ------------------------------------------------------------------ the loop
@@ -140,8 +140,12 @@ class Session:
         since = None if self.done_ns is None else self.done_ns - int(MARGIN_S * 1e9)
         try:
             log, start_ns = self.store.log(self.name, self.map_src, self.tmap, since, with_start=True)
-        except LogError:
+        except LogError as exc:          # said once per problem: the twin waits, the samples are kept
+            if str(exc) != self.row_problem:
+                self.row_problem = str(exc)
+                warn(f"live: the twin is waiting: {exc}")
             return
+        self.row_problem = None
         t_ns = start_ns + np.rint(log.t * 1e9).astype(np.int64)    # exact: t_offset is a float of 1e9 s
         last_u = t_ns[-1]
         if not final:     # every output's newest sample at or after the row, or the voltages LAG_S past it
