@@ -162,6 +162,9 @@ def _cmd_live(args) -> int:
     decoder = Decoder(expected_types(tmap, _types(args.types)))
     feed, zs, source = Feed(), None, None
     _sigint_to_keyboard_interrupt()
+    store = Store(decoder.expected)
+    session = Session(tmap, str(args.topics), decoder, feed, store, opts, name=args.bag or args.connect)
+    session.warm_s = session.warm()
     try:
         if args.bag:
             source = BagSource(args.bag, decoder, feed, rate=args.rate)
@@ -170,12 +173,10 @@ def _cmd_live(args) -> int:
             zs = open_session(connect=args.connect)
             source = ZenohSource(zs, decoder, feed, args.domain)
             done, schemes = None, source.schemes
-        store = Store(decoder.expected)
         if args.rrd or args.spawn:
             from mecanum_twin.live.view import LiveView
             view = LiveView(args.rrd, args.spawn)
-        session = Session(tmap, str(args.topics), decoder, feed, store, opts, name=args.bag or args.connect,
-                          zsession=zs, view=view, source_done=done, schemes=schemes)
+        session.attach(zsession=zs, view=view, source_done=done, schemes=schemes)
         print(f"live: receiving {', '.join(decoder.expected)} from {args.bag or args.connect}; Ctrl-C ends the "
               "session", flush=True)
         ended = session.run()

@@ -78,8 +78,7 @@ class Session:
                  zsession=None, view=None, source_done=None, schemes=None):
         self.tmap, self.map_src, self.name = tmap, map_src, name
         self.decoder, self.feed, self.store, self.o = decoder, feed, store, opts
-        self.zsession, self.view, self.source_done = zsession, view, source_done
-        self.schemes = {} if schemes is None else schemes    # topic -> the key schemes it arrived in
+        self.attach(zsession=zsession, view=view, source_done=source_done, schemes=schemes)
         self.stats = Stats()
         self.tracker = Tracker(opts.plant, opts.params, segment_s=opts.segment_s)
         self.horizon = Horizon(opts.plant, opts.params, horizon_s=opts.horizon_s, scenario=opts.scenario)
@@ -92,7 +91,26 @@ class Session:
         self.detections, self.pending, self.forecasts = [], [], 0
         self.rows = 0
         self.ended, self.lost_told, self.publisher, self.row_problem = None, 0, None, None
+        self.warm_s = None
         self.offset = POSE_OFFSETS[tmap["pose"].get("convention", "x_axis")] if "pose" in tmap else 0.0
+
+    def attach(self, *, zsession=None, view=None, source_done=None, schemes=None) -> None:
+        """The source's session, the view, the source's end and its key schemes, once the source is open."""
+        self.zsession, self.view, self.source_done = zsession, view, source_done
+        self.schemes = {} if schemes is None else schemes    # topic -> the key schemes it arrived in
+
+    def warm(self) -> float:
+        """Build the twin's plants and load their kernels now, on a throwaway tracker and one prediction from
+        rest: the first rows and the first prediction must not hold up the source's thread (the loads keep
+        Python's lock). Returns the seconds it took."""
+        t0 = time.perf_counter()
+        pose, w, U = np.array([0.0, 0.0, math.pi / 2]), np.zeros(4), np.zeros(4)
+        tracker = Tracker(self.o.plant, self.o.params, segment_s=self.o.segment_s)
+        for k in range(3):
+            tracker.update(k * 1e-3, U, pose, w)
+        tracker.close()
+        self.horizon.predict(0.0, pose, w, U)
+        return time.perf_counter() - t0
 
     # ------------------------------------------------------------------ the loop
     def run(self) -> str:
@@ -288,6 +306,7 @@ class Session:
             },
             "clock_offset_ms": _pct(np.array(self.stats.offset_ns) / 1e6, (5, 50, 95)),
             "typestore_warm_s": d.warm_s,
+            "twin_warm_s": self.warm_s,
             "rows": self.rows,
             "rows_skipped": self.stats.skipped_rows,
             "stream_s": None if self.t0_ns is None else (self.done_ns - self.t0_ns) / 1e9,
