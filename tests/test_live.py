@@ -175,7 +175,7 @@ def test_fake_robot_to_live_detects_a_slipping_wheel(work, logs, scheme, tmp_pat
     for name in ("nominal", "slip"):
         ep = free_endpoint()
         th, zs, sent = robot_thread(logs[name], work, ep, scheme=scheme)
-        rc, doc = live(work, ep, tmp_path / name)
+        rc, doc = live(work, ep, tmp_path / name, "--rrd", str(tmp_path / f"{name}.rrd"))   # the view too
         th.join(10)
         zs.close()
         assert rc == 0 and doc["ended"] == "robot stopped publishing"
