@@ -15,8 +15,10 @@ INSTALL = "pip install 'mecanum-twin[live]'"
 
 
 def require_zenoh():
-    """The ``zenoh`` module, or a :class:`UsageError` saying what to install."""
+    """The ``zenoh`` module (rosbags, which decodes the payloads, checked too), or a :class:`UsageError` saying
+    what to install."""
     try:
+        import rosbags  # noqa: F401
         import zenoh
     except ImportError:
         raise UsageError(f"live: the live twin needs Eclipse Zenoh and rosbags: {INSTALL}") from None
