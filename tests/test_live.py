@@ -24,28 +24,10 @@ from mecanum_twin.io.logfile import read_log  # noqa: E402
 from mecanum_twin.live import keys, transport  # noqa: E402
 from mecanum_twin.live.decode import Decoder, attachment, source_time  # noqa: E402
 from mecanum_twin.live.faults import FaultError, read_faults  # noqa: E402
-from mecanum_twin.live.robot import Layout, Messages, publish, robot_log  # noqa: E402
+from mecanum_twin.live.robot import EXAMPLE_MAP, Layout, Messages, publish, robot_log  # noqa: E402
 from mecanum_twin.logs.bag import convert_bag, read_topic_map  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-MAP = """
-[voltage]
-U1 = {topic = "/wheel_voltages", field = "data", index = 0}
-U2 = {topic = "/wheel_voltages", field = "data", index = 1}
-U3 = {topic = "/wheel_voltages", field = "data", index = 2}
-U4 = {topic = "/wheel_voltages", field = "data", index = 3}
-
-[joints]
-topic = "/joint_states"
-wheels = {wheel_fl = 1, wheel_fr = 2, wheel_rl = 3, wheel_rr = 4}
-signs = {wheel_fr = -1}
-stamp = "header"
-
-[pose]
-topic = "/mocap/pose"
-convention = "x_axis"
-stamp = "header"
-"""
 ONSET = 6.0          # s: the fault's time, after the session's 5 s of calibration
 SLIP = f"""[[fault]]
 kind = "slip"
@@ -64,7 +46,7 @@ def free_endpoint() -> str:
 @pytest.fixture(scope="module")
 def work(tmp_path_factory):
     d = tmp_path_factory.mktemp("live")
-    (d / "map.toml").write_text(MAP)
+    (d / "map.toml").write_text(EXAMPLE_MAP)
     (d / "slip.toml").write_text(SLIP)
     return d
 
@@ -112,6 +94,12 @@ def test_key_schemes_parse_both_ways():
     # a Jazzy hash instead of Humble's placeholder: the same topic and type
     assert keys.parse_key("0/cmd/std_msgs::msg::dds_::Float64MultiArray_/RIHS01_abc")[1:] == \
         ("/cmd", "std_msgs/msg/Float64MultiArray")
+
+
+def test_the_docs_topic_map_is_the_example_map():
+    text = (ROOT / "docs" / "live.md").read_text()
+    block = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    assert block == EXAMPLE_MAP
 
 
 def test_attachment_round_trip_and_refusal():

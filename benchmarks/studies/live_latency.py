@@ -30,7 +30,7 @@ import numpy as np
 from mecanum_twin.cli.main import main
 from mecanum_twin.live import transport
 from mecanum_twin.live.decode import Decoder
-from mecanum_twin.live.robot import publish, robot_log
+from mecanum_twin.live.robot import EXAMPLE_MAP, publish, robot_log
 from mecanum_twin.live.source import Feed, Store, ZenohSource, expected_types
 from mecanum_twin.logs.bag import read_topic_map
 
@@ -38,20 +38,6 @@ ROOT = Path(__file__).resolve().parents[2]
 BLOCK = "live_latency"
 TARGET_P99_MS = 5.0
 QUICK = {"seconds": 4.0}
-MAP = """[voltage]
-U1 = {topic = "/wheel_voltages", field = "data", index = 0}
-U2 = {topic = "/wheel_voltages", field = "data", index = 1}
-U3 = {topic = "/wheel_voltages", field = "data", index = 2}
-U4 = {topic = "/wheel_voltages", field = "data", index = 3}
-[joints]
-topic = "/joint_states"
-wheels = {wheel_fl = 1, wheel_fr = 2, wheel_rl = 3, wheel_rr = 4}
-stamp = "header"
-[pose]
-topic = "/mocap/pose"
-convention = "x_axis"
-stamp = "header"
-"""
 
 
 def _endpoint() -> str:
@@ -132,7 +118,7 @@ def run(rep, seconds: float = 20.0, scenario: str = "circle_nominal", docs: str 
     """``seconds``: the stream's length; ``docs``: the file whose block is rewritten (``""``: none)."""
     with tempfile.TemporaryDirectory(prefix="live_latency-") as tmp:
         work = Path(tmp)
-        (work / "map.toml").write_text(MAP)
+        (work / "map.toml").write_text(EXAMPLE_MAP)
         tmap = read_topic_map(work / "map.toml")
         log, _ = robot_log(scenario, [f"duration={seconds:g}"])
         rep.setting(f"{scenario}, {seconds:g} s in real time: 1 kHz voltages + 500 Hz joints + 100 Hz pose "

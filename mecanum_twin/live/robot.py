@@ -35,6 +35,25 @@ from mecanum_twin.sim.scenario import load_scenario, physics_step
 from mecanum_twin.sim.simulate import simulate
 
 JOINT_RATE_HZ = 500.0
+# a topic map of a robot that publishes its four motor voltages as one array, its wheel joints and a motion-capture
+# pose (docs/live.md, "The topic map"): what the tests and the benchmarks stream
+EXAMPLE_MAP = """[voltage]
+U1 = {topic = "/wheel_voltages", field = "data", index = 0}
+U2 = {topic = "/wheel_voltages", field = "data", index = 1}
+U3 = {topic = "/wheel_voltages", field = "data", index = 2}
+U4 = {topic = "/wheel_voltages", field = "data", index = 3}
+
+[joints]
+topic = "/joint_states"
+wheels = {wheel_fl = 1, wheel_fr = 2, wheel_rl = 3, wheel_rr = 4}
+signs = {wheel_fr = -1}
+stamp = "header"
+
+[pose]
+topic = "/mocap/pose"
+convention = "x_axis"
+stamp = "header"
+"""
 # a real robot's sensors, the [sensing] the fake robot runs with (before the user's --set): a motion-capture pose
 # at 100 Hz with 1 mm and 0.1 degree of noise, 4096-count wheel encoders with tachometer speeds 0.05 rad/s noisy
 ROBOT_SENSING = ("sensing.sample_period=0.01", "sensing.noise_std=[0.001, 0.001, 0.0017]",
