@@ -18,6 +18,7 @@ FLOORS = (
     ("plants",),
     ("sim",),
     ("logs", "recording", "robot"),
+    ("live",),
     ("studies",),
     ("cli",),
     ("__init__",),

@@ -426,6 +426,8 @@ COMMANDS = {
     "robot": ("mecanum_twin.cli.robot", "add_parser", "a four-Mecanum base's URDF as [params] and a topic-map skeleton"),
     "odometry": ("mecanum_twin.cli.odometry", "add_parser", "calibrate the odometry from the wheels' encoders and a "
                  "pose (no voltage needed), checked on a held-out log"),
+    "live": ("mecanum_twin.cli.live", "add_parser", "the twin beside a running robot over Zenoh: kept in step, "
+             "predicting ahead, detecting when the robot leaves it (and live fake-robot)"),
 }
 
 
