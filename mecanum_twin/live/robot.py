@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mecanum_twin.io.logfile import POSE_OFFSETS, REQUIRED, Log, LogError
+from mecanum_twin.io.logfile import INPUTS, POSE_OFFSETS, Log, LogError
 from mecanum_twin.live import keys
 from mecanum_twin.live.decode import Decoder, attachment
 from mecanum_twin.live.faults import FaultedPlant, read_faults, slipped_encoders
@@ -89,8 +89,10 @@ class Layout:
     def of(cls, tmap: dict, src: str) -> "Layout":
         if "current" in tmap:
             raise LogError(f"{src}: current: the fake robot publishes no currents; allowed: a map without [current]")
+        if "voltage" not in tmap:
+            raise LogError(f"{src}: the fake robot publishes its motor voltages; allowed: a map with [voltage]")
         topics: dict[str, list] = {}
-        for j, k in enumerate(REQUIRED[1:]):
+        for j, k in enumerate(INPUTS["U"]):
             spec = tmap["voltage"][k]
             if "battery" in spec or spec["field"] != "data":
                 raise LogError(f"{src}: voltage.{k}: the fake robot publishes voltages as field data of "
