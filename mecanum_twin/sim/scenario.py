@@ -21,7 +21,8 @@ from mecanum_twin.model.params import PARAM_NAMES, PARAM_OPTIONS, Params, params
 from mecanum_twin.plants import PLANT_OPTIONS, PLANTS
 from mecanum_twin.plants.mujoco.options import MUJOCO_MAX_STEP
 from mecanum_twin.model.references import REFERENCES
-from mecanum_twin.blocks.methods import METHODS  # noqa: F401  (the presets; re-exported: scenario.METHODS is their old home)
+from mecanum_twin.blocks.methods import METHODS as PRESET_METHODS
+from mecanum_twin.blocks.methods import PAPER_METHODS
 from mecanum_twin.blocks.sensing import SENSING_OPTIONS, SensorSpec
 from mecanum_twin.io.tomlfile import (InputError, Option, check_choice, check_declared, check_option, check_table, fail,
     read_toml)
@@ -57,6 +58,7 @@ class Scenario:
     U_max: float | None
     sensing: SensorSpec
     raw: dict = field(repr=False, default_factory=dict)
+    drive: str = "voltage"    # [drive] kind: "voltage" (the paper's) or "speed" (the motor drivers' speed loops)
 
 
 def physics_step(sc: Scenario) -> float:
@@ -70,6 +72,10 @@ def _physics_step(plant: str, T: float, h: float | None) -> float:
         return h
     return T if plant == "ideal" else min(MUJOCO_MAX_STEP, T)
 
+
+# the paper's presets (voltage drives), by name: the old home of the methods' table, which the studies' "all
+# methods" and the tests read; a scenario's ``method`` is any preset (PRESET_METHODS: also kinematic)
+METHODS: dict[str, tuple[str, str]] = {name: PRESET_METHODS[name] for name in PAPER_METHODS}
 
 # ------------------------------------------------------------------ declarations
 # The most control steps (duration / control_period) a run may have. The loop allocates per control step the
@@ -86,7 +92,7 @@ TOP_OPTIONS: dict[str, Option] = {
     "name": Option("name", None, "names the run and its output directory (default: the file name)"),
     "description": Option("string", None, "free text, copied into metrics.json"),
     "plant": Option("choice", "ideal", "the ideal model of eq. (2), or the MuJoCo twin", choices=PLANTS),
-    "method": Option("choice", "rstsm-hgo", "controller + observer preset", choices=tuple(METHODS)),
+    "method": Option("choice", "rstsm-hgo", "controller + observer preset", choices=tuple(PRESET_METHODS)),
     "duration": Option("number", 40.0, "simulated time; a whole number (>= 1) of control periods", lo=0.0,
                        lo_open=True, unit="s"),
     "control_period": Option("number", 0.001, "period T of the loop", lo=0.0, hi=1.0, lo_open=True, unit="s"),
@@ -104,8 +110,14 @@ SUPPLY_OPTIONS: dict[str, Option] = {
     "U_max": Option("number", None, "each motor voltage is clipped to [-U_max, U_max] (default: unlimited)",
                     lo=0.0, lo_open=True, unit="V"),
 }
+DRIVES = ("voltage", "speed")
+DRIVE_OPTIONS: dict[str, Option] = {
+    "kind": Option("choice", "voltage", "what the controller commands: the motor voltages (the paper's loop), or "
+                   "wheel speeds that the robot's motor drivers track (a twist-level method: kinematic)",
+                   choices=DRIVES),
+}
 _TABLES = {"trajectory", "disturbance", "events", "initial", "params", "plant_params", "plant_options",
-           "controller", "observer", "supply", "sensing"}
+           "controller", "observer", "supply", "sensing", "drive"}
 _TOP = set(TOP_OPTIONS) | _TABLES
 
 
@@ -242,6 +254,36 @@ def _plant(src, raw, plant, T, h) -> dict:
     return checked[plant]
 
 
+def _whole(big: float, small: float) -> bool:
+    """Whether ``big / small`` is a whole number >= 1 (to 1e-9)."""
+    ratio = big / small
+    return ratio > 1 - 1e-9 and abs(ratio - round(ratio)) <= 1e-9 * ratio
+
+
+def _drive(src, raw, controller: str, plant: str, plant_params: Params, T: float, h: float) -> str:
+    """``[drive] kind``, checked against the controller (a twist needs a speed drive, a force a voltage drive)
+    and, for a speed drive, the driver period against the loop's and the plant's steps."""
+    drive = check_declared(ScenarioError, src, "drive", raw.get("drive", {}), DRIVE_OPTIONS, "[drive]")
+    kind = drive.get("kind", DRIVE_OPTIONS["kind"].default)
+    needs = CONTROLLERS[controller].DRIVE
+    if needs != kind:
+        allowed = ", ".join(n for n, c in CONTROLLERS.items() if c.DRIVE == kind)
+        raise _err(src, "drive.kind", f"{kind!r} cannot run controller {controller!r} (it commands a "
+                                      f"{'body twist' if needs == 'speed' else 'force, eq. (23)'}); allowed on a "
+                                      f"{kind} drive: {allowed}" + (" (method kinematic)" if kind == "speed" else
+                                      "; for kinematic set drive.kind = \"speed\""))
+    if kind == "speed":
+        hd = plant_params.drive_period
+        if not _whole(T, hd):
+            raise _err(src, "params.drive_period", f"{hd:g} s does not divide control_period {T:g} s; allowed: "
+                                                   f"control_period / drive_period a whole number >= 1")
+        if plant == "mujoco" and not _whole(hd, h):
+            raise _err(src, "params.drive_period", f"{hd:g} s is not a whole multiple of the MuJoCo plant's physics "
+                                                   f"step {h:g} s; allowed: drive_period / physics step a whole "
+                                                   f"number >= 1")
+    return kind
+
+
 def _initial(src, raw, reference):
     init = check_declared(ScenarioError, src, "initial", raw.get("initial", {}), INITIAL_OPTIONS, "[initial]")
     if "pose" in init and "offset" in init:
@@ -266,10 +308,11 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
     params = parse_params(src, "params", raw.get("params", {}), Params())
     plant_params = parse_params(src, "plant_params", raw.get("plant_params", {}), params)
 
-    c_kind, o_kind = METHODS[method]
+    c_kind, o_kind = PRESET_METHODS[method]
     controller, c_opts = _kind(src, "controller", raw.get("controller", {}), CONTROLLERS, c_kind)
     observer, o_opts = _kind(src, "observer", raw.get("observer", {}), OBSERVERS, o_kind)
     plant_options = _plant(src, raw, plant, T, h)
+    drive = _drive(src, raw, controller, plant, plant_params, T, _physics_step(plant, T, h))
 
     reference = _reference(src, raw.get("trajectory", {"kind": "circle"}))
     disturbance = parse_disturbance(src, raw.get("disturbance", {"kind": "sinusoidal"}))
@@ -286,7 +329,8 @@ def build_scenario(raw: dict, source: str = "<scenario>") -> Scenario:
                     controller_options=c_opts, observer=observer, observer_options=o_opts, params=params,
                     plant_params=plant_params, plant_options=plant_options, reference=reference,
                     disturbance=disturbance, events=events, q0=q0, q_v0=q_v0, duration=duration,
-                    control_period=T, integration_step=h, seed=seed, U_max=U_max, sensing=sensing, raw=raw)
+                    control_period=T, integration_step=h, seed=seed, U_max=U_max, sensing=sensing, raw=raw,
+                    drive=drive)
 
 
 def parse_value(text: str):
@@ -375,5 +419,5 @@ def scenario_dict(sc: Scenario) -> dict:
         "duration": sc.duration, "control_period": sc.control_period, "integration_step": sc.integration_step,
         "seed": sc.seed, "U_max": sc.U_max, "q0": sc.q0.tolist(), "q_v0": sc.q_v0.tolist(),
         "params": params_dict(sc.params), "plant_params": params_dict(sc.plant_params),
-        "raw": sc.raw,
+        "raw": sc.raw, **({"drive": sc.drive} if sc.drive != "voltage" else {}),
     }
