@@ -79,10 +79,11 @@ def _cmd_excite(args) -> int:
 # ------------------------------------------------------------------ replay
 def add_replay_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("replay",
-                              description="Drive the plant with a log's voltages, open loop (no controller, no "
-                              "observer), from the logged initial state, and compare the prediction with the log "
-                              "(docs/logs.md, 'Replay'). LOG: a CSV log, a run directory (run --out DIR) or, "
-                              "with --topics, a ROS 2 bag.")
+                              description="Drive the plant with a log's voltages, or its wheel-speed or twist "
+                              "commands through the motor drivers, open loop (no controller, no observer), from "
+                              "the logged initial state, and compare the prediction with the log (docs/logs.md, "
+                              "'Replay'). LOG: a CSV log, a run directory (run --out DIR) or, with --topics, a ROS "
+                              "2 bag.")
     p.add_argument("log", metavar="LOG", help="the CSV log (or a run directory, or a bag with --topics)")
     p.add_argument("--plant", type=choice_arg(("ideal", "mujoco", "both")), default="both",
                    help="ideal, mujoco or both (default both)")
@@ -94,6 +95,10 @@ def add_replay_parser(subparsers) -> argparse.ArgumentParser:
                    help="plant_params.NAME=VALUE or plant_options.PLANT.NAME=VALUE (repeatable)")
     p.add_argument("--segment", type=seconds_arg, metavar="SECONDS", default=None,
                    help="restart from the logged state every SECONDS (multiple shooting; gaps always split)")
+    p.add_argument("--inputs", type=choice_arg(("voltage", "command")), default=None,
+                   help="what drives the plant: voltage (the logged U1..U4) or command (the logged w_cmd1..w_cmd4, "
+                        "else the twist vx_cmd, vy_cmd, wz_cmd through eq. (4)'s E, through the motor drivers at "
+                        "plant_params.drive_period); default: the voltages where the log has them, else its commands")
     p.add_argument("--topics", metavar="MAP.toml", default=None, help="LOG is a ROS 2 bag read through this topic map")
     p.add_argument("--out", default="replay", metavar="DIR", help="output directory (default ./replay)")
     p.add_argument("--rrd", metavar="FILE", default=None, help="also write a Rerun recording")
@@ -130,11 +135,16 @@ def _cmd_replay(args) -> int:
     if args.kinematic:
         return _replay_kinematic(args)
     plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
+    from mecanum_twin.io.logfile import LogError
     from mecanum_twin.logs.param_sources import replay_settings
+    from mecanum_twin.logs.replay import replay_inputs
     from mecanum_twin.logs.setup import log_setup
 
     log = _read_any_log(args.log, args.topics)
-    log.require_voltage(str(args.log), "replay")
+    try:
+        inputs = replay_inputs(log, args.inputs)
+    except LogError as exc:
+        raise LogError(f"{args.log}: {str(exc).removeprefix('log: ')}") from None
     setup = log_setup(log)
     sources, options = replay_settings(setup, args.params, args.set, plants, str(args.log))
     if "mujoco" in plants:
@@ -149,7 +159,7 @@ def _cmd_replay(args) -> int:
             raise UsageError(f"--rrd {args.rrd}: cannot write: {exc.strerror or exc}") from None
     print(sources.line())
     done = replay_plants(log, plants, sources.params, args.segment, options, str(args.log), setup=setup,
-                         params_source=sources.to_json())
+                         params_source=sources.to_json(), inputs=inputs)
     if done is None:
         print("interrupted before any prediction: nothing written")
         return EXIT_INTERRUPTED
@@ -163,7 +173,7 @@ def _cmd_replay(args) -> int:
     first = next(iter(preds.values()))
     print(f"replayed {args.log}: {len(log.t)} rows, {len(first.pieces)} piece(s), from the logged pose with "
           f"{'the velocity of the logged wheel speeds' if first.initial_velocity == 'wheel speeds' else 'zero velocity (no wheel speeds in the log: assumed at rest)'}; "
-          f"disturbance: {first.disturbance}")
+          f"disturbance: {first.disturbance}; inputs: {report['replay']['inputs']}")
     for name, sig in ((n, report[n]) for n in preds):
         cells = ", ".join(f"{s} {v['rms_error']:.3g} ({v['rms_error_pct']:.2g} %)" if v["rms_error_pct"] is not None
                           else f"{s} {v['rms_error']:.3g}" for s, v in sig.items())

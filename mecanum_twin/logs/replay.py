@@ -27,10 +27,13 @@ from mecanum_twin.model.kinematics import wheel_speeds
 from mecanum_twin.model.params import Params
 from mecanum_twin.plants import PLANTS, make_plant
 from mecanum_twin.plants.mujoco.options import MUJOCO_MAX_STEP
-from mecanum_twin.io.logfile import Log, LogError
+from mecanum_twin.blocks.drivers import Driver
+from mecanum_twin.io.logfile import INPUT_NAMES, Log, LogError
+from mecanum_twin.logs.commands import wheel_setpoints
 from mecanum_twin.logs.setup import LogSetup, log_setup
-from mecanum_twin.sim.rollout import HeldVoltages, rollout, velocity_from_wheels
+from mecanum_twin.sim.rollout import DrivenSetpoints, HeldVoltages, rollout, velocity_from_wheels
 
+INPUTS = ("voltage", "command")      # what may drive a replay (--inputs): the logged U, or the logged commands
 SIGNALS = ("w1", "w2", "w3", "w4", "x", "y", "theta", "i1", "i2", "i3", "i4")
 
 
@@ -54,7 +57,9 @@ class Prediction:
     (N,) the piece index of each row. ``initial_velocity``: ``"wheel speeds"`` (the no-slip inverse of eq. (4)
     of the logged ``w``) or ``"rest"`` (the log has none). ``h``: the grid step [s]; ``time_shift_s``: the
     largest shift of a sample time onto it. ``interrupted``: Ctrl-C stopped it (rows after ``rows_done``
-    of each piece are NaN). ``engine_time_s``: the plant's own engine time (0 for the ideal plant)."""
+    of each piece are NaN). ``engine_time_s``: the plant's own engine time (0 for the ideal plant).
+    ``inputs``: what drove it (:data:`INPUTS`); ``U`` (P, N, 4): on ``command``, the drivers' voltages of the
+    tick at each row (None on ``voltage``: the log's own)."""
 
     plant: str
     params: tuple[Params, ...]
@@ -72,6 +77,8 @@ class Prediction:
     interrupted: bool = False
     wall_s: float = 0.0
     engine_time_s: float = 0.0
+    inputs: str = "voltage"
+    U: np.ndarray | None = None
 
     @property
     def batch_size(self) -> int:
@@ -141,6 +148,47 @@ def initial_state(log: Log, p: Params, row: int, a: int, b: int) -> tuple[np.nda
     return q, velocity_from_wheels(p, q[2], w)
 
 
+# ------------------------------------------------------------------ what drives the replay
+def replay_inputs(log: Log, asked: str | None = None) -> str:
+    """What drives a replay of ``log`` (:data:`INPUTS`): ``asked`` (``--inputs``), else the logged voltages where
+    the log holds them, else its commands. A log without the input asked for (or without any) is one line."""
+    if asked is None:
+        asked = "voltage" if log.U is not None else "command"
+    if asked not in INPUTS:
+        raise LogError(f"--inputs {asked!r}; allowed: {', '.join(INPUTS)}")
+    if asked == "voltage" and log.U is None:
+        raise LogError(f"log: has no voltages (it has {INPUT_NAMES[log.inputs]}); allowed: --inputs command for a "
+                       "log of wheel-speed or twist commands (replayed through the motor drivers), or a log with "
+                       "U1..U4")
+    if asked == "command" and log.command is None:
+        raise LogError(f"log: has no wheel-speed or twist commands (it has {INPUT_NAMES[log.inputs]}); allowed: "
+                       "--inputs voltage for a log with U1..U4, replay --kinematic for a log of wheel motion only, "
+                       "or a log with w_cmd1..w_cmd4 or vx_cmd, vy_cmd, wz_cmd")
+    return asked
+
+
+def command_grid_step(log: Log, plant: str, ps, h: float, setup: LogSetup) -> float:
+    """The grid of a command replay: the drivers' period ``drive_period`` (one per replay: the parameter sets
+    share it), each sample time rounded to its multiples and each tick's voltage held over one period, the
+    plant stepped inside it at its own step ``h`` (:func:`grid_step`). One line (exit 2) where the period
+    does not fit: not a whole multiple of the twin's physics step, or not dividing the control period the
+    log's metadata names."""
+    periods = sorted({p.drive_period for p in ps})
+    if len(periods) > 1:
+        raise LogError(f"params: drive_period {', '.join(f'{x:g}' for x in periods)} s; allowed: one drive_period "
+                       "for all parameter sets of a replay")
+    hd = periods[0]
+    whole = lambda big, small: abs(big / small - round(big / small)) <= 1e-9 * big / small and big >= small * (1 - 1e-9)  # noqa: E731
+    if plant == "mujoco" and not whole(hd, h):
+        raise LogError(f"params: drive_period {hd:g} s is not a whole multiple of the MuJoCo plant's step {h:g} s; "
+                       "allowed: drive_period / step a whole number >= 1 (--set plant_params.drive_period=...)")
+    if setup.control_period is not None and not whole(setup.control_period, hd):
+        raise LogError(f"params: drive_period {hd:g} s does not divide the log's control_period "
+                       f"{setup.control_period:g} s; allowed: control_period / drive_period a whole number >= 1 "
+                       "(--set plant_params.drive_period=...)")
+    return hd
+
+
 # ------------------------------------------------------------------ what the log's metadata asks for
 def log_params(log: Log, setup: LogSetup | None = None) -> Params:
     """The plant's parameters a twin's log names (metadata ``params``), else Table 1's."""
@@ -165,16 +213,20 @@ def motor_current(p: Params, U: np.ndarray, w: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------ the core
 def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None = None,
             segment_s: float | None = None, plant_options: dict | None = None, disturbance=None, *,
-            integration_step: float | None = None, progress=None, setup: LogSetup | None = None) -> Prediction:
+            integration_step: float | None = None, progress=None, setup: LogSetup | None = None,
+            inputs: str | None = None) -> Prediction:
     """Drive ``plant`` (``"ideal"`` | ``"mujoco"``) with the log's voltages, open loop, from the logged state
     of each piece (:func:`pieces`, :func:`initial_state`), for each of ``params`` (one ``Params`` or a list;
     default :func:`log_params`), all in one batch. ``disturbance``: a ``delta(t)`` callable (log time); default
     :func:`log_disturbance` (a twin's log's own), else none. ``plant_options``: the plant's ``OPTIONS``.
     ``setup``: the log's metadata read once (:func:`~mecanum_twin.logs.setup.log_setup`, read here when not
-    given). ``progress(k, K)`` is called now and then. Ctrl-C returns what was computed, ``interrupted`` set."""
+    given). ``inputs``: ``"voltage"`` (the logged ``U``) or ``"command"`` (the logged wheel-speed setpoints, or
+    the twist through ``E``, driven through the motor drivers: :func:`command_replay`); default
+    :func:`replay_inputs`'. ``progress(k, K)`` is called now and then. Ctrl-C returns what was computed,
+    ``interrupted`` set."""
     if plant not in PLANTS:
         raise LogError(f"plant {plant!r}; allowed: {', '.join(PLANTS)}")
-    log.require_voltage("log", "replay")
+    inputs = replay_inputs(log, inputs)
     setup = log_setup(log) if setup is None else setup
     ps = [log_params(log, setup)] if params is None else ([params] if isinstance(params, Params) else list(params))
     if plant_options is None:           # a twin's log: the options its scenario gave this plant
@@ -183,7 +235,8 @@ def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None
         raise ValueError("predict: params is an empty list")
     cut = pieces(log, segment_s)
     h = grid_step(log, plant, integration_step, setup)
-    g = _piece_grid(log, cut, h)
+    hg = h if inputs == "voltage" else command_grid_step(log, plant, ps, h, setup)
+    g = _piece_grid(log, cut, hg, inputs)
     if disturbance is None:
         disturbance = setup.disturbance
     d_name = "none" if disturbance is None else type(disturbance).__name__
@@ -198,23 +251,28 @@ def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None
     wall0 = time.perf_counter()
     pl = make_plant(plant, run_params, run_dist, integration_step=h, **(plant_options or {}))
     try:
-        ro = rollout(pl, *initial, g.grid, h, HeldVoltages(np.ascontiguousarray(log.U[held])), running=running,
+        if inputs == "voltage":
+            held_in = HeldVoltages(np.ascontiguousarray(log.U[held]))
+        else:
+            held_in = DrivenSetpoints(np.ascontiguousarray(wheel_setpoints(log)[held]), Driver(run_params))
+        ro = rollout(pl, *initial, g.grid, hg, held_in, running=running,
                      payload=None if payload is None else payload[held], carried=[p.payload_mass for p in run_params],
                      wheels=plant == "mujoco", progress=progress)
     finally:
         pl.close()
     wall = time.perf_counter() - wall0
     pose, q_v, w = _at_log_rows(g, ro, ps, len(cut), len(log.t))
+    U_rows = None if inputs == "voltage" else _rows_of(g, held_in.U, len(ps), len(cut), len(log.t))
     cur = None
     if log.i is not None:
-        cur = np.stack([motor_current(p, log.U, w[ip]) for ip, p in enumerate(ps)])
+        cur = np.stack([motor_current(p, log.U if U_rows is None else U_rows[ip], w[ip]) for ip, p in enumerate(ps)])
     piece_of = np.zeros(len(log.t), np.int64)
     for s, (a, b) in enumerate(cut):
         piece_of[a:b] = s
     return Prediction(plant=plant, params=tuple(ps), pieces=cut, piece_of=piece_of, pose=pose, q_v=q_v, w=w, i=cur,
                       initial_velocity="rest" if log.w is None else "wheel speeds", disturbance=d_name, h=h,
                       time_shift_s=g.shift, steps=ro.steps, interrupted=ro.interrupted, wall_s=wall,
-                      engine_time_s=float(getattr(pl, "engine_time_s", 0.0)))
+                      engine_time_s=float(getattr(pl, "engine_time_s", 0.0)), inputs=inputs, U=U_rows)
 
 
 @dataclass
@@ -228,7 +286,7 @@ class _Grid:
     shift: float          # the largest |sample time - its grid point| [s]
 
 
-def _piece_grid(log: Log, cut, h: float) -> _Grid:
+def _piece_grid(log: Log, cut, h: float, inputs: str = "voltage") -> _Grid:
     """Each piece's samples on its own grid (rounded to the step ``h``; two samples on one point are refused)."""
     local = [np.rint((log.t[a:b] - log.t[a]) / h).astype(np.int64) for a, b in cut]
     shift = max(float(np.max(np.abs(n * h - (log.t[a:b] - log.t[a])))) for n, (a, b) in zip(local, cut))
@@ -236,6 +294,11 @@ def _piece_grid(log: Log, cut, h: float) -> _Grid:
         bad = np.flatnonzero(np.diff(n) < 1)
         if bad.size:
             k = a + bad[0] + 1
+            if inputs == "command":
+                raise LogError(f"log: row {k}: t = {log.t[k]!r} is {log.t[k] - log.t[k - 1]:.3g} s after the row "
+                               f"before, less than half the drivers' period drive_period = {h:g} s, at which a "
+                               "command replay holds each setpoint; allowed: a drive_period (--set "
+                               "plant_params.drive_period=...) no longer than the shortest sample interval")
             raise LogError(f"log: row {k}: t = {log.t[k]!r} is {log.t[k] - log.t[k - 1]:.3g} s after the row before, "
                            f"less than half the plant's step {h:g} s; allowed: an integration_step below the "
                            "shortest sample interval")
@@ -265,6 +328,16 @@ def _initial_states(log: Log, ps, cut) -> tuple[np.ndarray, np.ndarray]:
             seg = next((sa, sb) for sa, sb in log.segments if sa <= a < sb)
             q0[ip * S + s], qv0[ip * S + s] = initial_state(log, p, a, *seg)
     return q0, qv0
+
+
+def _rows_of(g: _Grid, arr: np.ndarray, P: int, S: int, N: int) -> np.ndarray:
+    """A (J, B, m) array over the grid at the log's rows, (P, N, m) (NaN where not reached)."""
+    out = np.full((P, N, arr.shape[2]), np.nan)
+    for s in range(S):
+        js = np.flatnonzero(g.at[s] >= 0)
+        for ip in range(P):
+            out[ip, g.at[s, js]] = arr[js, ip * S + s]
+    return out
 
 
 def _at_log_rows(g: _Grid, ro, ps, S: int, N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -376,10 +449,15 @@ def compare(log: Log, preds: dict[str, Prediction]) -> dict:
         "plants": list(preds), "rows": len(log.t), "duration_s": float(log.t[-1] - log.t[0]),
         "pieces": len(any_pred.pieces), "segments": len(log.segments),
         "initial_velocity": any_pred.initial_velocity,
+        "inputs": any_pred.inputs if any_pred.inputs == "voltage" else
+                  f"command ({log.command}: {INPUT_NAMES[log.command]}"
+                  + (", mapped through eq. (4)'s E" if log.command == "twist" else "")
+                  + f", through the motor drivers every drive_period = {any_pred.params[0].drive_period:g} s)",
         "disturbance": any_pred.disturbance,
         "step_s": {n: pr.h for n, pr in preds.items()},
         "time_shift_s": {n: pr.time_shift_s for n, pr in preds.items()},
-        "currents": "i = (U - k_b r_e w) / R_a from the logged U and the predicted w (docs/equations.md, 6)"
+        "currents": ("i = (U - k_b r_e w) / R_a from the " + ("logged U" if any_pred.inputs == "voltage" else "drivers' U")
+                     + " and the predicted w (docs/equations.md, 6)")
                     if log.i is not None else None,
         "interrupted": any(pr.interrupted for pr in preds.values()),
         "wall_s": {n: pr.wall_s for n, pr in preds.items()},
@@ -388,15 +466,20 @@ def compare(log: Log, preds: dict[str, Prediction]) -> dict:
 
 
 def replay_table(log: Log, preds: dict[str, Prediction]) -> tuple[list[str], np.ndarray]:
-    """replay.csv's header and rows: ``t``, ``piece``, the logged ``U`` and signals, then each plant's
-    predicted signals as ``<plant>_<signal>``."""
+    """replay.csv's header and rows: ``t``, ``piece``, the logged ``U`` (a command replay: the setpoints
+    ``w_cmd1..4`` it held) and signals, then each plant's predicted signals as ``<plant>_<signal>`` (a command
+    replay: also its drivers' voltages ``<plant>_U1..4``)."""
     have = logged(log)
-    cols = {"t": log.t, "piece": next(iter(preds.values())).piece_of.astype(float),
-            **{f"U{j + 1}": log.U[:, j] for j in range(4)}, **have}
+    first = next(iter(preds.values()))
+    held = ({f"U{j + 1}": log.U[:, j] for j in range(4)} if first.inputs == "voltage" else
+            {f"w_cmd{j + 1}": c for j, c in enumerate(wheel_setpoints(log).T)})
+    cols = {"t": log.t, "piece": first.piece_of.astype(float), **held, **have}
     for name, pred in preds.items():
         cols.update({f"{name}_{k}": v for k, v in predicted(pred).items() if k in have or not k.startswith("i")})
+        if pred.U is not None:
+            cols.update({f"{name}_U{j + 1}": pred.U[0, :, j] for j in range(4)})
     return list(cols), np.column_stack(list(cols.values()))
 
 
-__all__ = ["Prediction", "predict", "compare", "pieces", "grid_step", "initial_state", "log_params",
+__all__ = ["INPUTS", "Prediction", "predict", "replay_inputs", "command_grid_step", "compare", "pieces", "grid_step", "initial_state", "log_params",
            "log_disturbance", "motor_current", "signal_errors", "pose_drift", "noise_level", "replay_table"]

@@ -23,17 +23,18 @@ class Replayed:
 
 
 def replay_plants(log: Log, plants, params, segment_s, options: dict, source: str, *, setup=None,
-                  params_source: dict | None = None) -> Replayed | None:
+                  params_source: dict | None = None, inputs: str | None = None) -> Replayed | None:
     """``log`` predicted on each of ``plants`` in turn (``options[plant]``: its options), compared with the log;
     ``source`` names the log in its errors and in the report; ``setup``: its metadata read once
     (:func:`~mecanum_twin.logs.setup.log_setup`); ``params_source``: where the parameters came from
-    (:meth:`~mecanum_twin.logs.param_sources.ParamSources.to_json`), kept in the report with the values. A
+    (:meth:`~mecanum_twin.logs.param_sources.ParamSources.to_json`), kept in the report with the values;
+    ``inputs``: what drives the plants (:func:`~mecanum_twin.logs.replay.replay_inputs`). A
     Ctrl-C keeps the plants done; None where it came before the first."""
     preds, interrupted = {}, False
     try:
         for name in plants:
             try:
-                pred = replay.predict(log, name, params, segment_s, options[name], setup=setup)
+                pred = replay.predict(log, name, params, segment_s, options[name], setup=setup, inputs=inputs)
             except LogError as exc:     # the log's rows and timing: named with its file
                 raise LogError(f"{source}: {str(exc).removeprefix('log: ')}") from None
             preds[name] = pred

@@ -10,11 +10,13 @@ The grid: integer points ``grid`` (J,), increasing, in units of the step ``h``; 
 point ``j`` (a run that stopped keeps its state, as ``plant.step(..., active=...)``); ``payload`` (J, B): the
 payload each run carries from point ``j`` (set on the plant where it changes).
 
-Inputs: an input kind gives the voltages each step applies. :class:`HeldVoltages` holds given voltages; a
-speed-commanded kind (wheel-speed setpoints through a motor driver) is another kind with the same two
-members: ``voltages(j, plant)``, the (B, 4) voltages of step ``j`` (it may read the plant's state), and
-``table``, the (J, B, 4) voltages of every step where they do not depend on the state (the compiled drive
-takes them at once), else None (the Python loop then asks for each step's).
+Inputs: an input kind gives the voltages each step applies. :class:`HeldVoltages` holds given voltages;
+:class:`DrivenSetpoints` holds wheel-speed setpoints that the motor drivers turn into voltages inside the
+step. A kind has ``voltages(j, plant)``, the (B, 4) voltages of step ``j`` (it may read the plant's state),
+and ``table``, the (J, B, 4) voltages of every step where they do not depend on the state (the compiled drive
+takes them at once), else None (the Python loop then asks for each step's). A kind that steps the plant
+itself (several voltages within a step) has ``start(plant)`` (after the plant's reset) and ``advance(plant,
+j, t, dt, active)`` (the step from grid point ``j``), which the Python loop calls instead of ``plant.step``.
 
 On the ideal plant the steps run in compiled calls of its own kernel (:mod:`mecanum_twin.sim.drive`): the
 same numbers, and ``MECANUM_TWIN_COMPILED=0`` keeps the Python loop.
@@ -30,6 +32,7 @@ from mecanum_twin import compiled as kernels
 from mecanum_twin.compiled import REPLAY_COMPILE_S, announce_compile
 from mecanum_twin.model.kinematics import E_pinv_T, robot_to_world
 from mecanum_twin.model.params import Params
+from mecanum_twin.plants.driven import driver_voltages
 from mecanum_twin.sim import drive as _kd
 
 STRETCH = 1000    # grid steps per compiled call at most (about 30 ms at 210 runs: Ctrl-C waits no longer)
@@ -48,6 +51,34 @@ class HeldVoltages:
 
     def voltages(self, j: int, plant) -> np.ndarray:
         return self.U[j]
+
+
+@dataclass
+class DrivenSetpoints:
+    """Wheel-speed setpoints ``W`` (J, B, 4) [rad/s], row ``j`` held from grid point ``j`` to ``j + 1``, turned
+    into voltages by ``driver`` (:class:`~mecanum_twin.blocks.drivers.Driver` of the plant's runs) at each of
+    its ticks inside the step (:func:`~mecanum_twin.plants.driven.driver_voltages`: the closed loop's own
+    ticks). ``U`` (J, B, 4): the voltages of the tick at each grid point, filled as the rollout runs (NaN
+    where not reached)."""
+
+    W: np.ndarray
+    driver: object
+    kind: ClassVar[str] = "wheel_speed"
+    table: ClassVar[None] = None
+
+    def __post_init__(self) -> None:
+        self.U = np.full(np.shape(self.W), np.nan)
+
+    def start(self, plant) -> None:
+        """The drivers reset (integrals zero, encoders read) at the plant's reset state, ``t = 0``."""
+        self.driver.reset(plant)
+
+    def advance(self, plant, j: int, t: float, dt: float, active) -> None:
+        """The step from grid point ``j``: ``dt / drive_period`` ticks, each's voltages held for one period."""
+        self.U[j] = driver_voltages(plant, self.driver, self.W[j], t, dt, active)[0]
+
+    def voltages(self, j: int, plant) -> np.ndarray:
+        raise TypeError("DrivenSetpoints steps the plant itself (advance): several voltages within a step")
 
 
 @dataclass
@@ -85,6 +116,8 @@ def rollout(plant, q0: np.ndarray, qv0: np.ndarray, grid: np.ndarray, h: float, 
     run = _Run(grid, h, np.ones((J, B), bool) if running is None else running, inputs, payload, ro)
     try:
         plant.reset(q0, qv0)
+        if hasattr(inputs, "start"):
+            inputs.start(plant)
         carried = None if carried is None else np.array(carried)
         if kernels.enabled() and _kd.accepts(plant) and inputs.table is not None and not wheels:
             run.compiled(plant, carried, progress)
@@ -113,6 +146,7 @@ class _Run:
         """The reference: per grid point, record, apply the payload, one ``pl.step`` to the next point."""
         grid, ro = self.grid, self.ro
         dts = np.diff(grid) * self.h
+        advance = getattr(self.inputs, "advance", None)
         for j in range(len(grid)):
             ro.pose[j] = pl.measure()
             info = pl.info()
@@ -122,8 +156,11 @@ class _Run:
             carried = self._payload(pl, j, carried)
             if j + 1 == len(grid):
                 break
-            pl.step(self.inputs.voltages(j, pl), float(grid[j] * self.h), float(dts[j]),
-                    active=None if self.all_running[j] else self.running[j])
+            active = None if self.all_running[j] else self.running[j]
+            if advance is not None:
+                advance(pl, j, float(grid[j] * self.h), float(dts[j]), active)
+            else:
+                pl.step(self.inputs.voltages(j, pl), float(grid[j] * self.h), float(dts[j]), active=active)
             ro.steps += 1
             if progress is not None and j % 1000 == 0:
                 progress(j, len(grid) - 1)
@@ -164,4 +201,4 @@ class _Run:
         self._payload(pl, J - 1, carried)
 
 
-__all__ = ["HeldVoltages", "Rollout", "rollout", "velocity_from_wheels", "STRETCH"]
+__all__ = ["DrivenSetpoints", "HeldVoltages", "Rollout", "rollout", "velocity_from_wheels", "STRETCH"]
