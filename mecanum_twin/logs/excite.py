@@ -25,6 +25,11 @@ or whose accelerations need more than the floor's friction at a wheel (the rolle
 volts the Table 1 motors' force at high frequency exceeds it), is refused. ``lifted``: the wheels spin in the
 air, so no bound is needed; each part is followed by a staircase of held levels (``+-A, +-A/2, +-A/4,
 +-A/10``) whose steady wheel speeds give the motors' static gain (and a dry friction's dead band).
+
+A speed-driven robot (``--drive speed``, :func:`setpoint_excitation`) is excited through its motor drivers:
+the same parts and rests, shaped the same way, as wheel-speed setpoints [rad/s] (``w_cmd``) and the body
+twist they are (``vx_cmd, vy_cmd, wz_cmd``, ``E^+ w``: what a ros2_control robot is sent), the floor bounds
+checked on the ideal model through the drivers (:func:`speed_excursion`).
 """
 from __future__ import annotations
 
@@ -55,6 +60,14 @@ MAX_SPEED = 0.2              # floor: translational speed limit [m/s]
 FRICTION = 1.0               # floor: the rollers' Coulomb coefficient (the twin's, plants/mujoco/model.py)
 AMPLITUDE_V = {"multisine": 2.0, "prbs": 1.2}   # default peak wheel voltage [V]: within the floor's traction
                                                 # for Table 1 (0.88 and 0.92 of it; docs/logs.md)
+DRIVES = ("voltage", "speed")
+SPEED_BAND_HZ = (0.5, 10.0)  # a speed program's multisine band [Hz], below the default drivers' 100 rad/s (16 Hz)
+                             # loop: its equal lines' accelerations grow with the top line, and at 20 Hz an
+                             # amplitude of 1 rad/s already needs 1.2 times the floor's grip (Table 1, ideal model)
+AMPLITUDE_RAD_S = {"multisine": 1.5, "prbs": 0.08}  # default peak wheel-speed setpoint [rad/s]: 0.76 and 0.75 of
+                                                    # the floor's traction for Table 1 (a PRBS steps its setpoint)
+TAPER_S = 0.5                # a speed part fades in and out over this long (a raised cosine): a setpoint step is a
+                             # step of the drivers' feed-forward voltage (drive_kff per rad/s), beyond the grip
 GRAVITY = 9.81
 STAIR_LEVELS = (1.0, 0.5, 0.25, 0.1, -0.1, -0.25, -0.5, -1.0)   # lifted: held levels, times the amplitude
 STAIR_HOLD_S = 0.25          # lifted: each level held this long [s] (the lifted wheel settles in ~1 ms)
@@ -183,6 +196,60 @@ def excitation(seconds: float = 60.0, amplitude=None, mode: str = "floor", kind:
     return log
 
 
+def setpoint_excitation(seconds: float = 60.0, amplitude=None, kind: str = "multisine", dt: float = 0.001,
+                        seed: int = 0, params: Params = Params(), *, band=SPEED_BAND_HZ, clock: float = CLOCK_S,
+                        rest: float = REST_S, area: float = AREA_M, max_speed: float = MAX_SPEED,
+                        friction: float = FRICTION, directions=DIRECTIONS) -> Log:
+    """A speed-driven robot's identification program (the module's docstring) as a :class:`Log` of ``t``,
+    ``w_cmd`` (direction ``j``'s part: every wheel at ``+-A_j s(t)`` rad/s, ``E``'s column ``j``'s pattern) and
+    ``twist_cmd = E^+ w_cmd`` (robot frame); ``amplitude`` [rad/s] the peak wheel-speed setpoint of each part
+    (default :data:`AMPLITUDE_RAD_S`). Floor mode only (the drivers' speed loop holds the wheels on the floor's
+    grip or not at all): a program whose motion through the drivers on the ideal model (:func:`speed_excursion`,
+    ``params``' drivers) leaves ``area``, exceeds ``max_speed`` or needs more than ``friction`` is refused in
+    one line, as :func:`excitation`'s."""
+    from mecanum_twin.model.kinematics import E_pinv_T
+
+    dirs = _check_arguments(seconds, "floor", kind, dt, seed, SUPPLY_V, rest, friction, directions)
+    amp = _amplitudes(AMPLITUDE_RAD_S[kind] if amplitude is None else amplitude, dirs)
+    unit = _part_unit(kind, band, clock, dt)
+    n, n_rest, n_stair, n_part = _layout(seconds, rest, "floor", dirs, unit, dt)
+    W, parts = _program(n, n_rest, n_stair, n_part, unit, dirs, amp, kind, band, clock, dt, seed, params)
+    W *= _taper(n, parts, dt)[:, None]
+    twist = W @ E_pinv_T(params)
+    meta = {"mode": "floor", "kind": kind, "drive": "speed", "seconds": float(seconds), "dt": float(dt),
+            "seed": seed, "directions": list(dirs), "amplitude_rad_s": amp.tolist(), "rest": float(rest),
+            "parts": parts, "band": [float(b) for b in band] if kind == "multisine" else
+            [1.0 / ((2 ** prbs_register(n_part, dt, clock) - 1) * clock), PRBS_3DB / clock],
+            "drivers": {k: getattr(params, k) for k in ("drive_kp", "drive_ki", "drive_kff", "drive_period")}}
+    if kind == "prbs":
+        meta["clock"] = float(clock)
+    log = Log(np.arange(n) * dt, w_cmd=W, twist_cmd=twist,
+              metadata={"seed": seed, "control_period": float(dt), "params": {"r": params.r, "l_1": params.l_1,
+                                                                               "l_2": params.l_2}})
+    ex = speed_excursion(log, params, friction)
+    meta.update(area=float(area), max_speed=float(max_speed), friction=float(friction), excursion=ex)
+    _check_floor(ex, amp, area, max_speed, friction, "rad/s")
+    log.metadata.update(notes=f"identification program (mecanum_twin.logs.excite): {kind} wheel-speed setpoints "
+                              f"and their twist, for a speed-driven robot; the chassis centre within {area:g} m of "
+                              f"its start, speed <= {max_speed:g} m/s, traction within friction {friction:g} "
+                              "(ideal model through its drivers)", excitation=meta)
+    return log
+
+
+def _taper(n: int, parts, dt: float) -> np.ndarray:
+    """(n,): 1 inside each part, rising and falling over :data:`TAPER_S` (at most a quarter of the part) at its
+    ends as ``(1 - cos(pi t / TAPER_S)) / 2``; 0 in the rests."""
+    out = np.zeros(n)
+    for part in parts:
+        a, b = int(round(part["start"] / dt)), int(round(part["stop"] / dt))
+        m = max(1, min(int(round(TAPER_S / dt)), (b - a) // 4))
+        ramp = 0.5 * (1.0 - np.cos(np.pi * np.arange(m) / m))
+        out[a:b] = 1.0
+        out[a:a + m] = ramp
+        out[b - m:b] = ramp[::-1]
+    return out
+
+
 def _check_arguments(seconds, mode, kind, dt, seed, supply, rest, friction, directions) -> tuple:
     """The arguments that need no computation, checked; the directions as a tuple."""
     _check(mode in MODES, "mode", mode, ", ".join(MODES))
@@ -265,20 +332,21 @@ def _program(n, n_rest, n_stair, n_part, unit, dirs, amp, kind, band, clock, dt,
     return U, parts
 
 
-def _check_floor(ex: dict, amp: np.ndarray, area: float, max_speed: float, friction: float) -> None:
-    """A floor program must stay in ``area``, under ``max_speed`` and within the floor's traction."""
+def _check_floor(ex: dict, amp: np.ndarray, area: float, max_speed: float, friction: float, unit: str = "V") -> None:
+    """A floor program must stay in ``area``, under ``max_speed`` and within the floor's traction (``unit``:
+    the amplitude's, V or rad/s)."""
     if ex["distance"] > area:
-        raise ExcitationError(f"excite: amplitude = {amp.tolist()} V moves the chassis centre {ex['distance']:.3g} m "
+        raise ExcitationError(f"excite: amplitude = {amp.tolist()} {unit} moves the chassis centre {ex['distance']:.3g} m "
                               f"from its start on the ideal model; allowed: within area = {area:g} m (lower the "
                               "amplitude, raise the band's low end, or enlarge area)")
     if ex["speed"] > max_speed:
-        raise ExcitationError(f"excite: amplitude = {amp.tolist()} V drives the chassis at {ex['speed']:.3g} m/s on "
+        raise ExcitationError(f"excite: amplitude = {amp.tolist()} {unit} drives the chassis at {ex['speed']:.3g} m/s on "
                               f"the ideal model; allowed: at most max_speed = {max_speed:g} m/s (lower the amplitude)")
     if ex["traction"] > 1.0:
-        raise ExcitationError(f"excite: amplitude = {amp.tolist()} V needs {ex['traction']:.3g} times the floor's "
+        raise ExcitationError(f"excite: amplitude = {amp.tolist()} {unit} needs {ex['traction']:.3g} times the floor's "
                               f"friction (friction = {friction:g}) at a wheel on the ideal model, so the rollers would slip; "
                               f"allowed: at most 1 times (an amplitude up to about "
-                              f"{float(amp.max()) / ex['traction']:.3g} V, or mode lifted)")
+                              f"{float(amp.max()) / ex['traction']:.3g} {unit}" + (", or mode lifted)" if unit == "V" else ")"))
 
 
 def excursion(log: Log, params: Params = Params(), friction: float = FRICTION) -> dict:
@@ -304,8 +372,27 @@ def excursion(log: Log, params: Params = Params(), friction: float = FRICTION) -
         plant.step(log.U[k][None], float(t[k]), float(steps[k]))
         q[k + 1] = plant.measure()[0]
         v[k + 1] = plant.info().q_v[0]
+    return _motion(q, v, log.U, params, friction)
+
+
+def speed_excursion(log: Log, params: Params = Params(), friction: float = FRICTION) -> dict:
+    """:func:`excursion` of a setpoint program (``w_cmd``): the ideal model driven through its motor drivers
+    (:func:`~mecanum_twin.logs.replay.predict` of the program's commands, from rest at the origin, no
+    disturbance), the traction from eq. (5) at the drivers' voltage of each row."""
+    from mecanum_twin.logs.replay import predict
+
+    start = Log(log.t, w_cmd=log.w_cmd, pose=np.vstack([np.zeros((1, 3)), np.full((len(log.t) - 1, 3), np.nan)]),
+                metadata={"control_period": float(np.median(np.diff(log.t)))})
+    pred = predict(start, "ideal", params, inputs="command")
+    U = pred.U[0].copy()
+    U[-1] = U[-2]                      # the last row starts no step: its tick is the row before's
+    return _motion(pred.pose[0], pred.q_v[0], U, params, friction)
+
+
+def _motion(q, v, U, params: Params, friction: float) -> dict:
+    """The figures of :func:`excursion` from the motion ``q``, ``v`` (n, 3) and the voltages ``U`` (n, 4)."""
     model = ModelCoeffs.of(params)
-    qdd = model.f(v) + model.g * VoltageMap(params).tau(q[:, 2], log.U)     # eq. (5) at each row's start
+    qdd = model.f(v) + model.g * VoltageMap(params).tau(q[:, 2], U)     # eq. (5) at each row's start
     F = world_to_robot(q[:, 2], np.diag(M_C(params)) * qdd)
     f = F @ np.linalg.pinv(params.r * E_matrix(params).T).T
     weight = (params.m_1 + params.payload_mass + 4 * params.m_2) * GRAVITY / 4

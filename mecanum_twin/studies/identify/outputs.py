@@ -106,7 +106,7 @@ def validation_log(data, stride: int = 1):
         n += len(pt.cut)
         log = pt.log
         ser = [part_series(pt, pred, k) for k in range(len(pred.params))]     # the pose as the fit compares it
-        got = {"t": log.t[rows] + data.offsets[src], "U": log.U[rows],
+        got = {"t": log.t[rows] + data.offsets[src], "U": log.U[rows] if log.U is not None else pred.U[IDENTIFIED, rows],
                "pose_p": np.stack([np.column_stack([d[c][rows] for c in ("x", "y", "theta")]) for d in ser]),
                "w_p": pred.w[:, rows], "i_p": None if pred.i is None else pred.i[:, rows]}
         for name in ("w", "pose", "i"):

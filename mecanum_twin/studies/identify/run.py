@@ -12,7 +12,11 @@ logs' pieces, the checks of what the logs can tell, the held-out validation, and
   fitted rows where the log has a sample (the NaN cells are dropped by the log's own mask, the same for every
   parameter set), ``noise_s`` from the fit file's ``[signals]`` or else estimated from each log with
   :func:`~mecanum_twin.logs.replay.noise_level` (never the signal's norm);
-* refused, in one line (:class:`~.spec.FitError`, exit 2): a log whose voltages never change (no excitation),
+* a log of wheel-speed or twist commands (no voltages) is replayed through the motor drivers
+  (:func:`~mecanum_twin.logs.replay.replay_inputs`: the voltages where a log has them, else its commands), so
+  the drivers' gains (``drive_kp``, ``drive_ki``, ``drive_kff``, their per-wheel scales) are fitted beside the
+  motors' and the chassis' parameters;
+* refused, in one line (:class:`~.spec.FitError`, exit 2): a log whose inputs never change (no excitation),
   a fitted parameter whose signals (:data:`NEEDS`) no fit log has, ``--validate`` logs with other signal
   columns than the fit logs.
 """
@@ -50,7 +54,11 @@ NEEDS: dict[str, tuple[str, ...]] = {
     "roller_damping": ("w",),
     **{n: _CHASSIS for n in ("m_1", "m_2", "J_1", "J_2", "J_3", "r", "l_1", "l_2", "payload_mass",
                              "floor_friction")},
+    # the drivers' gains set each wheel's voltage from its speed error: seen per wheel, and summed by the chassis
+    **{n: _CHASSIS for n in ("drive_kp", "drive_ki", "drive_kff", "drive_kp_scale", "drive_ki_scale",
+                             "drive_kff_scale")},
 }
+DRIVER_FIELDS = ("drive_kp", "drive_ki", "drive_kff", "drive_kp_scale", "drive_ki_scale", "drive_kff_scale")
 NOMINAL, IDENTIFIED = 0, 1     # the parameter sets of the errors' and the report's predictions, in this order
 POSE_OFFSET_SIGNALS = ("x", "y", "theta")   # a shift of these leaves the model unchanged (piece_error)
 GROUP_NAMES = {"w": "wheel speeds (w1..w4)", "i": "currents (i1..i4)", "pose": "pose (x, y, theta)"}
@@ -82,16 +90,31 @@ def motor_structure(spec: FitSpec, logs: Sequence, base: Params) -> Structure | 
 def check_logs(logs: Sequence, names: Sequence[str], spec: FitSpec, validate: Sequence = (),
                validate_names: Sequence[str] = ()) -> None:
     """Refuse (FitError, one line) what the fit cannot use; see the module's docstring."""
+    from mecanum_twin.io.logfile import LogError
+    from mecanum_twin.logs.commands import wheel_setpoints
+    from mecanum_twin.logs.replay import replay_inputs
+
+    kinds = []
     for log, name in zip([*logs, *validate], [*names, *validate_names]):
-        log.require_voltage(str(name), "identify")
-    for log, name in zip(logs, names):
+        try:
+            kinds.append(replay_inputs(log))
+        except LogError as exc:
+            raise FitError(f"{name}: {str(exc).removeprefix('log: ')}") from None
+    for log, name, kind in zip(logs, names, kinds):
         if not log_signals(log):
             raise FitError(f"{name}: no logged signal (wheel speeds, pose or currents); allowed: a log with at "
                            "least one of them to compare the prediction with")
-        if len(log.t) < 3 or not np.any(np.ptp(log.U, axis=0) > 0):
-            raise FitError(f"{name}: no excitation: the voltages U1..U4 are constant over the log, so its data "
+        held, what = (log.U, "voltages U1..U4") if kind == "voltage" else (wheel_setpoints(log), "wheel-speed commands")
+        if len(log.t) < 3 or not np.any(np.ptp(held, axis=0) > 0):
+            raise FitError(f"{name}: no excitation: the {what} are constant over the log, so its data "
                            "cannot tell the parameters apart; allowed: a log of a varying program "
                            "(mecanum-twin excite writes one)")
+    if "command" not in kinds[:len(logs)]:
+        driven = [p.key for p in spec.params if p.name in DRIVER_FIELDS]
+        if driven:
+            raise FitError(f"{spec.source}: {driven[0]}: a motor driver's gain, and the fit logs are replayed by "
+                           "their voltages (the drivers are not in that replay); allowed: a log of wheel-speed or "
+                           "twist commands")
     groups = {_group_of(s) for log in logs for s in log_signals(log)}
     for p in spec.params:
         need = NEEDS.get(p.name, _CHASSIS)

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from mecanum_twin.blocks.drivers import GAINS as DRIVER_GAINS
 from mecanum_twin.model.params import PARAM_OPTIONS, VECTOR_PARAMS, Params
 from mecanum_twin.plants import PLANTS
 from mecanum_twin.io.tomlfile import (InputError, check_bool, check_choice, check_int, check_number, check_table, fail,
@@ -29,8 +30,9 @@ from mecanum_twin.io.tomlfile import (InputError, check_bool, check_choice, chec
 from mecanum_twin.studies.tune.spec import TUNABLE
 
 # What a fit may change: the robot's model, i.e. every Params field that no controller or observer declares
-# as a gain (those do not act on the plant: their Jacobian column would be zero).
-FITTABLE = tuple(n for n in PARAM_OPTIONS if n not in TUNABLE)
+# as a gain (those do not act on the plant: their Jacobian column would be zero). The motor drivers' gains are
+# tunable (a speed-driven method's) and the robot's too: a command log's replay runs them on the plant side.
+FITTABLE = tuple(n for n in PARAM_OPTIONS if n not in TUNABLE or n in DRIVER_GAINS)
 
 # Forward-difference step in the scaled space, per plant (docs/calibration.md, "The step"). The twin's residual
 # is piecewise smooth (roller contact hand-offs): a step near 1e-3 measures the slope the data see, where the
