@@ -398,6 +398,41 @@ def part_series(pt: _Part, pred, k: int = 0) -> dict[str, np.ndarray]:
     return out
 
 
+# ------------------------------------------------------------------ the Fisher information at a known truth
+def fisher_errors(logs: Sequence, spec: FitSpec, truth: Params, *, segment_s: float | None = None,
+                  plant: str | None = None, plant_options: dict | None = None) -> dict[str, float]:
+    """Per fitted parameter (label), its relative standard error (1 sigma, a share of its value) from the
+    Fisher information at ``truth``: ``F = J^T J`` of the residual in noise units (the fit's own residual over
+    all of the logs' pieces, every ``segment_s``, noise as :func:`noise_floor`; ``J`` by the fit's finite
+    differences, :func:`~mecanum_twin.studies.identify.solve.jacobian`), ``cov = F^+``. Where a direction of
+    ``F`` is (near) null the errors along it are large: what the logs cannot tell apart, before any fit (the
+    experiment's design: how the errors shrink with the program's amplitude, band and length, and grow with a
+    stiffer speed loop)."""
+    from mecanum_twin.studies.identify.solve import jacobian
+
+    plant = plant or spec.plant
+    seg = segment_s if segment_s is not None else (spec.options.segment or DEFAULT_SEGMENT_S)
+    cuts, _ = split_pieces(logs, seg, hold_out=False)
+    replay = _Replays(plant, plant_options)
+    try:
+        residual = params_residual(spec, _residual_fn(_parts(spec, logs, cuts, [noise_floor(spec, g) for g in logs]),
+                                                      replay), truth)
+        z0 = np.array([float(p.to_z(p.value_of(truth))) for p in spec.params])
+        lo, hi = (np.array(b) for b in zip(*(p.z_bounds for p in spec.params)))
+
+        def fz(zs):
+            return residual([np.array([float(p.to_x(z[j])) for j, p in enumerate(spec.params)]) for z in zs])
+        J, _ = jacobian(fz, z0, None, spec.fd_step, lo, hi, spec.fd_scheme)
+    finally:
+        replay.close()
+    se_z = np.sqrt(np.abs(np.diag(np.linalg.pinv(J.T @ J))))
+    out = {}
+    for p, s_z in zip(spec.params, se_z):
+        x = p.value_of(truth)
+        out[p.label] = float(s_z if p.log else s_z * p.ref / abs(x))
+    return out
+
+
 # ------------------------------------------------------------------ the whole
 @dataclass
 class IdentifyResult:
@@ -506,6 +541,6 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
                           time.perf_counter() - t0, replay.engine_s, replay.calls, warnings, rp)
 
 
-__all__ = ["NEEDS", "DEFAULT_SEGMENT_S", "HOLD_OUT_EVERY", "IdentifyResult", "identify_logs", "check_logs",
+__all__ = ["fisher_errors", "NEEDS", "DEFAULT_SEGMENT_S", "HOLD_OUT_EVERY", "IdentifyResult", "identify_logs", "check_logs",
            "split_pieces", "noise_floor", "log_signals", "ReportPieces", "part_predictions", "part_residual",
            "part_series"]
