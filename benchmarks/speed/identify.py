@@ -8,6 +8,12 @@ need them, docs/calibration.md). Figures: the ideal model's wall time (target: u
 (``twin``) a program ``twin_seconds`` long (x, y and omega parts, so translation and rotation are both excited),
 pieces of 1 s (2 s from 30 s on): wall time, its floor (the engine time of its rollouts over the ``jobs``
 processes) and their ratio (target <= 2x).
+
+Beside them (``speed``), a speed-commanded log on the ideal model (:mod:`benchmarks.speed.identify_speed`: 60 s
+of ``excite --drive speed``'s program through the drivers, drive_kp, drive_ki and m_1 fitted over 2 s pieces)
+and, per step, one residual batch of each log (its 2 s pieces, the fit's n + 1 parameter sets): microseconds
+per run and grid step, the voltage log's (the compiled drive) beside the command log's (the Python loop of a
+driver tick and a plant step per period).
 """
 from __future__ import annotations
 
@@ -67,10 +73,47 @@ def _fit(rep, key: str, plant: str, seconds: float, jobs: int):
     return res
 
 
-def run(rep, seconds: float = 60.0, twin: bool = True, twin_seconds: float = 10.0, jobs: int = 1) -> int:
+def _per_step(log, params, segment: float = 2.0) -> float:
+    """Microseconds per run and grid step of one residual batch: ``predict`` of ``log``'s pieces for ``params``."""
+    import time
+
+    t0 = time.perf_counter()
+    pr = predict(log, "ideal", params, segment)
+    return 1e6 * (time.perf_counter() - t0) / (pr.steps * pr.batch_size)
+
+
+def _speed(rep, seconds: float, volt_log) -> None:
+    from benchmarks.speed import identify_speed as sp
+
+    ex, w, pose = sp.data(seconds)
+    log = sp.noisy(ex, w, pose, 0)
+    res = identify_logs([log], sp.spec(), segment_s=2.0)
+    rows = []
+    for k, e in res.idf.parameters().items():
+        t = sp.truth_of(k)
+        rows.append([k.removeprefix("plant_params."), f"{t:.6g}", f"{e['value']:.6g}",
+                     f"{100 * (e['value'] / t - 1):+.3f} %",
+                     "n/a" if not e["ci95"] else f"[{e['ci95'][0]:.6g}, {e['ci95'][1]:.6g}]"])
+    rep.line(f"speed: {res.status}, {res.replays} replays, wall {res.wall_s:.1f} s")
+    rep.table("speed parameters", ["parameter", "truth", "identified", "error", "ci95"], rows)
+    rep.figure("speed wall", f"speed log (ideal), {seconds:g} s at 1 kHz, 3 parameters: wall time", res.wall_s, "s",
+               None, ".1f")
+    v_us = _per_step(volt_log, [TRUTH] * 7)
+    s_us = _per_step(log, [sp.TRUTH] * 4)
+    rep.table("per step", ["log", "us per run and step"], [["voltages (compiled drive)", f"{v_us:.2f}"],
+                                                           ["commands (through the drivers)", f"{s_us:.2f}"]],
+              "one residual batch, ideal model, 2 s pieces")
+    rep.figure("speed per step", "command log / voltage log, per run and step", s_us / v_us, "x", None, ".2f")
+
+
+def run(rep, seconds: float = 60.0, twin: bool = True, twin_seconds: float = 10.0, jobs: int = 1,
+        speed: bool = True) -> int:
     rep.setting(f"ideal: {seconds:g} s at 1 kHz, 6 parameters" + (f"; twin: {twin_seconds:g} s, {jobs} process(es)"
                                                                    if twin else ""))
     res = _fit(rep, "ideal", "ideal", seconds, 1)
+    if speed:
+        ex, w, pose, i = data("ideal", seconds)
+        _speed(rep, seconds, Log(ex.t, ex.U, w=w, pose=pose, i=i, metadata={"control_period": 0.001}))
     rep.figure("ideal wall", f"ideal, {seconds:g} s at 1 kHz, 6 parameters: wall time", res.wall_s, "s",
                ("<", TARGET_IDEAL_S) if seconds == 60 else None, ".1f")
     if twin:

@@ -46,9 +46,16 @@ def add_excite_parser(subparsers) -> argparse.ArgumentParser:
                               "and mapped through eq. (3)'s E: program.csv to play on a robot, and a scenario "
                               "that plays it on either plant (docs/logs.md, 'Experiment design').")
     p.add_argument("--seconds", type=seconds_arg, default=60.0, help="length of the program [s] (default 60)")
-    p.add_argument("--amplitude", type=float, metavar="V", default=None,
+    p.add_argument("--amplitude", type=float, metavar="V|RAD/S", default=None,
                    help="peak wheel voltage of each direction's part [V] (default: "
-                        + ", ".join(f"{v:g} V for {k}" for k, v in excite.AMPLITUDE_V.items()) + ")")
+                        + ", ".join(f"{v:g} V for {k}" for k, v in excite.AMPLITUDE_V.items()) + "); with --drive "
+                        "speed the peak wheel-speed setpoint [rad/s] (default: "
+                        + ", ".join(f"{v:g} rad/s for {k}" for k, v in excite.AMPLITUDE_RAD_S.items()) + ")")
+    p.add_argument("--drive", type=choice_arg(excite.DRIVES), default="voltage",
+                   help="voltage (a voltage program, default) or speed: wheel-speed setpoints w_cmd and their body "
+                        "twist vx_cmd, vy_cmd, wz_cmd for a robot whose motor drivers close the speed loop "
+                        f"(multisine band {excite.SPEED_BAND_HZ[0]:g}-{excite.SPEED_BAND_HZ[1]:g} Hz, floor only; "
+                        "docs/calibration.md)")
     p.add_argument("--mode", type=choice_arg(excite.MODES), default="floor",
                    help=f"{' or '.join(excite.MODES)} (default floor: stays within {excite.AREA_M:g} m and "
                         f"under {excite.MAX_SPEED:g} m/s on the ideal model)")
@@ -65,6 +72,8 @@ def add_excite_parser(subparsers) -> argparse.ArgumentParser:
 def _cmd_excite(args) -> int:
     from mecanum_twin.logs import excite
 
+    if args.drive == "speed":
+        return _excite_speed(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UserWarning)
         csv_path, toml_path = excite.write_experiment(args.out, args.seconds, args.amplitude, args.mode, args.kind,
@@ -73,6 +82,31 @@ def _cmd_excite(args) -> int:
         warn(str(w.message))
     print(f"wrote {csv_path} (play it on the robot) and {toml_path} (`{PROG} run {toml_path}` plays it on the "
           f"{args.plant} plant)")
+    return EXIT_OK
+
+
+def _excite_speed(args) -> int:
+    """``excite --drive speed``: the setpoint program as ``program.csv`` (no scenario: the voltage playback
+    controller plays voltages; ``replay --inputs command`` plays the program through the drivers)."""
+    from mecanum_twin.io.files import check_writable as _writable
+    from mecanum_twin.io.logfile import write_log
+    from mecanum_twin.logs import excite
+
+    if args.mode != "floor":
+        raise UsageError("--drive speed: --mode lifted is the voltage program's; allowed: --mode floor")
+    log = excite.setpoint_excitation(args.seconds, args.amplitude, args.kind, seed=args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "program.csv"
+    try:
+        _writable(path)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
+    write_log(path, log)
+    ex = log.metadata["excitation"]["excursion"]
+    print(f"wrote {path}: {len(log.t)} rows of wheel-speed setpoints w_cmd1..4 and the twist vx_cmd, vy_cmd, wz_cmd "
+          f"(send the twist to the robot's controller); on the ideal model through its drivers: within "
+          f"{ex['distance']:.3g} m of the start, at most {ex['speed']:.3g} m/s, {ex['traction']:.2f} of the grip")
     return EXIT_OK
 
 
