@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmarks.speed.identify_speed import FIT, MOTOR_FIT, P, data, noisy, spec
+from benchmarks.speed.identify_speed import MOTOR_FIT, P, data, noisy, spec
 from mecanum_twin.blocks.drivers import pi_design
 from mecanum_twin.studies.identify.run import fisher_errors
 
@@ -22,12 +22,15 @@ QUICK = {"bandwidths": [100.0], "amplitudes": [1.5], "seconds": [20.0]}
 
 def run(rep, bandwidths: list = (25.0, 50.0, 100.0, 200.0, 400.0), amplitudes: list = (0.5, 1.5),
         seconds: list = (20.0, 60.0)) -> int:
-    sp = spec({**FIT, **MOTOR_FIT})
+    wide = {"plant_params.drive_kp": {"lo": 0.01, "hi": 100.0, "log": True},     # around every design's truth
+            "plant_params.drive_ki": {"lo": 1.0, "hi": 1e6, "log": True},
+            "plant_params.m_1": {"lo": 4.0, "hi": 12.0}}
+    sp = spec({**wide, **MOTOR_FIT})
     rep.setting(f"ideal; bandwidths {list(bandwidths)} rad/s, amplitudes {list(amplitudes)} rad/s, "
                 f"programs of {list(seconds)} s; fitted {', '.join(sp.labels)}")
     rows = []
     for bw in bandwidths:
-        truth = P.replace(**{k: round(v, 6) for k, v in pi_design(P, float(bw)).items()})
+        truth = P.replace(**pi_design(P, float(bw)))
         for amp in amplitudes:
             for sec in seconds:
                 ex, w, pose = data(float(sec), truth, amplitude=float(amp))

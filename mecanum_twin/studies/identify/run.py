@@ -404,11 +404,19 @@ def fisher_errors(logs: Sequence, spec: FitSpec, truth: Params, *, segment_s: fl
     """Per fitted parameter (label), its relative standard error (1 sigma, a share of its value) from the
     Fisher information at ``truth``: ``F = J^T J`` of the residual in noise units (the fit's own residual over
     all of the logs' pieces, every ``segment_s``, noise as :func:`noise_floor`; ``J`` by the fit's finite
-    differences, :func:`~mecanum_twin.studies.identify.solve.jacobian`), ``cov = F^+``. Where a direction of
-    ``F`` is (near) null the errors along it are large: what the logs cannot tell apart, before any fit (the
-    experiment's design: how the errors shrink with the program's amplitude, band and length, and grow with a
-    stiffer speed loop)."""
+    differences, :func:`~mecanum_twin.studies.identify.solve.jacobian`), the covariance of
+    :func:`~mecanum_twin.studies.identify.identifiability.intervals` (``sigma = "given"``: an exactly null
+    direction gives its members an infinite error). Where a direction of ``F`` is near null the errors along
+    it are large: what the logs cannot tell apart, before any fit (the experiment's design: how the errors
+    shrink with the program's amplitude, band and length, and grow with a stiffer speed loop). A truth
+    outside a parameter's bounds is a :class:`~.spec.FitError`."""
+    from mecanum_twin.studies.identify.identifiability import intervals
     from mecanum_twin.studies.identify.solve import jacobian
+
+    for p in spec.params:
+        if not p.lo <= p.value_of(truth) <= p.hi:
+            raise FitError(f"{spec.source}: {p.key}: the truth {p.value_of(truth):g} is outside the bounds "
+                           f"[{p.lo:g}, {p.hi:g}]; allowed: bounds around it")
 
     plant = plant or spec.plant
     seg = segment_s if segment_s is not None else (spec.options.segment or DEFAULT_SEGMENT_S)
@@ -422,10 +430,10 @@ def fisher_errors(logs: Sequence, spec: FitSpec, truth: Params, *, segment_s: fl
 
         def fz(zs):
             return residual([np.array([float(p.to_x(z[j])) for j, p in enumerate(spec.params)]) for z in zs])
-        J, _ = jacobian(fz, z0, None, spec.fd_step, lo, hi, spec.fd_scheme)
+        J, r0 = jacobian(fz, z0, None, spec.fd_step, lo, hi, spec.fd_scheme)
     finally:
         replay.close()
-    se_z = np.sqrt(np.abs(np.diag(np.linalg.pinv(J.T @ J))))
+    se_z = np.sqrt(np.diag(intervals(r0, J, "given")[0]))
     out = {}
     for p, s_z in zip(spec.params, se_z):
         x = p.value_of(truth)
