@@ -86,8 +86,7 @@ def test_voltages_beside_commands_replay_either_way_to_the_same_numbers(logs):
     log = logs["ideal", 0.001]
     cmd = predict(log, "ideal", _truth(log), inputs="command")
     U = cmd.U[0].copy()
-    assert np.isnan(U[-1]).all() and np.isfinite(U[:-1]).all()      # the last row starts no step
-    U[-1] = U[-2]
+    np.testing.assert_array_equal(U[-1], U[-2])       # the last row starts no step: the tick before's shown
     both = dataclasses.replace(log, U=np.ascontiguousarray(U))
     assert both.voltage_and_command
     volt = predict(both, "ideal", _truth(log))                       # default: the voltages

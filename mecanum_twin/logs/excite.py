@@ -384,9 +384,7 @@ def speed_excursion(log: Log, params: Params = Params(), friction: float = FRICT
     start = Log(log.t, w_cmd=log.w_cmd, pose=np.vstack([np.zeros((1, 3)), np.full((len(log.t) - 1, 3), np.nan)]),
                 metadata={"control_period": float(np.median(np.diff(log.t)))})
     pred = predict(start, "ideal", params, inputs="command")
-    U = pred.U[0].copy()
-    U[-1] = U[-2]                      # the last row starts no step: its tick is the row before's
-    return _motion(pred.pose[0], pred.q_v[0], U, params, friction)
+    return _motion(pred.pose[0], pred.q_v[0], pred.U[0], params, friction)
 
 
 def _motion(q, v, U, params: Params, friction: float) -> dict:

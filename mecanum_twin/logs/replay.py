@@ -59,7 +59,8 @@ class Prediction:
     largest shift of a sample time onto it. ``interrupted``: Ctrl-C stopped it (rows after ``rows_done``
     of each piece are NaN). ``engine_time_s``: the plant's own engine time (0 for the ideal plant).
     ``inputs``: what drove it (:data:`INPUTS`); ``U`` (P, N, 4): on ``command``, the drivers' voltages of the
-    tick at each row (None on ``voltage``: the log's own)."""
+    tick at each row, a piece's last row (which starts no step) the row before's (None on ``voltage``: the
+    log's own)."""
 
     plant: str
     params: tuple[Params, ...]
@@ -262,7 +263,12 @@ def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None
         pl.close()
     wall = time.perf_counter() - wall0
     pose, q_v, w = _at_log_rows(g, ro, ps, len(cut), len(log.t))
-    U_rows = None if inputs == "voltage" else _rows_of(g, held_in.U, len(ps), len(cut), len(log.t))
+    U_rows = None
+    if inputs == "command":
+        U_rows = _rows_of(g, held_in.U, len(ps), len(cut), len(log.t))
+        if not ro.interrupted:      # a piece's last row starts no step: it shows the tick before's voltages
+            for a, b in cut:
+                U_rows[:, b - 1] = U_rows[:, b - 2] if b - a > 1 else U_rows[:, b - 1]
     cur = None
     if log.i is not None:
         cur = np.stack([motor_current(p, log.U if U_rows is None else U_rows[ip], w[ip]) for ip, p in enumerate(ps)])
