@@ -190,6 +190,28 @@ def command_grid_step(log: Log, plant: str, ps, h: float, setup: LogSetup) -> fl
     return hd
 
 
+def driver_integrals(log: Log, W: np.ndarray, ps, cut, q0: np.ndarray, qv0: np.ndarray) -> np.ndarray:
+    """The drivers' integrals at each piece's start (B, 4), run ``ip * S + s``: zero where the piece starts at
+    the log's first row (the drivers start with the log, as a twin's run starts them); elsewhere (a piece
+    after a gap or cut by ``--segment``: the drivers have been running) the drivers in the steady state of the piece's initial wheel speeds ``w0`` (those of
+    its initial pose and velocity ``q0``, ``qv0`` (B, 3), eq. 4): the integral whose voltage holds ``w0`` against the motor's damping,
+    ``ki I = (d / b) w0 - kff w_set - kp (w_set - w0)`` (:func:`~mecanum_twin.blocks.drivers.wheel_motor_model`'s
+    ``b``, ``d``; each wheel's gains with their per-wheel factors; the acceleration's share left out)."""
+    S = len(cut)
+    out = np.zeros((len(ps) * S, 4))
+    for ip, p in enumerate(ps):
+        kp, ki, kff = (p.drive_kp * np.asarray(p.drive_kp_scale), p.drive_ki * np.asarray(p.drive_ki_scale),
+                       p.drive_kff * np.asarray(p.drive_kff_scale))
+        for s, (a, _) in enumerate(cut):
+            if a == 0:
+                continue
+            b_ = ip * S + s
+            w0 = wheel_speeds(p, q0[b_, 2:3], qv0[b_][None])[0]
+            out[b_] = np.where(ki > 0, (p.motor_damping / p.motor_gain * w0 - kff * W[a] - kp * (W[a] - w0))
+                               / np.where(ki > 0, ki, 1.0), 0.0)
+    return out
+
+
 # ------------------------------------------------------------------ what the log's metadata asks for
 def log_params(log: Log, setup: LogSetup | None = None) -> Params:
     """The plant's parameters a twin's log names (metadata ``params``), else Table 1's."""
@@ -255,7 +277,9 @@ def predict(log: Log, plant: str = "ideal", params: Params | list[Params] | None
         if inputs == "voltage":
             held_in = HeldVoltages(np.ascontiguousarray(log.U[held]))
         else:
-            held_in = DrivenSetpoints(np.ascontiguousarray(wheel_setpoints(log)[held]), Driver(run_params))
+            W = wheel_setpoints(log)
+            held_in = DrivenSetpoints(np.ascontiguousarray(W[held]), Driver(run_params),
+                                      driver_integrals(log, W, ps, cut, *initial))
         ro = rollout(pl, *initial, g.grid, hg, held_in, running=running,
                      payload=None if payload is None else payload[held], carried=[p.payload_mass for p in run_params],
                      wheels=plant == "mujoco", progress=progress)

@@ -58,11 +58,12 @@ class DrivenSetpoints:
     """Wheel-speed setpoints ``W`` (J, B, 4) [rad/s], row ``j`` held from grid point ``j`` to ``j + 1``, turned
     into voltages by ``driver`` (:class:`~mecanum_twin.blocks.drivers.Driver` of the plant's runs) at each of
     its ticks inside the step (:func:`~mecanum_twin.plants.driven.driver_voltages`: the closed loop's own
-    ticks). ``U`` (J, B, 4): the voltages of the tick at each grid point, filled as the rollout runs (NaN
-    where not reached)."""
+    ticks); ``integral`` (B, 4): the drivers' integrals at the start (None: zero). ``U`` (J, B, 4): the
+    voltages of the tick at each grid point, filled as the rollout runs (NaN where not reached)."""
 
     W: np.ndarray
     driver: object
+    integral: np.ndarray | None = None
     kind: ClassVar[str] = "wheel_speed"
     table: ClassVar[None] = None
 
@@ -70,8 +71,11 @@ class DrivenSetpoints:
         self.U = np.full(np.shape(self.W), np.nan)
 
     def start(self, plant) -> None:
-        """The drivers reset (integrals zero, encoders read) at the plant's reset state, ``t = 0``."""
+        """The drivers reset (encoders read) at the plant's reset state, ``t = 0``, their integrals zero or
+        ``integral`` (B, 4) where given."""
         self.driver.reset(plant)
+        if self.integral is not None:
+            self.driver.args.integral[...] = self.integral
 
     def advance(self, plant, j: int, t: float, dt: float, active) -> None:
         """The step from grid point ``j``: ``dt / drive_period`` ticks, each's voltages held for one period."""
