@@ -287,18 +287,24 @@ def _speed_log(tmp_path, name="cmd.csv", twist_off=None):
     return str(tmp_path / name)
 
 
-def test_replay_of_a_log_without_voltages_is_one_line(tmp_path, capsys):
+def test_replay_of_a_command_log_by_voltages_is_one_line(tmp_path, capsys):
     log = _speed_log(tmp_path)
-    _one_line_error(capsys, ["replay", log, "--plant", "ideal", "--out", str(tmp_path / "r")], tmp_path / "r",
-                    f"{log}: has no voltages (it has wheel-speed commands)", "replay", "allowed: a log with U1..U4")
+    _one_line_error(capsys, ["replay", log, "--plant", "ideal", "--inputs", "voltage", "--out", str(tmp_path / "r")],
+                    tmp_path / "r", f"{log}: has no voltages (it has wheel-speed commands)",
+                    "allowed: --inputs command")
 
 
-def test_identify_of_a_log_without_voltages_is_one_line(tmp_path, capsys):
+def test_a_driver_period_the_logs_step_is_not_a_multiple_of_is_one_line(tmp_path, capsys):
     log = _speed_log(tmp_path)
+    _one_line_error(capsys, ["replay", log, "--plant", "ideal", "--set", "plant_params.drive_period=0.003", "--out",
+                             str(tmp_path / "r")], tmp_path / "r",
+                    "drive_period 0.003 s does not divide the log's sample interval 0.01 s")
     fit = tmp_path / "fit.toml"
     fit.write_text('plant = "ideal"\n[fit]\n"plant_params.m_1" = { lo = 5.0, hi = 15.0 }\n')
-    _one_line_error(capsys, ["identify", log, "--fit", str(fit), "--out", str(tmp_path / "i")], tmp_path / "i",
-                    f"{log}: has no voltages (it has wheel-speed commands)", "identify")
+    params = tmp_path / "p.toml"
+    params.write_text("[plant_params]\ndrive_period = 0.003\n")
+    _one_line_error(capsys, ["identify", log, "--fit", str(fit), "--params", str(params), "--out",
+                             str(tmp_path / "i")], tmp_path / "i", "drive_period 0.003 s does not divide")
 
 
 def test_a_log_whose_command_groups_disagree_is_one_line(tmp_path, capsys):

@@ -187,7 +187,7 @@ def _cmd_identify(args) -> int:
     vlogs = [read(p) for p in args.validate]
     from mecanum_twin.studies.identify.run import check_logs
 
-    check_logs(logs, args.logs, spec, vlogs, args.validate)      # refuse before creating --out
+    check_logs(logs, args.logs, spec, vlogs, args.validate, plant=args.plant, base=base)   # refuse before --out
     out = make_out_dir(args.out)
     progress = None if args.quiet else IterationLines()
     try:

@@ -181,6 +181,13 @@ def _cmd_replay(args) -> int:
         raise LogError(f"{args.log}: {str(exc).removeprefix('log: ')}") from None
     setup = log_setup(log)
     sources, options = replay_settings(setup, args.params, args.set, plants, str(args.log))
+    from mecanum_twin.logs.replay import check_replay
+
+    for plant in plants:
+        try:
+            check_replay(log, plant, sources.params, inputs, setup)
+        except LogError as exc:
+            raise LogError(f"{args.log}: {str(exc).removeprefix('log: ')}") from None
     if "mujoco" in plants:
         from mecanum_twin.io.errors import require_plant
 

@@ -33,6 +33,7 @@ from mecanum_twin.logs.commands import wheel_setpoints
 from mecanum_twin.logs.setup import LogSetup, log_setup
 from mecanum_twin.sim.rollout import DrivenSetpoints, HeldVoltages, rollout, velocity_from_wheels
 
+COMMAND_PERIOD_RTOL = 1e-3          # a robot's median sample interval / drive_period: whole to this share (timing jitter)
 INPUTS = ("voltage", "command")      # what may drive a replay (--inputs): the logged U, or the logged commands
 SIGNALS = ("w1", "w2", "w3", "w4", "x", "y", "theta", "i1", "i2", "i3", "i4")
 
@@ -187,6 +188,12 @@ def command_grid_step(log: Log, plant: str, ps, h: float, setup: LogSetup) -> fl
         raise LogError(f"params: drive_period {hd:g} s does not divide the log's control_period "
                        f"{setup.control_period:g} s; allowed: control_period / drive_period a whole number >= 1 "
                        "(--set plant_params.drive_period=...)")
+    dt = float(np.median(np.diff(log.t)))
+    ratio = dt / hd
+    if setup.control_period is None and abs(ratio - round(ratio)) > COMMAND_PERIOD_RTOL * ratio:
+        raise LogError(f"params: drive_period {hd:g} s does not divide the log's sample interval {dt:g} s (its "
+                       f"median); allowed: sample interval / drive_period a whole number (to "
+                       f"{COMMAND_PERIOD_RTOL:g} of it; --set plant_params.drive_period=...)")
     return hd
 
 
@@ -210,6 +217,19 @@ def driver_integrals(log: Log, W: np.ndarray, ps, cut, q0: np.ndarray, qv0: np.n
             out[b_] = np.where(ki > 0, (p.motor_damping / p.motor_gain * w0 - kff * W[a] - kp * (W[a] - w0))
                                / np.where(ki > 0, ki, 1.0), 0.0)
     return out
+
+
+def check_replay(log: Log, plant: str, params: Params, inputs: str | None = None,
+                 setup: LogSetup | None = None) -> str:
+    """What :func:`predict` would refuse about the replay's inputs and timing, up front (before any file is
+    written): the inputs (:func:`replay_inputs`), the plant's step and, for commands, the drivers' period
+    (:func:`command_grid_step`). Returns the inputs."""
+    setup = log_setup(log) if setup is None else setup
+    inputs = replay_inputs(log, inputs)
+    h = grid_step(log, plant, None, setup)
+    if inputs == "command":
+        command_grid_step(log, plant, [params], h, setup)
+    return inputs
 
 
 # ------------------------------------------------------------------ what the log's metadata asks for
@@ -511,5 +531,5 @@ def replay_table(log: Log, preds: dict[str, Prediction]) -> tuple[list[str], np.
     return list(cols), np.column_stack(list(cols.values()))
 
 
-__all__ = ["INPUTS", "Prediction", "predict", "replay_inputs", "command_grid_step", "compare", "pieces", "grid_step", "initial_state", "log_params",
+__all__ = ["INPUTS", "Prediction", "predict", "replay_inputs", "command_grid_step", "check_replay", "compare", "pieces", "grid_step", "initial_state", "log_params",
            "log_disturbance", "motor_current", "signal_errors", "pose_drift", "noise_level", "replay_table"]

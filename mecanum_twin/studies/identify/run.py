@@ -88,8 +88,9 @@ def motor_structure(spec: FitSpec, logs: Sequence, base: Params) -> Structure | 
                      "without currents the motors enter only through k_a/R_a and k_a k_b/R_a + k_v per wheel")
 
 def check_logs(logs: Sequence, names: Sequence[str], spec: FitSpec, validate: Sequence = (),
-               validate_names: Sequence[str] = ()) -> None:
-    """Refuse (FitError, one line) what the fit cannot use; see the module's docstring."""
+               validate_names: Sequence[str] = (), *, plant: str | None = None, base: Params | None = None) -> None:
+    """Refuse (FitError, one line) what the fit cannot use; see the module's docstring. With ``base`` (the
+    nominal parameters), also the replay's timing on ``plant`` (default the spec's): :func:`_check_timing`."""
     from mecanum_twin.io.logfile import LogError
     from mecanum_twin.logs.commands import wheel_setpoints
     from mecanum_twin.logs.replay import replay_inputs
@@ -109,6 +110,9 @@ def check_logs(logs: Sequence, names: Sequence[str], spec: FitSpec, validate: Se
             raise FitError(f"{name}: no excitation: the {what} are constant over the log, so its data "
                            "cannot tell the parameters apart; allowed: a log of a varying program "
                            "(mecanum-twin excite writes one)")
+    if base is not None:
+        _check_timing([*logs, *validate], [*names, *validate_names], plant or spec.plant,
+                      spec.to_params(spec.init_values(), base))
     if "command" not in kinds[:len(logs)]:
         driven = [p.key for p in spec.params if p.name in DRIVER_FIELDS]
         if driven:
@@ -128,6 +132,19 @@ def check_logs(logs: Sequence, names: Sequence[str], spec: FitSpec, validate: Se
         if cols != fit_cols:
             raise FitError(f"--validate {name}: its signal columns ({', '.join(cols)}) differ from the fit logs' "
                            f"({', '.join(fit_cols)}); allowed: validation logs with the same columns")
+
+
+def _check_timing(logs: Sequence, names: Sequence[str], plant: str, p: Params) -> None:
+    """The replay's timing checked up front (:func:`~mecanum_twin.logs.replay.check_replay`: a command log's
+    drivers' period against its sample interval and the plant's step), one line naming the log."""
+    from mecanum_twin.io.logfile import LogError
+    from mecanum_twin.logs.replay import check_replay
+
+    for log, name in zip(logs, names):
+        try:
+            check_replay(log, plant, p)
+        except LogError as exc:
+            raise FitError(f"{name}: {str(exc).removeprefix('log: ')}") from None
 
 
 # ------------------------------------------------------------------ pieces, weights, residual
@@ -489,7 +506,7 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
     validate_names = list(validate_names or [f"validation log {k + 1}" for k in range(len(validate))])
     if not logs:
         raise FitError("identify: no log given; allowed: one or more logs")
-    check_logs(logs, names, spec, validate, validate_names)
+    check_logs(logs, names, spec, validate, validate_names, plant=plant, base=base)
     seg = segment_s if segment_s is not None else (spec.options.segment or DEFAULT_SEGMENT_S)
     fit_cuts, held_cuts = split_pieces(logs, seg, hold_out=not validate)
     if not any(fit_cuts):
