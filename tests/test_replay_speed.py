@@ -111,7 +111,7 @@ def test_bad_inputs_are_one_line(logs, tmp_path, capsys):
     cases = {
         "does not divide the log's control_period": ["--set", "plant_params.drive_period=0.003"],
         "has no voltages": ["--inputs", "voltage"],
-        "half the drivers' period": [],     # a 1 ms log on a driver period of 2 ms: the metadata says nothing
+        "does not divide the log's sample interval 0.001 s": [],   # a 1 ms log, a 2 ms driver period, no metadata
     }
     for what, extra in cases.items():
         src = path
