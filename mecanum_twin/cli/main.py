@@ -416,7 +416,7 @@ COMMANDS = {
     "tune": ("mecanum_twin.cli.tune", "add_parser", "tune gains by differential evolution on batches; check them on "
              "held-out paths, the other plant and noise"),
     "log": ("mecanum_twin.cli.logs", "add_log_parser", "robot logs: convert a ROS 2 or ROS 1 bag to the CSV log format"),
-    "excite": ("mecanum_twin.cli.logs", "add_excite_parser", "write an identification experiment (a voltage program)"),
+    "excite": ("mecanum_twin.cli.logs", "add_excite_parser", "write an identification experiment (a voltage program, or --drive speed a setpoint program)"),
     "replay": ("mecanum_twin.cli.logs", "add_replay_parser",
                "replay a log's voltages open loop on a plant and compare"),
     "identify": ("mecanum_twin.cli.identify", "add_parser", "fit the plant's parameters to logs, with 95 %% intervals "
