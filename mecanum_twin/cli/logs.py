@@ -46,9 +46,16 @@ def add_excite_parser(subparsers) -> argparse.ArgumentParser:
                               "and mapped through eq. (3)'s E: program.csv to play on a robot, and a scenario "
                               "that plays it on either plant (docs/logs.md, 'Experiment design').")
     p.add_argument("--seconds", type=seconds_arg, default=60.0, help="length of the program [s] (default 60)")
-    p.add_argument("--amplitude", type=float, metavar="V", default=None,
+    p.add_argument("--amplitude", type=float, metavar="V|RAD/S", default=None,
                    help="peak wheel voltage of each direction's part [V] (default: "
-                        + ", ".join(f"{v:g} V for {k}" for k, v in excite.AMPLITUDE_V.items()) + ")")
+                        + ", ".join(f"{v:g} V for {k}" for k, v in excite.AMPLITUDE_V.items()) + "); with --drive "
+                        "speed the peak wheel-speed setpoint [rad/s] (default: "
+                        + ", ".join(f"{v:g} rad/s for {k}" for k, v in excite.AMPLITUDE_RAD_S.items()) + ")")
+    p.add_argument("--drive", type=choice_arg(excite.DRIVES), default="voltage",
+                   help="voltage (a voltage program, default) or speed: wheel-speed setpoints w_cmd and their body "
+                        "twist vx_cmd, vy_cmd, wz_cmd for a robot whose motor drivers close the speed loop "
+                        f"(multisine band {excite.SPEED_BAND_HZ[0]:g}-{excite.SPEED_BAND_HZ[1]:g} Hz, floor only; "
+                        "docs/calibration.md)")
     p.add_argument("--mode", type=choice_arg(excite.MODES), default="floor",
                    help=f"{' or '.join(excite.MODES)} (default floor: stays within {excite.AREA_M:g} m and "
                         f"under {excite.MAX_SPEED:g} m/s on the ideal model)")
@@ -65,6 +72,8 @@ def add_excite_parser(subparsers) -> argparse.ArgumentParser:
 def _cmd_excite(args) -> int:
     from mecanum_twin.logs import excite
 
+    if args.drive == "speed":
+        return _excite_speed(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UserWarning)
         csv_path, toml_path = excite.write_experiment(args.out, args.seconds, args.amplitude, args.mode, args.kind,
@@ -76,13 +85,39 @@ def _cmd_excite(args) -> int:
     return EXIT_OK
 
 
+def _excite_speed(args) -> int:
+    """``excite --drive speed``: the setpoint program as ``program.csv`` (no scenario: the voltage playback
+    controller plays voltages; ``replay --inputs command`` plays the program through the drivers)."""
+    from mecanum_twin.io.files import check_writable as _writable
+    from mecanum_twin.io.logfile import write_log
+    from mecanum_twin.logs import excite
+
+    if args.mode != "floor":
+        raise UsageError("--drive speed: --mode lifted is the voltage program's; allowed: --mode floor")
+    log = excite.setpoint_excitation(args.seconds, args.amplitude, args.kind, seed=args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "program.csv"
+    try:
+        _writable(path)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
+    write_log(path, log)
+    ex = log.metadata["excitation"]["excursion"]
+    print(f"wrote {path}: {len(log.t)} rows of wheel-speed setpoints w_cmd1..4 and the twist vx_cmd, vy_cmd, wz_cmd "
+          f"(send the twist to the robot's controller); on the ideal model through its drivers: within "
+          f"{ex['distance']:.3g} m of the start, at most {ex['speed']:.3g} m/s, {ex['traction']:.2f} of the grip")
+    return EXIT_OK
+
+
 # ------------------------------------------------------------------ replay
 def add_replay_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("replay",
-                              description="Drive the plant with a log's voltages, open loop (no controller, no "
-                              "observer), from the logged initial state, and compare the prediction with the log "
-                              "(docs/logs.md, 'Replay'). LOG: a CSV log, a run directory (run --out DIR) or, "
-                              "with --topics, a ROS 2 bag.")
+                              description="Drive the plant with a log's voltages, or its wheel-speed or twist "
+                              "commands through the motor drivers, open loop (no controller, no observer), from "
+                              "the logged initial state, and compare the prediction with the log (docs/logs.md, "
+                              "'Replay'). LOG: a CSV log, a run directory (run --out DIR) or, with --topics, a ROS "
+                              "2 bag.")
     p.add_argument("log", metavar="LOG", help="the CSV log (or a run directory, or a bag with --topics)")
     p.add_argument("--plant", type=choice_arg(("ideal", "mujoco", "both")), default="both",
                    help="ideal, mujoco or both (default both)")
@@ -94,6 +129,10 @@ def add_replay_parser(subparsers) -> argparse.ArgumentParser:
                    help="plant_params.NAME=VALUE or plant_options.PLANT.NAME=VALUE (repeatable)")
     p.add_argument("--segment", type=seconds_arg, metavar="SECONDS", default=None,
                    help="restart from the logged state every SECONDS (multiple shooting; gaps always split)")
+    p.add_argument("--inputs", type=choice_arg(("voltage", "command")), default=None,
+                   help="what drives the plant: voltage (the logged U1..U4) or command (the logged w_cmd1..w_cmd4, "
+                        "else the twist vx_cmd, vy_cmd, wz_cmd through eq. (4)'s E, through the motor drivers at "
+                        "plant_params.drive_period); default: the voltages where the log has them, else its commands")
     p.add_argument("--topics", metavar="MAP.toml", default=None, help="LOG is a ROS 2 bag read through this topic map")
     p.add_argument("--out", default="replay", metavar="DIR", help="output directory (default ./replay)")
     p.add_argument("--rrd", metavar="FILE", default=None, help="also write a Rerun recording")
@@ -130,13 +169,25 @@ def _cmd_replay(args) -> int:
     if args.kinematic:
         return _replay_kinematic(args)
     plants = ["ideal", "mujoco"] if args.plant == "both" else [args.plant]
+    from mecanum_twin.io.logfile import LogError
     from mecanum_twin.logs.param_sources import replay_settings
+    from mecanum_twin.logs.replay import replay_inputs
     from mecanum_twin.logs.setup import log_setup
 
     log = _read_any_log(args.log, args.topics)
-    log.require_voltage(str(args.log), "replay")
+    try:
+        inputs = replay_inputs(log, args.inputs)
+    except LogError as exc:
+        raise LogError(f"{args.log}: {str(exc).removeprefix('log: ')}") from None
     setup = log_setup(log)
     sources, options = replay_settings(setup, args.params, args.set, plants, str(args.log))
+    from mecanum_twin.logs.replay import check_replay
+
+    for plant in plants:
+        try:
+            check_replay(log, plant, sources.params, inputs, setup)
+        except LogError as exc:
+            raise LogError(f"{args.log}: {str(exc).removeprefix('log: ')}") from None
     if "mujoco" in plants:
         from mecanum_twin.plants import require_plant
 
@@ -149,7 +200,7 @@ def _cmd_replay(args) -> int:
             raise UsageError(f"--rrd {args.rrd}: cannot write: {exc.strerror or exc}") from None
     print(sources.line())
     done = replay_plants(log, plants, sources.params, args.segment, options, str(args.log), setup=setup,
-                         params_source=sources.to_json())
+                         params_source=sources.to_json(), inputs=inputs)
     if done is None:
         print("interrupted before any prediction: nothing written")
         return EXIT_INTERRUPTED
@@ -163,7 +214,7 @@ def _cmd_replay(args) -> int:
     first = next(iter(preds.values()))
     print(f"replayed {args.log}: {len(log.t)} rows, {len(first.pieces)} piece(s), from the logged pose with "
           f"{'the velocity of the logged wheel speeds' if first.initial_velocity == 'wheel speeds' else 'zero velocity (no wheel speeds in the log: assumed at rest)'}; "
-          f"disturbance: {first.disturbance}")
+          f"disturbance: {first.disturbance}; inputs: {report['replay']['inputs']}")
     for name, sig in ((n, report[n]) for n in preds):
         cells = ", ".join(f"{s} {v['rms_error']:.3g} ({v['rms_error_pct']:.2g} %)" if v["rms_error_pct"] is not None
                           else f"{s} {v['rms_error']:.3g}" for s, v in sig.items())

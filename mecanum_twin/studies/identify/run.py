@@ -12,7 +12,11 @@ logs' pieces, the checks of what the logs can tell, the held-out validation, and
   fitted rows where the log has a sample (the NaN cells are dropped by the log's own mask, the same for every
   parameter set), ``noise_s`` from the fit file's ``[signals]`` or else estimated from each log with
   :func:`~mecanum_twin.logs.replay.noise_level` (never the signal's norm);
-* refused, in one line (:class:`~.spec.FitError`, exit 2): a log whose voltages never change (no excitation),
+* a log of wheel-speed or twist commands (no voltages) is replayed through the motor drivers
+  (:func:`~mecanum_twin.logs.replay.replay_inputs`: the voltages where a log has them, else its commands), so
+  the drivers' gains (``drive_kp``, ``drive_ki``, ``drive_kff``, their per-wheel scales) are fitted beside the
+  motors' and the chassis' parameters;
+* refused, in one line (:class:`~.spec.FitError`, exit 2): a log whose inputs never change (no excitation),
   a fitted parameter whose signals (:data:`NEEDS`) no fit log has, ``--validate`` logs with other signal
   columns than the fit logs.
 """
@@ -50,7 +54,11 @@ NEEDS: dict[str, tuple[str, ...]] = {
     "roller_damping": ("w",),
     **{n: _CHASSIS for n in ("m_1", "m_2", "J_1", "J_2", "J_3", "r", "l_1", "l_2", "payload_mass",
                              "floor_friction")},
+    # the drivers' gains set each wheel's voltage from its speed error: seen per wheel, and summed by the chassis
+    **{n: _CHASSIS for n in ("drive_kp", "drive_ki", "drive_kff", "drive_kp_scale", "drive_ki_scale",
+                             "drive_kff_scale")},
 }
+DRIVER_FIELDS = ("drive_kp", "drive_ki", "drive_kff", "drive_kp_scale", "drive_ki_scale", "drive_kff_scale")
 NOMINAL, IDENTIFIED = 0, 1     # the parameter sets of the errors' and the report's predictions, in this order
 POSE_OFFSET_SIGNALS = ("x", "y", "theta")   # a shift of these leaves the model unchanged (piece_error)
 GROUP_NAMES = {"w": "wheel speeds (w1..w4)", "i": "currents (i1..i4)", "pose": "pose (x, y, theta)"}
@@ -80,18 +88,37 @@ def motor_structure(spec: FitSpec, logs: Sequence, base: Params) -> Structure | 
                      "without currents the motors enter only through k_a/R_a and k_a k_b/R_a + k_v per wheel")
 
 def check_logs(logs: Sequence, names: Sequence[str], spec: FitSpec, validate: Sequence = (),
-               validate_names: Sequence[str] = ()) -> None:
-    """Refuse (FitError, one line) what the fit cannot use; see the module's docstring."""
+               validate_names: Sequence[str] = (), *, plant: str | None = None, base: Params | None = None) -> None:
+    """Refuse (FitError, one line) what the fit cannot use; see the module's docstring. With ``base`` (the
+    nominal parameters), also the replay's timing on ``plant`` (default the spec's): :func:`_check_timing`."""
+    from mecanum_twin.io.logfile import LogError
+    from mecanum_twin.logs.commands import wheel_setpoints
+    from mecanum_twin.logs.replay import replay_inputs
+
+    kinds = []
     for log, name in zip([*logs, *validate], [*names, *validate_names]):
-        log.require_voltage(str(name), "identify")
-    for log, name in zip(logs, names):
+        try:
+            kinds.append(replay_inputs(log))
+        except LogError as exc:
+            raise FitError(f"{name}: {str(exc).removeprefix('log: ')}") from None
+    for log, name, kind in zip(logs, names, kinds):
         if not log_signals(log):
             raise FitError(f"{name}: no logged signal (wheel speeds, pose or currents); allowed: a log with at "
                            "least one of them to compare the prediction with")
-        if len(log.t) < 3 or not np.any(np.ptp(log.U, axis=0) > 0):
-            raise FitError(f"{name}: no excitation: the voltages U1..U4 are constant over the log, so its data "
+        held, what = (log.U, "voltages U1..U4") if kind == "voltage" else (wheel_setpoints(log), "wheel-speed commands")
+        if len(log.t) < 3 or not np.any(np.ptp(held, axis=0) > 0):
+            raise FitError(f"{name}: no excitation: the {what} are constant over the log, so its data "
                            "cannot tell the parameters apart; allowed: a log of a varying program "
                            "(mecanum-twin excite writes one)")
+    if base is not None:
+        _check_timing([*logs, *validate], [*names, *validate_names], plant or spec.plant,
+                      spec.to_params(spec.init_values(), base))
+    if "command" not in kinds[:len(logs)]:
+        driven = [p.key for p in spec.params if p.name in DRIVER_FIELDS]
+        if driven:
+            raise FitError(f"{spec.source}: {driven[0]}: a motor driver's gain, and the fit logs are replayed by "
+                           "their voltages (the drivers are not in that replay); allowed: a log of wheel-speed or "
+                           "twist commands")
     groups = {_group_of(s) for log in logs for s in log_signals(log)}
     for p in spec.params:
         need = NEEDS.get(p.name, _CHASSIS)
@@ -105,6 +132,19 @@ def check_logs(logs: Sequence, names: Sequence[str], spec: FitSpec, validate: Se
         if cols != fit_cols:
             raise FitError(f"--validate {name}: its signal columns ({', '.join(cols)}) differ from the fit logs' "
                            f"({', '.join(fit_cols)}); allowed: validation logs with the same columns")
+
+
+def _check_timing(logs: Sequence, names: Sequence[str], plant: str, p: Params) -> None:
+    """The replay's timing checked up front (:func:`~mecanum_twin.logs.replay.check_replay`: a command log's
+    drivers' period against its sample interval and the plant's step), one line naming the log."""
+    from mecanum_twin.io.logfile import LogError
+    from mecanum_twin.logs.replay import check_replay
+
+    for log, name in zip(logs, names):
+        try:
+            check_replay(log, plant, p)
+        except LogError as exc:
+            raise FitError(f"{name}: {str(exc).removeprefix('log: ')}") from None
 
 
 # ------------------------------------------------------------------ pieces, weights, residual
@@ -375,6 +415,49 @@ def part_series(pt: _Part, pred, k: int = 0) -> dict[str, np.ndarray]:
     return out
 
 
+# ------------------------------------------------------------------ the Fisher information at a known truth
+def fisher_errors(logs: Sequence, spec: FitSpec, truth: Params, *, segment_s: float | None = None,
+                  plant: str | None = None, plant_options: dict | None = None) -> dict[str, float]:
+    """Per fitted parameter (label), its relative standard error (1 sigma, a share of its value) from the
+    Fisher information at ``truth``: ``F = J^T J`` of the residual in noise units (the fit's own residual over
+    all of the logs' pieces, every ``segment_s``, noise as :func:`noise_floor`; ``J`` by the fit's finite
+    differences, :func:`~mecanum_twin.studies.identify.solve.jacobian`), the covariance of
+    :func:`~mecanum_twin.studies.identify.identifiability.intervals` (``sigma = "given"``: an exactly null
+    direction gives its members an infinite error). Where a direction of ``F`` is near null the errors along
+    it are large: what the logs cannot tell apart, before any fit (the experiment's design: how the errors
+    shrink with the program's amplitude, band and length, and grow with a stiffer speed loop). A truth
+    outside a parameter's bounds is a :class:`~.spec.FitError`."""
+    from mecanum_twin.studies.identify.identifiability import intervals
+    from mecanum_twin.studies.identify.solve import jacobian
+
+    for p in spec.params:
+        if not p.lo <= p.value_of(truth) <= p.hi:
+            raise FitError(f"{spec.source}: {p.key}: the truth {p.value_of(truth):g} is outside the bounds "
+                           f"[{p.lo:g}, {p.hi:g}]; allowed: bounds around it")
+
+    plant = plant or spec.plant
+    seg = segment_s if segment_s is not None else (spec.options.segment or DEFAULT_SEGMENT_S)
+    cuts, _ = split_pieces(logs, seg, hold_out=False)
+    replay = _Replays(plant, plant_options)
+    try:
+        residual = params_residual(spec, _residual_fn(_parts(spec, logs, cuts, [noise_floor(spec, g) for g in logs]),
+                                                      replay), truth)
+        z0 = np.array([float(p.to_z(p.value_of(truth))) for p in spec.params])
+        lo, hi = (np.array(b) for b in zip(*(p.z_bounds for p in spec.params)))
+
+        def fz(zs):
+            return residual([np.array([float(p.to_x(z[j])) for j, p in enumerate(spec.params)]) for z in zs])
+        J, r0 = jacobian(fz, z0, None, spec.fd_step, lo, hi, spec.fd_scheme)
+    finally:
+        replay.close()
+    se_z = np.sqrt(np.diag(intervals(r0, J, "given")[0]))
+    out = {}
+    for p, s_z in zip(spec.params, se_z):
+        x = p.value_of(truth)
+        out[p.label] = float(s_z if p.log else s_z * p.ref / abs(x))
+    return out
+
+
 # ------------------------------------------------------------------ the whole
 @dataclass
 class IdentifyResult:
@@ -423,7 +506,7 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
     validate_names = list(validate_names or [f"validation log {k + 1}" for k in range(len(validate))])
     if not logs:
         raise FitError("identify: no log given; allowed: one or more logs")
-    check_logs(logs, names, spec, validate, validate_names)
+    check_logs(logs, names, spec, validate, validate_names, plant=plant, base=base)
     seg = segment_s if segment_s is not None else (spec.options.segment or DEFAULT_SEGMENT_S)
     fit_cuts, held_cuts = split_pieces(logs, seg, hold_out=not validate)
     if not any(fit_cuts):
@@ -483,6 +566,6 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
                           time.perf_counter() - t0, replay.engine_s, replay.calls, warnings, rp)
 
 
-__all__ = ["NEEDS", "DEFAULT_SEGMENT_S", "HOLD_OUT_EVERY", "IdentifyResult", "identify_logs", "check_logs",
+__all__ = ["fisher_errors", "NEEDS", "DEFAULT_SEGMENT_S", "HOLD_OUT_EVERY", "IdentifyResult", "identify_logs", "check_logs",
            "split_pieces", "noise_floor", "log_signals", "ReportPieces", "part_predictions", "part_residual",
            "part_series"]
