@@ -281,22 +281,20 @@ def test_a_sweep_runs_kinematic_on_a_speed_drive_and_its_driver_periods(tmp_path
 
 def test_setpoints_replayed_through_the_drivers_give_the_closed_loops_motion():
     """A speed-driven run's logged setpoints, played open loop through the drivers from its initial state (a
-    rollout of :class:`DriverSetpoints`, one tick per grid step; and whole steps of two ticks), give its motion:
-    the drivers' voltages depend only on the setpoints and the plant's state."""
-    from mecanum_twin.plants.driven import DriverSetpoints
-    from mecanum_twin.sim.rollout import rollout
+    rollout of :class:`~mecanum_twin.sim.rollout.DrivenSetpoints`, one tick per grid step; and steps of two
+    ticks), give its motion: the drivers' voltages depend only on the setpoints and the plant's state."""
+    from mecanum_twin.sim.rollout import DrivenSetpoints, rollout
     from mecanum_twin.sim.simulate import build_blocks
 
     sc = _speed(["duration=0.2", "control_period=0.002", "params.drive_period=0.002", "params.drive_counts=1024"])
     r = simulate(sc)
     plant = build_blocks(sc)[0]
     n = len(r.t)
-    inputs = DriverSetpoints(Driver(plant.params), r.w_cmd[:, None], r.t)
+    inputs = DrivenSetpoints(np.ascontiguousarray(r.w_cmd[:, None]), Driver(plant.params))
     ro = rollout(plant, sc.q0[None], sc.q_v0[None], np.arange(n), sc.control_period, inputs)
     np.testing.assert_array_equal(ro.pose[:, 0], r.q)
-    # coarser steps: each of two driver periods, the ticks inside
-    plant.reset(sc.q0[None], sc.q_v0[None])
-    half = DriverSetpoints(Driver([p.replace(drive_period=0.001) for p in plant.params]), r.w_cmd[:, None], r.t)
-    for j in range(n - 1):
-        assert half.step(plant, j, sc.control_period).shape == (2, 1, 4)
-    assert np.abs(plant.measure()[0] - r.q[-1]).max() < 1e-3          # a faster driver: near the same path
+    # coarser steps: each of two driver periods, the ticks inside: near the same path
+    half = DrivenSetpoints(np.ascontiguousarray(r.w_cmd[:, None]),
+                           Driver([p.replace(drive_period=0.001) for p in plant.params]))
+    ro2 = rollout(plant, sc.q0[None], sc.q_v0[None], np.arange(n), sc.control_period, half)
+    assert np.abs(ro2.pose[-1, 0] - r.q[-1]).max() < 1e-3

@@ -8,7 +8,6 @@ with the same kernels in the same order.
 """
 from __future__ import annotations
 
-from typing import ClassVar
 
 import numpy as np
 
@@ -35,29 +34,3 @@ def driver_voltages(plant, driver, w_set, t: float, dt: float, active=None) -> n
     ``driver.reset(plant)`` after the plant's reset, then one call per logged step)."""
     return driven_step(plant, driver, w_set, driver.tick(plant, t, w_set), t, dt, active)
 
-
-class DriverSetpoints:
-    """Wheel-speed setpoints ``w_set`` (J, B, 4) [rad/s], row ``j`` held from grid point ``j`` (time ``t[j]``,
-    (J,)), tracked by the plant's motor drivers ``driver``: an input kind of :mod:`mecanum_twin.sim.rollout`
-    (a log's commands replayed through the drivers). ``voltages(j, plant)``: the drivers' tick at ``t[j]``
-    from the plant's state there (the drivers reset at ``j = 0``, after the rollout's reset), held over the
-    step, so the grid's step must be ``drive_period``; ``step(plant, j, dt, active)``: a whole step of ``dt`` with
-    every tick inside it (:func:`driver_voltages`), for a coarser grid. ``table`` is None: the voltages depend on
-    the plant's state."""
-
-    kind: ClassVar[str] = "wheel_speed"
-    table = None
-
-    def __init__(self, driver, w_set, t):
-        self.driver, self.w_set, self.t = driver, np.asarray(w_set, float), np.asarray(t, float)
-
-    def voltages(self, j: int, plant) -> np.ndarray:
-        if j == 0:
-            self.driver.reset(plant, self.t[0])
-        return self.driver.tick(plant, self.t[j], self.w_set[j])
-
-    def step(self, plant, j: int, dt: float, active=None) -> np.ndarray:
-        """Step ``plant`` from ``t[j]`` for ``dt`` through the drivers; every tick's voltages, (n, B, 4)."""
-        if j == 0:
-            self.driver.reset(plant, self.t[0])
-        return driver_voltages(plant, self.driver, self.w_set[j], float(self.t[j]), dt, active)
