@@ -7,7 +7,8 @@ k_a_scale +5 %), logged noise-free with wheel speeds, pose and currents; fitted 
 need them, docs/calibration.md). Figures: the ideal model's wall time (target: under 60 s), and on the twin
 (``twin``) a program ``twin_seconds`` long (x, y and omega parts, so translation and rotation are both excited),
 pieces of 1 s (2 s from 30 s on): wall time, its floor (the engine time of its rollouts over the ``jobs``
-processes) and their ratio (target <= 2x).
+processes) and their ratio (target <= 2x). Then (``anchor``, :mod:`benchmarks.speed.identify_anchor`) the
+fit itself on a 3-parameter twin fit of a 20 s log without currents, per solver, beside the anchor's time.
 """
 from __future__ import annotations
 
@@ -29,7 +30,7 @@ FIT = {"plant_params.k_a": {"lo": 0.005, "hi": 0.03, "log": True},
        "plant_params.k_a_scale[1]": {"lo": 0.8, "hi": 1.2}}
 NOISE = {"w": 0.05, "pose": 1e-4, "i": 0.01}      # the levels given in [signals]: rad/s, m and rad, A
 TARGET_IDEAL_S, TARGET_TWIN_RATIO = 60.0, 2.0
-QUICK = {"seconds": 10.0, "twin": False}
+QUICK = {"seconds": 10.0, "twin": False, "anchor": False}
 
 
 def truth_of(key: str) -> float:
@@ -67,7 +68,8 @@ def _fit(rep, key: str, plant: str, seconds: float, jobs: int):
     return res
 
 
-def run(rep, seconds: float = 60.0, twin: bool = True, twin_seconds: float = 10.0, jobs: int = 1) -> int:
+def run(rep, seconds: float = 60.0, twin: bool = True, twin_seconds: float = 10.0, jobs: int = 1,
+        anchor: bool = True, solvers: list = ["trf", "lm", "lm-forward"]) -> int:
     rep.setting(f"ideal: {seconds:g} s at 1 kHz, 6 parameters" + (f"; twin: {twin_seconds:g} s, {jobs} process(es)"
                                                                    if twin else ""))
     res = _fit(rep, "ideal", "ideal", seconds, 1)
@@ -79,4 +81,8 @@ def run(rep, seconds: float = 60.0, twin: bool = True, twin_seconds: float = 10.
         rep.figure("twin wall", f"twin, {twin_seconds:g} s at 1 kHz: wall time", res.wall_s, "s", None, ".1f",
                    f"floor (engine time / {jobs} process(es)) {floor:.1f} s")
         rep.figure("twin ratio", "twin, wall time / floor", res.wall_s / floor, "x", ("<=", TARGET_TWIN_RATIO), ".2f")
+    if anchor:
+        from benchmarks.speed.identify_anchor import anchor as fit_anchor   # noqa: PLC0415
+
+        fit_anchor(rep, jobs=jobs, configs=solvers)
     return 0

@@ -409,9 +409,37 @@ def _identify(residual: Residual, spec: FitSpec, *, frozen: dict[int, str] | Non
     return Identification(spec, res, an, frozen, rounds, notes)
 
 
-def summary(idf: Identification) -> dict:
-    """identify.json's ``parameters``, ``correlation``, the frozen parameters per round and the solver's counts."""
+def fit_counts(idf: Identification, **replay) -> dict:
+    """identify.json's ``solver``: the fit itself, all rounds, apart from the validation, the profiles' choice
+    and the figures: the solver (``method``, ``mu_factor`` for ``"lm"``), ``evaluations`` (trial points: the
+    residual alone), ``jacobians``, ``runs`` (parameter sets replayed, the Jacobians' included), ``batches``
+    (calls of the residual), ``wall_s`` and ``cpu_s`` (this process's CPU, MuJoCo's threads included, a
+    ``--jobs`` pool's not); ``replay``: what the caller's replays add (``replays``, ``run_steps``: plant steps
+    simulated over all runs, ``engine_s``)."""
+    o = idf.spec.options
+    out = {"method": o.solver, **({"mu_factor": o.mu_factor} if o.solver == "lm" else {}),
+           "fd_scheme": idf.spec.fd_scheme, "fd_iterate": idf.spec.fd_iterate,
+           "rounds": len(idf.rounds), "evaluations": sum(r.nfev for r in idf.rounds),
+           "jacobians": sum(r.njev for r in idf.rounds), "runs": sum(r.runs for r in idf.rounds),
+           "batches": idf.batches, "wall_s": sum(r.wall_s for r in idf.rounds),
+           "cpu_s": sum(r.cpu_s for r in idf.rounds)}
+    out.update(replay)
+    return out
+
+
+def fit_line(counts: dict) -> str:
+    """The printed summary's line on the fit itself (:func:`fit_counts`)."""
+    steps = f", {counts['run_steps']:,} run-steps" if "run_steps" in counts else ""
+    engine = f", engine {counts['engine_s']:.3g} s" if counts.get("engine_s") else ""
+    return (f"fit ({counts['method']}): {counts['evaluations']} evaluations, {counts['jacobians']} Jacobians, "
+            f"{counts['runs']} runs{steps}; {counts['wall_s']:.3g} s wall, {counts['cpu_s']:.3g} s CPU{engine}")
+
+
+def summary(idf: Identification, **replay) -> dict:
+    """identify.json's ``parameters``, ``correlation``, the frozen parameters per round and the solver's counts
+    (``solver``: :func:`fit_counts`, given the fit's ``replay`` counts)."""
     return {
+        "solver": fit_counts(idf, **replay),
         "parameters": idf.parameters(),
         "correlation": idf.correlation(),
         "frozen": [idf.spec.params[i].key for i in idf.frozen],

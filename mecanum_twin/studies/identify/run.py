@@ -215,7 +215,14 @@ def _pieces_residuals(pt: _Part, cut: tuple, plant: str, options, ps: list[Param
     pred = predict(with_pieces(pt.log, cut), plant, ps, None, options, setup=pt.setup)
     if pred.interrupted:
         raise KeyboardInterrupt
-    return [part_residual(pt, pred, k, cells_only=True)[2] for k in range(len(ps))], pred.engine_time_s
+    return ([part_residual(pt, pred, k, cells_only=True)[2] for k in range(len(ps))], pred.engine_time_s,
+            run_steps(pt.log, cut, pred.h, len(ps)))
+
+
+def run_steps(log, cut, h: float, sets: int) -> int:
+    """The plant steps a replay of the pieces ``cut`` simulates for ``sets`` parameter sets: per piece its
+    step grid's length (``(t_last - t_first) / h``, rounded as the replay's grid is), times ``sets``."""
+    return sets * sum(int(round((float(log.t[b - 1]) - float(log.t[a])) / h)) for a, b in cut)
 
 
 class _Replays:
@@ -227,6 +234,7 @@ class _Replays:
         self.plant, self.options, self.jobs = plant, plant_options, max(1, int(jobs))
         self.engine_s = 0.0
         self.calls = 0
+        self.steps = 0          # plant steps simulated (run_steps), over all runs
         self.runner = None
 
     def close(self) -> None:
@@ -242,10 +250,11 @@ class _Replays:
             self.runner = Runner(self.jobs)
         groups = [(pt, cut) for pt in parts for cut in contiguous(pt.cut, self.jobs)]
         per_group = []
-        for r, e in self.runner.run_all(_pieces_residuals, [(j, (pt, cut, self.plant, self.options, ps))
-                                                            for j, (pt, cut) in enumerate(groups)]):
+        for r, e, n in self.runner.run_all(_pieces_residuals, [(j, (pt, cut, self.plant, self.options, ps))
+                                                               for j, (pt, cut) in enumerate(groups)]):
             self.calls += 1
             self.engine_s += e
+            self.steps += n
             per_group.append(r)
         return [np.concatenate([g[k] for g in per_group]) if per_group else np.zeros(0) for k in range(len(ps))]
 
@@ -313,6 +322,7 @@ def part_predictions(parts: Sequence[_Part], replay: _Replays, ps: list[Params])
         pred = predict(pt.log, replay.plant, ps, None, replay.options, setup=pt.setup)
         replay.calls += 1
         replay.engine_s += pred.engine_time_s
+        replay.steps += run_steps(pt.log, pt.cut, pred.h, len(ps))
         if pred.interrupted:
             raise KeyboardInterrupt
         out.append(pred)
@@ -392,13 +402,14 @@ class IdentifyResult:
     replays: int
     warnings: list[str] = field(default_factory=list)
     pieces: "ReportPieces | None" = field(default=None, repr=False)   # what report.md's figures replay
+    fit_replay: dict = field(default_factory=dict)   # the fit's own replays: replays, run_steps, engine_s
 
     @property
     def status(self) -> str:
         return self.idf.status
 
     def to_json(self) -> dict:
-        out = summary(self.idf)
+        out = summary(self.idf, **self.fit_replay)
         out.update(fit=self.fit, validation=self.validation, validation_source=self.validation_source,
                    noise_floor=self.noise, pieces={"fit": self.pieces_fit, "held_out": self.pieces_held},
                    wall_s=self.wall_s, engine_s=self.engine_s, replays=self.replays, warnings=self.warnings)
@@ -437,6 +448,7 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
         idf = identify(residual, spec, structure=motor_structure(spec, logs, base), progress=progress)
     finally:
         replay.close()
+    fit_replay = {"replays": replay.calls, "run_steps": replay.steps, "engine_s": replay.engine_s}
     identified = spec.to_params(idf.result.values, base)
     warnings: list[str] = []
     fit_rms: dict[str, float] = {}
@@ -480,9 +492,9 @@ def identify_logs(logs: Sequence, spec: FitSpec, plant: str | None = None, *, va
                       names + validate_names, replay, fit_preds, val_preds if vparts else [])
     return IdentifyResult(idf, base, identified, fit_rms, validation, source, noise,
                           sum(len(c) for c in fit_cuts), sum(len(c) for c in held_cuts) if not validate else 0,
-                          time.perf_counter() - t0, replay.engine_s, replay.calls, warnings, rp)
+                          time.perf_counter() - t0, replay.engine_s, replay.calls, warnings, rp, fit_replay)
 
 
 __all__ = ["NEEDS", "DEFAULT_SEGMENT_S", "HOLD_OUT_EVERY", "IdentifyResult", "identify_logs", "check_logs",
            "split_pieces", "noise_floor", "log_signals", "ReportPieces", "part_predictions", "part_residual",
-           "part_series"]
+           "part_series", "run_steps"]

@@ -9,7 +9,9 @@ is one batch of the plant, so a forward-difference Jacobian of n parameters is o
 
 The solver (:func:`fit`) is ``scipy.optimize.least_squares`` (trust-region reflective, for the bounds) in the
 scaled space of :class:`~mecanum_twin.studies.identify.spec.FitParam` (z = 1 at init), with ``jac=`` the batched
-difference (:func:`jacobian`). A KeyboardInterrupt during a fit returns the best point evaluated so far,
+difference (:func:`jacobian`); with ``options.solver = "lm"`` it is ``mujoco.minimize.least_squares`` instead
+(Levenberg-Marquardt with box bounds, the damping raised and lowered by ``options.mu_factor``: the optimizer
+``mujoco.sysid`` runs), with the same batched Jacobian. A KeyboardInterrupt during a fit returns the best point evaluated so far,
 with status ``"interrupted"``. ``progress`` sees each iteration as it is accepted (:class:`Iteration`;
 :class:`IterationLines` prints them).
 """
@@ -100,11 +102,13 @@ class FitResult:
     cost: float                      # 0.5 * SSR, least_squares' convention
     status: str                      # "converged", "max_evaluations", "interrupted", "failed"
     message: str
-    nfev: int = 0
-    njev: int = 0
+    nfev: int = 0                    # trial points (the residual alone: least_squares' fun)
+    njev: int = 0                    # Jacobians
     batches: int = 0                 # calls of the residual
     runs: int = 0                    # parameter vectors evaluated in all
-    wall_s: float = 0.0
+    wall_s: float = 0.0              # this fit alone
+    cpu_s: float = 0.0               # this process's CPU time over it (MuJoCo's threads in; a --jobs pool's not)
+    solver: str = "trf"
     history: list[float] = field(default_factory=list)   # 0.5 SSR of every point evaluated, in order
     trials: list[int] = field(default_factory=list)      # indices in history of the trial points (least_squares' fun)
     accepted: list[int] = field(default_factory=list)    # indices in history of the points it accepted (jac called)
@@ -210,7 +214,7 @@ def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start:
     on the vectorized ideal plant). ``options.max_evaluations`` bounds the trial points (least_squares'
     ``max_nfev``); ``options.tolerance`` is its ftol, xtol and gtol. ``progress``: called with each
     :class:`Iteration` (the start, then every accepted step) when least_squares asks its Jacobian there."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     o = spec.options
     frozen = set(frozen)
     free = tuple(i for i in range(len(spec.params)) if i not in frozen)
@@ -221,12 +225,14 @@ def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start:
         r = ev([np.zeros(0)])[0]
         return FitResult(fixed, np.zeros(0), (), r, np.zeros((r.size, 0)), 0.5 * float(r @ r), "converged",
                          "nothing to fit: every parameter is frozen", batches=1, runs=1,
-                         wall_s=time.perf_counter() - t0, history=ev.history, trials=[0], accepted=[0])
+                         wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0, solver=o.solver,
+                         history=ev.history, trials=[0], accepted=[0])
     ps = [spec.params[i] for i in free]
     lo = np.array([p.z_bounds[0] for p in ps])
     hi = np.array([p.z_bounds[1] for p in ps])
     z0 = np.clip(np.array([float(p.to_z(start[i])) for p, i in zip(ps, free)]), lo, hi)
     h = spec.fd_step
+    steps = spec.fd_iterate          # the iterations' scheme; the optimum's Jacobian (the analysis') is fd_scheme's
     jac_cache: dict[bytes, np.ndarray] = {}
     trial_at: dict[bytes, int] = {}      # a trial point's index in ev.history (the convergence figure's marks)
     trials: list[int] = []
@@ -238,7 +244,7 @@ def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start:
             return ev.cache[key]
         at = len(ev.history)                 # the batch's first point is z itself (speculative or not)
         if o.speculative:
-            J, r = jacobian(ev, z, None, h, lo, hi, spec.fd_scheme)
+            J, r = jacobian(ev, z, None, h, lo, hi, steps)
             jac_cache.clear()
             jac_cache[key] = J
         else:
@@ -255,10 +261,17 @@ def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start:
                 report(np.asarray(z, float))
         if key in jac_cache:
             return jac_cache[key]
-        J, _ = jacobian(ev, z, ev.cache.get(key), h, lo, hi, spec.fd_scheme)
+        J, _ = jacobian(ev, z, ev.cache.get(key), h, lo, hi, steps)
         jac_cache.clear()
         jac_cache[key] = J
         return J
+
+    def analysis_jac(z):
+        """The Jacobian at the returned point in ``fd_scheme``'s differences (the iterations' where they agree)."""
+        if steps == spec.fd_scheme:
+            return jac(z)
+        key = np.asarray(z, float).tobytes()
+        return jacobian(ev, z, ev.cache.get(key), h, lo, hi, spec.fd_scheme)[0]
 
     labels = [p.label for p in ps]
     last: list[np.ndarray] = []
@@ -270,6 +283,8 @@ def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start:
         progress(Iteration(len(accepted) - 1, ev.history[accepted[-1]], step,
                            {lab: float(v[i]) for lab, i in zip(labels, free)}, ev.runs, time.perf_counter() - t0))
 
+    if o.solver == "lm":
+        return _fit_lm(ev, spec, z0, lo, hi, free, fun, jac, analysis_jac, trials, accepted, t0, c0)
     try:
         sol = least_squares(fun, z0, jac=jac, bounds=(lo, hi), method="trf", x_scale=1.0, max_nfev=o.max_evaluations,
                             ftol=o.tolerance, xtol=o.tolerance, gtol=o.tolerance)
@@ -277,14 +292,70 @@ def fit(residual: Residual, spec: FitSpec, *, frozen: Sequence[int] = (), start:
         c, z, r = ev.best if ev.best is not None else (np.nan, z0, np.zeros(0))
         return FitResult(ev.values(z), z, free, r, None, c, "interrupted",
                          "interrupted (Ctrl-C): the best point evaluated so far", batches=ev.batches, runs=ev.runs,
-                         wall_s=time.perf_counter() - t0, history=ev.history, trials=trials, accepted=accepted)
+                         wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0, history=ev.history,
+                         trials=trials, accepted=accepted)
     z = np.asarray(sol.x, float)
     key = z.tobytes()
-    J = jac_cache.get(key)
+    J = jac_cache.get(key) if steps == spec.fd_scheme else None
     if J is None:
-        J = jac(z)
+        J = analysis_jac(z)
     r = fun(z)
     status = "converged" if sol.status > 0 else ("max_evaluations" if sol.status == 0 else "failed")
     return FitResult(ev.values(z), z, free, np.asarray(r, float), J, 0.5 * float(r @ r), status, str(sol.message),
                      nfev=int(sol.nfev), njev=int(sol.njev or 0), batches=ev.batches, runs=ev.runs,
-                     wall_s=time.perf_counter() - t0, history=ev.history, trials=trials, accepted=accepted)
+                     wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0, history=ev.history,
+                     trials=trials, accepted=accepted)
+
+
+class _Budget(Exception):
+    """options.max_evaluations trial points were spent (the "lm" solver has no such bound of its own)."""
+
+
+def _fit_lm(ev: _Evaluator, spec: FitSpec, z0, lo, hi, free, fun, jac, analysis_jac, trials, accepted, t0,
+            c0) -> FitResult:
+    """:func:`fit` with ``mujoco.minimize.least_squares``: its residual is vectorized over columns (one column
+    here: the trial point; ``fun``), its Jacobian ``jac`` (the batched difference). It stops where the step is
+    below ``xtol (xtol + |z|)``, the projected gradient below ``gtol`` (both ``options.tolerance``), or no
+    damping up to its ``mu_max`` gives the Armijo reduction; ``options.max_evaluations`` bounds the trial
+    points. Returns its best point (every accepted step lowers the cost)."""
+    from mujoco import minimize
+
+    o = spec.options
+    calls = {"jac": 0}
+
+    def residual(x):
+        if len(trials) >= o.max_evaluations:
+            raise _Budget
+        return np.asarray(fun(np.asarray(x, float)[:, 0]), float)[:, None]
+
+    def jacobian(x, r):
+        calls["jac"] += 1
+        return jac(np.asarray(x, float)[:, 0])
+
+    status, message = "converged", ""
+    try:
+        x, trace = minimize.least_squares(z0, residual, bounds=(lo, hi), jacobian=jacobian, mu_factor=o.mu_factor,
+                                          xtol=o.tolerance, gtol=o.tolerance, max_iter=o.max_evaluations,
+                                          verbose=minimize.Verbosity.SILENT)
+        z = np.asarray(x, float).reshape(-1)
+        if len(trace) > o.max_evaluations:
+            status, message = "max_evaluations", f"{o.max_evaluations} iterations"
+        else:
+            message = (f"mujoco.minimize.least_squares (mu_factor {o.mu_factor:g}) stopped after "
+                       f"{len(trace) - 1} iterations: step or gradient below {o.tolerance:g}, or no reduction")
+    except _Budget:
+        z = ev.best[1]
+        status, message = "max_evaluations", f"{o.max_evaluations} trial points"
+    except KeyboardInterrupt:
+        c, zb, r = ev.best if ev.best is not None else (np.nan, z0, np.zeros(0))
+        return FitResult(ev.values(zb), zb, free, r, None, c, "interrupted",
+                         "interrupted (Ctrl-C): the best point evaluated so far", nfev=len(trials),
+                         njev=calls["jac"], batches=ev.batches, runs=ev.runs, wall_s=time.perf_counter() - t0,
+                         cpu_s=time.process_time() - c0, solver="lm", history=ev.history, trials=trials,
+                         accepted=accepted)
+    r = np.asarray(fun(z), float)
+    J = analysis_jac(z)     # cached where it was asked there in the same scheme; else one more batch
+    return FitResult(ev.values(z), z, free, r, J, 0.5 * float(r @ r), status, message, nfev=len(trials),
+                     njev=calls["jac"], batches=ev.batches, runs=ev.runs, wall_s=time.perf_counter() - t0,
+                     cpu_s=time.process_time() - c0, solver="lm", history=ev.history, trials=trials,
+                     accepted=accepted)

@@ -53,7 +53,7 @@ _TOP = {"plant", "description", "fit", "signals", "options"}
 _PARAM_KEYS = {"lo", "hi", "log", "init", "values"}
 _SIGNAL_KEYS = {"noise", "weight"}
 _OPTION_KEYS = {"segment", "max_evaluations", "tolerance", "fd_step", "fd_scheme", "sigma", "max_ci_rel",
-                "collinear_tol", "speculative", "pose_offsets"}
+                "collinear_tol", "speculative", "pose_offsets", "solver", "mu_factor", "fd_iterate"}
 _KEY_RE = re.compile(r"plant_params\.([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?")
 
 
@@ -116,6 +116,9 @@ class FitOptions:
     collinear_tol: float = 1e-3         # flag a direction whose singular value is below this x the largest
     speculative: bool = False           # each residual batch also runs the Jacobian's points (one batch/iteration)
     pose_offsets: bool = True           # profile out each piece's initial pose offset (run.py: POSE_OFFSET_SIGNALS)
+    solver: str = "trf"                 # "trf" (scipy's trust region) or "lm" (mujoco.minimize's damping schedule)
+    fd_iterate: str | None = None       # the iterations' scheme (None: fd_scheme's); the optimum's is fd_scheme's
+    mu_factor: float = 10.0             # "lm": the factor the damping rises (and falls) by (solve.py: LM_MU_FACTOR)
 
 
 @dataclass(frozen=True)
@@ -138,6 +141,11 @@ class FitSpec:
     @property
     def fd_scheme(self) -> str:
         return self.options.fd_scheme if self.options.fd_scheme is not None else FD_SCHEME[self.plant]
+
+    @property
+    def fd_iterate(self) -> str:
+        """The iterations' difference scheme: ``options.fd_iterate``, else :attr:`fd_scheme`."""
+        return self.options.fd_iterate or self.fd_scheme
 
     def init_values(self) -> np.ndarray:
         return np.array([p.init for p in self.params])
@@ -288,8 +296,13 @@ def _options(src: str, table) -> FitOptions:
         if k in table:
             o[k] = check_number(FitError, src, w + k, table[k], lo=0.0, lo_open=lo_open,
                                 hi=1.0 if k in ("tolerance", "fd_step", "collinear_tol") else None, hi_open=True)
-    if "fd_scheme" in table:
-        o["fd_scheme"] = check_choice(FitError, src, w + "fd_scheme", table["fd_scheme"], ("forward", "central"))
+    for k in ("fd_scheme", "fd_iterate"):
+        if k in table:
+            o[k] = check_choice(FitError, src, w + k, table[k], ("forward", "central"))
+    if "solver" in table:
+        o["solver"] = check_choice(FitError, src, w + "solver", table["solver"], ("trf", "lm"))
+    if "mu_factor" in table:
+        o["mu_factor"] = check_number(FitError, src, w + "mu_factor", table["mu_factor"], lo=1.0, lo_open=True)
     if "sigma" in table:
         o["sigma"] = check_choice(FitError, src, w + "sigma", table["sigma"], ("fit", "given"))
     for k in ("speculative", "pose_offsets"):
