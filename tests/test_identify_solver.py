@@ -97,3 +97,20 @@ def test_identify_json_reports_the_fit_itself():
     assert 0 < c["wall_s"] < res.wall_s and c["cpu_s"] > 0
     line = fit_line(c)
     assert line.startswith(f"fit (trf): {c['evaluations']} evaluations, {c['jacobians']} Jacobians, {c['runs']} runs")
+
+
+def test_lm_stops_where_the_step_is_below_the_difference_step():
+    """A residual with a jitter below the difference step (as the twin's contacts): "lm" does not run trial
+    points closer to its current point than ``fd_step`` in every coordinate; it ends there, the estimate the
+    point its last Jacobian was taken at (that Jacobian is the result's), fewer rejected trials than the 15 of
+    mujoco.minimize's damping ramp from 0 to mu_max = 1e8 at mu_factor 10."""
+    from mecanum_twin.studies.identify.synthetic import T
+
+    y = exp_model(TRUTH)
+
+    def jittery(vs):
+        return [exp_model(v) - y + 1e-3 * np.sin(1e6 * (v[0] + v[1] + v[2]) + np.arange(T.size)) for v in vs]
+    res = fit(jittery, spec_of(ABC, fd_step=1e-3, solver="lm"))
+    assert res.status == "converged" and "shorter than the difference step 0.001" in res.message
+    assert len(res.trials) - len(res.accepted) < 15
+    assert res.history[res.accepted[-1]] == res.cost

@@ -311,26 +311,38 @@ class _Budget(Exception):
     """options.max_evaluations trial points were spent (the "lm" solver has no such bound of its own)."""
 
 
+class _Resolved(Exception):
+    """The "lm" solver's next trial point lies within the difference step of the current point in every
+    coordinate: a change the finite-difference Jacobian does not resolve (on the twin, the contacts' jitter the
+    step was chosen above), so it is not run and the current point is the estimate."""
+
+
 def _fit_lm(ev: _Evaluator, spec: FitSpec, z0, lo, hi, free, fun, jac, analysis_jac, trials, accepted, t0,
             c0) -> FitResult:
     """:func:`fit` with ``mujoco.minimize.least_squares``: its residual is vectorized over columns (one column
     here: the trial point; ``fun``), its Jacobian ``jac`` (the batched difference). It stops where the step is
     below ``xtol (xtol + |z|)``, the projected gradient below ``gtol`` (both ``options.tolerance``), or no
     damping up to its ``mu_max`` gives the Armijo reduction; ``options.max_evaluations`` bounds the trial
-    points. Returns its best point (every accepted step lowers the cost)."""
+    points; a trial point within the difference step of the current point in every coordinate (:class:`_Resolved`)
+    ends it there, unrun. Returns its current point (every accepted step lowers the cost)."""
     from mujoco import minimize
 
     o = spec.options
     calls = {"jac": 0}
+    at: list[np.ndarray] = [np.asarray(z0, float)]      # the current point (the last one its Jacobian was asked at)
 
     def residual(x):
+        z = np.asarray(x, float)[:, 0]
+        if calls["jac"] and np.max(np.abs(z - at[0])) < spec.fd_step:
+            raise _Resolved
         if len(trials) >= o.max_evaluations:
             raise _Budget
-        return np.asarray(fun(np.asarray(x, float)[:, 0]), float)[:, None]
+        return np.asarray(fun(z), float)[:, None]
 
     def jacobian(x, r):
         calls["jac"] += 1
-        return jac(np.asarray(x, float)[:, 0])
+        at[0] = np.asarray(x, float)[:, 0].copy()
+        return jac(at[0])
 
     status, message = "converged", ""
     try:
@@ -343,8 +355,12 @@ def _fit_lm(ev: _Evaluator, spec: FitSpec, z0, lo, hi, free, fun, jac, analysis_
         else:
             message = (f"mujoco.minimize.least_squares (mu_factor {o.mu_factor:g}) stopped after "
                        f"{len(trace) - 1} iterations: step or gradient below {o.tolerance:g}, or no reduction")
+    except _Resolved:
+        z = at[0]
+        message = (f"mujoco.minimize.least_squares (mu_factor {o.mu_factor:g}): the next step is shorter than the "
+                   f"difference step {spec.fd_step:g}, below what the Jacobian resolves")
     except _Budget:
-        z = ev.best[1]
+        z = at[0]
         status, message = "max_evaluations", f"{o.max_evaluations} trial points"
     except KeyboardInterrupt:
         c, zb, r = ev.best if ev.best is not None else (np.nan, z0, np.zeros(0))
