@@ -48,6 +48,14 @@ def data(seconds: float = 20.0, seed: int = 0) -> Log:
     return Log(ex.t, ex.U, w=w, pose=pose, metadata={"control_period": 0.001})
 
 
+def _half(entry: dict) -> str:
+    """The 95 % interval's half-width relative to the value (the mean of its two sides), or "-" for none."""
+    if not entry.get("ci95"):
+        return "-"
+    lo, hi = entry["ci95"]
+    return f"{50 * (hi - lo) / abs(entry['value']):.2g} %"
+
+
 def spec(**options):
     return parse_fit({"plant": "mujoco", "fit": FIT, "signals": {k: {"noise": v} for k, v in NOISE.items()},
                       **({"options": options} if options else {})})
@@ -65,7 +73,7 @@ def anchor(rep, seconds: float = 20.0, jobs: int = 1, configs=tuple(CONFIGS)) ->
         est = res.idf.parameters()
         rows.append([name, res.status, c["evaluations"], c["jacobians"], c["runs"], f"{c['run_steps']:,}",
                      f"{c['wall_s']:.1f}", f"{c['cpu_s']:.1f}", f"{res.wall_s:.1f}",
-                     *(f"{est[k]['value']:.5g}" for k in FIT)])
+                     *(f"{est[k]['value']:.5g} +-{_half(est[k])}" for k in FIT)])
         rep.figure(f"{name} fit wall", f"{name}: the fit's wall time", c["wall_s"], "s", ("<=", ANCHOR_S), ".1f",
                    f"{c['runs']} runs, {c['cpu_s']:.1f} s CPU")
     rep.table("anchor", ["solver", "status", "evaluations", "Jacobians", "runs", "run-steps", "fit wall [s]",
