@@ -69,7 +69,7 @@ def _fit(rep, key: str, plant: str, seconds: float, jobs: int):
 
 
 def run(rep, seconds: float = 60.0, twin: bool = True, twin_seconds: float = 10.0, jobs: int = 1,
-        anchor: bool = True, solvers: list = ["trf", "lm", "lm-forward"]) -> int:
+        anchor: bool = True, solvers: list = ["trf", "lm", "lm-forward", "sysid"]) -> int:
     rep.setting(f"ideal: {seconds:g} s at 1 kHz, 6 parameters" + (f"; twin: {twin_seconds:g} s, {jobs} process(es)"
                                                                    if twin else ""))
     res = _fit(rep, "ideal", "ideal", seconds, 1)

@@ -36,6 +36,9 @@ ANCHOR_S = 29.0          # s: mujoco.sysid with mu_factor = 10 on this fit (give
 # name -> [options]: today's default, the "lm" solver with the twin's central differences, and with forward
 # differences in the iterations (the central Jacobian only at the optimum, for the intervals and flags)
 CONFIGS = {"trf": {}, "lm": {"solver": "lm"}, "lm-forward": {"solver": "lm", "fd_iterate": "forward"}}
+# and "sysid": mujoco.sysid.optimize itself (optimizer "mujoco", mu_factor 10, its forward differences at the
+# twin's step 1e-3) on identify's residual of the same pieces (the mujoco[sysid] extra installed; else skipped)
+SYSID_EPS = 1e-3
 
 
 def data(seconds: float = 20.0, seed: int = 0) -> Log:
@@ -61,6 +64,53 @@ def spec(**options):
                       **({"options": options} if options else {})})
 
 
+def sysid_fit(log: Log, jobs: int = 1) -> dict | None:
+    """``mujoco.sysid.optimize`` on identify's residual (the fit's pieces, weights and scaled space, reached
+    through run.py's own parts: the same residual vector, bit for bit): its counts, time and estimates; None
+    where mujoco.sysid's extra is not installed."""
+    import contextlib
+    import io
+    import time
+
+    import mujoco.sysid as sysid
+
+    from mecanum_twin.studies.identify import run as R
+    from mecanum_twin.studies.identify.solve import params_residual
+
+    if not hasattr(sysid, "optimize"):
+        return None
+    sp = spec()
+    fit_cuts, _ = R.split_pieces([log], 2.0, hold_out=True)
+    replay = R._Replays("mujoco", None, jobs)
+    parts = R._parts(sp, [log], fit_cuts, [R.noise_floor(sp, log)])
+    residual = params_residual(sp, R._residual_fn(parts, replay), P)
+    ps, count = sp.params, {"batches": 0, "runs": 0}
+
+    def residual_fn(x, params):
+        X = np.asarray(x, float)
+        cols = X.reshape(len(ps), -1)
+        vals = [np.array([float(p.to_x(z)) for p, z in zip(ps, cols[:, k])]) for k in range(cols.shape[1])]
+        count["batches"] += 1
+        count["runs"] += len(vals)
+        out = np.stack(residual(vals), 1)
+        return [out if X.ndim > 1 else out[:, 0]], None, None
+
+    pd = sysid.ParameterDict({p.label: sysid.Parameter(p.label, 1.0, *p.z_bounds) for p in ps})
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        with contextlib.redirect_stdout(io.StringIO()) as said:
+            opt, _ = sysid.optimize(pd, residual_fn, optimizer="mujoco", verbose=False, mu_factor=10.0,
+                                    eps=SYSID_EPS)
+    finally:
+        replay.close()
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    last = [ln for ln in said.getvalue().splitlines() if ln.startswith("Terminated")]
+    return {"iterations": sum(ln.startswith("iter:") for ln in said.getvalue().splitlines()),
+            "runs": count["runs"], "batches": count["batches"], "run_steps": replay.steps, "wall_s": wall,
+            "cpu_s": cpu, "values": [float(p.to_x(z)) for p, z in zip(ps, opt.as_vector())],
+            "stop": last[0] if last else ""}
+
+
 def anchor(rep, seconds: float = 20.0, jobs: int = 1, configs=tuple(CONFIGS)) -> None:
     """``python -m benchmarks speed identify``'s part on the anchor (``--anchor=false`` leaves it out)."""
     rep.line(f"anchor fit: twin, {seconds:g} s at 1 kHz, no currents, 3 parameters (k_a, k_v, m_1), 2 s pieces, "
@@ -68,6 +118,16 @@ def anchor(rep, seconds: float = 20.0, jobs: int = 1, configs=tuple(CONFIGS)) ->
     log = data(seconds)
     rows = []
     for name in configs:
+        if name == "sysid":
+            c = sysid_fit(log, jobs)
+            if c is None:
+                rep.line("sysid: not run (mujoco.sysid's extra is not installed: pip install 'mujoco[sysid]')")
+                continue
+            rows.append(["mujoco.sysid", c["stop"], "-", c["iterations"], c["runs"], f"{c['run_steps']:,}",
+                         f"{c['wall_s']:.1f}", f"{c['cpu_s']:.1f}", "-", *(f"{v:.5g}" for v in c["values"])])
+            rep.figure("sysid fit wall", "mujoco.sysid: the fit's wall time", c["wall_s"], "s", None, ".1f",
+                       f"{c['runs']} runs, {c['cpu_s']:.1f} s CPU")
+            continue
         res = identify_logs([log], spec(**CONFIGS[name]), segment_s=2.0, jobs=jobs)
         c = res.to_json()["solver"]
         est = res.idf.parameters()
