@@ -213,7 +213,7 @@ def _cmd_identify(args) -> int:
         print(f"  warning: {w}")
     from mecanum_twin.studies.identify.identifiability import fit_line
 
-    print(f"  {fit_line(res.to_json()['solver'])}; the whole command {res.wall_s:.3g} s so far")
+    print(f"  {fit_line(res.to_json()['solver'])}; with the validation {res.wall_s:.3g} s")
     extra = [n for n in ("residuals.png", "predicted.png", "convergence.png", "validation.rrd") if (out / n).exists()]
     print(f"{res.status}: wrote {out / 'identified.toml'}, {out / 'identify.json'}, {out / 'report.md'}"
           + (f" (with {', '.join(extra)})" if extra else "") + f" ({res.wall_s:.3g} s, engine {res.engine_s:.3g} s)")
