@@ -101,10 +101,26 @@ class ZenohSource:
     def __init__(self, session, decoder: Decoder, feed: Feed, domain: int = 0):
         self.decoder, self.feed, self.done = decoder, feed, threading.Event()
         self.schemes: dict[str, set] = {}
+        # zenoh calls back on its own threads: a sample is either taken whole (counted and on the feed) before
+        # close() returns, or not at all, so the session's counts agree with what it holds
+        self.idle = threading.Condition()
+        self.busy, self.closed = 0, False
         self.subscribers = [session.declare_subscriber(k, self._on_sample)
                             for topic in decoder.expected for k in keys.subscriptions(topic, domain)]
 
     def _on_sample(self, sample) -> None:
+        with self.idle:
+            if self.closed:
+                return
+            self.busy += 1
+        try:
+            self._take(sample)
+        finally:
+            with self.idle:
+                self.busy -= 1
+                self.idle.notify_all()
+
+    def _take(self, sample) -> None:
         t0, arrived = time.perf_counter_ns(), time.time_ns()
         scheme, topic, msgtype = keys.parse_key(str(sample.key_expr))
         if topic not in self.decoder.expected:
@@ -114,9 +130,14 @@ class ZenohSource:
         _decoded(self.decoder, self.feed, topic, msgtype, sample.payload.to_bytes(),
                  source_time(None if att is None else att.to_bytes()), arrived, t0)
 
-    def close(self) -> None:
+    def close(self, wait_s: float = 5.0) -> None:
+        """Take no more samples: the subscribers undeclared, the samples being taken finished (``wait_s`` at most)."""
+        with self.idle:
+            self.closed = True
         for s in self.subscribers:
             s.undeclare()
+        with self.idle:
+            self.idle.wait_for(lambda: self.busy == 0, timeout=wait_s)
 
 
 class BagSource:
