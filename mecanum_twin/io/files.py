@@ -127,11 +127,40 @@ def csv_text(header, rows) -> str:
     return "\n".join(lines) + "\n"
 
 
+# Where Arrow's float-to-text cast lays out its shortest round-trip digits as ``repr`` does: plain positional
+# notation for 1e-4 <= |x| < 1e10 (repr's own range is 1e-4 <= |x| < 1e16), where the value is not a whole number
+# (Arrow writes ``3``, repr ``3.0``). Every other value (whole numbers, zeros, smaller or larger ones, nan, inf)
+# is written by repr itself. tests/test_outputs_csv.py holds Arrow to repr over every magnitude.
+_ARROW_REPR_RANGE = 1e-4, 1e10
+
+
 def float_table_csv(header, table) -> str:
-    """A CSV file's text for an all-float 2-D table (the time series): as :func:`csv_text` gives for
-    floats (``repr``, NaN as ``nan``), without the per-cell type checks."""
-    rows = np.asarray(table, float).tolist()
-    return "\n".join([",".join(header)] + [",".join(map(repr, row)) for row in rows]) + "\n"
+    """A CSV file's text for an all-float 2-D table (the time series): as :func:`csv_text` gives for floats
+    (``repr``, NaN as ``nan``), the cells formatted in bulk: Arrow's cast of doubles to text (the shortest
+    round-trip digits, as ``repr``'s) and its CSV writer, ``repr`` for the values outside
+    :data:`_ARROW_REPR_RANGE`."""
+    table = np.asarray(table, float)
+    head = ",".join(header) + "\n"
+    if table.size == 0:
+        return head + "\n" * len(table)       # rows of no cells
+    import pyarrow as pa                     # noqa: PLC0415  (only where a table is written)
+    import pyarrow.compute as pc             # noqa: PLC0415
+    import pyarrow.csv as pa_csv             # noqa: PLC0415
+
+    n_rows, n_cols = table.shape
+    flat = np.ascontiguousarray(table.T).reshape(-1)      # column after column
+    mag = np.abs(flat)
+    lo, hi = _ARROW_REPR_RANGE
+    with np.errstate(invalid="ignore"):                   # a signalling NaN: by repr
+        by_repr = ~((mag >= lo) & (mag < hi) & (flat != np.trunc(flat)))
+    text = pc.cast(pa.array(flat), pa.large_string())
+    if by_repr.any():
+        text = pc.replace_with_mask(text, pa.array(by_repr),
+                                    pa.array(list(map(repr, flat[by_repr].tolist())), pa.large_string()))
+    cols = pa.table([text.slice(j * n_rows, n_rows) for j in range(n_cols)], names=[str(j) for j in range(n_cols)])
+    sink = pa.BufferOutputStream()
+    pa_csv.write_csv(cols, sink, pa_csv.WriteOptions(include_header=False, quoting_style="none"))
+    return head + sink.getvalue().to_pybytes().decode("ascii")
 
 
 def number_cell(v, fmt: str = ".3g") -> str:
