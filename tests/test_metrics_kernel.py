@@ -1,6 +1,6 @@
-"""The streamed metrics' kernel (mecanum_twin/sim/metrics_kernel.py) against numpy and scipy: numpy's pairwise sums
-and scipy's sosfilt bit for bit, and a chunk's metrics, with runs stopping mid-chunk, equal to numpy's
-reductions over each run's own rows."""
+"""The streamed metrics' kernel (mecanum_twin/sim/metrics_kernel.py) against numpy and scipy: scipy's sosfilt bit
+for bit, a chunk's metrics, with runs stopping mid-chunk, equal to running sums and numpy's maxima over each
+run's own rows, and the figures the same wherever the chunks end."""
 from __future__ import annotations
 
 import numpy as np
@@ -22,16 +22,15 @@ def _bits(x):
     return np.asarray(x, float).view(np.int64)
 
 
-@pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 100, 128, 129, 400, 1000, 4099])
-def test_the_kernels_sums_are_numpys_pairwise_sums(n):
-    stacks = km.pairwise_stacks()
-    rows = [_terms(n) for _ in range(20)]
-    got = [km.numpy_sum(np.concatenate([_terms(5), r]), 5, n, *stacks) for r in rows]   # at an offset
-    assert np.array_equal(_bits(got), _bits([r.sum() for r in rows]))
-    if n > 8:   # the test can fail: a plain running sum, or numpy's sum from its first term, differs
-        assert not np.array_equal(_bits([np.cumsum(r)[-1] for r in rows]), _bits([r.sum() for r in rows]))
-        assert not np.array_equal(_bits([r[0] + km.pairwise_sum(r, 1, n - 1, *stacks) for r in rows]),
-                                  _bits([r.sum() for r in rows]))
+def _running(start, terms):
+    """``start + terms[0] + terms[1] + ...`` added in that order (numpy's accumulate adds one term at a time)."""
+    return np.add.accumulate(np.concatenate([np.atleast_1d(start), np.ravel(terms)]))[-1]
+
+
+def test_a_running_sum_is_not_numpys_pairwise_sum():
+    """The sums below are told apart from numpy's own: the tests of the kernel's sums can fail."""
+    rows = [_terms(1000) for _ in range(20)]
+    assert not np.array_equal(_bits([_running(0.0, r) for r in rows]), _bits([r.sum() for r in rows]))
 
 
 def test_the_kernels_filter_is_scipys_sosfilt():
@@ -57,8 +56,8 @@ def _chunks(B, K, n_chunks):
 
 
 def _expected(chunks, K, k_last, k_window, T):
-    """Run by run, numpy's reductions over the run's own rows of each chunk (contiguous rows, as numpy sums them),
-    and scipy's sosfilt with its state carried: the metrics' definitions written plainly."""
+    """Run by run, running sums over the run's own rows in step order (the voltages of a row in turn), numpy's
+    maxima, and scipy's sosfilt with its state carried: the metrics' definitions written plainly."""
     ref, q, q_v, q_v_hat, U, tau = chunks
     sos = chatter_filter(T)
     out = []
@@ -79,20 +78,20 @@ def _expected(chunks, K, k_last, k_window, T):
             v = np.ascontiguousarray((q_v[c][:, b] - q_v_hat[c][:, b]).T)
             e, pos, u, hf, v = e[:, :m], pos[:m], u[:, :m], hf[:, :m], v[:, :m]
             ks = k0 + np.arange(m)
-            f["sq_e"] += (e * e).sum(-1)
-            f["sq_v"] += (v * v).sum(-1)
+            f["sq_e"] = np.array([_running(f["sq_e"][a], e[a] * e[a]) for a in range(3)])
+            f["sq_v"] = np.array([_running(f["sq_v"][a], v[a] * v[a]) for a in range(3)])
             f["n"] += m
             if k0 + K - 1 >= k_window:
                 win = ks >= k_window
                 if win.any():
                     f["win_max"] = np.maximum(f["win_max"], np.abs(e[:, win]).max(-1))
-                f["win_sq_pos"] += np.where(win, pos * pos, 0.0).sum()
+                f["win_sq_pos"] = _running(f["win_sq_pos"], (pos * pos)[win])
                 f["win_n"] += win.sum()
             if m:
                 f["peak_U"] = max(f["peak_U"], np.abs(u).max())
                 f["peak_tau"] = np.maximum(f["peak_tau"], np.abs(np.ascontiguousarray(tau[c][:m, b].T)).max(-1))
-            f["effort"] += np.abs(u).reshape(-1).sum()
-            f["hf_sq"] += (hf * hf).reshape(-1).sum()
+            f["effort"] = _running(f["effort"], np.abs(u).T)                  # row by row, voltages 0..3
+            f["hf_sq"] = _running(f["hf_sq"], (hf * hf).T)
             band = max(SETTLING_FRACTION[0] * f["pos0"], SETTLING_FRACTION[1])
             out_k = ks[pos > band]
             f["last_out"] = int(out_k[-1]) if len(out_k) else f["last_out"]
@@ -103,7 +102,7 @@ def _expected(chunks, K, k_last, k_window, T):
     return out
 
 
-def test_a_chunks_metrics_are_numpys_reductions_over_each_runs_own_rows():
+def test_a_chunks_metrics_are_running_sums_over_each_runs_own_rows():
     """Five runs over three 100-row chunks, the last window starting in the second: one complete, one stopping
     mid-chunk (row 37 of the second), one at the first row of a chunk, one at the last row of the first, one
     stopping in the first row of all."""
@@ -129,8 +128,7 @@ def test_a_chunks_metrics_are_numpys_reductions_over_each_runs_own_rows():
 
 
 def test_a_run_stopped_mid_chunk_gives_the_numbers_it_gives_alone():
-    """A run stopping at row 37 of a chunk, in a batch, and alone with only its rows: the same bits (numpy's
-    pairwise sum groups terms by their count, so zero padding would not do)."""
+    """A run stopping at row 37 of a chunk, in a batch, and alone with only its rows: the same bits."""
     B, K, T = 3, 100, 1e-3
     chunks = _chunks(B, K, 2)
     k_last = np.array([199, 137, 199], np.int64)
@@ -144,6 +142,24 @@ def test_a_run_stopped_mid_chunk_gives_the_numbers_it_gives_alone():
     for a, b in zip(batch.state, alone.state):
         assert np.array_equal(np.asarray(a[1], float).view(np.int64), np.asarray(b[0], float).view(np.int64))
     assert batch.result(1, 137, False, 1.0, "m", "ideal") == alone.result(0, 137, False, 1.0, "m", "ideal")
+
+
+def test_the_figures_do_not_depend_on_where_the_chunks_end():
+    """Three runs' 300 rows as three chunks of 100 and as chunks of 1, 7, 129 and 163 rows: the same bits (a sum
+    per chunk, numpy's or a plain one, added to the total would give others)."""
+    B, K, T = 3, 100, 1e-3
+    chunks = [np.concatenate(x, 0) for x in _chunks(B, K, 3)]             # (300, B, width) each
+    k_last = np.array([299, 137, 250], np.int64)
+    figures = []
+    for cuts in ([0, 100, 200, 300], [0, 1, 8, 137, 300]):
+        met = RunningMetrics(B, 299, T)
+        met.k_window = 150
+        for k0, k1 in zip(cuts, cuts[1:]):
+            ref, q, q_v, q_v_hat, U, tau = (np.ascontiguousarray(x[k0:k1]) for x in chunks)
+            met.update(k0, k1 - k0, ref, np.zeros(B, np.int64), q, q_v, q_v_hat, U, tau, k_last)
+        figures.append([np.asarray(x, float).copy() for x in met.state])
+    for a, b in zip(*figures):
+        assert np.array_equal(a.view(np.int64), b.view(np.int64))
 
 
 def test_the_chatter_filter_is_scipys_design_and_kept_in_the_user_cache(tmp_path):

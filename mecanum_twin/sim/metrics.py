@@ -2,7 +2,8 @@
 
 They are computed as the run goes (:class:`RunningMetrics`, one compiled update per chunk of control steps for
 the whole batch, :mod:`mecanum_twin.sim.metrics_kernel`), so a thousand runs never need a thousand full time series.
-Each run's sums are numpy's pairwise sums over its own rows, the same for a run alone as for it in a batch.
+Each run's sums are plain running sums over its own rows in step order, the same for a run alone as for it in a
+batch, and whatever the chunks.
 """
 from __future__ import annotations
 
@@ -105,7 +106,7 @@ class RunningMetrics:
     ``U``, ``tau`` and ``v_err = q_v - q_v_hat``; a run's rows after ``k_last[b]`` (it stopped) do not count.
     The last window is that of the scheduled run (``t >= duration - 10 s``); a run that stops earlier reports
     its window figures over the part of that window it reached (NaN if none). One compiled call per chunk
-    (:func:`mecanum_twin.sim.metrics_kernel.update`, numpy's and scipy's arithmetic in their order), the same for
+    (:func:`mecanum_twin.sim.metrics_kernel.update`: running sums, scipy's filter in its order), the same for
     the Python loop and the compiled loop, and for a run alone or in a batch.
     """
 

@@ -1,24 +1,22 @@
 """The streamed run metrics of :class:`mecanum_twin.sim.metrics.RunningMetrics`, one compiled call per chunk for the
 whole batch, reading the loop's chunk buffers in their (K, B, width) layout (no transposes).
 
-The figures must be the bits numpy gave them (every published number stays), so the arithmetic is numpy's
-and scipy's, in their order:
+The arithmetic of each figure, per run (a run alone and in a batch give the same bits):
 
-* a sum is numpy's pairwise summation of a contiguous row (:func:`pairwise_sum`), started from 0.0 (numpy's
-  ``add.reduce`` starts from the identity); each run's terms are gathered into a contiguous row first, in the
-  order numpy summed them: per axis the run's rows ``0 .. m-1`` (``m`` its valid rows in the chunk); a flat
-  sum over the four voltages the rows of voltage 0, then 1, 2, 3 (``x[i, :, :m].reshape(-1)``);
+* a sum is a plain running sum over the run's rows in step order, carried from chunk to chunk (so it does
+  not depend on where the chunks end); over the four voltages, each row's voltages 0, 1, 2, 3 in turn;
 * the chattering filter is scipy's ``sosfilt`` (direct form II transposed, section by section:
   :func:`sosfilt4`), its state carried from chunk to chunk;
 * maxima propagate NaN, as ``np.maximum`` and ``max`` do.
+
+The metrics feed nothing back into a run, so their sums need not be numpy's pairwise ones (their order moves
+a figure's last bits only).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from mecanum_twin.compiled import jit, jitable
-
-_BLOCK = 128    # numpy's PW_BLOCKSIZE: below it, eight accumulators; above, split in two
 
 
 @jitable
@@ -33,79 +31,6 @@ def xy_error(e_x, e_y):
     """Position error magnitude ``|(e_x, e_y)|`` [m] (the C library's hypot, in numpy and compiled): the one
     definition behind every RMS, settling and response figure."""
     return np.hypot(e_x, e_y)
-
-
-@jit(inline="always")
-def _block_sum(a, lo, n):
-    """numpy's pairwise sum of a run of ``n <= 128`` terms ``a[lo:lo+n]``: ``n < 8`` a plain loop from 0.0;
-    else eight accumulators over the blocks of eight, combined ``((r0+r1)+(r2+r3))+((r4+r5)+(r6+r7))``, then
-    the rest added in order. (Over a view with range indices: numba then drops its negative-index checks, twice
-    as fast as offsets into ``a``.)"""
-    x = a[lo:lo + n]
-    if n < 8:
-        res = 0.0
-        for i in range(n):
-            res += x[i]
-        return res
-    r0, r1, r2, r3, r4, r5, r6, r7 = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
-    n8 = n - n % 8
-    for i in range(8, n8, 8):
-        r0 += x[i]
-        r1 += x[i + 1]
-        r2 += x[i + 2]
-        r3 += x[i + 3]
-        r4 += x[i + 4]
-        r5 += x[i + 5]
-        r6 += x[i + 6]
-        r7 += x[i + 7]
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    for i in range(n8, n):
-        res += x[i]
-    return res
-
-
-@jit
-def pairwise_stacks():
-    """The work arrays of :func:`pairwise_sum` (its walk's stacks: 64 levels of halving, any length), allocated
-    by the caller once for many sums."""
-    return np.empty((3 * 64, 2), np.int64), np.empty(64)
-
-
-@jit(inline="always")
-def pairwise_sum(a, lo, n, tasks, sums):
-    """numpy's pairwise sum of ``a[lo:lo+n]`` (numpy/_core/src/umath/loops_utils.h.src, ``pairwise_sum``): a
-    run of at most 128 terms is :func:`_block_sum`; a longer one is split at ``n/2`` rounded down to a multiple
-    of 8, the halves summed so and added. Walked with explicit stacks (``tasks``, ``sums``:
-    :func:`pairwise_stacks`): numba's cache loads a recursive function broken (a segmentation fault in the next
-    process)."""
-    if n <= _BLOCK:
-        return _block_sum(a, lo, n)
-    tasks[0, 0], tasks[0, 1] = lo, n            # (first, count); count -1: add the last two sums
-    t, v = 1, 0
-    while t > 0:
-        t -= 1
-        lo_, n_ = tasks[t, 0], tasks[t, 1]
-        if n_ < 0:
-            v -= 1
-            sums[v - 1] = sums[v - 1] + sums[v]
-        elif n_ <= _BLOCK:
-            sums[v] = _block_sum(a, lo_, n_)
-            v += 1
-        else:
-            n2 = n_ // 2
-            n2 -= n2 % 8
-            tasks[t, 1] = -1                                      # after both halves: left + right
-            tasks[t + 1, 0], tasks[t + 1, 1] = lo_ + n2, n_ - n2  # then the right half
-            tasks[t + 2, 0], tasks[t + 2, 1] = lo_, n2            # the left half first
-            t += 3
-    return sums[0]
-
-
-@jit(inline="always")
-def numpy_sum(a, lo, n, tasks, sums):
-    """``a[lo:lo+n].sum()`` as numpy computes it for a contiguous row: 0.0 (add's identity) plus the pairwise
-    sum."""
-    return 0.0 + pairwise_sum(a, lo, n, tasks, sums)
 
 
 @jit
@@ -159,10 +84,7 @@ def update(state, sos, zi0, ref_q, ref_index, q, q_v, q_v_hat, U, tau, k0, n, k_
         zi = state
     B = q.shape[1]
     settle, settle_floor, response = fractions
-    # each run's terms, in numpy's order: axis a's rows at a*n .. a*n+m-1; the voltages flat, a*m .. a*m+m-1
-    e2, v2, u1, h2, w2 = np.empty(3 * n), np.empty(3 * n), np.empty(4 * n), np.empty(4 * n), np.empty(n)
-    tasks, sums = pairwise_stacks()
-    in_reach = k0 + n - 1 >= k_window             # the chunk reaches the last window
+    h = np.empty(4 * n)                           # a run's voltages, voltage a at a*m .. a*m+m-1, then filtered
     for b in range(B):
         g = ref_index[b]
         if k0 == 0:
@@ -179,27 +101,27 @@ def update(state, sos, zi0, ref_q, ref_index, q, q_v, q_v_hat, U, tau, k0, n, k_
         n_win, out_last, in_first = 0, last_out[b], first_in[b]
         pU, pt0, pt1, pt2 = peak_U[b], peak_tau[b, 0], peak_tau[b, 1], peak_tau[b, 2]
         wm0, wm1, wm2 = win_max[b, 0], win_max[b, 1], win_max[b, 2]
+        se0, se1, se2, sv0, sv1, sv2 = sq_e[b, 0], sq_e[b, 1], sq_e[b, 2], sq_v[b, 0], sq_v[b, 1], sq_v[b, 2]
+        w_sq, eff = win_sq_pos[b], effort[b]
         for j in range(m):
             e0, e1 = ref_q[j, g, 0] - q[j, b, 0], ref_q[j, g, 1] - q[j, b, 1]
             e_t = wrap_angle(ref_q[j, g, 2] - q[j, b, 2])
             pos = xy_error(e0, e1)
-            e2[j], e2[n + j], e2[2 * n + j] = e0 * e0, e1 * e1, e_t * e_t
-            for a in range(3):
-                d = q_v[j, b, a] - q_v_hat[j, b, a]
-                v2[a * n + j] = d * d
+            se0, se1, se2 = se0 + e0 * e0, se1 + e1 * e1, se2 + e_t * e_t
+            d0, d1 = q_v[j, b, 0] - q_v_hat[j, b, 0], q_v[j, b, 1] - q_v_hat[j, b, 1]
+            d2 = q_v[j, b, 2] - q_v_hat[j, b, 2]
+            sv0, sv1, sv2 = sv0 + d0 * d0, sv1 + d1 * d1, sv2 + d2 * d2
             pt0, pt1, pt2 = _max(pt0, abs(tau[j, b, 0])), _max(pt1, abs(tau[j, b, 1])), _max(pt2, abs(tau[j, b, 2]))
             k = k0 + j
             if k >= k_window:
                 n_win += 1
-                w2[j] = pos * pos
+                w_sq += pos * pos
                 wm0, wm1, wm2 = _max(wm0, abs(e0)), _max(wm1, abs(e1)), _max(wm2, abs(e_t))
-            else:
-                w2[j] = 0.0
             for a in range(4):
                 u = U[j, b, a]
-                u1[a * m + j] = abs(u)
+                eff += abs(u)
                 pU = _max(pU, abs(u))
-                h2[a * m + j] = u
+                h[a * m + j] = u
             if pos > band:
                 out_last = k
             if waiting and pos <= near:
@@ -208,16 +130,12 @@ def update(state, sos, zi0, ref_q, ref_index, q, q_v, q_v_hat, U, tau, k0, n, k_
         last_out[b], first_in[b] = out_last, in_first
         peak_U[b], peak_tau[b, 0], peak_tau[b, 1], peak_tau[b, 2] = pU, pt0, pt1, pt2
         win_max[b, 0], win_max[b, 1], win_max[b, 2] = wm0, wm1, wm2
-        sosfilt4(sos, zi, b, h2, m)                   # the voltages' high-frequency part, then squared
-        for t in range(4 * m):
-            h2[t] *= h2[t]
-        for a in range(3):
-            sq_e[b, a] += numpy_sum(e2, a * n, m, tasks, sums)
-            sq_v[b, a] += numpy_sum(v2, a * n, m, tasks, sums)
+        sq_e[b, 0], sq_e[b, 1], sq_e[b, 2], sq_v[b, 0], sq_v[b, 1], sq_v[b, 2] = se0, se1, se2, sv0, sv1, sv2
         count[b] += m
-        if in_reach:
-            win_sq_pos[b] += numpy_sum(w2, 0, m, tasks, sums)
-            win_n[b] += n_win
-        effort[b] += numpy_sum(u1, 0, 4 * m, tasks, sums)
-        hf_sq[b] += numpy_sum(h2, 0, 4 * m, tasks, sums)
-
+        win_sq_pos[b], win_n[b], effort[b] = w_sq, win_n[b] + n_win, eff
+        sosfilt4(sos, zi, b, h, m)                    # the voltages' high-frequency part
+        hf = hf_sq[b]
+        for j in range(m):
+            for a in range(4):
+                hf += h[a * m + j] * h[a * m + j]
+        hf_sq[b] = hf
