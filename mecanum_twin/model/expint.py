@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 
 def phi_functions(A: np.ndarray, h: float, order: int = 3) -> np.ndarray:
@@ -17,6 +16,8 @@ def phi_functions(A: np.ndarray, h: float, order: int = 3) -> np.ndarray:
     ``phi_k(z) = sum_j z^j / (j+k)!``; ``h phi_1(hA) b`` is the exact response to a constant input ``b``
     over a step ``h`` and ``h phi_2(hA) b`` the extra response to an input ramping by ``b`` over it.
     """
+    from scipy.linalg import expm   # noqa: PLC0415  (slow to import: only where a block needs it)
+
     A = np.asarray(A, float)
     n = A.shape[0]
     big = np.zeros((n * (order + 1), n * (order + 1)))

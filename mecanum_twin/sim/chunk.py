@@ -169,7 +169,7 @@ def _expand(ref_q, ref_qv, ref_qa, index, j, rq, rqv, rqa):
             rq[b, a], rqv[b, a], rqa[b, a] = ref_q[j, g, a], ref_qv[j, g, a], ref_qa[j, g, a]
 
 
-@jit
+@jit(inline="always")
 def chunk_body(plant_info, plant_step, plant_measure, plant_log, blocks, loop, ref, bufs, ka, kb, k0, N):
     """Steps ``ka .. kb-1`` (the module docstring: the arguments); ``plant_*`` the plant's kernels (the ideal
     plant's, :mod:`mecanum_twin.plants.ideal_kernels`, or the twin's, :mod:`mecanum_twin.plants.mujoco.kernels`)."""
