@@ -47,7 +47,7 @@ os.environ.setdefault("NUMBA_DISABLE_INTEL_SVML", "1")
 # How long a first run compiles where numba's cache has nothing, as said before it starts [s]: a method's chunk
 # loop with the metrics' kernel (COMPILE_S), the replay's steps (REPLAY_COMPILE_S). Measured by
 # `python -m benchmarks startup --cold` (docs/performance.md); measure again after a change of the kernels.
-COMPILE_S = 35
+COMPILE_S = 20
 REPLAY_COMPILE_S = 11
 
 
