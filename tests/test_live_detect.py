@@ -172,6 +172,22 @@ def test_calibration_of_white_and_of_correlated_noise():
         Detector(SIGNALS[:3], calibration=c)
 
 
+def test_a_short_calibration_raises_no_false_alarm_over_a_minute():
+    """A 5 s calibration (five groups of 1 s for the inflation) on white noise: of ten such calibrations, the one
+    whose measured inflation is lowest (one signal's well below 1, by chance) is floored at 1 (calibrate's
+    rule), and its detector at one false alarm an hour raises none over 60 s of other nominal noise; with the
+    estimates before the floor the same detector fires on that minute."""
+    cals = [calibrate(SIGNALS, *_noise(5.0, 100.0, 100 + seed, SIGMA)) for seed in range(10)]
+    low = min(cals, key=lambda c: c.measured_inflation.min())
+    assert low.measured_inflation.min() < 0.2
+    assert (low.inflation >= 1.0).all() and low.chi2_scale >= 1.0
+    assert np.array_equal(low.inflation, np.maximum(low.measured_inflation, 1.0))
+    t, e = _noise(60.0, 100.0, 200, SIGMA)
+    assert Detector(SIGNALS, dt=0.01, calibration=low).run(t, e) == []
+    raw = dataclasses.replace(low, inflation=low.measured_inflation, chi2_scale=low.measured_chi2_scale)
+    assert len(Detector(SIGNALS, dt=0.01, calibration=raw).run(t, e)) > 0
+
+
 # ------------------------------------------------------------------ the predictor
 def _log(seconds=2.5, dt=1e-3, seed=0, jitter=0.0):
     """A log whose rows need not be physics: voltages, a pose and wheel speeds to restart from; ``jitter``: each

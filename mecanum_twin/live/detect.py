@@ -105,7 +105,8 @@ class Calibration:
     ``sd^2`` (1: uncorrelated in time);
     ``chi2_scale`` the variance of the window's chi-square ``T`` over its white-noise value ``2 d`` (the module
     doc's ``c``); ``windows``: how many windows it was measured on; ``samples`` (m,): samples per window
-    (median)."""
+    (median). ``inflation`` and ``chi2_scale`` are taken at least 1 (:func:`calibrate`); ``measured_inflation``
+    and ``measured_chi2_scale`` are the estimates before."""
 
     signals: tuple[str, ...]
     bias: np.ndarray
@@ -117,11 +118,15 @@ class Calibration:
     windows: int
     samples: np.ndarray
     group: int = 1
+    measured_inflation: np.ndarray | None = None
+    measured_chi2_scale: float | None = None
 
     def as_dict(self) -> dict:
         return {"signals": list(self.signals), "bias": self.bias.tolist(), "sigma": self.sigma.tolist(),
                 "within": self.within.tolist(), "sd": self.sd.tolist(), "inflation": self.inflation.tolist(),
                 "chi2_scale": self.chi2_scale,
+                "measured_inflation": None if self.measured_inflation is None else self.measured_inflation.tolist(),
+                "measured_chi2_scale": self.measured_chi2_scale,
                 "windows": self.windows, "samples": self.samples.tolist(), "group": self.group}
 
 
@@ -170,7 +175,18 @@ def window_statistic(S, Q, n, sigma, sd=None) -> np.ndarray:
 def calibrate(signals, t, innovations, window_s: float = WINDOW_S, group_s: float = 1.0) -> Calibration:
     """A :class:`Calibration` from a nominal stream's innovations (``t`` (N,), ``innovations`` (N, m), NaN where
     not sampled), on the windows where every signal was sampled. The inflation is measured with groups of
-    ``group_s`` seconds of windows (default one segment of the tracker: its restarts bound the correlation)."""
+    ``group_s`` seconds of windows (default one segment of the tracker: its restarts bound the correlation).
+
+    The rule for the two ratios of variances, the inflation ``f_s`` (from ``G`` groups: relative standard error
+    about ``sqrt(2 / (G - 1))``, so a 5 s calibration's five groups give values as low as 0.1 by chance) and the
+    chi-square scale ``c`` (from the windows): each is floored at 1, its value for uncorrelated innovations,
+    rather than shrunk toward 1. Below 1 neither describes the innovations of a twin restarted every segment:
+    ``c < 1`` is impossible for Gaussian innovations (``Var T = 2 sum lambda_i^2 >= 2 d`` for a sum of squares of
+    ``d`` correlated unit normals, eigenvalues ``lambda_i`` summing to ``d``), and ``f_s < 1`` would need window
+    means anticorrelated, while a restart's offset, kept for the segment, correlates them positively. A value
+    below 1 is the estimate's noise, and it errs the costly way: it lowers the thresholds and raises the
+    false-alarm rate, where a value over the truth only slows the detection. The estimates before the floor
+    are kept (``measured_inflation``, ``measured_chi2_scale``)."""
     e = np.asarray(innovations, float)
     j = window_index(t, window_s)
     bias = np.nanmean(e, 0)
@@ -195,8 +211,8 @@ def calibrate(signals, t, innovations, window_s: float = WINDOW_S, group_s: floa
     T = window_statistic(S[full], Q[full], n[full], within, sd).sum(1)
     d = n[full].sum(1)
     scale = float(np.var(T / np.sqrt(d), ddof=1) / 2.0)       # Var(T) / (2 d), per window's own d
-    return Calibration(tuple(signals), bias, sigma, within, sd, inflation, scale, int(full.sum()),
-                       np.median(n[full], 0), group)
+    return Calibration(tuple(signals), bias, sigma, within, sd, np.maximum(inflation, 1.0), max(scale, 1.0),
+                       int(full.sum()), np.median(n[full], 0), group, inflation, scale)
 
 
 # ------------------------------------------------------------------ the detector

@@ -15,7 +15,6 @@ played bag ends, or after ``duration_s`` of stream; in every case its files are 
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
@@ -226,11 +225,8 @@ class Session:
                 self.cal_rows[1].append(e)
                 return
             try:
-                cal = calibrate(SIGNALS, np.array(self.cal_rows[0]), np.array(self.cal_rows[1]),
-                                window_s=self.o.window_s, group_s=self.o.segment_s)
-                # a variance inflation measured on a few groups may come out below 1, which would make the
-                # CUSUM more sensitive than uncorrelated innovations allow: it is taken at least 1
-                self.calibration = dataclasses.replace(cal, inflation=np.maximum(cal.inflation, 1.0))
+                self.calibration = calibrate(SIGNALS, np.array(self.cal_rows[0]), np.array(self.cal_rows[1]),
+                                             window_s=self.o.window_s, group_s=self.o.segment_s)
             except ValueError as exc:
                 self.cal_error = str(exc)
                 warn(f"live: the detector is off: {exc}")
