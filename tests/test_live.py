@@ -23,9 +23,11 @@ from mecanum_twin.cli.main import main  # noqa: E402
 from mecanum_twin.io.logfile import read_log  # noqa: E402
 from mecanum_twin.live import keys, transport  # noqa: E402
 from mecanum_twin.live.decode import Decoder, attachment, source_time  # noqa: E402
-from mecanum_twin.live.faults import FaultError, read_faults  # noqa: E402
-from mecanum_twin.live.robot import EXAMPLE_MAP, Layout, Messages, publish, robot_log  # noqa: E402
+from mecanum_twin.live.faults import Fault, FaultError, read_faults  # noqa: E402
+from mecanum_twin.live.robot import EXAMPLE_MAP, Layout, Messages, faulted_log, publish, robot_log  # noqa: E402
 from mecanum_twin.logs.bag import convert_bag, read_topic_map  # noqa: E402
+from mecanum_twin.model.kinematics import wheel_speeds  # noqa: E402
+from mecanum_twin.sim.scenario import load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ONSET = 6.0          # s: the fault's time, after the session's 5 s of calibration
@@ -136,13 +138,33 @@ def test_a_full_queue_counts_what_it_drops_and_the_session_says_so(work, capsys)
     ('[[fault]]\nkind = "k_a"\ntime = 1.0\nwheel = 2\n', "fault[0].factor: missing"),
     ('[[fault]]\nkind = "payload"\ntime = 99.0\nmass = 20.0\n', "fault[0].time"),
     ('[faults]\n', "faults: unknown key"),
+    ('[[fault]]\nkind = "grip"\ntime = 1.0\nwheel = 1\nmu = 0.05\n', "fault[0].kind: grip needs the twin plant"),
 ])
 def test_bad_faults_files_are_one_line(tmp_path, text, needle):
     p = tmp_path / "f.toml"
     p.write_text(text)
     with pytest.raises(FaultError) as exc:
-        read_faults(p, 10.0)
+        read_faults(p, 10.0, "ideal")
     assert needle in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_a_grip_fault_slips_its_wheel_on_the_twin_from_its_time():
+    """A wheel's rollers at floor friction 0.05 from 0.3 s: the run is the nominal one before (bit for bit) and
+    leaves it after; the slipping wheel's speed leaves eq. (4) of the chassis' velocity (the pose's derivative)
+    more than the others'."""
+    sc = load_scenario("circle_nominal", ["plant=mujoco", "duration=0.8", "sensing.noise_std=[0, 0, 0]",
+                                          "sensing.wheel_speed_noise_std=0"])
+    nominal = faulted_log(sc, [])
+    slip = faulted_log(sc, [Fault("grip", 0.3, 1, 0.05)])
+    before, after = nominal.t < 0.3 - 1e-9, nominal.t > 0.5
+    assert np.array_equal(nominal.w[before], slip.w[before]) and np.array_equal(nominal.pose[before],
+                                                                                 slip.pose[before])
+
+
+    def slip_of(log):
+        return log.w - wheel_speeds(sc.plant_params, log.pose[:, 2], np.gradient(log.pose, log.t, axis=0))
+    change = np.sqrt(np.mean((slip_of(slip)[after] - slip_of(nominal)[after]) ** 2, 0))
+    assert change[0] > 2 * change[1:].max()
 
 
 def test_without_zenoh_the_command_says_what_to_install(tmp_path, capsys):

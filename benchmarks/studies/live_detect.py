@@ -14,10 +14,11 @@ robot's parameters (a calibration that found them).
    innovations of the tracker (:class:`mecanum_twin.live.predict.Tracker`, 1 s segments, its rollers restarted
    at the measured wheel angles) on the twin,
    calibrated on one nominal run (:func:`mecanum_twin.live.detect.calibrate`) and run on another and on the
-   same run with a fault from ``ONSETS``: +20 kg on the chassis (a payload event), wheel 2's ``k_a`` -30 %
-   (its actuator's gain and the ``k_a`` share of its damping scaled, as ``Params.k_a_scale`` builds them),
-   wheel 1 slipping (its rollers' floor friction 0.05 against 1); and the payload while the robot accelerates
-   from rest (the scenario's own start, 5 cm off its path), beside the same start without it.
+   same run with a fault from ``ONSETS``, injected as the fake robot injects a faults file's
+   (:data:`FAULT_ROWS`, :mod:`mecanum_twin.live.faults`): +20 kg on the chassis (``payload``), wheel 2's
+   ``k_a`` -30 % (``k_a``: the plant rebuilt with its ``k_a_scale``, its state carried over), wheel 1 slipping
+   (``grip``: its rollers' floor friction 0.05 against 1); and the payload while the robot accelerates from
+   rest (the scenario's own start, 5 cm off its path), beside the same start without it.
 3. The false-alarm rate over ``--hour-s`` seconds of nominal stream with the ideal plant as the robot and the
    twin (an hour of the MuJoCo twin is too long for a benchmark): the innovations by
    :func:`mecanum_twin.logs.replay.predict` (the tracker's numbers, checked on the first seconds), the
@@ -30,24 +31,28 @@ import re
 import time
 from pathlib import Path
 
-import mujoco
 import numpy as np
 from scipy import stats
 
 from benchmarks.report import ROOT
 from mecanum_twin.io.logfile import Log
 from mecanum_twin.live.detect import Detector, calibrate, window_means
+from mecanum_twin.live.faults import Fault
 from mecanum_twin.live.predict import SIGNALS, Horizon, Tracker, wheel_null
+from mecanum_twin.live.robot import faulted_log
 from mecanum_twin.logs import replay
 from mecanum_twin.logs.logout import result_log
 from mecanum_twin.sim.scenario import load_scenario
-from mecanum_twin.sim.simulate import build_blocks, simulate, simulate_batch
+from mecanum_twin.sim.simulate import simulate_batch
 
 W = math.pi / 10
 ROBOT = {"m_1": 7.6, "k_v": 0.0012, "R_a_scale": [1.03, 0.98, 1.0, 1.02], "roller_damping": 0.002}
 SENSING = {"noise_std": [5e-4, 5e-4, 2e-3], "sample_period": 0.01, "wheel_speed_noise_std": 0.05}
 POSE_EVERY, WHEEL_EVERY = 10, 2        # rows of the 1 kHz log: the pose at 100 Hz, the wheel speeds at 500 Hz
-FAULTS = ("payload +20 kg", "wheel 2 k_a -30 %", "wheel 1 slipping")
+# the faults, as the rows of a fake robot's faults file (mecanum_twin.live.faults): kind, wheel, value
+FAULT_ROWS = {"payload +20 kg": ("payload", 0, 20.0), "wheel 2 k_a -30 %": ("k_a", 2, 0.7),
+              "wheel 1 slipping": ("grip", 1, 0.05)}
+FAULTS = tuple(FAULT_ROWS)
 ONSETS = (10.3, 10.8)                  # s: mid-segment, and just before the tracker's restart at 11 s
 REST_ONSET, REST_SECONDS = 0.3, 3.0    # the payload while the robot accelerates from rest, and that run's length
 RATES = (1.0, 10.0, 100.0)             # false alarms an hour configured for the false-alarm hour
@@ -56,7 +61,7 @@ QUICK = {"hour_s": 600.0, "seconds": 12.0}
 
 
 # ------------------------------------------------------------------ the robot
-def robot_scenario(plant: str, duration: float, seed: int, payload_at: float | None = None, from_rest=False):
+def robot_scenario(plant: str, duration: float, seed: int, from_rest=False):
     """The robot's scenario: on its path at its speed, or (``from_rest``) the scenario's own start, at rest
     5 cm off the path, which the controller makes up for with a hard acceleration in the first second."""
     over = {"plant": plant, "duration": duration, "seed": seed}
@@ -64,54 +69,12 @@ def robot_scenario(plant: str, duration: float, seed: int, payload_at: float | N
         over.update({"initial.offset": [0.0, 0.0, 0.0], "initial.velocity": [0.5 * W, 0.0, -W]})
     over.update({f"plant_params.{k}": v for k, v in ROBOT.items()})
     over.update({f"sensing.{k}": v for k, v in SENSING.items()})
-    if payload_at is not None:
-        over["events"] = [{"kind": "payload", "time": payload_at, "mass": 20.0}]
     return load_scenario("circle_nominal", over)
 
 
-class _Fault:
-    """A monitor of the loop that changes the twin's models from ``onset`` on (chunk boundaries: 0.1 s)."""
-
-    def __init__(self, plant, onset: float, apply):
-        self.plant, self.onset, self.apply, self.done = plant, onset, apply, False
-
-    def on_chunk(self, log, k0, k1):
-        if not self.done and k1 * 1e-3 >= self.onset - 1e-9:
-            for m in self.plant.models:
-                self.apply(m, self.plant.params[0])
-            self.plant.batch.set_models(self.plant.models)
-            self.done = True
-
-
-def _k_a_drop(wheel: int, factor: float):
-    """Wheel ``wheel``'s ``k_a`` times ``factor`` in a built model: the actuator's gain ``k_a / R_a`` and the
-    ``k_a k_b / R_a`` share of the damping ``k_a k_b / R_a + k_v`` (actuator and joint alike) scaled."""
-    def apply(m, p):
-        gain, damp = p.wheel_motor()
-        i = wheel - 1
-        k_v = p.k_v * p.k_v_scale[i]
-        ratio = (factor * (damp[i] - k_v) + k_v) / damp[i]
-        a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"motor{wheel}")
-        j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"wheel{wheel}")
-        m.actuator_gainprm[a, 0] *= factor
-        m.actuator_biasprm[a, 2] *= ratio
-        m.dof_damping[m.jnt_dofadr[j]] *= ratio
-    return apply
-
-
-def _slip(wheel: int, mu: float):
-    def apply(m, p):
-        for g in range(m.ngeom):
-            if (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "").startswith(f"wheel{wheel}_roller"):
-                m.geom_friction[g, 0] = mu
-                m.geom_priority[g] = 1          # their coefficient, not the floor's, is the contact's
-    return apply
-
-
-def stream(res, t_offset: float = 0.0):
+def stream(lg: Log, t_offset: float = 0.0):
     """A run's log as the robot's stream: t, U, pose (NaN between its samples), wheel speeds and wheel angles
     (likewise: the joints' velocities and positions)."""
-    lg = result_log(res)
     n = len(lg.t)
     pose, w, phi = lg.pose.copy(), lg.w.copy(), lg.phi.copy()
     pose[np.arange(n) % POSE_EVERY != 0] = np.nan
@@ -121,12 +84,11 @@ def stream(res, t_offset: float = 0.0):
 
 
 def robot_stream(duration: float, seed: int, fault: str | None = None, onset: float = ONSETS[0], from_rest=False):
-    sc = robot_scenario("mujoco", duration, seed, onset if fault == FAULTS[0] else None, from_rest)
-    plant, monitors = None, ()
-    if fault in FAULTS[1:]:
-        plant = build_blocks(sc)[0]
-        monitors = [_Fault(plant, onset, _k_a_drop(2, 0.7) if fault == FAULTS[1] else _slip(1, 0.05))]
-    return sc, stream(simulate(sc, plant=plant, monitors=monitors))
+    """The robot's stream, with ``fault`` (one of :data:`FAULT_ROWS`) at ``onset`` injected as the fake robot's
+    faults file would (:func:`mecanum_twin.live.robot.faulted_log`)."""
+    sc = robot_scenario("mujoco", duration, seed, from_rest=from_rest)
+    faults = [] if fault is None else [Fault(FAULT_ROWS[fault][0], onset, *FAULT_ROWS[fault][1:])]
+    return sc, stream(faulted_log(sc, faults))
 
 
 def innovations(plant: str, params, t, U, pose, w, phi=None) -> tuple[np.ndarray, float]:
@@ -244,7 +206,7 @@ def hour_stream(hour_s: float, seed0: int, minute_s: float = 60.0):
     for lo in range(0, n, 10):
         scs = [robot_scenario("ideal", minute_s, seed0 + i) for i in range(lo, min(n, lo + 10))]
         for i, res in zip(range(lo, n), simulate_batch(scs)):
-            t, U, pose, w, _ = stream(res, i * minute_s)
+            t, U, pose, w, _ = stream(result_log(res), i * minute_s)
             parts.append((t[:-1], U[:-1], pose[:-1], w[:-1]))
     t, U, pose, w = (np.concatenate(c) for c in zip(*parts))
     return robot_scenario("ideal", minute_s, seed0).plant_params, Log(t, U, w=w, pose=pose)

@@ -67,14 +67,18 @@ POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 def robot_log(scenario: str, overrides: list[str], faults_path=None) -> tuple[Log, list]:
     """What the robot logs: the scenario's closed-loop run with the robot's sensors and the faults (module doc)."""
     sc = load_scenario(scenario, list(ROBOT_SENSING) + list(overrides))
-    faults = read_faults(faults_path, sc.duration) if faults_path else []
+    faults = read_faults(faults_path, sc.duration, sc.plant) if faults_path else []
+    return faulted_log(sc, faults), faults
 
+
+def faulted_log(sc, faults: list) -> Log:
+    """The log of scenario ``sc``'s closed-loop run with ``faults`` (:class:`~mecanum_twin.live.faults.Fault`)
+    injected: the plant's (:class:`~mecanum_twin.live.faults.FaultedPlant`) and the encoders' slips."""
     def make(p):
         return make_plant(sc.plant, [p], [sc.disturbance], integration_step=physics_step(sc), **sc.plant_options)
-    result = simulate(sc, plant=FaultedPlant(make, sc.plant_params, faults))
-    log = result_log(result)
+    log = result_log(simulate(sc, plant=FaultedPlant(make, sc.plant_params, faults)))
     phi, w = slipped_encoders(log.t, log.phi, log.w, faults)
-    return Log(log.t, log.U, w=w, phi=phi, pose=log.pose, metadata=log.metadata), faults
+    return Log(log.t, log.U, w=w, phi=phi, pose=log.pose, metadata=log.metadata)
 
 
 @dataclass(frozen=True)
