@@ -13,7 +13,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 SPEED = ("loop", "batch", "twin", "replay", "identify", "sweep", "tune", "ideal", "drive")
 STUDIES = ("fidelity", "cross_machine", "dcmotor", "excite_slip", "identify_checks", "identify_coverage",
-           "replay_gap", "recording_cost", "ideal_table", "odometry", "live_detect", "live_latency")
+           "replay_gap", "recording_cost", "ideal_table", "odometry", "live_detect", "live_latency",
+           "live_screenshot")
 
 
 def _module(kind: str, name: str):

@@ -160,7 +160,6 @@ def test_a_grip_fault_slips_its_wheel_on_the_twin_from_its_time():
     assert np.array_equal(nominal.w[before], slip.w[before]) and np.array_equal(nominal.pose[before],
                                                                                  slip.pose[before])
 
-
     def slip_of(log):
         return log.w - wheel_speeds(sc.plant_params, log.pose[:, 2], np.gradient(log.pose, log.t, axis=0))
     change = np.sqrt(np.mean((slip_of(slip)[after] - slip_of(nominal)[after]) ** 2, 0))

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mecanum_twin.io.logfile import POSE_OFFSETS, REQUIRED, Log, LogError
+from mecanum_twin.io.logfile import INPUTS, POSE_OFFSETS, Log, LogError
 from mecanum_twin.live import keys
 from mecanum_twin.live.decode import Decoder, attachment
 from mecanum_twin.live.faults import FaultedPlant, read_faults, slipped_encoders
@@ -94,7 +94,7 @@ class Layout:
         if "current" in tmap:
             raise LogError(f"{src}: current: the fake robot publishes no currents; allowed: a map without [current]")
         topics: dict[str, list] = {}
-        for j, k in enumerate(REQUIRED[1:]):
+        for j, k in enumerate(INPUTS["U"]):
             spec = tmap["voltage"][k]
             if "battery" in spec or spec["field"] != "data":
                 raise LogError(f"{src}: voltage.{k}: the fake robot publishes voltages as field data of "
