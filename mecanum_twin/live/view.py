@@ -2,17 +2,62 @@
 first row): the measured robot and the twin in step (``/scene``), the prediction over the horizon from each
 restart (``/scene/prediction``), the innovations per signal (``/innovations``), the detector's statistics
 (``/detector``: each signal's CUSUM beside its threshold, the window's chi-square beside its own), the detections
-as marked events (``/events``, a text log, and a point on the chi-square plot)."""
+as marked events (``/events``, a text log, and a point on the chi-square plot).
+
+The layout (:func:`blueprint`, sent at the first pose, where the scene's camera then looks), sized as
+:mod:`mecanum_twin.recording.layout`'s for a 1600x900 screen, the side panels collapsed, opening on the newest
+frame:
+
+    +-----------------------------+---------------------------------------+
+    | 3D: measured and twin (the  | innovations of the pose [m, rad]      |
+    |  last TRAIL_S s), the       | innovations of the wheels [rad/s]     |
+    |  prediction over the horizon| CUSUM per signal, its threshold h     |
+    +-----------------------------+ chi-square, its threshold, detections |
+    | events (detections)         |                                       |
+    +-----------------------------+---------------------------------------+
+"""
 from __future__ import annotations
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
+from mecanum_twin.recording.layout import scene_eye
 from mecanum_twin.recording.sinks import Stream
 
 TIMELINE = "stream_time"
 SCENE_RATE_HZ = 50.0       # poses and innovations are logged at most this often; the detector per window
 MEASURED, TWIN, PREDICTED, ALARM = (40, 120, 220), (230, 140, 30), (60, 190, 90), (220, 40, 40)
+TRAIL_S = 5.0              # the scene shows the measured and the twin's poses of this many seconds before the cursor
+SCENE_EXTENT_M = 1.0       # the camera sees this far around the first pose
+
+
+def _series(name: str, origin: str) -> rrb.TimeSeriesView:
+    return rrb.TimeSeriesView(name=name, origin=origin, plot_legend=rrb.PlotLegend(corner="LeftTop"))
+
+
+def blueprint(center) -> rrb.Blueprint:
+    """The layout of the module doc, the scene's camera on ``center`` (x, y)."""
+    trail = rrb.VisibleTimeRanges(timeline=TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-TRAIL_S),
+                                  end=rrb.TimeRangeBoundary.cursor_relative())
+    scene = rrb.Spatial3DView(name="measured, twin, prediction", origin="/scene",
+                              overrides={"/scene/measured": trail, "/scene/twin": trail},
+                              line_grid=rrb.LineGrid3D(visible=True, spacing=0.1),
+                              eye_controls=scene_eye(center, SCENE_EXTENT_M))
+    plots = rrb.Vertical(
+        rrb.TimeSeriesView(name="innovations: pose [m, rad]", origin="/innovations",
+                           contents=[f"/innovations/{s}" for s in ("x", "y", "theta")],
+                           plot_legend=rrb.PlotLegend(corner="LeftTop")),
+        rrb.TimeSeriesView(name="innovations: wheels [rad/s]", origin="/innovations",
+                           contents=[f"/innovations/w{i}" for i in range(1, 5)],
+                           plot_legend=rrb.PlotLegend(corner="LeftTop")),
+        _series("CUSUM per signal, threshold h", "/detector/cusum"),
+        _series("chi-square, threshold, detections", "/detector/chi2"))
+    return rrb.Blueprint(
+        rrb.Horizontal(rrb.Vertical(scene, rrb.TextLogView(name="detections", origin="/events"), row_shares=[3, 1]),
+                       plots, column_shares=[2, 3]),
+        rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state="following"))
 
 
 class LiveView:
@@ -20,8 +65,7 @@ class LiveView:
 
     def __init__(self, path=None, spawn: bool = False, connect: str | None = None):
         self.stream = Stream(path, spawn, connect)
-        self.rec, self.last = self.stream.rec, -1.0
-        self.rec.log("/scene/measured", rr.Points3D([[0, 0, 0]], colors=[MEASURED], radii=[0.03]), static=True)
+        self.rec, self.last, self.laid_out = self.stream.rec, -1.0, False
 
     def _at(self, t: float) -> None:
         self.rec.set_time(TIMELINE, duration=float(t))
@@ -33,6 +77,9 @@ class LiveView:
         self.last = t
         self._at(t)
         if np.isfinite(measured).all():
+            if not self.laid_out:
+                self.rec.send_blueprint(blueprint(measured[:2]), make_active=True, make_default=True)
+                self.laid_out = True
             self.rec.log("/scene/measured", rr.Points3D([[measured[0], measured[1], 0.0]], colors=[MEASURED],
                                                          radii=[0.03]))
         self.rec.log("/scene/twin", rr.Points3D([[twin[0], twin[1], 0.0]], colors=[TWIN], radii=[0.025]))
