@@ -2,7 +2,8 @@
 (``mecanum-twin live fake-robot``, the circle on the ideal plant, wheel 2's ``k_a`` -30 % at ``onset`` s) and the
 session beside it (``mecanum-twin live --rrd``, the twin on the ideal plant, the scenario named: closed-loop
 prediction), each its own process on a free localhost port, in real time; then the recording rendered by
-Rerun's viewer in a virtual screen (``xvfb-run``, ``rerun --screenshot-to``) at the stream's end.
+Rerun's viewer in a virtual screen (``xvfb-run``, ``rerun --screenshot-to``) at the stream's end, and stored with
+a palette of 256 colours (:func:`palette`: the viewer's dark theme needs no more; a quarter of the bytes).
 """
 from __future__ import annotations
 
@@ -25,6 +26,14 @@ def _endpoint() -> str:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def palette(png: str) -> None:
+    """The image at ``png`` rewritten with an adaptive palette of 256 colours (Pillow, without dithering)."""
+    from PIL import Image
+    with Image.open(png) as im:
+        q = im.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    q.save(png, optimize=True)
 
 
 def run(rep, seconds: float = 9.0, onset: float = 6.5, png: str = str(ROOT / "docs" / "img" / "live.png"),
@@ -55,5 +64,7 @@ def run(rep, seconds: float = 9.0, onset: float = 6.5, png: str = str(ROOT / "do
         viewer = shutil.which("rerun", path=str(Path(sys.executable).parent)) or "rerun"
         shot = subprocess.run(["xvfb-run", "-a", "-s", f"-screen 0 {SCREEN}x24", viewer, str(rec),
                                "--window-size", SCREEN, "--screenshot-to", png], cwd=ROOT)
+        if shot.returncode == 0:
+            palette(png)
         rep.line(f"{png}: " + ("written" if shot.returncode == 0 else f"rerun exited {shot.returncode}"))
         return shot.returncode

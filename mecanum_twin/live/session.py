@@ -3,8 +3,8 @@
 The source's samples are drained every :data:`TICK_S` into the :class:`~mecanum_twin.live.source.Store`; the
 rows a log of them gives (:meth:`Store.log`, the rows ``log convert`` gives) are taken in time order once every
 output (pose, wheel speeds) has a sample at or after them, or the newest voltage sample is :data:`LAG_S` past
-them (an output that stopped), so outputs arriving after the voltages of their time still join their row. Each row drives the twin in step (:class:`~mecanum_twin.live.predict.Tracker`, restarted
-every segment); at each restart the prediction ahead (:class:`~mecanum_twin.live.predict.Horizon`) is computed,
+them (an output that stopped), so outputs arriving after the voltages of their time still join their row.
+Each row drives the twin in step (:class:`~mecanum_twin.live.predict.Tracker`, restarted every segment); at each restart the prediction ahead (:class:`~mecanum_twin.live.predict.Horizon`) is computed,
 shown, published back (``nav_msgs/Path``) and, a horizon later, scored against the measured pose; the innovations
 (measured minus the tracker's, per signal) go to the detector (:class:`~mecanum_twin.live.detect.Detector`),
 calibrated on the session's first ``calibrate_s`` seconds unless noise levels are given.
