@@ -144,10 +144,11 @@ def faults(rep, seconds: float) -> None:
     rep.data["calibration"] = cal.as_dict()
     without = calibrate(SIGNALS, t, innovations("mujoco", sc.plant_params, t, U, pose, w)[0])
     rep.table("calibration", ["signal", "sample sd", "window-mean sd", "without wheel angles", "white noise's",
-                              "inflation", "without wheel angles"],
+                              "inflation (measured)", "without wheel angles"],
               [[s, f"{cal.sigma[i]:.3g}", f"{cal.sd[i]:.3g}", f"{without.sd[i]:.3g}",
-                f"{cal.sigma[i] / math.sqrt(cal.samples[i]):.3g}", f"{cal.inflation[i]:.2f}",
-                f"{without.inflation[i]:.2f}"] for i, s in enumerate(SIGNALS)],
+                f"{cal.sigma[i] / math.sqrt(cal.samples[i]):.3g}",
+                f"{cal.inflation[i]:.2f} ({cal.measured_inflation[i]:.2f})",
+                f"{without.inflation[i]:.2f} ({without.measured_inflation[i]:.2f})"] for i, s in enumerate(SIGNALS)],
               "The nominal innovations on the twin (m, rad, rad/s; the twin restarted at the measured wheel angles, "
               "and without them)")
     rep.line(f"2. detector calibrated on a nominal 20 s run on the twin (seed 12): chi-square scale "
