@@ -3,8 +3,8 @@
 The source's samples are drained every :data:`TICK_S` into the :class:`~mecanum_twin.live.source.Store`; the
 rows a log of them gives (:meth:`Store.log`, the rows ``log convert`` gives) are taken in time order once every
 output (pose, wheel speeds) has a sample at or after them, or the newest voltage sample is :data:`LAG_S` past
-them (an output that stopped), so outputs arriving after the voltages of their time still join their row. Each row drives the twin in step (:class:`~mecanum_twin.live.predict.Tracker`, restarted
-every segment); at each restart the prediction ahead (:class:`~mecanum_twin.live.predict.Horizon`) is computed,
+them (an output that stopped), so outputs arriving after the voltages of their time still join their row.
+Each row drives the twin in step (:class:`~mecanum_twin.live.predict.Tracker`, restarted every segment); at each restart the prediction ahead (:class:`~mecanum_twin.live.predict.Horizon`) is computed,
 shown, published back (``nav_msgs/Path``) and, a horizon later, scored against the measured pose; the innovations
 (measured minus the tracker's, per signal) go to the detector (:class:`~mecanum_twin.live.detect.Detector`),
 calibrated on the session's first ``calibrate_s`` seconds unless noise levels are given.
@@ -15,7 +15,6 @@ played bag ends, or after ``duration_s`` of stream; in every case its files are 
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
@@ -226,11 +225,8 @@ class Session:
                 self.cal_rows[1].append(e)
                 return
             try:
-                cal = calibrate(SIGNALS, np.array(self.cal_rows[0]), np.array(self.cal_rows[1]),
-                                window_s=self.o.window_s, group_s=self.o.segment_s)
-                # a variance inflation measured on a few groups may come out below 1, which would make the
-                # CUSUM more sensitive than uncorrelated innovations allow: it is taken at least 1
-                self.calibration = dataclasses.replace(cal, inflation=np.maximum(cal.inflation, 1.0))
+                self.calibration = calibrate(SIGNALS, np.array(self.cal_rows[0]), np.array(self.cal_rows[1]),
+                                             window_s=self.o.window_s, group_s=self.o.segment_s)
             except ValueError as exc:
                 self.cal_error = str(exc)
                 warn(f"live: the detector is off: {exc}")
