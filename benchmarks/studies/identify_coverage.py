@@ -35,17 +35,26 @@ def run(rep, plant: str = "ideal", seeds: str = "0:30", seconds: float = 10.0, n
         log = Log(ex.t, ex.U, w=w + fw * rng.normal(0, NOISE["w"], w.shape),
                   pose=pose + fp * rng.normal(0, NOISE["pose"], pose.shape),
                   i=i + fi * rng.normal(0, NOISE["i"], i.shape), metadata={"control_period": 0.001})
-        res = identify_logs([log], sp, segment_s=1.0)
-        row = {}
-        for key, e in res.idf.parameters().items():
-            t = truth_of(key)
-            ci = e["ci95"] or [np.nan, np.nan]
-            row[key.removeprefix("plant_params.")] = (e["value"] / t - 1, (ci[1] - ci[0]) / 2 / t,
-                                                       bool(ci[0] <= t <= ci[1]))
-        rows.append(row)
-        rep.line(f"seed {seed} ({res.status}, {res.wall_s:.1f} s): " + ", ".join(
-            f"{n} {100 * r[0]:+.2f} % {'in' if r[2] else 'OUT'}" for n, r in row.items()))
+        rows.append(seed_row(rep, seed, identify_logs([log], sp, segment_s=1.0), truth_of))
+    coverage_table(rep, rows)
+    return 0
+
+
+def seed_row(rep, seed: int, res, truth_of) -> dict:
+    """One seed's fit: per parameter (error / truth, 95 % half-width / truth, covered), said on a line."""
+    row = {}
+    for key, e in res.idf.parameters().items():
+        t = truth_of(key)
+        ci = e["ci95"] or [np.nan, np.nan]
+        row[key.removeprefix("plant_params.")] = (e["value"] / t - 1, (ci[1] - ci[0]) / 2 / t,
+                                                   bool(ci[0] <= t <= ci[1]))
+    rep.line(f"seed {seed} ({res.status}, {res.wall_s:.1f} s): " + ", ".join(
+        f"{n} {100 * r[0]:+.2f} % {'in' if r[2] else 'OUT'}" for n, r in row.items()))
+    return row
+
+
+def coverage_table(rep, rows: list[dict]) -> None:
+    """Per parameter over the seeds' rows: the count covered, the mean error, the mean half-width."""
     rep.table("coverage", ["parameter", "covered", "mean error", "mean 95 % half-width"],
               [[n, f"{sum(r[n][2] for r in rows)}/{len(rows)}", f"{100 * np.mean([r[n][0] for r in rows]):+.3f} %",
                 f"{100 * np.mean([r[n][1] for r in rows]):.3f} %"] for n in rows[0]])
-    return 0

@@ -9,9 +9,8 @@ truth; per parameter the count covered, the mean error and the mean half-width. 
 """
 from __future__ import annotations
 
-import numpy as np
-
 from benchmarks.speed.identify_speed import data, noisy, spec, truth_of
+from benchmarks.studies.identify_coverage import coverage_table, seed_row
 from mecanum_twin.studies.identify.run import identify_logs
 
 QUICK = {"seeds": "0:3"}
@@ -23,17 +22,6 @@ def run(rep, seeds: str = "0:20", seconds: float = 60.0) -> int:
     rep.setting(f"ideal, {seconds:g} s setpoint program through the drivers; seeds {lo} to {hi - 1}")
     rows = []
     for seed in range(lo, hi):
-        res = identify_logs([noisy(ex, w, pose, seed)], spec(), segment_s=2.0)
-        row = {}
-        for key, e in res.idf.parameters().items():
-            t = truth_of(key)
-            ci = e["ci95"] or [np.nan, np.nan]
-            row[key.removeprefix("plant_params.")] = (e["value"] / t - 1, (ci[1] - ci[0]) / 2 / t,
-                                                       bool(ci[0] <= t <= ci[1]))
-        rows.append(row)
-        rep.line(f"seed {seed} ({res.status}, {res.wall_s:.1f} s): " + ", ".join(
-            f"{n} {100 * r[0]:+.2f} % {'in' if r[2] else 'OUT'}" for n, r in row.items()))
-    rep.table("coverage", ["parameter", "covered", "mean error", "mean 95 % half-width"],
-              [[n, f"{sum(r[n][2] for r in rows)}/{len(rows)}", f"{100 * np.mean([r[n][0] for r in rows]):+.3f} %",
-                f"{100 * np.mean([r[n][1] for r in rows]):.3f} %"] for n in rows[0]])
+        rows.append(seed_row(rep, seed, identify_logs([noisy(ex, w, pose, seed)], spec(), segment_s=2.0), truth_of))
+    coverage_table(rep, rows)
     return 0
