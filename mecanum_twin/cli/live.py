@@ -4,24 +4,14 @@ robot): argument parsing and printing only; the work is :mod:`mecanum_twin.live`
 from __future__ import annotations
 
 import argparse
-import math
 import signal
 import threading
 from pathlib import Path
 
-from mecanum_twin.io.errors import (EXIT_INTERRUPTED, EXIT_OK, UsageError, choice_arg, make_out_dir, seconds_arg,
-    warn)
+from mecanum_twin.io.errors import (EXIT_INTERRUPTED, EXIT_OK, UsageError, choice_arg, make_out_dir,
+    positive_arg, seconds_arg, warn)
 
-
-def _rate(text: str) -> float:
-    """argparse ``type`` of ``--rate``: a positive, finite factor on real time."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a positive factor on real time, got {text}")
-    return value
+_rate = positive_arg("a positive factor on real time")   # --rate
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:

@@ -83,15 +83,20 @@ def count_arg(text: str) -> int:
     return value
 
 
-def seconds_arg(text: str) -> float:
-    """argparse ``type`` of a duration option (``--duration``): a positive, finite number of seconds."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
-    return value
+def positive_arg(what: str):
+    """An argparse ``type``: a positive, finite number; ``what`` completes "must be ..." in the error."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (value > 0 and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
+        return value
+    return parse
+
+
+seconds_arg = positive_arg("a positive number of seconds")   # a duration option (``--duration``)
 
 
 def choice_arg(allowed):
