@@ -138,11 +138,14 @@ def _check_timing(logs: Sequence, names: Sequence[str], plant: str, p: Params) -
     """The replay's timing checked up front (:func:`~mecanum_twin.logs.replay.check_replay`: a command log's
     drivers' period against its sample interval and the plant's step), one line naming the log."""
     from mecanum_twin.io.logfile import LogError
-    from mecanum_twin.logs.replay import check_replay
+    from mecanum_twin.logs.replay import check_replay, replay_inputs
+    from mecanum_twin.logs.setup import log_setup
 
     for log, name in zip(logs, names):
+        if replay_inputs(log) != "command":      # a voltage log's grid is its samples: nothing to check
+            continue
         try:
-            check_replay(log, plant, p)
+            check_replay(log, plant, p, setup=log_setup(log))
         except LogError as exc:
             raise FitError(f"{name}: {str(exc).removeprefix('log: ')}") from None
 
