@@ -17,8 +17,8 @@ export PYTHONPATH="$root${PYTHONPATH:+:$PYTHONPATH}"
 mt() { python -m mecanum_twin.cli.main "$@"; }
 step() { printf '\n$ %s\n' "$*"; "$@"; }
 
-# the description: the ROS 2 Mecanum layout of tests/test_urdf.py (base_link, four continuous wheel joints)
-python -c "from tests.test_urdf import description; print(description())" > robot.urdf
+# the description: the ROS 2 Mecanum layout of mecanum_twin/robot/example.py (base_link, four continuous wheel joints)
+python -c "from mecanum_twin.robot.example import description; print(description())" > robot.urdf
 step mt robot robot.urdf --table plant_params --out robot.toml
 # the robot as it is, which the calibration does not know: its drivers' gains +15 % and -10 % against the
 # defaults, 1.22 kg more on the chassis than the URDF says

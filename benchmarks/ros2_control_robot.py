@@ -1,7 +1,7 @@
 """A hidden ros2_control robot for docs/calibration.md's step-by-step (benchmarks/calibration_speed_example.sh):
 a setpoint program's twist (``excite --drive speed``'s ``program.csv``) sent to a speed-driven robot whose
 parameters the calibration does not know, recorded as the ROS 2 bag such a robot writes, in the layout of
-``tests/test_bags.py::ros2_control_bag`` (its message builders): the reference ``TwistStamped`` and
+``tests/test_bags.py::ros2_control_bag`` (:mod:`mecanum_twin.logs.ros2_messages`' builders): the reference ``TwistStamped`` and
 ``/joint_states`` (hardware order, right-hand joints mirrored) at every program row, a motion-capture
 ``PoseStamped`` every 10th.
 
@@ -23,7 +23,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from mecanum_twin.io.logfile import Log, read_log
 from mecanum_twin.logs.replay import predict
 from mecanum_twin.sim.scenario import read_params_file
-from tests.test_bags import HARDWARE, HW_SIGN, HW_WHEEL, RS, T0, R, _header, _pose, _twist
+from mecanum_twin.logs.ros2_messages import HARDWARE, HW_SIGN, HW_WHEEL, RS, T0, R
+from mecanum_twin.logs.ros2_messages import header as _header, pose as _pose, twist as _twist
 
 NOISE_W, NOISE_POSE = 0.05, 1e-4
 

@@ -394,24 +394,12 @@ def test_a_wheel_joint_without_the_others_velocity_is_refused(tmp_path):
 
 
 # --- a ros2_control robot under mecanum_drive_controller ----------------------------------------------
-from mecanum_twin.logs.bag import MECANUM_STATE, typestore  # noqa: E402
+from mecanum_twin.logs.bag import MECANUM_STATE  # noqa: E402
+from mecanum_twin.logs.ros2_messages import HARDWARE, HW_SIGN, HW_WHEEL, RS, R  # noqa: E402
+from mecanum_twin.logs.ros2_messages import twist as _twist  # noqa: E402
 from mecanum_twin.model.params import E_matrix, Params  # noqa: E402
 
-RS = typestore()              # Humble's types and control_msgs' MecanumDriveControllerState
-R = RS.types
 GEOMETRY = Params(r=0.0485, l_1=0.195, l_2=0.2275)
-# /joint_states in hardware order (the ros2_control tag's), not eq. (4)'s; the right-hand joints mirrored
-HARDWARE = ["front_left_wheel_joint", "front_right_wheel_joint", "rear_left_wheel_joint", "rear_right_wheel_joint"]
-HW_SIGN = np.array([1, -1, 1, -1])
-HW_WHEEL = [0, 1, 3, 2]       # eq. (4)'s row of each hardware joint: FL 1, FR 2, RL 4, RR 3 (0-based)
-
-
-def _vec(x, y, z):
-    return R["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=float(z))
-
-
-def _twist(v):
-    return R["geometry_msgs/msg/Twist"](linear=_vec(v[0], v[1], 0.0), angular=_vec(0.0, 0.0, v[2]))
 
 
 def reference(t):
@@ -477,10 +465,10 @@ def _at(log, stamped):
 
 @pytest.fixture
 def robot_files(tmp_path):
-    """`mecanum-twin robot` on the ROS 2 Mecanum description of tests/test_urdf.py, whose wheel geometry is
+    """`mecanum-twin robot` on the ROS 2 Mecanum description of mecanum_twin/robot/example.py, whose wheel geometry is
     GEOMETRY's: robot.toml and the topic-map skeleton robot_topics.toml."""
     from mecanum_twin.cli.main import main
-    from tests.test_urdf import L1, L2, WHEEL, description
+    from mecanum_twin.robot.example import L1, L2, WHEEL, description
 
     assert (WHEEL["r"], L1, L2) == (GEOMETRY.r, GEOMETRY.l_1, GEOMETRY.l_2)
     urdf = tmp_path / "robot.urdf"
