@@ -14,12 +14,11 @@ markers is left alone for that block, and the run says so.
 from __future__ import annotations
 
 import json
-import re
 import subprocess
 import sys
 from pathlib import Path
 
-from benchmarks.report import OUT, ROOT, Figure, Table
+from benchmarks.report import OUT, ROOT, Figure, Table, replace_marked
 
 # The start-up figures' baseline: the last commit before the package was redrawn into its floors (docs/extending.md)
 BEFORE = "620a0f4"
@@ -129,11 +128,7 @@ def results_block(runs: dict[str, dict], which=RESULTS) -> list[str] | None:
 
 def replace_block(text: str, which: str, body: list[str]) -> str | None:
     """``text`` with the lines between the block's markers replaced by ``body``; None without the markers."""
-    start, end = MARKERS[which]
-    if start not in text or end not in text:
-        return None
-    return re.sub(re.escape(start) + ".*?" + re.escape(end), lambda _: "\n".join([start, *body, end]), text,
-                  count=1, flags=re.S)
+    return replace_marked(text, *MARKERS[which], body)
 
 
 def run(rep, quick: bool = False, cold: bool = False, only: list = (), readme: str = str(ROOT / "README.md"),

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 import operator
+import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -107,3 +108,20 @@ def _plain(x):
     if hasattr(x, "tolist"):
         return x.tolist()
     return str(x)
+
+
+def replace_marked(text: str, start: str, end: str, body: list[str]) -> str | None:
+    """``text`` with the lines between the markers ``start`` and ``end`` replaced by ``body``; None without them."""
+    if start not in text or end not in text:
+        return None
+    return re.sub(re.escape(start) + ".*?" + re.escape(end), lambda _: "\n".join([start, *body, end]), text,
+                  count=1, flags=re.S)
+
+
+def write_marked(path: Path, name: str, body: list[str]) -> bool:
+    """``path``'s block between ``<!-- name -->`` and ``<!-- /name -->`` replaced by ``body``; False where the
+    markers are absent (the file left alone)."""
+    new = replace_marked(path.read_text() if path.exists() else "", f"<!-- {name} -->", f"<!-- /{name} -->", body)
+    if new is not None:
+        path.write_text(new)
+    return new is not None

@@ -27,14 +27,13 @@ robot's parameters (a calibration that found them).
 from __future__ import annotations
 
 import math
-import re
 import time
 from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
-from benchmarks.report import ROOT
+from benchmarks.report import ROOT, write_marked
 from mecanum_twin.io.logfile import Log
 from mecanum_twin.live.detect import Detector, calibrate, window_means
 from mecanum_twin.live.faults import Fault
@@ -252,17 +251,6 @@ def docs_block(rep) -> list[str]:
     return out[:-1]
 
 
-def write_block(path: Path, body: list[str]) -> bool:
-    """``path``'s lines between the block's markers replaced by ``body``; False where the markers are absent."""
-    start, end = f"<!-- {BLOCK} -->", f"<!-- /{BLOCK} -->"
-    text = path.read_text() if path.exists() else ""
-    if start not in text or end not in text:
-        return False
-    path.write_text(re.sub(re.escape(start) + ".*?" + re.escape(end), lambda _: "\n".join([start, *body, end]), text,
-                           count=1, flags=re.S))
-    return True
-
-
 def run(rep, hour_s: float = 3600.0, seconds: float = 14.0, docs: str = str(ROOT / "docs" / "live.md")) -> int:
     """``hour_s``: the false-alarm stream's length; ``seconds``: each fault run's; ``docs``: the file whose
     block is rewritten (``""``: none)."""
@@ -272,6 +260,6 @@ def run(rep, hour_s: float = 3600.0, seconds: float = 14.0, docs: str = str(ROOT
     faults(rep, seconds)
     false_alarm_hour(rep, hour_s)
     if docs:
-        rep.line(f"{docs}: block {BLOCK} " + ("rewritten" if write_block(Path(docs), docs_block(rep)) else
+        rep.line(f"{docs}: block {BLOCK} " + ("rewritten" if write_marked(Path(docs), BLOCK, docs_block(rep)) else
                                               "markers not found: left alone"))
     return 0

@@ -18,7 +18,6 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import re
 import socket
 import tempfile
 import threading
@@ -26,6 +25,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from benchmarks.report import write_marked
 
 from mecanum_twin.cli.main import main
 from mecanum_twin.live import transport
@@ -103,17 +104,6 @@ def docs_block(rep) -> list[str]:
     return out
 
 
-def write_block(path: Path, body: list[str]) -> bool:
-    """``path``'s lines between the block's markers replaced by ``body``; False where the markers are absent."""
-    start, end = f"<!-- {BLOCK} -->", f"<!-- /{BLOCK} -->"
-    text = path.read_text() if path.exists() else ""
-    if start not in text or end not in text:
-        return False
-    path.write_text(re.sub(re.escape(start) + ".*?" + re.escape(end), lambda _: "\n".join([start, *body, end]), text,
-                           count=1, flags=re.S))
-    return True
-
-
 def run(rep, seconds: float = 20.0, scenario: str = "circle_nominal", docs: str = str(ROOT / "docs" / "live.md")) -> int:
     """``seconds``: the stream's length; ``docs``: the file whose block is rewritten (``""``: none)."""
     with tempfile.TemporaryDirectory(prefix="live_latency-") as tmp:
@@ -143,6 +133,6 @@ def run(rep, seconds: float = 20.0, scenario: str = "circle_nominal", docs: str 
                   "on the robot's clock to the decoded message; late rows: rows the robot published more than "
                   "10 ms after their time")
     if docs:
-        rep.line(f"{docs}: block {BLOCK} " + ("rewritten" if write_block(Path(docs), docs_block(rep)) else
+        rep.line(f"{docs}: block {BLOCK} " + ("rewritten" if write_marked(Path(docs), BLOCK, docs_block(rep)) else
                                               "markers not found: left alone"))
     return 0
