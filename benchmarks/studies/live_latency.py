@@ -27,7 +27,6 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.report import write_marked
-
 from mecanum_twin.cli.main import main
 from mecanum_twin.live import transport
 from mecanum_twin.live.decode import Decoder
