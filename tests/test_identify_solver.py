@@ -15,15 +15,7 @@ from mecanum_twin.studies.identify import FitError, fit, jacobian, parse_fit
 from mecanum_twin.studies.identify.identifiability import fit_line
 from mecanum_twin.studies.identify.run import identify_logs
 from mecanum_twin.studies.identify.synthetic import ABC, TRUTH, exp_model, residual_of, spec_of
-
-
-class Counting:
-    def __init__(self, fn):
-        self.fn, self.calls = fn, []
-
-    def __call__(self, vs):
-        self.calls.append(len(vs))
-        return self.fn(vs)
+from test_identify import Counting
 
 
 @pytest.mark.parametrize("mu_factor", [10.0, 10.0 ** 0.1])
